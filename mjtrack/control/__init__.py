@@ -1,0 +1,1 @@
+"""The control law of Section 3 and its parameters."""

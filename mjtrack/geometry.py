@@ -1,0 +1,132 @@
+"""Skew maps, rotations and attitude conversions for planar and spatial vehicles.
+
+The paper's S(.) (Section 2) is written once for both dimensions so that the
+control law never branches on it:
+
+* spatial (n = 3): the angular velocity w is a 3-vector and ``skew(x)`` is the
+  3x3 matrix with ``skew(x) @ w = x × w``;
+* planar (n = 2): w is the scalar yaw rate, stored as a 1-vector, and
+  ``skew(x)`` is the 2x1 column ``[x2, -x1]'``, the in-plane part of
+  ``(x1, x2, 0) × (0, 0, w)``.
+
+All functions accept complex arrays, which the law uses for complex-step
+derivatives.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def skew(x):
+    """S(x): the matrix with ``S(x) @ w = x × w`` (n x n_w).
+
+    Parameters
+    ----------
+    x : array_like, shape (2,) or (3,)
+
+    Returns
+    -------
+    ndarray, shape (2, 1) for planar x, (3, 3) for spatial x.
+    """
+    x = np.asarray(x)
+    if x.shape == (3,):
+        return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]], dtype=x.dtype)
+    if x.shape == (2,):
+        return np.array([[x[1]], [-x[0]]], dtype=x.dtype)
+    raise ValueError(f"skew: expected a 2- or 3-vector, got shape {x.shape}")
+
+
+def omega_cross(w, x):
+    """S(w) x = w × x for an angular velocity w (1-vector planar, 3-vector spatial)."""
+    if x.shape[0] == 2:
+        return np.array([-w[0] * x[1], w[0] * x[0]], dtype=np.result_type(w, x))
+    return np.cross(w, x)
+
+
+def moment_cross(a, b):
+    """a × b as a moment: a 1-vector (the z component) for planar a, b.
+
+    Two planar angular velocities (1-vectors) are parallel, so their product is 0.
+    """
+    if a.shape[0] == 1:
+        return np.zeros(1, dtype=np.result_type(a, b))
+    if a.shape[0] == 2:
+        return np.array([a[0] * b[1] - a[1] * b[0]], dtype=np.result_type(a, b))
+    return np.cross(a, b)
+
+
+def omega_hat(w):
+    """The matrix S(w) acting on vectors, so that ``R' dR/dt = S(w)`` (eq. 1b)."""
+    w = np.asarray(w)
+    if w.shape == (1,):
+        return np.array([[0.0, -w[0]], [w[0], 0.0]], dtype=w.dtype)
+    return skew(w)
+
+
+def rot2(theta):
+    """Planar rotation R(theta), body to world (Section 5.1)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def quat_to_rot(q):
+    """Rotation matrix from a unit quaternion [w, x, y, z] (MuJoCo's order)."""
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def rot_to_quat(R):
+    """Unit quaternion [w, x, y, z] with w >= 0 from a rotation matrix (Shepperd's method)."""
+    R = np.asarray(R, dtype=float)
+    tr = np.trace(R)
+    k = int(np.argmax([tr, R[0, 0], R[1, 1], R[2, 2]]))
+    if k == 0:
+        s = 2.0 * np.sqrt(1.0 + tr)
+        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    elif k == 1:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
+    elif k == 2:
+        s = 2.0 * np.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
+        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
+        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
+    q = np.array(q)
+    return q if q[0] >= 0 else -q
+
+
+def euler_to_rot(rpy):
+    """R = Rz(yaw) Ry(pitch) Rx(roll), the ZYX convention of Fossen [9] used in Fig. 4."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def rot_to_euler(R):
+    """(roll, pitch, yaw) with R = Rz(yaw) Ry(pitch) Rx(roll); pitch in [-pi/2, pi/2]."""
+    R = np.asarray(R)
+    pitch = -np.arcsin(np.clip(R[2, 0], -1.0, 1.0))
+    roll = np.arctan2(R[2, 1], R[2, 2])
+    yaw = np.arctan2(R[1, 0], R[0, 0])
+    return np.array([roll, pitch, yaw])
+
+
+def is_rotation(R, tol=1e-9):
+    """True when R is orthonormal with determinant +1, to tolerance ``tol``."""
+    R = np.asarray(R)
+    n = R.shape[0]
+    return bool(np.allclose(R.T @ R, np.eye(n), atol=tol) and abs(np.linalg.det(R) - 1.0) < tol)

@@ -1,0 +1,91 @@
+"""The paper's figures, redrawn from a log: Figs. 1-2 (planar vehicles)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: figures are files, never windows
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+class Log:
+    """Named column access to a log.csv table."""
+
+    def __init__(self, columns: list[str], data: np.ndarray):
+        self.columns, self.data = columns, data
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[:, self.columns.index(name)]
+
+    @property
+    def dim(self) -> int:
+        return 3 if "z" in self.columns else 2
+
+
+def wrap(angle: np.ndarray) -> np.ndarray:
+    """Angles wrapped to (-pi, pi]."""
+    return -((-angle + np.pi) % (2 * np.pi) - np.pi)
+
+
+def heading_error(log: Log) -> np.ndarray:
+    """theta~ = theta - theta_d with theta_d the direction of p_d' (the unicycle's heading, Fig. 2b)."""
+    return wrap(log["yaw"] - np.arctan2(log["ydot_d"], log["xdot_d"]))
+
+
+def figure1(log: Log, title: str):
+    """Fig. 1: reference and vehicle trajectories in the xy-plane."""
+    fig, ax = plt.subplots(figsize=(6, 5.5))
+    ax.plot(log["x_d"], log["y_d"], "--", color="0.4", label="reference $p_d$")
+    ax.plot(log["x"], log["y"], color="C0", label="vehicle $p$")
+    ax.plot(log["x"][0], log["y"][0], "o", color="C0", label="vehicle start")
+    ax.plot(log["x_d"][0], log["y_d"][0], "s", color="0.4", label="reference start")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"Fig. 1 — {title}")
+    fig.tight_layout()
+    return fig
+
+
+def figure2(log: Log, title: str):
+    """Fig. 2: (a) u, v and w(t); (b) e_x, e_y and theta~ = theta - theta_d."""
+    t = log["t"]
+    fig, (a, b) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    a.plot(t, log["u"], label="u [m/s]")
+    a.plot(t, log["v"], label="v [m/s]")
+    a.plot(t, log["r"], label=r"$\omega$ [rad/s]")
+    a.set_ylabel("(a) velocities")
+    b.plot(t, log["e_x"], label="$e_x$ [m]")
+    b.plot(t, log["e_y"], label="$e_y$ [m]")
+    b.plot(t, heading_error(log), label=r"$\tilde\theta$ [rad]")
+    b.set_ylabel("(b) errors")
+    b.set_xlabel("t [s]")
+    for ax in (a, b):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    a.set_title(f"Fig. 2 — {title}")
+    fig.tight_layout()
+    return fig
+
+
+def write_figures(directory: Path, columns: list[str], data: np.ndarray, title: str) -> list[Path]:
+    """Draw the figures for this vehicle class into ``directory`` and return their paths."""
+    log = Log(columns, data)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, make in FIGURES[log.dim]:
+        fig = make(log, title)
+        path = directory / name
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+#: The paper's figures for each vehicle dimension: (file name, drawing function).
+FIGURES = {2: (("figure1_xy.png", figure1), ("figure2_states.png", figure2))}

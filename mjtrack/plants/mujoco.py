@@ -1,0 +1,73 @@
+"""The MuJoCo plant: the vehicle's MJCF stepped by the engine, the primary check on the theory."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ..errors import ConfigError
+from .base import State
+
+INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
+
+
+class MujocoPlant:
+    """Steps a compiled MJCF with actuator commands held over each step.
+
+    Parameters
+    ----------
+    mjmodel : mujoco.MjModel
+        The vehicle scene; its options are changed in place to match the scenario.
+    layout : PlanarLayout
+        How (p, R, v, w) sit in qpos and qvel.
+    timestep : float
+        Physics step (s).
+    integrator : str
+        One of ``INTEGRATORS``.
+    actuator_limits : bool
+        Keep the MJCF's ``ctrlrange``; False removes it (the paper's unsaturated case).
+    """
+
+    kind = "mujoco"
+
+    def __init__(self, mjmodel: mujoco.MjModel, layout, timestep: float, integrator: str, actuator_limits: bool):
+        if integrator not in INTEGRATORS:
+            raise ConfigError("physics.integrator", f"expected one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+        self.model, self.layout = mjmodel, layout
+        mjmodel.opt.timestep = timestep
+        mjmodel.opt.integrator = INTEGRATORS[integrator]
+        if not actuator_limits:
+            mjmodel.actuator_ctrllimited[:] = 0
+        self.data = mujoco.MjData(mjmodel)
+        self.dt = timestep
+        # The scene's optional "reference" mocap body shows p_d(t); it adds no degrees of freedom.
+        bid = mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_BODY, "reference")
+        self._mocap = mjmodel.body_mocapid[bid] if bid >= 0 else -1
+        self._marker_z = mjmodel.body_pos[bid][2] if bid >= 0 else 0.0
+
+    def reset(self, qpos, qvel):
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = qvel
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self, ctrl):
+        self.data.ctrl[:] = ctrl
+        mujoco.mj_step(self.model, self.data)
+
+    def state(self) -> State:
+        d = self.data
+        return self.layout.from_generalized(d.time, d.qpos, d.qvel)
+
+    def set_marker(self, position: np.ndarray) -> None:
+        """Move the scene's ``reference`` mocap body to p_d (visual only)."""
+        if self._mocap >= 0:
+            pos = self.data.mocap_pos[self._mocap]
+            pos[: len(position)] = position
+            if len(position) == 2:
+                pos[2] = self._marker_z

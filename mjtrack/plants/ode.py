@@ -1,0 +1,63 @@
+"""The paper's equations of motion (1)-(2) integrated by scipy: the cross-check on MuJoCo."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..vehicles.base import VehicleModel
+from .base import State
+
+
+class OdePlant:
+    """Integrates the vehicle model's own (1)-(2) over each step with the input held.
+
+    DOP853 at rtol 1e-10 is far more accurate than a 1 ms RK4 step, so
+    differences against the MuJoCo plant measure MuJoCo's discretization and
+    any modelling difference, not this integrator.
+
+    Parameters
+    ----------
+    vehicle : VehicleModel
+        The true (unperturbed) model read from the MJCF.
+    layout : PlanarLayout
+    timestep : float
+        Interval over which each actuator command is held (s).
+    """
+
+    kind = "ode"
+
+    def __init__(self, vehicle: VehicleModel, layout, timestep: float, rtol: float = 1e-10, atol: float = 1e-12):
+        self.vehicle, self.layout, self.dt = vehicle, layout, timestep
+        self.rtol, self.atol = rtol, atol
+        self._nq = None
+        self.t = 0.0
+
+    def reset(self, qpos, qvel):
+        self.t = 0.0
+        st = self.layout.from_generalized(0.0, np.asarray(qpos, float), np.asarray(qvel, float))
+        self._nq = len(qpos)
+        self._y = np.concatenate((st.qpos, st.v, st.w))
+
+    def _rhs(self, t, y, u):
+        veh, nq, n = self.vehicle, self._nq, self.vehicle.dim
+        qpos, v, w = y[:nq], y[nq: nq + n], y[nq + n:]
+        st = self.layout.from_generalized(t, qpos, np.zeros(nq))
+        return np.concatenate((self.layout.qpos_dot(qpos, st.R, v, w),
+                               veh.v_dot(v, w, st.R, u[0]), veh.w_dot(v, w, st.R, u[1:])))
+
+    def step(self, ctrl):
+        u = self.vehicle.actuators.inputs(np.asarray(ctrl, float))
+        sol = solve_ivp(self._rhs, (self.t, self.t + self.dt), self._y, method="DOP853",
+                        rtol=self.rtol, atol=self.atol, args=(u,))
+        self._y = sol.y[:, -1]
+        self.t += self.dt
+
+    def state(self) -> State:
+        nq, n = self._nq, self.vehicle.dim
+        qpos, v, w = self._y[:nq], self._y[nq: nq + n], self._y[nq + n:]
+        st = self.layout.from_generalized(self.t, qpos, np.zeros(nq))
+        return State(self.t, st.p, st.R, v.copy(), w.copy(), qpos.copy())
+
+    def set_marker(self, position) -> None:
+        """No scene to draw in."""

@@ -1,0 +1,252 @@
+"""Desired trajectories p_d(t) with their first three time derivatives.
+
+Theorem 1 asks for a bounded, three-times continuously differentiable p_d: the
+law uses p_d, its first two derivatives, and the third through alpha-dot.
+Every reference returns ``(p_d, p_d', p_d'', p_d''')`` as one ``(4, n)`` array.
+
+The parameter names of each class are the scenario contract (``[reference]``
+in a scenario file); ``from_config`` builds one from that table.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+
+from .errors import ConfigError
+
+
+class Reference:
+    """Base class: a desired position trajectory in ``dim`` dimensions."""
+
+    #: Name used as ``[reference] type``.
+    kind: str = ""
+
+    def __init__(self, dim: int):
+        self.dim = dim
+
+    def __call__(self, t: float) -> np.ndarray:
+        """Return the (4, dim) array [p_d, p_d', p_d'', p_d'''] at time t."""
+        raise NotImplementedError
+
+    def position(self, t: float) -> np.ndarray:
+        return self(t)[0]
+
+
+class Unicycle(Reference):
+    """The paper's virtual unicycle (Section 5.1).
+
+    x' = u_d cos(theta), y' = u_d sin(theta), theta = theta0 + w_d t, integrated
+    in closed form. A spatial vehicle tracks it in the plane z = 0.
+
+    Parameters
+    ----------
+    speed : float
+        u_d, m/s.
+    turn_rate : float
+        w_d, rad/s.
+    pose : sequence of 3 floats
+        [x0, y0, theta0] at t = 0.
+    """
+
+    kind = "unicycle"
+
+    def __init__(self, dim: int, speed: float, turn_rate: float, pose):
+        super().__init__(dim)
+        self.speed, self.turn_rate = float(speed), float(turn_rate)
+        self.x0, self.y0, self.theta0 = (float(c) for c in pose)
+
+    def heading(self, t: float) -> float:
+        return self.theta0 + self.turn_rate * t
+
+    def __call__(self, t):
+        u, w = self.speed, self.turn_rate
+        th = self.theta0 + w * t
+        c, s = math.cos(th), math.sin(th)
+        if w != 0.0:
+            x = self.x0 + u / w * (s - math.sin(self.theta0))
+            y = self.y0 - u / w * (c - math.cos(self.theta0))
+        else:
+            x, y = self.x0 + u * c * t, self.y0 + u * s * t
+        out = np.zeros((4, self.dim))
+        out[:, 0] = (x, u * c, -u * w * s, -u * w * w * c)
+        out[:, 1] = (y, u * s, u * w * c, -u * w * w * s)
+        return out
+
+
+class Helix(Reference):
+    """p_d(t) = center + [r cos(2 pi t / T), r sin(2 pi t / T), climb_rate t] (Section 5.2).
+
+    A planar vehicle gets the circle (the third component is dropped and
+    ``climb_rate`` must be 0).
+    """
+
+    kind = "helix"
+
+    def __init__(self, dim: int, radius: float, period: float, climb_rate: float = 0.0, center=None):
+        super().__init__(dim)
+        self.radius, self.period, self.climb_rate = float(radius), float(period), float(climb_rate)
+        self.center = np.zeros(dim) if center is None else np.asarray(center, dtype=float)
+
+    def __call__(self, t):
+        r, w = self.radius, 2.0 * math.pi / self.period
+        c, s = math.cos(w * t), math.sin(w * t)
+        out = np.zeros((4, self.dim))
+        out[:, 0] = (r * c, -r * w * s, -r * w * w * c, r * w**3 * s)
+        out[:, 1] = (r * s, r * w * c, -r * w * w * s, -r * w**3 * c)
+        if self.dim == 3:
+            out[0, 2] = self.climb_rate * t
+            out[1, 2] = self.climb_rate
+        out[0] += self.center
+        return out
+
+
+class Setpoint(Reference):
+    """p_d(t) = position: the regulation case of Remark 1."""
+
+    kind = "setpoint"
+
+    def __init__(self, dim: int, position):
+        super().__init__(dim)
+        self._out = np.zeros((4, dim))
+        self._out[0] = position
+
+    def __call__(self, t):
+        return self._out.copy()
+
+
+class Lissajous(Reference):
+    """p_d,i(t) = center_i + amplitude_i sin(frequency_i t + phase_i), frequency in rad/s."""
+
+    kind = "lissajous"
+
+    def __init__(self, dim: int, amplitude, frequency, phase=None, center=None):
+        super().__init__(dim)
+        self.amplitude = np.asarray(amplitude, dtype=float)
+        self.frequency = np.asarray(frequency, dtype=float)
+        self.phase = np.zeros(dim) if phase is None else np.asarray(phase, dtype=float)
+        self.center = np.zeros(dim) if center is None else np.asarray(center, dtype=float)
+
+    def __call__(self, t):
+        a, w = self.amplitude, self.frequency
+        arg = w * t + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        return np.stack([self.center + a * s, a * w * c, -a * w * w * s, -a * w**3 * c])
+
+
+class Waypoints(Reference):
+    """A quintic spline through ``points`` at ``times``, starting and ending at rest.
+
+    The spline is C^4, so p_d''' is continuous inside [times[0], times[-1]].
+    Velocity and acceleration are clamped to zero at both ends; outside the
+    interval p_d holds the end point (p_d''' jumps there, which only bounds
+    the law's feed-forward, as Theorem 1 needs p_d''' bounded, not zero).
+    """
+
+    kind = "waypoints"
+
+    def __init__(self, dim: int, points, times):
+        super().__init__(dim)
+        self.points = np.asarray(points, dtype=float)
+        self.times = np.asarray(times, dtype=float)
+        rest = [(1, np.zeros(dim)), (2, np.zeros(dim))]
+        self._spline = make_interp_spline(self.times, self.points, k=5, bc_type=(rest, rest))
+        self._derivs = [self._spline.derivative(k) for k in (1, 2, 3)]
+
+    def __call__(self, t):
+        out = np.zeros((4, self.dim))
+        if t <= self.times[0]:
+            out[0] = self.points[0]
+        elif t >= self.times[-1]:
+            out[0] = self.points[-1]
+        else:
+            out[0] = self._spline(t)
+            for k, d in enumerate(self._derivs, start=1):
+                out[k] = d(t)
+        return out
+
+
+# --- construction from a scenario table --------------------------------------------------------
+
+
+def _number(key: str, value: Any, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(key, f"expected a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ConfigError(key, f"expected a positive number, got {value!r}")
+    return float(value)
+
+
+def _vector(key: str, value: Any, length: int) -> np.ndarray:
+    if not isinstance(value, list) or len(value) != length:
+        raise ConfigError(key, f"expected a list of {length} numbers, got {value!r}")
+    return np.array([_number(key, v) for v in value])
+
+
+def _unicycle(dim, p):
+    return Unicycle(dim, _number("reference.speed", p["speed"]),
+                    _number("reference.turn_rate", p["turn_rate"]),
+                    _vector("reference.pose", p.get("pose", [0.0, 0.0, 0.0]), 3))
+
+
+def _helix(dim, p):
+    climb = _number("reference.climb_rate", p.get("climb_rate", 0.0))
+    if dim == 2 and climb != 0.0:
+        raise ConfigError("reference.climb_rate", "a planar vehicle needs climb_rate = 0")
+    return Helix(dim, _number("reference.radius", p["radius"], positive=True),
+                 _number("reference.period", p["period"], positive=True), climb,
+                 _vector("reference.center", p.get("center", [0.0] * dim), dim))
+
+
+def _setpoint(dim, p):
+    return Setpoint(dim, _vector("reference.position", p["position"], dim))
+
+
+def _lissajous(dim, p):
+    return Lissajous(dim, _vector("reference.amplitude", p["amplitude"], dim),
+                     _vector("reference.frequency", p["frequency"], dim),
+                     _vector("reference.phase", p.get("phase", [0.0] * dim), dim),
+                     _vector("reference.center", p.get("center", [0.0] * dim), dim))
+
+
+def _waypoints(dim, p):
+    pts, times = p["points"], p["times"]
+    if not isinstance(pts, list) or len(pts) < 2:
+        raise ConfigError("reference.points", f"expected a list of at least 2 points, got {pts!r}")
+    points = np.array([_vector(f"reference.points[{i}]", q, dim) for i, q in enumerate(pts)])
+    if not isinstance(times, list) or len(times) != len(pts):
+        raise ConfigError("reference.times", f"expected {len(pts)} numbers, one per point")
+    tt = np.array([_number("reference.times", v) for v in times])
+    if np.any(np.diff(tt) <= 0):
+        raise ConfigError("reference.times", f"must strictly increase, got {times!r}")
+    return Waypoints(dim, points, tt)
+
+
+#: type name -> (builder, required keys, optional keys)
+REFERENCES: dict[str, tuple[Callable, set, set]] = {
+    "unicycle": (_unicycle, {"speed", "turn_rate"}, {"pose"}),
+    "helix": (_helix, {"radius", "period"}, {"climb_rate", "center"}),
+    "setpoint": (_setpoint, {"position"}, set()),
+    "lissajous": (_lissajous, {"amplitude", "frequency"}, {"phase", "center"}),
+    "waypoints": (_waypoints, {"points", "times"}, set()),
+}
+
+
+def from_config(table: dict, dim: int) -> Reference:
+    """Build a reference from a scenario's ``[reference]`` table for a ``dim``-D vehicle."""
+    kind = table.get("type")
+    if kind not in REFERENCES:
+        raise ConfigError("reference.type", f"expected one of {', '.join(REFERENCES)}, got {kind!r}")
+    build, required, optional = REFERENCES[kind]
+    params = {k: v for k, v in table.items() if k != "type"}
+    missing = sorted(required - params.keys())
+    if missing:
+        raise ConfigError(f"reference.{missing[0]}", f"required for a {kind} reference")
+    unknown = sorted(params.keys() - required - optional)
+    if unknown:
+        accepted = ", ".join(sorted(required | optional))
+        raise ConfigError(f"reference.{unknown[0]}", f"unknown key for a {kind} reference (accepted: {accepted})")
+    return build(dim, params)

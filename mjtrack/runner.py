@@ -1,0 +1,146 @@
+"""The closed loop: fixed physics step, zero-order-hold control, decimated logging, divergence stop."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .errors import RankError
+from .geometry import rot_to_euler
+from .plants.base import Plant, layout_for
+from .plants.mujoco import MujocoPlant
+from .plants.ode import OdePlant
+from .scenario import Setup
+
+PLANTS = ("mujoco", "ode")
+
+
+def make_plant(setup: Setup, kind: str) -> Plant:
+    """The plant of ``kind`` ("mujoco" or "ode") for a validated scenario."""
+    layout = layout_for(setup.vehicle.model.dim)
+    if kind == "mujoco":
+        return MujocoPlant(setup.vehicle.mjmodel, layout, setup.timestep, setup.integrator, setup.actuator_limits)
+    if kind == "ode":
+        return OdePlant(setup.vehicle.model, layout, setup.timestep)
+    raise ValueError(f"plant must be one of {PLANTS}")
+
+
+def log_columns(dim: int, actuator_names: tuple[str, ...], nq: int) -> list[str]:
+    """Column names of log.csv for an n-dimensional vehicle."""
+    axes = "xyz"[:dim]
+    vel = ("u", "v", "w")[:dim]
+    rates = ("r",) if dim == 2 else ("p", "q", "r")
+    attitude = ("yaw",) if dim == 2 else ("roll", "pitch", "yaw")
+    n_u2 = 1 if dim == 2 else 2
+    return (["t", *axes, *attitude, *(f"{a}_d" for a in axes), *(f"{a}dot_d" for a in axes),
+             *(f"e_{a}" for a in axes), *vel, *rates, "u1", *(f"u2_{i}" for i in range(n_u2)),
+             *(f"ctrl_{n}" for n in actuator_names), "V3", "V3_dot", "sigma_min_B"]
+            + [f"qpos_{i}" for i in range(nq)])
+
+
+@dataclass
+class Result:
+    """What a run produced: the log, the status, and the metrics for summary.json."""
+
+    columns: list[str]
+    log: np.ndarray
+    status: str
+    message: str
+    steps: int
+    wall_time_s: float
+    max_position_error: float
+    max_abs_u1: float
+    max_abs_u2: float
+
+    def column(self, name: str) -> np.ndarray:
+        return self.log[:, self.columns.index(name)]
+
+
+def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None = None) -> Result:
+    """Simulate a scenario in closed loop.
+
+    The control is computed at t_k = k dt for every ``control_every``-th step and
+    held in between; a row is logged every ``log_every`` steps and at the end.
+    The run stops with status "diverged" on a non-finite state, a position
+    error above ``limits.max_position_error``, or a loss of rank of B.
+
+    Parameters
+    ----------
+    setup : Setup
+        A validated scenario.
+    plant : Plant
+        Where the vehicle lives (MuJoCo or the ODE cross-check).
+    progress : callable, optional
+        Called as ``progress(steps_done, steps_total)`` at each log row.
+    """
+    veh = setup.vehicle
+    model = setup.controller_model
+    dim = model.dim
+    layout = layout_for(dim)
+    law = setup.law
+    acts = model.actuators
+    lo, hi = veh.mjmodel.actuator_ctrlrange[:, 0].copy(), veh.mjmodel.actuator_ctrlrange[:, 1].copy()
+    limited = setup.actuator_limits & veh.mjmodel.actuator_ctrllimited.astype(bool)
+    lo[~limited], hi[~limited] = -np.inf, np.inf
+
+    plant.reset(setup.qpos0, setup.qvel0)
+    n_steps = int(round(setup.duration / setup.timestep))
+    nq = len(setup.qpos0)
+    columns = log_columns(dim, acts.names, nq)
+    rows = np.full((n_steps // setup.log_every + 2, len(columns)), np.nan)
+    n_rows = 0
+    ref_fn, ce, le = setup.reference, setup.control_every, setup.log_every
+    dt, emax = setup.timestep, setup.max_position_error
+
+    ctrl = setup.commands.copy() if law is None else np.zeros(len(acts.names))
+    u = acts.inputs(ctrl)
+    out = None
+    status, message = "ok", ""
+    max_err = max_u1 = max_u2 = 0.0
+    t0 = time.perf_counter()
+    k = 0
+    while True:
+        st = plant.state()
+        t = k * dt
+        ref = ref_fn(t)
+        err = math.dist(st.p, ref[0])
+        if not (np.isfinite(st.qpos).all() and np.isfinite(st.v).all() and np.isfinite(st.w).all()):
+            status, message = "diverged", f"non-finite state at t = {t:.3f} s"
+        elif err > emax:
+            status, message = "diverged", f"position error {err:.3g} m exceeds limits.max_position_error = {emax} m at t = {t:.3f} s"
+        elif law is not None and k % ce == 0:
+            try:
+                out = law(ref, st.p, st.R, st.v, st.w)
+            except RankError as exc:
+                status, message = "diverged", f"at t = {t:.3f} s: {exc}"
+            else:
+                ctrl = np.clip(acts.commands(out.u), lo, hi)
+                u = acts.inputs(ctrl)
+                max_u1, max_u2 = max(max_u1, abs(u[0])), max(max_u2, float(np.abs(u[1:]).max()))
+        max_err = max(max_err, err) if math.isfinite(err) else math.inf
+        final = k == n_steps or status != "ok"
+        if k % le == 0 or final:
+            rows[n_rows] = _row(layout, st, t, ref, u, ctrl, out, dim)
+            n_rows += 1
+            plant.set_marker(ref[0])
+            if progress is not None:
+                progress(k, n_steps)
+        if final:
+            break
+        plant.step(ctrl)
+        k += 1
+    if law is None:
+        max_u1, max_u2 = abs(u[0]), float(np.abs(u[1:]).max())
+    return Result(columns, rows[:n_rows], status, message, k, time.perf_counter() - t0, max_err, max_u1, max_u2)
+
+
+def _row(layout, st, t, ref, u, ctrl, out, dim):
+    attitude = st.qpos[2:3] if dim == 2 else rot_to_euler(st.R)
+    e = st.R.T @ (st.p - ref[0])
+    # V3 and B belong to the last control update (held between updates).
+    law_part = (out.V3, out.V3_dot, out.sigma_min_B) if out is not None else (math.nan,) * 3
+    return [t, *st.p, *attitude, *ref[0], *ref[1], *e, *st.v, *st.w, *u, *ctrl, *law_part, *st.qpos]

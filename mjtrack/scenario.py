@@ -1,0 +1,284 @@
+"""Scenario files: the TOML schema, its validation, and ``--set`` overrides.
+
+A scenario is read in two passes, both before anything is written:
+
+1. ``load`` parses the TOML, applies ``--set key.path=value`` overrides and
+   checks every key's presence and type against ``SCHEMA``;
+2. ``build`` compiles the vehicle and checks what depends on it: vector
+   lengths, positive-definite gains, Assumption 2 for delta at the start.
+
+Every failure is a ``ConfigError`` whose message names the key and the
+accepted values.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import references, vehicles
+from .control.gains import Gains, positive, spd_matrix, synthesize, vector
+from .control.law import AguiarHespanha
+from .errors import ConfigError, RankError
+from .geometry import euler_to_rot, quat_to_rot
+from .plants.base import layout_for
+from .plants.mujoco import INTEGRATORS
+
+INTEGRATOR_NAMES = {int(v): k for k, v in INTEGRATORS.items()}
+
+# --- pass 1: presence and types ----------------------------------------------------------------
+
+_NUM, _STR, _BOOL, _LIST, _TABLE, _NUM_OR_LIST = "number", "string", "boolean", "list", "table", "number or list"
+
+_TYPES = {
+    _NUM: lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+    _STR: lambda v: isinstance(v, str),
+    _BOOL: lambda v: isinstance(v, bool),
+    _LIST: lambda v: isinstance(v, list),
+    _TABLE: lambda v: isinstance(v, dict),
+    _NUM_OR_LIST: lambda v: isinstance(v, (int, float, list)) and not isinstance(v, bool),
+}
+
+#: section -> key -> type; a section of None is a top-level key. "reference" is checked by its type.
+SCHEMA: dict[str | None, dict[str, str]] = {
+    None: {"name": _STR, "description": _STR, "vehicle": _STR, "duration": _NUM},
+    "physics": {"timestep": _NUM, "integrator": _STR, "actuator_limits": _BOOL},
+    "controller": {"type": _STR, "rate": _NUM, "ke": _NUM, "K_phi": _NUM_OR_LIST, "K_z2": _NUM_OR_LIST,
+                   "delta": _LIST, "z2_weight": _NUM, "synthesis": _TABLE, "model": _TABLE, "commands": _LIST},
+    "reference": {},
+    "initial": {"position": _LIST, "yaw": _NUM, "euler": _LIST, "quaternion": _LIST, "velocity": _LIST,
+                "angular_velocity": _NUM_OR_LIST},
+    "output": {"log_rate": _NUM},
+    "limits": {"max_position_error": _NUM},
+}
+REQUIRED = {None: ("name", "vehicle", "duration"), "controller": ("type",), "reference": ("type",),
+            "initial": ("position",)}
+CONTROLLERS = ("aguiar-hespanha", "open-loop")
+
+
+def _check_types(raw: dict) -> None:
+    sections = [s for s in SCHEMA if s]
+    for key, value in raw.items():
+        if key in SCHEMA[None]:
+            _check_one(key, value, SCHEMA[None][key])
+        elif key in sections:
+            if not isinstance(value, dict):
+                raise ConfigError(key, f"expected a table [{key}]")
+            if key == "reference":
+                continue
+            for sub, subval in value.items():
+                if sub not in SCHEMA[key]:
+                    raise ConfigError(f"{key}.{sub}", f"unknown key (accepted: {', '.join(SCHEMA[key])})")
+                _check_one(f"{key}.{sub}", subval, SCHEMA[key][sub])
+        else:
+            accepted = ", ".join([*SCHEMA[None], *(f"[{s}]" for s in sections)])
+            raise ConfigError(key, f"unknown key (accepted: {accepted})")
+    for section, keys in REQUIRED.items():
+        table = raw if section is None else raw.get(section)
+        for k in keys:
+            if table is None or k not in table:
+                raise ConfigError(k if section is None else f"{section}.{k}", "is required")
+
+
+def _check_one(key: str, value: Any, kind: str) -> None:
+    if not _TYPES[kind](value):
+        raise ConfigError(key, f"expected a {kind}, got {value!r}")
+    if kind == _NUM and not math.isfinite(value):
+        raise ConfigError(key, f"expected a finite number, got {value!r}")
+
+
+def apply_override(raw: dict, assignment: str) -> None:
+    """Apply one ``key.path=value`` (value parsed as TOML, bare words as strings)."""
+    path, sep, text = assignment.partition("=")
+    keys = path.strip().split(".")
+    if not sep or not all(keys):
+        raise ConfigError("--set", f"expected key.path=value, got {assignment!r}")
+    try:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()
+    table = raw
+    for k in keys[:-1]:
+        table = table.setdefault(k, {})
+        if not isinstance(table, dict):
+            raise ConfigError(path, "cannot set a key inside a non-table value")
+    table[keys[-1]] = value
+
+
+def load(path: str | Path, overrides: list[str] = ()) -> dict:
+    """Read a scenario file, apply overrides, and check keys and types (pass 1).
+
+    Returns
+    -------
+    dict
+        The raw scenario, with the file path under ``"_path"``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("scenario", f"no such file: {path}")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("scenario", f"{path} is not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError("scenario", f"{path} is not a UTF-8 text file") from None
+    for assignment in overrides:
+        apply_override(raw, assignment)
+    _check_types(raw)
+    raw["_path"] = str(path)
+    return raw
+
+
+# --- pass 2: what depends on the vehicle -------------------------------------------------------
+
+
+@dataclass
+class Setup:
+    """Everything a run needs, validated and built from a scenario."""
+
+    raw: dict
+    name: str
+    description: str
+    vehicle: vehicles.LoadedVehicle
+    controller_model: Any
+    reference: references.Reference
+    duration: float
+    timestep: float
+    integrator: str
+    actuator_limits: bool
+    control_every: int
+    log_every: int
+    qpos0: np.ndarray
+    qvel0: np.ndarray
+    max_position_error: float
+    gains: Gains | None
+    commands: np.ndarray | None
+    law: AguiarHespanha | None
+
+
+def _every(key: str, rate: float | None, dt: float) -> int:
+    """Steps between events at ``rate`` Hz; the rate must divide 1/dt to keep the grid exact."""
+    if rate is None:
+        return 1
+    rate = positive(key, rate)
+    k = round(1.0 / (rate * dt))
+    if k < 1 or abs(k * rate * dt - 1.0) > 1e-9:
+        raise ConfigError(key, f"must be 1/timestep divided by a whole number (timestep {dt} s), got {rate}")
+    return k
+
+
+def _gains(ctl: dict, veh) -> Gains:
+    n, m = veh.dim, len(veh.actuated)
+    if "delta" not in ctl:
+        raise ConfigError("controller.delta", "is required for the aguiar-hespanha controller")
+    delta = vector("controller.delta", ctl["delta"], n)
+    c = positive("controller.z2_weight", ctl.get("z2_weight", 1.0))
+    if "synthesis" in ctl:
+        clash = [k for k in ("ke", "K_phi", "K_z2") if k in ctl]
+        if clash:
+            raise ConfigError(f"controller.{clash[0]}", "give either [controller.synthesis] or ke, K_phi, K_z2")
+        syn = ctl["synthesis"]
+        unknown = sorted(set(syn) - {"epsilon", "rate"})
+        if unknown:
+            raise ConfigError(f"controller.synthesis.{unknown[0]}", "unknown key (accepted: epsilon, rate)")
+        for k in ("epsilon", "rate"):
+            if k not in syn:
+                raise ConfigError(f"controller.synthesis.{k}", "is required")
+        Ja = veh.J[np.ix_(veh.actuated, veh.actuated)]
+        return synthesize(positive("controller.synthesis.epsilon", syn["epsilon"]),
+                          positive("controller.synthesis.rate", syn["rate"]), delta, veh.M, Ja, c)
+    for k in ("ke", "K_phi", "K_z2"):
+        if k not in ctl:
+            raise ConfigError(f"controller.{k}", "is required (or give [controller.synthesis])")
+    return Gains(ke=positive("controller.ke", ctl["ke"]), K_phi=spd_matrix("controller.K_phi", ctl["K_phi"], n),
+                 K_z2=spd_matrix("controller.K_z2", ctl["K_z2"], m), delta=delta, z2_weight=c)
+
+
+def _initial(ini: dict, veh) -> tuple[np.ndarray, np.ndarray]:
+    n, nw = veh.dim, veh.nw
+    pos = vector("initial.position", ini["position"], n)
+    vel = vector("initial.velocity", ini.get("velocity", [0.0] * n), n)
+    wv = ini.get("angular_velocity", 0.0 if nw == 1 else [0.0] * nw)
+    if nw == 1:
+        if isinstance(wv, list):
+            raise ConfigError("initial.angular_velocity", "expected a number (the yaw rate) for a planar vehicle")
+        w = np.array([float(wv)])
+    else:
+        w = vector("initial.angular_velocity", wv, nw)
+    if n == 2:
+        for k in ("euler", "quaternion"):
+            if k in ini:
+                raise ConfigError(f"initial.{k}", "a planar vehicle takes initial.yaw")
+        attitude = np.array([float(ini.get("yaw", 0.0))])
+    else:
+        if "yaw" in ini:
+            raise ConfigError("initial.yaw", "a spatial vehicle takes initial.euler or initial.quaternion")
+        if "euler" in ini and "quaternion" in ini:
+            raise ConfigError("initial.quaternion", "give initial.euler or initial.quaternion, not both")
+        if "quaternion" in ini:
+            q = vector("initial.quaternion", ini["quaternion"], 4)
+            if abs(np.linalg.norm(q) - 1.0) > 1e-6:
+                raise ConfigError("initial.quaternion", f"must be a unit quaternion [w, x, y, z], norm is {np.linalg.norm(q):.6g}")
+            attitude = quat_to_rot(q)
+        else:
+            attitude = euler_to_rot(vector("initial.euler", ini.get("euler", [0.0, 0.0, 0.0]), 3))
+    return layout_for(n).to_generalized(pos, attitude, vel, w)
+
+
+def build(raw: dict) -> Setup:
+    """Compile the vehicle and check everything that depends on it (pass 2)."""
+    raw = copy.deepcopy(raw)
+    veh = vehicles.load(raw["vehicle"])
+    duration = positive("duration", raw["duration"])
+    phys = raw.get("physics", {})
+    dt = positive("physics.timestep", phys.get("timestep", float(veh.mjmodel.opt.timestep)))
+    if dt > duration:
+        raise ConfigError("physics.timestep", f"must not exceed duration ({duration} s)")
+    ctl = raw["controller"]
+    if ctl["type"] not in CONTROLLERS:
+        raise ConfigError("controller.type", f"expected one of {', '.join(CONTROLLERS)}, got {ctl['type']!r}")
+    model = veh.model.perturbed(**ctl.get("model", {}))
+    gains = commands = None
+    if ctl["type"] == "aguiar-hespanha":
+        extra = sorted(set(ctl) & {"commands"})
+        if extra:
+            raise ConfigError(f"controller.{extra[0]}", "applies to the open-loop controller only")
+        gains = _gains(ctl, model)
+    else:
+        extra = sorted(set(ctl) & {"ke", "K_phi", "K_z2", "delta", "z2_weight", "synthesis", "model"})
+        if extra:
+            raise ConfigError(f"controller.{extra[0]}", "applies to the aguiar-hespanha controller only")
+        if "commands" not in ctl:
+            raise ConfigError("controller.commands", f"required for open-loop: one value per actuator {veh.model.actuators.names}")
+        commands = vector("controller.commands", ctl["commands"], veh.mjmodel.nu)
+    reference = references.from_config(raw["reference"], veh.model.dim)
+    qpos0, qvel0 = _initial(raw["initial"], veh.model)
+    law = None
+    if gains is not None:
+        law = AguiarHespanha(model, gains)
+        start = layout_for(model.dim).from_generalized(0.0, qpos0, qvel0)
+        try:
+            law.check_assumption2(reference(0.0), start.p, start.R, start.v, start.w)
+        except RankError as exc:
+            raise ConfigError("controller.delta", str(exc).removeprefix("controller.delta = ")) from None
+    out = raw.get("output", {})
+    limits = raw.get("limits", {})
+    integrator = phys.get("integrator", INTEGRATOR_NAMES[int(veh.mjmodel.opt.integrator)])
+    if integrator not in INTEGRATORS:
+        raise ConfigError("physics.integrator", f"expected one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    return Setup(
+        raw=raw, name=raw["name"], description=raw.get("description", ""), vehicle=veh, controller_model=model,
+        reference=reference, duration=duration, timestep=dt, integrator=integrator,
+        actuator_limits=phys.get("actuator_limits", True),
+        control_every=_every("controller.rate", ctl.get("rate"), dt),
+        log_every=_every("output.log_rate", out.get("log_rate", 50.0), dt),
+        qpos0=qpos0, qvel0=qvel0,
+        max_position_error=positive("limits.max_position_error", limits.get("max_position_error", 100.0)),
+        gains=gains, commands=commands, law=law,
+    )

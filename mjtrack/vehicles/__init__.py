@@ -1,0 +1,70 @@
+"""Vehicle models of the paper's class, each built from a compiled MJCF.
+
+``load("hovercraft")`` finds ``models/hovercraft_scene.xml``; a path to any MJCF
+works too. The MJCF names its nominal model in
+``<custom><text name="mjtrack.vehicle" data="..."/></custom>``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+
+from ..errors import ConfigError
+from .base import VehicleModel
+from .hovercraft import Hovercraft
+
+#: Nominal-model classes by the name an MJCF declares.
+VEHICLES: dict[str, type[VehicleModel]] = {"hovercraft": Hovercraft}
+
+#: The shipped MJCF files; override with MJTRACK_MODELS.
+MODELS_DIR = Path(os.environ.get("MJTRACK_MODELS", Path(__file__).resolve().parents[2] / "models"))
+
+
+@dataclass
+class LoadedVehicle:
+    """A compiled MJCF scene and the nominal model read from it."""
+
+    name: str
+    path: Path
+    mjmodel: mujoco.MjModel
+    model: VehicleModel
+
+
+def resolve(name_or_path: str) -> Path:
+    """The scene file for a shipped vehicle name, or the given MJCF path."""
+    p = Path(name_or_path)
+    if p.suffix == ".xml":
+        if not p.is_file():
+            raise ConfigError("vehicle", f"no such MJCF file: {p}")
+        return p
+    scene = MODELS_DIR / f"{name_or_path}_scene.xml"
+    if not scene.is_file():
+        shipped = sorted(f.name[: -len("_scene.xml")] for f in MODELS_DIR.glob("*_scene.xml"))
+        raise ConfigError("vehicle", f"expected one of {', '.join(shipped)} or a path to an .xml file, got {name_or_path!r}")
+    return scene
+
+
+def declared_name(mjmodel: mujoco.MjModel) -> str:
+    """The nominal-model name the MJCF declares in its custom text ``mjtrack.vehicle``."""
+    tid = mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_TEXT, "mjtrack.vehicle")
+    if tid < 0:
+        raise ConfigError("vehicle", 'the MJCF lacks <custom><text name="mjtrack.vehicle" data="..."/></custom>')
+    adr, size = mjmodel.text_adr[tid], mjmodel.text_size[tid]
+    return bytes(mjmodel.text_data[adr: adr + size - 1]).decode()
+
+
+def load(name_or_path: str) -> LoadedVehicle:
+    """Compile a vehicle's MJCF and read its nominal model from it."""
+    path = resolve(name_or_path)
+    try:
+        mjmodel = mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        raise ConfigError("vehicle", f"MuJoCo could not load {path}: {str(exc).splitlines()[0]}") from None
+    name = declared_name(mjmodel)
+    if name not in VEHICLES:
+        raise ConfigError("vehicle", f"the MJCF declares mjtrack.vehicle={name!r}; known: {', '.join(VEHICLES)}")
+    return LoadedVehicle(name, path, mjmodel, VEHICLES[name].from_mujoco(mjmodel))

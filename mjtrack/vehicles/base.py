@@ -1,0 +1,195 @@
+"""The vehicle model the controller knows: the paper's class (1)-(2).
+
+    M v'  = -S(w) M v + f_v1(v, R) + f_v2(v, R) w + g1 u1            (2a, Assumption 1)
+    J w'  = -S(v) M v - S(w) J w + f_w(v, w, R) + G2 u2               (2b)
+
+(2b) as printed writes -S(v) J w for the first term; the Munk moment is
+-S(v) M v, as the AUV example and law (10) use (docs/paper-notes.md, N3).
+
+A vehicle supplies M, J, g1, G2, the forces f_v1, f_v2, f_w, which angular
+axes are actuated, and the actuator map. Every number comes from the compiled
+MuJoCo model, so the MJCF is the one source of truth; a scenario may perturb
+the controller's copy for mismatch studies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from ..errors import ConfigError
+from ..geometry import moment_cross, omega_cross
+
+
+@dataclass(frozen=True)
+class ActuatorMap:
+    """Maps actuator commands c to the paper's inputs: [u1, u2] = A c.
+
+    A is square and invertible, so ``commands(u1, u2) = A^-1 [u1, u2]``.
+    """
+
+    A: np.ndarray
+    names: tuple[str, ...]
+    _Ainv: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        if self.A.shape[0] != self.A.shape[1] or abs(np.linalg.det(self.A)) < 1e-12:
+            raise ConfigError("vehicle", f"actuators {self.names} do not map one-to-one onto (u1, u2)")
+        object.__setattr__(self, "_Ainv", np.linalg.inv(self.A))
+
+    def commands(self, u: np.ndarray) -> np.ndarray:
+        """Actuator commands for the stacked input u = [u1, u2...]."""
+        return self._Ainv @ u
+
+    def inputs(self, c: np.ndarray) -> np.ndarray:
+        """The stacked input [u1, u2...] produced by actuator commands c."""
+        return self.A @ c
+
+
+class VehicleModel:
+    """A vehicle of the paper's class. Subclasses set the attributes and forces.
+
+    Attributes
+    ----------
+    dim : int
+        n, the dimension of the position (2 planar, 3 spatial).
+    M : ndarray (n, n)
+        Mass matrix, added mass included.
+    J : ndarray (n_w, n_w)
+        Inertia matrix, added inertia included (n_w = 1 planar, 3 spatial).
+    g1 : ndarray (n,)
+        Direction of the force input u1.
+    G2 : ndarray (n_w, m2)
+        How the torque inputs u2 enter (2b).
+    actuated : tuple of int
+        Angular-velocity components that serve as virtual controls in mu (Section 3).
+        The others (AUV roll) stay states, and their terms leave B.
+    actuators : ActuatorMap
+    params : dict
+        The nominal parameters, by name, for reports and mismatch scaling.
+    """
+
+    name = "vehicle"
+    dim: int
+    M: np.ndarray
+    J: np.ndarray
+    g1: np.ndarray
+    G2: np.ndarray
+    actuated: tuple[int, ...]
+    actuators: ActuatorMap
+    params: dict
+
+    #: Scenario keys under ``[controller.model]`` that scale the controller's copy.
+    MISMATCH_KEYS: tuple[str, ...] = ()
+
+    def f_v1(self, v, R):
+        """Force terms independent of w (Assumption 1), body frame."""
+        raise NotImplementedError
+
+    def f_v2(self, v, R):
+        """The (n, n_w) matrix of force terms linear in w (Assumption 1)."""
+        raise NotImplementedError
+
+    def f_w(self, v, w, R):
+        """Remaining torques, body frame."""
+        raise NotImplementedError
+
+    def perturbed(self, **scales: float) -> "VehicleModel":
+        """A copy whose parameters are scaled, e.g. ``perturbed(mass_scale=1.2)``."""
+        raise NotImplementedError
+
+    @property
+    def nw(self) -> int:
+        return self.J.shape[0]
+
+    # --- equations of motion (2), in one place for the law's flow and the ODE plant ----------
+
+    def v_dot(self, v, w, R, u1):
+        """dv/dt from (2a)."""
+        Minv = self._inv("M")
+        return Minv @ (-omega_cross(w, self.M @ v) + self.f_v1(v, R) + self.f_v2(v, R) @ w + self.g1 * u1)
+
+    def torque_drift(self, v, w, R):
+        """-S(v) M v - S(w) J w + f_w: the right side of (2b) without G2 u2."""
+        return -moment_cross(v, self.M @ v) - moment_cross(w, self.J @ w) + self.f_w(v, w, R)
+
+    def w_dot(self, v, w, R, u2):
+        """dw/dt from (2b)."""
+        return self._inv("J") @ (self.torque_drift(v, w, R) + self.G2 @ u2)
+
+    def _inv(self, name):
+        cache = self.__dict__.setdefault("_inverses", {})
+        if name not in cache:
+            cache[name] = np.linalg.inv(getattr(self, name))
+        return cache[name]
+
+    def describe(self) -> dict:
+        """Nominal parameters as plain floats, for summaries."""
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.params.items()}
+
+
+def scaled(params: dict, scales: dict, mapping: dict[str, tuple[str, ...]]) -> dict:
+    """Copy ``params`` with each ``<key>_scale`` in ``scales`` applied to the fields it names."""
+    out = dict(params)
+    for key, factor in scales.items():
+        if key not in mapping:
+            raise ConfigError(f"controller.model.{key}", f"unknown key (accepted: {', '.join(mapping)})")
+        if not isinstance(factor, (int, float)) or isinstance(factor, bool) or factor <= 0:
+            raise ConfigError(f"controller.model.{key}", f"expected a positive number, got {factor!r}")
+        for name in mapping[key]:
+            out[name] = out[name] * float(factor)
+    return out
+
+
+# --- reading the compiled MJCF -----------------------------------------------------------------
+
+
+def reference_configuration(model: mujoco.MjModel) -> mujoco.MjData:
+    """MjData at qpos0 (world-aligned body frame), with kinematics and inertia computed."""
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return data
+
+
+def mass_matrix(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """The dense joint-space mass matrix at the state in ``data``."""
+    out = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, out)
+    return out
+
+
+def actuator_wrenches(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """Generalized force per unit command of each actuator, shape (nu, nv).
+
+    Evaluated at the reference configuration, where body and world axes
+    coincide, the rows are the body-frame force and torque of each actuator,
+    with lever arms from the site positions and gears folded in.
+    """
+    out = np.zeros((model.nu, model.nv))
+    mujoco.mju_sparse2dense(out, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind)
+    gain = model.actuator_gainprm[:, 0]
+    if np.any(model.actuator_biasprm[:, :3] != 0) or np.any(model.actuator_dyntype != 0):
+        raise ConfigError("vehicle", "actuators must be plain motors (no bias, no activation dynamics)")
+    return out * gain[:, None]
+
+
+def actuator_map(model: mujoco.MjModel, wrench: np.ndarray, dim: int, g1: np.ndarray,
+                 torque_rows: list[int]) -> ActuatorMap:
+    """Build the map [u1, u2] = A c from per-actuator wrenches (rows: force n, then torque).
+
+    u1 is the force along g1; u2 the torques on ``torque_rows``. Any other
+    wrench component an actuator produces would lie outside the paper's
+    class, so it is refused.
+    """
+    force, torque = wrench[:, :dim], wrench[:, dim:]
+    along = force @ g1
+    lateral = force - np.outer(along, g1)
+    used = np.zeros(torque.shape[1], dtype=bool)
+    used[torque_rows] = True
+    if np.abs(lateral).max(initial=0) > 1e-12 or np.abs(torque[:, ~used]).max(initial=0) > 1e-12:
+        raise ConfigError("vehicle", "an actuator pushes outside span(g1) or torques an unactuated axis")
+    names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) or f"act{i}" for i in range(model.nu))
+    return ActuatorMap(np.vstack([along, torque[:, torque_rows].T]), names)
+

@@ -1,0 +1,90 @@
+"""The Caltech MVWT hovercraft of Section 5.1, as the paper's class (2).
+
+Section 5.1 specialised from Section 3 (derivation in docs/paper-notes.md):
+
+    M = m I2,  J = J,  g1 = (1, 0)',  G2 = 1,
+    f_v1(v, R) = -D_v v  with D_v = d_v I2,   f_v2 = 0,   f_w = -d_w w.
+
+Because M = m I, Gamma of eq. (4) vanishes and B = [g1, S(M delta)]
+= [[1, m delta2], [0, -m delta1]] is constant; it is singular iff delta1 = 0.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ..errors import ConfigError
+from .base import (ActuatorMap, VehicleModel, actuator_map, actuator_wrenches, mass_matrix,
+                   reference_configuration, scaled)
+
+
+class Hovercraft(VehicleModel):
+    """Planar vehicle on slides x, y and a yaw hinge, with two fans along body x.
+
+    Parameters
+    ----------
+    m, J : float
+        Mass (kg) and yaw inertia (kg m^2).
+    d_v, d_w : float
+        Linear (N s/m) and rotational (N m s) viscous friction.
+    actuators : ActuatorMap
+        (F_s, F_p) -> (u1, u2) = (F_s + F_p, l (F_s - F_p)).
+    """
+
+    name = "hovercraft"
+    dim = 2
+    MISMATCH_KEYS = ("mass_scale", "inertia_scale", "damping_scale")
+    _SCALES = {"mass_scale": ("m",), "inertia_scale": ("J",), "damping_scale": ("d_v", "d_w")}
+
+    def __init__(self, m: float, J: float, d_v: float, d_w: float, actuators: ActuatorMap):
+        self.params = {"m": float(m), "J": float(J), "d_v": float(d_v), "d_w": float(d_w)}
+        self.M = m * np.eye(2)
+        self.J = np.array([[J]])
+        self.g1 = np.array([1.0, 0.0])
+        self.G2 = np.eye(1)
+        self.actuated = (0,)
+        self.actuators = actuators
+        self._dv, self._dw = float(d_v), float(d_w)
+        self._fv2 = np.zeros((2, 1))
+
+    @property
+    def lever_arm(self) -> float:
+        """l, half the torque-per-thrust difference of the two fans (m)."""
+        return float(self.actuators.A[1, 0] - self.actuators.A[1, 1]) / 2.0
+
+    def f_v1(self, v, R):
+        return -self._dv * v
+
+    def f_v2(self, v, R):
+        return self._fv2
+
+    def f_w(self, v, w, R):
+        return -self._dw * w
+
+    def perturbed(self, **scales):
+        p = scaled(self.params, scales, self._SCALES)
+        return Hovercraft(p["m"], p["J"], p["d_v"], p["d_w"], self.actuators)
+
+    @classmethod
+    def from_mujoco(cls, model: mujoco.MjModel) -> "Hovercraft":
+        """Read m, J, d_v, d_w and the fan geometry from a compiled hovercraft model.
+
+        The layout must be slide x, slide y, hinge z on one body whose origin
+        is the centre of mass, which makes the joint-space mass matrix
+        diag(m, m, J) and joint damping the paper's D_v and d_w.
+        """
+        if model.nv != 3 or list(model.jnt_type) != [mujoco.mjtJoint.mjJNT_SLIDE] * 2 + [mujoco.mjtJoint.mjJNT_HINGE]:
+            raise ConfigError("vehicle", "a hovercraft needs joints slide x, slide y, hinge z, in that order")
+        if not np.allclose(model.jnt_axis, np.eye(3)):
+            raise ConfigError("vehicle", "hovercraft joint axes must be x, y, z")
+        data = reference_configuration(model)
+        Mq = mass_matrix(model, data)
+        if not np.allclose(Mq, np.diag(np.diag(Mq)), atol=1e-12) or Mq[0, 0] != Mq[1, 1]:
+            raise ConfigError("vehicle", "the hovercraft's centre of mass must sit on the yaw axis")
+        damping = model.dof_damping
+        if damping[0] != damping[1]:
+            raise ConfigError("vehicle", "slide damping must be equal on x and y (D_v = d_v I)")
+        wrench = actuator_wrenches(model, data)
+        acts = actuator_map(model, wrench, 2, np.array([1.0, 0.0]), torque_rows=[0])
+        return cls(Mq[0, 0], Mq[2, 2], damping[0], damping[2], acts)
