@@ -86,6 +86,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     lo, hi = veh.mjmodel.actuator_ctrlrange[:, 0].copy(), veh.mjmodel.actuator_ctrlrange[:, 1].copy()
     limited = setup.actuator_limits & veh.mjmodel.actuator_ctrllimited.astype(bool)
     lo[~limited], hi[~limited] = -np.inf, np.inf
+    clip = bool(limited.any())
 
     plant.reset(setup.qpos0, setup.qvel0)
     n_steps = int(round(setup.duration / setup.timestep))
@@ -108,7 +109,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         t = k * dt
         ref = ref_fn(t)
         err = math.dist(st.p, ref[0])
-        if not (np.isfinite(st.qpos).all() and np.isfinite(st.v).all() and np.isfinite(st.w).all()):
+        if not math.isfinite(err + st.v.sum() + st.w.sum()):
             status, message = "diverged", f"non-finite state at t = {t:.3f} s"
         elif err > emax:
             status, message = "diverged", f"position error {err:.3g} m exceeds limits.max_position_error = {emax} m at t = {t:.3f} s"
@@ -118,8 +119,12 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
             except RankError as exc:
                 status, message = "diverged", f"at t = {t:.3f} s: {exc}"
             else:
-                ctrl = np.clip(acts.commands(out.u), lo, hi)
-                u = acts.inputs(ctrl)
+                ctrl = acts.commands(out.u)
+                if clip:
+                    ctrl = np.clip(ctrl, lo, hi)
+                    u = acts.inputs(ctrl)
+                else:
+                    u = out.u
                 max_u1, max_u2 = max(max_u1, abs(u[0])), max(max_u2, float(np.abs(u[1:]).max()))
         max_err = max(max_err, err) if math.isfinite(err) else math.inf
         final = k == n_steps or status != "ok"

@@ -38,6 +38,7 @@ import numpy as np
 
 from ..errors import ConfigError, RankError
 from ..geometry import omega_hat, skew
+from ..linalg import det_small, solve_small
 from ..vehicles.base import VehicleModel
 from .gains import Gains
 
@@ -48,10 +49,14 @@ _H = 1e-30
 
 @dataclass
 class LawOutput:
-    """Everything one evaluation of the law computes (for logging and tests)."""
+    """Everything one evaluation of the law computes (for logging and tests).
 
-    u1: float
-    u2: np.ndarray
+    V3 (9), its predicted derivative (11) and sigma_min(B) are computed on
+    first access: the runner needs them only at log times.
+    """
+
+    u: np.ndarray
+    """The stacked input [u1, u2]."""
     e: np.ndarray
     z1: np.ndarray
     phi: np.ndarray
@@ -59,13 +64,27 @@ class LawOutput:
     alpha: np.ndarray
     alpha_dot: np.ndarray
     B: np.ndarray
-    V3: float
-    V3_dot: float
-    """dV3/dt predicted by (11) at this state."""
+    law: "AguiarHespanha"
 
     @property
-    def u(self) -> np.ndarray:
-        return np.concatenate(([self.u1], self.u2))
+    def u1(self) -> float:
+        return float(self.u[0])
+
+    @property
+    def u2(self) -> np.ndarray:
+        return self.u[1:]
+
+    @property
+    def V3(self) -> float:
+        """V3 = 1/2 e'e + 1/2 phi' M^2 phi + c/2 z2' J_a z2, eq. (9) with the z2 weight c."""
+        law, Mphi = self.law, self.law.M @ self.phi
+        return float(0.5 * (self.e @ self.e + Mphi @ Mphi + law.gains.z2_weight * self.z2 @ law.Ja @ self.z2))
+
+    @property
+    def V3_dot(self) -> float:
+        """dV3/dt = -k_e e'M^-1 e + e'delta - phi'K_phi phi - z2'K_z2 z2, eq. (11)."""
+        g, e, phi, z2 = self.law.gains, self.e, self.phi, self.z2
+        return float(-g.ke * e @ self.law.Minv @ e + e @ g.delta - phi @ g.K_phi @ phi - z2 @ g.K_z2 @ z2)
 
     @property
     def sigma_min_B(self) -> float:
@@ -82,7 +101,7 @@ class AguiarHespanha:
     gains : Gains
         k_e, K_phi, K_z2, delta and the z2 weight.
     rank_tol : float
-        Smallest accepted |det B| / (|g1| |B_w|^k) before Assumption 2 is declared violated.
+        B counts as singular when sigma_min(B) <= rank_tol * max(sigma_max(B), 1).
 
     Raises
     ------
@@ -107,32 +126,42 @@ class AguiarHespanha:
             raise ConfigError("vehicle", "u2 accelerates an unactuated axis; the law needs J^-1 G2 zero there")
         self._Pinv = np.linalg.inv(P)
         self.rank_tol = rank_tol
+        ke = gains.ke
+        # Constant pieces, fused once. With z1 = v - a + k_e M^-1 e substituted,
+        # -h - M^-1 e - M^-1 K_phi phi = -f_v1 + M R'p_d'' - k_e z1 + (k_e^2 - 1) M^-1 e - M^-1 K_phi phi.
+        self._keMinv = ke * self.Minv
+        self._Ce = (ke * ke - 1.0) * self.Minv
         self._MKphi = self.Minv @ gains.K_phi
         self._Smd = skew(self.M @ gains.delta)
+        # S(M a) - M S(a) vanishes identically when M is a multiple of I.
+        self._gamma_kin = not np.allclose(self.M, self.M[0, 0] * np.eye(n), rtol=0, atol=0)
+        self._Jainv_c = np.linalg.inv(self.Ja) / gains.z2_weight
+        self._B_cols = [0] + [1 + i for i in range(len(act))]
 
     # --- the pieces of Section 3 ---------------------------------------------------------------
 
     def _alpha(self, ref, p, R, v, w):
         """e, z1, phi, B, alpha at one state; complex-safe for the complex step."""
-        ke, M, Minv = self.gains.ke, self.M, self.Minv
-        veh = self.vehicle
-        pd, pd1, pd2 = ref[0], ref[1], ref[2]
+        veh, M = self.vehicle, self.M
         Rt = R.T
-        e = Rt @ (p - pd)
-        a = Rt @ pd1
-        z1 = v - a + ke * (Minv @ e)
+        e = Rt @ (p - ref[0])
+        a = Rt @ ref[1]
+        z1 = v - a + self._keMinv @ e
         phi = z1 - self.gains.delta
-        Bw = self._Smd + skew(M @ a) - M @ skew(a) + veh.f_v2(v, R)
-        h = veh.f_v1(v, R) - M @ (Rt @ pd2) + ke * z1 - ke * ke * (Minv @ e)
+        Bw = self._Smd + veh.f_v2(v, R)
+        if self._gamma_kin:
+            Bw = Bw + skew(M @ a) - M @ skew(a)
+        rhs = M @ (Rt @ ref[2]) - veh.f_v1(v, R) - self.gains.ke * z1 + self._Ce @ e - self._MKphi @ phi
         if self._unact:
-            h = h + Bw[:, self._unact] @ w[self._unact]
-        B = np.column_stack((veh.g1, Bw[:, self._act]))
-        rhs = -h - Minv @ e - self._MKphi @ phi
+            rhs = rhs - Bw[:, self._unact] @ w[self._unact]
+        B = np.empty((M.shape[0], 1 + len(self._act)), dtype=Bw.dtype)
+        B[:, 0] = veh.g1
+        B[:, 1:] = Bw[:, self._act]
         try:
             if B.shape[0] == B.shape[1]:
-                alpha = np.linalg.solve(B, rhs)
+                alpha = solve_small(B, rhs)
             else:  # more inputs than dimensions: the minimum-norm alpha of Section 3
-                alpha = B.T @ np.linalg.solve(B @ B.T, rhs)
+                alpha = B.T @ solve_small(B @ B.T, rhs)
         except np.linalg.LinAlgError:
             self._check_rank(B.real)
             raise
@@ -162,6 +191,22 @@ class AguiarHespanha:
         """Raise RankError unless B (3) has full rank at this state."""
         self._check_rank(self._alpha(ref, p, R, v, w)[3])
 
+    def alpha_dot_along(self, ref, p, R, v, w, u1):
+        """d(alpha)/dt along the model's flow with input u1, by a complex step.
+
+        alpha(x + i h x', t + i h) = alpha(x, t) + i h alpha-dot + O(h^2);
+        p_d at t + i h is expanded to first order with the reference's own
+        derivatives, which is all a complex step uses.
+        """
+        pdot, Rdot, vdot, wdot_u = self._flow(R, v, w, u1)
+        ref_c = ref[:3] + (1j * _H) * ref[1:4]
+        if self._unact:
+            w = w.astype(complex)
+            w[self._unact] += (1j * _H) * wdot_u
+        hi = 1j * _H
+        alpha_c = self._alpha(ref_c, p + hi * pdot, R + hi * Rdot, v + hi * vdot, w)[4]
+        return alpha_c.imag * (1.0 / _H)
+
     def __call__(self, ref, p, R, v, w) -> LawOutput:
         """Evaluate u1 (8) and u2 (10) at one state.
 
@@ -179,28 +224,16 @@ class AguiarHespanha:
         """
         g = self.gains
         e, z1, phi, B, alpha = self._alpha(ref, p, R, v, w)
-        if B.shape[0] == B.shape[1] and abs(np.linalg.det(B)) <= self.rank_tol * max(np.abs(B).max(), 1.0) ** B.shape[0]:
+        if B.shape[0] == B.shape[1] and abs(det_small(B)) <= self.rank_tol * max(np.abs(B).max(), 1.0) ** B.shape[0]:
             self._check_rank(B)
-        u1 = float(alpha[0])
-
-        # Complex step along the flow: alpha(x + i h x', t + i h) = alpha + i h alpha-dot.
-        pdot, Rdot, vdot, wdot_u = self._flow(R, v, w, u1)
-        ref_c = ref[:3] + 1j * _H * ref[1:4]
-        w_c = w.astype(complex)
-        if self._unact:
-            w_c[self._unact] += 1j * _H * wdot_u
-        alpha_c = self._alpha(ref_c, p + 1j * _H * pdot, R + 1j * _H * Rdot, v + 1j * _H * vdot, w_c)[4]
-        alpha_dot = alpha_c.imag / _H
+        u1 = alpha[0]
+        alpha_dot = self.alpha_dot_along(ref, p, R, v, w, u1)
 
         act = self._act
         z2 = w[act] - alpha[1:]
-        Bb = B[:, 1:]
-        c = g.z2_weight
-        Mphi = self.M @ phi
-        # (10) for the actuated rows: J_a z2' = -(Bb' M phi + K_z2 z2) / c.
-        wdot_act_wanted = alpha_dot[1:] - np.linalg.solve(self.Ja, Bb.T @ Mphi + g.K_z2 @ z2) / c
-        u2 = self._Pinv @ (wdot_act_wanted - (self.Jinv @ self.vehicle.torque_drift(v, w, R))[act])
-
-        V3 = 0.5 * (e @ e + Mphi @ Mphi + c * z2 @ self.Ja @ z2)
-        V3_dot = -g.ke * e @ self.Minv @ e + e @ g.delta - phi @ g.K_phi @ phi - z2 @ g.K_z2 @ z2
-        return LawOutput(u1, u2, e, z1, phi, z2, alpha, alpha_dot, B, float(V3), float(V3_dot))
+        # (10) for the actuated rows: c J_a z2' = -(Bb' M phi + K_z2 z2).
+        wdot_act = alpha_dot[1:] - self._Jainv_c @ (B[:, 1:].T @ (self.M @ phi) + g.K_z2 @ z2)
+        u = np.empty(1 + len(act))
+        u[0] = u1
+        u[1:] = self._Pinv @ (wdot_act - (self.Jinv @ self.vehicle.torque_drift(v, w, R))[act])
+        return LawOutput(u, e, z1, phi, z2, alpha, alpha_dot, B, self)

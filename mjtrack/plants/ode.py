@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import ode
 
 from ..vehicles.base import VehicleModel
 from .base import State
@@ -12,9 +12,11 @@ from .base import State
 class OdePlant:
     """Integrates the vehicle model's own (1)-(2) over each step with the input held.
 
-    DOP853 at rtol 1e-10 is far more accurate than a 1 ms RK4 step, so
-    differences against the MuJoCo plant measure MuJoCo's discretization and
-    any modelling difference, not this integrator.
+    Hairer's DOP853 (scipy's Fortran ``dop853``) at rtol 1e-10 is far more
+    accurate than a 1 ms RK4 step, so differences against the MuJoCo plant
+    measure MuJoCo's discretization and any modelling difference, not this
+    integrator. One integrator object is kept across steps: a fresh
+    ``solve_ivp`` per 1 ms step costs milliseconds in set-up alone.
 
     Parameters
     ----------
@@ -32,6 +34,9 @@ class OdePlant:
         self.rtol, self.atol = rtol, atol
         self._nq = None
         self.t = 0.0
+        self._u = None
+        self._ode = ode(lambda t, y: self._rhs(t, y, self._u)).set_integrator(
+            "dop853", rtol=rtol, atol=atol, nsteps=100000)
 
     def reset(self, qpos, qvel):
         self.t = 0.0
@@ -47,10 +52,12 @@ class OdePlant:
                                veh.v_dot(v, w, st.R, u[0]), veh.w_dot(v, w, st.R, u[1:])))
 
     def step(self, ctrl):
-        u = self.vehicle.actuators.inputs(np.asarray(ctrl, float))
-        sol = solve_ivp(self._rhs, (self.t, self.t + self.dt), self._y, method="DOP853",
-                        rtol=self.rtol, atol=self.atol, args=(u,))
-        self._y = sol.y[:, -1]
+        self._u = self.vehicle.actuators.inputs(np.asarray(ctrl, float))
+        # Restart at every step: the input jumps there, and DOP853's error control must see it.
+        self._ode.set_initial_value(self._y, self.t)
+        self._y = self._ode.integrate(self.t + self.dt)
+        if not self._ode.successful():
+            self._y = np.full_like(self._y, np.nan)
         self.t += self.dt
 
     def state(self) -> State:

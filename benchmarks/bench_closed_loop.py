@@ -1,0 +1,92 @@
+"""Closed-loop speed against the bare engine, measured side by side in one process.
+
+    python benchmarks/bench_closed_loop.py --json
+
+engine_steps_per_s:      bare mj_step on the same model, timestep and integrator
+closed_loop_steps_per_s: the full runner with the law evaluated every step
+ratio:                   closed_loop / engine (1.0 would mean the controller is free)
+realtime_factor:         simulated seconds per wall-clock second, closed loop
+
+The two are measured alternately, several rounds, and the medians reported, so
+machine noise hits both alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mjtrack import runner, scenario  # noqa: E402
+
+CASES = {"hovercraft_unicycle": ROOT / "scenarios" / "hovercraft_unicycle.toml"}
+
+
+def engine_rate(setup, steps: int) -> float:
+    plant = runner.make_plant(setup, "mujoco")
+    plant.reset(setup.qpos0, setup.qvel0)
+    m, d = plant.model, plant.data
+    d.ctrl[:] = 0.1
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+    return steps / (time.perf_counter() - t0)
+
+
+def closed_loop_rate(path: Path, seconds: float) -> float:
+    setup = scenario.build(scenario.load(path, [f"duration={seconds}"]))
+    result = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    return result.steps / result.wall_time_s
+
+
+def bench(name: str, path: Path, seconds: float, rounds: int) -> dict:
+    setup = scenario.build(scenario.load(path, [f"duration={seconds}"]))
+    steps = int(round(seconds / setup.timestep))
+    engine, closed = [], []
+    for _ in range(rounds):
+        engine.append(engine_rate(setup, steps))
+        closed.append(closed_loop_rate(path, seconds))
+    e, c = statistics.median(engine), statistics.median(closed)
+    return {
+        "scenario": name,
+        "timestep_s": setup.timestep,
+        "integrator": setup.integrator,
+        "engine_steps_per_s": e,
+        "closed_loop_steps_per_s": c,
+        "ratio": c / e,
+        "realtime_factor": c * setup.timestep,
+        "engine_us_per_step": 1e6 / e,
+        "controller_and_plumbing_us_per_step": 1e6 / c - 1e6 / e,
+        "rounds": rounds,
+        "simulated_s_per_round": seconds,
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per round")
+    p.add_argument("--rounds", type=int, default=3)
+    args = p.parse_args()
+    results = [bench(n, path, args.seconds, args.rounds) for n, path in CASES.items()]
+    out = results[0] if len(results) == 1 else {"cases": results}
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        for r in results:
+            print(f"{r['scenario']}: engine {r['engine_steps_per_s']:.0f} steps/s, closed loop "
+                  f"{r['closed_loop_steps_per_s']:.0f} steps/s, ratio {r['ratio']:.3f}, "
+                  f"real-time factor {r['realtime_factor']:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,34 @@
+"""Shared helpers: paths, scenario building with overrides, and short closed-loop runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjtrack import runner, scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "scenarios"
+
+
+def build(name: str, *overrides: str) -> scenario.Setup:
+    """A validated setup for a shipped scenario, with ``key=value`` overrides."""
+    return scenario.build(scenario.load(SCENARIOS / f"{name}.toml", list(overrides)))
+
+
+def simulate(name: str, *overrides: str, plant: str = "mujoco") -> runner.Result:
+    setup = build(name, *overrides)
+    return runner.run(setup, runner.make_plant(setup, plant))
+
+
+def position_error(result: runner.Result) -> np.ndarray:
+    axes = [a for a in "xyz" if f"e_{a}" in result.columns]
+    return np.linalg.norm(np.column_stack([result.column(f"e_{a}") for a in axes]), axis=1)
+
+
+@pytest.fixture(scope="session")
+def paper_case() -> runner.Result:
+    """The paper's Example 1 for its full 150 s on MuJoCo (shared by the regression tests)."""
+    return simulate("hovercraft_unicycle")

@@ -1,0 +1,156 @@
+"""The command line end to end: outputs, exit codes, and one-line errors for bad input."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mjtrack.cli import main
+
+from conftest import ROOT, SCENARIOS
+
+SUMMARY_KEYS = {
+    "scenario", "vehicle", "plant", "status", "message", "duration_s", "steps", "wall_time_s",
+    "final_position_error_m", "mean_position_error_last_10pct_m", "max_position_error_m", "final",
+    "max_abs_u1", "max_abs_u2", "min_sigma_B",
+}
+
+
+def _run(args, capsys):
+    code = main(args)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_run_writes_summary_log_and_figures(tmp_path, capsys):
+    out = tmp_path / "h1"
+    code, stdout, _ = _run(["run", str(SCENARIOS / "hovercraft_unicycle.toml"), "--out", str(out),
+                            "--set", "duration=2", "--set", "output.log_rate=100"], capsys)
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary) == SUMMARY_KEYS
+    assert set(summary["final"]) == {"time", "position", "yaw", "body_velocity", "angular_velocity"}
+    assert summary["status"] == "ok" and summary["steps"] == 2000 and summary["plant"] == "mujoco"
+    assert summary["final"]["time"] == pytest.approx(2.0)
+    header = (out / "log.csv").read_text().splitlines()[0].split(",")
+    for col in ("t", "x", "y", "x_d", "y_d", "e_x", "e_y", "u", "v", "r", "u1", "u2_0", "ctrl_fan_s",
+                "ctrl_fan_p", "V3", "sigma_min_B"):
+        assert col in header
+    assert len((out / "log.csv").read_text().splitlines()) == 1 + 201
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["figure1_xy.png", "figure2_states.png"]
+    assert (out / "figures" / "figure1_xy.png").read_bytes()[:4] == b"\x89PNG"
+    assert "final error" in stdout
+    # summary.json agrees with the log it sits beside.
+    rows = np.loadtxt(out / "log.csv", delimiter=",", skiprows=1)
+    assert summary["final_position_error_m"] == pytest.approx(np.hypot(*rows[-1, [header.index("e_x"), header.index("e_y")]]))
+
+
+def test_plot_redraws_from_the_log(tmp_path, capsys):
+    out = tmp_path / "h"
+    assert main(["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=1", "--no-figures"]) == 0
+    assert not (out / "figures").exists()
+    code, stdout, _ = _run(["plot", str(out)], capsys)
+    assert code == 0 and (out / "figures" / "figure2_states.png").is_file()
+
+
+def test_existing_out_is_refused_without_force(tmp_path, capsys):
+    out = tmp_path / "h"
+    assert main(["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=0.5", "--no-figures"]) == 0
+    code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=0.5"], capsys)
+    assert code == 2 and "--force" in err
+    assert main(["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=0.7", "--no-figures",
+                 "--force"]) == 0
+    assert json.loads((out / "summary.json").read_text())["steps"] == 700
+
+
+def test_ode_plant_from_the_cli(tmp_path):
+    out = tmp_path / "ode"
+    assert main(["run", "hovercraft_unicycle", "--out", str(out), "--plant", "ode", "--set", "duration=0.5",
+                 "--no-figures"]) == 0
+    assert json.loads((out / "summary.json").read_text())["plant"] == "ode"
+
+
+def test_diverged_run_exits_1_and_still_writes(tmp_path, capsys):
+    out = tmp_path / "d"
+    code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(out), "--set", "limits.max_position_error=0.5",
+                         "--no-figures"], capsys)
+    assert code == 1 and "max_position_error" in err
+    assert json.loads((out / "summary.json").read_text())["status"] == "diverged"
+
+
+def test_list_shows_every_shipped_scenario(capsys):
+    code, stdout, _ = _run(["list"], capsys)
+    assert code == 0
+    names = [line.split()[0] for line in stdout.splitlines()]
+    assert names == sorted(p.stem for p in SCENARIOS.glob("*.toml"))
+    assert all(len(line.split(maxsplit=1)) == 2 for line in stdout.splitlines())  # each has a description
+
+
+BAD = [
+    (["--set", "controller.bogus=1"], "controller.bogus", "accepted"),
+    (["--set", "bogus=1"], "bogus", "accepted"),
+    (["--set", "controller.ke=-1"], "controller.ke", "positive"),
+    (["--set", "controller.ke=\"fast\""], "controller.ke", "number"),
+    (["--set", "controller.K_phi=[[1,2],[2,1]]"], "controller.K_phi", "positive definite"),
+    (["--set", "controller.K_phi=[[1,0.5],[0,1]]"], "controller.K_phi", "symmetric"),
+    (["--set", "controller.K_z2=[1,1]"], "controller.K_z2", "1x1"),
+    (["--set", "controller.delta=[0,0]"], "controller.delta", "singular"),
+    (["--set", "controller.delta=[1]"], "controller.delta", "2 numbers"),
+    (["--set", "controller.type=pid"], "controller.type", "aguiar-hespanha"),
+    (["--set", "initial.position=[1,2,3]"], "initial.position", "2 numbers"),
+    (["--set", "initial.euler=[0,0,0]"], "initial.euler", "yaw"),
+    (["--set", "physics.integrator=leapfrog"], "physics.integrator", "rk4"),
+    (["--set", "physics.timestep=0"], "physics.timestep", "positive"),
+    (["--set", "controller.rate=300"], "controller.rate", "whole number"),
+    (["--set", "reference.type=spiral"], "reference.type", "unicycle"),
+    (["--set", "reference.speed=[1]"], "reference.speed", "number"),
+    (["--set", "vehicle=\"zeppelin\""], "vehicle", "hovercraft"),
+    (["--set", "duration=-3"], "duration", "positive"),
+    (["--set", "controller.model.mass_scale=0"], "controller.model.mass_scale", "positive"),
+    (["--set", "controller.synthesis.epsilon=0.1"], "controller.ke", "synthesis"),
+    (["--set", "controller.commands=[1,1]"], "controller.commands", "open-loop"),
+    (["--set", "nonsense"], "--set", "key.path=value"),
+    (["--plant", "bullet"], "plant", "mujoco"),
+]
+
+
+@pytest.mark.parametrize("extra, key, hint", BAD, ids=[b[1] + ":" + b[2] for b in BAD])
+def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, extra, key, hint):
+    out = tmp_path / "never"
+    code, stdout, err = _run(["run", str(SCENARIOS / "hovercraft_unicycle.toml"), "--out", str(out), *extra], capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert key in lines[0] and hint in lines[0], lines[0]
+    assert "Traceback" not in err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("text, key", [
+    ("name = 'x'\nvehicle = 'hovercraft'\nduration = [\n", "not valid TOML"),
+    ("vehicle = 'hovercraft'\nduration = 1.0\n", "name: is required"),
+    ("name = 'x'\nvehicle = 'hovercraft'\nduration = 1.0\n[controller]\ntype = 'aguiar-hespanha'\n", "reference.type: is required"),
+])
+def test_malformed_scenario_files(tmp_path, capsys, text, key):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    code, _, err = _run(["run", str(f), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and key in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_missing_scenario_file(tmp_path, capsys):
+    code, _, err = _run(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and "no such file" in err
+
+
+def test_console_script_and_module_entry_point(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-m", "mjtrack", "list"], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0 and "hovercraft_unicycle" in proc.stdout
+    proc = subprocess.run([sys.executable, "-m", "mjtrack", "run", "nope.toml", "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, env=env)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr

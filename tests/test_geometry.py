@@ -1,0 +1,96 @@
+"""Skew maps, SO(2)/SO(3) helpers and attitude conversions against analytic answers."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from mjtrack.geometry import (euler_to_rot, is_rotation, moment_cross, omega_cross, omega_hat, quat_to_rot, rot2,
+                              rot_to_euler, rot_to_quat, skew)
+from mjtrack.linalg import det_small, solve_small
+
+rng = np.random.default_rng(20031)
+
+
+def test_skew_is_the_cross_product_and_skew_symmetric():
+    for _ in range(20):
+        x, w = rng.normal(size=3), rng.normal(size=3)
+        assert_allclose(skew(x) @ w, np.cross(x, w), atol=1e-15)
+        assert_allclose(skew(x), -skew(x).T, atol=0)
+        assert_allclose(skew(x) @ x, 0.0, atol=1e-15)
+
+
+def test_planar_skew_is_the_plane_part_of_the_spatial_one():
+    # S(x) r for planar x and scalar yaw rate r is (x2 r, -x1 r) (paper-notes N2).
+    for _ in range(20):
+        x, r = rng.normal(size=2), rng.normal()
+        spatial = np.cross([x[0], x[1], 0.0], [0.0, 0.0, r])
+        assert_allclose(skew(x) @ [r], spatial[:2], atol=1e-15)
+        assert_allclose(skew(x) @ [r], [x[1] * r, -x[0] * r], atol=0)
+
+
+def test_omega_cross_and_moment_cross_match_numpy_in_both_dimensions():
+    w3, x3 = rng.normal(size=3), rng.normal(size=3)
+    assert_allclose(omega_cross(w3, x3), np.cross(w3, x3))
+    assert_allclose(omega_hat(w3) @ x3, np.cross(w3, x3))
+    w1, x2, y2 = rng.normal(size=1), rng.normal(size=2), rng.normal(size=2)
+    assert_allclose(omega_cross(w1, x2), np.cross([0, 0, w1[0]], [*x2, 0])[:2])
+    assert_allclose(omega_hat(w1) @ x2, omega_cross(w1, x2))
+    assert_allclose(moment_cross(x2, y2), [np.cross([*x2, 0], [*y2, 0])[2]])
+    assert_allclose(moment_cross(w1, w1 * 3.0), [0.0])
+
+
+def test_skew_rejects_other_lengths():
+    with pytest.raises(ValueError, match="2- or 3-vector"):
+        skew(np.zeros(4))
+
+
+def test_rot2_is_in_SO2_and_its_derivative_is_R_S_w():
+    th, r, h = 0.7, 0.3, 1e-6
+    R = rot2(th)
+    assert is_rotation(R)
+    dR = (rot2(th + r * h) - rot2(th - r * h)) / (2 * h)
+    assert_allclose(dR, R @ omega_hat(np.array([r])), atol=1e-9)  # (1b)
+
+
+def test_quaternion_and_euler_round_trips():
+    for _ in range(50):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        R = quat_to_rot(q)
+        assert is_rotation(R)
+        assert_allclose(rot_to_quat(R), q * np.sign(q[0]), atol=1e-12)
+        rpy = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi)])
+        assert_allclose(rot_to_euler(euler_to_rot(rpy)), rpy, atol=1e-12)
+
+
+def test_euler_convention_is_Rz_Ry_Rx():
+    r, p, y = 0.1, -0.2, 0.3
+    Rx = np.array([[1, 0, 0], [0, np.cos(r), -np.sin(r)], [0, np.sin(r), np.cos(r)]])
+    Ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
+    Rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
+    assert_allclose(euler_to_rot([r, p, y]), Rz @ Ry @ Rx, atol=1e-15)
+
+
+def test_quaternion_matches_mujoco():
+    mujoco = pytest.importorskip("mujoco")
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, q)
+    assert_allclose(quat_to_rot(q), mat.reshape(3, 3), atol=1e-15)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+@pytest.mark.parametrize("dtype", [float, complex])
+def test_solve_small_matches_numpy(n, dtype):
+    A = rng.normal(size=(n, n)).astype(dtype)
+    b = rng.normal(size=n).astype(dtype)
+    if dtype is complex:
+        A = A + 1j * rng.normal(size=(n, n))
+    assert_allclose(solve_small(A, b), np.linalg.solve(A, b), rtol=1e-12)
+    assert_allclose(det_small(A), np.linalg.det(A), rtol=1e-12)
+
+
+def test_solve_small_raises_on_singular():
+    with pytest.raises(np.linalg.LinAlgError):
+        solve_small(np.array([[1.0, 2.0], [2.0, 4.0]]), np.ones(2))

@@ -1,0 +1,95 @@
+"""The MuJoCo plant against the paper's equations of motion (the ODE plant)."""
+
+import mujoco
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from mjtrack import runner, scenario, vehicles
+from mjtrack.plants.base import PlanarLayout
+from mjtrack.plants.mujoco import MujocoPlant
+from mjtrack.plants.ode import OdePlant
+
+from conftest import ROOT, build
+
+pytestmark = pytest.mark.physics
+
+OPEN_LOOP = """
+name = "open_loop"
+vehicle = "hovercraft"
+duration = {duration}
+[physics]
+integrator = "{integrator}"
+timestep = {dt}
+actuator_limits = false
+[controller]
+type = "open-loop"
+commands = [1.2, 0.6]       # F_s, F_p: forward thrust with a steady left turn
+[reference]
+type = "setpoint"
+position = [0.0, 0.0]
+[initial]
+position = [0.3, -0.2]
+yaw = 0.4
+velocity = [0.1, -0.05]
+angular_velocity = 0.2
+[output]
+log_rate = 10.0
+"""
+
+
+def _open_loop(tmp_path, plant, integrator="rk4", dt=0.001, duration=10.0):
+    f = tmp_path / f"ol_{integrator}_{dt}.toml"
+    f.write_text(OPEN_LOOP.format(integrator=integrator, dt=dt, duration=duration))
+    setup = scenario.build(scenario.load(f))
+    return runner.run(setup, runner.make_plant(setup, plant))
+
+
+def _states(result):
+    return np.column_stack([result.column(c) for c in ("x", "y", "yaw", "u", "v", "r")])
+
+
+def test_random_controls_raise_no_mujoco_warning():
+    veh = vehicles.load("hovercraft")
+    plant = MujocoPlant(veh.mjmodel, PlanarLayout, 0.001, "rk4", actuator_limits=True)
+    plant.reset(np.zeros(3), np.zeros(3))
+    rng = np.random.default_rng(3)
+    for _ in range(3000):
+        plant.step(rng.uniform(-6, 6, size=2))  # beyond ctrlrange on purpose: MuJoCo must clamp quietly
+    assert all(w.number == 0 for w in plant.data.warning), [w.number for w in plant.data.warning]
+    assert plant.data.ncon == 0  # no contact may lock the slides
+    assert np.isfinite(plant.data.qpos).all()
+
+
+def test_open_loop_mujoco_rk4_matches_the_papers_equations(tmp_path):
+    a, b = _open_loop(tmp_path, "mujoco"), _open_loop(tmp_path, "ode")
+    # RK4 at 1 ms has global error ~ T dt^4 |x^(5)| ~ 1e-11 over 10 s for these smooth
+    # motions (inputs held, so no step discontinuity inside a step); 1e-9 leaves margin.
+    assert_allclose(_states(a), _states(b), atol=1e-9)
+    assert np.ptp(a.column("yaw")) > 1.0  # the run did turn: the test is not vacuous
+
+
+def test_euler_is_first_order_against_the_papers_equations(tmp_path):
+    # Euler integrates joint damping implicitly, so it differs from the ODE at O(dt).
+    truth = _states(_open_loop(tmp_path, "ode", duration=5.0))
+    err = [np.abs(_states(_open_loop(tmp_path, "mujoco", "euler", dt, 5.0)) - truth).max() for dt in (0.002, 0.001)]
+    assert 1.7 < err[0] / err[1] < 2.3  # halving dt halves the error
+    assert err[1] > 1e-6  # and it is visibly larger than RK4's
+
+
+def test_closed_loop_mujoco_matches_ode_on_the_papers_case():
+    setup = build("hovercraft_unicycle", "duration=20", "output.log_rate=10")
+    a = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    setup = build("hovercraft_unicycle", "duration=20", "output.log_rate=10")
+    b = runner.run(setup, runner.make_plant(setup, "ode"))
+    # Same law, same held inputs; the plants differ only by RK4's O(dt^4) error, which the
+    # stable closed loop does not amplify: 1e-8 m over 20 s (observed ~1e-11).
+    assert_allclose(_states(a), _states(b), atol=1e-8)
+
+
+def test_scene_includes_the_vehicle_and_a_trackcom_camera():
+    m = mujoco.MjModel.from_xml_path(str(ROOT / "models" / "hovercraft_scene.xml"))
+    cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "track")
+    assert cam >= 0 and m.cam_mode[cam] == mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM
+    assert m.nmocap == 1 and m.nv == 3
+    assert (m.geom_contype == 0).all() and (m.geom_conaffinity == 0).all()
