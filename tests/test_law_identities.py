@@ -36,11 +36,15 @@ def trajectory():
     return setup, states
 
 
-def _neighbours(setup, law, t, qpos, qvel):
-    """The law's output at (t, x), and the model states at t - h and t + h with that input held."""
+def _neighbours(setup, law, t, qpos, qvel, du=None):
+    """The law's output at (t, x), and the model states at t - h and t + h with that input held.
+
+    ``du(out)``, if given, is added to the input before it is held.
+    """
     st = PlanarLayout.from_generalized(t, qpos, qvel)
     out = law(setup.reference(t), st.p, st.R, st.v, st.w)
-    ctrl = setup.vehicle.model.actuators.commands(out.u)
+    u = out.u if du is None else out.u + du(out)
+    ctrl = setup.vehicle.model.actuators.commands(u)
     around = []
     for step in (-H, H):
         plant = OdePlant(setup.vehicle.model, PlanarLayout, step, rtol=1e-13, atol=1e-15)
@@ -120,6 +124,25 @@ def test_printed_sign_of_delta_in_B_breaks_eq_7(trajectory):
         fd = (V[1] - V[0]) / (2 * H)
         worst = max(worst, abs(fd - out.V3_dot) / abs(out.V3_dot))
     assert worst > 0.1  # tens of percent off, against < 1e-6 with the derived sign
+
+
+def test_section_5_1_u2_is_a_valid_variant_with_extra_damping(trajectory):
+    # Section 5.1 prints u2 = -Bb'M phi + d_w alpha_2 + J alpha_2' - k_z2 z2, i.e. (10) with
+    # d_w alpha_2 in place of -f_w = d_w w; since w = alpha_2 + z2 that removes d_w z2 from u2, and
+    # its printed V3' = (11) - d_w z2^2 follows (paper-notes N4).
+    setup, states = trajectory
+    d_w = setup.vehicle.model.params["d_w"]
+    distinguished = 0
+    for t, qpos, qvel in states:
+        st, out, (lo, hi) = _neighbours(setup, setup.law, t, qpos, qvel, du=lambda o: np.r_[0.0, -d_w * o.z2])
+        V = [setup.law(setup.reference(s.t), s.p, s.R, s.v, s.w).V3 for s in (lo, hi)]
+        fd = (V[1] - V[0]) / (2 * H)
+        printed = out.V3_dot - d_w * out.z2[0] ** 2
+        assert abs(fd - printed) < 1e-6 * abs(printed) + 1e-9
+        if abs(out.z2[0]) > 1e-2:  # where z2 is not small, the variant is distinguishable from (11)
+            assert abs(fd - out.V3_dot) > 1e-4 * abs(printed)
+            distinguished += 1
+    assert distinguished >= 1
 
 
 def test_alpha_dot_matches_a_central_difference_along_the_flow(trajectory):
