@@ -7,6 +7,7 @@ Public API::
     result = runner.run(setup, runner.make_plant(setup, "mujoco"))
 """
 
+from . import _gl  # noqa: F401  (must precede every import of mujoco)
 from .control.gains import Gains, synthesize
 from .control.law import AguiarHespanha, LawOutput
 from .errors import ConfigError, MjtrackError, RankError

@@ -1,4 +1,4 @@
-"""mjtrack command line: run | list | plot.
+"""mjtrack command line: run | list | plot | render.
 
 Exit codes: 0 success, 1 the run diverged (its outputs are still written),
 2 bad input (one-line message on stderr, nothing written).
@@ -14,10 +14,13 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from . import scenario as scenario_mod
 from .errors import ConfigError, MjtrackError
 from .outputs.figures import write_figures
 from .outputs.summary import read_log, summarize, write_log, write_summary
+from .outputs.video import VideoOptions, check_camera, frame_times, require_gl, write_video
 from .runner import PLANTS, make_plant, run
 
 #: Shipped scenario files; override with MJTRACK_SCENARIOS.
@@ -45,12 +48,73 @@ def _parser() -> argparse.ArgumentParser:
                    help="override a scenario value, parsed as TOML (repeatable)")
     r.add_argument("--force", action="store_true", help="replace an existing output directory")
     r.add_argument("--no-figures", action="store_true", help="skip drawing figures")
+    _video_args(r, required=False)
+
+    rd = sub.add_parser("render", help="render a video of a finished run from its logged states")
+    rd.add_argument("dir", type=Path)
+    _video_args(rd, required=True)
 
     sub.add_parser("list", help="list the shipped scenarios")
 
     pl = sub.add_parser("plot", help="redraw the figures of a finished run from its log")
     pl.add_argument("dir", type=Path)
     return p
+
+
+def _video_args(p, required: bool) -> None:
+    p.add_argument("--video", required=required, type=Path, metavar="FILE.mp4|FILE.gif",
+                   help="render the run to an MP4 (H.264) or GIF")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second of the clip (default 30)")
+    p.add_argument("--size", default="640x480", help="WIDTHxHEIGHT in pixels (default 640x480)")
+    p.add_argument("--camera", default="track", help="a camera of the scene: track (follows the vehicle) or overview")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed-up: 10 turns 400 s into a 40 s clip")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _video_options(args, model):
+    if args.video is None:
+        return None
+    opts = VideoOptions.from_args(args.video, args.fps, args.size, args.camera, args.speed)
+    check_camera(model, opts.camera)
+    require_gl()  # before simulating, so a missing GL stack costs nothing and writes nothing
+    return opts
+
+
+class _Progress:
+    """A tqdm bar on stderr, only on a terminal and only once a task runs for a couple of seconds."""
+
+    def __init__(self, total, desc, quiet):
+        self.bar = None
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="step" if desc == "simulate" else "frame",
+                            file=sys.stderr, delay=2.0, dynamic_ncols=True, leave=False)
+
+    def to(self, done, total=None):
+        if self.bar is not None:
+            self.bar.update(done - self.bar.n)
+
+    def step(self, n=1):
+        if self.bar is not None:
+            self.bar.update(n)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _reference_curve(setup, samples: int = 800) -> np.ndarray:
+    return np.array([setup.reference.position(t) for t in np.linspace(0.0, setup.duration, samples)])
+
+
+def _render(setup, frames, opts, quiet) -> None:
+    bar = _Progress(len(frames), "render", quiet)
+    try:
+        write_video(setup.vehicle.mjmodel, frames, setup.vehicle.model.dim, opts, setup.name,
+                    _reference_curve(setup), progress=bar.step)
+    finally:
+        bar.close()
 
 
 def _scenario_path(arg: str) -> Path:
@@ -68,19 +132,30 @@ def cmd_run(args) -> int:
     out: Path = args.out
     if out.exists() and not args.force:
         raise ConfigError("--out", f"{out} already exists (pass --force to replace it)")
+    video = _video_options(args, setup.vehicle.mjmodel)
     plant = make_plant(setup, args.plant)
-    result = run(setup, plant)
+    bar = _Progress(int(round(setup.duration / setup.timestep)), "simulate", args.quiet)
+    try:
+        result = run(setup, plant, progress=bar.to,
+                     frame_every=video.frame_every(setup.timestep) if video else None)
+    finally:
+        bar.close()
     summary = summarize(result, setup.name, setup.vehicle.name, args.plant, setup.duration)
 
     # Write beside the target, then swap in, so no half-written directory is ever left.
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o777 & ~umask)  # mkdtemp makes it 0700; the final directory should look like any other
     try:
         write_log(tmp / "log.csv", result)
         write_summary(tmp / "summary.json", summary)
         (tmp / "scenario.toml").write_text(Path(raw["_path"]).read_text())
         if args.overrides:
             (tmp / "overrides.txt").write_text("\n".join(args.overrides) + "\n")
+        if result.frames is not None:
+            np.save(tmp / "frames.npy", result.frames)
         if not args.no_figures:
             cols, data = result.columns, result.log
             write_figures(tmp / "figures", cols, data, setup.name)
@@ -90,6 +165,8 @@ def cmd_run(args) -> int:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    if video is not None:
+        _render(setup, result.frames, video, args.quiet)
     print(f"{setup.name}: {summary['status']} - final error {summary['final_position_error_m']:.4g} m, "
           f"mean over last 10% {summary['mean_position_error_last_10pct_m']:.4g} m, "
           f"{summary['steps']} steps in {summary['wall_time_s']:.1f} s -> {out}")
@@ -107,10 +184,7 @@ def cmd_list(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    log, summ = args.dir / "log.csv", args.dir / "summary.json"
-    for f in (log, summ):
-        if not f.is_file():
-            raise ConfigError("dir", f"{args.dir} is not a run directory (no {f.name})")
+    log, summ = _run_dir(args.dir)
     columns, data = read_log(log)
     name = json.loads(summ.read_text()).get("scenario", args.dir.name)
     for path in write_figures(args.dir / "figures", columns, data, name):
@@ -118,10 +192,43 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def _run_dir(d: Path) -> tuple[Path, Path]:
+    log, summ = d / "log.csv", d / "summary.json"
+    for f in (log, summ):
+        if not f.is_file():
+            raise ConfigError("dir", f"{d} is not a run directory (no {f.name})")
+    return log, summ
+
+
+def cmd_render(args) -> int:
+    log, _ = _run_dir(args.dir)
+    overrides_file = args.dir / "overrides.txt"
+    overrides = overrides_file.read_text().splitlines() if overrides_file.is_file() else []
+    setup = scenario_mod.build(scenario_mod.load(args.dir / "scenario.toml", overrides))
+    opts = _video_options(args, setup.vehicle.mjmodel)
+    dim = setup.vehicle.model.dim
+    saved = args.dir / "frames.npy"
+    if saved.is_file():
+        rows = np.load(saved)
+    else:
+        columns, data = read_log(log)
+        axes = "xyz"[:dim]
+        qcols = [c for c in columns if c.startswith("qpos_")]
+        err = np.linalg.norm(data[:, [columns.index(f"e_{a}") for a in axes]], axis=1)
+        rows = np.column_stack((data[:, 0], data[:, [columns.index(f"{a}_d") for a in axes]], err,
+                                data[:, [columns.index(c) for c in qcols]]))
+    # Each frame shows the logged state nearest its time: exact when the grids agree.
+    want = frame_times(rows[-1, 0], opts, setup.timestep)
+    idx = np.clip(np.searchsorted(rows[:, 0], want - 0.5 * setup.timestep), 0, len(rows) - 1)
+    _render(setup, rows[idx], opts, args.quiet)
+    print(opts.path)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
-        return {"run": cmd_run, "list": cmd_list, "plot": cmd_plot}[args.command](args)
+        return {"run": cmd_run, "list": cmd_list, "plot": cmd_plot, "render": cmd_render}[args.command](args)
     except MjtrackError as exc:
         print(f"mjtrack: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -55,12 +55,15 @@ class Result:
     max_position_error: float
     max_abs_u1: float
     max_abs_u2: float
+    frames: np.ndarray | None = None
+    """Rows (t, p_d, |p - p_d|, qpos) at every frame step, when frames were requested."""
 
     def column(self, name: str) -> np.ndarray:
         return self.log[:, self.columns.index(name)]
 
 
-def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None = None) -> Result:
+def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None = None,
+        frame_every: int | None = None) -> Result:
     """Simulate a scenario in closed loop.
 
     The control is computed at t_k = k dt for every ``control_every``-th step and
@@ -76,6 +79,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         Where the vehicle lives (MuJoCo or the ODE cross-check).
     progress : callable, optional
         Called as ``progress(steps_done, steps_total)`` at each log row.
+    frame_every : int, optional
+        Record the full qpos every this many steps, for rendering exactly this run.
     """
     veh = setup.vehicle
     model = setup.controller_model
@@ -101,6 +106,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     u = acts.inputs(ctrl)
     out = None
     status, message = "ok", ""
+    frames = []
     max_err = max_u1 = max_u2 = 0.0
     t0 = time.perf_counter()
     k = 0
@@ -128,6 +134,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                 max_u1, max_u2 = max(max_u1, abs(u[0])), max(max_u2, float(np.abs(u[1:]).max()))
         max_err = max(max_err, err) if math.isfinite(err) else math.inf
         final = k == n_steps or status != "ok"
+        if frame_every and k % frame_every == 0:
+            frames.append((t, *ref[0], err, *st.qpos))
         if k % le == 0 or final:
             rows[n_rows] = _row(layout, st, t, ref, u, ctrl, out, dim)
             n_rows += 1
@@ -140,7 +148,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         k += 1
     if law is None:
         max_u1, max_u2 = abs(u[0]), float(np.abs(u[1:]).max())
-    return Result(columns, rows[:n_rows], status, message, k, time.perf_counter() - t0, max_err, max_u1, max_u2)
+    return Result(columns, rows[:n_rows], status, message, k, time.perf_counter() - t0, max_err, max_u1, max_u2,
+                  np.array(frames) if frame_every else None)
 
 
 def _row(layout, st, t, ref, u, ctrl, out, dim):

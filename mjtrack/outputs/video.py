@@ -1,0 +1,278 @@
+"""Headless videos of a run: offscreen MuJoCo frames, a trail, the reference, a HUD; MP4 or GIF.
+
+Frames replay logged states (full qpos at the frame times), so a video shows
+exactly the run whose numbers sit in summary.json. Rendering is offscreen
+through ``mujoco.Renderer`` (EGL or OSMesa, see ``mjtrack._gl``); MP4 is H.264
+in yuv420p through imageio-ffmpeg, which ships its own ffmpeg binary; GIF goes
+through Pillow. Files are written under a temporary name and renamed at the
+end, so an interrupted render leaves no broken file.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import re
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from ..errors import ConfigError, MjtrackError
+
+FORMATS = (".mp4", ".gif")
+TRAIL_COLOR = np.array([0.95, 0.55, 0.1, 1.0], dtype=np.float32)
+CURVE_COLOR = np.array([0.2, 0.9, 0.3, 0.45], dtype=np.float32)
+MAX_SEGMENTS = 80  # per polyline: each segment is a draw call (~20 us on llvmpipe); 80 still looks smooth
+
+
+class RenderError(MjtrackError):
+    """No offscreen GL context could be made."""
+
+
+_PROBE = """
+import mjtrack, mujoco
+m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size="0.1"/></worldbody></mujoco>')
+mujoco.Renderer(m, 16, 16).close()
+"""
+
+
+@functools.lru_cache(maxsize=1)
+def gl_unavailable() -> str | None:
+    """Why no offscreen GL context can be made here, or None if one can.
+
+    The probe runs in a child process: some backends (glfw without a display)
+    abort the whole process instead of raising.
+    """
+    proc = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=120)
+    if proc.returncode == 0:
+        return None
+    last = (proc.stderr.strip().splitlines() or ["it exited with code %d" % proc.returncode])[-1]
+    backend = os.environ.get("MUJOCO_GL", "unset")
+    return (f"no offscreen OpenGL context (MUJOCO_GL={backend}): install Mesa's EGL (apt-get install libegl1 "
+            f"libgl1-mesa-dri) or OSMesa (libosmesa6) and set MUJOCO_GL=egl or osmesa [{last[:160]}]")
+
+
+def require_gl() -> None:
+    """Raise RenderError, with what to install, unless offscreen rendering works."""
+    reason = gl_unavailable()
+    if reason is not None:
+        raise RenderError(reason)
+
+
+@dataclass(frozen=True)
+class VideoOptions:
+    """What the user asked for; validated by ``from_args``."""
+
+    path: Path
+    fps: float = 30.0
+    width: int = 640
+    height: int = 480
+    camera: str = "track"
+    speed: float = 1.0
+
+    @classmethod
+    def from_args(cls, path, fps=30.0, size="640x480", camera="track", speed=1.0) -> "VideoOptions":
+        path = Path(path)
+        if path.suffix.lower() not in FORMATS:
+            raise ConfigError("--video", f"expected a file ending in {' or '.join(FORMATS)}, got {path.name!r}")
+        m = re.fullmatch(r"(\d+)x(\d+)", str(size))
+        if not m or int(m[1]) < 16 or int(m[2]) < 16 or int(m[1]) % 2 or int(m[2]) % 2:
+            raise ConfigError("--size", f"expected WIDTHxHEIGHT with even values of at least 16 (e.g. 640x480), got {size!r}")
+        if not (isinstance(fps, (int, float)) and 0 < fps <= 240):
+            raise ConfigError("--fps", f"expected a number in (0, 240], got {fps!r}")
+        if not (isinstance(speed, (int, float)) and speed > 0):
+            raise ConfigError("--speed", f"expected a positive playback speed-up, got {speed!r}")
+        return cls(path, float(fps), int(m[1]), int(m[2]), camera, float(speed))
+
+    def frame_every(self, dt: float) -> int:
+        """Physics steps between frames: each frame covers speed / fps simulated seconds."""
+        return max(1, round(self.speed / (self.fps * dt)))
+
+
+def camera_names(model: mujoco.MjModel) -> list[str]:
+    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+
+
+def check_camera(model: mujoco.MjModel, name: str) -> None:
+    names = camera_names(model)
+    if name not in names:
+        raise ConfigError("--camera", f"expected one of {', '.join(names)}, got {name!r}")
+
+
+def _polyline(scene: mujoco.MjvScene, points: np.ndarray, rgba: np.ndarray, width: float) -> None:
+    """Append a polyline as capsule-free line connectors, within the scene's free geoms."""
+    if len(points) < 2:
+        return
+    stride = max(1, int(np.ceil((len(points) - 1) / MAX_SEGMENTS)))
+    pts = points[::stride]
+    if not np.array_equal(pts[-1], points[-1]):
+        pts = np.vstack((pts, points[-1]))
+    for a, b in zip(pts[:-1], pts[1:]):
+        if scene.ngeom >= scene.maxgeom:
+            return  # never overrun the scene: drop the rest of the line rather than fail
+        g = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.zeros(9), rgba)
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
+        scene.ngeom += 1
+
+
+class FrameRenderer:
+    """Draws frames of one vehicle scene from qpos, with the reference marker, curve and trail."""
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str):
+        check_camera(model, camera)
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        model.vis.quality.offsamples = 0  # multisampling costs more than the whole frame on llvmpipe
+        require_gl()
+        self.renderer = mujoco.Renderer(model, height, width)
+        # Shadows and reflections are the dearest passes on a CPU rasterizer (README: Speed).
+        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        self.model, self.camera = model, camera
+        self.data = mujoco.MjData(model)
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "reference")
+        self._mocap = model.body_mocapid[bid] if bid >= 0 else -1
+        self._marker_z = float(model.body_pos[bid][2]) if bid >= 0 else 0.0
+        self._vehicle_body = int(model.jnt_bodyid[0])
+
+    def lift(self, points: np.ndarray) -> np.ndarray:
+        """3-D points for drawing: planar positions sit at the marker's height."""
+        if points.shape[1] == 3:
+            return points
+        return np.column_stack((points, np.full(len(points), self._marker_z)))
+
+    def render(self, qpos: np.ndarray, p_d: np.ndarray, curve: np.ndarray, trail: np.ndarray) -> np.ndarray:
+        d = self.data
+        d.qpos[:] = qpos
+        if self._mocap >= 0:
+            d.mocap_pos[self._mocap] = self.lift(p_d[None])[0]
+        mujoco.mj_forward(self.model, d)
+        self.renderer.update_scene(d, camera=self.camera)
+        _polyline(self.renderer.scene, curve, CURVE_COLOR, 2.0)
+        _polyline(self.renderer.scene, trail, TRAIL_COLOR, 3.0)
+        return self.renderer.render()
+
+    def body_position(self, qpos: np.ndarray) -> np.ndarray:
+        self.data.qpos[:] = qpos
+        mujoco.mj_kinematics(self.model, self.data)
+        return self.data.xpos[self._vehicle_body].copy()
+
+    def close(self):
+        self.renderer.close()
+
+
+def _hud(image: np.ndarray, lines: list[str]) -> np.ndarray:
+    """Write text in the top-left corner (in place), drawing only on that strip: Pillow on the
+    whole frame costs more than the text."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    size = max(8, image.shape[0] // 28)
+    strip_h = min(image.shape[0], 6 + len(lines) * (size + 3))
+    strip = Image.fromarray(image[:strip_h])
+    draw = ImageDraw.Draw(strip)
+    try:
+        font = ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1 has no sized default font
+        font = None
+    y = 4
+    for line in lines:
+        draw.text((6, y), line, fill=(255, 255, 255), font=font, stroke_width=1, stroke_fill=(0, 0, 0))
+        y += size + 3
+    image[:strip_h] = np.asarray(strip)
+    return image
+
+
+class _Writer:
+    """MP4 (H.264, yuv420p) or GIF, written to a temporary name and renamed on close."""
+
+    def __init__(self, path: Path, fps: float):
+        self.path = path
+        self.tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
+        self.fps = fps
+        self.gif = path.suffix.lower() == ".gif"
+        self.count = 0
+        if self.gif:
+            self._frames = []
+        else:
+            import imageio.v2 as imageio
+
+            # macro_block_size=2: keep the requested size exactly (yuv420p only needs even sides).
+            self._w = imageio.get_writer(self.tmp, format="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p",
+                                         macro_block_size=2, ffmpeg_log_level="error",
+                                         ffmpeg_params=["-preset", "veryfast", "-crf", "23"])
+
+    def append(self, frame: np.ndarray) -> None:
+        if self.gif:
+            self._frames.append(frame)
+        else:
+            self._w.append_data(frame)
+        self.count += 1
+
+    def close(self) -> None:
+        if self.gif:
+            from PIL import Image
+
+            imgs = [Image.fromarray(f) for f in self._frames]
+            imgs[0].save(self.tmp, format="GIF", save_all=True, append_images=imgs[1:],
+                         duration=int(round(1000 / self.fps)), loop=0)
+        else:
+            self._w.close()
+        os.replace(self.tmp, self.path)
+
+    def abort(self) -> None:
+        if not self.gif:
+            try:
+                self._w.close()
+            except Exception:
+                pass
+        self.tmp.unlink(missing_ok=True)
+
+
+def frame_times(duration: float, opts: VideoOptions, dt: float) -> np.ndarray:
+    """Simulated times of the frames: every ``frame_every`` steps from 0 to the end."""
+    k = opts.frame_every(dt)
+    return np.arange(0, int(round(duration / dt)) + 1, k) * dt
+
+
+def write_video(model: mujoco.MjModel, frames: np.ndarray, dim: int, opts: VideoOptions, title: str,
+                curve: np.ndarray, progress=None) -> Path:
+    """Render logged states to ``opts.path``.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The vehicle scene.
+    frames : ndarray
+        Rows (t, p_d (dim), |p - p_d|, qpos), one per frame.
+    curve : ndarray (k, dim)
+        The whole reference, drawn faintly.
+    progress : callable, optional
+        Called once per frame written.
+    """
+    if len(frames) == 0:
+        raise ConfigError("--video", "the run has no frames to render")
+    fr = FrameRenderer(model, opts.width, opts.height, opts.camera)
+    opts.path.parent.mkdir(parents=True, exist_ok=True)
+    writer = _Writer(opts.path, opts.fps)
+    try:
+        curve3 = fr.lift(curve)
+        trail = np.array([fr.body_position(row[dim + 2:]) for row in frames])
+        for i, row in enumerate(frames):
+            t, p_d, err, qpos = row[0], row[1:1 + dim], row[1 + dim], row[dim + 2:]
+            image = fr.render(qpos, p_d, curve3, trail[: i + 1])
+            hud = [f"{title}", f"t = {t:7.2f} s   |p - p_d| = {err:.3f} m"]
+            writer.append(_hud(image, hud) if opts.height >= 96 else image)
+            if progress is not None:
+                progress(1)
+        writer.close()
+    except BaseException:
+        writer.abort()
+        raise
+    finally:
+        fr.close()
+    return opts.path
