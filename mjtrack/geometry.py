@@ -9,15 +9,18 @@ control law never branches on it:
   ``skew(x)`` is the 2x1 column ``[x2, -x1]'``, the in-plane part of
   ``(x1, x2, 0) × (0, 0, w)``.
 
-All functions accept complex arrays, which the law uses for complex-step
-derivatives.
+S(.) and the cross products accept complex arrays (the law's complex step)
+and are compiled with numba, so the law's kernel and Python callers share them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ._jit import njit
 
+
+@njit
 def skew(x):
     """S(x): the matrix with ``S(x) @ w = x × w`` (n x n_w).
 
@@ -29,38 +32,58 @@ def skew(x):
     -------
     ndarray, shape (2, 1) for planar x, (3, 3) for spatial x.
     """
-    x = np.asarray(x)
-    if x.shape == (3,):
-        return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]], dtype=x.dtype)
-    if x.shape == (2,):
-        return np.array([[x[1]], [-x[0]]], dtype=x.dtype)
-    raise ValueError(f"skew: expected a 2- or 3-vector, got shape {x.shape}")
+    if x.shape[0] == 3:
+        out = np.zeros((3, 3), dtype=x.dtype)
+        out[0, 1], out[0, 2] = -x[2], x[1]
+        out[1, 0], out[1, 2] = x[2], -x[0]
+        out[2, 0], out[2, 1] = -x[1], x[0]
+        return out
+    if x.shape[0] == 2:
+        out = np.zeros((2, 1), dtype=x.dtype)
+        out[0, 0], out[1, 0] = x[1], -x[0]
+        return out
+    raise ValueError("skew: expected a 2- or 3-vector")
 
 
+@njit
+def _cross3(a, b):
+    out = np.full(3, a[0] * b[0] * 0.0)
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    return out
+
+
+@njit
 def omega_cross(w, x):
     """S(w) x = w × x for an angular velocity w (1-vector planar, 3-vector spatial)."""
     if x.shape[0] == 2:
-        return np.array([-w[0] * x[1], w[0] * x[0]], dtype=np.result_type(w, x))
-    return np.cross(w, x)
+        out = np.full(2, w[0] * x[0] * 0.0)
+        out[0], out[1] = -w[0] * x[1], w[0] * x[0]
+        return out
+    return _cross3(w, x)
 
 
+@njit
 def moment_cross(a, b):
     """a × b as a moment: a 1-vector (the z component) for planar a, b.
 
     Two planar angular velocities (1-vectors) are parallel, so their product is 0.
     """
     if a.shape[0] == 1:
-        return np.zeros(1, dtype=np.result_type(a, b))
+        return np.full(1, a[0] * b[0] * 0.0)
     if a.shape[0] == 2:
-        return np.array([a[0] * b[1] - a[1] * b[0]], dtype=np.result_type(a, b))
-    return np.cross(a, b)
+        return np.full(1, a[0] * b[1] - a[1] * b[0])
+    return _cross3(a, b)
 
 
+@njit
 def omega_hat(w):
     """The matrix S(w) acting on vectors, so that ``R' dR/dt = S(w)`` (eq. 1b)."""
-    w = np.asarray(w)
-    if w.shape == (1,):
-        return np.array([[0.0, -w[0]], [w[0], 0.0]], dtype=w.dtype)
+    if w.shape[0] == 1:
+        out = np.zeros((2, 2), dtype=w.dtype)
+        out[0, 1], out[1, 0] = -w[0], w[0]
+        return out
     return skew(w)
 
 

@@ -1,29 +1,67 @@
-"""Closed-form solves for the 1x1, 2x2 and 3x3 systems of the hot path.
+"""Small linear algebra for the hot path: closed-form solves and dtype-generic products.
 
-np.linalg.solve costs several microseconds per call on systems this small,
-mostly in dispatch; Cramer's rule on Python scalars costs well under one.
-Both real and complex arrays work (the law's complex step uses the latter).
+np.linalg.solve costs microseconds per call on systems this small, mostly in
+dispatch; Cramer's rule costs nanoseconds once compiled. numba's ``@`` needs
+both operands of one dtype, while the law's complex step multiplies real
+constants by complex states, so the products here take any mix.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ._jit import njit
 
-def det_small(A) -> complex | float:
+
+@njit
+def mv(A, x):
+    """A @ x for a matrix and a vector of any mix of real and complex dtypes."""
+    n, m = A.shape
+    out = np.full(n, A[0, 0] * x[0] * 0.0)
+    for i in range(n):
+        s = out[i]
+        for j in range(m):
+            s += A[i, j] * x[j]
+        out[i] = s
+    return out
+
+
+@njit
+def mtv(A, x):
+    """A' @ x (any dtype mix); the transpose is a view, not a copy."""
+    return mv(A.T, x)
+
+
+@njit
+def mm(A, B):
+    """A @ B (any dtype mix)."""
+    n, k = A.shape
+    m = B.shape[1]
+    out = np.full((n, m), A[0, 0] * B[0, 0] * 0.0)
+    for i in range(n):
+        for j in range(m):
+            s = out[i, j]
+            for r in range(k):
+                s += A[i, r] * B[r, j]
+            out[i, j] = s
+    return out
+
+
+@njit
+def det_small(A):
     """Determinant of a 1x1, 2x2 or 3x3 matrix."""
     n = A.shape[0]
-    a = A.ravel().tolist()
     if n == 1:
-        return a[0]
+        return A[0, 0]
     if n == 2:
-        return a[0] * a[3] - a[1] * a[2]
-    return (a[0] * (a[4] * a[8] - a[5] * a[7]) - a[1] * (a[3] * a[8] - a[5] * a[6])
-            + a[2] * (a[3] * a[7] - a[4] * a[6]))
+        return A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    return (A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]) - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
+            + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
 
 
+@njit
 def solve_small(A, b):
-    """x with A x = b for a square A of size 1 to 3.
+    """x with A x = b for a square A of size 1 to 3 (Cramer's rule).
 
     Raises
     ------
@@ -31,24 +69,19 @@ def solve_small(A, b):
         If A is exactly singular.
     """
     n = A.shape[0]
-    if n > 3:
-        return np.linalg.solve(A, b)
-    a, y = A.ravel().tolist(), b.tolist()
-    if n == 1:
-        if a[0] == 0:
-            raise np.linalg.LinAlgError("Singular matrix")
-        return np.array([y[0] / a[0]])
-    if n == 2:
-        d = a[0] * a[3] - a[1] * a[2]
-        if d == 0:
-            raise np.linalg.LinAlgError("Singular matrix")
-        return np.array([(a[3] * y[0] - a[1] * y[1]) / d, (a[0] * y[1] - a[2] * y[0]) / d])
-    c00, c01, c02 = a[4] * a[8] - a[5] * a[7], a[5] * a[6] - a[3] * a[8], a[3] * a[7] - a[4] * a[6]
-    d = a[0] * c00 + a[1] * c01 + a[2] * c02
+    d = det_small(A)
     if d == 0:
         raise np.linalg.LinAlgError("Singular matrix")
-    c10, c11, c12 = a[2] * a[7] - a[1] * a[8], a[0] * a[8] - a[2] * a[6], a[1] * a[6] - a[0] * a[7]
-    c20, c21, c22 = a[1] * a[5] - a[2] * a[4], a[2] * a[3] - a[0] * a[5], a[0] * a[4] - a[1] * a[3]
-    return np.array([(c00 * y[0] + c10 * y[1] + c20 * y[2]) / d,
-                     (c01 * y[0] + c11 * y[1] + c21 * y[2]) / d,
-                     (c02 * y[0] + c12 * y[1] + c22 * y[2]) / d])
+    out = np.full(n, A[0, 0] * b[0] * 0.0)
+    if n == 1:
+        out[0] = b[0] / d
+    elif n == 2:
+        out[0] = (A[1, 1] * b[0] - A[0, 1] * b[1]) / d
+        out[1] = (A[0, 0] * b[1] - A[1, 0] * b[0]) / d
+    else:
+        for k in range(3):  # replace column k by b
+            C = A.copy() * (b[0] * 0.0 + 1.0)
+            for i in range(3):
+                C[i, k] = b[i]
+            out[k] = det_small(C) / d
+    return out

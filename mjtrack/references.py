@@ -30,6 +30,13 @@ class Reference:
 
     def __call__(self, t: float) -> np.ndarray:
         """Return the (4, dim) array [p_d, p_d', p_d'', p_d'''] at time t."""
+        return self.table(np.array([float(t)]))[0]
+
+    def table(self, times: np.ndarray) -> np.ndarray:
+        """The same at every time, shape (len(times), 4, dim), vectorized.
+
+        The runner evaluates the whole time grid once instead of once per step.
+        """
         raise NotImplementedError
 
     def position(self, t: float) -> np.ndarray:
@@ -62,18 +69,18 @@ class Unicycle(Reference):
     def heading(self, t: float) -> float:
         return self.theta0 + self.turn_rate * t
 
-    def __call__(self, t):
+    def table(self, times):
         u, w = self.speed, self.turn_rate
-        th = self.theta0 + w * t
-        c, s = math.cos(th), math.sin(th)
+        th = self.theta0 + w * times
+        c, s = np.cos(th), np.sin(th)
         if w != 0.0:
             x = self.x0 + u / w * (s - math.sin(self.theta0))
             y = self.y0 - u / w * (c - math.cos(self.theta0))
         else:
-            x, y = self.x0 + u * c * t, self.y0 + u * s * t
-        out = np.zeros((4, self.dim))
-        out[:, 0] = (x, u * c, -u * w * s, -u * w * w * c)
-        out[:, 1] = (y, u * s, u * w * c, -u * w * w * s)
+            x, y = self.x0 + u * c * times, self.y0 + u * s * times
+        out = np.zeros((len(times), 4, self.dim))
+        out[:, :, 0] = np.column_stack((x, u * c, -u * w * s, -u * w * w * c))
+        out[:, :, 1] = np.column_stack((y, u * s, u * w * c, -u * w * w * s))
         return out
 
 
@@ -91,16 +98,16 @@ class Helix(Reference):
         self.radius, self.period, self.climb_rate = float(radius), float(period), float(climb_rate)
         self.center = np.zeros(dim) if center is None else np.asarray(center, dtype=float)
 
-    def __call__(self, t):
+    def table(self, times):
         r, w = self.radius, 2.0 * math.pi / self.period
-        c, s = math.cos(w * t), math.sin(w * t)
-        out = np.zeros((4, self.dim))
-        out[:, 0] = (r * c, -r * w * s, -r * w * w * c, r * w**3 * s)
-        out[:, 1] = (r * s, r * w * c, -r * w * w * s, -r * w**3 * c)
+        c, s = np.cos(w * times), np.sin(w * times)
+        out = np.zeros((len(times), 4, self.dim))
+        out[:, :, 0] = np.column_stack((r * c, -r * w * s, -r * w * w * c, r * w**3 * s))
+        out[:, :, 1] = np.column_stack((r * s, r * w * c, -r * w * w * s, -r * w**3 * c))
         if self.dim == 3:
-            out[0, 2] = self.climb_rate * t
-            out[1, 2] = self.climb_rate
-        out[0] += self.center
+            out[:, 0, 2] = self.climb_rate * times
+            out[:, 1, 2] = self.climb_rate
+        out[:, 0] += self.center
         return out
 
 
@@ -114,8 +121,8 @@ class Setpoint(Reference):
         self._out = np.zeros((4, dim))
         self._out[0] = position
 
-    def __call__(self, t):
-        return self._out.copy()
+    def table(self, times):
+        return np.repeat(self._out[None], len(times), axis=0)
 
 
 class Lissajous(Reference):
@@ -130,11 +137,11 @@ class Lissajous(Reference):
         self.phase = np.zeros(dim) if phase is None else np.asarray(phase, dtype=float)
         self.center = np.zeros(dim) if center is None else np.asarray(center, dtype=float)
 
-    def __call__(self, t):
+    def table(self, times):
         a, w = self.amplitude, self.frequency
-        arg = w * t + self.phase
+        arg = np.outer(times, w) + self.phase
         s, c = np.sin(arg), np.cos(arg)
-        return np.stack([self.center + a * s, a * w * c, -a * w * w * s, -a * w**3 * c])
+        return np.stack([self.center + a * s, a * w * c, -a * w * w * s, -a * w**3 * c], axis=1)
 
 
 class Waypoints(Reference):
@@ -156,16 +163,15 @@ class Waypoints(Reference):
         self._spline = make_interp_spline(self.times, self.points, k=5, bc_type=(rest, rest))
         self._derivs = [self._spline.derivative(k) for k in (1, 2, 3)]
 
-    def __call__(self, t):
-        out = np.zeros((4, self.dim))
-        if t <= self.times[0]:
-            out[0] = self.points[0]
-        elif t >= self.times[-1]:
-            out[0] = self.points[-1]
-        else:
-            out[0] = self._spline(t)
-            for k, d in enumerate(self._derivs, start=1):
-                out[k] = d(t)
+    def table(self, times):
+        out = np.zeros((len(times), 4, self.dim))
+        out[times <= self.times[0], 0] = self.points[0]
+        out[times >= self.times[-1], 0] = self.points[-1]
+        inside = (times > self.times[0]) & (times < self.times[-1])
+        ti = times[inside]
+        out[inside, 0] = self._spline(ti)
+        for k, d in enumerate(self._derivs, start=1):
+            out[inside, k] = d(ti)
         return out
 
 

@@ -9,8 +9,10 @@ from typing import Callable
 
 import numpy as np
 
+from .control.law import LawOutput
 from .errors import RankError
 from .geometry import rot_to_euler
+from .hotloop import control_step
 from .plants.base import Plant, layout_for
 from .plants.mujoco import MujocoPlant
 from .plants.ode import OdePlant
@@ -85,8 +87,9 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     veh = setup.vehicle
     model = setup.controller_model
     dim = model.dim
-    layout = layout_for(dim)
     law = setup.law
+    if law is not None:
+        error_at, health_at, rank_at = (law._slices[k][0] for k in ("error", "health", "rank"))
     acts = model.actuators
     lo, hi = veh.mjmodel.actuator_ctrlrange[:, 0].copy(), veh.mjmodel.actuator_ctrlrange[:, 1].copy()
     limited = setup.actuator_limits & veh.mjmodel.actuator_ctrllimited.astype(bool)
@@ -99,45 +102,53 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     columns = log_columns(dim, acts.names, nq)
     rows = np.full((n_steps // setup.log_every + 2, len(columns)), np.nan)
     n_rows = 0
-    ref_fn, ce, le = setup.reference, setup.control_every, setup.log_every
-    dt, emax = setup.timestep, setup.max_position_error
+    ce, le, dt, emax = setup.control_every, setup.log_every, setup.timestep, setup.max_position_error
+    # The reference on the whole step grid at once: one vectorized evaluation instead of one per step.
+    table = setup.reference.table(np.arange(n_steps + 1) * dt)
+    Ainv = acts.commands(np.eye(len(acts.names)))  # A^-1, so the hot loop does one product
 
-    ctrl = setup.commands.copy() if law is None else np.zeros(len(acts.names))
+    layout = layout_for(dim)
+    ctrl = plant.ctrl_buffer()
+    ctrl[:] = setup.commands if law is None else 0.0
     u = acts.inputs(ctrl)
-    out = None
+    u_max = np.abs(u) if law is None else np.zeros_like(u)
+    info = None
     status, message = "ok", ""
     frames = []
-    max_err = max_u1 = max_u2 = 0.0
+    max_err = 0.0
     t0 = time.perf_counter()
     k = 0
     while True:
-        st = plant.state()
         t = k * dt
-        ref = ref_fn(t)
-        err = math.dist(st.p, ref[0])
-        if not math.isfinite(err + st.v.sum() + st.w.sum()):
-            status, message = "diverged", f"non-finite state at t = {t:.3f} s"
-        elif err > emax:
-            status, message = "diverged", f"position error {err:.3g} m exceeds limits.max_position_error = {emax} m at t = {t:.3f} s"
-        elif law is not None and k % ce == 0:
-            try:
-                out = law(ref, st.p, st.R, st.v, st.w)
-            except RankError as exc:
-                status, message = "diverged", f"at t = {t:.3f} s: {exc}"
-            else:
-                ctrl = acts.commands(out.u)
-                if clip:
-                    ctrl = np.clip(ctrl, lo, hi)
-                    u = acts.inputs(ctrl)
-                else:
-                    u = out.u
-                max_u1, max_u2 = max(max_u1, abs(u[0])), max(max_u2, float(np.abs(u[1:]).max()))
-        max_err = max(max_err, err) if math.isfinite(err) else math.inf
+        ref = table[k]
+        qpos, qvel = plant.generalized()
+        st = None
+        if law is not None and k % ce == 0:
+            u, info = control_step(law._C, law._I, layout.kind, acts.A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl, u_max)
+            err, health = info[error_at], info[health_at]
+            if not info[rank_at] > law.rank_tol:  # cheap test first; the SVD decides
+                try:
+                    law._check_rank(LawOutput(u, info, law).B)
+                except RankError as exc:
+                    status, message = "diverged", f"at t = {t:.3f} s: {exc}"
+        else:
+            st = layout.from_generalized(t, qpos, qvel)
+            err = math.dist(st.p, ref[0])
+            health = err + st.v.sum() + st.w.sum()
+        if status == "ok":
+            if not math.isfinite(health):
+                status, message = "diverged", f"non-finite state at t = {t:.3f} s"
+                err = math.inf
+            elif err > emax:
+                status, message = "diverged", f"position error {err:.3g} m exceeds limits.max_position_error = {emax} m at t = {t:.3f} s"
+        max_err = max(max_err, err)
         final = k == n_steps or status != "ok"
         if frame_every and k % frame_every == 0:
-            frames.append((t, *ref[0], err, *st.qpos))
+            frames.append((t, *ref[0], err, *qpos))
         if k % le == 0 or final:
-            rows[n_rows] = _row(layout, st, t, ref, u, ctrl, out, dim)
+            st = st or layout.from_generalized(t, qpos, qvel)
+            out = LawOutput(u, info, law) if info is not None else None
+            rows[n_rows] = _row(st, t, ref, u, ctrl, out, dim)
             n_rows += 1
             plant.set_marker(ref[0])
             if progress is not None:
@@ -146,13 +157,12 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
             break
         plant.step(ctrl)
         k += 1
-    if law is None:
-        max_u1, max_u2 = abs(u[0]), float(np.abs(u[1:]).max())
+    max_u1, max_u2 = float(u_max[0]), float(u_max[1:].max())
     return Result(columns, rows[:n_rows], status, message, k, time.perf_counter() - t0, max_err, max_u1, max_u2,
                   np.array(frames) if frame_every else None)
 
 
-def _row(layout, st, t, ref, u, ctrl, out, dim):
+def _row(st, t, ref, u, ctrl, out, dim):
     attitude = st.qpos[2:3] if dim == 2 else rot_to_euler(st.R)
     e = st.R.T @ (st.p - ref[0])
     # V3 and B belong to the last control update (held between updates).

@@ -11,7 +11,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from mjtrack.control.gains import Gains, synthesize
-from mjtrack.control.law import AguiarHespanha, LawOutput
+from mjtrack.control.law import AguiarHespanha
 from mjtrack.geometry import skew
 from mjtrack.plants.base import PlanarLayout
 from mjtrack.plants.ode import OdePlant
@@ -111,8 +111,7 @@ def test_V3_identity_holds_for_any_z2_weight(trajectory):
 def test_printed_sign_of_delta_in_B_breaks_eq_7(trajectory):
     # Section 5.1 prints B = [[1, -m d2], [0, m d1]]; the derivation gives [[1, m d2], [0, -m d1]].
     setup, states = trajectory
-    printed = AguiarHespanha(setup.vehicle.model, setup.gains)
-    printed._Smd = -printed._Smd
+    printed = AguiarHespanha(setup.vehicle.model, setup.gains).reproduce_printed_b_sign()
     m, d = setup.vehicle.model.params["m"], setup.gains.delta
     st0 = PlanarLayout.from_generalized(*states[0])
     out0 = setup.law(setup.reference(states[0][0]), st0.p, st0.R, st0.v, st0.w)
@@ -150,7 +149,7 @@ def test_alpha_dot_matches_a_central_difference_along_the_flow(trajectory):
     law = setup.law
     for t, qpos, qvel in states:
         st, out, (lo, hi) = _neighbours(setup, law, t, qpos, qvel)
-        a = [law._alpha(setup.reference(s.t), s.p, s.R, s.v, s.w)[4] for s in (lo, hi)]
+        a = [law.alpha(setup.reference(s.t), s.p, s.R, s.v, s.w) for s in (lo, hi)]
         fd = (a[1] - a[0]) / (2 * H)
         assert_allclose(out.alpha_dot, fd, rtol=1e-6, atol=1e-9 * np.abs(fd).max())
 
@@ -174,8 +173,8 @@ def test_synthesized_gains_certify_eq_14():
     rng = np.random.default_rng(7)
     for _ in range(2000):
         e, phi, z2 = rng.normal(size=2) * rng.uniform(0, 3), rng.normal(size=2), rng.normal(size=1)
-        out = LawOutput(None, e, None, phi, z2, None, None, None, law)
-        assert out.V3_dot <= -lam * out.V3 + np.linalg.norm(delta) ** 2 / (2 * gamma) + 1e-12
+        V3, V3_dot = law.V3(e, phi, z2), law.V3_dot(e, phi, z2)
+        assert V3_dot <= -lam * V3 + np.linalg.norm(delta) ** 2 / (2 * gamma) + 1e-12
     # The limit ball radius |delta| / sqrt(lambda gamma) is the requested epsilon.
     assert_allclose(np.linalg.norm(delta) / np.sqrt(lam * gamma), eps)
 
@@ -185,3 +184,33 @@ def setup_vehicle(m, J):
     from mjtrack.vehicles.hovercraft import Hovercraft
 
     return Hovercraft(m, J, 4.5, 0.41, ActuatorMap(np.array([[1.0, 1.0], [0.123, -0.123]]), ("s", "p")))
+
+
+def test_compiled_law_matches_the_same_source_run_as_python(trajectory):
+    # One source, two executions: numba's compiled kernel and the interpreter (MJTRACK_NO_JIT=1).
+    import json
+    import os
+    import subprocess
+    import sys
+
+    setup, states = trajectory
+    t, qpos, qvel = states[1]
+    st = PlanarLayout.from_generalized(t, qpos, qvel)
+    compiled = setup.law(setup.reference(t), st.p, st.R, st.v, st.w)
+    code = (
+        "import json, sys, numpy as np\n"
+        "sys.path.insert(0, 'tests')\n"
+        "from conftest import build\n"
+        "from mjtrack.plants.base import PlanarLayout\n"
+        f"s = build('hovercraft_unicycle')\n"
+        f"st = PlanarLayout.from_generalized({t!r}, np.array({qpos.tolist()!r}), np.array({qvel.tolist()!r}))\n"
+        f"out = s.law(s.reference({t!r}), st.p, st.R, st.v, st.w)\n"
+        "print(json.dumps([out.u.tolist(), out.alpha_dot.tolist()]))\n"
+    )
+    env = {**os.environ, "MJTRACK_NO_JIT": "1"}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          cwd=str(__import__("conftest").ROOT), check=True)
+    u, alpha_dot = json.loads(proc.stdout)
+    # Same arithmetic in a possibly different order: agreement to round-off, not bit for bit.
+    assert_allclose(u, compiled.u, rtol=1e-12)
+    assert_allclose(alpha_dot, compiled.alpha_dot, rtol=1e-10)

@@ -43,7 +43,7 @@ def test_paper_case_drives_forward(paper_case):
 
 def test_printed_sign_of_delta_in_B_drives_in_reverse():
     setup = build("hovercraft_unicycle", "duration=60")
-    setup.law._Smd = -setup.law._Smd  # B = [[1, -m d2], [0, m d1]] as printed in Section 5.1
+    setup.law.reproduce_printed_b_sign()  # B = [[1, -m d2], [0, m d1]] as printed in Section 5.1
     result = runner.run(setup, runner.make_plant(setup, "mujoco"))
     late = _window(result, 45.0)
     assert result.column("u")[late].mean() < -0.18  # it still converges, but drives backwards

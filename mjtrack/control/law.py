@@ -37,34 +37,45 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, RankError
-from ..geometry import omega_hat, skew
-from ..linalg import det_small, solve_small
+from ..geometry import skew
 from ..vehicles.base import VehicleModel
+from . import kernel
 from .gains import Gains
-
-#: Complex-step size. The first-order term is all a complex step uses, so any
-#: tiny h gives alpha-dot to round-off; 1e-30 keeps h^2 terms below 1e-60.
-_H = 1e-30
 
 
 @dataclass
 class LawOutput:
     """Everything one evaluation of the law computes (for logging and tests).
 
-    V3 (9), its predicted derivative (11) and sigma_min(B) are computed on
-    first access: the runner needs them only at log times.
+    The internals are views into one packed vector; V3 (9), its predicted
+    derivative (11) and sigma_min(B) are computed on access, since the runner
+    needs them only at log times.
     """
 
     u: np.ndarray
     """The stacked input [u1, u2]."""
-    e: np.ndarray
-    z1: np.ndarray
-    phi: np.ndarray
-    z2: np.ndarray
-    alpha: np.ndarray
-    alpha_dot: np.ndarray
-    B: np.ndarray
+    info: np.ndarray
     law: "AguiarHespanha"
+
+    def _part(self, name):
+        a, b = self.law._slices[name]
+        return self.info[a:b]
+
+    e = property(lambda self: self._part("e"), doc="e = R'(p - p_d)")
+    z1 = property(lambda self: self._part("z1"), doc="z1 of (6)")
+    phi = property(lambda self: self._part("phi"), doc="phi = z1 - delta")
+    z2 = property(lambda self: self._part("z2"), doc="z2 = w_act - alpha_w")
+    alpha = property(lambda self: self._part("alpha"), doc="alpha of Step 3")
+    alpha_dot = property(lambda self: self._part("alpha_dot"), doc="d(alpha)/dt along the flow")
+
+    @property
+    def error(self) -> float:
+        """|p - p_d| = |e|."""
+        return float(self._part("error")[0])
+
+    @property
+    def B(self) -> np.ndarray:
+        return self._part("B").reshape(self.law._B_shape)
 
     @property
     def u1(self) -> float:
@@ -77,14 +88,12 @@ class LawOutput:
     @property
     def V3(self) -> float:
         """V3 = 1/2 e'e + 1/2 phi' M^2 phi + c/2 z2' J_a z2, eq. (9) with the z2 weight c."""
-        law, Mphi = self.law, self.law.M @ self.phi
-        return float(0.5 * (self.e @ self.e + Mphi @ Mphi + law.gains.z2_weight * self.z2 @ law.Ja @ self.z2))
+        return self.law.V3(self.e, self.phi, self.z2)
 
     @property
     def V3_dot(self) -> float:
         """dV3/dt = -k_e e'M^-1 e + e'delta - phi'K_phi phi - z2'K_z2 z2, eq. (11)."""
-        g, e, phi, z2 = self.law.gains, self.e, self.phi, self.z2
-        return float(-g.ke * e @ self.law.Minv @ e + e @ g.delta - phi @ g.K_phi @ phi - z2 @ g.K_z2 @ z2)
+        return self.law.V3_dot(self.e, self.phi, self.z2)
 
     @property
     def sigma_min_B(self) -> float:
@@ -115,7 +124,6 @@ class AguiarHespanha:
         n, nw = vehicle.dim, vehicle.nw
         act = list(vehicle.actuated)
         unact = [i for i in range(nw) if i not in act]
-        self._act, self._unact = act, unact
         self.M, self.Minv = vehicle.M, np.linalg.inv(vehicle.M)
         self.J, self.Jinv = vehicle.J, np.linalg.inv(vehicle.J)
         self.Ja = vehicle.J[np.ix_(act, act)]
@@ -124,88 +132,80 @@ class AguiarHespanha:
             raise ConfigError("vehicle", "u2 must drive the actuated angular axes one-to-one")
         if unact and np.abs(self.Jinv[unact] @ vehicle.G2).max() > 1e-12:
             raise ConfigError("vehicle", "u2 accelerates an unactuated axis; the law needs J^-1 G2 zero there")
-        self._Pinv = np.linalg.inv(P)
         self.rank_tol = rank_tol
         ke = gains.ke
+        na = len(act)
         # Constant pieces, fused once. With z1 = v - a + k_e M^-1 e substituted,
         # -h - M^-1 e - M^-1 K_phi phi = -f_v1 + M R'p_d'' - k_e z1 + (k_e^2 - 1) M^-1 e - M^-1 K_phi phi.
-        self._keMinv = ke * self.Minv
-        self._Ce = (ke * ke - 1.0) * self.Minv
-        self._MKphi = self.Minv @ gains.K_phi
         self._Smd = skew(self.M @ gains.delta)
-        # S(M a) - M S(a) vanishes identically when M is a multiple of I.
-        self._gamma_kin = not np.allclose(self.M, self.M[0, 0] * np.eye(n), rtol=0, atol=0)
-        self._Jainv_c = np.linalg.inv(self.Ja) / gains.z2_weight
-        self._B_cols = [0] + [1 + i for i in range(len(act))]
+        self._args = [
+            kernel.KINDS[vehicle.name], vehicle.prm, self.M, self.Minv, ke * self.Minv,
+            (ke * ke - 1.0) * self.Minv, self.Minv @ gains.K_phi, self._Smd, gains.delta, float(ke),
+            vehicle.g1.astype(float), np.array(act, dtype=np.int64), np.array(unact, dtype=np.int64),
+            # S(M a) - M S(a) vanishes identically when M is a multiple of I.
+            not np.array_equal(self.M, self.M[0, 0] * np.eye(n)),
+            self.J, self.Jinv, np.linalg.inv(self.Ja) / gains.z2_weight, gains.K_z2, np.linalg.inv(P), rank_tol,
+        ]
+        self._C, self._I = kernel.pack(*self._args)
+        sizes = {"e": n, "z1": n, "phi": n, "z2": na, "alpha": 1 + na, "alpha_dot": 1 + na, "B": n * (1 + na),
+                 **{name: 1 for name in kernel.TAIL}}
+        self._slices, k = {}, 0
+        for name, size in sizes.items():
+            self._slices[name] = (k, k + size)
+            k += size
+        self._B_shape = (n, 1 + na)
+        self._rank_at = self._slices["rank"][0]
 
-    # --- the pieces of Section 3 ---------------------------------------------------------------
+    def reproduce_printed_b_sign(self) -> "AguiarHespanha":
+        """Use Section 5's printed sign of delta's term in B, -S(M delta), in place of the derived one.
 
-    def _alpha(self, ref, p, R, v, w):
-        """e, z1, phi, B, alpha at one state; complex-safe for the complex step."""
-        veh, M = self.vehicle, self.M
-        Rt = R.T
-        e = Rt @ (p - ref[0])
-        a = Rt @ ref[1]
-        z1 = v - a + self._keMinv @ e
-        phi = z1 - self.gains.delta
-        Bw = self._Smd + veh.f_v2(v, R)
-        if self._gamma_kin:
-            Bw = Bw + skew(M @ a) - M @ skew(a)
-        rhs = M @ (Rt @ ref[2]) - veh.f_v1(v, R) - self.gains.ke * z1 + self._Ce @ e - self._MKphi @ phi
-        if self._unact:
-            rhs = rhs - Bw[:, self._unact] @ w[self._unact]
-        B = np.empty((M.shape[0], 1 + len(self._act)), dtype=Bw.dtype)
-        B[:, 0] = veh.g1
-        B[:, 1:] = Bw[:, self._act]
-        try:
-            if B.shape[0] == B.shape[1]:
-                alpha = solve_small(B, rhs)
-            else:  # more inputs than dimensions: the minimum-norm alpha of Section 3
-                alpha = B.T @ solve_small(B @ B.T, rhs)
-        except np.linalg.LinAlgError:
-            self._check_rank(B.real)
-            raise
-        return e, z1, phi, B, alpha
-
-    def _flow(self, R, v, w, u1):
-        """The model's (p', R', v', w_unact') at the current state and input u1 (1)-(2).
-
-        u2 is not needed: alpha does not depend on w_act, and u2 does not
-        move w_unact (checked in __init__).
+        The printed sign is an erratum (docs/paper-notes.md, H1); this exists so the regression
+        tests can show what it does. Returns self.
         """
-        veh = self.vehicle
-        wdot_unact = (self.Jinv @ veh.torque_drift(v, w, R))[self._unact] if self._unact else None
-        return R @ v, R @ omega_hat(w), veh.v_dot(v, w, R, u1), wdot_unact
+        self._args[7] = -self._Smd
+        self._C, self._I = kernel.pack(*self._args)
+        return self
+
+    # --- Lyapunov function ---------------------------------------------------------------------
+
+    def V3(self, e, phi, z2) -> float:
+        Mphi = self.M @ phi
+        return float(0.5 * (e @ e + Mphi @ Mphi + self.gains.z2_weight * z2 @ self.Ja @ z2))
+
+    def V3_dot(self, e, phi, z2) -> float:
+        g = self.gains
+        return float(-g.ke * e @ self.Minv @ e + e @ g.delta - phi @ g.K_phi @ phi - z2 @ g.K_z2 @ z2)
+
+    # --- evaluation ----------------------------------------------------------------------------
 
     def _check_rank(self, B):
-        sv = np.linalg.svd(B, compute_uv=False)
-        if sv[-1] <= self.rank_tol * max(sv[0], 1.0):
+        sv = np.linalg.svd(B, compute_uv=False) if np.isfinite(B).all() else np.array([np.nan])
+        if not np.isfinite(sv).all() or sv[-1] <= self.rank_tol * max(sv[0], 1.0):
             raise RankError(
                 f"controller.delta = {self.gains.delta.tolist()} makes B of eq. (3) singular "
                 f"(sigma_min = {sv[-1]:.3g}); Assumption 2 needs a delta that keeps B full rank"
             )
 
-    # --- public API ----------------------------------------------------------------------------
+    def alpha(self, ref, p, R, v, w) -> np.ndarray:
+        """alpha of Step 3 at one state (for tests and diagnostics)."""
+        return self(ref, p, R, v, w).alpha
 
     def check_assumption2(self, ref, p, R, v, w):
         """Raise RankError unless B (3) has full rank at this state."""
-        self._check_rank(self._alpha(ref, p, R, v, w)[3])
+        self(ref, p, R, v, w)
 
-    def alpha_dot_along(self, ref, p, R, v, w, u1):
-        """d(alpha)/dt along the model's flow with input u1, by a complex step.
+    def step(self, ref, p, R, v, w) -> tuple[np.ndarray, np.ndarray]:
+        """The runner's fast path: (u, info) as ``__call__`` computes them, without the wrapper.
 
-        alpha(x + i h x', t + i h) = alpha(x, t) + i h alpha-dot + O(h^2);
-        p_d at t + i h is expanded to first order with the reference's own
-        derivatives, which is all a complex step uses.
+        Raises
+        ------
+        RankError
+            If B is singular here.
         """
-        pdot, Rdot, vdot, wdot_u = self._flow(R, v, w, u1)
-        ref_c = ref[:3] + (1j * _H) * ref[1:4]
-        if self._unact:
-            w = w.astype(complex)
-            w[self._unact] += (1j * _H) * wdot_u
-        hi = 1j * _H
-        alpha_c = self._alpha(ref_c, p + hi * pdot, R + hi * Rdot, v + hi * vdot, w)[4]
-        return alpha_c.imag * (1.0 / _H)
+        u, info = kernel.law(self._C, self._I, ref, p, R, v, w)
+        if not info[self._rank_at] > self.rank_tol:  # |det B| against the scale of B, before paying for an SVD
+            self._check_rank(LawOutput(u, info, self).B)
+        return u, info
 
     def __call__(self, ref, p, R, v, w) -> LawOutput:
         """Evaluate u1 (8) and u2 (10) at one state.
@@ -222,18 +222,4 @@ class AguiarHespanha:
         RankError
             If B is singular here (Assumption 2 fails for this delta).
         """
-        g = self.gains
-        e, z1, phi, B, alpha = self._alpha(ref, p, R, v, w)
-        if B.shape[0] == B.shape[1] and abs(det_small(B)) <= self.rank_tol * max(np.abs(B).max(), 1.0) ** B.shape[0]:
-            self._check_rank(B)
-        u1 = alpha[0]
-        alpha_dot = self.alpha_dot_along(ref, p, R, v, w, u1)
-
-        act = self._act
-        z2 = w[act] - alpha[1:]
-        # (10) for the actuated rows: c J_a z2' = -(Bb' M phi + K_z2 z2).
-        wdot_act = alpha_dot[1:] - self._Jainv_c @ (B[:, 1:].T @ (self.M @ phi) + g.K_z2 @ z2)
-        u = np.empty(1 + len(act))
-        u[0] = u1
-        u[1:] = self._Pinv @ (wdot_act - (self.Jinv @ self.vehicle.torque_drift(v, w, R))[act])
-        return LawOutput(u, e, z1, phi, z2, alpha, alpha_dot, B, self)
+        return LawOutput(*self.step(ref, p, R, v, w), self)

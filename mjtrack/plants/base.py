@@ -2,14 +2,25 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
+from .._jit import njit
 from ..errors import ConfigError
 from ..geometry import rot2
+
+
+@njit
+def planar_read(qpos, qvel):
+    """(p, R, v, w) from the planar layout's (qpos, qvel); compiled, for the hot loop too."""
+    c, s = np.cos(qpos[2]), np.sin(qpos[2])
+    R = np.empty((2, 2))
+    R[0, 0], R[0, 1], R[1, 0], R[1, 1] = c, -s, s, c
+    v = np.empty(2)
+    v[0], v[1] = c * qvel[0] + s * qvel[1], -s * qvel[0] + c * qvel[1]
+    return qpos[:2].copy(), R, v, qvel[2:3].copy()
 
 
 @dataclass
@@ -36,7 +47,17 @@ class Plant(Protocol):
 
     def step(self, ctrl: np.ndarray) -> None: ...
 
-    def state(self) -> State: ...
+    def state(self) -> State:
+        """The current state, as fresh arrays."""
+        ...
+
+    def generalized(self) -> tuple[np.ndarray, np.ndarray]:
+        """(qpos, qvel) now, possibly as views the plant reuses: valid until the next ``step``."""
+        ...
+
+    def ctrl_buffer(self) -> np.ndarray:
+        """An array that ``step`` applies when it is passed back (lets the hot loop write in place)."""
+        ...
 
 
 class PlanarLayout:
@@ -58,12 +79,14 @@ class PlanarLayout:
         R = rot2(theta)
         return np.array([p[0], p[1], theta]), np.concatenate((R @ v, w))
 
+    #: Index of this layout in the compiled hot loop (mjtrack.hotloop).
+    kind = 0
+
     @staticmethod
     def from_generalized(t, qpos, qvel) -> State:
-        c, s = math.cos(qpos[2]), math.sin(qpos[2])
-        R = np.array([[c, -s], [s, c]])
-        v = np.array([c * qvel[0] + s * qvel[1], -s * qvel[0] + c * qvel[1]])
-        return State(t, qpos[:2].copy(), R, v, qvel[2:3].copy(), qpos.copy())
+        qpos, qvel = np.asarray(qpos, dtype=float), np.asarray(qvel, dtype=float)
+        p, R, v, w = planar_read(qpos, qvel)
+        return State(t, p, R, v, w, qpos.copy())
 
     @staticmethod
     def qpos_dot(qpos, R, v, w):

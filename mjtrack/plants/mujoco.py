@@ -45,6 +45,8 @@ class MujocoPlant:
             mjmodel.actuator_ctrllimited[:] = 0
         self.data = mujoco.MjData(mjmodel)
         self.dt = timestep
+        # Views into MjData's own memory, made once: each attribute access builds a new array object.
+        self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
         # The scene's optional "reference" mocap body shows p_d(t); it adds no degrees of freedom.
         bid = mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_BODY, "reference")
         self._mocap = mjmodel.body_mocapid[bid] if bid >= 0 else -1
@@ -57,12 +59,19 @@ class MujocoPlant:
         mujoco.mj_forward(self.model, self.data)
 
     def step(self, ctrl):
-        self.data.ctrl[:] = ctrl
+        if ctrl is not self._ctrl:
+            self._ctrl[:] = ctrl
         mujoco.mj_step(self.model, self.data)
 
     def state(self) -> State:
         d = self.data
         return self.layout.from_generalized(d.time, d.qpos, d.qvel)
+
+    def generalized(self):
+        return self._qpos, self._qvel
+
+    def ctrl_buffer(self):
+        return self._ctrl
 
     def set_marker(self, position: np.ndarray) -> None:
         """Move the scene's ``reference`` mocap body to p_d (visual only)."""

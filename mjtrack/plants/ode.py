@@ -66,5 +66,12 @@ class OdePlant:
         st = self.layout.from_generalized(self.t, qpos, np.zeros(nq))
         return State(self.t, st.p, st.R, v.copy(), w.copy(), qpos.copy())
 
+    def generalized(self):
+        st = self.state()
+        return st.qpos, np.concatenate((st.R @ st.v, st.w))
+
+    def ctrl_buffer(self):
+        return np.zeros(self.vehicle.actuators.A.shape[0])
+
     def set_marker(self, position) -> None:
         """No scene to draw in."""

@@ -20,7 +20,6 @@ import mujoco
 import numpy as np
 
 from ..errors import ConfigError
-from ..geometry import moment_cross, omega_cross
 
 
 @dataclass(frozen=True)
@@ -84,17 +83,32 @@ class VehicleModel:
     #: Scenario keys under ``[controller.model]`` that scale the controller's copy.
     MISMATCH_KEYS: tuple[str, ...] = ()
 
+    #: The parameter vector the compiled force functions read.
+    prm: np.ndarray
+
+    # Subclasses set these to numba-compiled functions (mjtrack._jit.njit) so that the law's
+    # kernel and Python callers share one implementation; both accept complex v and w.
+    @staticmethod
+    def forces_v(prm, v, R):
+        """(f_v1(v, R), f_v2(v, R)): force terms independent of w and the (n, n_w) matrix linear in w."""
+        raise NotImplementedError
+
+    @staticmethod
+    def forces_w(prm, v, w, R):
+        """f_w(v, w, R): the remaining torques, body frame."""
+        raise NotImplementedError
+
     def f_v1(self, v, R):
         """Force terms independent of w (Assumption 1), body frame."""
-        raise NotImplementedError
+        return self.forces_v(self.prm, v, R)[0]
 
     def f_v2(self, v, R):
         """The (n, n_w) matrix of force terms linear in w (Assumption 1)."""
-        raise NotImplementedError
+        return self.forces_v(self.prm, v, R)[1]
 
     def f_w(self, v, w, R):
         """Remaining torques, body frame."""
-        raise NotImplementedError
+        return self.forces_w(self.prm, v, w, R)
 
     def perturbed(self, **scales: float) -> "VehicleModel":
         """A copy whose parameters are scaled, e.g. ``perturbed(mass_scale=1.2)``."""
@@ -104,16 +118,19 @@ class VehicleModel:
     def nw(self) -> int:
         return self.J.shape[0]
 
-    # --- equations of motion (2), in one place for the law's flow and the ODE plant ----------
+    # --- equations of motion (2): the law's compiled copy serves the ODE plant too -----------
 
     def v_dot(self, v, w, R, u1):
         """dv/dt from (2a)."""
-        Minv = self._inv("M")
-        return Minv @ (-omega_cross(w, self.M @ v) + self.f_v1(v, R) + self.f_v2(v, R) @ w + self.g1 * u1)
+        from ..control import kernel  # the kernel imports the vehicles' compiled forces
+
+        return kernel.v_dot(kernel.KINDS[self.name], self.prm, self.M, self._inv("M"), self.g1, v, w, R, float(u1))
 
     def torque_drift(self, v, w, R):
         """-S(v) M v - S(w) J w + f_w: the right side of (2b) without G2 u2."""
-        return -moment_cross(v, self.M @ v) - moment_cross(w, self.J @ w) + self.f_w(v, w, R)
+        from ..control import kernel
+
+        return kernel.torque_drift(kernel.KINDS[self.name], self.prm, self.M, self.J, v, w, R)
 
     def w_dot(self, v, w, R, u2):
         """dw/dt from (2b)."""

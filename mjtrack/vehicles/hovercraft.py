@@ -14,9 +14,26 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from .._jit import njit
 from ..errors import ConfigError
 from .base import (ActuatorMap, VehicleModel, actuator_map, actuator_wrenches, mass_matrix,
                    reference_configuration, scaled)
+
+
+#: Layout of the parameter vector the compiled forces read.
+PARAMS = ("m", "J", "d_v", "d_w")
+
+
+@njit
+def forces_v(prm, v, R):
+    """(f_v1, f_v2) = (-d_v v, 0): viscous friction, nothing linear in w (Assumption 1)."""
+    return -prm[2] * v, np.zeros((2, 1), dtype=v.dtype)
+
+
+@njit
+def forces_w(prm, v, w, R):
+    """f_w = -d_w w: rotational friction."""
+    return -prm[3] * w
 
 
 class Hovercraft(VehicleModel):
@@ -45,22 +62,15 @@ class Hovercraft(VehicleModel):
         self.G2 = np.eye(1)
         self.actuated = (0,)
         self.actuators = actuators
-        self._dv, self._dw = float(d_v), float(d_w)
-        self._fv2 = np.zeros((2, 1))
+        self.prm = np.array([self.params[k] for k in PARAMS])
 
     @property
     def lever_arm(self) -> float:
         """l, half the torque-per-thrust difference of the two fans (m)."""
         return float(self.actuators.A[1, 0] - self.actuators.A[1, 1]) / 2.0
 
-    def f_v1(self, v, R):
-        return -self._dv * v
-
-    def f_v2(self, v, R):
-        return self._fv2
-
-    def f_w(self, v, w, R):
-        return -self._dw * w
+    forces_v = staticmethod(forces_v)
+    forces_w = staticmethod(forces_w)
 
     def perturbed(self, **scales):
         p = scaled(self.params, scales, self._SCALES)

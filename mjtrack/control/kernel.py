@@ -1,0 +1,182 @@
+"""The compiled body of the Section 3 law (the notation is explained in ``law.py``).
+
+Everything here is numba-compiled and cached on disk (``mjtrack._jit``). One
+evaluation computes e, z1, phi, B and alpha, then alpha-dot by a complex step
+along the model's flow, then u1 (8) and u2 (10). The vehicle's forces are
+reached through ``vehicle_forces``: compiled code cannot call a Python
+method, and a function passed as an argument costs ~15 us per call in
+dispatch, so each vehicle of the class registers its compiled force
+functions here under an integer kind.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._jit import njit
+from ..geometry import moment_cross, omega_cross, omega_hat, skew
+from ..linalg import det_small, mm, mtv, mv, solve_small
+from ..vehicles import hovercraft as _hovercraft
+
+#: Vehicle name -> kind used by the compiled dispatch below. A new vehicle adds one entry and one branch.
+KINDS = {"hovercraft": 0}
+
+#: Complex-step size: only the first-order term is used, so any tiny h is exact to round-off.
+H = 1e-30
+
+
+@njit
+def vehicle_forces(kind, prm, v, w, R):
+    """(f_v1, f_v2, f_w) of the registered vehicle ``kind``."""
+    if kind == 0:
+        fv1, fv2 = _hovercraft.forces_v(prm, v, R)
+        return fv1, fv2, _hovercraft.forces_w(prm, v, w, R)
+    raise ValueError("unknown vehicle kind")
+
+
+@njit
+def _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, ref, p, R, v, w):
+    """e, z1, phi, B and alpha at one state (Steps 1-3); real or complex."""
+    e = mtv(R, p - ref[0])
+    a = mtv(R, ref[1])
+    z1 = v - a + mv(keMinv, e)
+    phi = z1 - delta
+    fv1, fv2, _ = vehicle_forces(kind, prm, v, w, R)
+    Bw = Smd + fv2
+    if gamma_kin:  # S(M a) - M S(a), zero whenever M is a multiple of I
+        Bw = Bw + skew(mv(M, a)) - mm(M, skew(a))
+    # -h - M^-1 e - M^-1 K_phi phi, with h = f_v1 - M R'p_d'' + k_e z1 - k_e^2 M^-1 e (N1).
+    rhs = mv(M, mtv(R, ref[2])) - fv1 - ke * z1 + mv(Ce, e) - mv(MKphi, phi)
+    for j in unact:  # unactuated angular rates stay states: their column of B moves into h
+        rhs = rhs - Bw[:, j] * w[j]
+    n, na = M.shape[0], act.shape[0]
+    B = np.full((n, 1 + na), Bw[0, 0] * 0.0)
+    B[:, 0] = g1
+    for c in range(na):
+        B[:, 1 + c] = Bw[:, act[c]]
+    if n == 1 + na:
+        d = det_small(B)
+        alpha = solve_small(B, rhs) if d != 0 else np.full(1 + na, np.nan + rhs[0] * 0.0)
+    else:  # more inputs than dimensions: the minimum-norm alpha of Section 3
+        BBt = mm(B, B.T.copy())
+        d = det_small(BBt)
+        alpha = mtv(B, solve_small(BBt, rhs)) if d != 0 else np.full(1 + na, np.nan + rhs[0] * 0.0)
+    return e, z1, phi, B, alpha, d
+
+
+@njit
+def torque_drift(kind, prm, M, J, v, w, R):
+    """-S(v) M v - S(w) J w + f_w: the right side of (2b) without G2 u2 (N3)."""
+    _, _, fw = vehicle_forces(kind, prm, v, w, R)
+    return -moment_cross(v, mv(M, v)) - moment_cross(w, mv(J, w)) + fw
+
+
+@njit
+def v_dot(kind, prm, M, Minv, g1, v, w, R, u1):
+    """dv/dt from (2a)."""
+    fv1, fv2, _ = vehicle_forces(kind, prm, v, w, R)
+    return mv(Minv, -omega_cross(w, mv(M, v)) + fv1 + mv(fv2, w) + g1 * u1)
+
+
+def pack(kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
+         J, Jinv, Jainv_c, Kz2, Pinv, rank_tol):
+    """The law's constants as one float and one int array: numba's dispatch costs ~0.15 us per
+    argument, so two arrays beat nineteen. ``unpack`` is the inverse, inside compiled code."""
+    ints = np.array([kind, M.shape[0], J.shape[0], act.shape[0], Pinv.shape[0], int(gamma_kin), unact.shape[0],
+                     prm.shape[0], *act, *unact], dtype=np.int64)
+    floats = np.concatenate([np.ravel(x).astype(float) for x in
+                             (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, g1, [ke], J, Jinv, Jainv_c, Kz2, Pinv,
+                              [rank_tol])])
+    return floats, ints
+
+
+@njit
+def unpack(C, I):
+    kind, n, nw, na, m2, gamma_kin, nu, np_ = I[0], I[1], I[2], I[3], I[4], I[5] != 0, I[6], I[7]
+    act, unact = I[8: 8 + na], I[8 + na: 8 + na + nu]
+    k = 0
+    prm = C[k: k + np_]
+    k += np_
+    nn = n * n  # then M, M^-1, k_e M^-1, (k_e^2 - 1) M^-1, M^-1 K_phi
+    M = C[k: k + nn].reshape((n, n))
+    Minv = C[k + nn: k + 2 * nn].reshape((n, n))
+    keMinv = C[k + 2 * nn: k + 3 * nn].reshape((n, n))
+    Ce = C[k + 3 * nn: k + 4 * nn].reshape((n, n))
+    MKphi = C[k + 4 * nn: k + 5 * nn].reshape((n, n))
+    k += 5 * nn
+    Smd = C[k: k + n * nw].reshape((n, nw))
+    k += n * nw
+    delta, g1 = C[k: k + n], C[k + n: k + 2 * n]
+    k += 2 * n
+    ke = C[k]
+    k += 1
+    J, Jinv = C[k: k + nw * nw].reshape((nw, nw)), C[k + nw * nw: k + 2 * nw * nw].reshape((nw, nw))
+    k += 2 * nw * nw
+    Jainv_c, Kz2 = C[k: k + na * na].reshape((na, na)), C[k + na * na: k + 2 * na * na].reshape((na, na))
+    k += 2 * na * na
+    Pinv = C[k: k + m2 * na].reshape((m2, na))
+    rank_tol = C[k + m2 * na]
+    return (kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
+            J, Jinv, Jainv_c, Kz2, Pinv, rank_tol)
+
+
+#: Entries after the packed internals in ``info``.
+TAIL = ("rank", "error", "health")
+
+
+@njit
+def law(C, I, ref, p, R, v, w):
+    """u = [u1, u2] by (8) and (10), and the internals packed into one vector.
+
+    Returns
+    -------
+    u : ndarray (1 + m2,)
+    info : ndarray
+        e, z1, phi (n each), z2 (n_a), alpha, alpha-dot (1 + n_a each), B row-major, then
+        ``rank`` = |det B| / max(1, max |B_ij|)^(1 + n_a) (B B' when B is wide), ``error`` = |e|
+        = |p - p_d|, and ``health``, a sum that is finite iff u and e are.
+    """
+    (kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
+     J, Jinv, Jainv_c, Kz2, Pinv, rank_tol) = unpack(C, I)
+    e, z1, phi, B, alpha, d = _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
+                                     gamma_kin, ref, p, R, v, w)
+    u1 = alpha[0]
+
+    # alpha-dot along the flow (N7): alpha(x + i h x', t + i h) = alpha + i h alpha-dot + O(h^2),
+    # with p_d at t + i h expanded to first order by the reference's own derivatives.
+    hi = 1j * H
+    w_c = w + 0j
+    if unact.shape[0] > 0:
+        wdot = mv(Jinv, torque_drift(kind, prm, M, J, v, w, R))  # u2 does not reach w_unact (checked)
+        for j in unact:
+            w_c[j] += hi * wdot[j]
+    _, _, _, _, alpha_c, _ = _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
+                                    ref[:3] + hi * ref[1:4], p + hi * mv(R, v), R + hi * mm(R, omega_hat(w)),
+                                    v + hi * v_dot(kind, prm, M, Minv, g1, v, w, R, u1), w_c)
+    alpha_dot = alpha_c.imag / H
+
+    na = act.shape[0]
+    z2 = np.empty(na)
+    for c in range(na):
+        z2[c] = w[act[c]] - alpha[1 + c]
+    # (10) on the actuated rows: c J_a z2' = -(Bb' M phi + K_z2 z2) (N5).
+    wdot_act = alpha_dot[1:] - mv(Jainv_c, mtv(B[:, 1:].copy(), mv(M, phi)) + mv(Kz2, z2))
+    drift = mv(Jinv, torque_drift(kind, prm, M, J, v, w, R))
+    for c in range(na):
+        wdot_act[c] -= drift[act[c]]
+    u2 = mv(Pinv, wdot_act)
+
+    u = np.empty(1 + u2.shape[0])
+    u[0] = u1
+    u[1:] = u2
+    n = M.shape[0]
+    info = np.empty(3 * n + na + 2 * (1 + na) + B.size + len(TAIL))
+    k = 0
+    for part in (e, z1, phi, z2, alpha, alpha_dot, B.ravel()):
+        info[k: k + part.shape[0]] = part
+        k += part.shape[0]
+    scale = max(1.0, np.abs(B).max())
+    info[k] = abs(d) / scale ** B.shape[1]
+    info[k + 1] = np.sqrt(e @ e)
+    info[k + 2] = u.sum() + info[k + 1]
+    return u, info
