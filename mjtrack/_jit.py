@@ -19,3 +19,13 @@ if JIT:
 else:
     def njit(fn):
         return fn
+
+
+def cache_is_cold() -> bool:
+    """True when the law's compiled code is not cached yet (the first run compiles it, ~1 min)."""
+    if not JIT:
+        return False
+    from pathlib import Path
+
+    cache = Path(__file__).resolve().parent / "control" / "__pycache__"
+    return not any(cache.glob("kernel.law-*.nbi"))

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import scenario as scenario_mod
+from ._jit import cache_is_cold
 from .errors import ConfigError, MjtrackError
 from .outputs.figures import write_figures
 from .outputs.summary import read_log, summarize, write_log, write_summary
@@ -128,6 +129,8 @@ def _scenario_path(arg: str) -> Path:
 
 def cmd_run(args) -> int:
     raw = scenario_mod.load(_scenario_path(args.scenario), args.overrides)
+    if cache_is_cold() and not args.quiet:
+        print("mjtrack: compiling the control law with numba (first run only, about a minute)...", file=sys.stderr)
     setup = scenario_mod.build(raw)
     out: Path = args.out
     if out.exists() and not args.force:
