@@ -93,16 +93,26 @@ def rot2(theta):
     return np.array([[c, -s], [s, c]])
 
 
+@njit
 def quat_to_rot(q):
     """Rotation matrix from a unit quaternion [w, x, y, z] (MuJoCo's order)."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return R
+
+
+@njit
+def quat_dot(q, w):
+    """dq/dt = 1/2 q (0, w) for a body-frame angular velocity w (eq. 1b in quaternions)."""
+    out = np.empty(4)
+    out[0] = 0.5 * (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2])
+    out[1] = 0.5 * (q[0] * w[0] + q[2] * w[2] - q[3] * w[1])
+    out[2] = 0.5 * (q[0] * w[1] + q[3] * w[0] - q[1] * w[2])
+    out[3] = 0.5 * (q[0] * w[2] + q[1] * w[1] - q[2] * w[0])
+    return out
 
 
 def rot_to_quat(R):

@@ -13,7 +13,7 @@ import numpy as np
 from ._jit import njit
 from .control import kernel
 from .linalg import mv
-from .plants.base import planar_read
+from .plants.base import planar_read, spatial_read
 
 
 @njit
@@ -25,6 +25,8 @@ def control_step(C, I, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
     """
     if layout == 0:
         p, R, v, w = planar_read(qpos, qvel)
+    elif layout == 1:
+        p, R, v, w = spatial_read(qpos, qvel)
     else:
         raise ValueError("unknown layout")
     u, info = kernel.law(C, I, ref, p, R, v, w)

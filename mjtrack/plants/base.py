@@ -9,7 +9,7 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import ConfigError
-from ..geometry import rot2
+from ..geometry import quat_dot, quat_to_rot, rot2, rot_to_quat
 
 
 @njit
@@ -93,8 +93,44 @@ class PlanarLayout:
         return np.concatenate((R @ v, w))
 
 
+@njit
+def spatial_read(qpos, qvel):
+    """(p, R, v, w) from a free joint's (qpos, qvel); MuJoCo's free-joint linear velocity is in the
+    world frame and its angular velocity in the body frame."""
+    q = qpos[3:7] / np.sqrt(qpos[3] ** 2 + qpos[4] ** 2 + qpos[5] ** 2 + qpos[6] ** 2)
+    R = quat_to_rot(q)
+    v = np.empty(3)
+    for i in range(3):
+        v[i] = R[0, i] * qvel[0] + R[1, i] * qvel[1] + R[2, i] * qvel[2]
+    return qpos[:3].copy(), R, v, qvel[3:6].copy()
+
+
+class SpatialLayout:
+    """A free joint: qpos = (p, quaternion [w, x, y, z]), qvel = (p' in the world frame, w in the body frame)."""
+
+    dim = 3
+    kind = 1
+
+    @staticmethod
+    def to_generalized(p, R, v, w):
+        """(qpos, qvel) from position, rotation matrix, body velocity and body angular velocity."""
+        return np.concatenate((p, rot_to_quat(R))), np.concatenate((R @ v, w))
+
+    @staticmethod
+    def from_generalized(t, qpos, qvel) -> State:
+        qpos, qvel = np.asarray(qpos, dtype=float), np.asarray(qvel, dtype=float)
+        p, R, v, w = spatial_read(qpos, qvel)
+        return State(t, p, R, v, w, qpos.copy())
+
+    @staticmethod
+    def qpos_dot(qpos, R, v, w):
+        return np.concatenate((R @ v, quat_dot(qpos[3:7], w)))
+
+
 def layout_for(dim: int):
     """The coordinate layout for an n-dimensional vehicle."""
     if dim == 2:
         return PlanarLayout
-    raise ConfigError("vehicle", f"no plant layout for {dim}-D vehicles yet")
+    if dim == 3:
+        return SpatialLayout
+    raise ConfigError("vehicle", f"no plant layout for {dim}-D vehicles")

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 
 from ..errors import ConfigError
+from .added_mass import AddedMassCompletion
 from .base import State
 
 INTEGRATORS = {
@@ -31,11 +32,15 @@ class MujocoPlant:
         One of ``INTEGRATORS``.
     actuator_limits : bool
         Keep the MJCF's ``ctrlrange``; False removes it (the paper's unsaturated case).
+    added_mass : {"complete", "native", None}
+        For a vehicle in a fluid: "complete" adds the added-mass inertia MuJoCo leaves out
+        (``plants/added_mass.py``), "native" runs MuJoCo as shipped. None: no fluid body.
     """
 
     kind = "mujoco"
 
-    def __init__(self, mjmodel: mujoco.MjModel, layout, timestep: float, integrator: str, actuator_limits: bool):
+    def __init__(self, mjmodel: mujoco.MjModel, layout, timestep: float, integrator: str, actuator_limits: bool,
+                 added_mass: str | None = None):
         if integrator not in INTEGRATORS:
             raise ConfigError("physics.integrator", f"expected one of {', '.join(INTEGRATORS)}, got {integrator!r}")
         self.model, self.layout = mjmodel, layout
@@ -45,6 +50,14 @@ class MujocoPlant:
             mjmodel.actuator_ctrllimited[:] = 0
         self.data = mujoco.MjData(mjmodel)
         self.dt = timestep
+        self.completion = None
+        if added_mass not in (None, "complete", "native"):
+            raise ConfigError("physics.added_mass", f'expected "complete" or "native", got {added_mass!r}')
+        if added_mass == "complete":
+            free = [j for j in range(mjmodel.njnt) if mjmodel.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+            if len(free) != 1:
+                raise ConfigError("physics.added_mass", '"complete" needs exactly one free body')
+            self.completion = AddedMassCompletion(mjmodel, self.data, int(mjmodel.jnt_bodyid[free[0]]))
         # Views into MjData's own memory, made once: each attribute access builds a new array object.
         self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
         # The scene's optional "reference" mocap body shows p_d(t); it adds no degrees of freedom.
@@ -56,12 +69,20 @@ class MujocoPlant:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = qpos
         self.data.qvel[:] = qvel
-        mujoco.mj_forward(self.model, self.data)
+        if self.completion is None:
+            mujoco.mj_forward(self.model, self.data)
+        else:
+            with self.completion.installed():
+                mujoco.mj_forward(self.model, self.data)
 
     def step(self, ctrl):
         if ctrl is not self._ctrl:
             self._ctrl[:] = ctrl
-        mujoco.mj_step(self.model, self.data)
+        if self.completion is None:
+            mujoco.mj_step(self.model, self.data)
+        else:
+            with self.completion.installed():
+                mujoco.mj_step(self.model, self.data)
 
     def state(self) -> State:
         d = self.data

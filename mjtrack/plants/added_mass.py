@@ -1,0 +1,134 @@
+"""The added-mass completion: the inertia MuJoCo's ellipsoid fluid model leaves out.
+
+MuJoCo computes an ellipsoid's virtual (added) masses and inertias
+(``geom_fluid[6:12]``, not yet multiplied by the density) and applies the
+velocity-dependent added-mass forces, but not the acceleration-dependent ones:
+``engine_passive.c`` calls ``mj_addedMassForces`` with NULL accelerations,
+"disabled due to dependency on qacc". An AUV in native MuJoCo therefore has the
+wrong inertia. For one free body whose origin is its centre of mass, with the
+hull ellipsoid centred there and aligned with the body, Kirchhoff's equations
+
+    (m I + M_A) v'   = (M v) × w + f,      (J + J_A) w' = (J w) × w + (M v) × v + tau
+
+are restored exactly by two additions, made inside every ``mj_forward``
+(after the mass matrix is built, before accelerations are solved for):
+
+* ``blockdiag(R M_A R', J_A)`` added to the free joint's block of the sparse
+  mass matrix ``d.M``, then ``mj_factorM``: MuJoCo's free-joint translation is
+  in world axes and its rotation in body axes;
+* the force ``R M_A (w × v_b)`` in ``qfrc_applied``: the world-frame
+  acceleration is R (v_b' + w × v_b), so the block above also adds
+  M_A (w × v_b), which must be given back.
+
+The hook is MuJoCo's control callback, which runs inside ``mj_forward``, so it
+serves every integrator, RK4 included (``mj_step2`` alone would run Euler).
+That callback is process-global, and MuJoCo's compiler runs ``mj_forward`` too
+(a model loaded while a Python callback is set fails to compile), so the
+completion installs it only around the plant's own ``mj_step``/``mj_forward``
+(``with completion.installed(): ...``) and removes it straight after.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+import mujoco
+import numpy as np
+
+from .._jit import njit
+from ..errors import ConfigError
+
+@njit
+def _complete(Mcsr, index, xmat, qvel, dof, MA, JA, qfrc_applied):
+    R = xmat.reshape((3, 3))
+    v_b = np.empty(3)
+    for i in range(3):
+        v_b[i] = R[0, i] * qvel[dof] + R[1, i] * qvel[dof + 1] + R[2, i] * qvel[dof + 2]
+    w = qvel[dof + 3: dof + 6]
+    for i in range(3):
+        for j in range(i + 1):  # the sparse matrix stores the lower triangle
+            Mcsr[index[i, j]] += R[i, 0] * MA[0] * R[j, 0] + R[i, 1] * MA[1] * R[j, 1] + R[i, 2] * MA[2] * R[j, 2]
+        Mcsr[index[3 + i, 3 + i]] += JA[i]
+    # M_A (w x v_b), back in world axes.
+    c = np.empty(3)
+    c[0] = MA[0] * (w[1] * v_b[2] - w[2] * v_b[1])
+    c[1] = MA[1] * (w[2] * v_b[0] - w[0] * v_b[2])
+    c[2] = MA[2] * (w[0] * v_b[1] - w[1] * v_b[0])
+    for i in range(3):
+        qfrc_applied[dof + i] = R[i, 0] * c[0] + R[i, 1] * c[1] + R[i, 2] * c[2]
+
+
+class AddedMassCompletion:
+    """Adds the missing added-mass inertia of one free ellipsoid body to a MuJoCo simulation.
+
+    Parameters
+    ----------
+    model, data : mujoco.MjModel, mujoco.MjData
+    body : int
+        The free body carrying the hull ellipsoid.
+
+    Raises
+    ------
+    ConfigError
+        When the body layout is one the exact completion does not cover.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, body: int):
+        geom = self.check_layout(model, body)
+        jnt = model.body_jntadr[body]
+        self.dof = int(model.jnt_dofadr[jnt])
+        self.body = body
+        rho = model.opt.density
+        self.M_A = rho * model.geom_fluid[geom, 6:9].copy()
+        self.J_A = rho * model.geom_fluid[geom, 9:12].copy()
+        # Where each (row, col) of the free joint's 6x6 block sits in the sparse d.M.
+        self.index = np.full((6, 6), -1, dtype=np.int64)
+        for r in range(6):
+            row = self.dof + r
+            adr, nnz = model.M_rowadr[row], model.M_rownnz[row]
+            for k in range(nnz):
+                col = model.M_colind[adr + k] - self.dof
+                if 0 <= col <= r:
+                    self.index[r, col] = adr + k
+        if (self.index[np.tril_indices(6)] < 0).any():
+            raise ConfigError("physics.added_mass", "the free body's mass-matrix block is not stored densely")
+        self._views = (data.M, data.xmat[body], data.qvel, data.qfrc_applied)
+        self._callback = self.apply
+
+    @staticmethod
+    def check_layout(model: mujoco.MjModel, body: int) -> int:
+        """The hull geom's id, or ConfigError if the completion cannot be exact for this body."""
+        key = "physics.added_mass"
+        if model.body_jntnum[body] != 1 or model.jnt_type[model.body_jntadr[body]] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ConfigError(key, '"complete" needs the hull on a body with one free joint (use "native" otherwise)')
+        if model.body_simple[body]:
+            raise ConfigError(key, '"complete" needs a non-simple body (add a child body, as the buoyancy body does)')
+        fluid = [g for g in range(model.ngeom)
+                 if model.geom_fluid[g, 0] > 0 and model.body_rootid[model.geom_bodyid[g]] == body]
+        if len(fluid) != 1 or model.geom_bodyid[fluid[0]] != body:
+            raise ConfigError(key, '"complete" needs exactly one fluid ellipsoid, on the free body itself')
+        g = fluid[0]
+        if np.abs(model.geom_pos[g]).max() > 1e-12 or np.abs(model.geom_quat[g] - [1, 0, 0, 0]).max() > 1e-12:
+            raise ConfigError(key, '"complete" needs the fluid ellipsoid centred on the body origin and aligned with it')
+        if np.abs(model.body_ipos[body]).max() > 1e-9:
+            raise ConfigError(key, '"complete" needs the body origin at its centre of mass')
+        for b in range(model.nbody):
+            if b != body and model.body_rootid[b] == body and model.body_mass[b] >= 1e-15 and \
+                    np.abs(model.body_pos[b]).max() > 0:
+                raise ConfigError(key, '"complete" needs the centre of mass at the body origin; a child body adds mass off it')
+        return g
+
+    def apply(self, m, d) -> None:
+        """Add the missing terms to the mass matrix and forces of the MjData this completion was made for."""
+        Mcsr, xmat, qvel, qfrc = self._views
+        _complete(Mcsr, self.index, xmat, qvel, self.dof, self.M_A, self.J_A, qfrc)
+        mujoco.mj_factorM(m, d)
+
+    @contextmanager
+    def installed(self):
+        """MuJoCo's control callback set to this completion, for the duration of the block."""
+        mujoco.set_mjcb_control(self._callback)
+        try:
+            yield
+        finally:
+            mujoco.set_mjcb_control(None)
