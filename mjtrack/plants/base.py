@@ -60,7 +60,19 @@ class Plant(Protocol):
         ...
 
 
-class PlanarLayout:
+class Layout:
+    """Where the paper's (p, R, v, w) sit in MuJoCo's qpos and qvel; subclasses give the compiled reader."""
+
+    read = None  # (qpos, qvel) -> (p, R, v, w), numba-compiled
+
+    @classmethod
+    def from_generalized(cls, t, qpos, qvel) -> State:
+        qpos, qvel = np.asarray(qpos, dtype=float), np.asarray(qvel, dtype=float)
+        p, R, v, w = cls.read(qpos, qvel)
+        return State(t, p, R, v, w, qpos.copy())
+
+
+class PlanarLayout(Layout):
     """qpos = (x, y, theta), qvel = (x', y', theta'): slides along world axes, then yaw.
 
     The slides move in world axes, so qvel[:2] = R v (1a) and qvel[2] = w.
@@ -81,12 +93,7 @@ class PlanarLayout:
 
     #: Index of this layout in the compiled hot loop (mjtrack.hotloop).
     kind = 0
-
-    @staticmethod
-    def from_generalized(t, qpos, qvel) -> State:
-        qpos, qvel = np.asarray(qpos, dtype=float), np.asarray(qvel, dtype=float)
-        p, R, v, w = planar_read(qpos, qvel)
-        return State(t, p, R, v, w, qpos.copy())
+    read = staticmethod(planar_read)
 
     @staticmethod
     def qpos_dot(qpos, R, v, w):
@@ -105,22 +112,17 @@ def spatial_read(qpos, qvel):
     return qpos[:3].copy(), R, v, qvel[3:6].copy()
 
 
-class SpatialLayout:
+class SpatialLayout(Layout):
     """A free joint: qpos = (p, quaternion [w, x, y, z]), qvel = (p' in the world frame, w in the body frame)."""
 
     dim = 3
     kind = 1
+    read = staticmethod(spatial_read)
 
     @staticmethod
     def to_generalized(p, R, v, w):
         """(qpos, qvel) from position, rotation matrix, body velocity and body angular velocity."""
         return np.concatenate((p, rot_to_quat(R))), np.concatenate((R @ v, w))
-
-    @staticmethod
-    def from_generalized(t, qpos, qvel) -> State:
-        qpos, qvel = np.asarray(qpos, dtype=float), np.asarray(qvel, dtype=float)
-        p, R, v, w = spatial_read(qpos, qvel)
-        return State(t, p, R, v, w, qpos.copy())
 
     @staticmethod
     def qpos_dot(qpos, R, v, w):
