@@ -5,13 +5,40 @@ plain numpy-style Python compiled by numba, cached on disk, in nopython mode
 and without fastmath, so results stay IEEE-exact and repeatable. Setting
 MJTRACK_NO_JIT=1 runs the same source as ordinary Python (slow, for debugging
 and for checking the compiled code against the interpreter).
+
+numba's cache checks only the source file of the function it caches, not of
+the functions it calls and inlines, so a change to the law would leave the
+runner's cached step stale. The cache therefore lives in a directory named
+after a hash of every mjtrack source file and the numba version.
 """
 
+import hashlib
 import os
+from pathlib import Path
 
 JIT = os.environ.get("MJTRACK_NO_JIT") != "1"
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def _cache_dir() -> Path:
+    h = hashlib.sha256()
+    for f in sorted(_PACKAGE.rglob("*.py")):
+        h.update(f.relative_to(_PACKAGE).as_posix().encode())
+        h.update(f.read_bytes())
+    try:
+        from importlib.metadata import version
+
+        h.update(version("numba").encode())
+    except Exception:
+        pass
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    return base / "mjtrack" / f"numba-{h.hexdigest()[:16]}"
+
+
+CACHE_DIR = _cache_dir()
 
 if JIT:
+    os.environ.setdefault("NUMBA_CACHE_DIR", str(CACHE_DIR))
     from numba import njit as _njit
 
     def njit(fn):
@@ -25,7 +52,5 @@ def cache_is_cold() -> bool:
     """True when the law's compiled code is not cached yet (the first run compiles it, ~1 min)."""
     if not JIT:
         return False
-    from pathlib import Path
-
-    cache = Path(__file__).resolve().parent / "control" / "__pycache__"
-    return not any(cache.glob("kernel.law-*.nbi"))
+    cache = Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))
+    return not any(cache.rglob("kernel.law-*.nbi"))

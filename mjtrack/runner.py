@@ -25,7 +25,8 @@ def make_plant(setup: Setup, kind: str) -> Plant:
     """The plant of ``kind`` ("mujoco" or "ode") for a validated scenario."""
     layout = layout_for(setup.vehicle.model.dim)
     if kind == "mujoco":
-        return MujocoPlant(setup.vehicle.mjmodel, layout, setup.timestep, setup.integrator, setup.actuator_limits)
+        return MujocoPlant(setup.vehicle.mjmodel, layout, setup.timestep, setup.integrator, setup.actuator_limits,
+                           setup.added_mass)
     if kind == "ode":
         return OdePlant(setup.vehicle.model, layout, setup.timestep)
     raise ValueError(f"plant must be one of {PLANTS}")

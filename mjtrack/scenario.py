@@ -48,9 +48,11 @@ _TYPES = {
 #: section -> key -> type; a section of None is a top-level key. "reference" is checked by its type.
 SCHEMA: dict[str | None, dict[str, str]] = {
     None: {"name": _STR, "description": _STR, "vehicle": _STR, "duration": _NUM},
-    "physics": {"timestep": _NUM, "integrator": _STR, "actuator_limits": _BOOL},
+    "physics": {"timestep": _NUM, "integrator": _STR, "actuator_limits": _BOOL, "added_mass": _STR},
+    "environment": {"current": _LIST},
     "controller": {"type": _STR, "rate": _NUM, "ke": _NUM, "K_phi": _NUM_OR_LIST, "K_z2": _NUM_OR_LIST,
-                   "delta": _LIST, "z2_weight": _NUM, "synthesis": _TABLE, "model": _TABLE, "commands": _LIST},
+                   "delta": _LIST, "z2_weight": _NUM, "h_form": _STR, "synthesis": _TABLE, "model": _TABLE,
+                   "commands": _LIST},
     "reference": {},
     "initial": {"position": _LIST, "yaw": _NUM, "euler": _LIST, "quaternion": _LIST, "velocity": _LIST,
                 "angular_velocity": _NUM_OR_LIST},
@@ -160,6 +162,8 @@ class Setup:
     gains: Gains | None
     commands: np.ndarray | None
     law: AguiarHespanha | None
+    added_mass: str | None
+    """"complete" or "native" for a vehicle in a fluid, None otherwise."""
 
 
 def _every(key: str, rate: float | None, dt: float) -> int:
@@ -179,6 +183,9 @@ def _gains(ctl: dict, veh) -> Gains:
         raise ConfigError("controller.delta", "is required for the aguiar-hespanha controller")
     delta = vector("controller.delta", ctl["delta"], n)
     c = positive("controller.z2_weight", ctl.get("z2_weight", 1.0))
+    h_form = ctl.get("h_form", "section3")
+    if h_form not in ("section3", "section5"):
+        raise ConfigError("controller.h_form", f'expected "section3" or "section5", got {h_form!r}')
     if "synthesis" in ctl:
         clash = [k for k in ("ke", "K_phi", "K_z2") if k in ctl]
         if clash:
@@ -191,13 +198,14 @@ def _gains(ctl: dict, veh) -> Gains:
             if k not in syn:
                 raise ConfigError(f"controller.synthesis.{k}", "is required")
         Ja = veh.J[np.ix_(veh.actuated, veh.actuated)]
-        return synthesize(positive("controller.synthesis.epsilon", syn["epsilon"]),
-                          positive("controller.synthesis.rate", syn["rate"]), delta, veh.M, Ja, c)
+        g = synthesize(positive("controller.synthesis.epsilon", syn["epsilon"]),
+                       positive("controller.synthesis.rate", syn["rate"]), delta, veh.M, Ja, c)
+        return Gains(g.ke, g.K_phi, g.K_z2, g.delta, g.z2_weight, h_form)
     for k in ("ke", "K_phi", "K_z2"):
         if k not in ctl:
             raise ConfigError(f"controller.{k}", "is required (or give [controller.synthesis])")
     return Gains(ke=positive("controller.ke", ctl["ke"]), K_phi=spd_matrix("controller.K_phi", ctl["K_phi"], n),
-                 K_z2=spd_matrix("controller.K_z2", ctl["K_z2"], m), delta=delta, z2_weight=c)
+                 K_z2=spd_matrix("controller.K_z2", ctl["K_z2"], m), delta=delta, z2_weight=c, h_form=h_form)
 
 
 def _initial(ini: dict, veh) -> tuple[np.ndarray, np.ndarray]:
@@ -251,7 +259,7 @@ def build(raw: dict) -> Setup:
             raise ConfigError(f"controller.{extra[0]}", "applies to the open-loop controller only")
         gains = _gains(ctl, model)
     else:
-        extra = sorted(set(ctl) & {"ke", "K_phi", "K_z2", "delta", "z2_weight", "synthesis", "model"})
+        extra = sorted(set(ctl) & {"ke", "K_phi", "K_z2", "delta", "z2_weight", "h_form", "synthesis", "model"})
         if extra:
             raise ConfigError(f"controller.{extra[0]}", "applies to the aguiar-hespanha controller only")
         if "commands" not in ctl:
@@ -261,12 +269,16 @@ def build(raw: dict) -> Setup:
     qpos0, qvel0 = _initial(raw["initial"], veh.model)
     law = None
     if gains is not None:
+        grid = np.linspace(0.0, duration, max(2, min(100001, int(duration / dt) + 1)))
+        model.check_delta(gains.delta, float(np.linalg.norm(reference.table(grid)[:, 1], axis=1).max()))
         law = AguiarHespanha(model, gains)
         start = layout_for(model.dim).from_generalized(0.0, qpos0, qvel0)
         try:
             law.check_assumption2(reference(0.0), start.p, start.R, start.v, start.w)
         except RankError as exc:
-            raise ConfigError("controller.delta", str(exc).removeprefix("controller.delta = ")) from None
+            raise ConfigError("controller.delta", f"at the initial state, {exc}") from None
+    added_mass = _added_mass(phys, veh)
+    _environment(raw.get("environment", {}), veh)
     out = raw.get("output", {})
     limits = raw.get("limits", {})
     integrator = phys.get("integrator", INTEGRATOR_NAMES[int(veh.mjmodel.opt.integrator)])
@@ -280,5 +292,28 @@ def build(raw: dict) -> Setup:
         log_every=_every("output.log_rate", out.get("log_rate", 50.0), dt),
         qpos0=qpos0, qvel0=qvel0,
         max_position_error=positive("limits.max_position_error", limits.get("max_position_error", 100.0)),
-        gains=gains, commands=commands, law=law,
+        gains=gains, commands=commands, law=law, added_mass=added_mass,
     )
+
+
+def _in_fluid(veh) -> bool:
+    return bool((veh.mjmodel.geom_fluid[:, 0] > 0).any())
+
+
+def _added_mass(phys: dict, veh) -> str | None:
+    if not _in_fluid(veh):
+        if "added_mass" in phys:
+            raise ConfigError("physics.added_mass", f"applies only to vehicles in a fluid; {veh.name} has none")
+        return None
+    mode = phys.get("added_mass", "complete")
+    if mode not in ("complete", "native"):
+        raise ConfigError("physics.added_mass", f'expected "complete" or "native", got {mode!r}')
+    return mode
+
+
+def _environment(env: dict, veh) -> None:
+    """An ocean current is MuJoCo's opt.wind: the fluid's velocity, unknown to the controller."""
+    if "current" in env:
+        if not _in_fluid(veh):
+            raise ConfigError("environment.current", f"applies only to vehicles in a fluid; {veh.name} has none")
+        veh.mjmodel.opt.wind[:] = vector("environment.current", env["current"], 3)

@@ -57,8 +57,8 @@
 
   <actuator>
     <!-- tau_u along body x, tau_q about body y, tau_r about body z; roll is not actuated. -->
-    <motor name="surge" class="auv" site="thrust" gear="1 0 0 0 0 0" ctrlrange="-2500 2500"/>
-    <motor name="pitch" class="auv" site="thrust" gear="0 0 0 0 1 0" ctrlrange="-5000 5000"/>
-    <motor name="yaw" class="auv" site="thrust" gear="0 0 0 0 0 1" ctrlrange="-5000 5000"/>
+    <motor name="surge" class="auv" site="thrust" gear="1 0 0 0 0 0" ctrlrange="-5000 5000"/>
+    <motor name="pitch" class="auv" site="thrust" gear="0 0 0 0 1 0" ctrlrange="-20000 20000"/>
+    <motor name="yaw" class="auv" site="thrust" gear="0 0 0 0 0 1" ctrlrange="-20000 20000"/>
   </actuator>
 </mujoco>

@@ -13,7 +13,7 @@ from numpy.testing import assert_allclose
 from mjtrack.control.gains import Gains, synthesize
 from mjtrack.control.law import AguiarHespanha
 from mjtrack.geometry import skew
-from mjtrack.plants.base import PlanarLayout
+from mjtrack.plants.base import PlanarLayout, layout_for
 from mjtrack.plants.ode import OdePlant
 
 from conftest import build, simulate
@@ -21,19 +21,41 @@ from conftest import build, simulate
 H = 1e-4  # central-difference step: truncation ~h^2 |x'''| / 6, about 1e-9 of the signals here
 
 
-@pytest.fixture(scope="module")
-def trajectory():
-    setup = build("hovercraft_unicycle", "duration=12", "output.log_rate=10")
-    result = simulate("hovercraft_unicycle", "duration=12", "output.log_rate=10")
-    rows = [i for i, t in enumerate(result.column("t")) if t in (0.5, 2.0, 4.0, 7.0, 11.0)]
+#: (scenario, overrides, sample times): the paper's Example 1, and the AUV with roll unactuated,
+#: Section 5's form of h and the z2 weight, sampled through its transient and at steady state.
+CASES = {
+    "hovercraft": ("hovercraft_unicycle", ("duration=12", "output.log_rate=10"), (0.5, 2.0, 4.0, 7.0, 11.0)),
+    "auv": ("auv_helix", ("duration=30", "output.log_rate=10"), (0.5, 2.0, 5.0, 12.0, 29.0)),
+}
+
+
+def _sample(name):
+    scenario_name, overrides, times = CASES[name]
+    setup = build(scenario_name, *overrides)
+    result = simulate(scenario_name, *overrides)
+    layout = layout_for(setup.vehicle.model.dim)
+    dim = setup.vehicle.model.dim
+    nq = sum(c.startswith("qpos_") for c in result.columns)
+    rows = [i for i, t in enumerate(result.column("t")) if round(t, 9) in times]
     states = []
     for i in rows:
-        qpos = np.array([result.column(f"qpos_{j}")[i] for j in range(3)])
-        v = np.array([result.column("u")[i], result.column("v")[i]])
-        w = np.array([result.column("r")[i]])
-        states.append((result.column("t")[i], *PlanarLayout.to_generalized(qpos[:2], qpos[2:], v, w)))
-    assert len(states) == 5
+        qpos = np.array([result.column(f"qpos_{j}")[i] for j in range(nq)])
+        v = np.array([result.column(c)[i] for c in ("u", "v", "w")[:dim]])
+        w = np.array([result.column(c)[i] for c in (("r",) if dim == 2 else ("p", "q", "r"))])
+        R = layout.from_generalized(0.0, qpos, np.zeros(6)).R
+        states.append((result.column("t")[i], qpos, np.concatenate((R @ v, w))))
+    assert len(states) == len(times)
     return setup, states
+
+
+@pytest.fixture(scope="module", params=list(CASES))
+def trajectory(request):
+    return _sample(request.param)
+
+
+@pytest.fixture(scope="module")
+def hover_trajectory():
+    return _sample("hovercraft")
 
 
 def _neighbours(setup, law, t, qpos, qvel, du=None):
@@ -41,13 +63,14 @@ def _neighbours(setup, law, t, qpos, qvel, du=None):
 
     ``du(out)``, if given, is added to the input before it is held.
     """
-    st = PlanarLayout.from_generalized(t, qpos, qvel)
+    layout = layout_for(setup.vehicle.model.dim)
+    st = layout.from_generalized(t, qpos, qvel)
     out = law(setup.reference(t), st.p, st.R, st.v, st.w)
     u = out.u if du is None else out.u + du(out)
     ctrl = setup.vehicle.model.actuators.commands(u)
     around = []
     for step in (-H, H):
-        plant = OdePlant(setup.vehicle.model, PlanarLayout, step, rtol=1e-13, atol=1e-15)
+        plant = OdePlant(setup.vehicle.model, layout, step, rtol=1e-13, atol=1e-15)
         plant.reset(qpos, qvel)
         plant.step(ctrl)
         s = plant.state()
@@ -97,8 +120,8 @@ def test_V3_derivative_is_eq_11(trajectory):
         assert abs(fd - out.V3_dot) < 1e-6 * abs(out.V3_dot) + 1e-9, (t, fd, out.V3_dot)
 
 
-def test_V3_identity_holds_for_any_z2_weight(trajectory):
-    setup, states = trajectory
+def test_V3_identity_holds_for_any_z2_weight(hover_trajectory):
+    setup, states = hover_trajectory
     g = setup.gains
     law = AguiarHespanha(setup.vehicle.model, Gains(g.ke, g.K_phi, g.K_z2, g.delta, z2_weight=7.5))
     for t, qpos, qvel in states[:3]:
@@ -108,9 +131,9 @@ def test_V3_identity_holds_for_any_z2_weight(trajectory):
         assert abs(fd - out.V3_dot) < 1e-6 * abs(out.V3_dot) + 1e-9
 
 
-def test_printed_sign_of_delta_in_B_breaks_eq_7(trajectory):
+def test_printed_sign_of_delta_in_B_breaks_eq_7(hover_trajectory):
     # Section 5.1 prints B = [[1, -m d2], [0, m d1]]; the derivation gives [[1, m d2], [0, -m d1]].
-    setup, states = trajectory
+    setup, states = hover_trajectory
     printed = AguiarHespanha(setup.vehicle.model, setup.gains).reproduce_printed_b_sign()
     m, d = setup.vehicle.model.params["m"], setup.gains.delta
     st0 = PlanarLayout.from_generalized(*states[0])
@@ -125,11 +148,11 @@ def test_printed_sign_of_delta_in_B_breaks_eq_7(trajectory):
     assert worst > 0.1  # tens of percent off, against < 1e-6 with the derived sign
 
 
-def test_section_5_1_u2_is_a_valid_variant_with_extra_damping(trajectory):
+def test_section_5_1_u2_is_a_valid_variant_with_extra_damping(hover_trajectory):
     # Section 5.1 prints u2 = -Bb'M phi + d_w alpha_2 + J alpha_2' - k_z2 z2, i.e. (10) with
     # d_w alpha_2 in place of -f_w = d_w w; since w = alpha_2 + z2 that removes d_w z2 from u2, and
     # its printed V3' = (11) - d_w z2^2 follows (paper-notes N4).
-    setup, states = trajectory
+    setup, states = hover_trajectory
     d_w = setup.vehicle.model.params["d_w"]
     distinguished = 0
     for t, qpos, qvel in states:
@@ -154,8 +177,8 @@ def test_alpha_dot_matches_a_central_difference_along_the_flow(trajectory):
         assert_allclose(out.alpha_dot, fd, rtol=1e-6, atol=1e-9 * np.abs(fd).max())
 
 
-def test_u1_is_alpha_1_and_z2_is_w_minus_alpha_w(trajectory):
-    setup, states = trajectory
+def test_u1_is_alpha_1_and_z2_is_w_minus_alpha_w(hover_trajectory):
+    setup, states = hover_trajectory
     st = PlanarLayout.from_generalized(*states[2])
     out = setup.law(setup.reference(states[2][0]), st.p, st.R, st.v, st.w)
     assert out.u1 == out.alpha[0]  # (8)
@@ -186,14 +209,14 @@ def setup_vehicle(m, J):
     return Hovercraft(m, J, 4.5, 0.41, ActuatorMap(np.array([[1.0, 1.0], [0.123, -0.123]]), ("s", "p")))
 
 
-def test_compiled_law_matches_the_same_source_run_as_python(trajectory):
+def test_compiled_law_matches_the_same_source_run_as_python(hover_trajectory):
     # One source, two executions: numba's compiled kernel and the interpreter (MJTRACK_NO_JIT=1).
     import json
     import os
     import subprocess
     import sys
 
-    setup, states = trajectory
+    setup, states = hover_trajectory
     t, qpos, qvel = states[1]
     st = PlanarLayout.from_generalized(t, qpos, qvel)
     compiled = setup.law(setup.reference(t), st.p, st.R, st.v, st.w)

@@ -26,6 +26,9 @@ class Gains:
         The constant of Assumption 2 (m/s, the units of z1).
     z2_weight : float
         c > 0 in V3 = V2 + c/2 z2' J z2 (c = 1 is the paper's (9)).
+    h_form : {"section3", "section5"}
+        Section 3 puts all of f_v1 in h; Section 5 keeps -D(v) phi out of h, where it adds
+        -phi' M D(v) phi to V3' (paper-notes H2).
     """
 
     ke: float
@@ -33,6 +36,7 @@ class Gains:
     K_z2: np.ndarray
     delta: np.ndarray
     z2_weight: float = 1.0
+    h_form: str = "section3"
 
     def check_dims(self, n: int, m: int) -> None:
         """Raise ConfigError unless the shapes fit an n-D vehicle with m actuated angular axes."""

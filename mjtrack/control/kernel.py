@@ -16,10 +16,11 @@ import numpy as np
 from .._jit import njit
 from ..geometry import moment_cross, omega_cross, omega_hat, skew
 from ..linalg import det_small, mm, mtv, mv, solve_small
+from ..vehicles import auv as _auv
 from ..vehicles import hovercraft as _hovercraft
 
 #: Vehicle name -> kind used by the compiled dispatch below. A new vehicle adds one entry and one branch.
-KINDS = {"hovercraft": 0}
+KINDS = {"hovercraft": 0, "auv": 1}
 
 #: Complex-step size: only the first-order term is used, so any tiny h is exact to round-off.
 H = 1e-30
@@ -31,11 +32,24 @@ def vehicle_forces(kind, prm, v, w, R):
     if kind == 0:
         fv1, fv2 = _hovercraft.forces_v(prm, v, R)
         return fv1, fv2, _hovercraft.forces_w(prm, v, w, R)
+    if kind == 1:
+        fv1, fv2 = _auv.forces_v(prm, v, R)
+        return fv1, fv2, _auv.forces_w(prm, v, w, R)
     raise ValueError("unknown vehicle kind")
 
 
 @njit
-def _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, ref, p, R, v, w):
+def vehicle_damping(kind, prm, v):
+    """D(v) of the registered vehicle ``kind`` (Section 5's form of h)."""
+    if kind == 0:
+        return _hovercraft.damping(prm, v)
+    if kind == 1:
+        return _auv.damping(prm, v)
+    raise ValueError("unknown vehicle kind")
+
+
+@njit
+def _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split, ref, p, R, v, w):
     """e, z1, phi, B and alpha at one state (Steps 1-3); real or complex."""
     e = mtv(R, p - ref[0])
     a = mtv(R, ref[1])
@@ -49,6 +63,8 @@ def _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamm
     rhs = mv(M, mtv(R, ref[2])) - fv1 - ke * z1 + mv(Ce, e) - mv(MKphi, phi)
     for j in unact:  # unactuated angular rates stay states: their column of B moves into h
         rhs = rhs - Bw[:, j] * w[j]
+    if split:  # Section 5's h keeps -D(v) phi out of h: it stays in V2' as -phi' M D phi (paper-notes H2)
+        rhs = rhs - mv(vehicle_damping(kind, prm, v), phi)
     n, na = M.shape[0], act.shape[0]
     B = np.full((n, 1 + na), Bw[0, 0] * 0.0)
     B[:, 0] = g1
@@ -78,12 +94,12 @@ def v_dot(kind, prm, M, Minv, g1, v, w, R, u1):
     return mv(Minv, -omega_cross(w, mv(M, v)) + fv1 + mv(fv2, w) + g1 * u1)
 
 
-def pack(kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
+def pack(kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
          J, Jinv, Jainv_c, Kz2, Pinv, rank_tol):
     """The law's constants as one float and one int array: numba's dispatch costs ~0.15 us per
     argument, so two arrays beat nineteen. ``unpack`` is the inverse, inside compiled code."""
     ints = np.array([kind, M.shape[0], J.shape[0], act.shape[0], Pinv.shape[0], int(gamma_kin), unact.shape[0],
-                     prm.shape[0], *act, *unact], dtype=np.int64)
+                     prm.shape[0], int(split), *act, *unact], dtype=np.int64)
     floats = np.concatenate([np.ravel(x).astype(float) for x in
                              (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, g1, [ke], J, Jinv, Jainv_c, Kz2, Pinv,
                               [rank_tol])])
@@ -93,7 +109,8 @@ def pack(kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, 
 @njit
 def unpack(C, I):
     kind, n, nw, na, m2, gamma_kin, nu, np_ = I[0], I[1], I[2], I[3], I[4], I[5] != 0, I[6], I[7]
-    act, unact = I[8: 8 + na], I[8 + na: 8 + na + nu]
+    split = I[8] != 0
+    act, unact = I[9: 9 + na], I[9 + na: 9 + na + nu]
     k = 0
     prm = C[k: k + np_]
     k += np_
@@ -116,12 +133,12 @@ def unpack(C, I):
     k += 2 * na * na
     Pinv = C[k: k + m2 * na].reshape((m2, na))
     rank_tol = C[k + m2 * na]
-    return (kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
+    return (kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
             J, Jinv, Jainv_c, Kz2, Pinv, rank_tol)
 
 
 #: Entries after the packed internals in ``info``.
-TAIL = ("rank", "error", "health")
+TAIL = ("rank", "error", "health", "phi_MD_phi")
 
 
 @njit
@@ -134,12 +151,13 @@ def law(C, I, ref, p, R, v, w):
     info : ndarray
         e, z1, phi (n each), z2 (n_a), alpha, alpha-dot (1 + n_a each), B row-major, then
         ``rank`` = |det B| / max(1, max |B_ij|)^(1 + n_a) (B B' when B is wide), ``error`` = |e|
-        = |p - p_d|, and ``health``, a sum that is finite iff u and e are.
+        = |p - p_d|, ``health``, a sum that is finite iff u and e are, and ``phi_MD_phi``, the
+        extra damping phi' M D(v) phi of Section 5's form (0 in Section 3's).
     """
-    (kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
+    (kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
      J, Jinv, Jainv_c, Kz2, Pinv, rank_tol) = unpack(C, I)
     e, z1, phi, B, alpha, d = _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
-                                     gamma_kin, ref, p, R, v, w)
+                                     gamma_kin, split, ref, p, R, v, w)
     u1 = alpha[0]
 
     # alpha-dot along the flow (N7): alpha(x + i h x', t + i h) = alpha + i h alpha-dot + O(h^2),
@@ -151,7 +169,7 @@ def law(C, I, ref, p, R, v, w):
         for j in unact:
             w_c[j] += hi * wdot[j]
     _, _, _, _, alpha_c, _ = _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
-                                    ref[:3] + hi * ref[1:4], p + hi * mv(R, v), R + hi * mm(R, omega_hat(w)),
+                                    split, ref[:3] + hi * ref[1:4], p + hi * mv(R, v), R + hi * mm(R, omega_hat(w)),
                                     v + hi * v_dot(kind, prm, M, Minv, g1, v, w, R, u1), w_c)
     alpha_dot = alpha_c.imag / H
 
@@ -179,4 +197,5 @@ def law(C, I, ref, p, R, v, w):
     info[k] = abs(d) / scale ** B.shape[1]
     info[k + 1] = np.sqrt(e @ e)
     info[k + 2] = u.sum() + info[k + 1]
+    info[k + 3] = mv(M, phi) @ mv(vehicle_damping(kind, prm, v), phi) if split else 0.0
     return u, info

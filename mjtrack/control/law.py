@@ -92,8 +92,9 @@ class LawOutput:
 
     @property
     def V3_dot(self) -> float:
-        """dV3/dt = -k_e e'M^-1 e + e'delta - phi'K_phi phi - z2'K_z2 z2, eq. (11)."""
-        return self.law.V3_dot(self.e, self.phi, self.z2)
+        """dV3/dt = -k_e e'M^-1 e + e'delta - phi'K_phi phi - z2'K_z2 z2, eq. (11),
+        less phi' M D(v) phi in Section 5's form of h."""
+        return self.law.V3_dot(self.e, self.phi, self.z2) - float(self._part("phi_MD_phi")[0])
 
     @property
     def sigma_min_B(self) -> float:
@@ -143,7 +144,7 @@ class AguiarHespanha:
             (ke * ke - 1.0) * self.Minv, self.Minv @ gains.K_phi, self._Smd, gains.delta, float(ke),
             vehicle.g1.astype(float), np.array(act, dtype=np.int64), np.array(unact, dtype=np.int64),
             # S(M a) - M S(a) vanishes identically when M is a multiple of I.
-            not np.array_equal(self.M, self.M[0, 0] * np.eye(n)),
+            not np.array_equal(self.M, self.M[0, 0] * np.eye(n)), gains.h_form == "section5",
             self.J, self.Jinv, np.linalg.inv(self.Ja) / gains.z2_weight, gains.K_z2, np.linalg.inv(P), rank_tol,
         ]
         self._C, self._I = kernel.pack(*self._args)
@@ -182,8 +183,8 @@ class AguiarHespanha:
         sv = np.linalg.svd(B, compute_uv=False) if np.isfinite(B).all() else np.array([np.nan])
         if not np.isfinite(sv).all() or sv[-1] <= self.rank_tol * max(sv[0], 1.0):
             raise RankError(
-                f"controller.delta = {self.gains.delta.tolist()} makes B of eq. (3) singular "
-                f"(sigma_min = {sv[-1]:.3g}); Assumption 2 needs a delta that keeps B full rank"
+                f"B of eq. (3) is singular here (sigma_min = {sv[-1]:.3g}): Assumption 2 fails for "
+                f"controller.delta = {self.gains.delta.tolist()}; choose a delta that keeps B full rank"
             )
 
     def alpha(self, ref, p, R, v, w) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The paper's figures, redrawn from a log: Figs. 1-2 (planar vehicles)."""
+"""The paper's figures, redrawn from a log: Figs. 1-2 (planar vehicles) and 3-4 (spatial)."""
 
 from __future__ import annotations
 
@@ -73,6 +73,45 @@ def figure2(log: Log, title: str):
     return fig
 
 
+def figure3(log: Log, title: str):
+    """Fig. 3: the vehicle's trajectory in 3-D space, with the reference."""
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(log["x_d"], log["y_d"], log["z_d"], "--", color="0.4", label="reference $p_d$")
+    ax.plot(log["x"], log["y"], log["z"], color="C0", label="vehicle $p$")
+    ax.scatter([log["x"][0]], [log["y"][0]], [log["z"][0]], color="C0", label="vehicle start")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m] (up)")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(f"Fig. 3 — {title}")
+    fig.tight_layout()
+    return fig
+
+
+def figure4(log: Log, title: str):
+    """Fig. 4: (a) e; (b) roll, pitch, yaw from R; (c) u, v, w; (d) p, q, r."""
+    t = log["t"]
+    fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
+    panels = [
+        ("(a) error e [m]", [("e_x", "$e_x$"), ("e_y", "$e_y$"), ("e_z", "$e_z$")], 1.0),
+        ("(b) Euler angles [deg]", [("roll", r"roll $\phi$"), ("pitch", r"pitch $\theta$"), ("yaw", r"yaw $\psi$")],
+         180.0 / np.pi),
+        ("(c) body velocity [m/s]", [("u", "u"), ("v", "v"), ("w", "w")], 1.0),
+        ("(d) body rates [rad/s]", [("p", "p"), ("q", "q"), ("r", "r")], 1.0),
+    ]
+    for ax, (label, series, scale) in zip(axes, panels):
+        for col, name in series:
+            ax.plot(t, log[col] * scale, label=name)
+        ax.set_ylabel(label, fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7, ncol=3)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title(f"Fig. 4 — {title}")
+    fig.tight_layout()
+    return fig
+
+
 def write_figures(directory: Path, columns: list[str], data: np.ndarray, title: str) -> list[Path]:
     """Draw the figures for this vehicle class into ``directory`` and return their paths."""
     log = Log(columns, data)
@@ -88,4 +127,5 @@ def write_figures(directory: Path, columns: list[str], data: np.ndarray, title: 
 
 
 #: The paper's figures for each vehicle dimension: (file name, drawing function).
-FIGURES = {2: (("figure1_xy.png", figure1), ("figure2_states.png", figure2))}
+FIGURES = {2: (("figure1_xy.png", figure1), ("figure2_states.png", figure2)),
+           3: (("figure3_trajectory.png", figure3), ("figure4_states.png", figure4))}

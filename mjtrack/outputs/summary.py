@@ -28,10 +28,14 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
         "body_velocity": [float(c(v)[last]) for v in ("u", "v", "w")[:dim]],
         "angular_velocity": [float(c(r)[last]) for r in (("r",) if dim == 2 else ("p", "q", "r"))],
     }
+    extra = {}
     if dim == 2:
         final["yaw"] = float(c("yaw")[last])
     else:
         final["euler_rpy"] = [float(c(a)[last]) for a in ("roll", "pitch", "yaw")]
+        # Roll is unactuated and outside V3 (paper-notes A5): report how far it swings in every run.
+        extra = {"max_abs_roll_deg": float(np.degrees(np.abs(c("roll")).max())),
+                 "max_abs_pitch_deg": float(np.degrees(np.abs(c("pitch")).max()))}
     sigma = c("sigma_min_B")
     return {
         "scenario": scenario,
@@ -49,6 +53,7 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
         "max_abs_u1": float(result.max_abs_u1),
         "max_abs_u2": float(result.max_abs_u2),
         "min_sigma_B": float(np.nanmin(sigma)) if np.isfinite(sigma).any() else None,
+        **extra,
     }
 
 

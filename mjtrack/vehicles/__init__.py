@@ -14,11 +14,12 @@ from pathlib import Path
 import mujoco
 
 from ..errors import ConfigError
+from .auv import Auv
 from .base import VehicleModel
 from .hovercraft import Hovercraft
 
 #: Nominal-model classes by the name an MJCF declares.
-VEHICLES: dict[str, type[VehicleModel]] = {"hovercraft": Hovercraft}
+VEHICLES: dict[str, type[VehicleModel]] = {"hovercraft": Hovercraft, "auv": Auv}
 
 #: The shipped MJCF files; override with MJTRACK_MODELS.
 MODELS_DIR = Path(os.environ.get("MJTRACK_MODELS", Path(__file__).resolve().parents[2] / "models"))

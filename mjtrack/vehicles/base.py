@@ -98,6 +98,14 @@ class VehicleModel:
         """f_w(v, w, R): the remaining torques, body frame."""
         raise NotImplementedError
 
+    @staticmethod
+    def damping(prm, v):
+        """D(v), n x n with M D(v) positive semidefinite, such that f_v1 = -D(v) v + the rest.
+
+        Used by Section 5's form of h, which keeps -D(v) phi out of h as extra damping.
+        """
+        raise NotImplementedError
+
     def f_v1(self, v, R):
         """Force terms independent of w (Assumption 1), body frame."""
         return self.forces_v(self.prm, v, R)[0]
@@ -109,6 +117,13 @@ class VehicleModel:
     def f_w(self, v, w, R):
         """Remaining torques, body frame."""
         return self.forces_w(self.prm, v, w, R)
+
+    def check_delta(self, delta: np.ndarray, speed_max: float) -> None:
+        """Raise ConfigError naming the bound when delta violates a sufficient condition for Assumption 2.
+
+        ``speed_max`` bounds |p_d'| over the run. The default knows no closed-form bound; the law still
+        checks the rank of B at the start and at every step.
+        """
 
     def perturbed(self, **scales: float) -> "VehicleModel":
         """A copy whose parameters are scaled, e.g. ``perturbed(mass_scale=1.2)``."""

@@ -36,6 +36,12 @@ def forces_w(prm, v, w, R):
     return -prm[3] * w
 
 
+@njit
+def damping(prm, v):
+    """D(v) with f_v1 = -D(v) v + ...: here D_v = d_v I (Section 5.1)."""
+    return prm[2] * np.eye(2) + v[0] * 0.0
+
+
 class Hovercraft(VehicleModel):
     """Planar vehicle on slides x, y and a yaw hinge, with two fans along body x.
 
@@ -71,6 +77,7 @@ class Hovercraft(VehicleModel):
 
     forces_v = staticmethod(forces_v)
     forces_w = staticmethod(forces_w)
+    damping = staticmethod(damping)
 
     def perturbed(self, **scales):
         p = scaled(self.params, scales, self._SCALES)

@@ -1,0 +1,213 @@
+"""The ellipsoid AUV of Section 5.2 as the paper's class (2), read from the compiled MJCF.
+
+Section 5.2 specialised from Section 3 (docs/paper-notes.md, A-notes), in MuJoCo's z-up frame:
+
+    M = m I + M_A,   J = J_RB + J_A             (M_A, J_A = rho * geom_fluid[6:12])
+    g1 = e1 (tau_u),  G2 = [e2, e3] (tau_q, tau_r);  roll is not actuated
+    f_v1(v, R) = Kutta lift + drag(v) + R'(0, 0, B - W)
+    f_v2(v, R) = -C_M rho V S(v)                 (Magnus lift, w x v, linear in w: Assumption 1)
+    f_w(v, w, R) = -drag_ang(w) w + S(r_B) R'(0, 0, B)
+
+The added-mass Coriolis and Munk terms are the class's own -S(w) M v and
+-S(v) M v - S(w) J w with the full M and J, so they are not in f.
+
+Hydrodynamics ``"mujoco"`` (the matched case) evaluates MuJoCo's own
+ellipsoid-model formulas (``mj_viscousForces`` in engine_passive.c), line for
+line, in complex-safe form: |x| is written sqrt(x.x) and MuJoCo's
+max(mjMINVAL, .) compares real parts, so the law's complex step passes through.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from .._jit import njit
+from ..errors import ConfigError
+from .base import VehicleModel, actuator_map, actuator_wrenches, mass_matrix, reference_configuration, scaled
+
+#: Layout of the parameter vector the compiled forces read.
+PARAMS = ("rho", "mu", "a", "b", "c", "C_blunt", "C_slender", "C_angular", "C_kutta", "C_magnus",
+          "W", "B", "r_Bx", "r_By", "r_Bz")
+MINVAL = 1e-15  # MuJoCo's mjMINVAL
+
+
+@njit
+def _floor(x):
+    """MuJoCo's max(mjMINVAL, x), comparing real parts so that complex steps pass through."""
+    return x if x.real > MINVAL else x * 0.0 + MINVAL
+
+
+@njit
+def _cross(a, b):
+    out = np.full(3, a[0] * b[0] * 0.0)
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    return out
+
+
+@njit
+def _drag_coefficient(prm, v):
+    """MuJoCo's linear-plus-quadratic drag coefficient: the force is -coef(v) v."""
+    rho, mu, a, b, c = prm[0], prm[1], prm[2], prm[3], prm[4]
+    Cb, Cs = prm[5], prm[6]
+    d_max, d_min = max(a, b, c), min(a, b, c)
+    d_mid = a + b + c - d_max - d_min
+    A_max = np.pi * d_max * d_mid
+    bc, ca, ab = b * c, c * a, a * b
+    proj_denom = bc ** 4 * v[0] ** 2 + ca ** 4 * v[1] ** 2 + ab ** 4 * v[2] ** 2
+    proj_num = (bc * v[0]) ** 2 + (ca * v[1]) ** 2 + (ab * v[2]) ** 2
+    A_proj = np.pi * np.sqrt(proj_denom / _floor(proj_num))
+    speed = np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+    return mu * 3.0 * np.pi * (2.0 / 3.0 * (a + b + c)) + rho * speed * (A_proj * Cb + Cs * (A_max - A_proj))
+
+
+@njit
+def damping(prm, v):
+    """D(v) = coef(v) I: MuJoCo's drag acts along -v (the Kutta lift, orthogonal to v, is not damping)."""
+    return _drag_coefficient(prm, v) * np.eye(3)
+
+
+@njit
+def forces_v(prm, v, R):
+    """(f_v1, f_v2): Kutta lift, linear-plus-quadratic drag and net weight; Magnus lift as a matrix on w."""
+    rho, mu, a, b, c = prm[0], prm[1], prm[2], prm[3], prm[4]
+    Ck, Cm = prm[8], prm[9]
+    W, B = prm[10], prm[11]
+    volume = 4.0 / 3.0 * np.pi * a * b * c
+    bc, ca, ab = b * c, c * a, a * b
+    proj_denom = bc ** 4 * v[0] ** 2 + ca ** 4 * v[1] ** 2 + ab ** 4 * v[2] ** 2
+    proj_num = (bc * v[0]) ** 2 + (ca * v[1]) ** 2 + (ab * v[2]) ** 2
+    A_proj = np.pi * np.sqrt(proj_denom / _floor(proj_num))
+    speed = np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+    norm = np.full(3, v[0] * 0.0)
+    norm[0], norm[1], norm[2] = bc ** 2 * v[0], ca ** 2 * v[1], ab ** 2 * v[2]
+    cos_alpha = proj_num / _floor(speed * proj_denom)
+    kutta = _cross(_cross(norm, v) * (Ck * rho * cos_alpha * A_proj), v)
+    fv1 = kutta - _drag_coefficient(prm, v) * v
+    # Net weight in body axes, z up: R'(0, 0, B - W).
+    fv1 = fv1 + (B - W) * R[2, :]
+    # Magnus: C_M rho V (w x v) = -C_M rho V S(v) w.
+    k = Cm * rho * volume
+    fv2 = np.full((3, 3), v[0] * 0.0)
+    fv2[0, 1], fv2[0, 2] = k * v[2], -k * v[1]
+    fv2[1, 0], fv2[1, 2] = -k * v[2], k * v[0]
+    fv2[2, 0], fv2[2, 1] = k * v[1], -k * v[0]
+    return fv1, fv2
+
+
+@njit
+def forces_w(prm, v, w, R):
+    """f_w: angular drag (MuJoCo's linear-plus-quadratic form) and the buoyancy restoring moment."""
+    rho, mu, a, b, c = prm[0], prm[1], prm[2], prm[3], prm[4]
+    Cs, Ca, B = prm[6], prm[7], prm[11]
+    size = np.array([a, b, c])
+    d_max, d_min = max(a, b, c), min(a, b, c)
+    d_mid = a + b + c - d_max - d_min
+    I_max = 8.0 / 15.0 * np.pi * d_mid * d_max ** 4
+    mom = np.full(3, w[0] * 0.0)
+    for i in range(3):
+        II = 8.0 / 15.0 * np.pi * size[i] * max(size[(i + 1) % 3], size[(i + 2) % 3]) ** 4
+        mom[i] = w[i] * (Ca * II + Cs * (I_max - II))
+    D = 2.0 / 3.0 * (a + b + c)
+    drag = mu * np.pi * D ** 3 + rho * np.sqrt(mom[0] ** 2 + mom[1] ** 2 + mom[2] ** 2)
+    up = R[2, :] * B  # R'(0, 0, B)
+    rB = prm[12:15]
+    return -drag * w + _cross(rB, up) + v[0] * 0.0
+
+
+class Auv(VehicleModel):
+    """Free-floating ellipsoid with surge force and pitch and yaw torques.
+
+    Parameters
+    ----------
+    m : float
+        Rigid-body mass (kg), buoyancy body included.
+    J_RB, M_A, J_A : ndarray (3,)
+        Principal rigid inertia, added masses and added inertias (body axes).
+    hydro : dict
+        rho, mu, semi-axes a, b, c and MuJoCo's five fluid coefficients.
+    W, B : float
+        Weight and buoyancy (N); r_B the centre of buoyancy in body axes (m).
+    actuators : ActuatorMap
+    """
+
+    name = "auv"
+    dim = 3
+    MISMATCH_KEYS = ("mass_scale", "inertia_scale", "added_mass_scale", "drag_scale", "buoyancy_scale")
+    _SCALES = {"mass_scale": ("m", "W"), "inertia_scale": ("J_RB",), "added_mass_scale": ("M_A", "J_A"),
+               "drag_scale": ("C_blunt", "C_slender", "C_angular", "C_kutta", "C_magnus", "mu"),
+               "buoyancy_scale": ("B",)}
+
+    def __init__(self, m, J_RB, M_A, J_A, hydro: dict, W, B, r_B, actuators):
+        self.params = {"m": float(m), "J_RB": np.asarray(J_RB, float), "M_A": np.asarray(M_A, float),
+                       "J_A": np.asarray(J_A, float), **{k: float(v) for k, v in hydro.items()},
+                       "W": float(W), "B": float(B), "r_B": np.asarray(r_B, float)}
+        p = self.params
+        self.M = np.diag(p["m"] + p["M_A"])
+        self.J = np.diag(p["J_RB"] + p["J_A"])
+        self.g1 = np.array([1.0, 0.0, 0.0])
+        self.G2 = np.eye(3)[:, 1:]
+        self.actuated = (1, 2)
+        self.actuators = actuators
+        self.prm = np.array([p[k] for k in PARAMS[:12]] + list(p["r_B"]))
+
+    forces_v = staticmethod(forces_v)
+    forces_w = staticmethod(forces_w)
+    damping = staticmethod(damping)
+
+    def check_delta(self, delta, speed_max):
+        """Section 5.2's bound, with its absolute values restored (paper-notes A2):
+        m11 |delta1| > |a1| max(|m11 - m22|, |m11 - m33|), with |a1| <= |p_d'|."""
+        m11, m22, m33 = np.diag(self.M)
+        need = speed_max * max(abs(m11 - m22), abs(m11 - m33))
+        if not m11 * abs(delta[0]) > need:
+            raise ConfigError("controller.delta", f"violates the rank bound m11 |delta1| > max|p_d'| max(|m11 - m22|, "
+                                                  f"|m11 - m33|): {m11 * abs(delta[0]):.4g} <= {need:.4g} kg m/s; "
+                                                  f"|delta1| must exceed {need / m11:.4g} m/s")
+
+    def perturbed(self, **scales):
+        p = scaled(self.params, scales, self._SCALES)
+        hydro = {k: p[k] for k in PARAMS[:10]}
+        return Auv(p["m"], p["J_RB"], p["M_A"], p["J_A"], hydro, p["W"], p["B"], p["r_B"], self.actuators)
+
+    @classmethod
+    def from_mujoco(cls, model: mujoco.MjModel) -> "Auv":
+        """Read mass, inertia, added mass, hydrodynamics and buoyancy from a compiled AUV model."""
+        free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+        if model.njnt != 1 or len(free) != 1 or model.nv != 6:
+            raise ConfigError("vehicle", "an AUV needs exactly one free joint")
+        body = int(model.jnt_bodyid[free[0]])
+        data = reference_configuration(model)
+        Mq = mass_matrix(model, data)
+        if np.abs(Mq[:3, 3:]).max() > 1e-9 * Mq[0, 0] or not np.allclose(Mq[:3, :3], Mq[0, 0] * np.eye(3)):
+            raise ConfigError("vehicle", "the AUV's body origin must be its centre of mass")
+        J_RB = np.diag(Mq[3:, 3:])
+        if np.abs(Mq[3:, 3:] - np.diag(J_RB)).max() > 1e-9 * J_RB.max():
+            raise ConfigError("vehicle", "the AUV's body axes must be principal axes of inertia")
+        hulls = [g for g in range(model.ngeom) if model.geom_fluid[g, 0] > 0]
+        if len(hulls) != 1 or model.geom_bodyid[hulls[0]] != body or model.geom_type[hulls[0]] != mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+            raise ConfigError("vehicle", "the AUV needs exactly one fluidshape=\"ellipsoid\" ellipsoid geom, on its free body")
+        g = hulls[0]
+        if np.abs(model.geom_pos[g]).max() > 1e-12 or np.abs(model.geom_quat[g] - [1, 0, 0, 0]).max() > 1e-12:
+            raise ConfigError("vehicle", "the hull ellipsoid must be centred on the body origin and aligned with it")
+        rho, fl = model.opt.density, model.geom_fluid[g]
+        gvec = model.opt.gravity
+        if np.abs(gvec[:2]).max() > 0 or gvec[2] >= 0:
+            raise ConfigError("vehicle", "the AUV model expects gravity along -z")
+        grav = -gvec[2]
+        a, b, c = model.geom_size[g]
+        hydro = {"rho": rho, "mu": model.opt.viscosity, "a": a, "b": b, "c": c, "C_blunt": fl[1], "C_slender": fl[2],
+                 "C_angular": fl[3], "C_kutta": fl[4], "C_magnus": fl[5]}
+        # Buoyancy: the gravcomp of the vehicle's bodies, acting at each body's CoM.
+        bodies = [i for i in range(model.nbody) if model.body_rootid[i] == body]
+        B = sum(model.body_mass[i] * model.body_gravcomp[i] * grav for i in bodies)
+        if B > 0:
+            r_B = sum(model.body_mass[i] * model.body_gravcomp[i] * grav * (data.xipos[i] - data.xpos[body])
+                      for i in bodies) / B
+        else:
+            r_B = np.zeros(3)
+        W = model.body_subtreemass[body] * grav
+        acts = actuator_map(model, actuator_wrenches(model, data), 3, np.array([1.0, 0.0, 0.0]), torque_rows=[1, 2])
+        return cls(Mq[0, 0], J_RB, rho * fl[6:9], rho * fl[9:12], hydro, W, B, r_B, acts)
