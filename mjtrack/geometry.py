@@ -46,7 +46,8 @@ def skew(x):
 
 
 @njit
-def _cross3(a, b):
+def cross3(a, b):
+    """a × b for 3-vectors of any real/complex mix (numba's np.cross needs one dtype)."""
     out = np.full(3, a[0] * b[0] * 0.0)
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
@@ -61,7 +62,7 @@ def omega_cross(w, x):
         out = np.full(2, w[0] * x[0] * 0.0)
         out[0], out[1] = -w[0] * x[1], w[0] * x[0]
         return out
-    return _cross3(w, x)
+    return cross3(w, x)
 
 
 @njit
@@ -74,7 +75,7 @@ def moment_cross(a, b):
         return np.full(1, a[0] * b[0] * 0.0)
     if a.shape[0] == 2:
         return np.full(1, a[0] * b[1] - a[1] * b[0])
-    return _cross3(a, b)
+    return cross3(a, b)
 
 
 @njit

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from .._jit import njit
+from ..geometry import cross3
 from ..errors import ConfigError
 from .base import VehicleModel, actuator_map, actuator_wrenches, mass_matrix, reference_configuration, scaled
 
@@ -36,15 +37,6 @@ MINVAL = 1e-15  # MuJoCo's mjMINVAL
 def _floor(x):
     """MuJoCo's max(mjMINVAL, x), comparing real parts so that complex steps pass through."""
     return x if x.real > MINVAL else x * 0.0 + MINVAL
-
-
-@njit
-def _cross(a, b):
-    out = np.full(3, a[0] * b[0] * 0.0)
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-    return out
 
 
 @njit
@@ -84,7 +76,7 @@ def forces_v(prm, v, R):
     norm = np.full(3, v[0] * 0.0)
     norm[0], norm[1], norm[2] = bc ** 2 * v[0], ca ** 2 * v[1], ab ** 2 * v[2]
     cos_alpha = proj_num / _floor(speed * proj_denom)
-    kutta = _cross(_cross(norm, v) * (Ck * rho * cos_alpha * A_proj), v)
+    kutta = cross3(cross3(norm, v) * (Ck * rho * cos_alpha * A_proj), v)
     fv1 = kutta - _drag_coefficient(prm, v) * v
     # Net weight in body axes, z up: R'(0, 0, B - W).
     fv1 = fv1 + (B - W) * R[2, :]
@@ -114,7 +106,7 @@ def forces_w(prm, v, w, R):
     drag = mu * np.pi * D ** 3 + rho * np.sqrt(mom[0] ** 2 + mom[1] ** 2 + mom[2] ** 2)
     up = R[2, :] * B  # R'(0, 0, B)
     rB = prm[12:15]
-    return -drag * w + _cross(rB, up) + v[0] * 0.0
+    return -drag * w + cross3(rB, up) + v[0] * 0.0
 
 
 class Auv(VehicleModel):
