@@ -2,10 +2,12 @@
 
     python benchmarks/bench_closed_loop.py --json
 
-engine_steps_per_s:      bare mj_step on the same model, timestep and integrator
-closed_loop_steps_per_s: the full runner with the law evaluated every step
+engine_steps_per_s:      bare mj_step on the same model, timestep and integrator (for the AUV: native
+                         MuJoCo, without the added-mass completion)
+closed_loop_steps_per_s: the full runner with the law evaluated every step (completion included)
 ratio:                   closed_loop / engine (1.0 would mean the controller is free)
 realtime_factor:         simulated seconds per wall-clock second, closed loop
+completion_us_per_step:  AUV only: mj_step with the completion minus bare mj_step
 
 The two are measured alternately, several rounds, and the medians reported, so
 machine noise hits both alike.
@@ -28,17 +30,24 @@ sys.path.insert(0, str(ROOT))
 
 from mjtrack import runner, scenario  # noqa: E402
 
-CASES = {"hovercraft_unicycle": ROOT / "scenarios" / "hovercraft_unicycle.toml"}
+CASES = {"hovercraft_unicycle": ROOT / "scenarios" / "hovercraft_unicycle.toml",
+         "auv_helix": ROOT / "scenarios" / "auv_helix.toml"}
 
 
-def engine_rate(setup, steps: int) -> float:
+def engine_rate(setup, steps: int, completed: bool = False) -> float:
+    """Bare mj_step; with ``completed``, inside the added-mass completion's callback."""
     plant = runner.make_plant(setup, "mujoco")
     plant.reset(setup.qpos0, setup.qvel0)
     m, d = plant.model, plant.data
     d.ctrl[:] = 0.1
     t0 = time.perf_counter()
-    for _ in range(steps):
-        mujoco.mj_step(m, d)
+    if completed:
+        with plant.completion.installed():
+            for _ in range(steps):
+                mujoco.mj_step(m, d)
+    else:
+        for _ in range(steps):
+            mujoco.mj_step(m, d)
     return steps / (time.perf_counter() - t0)
 
 
@@ -51,11 +60,15 @@ def closed_loop_rate(path: Path, seconds: float) -> float:
 def bench(name: str, path: Path, seconds: float, rounds: int) -> dict:
     setup = scenario.build(scenario.load(path, [f"duration={seconds}"]))
     steps = int(round(seconds / setup.timestep))
-    engine, closed = [], []
+    completes = setup.added_mass == "complete"
+    engine, closed, completed = [], [], []
     for _ in range(rounds):
         engine.append(engine_rate(setup, steps))
         closed.append(closed_loop_rate(path, seconds))
+        if completes:
+            completed.append(engine_rate(setup, steps, completed=True))
     e, c = statistics.median(engine), statistics.median(closed)
+    extra = {"completion_us_per_step": 1e6 / statistics.median(completed) - 1e6 / e} if completes else {}
     return {
         "scenario": name,
         "timestep_s": setup.timestep,
@@ -68,6 +81,7 @@ def bench(name: str, path: Path, seconds: float, rounds: int) -> dict:
         "controller_and_plumbing_us_per_step": 1e6 / c - 1e6 / e,
         "rounds": rounds,
         "simulated_s_per_round": seconds,
+        **extra,
     }
 
 

@@ -1,4 +1,4 @@
-"""mjtrack command line: run | list | plot | render.
+"""mjtrack command line: run | list | plot | render | identify.
 
 Exit codes: 0 success, 1 the run diverged (its outputs are still written),
 2 bad input (one-line message on stderr, nothing written).
@@ -59,6 +59,11 @@ def _parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plot", help="redraw the figures of a finished run from its log")
     pl.add_argument("dir", type=Path)
+
+    idf = sub.add_parser("identify", help="fit the diagonal hydrodynamic model to MuJoCo towing runs")
+    idf.add_argument("vehicle", help="a vehicle in a fluid (auv) or a path to its MJCF")
+    idf.add_argument("--out", required=True, type=Path, help="output directory (refused if it exists, unless --force)")
+    idf.add_argument("--force", action="store_true")
     return p
 
 
@@ -228,10 +233,44 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_identify(args) -> int:
+    from . import vehicles
+    from .identify import AXES, fit_diagonal, plot_fit, towing_runs
+
+    veh = vehicles.load(args.vehicle)
+    if not (veh.mjmodel.geom_fluid[:, 0] > 0).any():
+        raise ConfigError("vehicle", f"{veh.name} has no fluid ellipsoid to identify")
+    if args.out.exists() and not args.force:
+        raise ConfigError("--out", f"{args.out} already exists (pass --force to replace it)")
+    data = towing_runs(veh.mjmodel)
+    coef = fit_diagonal(data)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{args.out.name}.", dir=args.out.parent))
+    try:
+        lines = [f"# Diagonal hydrodynamics of {veh.path.name}, fitted to MuJoCo towing runs:",
+                 "# F_i = -(lin + quad |x_i|) x_i on each body axis (N, N m; x in m/s or rad/s)."]
+        lines += [f"{k} = {v!r}" for k, v in coef.items()]
+        (tmp / "coefficients.toml").write_text("\n".join(lines) + "\n")
+        cols = [f"{a}" for a in AXES] + [f"F_{a}" for a in AXES]
+        table = np.column_stack([data.speeds[a] for a in AXES] + [data.forces[a] for a in AXES])
+        np.savetxt(tmp / "towing.csv", table, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+        plot_fit(data, coef, tmp / "fit.png")
+        if args.out.exists():
+            shutil.rmtree(args.out)
+        tmp.rename(args.out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    for k, v in coef.items():
+        print(f"{k:8s} {v:.6g}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
-        return {"run": cmd_run, "list": cmd_list, "plot": cmd_plot, "render": cmd_render}[args.command](args)
+        return {"run": cmd_run, "list": cmd_list, "plot": cmd_plot, "render": cmd_render,
+                "identify": cmd_identify}[args.command](args)
     except MjtrackError as exc:
         print(f"mjtrack: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -177,6 +177,20 @@ def _every(key: str, rate: float | None, dt: float) -> int:
     return k
 
 
+def _controller_model(veh, table: dict):
+    """The controller's copy of the vehicle: its hydrodynamics choice, then any mismatch scaling."""
+    model = veh.model
+    hydro = table.pop("hydrodynamics", None)
+    if hydro is not None:
+        if not hasattr(model, "HYDRODYNAMICS"):
+            raise ConfigError("controller.model.hydrodynamics", f"applies only to vehicles in a fluid; {veh.name} has none")
+        if hydro not in model.HYDRODYNAMICS:
+            raise ConfigError("controller.model.hydrodynamics",
+                              f"expected one of {', '.join(model.HYDRODYNAMICS)}, got {hydro!r}")
+        model = model.with_hydrodynamics(hydro, veh.mjmodel)
+    return model.perturbed(**table)
+
+
 def _gains(ctl: dict, veh) -> Gains:
     n, m = veh.dim, len(veh.actuated)
     if "delta" not in ctl:
@@ -251,7 +265,7 @@ def build(raw: dict) -> Setup:
     ctl = raw["controller"]
     if ctl["type"] not in CONTROLLERS:
         raise ConfigError("controller.type", f"expected one of {', '.join(CONTROLLERS)}, got {ctl['type']!r}")
-    model = veh.model.perturbed(**ctl.get("model", {}))
+    model = _controller_model(veh, dict(ctl.get("model", {})))
     gains = commands = None
     if ctl["type"] == "aguiar-hespanha":
         extra = sorted(set(ctl) & {"commands"})

@@ -200,3 +200,50 @@ def test_completion_on_a_layout_it_cannot_complete(tmp_path, capsys):
     code = main(["run", str(SCENARIOS / "auv_helix.toml"), "--out", str(tmp_path / "o"), "--set", f'vehicle="{f}"'])
     err = capsys.readouterr().err
     assert code == 2 and "centred" in err and len(err.strip().splitlines()) == 1
+
+
+def test_identified_diagonal_drag_is_mujocos_along_each_axis(auv):
+    # Along a body axis MuJoCo's drag is exactly linear plus quadratic, so the fit must recover the
+    # closed forms: lin = mu 3 pi D, quad = rho (A_proj C_blunt + C_slender (A_max - A_proj)).
+    from mjtrack.identify import identify
+
+    p = auv.model.params
+    a, b, c = p["a"], p["b"], p["c"]
+    D = 2 / 3 * (a + b + c)
+    A_max = np.pi * a * c  # the two largest semi-axes
+    coef = identify(auv.mjmodel)
+    for axis, A_proj in (("u", np.pi * b * c), ("v", np.pi * c * a), ("w", np.pi * a * b)):
+        assert_allclose(coef[f"{axis}_lin"], p["mu"] * 3 * np.pi * D, rtol=1e-9)
+        assert_allclose(coef[f"{axis}_quad"], p["rho"] * (A_proj * p["C_blunt"] + p["C_slender"] * (A_max - A_proj)),
+                        rtol=1e-9)
+
+
+def test_identify_writes_coefficients_data_and_plot(tmp_path, capsys):
+    import tomllib
+
+    out = tmp_path / "id"
+    assert main(["identify", "auv", "--out", str(out)]) == 0
+    coef = tomllib.loads((out / "coefficients.toml").read_text())
+    assert set(coef) == {f"{a}_{k}" for a in "uvwpqr" for k in ("lin", "quad")}
+    assert (out / "fit.png").read_bytes()[:4] == b"\x89PNG"
+    assert len((out / "towing.csv").read_text().splitlines()) == 42
+    assert main(["identify", "hovercraft", "--out", str(tmp_path / "h")]) == 2
+    assert "no fluid" in capsys.readouterr().err
+
+
+@pytest.mark.physics
+def test_diagonal_hydrodynamics_is_a_bounded_mismatch_case():
+    matched = simulate("auv_helix", "duration=150")
+    mismatched = simulate("auv_helix", "duration=150", "controller.model.hydrodynamics=diagonal")
+    e0, e1 = position_error(matched)[-1], position_error(mismatched)[-1]
+    # No Kutta or Magnus lift and no coupling in the controller's model: the offset moves (0.74 -> 0.88 m)
+    # but stays bounded (Theorem 1 is silent on model error).
+    assert e1 < 1.5 and abs(e1 - e0) > 0.05
+
+
+@pytest.mark.parametrize("name, value, hint", [("auv_helix", "fossen", "mujoco, diagonal"),
+                                               ("hovercraft_unicycle", "diagonal", "fluid")])
+def test_bad_hydrodynamics_choice(tmp_path, capsys, name, value, hint):
+    code = main(["run", name, "--out", str(tmp_path / "o"), "--set", f"controller.model.hydrodynamics={value}"])
+    err = capsys.readouterr().err
+    assert code == 2 and "controller.model.hydrodynamics" in err and hint in err

@@ -20,7 +20,7 @@ from ..vehicles import auv as _auv
 from ..vehicles import hovercraft as _hovercraft
 
 #: Vehicle name -> kind used by the compiled dispatch below. A new vehicle adds one entry and one branch.
-KINDS = {"hovercraft": 0, "auv": 1}
+KINDS = {"hovercraft": 0, "auv": 1, "auv_diagonal": 2}
 
 #: Complex-step size: only the first-order term is used, so any tiny h is exact to round-off.
 H = 1e-30
@@ -35,6 +35,9 @@ def vehicle_forces(kind, prm, v, w, R):
     if kind == 1:
         fv1, fv2 = _auv.forces_v(prm, v, R)
         return fv1, fv2, _auv.forces_w(prm, v, w, R)
+    if kind == 2:
+        fv1, fv2 = _auv.diagonal_forces_v(prm, v, R)
+        return fv1, fv2, _auv.diagonal_forces_w(prm, v, w, R)
     raise ValueError("unknown vehicle kind")
 
 
@@ -45,6 +48,8 @@ def vehicle_damping(kind, prm, v):
         return _hovercraft.damping(prm, v)
     if kind == 1:
         return _auv.damping(prm, v)
+    if kind == 2:
+        return _auv.diagonal_damping(prm, v)
     raise ValueError("unknown vehicle kind")
 
 
