@@ -247,3 +247,20 @@ def test_bad_hydrodynamics_choice(tmp_path, capsys, name, value, hint):
     code = main(["run", name, "--out", str(tmp_path / "o"), "--set", f"controller.model.hydrodynamics={value}"])
     err = capsys.readouterr().err
     assert code == 2 and "controller.model.hydrodynamics" in err and hint in err
+
+
+@pytest.mark.physics
+def test_opposite_sign_of_delta_tracks_the_helix_backwards():
+    # paper-notes A1: delta = M^-1 delta_paper has delta1 < 0 and drives forward (previous tests); the other
+    # reading, delta = -M^-1 delta_paper, converges too, but with the AUV going astern along the helix.
+    result = simulate("auv_helix", "duration=100", "controller.delta=[1.2073,0,0]")
+    late = result.column("t") >= 60
+    assert_allclose(result.column("u")[late].mean(), -1.2606, rtol=0.01)
+
+
+@pytest.mark.physics
+def test_magnus_lift_makes_a_small_delta_lose_rank_at_rest():
+    # paper-notes A6: with p_d' = 0 the printed B is nonsingular for any delta1 != 0, but MuJoCo's Magnus
+    # lift puts v into B: det B = 0 at surge u = m11 delta1 / (C_M rho V) = -0.059 m/s for delta1 = -0.05.
+    result = simulate("auv_setpoint", "controller.delta=[-0.05,0,0]", "duration=60")
+    assert result.status == "diverged" and "singular" in result.message
