@@ -22,7 +22,7 @@
     <light pos="0 0 40" dir="0 0 -1" directional="true"/>
     <!-- A visual seabed well below the run; contacts are disabled in the model anyway. -->
     <geom name="seabed" type="plane" size="0 0 1" pos="0 0 -25" material="seabed" contype="0" conaffinity="0"/>
-    <camera name="overview" pos="0 -70 45" xyaxes="1 0 0 0 0.54 0.84"/>
+    <camera name="overview" pos="0 -95 55" xyaxes="1 0 0 0 0.346 0.938"/>
     <body name="reference" mocap="true" pos="0 0 0">
       <geom name="reference" type="sphere" size="0.4" material="marker" contype="0" conaffinity="0" group="1" density="0"/>
     </body>
