@@ -25,7 +25,8 @@ sys.path.insert(0, str(ROOT))
 from mjtrack import runner, scenario  # noqa: E402  (mjtrack first: it picks MUJOCO_GL)
 from mjtrack.outputs.video import FrameRenderer, VideoOptions, _hud, _Writer, write_video  # noqa: E402
 
-CASES = {"hovercraft_unicycle": ROOT / "scenarios" / "hovercraft_unicycle.toml"}
+CASES = {"hovercraft_unicycle": ROOT / "scenarios" / "hovercraft_unicycle.toml",
+         "auv_helix": ROOT / "scenarios" / "auv_helix.toml"}
 
 
 def bench(name: str, path: Path, frames: int, size: str) -> dict:
