@@ -8,7 +8,6 @@ composes the layers (plant layout -> law -> actuator map), as the runner does.
 
 from __future__ import annotations
 
-import numpy as np
 
 from ._jit import njit
 from .control import kernel

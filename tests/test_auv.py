@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack import runner, vehicles
+from mjtrack import vehicles
 from mjtrack.cli import main
 from mjtrack.geometry import quat_to_rot
 from mjtrack.plants.base import SpatialLayout
 
-from conftest import SCENARIOS, build, position_error, simulate
+from conftest import SCENARIOS, position_error, simulate
 
 rng = np.random.default_rng(52)
 

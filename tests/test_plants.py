@@ -8,7 +8,6 @@ from numpy.testing import assert_allclose
 from mjtrack import runner, scenario, vehicles
 from mjtrack.plants.base import PlanarLayout
 from mjtrack.plants.mujoco import MujocoPlant
-from mjtrack.plants.ode import OdePlant
 
 from conftest import ROOT, build
 

@@ -1,6 +1,5 @@
 """Closed-loop regressions on MuJoCo: the paper's Example 1 and the shipped hovercraft cases."""
 
-import json
 
 import numpy as np
 import pytest

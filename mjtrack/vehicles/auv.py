@@ -64,7 +64,7 @@ def damping(prm, v):
 @njit
 def forces_v(prm, v, R):
     """(f_v1, f_v2): Kutta lift, linear-plus-quadratic drag and net weight; Magnus lift as a matrix on w."""
-    rho, mu, a, b, c = prm[0], prm[1], prm[2], prm[3], prm[4]
+    rho, a, b, c = prm[0], prm[2], prm[3], prm[4]
     Ck, Cm = prm[8], prm[9]
     W, B = prm[10], prm[11]
     volume = 4.0 / 3.0 * np.pi * a * b * c
