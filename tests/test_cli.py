@@ -154,3 +154,24 @@ def test_console_script_and_module_entry_point(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "mjtrack", "run", "nope.toml", "--out", str(tmp_path / "o")],
                           capture_output=True, text=True, env=env)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+
+
+def test_control_rate_holds_the_input_between_updates(tmp_path):
+    # controller.rate = 100 Hz with a 1 ms step: u changes only every 10th step (zero-order hold).
+    out = tmp_path / "zoh"
+    assert main(["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=0.2", "--set",
+                 "controller.rate=100", "--set", "output.log_rate=1000", "--no-figures"]) == 0
+    rows = np.loadtxt(out / "log.csv", delimiter=",", skiprows=1)
+    header = (out / "log.csv").read_text().splitlines()[0].split(",")
+    u1 = rows[:, header.index("u1")]
+    changes = np.flatnonzero(np.diff(u1) != 0) + 1
+    assert len(changes) > 5 and set(changes % 10) == {0}
+
+
+def test_plot_draws_figures_3_and_4_for_the_auv(tmp_path):
+    out = tmp_path / "a"
+    assert main(["run", "auv_helix", "--out", str(out), "--set", "duration=2", "--no-figures"]) == 0
+    assert main(["plot", str(out)]) == 0
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["figure3_trajectory.png", "figure4_states.png"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert {"max_abs_roll_deg", "max_abs_pitch_deg"} <= set(summary) and "euler_rpy" in summary["final"]
