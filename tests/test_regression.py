@@ -102,3 +102,13 @@ def test_divergence_stops_the_run_with_a_message():
     assert "max_position_error" in result.message
     assert result.column("t")[-1] < 1.0  # it started 1.02 m away: stopped at once, not at the end
     assert len(result.log) >= 1
+
+
+def test_saturated_fans_reach_the_same_equilibrium(paper_case):
+    # With the MJCF's +-4.5 N per fan, |u2| <= 2 * 4.5 * 0.123 = 1.107 N m: the unsaturated paper case peaks at
+    # 2.43 N m, so the yaw torque saturates in the transient. Theorem 1 assumes no saturation, but here the
+    # loop recovers and lands on the same relative equilibrium (the limits are inactive at steady state).
+    result = simulate("hovercraft_unicycle_saturated")
+    assert_allclose(result.max_abs_u2, 2 * 4.5 * 0.123, rtol=1e-9)
+    assert paper_case.max_abs_u2 > 2.0
+    assert abs(position_error(result)[-1] - position_error(paper_case)[-1]) < 1e-4
