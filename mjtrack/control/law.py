@@ -19,7 +19,9 @@ Notation (equation numbers are the paper's):
 
 so that dV3/dt = -k_e e'M^-1 e + e'delta - phi'K_phi phi - z2'K_z2 z2 (11)
 holds exactly along the model's trajectories, for every c > 0 (c = 1 is
-the paper's V3; paper-notes N6 explains why heavy vehicles want c > 1).
+the paper's V3; paper-notes N5 and A7 explain why heavy vehicles want c > 1).
+With ``h_form = "section5"`` (Section 5's examples) -D(v) phi stays out of h
+and (11) gains -phi' M D(v) phi (paper-notes H2, A8).
 
 Angular axes outside ``vehicle.actuated`` (AUV roll) remain states: their
 column of S(M delta) + Gamma moves into h, as Section 5.2 does, and the
@@ -27,7 +29,10 @@ unactuated rate must not be driven by u2 (checked).
 
 alpha-dot is the derivative of alpha along the model's vector field at the
 current state and input, by a complex step, exact to round-off; it is never
-a difference of past samples (paper-notes N9).
+a difference of past samples (paper-notes N7).
+
+The arithmetic lives in ``kernel.py``, compiled by numba; this module holds
+the constants, checks the vehicle and gains, and wraps the results.
 """
 
 from __future__ import annotations
