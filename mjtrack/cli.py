@@ -185,9 +185,11 @@ def cmd_run(args) -> int:
 
 
 def cmd_list(args) -> int:
-    for path in sorted(SCENARIOS_DIR.glob("*.toml")):
+    paths = sorted(SCENARIOS_DIR.glob("*.toml"))
+    width = max((len(p.stem) for p in paths), default=0) + 2
+    for path in paths:
         raw = scenario_mod.load(path)
-        print(f"{path.stem:<28} {raw.get('description', '')}")
+        print(f"{path.stem:<{width}}{raw.get('description', '')}")
     return 0
 
 
