@@ -104,8 +104,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     rows = np.full((n_steps // setup.log_every + 2, len(columns)), np.nan)
     n_rows = 0
     ce, le, dt, emax = setup.control_every, setup.log_every, setup.timestep, setup.max_position_error
-    # The reference on the whole step grid at once: one vectorized evaluation instead of one per step.
-    table = setup.reference.table(np.arange(n_steps + 1) * dt)
+    table = setup.reference_table
     Ainv = acts.commands(np.eye(len(acts.names)))  # A^-1, so the hot loop does one product
 
     layout = layout_for(dim)

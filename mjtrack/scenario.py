@@ -162,6 +162,8 @@ class Setup:
     gains: Gains | None
     commands: np.ndarray | None
     law: AguiarHespanha | None
+    reference_table: np.ndarray
+    """p_d and three derivatives at every physics step t_k = k dt, shape (steps + 1, 4, n)."""
     added_mass: str | None
     """"complete" or "native" for a vehicle in a fluid, None otherwise."""
 
@@ -281,10 +283,11 @@ def build(raw: dict) -> Setup:
         commands = vector("controller.commands", ctl["commands"], veh.mjmodel.nu)
     reference = references.from_config(raw["reference"], veh.model.dim)
     qpos0, qvel0 = _initial(raw["initial"], veh.model)
+    # The reference on the whole step grid at once: the rank bound and the runner both read it.
+    table = reference.table(np.arange(int(round(duration / dt)) + 1) * dt)
     law = None
     if gains is not None:
-        grid = np.linspace(0.0, duration, max(2, min(100001, int(duration / dt) + 1)))
-        model.check_delta(gains.delta, float(np.linalg.norm(reference.table(grid)[:, 1], axis=1).max()))
+        model.check_delta(gains.delta, float(np.linalg.norm(table[:, 1], axis=1).max()))
         law = AguiarHespanha(model, gains)
         start = layout_for(model.dim).from_generalized(0.0, qpos0, qvel0)
         try:
@@ -306,7 +309,7 @@ def build(raw: dict) -> Setup:
         log_every=_every("output.log_rate", out.get("log_rate", 50.0), dt),
         qpos0=qpos0, qvel0=qvel0,
         max_position_error=positive("limits.max_position_error", limits.get("max_position_error", 100.0)),
-        gains=gains, commands=commands, law=law, added_mass=added_mass,
+        gains=gains, commands=commands, law=law, reference_table=table, added_mass=added_mass,
     )
 
 

@@ -64,6 +64,7 @@ class Layout:
     """Where the paper's (p, R, v, w) sit in MuJoCo's qpos and qvel; subclasses give the compiled reader."""
 
     read = None  # (qpos, qvel) -> (p, R, v, w), numba-compiled
+    rotation = None  # qpos -> R
 
     @classmethod
     def from_generalized(cls, t, qpos, qvel) -> State:
@@ -96,6 +97,10 @@ class PlanarLayout(Layout):
     read = staticmethod(planar_read)
 
     @staticmethod
+    def rotation(qpos):
+        return rot2(qpos[2])
+
+    @staticmethod
     def qpos_dot(qpos, R, v, w):
         return np.concatenate((R @ v, w))
 
@@ -118,6 +123,11 @@ class SpatialLayout(Layout):
     dim = 3
     kind = 1
     read = staticmethod(spatial_read)
+
+    @staticmethod
+    def rotation(qpos):
+        q = np.asarray(qpos[3:7], dtype=float)
+        return quat_to_rot(q / np.linalg.norm(q))
 
     @staticmethod
     def to_generalized(p, R, v, w):

@@ -31,7 +31,6 @@ class OdePlant:
 
     def __init__(self, vehicle: VehicleModel, layout, timestep: float, rtol: float = 1e-10, atol: float = 1e-12):
         self.vehicle, self.layout, self.dt = vehicle, layout, timestep
-        self.rtol, self.atol = rtol, atol
         self._nq = None
         self.t = 0.0
         self._u = None
@@ -47,9 +46,8 @@ class OdePlant:
     def _rhs(self, t, y, u):
         veh, nq, n = self.vehicle, self._nq, self.vehicle.dim
         qpos, v, w = y[:nq], y[nq: nq + n], y[nq + n:]
-        st = self.layout.from_generalized(t, qpos, np.zeros(nq))
-        return np.concatenate((self.layout.qpos_dot(qpos, st.R, v, w),
-                               veh.v_dot(v, w, st.R, u[0]), veh.w_dot(v, w, st.R, u[1:])))
+        R = self.layout.rotation(qpos)
+        return np.concatenate((self.layout.qpos_dot(qpos, R, v, w), veh.v_dot(v, w, R, u[0]), veh.w_dot(v, w, R, u[1:])))
 
     def step(self, ctrl):
         self._u = self.vehicle.actuators.inputs(np.asarray(ctrl, float))
@@ -63,8 +61,7 @@ class OdePlant:
     def state(self) -> State:
         nq, n = self._nq, self.vehicle.dim
         qpos, v, w = self._y[:nq], self._y[nq: nq + n], self._y[nq + n:]
-        st = self.layout.from_generalized(self.t, qpos, np.zeros(nq))
-        return State(self.t, st.p, st.R, v.copy(), w.copy(), qpos.copy())
+        return State(self.t, qpos[:n].copy(), self.layout.rotation(qpos), v.copy(), w.copy(), qpos.copy())
 
     def generalized(self):
         st = self.state()
