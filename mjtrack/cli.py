@@ -1,33 +1,40 @@
 """mjtrack command line: run | list | plot | render | identify.
 
-Exit codes: 0 success, 1 the run diverged (its outputs are still written),
-2 bad input (one-line message on stderr, nothing written).
+Exit codes:
+
+- 0 success;
+- 1 the run diverged (its outputs are still written);
+- 2 bad input (one-line message on stderr, nothing written, nothing simulated);
+- 3 a finished run could not be put at ``--out`` (the target appeared meanwhile):
+  the message names the directory that keeps its results;
+- 128 + N on signal N (SIGINT 130, SIGTERM 143, SIGHUP 129), after removing
+  every temporary.
+
+Only the standard library is imported at module level: numpy, MuJoCo and the
+rest load inside ``main`` once the signal handlers are in place, so an
+interrupt during start-up is one quiet line too.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import shutil
-import sys
-import tempfile
-from pathlib import Path
+from . import _signals
 
-import numpy as np
+_signals.startup()  # at once: an interrupt from here on is one quiet line (main restores the handlers)
 
-from . import scenario as scenario_mod
-from ._jit import cache_is_cold
-from .errors import ConfigError, MjtrackError
-from .outputs.figures import write_figures
-from .outputs.summary import read_log, summarize, write_log, write_summary
-from .outputs.video import VideoOptions, check_camera, frame_times, require_gl, write_video
-from .runner import PLANTS, make_plant, run
+import argparse  # noqa: E402
+import os  # noqa: E402
+import signal  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-#: Shipped scenario files; override with MJTRACK_SCENARIOS.
-SCENARIOS_DIR = Path(os.environ.get("MJTRACK_SCENARIOS", Path(__file__).resolve().parents[1] / "scenarios"))
+from .errors import ConfigError, MjtrackError  # noqa: E402
 
-EXIT_DIVERGED, EXIT_USAGE = 1, 2
+EXIT_DIVERGED, EXIT_USAGE, EXIT_OUTPUT = 1, 2, 3
+
+
+def scenarios_dir() -> Path:
+    """Shipped scenario files; override with MJTRACK_SCENARIOS."""
+    return Path(os.environ.get("MJTRACK_SCENARIOS", Path(__file__).resolve().parents[1] / "scenarios"))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -43,16 +50,22 @@ def _parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="simulate a scenario and write summary.json, log.csv and figures/")
     r.add_argument("scenario", help="a scenario .toml file, or the name of a shipped one (see `mjtrack list`)")
-    r.add_argument("--out", required=True, type=Path, help="output directory (refused if it exists, unless --force)")
-    r.add_argument("--plant", default="mujoco", choices=PLANTS, help="mujoco (default) or the paper's ODE")
+    r.add_argument("--out", required=True, help="output directory (refused if it exists, unless --force)")
+    r.add_argument("--plant", default="mujoco", choices=("mujoco", "ode", "continuous"),
+                   help="mujoco (default), the paper's ODE with the input held over each step, or the paper's "
+                        "ODE with the law inside an adaptive integrator (continuous time)")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
                    help="override a scenario value, parsed as TOML (repeatable)")
-    r.add_argument("--force", action="store_true", help="replace an existing output directory")
+    r.add_argument("--force", action="store_true",
+                   help="replace an existing output directory (or video) that an earlier mjtrack run wrote")
+    r.add_argument("--strict", action="store_true",
+                   help="refuse a control step too long for the closed loop's fastest rate (else a warning)")
     r.add_argument("--no-figures", action="store_true", help="skip drawing figures")
     _video_args(r, required=False)
 
     rd = sub.add_parser("render", help="render a video of a finished run from its logged states")
     rd.add_argument("dir", type=Path)
+    rd.add_argument("--force", action="store_true", help="replace a video that mjtrack wrote")
     _video_args(rd, required=True)
 
     sub.add_parser("list", help="list the shipped scenarios")
@@ -62,7 +75,7 @@ def _parser() -> argparse.ArgumentParser:
 
     idf = sub.add_parser("identify", help="fit the diagonal hydrodynamic model to MuJoCo towing runs")
     idf.add_argument("vehicle", help="a vehicle in a fluid (auv) or a path to its MJCF")
-    idf.add_argument("--out", required=True, type=Path, help="output directory (refused if it exists, unless --force)")
+    idf.add_argument("--out", required=True, help="output directory (refused if it exists, unless --force)")
     idf.add_argument("--force", action="store_true")
     return p
 
@@ -77,11 +90,17 @@ def _video_args(p, required: bool) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def _video_options(args, model):
+def _video_options(args, setup, inside: Path | None = None):
+    """Video options checked in full before anything is simulated or written."""
     if args.video is None:
         return None
+    from .outputs import rundir
+    from .outputs.video import VideoOptions, check_camera, require_gl
+
     opts = VideoOptions.from_args(args.video, args.fps, args.size, args.camera, args.speed)
-    check_camera(model, opts.camera)
+    opts.check_length(setup.duration, setup.timestep)
+    rundir.check_file_target("--video", opts.path, args.force, inside=inside)
+    check_camera(setup.vehicle.mjmodel, opts.camera)
     require_gl()  # before simulating, so a missing GL stack costs nothing and writes nothing
     return opts
 
@@ -110,15 +129,13 @@ class _Progress:
             self.bar.close()
 
 
-def _reference_curve(setup, samples: int = 800) -> np.ndarray:
-    return np.array([setup.reference.position(t) for t in np.linspace(0.0, setup.duration, samples)])
+def _render(setup, frames, opts, quiet, force) -> None:
+    from .outputs.video import reference_curve, write_video
 
-
-def _render(setup, frames, opts, quiet) -> None:
     bar = _Progress(len(frames), "render", quiet)
     try:
         write_video(setup.vehicle.mjmodel, frames, setup.vehicle.model.dim, opts, setup.name,
-                    _reference_curve(setup), progress=bar.step)
+                    reference_curve(setup), progress=bar.step, force=force)
     finally:
         bar.close()
 
@@ -126,22 +143,50 @@ def _render(setup, frames, opts, quiet) -> None:
 def _scenario_path(arg: str) -> Path:
     p = Path(arg)
     if p.suffix != ".toml" and not p.exists():
-        shipped = SCENARIOS_DIR / f"{arg}.toml"
+        shipped = scenarios_dir() / f"{arg}.toml"
         if shipped.is_file():
             return shipped
     return p
 
 
+def _check_sampling(setup, strict: bool) -> dict | None:
+    """Warn (or, with --strict, refuse) when the control period is too long for the loop's fastest rate."""
+    from .analysis import SAMPLING_LIMIT, sampling_estimate
+
+    est = sampling_estimate(setup)
+    if est is None or est["rate_times_period"] <= SAMPLING_LIMIT:
+        return est
+    msg = (f"the closed loop's fastest rate is about {est['fastest_rate_per_s']:.3g} /s at the initial state, so "
+           f"rate x control period = {est['rate_times_period']:.3g} > {SAMPLING_LIMIT}: the sampled loop may "
+           f"blow up; a control period of {est['suggested_period_s']:.3g} s or less would do (set physics.timestep "
+           "and controller.rate)")
+    if strict:
+        raise ConfigError("physics.timestep", msg)
+    print(f"mjtrack: warning: {msg}", file=sys.stderr)
+    return est
+
+
 def cmd_run(args) -> int:
+    import numpy as np
+
+    from . import scenario as scenario_mod
+    from ._jit import cache_is_cold
+    from .outputs import rundir
+    from .outputs.figures import write_figures
+    from .outputs.summary import summarize, write_log, write_summary
+    from .runner import make_plant, run
+
     raw = scenario_mod.load(_scenario_path(args.scenario), args.overrides)
-    if cache_is_cold() and not args.quiet:
+    out = rundir.check_dir_target("--out", args.out, args.force)
+    if cache_is_cold() and not args.quiet and sys.stderr.isatty():  # a note for people; scripts get one line
         print("mjtrack: compiling the control law with numba (first run only, about a minute)...", file=sys.stderr)
     setup = scenario_mod.build(raw)
-    out: Path = args.out
-    if out.exists() and not args.force:
-        raise ConfigError("--out", f"{out} already exists (pass --force to replace it)")
-    video = _video_options(args, setup.vehicle.mjmodel)
+    video = _video_options(args, setup, inside=out)
+    sampling = _check_sampling(setup, args.strict)
     plant = make_plant(setup, args.plant)
+    rundir.clean_stale(out)
+    if video is not None:
+        rundir.clean_stale(video.path)
     bar = _Progress(int(round(setup.duration / setup.timestep)), "simulate", args.quiet)
     try:
         result = run(setup, plant, progress=bar.to,
@@ -149,32 +194,26 @@ def cmd_run(args) -> int:
     finally:
         bar.close()
     summary = summarize(result, setup.name, setup.vehicle.name, args.plant, setup.duration)
+    if sampling is not None:
+        summary["sampling_estimate"] = sampling
 
-    # Write beside the target, then swap in, so no half-written directory is ever left.
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    tmp.chmod(0o777 & ~umask)  # mkdtemp makes it 0700; the final directory should look like any other
+    # Write into a marked temporary beside the target, then rename it in: never a half-written --out.
+    tmp = rundir.make_temp(out)
     try:
         write_log(tmp / "log.csv", result)
         write_summary(tmp / "summary.json", summary)
-        (tmp / "scenario.toml").write_text(Path(raw["_path"]).read_text())
-        if args.overrides:
-            (tmp / "overrides.txt").write_text("\n".join(args.overrides) + "\n")
+        (tmp / "scenario.toml").write_text(scenario_mod.dumps(raw))
         if result.frames is not None:
             np.save(tmp / "frames.npy", result.frames)
         if not args.no_figures:
-            cols, data = result.columns, result.log
-            write_figures(tmp / "figures", cols, data, setup.name)
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
+            write_figures(tmp / "figures", result.columns, result.log, setup.name)
+        rundir.mark_run(tmp, scenario=setup.name, status=summary["status"])
+        rundir.publish(tmp, out, args.force)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        rundir.discard(tmp)
         raise
     if video is not None:
-        _render(setup, result.frames, video, args.quiet)
+        _render(setup, result.frames, video, args.quiet, args.force)
     print(f"{setup.name}: {summary['status']} - final error {summary['final_position_error_m']:.4g} m, "
           f"mean over last 10% {summary['mean_position_error_last_10pct_m']:.4g} m, "
           f"{summary['steps']} steps in {summary['wall_time_s']:.1f} s -> {out}")
@@ -185,69 +224,78 @@ def cmd_run(args) -> int:
 
 
 def cmd_list(args) -> int:
-    paths = sorted(SCENARIOS_DIR.glob("*.toml"))
+    from . import scenario as scenario_mod
+
+    d = scenarios_dir()
+    if not d.is_dir():
+        raise ConfigError("MJTRACK_SCENARIOS", f"{d} is not a directory of scenario files")
+    paths = sorted(d.glob("*.toml"))
     width = max((len(p.stem) for p in paths), default=0) + 2
+    bad = 0
     for path in paths:
-        raw = scenario_mod.load(path)
-        print(f"{path.stem:<{width}}{raw.get('description', '')}")
-    return 0
+        try:
+            desc = scenario_mod.load(path).get("description", "")
+        except MjtrackError as exc:
+            bad += 1
+            desc = f"(invalid: {exc})"
+        print(f"{path.stem:<{width}}{desc}")
+    if bad:
+        print(f"mjtrack: {bad} of {len(paths)} scenario files in {d} are invalid (marked above)", file=sys.stderr)
+    return EXIT_USAGE if bad else 0
 
 
 def cmd_plot(args) -> int:
-    log, summ = _run_dir(args.dir)
-    columns, data = read_log(log)
-    name = json.loads(summ.read_text()).get("scenario", args.dir.name)
-    for path in write_figures(args.dir / "figures", columns, data, name):
+    from .outputs.figures import write_figures
+    from .outputs.summary import read_run
+
+    run_dir = read_run(args.dir)
+    try:
+        paths = write_figures(args.dir / "figures", run_dir.columns, run_dir.data, run_dir.name)
+    except OSError as exc:
+        raise ConfigError("dir", f"cannot write figures into {args.dir}: {exc.strerror or exc}") from None
+    for path in paths:
         print(path)
     return 0
 
 
-def _run_dir(d: Path) -> tuple[Path, Path]:
-    log, summ = d / "log.csv", d / "summary.json"
-    for f in (log, summ):
-        if not f.is_file():
-            raise ConfigError("dir", f"{d} is not a run directory (no {f.name})")
-    return log, summ
-
-
 def cmd_render(args) -> int:
-    log, _ = _run_dir(args.dir)
-    overrides_file = args.dir / "overrides.txt"
-    overrides = overrides_file.read_text().splitlines() if overrides_file.is_file() else []
-    setup = scenario_mod.build(scenario_mod.load(args.dir / "scenario.toml", overrides))
-    opts = _video_options(args, setup.vehicle.mjmodel)
-    dim = setup.vehicle.model.dim
-    saved = args.dir / "frames.npy"
-    if saved.is_file():
-        rows = np.load(saved)
-    else:
-        columns, data = read_log(log)
-        axes = "xyz"[:dim]
-        qcols = [c for c in columns if c.startswith("qpos_")]
-        err = np.linalg.norm(data[:, [columns.index(f"e_{a}") for a in axes]], axis=1)
-        rows = np.column_stack((data[:, 0], data[:, [columns.index(f"{a}_d") for a in axes]], err,
-                                data[:, [columns.index(c) for c in qcols]]))
+    from . import scenario as scenario_mod
+    from .outputs.summary import read_run
+    from .outputs.video import frame_rows, frame_times
+
+    run_dir = read_run(args.dir, need_scenario=True)
+    setup = scenario_mod.build(scenario_mod.load(args.dir / "scenario.toml"))
+    opts = _video_options(args, setup)
+    rows = run_dir.frames if run_dir.frames is not None else frame_rows(run_dir.columns, run_dir.data,
+                                                                         setup.vehicle.model.dim)
     # Each frame shows the logged state nearest its time: exact when the grids agree.
+    import numpy as np
+
     want = frame_times(rows[-1, 0], opts, setup.timestep)
     idx = np.clip(np.searchsorted(rows[:, 0], want - 0.5 * setup.timestep), 0, len(rows) - 1)
-    _render(setup, rows[idx], opts, args.quiet)
+    from .outputs import rundir
+
+    rundir.clean_stale(opts.path)
+    _render(setup, rows[idx], opts, args.quiet, args.force)
     print(opts.path)
     return 0
 
 
 def cmd_identify(args) -> int:
+    import numpy as np
+
     from . import vehicles
     from .identify import AXES, fit_diagonal, plot_fit, towing_runs
+    from .outputs import rundir
 
     veh = vehicles.load(args.vehicle)
     if not (veh.mjmodel.geom_fluid[:, 0] > 0).any():
         raise ConfigError("vehicle", f"{veh.name} has no fluid ellipsoid to identify")
-    if args.out.exists() and not args.force:
-        raise ConfigError("--out", f"{args.out} already exists (pass --force to replace it)")
+    out = rundir.check_dir_target("--out", args.out, args.force)
     data = towing_runs(veh.mjmodel)
     coef = fit_diagonal(data)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{args.out.name}.", dir=args.out.parent))
+    rundir.clean_stale(out)
+    tmp = rundir.make_temp(out)
     try:
         lines = [f"# Diagonal hydrodynamics of {veh.path.name}, fitted to MuJoCo towing runs:",
                  "# F_i = -(lin + quad |x_i|) x_i on each body axis (N, N m; x in m/s or rad/s)."]
@@ -257,28 +305,54 @@ def cmd_identify(args) -> int:
         table = np.column_stack([data.speeds[a] for a in AXES] + [data.forces[a] for a in AXES])
         np.savetxt(tmp / "towing.csv", table, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
         plot_fit(data, coef, tmp / "fit.png")
-        if args.out.exists():
-            shutil.rmtree(args.out)
-        tmp.rename(args.out)
+        rundir.mark_run(tmp, command="identify")
+        rundir.publish(tmp, out, args.force)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        rundir.discard(tmp)
         raise
     for k, v in coef.items():
         print(f"{k:8s} {v:.6g}")
     return 0
 
 
+COMMANDS = {"run": cmd_run, "list": cmd_list, "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify}
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; returns the exit code (see the module docstring)."""
+    saved = _signals.SAVED or {s: signal.getsignal(s) for s in _signals.SIGNALS}
+    _signals.startup()
     try:
+        from . import _gl  # noqa: F401  (before MuJoCo loads: it picks the GL backend)
+        # The heavy imports (numpy, scipy, MuJoCo, numba), while a signal still ends the process at
+        # once: an exception raised in the middle of an import can surface as anything.
+        from . import runner, scenario  # noqa: F401
+        from .outputs import rundir, summary  # noqa: F401
+        from .outputs.rundir import OutputError
+
+        _signals.running()
         args = _parser().parse_args(argv)
-        return {"run": cmd_run, "list": cmd_list, "plot": cmd_plot, "render": cmd_render,
-                "identify": cmd_identify}[args.command](args)
+        return COMMANDS[args.command](args)
+    except OutputError as exc:
+        print(f"mjtrack: error: {exc}", file=sys.stderr)
+        return EXIT_OUTPUT
     except MjtrackError as exc:
         print(f"mjtrack: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("mjtrack: interrupted", file=sys.stderr)
-        return 130
+    except BaseException as exc:
+        sig = _signals.interrupting(exc)
+        if sig is None:
+            raise
+        if isinstance(sig, KeyboardInterrupt):
+            print("mjtrack: interrupted; temporaries removed, nothing half-written left", file=sys.stderr)
+            return _signals.exit_code(signal.SIGINT)
+        print(f"mjtrack: terminated by {signal.Signals(sig.signum).name}; temporaries removed, nothing "
+              "half-written left", file=sys.stderr)
+        return _signals.exit_code(sig.signum)
+    finally:
+        for s, h in saved.items():
+            if h is not None:
+                signal.signal(s, h)
 
 
 if __name__ == "__main__":

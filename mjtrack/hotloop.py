@@ -4,15 +4,38 @@ Everything a step does between two ``mj_step`` calls runs here, in one
 compiled call that writes the actuator commands straight into the plant's
 buffer. The law itself stays in ``control/kernel.py``; this module only
 composes the layers (plant layout -> law -> actuator map), as the runner does.
+
+Under saturation the applied u1 differs from alpha_1, and alpha-dot must be
+taken along the flow the vehicle actually follows, driven by the applied u1.
+That u1 depends on u2 through the actuator mixer, and u2 on alpha-dot: an
+algebraic loop. It is resolved as a fixed point of the clip map,
+u1 <- [A clip(A^-1 u(u1))]_1, started from alpha_1; it settles in a few
+iterations (paper-notes N8). Unsaturated, the first evaluation is already the
+fixed point and nothing is iterated.
 """
 
 from __future__ import annotations
 
+import numpy as np
 
 from ._jit import njit
 from .control import kernel
 from .linalg import mv
 from .plants.base import planar_read, spatial_read
+
+#: Fixed-point iterations of the saturated u1 at most, and the relative change that ends them.
+SAT_ITERATIONS, SAT_TOL = 20, 1e-13
+
+
+@njit
+def _clip(Ainv, lo, hi, u):
+    ctrl = mv(Ainv, u)
+    hit = False
+    for i in range(ctrl.shape[0]):
+        c = min(max(ctrl[i], lo[i]), hi[i])
+        hit = hit or c != ctrl[i]
+        ctrl[i] = c
+    return ctrl, hit
 
 
 @njit
@@ -20,7 +43,7 @@ def control_step(C, I, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
     """u and the law's info at (qpos, qvel); the commands go into ``ctrl_out``, |u| into ``u_max``.
 
     With ``clip``, commands are held to [lo, hi] and u is recomputed from them, so the
-    logged u is what the actuators deliver.
+    logged u is what the actuators deliver; alpha-dot then follows the delivered u1.
     """
     if layout == 0:
         p, R, v, w = planar_read(qpos, qvel)
@@ -31,9 +54,17 @@ def control_step(C, I, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
     u, info = kernel.law(C, I, ref, p, R, v, w)
     ctrl = mv(Ainv, u)
     if clip:
-        for i in range(ctrl.shape[0]):
-            ctrl[i] = min(max(ctrl[i], lo[i]), hi[i])
-        u = mv(A, ctrl)
+        ctrl, hit = _clip(Ainv, lo, hi, u)
+        applied = mv(A, ctrl)
+        u1_flow = u[0]  # alpha-dot was taken along this u1
+        for _ in range(SAT_ITERATIONS):
+            if not hit or abs(applied[0] - u1_flow) <= SAT_TOL * max(1.0, abs(applied[0])):
+                break
+            u1_flow = applied[0]
+            u, info = kernel.law_along(C, I, ref, p, R, v, w, u1_flow)
+            ctrl, hit = _clip(Ainv, lo, hi, u)
+            applied = mv(A, ctrl)
+        u = applied
     ctrl_out[:] = ctrl
     for i in range(u.shape[0]):
         u_max[i] = max(u_max[i], abs(u[i]))

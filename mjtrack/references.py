@@ -175,6 +175,21 @@ class Waypoints(Reference):
         return out
 
 
+#: Shortest and longest time span (s) a reference parameter may have: a helix period, a waypoint interval.
+SPAN = (1e-3, 1e9)
+#: Largest |p_d^(k)| (SI units) a reference may reach; past it the law's feed-forward is meaningless.
+MAX_DERIVATIVE = 1e9
+
+
+def check_table(table: np.ndarray, kind: str) -> None:
+    """Refuse a reference whose p_d or derivatives overflow on the run's time grid."""
+    peak = np.abs(table).max() if np.isfinite(table).all() else None
+    if peak is None or peak > MAX_DERIVATIVE:
+        what = "is not finite" if peak is None else f"reaches {peak:.3g}"
+        raise ConfigError("reference", f"the {kind} reference's p_d or one of its first three derivatives {what} "
+                                       f"on [0, duration]; its parameters must keep each below {MAX_DERIVATIVE:g}")
+
+
 # --- construction from a scenario table --------------------------------------------------------
 
 
@@ -202,8 +217,10 @@ def _helix(dim, p):
     climb = _number("reference.climb_rate", p.get("climb_rate", 0.0))
     if dim == 2 and climb != 0.0:
         raise ConfigError("reference.climb_rate", "a planar vehicle needs climb_rate = 0")
-    return Helix(dim, _number("reference.radius", p["radius"], positive=True),
-                 _number("reference.period", p["period"], positive=True), climb,
+    period = _number("reference.period", p["period"], positive=True)
+    if not SPAN[0] <= period <= SPAN[1]:
+        raise ConfigError("reference.period", f"expected a period in [{SPAN[0]:g}, {SPAN[1]:g}] s, got {period!r}")
+    return Helix(dim, _number("reference.radius", p["radius"], positive=True), period, climb,
                  _vector("reference.center", p.get("center", [0.0] * dim), dim))
 
 
@@ -228,7 +245,14 @@ def _waypoints(dim, p):
     tt = np.array([_number("reference.times", v) for v in times])
     if np.any(np.diff(tt) <= 0):
         raise ConfigError("reference.times", f"must strictly increase, got {times!r}")
-    return Waypoints(dim, points, tt)
+    gaps = np.diff(tt)
+    if gaps.min() < SPAN[0] or tt[-1] - tt[0] > SPAN[1] or np.abs(tt).max() > SPAN[1]:
+        raise ConfigError("reference.times", f"each interval must be at least {SPAN[0]:g} s and the times within "
+                                             f"+-{SPAN[1]:g} s, got {times!r}")
+    try:
+        return Waypoints(dim, points, tt)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ConfigError("reference.times", f"no quintic spline fits these points and times ({exc})") from None
 
 
 #: type name -> (builder, required keys, optional keys)

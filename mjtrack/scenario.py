@@ -91,7 +91,7 @@ def _check_types(raw: dict) -> None:
 def _check_one(key: str, value: Any, kind: str) -> None:
     if not _TYPES[kind](value):
         raise ConfigError(key, f"expected a {kind}, got {value!r}")
-    if kind == _NUM and not math.isfinite(value):
+    if kind in (_NUM, _NUM_OR_LIST) and not isinstance(value, list) and not math.isfinite(value):
         raise ConfigError(key, f"expected a finite number, got {value!r}")
 
 
@@ -125,16 +125,35 @@ def load(path: str | Path, overrides: list[str] = ()) -> dict:
     if not path.is_file():
         raise ConfigError("scenario", f"no such file: {path}")
     try:
-        raw = tomllib.loads(path.read_text())
+        # utf-8-sig: a byte-order mark, which some editors write, is valid UTF-8 and not part of the TOML.
+        raw = tomllib.loads(path.read_bytes().decode("utf-8-sig"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("scenario", f"{path} is not valid TOML: {exc}") from None
     except UnicodeDecodeError:
         raise ConfigError("scenario", f"{path} is not a UTF-8 text file") from None
+    except OSError as exc:
+        raise ConfigError("scenario", f"cannot read {path}: {exc.strerror or exc}") from None
+    in_file = raw.get("vehicle")
     for assignment in overrides:
         apply_override(raw, assignment)
     _check_types(raw)
+    # A vehicle given as a path is relative to the file that names it (the scenario, or the
+    # command line's working directory for --set), so a run can be replayed from anywhere.
+    veh = raw["vehicle"]
+    if veh.endswith(".xml") and not Path(veh).is_absolute():
+        base = path.resolve().parent if veh == in_file else Path.cwd()
+        raw["vehicle"] = str((base / veh).resolve())
     raw["_path"] = str(path)
     return raw
+
+
+def dumps(raw: dict) -> str:
+    """The scenario as run (overrides applied, vehicle path resolved) as TOML text that ``load`` reads
+    back to the same values."""
+    import tomli_w
+
+    body = {k: v for k, v in raw.items() if not k.startswith("_")}
+    return f"# The scenario as run: {raw.get('_path', '?')} with its --set overrides applied.\n" + tomli_w.dumps(body)
 
 
 # --- pass 2: what depends on the vehicle -------------------------------------------------------
@@ -162,8 +181,6 @@ class Setup:
     gains: Gains | None
     commands: np.ndarray | None
     law: AguiarHespanha | None
-    reference_table: np.ndarray
-    """p_d and three derivatives at every physics step t_k = k dt, shape (steps + 1, 4, n)."""
     added_mass: str | None
     """"complete" or "native" for a vehicle in a fluid, None otherwise."""
 
@@ -283,8 +300,12 @@ def build(raw: dict) -> Setup:
         commands = vector("controller.commands", ctl["commands"], veh.mjmodel.nu)
     reference = references.from_config(raw["reference"], veh.model.dim)
     qpos0, qvel0 = _initial(raw["initial"], veh.model)
-    # The reference on the whole step grid at once: the rank bound and the runner both read it.
-    table = reference.table(np.arange(int(round(duration / dt)) + 1) * dt)
+    n_steps = _check_sizes(raw, duration, dt, veh)
+    # The reference on the step grid (or, for very long runs, a uniform grid of MAX_CHECK_POINTS
+    # points over it): its overflow check and delta's rank bound read it.
+    grid = np.linspace(0.0, n_steps * dt, min(n_steps + 1, MAX_CHECK_POINTS))
+    table = reference.table(grid)
+    references.check_table(table, raw["reference"]["type"])
     law = None
     if gains is not None:
         model.check_delta(gains.delta, float(np.linalg.norm(table[:, 1], axis=1).max()))
@@ -309,8 +330,37 @@ def build(raw: dict) -> Setup:
         log_every=_every("output.log_rate", out.get("log_rate", 50.0), dt),
         qpos0=qpos0, qvel0=qvel0,
         max_position_error=positive("limits.max_position_error", limits.get("max_position_error", 100.0)),
-        gains=gains, commands=commands, law=law, reference_table=table, added_mass=added_mass,
+        gains=gains, commands=commands, law=law, added_mass=added_mass,
     )
+
+
+#: Largest step count a run may have (about 11 h of wall time at 25k steps/s).
+MAX_STEPS = 1_000_000_000
+#: Largest in-memory log (log.csv rows x columns x 8 bytes).
+MAX_LOG_BYTES = 1 << 30
+#: Points of the reference checked before a run, at most.
+MAX_CHECK_POINTS = 1_000_001
+
+
+def _check_sizes(raw: dict, duration: float, dt: float, veh) -> int:
+    """The step count; refuses runs whose step count or log cannot fit, naming the keys."""
+    n_steps = duration / dt
+    if n_steps > MAX_STEPS:
+        raise ConfigError("duration", f"duration / physics.timestep = {n_steps:.3g} steps, more than the limit of "
+                                      f"{MAX_STEPS:.0e}; shorten duration or lengthen physics.timestep")
+    n_steps = int(round(n_steps))
+    log_rate = raw.get("output", {}).get("log_rate", 50.0)
+    if isinstance(log_rate, (int, float)) and log_rate > 0:
+        from .runner import log_columns
+
+        rows = min(n_steps, duration * log_rate) + 2
+        ncols = len(log_columns(veh.model.dim, veh.model.actuators.names, veh.mjmodel.nq, len(veh.model.actuated)))
+        need = rows * ncols * 8
+        if need > MAX_LOG_BYTES:
+            raise ConfigError("output.log_rate", f"{rows:.3g} log rows x {ncols} columns need {need / 2**30:.3g} GiB, "
+                                                 f"more than the limit of {MAX_LOG_BYTES / 2**30:g} GiB; lower "
+                                                 "output.log_rate or shorten duration")
+    return n_steps
 
 
 def _in_fluid(veh) -> bool:

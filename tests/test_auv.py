@@ -10,7 +10,9 @@ from mjtrack.cli import main
 from mjtrack.geometry import quat_to_rot
 from mjtrack.plants.base import SpatialLayout
 
-from conftest import SCENARIOS, position_error, simulate
+from conftest import SCENARIOS, build, position_error, simulate
+
+T_LITERAL_5MS = 0.035  # where the c = 1 run at 5 ms stops (measured; docs/paper-notes.md A7)
 
 rng = np.random.default_rng(52)
 
@@ -103,45 +105,104 @@ def test_mujocos_fluid_force_is_affine_in_w(auv):
         assert np.abs(second).max() < 1e-9 * np.abs(force(R, v, w1)).max()
 
 
+def _offset(name, *overrides):
+    """The predicted steady offset |e| on the helix: the 3-D relative equilibrium (mjtrack.analysis)."""
+    from mjtrack.analysis import helix_relative_equilibrium
+
+    eq = helix_relative_equilibrium(build(name, *overrides))
+    assert eq["residual"] < 1e-9
+    return eq["error"]
+
+
 @pytest.mark.physics
-def test_helix_converges_forward_inside_the_certified_ball():
+def test_helix_converges_forward_onto_its_predicted_offset():
     result = simulate("auv_helix", "duration=150")
     err = position_error(result)
     late = result.column("t") >= 100
-    # Synthesized for epsilon = 2 m, lambda = 0.2 /s: the bound allows 2 m; it settles at 0.744 m.
-    assert err[late].max() < 1.0
+    # The relative equilibrium on the helix: inputs are constant in the body frame there, so the 5 ms hold
+    # changes nothing and MuJoCo must land on it. Its transient decays at least at lambda / 2 = 0.1 /s (the
+    # synthesized rate of V3), so after 150 s a 15 m start leaves 15 exp(-15) = 5e-6 m; RK4's error is
+    # ~1e-11 m (test_auv_physics). Observed: 1e-13 m.
+    predicted = _offset("auv_helix")
+    assert abs(err[-1] - predicted) < 1e-5
+    assert predicted < 2.0  # inside the certified epsilon = 2 m
     assert np.ptp(err[late]) < 1e-3  # settled: constant body-frame offset on the helix
     # Forward along the helix at its speed (2 pi 20 / 100 and 0.1 climb: 1.2606 m/s).
     assert_allclose(result.column("u")[late].mean(), 1.2606, rtol=0.01)
     # Roll is outside V3 (paper-notes A5): bounded by buoyancy and drag here, a few degrees.
     assert np.degrees(np.abs(result.column("roll"))).max() < 10
-    assert result.max_abs_u2 <= 20000 + 1e-9  # within the MJCF's torque limits (it peaks at 16.4 kN m)
+    # Section 5's u2 leaves -D_w z2 as damping, so the transient asks for more torque than (10) would
+    # (23.2 kN m unsaturated): it saturates at the MJCF's 20 kN m limit and still lands on the equilibrium.
+    assert_allclose(result.max_abs_u2, 20000.0, rtol=1e-12)
 
 
 @pytest.mark.physics
-def test_helix_with_an_unknown_current_stays_bounded():
-    result = simulate("auv_helix_current", "duration=150")
-    err = position_error(result)
-    assert result.status == "ok"
-    assert err[result.column("t") >= 100].max() < 1.5  # 0.2 m/s unmodelled current: bounded, ~0.7 m
+def test_helix_with_an_unknown_current_matches_the_ode_plant_with_that_current():
+    # The current breaks the helix's symmetry, so there is no relative equilibrium to predict; the independent
+    # prediction is the paper's equations with the same current (the fluid sees v - R' current, as MuJoCo's
+    # wind does). RK4 at 5 ms against DOP853 on the closed loop: 1e-4 m, as the current-free case below.
+    a = simulate("auv_helix_current", "duration=60")
+    b = simulate("auv_helix_current", "duration=60", plant="ode")
+    pa = np.column_stack([a.column(c) for c in ("x", "y", "z")])
+    pb = np.column_stack([b.column(c) for c in ("x", "y", "z")])
+    assert a.status == b.status == "ok"
+    assert np.abs(pa - pb).max() < 1e-4
+    # Without the current in the ODE the two part by 0.37 m, three orders above the agreement: the test can tell.
+    c = simulate("auv_helix_current", "duration=60", "environment.current=[0,0,0]", plant="ode")
+    assert np.abs(pa - np.column_stack([c.column(k) for k in ("x", "y", "z")])).max() > 0.1
 
 
 @pytest.mark.physics
-def test_setpoint_is_regulated():
+def test_setpoint_is_regulated_onto_its_fixed_point():
+    from mjtrack.analysis import setpoint_equilibrium
+
     result = simulate("auv_setpoint", "duration=150")
     err = position_error(result)
-    assert err[0] > 10 and err[-1] < 0.1  # 10.4 m away at the start; 0.062 m at the end
+    assert err[0] > 10  # 10.4 m away at the start
+    # The fixed point of the closed loop at the set point (found by a root solve started from the run's end):
+    # the AUV hangs nose-up on its thruster against the 322 N net weight. The slowest mode decays at about
+    # 0.05 /s here, so after 150 s a 10 m start leaves ~5e-3 m; 1e-2 m bounds it.
+    nq = sum(c.startswith("qpos_") for c in result.columns)
+    qpos = np.array([result.column(f"qpos_{i}")[-1] for i in range(nq)])
+    eq = setpoint_equilibrium(build("auv_setpoint"), qpos)
+    assert eq["residual"] < 1e-9
+    assert abs(err[-1] - eq["error"]) < 1e-2
     assert np.abs(result.column("u")[-20:]).max() < 1e-2  # at rest
 
 
 @pytest.mark.physics
-def test_papers_verbatim_gains_diverge_on_this_vehicle():
-    # k_e = 0.1, K_phi = K_z2 = I in SI for a 7.8 t AUV: the phi-z2 cross term B_b' M phi in (10) is ~1e7 N m,
-    # a loop near 100 rad/s that a 5 ms zero-order hold cannot hold (paper-notes A7). Pinned so that a change
-    # in behaviour is noticed.
-    result = simulate("auv_helix_paper", "duration=5")
+def test_papers_gains_read_as_k_e_0_1_m_settle_on_the_predicted_offset():
+    # auv_helix_paper: k_e = 0.1 m, K_phi = K_z2 = I, c = m (paper-notes A7). A clean run on MuJoCo at the
+    # shipped 5 ms step. Its slowest mode decays at 0.029 /s (measured: the gap to the equilibrium shrinks
+    # 18x per 100 s, from 2.5e-3 m at 200 s), so 600 s leave 2e-8 m; 1e-6 m bounds it.
+    result = simulate("auv_helix_paper", "duration=600")
+    assert result.status == "ok", result.message
+    predicted = _offset("auv_helix_paper")
+    assert abs(predicted - 11.9565) < 1e-4  # the figure in README and paper-notes A7
+    assert abs(position_error(result)[-1] - predicted) < 1e-6
+
+
+@pytest.mark.physics
+def test_papers_literal_gains_blow_up_a_5_ms_hold_first():
+    # auv_helix_paper_literal (c = 1): the phi-z2 cross term B_b' M phi is ~1e7 N m; at 5 ms the sampled loop
+    # grows without bound while B is well-conditioned, and MuJoCo then resets a huge control. Pinned: the
+    # time (within two steps) and the cause, so that any broken law that merely diverges does not pass.
+    result = simulate("auv_helix_paper_literal", "duration=20")
     assert result.status == "diverged"
-    assert result.column("t")[-1] < 1.0
+    assert "MuJoCo warned" in result.message and "CTRL" in result.message
+    assert "sampled loop blew up" in result.message  # V3 grew 20x in one step with B well-conditioned
+    assert abs(result.column("t")[-1] - T_LITERAL_5MS) <= 0.010
+
+
+@pytest.mark.physics
+def test_papers_literal_gains_hold_in_continuous_time():
+    # The same law with no hold (--plant continuous, the setting of the paper's own simulation) runs its 400 s
+    # and settles on its own relative equilibrium, with torques near 1e8 N m in the transient (paper-notes A7).
+    # The same slow mode as above leaves ~1e-5 m at 400 s (observed 9.6e-6 m): 1e-4 m bounds it.
+    result = simulate("auv_helix_paper_literal", plant="continuous")
+    assert result.status == "ok", result.message
+    assert abs(position_error(result)[-1] - _offset("auv_helix_paper_literal")) < 1e-4
+    assert 5e7 < result.max_abs_u2 < 2e8  # 9.7e7 N m
 
 
 @pytest.mark.physics
@@ -193,7 +254,7 @@ def test_fluid_keys_are_refused_for_the_hovercraft(tmp_path, capsys):
 
 
 def test_completion_on_a_layout_it_cannot_complete(tmp_path, capsys):
-    xml = (vehicles.MODELS_DIR / "auv.xml").read_text().replace(
+    xml = (vehicles.models_dir() / "auv.xml").read_text().replace(
         'size="2.0 0.8 0.98" material="hull"', 'size="2.0 0.8 0.98" pos="0 0 0.2" material="hull"')
     f = tmp_path / "offset_hull.xml"
     f.write_text(xml)
@@ -234,11 +295,15 @@ def test_identify_writes_coefficients_data_and_plot(tmp_path, capsys):
 @pytest.mark.physics
 def test_diagonal_hydrodynamics_is_a_bounded_mismatch_case():
     matched = simulate("auv_helix", "duration=150")
-    mismatched = simulate("auv_helix", "duration=150", "controller.model.hydrodynamics=diagonal")
+    mismatched = simulate("auv_helix", "duration=300", "controller.model.hydrodynamics=diagonal")
     e0, e1 = position_error(matched)[-1], position_error(mismatched)[-1]
-    # No Kutta or Magnus lift and no coupling in the controller's model: the offset moves (0.74 -> 0.88 m)
-    # but stays bounded (Theorem 1 is silent on model error).
-    assert e1 < 1.5 and abs(e1 - e0) > 0.05
+    # No Kutta or Magnus lift and no coupling in the controller's model. With Section 5's u2 the angular
+    # drag the controller mis-models is left acting as damping, so the offset hardly moves: 0.7443 ->
+    # 0.7429 m (it moved to 0.89 m when u2 cancelled all of f_w). The prediction with the mismatched law
+    # (the relative equilibrium solved with the diagonal model in the law, the true one in the plant) is
+    # the independent check; the mismatched loop settles more slowly (2.3e-5 m off at 150 s), so 300 s.
+    predicted = _offset("auv_helix", "controller.model.hydrodynamics=diagonal")
+    assert abs(e1 - predicted) < 1e-5 and abs(e1 - e0) > 1e-3
 
 
 @pytest.mark.parametrize("name, value, hint", [("auv_helix", "fossen", "mujoco, diagonal"),
@@ -262,5 +327,15 @@ def test_opposite_sign_of_delta_tracks_the_helix_backwards():
 def test_magnus_lift_makes_a_small_delta_lose_rank_at_rest():
     # paper-notes A6: with p_d' = 0 the printed B is nonsingular for any delta1 != 0, but MuJoCo's Magnus
     # lift puts v into B: det B = 0 at surge u = m11 delta1 / (C_M rho V) = -0.059 m/s for delta1 = -0.05.
+    setup = build("auv_setpoint")
+    p = setup.vehicle.model.params
+    m11 = setup.vehicle.model.M[0, 0]
+    u_singular = m11 * -0.05 / (p["C_magnus"] * p["rho"] * 4 / 3 * np.pi * p["a"] * p["b"] * p["c"])
+    assert abs(u_singular + 0.059) < 1e-3
     result = simulate("auv_setpoint", "controller.delta=[-0.05,0,0]", "duration=60")
-    assert result.status == "diverged" and "singular" in result.message
+    assert result.status == "diverged" and "Assumption 2 fails" in result.message
+    assert "rank loss came first" in result.message  # not the sampled loop: B was already near-singular
+    # It loses rank where the surge speed reaches the singular one (to the 0.1 % that the log's last row,
+    # one control step after the rank test, allows), at t = 28.49 s (26.8 s with Section 3's u2).
+    assert abs(result.column("u")[-1] - u_singular) < 1e-3 * abs(u_singular)
+    assert abs(result.column("t")[-1] - 28.49) < 0.01

@@ -23,7 +23,7 @@ V0, W0 = np.array([1.0, 0.3, -0.2]), np.array([0.2, -0.3, 0.4])  # a tumbling, s
 
 
 def _ideal_fluid_model(neutral=False, drag=False, gravity=False):
-    m = mujoco.MjModel.from_xml_path(str(vehicles.MODELS_DIR / "auv_scene.xml"))
+    m = mujoco.MjModel.from_xml_path(str(vehicles.models_dir() / "auv_scene.xml"))
     if not gravity:
         m.opt.gravity[:] = 0.0  # also removes buoyancy, which gravcomp derives from gravity
     if not drag:
@@ -158,7 +158,7 @@ def test_heavy_hull_sinks_at_the_net_weight():
 
 
 def test_completion_refuses_a_layout_it_cannot_make_exact():
-    xml = (vehicles.MODELS_DIR / "auv.xml").read_text().replace(
+    xml = (vehicles.models_dir() / "auv.xml").read_text().replace(
         '<geom name="hull" class="hull" size="2.0 0.8 0.98" material="hull"/>',
         '<geom name="hull" class="hull" size="2.0 0.8 0.98" pos="0.3 0 0" material="hull"/>')
     m = mujoco.MjModel.from_xml_string(xml)

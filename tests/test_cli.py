@@ -15,7 +15,7 @@ from conftest import ROOT, SCENARIOS
 SUMMARY_KEYS = {
     "scenario", "vehicle", "plant", "status", "message", "duration_s", "steps", "wall_time_s",
     "final_position_error_m", "mean_position_error_last_10pct_m", "max_position_error_m", "final",
-    "max_abs_u1", "max_abs_u2", "min_sigma_B",
+    "max_abs_u1", "max_abs_u2", "min_sigma_B", "sampling_estimate",
 }
 
 

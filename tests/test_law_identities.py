@@ -1,9 +1,10 @@
 """The Section 3 identities, checked by finite differences along simulated trajectories.
 
-States are sampled from a MuJoCo run of the paper's Example 1. From each, the
-vehicle model is integrated forward and backward by h with the law's input
-held, and central differences are compared with the paper's formulas, which
-the test writes out itself from Section 3 (not from the law's internals).
+States are sampled from MuJoCo runs of the paper's Example 1 (both forms of h and u2)
+and of the AUV helix (both forms). From each, the vehicle model is integrated forward
+and backward by h with the law's input held, and central differences are compared with
+the paper's formulas, which the test writes out itself from Sections 3 and 5 (not from
+the law's internals): e, z1, phi, V3 (9), V3' (11), and each form's extra damping.
 """
 
 import numpy as np
@@ -18,21 +19,26 @@ from mjtrack.plants.ode import OdePlant
 
 from conftest import build, simulate
 
-H = 1e-4  # central-difference step: truncation ~h^2 |x'''| / 6, about 1e-9 of the signals here
-
-
-#: (scenario, overrides, sample times): the paper's Example 1, and the AUV with roll unactuated,
-#: Section 5's form of h and the z2 weight, sampled through its transient and at steady state.
+#: (scenario, overrides, sample times, h): the paper's Example 1 in Section 5.1's form (as printed) and
+#: in Section 3's, and the AUV with roll unactuated and the z2 weight, in both forms, sampled through
+#: the transient and at steady state. h is the step of a five-point central difference (truncation
+#: ~h^4 |x^(5)| / 30): 1e-4 for the hovercraft; the AUV's larger signals (u1 ~ 1e3 N, so integration
+#: round-off / h grows as h shrinks) want 1e-3, where the truncation is still ~1e-10 relative.
+_T = (0.5, 2.0, 4.0, 7.0, 11.0)
+_TA = (0.5, 2.0, 5.0, 12.0, 29.0)
 CASES = {
-    "hovercraft": ("hovercraft_unicycle", ("duration=12", "output.log_rate=10"), (0.5, 2.0, 4.0, 7.0, 11.0)),
-    "auv": ("auv_helix", ("duration=30", "output.log_rate=10"), (0.5, 2.0, 5.0, 12.0, 29.0)),
+    "hovercraft-s5": ("hovercraft_unicycle", ("duration=12", "output.log_rate=10"), _T, 1e-4),
+    "hovercraft-s3": ("hovercraft_unicycle_section3", ("duration=12", "output.log_rate=10"), _T, 1e-4),
+    "auv-s5": ("auv_helix", ("duration=30", "output.log_rate=10"), _TA, 1e-3),
+    "auv-s3": ("auv_helix", ("duration=30", "output.log_rate=10", 'controller.h_form="section3"'), _TA, 1e-3),
 }
 
 
 def _sample(name):
-    scenario_name, overrides, times = CASES[name]
+    scenario_name, overrides, times, h = CASES[name]
     setup = build(scenario_name, *overrides)
     result = simulate(scenario_name, *overrides)
+    assert result.status == "ok", result.message
     layout = layout_for(setup.vehicle.model.dim)
     dim = setup.vehicle.model.dim
     nq = sum(c.startswith("qpos_") for c in result.columns)
@@ -45,7 +51,7 @@ def _sample(name):
         R = layout.from_generalized(0.0, qpos, np.zeros(6)).R
         states.append((result.column("t")[i], qpos, np.concatenate((R @ v, w))))
     assert len(states) == len(times)
-    return setup, states
+    return setup, states, h
 
 
 @pytest.fixture(scope="module", params=list(CASES))
@@ -55,21 +61,17 @@ def trajectory(request):
 
 @pytest.fixture(scope="module")
 def hover_trajectory():
-    return _sample("hovercraft")
+    return _sample("hovercraft-s3")
 
 
-def _neighbours(setup, law, t, qpos, qvel, du=None):
-    """The law's output at (t, x), and the model states at t - h and t + h with that input held.
-
-    ``du(out)``, if given, is added to the input before it is held.
-    """
+def _neighbours(setup, law, t, qpos, qvel, H):
+    """The law's output at (t, x), and the model states at t -+ 2h and t -+ h with that input held."""
     layout = layout_for(setup.vehicle.model.dim)
     st = layout.from_generalized(t, qpos, qvel)
     out = law(setup.reference(t), st.p, st.R, st.v, st.w)
-    u = out.u if du is None else out.u + du(out)
-    ctrl = setup.vehicle.model.actuators.commands(u)
+    ctrl = setup.vehicle.model.actuators.commands(out.u)
     around = []
-    for step in (-H, H):
+    for step in (-2 * H, -H, H, 2 * H):
         plant = OdePlant(setup.vehicle.model, layout, step, rtol=1e-13, atol=1e-15)
         plant.reset(qpos, qvel)
         plant.step(ctrl)
@@ -79,24 +81,61 @@ def _neighbours(setup, law, t, qpos, qvel, du=None):
     return st, out, around
 
 
-def _z1(setup, s):
-    g, M = setup.gains, setup.vehicle.model.M
+def _ddt(f, around, H):
+    """d/dt at t of f along the flow: the five-point central difference, truncation O(h^4)."""
+    fm2, fm1, fp1, fp2 = (f(s) for s in around)
+    return (8 * (fp1 - fm1) - (fp2 - fm2)) / (12 * H)
+
+
+def _errors(gains, M, ref, s):
+    """(e, z1, phi) of Steps 1-3, written out: e = R'(p - p_d), z1 = v - R'p_d' + k_e M^-1 e (6)."""
+    e = s.R.T @ (s.p - ref[0])
+    z1 = s.v - s.R.T @ ref[1] + gains.ke * np.linalg.solve(M, e)
+    return e, z1, z1 - gains.delta
+
+
+def _V3(setup, law, s):
+    """(9) with the z2 weight c: 1/2 e'e + 1/2 phi' M^2 phi + c/2 z2' J_a z2, z2 = w_act - alpha_w."""
+    veh, g = setup.vehicle.model, law.gains
     ref = setup.reference(s.t)
-    return s.v - s.R.T @ ref[1] + g.ke * np.linalg.solve(M, s.R.T @ (s.p - ref[0]))
+    e, _, phi = _errors(g, veh.M, ref, s)
+    act = list(veh.actuated)
+    z2 = s.w[act] - law.alpha(ref, s.p, s.R, s.v, s.w)[1:]
+    Mphi = veh.M @ phi
+    return 0.5 * (e @ e + Mphi @ Mphi + g.z2_weight * z2 @ veh.J[np.ix_(act, act)] @ z2)
+
+
+def _extra_damping(veh, g, phi, s, z2, form):
+    """What each form adds to -V3' beyond (11): nothing in Section 3's; phi' M D(v) phi + c z2' D_w z2 in
+    Section 5's (-D(v) phi kept out of h, -D_w z2 out of u2), with D and D_w the vehicle model's own."""
+    if form == "section3":
+        return 0.0
+    act = list(veh.actuated)
+    Dw = veh.angular_damping(veh.prm, s.v, s.w)[np.ix_(act, act)]
+    return phi @ veh.M @ veh.damping(veh.prm, s.v) @ phi + g.z2_weight * z2 @ Dw @ z2
+
+
+def _V3_dot(setup, g, s, z2, form):
+    """(11) with the z2 weight c, written out: -k_e e'M^-1 e + e'delta - phi'K_phi phi - c z2'K_z2 z2,
+    less the form's extra damping."""
+    veh = setup.vehicle.model
+    e, _, phi = _errors(g, veh.M, setup.reference(s.t), s)
+    eleven = -g.ke * e @ np.linalg.solve(veh.M, e) + e @ g.delta - phi @ g.K_phi @ phi \
+        - g.z2_weight * z2 @ g.K_z2 @ z2
+    return eleven - _extra_damping(veh, g, phi, s, z2, form)
 
 
 def test_z1_dynamics_match_finite_differences_and_need_pd_ddot(trajectory):
     # Step 3: M z1' = S(M z1) w + Gamma w + g1 u1 + h, with h built from p_d'' (paper-notes N1).
-    setup, states = trajectory
+    setup, states, H = trajectory
     veh, g = setup.vehicle.model, setup.gains
     M, Minv = veh.M, np.linalg.inv(veh.M)
     for t, qpos, qvel in states:
-        st, out, (lo, hi) = _neighbours(setup, setup.law, t, qpos, qvel)
-        lhs = M @ (_z1(setup, hi) - _z1(setup, lo)) / (2 * H)
+        st, out, around = _neighbours(setup, setup.law, t, qpos, qvel, H)
+        lhs = M @ _ddt(lambda s: _errors(g, M, setup.reference(s.t), s)[1], around, H)
         ref = setup.reference(t)
         a = st.R.T @ ref[1]
-        e = st.R.T @ (st.p - ref[0])
-        z1 = _z1(setup, st)
+        e, z1, _ = _errors(g, M, ref, st)
         Gamma = skew(M @ a) - M @ skew(a) + veh.f_v2(st.v, st.R)
         common = skew(M @ z1) @ st.w + Gamma @ st.w + veh.g1 * out.u1 + veh.f_v1(st.v, st.R) + g.ke * z1 \
             - g.ke**2 * Minv @ e
@@ -104,36 +143,47 @@ def test_z1_dynamics_match_finite_differences_and_need_pd_ddot(trajectory):
         printed = common - M @ st.R.T @ ref[1]
         scale = np.linalg.norm(lhs)
         # FD truncation and integration error are ~1e-9 of |M z1'|; 1e-6 leaves margin.
-        assert np.linalg.norm(lhs - derived) < 1e-6 * scale
+        assert np.linalg.norm(lhs - derived) < 1e-6 * scale, t
         # The printed p_d' is wrong by M R'(p_d'' - p_d'), which is of the order of |M z1'| itself.
-        assert np.linalg.norm(lhs - printed) > 1e-2 * scale
+        assert np.linalg.norm(lhs - printed) > 1e-2 * scale, t
 
 
-def test_V3_derivative_is_eq_11(trajectory):
-    setup, states = trajectory
-    law = setup.law
+def test_V3_derivative_is_eq_11_with_each_forms_damping(trajectory):
+    setup, states, H = trajectory
+    law, g = setup.law, setup.gains
+    form = g.h_form
+    other = "section3" if form == "section5" else "section5"
+    distinguished = 0
     for t, qpos, qvel in states:
-        st, out, (lo, hi) = _neighbours(setup, law, t, qpos, qvel)
-        V = [law(setup.reference(s.t), s.p, s.R, s.v, s.w).V3 for s in (lo, hi)]
-        fd = (V[1] - V[0]) / (2 * H)
+        st, out, around = _neighbours(setup, law, t, qpos, qvel, H)
+        fd = _ddt(lambda s: _V3(setup, law, s), around, H)
+        predicted = _V3_dot(setup, g, st, out.z2, form)
         # FD truncation is ~1e-9 relative here; 1e-6 relative (or 1e-9 absolute near V3' = 0).
-        assert abs(fd - out.V3_dot) < 1e-6 * abs(out.V3_dot) + 1e-9, (t, fd, out.V3_dot)
+        assert abs(fd - predicted) < 1e-6 * abs(predicted) + 1e-9, (t, fd, predicted)
+        assert abs(_V3(setup, law, st) - out.V3) <= 1e-12 * abs(out.V3), t  # the log's V3 is (9)
+        assert abs(out.V3_dot - predicted) <= 1e-9 * abs(predicted) + 1e-12, t  # and its V3' this formula
+        wrong = _V3_dot(setup, g, st, out.z2, other)
+        if abs(wrong - predicted) > 1e-4 * abs(predicted):  # where the forms' V3' differ, FD tells them apart
+            distinguished += 1
+            assert abs(fd - wrong) > 1e-5 * abs(predicted), t
+    assert distinguished >= 3, "the two forms' V3' should differ along the trajectory"
 
 
 def test_V3_identity_holds_for_any_z2_weight(hover_trajectory):
-    setup, states = hover_trajectory
+    # N5: K_z2 keeps its meaning (J_a z2' = -(1/c) B_b' M phi - K_z2 z2) and (11) has -c z2'K_z2 z2.
+    setup, states, H = hover_trajectory
     g = setup.gains
     law = AguiarHespanha(setup.vehicle.model, Gains(g.ke, g.K_phi, g.K_z2, g.delta, z2_weight=7.5))
     for t, qpos, qvel in states[:3]:
-        st, out, (lo, hi) = _neighbours(setup, law, t, qpos, qvel)
-        V = [law(setup.reference(s.t), s.p, s.R, s.v, s.w).V3 for s in (lo, hi)]
-        fd = (V[1] - V[0]) / (2 * H)
-        assert abs(fd - out.V3_dot) < 1e-6 * abs(out.V3_dot) + 1e-9
+        st, out, around = _neighbours(setup, law, t, qpos, qvel, H)
+        fd = _ddt(lambda s: _V3(setup, law, s), around, H)
+        predicted = _V3_dot(setup, law.gains, st, out.z2, "section3")
+        assert abs(fd - predicted) < 1e-6 * abs(predicted) + 1e-9, t
 
 
 def test_printed_sign_of_delta_in_B_breaks_eq_7(hover_trajectory):
     # Section 5.1 prints B = [[1, -m d2], [0, m d1]]; the derivation gives [[1, m d2], [0, -m d1]].
-    setup, states = hover_trajectory
+    setup, states, H = hover_trajectory
     printed = AguiarHespanha(setup.vehicle.model, setup.gains).reproduce_printed_b_sign()
     m, d = setup.vehicle.model.params["m"], setup.gains.delta
     st0 = PlanarLayout.from_generalized(*states[0])
@@ -141,82 +191,168 @@ def test_printed_sign_of_delta_in_B_breaks_eq_7(hover_trajectory):
     assert_allclose(out0.B, [[1.0, m * d[1]], [0.0, -m * d[0]]], atol=1e-15)
     worst = 0.0
     for t, qpos, qvel in states:
-        st, out, (lo, hi) = _neighbours(setup, printed, t, qpos, qvel)
-        V = [printed(setup.reference(s.t), s.p, s.R, s.v, s.w).V3 for s in (lo, hi)]
-        fd = (V[1] - V[0]) / (2 * H)
-        worst = max(worst, abs(fd - out.V3_dot) / abs(out.V3_dot))
+        st, out, around = _neighbours(setup, printed, t, qpos, qvel, H)
+        fd = _ddt(lambda s: _V3(setup, printed, s), around, H)
+        predicted = _V3_dot(setup, setup.gains, st, out.z2, "section3")
+        worst = max(worst, abs(fd - predicted) / abs(predicted))
     assert worst > 0.1  # tens of percent off, against < 1e-6 with the derived sign
 
 
-def test_section_5_1_u2_is_a_valid_variant_with_extra_damping(hover_trajectory):
-    # Section 5.1 prints u2 = -Bb'M phi + d_w alpha_2 + J alpha_2' - k_z2 z2, i.e. (10) with
-    # d_w alpha_2 in place of -f_w = d_w w; since w = alpha_2 + z2 that removes d_w z2 from u2, and
-    # its printed V3' = (11) - d_w z2^2 follows (paper-notes N4).
-    setup, states = hover_trajectory
-    d_w = setup.vehicle.model.params["d_w"]
-    distinguished = 0
-    for t, qpos, qvel in states:
-        st, out, (lo, hi) = _neighbours(setup, setup.law, t, qpos, qvel, du=lambda o: np.r_[0.0, -d_w * o.z2])
-        V = [setup.law(setup.reference(s.t), s.p, s.R, s.v, s.w).V3 for s in (lo, hi)]
-        fd = (V[1] - V[0]) / (2 * H)
-        printed = out.V3_dot - d_w * out.z2[0] ** 2
-        assert abs(fd - printed) < 1e-6 * abs(printed) + 1e-9
-        if abs(out.z2[0]) > 1e-2:  # where z2 is not small, the variant is distinguishable from (11)
-            assert abs(fd - out.V3_dot) > 1e-4 * abs(printed)
-            distinguished += 1
-    assert distinguished >= 1
-
-
 def test_alpha_dot_matches_a_central_difference_along_the_flow(trajectory):
-    setup, states = trajectory
+    setup, states, H = trajectory
     law = setup.law
     for t, qpos, qvel in states:
-        st, out, (lo, hi) = _neighbours(setup, law, t, qpos, qvel)
-        a = [law.alpha(setup.reference(s.t), s.p, s.R, s.v, s.w) for s in (lo, hi)]
-        fd = (a[1] - a[0]) / (2 * H)
-        assert_allclose(out.alpha_dot, fd, rtol=1e-6, atol=1e-9 * np.abs(fd).max())
+        st, out, around = _neighbours(setup, law, t, qpos, qvel, H)
+        fd = _ddt(lambda s: law.alpha(setup.reference(s.t), s.p, s.R, s.v, s.w), around, H)
+        assert_allclose(out.alpha_dot, fd, rtol=1e-6, atol=1e-9 * np.abs(fd).max(), err_msg=f"t = {t}")
 
 
-def test_u1_is_alpha_1_and_z2_is_w_minus_alpha_w(hover_trajectory):
-    setup, states = hover_trajectory
-    st = PlanarLayout.from_generalized(*states[2])
-    out = setup.law(setup.reference(states[2][0]), st.p, st.R, st.v, st.w)
-    assert out.u1 == out.alpha[0]  # (8)
-    assert_allclose(out.z2, st.w - out.alpha[1:], atol=0)
+def _random_state(rng, dim):
+    if dim == 2:
+        th = rng.uniform(-np.pi, np.pi)
+        R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        return rng.normal(size=2) * 3, R, rng.normal(size=2) * 0.3, rng.normal(size=1) * 0.3
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+    return rng.normal(size=3) * 10, R, np.array([1.2, 0.0, 0.0]) + rng.normal(size=3) * 0.3, rng.normal(size=3) * 0.1
 
 
-def test_synthesized_gains_certify_eq_14():
-    # Proof of Theorem 1(ii): with these gains, (11) <= -lambda V3 + |delta|^2 / (2 gamma) for every state.
-    M, Ja = 5.5 * np.eye(2), np.array([[0.047]])
+@pytest.mark.parametrize("case", list(CASES))
+def test_u1_and_u2_are_the_printed_formulas_at_random_states(case):
+    # (8) and (10) written out from Section 3, and for the hovercraft Section 5.1's printed h and u2,
+    # against the compiled law at random states (alpha-dot is the law's: the test above checks it).
+    scenario_name, overrides, _, _ = CASES[case]
+    setup = build(scenario_name, *overrides)
+    veh, g, law = setup.vehicle.model, setup.gains, setup.law
+    M, Minv, J, c = veh.M, np.linalg.inv(veh.M), veh.J, g.z2_weight
+    n, act = veh.dim, list(veh.actuated)
+    unact = [i for i in range(veh.nw) if i not in act]
+    rng = np.random.default_rng(11)
+    for k in range(25):
+        p, R, v, w = _random_state(rng, n)
+        ref = setup.reference(rng.uniform(0, 100))
+        out = law(ref, p, R, v, w)
+        a = R.T @ ref[1]
+        e = R.T @ (p - ref[0])
+        z1 = v - a + g.ke * Minv @ e
+        phi = z1 - g.delta
+        Bw = skew(M @ g.delta) + skew(M @ a) - M @ skew(a) + veh.f_v2(v, R)  # S(M delta) + Gamma, every column
+        h = veh.f_v1(v, R) - M @ R.T @ ref[2] + g.ke * z1 - g.ke**2 * Minv @ e + Bw[:, unact] @ w[unact]
+        if g.h_form == "section5":
+            if veh.name == "hovercraft":  # Section 5.1's printed h, literally (M = m I, D_v = d_v I)
+                m, dv = veh.params["m"], veh.params["d_v"]
+                h_printed = -dv * (g.delta + a - g.ke / m * e) - M @ R.T @ ref[2] + g.ke * z1 - g.ke**2 / m * e
+                assert_allclose(h + dv * phi, h_printed, rtol=1e-12, atol=1e-12)
+            h = h + veh.damping(veh.prm, v) @ phi
+        B = np.column_stack((veh.g1, Bw[:, act]))
+        alpha = np.linalg.solve(B, -h - Minv @ e - Minv @ g.K_phi @ phi)
+        assert_allclose(out.u1, alpha[0], rtol=1e-9, err_msg=f"{case} u1, sample {k}")  # (8)
+        z2 = w[act] - alpha[1:]
+        Bb = B[:, 1:]
+        drift = veh.f_w(v, w, R)
+        if n == 3:
+            drift = drift - np.cross(v, M @ v) - np.cross(w, J @ w)
+        if g.h_form == "section5":
+            z2w = np.zeros(veh.nw)
+            z2w[act] = z2
+            drift = drift + veh.angular_damping(veh.prm, v, w) @ z2w
+        Ja = J[np.ix_(act, act)]
+        # (10) solved for u2: J_a z2' = -(1/c) B_b' M phi - K_z2 z2 on the actuated axes.
+        want = out.alpha_dot[1:] - np.linalg.solve(Ja, Bb.T @ M @ phi / c + g.K_z2 @ z2) \
+            - np.linalg.solve(J, drift)[act]
+        u2 = np.linalg.solve(np.linalg.solve(J, veh.G2)[act], want)
+        assert_allclose(out.u2, u2, rtol=1e-9, atol=1e-9 * np.abs(u2).max(), err_msg=f"{case} u2, sample {k}")
+        if veh.name == "hovercraft" and g.h_form == "section5":  # Section 5.1's printed u2, literally (c = 1)
+            d_w, Jz, kz2 = veh.params["d_w"], veh.params["J"], g.K_z2[0, 0]
+            printed = -Bb[:, 0] @ M @ phi + d_w * alpha[1] + Jz * out.alpha_dot[1] - kz2 * z2[0]
+            assert_allclose(out.u2[0], printed, rtol=1e-9, atol=1e-12)
+
+
+def test_synthesized_gains_certify_the_requested_ball():
+    # Proof of Theorem 1(ii), checked by an independent bound: with (11) written out,
+    # V3' + lambda V3 = -e'(k_e M^-1 - lambda/2 I) e + e'delta - phi'(K_phi - lambda/2 M^2) phi
+    #                  - c z2'(K_z2 - lambda/2 J_a) z2,
+    # whose maximum over all states is (1/4) delta'(k_e M^-1 - lambda/2 I)^-1 delta =: q when the last two
+    # forms are >= 0. Then V3 -> q / lambda and |e|^2 / 2 <= V3, so the certified radius is sqrt(2 q / lambda).
+    M, Ja = np.diag([5.5, 7.0]), np.array([[0.047]])
     delta, eps, lam, c = np.array([-0.05, 0.02]), 0.05, 0.4, 3.0
     g = synthesize(eps, lam, delta, M, Ja, z2_weight=c)
-    gamma = np.linalg.norm(delta) ** 2 / (eps**2 * lam)
-    assert np.linalg.eigvalsh(g.ke * np.linalg.inv(M) - gamma / 2 * np.eye(2)).min() >= lam / 2 - 1e-12
-    law = AguiarHespanha(setup_vehicle(M[0, 0], Ja[0, 0]), g)
-    rng = np.random.default_rng(7)
-    for _ in range(2000):
-        e, phi, z2 = rng.normal(size=2) * rng.uniform(0, 3), rng.normal(size=2), rng.normal(size=1)
-        V3, V3_dot = law.V3(e, phi, z2), law.V3_dot(e, phi, z2)
-        assert V3_dot <= -lam * V3 + np.linalg.norm(delta) ** 2 / (2 * gamma) + 1e-12
-    # The limit ball radius |delta| / sqrt(lambda gamma) is the requested epsilon.
-    assert_allclose(np.linalg.norm(delta) / np.sqrt(lam * gamma), eps)
+    Q = g.ke * np.linalg.inv(M) - lam / 2 * np.eye(2)
+    assert np.linalg.eigvalsh(Q).min() > 0
+    assert np.linalg.eigvalsh(g.K_phi - lam / 2 * M @ M).min() >= -1e-12
+    assert np.linalg.eigvalsh(g.K_z2 - lam / 2 * Ja).min() >= -1e-12
+    q = 0.25 * delta @ np.linalg.solve(Q, delta)
+    assert np.sqrt(2 * q / lam) <= eps * (1 + 1e-12)
+    # And the bound is attained in the e-direction: it is not vacuous.
+    e_star = 0.5 * np.linalg.solve(Q, delta)
+    assert_allclose(-e_star @ Q @ e_star + e_star @ delta, q)
+    # Halving k_e breaks the certificate: the test can fail.
+    Q_half = g.ke / 2 * np.linalg.inv(M) - lam / 2 * np.eye(2)
+    assert np.linalg.eigvalsh(Q_half).min() <= 0 or np.sqrt(0.5 * delta @ np.linalg.solve(Q_half, delta) / lam) > eps
 
 
-def setup_vehicle(m, J):
-    from mjtrack.vehicles.base import ActuatorMap
-    from mjtrack.vehicles.hovercraft import Hovercraft
+def test_wide_B_alpha_is_the_minimum_norm_solution():
+    # Section 3 with more inputs than dimensions: alpha = B'(BB')^-1 (...). Three actuated angular axes on
+    # the AUV's model (a synthetic variant: G2 = I) make B 3 x 4; compare with numpy's pseudo-inverse.
+    import copy
 
-    return Hovercraft(m, J, 4.5, 0.41, ActuatorMap(np.array([[1.0, 1.0], [0.123, -0.123]]), ("s", "p")))
+    setup = build("auv_helix")
+    veh = copy.copy(setup.vehicle.model)
+    veh.actuated, veh.G2 = (0, 1, 2), np.eye(3)
+    g = setup.gains
+    wide = AguiarHespanha(veh, Gains(g.ke, g.K_phi, np.eye(3) * g.K_z2[0, 0], g.delta, g.z2_weight, "section3"))
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        p, R, v, w = _random_state(rng, 3)
+        ref = setup.reference(rng.uniform(0, 100))
+        out = wide(ref, p, R, v, w)
+        assert out.B.shape == (3, 4)
+        e = R.T @ (p - ref[0])
+        a = R.T @ ref[1]
+        Minv = np.linalg.inv(veh.M)
+        z1 = v - a + g.ke * Minv @ e
+        phi = z1 - g.delta
+        h = veh.f_v1(v, R) - veh.M @ R.T @ ref[2] + g.ke * z1 - g.ke**2 * Minv @ e
+        rhs = -h - Minv @ e - Minv @ g.K_phi @ phi
+        assert_allclose(out.alpha, np.linalg.pinv(out.B) @ rhs, rtol=1e-9, atol=1e-12 * np.abs(out.alpha).max())
+        # The rank pre-check is scale-free: |det(B B')| / max(1, max|B_ij|)^(2n) for a wide B.
+        scale = max(1.0, np.abs(out.B).max())
+        assert_allclose(out.info[wide.index("rank")], abs(np.linalg.det(out.B @ out.B.T)) / scale**6, rtol=1e-9)
+
+
+def test_u2_must_not_drive_an_unactuated_axis():
+    import copy
+
+    from mjtrack.errors import ConfigError
+
+    veh = copy.copy(build("auv_helix").vehicle.model)
+    veh.G2 = np.array([[0.3, 0.0], [1.0, 0.0], [0.0, 1.0]])  # pitch torque leaks into roll
+    with pytest.raises(ConfigError, match="unactuated axis"):
+        AguiarHespanha(veh, build("auv_helix").gains)
+
+
+def test_an_unregistered_vehicle_model_is_a_config_error():
+    import copy
+
+    from mjtrack.errors import ConfigError
+
+    setup = build("hovercraft_unicycle")
+    veh = copy.copy(setup.vehicle.model)
+    veh.name = "zeppelin"
+    with pytest.raises(ConfigError, match="zeppelin"):
+        AguiarHespanha(veh, setup.gains)
 
 
 def test_compiled_law_matches_the_same_source_run_as_python(hover_trajectory):
+
     # One source, two executions: numba's compiled kernel and the interpreter (MJTRACK_NO_JIT=1).
     import json
     import os
     import subprocess
     import sys
 
-    setup, states = hover_trajectory
+    setup, states, _ = hover_trajectory
     t, qpos, qvel = states[1]
     st = PlanarLayout.from_generalized(t, qpos, qvel)
     compiled = setup.law(setup.reference(t), st.p, st.R, st.v, st.w)
@@ -225,7 +361,7 @@ def test_compiled_law_matches_the_same_source_run_as_python(hover_trajectory):
         "sys.path.insert(0, 'tests')\n"
         "from conftest import build\n"
         "from mjtrack.plants.base import PlanarLayout\n"
-        f"s = build('hovercraft_unicycle')\n"
+        f"s = build({setup.name!r})\n"
         f"st = PlanarLayout.from_generalized({t!r}, np.array({qpos.tolist()!r}), np.array({qvel.tolist()!r}))\n"
         f"out = s.law(s.reference({t!r}), st.p, st.R, st.v, st.w)\n"
         "print(json.dumps([out.u.tolist(), out.alpha_dot.tolist()]))\n"

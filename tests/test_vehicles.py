@@ -41,7 +41,7 @@ def test_mismatch_scales_the_controllers_copy_only(hover):
 
 def test_parameters_follow_the_compiled_mjcf(tmp_path):
     # Whatever MuJoCo compiles is the truth; here the mass comes from the geom.
-    xml = (vehicles.MODELS_DIR / "hovercraft.xml").read_text().replace('mass="5.5"', 'mass="7.0"')
+    xml = (vehicles.models_dir() / "hovercraft.xml").read_text().replace('mass="5.5"', 'mass="7.0"')
     f = tmp_path / "heavy.xml"
     f.write_text(xml)
     assert vehicles.load(str(f)).model.params["m"] == 7.0
@@ -53,7 +53,7 @@ def test_parameters_follow_the_compiled_mjcf(tmp_path):
     (('<site name="fan_s" pos="-0.1 -0.123 0"/>', '<site name="fan_s" pos="-0.1 -0.123 0" euler="0 0 0.3"/>'), "outside span"),
 ])
 def test_mjcf_outside_the_class_is_refused(tmp_path, edit, message):
-    xml = (vehicles.MODELS_DIR / "hovercraft.xml").read_text().replace(*edit)
+    xml = (vehicles.models_dir() / "hovercraft.xml").read_text().replace(*edit)
     f = tmp_path / "bad.xml"
     f.write_text(xml)
     with pytest.raises(ConfigError, match=message):

@@ -92,8 +92,8 @@ def synthesize(epsilon: float, rate: float, delta: np.ndarray, M: np.ndarray, Ja
     """Gains that certify ||p - p_d|| <= exp(-rate t) c0 + epsilon, as in the proof of Theorem 1(ii).
 
     gamma = |delta|^2 / (epsilon^2 rate); k_e is the smallest value with
-    k_e M^-1 - gamma/2 I >= rate/2 I; K_phi = rate/2 M^2; K_z2 = c rate/2 J_a
-    (the factor c keeps (14) true when V3 weights z2 by c).
+    k_e M^-1 - gamma/2 I >= rate/2 I; K_phi = rate/2 M^2; K_z2 = rate/2 J_a. With V3 weighting
+    z2 by c, (11) has -c z2'K_z2 z2, so (14) holds for every c (paper-notes N5).
 
     Parameters
     ----------
@@ -111,5 +111,5 @@ def synthesize(epsilon: float, rate: float, delta: np.ndarray, M: np.ndarray, Ja
         raise ConfigError("controller.delta", "synthesis needs delta != 0 (with delta = 0 any k_e > 0 gives epsilon = 0)")
     gamma = nd**2 / (epsilon**2 * rate)
     ke = (rate + gamma) / 2.0 * float(np.linalg.eigvalsh(M).max())
-    return Gains(ke=ke, K_phi=rate / 2.0 * M @ M, K_z2=z2_weight * rate / 2.0 * Ja, delta=np.asarray(delta, float),
+    return Gains(ke=ke, K_phi=rate / 2.0 * M @ M, K_z2=rate / 2.0 * Ja, delta=np.asarray(delta, float),
                  z2_weight=z2_weight)

@@ -54,6 +54,18 @@ def vehicle_damping(kind, prm, v):
 
 
 @njit
+def vehicle_angular_damping(kind, prm, v, w):
+    """D_w(v, w) of the registered vehicle ``kind``: the damping part of f_w is -D_w w (Section 5's u2)."""
+    if kind == 0:
+        return _hovercraft.angular_damping(prm, v, w)
+    if kind == 1:
+        return _auv.angular_damping(prm, v, w)
+    if kind == 2:
+        return _auv.diagonal_angular_damping(prm, v, w)
+    raise ValueError("unknown vehicle kind")
+
+
+@njit
 def _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split, ref, p, R, v, w):
     """e, z1, phi, B and alpha at one state (Steps 1-3); real or complex."""
     e = mtv(R, p - ref[0])
@@ -100,14 +112,14 @@ def v_dot(kind, prm, M, Minv, g1, v, w, R, u1):
 
 
 def pack(kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
-         J, Jinv, Jainv_c, Kz2, Pinv, rank_tol):
+         J, Jinv, Ja, Jainv, c, Kz2, Pinv, rank_tol):
     """The law's constants as one float and one int array: numba's dispatch costs ~0.15 us per
     argument, so two arrays beat nineteen. ``unpack`` is the inverse, inside compiled code."""
     ints = np.array([kind, M.shape[0], J.shape[0], act.shape[0], Pinv.shape[0], int(gamma_kin), unact.shape[0],
                      prm.shape[0], int(split), *act, *unact], dtype=np.int64)
     floats = np.concatenate([np.ravel(x).astype(float) for x in
-                             (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, g1, [ke], J, Jinv, Jainv_c, Kz2, Pinv,
-                              [rank_tol])])
+                             (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, g1, [ke], J, Jinv, Ja, Jainv, Kz2, [c],
+                              Pinv, [rank_tol])])
     return floats, ints
 
 
@@ -134,21 +146,28 @@ def unpack(C, I):
     k += 1
     J, Jinv = C[k: k + nw * nw].reshape((nw, nw)), C[k + nw * nw: k + 2 * nw * nw].reshape((nw, nw))
     k += 2 * nw * nw
-    Jainv_c, Kz2 = C[k: k + na * na].reshape((na, na)), C[k + na * na: k + 2 * na * na].reshape((na, na))
-    k += 2 * na * na
+    Ja = C[k: k + na * na].reshape((na, na))
+    Jainv = C[k + na * na: k + 2 * na * na].reshape((na, na))
+    Kz2 = C[k + 2 * na * na: k + 3 * na * na].reshape((na, na))
+    k += 3 * na * na
+    c = C[k]
+    k += 1
     Pinv = C[k: k + m2 * na].reshape((m2, na))
     rank_tol = C[k + m2 * na]
     return (kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
-            J, Jinv, Jainv_c, Kz2, Pinv, rank_tol)
+            J, Jinv, Ja, Jainv, c, Kz2, Pinv, rank_tol)
 
 
 #: Entries after the packed internals in ``info``.
-TAIL = ("rank", "error", "health", "phi_MD_phi")
+TAIL = ("rank", "error", "health", "extra_damping", "V3")
 
 
 @njit
 def law(C, I, ref, p, R, v, w):
     """u = [u1, u2] by (8) and (10), and the internals packed into one vector.
+
+    alpha-dot is taken along the flow with the input u1 = alpha_1 (8); ``law_along``
+    takes it along another u1, the one the actuators deliver under saturation.
 
     Returns
     -------
@@ -156,14 +175,21 @@ def law(C, I, ref, p, R, v, w):
     info : ndarray
         e, z1, phi (n each), z2 (n_a), alpha, alpha-dot (1 + n_a each), B row-major, then
         ``rank`` = |det B| / max(1, max |B_ij|)^(1 + n_a) (B B' when B is wide), ``error`` = |e|
-        = |p - p_d|, ``health``, a sum that is finite iff u and e are, and ``phi_MD_phi``, the
-        extra damping phi' M D(v) phi of Section 5's form (0 in Section 3's).
+        = |p - p_d|, ``health``, a sum that is finite iff u and e are, ``extra_damping``, what
+        Section 5's form adds to -V3' beyond (11): phi' M D(v) phi + c z2' D_w,a z2 (0 in
+        Section 3's form), and ``V3`` of (9) with the z2 weight c.
     """
+    return law_along(C, I, ref, p, R, v, w, np.nan)
+
+
+@njit
+def law_along(C, I, ref, p, R, v, w, u1_flow):
+    """``law`` with alpha-dot along the flow driven by ``u1_flow`` (NaN: by alpha_1 itself)."""
     (kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
-     J, Jinv, Jainv_c, Kz2, Pinv, rank_tol) = unpack(C, I)
+     J, Jinv, Ja, Jainv, c, Kz2, Pinv, rank_tol) = unpack(C, I)
     e, z1, phi, B, alpha, d = _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
                                      gamma_kin, split, ref, p, R, v, w)
-    u1 = alpha[0]
+    u1 = alpha[0] if np.isnan(u1_flow) else u1_flow
 
     # alpha-dot along the flow (N7): alpha(x + i h x', t + i h) = alpha + i h alpha-dot + O(h^2),
     # with p_d at t + i h expanded to first order by the reference's own derivatives.
@@ -180,13 +206,23 @@ def law(C, I, ref, p, R, v, w):
 
     na = act.shape[0]
     z2 = np.empty(na)
-    for c in range(na):
-        z2[c] = w[act[c]] - alpha[1 + c]
-    # (10) on the actuated rows: c J_a z2' = -(Bb' M phi + K_z2 z2) (N5).
-    wdot_act = alpha_dot[1:] - mv(Jainv_c, mtv(B[:, 1:].copy(), mv(M, phi)) + mv(Kz2, z2))
-    drift = mv(Jinv, torque_drift(kind, prm, M, J, v, w, R))
-    for c in range(na):
-        wdot_act[c] -= drift[act[c]]
+    for i in range(na):
+        z2[i] = w[act[i]] - alpha[1 + i]
+    Mphi = mv(M, phi)
+    # (10) on the actuated rows: J_a z2' = -(1/c) Bb' M phi - K_z2 z2 (N5), plus what (10) cancels.
+    wdot_act = alpha_dot[1:] - mv(Jainv, mtv(B[:, 1:].copy(), Mphi) / c + mv(Kz2, z2))
+    drift_torque = torque_drift(kind, prm, M, J, v, w, R)
+    extra = 0.0
+    if split:  # Section 5's u2 cancels f_w but for -D_w z2, which stays as damping (paper-notes H2, A10)
+        Dw = vehicle_angular_damping(kind, prm, v, w)
+        z2w = np.zeros(w.shape[0])
+        for i in range(na):
+            z2w[act[i]] = z2[i]
+        drift_torque = drift_torque + mv(Dw, z2w)
+        extra = Mphi @ mv(vehicle_damping(kind, prm, v), phi) + c * (z2w @ mv(Dw, z2w))
+    drift = mv(Jinv, drift_torque)
+    for i in range(na):
+        wdot_act[i] -= drift[act[i]]
     u2 = mv(Pinv, wdot_act)
 
     u = np.empty(1 + u2.shape[0])
@@ -199,8 +235,10 @@ def law(C, I, ref, p, R, v, w):
         info[k: k + part.shape[0]] = part
         k += part.shape[0]
     scale = max(1.0, np.abs(B).max())
-    info[k] = abs(d) / scale ** B.shape[1]
+    # det B scales as scale^n; det(B B') of a wide B as scale^(2n).
+    info[k] = abs(d) / scale ** (n if B.shape[1] == n else 2 * n)
     info[k + 1] = np.sqrt(e @ e)
     info[k + 2] = u.sum() + info[k + 1]
-    info[k + 3] = mv(M, phi) @ mv(vehicle_damping(kind, prm, v), phi) if split else 0.0
+    info[k + 3] = extra
+    info[k + 4] = 0.5 * (e @ e + Mphi @ Mphi + c * (z2 @ mv(Ja, z2)))
     return u, info

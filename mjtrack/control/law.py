@@ -15,13 +15,15 @@ Notation (equation numbers are the paper's):
     alpha  = B^+ (-h - M^-1 e - M^-1 K_phi phi)  desired mu (Step 3); u1 = alpha_1 (8)
     z2     = w_act - alpha_w                     angular-velocity error (Step 4)
     V3     = 1/2 e'e + 1/2 phi' M^2 phi + c/2 z2' J_a z2                     (9)
-    u2     = law (10), with its phi-term and K_z2 term divided by the z2 weight c
+    u2     = law (10), with its phi-term divided by the z2 weight c, so that
+             J_a z2' = -(1/c) B_b' M phi - K_z2 z2 for every c (paper-notes N5)
 
-so that dV3/dt = -k_e e'M^-1 e + e'delta - phi'K_phi phi - z2'K_z2 z2 (11)
+so that dV3/dt = -k_e e'M^-1 e + e'delta - phi'K_phi phi - c z2'K_z2 z2 (11)
 holds exactly along the model's trajectories, for every c > 0 (c = 1 is
 the paper's V3; paper-notes N5 and A7 explain why heavy vehicles want c > 1).
 With ``h_form = "section5"`` (Section 5's examples) -D(v) phi stays out of h
-and (11) gains -phi' M D(v) phi (paper-notes H2, A8).
+and -D_w z2 out of u2, as damping; (11) gains -phi' M D(v) phi - c z2' D_w z2
+(paper-notes H2, A8, A10).
 
 Angular axes outside ``vehicle.actuated`` (AUV roll) remain states: their
 column of S(M delta) + Gamma moves into h, as Section 5.2 does, and the
@@ -97,9 +99,14 @@ class LawOutput:
 
     @property
     def V3_dot(self) -> float:
-        """dV3/dt = -k_e e'M^-1 e + e'delta - phi'K_phi phi - z2'K_z2 z2, eq. (11),
-        less phi' M D(v) phi in Section 5's form of h."""
-        return self.law.V3_dot(self.e, self.phi, self.z2) - float(self._part("phi_MD_phi")[0])
+        """dV3/dt = -k_e e'M^-1 e + e'delta - phi'K_phi phi - c z2'K_z2 z2, eq. (11) with the z2
+        weight c, less phi' M D(v) phi + c z2' D_w z2 in Section 5's form (h and u2)."""
+        return self.law.V3_dot(self.e, self.phi, self.z2) - self.extra_damping
+
+    @property
+    def extra_damping(self) -> float:
+        """What Section 5's form adds to -V3' beyond (11): phi' M D(v) phi + c z2' D_w z2 (0 in Section 3's)."""
+        return float(self._part("extra_damping")[0])
 
     @property
     def sigma_min_B(self) -> float:
@@ -139,18 +146,23 @@ class AguiarHespanha:
         if unact and np.abs(self.Jinv[unact] @ vehicle.G2).max() > 1e-12:
             raise ConfigError("vehicle", "u2 accelerates an unactuated axis; the law needs J^-1 G2 zero there")
         self.rank_tol = rank_tol
+        if vehicle.name not in kernel.KINDS:
+            raise ConfigError("vehicle", f"no compiled law for the vehicle model {vehicle.name!r} (known: "
+                                         f"{', '.join(kernel.KINDS)})")
+        kind = kernel.KINDS[vehicle.name]
         ke = gains.ke
         na = len(act)
         # Constant pieces, fused once. With z1 = v - a + k_e M^-1 e substituted,
         # -h - M^-1 e - M^-1 K_phi phi = -f_v1 + M R'p_d'' - k_e z1 + (k_e^2 - 1) M^-1 e - M^-1 K_phi phi.
         self._Smd = skew(self.M @ gains.delta)
         self._args = [
-            kernel.KINDS[vehicle.name], vehicle.prm, self.M, self.Minv, ke * self.Minv,
+            kind, vehicle.prm, self.M, self.Minv, ke * self.Minv,
             (ke * ke - 1.0) * self.Minv, self.Minv @ gains.K_phi, self._Smd, gains.delta, float(ke),
             vehicle.g1.astype(float), np.array(act, dtype=np.int64), np.array(unact, dtype=np.int64),
             # S(M a) - M S(a) vanishes identically when M is a multiple of I.
             not np.array_equal(self.M, self.M[0, 0] * np.eye(n)), gains.h_form == "section5",
-            self.J, self.Jinv, np.linalg.inv(self.Ja) / gains.z2_weight, gains.K_z2, np.linalg.inv(P), rank_tol,
+            self.J, self.Jinv, self.Ja, np.linalg.inv(self.Ja), float(gains.z2_weight), gains.K_z2, np.linalg.inv(P),
+            rank_tol,
         ]
         self._C, self._I = kernel.pack(*self._args)
         sizes = {"e": n, "z1": n, "phi": n, "z2": na, "alpha": 1 + na, "alpha_dot": 1 + na, "B": n * (1 + na),
@@ -179,12 +191,24 @@ class AguiarHespanha:
         return float(0.5 * (e @ e + Mphi @ Mphi + self.gains.z2_weight * z2 @ self.Ja @ z2))
 
     def V3_dot(self, e, phi, z2) -> float:
+        """(11) with the z2 weight c: -k_e e'M^-1 e + e'delta - phi'K_phi phi - c z2'K_z2 z2."""
         g = self.gains
-        return float(-g.ke * e @ self.Minv @ e + e @ g.delta - phi @ g.K_phi @ phi - z2 @ g.K_z2 @ z2)
+        return float(-g.ke * e @ self.Minv @ e + e @ g.delta - phi @ g.K_phi @ phi
+                     - g.z2_weight * z2 @ g.K_z2 @ z2)
 
     # --- evaluation ----------------------------------------------------------------------------
 
-    def _check_rank(self, B):
+    @property
+    def packed(self) -> tuple[np.ndarray, np.ndarray]:
+        """(C, I): the law's constants as the compiled kernel takes them (``kernel.law(C, I, ...)``)."""
+        return self._C, self._I
+
+    def index(self, name: str) -> int:
+        """Where the scalar entry ``name`` of ``kernel.TAIL`` (rank, error, health, ...) sits in ``info``."""
+        return self._slices[name][0]
+
+    def check_rank(self, B):
+        """Raise RankError unless sigma_min(B) > rank_tol * max(sigma_max(B), 1) (Assumption 2)."""
         sv = np.linalg.svd(B, compute_uv=False) if np.isfinite(B).all() else np.array([np.nan])
         if not np.isfinite(sv).all() or sv[-1] <= self.rank_tol * max(sv[0], 1.0):
             raise RankError(
@@ -200,20 +224,23 @@ class AguiarHespanha:
         """Raise RankError unless B (3) has full rank at this state."""
         self(ref, p, R, v, w)
 
-    def step(self, ref, p, R, v, w) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, ref, p, R, v, w, u1_flow: float = np.nan) -> tuple[np.ndarray, np.ndarray]:
         """The runner's fast path: (u, info) as ``__call__`` computes them, without the wrapper.
+
+        ``u1_flow`` is the u1 the flow that alpha-dot follows is driven by (NaN: alpha_1,
+        the law's own (8); the applied u1 under saturation, see ``mjtrack.hotloop``).
 
         Raises
         ------
         RankError
             If B is singular here.
         """
-        u, info = kernel.law(self._C, self._I, ref, p, R, v, w)
+        u, info = kernel.law_along(self._C, self._I, ref, p, R, v, w, float(u1_flow))
         if not info[self._rank_at] > self.rank_tol:  # |det B| against the scale of B, before paying for an SVD
-            self._check_rank(LawOutput(u, info, self).B)
+            self.check_rank(LawOutput(u, info, self).B)
         return u, info
 
-    def __call__(self, ref, p, R, v, w) -> LawOutput:
+    def __call__(self, ref, p, R, v, w, u1_flow: float = np.nan) -> LawOutput:
         """Evaluate u1 (8) and u2 (10) at one state.
 
         Parameters
@@ -228,4 +255,4 @@ class AguiarHespanha:
         RankError
             If B is singular here (Assumption 2 fails for this delta).
         """
-        return LawOutput(*self.step(ref, p, R, v, w), self)
+        return LawOutput(*self.step(ref, p, R, v, w, u1_flow), self)

@@ -67,10 +67,94 @@ def write_log(path: Path, result: Result) -> None:
     np.savetxt(path, result.log, delimiter=",", header=",".join(result.columns), comments="", fmt="%.17g")
 
 
+def core_columns(dim: int) -> list[str]:
+    """Columns every log.csv of a ``dim``-D vehicle has, and that figures and videos read."""
+    axes = "xyz"[:dim]
+    attitude = ["yaw"] if dim == 2 else ["roll", "pitch", "yaw"]
+    vel = ["u", "v", "w"][:dim]
+    rates = ["r"] if dim == 2 else ["p", "q", "r"]
+    return ["t", *axes, *attitude, *(f"{a}_d" for a in axes), *(f"{a}dot_d" for a in axes),
+            *(f"e_{a}" for a in axes), *vel, *rates, "u1", "V3", "qpos_0"]
+
+
+def _bad(name: str, problem: str):
+    from ..errors import ConfigError
+
+    return ConfigError(name, problem)
+
+
 def read_log(path: Path) -> tuple[list[str], np.ndarray]:
-    """The columns and rows of a log.csv written by ``write_log``."""
-    with open(path) as f:
-        columns = f.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    """The columns and rows of a log.csv written by ``write_log``.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and what is wrong with it: unreadable, empty, no rows,
+        missing columns, ragged or non-numeric rows.
+    """
+    try:
+        with open(path) as f:
+            header = f.readline()
+            text = f.read()
+    except UnicodeDecodeError:
+        raise _bad(str(path), "is not a text file: not a log that mjtrack wrote") from None
+    except OSError as exc:
+        raise _bad(str(path), f"cannot read it ({exc.strerror or exc})") from None
+    columns = header.strip().split(",")
+    if not header.strip():
+        raise _bad(str(path), "is empty: not a log that mjtrack wrote")
+    dim = 3 if "z" in columns else 2
+    missing = [c for c in core_columns(dim) if c not in columns]
+    if missing:
+        raise _bad(str(path), f"lacks the columns {', '.join(missing)}: not a log that mjtrack wrote")
+    if not text.strip():
+        raise _bad(str(path), "has a header but no rows")
+    try:
+        data = np.loadtxt(text.splitlines(), delimiter=",", ndmin=2)
+    except ValueError as exc:
+        raise _bad(str(path), f"has a malformed row (truncated or not numbers): {str(exc).splitlines()[0]}") from None
+    if data.shape[1] != len(columns):
+        raise _bad(str(path), f"has {data.shape[1]} values per row for {len(columns)} columns")
     return columns, data
+
+
+class RunDir:
+    """A finished run directory, read and checked: its log, summary, scenario name and saved frames."""
+
+    def __init__(self, columns, data, summary, frames):
+        self.columns, self.data, self.summary, self.frames = columns, data, summary, frames
+
+    @property
+    def name(self) -> str:
+        return str(self.summary.get("scenario", "run"))
+
+
+def read_run(d: Path, need_scenario: bool = False) -> RunDir:
+    """Read a run directory for ``plot`` or ``render``; every problem is a one-line ConfigError."""
+    if not d.is_dir():
+        raise _bad("dir", f"{d} is not a directory")
+    needed = ["log.csv", "summary.json"] + (["scenario.toml"] if need_scenario else [])
+    for name in needed:
+        if not (d / name).is_file():
+            raise _bad("dir", f"{d} is not a run directory (no {name})")
+    columns, data = read_log(d / "log.csv")
+    try:
+        summary = json.loads((d / "summary.json").read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise _bad(str(d / "summary.json"), f"is not valid JSON ({str(exc).splitlines()[0]})") from None
+    if not isinstance(summary, dict):
+        raise _bad(str(d / "summary.json"), "is not a JSON object")
+    frames = None
+    fpath = d / "frames.npy"
+    if fpath.is_file():
+        try:
+            frames = np.load(fpath, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as exc:
+            raise _bad(str(fpath), f"is not a readable array ({str(exc).splitlines()[0]})") from None
+        dim = 3 if "z" in columns else 2
+        nq = sum(c.startswith("qpos_") for c in columns)
+        if frames.ndim != 2 or frames.shape[1] != 2 + dim + nq or len(frames) == 0 \
+                or not np.issubdtype(frames.dtype, np.floating):
+            raise _bad(str(fpath), f"has shape {frames.shape} {frames.dtype}; expected (frames, {2 + dim + nq}) floats")
+    return RunDir(columns, data, summary, frames)
 

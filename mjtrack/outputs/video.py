@@ -21,11 +21,15 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from .. import _signals
 from ..errors import ConfigError, MjtrackError
 
 FORMATS = (".mp4", ".gif")
 TRAIL_COLOR = np.array([0.95, 0.55, 0.1, 1.0], dtype=np.float32)
 CURVE_COLOR = np.array([0.2, 0.9, 0.3, 0.45], dtype=np.float32)
+FPS_RANGE = (1.0, 240.0)
+SPEED_RANGE = (1e-3, 1e6)
+MAX_FRAMES = 200_000  # about 2 h of clip at 30 fps; every frame's qpos is kept in memory for the render
 MAX_SEGMENTS = 80  # per polyline: each segment is a draw call (~20 us on llvmpipe); 80 still looks smooth
 
 
@@ -47,6 +51,10 @@ def gl_unavailable() -> str | None:
     The probe runs in a child process: some backends (glfw without a display)
     abort the whole process instead of raising.
     """
+    from .._gl import invalid_message
+
+    if invalid_message() is not None:
+        return invalid_message()
     proc = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=120)
     if proc.returncode == 0:
         return None
@@ -82,15 +90,24 @@ class VideoOptions:
         m = re.fullmatch(r"(\d+)x(\d+)", str(size))
         if not m or int(m[1]) < 16 or int(m[2]) < 16 or int(m[1]) % 2 or int(m[2]) % 2:
             raise ConfigError("--size", f"expected WIDTHxHEIGHT with even values of at least 16 (e.g. 640x480), got {size!r}")
-        if not (isinstance(fps, (int, float)) and 0 < fps <= 240):
-            raise ConfigError("--fps", f"expected a number in (0, 240], got {fps!r}")
-        if not (isinstance(speed, (int, float)) and speed > 0):
-            raise ConfigError("--speed", f"expected a positive playback speed-up, got {speed!r}")
+        if not (isinstance(fps, (int, float)) and FPS_RANGE[0] <= fps <= FPS_RANGE[1]):
+            raise ConfigError("--fps", f"expected a number in [{FPS_RANGE[0]:g}, {FPS_RANGE[1]:g}], got {fps!r}")
+        if not (isinstance(speed, (int, float)) and SPEED_RANGE[0] <= speed <= SPEED_RANGE[1]):
+            raise ConfigError("--speed", f"expected a playback speed-up in [{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}], "
+                                         f"got {speed!r}")
         return cls(path, float(fps), int(m[1]), int(m[2]), camera, float(speed))
 
     def frame_every(self, dt: float) -> int:
         """Physics steps between frames: each frame covers speed / fps simulated seconds."""
         return max(1, round(self.speed / (self.fps * dt)))
+
+    def check_length(self, duration: float, dt: float) -> int:
+        """The number of frames a run of ``duration`` gives; refuses more than ``MAX_FRAMES``."""
+        n = int(round(duration / dt)) // self.frame_every(dt) + 1
+        if n > MAX_FRAMES:
+            raise ConfigError("--speed", f"{duration:g} s at --fps {self.fps:g} and --speed {self.speed:g} makes {n} "
+                                         f"frames, more than {MAX_FRAMES}; raise --speed or lower --fps")
+        return n
 
 
 def camera_names(model: mujoco.MjModel) -> list[str]:
@@ -188,11 +205,15 @@ def _hud(image: np.ndarray, lines: list[str]) -> np.ndarray:
 
 
 class _Writer:
-    """MP4 (H.264, yuv420p) or GIF, written to a temporary name and renamed on close."""
+    """MP4 (H.264, yuv420p) or GIF, written in a marked temporary directory beside the target and moved
+    into place on close; both carry ``rundir.MARK`` in their metadata, so a later ``--force`` knows them."""
 
-    def __init__(self, path: Path, fps: float):
-        self.path = path
-        self.tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
+    def __init__(self, path: Path, fps: float, force: bool):
+        from . import rundir
+
+        self.path, self.force = path, force
+        self.dir = rundir.make_temp(path)
+        self.tmp = self.dir / path.name
         self.fps = fps
         self.gif = path.suffix.lower() == ".gif"
         self.count = 0
@@ -204,7 +225,8 @@ class _Writer:
             # macro_block_size=2: keep the requested size exactly (yuv420p only needs even sides).
             self._w = imageio.get_writer(self.tmp, format="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p",
                                          macro_block_size=2, ffmpeg_log_level="error",
-                                         ffmpeg_params=["-preset", "veryfast", "-crf", "23"])
+                                         ffmpeg_params=["-preset", "veryfast", "-crf", "23",
+                                                        "-metadata", f"comment={rundir.MARK}"])
 
     def append(self, frame: np.ndarray) -> None:
         if self.gif:
@@ -214,23 +236,37 @@ class _Writer:
         self.count += 1
 
     def close(self) -> None:
+        from . import rundir
+
         if self.gif:
             from PIL import Image
 
             imgs = [Image.fromarray(f) for f in self._frames]
             imgs[0].save(self.tmp, format="GIF", save_all=True, append_images=imgs[1:],
-                         duration=int(round(1000 / self.fps)), loop=0)
+                         duration=int(round(1000 / self.fps)), loop=0, comment=rundir.MARK.encode())
         else:
             self._w.close()
-        os.replace(self.tmp, self.path)
+        try:
+            if self.force and rundir.is_marked_file(self.path):
+                os.replace(self.tmp, self.path)
+            else:
+                rundir.rename_noreplace(self.tmp, self.path)
+        except FileExistsError:
+            kept = rundir.keep(self.tmp, self.path)
+            rundir.discard(self.dir)
+            raise rundir.OutputError(f"{self.path} appeared while rendering and was not replaced; the video is "
+                                     f"in {kept}") from None
+        rundir.discard(self.dir)
 
     def abort(self) -> None:
+        from . import rundir
+
         if not self.gif:
             try:
                 self._w.close()
             except Exception:
                 pass
-        self.tmp.unlink(missing_ok=True)
+        rundir.discard(self.dir)
 
 
 def frame_times(duration: float, opts: VideoOptions, dt: float) -> np.ndarray:
@@ -240,7 +276,7 @@ def frame_times(duration: float, opts: VideoOptions, dt: float) -> np.ndarray:
 
 
 def write_video(model: mujoco.MjModel, frames: np.ndarray, dim: int, opts: VideoOptions, title: str,
-                curve: np.ndarray, progress=None) -> Path:
+                curve: np.ndarray, progress=None, force: bool = False) -> Path:
     """Render logged states to ``opts.path``.
 
     Parameters
@@ -253,26 +289,43 @@ def write_video(model: mujoco.MjModel, frames: np.ndarray, dim: int, opts: Video
         The whole reference, drawn faintly.
     progress : callable, optional
         Called once per frame written.
+    force : bool
+        Replace an existing file at ``opts.path`` if mjtrack wrote it (it carries the mark).
     """
     if len(frames) == 0:
         raise ConfigError("--video", "the run has no frames to render")
     fr = FrameRenderer(model, opts.width, opts.height, opts.camera)
-    opts.path.parent.mkdir(parents=True, exist_ok=True)
-    writer = _Writer(opts.path, opts.fps)
+    writer = _Writer(opts.path, opts.fps, force)
     try:
         curve3 = fr.lift(curve)
         trail = np.array([fr.body_position(row[dim + 2:]) for row in frames])
-        for i, row in enumerate(frames):
-            t, p_d, err, qpos = row[0], row[1:1 + dim], row[1 + dim], row[dim + 2:]
-            image = fr.render(qpos, p_d, curve3, trail[: i + 1])
-            hud = [f"{title}", f"t = {t:7.2f} s   |p - p_d| = {err:.3f} m"]
-            writer.append(_hud(image, hud) if opts.height >= 96 else image)
-            if progress is not None:
-                progress(1)
-        writer.close()
+        with _signals.deferred():  # a signal ends the render between frames, never inside GL or ffmpeg
+            for i, row in enumerate(frames):
+                t, p_d, err, qpos = row[0], row[1:1 + dim], row[1 + dim], row[dim + 2:]
+                image = fr.render(qpos, p_d, curve3, trail[: i + 1])
+                hud = [f"{title}", f"t = {t:7.2f} s   |p - p_d| = {err:.3f} m"]
+                writer.append(_hud(image, hud) if opts.height >= 96 else image)
+                if progress is not None:
+                    progress(1)
+                _signals.check()
+            writer.close()
     except BaseException:
         writer.abort()
         raise
     finally:
         fr.close()
     return opts.path
+
+
+def reference_curve(setup, samples: int = 800) -> np.ndarray:
+    """The whole reference p_d over the run, for drawing."""
+    return setup.reference.table(np.linspace(0.0, setup.duration, samples))[:, 0]
+
+
+def frame_rows(columns: list[str], data: np.ndarray, dim: int) -> np.ndarray:
+    """Frame rows (t, p_d, |p - p_d|, qpos) rebuilt from a log, for a run saved without frames.npy."""
+    axes = "xyz"[:dim]
+    qcols = [c for c in columns if c.startswith("qpos_")]
+    err = np.linalg.norm(data[:, [columns.index(f"e_{a}") for a in axes]], axis=1)
+    return np.column_stack((data[:, 0], data[:, [columns.index(f"{a}_d") for a in axes]], err,
+                            data[:, [columns.index(c) for c in qcols]]))

@@ -17,6 +17,22 @@ INTEGRATORS = {
 }
 
 
+#: MuJoCo's warning texts since the running plant's last reset. MuJoCo's warning handler is
+#: process-global, so one list serves every plant; ``reset`` empties it. Without a handler MuJoCo
+#: prints the text and appends it to MUJOCO_LOG.TXT in the working directory.
+WARNINGS: list[str] = []
+
+
+def _on_warning(text: str) -> None:
+    WARNINGS.append(text)
+
+
+def install_warning_handler() -> None:
+    """Route MuJoCo's warnings into ``WARNINGS`` (idempotent)."""
+    if mujoco.get_mju_user_warning() is not _on_warning:
+        mujoco.set_mju_user_warning(_on_warning)
+
+
 class MujocoPlant:
     """Steps a compiled MJCF with actuator commands held over each step.
 
@@ -38,6 +54,7 @@ class MujocoPlant:
     """
 
     kind = "mujoco"
+    warnings = WARNINGS
 
     def __init__(self, mjmodel: mujoco.MjModel, layout, timestep: float, integrator: str, actuator_limits: bool,
                  added_mass: str | None = None):
@@ -66,6 +83,8 @@ class MujocoPlant:
         self._marker_z = mjmodel.body_pos[bid][2] if bid >= 0 else 0.0
 
     def reset(self, qpos, qvel):
+        install_warning_handler()
+        WARNINGS.clear()
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = qpos
         self.data.qvel[:] = qvel

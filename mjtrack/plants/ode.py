@@ -25,12 +25,18 @@ class OdePlant:
     layout : PlanarLayout
     timestep : float
         Interval over which each actuator command is held (s).
+    current : array_like (3,), optional
+        A steady, uniform current in world axes, as MuJoCo's ``opt.wind``
+        (``VehicleModel.accelerations`` says how it enters).
     """
 
     kind = "ode"
+    warnings: list[str] = []  # no engine, nothing to warn; the runner reads it as MuJoCo's
 
-    def __init__(self, vehicle: VehicleModel, layout, timestep: float, rtol: float = 1e-10, atol: float = 1e-12):
+    def __init__(self, vehicle: VehicleModel, layout, timestep: float, rtol: float = 1e-10, atol: float = 1e-12,
+                 current=None):
         self.vehicle, self.layout, self.dt = vehicle, layout, timestep
+        self.current = None if current is None or not np.any(current) else np.asarray(current, float)
         self._nq = None
         self.t = 0.0
         self._u = None
@@ -47,7 +53,7 @@ class OdePlant:
         veh, nq, n = self.vehicle, self._nq, self.vehicle.dim
         qpos, v, w = y[:nq], y[nq: nq + n], y[nq + n:]
         R = self.layout.rotation(qpos)
-        return np.concatenate((self.layout.qpos_dot(qpos, R, v, w), veh.v_dot(v, w, R, u[0]), veh.w_dot(v, w, R, u[1:])))
+        return np.concatenate((self.layout.qpos_dot(qpos, R, v, w), *veh.accelerations(v, w, R, u, self.current)))
 
     def step(self, ctrl):
         self._u = self.vehicle.actuators.inputs(np.asarray(ctrl, float))

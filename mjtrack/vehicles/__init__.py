@@ -21,8 +21,9 @@ from .hovercraft import Hovercraft
 #: Nominal-model classes by the name an MJCF declares.
 VEHICLES: dict[str, type[VehicleModel]] = {"hovercraft": Hovercraft, "auv": Auv}
 
-#: The shipped MJCF files; override with MJTRACK_MODELS.
-MODELS_DIR = Path(os.environ.get("MJTRACK_MODELS", Path(__file__).resolve().parents[2] / "models"))
+def models_dir() -> Path:
+    """The shipped MJCF files; override with MJTRACK_MODELS."""
+    return Path(os.environ.get("MJTRACK_MODELS", Path(__file__).resolve().parents[2] / "models"))
 
 
 @dataclass
@@ -42,10 +43,15 @@ def resolve(name_or_path: str) -> Path:
         if not p.is_file():
             raise ConfigError("vehicle", f"no such MJCF file: {p}")
         return p
-    scene = MODELS_DIR / f"{name_or_path}_scene.xml"
+    d = models_dir()
+    if not d.is_dir():
+        raise ConfigError("vehicle", f"the models directory {d} does not exist (check MJTRACK_MODELS); a vehicle can "
+                                     "also be given as a path to an .xml file")
+    scene = d / f"{name_or_path}_scene.xml"
     if not scene.is_file():
-        shipped = sorted(f.name[: -len("_scene.xml")] for f in MODELS_DIR.glob("*_scene.xml"))
-        raise ConfigError("vehicle", f"expected one of {', '.join(shipped)} or a path to an .xml file, got {name_or_path!r}")
+        shipped = sorted(f.name[: -len("_scene.xml")] for f in d.glob("*_scene.xml"))
+        names = ", ".join(shipped) if shipped else f"(none: {d} has no *_scene.xml)"
+        raise ConfigError("vehicle", f"expected one of {names} or a path to an .xml file, got {name_or_path!r}")
     return scene
 
 

@@ -25,7 +25,8 @@ import numpy as np
 from .._jit import njit
 from ..geometry import cross3
 from ..errors import ConfigError
-from .base import VehicleModel, actuator_map, actuator_wrenches, mass_matrix, reference_configuration, scaled
+from .base import (VehicleModel, actuator_map, actuator_wrenches, check_scale, mass_matrix, reference_configuration,
+                   scaled)
 
 #: Layout of the parameter vector the compiled forces read.
 PARAMS = ("rho", "mu", "a", "b", "c", "C_blunt", "C_slender", "C_angular", "C_kutta", "C_magnus",
@@ -90,10 +91,10 @@ def forces_v(prm, v, R):
 
 
 @njit
-def forces_w(prm, v, w, R):
-    """f_w: angular drag (MuJoCo's linear-plus-quadratic form) and the buoyancy restoring moment."""
+def _angular_drag_coefficient(prm, w):
+    """MuJoCo's linear-plus-quadratic angular drag coefficient: the torque is -coef(w) w."""
     rho, mu, a, b, c = prm[0], prm[1], prm[2], prm[3], prm[4]
-    Cs, Ca, B = prm[6], prm[7], prm[11]
+    Cs, Ca = prm[6], prm[7]
     size = np.array([a, b, c])
     d_max, d_min = max(a, b, c), min(a, b, c)
     d_mid = a + b + c - d_max - d_min
@@ -103,10 +104,21 @@ def forces_w(prm, v, w, R):
         II = 8.0 / 15.0 * np.pi * size[i] * max(size[(i + 1) % 3], size[(i + 2) % 3]) ** 4
         mom[i] = w[i] * (Ca * II + Cs * (I_max - II))
     D = 2.0 / 3.0 * (a + b + c)
-    drag = mu * np.pi * D ** 3 + rho * np.sqrt(mom[0] ** 2 + mom[1] ** 2 + mom[2] ** 2)
-    up = R[2, :] * B  # R'(0, 0, B)
+    return mu * np.pi * D ** 3 + rho * np.sqrt(mom[0] ** 2 + mom[1] ** 2 + mom[2] ** 2)
+
+
+@njit
+def forces_w(prm, v, w, R):
+    """f_w: angular drag (MuJoCo's linear-plus-quadratic form) and the buoyancy restoring moment."""
+    up = R[2, :] * prm[11]  # R'(0, 0, B)
     rB = prm[12:15]
-    return -drag * w + cross3(rB, up) + v[0] * 0.0
+    return -_angular_drag_coefficient(prm, w) * w + cross3(rB, up) + v[0] * 0.0
+
+
+@njit
+def angular_damping(prm, v, w):
+    """D_w(w) = coef(w) I, the damping part of f_w (Section 5's u2 leaves -D_w z2 in place)."""
+    return _angular_drag_coefficient(prm, w) * np.eye(3) + v[0] * 0.0
 
 
 class Auv(VehicleModel):
@@ -148,6 +160,12 @@ class Auv(VehicleModel):
     forces_v = staticmethod(forces_v)
     forces_w = staticmethod(forces_w)
     damping = staticmethod(damping)
+    angular_damping = staticmethod(angular_damping)
+
+    @property
+    def rigid_mass(self) -> np.ndarray:
+        """m I: the hull's own mass, without the fluid's added mass M_A."""
+        return self.params["m"] * np.eye(3)
 
     #: controller.model.hydrodynamics: MuJoCo's own formulas (matched), or the identified diagonal model.
     HYDRODYNAMICS = ("mujoco", "diagonal")
@@ -237,6 +255,11 @@ def diagonal_damping(prm, v):
 
 
 @njit
+def diagonal_angular_damping(prm, v, w):
+    return _diag_drag(prm[21:27], w) + v[0] * 0.0
+
+
+@njit
 def diagonal_forces_v(prm, v, R):
     """(f_v1, f_v2) = (-D_v1(v) v + R'(0, 0, B - W), 0): no lift, no coupling (Section 5.2's model)."""
     fv1 = -(_diag_drag(prm[15:21], v) @ v) + (prm[11] - prm[10]) * R[2, :]
@@ -260,6 +283,7 @@ class AuvDiagonal(Auv):
     forces_v = staticmethod(diagonal_forces_v)
     forces_w = staticmethod(diagonal_forces_w)
     damping = staticmethod(diagonal_damping)
+    angular_damping = staticmethod(diagonal_angular_damping)
 
     def __init__(self, *args, coefficients: dict, **kwargs):
         super().__init__(*args, **kwargs)
@@ -274,6 +298,6 @@ class AuvDiagonal(Auv):
                    auv.actuators, coefficients=coefficients)
 
     def perturbed(self, **scales):
-        drag = scales.pop("drag_scale", 1.0)
+        drag = check_scale("drag_scale", scales.pop("drag_scale", 1.0))
         base = Auv.perturbed(self, **scales)
         return AuvDiagonal.from_auv(base, {k: v * drag for k, v in self.coefficients.items()})

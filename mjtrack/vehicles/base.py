@@ -14,6 +14,8 @@ the controller's copy for mismatch studies.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 import mujoco
@@ -106,6 +108,14 @@ class VehicleModel:
         """
         raise NotImplementedError
 
+    @staticmethod
+    def angular_damping(prm, v, w):
+        """D_w(v, w), n_w x n_w, such that f_w = -D_w w + the rest.
+
+        Used by Section 5's form of u2, which keeps -D_w z2 in place as extra damping.
+        """
+        raise NotImplementedError
+
     def f_v1(self, v, R):
         """Force terms independent of w (Assumption 1), body frame."""
         return self.forces_v(self.prm, v, R)[0]
@@ -151,6 +161,31 @@ class VehicleModel:
         """dw/dt from (2b)."""
         return self._inv("J") @ (self.torque_drift(v, w, R) + self.G2 @ u2)
 
+    @property
+    def rigid_mass(self) -> np.ndarray:
+        """The rigid-body part of M (all of it unless the vehicle moves a fluid with it)."""
+        return self.M
+
+    def accelerations(self, v, w, R, u, current=None) -> tuple[np.ndarray, np.ndarray]:
+        """(dv/dt, dw/dt) from (2), optionally in a steady uniform current (world axes).
+
+        In a current the fluid forces, added-mass terms included, see the relative velocity
+        v_r = v - R' current, as in MuJoCo's fluid model with ``opt.wind``; the rigid body's
+        own -S(w) M_RB v sees v. Evaluating (2) at v_r therefore needs one correction,
+        -M^-1 M_RB (w x R' current), and (2b) none (its -S(v) M v is the fluid's Munk moment).
+        """
+        u = np.asarray(u, float)
+        if current is None:
+            return self.v_dot(v, w, R, u[0]), self.w_dot(v, w, R, u[1:])
+        vc = R.T @ np.asarray(current, float)[: self.dim]
+        vr = v - vc
+        if self.dim == 3:
+            wxvc = np.cross(w, vc)
+        else:  # planar: w is the yaw rate about z
+            wxvc = w[0] * np.array([-vc[1], vc[0]])
+        return (self.v_dot(vr, w, R, u[0]) - self._inv("M") @ (self.rigid_mass @ wxvc),
+                self.w_dot(vr, w, R, u[1:]))
+
     def _inv(self, name):
         cache = self.__dict__.setdefault("_inverses", {})
         if name not in cache:
@@ -162,14 +197,26 @@ class VehicleModel:
         return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.params.items()}
 
 
+#: Accepted range of a model-mismatch factor ``controller.model.*_scale``.
+SCALE_RANGE = (1e-3, 1e3)
+
+
+def check_scale(key: str, factor) -> float:
+    """A mismatch factor as a float, or ConfigError naming ``controller.model.<key>``."""
+    lo, hi = SCALE_RANGE
+    if not isinstance(factor, (int, float)) or isinstance(factor, bool) or not math.isfinite(factor) \
+            or not lo <= factor <= hi:
+        raise ConfigError(f"controller.model.{key}", f"expected a positive number in [{lo:g}, {hi:g}], got {factor!r}")
+    return float(factor)
+
+
 def scaled(params: dict, scales: dict, mapping: dict[str, tuple[str, ...]]) -> dict:
     """Copy ``params`` with each ``<key>_scale`` in ``scales`` applied to the fields it names."""
     out = dict(params)
     for key, factor in scales.items():
         if key not in mapping:
             raise ConfigError(f"controller.model.{key}", f"unknown key (accepted: {', '.join(mapping)})")
-        if not isinstance(factor, (int, float)) or isinstance(factor, bool) or factor <= 0:
-            raise ConfigError(f"controller.model.{key}", f"expected a positive number, got {factor!r}")
+        check_scale(key, factor)
         for name in mapping[key]:
             out[name] = out[name] * float(factor)
     return out

@@ -42,6 +42,12 @@ def damping(prm, v):
     return prm[2] * np.eye(2) + v[0] * 0.0
 
 
+@njit
+def angular_damping(prm, v, w):
+    """D_w with f_w = -D_w w: here d_w (Section 5.1's u2 leaves -d_w z2 in place)."""
+    return prm[3] * np.eye(1) + v[0] * 0.0
+
+
 class Hovercraft(VehicleModel):
     """Planar vehicle on slides x, y and a yaw hinge, with two fans along body x.
 
@@ -78,6 +84,7 @@ class Hovercraft(VehicleModel):
     forces_v = staticmethod(forces_v)
     forces_w = staticmethod(forces_w)
     damping = staticmethod(damping)
+    angular_damping = staticmethod(angular_damping)
 
     def perturbed(self, **scales):
         p = scaled(self.params, scales, self._SCALES)

@@ -1,0 +1,126 @@
+"""How the command line ends on SIGINT, SIGTERM and SIGHUP: quietly, with one line and 128 + signal.
+
+Two phases:
+
+- **start-up** (imports, before anything is written): the handler prints one line
+  and leaves at once with ``os._exit``. An exception raised in the middle of an
+  import, or of a ctypes call, would print a traceback instead.
+- **running**: SIGTERM and SIGHUP raise ``Terminated`` (SIGINT raises
+  KeyboardInterrupt, as usual), so every ``try/except BaseException`` that
+  removes a temporary runs before the process exits.
+
+Inside the simulation and render loops, which call compiled code thousands of
+times a second, an exception raised by a handler can land inside numba's
+dispatcher and come out as a SystemError. There the handler only records the
+signal (``deferred``), and the loop raises it at its next safe point
+(``check``, at every log row or frame). ``interrupting`` finds a signal that
+still arrived wrapped in another exception.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from contextlib import contextmanager
+
+SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP arrived; ``signum`` says which. A BaseException, like KeyboardInterrupt."""
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+def exit_code(signum: int) -> int:
+    return 128 + int(signum)
+
+
+def _name(signum: int) -> str:
+    return signal.Signals(signum).name
+
+
+def _leave_now(signum, frame):
+    try:
+        sys.stderr.write(f"mjtrack: {'interrupted' if signum == signal.SIGINT else 'terminated by ' + _name(signum)}"
+                         " during start-up; nothing was written\n")
+        sys.stderr.flush()
+    finally:
+        os._exit(exit_code(signum))
+
+
+_pending: int | None = None
+_defer = 0
+
+
+def _exception(signum: int) -> BaseException:
+    return KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
+
+
+def _raise(signum, frame):
+    global _pending
+    if _defer:
+        _pending = signum
+        return
+    raise _exception(signum)
+
+
+@contextmanager
+def deferred():
+    """Within the block a signal is recorded, not raised; ``check`` raises it at a safe point."""
+    global _defer
+    _defer += 1
+    try:
+        yield
+    finally:
+        _defer -= 1
+    check()
+
+
+def check() -> None:
+    """Raise a signal recorded inside ``deferred``, if any."""
+    global _pending
+    if _pending is not None:
+        signum, _pending = _pending, None
+        raise _exception(signum)
+
+
+def interrupting(exc: BaseException) -> BaseException | None:
+    """The KeyboardInterrupt or Terminated behind ``exc`` (itself, or its cause or context), or None."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, (KeyboardInterrupt, Terminated)):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+#: The handlers in place before the first ``startup``, for ``mjtrack.cli.main`` to restore.
+SAVED: dict = {}
+
+
+def startup() -> None:
+    """Phase 1: any of the signals ends the process at once (nothing has been written yet)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return  # only the main thread may set handlers; a library caller's thread keeps its own
+    for s in SIGNALS:
+        SAVED.setdefault(s, signal.getsignal(s))
+        signal.signal(s, _leave_now)
+
+
+def running() -> None:
+    """Phase 2: the signals become exceptions, so clean-up code runs."""
+    import threading
+
+    global _pending
+    _pending = None
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for s in SIGNALS:
+        signal.signal(s, _raise)

@@ -1,0 +1,111 @@
+"""The paper's equations (1)-(2) with the law inside the integrator: the closed loop in continuous time.
+
+The paper's own simulations have no zero-order hold: u(t) is the law at x(t).
+This plant integrates exactly that, with the law evaluated in the right-hand
+side of an adaptive integrator (LSODA, which switches to a stiff BDF method
+when the phi-z2 loop of a heavy vehicle is fast), so no sampling error enters.
+The runner still evaluates the law at every step for its log; here the
+commands it passes to ``step`` are ignored, since the law acts continuously.
+Under actuator limits the same clip, and the same fixed point of the clip map,
+as the sampled loop (``mjtrack.hotloop``) is applied inside the right-hand side.
+
+On the hovercraft it agrees with the 1 ms MuJoCo run to the order of the
+sampling error (``tests/test_plants.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import ode
+
+from ..hotloop import control_step
+from .base import State
+
+
+class ContinuousPlant:
+    """The vehicle model's (1)-(2) closed through the law, integrated by LSODA.
+
+    Parameters
+    ----------
+    setup : Setup
+        A validated scenario with the aguiar-hespanha controller; the plant is the true
+        model read from the MJCF, the law keeps its nominal one.
+    layout : PlanarLayout or SpatialLayout
+    rtol, atol : float
+        LSODA's tolerances.
+    current : array_like (3,), optional
+        A steady, uniform current in world axes (``VehicleModel.accelerations``).
+    """
+
+    kind = "continuous"
+    warnings: list[str] = []
+
+    def __init__(self, setup, layout, rtol: float = 1e-10, atol: float = 1e-10, current=None):
+        from ..errors import ConfigError
+
+        if setup.law is None:
+            raise ConfigError("--plant", "continuous needs the aguiar-hespanha controller (open-loop has no law to "
+                                         "close inside the integrator)")
+        self.vehicle, self.layout, self.dt = setup.vehicle.model, layout, setup.timestep
+        self.current = None if current is None or not np.any(current) else np.asarray(current, float)
+        self.reference = setup.reference
+        law, acts = setup.law, setup.controller_model.actuators
+        self._C, self._I = law.packed
+        mj = setup.vehicle.mjmodel
+        lo, hi = mj.actuator_ctrlrange[:, 0].copy(), mj.actuator_ctrlrange[:, 1].copy()
+        limited = setup.actuator_limits & mj.actuator_ctrllimited.astype(bool)
+        lo[~limited], hi[~limited] = -np.inf, np.inf
+        self._acts = (acts.A, acts.commands(np.eye(len(acts.names))), lo, hi, bool(limited.any()))
+        self._ctrl = np.zeros(len(acts.names))
+        self._umax = np.zeros(acts.A.shape[0])
+        self.t = 0.0
+        self.rhs_calls = 0
+        self._ode = ode(self._rhs).set_integrator("lsoda", rtol=rtol, atol=atol, nsteps=10**7)
+
+    def _u(self, t, qpos, qvel):
+        A, Ainv, lo, hi, clip = self._acts
+        u, _ = control_step(self._C, self._I, self.layout.kind, A, Ainv, lo, hi, clip, self.reference(t), qpos, qvel,
+                            self._ctrl, self._umax)
+        return u
+
+    def _rhs(self, t, y):
+        self.rhs_calls += 1
+        nq, n = self._nq, self.vehicle.dim
+        qpos, v, w = y[:nq], y[nq: nq + n], y[nq + n:]
+        R = self.layout.rotation(qpos)
+        qvel = np.concatenate((R @ v, w))
+        u = self._u(t, qpos, qvel)
+        return np.concatenate((self.layout.qpos_dot(qpos, R, v, w),
+                               *self.vehicle.accelerations(v, w, R, u, self.current)))
+
+    def reset(self, qpos, qvel):
+        self.t = 0.0
+        st = self.layout.from_generalized(0.0, np.asarray(qpos, float), np.asarray(qvel, float))
+        self._nq = len(qpos)
+        self._ode.set_initial_value(np.concatenate((st.qpos, st.v, st.w)), 0.0)
+
+    def step(self, ctrl):
+        """Integrate the closed loop over one step; ``ctrl`` is ignored (the law acts continuously)."""
+        y = self._ode.integrate(self.t + self.dt)
+        if not self._ode.successful() or not np.isfinite(y).all():
+            self._ode.set_initial_value(np.full_like(y, np.nan), self.t + self.dt)
+        self.t += self.dt
+
+    def _y(self):
+        return self._ode.y
+
+    def state(self) -> State:
+        nq, n = self._nq, self.vehicle.dim
+        y = self._y()
+        qpos, v, w = y[:nq], y[nq: nq + n], y[nq + n:]
+        return State(self.t, qpos[:n].copy(), self.layout.rotation(qpos), v.copy(), w.copy(), qpos.copy())
+
+    def generalized(self):
+        st = self.state()
+        return st.qpos, np.concatenate((st.R @ st.v, st.w))
+
+    def ctrl_buffer(self):
+        return np.zeros(self._acts[0].shape[1])
+
+    def set_marker(self, position) -> None:
+        """No scene to draw in."""
