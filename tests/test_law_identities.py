@@ -373,3 +373,61 @@ def test_compiled_law_matches_the_same_source_run_as_python(hover_trajectory):
     # Same arithmetic in a possibly different order: agreement to round-off, not bit for bit.
     assert_allclose(u, compiled.u, rtol=1e-12)
     assert_allclose(alpha_dot, compiled.alpha_dot, rtol=1e-10)
+
+
+def test_V3_under_saturation_follows_the_applied_input():
+    # paper-notes N8. With the fans' limits on, the applied u differs from the law's, and alpha-dot is taken
+    # along the applied u1 (a fixed point of the clip map, mjtrack.hotloop). Then, written out,
+    #   V3' = (11) - extra damping + phi' M g1 (u1_applied - u1) + c z2' J_a (J^-1 G2 (u2_applied - u2))_a,
+    # which is (11) itself wherever the fans are inside their limits. Along the saturated transient of
+    # hovercraft_unicycle_saturated (both fans at +-4.5 N for t < 0.11 s).
+    from mjtrack.hotloop import control_step
+
+    overrides = ("duration=3", "output.log_rate=1000")
+    setup = build("hovercraft_unicycle_saturated", *overrides)
+    result = simulate("hovercraft_unicycle_saturated", *overrides)
+    veh, g, law = setup.vehicle.model, setup.gains, setup.law
+    acts = veh.actuators
+    mj = setup.vehicle.mjmodel
+    lo, hi = mj.actuator_ctrlrange[:, 0].copy(), mj.actuator_ctrlrange[:, 1].copy()
+    Ainv = acts.commands(np.eye(2))
+    C, I = law.packed
+    H = 1e-5
+    saturated = 0
+    for t in (0.02, 0.05, 0.08, 1.0, 2.5):
+        i = int(np.argmin(np.abs(result.column("t") - t)))
+        qpos = np.array([result.column(f"qpos_{j}")[i] for j in range(3)])
+        st = PlanarLayout.from_generalized(t, qpos, np.zeros(3))
+        v = np.array([result.column("u")[i], result.column("v")[i]])
+        w = np.array([result.column("r")[i]])
+        qvel = np.concatenate((st.R @ v, w))
+        st = PlanarLayout.from_generalized(t, qpos, qvel)
+        ref = setup.reference(t)
+        ctrl = np.zeros(2)
+        applied, info = control_step(C, I, 0, acts.A, Ainv, lo, hi, True, ref, qpos, qvel, ctrl, np.zeros(2))
+        commanded = law(ref, st.p, st.R, st.v, st.w, u1_flow=applied[0])  # the law at the same fixed point
+        assert_allclose(info, commanded.info, rtol=1e-12, atol=1e-300)
+        du = applied - commanded.u
+        around = []
+        for step in (-2 * H, -H, H, 2 * H):
+            plant = OdePlant(veh, PlanarLayout, step, rtol=1e-13, atol=1e-15)
+            plant.reset(qpos, qvel)
+            plant.step(ctrl)
+            s = plant.state()
+            s.t = t + step
+            around.append(s)
+        fd = _ddt(lambda s: _V3(setup, law, s), around, H)
+        z2 = commanded.z2
+        _, _, phi = _errors(g, veh.M, ref, st)
+        plain = _V3_dot(setup, g, st, z2, g.h_form)
+        act = list(veh.actuated)
+        correction = phi @ veh.M @ veh.g1 * du[0] + \
+            g.z2_weight * z2 @ veh.J[np.ix_(act, act)] @ np.linalg.solve(veh.J, veh.G2 @ du[1:])[act]
+        predicted = plain + correction
+        assert abs(fd - predicted) < 1e-6 * abs(predicted) + 1e-9, (t, fd, predicted)
+        if np.abs(du).max() > 1e-6:
+            saturated += 1
+            assert abs(fd - plain) > 1e-3 * abs(predicted), t  # (11) alone is wrong while saturated
+        else:
+            assert abs(correction) < 1e-12
+    assert saturated == 3

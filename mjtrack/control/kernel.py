@@ -189,7 +189,8 @@ def law_along(C, I, ref, p, R, v, w, u1_flow):
      J, Jinv, Ja, Jainv, c, Kz2, Pinv, rank_tol) = unpack(C, I)
     e, z1, phi, B, alpha, d = _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
                                      gamma_kin, split, ref, p, R, v, w)
-    u1 = alpha[0] if np.isnan(u1_flow) else u1_flow
+    u1 = alpha[0]  # (8)
+    u1f = u1 if np.isnan(u1_flow) else u1_flow  # the u1 driving the flow that alpha-dot follows
 
     # alpha-dot along the flow (N7): alpha(x + i h x', t + i h) = alpha + i h alpha-dot + O(h^2),
     # with p_d at t + i h expanded to first order by the reference's own derivatives.
@@ -201,7 +202,7 @@ def law_along(C, I, ref, p, R, v, w, u1_flow):
             w_c[j] += hi * wdot[j]
     _, _, _, _, alpha_c, _ = _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
                                     split, ref[:3] + hi * ref[1:4], p + hi * mv(R, v), R + hi * mm(R, omega_hat(w)),
-                                    v + hi * v_dot(kind, prm, M, Minv, g1, v, w, R, u1), w_c)
+                                    v + hi * v_dot(kind, prm, M, Minv, g1, v, w, R, u1f), w_c)
     alpha_dot = alpha_c.imag / H
 
     na = act.shape[0]
