@@ -38,3 +38,17 @@ def test_every_shipped_scenario_is_valid(path):
     assert raw["name"] == path.stem
     assert raw.get("description")
     scenario.build(raw)
+
+
+def test_every_test_the_docs_cite_exists():
+    # paper-notes and the READMEs name the test behind each claim; a renamed test must not leave a dangling name.
+    defined = set()
+    for f in (ROOT / "tests").glob("test_*.py"):
+        defined |= set(re.findall(r"^def (test_\w+)", f.read_text(), re.M))
+    files = {f.stem for f in (ROOT / "tests").glob("test_*.py")}
+    docs = [ROOT / "docs" / "paper-notes.md", ROOT / "README.md", ROOT / "models" / "README.md"]
+    cited = set()
+    for d in docs:
+        cited |= set(re.findall(r"\b(test_\w+?)(?:\[[^\]]*\])?`", d.read_text()))
+    missing = sorted(c for c in cited if c not in defined and c not in files)
+    assert not missing, missing

@@ -9,7 +9,7 @@ from mjtrack import runner, scenario, vehicles
 from mjtrack.plants.base import PlanarLayout
 from mjtrack.plants.mujoco import MujocoPlant
 
-from conftest import ROOT, build
+from conftest import ROOT, build, simulate
 
 pytestmark = pytest.mark.physics
 
@@ -84,6 +84,19 @@ def test_closed_loop_mujoco_matches_ode_on_the_papers_case():
     # Same law, same held inputs; the plants differ only by RK4's O(dt^4) error, which the
     # stable closed loop does not amplify: 1e-8 m over 20 s (observed ~1e-11).
     assert_allclose(_states(a), _states(b), atol=1e-8)
+
+
+def test_continuous_time_loop_is_the_limit_of_the_sampled_one():
+    # --plant continuous closes the law inside LSODA (no hold). MuJoCo with a hold of dt differs from it by
+    # the sampling error, O(dt): halving the step halves the gap (1 ms: 2.6e-4 m, 0.5 ms: 1.3e-4 m).
+    cont = simulate("hovercraft_unicycle", "duration=20", plant="continuous")
+    assert cont.status == "ok"
+    gaps = []
+    for dt in (0.001, 0.0005):
+        mj = simulate("hovercraft_unicycle", "duration=20", f"physics.timestep={dt}")
+        gaps.append(np.abs(_states(mj)[:, :2] - _states(cont)[:, :2]).max())
+    assert gaps[0] < 1e-3
+    assert 1.8 < gaps[0] / gaps[1] < 2.2
 
 
 def test_scene_includes_the_vehicle_and_a_trackcom_camera():
