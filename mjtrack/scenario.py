@@ -14,6 +14,7 @@ accepted values.
 from __future__ import annotations
 
 import copy
+import json
 import math
 import tomllib
 from dataclasses import dataclass
@@ -153,7 +154,8 @@ def dumps(raw: dict) -> str:
     import tomli_w
 
     body = {k: v for k, v in raw.items() if not k.startswith("_")}
-    return f"# The scenario as run: {raw.get('_path', '?')} with its --set overrides applied.\n" + tomli_w.dumps(body)
+    source = json.dumps(str(raw.get("_path", "?")))  # quoted: a path may hold any character
+    return f"# The scenario as run: {source} with its --set overrides applied.\n" + tomli_w.dumps(body)
 
 
 # --- pass 2: what depends on the vehicle -------------------------------------------------------

@@ -206,6 +206,31 @@ def test_a_signal_while_writing_removes_the_temporary(tmp_path, monkeypatch, cap
     assert _leftovers(tmp_path) == []
 
 
+def test_a_signal_while_rendering_leaves_no_video_and_no_temporary(tmp_path, monkeypatch, capsys):
+    from mjtrack import _signals
+    from mjtrack.outputs import video
+
+    pytest.importorskip("mujoco")
+    if video.gl_unavailable():
+        pytest.skip(f"no offscreen GL here: {video.gl_unavailable()}")
+    real, calls = video.FrameRenderer.render, []
+
+    def render_then_terminate(self, *a, **k):
+        calls.append(1)
+        if len(calls) == 3:
+            os.kill(os.getpid(), signal.SIGTERM)  # a real signal, deferred by the render loop to a safe point
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(video.FrameRenderer, "render", render_then_terminate)
+    out, clip = tmp_path / "o", tmp_path / "clip.mp4"
+    code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(out), "--video", str(clip), "--size", "64x48",
+                         "--fps", "10", "--set", "duration=2", "--no-figures"], capsys)
+    assert code == 143 and "SIGTERM" in _one_line(err)
+    assert not clip.exists()
+    assert _leftovers(tmp_path) == ["o"]  # the run itself was published before rendering; no temporaries
+    assert _signals._pending is None
+
+
 @pytest.mark.parametrize("delay", [0.25, 0.5, 0.8, 1.2])
 def test_sigint_during_start_up_is_one_quiet_line(tmp_path, delay):
     # From 0.25 s on, the interpreter's own start-up is over and mjtrack is importing numpy, MuJoCo and
