@@ -94,8 +94,9 @@ def _video_options(args, setup, inside: Path | None = None):
     """Video options checked in full before anything is simulated or written."""
     if args.video is None:
         return None
-    from .outputs import rundir
-    from .outputs.video import VideoOptions, check_camera, require_gl
+    with _signals.deferred():  # an import cut short by a signal can surface as anything
+        from .outputs import rundir
+        from .outputs.video import VideoOptions, check_camera, require_gl
 
     opts = VideoOptions.from_args(args.video, args.fps, args.size, args.camera, args.speed)
     opts.check_length(setup.duration, setup.timestep)
@@ -111,7 +112,8 @@ class _Progress:
     def __init__(self, total, desc, quiet):
         self.bar = None
         if not quiet and sys.stderr.isatty():
-            from tqdm import tqdm
+            with _signals.deferred():
+                from tqdm import tqdm
 
             self.bar = tqdm(total=total, desc=desc, unit="step" if desc == "simulate" else "frame",
                             file=sys.stderr, delay=2.0, dynamic_ncols=True, leave=False)
@@ -130,7 +132,8 @@ class _Progress:
 
 
 def _render(setup, frames, opts, quiet, force) -> None:
-    from .outputs.video import reference_curve, write_video
+    with _signals.deferred():
+        from .outputs.video import reference_curve, write_video
 
     bar = _Progress(len(frames), "render", quiet)
     try:
@@ -151,7 +154,8 @@ def _scenario_path(arg: str) -> Path:
 
 def _check_sampling(setup, strict: bool) -> dict | None:
     """Warn (or, with --strict, refuse) when the control period is too long for the loop's fastest rate."""
-    from .analysis import SAMPLING_LIMIT, sampling_estimate
+    with _signals.deferred():
+        from .analysis import SAMPLING_LIMIT, sampling_estimate
 
     est = sampling_estimate(setup)
     if est is None or est["rate_times_period"] <= SAMPLING_LIMIT:
@@ -167,14 +171,15 @@ def _check_sampling(setup, strict: bool) -> dict | None:
 
 
 def cmd_run(args) -> int:
-    import numpy as np
+    with _signals.deferred():
+        import numpy as np
 
-    from . import scenario as scenario_mod
-    from ._jit import cache_is_cold
-    from .outputs import rundir
-    from .outputs.figures import write_figures
-    from .outputs.summary import summarize, write_log, write_summary
-    from .runner import make_plant, run
+        from . import scenario as scenario_mod
+        from ._jit import cache_is_cold
+        from .outputs import rundir
+        from .outputs.figures import write_figures
+        from .outputs.summary import summarize, write_log, write_summary
+        from .runner import make_plant, run
 
     raw = scenario_mod.load(_scenario_path(args.scenario), args.overrides)
     out = rundir.check_dir_target("--out", args.out, args.force)
@@ -245,8 +250,9 @@ def cmd_list(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from .outputs.figures import write_figures
-    from .outputs.summary import read_run
+    with _signals.deferred():
+        from .outputs.figures import write_figures
+        from .outputs.summary import read_run
 
     run_dir = read_run(args.dir)
     try:
@@ -259,9 +265,10 @@ def cmd_plot(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from . import scenario as scenario_mod
-    from .outputs.summary import read_run
-    from .outputs.video import frame_rows, frame_times
+    with _signals.deferred():
+        from . import scenario as scenario_mod
+        from .outputs.summary import read_run
+        from .outputs.video import frame_rows, frame_times
 
     run_dir = read_run(args.dir, need_scenario=True)
     setup = scenario_mod.build(scenario_mod.load(args.dir / "scenario.toml"))
@@ -282,11 +289,12 @@ def cmd_render(args) -> int:
 
 
 def cmd_identify(args) -> int:
-    import numpy as np
+    with _signals.deferred():
+        import numpy as np
 
-    from . import vehicles
-    from .identify import AXES, fit_diagonal, plot_fit, towing_runs
-    from .outputs import rundir
+        from . import vehicles
+        from .identify import AXES, fit_diagonal, plot_fit, towing_runs
+        from .outputs import rundir
 
     veh = vehicles.load(args.vehicle)
     if not (veh.mjmodel.geom_fluid[:, 0] > 0).any():

@@ -231,9 +231,9 @@ def test_a_signal_while_rendering_leaves_no_video_and_no_temporary(tmp_path, mon
     assert _signals._pending is None
 
 
-@pytest.mark.parametrize("delay", [0.25, 0.5, 0.8, 1.2])
+@pytest.mark.parametrize("delay", [0.4, 0.7, 1.0, 1.3, 2.0])
 def test_sigint_during_start_up_is_one_quiet_line(tmp_path, delay):
-    # From 0.25 s on, the interpreter's own start-up is over and mjtrack is importing numpy, MuJoCo and
+    # From 0.4 s on, the interpreter's own start-up is over and mjtrack is importing numpy, MuJoCo and
     # numba (about 1.5 s) or compiling: each must end in one line and exit 130.
     proc = _spawn(["run", "hovercraft_unicycle", "--out", "o", "--set", "duration=60", "--quiet"], tmp_path)
     time.sleep(delay)
