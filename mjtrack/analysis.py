@@ -23,8 +23,8 @@ from .control.gains import Gains
 from .geometry import omega_hat, skew
 
 
-def planar_relative_equilibrium(gains: Gains, m: float, turn_rate: float, d_v: float = 0.0,
-                                d_w: float = 0.0, J: float | None = None) -> dict[str, np.ndarray]:
+def planar_relative_equilibrium(gains: Gains, m: float, turn_rate: float, d_v: float | None = None,
+                                d_w: float | None = None, J: float | None = None) -> dict[str, np.ndarray]:
     """Steady (e, phi, z2) of the planar closed loop on a circle at ``turn_rate`` rad/s.
 
     Parameters
@@ -36,7 +36,8 @@ def planar_relative_equilibrium(gains: Gains, m: float, turn_rate: float, d_v: f
     turn_rate : float
         The reference's angular rate w_d (0 for a straight line).
     d_v, d_w : float
-        The damping D_v = d_v I and d_w that Section 5's form keeps (ignored in Section 3's).
+        The damping D_v = d_v I and d_w that Section 5's form keeps: required for that form,
+        ignored in Section 3's.
     J : float, optional
         Yaw inertia; given, the slowest decay rate around the equilibrium is computed too.
 
@@ -52,6 +53,8 @@ def planar_relative_equilibrium(gains: Gains, m: float, turn_rate: float, d_v: f
     S = omega_hat(np.array([turn_rate]))
     Bb = skew(M @ gains.delta)  # Gamma = 0 when M = m I
     split = gains.h_form == "section5"
+    if split and (d_v is None or d_w is None):
+        raise ValueError("Section 5's form keeps the damping: pass d_v and d_w")
     Dv = d_v * np.eye(2) if split else np.zeros((2, 2))
     Dw = np.array([[d_w]]) if split else np.zeros((1, 1))
     A = np.block([
