@@ -42,6 +42,8 @@ class Plant(Protocol):
     """Something that integrates a vehicle forward under held actuator commands."""
 
     dt: float
+    warnings: list[str]
+    """Warnings the engine raised since ``reset`` (MuJoCo's texts); any one ends the run as diverged."""
 
     def reset(self, qpos: np.ndarray, qvel: np.ndarray) -> None: ...
 
