@@ -255,6 +255,14 @@ def cmd_plot(args) -> int:
         from .outputs.summary import read_run
 
     run_dir = read_run(args.dir)
+    from .outputs import rundir
+    from .outputs.figures import FIGURES
+
+    dim = 3 if "z" in run_dir.columns else 2
+    existing = [args.dir / "figures" / name for name, _ in FIGURES[dim] if (args.dir / "figures" / name).exists()]
+    if existing and not rundir.is_run_dir(args.dir):
+        raise ConfigError("dir", f"refusing to overwrite {existing[0]}: {args.dir} is not a run directory mjtrack "
+                                 f"marked ({rundir.RUN_MARK})")
     try:
         paths = write_figures(args.dir / "figures", run_dir.columns, run_dir.data, run_dir.name)
     except OSError as exc:

@@ -445,6 +445,20 @@ def test_plot_into_a_read_only_run_directory_is_one_line(tmp_path, capsys, finis
     assert code == 2 and "Permission denied" in _one_line(err)
 
 
+def test_plot_never_overwrites_figures_in_an_unmarked_directory(tmp_path, capsys, finished_run):
+    import shutil
+
+    d = tmp_path / "looks_like_a_run"
+    shutil.copytree(finished_run, d)
+    (d / rundir.RUN_MARK).unlink()
+    (d / "figures").mkdir()
+    (d / "figures" / "figure1_xy.png").write_bytes(b"the user's own figure")
+    code, _, err = _run(["plot", str(d)], capsys)
+    assert code == 2 and "refusing" in _one_line(err)
+    assert (d / "figures" / "figure1_xy.png").read_bytes() == b"the user's own figure"
+    assert main(["plot", str(finished_run)]) == 0  # a marked run is redrawn in place
+
+
 # --- 5. consistency -------------------------------------------------------------------------------
 
 
