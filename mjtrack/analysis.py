@@ -23,7 +23,7 @@ from .control.gains import Gains
 from .geometry import omega_hat, skew
 
 
-def planar_relative_equilibrium(gains: Gains, m: float, turn_rate: float, d_v: float | None = None,
+def planar_relative_equilibrium(gains: Gains, m, turn_rate: float, d_v: float | None = None,
                                 d_w: float | None = None, J: float | None = None) -> dict[str, np.ndarray]:
     """Steady (e, phi, z2) of the planar closed loop on a circle at ``turn_rate`` rad/s.
 
@@ -31,8 +31,9 @@ def planar_relative_equilibrium(gains: Gains, m: float, turn_rate: float, d_v: f
     ----------
     gains : Gains
         The law's parameters (k_e, K_phi, K_z2, delta, z2 weight c, and the form of h and u2).
-    m : float
-        Mass, with M = m I2.
+    m : float or VehicleModel
+        Mass, with M = m I2; or the planar vehicle model itself (a hovercraft), whose m, d_v, d_w
+        and J are then used unless given.
     turn_rate : float
         The reference's angular rate w_d (0 for a straight line).
     d_v, d_w : float
@@ -48,6 +49,12 @@ def planar_relative_equilibrium(gains: Gains, m: float, turn_rate: float, d_v: f
         (1/s, NaN without J), the smallest decay rate -Re(lambda) of the error system around it:
         a transient of size c0 is down to about c0 exp(-slowest_rate t) after t seconds.
     """
+    if hasattr(m, "params"):  # a vehicle model: read the numbers it holds
+        prm = m.params
+        d_v = prm["d_v"] if d_v is None else d_v
+        d_w = prm["d_w"] if d_w is None else d_w
+        J = prm["J"] if J is None else J
+        m = prm["m"]
     M = m * np.eye(2)
     Minv = np.eye(2) / m
     S = omega_hat(np.array([turn_rate]))

@@ -348,8 +348,12 @@ def _check_sizes(raw: dict, duration: float, dt: float, veh) -> int:
     """The step count; refuses runs whose step count or log cannot fit, naming the keys."""
     n_steps = duration / dt
     if n_steps > MAX_STEPS:
+        # Memory is not the limit (the log is sized by output.log_rate): time is, ~25k steps/s.
+        hours = n_steps / 25e3 / 3600
         raise ConfigError("duration", f"duration / physics.timestep = {n_steps:.3g} steps, more than the limit of "
-                                      f"{MAX_STEPS:.0e}; shorten duration or lengthen physics.timestep")
+                                      f"{MAX_STEPS:.0e} (about {hours:.3g} h of simulation at 25k steps/s; the log "
+                                      "needs little memory, it is sized by output.log_rate); shorten duration or "
+                                      "lengthen physics.timestep")
     n_steps = int(round(n_steps))
     log_rate = raw.get("output", {}).get("log_rate", 50.0)
     if isinstance(log_rate, (int, float)) and log_rate > 0:

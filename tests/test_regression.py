@@ -20,7 +20,10 @@ def _window(result, start):
 def _equilibrium(name, *overrides, turn_rate=0.1):
     setup = build(name, *overrides)
     p = setup.vehicle.model.params
-    return planar_relative_equilibrium(setup.gains, p["m"], turn_rate, p["d_v"], p["d_w"], p["J"])
+    eq = planar_relative_equilibrium(setup.gains, p["m"], turn_rate, p["d_v"], p["d_w"], p["J"])
+    by_model = planar_relative_equilibrium(setup.gains, setup.vehicle.model, turn_rate)
+    assert_allclose(by_model["e"], eq["e"], rtol=1e-15)  # the model's own numbers, the same solve
+    return eq
 
 
 @pytest.fixture(scope="module")
