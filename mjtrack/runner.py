@@ -112,10 +112,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         error_at, health_at, rank_at, v3_at = (law.index(k) for k in ("error", "health", "rank", "V3"))
         C, I = law.packed
     acts = model.actuators
-    lo, hi = veh.mjmodel.actuator_ctrlrange[:, 0].copy(), veh.mjmodel.actuator_ctrlrange[:, 1].copy()
-    limited = setup.actuator_limits & veh.mjmodel.actuator_ctrllimited.astype(bool)
-    lo[~limited], hi[~limited] = -np.inf, np.inf
-    clip = bool(limited.any())
+    lo, hi, clip = setup.command_limits()
 
     plant.reset(setup.qpos0, setup.qvel0)
     warnings = plant.warnings  # a list the plant appends MuJoCo's warning texts to

@@ -186,6 +186,15 @@ class Setup:
     added_mass: str | None
     """"complete" or "native" for a vehicle in a fluid, None otherwise."""
 
+    def command_limits(self) -> tuple[np.ndarray, np.ndarray, bool]:
+        """(lo, hi, clip): each actuator's command range, -inf..inf where the MJCF sets none or
+        ``physics.actuator_limits`` is off, and whether any limit applies."""
+        mj = self.vehicle.mjmodel
+        lo, hi = mj.actuator_ctrlrange[:, 0].copy(), mj.actuator_ctrlrange[:, 1].copy()
+        limited = self.actuator_limits & mj.actuator_ctrllimited.astype(bool)
+        lo[~limited], hi[~limited] = -np.inf, np.inf
+        return lo, hi, bool(limited.any())
+
 
 def _every(key: str, rate: float | None, dt: float) -> int:
     """Steps between events at ``rate`` Hz; the rate must divide 1/dt to keep the grid exact."""

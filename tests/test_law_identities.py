@@ -388,8 +388,8 @@ def test_V3_under_saturation_follows_the_applied_input():
     result = simulate("hovercraft_unicycle_saturated", *overrides)
     veh, g, law = setup.vehicle.model, setup.gains, setup.law
     acts = veh.actuators
-    mj = setup.vehicle.mjmodel
-    lo, hi = mj.actuator_ctrlrange[:, 0].copy(), mj.actuator_ctrlrange[:, 1].copy()
+    lo, hi, clip = setup.command_limits()
+    assert clip
     Ainv = acts.commands(np.eye(2))
     C, I = law.packed
     H = 1e-5

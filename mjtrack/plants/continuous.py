@@ -19,10 +19,10 @@ import numpy as np
 from scipy.integrate import ode
 
 from ..hotloop import control_step
-from .base import State
+from .ode import IntegratedPlant
 
 
-class ContinuousPlant:
+class ContinuousPlant(IntegratedPlant):
     """The vehicle model's (1)-(2) closed through the law, integrated by LSODA.
 
     Parameters
@@ -38,7 +38,6 @@ class ContinuousPlant:
     """
 
     kind = "continuous"
-    warnings: list[str] = []
 
     def __init__(self, setup, layout, rtol: float = 1e-10, atol: float = 1e-10, current=None):
         from ..errors import ConfigError
@@ -49,40 +48,28 @@ class ContinuousPlant:
         self.vehicle, self.layout, self.dt = setup.vehicle.model, layout, setup.timestep
         self.current = None if current is None or not np.any(current) else np.asarray(current, float)
         self.reference = setup.reference
-        law, acts = setup.law, setup.controller_model.actuators
-        self._C, self._I = law.packed
-        mj = setup.vehicle.mjmodel
-        lo, hi = mj.actuator_ctrlrange[:, 0].copy(), mj.actuator_ctrlrange[:, 1].copy()
-        limited = setup.actuator_limits & mj.actuator_ctrllimited.astype(bool)
-        lo[~limited], hi[~limited] = -np.inf, np.inf
-        self._acts = (acts.A, acts.commands(np.eye(len(acts.names))), lo, hi, bool(limited.any()))
+        acts = setup.controller_model.actuators
+        self._C, self._I = setup.law.packed
+        lo, hi, clip = setup.command_limits()
+        self._acts = (acts.A, acts.commands(np.eye(len(acts.names))), lo, hi, clip)
         self._ctrl = np.zeros(len(acts.names))
         self._umax = np.zeros(acts.A.shape[0])
         self.t = 0.0
         self.rhs_calls = 0
         self._ode = ode(self._rhs).set_integrator("lsoda", rtol=rtol, atol=atol, nsteps=10**7)
 
-    def _u(self, t, qpos, qvel):
-        A, Ainv, lo, hi, clip = self._acts
-        u, _ = control_step(self._C, self._I, self.layout.kind, A, Ainv, lo, hi, clip, self.reference(t), qpos, qvel,
-                            self._ctrl, self._umax)
-        return u
-
     def _rhs(self, t, y):
         self.rhs_calls += 1
-        nq, n = self._nq, self.vehicle.dim
-        qpos, v, w = y[:nq], y[nq: nq + n], y[nq + n:]
+        qpos, v, w = self._split(y)
         R = self.layout.rotation(qpos)
-        qvel = np.concatenate((R @ v, w))
-        u = self._u(t, qpos, qvel)
-        return np.concatenate((self.layout.qpos_dot(qpos, R, v, w),
-                               *self.vehicle.accelerations(v, w, R, u, self.current)))
+        A, Ainv, lo, hi, clip = self._acts
+        u, _ = control_step(self._C, self._I, self.layout.kind, A, Ainv, lo, hi, clip, self.reference(t), qpos,
+                            np.concatenate((R @ v, w)), self._ctrl, self._umax)
+        return self._dynamics(y, u)
 
     def reset(self, qpos, qvel):
         self.t = 0.0
-        st = self.layout.from_generalized(0.0, np.asarray(qpos, float), np.asarray(qvel, float))
-        self._nq = len(qpos)
-        self._ode.set_initial_value(np.concatenate((st.qpos, st.v, st.w)), 0.0)
+        self._ode.set_initial_value(self._initial(qpos, qvel), 0.0)
 
     def step(self, ctrl):
         """Integrate the closed loop over one step; ``ctrl`` is ignored (the law acts continuously)."""
@@ -91,21 +78,6 @@ class ContinuousPlant:
             self._ode.set_initial_value(np.full_like(y, np.nan), self.t + self.dt)
         self.t += self.dt
 
+    @property
     def _y(self):
         return self._ode.y
-
-    def state(self) -> State:
-        nq, n = self._nq, self.vehicle.dim
-        y = self._y()
-        qpos, v, w = y[:nq], y[nq: nq + n], y[nq + n:]
-        return State(self.t, qpos[:n].copy(), self.layout.rotation(qpos), v.copy(), w.copy(), qpos.copy())
-
-    def generalized(self):
-        st = self.state()
-        return st.qpos, np.concatenate((st.R @ st.v, st.w))
-
-    def ctrl_buffer(self):
-        return np.zeros(self._acts[0].shape[1])
-
-    def set_marker(self, position) -> None:
-        """No scene to draw in."""

@@ -9,7 +9,47 @@ from ..vehicles.base import VehicleModel
 from .base import State
 
 
-class OdePlant:
+class IntegratedPlant:
+    """What the scipy-integrated plants share: the state y = (qpos, v, w) and how it is read.
+
+    Subclasses set ``vehicle``, ``layout``, ``dt``, ``current`` and ``t``, and keep y in ``self._y``.
+    """
+
+    warnings: list[str] = []  # no engine, nothing to warn; the runner reads it as MuJoCo's
+
+    def _split(self, y):
+        nq, n = self._nq, self.vehicle.dim
+        return y[:nq], y[nq: nq + n], y[nq + n:]
+
+    def _initial(self, qpos, qvel) -> np.ndarray:
+        st = self.layout.from_generalized(0.0, np.asarray(qpos, float), np.asarray(qvel, float))
+        self._nq = len(qpos)
+        return np.concatenate((st.qpos, st.v, st.w))
+
+    def _dynamics(self, y, u) -> np.ndarray:
+        """dy/dt from (1)-(2) with the input u, in the current if there is one."""
+        qpos, v, w = self._split(y)
+        R = self.layout.rotation(qpos)
+        return np.concatenate((self.layout.qpos_dot(qpos, R, v, w),
+                               *self.vehicle.accelerations(v, w, R, u, self.current)))
+
+    def state(self) -> State:
+        qpos, v, w = self._split(self._y)
+        return State(self.t, qpos[:self.vehicle.dim].copy(), self.layout.rotation(qpos), v.copy(), w.copy(),
+                     qpos.copy())
+
+    def generalized(self):
+        st = self.state()
+        return st.qpos, np.concatenate((st.R @ st.v, st.w))
+
+    def ctrl_buffer(self):
+        return np.zeros(self.vehicle.actuators.A.shape[1])
+
+    def set_marker(self, position) -> None:
+        """No scene to draw in."""
+
+
+class OdePlant(IntegratedPlant):
     """Integrates the vehicle model's own (1)-(2) over each step with the input held.
 
     Hairer's DOP853 (scipy's Fortran ``dop853``) at rtol 1e-10 is far more
@@ -31,7 +71,6 @@ class OdePlant:
     """
 
     kind = "ode"
-    warnings: list[str] = []  # no engine, nothing to warn; the runner reads it as MuJoCo's
 
     def __init__(self, vehicle: VehicleModel, layout, timestep: float, rtol: float = 1e-10, atol: float = 1e-12,
                  current=None):
@@ -40,20 +79,12 @@ class OdePlant:
         self._nq = None
         self.t = 0.0
         self._u = None
-        self._ode = ode(lambda t, y: self._rhs(t, y, self._u)).set_integrator(
+        self._ode = ode(lambda t, y: self._dynamics(y, self._u)).set_integrator(
             "dop853", rtol=rtol, atol=atol, nsteps=100000)
 
     def reset(self, qpos, qvel):
         self.t = 0.0
-        st = self.layout.from_generalized(0.0, np.asarray(qpos, float), np.asarray(qvel, float))
-        self._nq = len(qpos)
-        self._y = np.concatenate((st.qpos, st.v, st.w))
-
-    def _rhs(self, t, y, u):
-        veh, nq, n = self.vehicle, self._nq, self.vehicle.dim
-        qpos, v, w = y[:nq], y[nq: nq + n], y[nq + n:]
-        R = self.layout.rotation(qpos)
-        return np.concatenate((self.layout.qpos_dot(qpos, R, v, w), *veh.accelerations(v, w, R, u, self.current)))
+        self._y = self._initial(qpos, qvel)
 
     def step(self, ctrl):
         self._u = self.vehicle.actuators.inputs(np.asarray(ctrl, float))
@@ -63,18 +94,3 @@ class OdePlant:
         if not self._ode.successful():
             self._y = np.full_like(self._y, np.nan)
         self.t += self.dt
-
-    def state(self) -> State:
-        nq, n = self._nq, self.vehicle.dim
-        qpos, v, w = self._y[:nq], self._y[nq: nq + n], self._y[nq + n:]
-        return State(self.t, qpos[:n].copy(), self.layout.rotation(qpos), v.copy(), w.copy(), qpos.copy())
-
-    def generalized(self):
-        st = self.state()
-        return st.qpos, np.concatenate((st.R @ st.v, st.w))
-
-    def ctrl_buffer(self):
-        return np.zeros(self.vehicle.actuators.A.shape[0])
-
-    def set_marker(self, position) -> None:
-        """No scene to draw in."""
