@@ -187,7 +187,8 @@ def cmd_run(args) -> int:
         print("mjtrack: compiling the control law with numba (first run only, about a minute)...", file=sys.stderr)
     setup = scenario_mod.build(raw)
     video = _video_options(args, setup, inside=out)
-    sampling = _check_sampling(setup, args.strict)
+    # A continuous-time plant holds nothing, so the control period cannot be too long there.
+    sampling = None if args.plant == "continuous" else _check_sampling(setup, args.strict)
     plant = make_plant(setup, args.plant)
     rundir.clean_stale(out)
     if video is not None:
