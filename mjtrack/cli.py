@@ -1,4 +1,4 @@
-"""mjtrack command line: run | list | plot | render | identify.
+"""mjtrack command line: run | campaign | list | plot | render | identify.
 
 Exit codes:
 
@@ -37,6 +37,11 @@ def scenarios_dir() -> Path:
     return Path(os.environ.get("MJTRACK_SCENARIOS", Path(__file__).resolve().parents[1] / "scenarios"))
 
 
+def campaigns_dir() -> Path:
+    """Shipped campaign files; override with MJTRACK_CAMPAIGNS."""
+    return Path(os.environ.get("MJTRACK_CAMPAIGNS", Path(__file__).resolve().parents[1] / "campaigns"))
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with the project's exit code and one-line errors."""
 
@@ -68,7 +73,24 @@ def _parser() -> argparse.ArgumentParser:
     rd.add_argument("--force", action="store_true", help="replace a video that mjtrack wrote")
     _video_args(rd, required=True)
 
-    sub.add_parser("list", help="list the shipped scenarios")
+    c = sub.add_parser("campaign", help="run a validation campaign: many sampled runs, one results table")
+    c.add_argument("file", help="a campaign .toml file, or the name of a shipped one (see `mjtrack list`)")
+    c.add_argument("--out", required=True, help="output directory (a campaign directory; with --sample, a run "
+                                                "directory)")
+    c.add_argument("--workers", type=int, default=None, help="local worker processes (default: the cores "
+                                                             "available to this process)")
+    c.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run on a Dask distributed cluster at this scheduler address instead of local processes")
+    c.add_argument("--resume", action="store_true", help="continue an interrupted campaign in --out: run only the "
+                                                         "missing samples")
+    c.add_argument("--keep-logs", action="store_true", help="also write every sample as a run directory, "
+                                                            "DIR/runs/<i>/")
+    c.add_argument("--force", action="store_true", help="replace an earlier mjtrack campaign (or run) directory")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.add_argument("--sample", type=int, default=None, metavar="I",
+                   help="replay sample I as an ordinary run into --out (its summary equals the sample's row)")
+
+    sub.add_parser("list", help="list the shipped scenarios and campaigns")
 
     pl = sub.add_parser("plot", help="redraw the figures of a finished run from its log")
     pl.add_argument("dir", type=Path)
@@ -143,10 +165,10 @@ def _render(setup, frames, opts, quiet, force) -> None:
         bar.close()
 
 
-def _scenario_path(arg: str) -> Path:
+def _scenario_path(arg: str, shipped_in: Path | None = None) -> Path:
     p = Path(arg)
     if p.suffix != ".toml" and not p.exists():
-        shipped = scenarios_dir() / f"{arg}.toml"
+        shipped = (shipped_in or scenarios_dir()) / f"{arg}.toml"
         if shipped.is_file():
             return shipped
     return p
@@ -172,16 +194,21 @@ def _check_sampling(setup, strict: bool) -> dict | None:
 
 def cmd_run(args) -> int:
     with _signals.deferred():
-        import numpy as np
+        from . import scenario as scenario_mod
 
+    return _run(scenario_mod.load(_scenario_path(args.scenario), args.overrides), args)
+
+
+def _run(raw: dict, args) -> int:
+    """Simulate a loaded scenario and publish its run directory at ``args.out`` (``mjtrack run``)."""
+    with _signals.deferred():
         from . import scenario as scenario_mod
         from ._jit import cache_is_cold
         from .outputs import rundir
-        from .outputs.figures import write_figures
-        from .outputs.summary import summarize, write_log, write_summary
+        from .outputs.save import save_run
+        from .outputs.summary import summarize
         from .runner import make_plant, run
 
-    raw = scenario_mod.load(_scenario_path(args.scenario), args.overrides)
     out = rundir.check_dir_target("--out", args.out, args.force)
     if cache_is_cold() and not args.quiet and sys.stderr.isatty():  # a note for people; scripts get one line
         print("mjtrack: compiling the control law with numba (first run only, about a minute)...", file=sys.stderr)
@@ -203,21 +230,7 @@ def cmd_run(args) -> int:
     if sampling is not None:
         summary["sampling_estimate"] = sampling
 
-    # Write into a marked temporary beside the target, then rename it in: never a half-written --out.
-    tmp = rundir.make_temp(out)
-    try:
-        write_log(tmp / "log.csv", result)
-        write_summary(tmp / "summary.json", summary)
-        (tmp / "scenario.toml").write_text(scenario_mod.dumps(raw))
-        if result.frames is not None:
-            np.save(tmp / "frames.npy", result.frames)
-        if not args.no_figures:
-            write_figures(tmp / "figures", result.columns, result.log, setup.name)
-        rundir.mark_run(tmp, scenario=setup.name, status=summary["status"])
-        rundir.publish(tmp, out, args.force)
-    except BaseException:
-        rundir.discard(tmp)
-        raise
+    save_run(out, result, summary, scenario_mod.dumps(raw), setup.name, args.force, figures=not args.no_figures)
     if video is not None:
         _render(setup, result.frames, video, args.quiet, args.force)
     print(f"{setup.name}: {summary['status']} - final error {summary['final_position_error_m']:.4g} m, "
@@ -231,26 +244,78 @@ def cmd_run(args) -> int:
 
 def cmd_list(args) -> int:
     from . import scenario as scenario_mod
+    from .campaign import spec
 
     d = scenarios_dir()
     if not d.is_dir():
         raise ConfigError("MJTRACK_SCENARIOS", f"{d} is not a directory of scenario files")
-    paths = sorted(d.glob("*.toml"))
+    groups = [(d, scenario_mod.load, "")]
+    if campaigns_dir().is_dir():
+        groups.append((campaigns_dir(), spec.read_description, "[campaign] "))
+    paths = [p for g, _, _ in groups for p in g.glob("*.toml")]
     width = max((len(p.stem) for p in paths), default=0) + 2
-    bad = 0
-    for path in paths:
-        try:
-            desc = scenario_mod.load(path).get("description", "")
-        except MjtrackError as exc:
-            bad += 1
-            desc = f"(invalid: {exc})"
-        print(f"{path.stem:<{width}}{desc}")
+    bad = total = 0
+    for folder, read, tag in groups:
+        for path in sorted(folder.glob("*.toml")):
+            total += 1
+            try:
+                desc = read(path).get("description", "")
+            except MjtrackError as exc:
+                bad += 1
+                desc = f"(invalid: {exc})"
+            print(f"{path.stem:<{width}}{tag}{desc}")
     if bad:
-        print(f"mjtrack: {bad} of {len(paths)} scenario files in {d} are invalid (marked above)", file=sys.stderr)
+        print(f"mjtrack: {bad} of {total} files listed are invalid (marked above)", file=sys.stderr)
     return EXIT_USAGE if bad else 0
 
 
+def cmd_campaign(args) -> int:
+    with _signals.deferred():
+        from . import campaign
+
+    camp = campaign.load(_scenario_path(args.file, campaigns_dir()))
+    if args.sample is not None:
+        from .campaign.sample import scenario_for
+
+        if not 0 <= args.sample < camp.total:
+            raise ConfigError("--sample", f"expected a sample in 0..{camp.total - 1}, got {args.sample}")
+        for opt in ("workers", "scheduler"):
+            if getattr(args, opt) is not None:
+                raise ConfigError(f"--{opt}", "does not apply to --sample, which replays one run here")
+        raw, _, _ = scenario_for(camp, args.sample)
+        args.plant, args.strict, args.no_figures, args.video = "mujoco", False, False, None
+        return _run(raw, args)
+    try:
+        agg = campaign.run(camp, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                           keep_logs=args.keep_logs, force=args.force, quiet=args.quiet)
+    except BaseException as exc:
+        if _signals.interrupting(exc) is not None and Path(args.out, "runs.csv").is_file():
+            print(f"mjtrack: the finished samples are in {Path(args.out, 'runs.csv')}; add --resume to run the rest",
+                  file=sys.stderr)
+        raise
+    counts = ", ".join(f"{k} {v}" for k, v in agg["status_counts"].items() if v)
+    held = agg["bound_holds_fraction"]
+    fe = agg["final_position_error_m"]
+    print(f"{camp.name}: {agg['completed']} of {agg['samples']} runs ({counts}); Theorem 1's bound held in "
+          f"{'-' if held is None else f'{100 * held:.1f} %'} of ok runs; final error median "
+          f"{_g(fe['median'])} m, max {_g(fe['max'])} m; {agg['wall_time_s']:.1f} s on {agg['workers']} "
+          f"{agg['backend']} workers -> {args.out}")
+    return 0
+
+
+def _g(x) -> str:
+    return "-" if x is None else f"{x:.4g}"
+
+
 def cmd_plot(args) -> int:
+    from .outputs import rundir
+
+    if rundir.is_run_dir(args.dir, "campaign"):
+        from .campaign import report
+
+        for path in report.replot(args.dir):
+            print(path)
+        return 0
     with _signals.deferred():
         from .outputs.figures import write_figures
         from .outputs.summary import read_run
@@ -332,7 +397,7 @@ def cmd_identify(args) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "list": cmd_list, "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify}
+COMMANDS = {"run": cmd_run, "campaign": cmd_campaign, "list": cmd_list, "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify}
 
 
 def main(argv: list[str] | None = None) -> int:

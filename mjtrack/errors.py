@@ -17,7 +17,7 @@ class ConfigError(MjtrackError, ValueError):
     """
 
     def __init__(self, key: str, message: str):
-        self.key = key
+        self.key, self.message = key, message
         super().__init__(f"{key}: {message}" if key else message)
 
 

@@ -71,13 +71,66 @@ class Result:
     max_abs_u2: float
     frames: np.ndarray | None = None
     """Rows (t, p_d, |p - p_d|, qpos) at every frame step, when frames were requested."""
+    bound: dict | None = None
+    """Theorem 1's bound along the run (see ``BoundTracker.metrics``), for the paper's law."""
 
     def column(self, name: str) -> np.ndarray:
         return self.log[:, self.columns.index(name)]
 
 
+#: Relative slack of the bound check on ||e||. Round-off is ~1e-15 of the envelope; the zero-order
+#: hold perturbs V3' by O(control period): against the continuous-time plant it moves the bound's
+#: V3 level by up to 6.0e-4 (hovercraft, 1 ms) and 1.3e-3 (AUV, 5 ms) in the first 20 s, so ||e||
+#: by half that, under this slack (tests/test_certificate.py measures it). A longer period is the
+#: sampling effect a campaign is meant to show, and fails the check.
+BOUND_SLACK = 1e-3
+
+
+class BoundTracker:
+    """Theorem 1's claim checked at every control step: ||p - p_d|| <= sqrt(2 V3(0) e^(-lambda t) + eps^2).
+
+    Also tracks when ||p - p_d|| last left the certified ball, and the measured rate: the largest
+    lambda_m with V3(t) - V_inf <= (V3(0) - V_inf) exp(-lambda_m t) at every control step where V3
+    is above V_inf = eps^2 / 2, the level (15) converges to (docs/campaigns.md).
+    """
+
+    def __init__(self, cert, period: float):
+        self.eps, self.lam, self.v_inf, self.period = cert.epsilon, cert.rate, cert.v3_limit, period
+        self.v3_0 = math.nan
+        self.margin = math.inf
+        self.t_out = -math.inf  # last control time with ||e|| > eps
+        self.inside = True
+        self.lam_m = math.inf
+
+    def update(self, t: float, err: float, v3: float) -> None:
+        if t == 0.0:
+            self.v3_0 = v3
+        bound = math.sqrt(2.0 * self.v3_0 * math.exp(-self.lam * t) + self.eps * self.eps)
+        self.margin = min(self.margin, (bound - err) / bound)
+        self.inside = err <= self.eps
+        if not self.inside:
+            self.t_out = t
+        excess0 = self.v3_0 - self.v_inf
+        if t > 0.0 and v3 > self.v_inf and excess0 > 0.0:
+            self.lam_m = min(self.lam_m, -math.log((v3 - self.v_inf) / excess0) / t)
+
+    def metrics(self, finished: bool) -> dict:
+        """certified_epsilon_m, certified_lambda_per_s, bound_holds, bound_margin_min, time_to_epsilon_s,
+        lambda_measured_per_s (None where undefined: never inside the ball, or V3(0) already below V_inf)."""
+        margin = self.margin if math.isfinite(self.margin) else math.nan
+        settled = finished and self.inside
+        return {
+            "certified_epsilon_m": self.eps,
+            "certified_lambda_per_s": self.lam,
+            "bound_holds": bool(finished and margin >= -BOUND_SLACK),
+            "bound_margin_min": margin,
+            "time_to_epsilon_s": (0.0 if self.t_out < 0 else self.t_out + self.period) if settled else math.nan,
+            "lambda_measured_per_s": self.lam_m if math.isfinite(self.lam_m) else math.nan,
+        }
+
+
 def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None = None,
-        frame_every: int | None = None) -> Result:
+        frame_every: int | None = None, deadline: float | None = None) -> Result:
     """Simulate a scenario in closed loop.
 
     The control is computed at t_k = k dt for every ``control_every``-th step and
@@ -99,6 +152,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         Called as ``progress(steps_done, steps_total)`` at each log row.
     frame_every : int, optional
         Record the full qpos every this many steps, for rendering exactly this run.
+    deadline : float, optional
+        A ``time.perf_counter()`` value: past it, the run stops with status "timeout".
 
     Returns
     -------
@@ -115,6 +170,11 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     lo, hi, clip = setup.command_limits()
 
     plant.reset(setup.qpos0, setup.qvel0)
+    noise, delay = setup.noise, setup.delay
+    for d in (noise, delay):
+        if d is not None:
+            d.reset()
+    tracker = BoundTracker(setup.certificate, setup.control_every * setup.timestep) if law is not None else None
     warnings = plant.warnings  # a list the plant appends MuJoCo's warning texts to
     n_steps = int(round(setup.duration / setup.timestep))
     nq = len(setup.qpos0)
@@ -127,6 +187,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     layout = layout_for(dim)
     ctrl = plant.ctrl_buffer()
     ctrl[:] = setup.commands if law is None else 0.0
+    cmd = ctrl if delay is None else np.zeros_like(ctrl)  # what the law writes; the delay line feeds ctrl
     with np.errstate(over="ignore"):  # open-loop commands may be huge; MuJoCo then warns and the run stops
         u = acts.inputs(ctrl)
     u_max = np.abs(u) if law is None else np.zeros_like(u)
@@ -153,8 +214,18 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                 status, message = "diverged", _warning_message(warnings, t, blowup, v3_0)
                 err = math.dist(layout.from_generalized(t, qpos, qvel).p, ref[0])
             elif law is not None and k % ce == 0:
-                u, info = control_step(C, I, layout.kind, acts.A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl, u_max)
+                qpos_m, qvel_m = (qpos, qvel) if noise is None else noise.measure(qpos, qvel, dim)
+                u, info = control_step(C, I, layout.kind, acts.A, Ainv, lo, hi, clip, ref, qpos_m, qvel_m, cmd,
+                                       u_max)
+                if delay is not None:
+                    delay.push(k, cmd)
                 err, health, v3 = info[error_at], info[health_at], info[v3_at]
+                if noise is None:
+                    tracker.update(t, err, v3)
+                else:  # the theorem bounds the true error, from the true V3(0)
+                    st = layout.from_generalized(t, qpos, qvel)
+                    v3_true = law(ref, st.p, st.R, st.v, st.w).V3 if k == 0 else v3
+                    tracker.update(t, math.dist(st.p, ref[0]), v3_true)
                 if k == 0:
                     v3_0 = v3_peak = v3
                     rank0 = info[rank_at]
@@ -191,13 +262,18 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                 if progress is not None:
                     progress(k, n_steps)
                 _signals.check()
+                if deadline is not None and status == "ok" and not final and time.perf_counter() > deadline:
+                    status, message, final = "timeout", f"wall-time limit reached at t = {t:.3f} s", True
             if final:
                 break
+            if delay is not None:
+                delay.release(k, ctrl)
             plant.step(ctrl)
             k += 1
     max_u1, max_u2 = float(u_max[0]), float(u_max[1:].max())
+    bound = tracker.metrics(finished=status == "ok") if tracker is not None else None
     return Result(columns, rows[:n_rows], status, message, k, time.perf_counter() - t0, max_err, max_u1, max_u2,
-                  np.array(frames) if frame_every else None)
+                  np.array(frames) if frame_every else None, bound)
 
 
 #: B counts as already near-singular when V3 starts to blow up if |det B| fell below this fraction of its start.

@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from . import references, vehicles
+from . import disturbance, references, vehicles
+from .control.certificate import Certificate, certify
 from .control.gains import Gains, positive, spd_matrix, synthesize, vector
 from .control.law import AguiarHespanha
 from .errors import ConfigError, RankError
@@ -59,6 +60,7 @@ SCHEMA: dict[str | None, dict[str, str]] = {
                 "angular_velocity": _NUM_OR_LIST},
     "output": {"log_rate": _NUM},
     "limits": {"max_position_error": _NUM},
+    "disturbance": {"sensor_noise": _TABLE, "input_delay": _NUM},
 }
 REQUIRED = {None: ("name", "vehicle", "duration"), "controller": ("type",), "reference": ("type",),
             "initial": ("position",)}
@@ -99,19 +101,89 @@ def _check_one(key: str, value: Any, kind: str) -> None:
 def apply_override(raw: dict, assignment: str) -> None:
     """Apply one ``key.path=value`` (value parsed as TOML, bare words as strings)."""
     path, sep, text = assignment.partition("=")
-    keys = path.strip().split(".")
-    if not sep or not all(keys):
+    if not sep or not all(path.strip().split(".")):
         raise ConfigError("--set", f"expected key.path=value, got {assignment!r}")
     try:
         value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         value = text.strip()
+    set_path(raw, path.strip(), value)
+
+
+def set_path(raw: dict, path: str, value: Any) -> None:
+    """Set the dotted ``path`` (``controller.model.mass_scale``) to ``value``, making tables on the way."""
+    keys = path.split(".")
     table = raw
     for k in keys[:-1]:
         table = table.setdefault(k, {})
         if not isinstance(table, dict):
             raise ConfigError(path, "cannot set a key inside a non-table value")
     table[keys[-1]] = value
+
+
+def get_path(raw: dict, path: str, default: Any = None) -> Any:
+    """The value at the dotted ``path``, or ``default``."""
+    table = raw
+    for k in path.split("."):
+        if not isinstance(table, dict) or k not in table:
+            return default
+        table = table[k]
+    return table
+
+
+def check_key(raw: dict, path: str, model=None) -> None:
+    """Raise ConfigError unless the dotted ``path`` is a key the schema has, for this scenario.
+
+    ``controller.model.*`` keys are checked against ``model`` (the vehicle model) when given,
+    ``reference.*`` against the scenario's reference type.
+    """
+    keys = path.split(".")
+    sections = [s for s in SCHEMA if s]
+    if len(keys) == 1:
+        if keys[0] not in SCHEMA[None]:
+            raise ConfigError(path, f"not a scenario key (accepted: {', '.join(SCHEMA[None])}, or section.key)")
+        return
+    section, sub, rest = keys[0], keys[1], keys[2:]
+    if section not in sections:
+        raise ConfigError(path, f"no section [{section}] in a scenario (accepted: {', '.join(sections)})")
+    if section == "reference":
+        kind = get_path(raw, "reference.type")
+        accepted = {"type"} | (set().union(*references.REFERENCES[kind][1:]) if kind in references.REFERENCES else set())
+        if sub not in accepted or rest:
+            raise ConfigError(path, f"not a key of a {kind} reference (accepted: {', '.join(sorted(accepted))})")
+        return
+    if sub not in SCHEMA[section]:
+        raise ConfigError(path, f"not a key of [{section}] (accepted: {', '.join(SCHEMA[section])})")
+    nested = {("controller", "synthesis"): ("epsilon", "rate"),
+              ("disturbance", "sensor_noise"): (*disturbance.NOISE_SIGNALS, "seed")}
+    if (section, sub) == ("controller", "model") and model is not None:
+        nested[section, sub] = (*model.SCALES, *(("hydrodynamics",) if hasattr(model, "HYDRODYNAMICS") else ()))
+    if rest:
+        accepted = nested.get((section, sub))
+        if accepted is None or len(rest) > 1 or rest[0] not in accepted:
+            what = f"(accepted: {', '.join(accepted)})" if accepted else f"({section}.{sub} has no sub-keys)"
+            raise ConfigError(path, f"not a key of {section}.{sub} {what}")
+    elif SCHEMA[section][sub] == _TABLE:
+        raise ConfigError(path, f"{section}.{sub} is a table: name one of its keys")
+
+
+def check(raw: dict) -> None:
+    """Pass 1 on a scenario held as a dict (keys and types), as ``load`` does for a file."""
+    _check_types({k: v for k, v in raw.items() if not k.startswith("_")})  # "_path" is load's note
+
+
+def read_toml(path: Path, key: str) -> tuple[dict, str]:
+    """(parsed table, text) of a TOML file; every failure a one-line ConfigError under ``key``."""
+    try:
+        # utf-8-sig: a byte-order mark, which some editors write, is valid UTF-8 and not part of the TOML.
+        text = path.read_bytes().decode("utf-8-sig")
+        return tomllib.loads(text), text
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(key, f"{path} is not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(key, f"{path} is not a UTF-8 text file") from None
+    except OSError as exc:
+        raise ConfigError(key, f"cannot read {path}: {exc.strerror or exc}") from None
 
 
 def load(path: str | Path, overrides: list[str] = ()) -> dict:
@@ -125,15 +197,7 @@ def load(path: str | Path, overrides: list[str] = ()) -> dict:
     path = Path(path)
     if not path.is_file():
         raise ConfigError("scenario", f"no such file: {path}")
-    try:
-        # utf-8-sig: a byte-order mark, which some editors write, is valid UTF-8 and not part of the TOML.
-        raw = tomllib.loads(path.read_bytes().decode("utf-8-sig"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("scenario", f"{path} is not valid TOML: {exc}") from None
-    except UnicodeDecodeError:
-        raise ConfigError("scenario", f"{path} is not a UTF-8 text file") from None
-    except OSError as exc:
-        raise ConfigError("scenario", f"cannot read {path}: {exc.strerror or exc}") from None
+    raw, _ = read_toml(path, "scenario")
     in_file = raw.get("vehicle")
     for assignment in overrides:
         apply_override(raw, assignment)
@@ -185,6 +249,10 @@ class Setup:
     law: AguiarHespanha | None
     added_mass: str | None
     """"complete" or "native" for a vehicle in a fluid, None otherwise."""
+    certificate: Certificate | None = None
+    """Theorem 1's (epsilon, lambda) for the law's gains on the controller's nominal model."""
+    noise: disturbance.SensorNoise | None = None
+    delay: disturbance.InputDelay | None = None
 
     def command_limits(self) -> tuple[np.ndarray, np.ndarray, bool]:
         """(lo, hi, clip): each actuator's command range, -inf..inf where the MJCF sets none or
@@ -317,10 +385,14 @@ def build(raw: dict) -> Setup:
     grid = np.linspace(0.0, n_steps * dt, min(n_steps + 1, MAX_CHECK_POINTS))
     table = reference.table(grid)
     references.check_table(table, raw["reference"]["type"])
-    law = None
+    law = certificate = None
+    noise, delay = disturbance.from_config(raw.get("disturbance", {}), dt)
+    if gains is None and (noise or delay):
+        raise ConfigError("disturbance", "applies to the aguiar-hespanha controller only (open-loop reads nothing)")
     if gains is not None:
         model.check_delta(gains.delta, float(np.linalg.norm(table[:, 1], axis=1).max()))
         law = AguiarHespanha(model, gains)
+        certificate = certify(gains, model.M, model.J[np.ix_(model.actuated, model.actuated)])
         start = layout_for(model.dim).from_generalized(0.0, qpos0, qvel0)
         try:
             law.check_assumption2(reference(0.0), start.p, start.R, start.v, start.w)
@@ -341,7 +413,8 @@ def build(raw: dict) -> Setup:
         log_every=_every("output.log_rate", out.get("log_rate", 50.0), dt),
         qpos0=qpos0, qvel0=qvel0,
         max_position_error=positive("limits.max_position_error", limits.get("max_position_error", 100.0)),
-        gains=gains, commands=commands, law=law, added_mass=added_mass,
+        gains=gains, commands=commands, law=law, added_mass=added_mass, certificate=certificate,
+        noise=noise, delay=delay,
     )
 
 

@@ -16,6 +16,9 @@ SUMMARY_KEYS = {
     "scenario", "vehicle", "plant", "status", "message", "duration_s", "steps", "wall_time_s",
     "final_position_error_m", "mean_position_error_last_10pct_m", "max_position_error_m", "final",
     "max_abs_u1", "max_abs_u2", "min_sigma_B", "sampling_estimate",
+    # Theorem 1 along the run (mjtrack.control.certificate, runner.BoundTracker)
+    "certified_epsilon_m", "certified_lambda_per_s", "bound_holds", "bound_margin_min", "time_to_epsilon_s",
+    "lambda_measured_per_s",
 }
 
 
@@ -81,12 +84,15 @@ def test_diverged_run_exits_1_and_still_writes(tmp_path, capsys):
     assert json.loads((out / "summary.json").read_text())["status"] == "diverged"
 
 
-def test_list_shows_every_shipped_scenario(capsys):
+def test_list_shows_every_shipped_scenario_and_campaign(capsys):
     code, stdout, _ = _run(["list"], capsys)
     assert code == 0
-    names = [line.split()[0] for line in stdout.splitlines()]
+    lines = stdout.splitlines()
+    names = [line.split()[0] for line in lines if "[campaign]" not in line]
     assert names == sorted(p.stem for p in SCENARIOS.glob("*.toml"))
-    assert all(len(line.split(maxsplit=1)) == 2 for line in stdout.splitlines())  # each has a description
+    campaigns = [line.split()[0] for line in lines if "[campaign]" in line]
+    assert campaigns == sorted(p.stem for p in (ROOT / "campaigns").glob("*.toml")) and campaigns
+    assert all(len(line.split(maxsplit=1)) == 2 for line in lines)  # each has a description
 
 
 BAD = [

@@ -508,7 +508,7 @@ def test_list_reports_a_bad_file_and_goes_on(tmp_path):
     for name in ("a_good", "z_good"):
         (d / f"{name}.toml").write_text((SCENARIOS / "hovercraft_unicycle.toml").read_text())
     (d / "m_bad.toml").write_text("name = [\n")
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "MJTRACK_SCENARIOS": str(d)}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MJTRACK_SCENARIOS": str(d), "MJTRACK_CAMPAIGNS": str(tmp_path)}
     proc = subprocess.run([sys.executable, "-m", "mjtrack", "list"], capture_output=True, text=True, env=env)
     names = [line.split()[0] for line in proc.stdout.splitlines()]
     assert names == ["a_good", "m_bad", "z_good"] and "invalid" in proc.stdout

@@ -140,7 +140,7 @@ class Auv(VehicleModel):
     name = "auv"
     dim = 3
     MISMATCH_KEYS = ("mass_scale", "inertia_scale", "added_mass_scale", "drag_scale", "buoyancy_scale")
-    _SCALES = {"mass_scale": ("m", "W"), "inertia_scale": ("J_RB",), "added_mass_scale": ("M_A", "J_A"),
+    SCALES = {"mass_scale": ("m", "W"), "inertia_scale": ("J_RB",), "added_mass_scale": ("M_A", "J_A"),
                "drag_scale": ("C_blunt", "C_slender", "C_angular", "C_kutta", "C_magnus", "mu"),
                "buoyancy_scale": ("B",)}
 
@@ -189,7 +189,7 @@ class Auv(VehicleModel):
                                                   f"|delta1| must exceed {need / m11:.4g} m/s")
 
     def perturbed(self, **scales):
-        p = scaled(self.params, scales, self._SCALES)
+        p = scaled(self.params, scales, self.SCALES)
         hydro = {k: p[k] for k in PARAMS[:10]}
         return Auv(p["m"], p["J_RB"], p["M_A"], p["J_A"], hydro, p["W"], p["B"], p["r_B"], self.actuators)
 

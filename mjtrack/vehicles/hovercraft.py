@@ -64,7 +64,7 @@ class Hovercraft(VehicleModel):
     name = "hovercraft"
     dim = 2
     MISMATCH_KEYS = ("mass_scale", "inertia_scale", "damping_scale")
-    _SCALES = {"mass_scale": ("m",), "inertia_scale": ("J",), "damping_scale": ("d_v", "d_w")}
+    SCALES = {"mass_scale": ("m",), "inertia_scale": ("J",), "damping_scale": ("d_v", "d_w")}
 
     def __init__(self, m: float, J: float, d_v: float, d_w: float, actuators: ActuatorMap):
         self.params = {"m": float(m), "J": float(J), "d_v": float(d_v), "d_w": float(d_w)}
@@ -87,7 +87,7 @@ class Hovercraft(VehicleModel):
     angular_damping = staticmethod(angular_damping)
 
     def perturbed(self, **scales):
-        p = scaled(self.params, scales, self._SCALES)
+        p = scaled(self.params, scales, self.SCALES)
         return Hovercraft(p["m"], p["J"], p["d_v"], p["d_w"], self.actuators)
 
     @classmethod

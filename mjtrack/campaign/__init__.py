@@ -1,0 +1,156 @@
+"""Validation campaigns: Theorem 1 checked over thousands of sampled runs.
+
+A campaign is an analysis over runs, not a mode of the runner: each sample is a scenario plus
+overrides, run by the same runner as ``mjtrack run``. The rooms:
+
+- ``spec``: the campaign file's schema and distributions;
+- ``sample``: the draws of sample i, from (seed, i) only;
+- ``worker``: one sample, start to finish, as a pure function;
+- ``execute``: local worker processes, or a Dask distributed cluster, behind one loop;
+- ``store``: the results table, appended and flushed as samples finish (what ``--resume`` reads);
+- ``report``: campaign.json and the figures.
+
+Theorem 1's certificate itself is ``mjtrack.control.certificate``: every run reports it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from .. import _signals
+from ..errors import ConfigError
+from ..outputs import rundir
+from . import report
+from .spec import Campaign, load
+from .store import Store
+
+__all__ = ["Campaign", "load", "run"]
+
+META = "campaign-meta.json"
+LOCK = ".mjtrack-running"
+
+
+def _lock_holder(out: Path) -> int | None:
+    try:
+        pid = int(json.loads((out / LOCK).read_text())["pid"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return pid if rundir._pid_alive(pid) else None
+
+
+def _target(camp: Campaign, out_arg: str, resume: bool, force: bool) -> tuple[Path, bool]:
+    """(directory, resuming): checked before anything runs or is written."""
+    out = Path(out_arg)
+    if resume and out.exists():
+        if not rundir.is_run_dir(out, "campaign"):
+            raise ConfigError("--resume", f"{out} is not a campaign directory mjtrack wrote ({rundir.RUN_MARK})")
+        try:
+            meta = json.loads((out / META).read_text())
+        except (OSError, ValueError):
+            raise ConfigError("--resume", f"{out} has no readable {META}; start anew with --force") from None
+        if meta.get("digest") != camp.digest:
+            raise ConfigError("--resume", f"{out} holds campaign {meta.get('campaign')!r} with other settings "
+                                          f"(its file or scenario changed); start anew with --force")
+        holder = _lock_holder(out)
+        if holder is not None:
+            raise ConfigError("--resume", f"{out} is being written by a running campaign (pid {holder})")
+        return out, True
+    out = rundir.check_dir_target("--out", out_arg, force, kind="campaign")
+    holder = _lock_holder(out) if out.exists() else None
+    if holder is not None:
+        raise ConfigError("--out", f"{out} is being written by a running campaign (pid {holder})")
+    return out, False
+
+
+def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str | None = None,
+        resume: bool = False, keep_logs: bool = False, force: bool = False, quiet: bool = False) -> dict:
+    """Run (or resume) a campaign into ``out_arg``; returns the aggregate written as campaign.json.
+
+    Rows are appended and flushed as samples finish; on an interrupt the samples in flight are
+    lost, the table is sorted and campaign.json written with what finished, and the interrupt
+    propagates. ``--resume`` then runs only the missing samples.
+    """
+    from .execute import DaskExecutor, LocalExecutor, available_cores, warm_up
+
+    out, resuming = _target(camp, out_arg, resume, force)
+    if workers is not None and workers < 1:
+        raise ConfigError("--workers", f"expected a whole number >= 1, got {workers}")
+    if scheduler is not None and workers is not None:
+        raise ConfigError("--workers", "the Dask cluster decides its workers; give --workers or --scheduler")
+    keep = str(out.resolve() / "runs") if keep_logs else None
+    executor = (DaskExecutor(camp, scheduler, keep) if scheduler else
+                LocalExecutor(camp, workers or available_cores(), keep))
+    warm_up(camp)  # the compiled law is loaded here once; forked workers inherit it
+    spatial = camp.dim == 3
+    store = Store(out, camp, spatial)
+    meta = {"campaign": camp.name, "scenario": camp.scenario, "samples": camp.total, "digest": camp.digest,
+            "workers": executor.workers, "backend": executor.backend, "wall_time_s": 0.0}
+    if resuming:
+        done = store.resume()
+        meta["wall_time_s"] = json.loads((out / META).read_text()).get("wall_time_s", 0.0)
+    else:
+        rundir.clean_stale(out)
+        tmp = rundir.make_temp(out)
+        try:
+            (tmp / "campaign.toml").write_text(camp.text)
+            (tmp / META).write_text(json.dumps(meta, indent=2) + "\n")
+            Store(tmp, camp, spatial).start()
+            rundir.mark_run(tmp, kind="campaign", campaign=camp.name)
+            rundir.publish(tmp, out, force, kind="campaign")
+        except BaseException:
+            rundir.discard(tmp)
+            raise
+        done = set()
+    if keep:
+        Path(keep).mkdir(exist_ok=True)
+    (out / LOCK).write_text(json.dumps({"pid": os.getpid()}))
+    todo = [i for i in range(camp.total) if i not in done]
+    bar = _Bar(camp, len(done), store, quiet)
+    t0 = time.perf_counter()
+    finished = False
+    try:
+        def on_done(outcome):
+            store.append(outcome)
+            bar.update(outcome)
+
+        executor.run(todo, on_done)
+        finished = True
+    finally:
+        bar.close()
+        with _signals.deferred():
+            store.finish()
+            meta["wall_time_s"] += time.perf_counter() - t0
+            meta["workers"] = executor.workers
+            (out / META).write_text(json.dumps(meta, indent=2) + "\n")
+            agg = report.write_report(out, meta, figures=finished)
+            (out / LOCK).unlink(missing_ok=True)
+            if hasattr(executor, "close"):
+                executor.close()
+    return agg
+
+
+class _Bar:
+    """done/total, ETA and live status counts on a terminal (tqdm); silent elsewhere or with --quiet."""
+
+    def __init__(self, camp: Campaign, done: int, store: Store, quiet: bool):
+        self.bar, self.store = None, store
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked from this one
+            self.bar = tqdm(total=camp.total, initial=done, desc=camp.name, unit="run", file=sys.stderr,
+                            dynamic_ncols=True, smoothing=0.05)
+
+    def update(self, outcome) -> None:
+        if self.bar is not None:
+            counts = self.store.status_counts()
+            self.bar.set_postfix({k: v for k, v in counts.items() if v}, refresh=False)
+            self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()

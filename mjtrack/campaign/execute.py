@@ -1,0 +1,218 @@
+"""Running a campaign's samples: local worker processes by default, a Dask distributed cluster when asked.
+
+Both backends sit behind one loop: submit the missing samples, take each ``Outcome`` as it
+completes, hand it to the store. Each sample is a pure function of (campaign, index), so the
+backend, the worker count and the completion order never change a row.
+
+Local
+    One process per worker, forked (spawned where fork is unavailable) after the parent has
+    loaded the compiled law once, so workers never race to compile it into numba's cache.
+    Each worker runs one sample at a time over its own pipe, so when a worker dies the parent
+    knows exactly which sample it was running: that sample is an ``error`` row, a new worker
+    takes its place, and the campaign goes on. (``concurrent.futures`` cannot say which task a
+    dead worker held: it fails every task in flight.)
+
+Dask
+    ``--scheduler tcp://HOST:PORT`` submits the samples to a running ``dask scheduler`` with its
+    ``dask worker`` processes (or any deployment: dask-jobqueue, Kubernetes). A task whose
+    workers keep dying ends as ``KilledWorker`` after Dask's own retries: an ``error`` row.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import signal
+import time
+import uuid
+from collections import deque
+from multiprocessing.connection import wait
+from typing import Callable
+
+from .. import _signals
+from ..errors import ConfigError
+from .spec import Campaign
+from .worker import Outcome, failed, run_sample
+
+#: A sample that has not reported this long after its own timeout_s is killed (hung in compiled code).
+HARD_TIMEOUT_GRACE_S = 30.0
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
+
+
+def warm_up(camp: Campaign) -> None:
+    """Load (or compile, once) everything a sample runs, in this process, before any worker starts."""
+    import copy
+
+    from .. import scenario as scenario_mod
+    from ..runner import make_plant, run
+
+    raw = copy.deepcopy(camp.base)
+    setup = scenario_mod.build(raw)
+    setup.duration = 2 * setup.control_every * setup.timestep
+    run(setup, make_plant(setup, "mujoco"))
+
+
+def _describe_exit(code: int | None) -> str:
+    if code is None:
+        return "it vanished"
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+def _worker_main(conn, camp: Campaign, keep_logs: str | None) -> None:
+    # The parent owns interrupts: it stops the workers itself and writes what finished.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for s in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(s, signal.SIG_DFL)
+    while True:
+        try:
+            i = conn.recv()
+        except EOFError:
+            return
+        if i is None:
+            return
+        conn.send(run_sample(camp, i, keep_logs))
+
+
+class _Worker:
+    def __init__(self, ctx, camp: Campaign, keep_logs: str | None):
+        self.conn, child = ctx.Pipe(duplex=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, camp, keep_logs), daemon=True)
+        self.proc.start()
+        child.close()
+        self.sample: int | None = None
+        self.started = math.nan
+
+    def give(self, i: int) -> None:
+        self.sample, self.started = i, time.perf_counter()
+        self.conn.send(i)
+
+    def stop(self, kill: bool = False) -> None:
+        if self.proc.is_alive():
+            if kill:
+                self.proc.kill()
+            else:
+                try:
+                    self.conn.send(None)
+                except OSError:
+                    pass
+                self.proc.join(2.0)
+                if self.proc.is_alive():
+                    self.proc.kill()
+        self.proc.join()
+        self.conn.close()
+
+
+class LocalExecutor:
+    """Samples on ``workers`` local processes."""
+
+    backend = "local"
+
+    def __init__(self, camp: Campaign, workers: int, keep_logs: str | None):
+        self.camp, self.workers, self.keep_logs = camp, workers, keep_logs
+        methods = mp.get_all_start_methods()
+        self.ctx = mp.get_context("fork" if "fork" in methods else "spawn")
+
+    def run(self, todo: list[int], on_done: Callable[[Outcome], None]) -> None:
+        queue = deque(todo)
+        hard = None if self.camp.timeout_s is None else self.camp.timeout_s + max(HARD_TIMEOUT_GRACE_S,
+                                                                                    0.5 * self.camp.timeout_s)
+        pool = [_Worker(self.ctx, self.camp, self.keep_logs) for _ in range(min(self.workers, len(queue)))]
+        try:
+            for w in pool:
+                w.give(queue.popleft())
+            while any(w.sample is not None for w in pool):
+                busy = [w for w in pool if w.sample is not None]
+                ready = set(wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout=1.0))
+                for k, w in enumerate(pool):
+                    if w.sample is None:
+                        continue
+                    out = None
+                    if w.conn in ready or w.proc.sentinel in ready:
+                        try:
+                            out = w.conn.recv() if w.conn.poll() else None
+                        except (EOFError, OSError):
+                            out = None
+                        if out is None:  # no result and the process ended: it died running this sample
+                            w.proc.join(5.0)
+                            out = failed(self.camp, w.sample, "error", "the worker process died running this "
+                                         f"sample ({_describe_exit(w.proc.exitcode)})",
+                                         time.perf_counter() - w.started)
+                            w.stop(kill=True)
+                            pool[k] = w = _Worker(self.ctx, self.camp, self.keep_logs)
+                    elif hard is not None and time.perf_counter() - w.started > hard:
+                        out = failed(self.camp, w.sample, "timeout", f"no result {hard:.0f} s after it started "
+                                     f"(timeout_s = {self.camp.timeout_s} s); its worker was killed",
+                                     time.perf_counter() - w.started)
+                        w.stop(kill=True)
+                        pool[k] = w = _Worker(self.ctx, self.camp, self.keep_logs)
+                    if out is None:
+                        continue
+                    w.sample = None
+                    on_done(out)
+                    if queue:
+                        w.give(queue.popleft())
+        finally:
+            for w in pool:
+                w.stop(kill=w.sample is not None)
+
+
+class DaskExecutor:
+    """Samples as tasks on a Dask distributed cluster."""
+
+    backend = "dask"
+
+    def __init__(self, camp: Campaign, address: str, keep_logs: str | None):
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ConfigError("--scheduler", "needs Dask distributed: pip install 'mjtrack[cluster]'") from None
+        self.camp, self.keep_logs = camp, keep_logs
+        try:
+            self.client = Client(address, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ConfigError("--scheduler", f"cannot reach a Dask scheduler at {address} ({exc})") from None
+
+    @property
+    def workers(self) -> int:
+        """Worker threads the cluster has now (it may grow or shrink while the campaign runs)."""
+        try:
+            return sum(w.get("nthreads", 1) for w in self.client.scheduler_info()["workers"].values())
+        except Exception:  # the scheduler went away: the count is unknown
+            return 0
+
+    def run(self, todo: list[int], on_done: Callable[[Outcome], None]) -> None:
+        from distributed import as_completed
+
+        run_id = uuid.uuid4().hex[:8]
+        camp = self.client.scatter(self.camp, broadcast=True)
+        futures = {self.client.submit(run_sample, camp, i, self.keep_logs, key=f"mjtrack-{run_id}-{i}", pure=False): i
+                   for i in todo}
+        try:
+            for fut in as_completed(futures):
+                i = futures[fut]
+                try:
+                    out = fut.result()
+                except Exception as exc:  # KilledWorker after Dask's retries, or a task that could not run
+                    out = failed(self.camp, i, "error", f"the Dask task failed: {type(exc).__name__}: {exc}"
+                                 .replace("\n", " "))
+                fut.release()
+                on_done(out)
+                _signals.check()
+        finally:
+            self.client.cancel(list(futures))
+
+    def close(self) -> None:
+        self.client.close()

@@ -1,0 +1,211 @@
+"""A campaign's aggregate (campaign.json) and figures, read back from runs.csv and traces.npz alone.
+
+``mjtrack plot DIR`` redraws them from those two files, so the figures of a finished (or
+interrupted) campaign never need a rerun.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..outputs.summary import write_summary
+from .store import ROWS, STATUSES, TRACES, read_rows
+
+#: Above this many runs the error traces are drawn as a density, not as lines.
+DENSITY_ABOVE = 300
+FIGURES = ("error_traces.png", "final_error_hist.png", "final_error_vs_keys.png", "start_positions.png")
+
+
+def _num(text: str) -> float:
+    return float(text) if text not in ("", "true", "false") else (math.nan if text == "" else float(text == "true"))
+
+
+def _stats(values: list[float], which: tuple[str, ...]) -> dict:
+    v = np.array([x for x in values if math.isfinite(x)])
+    if not len(v):
+        return dict.fromkeys(which)
+    f = {"min": np.min, "median": np.median, "max": np.max, "p95": lambda a: np.percentile(a, 95)}
+    return {k: float(f[k](v)) for k in which}
+
+
+def aggregate(header: list[str], rows: list[dict], meta: dict) -> dict:
+    """campaign.json: counts, the fraction of ok runs whose bound held, and error statistics."""
+    counts = dict.fromkeys(STATUSES, 0)
+    for r in rows:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+    ok = [r for r in rows if r["status"] == "ok"]
+    held = [r["bound_holds"] == "true" for r in ok if r.get("bound_holds", "") != ""]
+    return {
+        "campaign": meta["campaign"],
+        "scenario": meta["scenario"],
+        "samples": meta["samples"],
+        "completed": len(rows),
+        "status_counts": counts,
+        "bound_holds_fraction": (sum(held) / len(held)) if held else None,
+        "final_position_error_m": _stats([_num(r["final_position_error_m"]) for r in ok],
+                                         ("min", "median", "p95", "max")),
+        "time_to_epsilon_s": _stats([_num(r["time_to_epsilon_s"]) for r in ok], ("median", "p95", "max")),
+        "certified_epsilon_m": _stats([_num(r["certified_epsilon_m"]) for r in rows
+                                       if r.get("certified_epsilon_m", "")], ("min", "max")),
+        "wall_time_s": meta["wall_time_s"],
+        "workers": meta["workers"],
+        "backend": meta["backend"],
+    }
+
+
+def write_report(directory: Path, meta: dict, figures: bool = True) -> dict:
+    """Write campaign.json (and figures/) from the directory's runs.csv and traces.npz; returns the aggregate."""
+    header, rows = read_rows(directory / ROWS)
+    agg = aggregate(header, rows, meta)
+    write_summary(directory / "campaign.json", agg)
+    if figures:
+        write_figures(directory, header, rows, meta)
+    return agg
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _varied(header: list[str]) -> list[str]:
+    return header[2:header.index("status")]
+
+
+def write_figures(directory: Path, header: list[str], rows: list[dict], meta: dict) -> list[Path]:
+    """The four campaign figures (the start-position map for planar vehicles only)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = directory / "figures"
+    out.mkdir(exist_ok=True)
+    paths = []
+    name = meta["campaign"]
+    eps = [_num(r.get("certified_epsilon_m", "")) for r in rows]
+    eps = float(np.nanmedian(eps)) if np.isfinite(eps).any() else math.nan
+    lam = [_num(r.get("certified_lambda_per_s", "")) for r in rows]
+    lam = float(np.nanmedian(lam)) if np.isfinite(lam).any() else math.nan
+    status = {int(r["sample"]): r["status"] for r in rows}
+
+    # 1. every run's ||e(t)|| on a log axis, with the certified envelope
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    tr = np.load(directory / TRACES) if (directory / TRACES).exists() else None
+    if tr is not None and len(tr["sample"]):
+        t, e, v3 = tr["t"][0], tr["e"], tr["V3"]
+        if len(e) > DENSITY_ABOVE:
+            fin = np.isfinite(e) & (e > 0)
+            tt = np.broadcast_to(t, e.shape)[fin]
+            ax.hist2d(tt, np.log10(e[fin]), bins=(80, 60), cmap="Blues", cmin=1)
+            ax.set_ylabel("log10 ||p - p_d|| (m)")
+        else:
+            for k, s in enumerate(tr["sample"]):
+                bad = status.get(int(s)) != "ok"
+                ax.semilogy(t, e[k], lw=0.8 if bad else 0.5, color="tab:red" if bad else "tab:blue",
+                            alpha=0.9 if bad else 0.4)
+            ax.set_ylabel("||p - p_d|| (m)")
+        if math.isfinite(eps) and eps > 0:
+            v30 = np.nanmax(v3[:, 0]) if np.isfinite(v3[:, 0]).any() else math.nan
+            env = np.sqrt(2 * v30 * np.exp(-lam * t) + eps**2)
+            yfun = np.log10 if len(e) > DENSITY_ABOVE else (lambda x: x)
+            ax.plot(t, yfun(np.full_like(t, eps)), "k--", lw=1, label=f"certified epsilon = {eps:.3g} m")
+            ax.plot(t, yfun(env), "k:", lw=1, label=f"envelope of the largest V3(0), lambda = {lam:.3g} /s")
+            ax.legend(fontsize=8, loc="upper right")
+    ax.set_xlabel("t (s)")
+    ax.set_title(f"{name}: tracking error of every run (red: not ok)")
+    paths.append(_save(fig, out / FIGURES[0]))
+
+    # 2. final-error histogram
+    fe = np.array([_num(r["final_position_error_m"]) for r in rows if r["status"] == "ok"])
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    fe = fe[np.isfinite(fe) & (fe > 0)]
+    if len(fe):
+        lo, hi = np.log10(fe.min()), np.log10(fe.max())
+        bins = np.logspace(lo - 0.05, hi + 0.05, 40) if hi > lo else 10
+        ax.hist(fe, bins=bins, color="tab:blue")
+        ax.set_xscale("log")
+    if math.isfinite(eps) and eps > 0:
+        ax.axvline(eps, color="k", ls="--", label=f"certified epsilon = {eps:.3g} m")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("final ||p - p_d|| (m), ok runs")
+    ax.set_ylabel("runs")
+    ax.set_title(f"{name}: final error")
+    paths.append(_save(fig, out / FIGURES[1]))
+
+    # 3. final error or status against each varied key
+    keys = [k for k in _varied(header) if any(r[k] not in ("",) for r in rows)]
+    n = max(1, len(keys))
+    cols = min(3, n)
+    fig, axes = plt.subplots((n + cols - 1) // cols, cols, figsize=(4.2 * cols, 3.2 * ((n + cols - 1) // cols)),
+                             squeeze=False)
+    colors = {"ok": "tab:blue", "diverged": "tab:red", "invalid": "0.6", "error": "k", "timeout": "tab:orange"}
+    for ax, key in zip(axes.flat, keys):
+        for st, c in colors.items():
+            sel = [r for r in rows if r["status"] == st]
+            try:
+                x = [float(r[key]) if r[key] != "" else math.nan for r in sel]
+            except ValueError:  # a choice of strings: its index among the values seen
+                labels = sorted({r[key] for r in rows})
+                x = [labels.index(r[key]) for r in sel]
+                ax.set_xticks(range(len(labels)), labels, fontsize=7)
+            y = [_num(r["final_position_error_m"]) if st == "ok" else math.nan for r in sel]
+            top = fe.max() * 2 if len(fe) else 1.0
+            y = [yy if math.isfinite(yy) and yy > 0 else top for yy in y]
+            ax.scatter(x, y, s=8, color=c, label=st if sel else None, marker="o" if st == "ok" else "x")
+        ax.set_yscale("log")
+        ax.set_xlabel(key, fontsize=8)
+        ax.set_ylabel("final error (m); x = not ok", fontsize=8)
+    for ax in list(axes.flat)[len(keys):]:
+        ax.axis("off")
+    if keys:
+        axes.flat[0].legend(fontsize=7)
+    fig.suptitle(f"{name}: final error against each varied key")
+    paths.append(_save(fig, out / FIGURES[2]))
+
+    # 4. planar vehicles: start positions coloured by time-to-epsilon, failures marked
+    if "initial.position[0]" in header and "initial.position[2]" not in header:
+        fig, ax = plt.subplots(figsize=(5.5, 4.8))
+        good = [r for r in rows if r["status"] == "ok"]
+        x = [float(r["initial.position[0]"]) for r in good]
+        y = [float(r["initial.position[1]"]) for r in good]
+        c = [_num(r["time_to_epsilon_s"]) for r in good]
+        sc = ax.scatter(x, y, c=c, s=14, cmap="viridis")
+        fig.colorbar(sc, ax=ax, label="time to epsilon (s); blank: never")
+        bad = [r for r in rows if r["status"] not in ("ok", "invalid")]
+        if bad:
+            ax.scatter([float(r["initial.position[0]"]) for r in bad], [float(r["initial.position[1]"]) for r in bad],
+                       marker="x", color="tab:red", s=30, label="diverged / error / timeout")
+            ax.legend(fontsize=8)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x0 (m)")
+        ax.set_ylabel("y0 (m)")
+        ax.set_title(f"{name}: where the runs started")
+        paths.append(_save(fig, out / FIGURES[3]))
+    return paths
+
+
+def read_meta(directory: Path) -> dict:
+    """The campaign's own record (written at its start, updated at its end)."""
+    return json.loads((directory / "campaign-meta.json").read_text())  # campaign.META
+
+
+def replot(directory: Path) -> list[Path]:
+    """Redraw a campaign directory's figures (and campaign.json) from its runs.csv and traces.npz."""
+    from ..errors import ConfigError
+
+    try:
+        meta = read_meta(directory)
+        header, rows = read_rows(directory / ROWS)
+    except (OSError, ValueError, StopIteration, KeyError) as exc:
+        raise ConfigError("dir", f"{directory} is not a readable campaign directory ({exc})") from None
+    write_summary(directory / "campaign.json", aggregate(header, rows, meta))
+    return [directory / "campaign.json", *write_figures(directory, header, rows, meta)]

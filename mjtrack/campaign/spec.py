@@ -1,0 +1,305 @@
+"""Campaign files: the TOML schema, the distributions, and their validation.
+
+A campaign is a scenario plus a rule for drawing thousands of variations of it::
+
+    name, description, scenario, samples, seed, timeout_s
+    [set]   keys applied to every sample (as ``--set``)
+    [vary]  "section.key" = { uniform | normal | loguniform | choice | uniform_rotation = ... }
+    [grid]  "section.key" = [values]: every combination, crossed with every random sample
+
+Everything is checked before any output exists: an unknown key or distribution, low > high, a
+wrong length, samples <= 0, an unknown scenario, a vary key the scenario does not have. Each
+failure is a ConfigError naming the key. A drawn value the scenario then rejects (a negative
+mass scale) is not a bad file: that sample's row says ``invalid``.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .. import scenario as scenario_mod
+from ..errors import ConfigError
+
+TOP_KEYS = ("name", "description", "scenario", "samples", "seed", "timeout_s", "set", "vary", "grid")
+DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice", "uniform_rotation")
+#: Vector lengths of list-valued keys that are not in the base scenario (dim: the vehicle's n).
+_VECTOR_LENGTHS = {"initial.position": "dim", "initial.velocity": "dim", "controller.delta": "dim",
+                   "initial.euler": 3, "initial.quaternion": 4, "environment.current": 3}
+ROTATION_KEYS = ("initial.euler", "initial.quaternion")
+#: Most runs one campaign may plan (samples x grid points).
+MAX_RUNS = 10_000_000
+
+
+def _num(key: str, x) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        raise ConfigError(key, f"expected a finite number, got {x!r}")
+    return float(x)
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """One ``[vary]`` entry: how a key is drawn.
+
+    Attributes
+    ----------
+    kind : str
+        One of ``DISTRIBUTIONS``.
+    params : tuple
+        uniform/loguniform: (low, high); normal: (mean, std); each a float, or a tuple per component.
+        choice: the values. uniform_rotation: ().
+    size : int or None
+        The key's vector length, None for a scalar key. A scalar distribution on a vector key
+        draws a magnitude and a uniformly random direction.
+    """
+
+    kind: str
+    params: tuple
+    size: int | None
+
+    @property
+    def per_component(self) -> bool:
+        return self.kind in ("uniform", "normal", "loguniform") and isinstance(self.params[0], tuple)
+
+
+def _pair(key: str, kind: str, value, size: int | None) -> tuple:
+    names = {"uniform": "[low, high]", "loguniform": "[low, high]", "normal": "[mean, std]"}[kind]
+    if not isinstance(value, list) or len(value) != 2:
+        raise ConfigError(key, f"{kind} takes {names}, got {value!r}")
+    a, b = value
+    if isinstance(a, list) or isinstance(b, list):
+        if size is None:
+            raise ConfigError(key, f"is a scalar key: {kind} takes {names} as two numbers, got {value!r}")
+        if not (isinstance(a, list) and isinstance(b, list)) or len(a) != size or len(b) != size:
+            raise ConfigError(key, f"{kind} per component takes two lists of {size} numbers, got {value!r}")
+        a, b = tuple(_num(key, x) for x in a), tuple(_num(key, x) for x in b)
+        pairs = list(zip(a, b))
+    else:
+        a, b = _num(key, a), _num(key, b)
+        pairs = [(a, b)]
+    for lo, hi in pairs:
+        if kind in ("uniform", "loguniform") and lo > hi:
+            raise ConfigError(key, f"{kind} low {lo!r} > high {hi!r}")
+        if kind == "loguniform" and lo <= 0:
+            raise ConfigError(key, f"loguniform needs 0 < low <= high, got low {lo!r}")
+        if kind == "normal" and hi < 0:
+            raise ConfigError(key, f"normal std must be >= 0, got {hi!r}")
+        if kind == "uniform" and size is not None and not isinstance(value[0], list) and lo < 0:
+            raise ConfigError(key, f"uniform on a vector key draws a magnitude in [low, high]: low must be >= 0, "
+                                   f"got {lo!r} (give [[lows...], [highs...]] for per-component bounds)")
+    return a, b
+
+
+def parse_distribution(key: str, table, size: int | None, spatial: bool) -> Distribution:
+    """One ``[vary]`` value as a Distribution, or ConfigError naming ``vary."key"``."""
+    where = f'vary."{key}"'
+    if not isinstance(table, dict) or len(table) != 1:
+        raise ConfigError(where, f"expected a table with one distribution ({', '.join(DISTRIBUTIONS)}), "
+                                 f"e.g. {{ uniform = [0.0, 1.0] }}; got {table!r}")
+    (kind, value), = table.items()
+    if kind not in DISTRIBUTIONS:
+        raise ConfigError(f"{where}.{kind}", f"unknown distribution (accepted: {', '.join(DISTRIBUTIONS)})")
+    if kind == "choice":
+        if not isinstance(value, list) or not value:
+            raise ConfigError(f"{where}.choice", f"expected a non-empty list of values, got {value!r}")
+        return Distribution(kind, tuple(value), size)
+    if kind == "uniform_rotation":
+        if value is not True:
+            raise ConfigError(f"{where}.uniform_rotation", f"expected true, got {value!r}")
+        if key not in ROTATION_KEYS:
+            raise ConfigError(f"{where}.uniform_rotation", f"applies to {' or '.join(ROTATION_KEYS)} only")
+        if not spatial:
+            raise ConfigError(f"{where}.uniform_rotation", "applies to spatial vehicles only (a planar one "
+                                                           "takes initial.yaw = { uniform = [-pi, pi] })")
+        return Distribution(kind, (), size)
+    return Distribution(kind, _pair(f"{where}.{kind}", kind, value, size), size)
+
+
+@dataclass
+class Campaign:
+    """A validated campaign file.
+
+    Attributes
+    ----------
+    base : dict
+        The scenario's raw dict with ``[set]`` applied (pass 1 checked, vehicle path resolved).
+    vary : dict
+        key -> Distribution, in file order.
+    grid : dict
+        key -> list of values, in file order.
+    """
+
+    name: str
+    description: str
+    path: Path
+    scenario: str
+    samples: int
+    seed: int
+    timeout_s: float | None
+    base: dict
+    vary: dict[str, Distribution]
+    grid: dict[str, list]
+    set: dict[str, Any] = field(default_factory=dict)
+    text: str = ""
+    dim: int = 2
+    """The vehicle's dimension n (2 planar, 3 spatial)."""
+
+    @property
+    def grid_points(self) -> list[tuple]:
+        return list(itertools.product(*self.grid.values())) if self.grid else [()]
+
+    @property
+    def total(self) -> int:
+        """Runs planned: samples x grid points."""
+        return self.samples * len(self.grid_points)
+
+    @property
+    def digest(self) -> str:
+        """A hash of everything that decides the rows: resume refuses a directory of another campaign."""
+        body = json.dumps({"text": self.text, "base": self.base}, sort_keys=True, default=str)
+        return hashlib.sha256(body.encode()).hexdigest()[:16]
+
+    def sizes(self) -> dict[str, int | None]:
+        """Each varied (and gridded) key's vector length, None for scalars: the row's columns."""
+        out = {k: d.size for k, d in self.vary.items()}
+        for k, values in self.grid.items():
+            lens = {len(v) for v in values if isinstance(v, list)}
+            out[k] = max(lens) if lens else None
+        return out
+
+
+def _flatten(table: dict, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for k, v in table.items():
+        path = f"{prefix}{k}"
+        if isinstance(v, dict) and "." not in k and path not in ("controller.synthesis", "controller.model"):
+            out.update(_flatten(v, f"{path}."))
+        else:
+            out[path] = v
+    return out
+
+
+def _whole(key: str, x, low: int, what: str) -> int:
+    if isinstance(x, bool) or not isinstance(x, int) or x < low:
+        raise ConfigError(key, f"expected {what}, got {x!r}")
+    return x
+
+
+def _scenario_path(name: str, base_dir: Path) -> Path:
+    from ..cli import scenarios_dir
+
+    p = Path(name)
+    if p.suffix == ".toml":
+        p = p if p.is_absolute() else base_dir / p
+        if not p.is_file():
+            raise ConfigError("scenario", f"no such scenario file: {p}")
+        return p
+    shipped = scenarios_dir() / f"{name}.toml"
+    if not shipped.is_file():
+        names = ", ".join(sorted(q.stem for q in scenarios_dir().glob("*.toml")))
+        raise ConfigError("scenario", f"unknown scenario {name!r} (shipped: {names}; or a .toml path relative to "
+                                      "the campaign file)")
+    return shipped
+
+
+def vector_size(base: dict, key: str, dim: int, nw: int) -> int | None:
+    """The vector length of ``key`` for this scenario, None for a scalar key."""
+    value = scenario_mod.get_path(base, key)
+    if isinstance(value, list) and all(not isinstance(x, (list, dict)) for x in value):
+        return len(value)
+    if key == "initial.angular_velocity":
+        return None if nw == 1 else nw
+    n = _VECTOR_LENGTHS.get(key)
+    return dim if n == "dim" else n
+
+
+def _check_key(table: str, base: dict, key: str, model=None) -> None:
+    try:
+        scenario_mod.check_key(base, key, model)
+    except ConfigError as exc:
+        raise ConfigError(f'{table}."{key}"', exc.message) from None
+
+
+def load(path: str | Path) -> Campaign:
+    """Read and check a campaign file in full (the scenario is compiled once to check the keys).
+
+    Raises
+    ------
+    ConfigError
+        Naming the offending key, for every malformed file listed in the module docstring.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("campaign", f"no such file: {path}")
+    raw, text = scenario_mod.read_toml(path, "campaign")
+    unknown = [k for k in raw if k not in TOP_KEYS]
+    if unknown:
+        raise ConfigError(unknown[0], f"unknown campaign key (accepted: {', '.join(TOP_KEYS)})")
+    for k in ("name", "scenario", "samples"):
+        if k not in raw:
+            raise ConfigError(k, "is required in a campaign file")
+    for k in ("name", "description", "scenario"):
+        if k in raw and not isinstance(raw[k], str):
+            raise ConfigError(k, f"expected a string, got {raw[k]!r}")
+    samples = _whole("samples", raw["samples"], 1, "a whole number of samples > 0")
+    seed = _whole("seed", raw.get("seed", 0), 0, "a whole number >= 0")
+    timeout = raw.get("timeout_s")
+    if timeout is not None:
+        timeout = _num("timeout_s", timeout)
+        if timeout <= 0:
+            raise ConfigError("timeout_s", f"expected a positive number of seconds, got {timeout!r}")
+    for k in ("set", "vary", "grid"):
+        if k in raw and not isinstance(raw[k], dict):
+            raise ConfigError(k, f"expected a table [{k}]")
+
+    sc_path = _scenario_path(raw["scenario"], path.resolve().parent)
+    base = scenario_mod.load(sc_path)
+    settings = _flatten(raw.get("set", {}))
+    for key, value in settings.items():
+        _check_key("set", base, key)
+        scenario_mod.set_path(base, key, copy.deepcopy(value))
+    vehicle_path = settings.get("vehicle")
+    if isinstance(vehicle_path, str) and vehicle_path.endswith(".xml") and not Path(vehicle_path).is_absolute():
+        base["vehicle"] = str((path.resolve().parent / vehicle_path).resolve())
+    try:
+        scenario_mod.check(base)
+        setup = scenario_mod.build(base)  # the base scenario itself must be valid
+    except ConfigError as exc:
+        raise ConfigError("scenario" if not settings else "set", f"{sc_path.name} with [set] applied: {exc}"
+                          if settings else f"{sc_path.name}: {exc}") from None
+    model = setup.controller_model
+    dim, nw = model.dim, model.nw
+
+    vary: dict[str, Distribution] = {}
+    for key, table in raw.get("vary", {}).items():
+        _check_key("vary", base, key, model)
+        if key in settings:
+            raise ConfigError(f'vary."{key}"', "is also in [set]: a key is either set or varied")
+        vary[key] = parse_distribution(key, table, vector_size(base, key, dim, nw), dim == 3)
+    if sum(k in vary for k in ROTATION_KEYS) > 1 or ("initial.yaw" in vary and dim == 3):
+        raise ConfigError('vary."initial.quaternion"', "vary one attitude key: initial.euler or initial.quaternion")
+    grid: dict[str, list] = {}
+    for key, values in raw.get("grid", {}).items():
+        _check_key("grid", base, key, model)
+        if key in vary or key in settings:
+            raise ConfigError(f'grid."{key}"', "is also in [vary] or [set]: a key is set, varied or gridded")
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f'grid."{key}"', f"expected a non-empty list of values, got {values!r}")
+        grid[key] = values
+    camp = Campaign(name=raw["name"], description=raw.get("description", ""), path=path, scenario=raw["scenario"],
+                    samples=samples, seed=seed, timeout_s=timeout, base=base, vary=vary, grid=grid, set=settings,
+                    text=text, dim=dim)
+    if camp.total > MAX_RUNS:
+        raise ConfigError("samples", f"samples x grid points = {camp.total} runs, more than the limit of {MAX_RUNS}")
+    return camp
+
+
+def read_description(path: Path) -> dict:
+    """``{"description": ...}`` of a campaign file, after checking it in full (for ``mjtrack list``)."""
+    return {"description": load(path).description}

@@ -1,0 +1,165 @@
+"""The results table, written as samples finish: ``runs.csv`` rows and ``traces`` records, appended and flushed.
+
+While a campaign runs, each finished sample's row is appended to ``runs.csv`` (in completion
+order) and flushed to disk, and its decimated trace to ``traces.bin``, so a crash, a kill or an
+interrupt loses only the samples in flight. ``--resume`` reads both back, drops a line or record
+cut short by a crash, and runs only the missing samples. ``finish`` rewrites ``runs.csv`` sorted by
+sample and gathers the traces into ``traces.npz``; the sorted table is then the same for any
+worker count, completion order or backend (all but ``wall_time_s``, which is measured).
+
+Values are written so that they read back exactly: floats by ``repr`` (the shortest text that
+round-trips), NaN and None as an empty field, booleans as ``true``/``false``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .spec import Campaign
+from .worker import METRICS, TRACE_POINTS, Outcome
+
+ROWS, TRACES_LOG, TRACES = "runs.csv", "traces.bin", "traces.npz"
+STATUSES = ("ok", "diverged", "invalid", "error", "timeout")
+_RECORD = 8 + 3 * TRACE_POINTS * 4  # int64 sample, then float32 (t, |e|, V3) x TRACE_POINTS
+
+
+def columns(camp: Campaign, spatial: bool) -> list[str]:
+    """The table's header: sample, seed, one column per varied key (vectors as key[j]), status, metrics."""
+    varied = []
+    for key, size in camp.sizes().items():
+        varied += [key] if size is None else [f"{key}[{j}]" for j in range(size)]
+    metrics = [m for m in METRICS if spatial or m != "max_abs_roll_deg"]
+    return ["sample", "seed", *varied, "status", "message", *metrics, "wall_time_s"]
+
+
+def fmt(value) -> str:
+    """A value as table text that reads back to the same value."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (float, np.floating)):
+        return "" if math.isnan(value) else repr(float(value))
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, str):
+        return value
+    return json.dumps(value)
+
+
+def cells(row: dict, camp: Campaign, header: list[str]) -> list[str]:
+    """The row as the header's cells (a vector value spread over key[0], key[1], ...)."""
+    flat = dict(row)
+    for key, size in camp.sizes().items():
+        if size is not None and key in row:
+            value = row[key]
+            parts = value if isinstance(value, list) and len(value) == size else [value] + [None] * (size - 1)
+            flat.update({f"{key}[{j}]": v for j, v in enumerate(parts)})
+    return [fmt(flat.get(c)) for c in header]
+
+
+def _line(values: list[str]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(values)
+    return buf.getvalue()
+
+
+class Store:
+    """The table of one campaign directory."""
+
+    def __init__(self, directory: Path, camp: Campaign, spatial: bool):
+        self.dir, self.camp = Path(directory), camp
+        self.header = columns(camp, spatial)
+        self.rows: dict[int, list[str]] = {}  # sample -> cells: scalars only, no per-sample log
+        self._status = self.header.index("status")
+        self.counts = dict.fromkeys(STATUSES, 0)
+
+    def start(self) -> None:
+        """A new table: the header alone."""
+        (self.dir / ROWS).write_text(_line(self.header))
+        (self.dir / TRACES_LOG).write_bytes(b"")
+
+    def resume(self) -> set[int]:
+        """Read what an earlier, interrupted run of this campaign wrote; returns the finished samples."""
+        path = self.dir / ROWS
+        text = path.read_text()
+        complete = text[:text.rfind("\n") + 1]  # a line without its newline was cut short: drop it
+        lines = list(csv.reader(io.StringIO(complete)))
+        if not lines or lines[0] != self.header:
+            from ..errors import ConfigError
+
+            raise ConfigError("--resume", f"{path} does not have this campaign's columns; start it anew with --force")
+        for cells_ in lines[1:]:
+            if len(cells_) == len(self.header):
+                self._put(int(cells_[0]), cells_)
+        path.write_text(complete)
+        tpath = self.dir / TRACES_LOG
+        size = tpath.stat().st_size if tpath.exists() else 0
+        with open(tpath, "ab") as f:
+            f.truncate(size - size % _RECORD)
+        return set(self.rows)
+
+    def _put(self, sample: int, c: list[str]) -> None:
+        if sample in self.rows:
+            self.counts[self.rows[sample][self._status]] -= 1
+        self.rows[sample] = c
+        self.counts[c[self._status]] = self.counts.get(c[self._status], 0) + 1
+
+    def append(self, out: Outcome) -> None:
+        """Add one finished sample, flushed to disk before returning."""
+        c = cells(out.row, self.camp, self.header)
+        self._put(out.sample, c)
+        for name, data in ((ROWS, _line(c).encode()),
+                           (TRACES_LOG, None if out.trace is None else
+                            np.int64(out.sample).tobytes() + np.ascontiguousarray(out.trace, np.float32).tobytes())):
+            if data is None:
+                continue
+            with open(self.dir / name, "ab") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+
+    def status_counts(self) -> dict[str, int]:
+        """Rows so far by status (kept as rows arrive: the progress bar reads it after each)."""
+        return dict(self.counts)
+
+    def finish(self) -> None:
+        """runs.csv sorted by sample, and traces.npz (sample, t, e, V3) sorted likewise."""
+        body = "".join(_line(self.rows[i]) for i in sorted(self.rows))
+        tmp = self.dir / f".{ROWS}.tmp"
+        tmp.write_text(_line(self.header) + body)
+        os.replace(tmp, self.dir / ROWS)
+        samples, data = read_trace_log(self.dir / TRACES_LOG)
+        order = np.argsort(samples, kind="stable")
+        np.savez_compressed(self.dir / TRACES, sample=samples[order], t=data[order, 0], e=data[order, 1],
+                            V3=data[order, 2])
+
+
+def read_trace_log(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(samples, traces of shape (n, 3, TRACE_POINTS)) from ``traces.bin``; the last of duplicates wins."""
+    raw = path.read_bytes() if path.exists() else b""
+    n = len(raw) // _RECORD
+    samples = np.empty(n, np.int64)
+    data = np.empty((n, 3, TRACE_POINTS), np.float32)
+    for k in range(n):
+        rec = raw[k * _RECORD:(k + 1) * _RECORD]
+        samples[k] = np.frombuffer(rec[:8], np.int64)[0]
+        data[k] = np.frombuffer(rec[8:], np.float32).reshape(3, TRACE_POINTS)
+    last = {int(s): k for k, s in enumerate(samples)}
+    keep = np.array(sorted(last.values()), dtype=np.int64)
+    return samples[keep], data[keep]
+
+
+def read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    """The header and rows of a runs.csv, as text."""
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader)
+        return header, [dict(zip(header, r)) for r in reader if len(r) == len(header)]

@@ -1,0 +1,106 @@
+"""One sample, start to finish: draw, validate, simulate, summarise. A pure function of (campaign, index).
+
+This is what a local worker process or a Dask worker runs. It never raises for a sample's own
+failure: a draw the scenario rejects is ``invalid``, an exception is ``error``, and the row says why.
+Wall time is the only value that differs between two runs of one sample.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import _signals
+from .. import scenario as scenario_mod
+from ..errors import ConfigError
+from .sample import scenario_for
+from .spec import Campaign
+
+#: Points of each run's decimated ||e(t)|| and V3(t) in traces.npz, on a uniform grid over the duration.
+TRACE_POINTS = 256
+#: Summary metrics copied into each row, in order (max_abs_roll_deg only for spatial vehicles).
+METRICS = ("final_position_error_m", "mean_position_error_last_10pct_m", "max_position_error_m", "max_abs_u1",
+           "max_abs_u2", "min_sigma_B", "max_abs_roll_deg", "certified_epsilon_m", "certified_lambda_per_s",
+           "bound_holds", "bound_margin_min", "time_to_epsilon_s", "lambda_measured_per_s")
+
+
+@dataclass
+class Outcome:
+    """What one sample sends back: its row (key -> value) and its decimated trace (3 x TRACE_POINTS or None)."""
+
+    sample: int
+    row: dict
+    trace: np.ndarray | None
+
+
+def _trace(result, duration: float) -> np.ndarray:
+    c = result.column
+    axes = [a for a in "xyz" if f"e_{a}" in result.columns]
+    err = np.linalg.norm(np.column_stack([c(f"e_{a}") for a in axes]), axis=1)
+    t = c("t")
+    grid = np.linspace(0.0, duration, TRACE_POINTS)
+    inside = grid <= t[-1] + 1e-12
+    out = np.full((3, TRACE_POINTS), np.nan)
+    out[0] = grid
+    out[1, inside] = np.interp(grid[inside], t, err)
+    v3 = c("V3")
+    ok = np.isfinite(v3)
+    if ok.any():
+        out[2, inside] = np.interp(grid[inside], t[ok], v3[ok])
+    return out.astype(np.float32)
+
+
+def simulate(camp: Campaign, i: int, deadline: float | None = None):
+    """(raw, setup, result, summary) of sample ``i``; raises ConfigError for an invalid draw."""
+    from ..outputs.summary import summarize
+    from ..runner import make_plant, run
+
+    raw, _, _ = scenario_for(camp, i)
+    scenario_mod.check(raw)
+    setup = scenario_mod.build(raw)
+    result = run(setup, make_plant(setup, "mujoco"), deadline=deadline)
+    summary = summarize(result, setup.name, setup.vehicle.name, "mujoco", setup.duration)
+    return raw, setup, result, summary
+
+
+def run_sample(camp: Campaign, i: int, keep_logs: str | None = None) -> Outcome:
+    """Run sample ``i`` and return its row; ``keep_logs`` names a directory for ``<i>/`` run directories."""
+    t0 = time.perf_counter()
+    _, values, seed = scenario_for(camp, i)
+    row = {"sample": i, "seed": seed, **values}
+    trace = None
+    try:
+        deadline = None if camp.timeout_s is None else t0 + camp.timeout_s
+        raw, setup, result, summary = simulate(camp, i, deadline)
+        row.update(status=summary["status"], message=summary["message"])
+        row.update({k: summary.get(k) for k in METRICS})
+        trace = _trace(result, setup.duration)
+        if keep_logs is not None:
+            from ..outputs.save import save_run
+
+            save_run(Path(keep_logs) / str(i), result, summary, scenario_mod.dumps(raw), setup.name, force=True,
+                     figures=False)
+    except ConfigError as exc:
+        row.update(status="invalid", message=str(exc))
+    except (KeyboardInterrupt, SystemExit, _signals.Terminated):
+        raise
+    except BaseException as exc:  # a sample's failure is a row, never the campaign's end
+        where = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
+        at = f" at {Path(where.filename).name}:{where.lineno}" if where else ""
+        row.update(status="error", message=f"{type(exc).__name__}: {exc}{at}".replace("\n", " "))
+    row["wall_time_s"] = time.perf_counter() - t0
+    return Outcome(i, row, trace)
+
+
+def failed(camp: Campaign, i: int, status: str, message: str, wall_time_s: float = math.nan) -> Outcome:
+    """The row of a sample that never returned (its worker died, or it overran a hard time limit)."""
+    from .sample import draws, sample_seed
+
+    row = {"sample": i, "seed": sample_seed(camp.seed, i // len(camp.grid_points)), **draws(camp, i),
+           "status": status, "message": message, "wall_time_s": wall_time_s}
+    return Outcome(i, row, None)

@@ -1,0 +1,34 @@
+"""Write one run's results as a run directory: into a marked temporary, then published in one rename."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import rundir, summary as summary_io
+
+
+def save_run(out: Path, result, summary: dict, scenario_text: str, name: str, force: bool,
+             figures: bool = True) -> None:
+    """Write log.csv, summary.json, scenario.toml (and frames.npy, figures/) and publish them at ``out``.
+
+    Never leaves a half-written ``out``: on any failure the temporary is removed, and a target that
+    appeared meanwhile raises OutputError naming where the results were kept.
+    """
+    tmp = rundir.make_temp(out)
+    try:
+        summary_io.write_log(tmp / "log.csv", result)
+        summary_io.write_summary(tmp / "summary.json", summary)
+        (tmp / "scenario.toml").write_text(scenario_text)
+        if result.frames is not None:
+            np.save(tmp / "frames.npy", result.frames)
+        if figures:
+            from .figures import write_figures
+
+            write_figures(tmp / "figures", result.columns, result.log, name)
+        rundir.mark_run(tmp, scenario=name, status=summary["status"])
+        rundir.publish(tmp, out, force)
+    except BaseException:
+        rundir.discard(tmp)
+        raise

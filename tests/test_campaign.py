@@ -1,0 +1,365 @@
+"""Campaigns: the file's validation, reproducible draws, one table for any backend, nothing lost."""
+
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from mjtrack.campaign import load
+from mjtrack.campaign.sample import draws
+from mjtrack.campaign.store import fmt
+from mjtrack.cli import main
+from mjtrack.geometry import euler_to_rot
+
+from conftest import ROOT
+
+SMALL = """
+name = "small"
+description = "short hovercraft runs"
+scenario = "hovercraft_unicycle"
+samples = {samples}
+seed = 11
+
+[set]
+duration = {duration}
+
+[vary]
+"initial.position" = {{ uniform = [[-2.0, -2.0], [2.0, 2.0]] }}
+"initial.yaw" = {{ uniform = [-3.141592653589793, 3.141592653589793] }}
+"controller.ke" = {{ choice = [0.4, 0.8] }}
+{extra}
+[grid]
+"controller.rate" = [1000.0, 100.0]
+"""
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def _file(tmp_path, samples=3, duration=2.0, extra="", name="c.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(SMALL.format(samples=samples, duration=duration, extra=extra))
+    return p
+
+
+def _run(args, capsys):
+    code = main(args)
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def _table(d: Path) -> list[dict]:
+    """runs.csv without wall_time_s, the one column that is measured rather than computed."""
+    with open(d / "runs.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in csv.DictReader(f)]
+
+
+def _text_without_wall_time(d: Path) -> str:
+    lines = (d / "runs.csv").read_text().splitlines()
+    return "\n".join(line.rsplit(",", 1)[0] for line in lines)
+
+
+# --- the file ------------------------------------------------------------------------------------
+
+BAD = [
+    ("frobnicate = 1\n", "frobnicate"),
+    ('[vary]\n"initial.yaw" = { triangular = [0.0, 1.0] }\n', 'vary."initial.yaw".triangular'),
+    ('[vary]\n"initial.yaw" = { uniform = [1.0, 0.0] }\n', "low 1.0 > high 0.0"),
+    ('[vary]\n"initial.position" = { uniform = [[0.0], [1.0]] }\n', "two lists of 2 numbers"),
+    ('[vary]\n"initial.yaw" = { uniform = [0.0, 1.0, 2.0] }\n', "[low, high]"),
+    ('[vary]\n"initial.yaw" = { loguniform = [0.0, 1.0] }\n', "0 < low"),
+    ('[vary]\n"initial.yaw" = { normal = [0.0, -1.0] }\n', "std must be >= 0"),
+    ('[vary]\n"initial.yaw" = { choice = [] }\n', "non-empty list"),
+    ('[vary]\n"initial.euler" = { uniform_rotation = true }\n', "spatial vehicles only"),
+    ('[vary]\n"initial.spin" = { uniform = [0.0, 1.0] }\n', 'vary."initial.spin"'),
+    ('[vary]\n"controller.model.colour_scale" = { uniform = [0.9, 1.1] }\n', "mass_scale"),
+    ('[vary]\n"reference.wobble" = { uniform = [0.9, 1.1] }\n', "unicycle reference"),
+    ('[vary]\n"duration" = { uniform = [1.0, 2.0] }\n', "also in [set]"),
+    ('[grid]\n"controller.rate" = []\n', "non-empty list"),
+]
+
+
+@pytest.mark.parametrize("body, needle", BAD, ids=[b[1] for b in BAD])
+def test_a_bad_campaign_file_is_one_line_exit_2_and_no_output(tmp_path, capsys, body, needle):
+    p = tmp_path / "bad.toml"
+    p.write_text('name = "b"\nscenario = "hovercraft_unicycle"\nsamples = 2\n[set]\nduration = 1.0\n' + body)
+    out = tmp_path / "out"
+    code, _, err = _run(["campaign", str(p), "--out", str(out)], capsys)
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("head, needle", [
+    ('name = "b"\nscenario = "hovercraft_unicycle"\nsamples = 0\n', "samples"),
+    ('name = "b"\nscenario = "hovercraft_unicycle"\nsamples = 2.5\n', "samples"),
+    ('name = "b"\nscenario = "no_such_scenario"\nsamples = 2\n', "unknown scenario 'no_such_scenario'"),
+    ('name = "b"\nscenario = "missing.toml"\nsamples = 2\n', "no such scenario file"),
+    ('scenario = "hovercraft_unicycle"\nsamples = 2\n', "name: is required"),
+    ('name = "b"\nscenario = "hovercraft_unicycle"\nsamples = 2\ntimeout_s = -1.0\n', "timeout_s"),
+    ('name = "b"\nscenario = "hovercraft_unicycle"\nsamples = 2\n[set]\n"controller.ke" = -1.0\n', "controller.ke"),
+    ('name = "b\n', "not valid TOML"),
+])
+def test_bad_top_level_values_are_refused(tmp_path, capsys, head, needle):
+    p = tmp_path / "bad.toml"
+    p.write_text(head)
+    code, _, err = _run(["campaign", str(p), "--out", str(tmp_path / "out")], capsys)
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_missing_campaign_file_is_refused(tmp_path, capsys):
+    code, _, err = _run(["campaign", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and "no such file" in err
+
+
+# --- draws ---------------------------------------------------------------------------------------
+
+
+def test_draws_depend_only_on_seed_and_index(tmp_path):
+    a = load(_file(tmp_path, samples=4, name="a.toml"))
+    b = load(_file(tmp_path, samples=9, name="b.toml"))
+    assert a.total == 8 and b.total == 18
+    assert [draws(a, i) for i in range(a.total)] == [draws(b, i) for i in range(a.total)]
+    assert draws(a, 2) != draws(a, 4)
+    # a grid point crosses every random draw: samples 2r and 2r + 1 share their random values
+    assert {k: v for k, v in draws(a, 4).items() if k != "controller.rate"} == \
+           {k: v for k, v in draws(a, 5).items() if k != "controller.rate"}
+
+
+def test_adding_a_key_leaves_the_other_keys_draws_alone(tmp_path):
+    a = load(_file(tmp_path, name="a.toml"))
+    b = load(_file(tmp_path, name="b.toml", extra='"controller.model.mass_scale" = { normal = [1.0, 0.1] }\n'))
+    for i in range(a.total):
+        db = draws(b, i)
+        assert all(db[k] == v for k, v in draws(a, i).items())
+
+
+def test_distributions_draw_what_they_say(tmp_path):
+    extra = ('"initial.velocity" = { uniform = [0.5, 1.5] }\n'
+             '"initial.angular_velocity" = { loguniform = [0.01, 1.0] }\n'
+             '"controller.model.mass_scale" = { normal = [1.0, 0.1] }\n')
+    c = load(_file(tmp_path, samples=2000, extra=extra))
+    d = [draws(c, 2 * r) for r in range(2000)]
+    pos = np.array([x["initial.position"] for x in d])
+    assert pos.min() >= -2.0 and pos.max() <= 2.0 and abs(pos.mean()) < 0.1
+    speed = np.linalg.norm([x["initial.velocity"] for x in d], axis=1)
+    assert speed.min() >= 0.5 and speed.max() <= 1.5  # a scalar distribution on a vector key: its magnitude
+    w = np.array([x["initial.angular_velocity"] for x in d])
+    assert w.min() >= 0.01 and w.max() <= 1.0 and abs(np.log10(w).mean() + 1.0) < 0.05  # uniform in log
+    ms = np.array([x["controller.model.mass_scale"] for x in d])
+    assert abs(ms.mean() - 1.0) < 0.01 and abs(ms.std() - 0.1) < 0.01  # 2000 draws: 4-5 standard errors
+    assert {x["controller.ke"] for x in d} == {0.4, 0.8}
+
+
+def test_uniform_rotation_is_uniform_on_so3(tmp_path):
+    p = tmp_path / "auv.toml"
+    p.write_text('name = "a"\nscenario = "auv_helix"\nsamples = 4000\n[vary]\n'
+                 '"initial.euler" = { uniform_rotation = true }\n')
+    c = load(p)
+    R = np.array([euler_to_rot(np.array(draws(c, i)["initial.euler"])) for i in range(c.total)])
+    # Haar measure: E[R] = 0 and E[trace R] = 0; each entry has variance 1/3 (standard error 0.009 here)
+    assert np.abs(R.mean(axis=0)).max() < 0.05
+    assert abs(np.trace(R, axis1=1, axis2=2).mean()) < 0.05
+    assert abs(R[:, 2, 2].var() - 1 / 3) < 0.03
+    assert (R[:, 2, 2] < -0.9).any()  # upside down is drawn
+
+
+# --- running -------------------------------------------------------------------------------------
+
+
+@pytest.mark.physics
+def test_one_and_two_workers_give_the_same_table(tmp_path, capsys):
+    f = _file(tmp_path)
+    for n in (1, 2):
+        code, out, _ = _run(["campaign", str(f), "--out", str(tmp_path / f"w{n}"), "--workers", str(n), "--quiet"],
+                            capsys)
+        assert code == 0 and f"{n} local workers" in out
+    assert _text_without_wall_time(tmp_path / "w1") == _text_without_wall_time(tmp_path / "w2")
+    rows = _table(tmp_path / "w1")
+    assert [int(r["sample"]) for r in rows] == list(range(6)) and {r["status"] for r in rows} == {"ok"}
+    agg = json.loads((tmp_path / "w1" / "campaign.json").read_text())
+    assert agg["completed"] == agg["samples"] == 6 and agg["status_counts"]["ok"] == 6
+    assert agg["backend"] == "local" and agg["workers"] == 1
+    tr = np.load(tmp_path / "w1" / "traces.npz")
+    assert list(tr["sample"]) == list(range(6)) and tr["e"].shape == (6, 256)
+    for name in ("error_traces.png", "final_error_hist.png", "final_error_vs_keys.png", "start_positions.png"):
+        assert (tmp_path / "w1" / "figures" / name).stat().st_size > 1000
+
+
+@pytest.mark.physics
+def test_the_bound_holds_on_a_small_nominal_campaign_and_a_sample_replays(tmp_path, capsys):
+    f = _file(tmp_path, samples=3, duration=40.0)
+    code, _, _ = _run(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--keep-logs"], capsys)
+    rows = _table(tmp_path / "c")
+    assert code == 0 and all(r["status"] == "ok" and r["bound_holds"] == "true" for r in rows)
+    assert all(float(r["bound_margin_min"]) > 0 for r in rows)
+    # the paper's gains with k_e = 0.4 certify epsilon = 0.6875 m; with k_e = 0.8, a = 1.6 / 5.5 puts a/2
+    # above lambda_phi = 4 / 5.5^2, which then binds: gamma = a - lambda_phi
+    eps = {r["controller.ke"]: float(r["certified_epsilon_m"]) for r in rows}
+    lam_phi = 4 / 5.5**2
+    assert_allclose([eps["0.4"], eps["0.8"]], [0.6875, 0.05 / np.sqrt(lam_phi * (1.6 / 5.5 - lam_phi))], rtol=1e-12)
+    code, _, _ = _run(["campaign", str(f), "--sample", "3", "--out", str(tmp_path / "r3")], capsys)
+    summary = json.loads((tmp_path / "r3" / "summary.json").read_text())
+    kept = json.loads((tmp_path / "c" / "runs" / "3" / "summary.json").read_text())
+    row = rows[3]
+    for key in ("status", "final_position_error_m", "max_abs_u2", "min_sigma_B", "certified_epsilon_m",
+                "bound_margin_min", "time_to_epsilon_s", "lambda_measured_per_s"):
+        assert row[key] == fmt(summary[key]), key  # the row's text reads back to the replay's value
+        assert kept[key] == summary[key], key
+
+
+@pytest.mark.physics
+def test_invalid_draws_are_rows_not_crashes(tmp_path, capsys):
+    f = _file(tmp_path, samples=6, duration=0.5, extra='"controller.model.mass_scale" = { normal = [0.0, 1.0] }\n')
+    code, _, _ = _run(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--workers", "1"], capsys)
+    rows = _table(tmp_path / "c")
+    bad = [r for r in rows if r["status"] == "invalid"]
+    assert code == 0 and len(rows) == 12 and bad
+    assert all("controller.model.mass_scale" in r["message"] and float(r["controller.model.mass_scale"]) < 1e-3
+               for r in bad)
+    # the valid draws ran (a badly mismatched nominal model may well diverge: that is a result, not an error)
+    assert all(r["status"] in ("ok", "diverged") for r in rows if float(r["controller.model.mass_scale"]) > 1e-3)
+
+
+def _start(args, cwd) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "mjtrack", *args], cwd=cwd, env=ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _rows_written(d: Path) -> int:
+    try:
+        return max(0, (d / "runs.csv").read_text().count("\n") - 1)
+    except OSError:
+        return 0
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+    return [int(x) for x in out.split()]
+
+
+@pytest.mark.physics
+def test_an_interrupted_campaign_resumed_equals_an_uninterrupted_one(tmp_path, capsys):
+    f = _file(tmp_path, samples=4, duration=12.0)
+    code, _, _ = _run(["campaign", str(f), "--out", str(tmp_path / "whole"), "--quiet"], capsys)
+    assert code == 0
+    part = tmp_path / "part"
+    proc = _start(["campaign", str(f), "--out", str(part), "--quiet", "--workers", "2"], tmp_path)
+    deadline = time.time() + 120
+    while _rows_written(part) < 2 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err and "--resume" in err, err
+    done = _rows_written(part)
+    assert 2 <= done < 8
+    agg = json.loads((part / "campaign.json").read_text())
+    assert agg["completed"] == done and agg["samples"] == 8
+    code, _, _ = _run(["campaign", str(f), "--out", str(part), "--resume", "--quiet"], capsys)
+    assert code == 0
+    assert _text_without_wall_time(part) == _text_without_wall_time(tmp_path / "whole")
+    a, b = np.load(part / "traces.npz"), np.load(tmp_path / "whole" / "traces.npz")
+    assert all(np.array_equal(a[k], b[k], equal_nan=True) for k in ("sample", "t", "e", "V3"))
+
+
+@pytest.mark.physics
+def test_resume_drops_a_row_cut_short_by_a_crash(tmp_path, capsys):
+    f = _file(tmp_path, samples=2, duration=1.0)
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    for d in (whole, part):
+        assert _run(["campaign", str(f), "--out", str(d), "--quiet"], capsys)[0] == 0
+    text = (part / "runs.csv").read_text()
+    lines = text.splitlines(keepends=True)
+    (part / "runs.csv").write_text("".join(lines[:3]) + lines[3][:17])  # a crash mid-line
+    tb = (part / "traces.bin").read_bytes()
+    (part / "traces.bin").write_bytes(tb[: len(tb) // 2 + 100])  # and mid-record
+    assert _run(["campaign", str(f), "--out", str(part), "--resume", "--quiet"], capsys)[0] == 0
+    assert _text_without_wall_time(part) == _text_without_wall_time(whole)
+
+
+def test_resume_refuses_another_campaigns_directory(tmp_path, capsys):
+    d = tmp_path / "c"
+    d.mkdir()
+    code, _, err = _run(["campaign", str(_file(tmp_path)), "--out", str(d), "--resume"], capsys)
+    assert code == 2 and "not a campaign directory" in err
+    code, _, err = _run(["campaign", str(_file(tmp_path)), "--out", str(d)], capsys)
+    assert code == 2 and "already exists" in err
+
+
+@pytest.mark.physics
+def test_a_killed_worker_is_an_error_row_and_the_campaign_finishes(tmp_path):
+    f = _file(tmp_path, samples=3, duration=40.0)
+    out = tmp_path / "c"
+    proc = _start(["campaign", str(f), "--out", str(out), "--quiet", "--workers", "2"], tmp_path)
+    deadline = time.time() + 120
+    victims = []
+    while time.time() < deadline and proc.poll() is None and not victims:
+        if (out / ".mjtrack-running").exists():
+            victims = _children(proc.pid)
+        time.sleep(0.05)
+    assert victims, "no worker processes appeared"
+    time.sleep(0.5)  # let it start a sample
+    os.kill(victims[0], signal.SIGKILL)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    rows = _table(out)
+    errors = [r for r in rows if r["status"] == "error"]
+    assert len(rows) == 6 and len(errors) == 1 and "killed by SIGKILL" in errors[0]["message"]
+    assert all(r["status"] == "ok" for r in rows if r not in errors)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.physics
+def test_a_real_dask_cluster_gives_the_identical_table(tmp_path, capsys):
+    pytest.importorskip("distributed", reason="the cluster extra (pip install 'mjtrack[cluster]') is not installed")
+    f = _file(tmp_path, samples=2, duration=2.0)
+    assert _run(["campaign", str(f), "--out", str(tmp_path / "local"), "--quiet"], capsys)[0] == 0
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    procs = [subprocess.Popen([*dask, "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], env=ENV,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        time.sleep(1.0)
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers",
+                                       "2", "--nthreads", "1", "--no-dashboard"], env=ENV,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        code, out, err = _run(["campaign", str(f), "--out", str(tmp_path / "dask"), "--scheduler", address,
+                               "--quiet"], capsys)
+        assert code == 0, err
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            p.wait(30)
+    assert _text_without_wall_time(tmp_path / "dask") == _text_without_wall_time(tmp_path / "local")
+    agg = json.loads((tmp_path / "dask" / "campaign.json").read_text())
+    assert agg["backend"] == "dask" and agg["workers"] == 2
+
+
+def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
+    code, _, err = _run(["campaign", str(_file(tmp_path)), "--out", str(tmp_path / "o"), "--scheduler",
+                         f"tcp://127.0.0.1:{_free_port()}"], capsys)
+    assert code == 2 and "--scheduler" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.physics
+def test_plot_redraws_a_campaign(tmp_path, capsys):
+    f = _file(tmp_path, samples=1, duration=1.0)
+    assert _run(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet"], capsys)[0] == 0
+    for p in (tmp_path / "c" / "figures").iterdir():
+        p.unlink()
+    code, out, _ = _run(["plot", str(tmp_path / "c")], capsys)
+    assert code == 0 and "error_traces.png" in out and (tmp_path / "c" / "figures" / "error_traces.png").exists()
