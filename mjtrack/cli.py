@@ -3,10 +3,12 @@
 Exit codes:
 
 - 0 success;
-- 1 the run diverged (its outputs are still written);
+- 1 the run diverged (its outputs are still written); a campaign exits 0 whatever its
+  samples' statuses, which are its results;
 - 2 bad input (one-line message on stderr, nothing written, nothing simulated);
 - 3 a finished run could not be put at ``--out`` (the target appeared meanwhile):
-  the message names the directory that keeps its results;
+  the message names the directory that keeps its results; for a campaign, the Dask
+  scheduler was lost mid-campaign (``--resume`` runs the rest);
 - 128 + N on signal N (SIGINT 130, SIGTERM 143, SIGHUP 129), after removing
   every temporary.
 
@@ -85,7 +87,7 @@ def _parser() -> argparse.ArgumentParser:
                                                          "missing samples")
     c.add_argument("--keep-logs", action="store_true", help="also write every sample as a run directory, "
                                                             "DIR/runs/<i>/")
-    c.add_argument("--force", action="store_true", help="replace an earlier mjtrack campaign (or run) directory")
+    c.add_argument("--force", action="store_true", help="replace a campaign directory an earlier mjtrack campaign wrote")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.add_argument("--sample", type=int, default=None, metavar="I",
                    help="replay sample I as an ordinary run into --out (its summary equals the sample's row)")
@@ -167,7 +169,7 @@ def _render(setup, frames, opts, quiet, force) -> None:
 
 def _scenario_path(arg: str, shipped_in: Path | None = None) -> Path:
     p = Path(arg)
-    if p.suffix != ".toml" and not p.exists():
+    if p.suffix != ".toml" and not p.is_file():  # a directory of that name (a run's output) is not the file
         shipped = (shipped_in or scenarios_dir()) / f"{arg}.toml"
         if shipped.is_file():
             return shipped

@@ -249,6 +249,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                 elif err > emax:
                     status, message = "diverged", (f"position error {err:.3g} m exceeds limits.max_position_error = "
                                                    f"{emax} m at t = {t:.3f} s{_blowup_note(blowup, v3_0)}")
+            if delay is not None:  # before logging: a row shows the commands held over [t_k, t_k+1)
+                delay.release(k, ctrl)
             max_err = max(max_err, err)
             final = k == n_steps or status != "ok"
             if frame_every and k % frame_every == 0:
@@ -266,8 +268,6 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                     status, message, final = "timeout", f"wall-time limit reached at t = {t:.3f} s", True
             if final:
                 break
-            if delay is not None:
-                delay.release(k, ctrl)
             plant.step(ctrl)
             k += 1
     max_u1, max_u2 = float(u_max[0]), float(u_max[1:].max())

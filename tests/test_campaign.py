@@ -363,3 +363,23 @@ def test_plot_redraws_a_campaign(tmp_path, capsys):
         p.unlink()
     code, out, _ = _run(["plot", str(tmp_path / "c")], capsys)
     assert code == 0 and "error_traces.png" in out and (tmp_path / "c" / "figures" / "error_traces.png").exists()
+
+
+def test_figures_draw_a_density_above_a_few_hundred_runs(tmp_path):
+    from mjtrack.campaign import report
+
+    n, t = 400, np.linspace(0.0, 100.0, 256)
+    rng = np.random.default_rng(0)
+    e = (rng.uniform(1, 20, (n, 1)) * np.exp(-0.1 * t) + 0.3).astype(np.float32)
+    np.savez(tmp_path / "traces.npz", sample=np.arange(n), t=np.tile(t, (n, 1)), e=e, V3=0.5 * e**2)
+    header = ["sample", "seed", "initial.position[0]", "initial.position[1]", "status", "message",
+              "final_position_error_m", "certified_epsilon_m", "certified_lambda_per_s", "time_to_epsilon_s"]
+    rows = [dict(zip(header, [str(i), "1", f"{rng.uniform(-5, 5)}", f"{rng.uniform(-5, 5)}",
+                              "ok" if i % 7 else "diverged", "", f"{e[i, -1]}", "0.6875", "0.0727", "30.0"]))
+            for i in range(n)]
+    paths = report.write_figures(tmp_path, header, rows, {"campaign": "synthetic"})
+    assert [p.name for p in paths] == list(report.FIGURES) and all(p.stat().st_size > 1000 for p in paths)
+    agg = report.aggregate(header, rows, {"campaign": "synthetic", "scenario": "s", "samples": n,
+                                          "wall_time_s": 1.0, "workers": 2, "backend": "local"})
+    assert agg["status_counts"]["diverged"] == len(range(0, n, 7)) and agg["completed"] == n
+    assert agg["bound_holds_fraction"] is None  # no bound_holds column: nothing to count

@@ -6,6 +6,7 @@ import shlex
 import pytest
 
 from mjtrack import scenario
+from mjtrack.campaign import load as load_campaign
 
 from conftest import ROOT, SCENARIOS
 
@@ -40,13 +41,20 @@ def test_every_shipped_scenario_is_valid(path):
     scenario.build(raw)
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "campaigns").glob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_campaign_is_valid(path):
+    camp = load_campaign(path)
+    assert camp.name == path.stem and camp.description and camp.total >= 8
+
+
 def test_every_test_the_docs_cite_exists():
     # paper-notes and the READMEs name the test behind each claim; a renamed test must not leave a dangling name.
     defined = set()
     for f in (ROOT / "tests").glob("test_*.py"):
         defined |= set(re.findall(r"^def (test_\w+)", f.read_text(), re.M))
     files = {f.stem for f in (ROOT / "tests").glob("test_*.py")}
-    docs = [ROOT / "docs" / "paper-notes.md", ROOT / "README.md", ROOT / "models" / "README.md"]
+    docs = [ROOT / "docs" / "paper-notes.md", ROOT / "README.md", ROOT / "models" / "README.md",
+            ROOT / "docs" / "campaigns.md"]
     cited = set()
     for d in docs:
         cited |= set(re.findall(r"\b(test_\w+?)(?:\[[^\]]*\])?`", d.read_text()))

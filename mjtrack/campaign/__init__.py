@@ -117,7 +117,9 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
             store.append(outcome)
             bar.update(outcome)
 
+        t_loop = time.perf_counter()
         executor.run(todo, on_done)
+        meta["loop_wall_time_s"] = time.perf_counter() - t_loop  # the samples alone (bench_campaign.py reads it)
         finished = True
     finally:
         bar.close()

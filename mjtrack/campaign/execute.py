@@ -32,6 +32,7 @@ from typing import Callable
 
 from .. import _signals
 from ..errors import ConfigError
+from ..outputs.rundir import OutputError
 from .spec import Campaign
 from .worker import Outcome, failed, run_sample
 
@@ -72,18 +73,19 @@ def _describe_exit(code: int | None) -> str:
 
 
 def _worker_main(conn, camp: Campaign, keep_logs: str | None) -> None:
-    # The parent owns interrupts: it stops the workers itself and writes what finished.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    for s in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(s, signal.SIG_DFL)
-    while True:
-        try:
+    # The parent owns interrupts: a signal to the whole process group (Ctrl-C, kill -TERM -PGID) must
+    # not look like workers dying. The parent stops its workers itself and writes what finished;
+    # a worker whose parent is gone finds its pipe closed and exits.
+    for s in _signals.SIGNALS:
+        signal.signal(s, signal.SIG_IGN)
+    try:
+        while True:
             i = conn.recv()
-        except EOFError:
-            return
-        if i is None:
-            return
-        conn.send(run_sample(camp, i, keep_logs))
+            if i is None:
+                return
+            conn.send(run_sample(camp, i, keep_logs))
+    except (EOFError, OSError):
+        return
 
 
 class _Worker:
@@ -206,13 +208,21 @@ class DaskExecutor:
                 try:
                     out = fut.result()
                 except Exception as exc:  # KilledWorker after Dask's retries, or a task that could not run
+                    if self.client.status not in ("running", "connecting"):
+                        raise
                     out = failed(self.camp, i, "error", f"the Dask task failed: {type(exc).__name__}: {exc}"
                                  .replace("\n", " "))
                 fut.release()
                 on_done(out)
                 _signals.check()
+        except Exception as exc:
+            raise OutputError(f"lost the Dask scheduler ({type(exc).__name__}: {exc}); the finished samples are "
+                              "in runs.csv, and --resume runs the rest") from None
         finally:
-            self.client.cancel(list(futures))
+            try:
+                self.client.cancel(list(futures))
+            except Exception:  # the scheduler is gone: nothing left to cancel
+                pass
 
     def close(self) -> None:
         self.client.close()

@@ -1,0 +1,93 @@
+"""Campaign throughput on one worker and on every core, measured side by side in one process.
+
+    python benchmarks/bench_campaign.py --json [--runs N] [--duration S]
+
+runs:                    samples in each campaign (the hovercraft paper case from random starts)
+runs_per_s_1_worker:     samples per second of the sampling loop with one local worker
+runs_per_s_all_workers:  the same with ``workers`` local workers (the cores available)
+scaling:                 their ratio; the goal is at least 0.9 x workers
+overhead_fraction:       one worker: the loop's wall time beyond the sum of the samples' own wall
+                         times (dispatch, pipes, the fsynced table), as a fraction of that sum; goal <= 5 %
+overhead_fraction_all_workers: the same with every worker (wall x workers against the sum)
+fixed_cost_s:            per campaign, outside the loop: checking the file, loading the compiled law,
+                         making the directory, the figures (paid once, whatever the sample count)
+
+The two campaigns alternate over ``--rounds`` rounds and the medians are reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import io
+import json
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mjtrack import campaign  # noqa: E402
+from mjtrack.campaign.execute import available_cores  # noqa: E402
+
+FILE = """
+name = "bench"
+scenario = "hovercraft_unicycle"
+samples = {runs}
+seed = 1
+[set]
+duration = {duration}
+[vary]
+"initial.position" = {{ uniform = [[-5.0, -5.0], [5.0, 5.0]] }}
+"initial.yaw" = {{ uniform = [-3.141592653589793, 3.141592653589793] }}
+"""
+
+
+def one(path: Path, workers: int, out: Path) -> dict:
+    with contextlib.redirect_stdout(io.StringIO()):
+        agg = campaign.run(campaign.load(path), str(out), workers=workers, quiet=True, force=True)
+    meta = json.loads((out / campaign.META).read_text())
+    with open(out / "runs.csv", newline="") as f:
+        walls = [float(r["wall_time_s"]) for r in csv.DictReader(f)]
+    assert agg["status_counts"]["ok"] == len(walls), agg["status_counts"]
+    loop = meta["loop_wall_time_s"]
+    return {"rate": len(walls) / loop, "overhead": loop * workers / sum(walls) - 1.0,
+            "fixed": meta["wall_time_s"] - loop}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--runs", type=int, default=24)
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per sample (1 ms steps)")
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args()
+    workers = available_cores()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.toml"
+        path.write_text(FILE.format(runs=args.runs, duration=args.duration))
+        one(path, 1, Path(tmp) / "warm")  # numba cache, page cache
+        res = {1: [], workers: []}
+        for _ in range(args.rounds):
+            for w in res:
+                res[w].append(one(path, w, Path(tmp) / f"w{w}"))
+    med = {w: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for w, rs in res.items()}
+    out = {
+        "runs": args.runs,
+        "duration_s": args.duration,
+        "workers": workers,
+        "runs_per_s_1_worker": med[1]["rate"],
+        "runs_per_s_all_workers": med[workers]["rate"],
+        "scaling": med[workers]["rate"] / med[1]["rate"],
+        "overhead_fraction": med[1]["overhead"],
+        "overhead_fraction_all_workers": med[workers]["overhead"],
+        "fixed_cost_s": med[1]["fixed"],
+    }
+    print(json.dumps(out, indent=2) if args.json else "\n".join(f"{k:32s} {v}" for k, v in out.items()))
+
+
+if __name__ == "__main__":
+    main()
