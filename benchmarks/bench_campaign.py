@@ -25,6 +25,7 @@ import json
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,21 +48,23 @@ duration = {duration}
 
 
 def one(path: Path, workers: int, out: Path) -> dict:
+    t0 = time.perf_counter()
     with contextlib.redirect_stdout(io.StringIO()):
         agg = campaign.run(campaign.load(path), str(out), workers=workers, quiet=True, force=True)
+    total = time.perf_counter() - t0
     meta = json.loads((out / campaign.META).read_text())
     with open(out / "runs.csv", newline="") as f:
         walls = [float(r["wall_time_s"]) for r in csv.DictReader(f)]
     assert agg["status_counts"]["ok"] == len(walls), agg["status_counts"]
     loop = meta["loop_wall_time_s"]
     return {"rate": len(walls) / loop, "overhead": loop * workers / sum(walls) - 1.0,
-            "fixed": meta["wall_time_s"] - loop}
+            "fixed": total - loop}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--runs", type=int, default=24)
+    ap.add_argument("--runs", type=int, default=48)
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per sample (1 ms steps)")
     ap.add_argument("--rounds", type=int, default=3)
     args = ap.parse_args()

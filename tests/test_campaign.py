@@ -77,7 +77,8 @@ BAD = [
     ('[vary]\n"initial.yaw" = { loguniform = [0.0, 1.0] }\n', "0 < low"),
     ('[vary]\n"initial.yaw" = { normal = [0.0, -1.0] }\n', "std must be >= 0"),
     ('[vary]\n"initial.yaw" = { choice = [] }\n', "non-empty list"),
-    ('[vary]\n"initial.euler" = { uniform_rotation = true }\n', "spatial vehicles only"),
+    ('[vary]\n"initial.euler" = { uniform_rotation = true }\n', "planar vehicle's attitude is initial.yaw"),
+    ('[vary]\n"environment.current" = { uniform = [0.0, 0.5] }\n', "vehicles in a fluid"),
     ('[vary]\n"initial.spin" = { uniform = [0.0, 1.0] }\n', 'vary."initial.spin"'),
     ('[vary]\n"controller.model.colour_scale" = { uniform = [0.9, 1.1] }\n', "mass_scale"),
     ('[vary]\n"reference.wobble" = { uniform = [0.9, 1.1] }\n', "unicycle reference"),
@@ -383,3 +384,10 @@ def test_figures_draw_a_density_above_a_few_hundred_runs(tmp_path):
                                           "wall_time_s": 1.0, "workers": 2, "backend": "local"})
     assert agg["status_counts"]["diverged"] == len(range(0, n, 7)) and agg["completed"] == n
     assert agg["bound_holds_fraction"] is None  # no bound_holds column: nothing to count
+
+
+def test_uniform_rotation_needs_an_attitude_key(tmp_path, capsys):
+    p = tmp_path / "auv.toml"
+    p.write_text('name = "a"\nscenario = "auv_helix"\nsamples = 2\n[vary]\n"initial.position" = { uniform_rotation = true }\n')
+    code, _, err = _run(["campaign", str(p), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and "applies to initial.euler or initial.quaternion only" in err

@@ -76,6 +76,7 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
     """
     from .execute import DaskExecutor, LocalExecutor, available_cores, warm_up
 
+    t0 = time.perf_counter()
     out, resuming = _target(camp, out_arg, resume, force)
     if workers is not None and workers < 1:
         raise ConfigError("--workers", f"expected a whole number >= 1, got {workers}")
@@ -110,7 +111,6 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
     (out / LOCK).write_text(json.dumps({"pid": os.getpid()}))
     todo = [i for i in range(camp.total) if i not in done]
     bar = _Bar(camp, len(done), store, quiet)
-    t0 = time.perf_counter()
     finished = False
     try:
         def on_done(outcome):
@@ -125,14 +125,21 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
         bar.close()
         with _signals.deferred():
             store.finish()
-            meta["wall_time_s"] += time.perf_counter() - t0
             meta["workers"] = executor.workers
+            if finished:
+                report.write_figures(out, store.header, _rows(store), meta)
+            # every run of this campaign, resumes included: checks, loading the law, the samples, the figures
+            meta["wall_time_s"] += time.perf_counter() - t0
             (out / META).write_text(json.dumps(meta, indent=2) + "\n")
-            agg = report.write_report(out, meta, figures=finished)
+            agg = report.write_report(out, meta, figures=False)
             (out / LOCK).unlink(missing_ok=True)
             if hasattr(executor, "close"):
                 executor.close()
     return agg
+
+
+def _rows(store: Store) -> list[dict]:
+    return [dict(zip(store.header, store.rows[i])) for i in sorted(store.rows)]
 
 
 class _Bar:

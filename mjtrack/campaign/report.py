@@ -162,6 +162,12 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
             y = [yy if math.isfinite(yy) and yy > 0 else top for yy in y]
             ax.scatter(x, y, s=8, color=c, label=st if sel else None, marker="o" if st == "ok" else "x")
         ax.set_yscale("log")
+        try:
+            xs = np.array([float(r[key]) for r in rows if r[key] != ""])
+            if len(xs) and xs.min() > 0 and xs.max() > 50 * xs.min():  # a key spanning decades (a rate)
+                ax.set_xscale("log")
+        except ValueError:
+            pass
         ax.set_xlabel(key, fontsize=8)
         ax.set_ylabel("final error (m); x = not ok", fontsize=8)
     for ax in list(axes.flat)[len(keys):]:

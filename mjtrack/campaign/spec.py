@@ -96,7 +96,7 @@ def _pair(key: str, kind: str, value, size: int | None) -> tuple:
     return a, b
 
 
-def parse_distribution(key: str, table, size: int | None, spatial: bool) -> Distribution:
+def parse_distribution(key: str, table, size: int | None) -> Distribution:
     """One ``[vary]`` value as a Distribution, or ConfigError naming ``vary."key"``."""
     where = f'vary."{key}"'
     if not isinstance(table, dict) or len(table) != 1:
@@ -112,11 +112,8 @@ def parse_distribution(key: str, table, size: int | None, spatial: bool) -> Dist
     if kind == "uniform_rotation":
         if value is not True:
             raise ConfigError(f"{where}.uniform_rotation", f"expected true, got {value!r}")
-        if key not in ROTATION_KEYS:
+        if key not in ROTATION_KEYS:  # (a planar vehicle's scenario has no such key: _check_key refuses it)
             raise ConfigError(f"{where}.uniform_rotation", f"applies to {' or '.join(ROTATION_KEYS)} only")
-        if not spatial:
-            raise ConfigError(f"{where}.uniform_rotation", "applies to spatial vehicles only (a planar one "
-                                                           "takes initial.yaw = { uniform = [-pi, pi] })")
         return Distribution(kind, (), size)
     return Distribution(kind, _pair(f"{where}.{kind}", kind, value, size), size)
 
@@ -219,11 +216,22 @@ def vector_size(base: dict, key: str, dim: int, nw: int) -> int | None:
     return dim if n == "dim" else n
 
 
-def _check_key(table: str, base: dict, key: str, model=None) -> None:
+def _check_key(table: str, base: dict, key: str, setup=None) -> None:
+    where = f'{table}."{key}"'
     try:
-        scenario_mod.check_key(base, key, model)
+        scenario_mod.check_key(base, key, None if setup is None else setup.controller_model)
     except ConfigError as exc:
-        raise ConfigError(f'{table}."{key}"', exc.message) from None
+        raise ConfigError(where, exc.message) from None
+    if setup is None:
+        return
+    # keys the schema has but this vehicle does not: every draw would be invalid, so the file is
+    dim = setup.controller_model.dim
+    if dim == 2 and key in ROTATION_KEYS:
+        raise ConfigError(where, "a planar vehicle's attitude is initial.yaw")
+    if dim == 3 and key == "initial.yaw":
+        raise ConfigError(where, "a spatial vehicle's attitude is initial.euler or initial.quaternion")
+    if key.startswith("environment.") and setup.added_mass is None:
+        raise ConfigError(where, f"applies only to vehicles in a fluid; {setup.vehicle.name} has none")
 
 
 def load(path: str | Path) -> Campaign:
@@ -278,15 +286,15 @@ def load(path: str | Path) -> Campaign:
 
     vary: dict[str, Distribution] = {}
     for key, table in raw.get("vary", {}).items():
-        _check_key("vary", base, key, model)
+        _check_key("vary", base, key, setup)
         if key in settings:
             raise ConfigError(f'vary."{key}"', "is also in [set]: a key is either set or varied")
-        vary[key] = parse_distribution(key, table, vector_size(base, key, dim, nw), dim == 3)
+        vary[key] = parse_distribution(key, table, vector_size(base, key, dim, nw))
     if sum(k in vary for k in ROTATION_KEYS) > 1 or ("initial.yaw" in vary and dim == 3):
         raise ConfigError('vary."initial.quaternion"', "vary one attitude key: initial.euler or initial.quaternion")
     grid: dict[str, list] = {}
     for key, values in raw.get("grid", {}).items():
-        _check_key("grid", base, key, model)
+        _check_key("grid", base, key, setup)
         if key in vary or key in settings:
             raise ConfigError(f'grid."{key}"', "is also in [vary] or [set]: a key is set, varied or gridded")
         if not isinstance(values, list) or not values:
