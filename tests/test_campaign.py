@@ -242,8 +242,16 @@ def _rows_written(d: Path) -> int:
 
 
 def _children(pid: int) -> list[int]:
-    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
-    return [int(x) for x in out.split()]
+    """Child processes of ``pid``, from /proc (no procps needed)."""
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:  # the field after the state is the parent's pid
+            kids.append(int(stat.parent.name))
+    return kids
 
 
 @pytest.mark.physics
@@ -391,3 +399,60 @@ def test_uniform_rotation_needs_an_attitude_key(tmp_path, capsys):
     p.write_text('name = "a"\nscenario = "auv_helix"\nsamples = 2\n[vary]\n"initial.position" = { uniform_rotation = true }\n')
     code, _, err = _run(["campaign", str(p), "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and "applies to initial.euler or initial.quaternion only" in err
+
+
+@pytest.mark.physics
+def test_a_sample_over_its_time_limit_is_a_timeout_row(tmp_path, capsys):
+    f = _file(tmp_path, samples=1, duration=300.0)
+    f.write_text(f.read_text().replace("seed = 11\n", "seed = 11\ntimeout_s = 0.3\n"))
+    code, _, _ = _run(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet"], capsys)
+    rows = _table(tmp_path / "c")
+    assert code == 0 and [r["status"] for r in rows] == ["timeout", "timeout"]
+    assert all("wall-time limit" in r["message"] for r in rows)
+    assert all(r["bound_holds"] == "false" for r in rows)  # a run cut short certifies nothing
+
+
+def test_a_sample_that_raises_is_an_error_row_and_the_rest_run(tmp_path, capsys, monkeypatch):
+    from mjtrack import runner
+
+    real = runner.run
+
+    def flaky(setup, plant, **kw):  # the workers are forked, so they inherit this
+        if setup.name.endswith("[1]"):
+            raise RuntimeError("boom")
+        setup.duration = 0.05
+        return real(setup, plant, **kw)
+
+    monkeypatch.setattr(runner, "run", flaky)
+    f = _file(tmp_path, samples=2, duration=0.05)
+    code, _, _ = _run(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--workers", "2"], capsys)
+    rows = _table(tmp_path / "c")
+    assert code == 0 and [r["status"] for r in rows] == ["ok", "error", "ok", "ok"]
+    assert rows[1]["message"].startswith("RuntimeError: boom at ")
+
+
+@pytest.mark.physics
+def test_threads_of_one_process_do_not_mix_their_runs(tmp_path):
+    # A dask worker with --nthreads > 1 calls run_sample from several threads; MuJoCo's warning handler
+    # and the AUV's completion callback are process-global, so samples must not overlap in one process.
+    import threading
+
+    from mjtrack.campaign.worker import run_sample
+
+    p = tmp_path / "auv.toml"
+    p.write_text('name = "a"\nscenario = "auv_helix"\nsamples = 4\n[set]\nduration = 2.0\n[vary]\n'
+                 '"initial.euler" = { uniform_rotation = true }\n')
+    camp = load(p)
+    alone = [run_sample(camp, i).row for i in range(4)]
+    together = [None] * 4
+
+    def one(i):
+        together[i] = run_sample(camp, i).row
+
+    threads = [threading.Thread(target=one, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]  # noqa: E731
+    assert strip(together) == strip(alone)

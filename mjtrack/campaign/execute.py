@@ -189,9 +189,10 @@ class DaskExecutor:
 
     @property
     def workers(self) -> int:
-        """Worker threads the cluster has now (it may grow or shrink while the campaign runs)."""
+        """Worker processes the cluster has now (it may grow or shrink while the campaign runs). Each runs
+        one sample at a time whatever its thread count (worker.PROCESS_LOCK), so processes are what count."""
         try:
-            return sum(w.get("nthreads", 1) for w in self.client.scheduler_info()["workers"].values())
+            return len(self.client.scheduler_info()["workers"])
         except Exception:  # the scheduler went away: the count is unknown
             return 0
 

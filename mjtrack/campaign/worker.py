@@ -8,6 +8,7 @@ Wall time is the only value that differs between two runs of one sample.
 from __future__ import annotations
 
 import math
+import threading
 import time
 import traceback
 from dataclasses import dataclass
@@ -27,6 +28,12 @@ TRACE_POINTS = 256
 METRICS = ("final_position_error_m", "mean_position_error_last_10pct_m", "max_position_error_m", "max_abs_u1",
            "max_abs_u2", "min_sigma_B", "max_abs_roll_deg", "certified_epsilon_m", "certified_lambda_per_s",
            "bound_holds", "bound_margin_min", "time_to_epsilon_s", "lambda_measured_per_s")
+
+
+#: One sample at a time per process: MuJoCo's warning handler (plants/mujoco.py) and the added-mass
+#: completion's mjcb_control callback are process-global, so two runs in two threads of one process
+#: (a ``dask worker`` with --nthreads > 1) would see each other's warnings and callbacks.
+PROCESS_LOCK = threading.Lock()
 
 
 @dataclass
@@ -70,6 +77,11 @@ def simulate(camp: Campaign, i: int, deadline: float | None = None):
 
 def run_sample(camp: Campaign, i: int, keep_logs: str | None = None) -> Outcome:
     """Run sample ``i`` and return its row; ``keep_logs`` names a directory for ``<i>/`` run directories."""
+    with PROCESS_LOCK:
+        return _run_sample(camp, i, keep_logs)
+
+
+def _run_sample(camp: Campaign, i: int, keep_logs: str | None) -> Outcome:
     t0 = time.perf_counter()
     _, values, seed = scenario_for(camp, i)
     row = {"sample": i, "seed": seed, **values}
