@@ -114,8 +114,9 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
     finished = False
     try:
         def on_done(outcome):
-            store.append(outcome)
-            bar.update(outcome)
+            with _signals.deferred():  # an interrupt waits until the row is on disk
+                store.append(outcome)
+                bar.update(outcome)
 
         t_loop = time.perf_counter()
         executor.run(todo, on_done)

@@ -116,9 +116,11 @@ class Store:
         """Add one finished sample, flushed to disk before returning."""
         c = cells(out.row, self.camp, self.header)
         self._put(out.sample, c)
-        for name, data in ((ROWS, _line(c).encode()),
-                           (TRACES_LOG, None if out.trace is None else
-                            np.int64(out.sample).tobytes() + np.ascontiguousarray(out.trace, np.float32).tobytes())):
+        # The trace first, the row last: a row on disk is the sample's commit, so a crash between the
+        # two leaves a trace without a row (ignored, and rewritten when resume reruns the sample).
+        for name, data in ((TRACES_LOG, None if out.trace is None else
+                            np.int64(out.sample).tobytes() + np.ascontiguousarray(out.trace, np.float32).tobytes()),
+                           (ROWS, _line(c).encode())):
             if data is None:
                 continue
             with open(self.dir / name, "ab") as f:
@@ -137,6 +139,8 @@ class Store:
         tmp.write_text(_line(self.header) + body)
         os.replace(tmp, self.dir / ROWS)
         samples, data = read_trace_log(self.dir / TRACES_LOG)
+        committed = np.isin(samples, np.fromiter(self.rows, np.int64, len(self.rows)))
+        samples, data = samples[committed], data[committed]
         order = np.argsort(samples, kind="stable")
         np.savez_compressed(self.dir / TRACES, sample=samples[order], t=data[order, 0], e=data[order, 1],
                             V3=data[order, 2])
