@@ -21,6 +21,7 @@ import numpy as np
 
 from .control.gains import Gains
 from .geometry import omega_hat, skew
+from .vehicles.dynamics import accelerations
 
 
 def planar_relative_equilibrium(gains: Gains, m, turn_rate: float, d_v: float | None = None,
@@ -125,7 +126,7 @@ def closed_loop_jacobian(setup, t: float = 0.0, qpos=None, qvel=None, law=None) 
             eta_dot = w + 0.5 * np.cross(eta, w)  # the inverse right Jacobian of SO(3), to first order
         u, _ = control_step(C, I, layout.kind, A, Ainv, -inf, inf, False, ref, q, np.concatenate((R @ v, w)),
                             ctrl, umax)
-        vd, wd = veh.accelerations(v, w, R, u)
+        vd, wd = accelerations(veh, v, w, R, u)
         return np.concatenate((R @ v, eta_dot, vd, wd))
 
     x0 = np.concatenate((st.p, np.zeros(nw), st.v, st.w))
@@ -245,7 +246,7 @@ def _relative_equilibrium(setup, Wz, k, centre, guess) -> dict:
         p, R, v = unpack(x)
         w = R.T @ (Wz * e3)
         out = law(ref, p, R, v, w)
-        vd, wd = veh.accelerations(v, w, R, out.u)
+        vd, wd = accelerations(veh, v, w, R, out.u)
         kin = R @ v - (np.cross(Wz * e3, p - centre) + k * e3)
         return np.concatenate((kin, vd, wd))
 

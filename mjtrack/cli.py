@@ -30,18 +30,11 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .errors import ConfigError, MjtrackError  # noqa: E402
+from .shipped import campaigns_dir, scenarios_dir  # noqa: E402
 
 EXIT_DIVERGED, EXIT_USAGE, EXIT_OUTPUT = 1, 2, 3
 
 
-def scenarios_dir() -> Path:
-    """Shipped scenario files; override with MJTRACK_SCENARIOS."""
-    return Path(os.environ.get("MJTRACK_SCENARIOS", Path(__file__).resolve().parents[1] / "scenarios"))
-
-
-def campaigns_dir() -> Path:
-    """Shipped campaign files; override with MJTRACK_CAMPAIGNS."""
-    return Path(os.environ.get("MJTRACK_CAMPAIGNS", Path(__file__).resolve().parents[1] / "campaigns"))
 
 
 class _Parser(argparse.ArgumentParser):

@@ -14,6 +14,7 @@ from .control.law import LawOutput
 from .errors import RankError
 from .geometry import rot_to_euler
 from .hotloop import control_step
+from .logformat import log_columns
 from .plants.base import Plant, layout_for
 from .plants.mujoco import MujocoPlant
 from .plants.ode import OdePlant
@@ -42,18 +43,6 @@ def make_plant(setup: Setup, kind: str) -> Plant:
 
         return ContinuousPlant(setup, layout, current=current)
     raise ValueError(f"plant must be one of {PLANTS}")
-
-
-def log_columns(dim: int, actuator_names: tuple[str, ...], nq: int, n_u2: int) -> list[str]:
-    """Column names of log.csv for an n-dimensional vehicle with ``n_u2`` torques."""
-    axes = "xyz"[:dim]
-    vel = ("u", "v", "w")[:dim]
-    rates = ("r",) if dim == 2 else ("p", "q", "r")
-    attitude = ("yaw",) if dim == 2 else ("roll", "pitch", "yaw")
-    return (["t", *axes, *attitude, *(f"{a}_d" for a in axes), *(f"{a}dot_d" for a in axes),
-             *(f"e_{a}" for a in axes), *vel, *rates, "u1", *(f"u2_{i}" for i in range(n_u2)),
-             *(f"ctrl_{n}" for n in actuator_names), "V3", "V3_dot", "sigma_min_B"]
-            + [f"qpos_{i}" for i in range(nq)])
 
 
 @dataclass

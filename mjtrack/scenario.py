@@ -28,6 +28,7 @@ from .control.certificate import Certificate, certify
 from .control.gains import Gains, positive, spd_matrix, synthesize, vector
 from .control.law import AguiarHespanha
 from .errors import ConfigError, RankError
+from .logformat import log_columns
 from .geometry import euler_to_rot, quat_to_rot
 from .plants.base import layout_for
 from .plants.mujoco import INTEGRATORS
@@ -439,8 +440,6 @@ def _check_sizes(raw: dict, duration: float, dt: float, veh) -> int:
     n_steps = int(round(n_steps))
     log_rate = raw.get("output", {}).get("log_rate", 50.0)
     if isinstance(log_rate, (int, float)) and log_rate > 0:
-        from .runner import log_columns
-
         rows = min(n_steps, duration * log_rate) + 2
         ncols = len(log_columns(veh.model.dim, veh.model.actuators.names, veh.mjmodel.nq, len(veh.model.actuated)))
         need = rows * ncols * 8

@@ -26,6 +26,7 @@ from typing import Any
 
 from .. import scenario as scenario_mod
 from ..errors import ConfigError
+from ..shipped import scenarios_dir
 
 TOP_KEYS = ("name", "description", "scenario", "samples", "seed", "timeout_s", "set", "vary", "grid")
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice", "uniform_rotation")
@@ -189,8 +190,6 @@ def _whole(key: str, x, low: int, what: str) -> int:
 
 
 def _scenario_path(name: str, base_dir: Path) -> Path:
-    from ..cli import scenarios_dir
-
     p = Path(name)
     if p.suffix == ".toml":
         p = p if p.is_absolute() else base_dir / p

@@ -2,11 +2,10 @@
 
 Everything here is numba-compiled and cached on disk (``mjtrack._jit``). One
 evaluation computes e, z1, phi, B and alpha, then alpha-dot by a complex step
-along the model's flow, then u1 (8) and u2 (10). The vehicle's forces are
-reached through ``vehicle_forces``: compiled code cannot call a Python
-method, and a function passed as an argument costs ~15 us per call in
-dispatch, so each vehicle of the class registers its compiled force
-functions here under an integer kind.
+along the model's flow, then u1 (8) and u2 (10). The vehicle's forces, and the
+class's equations of motion (2a)-(2b), belong to the vehicle layer
+(``mjtrack.vehicles.dynamics``): the law imports them, and the vehicles never
+import the law.
 """
 
 from __future__ import annotations
@@ -14,55 +13,12 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit
-from ..geometry import moment_cross, omega_cross, omega_hat, skew
+from ..geometry import omega_hat, skew
 from ..linalg import det_small, mm, mtv, mv, solve_small
-from ..vehicles import auv as _auv
-from ..vehicles import hovercraft as _hovercraft
-
-#: Vehicle name -> kind used by the compiled dispatch below. A new vehicle adds one entry and one branch.
-KINDS = {"hovercraft": 0, "auv": 1, "auv_diagonal": 2}
+from ..vehicles.dynamics import torque_drift, v_dot, vehicle_angular_damping, vehicle_damping, vehicle_forces
 
 #: Complex-step size: only the first-order term is used, so any tiny h is exact to round-off.
 H = 1e-30
-
-
-@njit
-def vehicle_forces(kind, prm, v, w, R):
-    """(f_v1, f_v2, f_w) of the registered vehicle ``kind``."""
-    if kind == 0:
-        fv1, fv2 = _hovercraft.forces_v(prm, v, R)
-        return fv1, fv2, _hovercraft.forces_w(prm, v, w, R)
-    if kind == 1:
-        fv1, fv2 = _auv.forces_v(prm, v, R)
-        return fv1, fv2, _auv.forces_w(prm, v, w, R)
-    if kind == 2:
-        fv1, fv2 = _auv.diagonal_forces_v(prm, v, R)
-        return fv1, fv2, _auv.diagonal_forces_w(prm, v, w, R)
-    raise ValueError("unknown vehicle kind")
-
-
-@njit
-def vehicle_damping(kind, prm, v):
-    """D(v) of the registered vehicle ``kind`` (Section 5's form of h)."""
-    if kind == 0:
-        return _hovercraft.damping(prm, v)
-    if kind == 1:
-        return _auv.damping(prm, v)
-    if kind == 2:
-        return _auv.diagonal_damping(prm, v)
-    raise ValueError("unknown vehicle kind")
-
-
-@njit
-def vehicle_angular_damping(kind, prm, v, w):
-    """D_w(v, w) of the registered vehicle ``kind``: the damping part of f_w is -D_w w (Section 5's u2)."""
-    if kind == 0:
-        return _hovercraft.angular_damping(prm, v, w)
-    if kind == 1:
-        return _auv.angular_damping(prm, v, w)
-    if kind == 2:
-        return _auv.diagonal_angular_damping(prm, v, w)
-    raise ValueError("unknown vehicle kind")
 
 
 @njit
@@ -95,20 +51,6 @@ def _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamm
         d = det_small(BBt)
         alpha = mtv(B, solve_small(BBt, rhs)) if d != 0 else np.full(1 + na, np.nan + rhs[0] * 0.0)
     return e, z1, phi, B, alpha, d
-
-
-@njit
-def torque_drift(kind, prm, M, J, v, w, R):
-    """-S(v) M v - S(w) J w + f_w: the right side of (2b) without G2 u2 (N3)."""
-    _, _, fw = vehicle_forces(kind, prm, v, w, R)
-    return -moment_cross(v, mv(M, v)) - moment_cross(w, mv(J, w)) + fw
-
-
-@njit
-def v_dot(kind, prm, M, Minv, g1, v, w, R, u1):
-    """dv/dt from (2a)."""
-    fv1, fv2, _ = vehicle_forces(kind, prm, v, w, R)
-    return mv(Minv, -omega_cross(w, mv(M, v)) + fv1 + mv(fv2, w) + g1 * u1)
 
 
 def pack(kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,

@@ -46,6 +46,7 @@ import numpy as np
 from ..errors import ConfigError, RankError
 from ..geometry import skew
 from ..vehicles.base import VehicleModel
+from ..vehicles.dynamics import KINDS
 from . import kernel
 from .gains import Gains
 
@@ -146,10 +147,10 @@ class AguiarHespanha:
         if unact and np.abs(self.Jinv[unact] @ vehicle.G2).max() > 1e-12:
             raise ConfigError("vehicle", "u2 accelerates an unactuated axis; the law needs J^-1 G2 zero there")
         self.rank_tol = rank_tol
-        if vehicle.name not in kernel.KINDS:
+        if vehicle.name not in KINDS:
             raise ConfigError("vehicle", f"no compiled law for the vehicle model {vehicle.name!r} (known: "
-                                         f"{', '.join(kernel.KINDS)})")
-        kind = kernel.KINDS[vehicle.name]
+                                         f"{', '.join(KINDS)})")
+        kind = KINDS[vehicle.name]
         ke = gains.ke
         na = len(act)
         # Constant pieces, fused once. With z1 = v - a + k_e M^-1 e substituted,

@@ -34,7 +34,7 @@ class ContinuousPlant(IntegratedPlant):
     rtol, atol : float
         LSODA's tolerances.
     current : array_like (3,), optional
-        A steady, uniform current in world axes (``VehicleModel.accelerations``).
+        A steady, uniform current in world axes (``mjtrack.vehicles.dynamics.accelerations``).
     """
 
     kind = "continuous"

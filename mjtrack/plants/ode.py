@@ -6,6 +6,7 @@ import numpy as np
 from scipy.integrate import ode
 
 from ..vehicles.base import VehicleModel
+from ..vehicles.dynamics import accelerations
 from .base import State
 
 
@@ -31,7 +32,7 @@ class IntegratedPlant:
         qpos, v, w = self._split(y)
         R = self.layout.rotation(qpos)
         return np.concatenate((self.layout.qpos_dot(qpos, R, v, w),
-                               *self.vehicle.accelerations(v, w, R, u, self.current)))
+                               *accelerations(self.vehicle, v, w, R, u, self.current)))
 
     def state(self) -> State:
         qpos, v, w = self._split(self._y)
@@ -67,7 +68,7 @@ class OdePlant(IntegratedPlant):
         Interval over which each actuator command is held (s).
     current : array_like (3,), optional
         A steady, uniform current in world axes, as MuJoCo's ``opt.wind``
-        (``VehicleModel.accelerations`` says how it enters).
+        (``mjtrack.vehicles.dynamics.accelerations`` says how it enters).
     """
 
     kind = "ode"

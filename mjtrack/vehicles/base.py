@@ -143,50 +143,13 @@ class VehicleModel:
     def nw(self) -> int:
         return self.J.shape[0]
 
-    # --- equations of motion (2): the law's compiled copy serves the ODE plant too -----------
-
-    def v_dot(self, v, w, R, u1):
-        """dv/dt from (2a)."""
-        from ..control import kernel  # the kernel imports the vehicles' compiled forces
-
-        return kernel.v_dot(kernel.KINDS[self.name], self.prm, self.M, self._inv("M"), self.g1, v, w, R, float(u1))
-
-    def torque_drift(self, v, w, R):
-        """-S(v) M v - S(w) J w + f_w: the right side of (2b) without G2 u2."""
-        from ..control import kernel
-
-        return kernel.torque_drift(kernel.KINDS[self.name], self.prm, self.M, self.J, v, w, R)
-
-    def w_dot(self, v, w, R, u2):
-        """dw/dt from (2b)."""
-        return self._inv("J") @ (self.torque_drift(v, w, R) + self.G2 @ u2)
-
     @property
     def rigid_mass(self) -> np.ndarray:
         """The rigid-body part of M (all of it unless the vehicle moves a fluid with it)."""
         return self.M
 
-    def accelerations(self, v, w, R, u, current=None) -> tuple[np.ndarray, np.ndarray]:
-        """(dv/dt, dw/dt) from (2), optionally in a steady uniform current (world axes).
-
-        In a current the fluid forces, added-mass terms included, see the relative velocity
-        v_r = v - R' current, as in MuJoCo's fluid model with ``opt.wind``; the rigid body's
-        own -S(w) M_RB v sees v. Evaluating (2) at v_r therefore needs one correction,
-        -M^-1 M_RB (w x R' current), and (2b) none (its -S(v) M v is the fluid's Munk moment).
-        """
-        u = np.asarray(u, float)
-        if current is None:
-            return self.v_dot(v, w, R, u[0]), self.w_dot(v, w, R, u[1:])
-        vc = R.T @ np.asarray(current, float)[: self.dim]
-        vr = v - vc
-        if self.dim == 3:
-            wxvc = np.cross(w, vc)
-        else:  # planar: w is the yaw rate about z
-            wxvc = w[0] * np.array([-vc[1], vc[0]])
-        return (self.v_dot(vr, w, R, u[0]) - self._inv("M") @ (self.rigid_mass @ wxvc),
-                self.w_dot(vr, w, R, u[1:]))
-
-    def _inv(self, name):
+    def inverse(self, name: str) -> np.ndarray:
+        """M^-1 or J^-1 (``name`` "M" or "J"), computed once."""
         cache = self.__dict__.setdefault("_inverses", {})
         if name not in cache:
             cache[name] = np.linalg.inv(getattr(self, name))

@@ -1,0 +1,18 @@
+"""Where the shipped scenario and campaign files live (each overridable by an environment variable)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+_ROOT = Path(__file__).resolve().parents[1]
+
+
+def scenarios_dir() -> Path:
+    """Shipped scenario files; override with MJTRACK_SCENARIOS."""
+    return Path(os.environ.get("MJTRACK_SCENARIOS", _ROOT / "scenarios"))
+
+
+def campaigns_dir() -> Path:
+    """Shipped campaign files; override with MJTRACK_CAMPAIGNS."""
+    return Path(os.environ.get("MJTRACK_CAMPAIGNS", _ROOT / "campaigns"))
