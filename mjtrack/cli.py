@@ -24,7 +24,6 @@ from . import _signals
 _signals.startup()  # at once: an interrupt from here on is one quiet line (main restores the handlers)
 
 import argparse  # noqa: E402
-import os  # noqa: E402
 import signal  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .control.gains import _finite
+from .control.gains import finite
 from .errors import ConfigError
 
 #: Keys of ``[disturbance.sensor_noise]``: the standard deviation of white noise on each signal.
@@ -110,7 +110,7 @@ def from_config(table: dict, dt: float) -> tuple[SensorNoise | None, InputDelay 
                               f"unknown key (accepted: {', '.join(NOISE_SIGNALS)}, seed)")
         sig = {}
         for k in NOISE_SIGNALS:
-            x = _finite(f"disturbance.sensor_noise.{k}", sn.get(k, 0.0))
+            x = finite(f"disturbance.sensor_noise.{k}", sn.get(k, 0.0))
             if x < 0:
                 raise ConfigError(f"disturbance.sensor_noise.{k}",
                                   f"expected a standard deviation >= 0 ({NOISE_UNITS[k]}), got {x!r}")
@@ -121,7 +121,7 @@ def from_config(table: dict, dt: float) -> tuple[SensorNoise | None, InputDelay 
         if any(sig.values()):
             noise = SensorNoise(**sig, seed=seed)
     if "input_delay" in table:
-        d = _finite("disturbance.input_delay", table["input_delay"])
+        d = finite("disturbance.input_delay", table["input_delay"])
         steps = round(d / dt)
         if d < 0 or abs(steps * dt - d) > 1e-9 * max(1.0, d):
             raise ConfigError("disturbance.input_delay",

@@ -13,6 +13,15 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 
 
+def run_cli(args: list[str], capsys) -> tuple[int, str, str]:
+    """(exit code, stdout, stderr) of ``mjtrack ARGS`` run in this process."""
+    from mjtrack.cli import main
+
+    code = main(args)
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
 def build(name: str, *overrides: str) -> scenario.Setup:
     """A validated setup for a shipped scenario, with ``key=value`` overrides."""
     return scenario.build(scenario.load(SCENARIOS / f"{name}.toml", list(overrides)))

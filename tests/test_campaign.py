@@ -17,10 +17,9 @@ from numpy.testing import assert_allclose
 from mjtrack.campaign import load
 from mjtrack.campaign.sample import draws
 from mjtrack.campaign.store import fmt
-from mjtrack.cli import main
 from mjtrack.geometry import euler_to_rot
 
-from conftest import ROOT
+from conftest import ROOT, run_cli
 
 SMALL = """
 name = "small"
@@ -47,12 +46,6 @@ def _file(tmp_path, samples=3, duration=2.0, extra="", name="c.toml") -> Path:
     p = tmp_path / name
     p.write_text(SMALL.format(samples=samples, duration=duration, extra=extra))
     return p
-
-
-def _run(args, capsys):
-    code = main(args)
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
 
 
 def _table(d: Path) -> list[dict]:
@@ -89,10 +82,16 @@ BAD = [
 
 @pytest.mark.parametrize("body, needle", BAD, ids=[b[1] for b in BAD])
 def test_a_bad_campaign_file_is_one_line_exit_2_and_no_output(tmp_path, capsys, body, needle):
+    _refused(tmp_path, capsys, 'name = "b"\nscenario = "hovercraft_unicycle"\nsamples = 2\n[set]\nduration = 1.0\n' + body,
+             needle)
+
+
+def _refused(tmp_path, capsys, text: str, needle: str) -> None:
+    """``text`` as a campaign file is refused: exit 2, one line naming ``needle``, no output directory."""
     p = tmp_path / "bad.toml"
-    p.write_text('name = "b"\nscenario = "hovercraft_unicycle"\nsamples = 2\n[set]\nduration = 1.0\n' + body)
+    p.write_text(text)
     out = tmp_path / "out"
-    code, _, err = _run(["campaign", str(p), "--out", str(out)], capsys)
+    code, _, err = run_cli(["campaign", str(p), "--out", str(out)], capsys)
     assert code == 2 and needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert not out.exists()
 
@@ -108,15 +107,11 @@ def test_a_bad_campaign_file_is_one_line_exit_2_and_no_output(tmp_path, capsys, 
     ('name = "b\n', "not valid TOML"),
 ])
 def test_bad_top_level_values_are_refused(tmp_path, capsys, head, needle):
-    p = tmp_path / "bad.toml"
-    p.write_text(head)
-    code, _, err = _run(["campaign", str(p), "--out", str(tmp_path / "out")], capsys)
-    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
-    assert not (tmp_path / "out").exists()
+    _refused(tmp_path, capsys, head, needle)
 
 
 def test_a_missing_campaign_file_is_refused(tmp_path, capsys):
-    code, _, err = _run(["campaign", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")], capsys)
+    code, _, err = run_cli(["campaign", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and "no such file" in err
 
 
@@ -179,7 +174,7 @@ def test_uniform_rotation_is_uniform_on_so3(tmp_path):
 def test_one_and_two_workers_give_the_same_table(tmp_path, capsys):
     f = _file(tmp_path)
     for n in (1, 2):
-        code, out, _ = _run(["campaign", str(f), "--out", str(tmp_path / f"w{n}"), "--workers", str(n), "--quiet"],
+        code, out, _ = run_cli(["campaign", str(f), "--out", str(tmp_path / f"w{n}"), "--workers", str(n), "--quiet"],
                             capsys)
         assert code == 0 and f"{n} local workers" in out
     assert _text_without_wall_time(tmp_path / "w1") == _text_without_wall_time(tmp_path / "w2")
@@ -197,7 +192,7 @@ def test_one_and_two_workers_give_the_same_table(tmp_path, capsys):
 @pytest.mark.physics
 def test_the_bound_holds_on_a_small_nominal_campaign_and_a_sample_replays(tmp_path, capsys):
     f = _file(tmp_path, samples=3, duration=40.0)
-    code, _, _ = _run(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--keep-logs"], capsys)
+    code, _, _ = run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--keep-logs"], capsys)
     rows = _table(tmp_path / "c")
     assert code == 0 and all(r["status"] == "ok" and r["bound_holds"] == "true" for r in rows)
     assert all(float(r["bound_margin_min"]) > 0 for r in rows)
@@ -206,7 +201,7 @@ def test_the_bound_holds_on_a_small_nominal_campaign_and_a_sample_replays(tmp_pa
     eps = {r["controller.ke"]: float(r["certified_epsilon_m"]) for r in rows}
     lam_phi = 4 / 5.5**2
     assert_allclose([eps["0.4"], eps["0.8"]], [0.6875, 0.05 / np.sqrt(lam_phi * (1.6 / 5.5 - lam_phi))], rtol=1e-12)
-    code, _, _ = _run(["campaign", str(f), "--sample", "3", "--out", str(tmp_path / "r3")], capsys)
+    code, _, _ = run_cli(["campaign", str(f), "--sample", "3", "--out", str(tmp_path / "r3")], capsys)
     summary = json.loads((tmp_path / "r3" / "summary.json").read_text())
     kept = json.loads((tmp_path / "c" / "runs" / "3" / "summary.json").read_text())
     row = rows[3]
@@ -219,7 +214,7 @@ def test_the_bound_holds_on_a_small_nominal_campaign_and_a_sample_replays(tmp_pa
 @pytest.mark.physics
 def test_invalid_draws_are_rows_not_crashes(tmp_path, capsys):
     f = _file(tmp_path, samples=6, duration=0.5, extra='"controller.model.mass_scale" = { normal = [0.0, 1.0] }\n')
-    code, _, _ = _run(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--workers", "1"], capsys)
+    code, _, _ = run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--workers", "1"], capsys)
     rows = _table(tmp_path / "c")
     bad = [r for r in rows if r["status"] == "invalid"]
     assert code == 0 and len(rows) == 12 and bad
@@ -257,7 +252,7 @@ def _children(pid: int) -> list[int]:
 @pytest.mark.physics
 def test_an_interrupted_campaign_resumed_equals_an_uninterrupted_one(tmp_path, capsys):
     f = _file(tmp_path, samples=4, duration=12.0)
-    code, _, _ = _run(["campaign", str(f), "--out", str(tmp_path / "whole"), "--quiet"], capsys)
+    code, _, _ = run_cli(["campaign", str(f), "--out", str(tmp_path / "whole"), "--quiet"], capsys)
     assert code == 0
     part = tmp_path / "part"
     proc = _start(["campaign", str(f), "--out", str(part), "--quiet", "--workers", "2"], tmp_path)
@@ -271,7 +266,7 @@ def test_an_interrupted_campaign_resumed_equals_an_uninterrupted_one(tmp_path, c
     assert 2 <= done < 8
     agg = json.loads((part / "campaign.json").read_text())
     assert agg["completed"] == done and agg["samples"] == 8
-    code, _, _ = _run(["campaign", str(f), "--out", str(part), "--resume", "--quiet"], capsys)
+    code, _, _ = run_cli(["campaign", str(f), "--out", str(part), "--resume", "--quiet"], capsys)
     assert code == 0
     assert _text_without_wall_time(part) == _text_without_wall_time(tmp_path / "whole")
     a, b = np.load(part / "traces.npz"), np.load(tmp_path / "whole" / "traces.npz")
@@ -283,22 +278,22 @@ def test_resume_drops_a_row_cut_short_by_a_crash(tmp_path, capsys):
     f = _file(tmp_path, samples=2, duration=1.0)
     whole, part = tmp_path / "whole", tmp_path / "part"
     for d in (whole, part):
-        assert _run(["campaign", str(f), "--out", str(d), "--quiet"], capsys)[0] == 0
+        assert run_cli(["campaign", str(f), "--out", str(d), "--quiet"], capsys)[0] == 0
     text = (part / "runs.csv").read_text()
     lines = text.splitlines(keepends=True)
     (part / "runs.csv").write_text("".join(lines[:3]) + lines[3][:17])  # a crash mid-line
     tb = (part / "traces.bin").read_bytes()
     (part / "traces.bin").write_bytes(tb[: len(tb) // 2 + 100])  # and mid-record
-    assert _run(["campaign", str(f), "--out", str(part), "--resume", "--quiet"], capsys)[0] == 0
+    assert run_cli(["campaign", str(f), "--out", str(part), "--resume", "--quiet"], capsys)[0] == 0
     assert _text_without_wall_time(part) == _text_without_wall_time(whole)
 
 
 def test_resume_refuses_another_campaigns_directory(tmp_path, capsys):
     d = tmp_path / "c"
     d.mkdir()
-    code, _, err = _run(["campaign", str(_file(tmp_path)), "--out", str(d), "--resume"], capsys)
+    code, _, err = run_cli(["campaign", str(_file(tmp_path)), "--out", str(d), "--resume"], capsys)
     assert code == 2 and "not a campaign directory" in err
-    code, _, err = _run(["campaign", str(_file(tmp_path)), "--out", str(d)], capsys)
+    code, _, err = run_cli(["campaign", str(_file(tmp_path)), "--out", str(d)], capsys)
     assert code == 2 and "already exists" in err
 
 
@@ -334,7 +329,7 @@ def _free_port() -> int:
 def test_a_real_dask_cluster_gives_the_identical_table(tmp_path, capsys):
     pytest.importorskip("distributed", reason="the cluster extra (pip install 'mjtrack[cluster]') is not installed")
     f = _file(tmp_path, samples=2, duration=2.0)
-    assert _run(["campaign", str(f), "--out", str(tmp_path / "local"), "--quiet"], capsys)[0] == 0
+    assert run_cli(["campaign", str(f), "--out", str(tmp_path / "local"), "--quiet"], capsys)[0] == 0
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
@@ -345,7 +340,7 @@ def test_a_real_dask_cluster_gives_the_identical_table(tmp_path, capsys):
         procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers",
                                        "2", "--nthreads", "1", "--no-dashboard"], env=ENV,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        code, out, err = _run(["campaign", str(f), "--out", str(tmp_path / "dask"), "--scheduler", address,
+        code, out, err = run_cli(["campaign", str(f), "--out", str(tmp_path / "dask"), "--scheduler", address,
                                "--quiet"], capsys)
         assert code == 0, err
     finally:
@@ -358,7 +353,7 @@ def test_a_real_dask_cluster_gives_the_identical_table(tmp_path, capsys):
 
 
 def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
-    code, _, err = _run(["campaign", str(_file(tmp_path)), "--out", str(tmp_path / "o"), "--scheduler",
+    code, _, err = run_cli(["campaign", str(_file(tmp_path)), "--out", str(tmp_path / "o"), "--scheduler",
                          f"tcp://127.0.0.1:{_free_port()}"], capsys)
     assert code == 2 and "--scheduler" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
@@ -367,10 +362,10 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
 @pytest.mark.physics
 def test_plot_redraws_a_campaign(tmp_path, capsys):
     f = _file(tmp_path, samples=1, duration=1.0)
-    assert _run(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet"], capsys)[0] == 0
+    assert run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet"], capsys)[0] == 0
     for p in (tmp_path / "c" / "figures").iterdir():
         p.unlink()
-    code, out, _ = _run(["plot", str(tmp_path / "c")], capsys)
+    code, out, _ = run_cli(["plot", str(tmp_path / "c")], capsys)
     assert code == 0 and "error_traces.png" in out and (tmp_path / "c" / "figures" / "error_traces.png").exists()
 
 
@@ -388,24 +383,23 @@ def test_figures_draw_a_density_above_a_few_hundred_runs(tmp_path):
             for i in range(n)]
     paths = report.write_figures(tmp_path, header, rows, {"campaign": "synthetic"})
     assert [p.name for p in paths] == list(report.FIGURES) and all(p.stat().st_size > 1000 for p in paths)
-    agg = report.aggregate(header, rows, {"campaign": "synthetic", "scenario": "s", "samples": n,
+    agg = report.aggregate(rows, {"campaign": "synthetic", "scenario": "s", "samples": n,
                                           "wall_time_s": 1.0, "workers": 2, "backend": "local"})
     assert agg["status_counts"]["diverged"] == len(range(0, n, 7)) and agg["completed"] == n
     assert agg["bound_holds_fraction"] is None  # no bound_holds column: nothing to count
 
 
 def test_uniform_rotation_needs_an_attitude_key(tmp_path, capsys):
-    p = tmp_path / "auv.toml"
-    p.write_text('name = "a"\nscenario = "auv_helix"\nsamples = 2\n[vary]\n"initial.position" = { uniform_rotation = true }\n')
-    code, _, err = _run(["campaign", str(p), "--out", str(tmp_path / "o")], capsys)
-    assert code == 2 and "applies to initial.euler or initial.quaternion only" in err
+    _refused(tmp_path, capsys, 'name = "a"\nscenario = "auv_helix"\nsamples = 2\n[vary]\n'
+                               '"initial.position" = { uniform_rotation = true }\n',
+             "applies to initial.euler or initial.quaternion only")
 
 
 @pytest.mark.physics
 def test_a_sample_over_its_time_limit_is_a_timeout_row(tmp_path, capsys):
     f = _file(tmp_path, samples=1, duration=300.0)
     f.write_text(f.read_text().replace("seed = 11\n", "seed = 11\ntimeout_s = 0.3\n"))
-    code, _, _ = _run(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet"], capsys)
+    code, _, _ = run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet"], capsys)
     rows = _table(tmp_path / "c")
     assert code == 0 and [r["status"] for r in rows] == ["timeout", "timeout"]
     assert all("wall-time limit" in r["message"] for r in rows)
@@ -425,7 +419,7 @@ def test_a_sample_that_raises_is_an_error_row_and_the_rest_run(tmp_path, capsys,
 
     monkeypatch.setattr(runner, "run", flaky)
     f = _file(tmp_path, samples=2, duration=0.05)
-    code, _, _ = _run(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--workers", "2"], capsys)
+    code, _, _ = run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--workers", "2"], capsys)
     rows = _table(tmp_path / "c")
     assert code == 0 and [r["status"] for r in rows] == ["ok", "error", "ok", "ok"]
     assert rows[1]["message"].startswith("RuntimeError: boom at ")

@@ -10,7 +10,7 @@ import pytest
 
 from mjtrack.cli import main
 
-from conftest import ROOT, SCENARIOS
+from conftest import ROOT, SCENARIOS, run_cli
 
 SUMMARY_KEYS = {
     "scenario", "vehicle", "plant", "status", "message", "duration_s", "steps", "wall_time_s",
@@ -22,15 +22,9 @@ SUMMARY_KEYS = {
 }
 
 
-def _run(args, capsys):
-    code = main(args)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
-
-
 def test_run_writes_summary_log_and_figures(tmp_path, capsys):
     out = tmp_path / "h1"
-    code, stdout, _ = _run(["run", str(SCENARIOS / "hovercraft_unicycle.toml"), "--out", str(out),
+    code, stdout, _ = run_cli(["run", str(SCENARIOS / "hovercraft_unicycle.toml"), "--out", str(out),
                             "--set", "duration=2", "--set", "output.log_rate=100"], capsys)
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -55,14 +49,14 @@ def test_plot_redraws_from_the_log(tmp_path, capsys):
     out = tmp_path / "h"
     assert main(["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=1", "--no-figures"]) == 0
     assert not (out / "figures").exists()
-    code, stdout, _ = _run(["plot", str(out)], capsys)
+    code, stdout, _ = run_cli(["plot", str(out)], capsys)
     assert code == 0 and (out / "figures" / "figure2_states.png").is_file()
 
 
 def test_existing_out_is_refused_without_force(tmp_path, capsys):
     out = tmp_path / "h"
     assert main(["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=0.5", "--no-figures"]) == 0
-    code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=0.5"], capsys)
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=0.5"], capsys)
     assert code == 2 and "--force" in err
     assert main(["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=0.7", "--no-figures",
                  "--force"]) == 0
@@ -78,14 +72,14 @@ def test_ode_plant_from_the_cli(tmp_path):
 
 def test_diverged_run_exits_1_and_still_writes(tmp_path, capsys):
     out = tmp_path / "d"
-    code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(out), "--set", "limits.max_position_error=0.5",
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(out), "--set", "limits.max_position_error=0.5",
                          "--no-figures"], capsys)
     assert code == 1 and "max_position_error" in err
     assert json.loads((out / "summary.json").read_text())["status"] == "diverged"
 
 
 def test_list_shows_every_shipped_scenario_and_campaign(capsys):
-    code, stdout, _ = _run(["list"], capsys)
+    code, stdout, _ = run_cli(["list"], capsys)
     assert code == 0
     lines = stdout.splitlines()
     names = [line.split()[0] for line in lines if "[campaign]" not in line]
@@ -126,7 +120,7 @@ BAD = [
 @pytest.mark.parametrize("extra, key, hint", BAD, ids=[b[1] + ":" + b[2] for b in BAD])
 def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, extra, key, hint):
     out = tmp_path / "never"
-    code, stdout, err = _run(["run", str(SCENARIOS / "hovercraft_unicycle.toml"), "--out", str(out), *extra], capsys)
+    code, stdout, err = run_cli(["run", str(SCENARIOS / "hovercraft_unicycle.toml"), "--out", str(out), *extra], capsys)
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
@@ -143,13 +137,13 @@ def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, extra, key
 def test_malformed_scenario_files(tmp_path, capsys, text, key):
     f = tmp_path / "bad.toml"
     f.write_text(text)
-    code, _, err = _run(["run", str(f), "--out", str(tmp_path / "o")], capsys)
+    code, _, err = run_cli(["run", str(f), "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and key in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
 
 
 def test_missing_scenario_file(tmp_path, capsys):
-    code, _, err = _run(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")], capsys)
+    code, _, err = run_cli(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and "no such file" in err
 
 

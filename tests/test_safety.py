@@ -20,15 +20,9 @@ from mjtrack import runner
 from mjtrack.cli import EXIT_OUTPUT, main
 from mjtrack.outputs import rundir
 
-from conftest import ROOT, SCENARIOS
+from conftest import ROOT, SCENARIOS, run_cli
 
 SHORT = ["--set", "duration=0.3", "--no-figures"]
-
-
-def _run(args, capsys):
-    code = main(args)
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
 
 
 def _one_line(err):
@@ -59,7 +53,7 @@ def test_force_refuses_the_current_directory_and_empty(tmp_path, monkeypatch, ca
     (work / "keep.txt").write_text("user data")
     monkeypatch.chdir(work)
     before = _snapshot(tmp_path)
-    code, _, err = _run(["run", "hovercraft_unicycle", "--out", target, "--force", *SHORT], capsys)
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", target, "--force", *SHORT], capsys)
     assert code == 2 and "--out" in _one_line(err)
     assert _snapshot(tmp_path) == before
 
@@ -72,7 +66,7 @@ def test_force_refuses_home_root_and_ancestors(tmp_path, monkeypatch, capsys, ne
     monkeypatch.chdir(home / "cwd")
     before = _snapshot(tmp_path)
     for target in (str(home), str(tmp_path), "/", str(Path("/").resolve())):
-        code, _, err = _run(["run", "hovercraft_unicycle", "--out", target, "--force", *SHORT], capsys)
+        code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", target, "--force", *SHORT], capsys)
         assert code == 2 and "refusing" in _one_line(err), target
     assert _snapshot(tmp_path) == before
 
@@ -90,7 +84,7 @@ def test_force_refuses_symlinks_files_and_foreign_directories(tmp_path, capsys, 
     before = _snapshot(tmp_path)
     cases = [(user, "not an mjtrack run"), (link, "symlink"), (afile, "file"), (dangling, "dangling")]
     for target, hint in cases:
-        code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(target), "--force", *SHORT], capsys)
+        code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(target), "--force", *SHORT], capsys)
         line = _one_line(err)
         assert code == 2 and hint in line, line
     assert _snapshot(tmp_path) == before
@@ -99,7 +93,7 @@ def test_force_refuses_symlinks_files_and_foreign_directories(tmp_path, capsys, 
 
 def test_out_under_a_file_is_refused_before_simulating(tmp_path, capsys, never_simulate):
     (tmp_path / "f").write_text("x")
-    code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(tmp_path / "f" / "run"), *SHORT], capsys)
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "f" / "run"), *SHORT], capsys)
     assert code == 2 and "not a directory" in _one_line(err)
 
 
@@ -107,7 +101,7 @@ def test_video_path_that_is_a_directory_or_under_a_file_is_refused_early(tmp_pat
     (tmp_path / "v.mp4").mkdir()
     (tmp_path / "f").write_text("x")
     for video, hint in ((tmp_path / "v.mp4", "directory"), (tmp_path / "f" / "v.mp4", "not a directory")):
-        code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--video", str(video),
+        code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--video", str(video),
                              *SHORT], capsys)
         assert code == 2 and hint in _one_line(err) and "--video" in err
         assert not (tmp_path / "o").exists()
@@ -117,7 +111,7 @@ def test_video_never_replaces_a_file_mjtrack_did_not_write(tmp_path, capsys, nev
     video = tmp_path / "holiday.mp4"
     video.write_bytes(b"not ours")
     for extra in ([], ["--force"]):
-        code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--video", str(video),
+        code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--video", str(video),
                              *SHORT, *extra], capsys)
         assert code == 2 and "--video" in _one_line(err)
     assert video.read_bytes() == b"not ours"
@@ -144,7 +138,7 @@ def test_a_target_that_appears_during_the_run_is_never_replaced(tmp_path, monkey
         return result
 
     monkeypatch.setattr(runner, "run", run_then_user_writes)
-    code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(out), *SHORT], capsys)
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(out), *SHORT], capsys)
     line = _one_line(err)
     assert code == EXIT_OUTPUT and "appeared" in line
     assert (out / "user_file.txt").read_text() == "written meanwhile" and len(list(out.iterdir())) == 1
@@ -201,7 +195,7 @@ def test_a_signal_while_writing_removes_the_temporary(tmp_path, monkeypatch, cap
         raise _signals.Terminated(signal.SIGTERM)
 
     monkeypatch.setattr(summary, "write_summary", killed)
-    code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), *SHORT], capsys)
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), *SHORT], capsys)
     assert code == 143 and "SIGTERM" in _one_line(err)
     assert _leftovers(tmp_path) == []
 
@@ -223,7 +217,7 @@ def test_a_signal_while_rendering_leaves_no_video_and_no_temporary(tmp_path, mon
 
     monkeypatch.setattr(video.FrameRenderer, "render", render_then_terminate)
     out, clip = tmp_path / "o", tmp_path / "clip.mp4"
-    code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(out), "--video", str(clip), "--size", "64x48",
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(out), "--video", str(clip), "--size", "64x48",
                          "--fps", "10", "--set", "duration=2", "--no-figures"], capsys)
     assert code == 143 and "SIGTERM" in _one_line(err)
     assert not clip.exists()
@@ -281,7 +275,7 @@ def test_a_mujoco_warning_ends_the_run_as_diverged(tmp_path, monkeypatch, capsys
         args = ["run", str(f), "--out", "o", *SHORT]
     else:
         args = ["run", "hovercraft_unicycle", "--out", "o", *SHORT, "--set", overrides[0]]
-    code, _, err = _run(args, capsys)
+    code, _, err = run_cli(args, capsys)
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert code == 1 and summary["status"] == "diverged"
     assert "MuJoCo warned" in summary["message"] and text in summary["message"]
@@ -311,7 +305,7 @@ BAD = [
 @pytest.mark.parametrize("assignment, key, hint", BAD, ids=[b[0][:40] for b in BAD])
 def test_bad_values_are_refused_before_simulating(tmp_path, capsys, never_simulate, assignment, key, hint):
     extra = ["--set", "duration=2e5"] if key == "output.log_rate" else []
-    code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), *extra, "--set", assignment],
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), *extra, "--set", assignment],
                         capsys)
     line = _one_line(err)
     assert code == 2 and key in line and hint in line, line
@@ -324,7 +318,7 @@ def test_bad_values_are_refused_before_simulating(tmp_path, capsys, never_simula
     ("controller.model.drag_scale=inf", "controller.model.drag_scale"),
 ])
 def test_bad_auv_scales_name_their_key(tmp_path, capsys, never_simulate, assignment, key):
-    code, _, err = _run(["run", "auv_helix", "--out", str(tmp_path / "o"), "--set", assignment], capsys)
+    code, _, err = run_cli(["run", "auv_helix", "--out", str(tmp_path / "o"), "--set", assignment], capsys)
     assert code == 2 and key in _one_line(err)
 
 
@@ -339,7 +333,7 @@ def test_a_long_run_with_a_modest_log_rate_is_accepted():
 @pytest.mark.parametrize("extra, key", [(["--speed", "inf"], "--speed"), (["--fps", "1e-300"], "--fps"),
                                         (["--speed", "1e-300"], "--speed")])
 def test_video_option_ranges_are_checked_up_front(tmp_path, capsys, never_simulate, extra, key):
-    code, _, err = _run(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--video",
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--video",
                          str(tmp_path / "v.mp4"), *extra], capsys)
     assert code == 2 and key in _one_line(err)
     assert list(tmp_path.iterdir()) == []
@@ -357,7 +351,7 @@ def test_unreadable_scenario_file(tmp_path, monkeypatch, capsys):
 
     # As root a chmod 000 file is still readable, so the denial is simulated where the file is read.
     monkeypatch.setattr(Path, "read_bytes", denied)
-    code, _, err = _run(["run", str(f), "--out", str(tmp_path / "o")], capsys)
+    code, _, err = run_cli(["run", str(f), "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and "Permission denied" in _one_line(err)
 
 
@@ -422,7 +416,7 @@ def test_a_damaged_run_directory_is_one_line(tmp_path, capsys, finished_run, nam
         content = ("\n".join([log[0]] + [",".join(r.split(",")[:-1]) for r in log[1:]]) + "\n").encode()
     d = _damage(finished_run, tmp_path / "r", name, content)
     args = [command, str(d)] + (["--video", str(tmp_path / "v.mp4")] if command == "render" else [])
-    code, _, err = _run(args, capsys)
+    code, _, err = run_cli(args, capsys)
     line = _one_line(err)
     assert code == 2 and name in line and hint in line, line
     assert not (tmp_path / "v.mp4").exists()
@@ -441,7 +435,7 @@ def test_plot_into_a_read_only_run_directory_is_one_line(tmp_path, capsys, finis
 
     # As root a chmod 555 directory is still writable, so the denial is simulated where figures are saved.
     monkeypatch.setattr(Figure, "savefig", denied)
-    code, _, err = _run(["plot", str(d)], capsys)
+    code, _, err = run_cli(["plot", str(d)], capsys)
     assert code == 2 and "Permission denied" in _one_line(err)
 
 
@@ -453,7 +447,7 @@ def test_plot_never_overwrites_figures_in_an_unmarked_directory(tmp_path, capsys
     (d / rundir.RUN_MARK).unlink()
     (d / "figures").mkdir()
     (d / "figures" / "figure1_xy.png").write_bytes(b"the user's own figure")
-    code, _, err = _run(["plot", str(d)], capsys)
+    code, _, err = run_cli(["plot", str(d)], capsys)
     assert code == 2 and "refusing" in _one_line(err)
     assert (d / "figures" / "figure1_xy.png").read_bytes() == b"the user's own figure"
     assert main(["plot", str(finished_run)]) == 0  # a marked run is redrawn in place
@@ -532,7 +526,7 @@ def test_sampled_blow_up_is_told_from_a_rank_loss(tmp_path, capsys):
 def test_a_too_long_control_period_warns_and_strict_refuses(tmp_path, capsys, never_simulate):
     args = ["run", "auv_helix_paper", "--out", str(tmp_path / "o"), "--set", "controller.ke=0.1", "--set",
             "controller.z2_weight=1.0", "--strict"]
-    code, _, err = _run(args, capsys)
+    code, _, err = run_cli(args, capsys)
     line = _one_line(err)
     assert code == 2 and "physics.timestep" in line and "control period" in line
 

@@ -30,7 +30,7 @@ from .store import Store
 
 __all__ = ["Campaign", "load", "run"]
 
-META = "campaign-meta.json"
+META = report.META
 LOCK = ".mjtrack-running"
 
 
@@ -86,8 +86,7 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
     executor = (DaskExecutor(camp, scheduler, keep) if scheduler else
                 LocalExecutor(camp, workers or available_cores(), keep))
     warm_up(camp)  # the compiled law is loaded here once; forked workers inherit it
-    spatial = camp.dim == 3
-    store = Store(out, camp, spatial)
+    store = Store(out, camp)
     meta = {"campaign": camp.name, "scenario": camp.scenario, "samples": camp.total, "digest": camp.digest,
             "workers": executor.workers, "backend": executor.backend, "wall_time_s": 0.0}
     if resuming:
@@ -99,7 +98,7 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
         try:
             (tmp / "campaign.toml").write_text(camp.text)
             (tmp / META).write_text(json.dumps(meta, indent=2) + "\n")
-            Store(tmp, camp, spatial).start()
+            Store(tmp, camp).start()
             rundir.mark_run(tmp, kind="campaign", campaign=camp.name)
             rundir.publish(tmp, out, force, kind="campaign")
         except BaseException:
@@ -116,7 +115,7 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
         def on_done(outcome):
             with _signals.deferred():  # an interrupt waits until the row is on disk
                 store.append(outcome)
-                bar.update(outcome)
+                bar.update()
 
         t_loop = time.perf_counter()
         executor.run(todo, on_done)
@@ -127,20 +126,17 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
         with _signals.deferred():
             store.finish()
             meta["workers"] = executor.workers
+            rows = [dict(zip(store.header, store.rows[i])) for i in sorted(store.rows)]
             if finished:
-                report.write_figures(out, store.header, _rows(store), meta)
+                report.write_figures(out, store.header, rows, meta)
             # every run of this campaign, resumes included: checks, loading the law, the samples, the figures
             meta["wall_time_s"] += time.perf_counter() - t0
             (out / META).write_text(json.dumps(meta, indent=2) + "\n")
-            agg = report.write_report(out, meta, figures=False)
+            agg = report.write_aggregate(out, rows, meta)
             (out / LOCK).unlink(missing_ok=True)
             if hasattr(executor, "close"):
                 executor.close()
     return agg
-
-
-def _rows(store: Store) -> list[dict]:
-    return [dict(zip(store.header, store.rows[i])) for i in sorted(store.rows)]
 
 
 class _Bar:
@@ -155,10 +151,9 @@ class _Bar:
             self.bar = tqdm(total=camp.total, initial=done, desc=camp.name, unit="run", file=sys.stderr,
                             dynamic_ncols=True, smoothing=0.05)
 
-    def update(self, outcome) -> None:
+    def update(self) -> None:
         if self.bar is not None:
-            counts = self.store.status_counts()
-            self.bar.set_postfix({k: v for k, v in counts.items() if v}, refresh=False)
+            self.bar.set_postfix({k: v for k, v in self.store.counts.items() if v}, refresh=False)
             self.bar.update(1)
 
     def close(self) -> None:

@@ -15,13 +15,16 @@ import numpy as np
 from ..outputs.summary import write_summary
 from .store import ROWS, STATUSES, TRACES, read_rows
 
+#: The campaign's own record: its plan, its digest (what --resume checks), workers, backend, wall time.
+META = "campaign-meta.json"
 #: Above this many runs the error traces are drawn as a density, not as lines.
 DENSITY_ABOVE = 300
 FIGURES = ("error_traces.png", "final_error_hist.png", "final_error_vs_keys.png", "start_positions.png")
 
 
 def _num(text: str) -> float:
-    return float(text) if text not in ("", "true", "false") else (math.nan if text == "" else float(text == "true"))
+    """A numeric cell of runs.csv; empty (NaN or None when written) reads as NaN."""
+    return math.nan if text == "" else float(text)
 
 
 def _stats(values: list[float], which: tuple[str, ...]) -> dict:
@@ -32,7 +35,7 @@ def _stats(values: list[float], which: tuple[str, ...]) -> dict:
     return {k: float(f[k](v)) for k in which}
 
 
-def aggregate(header: list[str], rows: list[dict], meta: dict) -> dict:
+def aggregate(rows: list[dict], meta: dict) -> dict:
     """campaign.json: counts, the fraction of ok runs whose bound held, and error statistics."""
     counts = dict.fromkeys(STATUSES, 0)
     for r in rows:
@@ -57,13 +60,10 @@ def aggregate(header: list[str], rows: list[dict], meta: dict) -> dict:
     }
 
 
-def write_report(directory: Path, meta: dict, figures: bool = True) -> dict:
-    """Write campaign.json (and figures/) from the directory's runs.csv and traces.npz; returns the aggregate."""
-    header, rows = read_rows(directory / ROWS)
-    agg = aggregate(header, rows, meta)
+def write_aggregate(directory: Path, rows: list[dict], meta: dict) -> dict:
+    """Write campaign.json for ``rows`` (runs.csv's, as text) and return it."""
+    agg = aggregate(rows, meta)
     write_summary(directory / "campaign.json", agg)
-    if figures:
-        write_figures(directory, header, rows, meta)
     return agg
 
 
@@ -201,7 +201,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
 
 def read_meta(directory: Path) -> dict:
     """The campaign's own record (written at its start, updated at its end)."""
-    return json.loads((directory / "campaign-meta.json").read_text())  # campaign.META
+    return json.loads((directory / META).read_text())
 
 
 def replot(directory: Path) -> list[Path]:
@@ -213,5 +213,5 @@ def replot(directory: Path) -> list[Path]:
         header, rows = read_rows(directory / ROWS)
     except (OSError, ValueError, StopIteration, KeyError) as exc:
         raise ConfigError("dir", f"{directory} is not a readable campaign directory ({exc})") from None
-    write_summary(directory / "campaign.json", aggregate(header, rows, meta))
+    write_aggregate(directory, rows, meta)
     return [directory / "campaign.json", *write_figures(directory, header, rows, meta)]

@@ -19,12 +19,12 @@ import copy
 import hashlib
 import itertools
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .. import scenario as scenario_mod
+from ..control.gains import finite
 from ..errors import ConfigError
 from ..shipped import scenarios_dir
 
@@ -36,12 +36,6 @@ _VECTOR_LENGTHS = {"initial.position": "dim", "initial.velocity": "dim", "contro
 ROTATION_KEYS = ("initial.euler", "initial.quaternion")
 #: Most runs one campaign may plan (samples x grid points).
 MAX_RUNS = 10_000_000
-
-
-def _num(key: str, x) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-        raise ConfigError(key, f"expected a finite number, got {x!r}")
-    return float(x)
 
 
 @dataclass(frozen=True)
@@ -79,10 +73,10 @@ def _pair(key: str, kind: str, value, size: int | None) -> tuple:
             raise ConfigError(key, f"is a scalar key: {kind} takes {names} as two numbers, got {value!r}")
         if not (isinstance(a, list) and isinstance(b, list)) or len(a) != size or len(b) != size:
             raise ConfigError(key, f"{kind} per component takes two lists of {size} numbers, got {value!r}")
-        a, b = tuple(_num(key, x) for x in a), tuple(_num(key, x) for x in b)
+        a, b = tuple(finite(key, x) for x in a), tuple(finite(key, x) for x in b)
         pairs = list(zip(a, b))
     else:
-        a, b = _num(key, a), _num(key, b)
+        a, b = finite(key, a), finite(key, b)
         pairs = [(a, b)]
     for lo, hi in pairs:
         if kind in ("uniform", "loguniform") and lo > hi:
@@ -258,7 +252,7 @@ def load(path: str | Path) -> Campaign:
     seed = _whole("seed", raw.get("seed", 0), 0, "a whole number >= 0")
     timeout = raw.get("timeout_s")
     if timeout is not None:
-        timeout = _num("timeout_s", timeout)
+        timeout = finite("timeout_s", timeout)
         if timeout <= 0:
             raise ConfigError("timeout_s", f"expected a positive number of seconds, got {timeout!r}")
     for k in ("set", "vary", "grid"):

@@ -30,12 +30,12 @@ STATUSES = ("ok", "diverged", "invalid", "error", "timeout")
 _RECORD = 8 + 3 * TRACE_POINTS * 4  # int64 sample, then float32 (t, |e|, V3) x TRACE_POINTS
 
 
-def columns(camp: Campaign, spatial: bool) -> list[str]:
+def columns(camp: Campaign) -> list[str]:
     """The table's header: sample, seed, one column per varied key (vectors as key[j]), status, metrics."""
     varied = []
     for key, size in camp.sizes().items():
         varied += [key] if size is None else [f"{key}[{j}]" for j in range(size)]
-    metrics = [m for m in METRICS if spatial or m != "max_abs_roll_deg"]
+    metrics = [m for m in METRICS if camp.dim == 3 or m != "max_abs_roll_deg"]  # roll: spatial vehicles
     return ["sample", "seed", *varied, "status", "message", *metrics, "wall_time_s"]
 
 
@@ -74,12 +74,12 @@ def _line(values: list[str]) -> str:
 class Store:
     """The table of one campaign directory."""
 
-    def __init__(self, directory: Path, camp: Campaign, spatial: bool):
+    def __init__(self, directory: Path, camp: Campaign):
         self.dir, self.camp = Path(directory), camp
-        self.header = columns(camp, spatial)
+        self.header = columns(camp)
         self.rows: dict[int, list[str]] = {}  # sample -> cells: scalars only, no per-sample log
         self._status = self.header.index("status")
-        self.counts = dict.fromkeys(STATUSES, 0)
+        self.counts = dict.fromkeys(STATUSES, 0)  # rows so far by status, kept as rows arrive (the progress bar)
 
     def start(self) -> None:
         """A new table: the header alone."""
@@ -127,10 +127,6 @@ class Store:
                 f.write(data)
                 f.flush()
                 os.fsync(f.fileno())
-
-    def status_counts(self) -> dict[str, int]:
-        """Rows so far by status (kept as rows arrive: the progress bar reads it after each)."""
-        return dict(self.counts)
 
     def finish(self) -> None:
         """runs.csv sorted by sample, and traces.npz (sample, t, e, V3) sorted likewise."""

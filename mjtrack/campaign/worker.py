@@ -16,9 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _signals
+from .. import _signals, runner
 from .. import scenario as scenario_mod
 from ..errors import ConfigError
+from ..outputs.save import save_run
+from ..outputs.summary import summarize
 from .sample import scenario_for
 from .spec import Campaign
 
@@ -62,17 +64,18 @@ def _trace(result, duration: float) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def simulate(camp: Campaign, i: int, deadline: float | None = None):
-    """(raw, setup, result, summary) of sample ``i``; raises ConfigError for an invalid draw."""
-    from ..outputs.summary import summarize
-    from ..runner import make_plant, run
+def _head(camp: Campaign, i: int) -> tuple[dict, dict]:
+    """(raw scenario, the row's first columns: sample, seed, the drawn values) of sample ``i``."""
+    raw, values, seed = scenario_for(camp, i)
+    return raw, {"sample": i, "seed": seed, **values}
 
-    raw, _, _ = scenario_for(camp, i)
+
+def simulate(raw: dict, deadline: float | None = None):
+    """(setup, result, summary) of a drawn scenario on MuJoCo; raises ConfigError for an invalid draw."""
     scenario_mod.check(raw)
     setup = scenario_mod.build(raw)
-    result = run(setup, make_plant(setup, "mujoco"), deadline=deadline)
-    summary = summarize(result, setup.name, setup.vehicle.name, "mujoco", setup.duration)
-    return raw, setup, result, summary
+    result = runner.run(setup, runner.make_plant(setup, "mujoco"), deadline=deadline)
+    return setup, result, summarize(result, setup.name, setup.vehicle.name, "mujoco", setup.duration)
 
 
 def run_sample(camp: Campaign, i: int, keep_logs: str | None = None) -> Outcome:
@@ -83,18 +86,15 @@ def run_sample(camp: Campaign, i: int, keep_logs: str | None = None) -> Outcome:
 
 def _run_sample(camp: Campaign, i: int, keep_logs: str | None) -> Outcome:
     t0 = time.perf_counter()
-    _, values, seed = scenario_for(camp, i)
-    row = {"sample": i, "seed": seed, **values}
+    raw, row = _head(camp, i)
     trace = None
     try:
         deadline = None if camp.timeout_s is None else t0 + camp.timeout_s
-        raw, setup, result, summary = simulate(camp, i, deadline)
+        setup, result, summary = simulate(raw, deadline)
         row.update(status=summary["status"], message=summary["message"])
         row.update({k: summary.get(k) for k in METRICS})
         trace = _trace(result, setup.duration)
         if keep_logs is not None:
-            from ..outputs.save import save_run
-
             save_run(Path(keep_logs) / str(i), result, summary, scenario_mod.dumps(raw), setup.name, force=True,
                      figures=False)
     except ConfigError as exc:
@@ -111,8 +111,5 @@ def _run_sample(camp: Campaign, i: int, keep_logs: str | None) -> Outcome:
 
 def failed(camp: Campaign, i: int, status: str, message: str, wall_time_s: float = math.nan) -> Outcome:
     """The row of a sample that never returned (its worker died, or it overran a hard time limit)."""
-    from .sample import draws, sample_seed
-
-    row = {"sample": i, "seed": sample_seed(camp.seed, i // len(camp.grid_points)), **draws(camp, i),
-           "status": status, "message": message, "wall_time_s": wall_time_s}
-    return Outcome(i, row, None)
+    _, row = _head(camp, i)
+    return Outcome(i, {**row, "status": status, "message": message, "wall_time_s": wall_time_s}, None)

@@ -48,7 +48,8 @@ class Gains:
             raise ConfigError("controller.K_z2", f"expected a scalar, {m} diagonal entries or a {m}x{m} matrix")
 
 
-def _finite(key, x):
+def finite(key: str, x) -> float:
+    """x as a float, or ConfigError naming ``key`` unless x is a finite number (not a bool)."""
     if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
         raise ConfigError(key, f"expected a finite number, got {x!r}")
     return float(x)
@@ -56,7 +57,7 @@ def _finite(key, x):
 
 def positive(key: str, x) -> float:
     """x as a float, or ConfigError naming ``key`` unless x > 0."""
-    x = _finite(key, x)
+    x = finite(key, x)
     if x <= 0:
         raise ConfigError(key, f"expected a positive number, got {x!r}")
     return x
@@ -66,11 +67,11 @@ def spd_matrix(key: str, value, n: int) -> np.ndarray:
     """A symmetric positive definite n x n matrix from a scalar, a diagonal list or a full matrix."""
     accepted = f"a positive scalar, {n} positive diagonal entries or a symmetric positive definite {n}x{n} matrix"
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        K = _finite(key, value) * np.eye(n)
+        K = finite(key, value) * np.eye(n)
     elif isinstance(value, list) and len(value) == n and all(not isinstance(r, list) for r in value):
-        K = np.diag([_finite(key, r) for r in value])
+        K = np.diag([finite(key, r) for r in value])
     elif isinstance(value, list) and len(value) == n and all(isinstance(r, list) and len(r) == n for r in value):
-        K = np.array([[_finite(key, x) for x in r] for r in value])
+        K = np.array([[finite(key, x) for x in r] for r in value])
     else:
         raise ConfigError(key, f"expected {accepted}, got {value!r}")
     if not np.allclose(K, K.T, rtol=0, atol=1e-12 * max(1.0, np.abs(K).max())):
@@ -84,7 +85,7 @@ def vector(key: str, value, n: int) -> np.ndarray:
     """A list of n finite numbers as an array, or ConfigError naming ``key``."""
     if not isinstance(value, list) or len(value) != n:
         raise ConfigError(key, f"expected a list of {n} numbers, got {value!r}")
-    return np.array([_finite(key, x) for x in value])
+    return np.array([finite(key, x) for x in value])
 
 
 def synthesize(epsilon: float, rate: float, delta: np.ndarray, M: np.ndarray, Ja: np.ndarray,
