@@ -157,7 +157,11 @@ def check_key(raw: dict, path: str, model=None) -> None:
         raise ConfigError(path, f"not a key of [{section}] (accepted: {', '.join(SCHEMA[section])})")
     nested = {("controller", "synthesis"): ("epsilon", "rate"),
               ("disturbance", "sensor_noise"): (*disturbance.NOISE_SIGNALS, "seed")}
-    if (section, sub) == ("controller", "model") and model is not None:
+    if (section, sub) == ("controller", "model"):
+        if model is None:  # its keys are the vehicle's: build checks them (scaled, _controller_model)
+            if len(rest) != 1:
+                raise ConfigError(path, "name one key of controller.model, e.g. controller.model.mass_scale")
+            return
         nested[section, sub] = (*model.SCALES, *(("hydrodynamics",) if hasattr(model, "HYDRODYNAMICS") else ()))
     if rest:
         accepted = nested.get((section, sub))

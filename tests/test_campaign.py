@@ -450,3 +450,15 @@ def test_threads_of_one_process_do_not_mix_their_runs(tmp_path):
         t.join()
     strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]  # noqa: E731
     assert strip(together) == strip(alone)
+
+
+def test_set_takes_model_keys_and_nested_tables(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text('name = "s"\nscenario = "hovercraft_unicycle"\nsamples = 1\n[set]\nduration = 0.5\n'
+                 '"controller.model.inertia_scale" = 0.9\n[set.controller.model]\nmass_scale = 1.2\n'
+                 '[set.disturbance.sensor_noise]\nposition = 0.01\n')
+    camp = load(p)
+    assert camp.base["controller"]["model"] == {"inertia_scale": 0.9, "mass_scale": 1.2}
+    assert camp.base["disturbance"]["sensor_noise"] == {"position": 0.01}
+    p.write_text(p.read_text().replace("mass_scale = 1.2", "colour_scale = 1.2"))
+    _refused(tmp_path, capsys, p.read_text(), "controller.model.colour_scale: unknown key (accepted: mass_scale")

@@ -167,10 +167,11 @@ class Campaign:
 
 
 def _flatten(table: dict, prefix: str = "") -> dict[str, Any]:
+    """``[set]`` as dotted leaf keys: ``[set.controller.synthesis]`` and ``"controller.ke" = ...`` alike."""
     out = {}
     for k, v in table.items():
         path = f"{prefix}{k}"
-        if isinstance(v, dict) and "." not in k and path not in ("controller.synthesis", "controller.model"):
+        if isinstance(v, dict):
             out.update(_flatten(v, f"{path}."))
         else:
             out[path] = v
