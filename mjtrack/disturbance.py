@@ -45,8 +45,8 @@ class SensorNoise:
 
     def measure(self, qpos: np.ndarray, qvel: np.ndarray, dim: int) -> tuple[np.ndarray, np.ndarray]:
         """Noisy copies of (qpos, qvel) in the plant's generalized layout (planar or free joint)."""
-        n, nw = dim, (1 if dim == 2 else 3)
-        z = self.rng.standard_normal(2 * n + (1 if dim == 2 else 3) + nw)
+        n, nw = dim, (1 if dim == 2 else 3)  # the attitude error has nw components too
+        z = self.rng.standard_normal(2 * n + 2 * nw)
         qp, qv = qpos.copy(), qvel.copy()
         qp[:n] += self.position * z[:n]
         if dim == 2:
