@@ -49,8 +49,8 @@ else:
 
 
 def cache_is_cold() -> bool:
-    """True when the law's compiled code is not cached yet (the first run compiles it, ~1 min)."""
+    """True when no vehicle's compiled law is cached yet (the first run compiles one, ~1 min)."""
     if not JIT:
         return False
     cache = Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))
-    return not any(cache.rglob("kernel.law-*.nbi"))
+    return not any(cache.rglob("*kernel__*.law-*.nbi"))

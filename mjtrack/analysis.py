@@ -67,8 +67,8 @@ def planar_relative_equilibrium(gains: Gains, m, turn_rate: float, d_v: float | 
     Dw = np.array([[d_w]]) if split else np.zeros((1, 1))
     A = np.block([
         [-S - gains.ke * Minv, np.eye(2), np.zeros((2, 1))],
-        [-Minv, -m * S - Minv @ gains.K_phi - Dv, Bb],
-        [np.zeros((1, 2)), -Bb.T @ M / gains.z2_weight, -gains.K_z2 - Dw],
+        [-Minv / gains.phi_weight, -m * S - Minv @ gains.K_phi - Dv, Bb],
+        [np.zeros((1, 2)), -Bb.T @ M * (gains.phi_weight / gains.z2_weight), -gains.K_z2 - Dw],
     ])
     x = np.linalg.solve(A, np.concatenate((-gains.delta, np.zeros(3))))
     rate = float("nan")
@@ -96,7 +96,7 @@ def closed_loop_jacobian(setup, t: float = 0.0, qpos=None, qvel=None, law=None) 
     model, or ``law`` if given), both at time ``t``. Central differences with relative steps of 1e-6.
     """
     from .geometry import rot_to_quat
-    from .hotloop import control_step
+    from . import specialise
     from .plants.base import layout_for
     from scipy.linalg import expm
 
@@ -109,6 +109,7 @@ def closed_loop_jacobian(setup, t: float = 0.0, qpos=None, qvel=None, law=None) 
     n, nw = veh.dim, len(st.w)
     ref = setup.reference(t)
     C, I = law.packed
+    control_step = specialise.for_vehicle(specialise.HOTLOOP, law.vehicle).control_step
     A = acts.A
     Ainv = acts.commands(np.eye(len(acts.names)))
     inf = np.full(A.shape[1], np.inf)

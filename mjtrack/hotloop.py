@@ -4,6 +4,8 @@ Everything a step does between two ``mj_step`` calls runs here, in one
 compiled call that writes the actuator commands straight into the plant's
 buffer. The law itself stays in ``control/kernel.py``; this module only
 composes the layers (plant layout -> law -> actuator map), as the runner does.
+Like the kernel it is a template, specialised per vehicle (``mjtrack.specialise``):
+callers take ``control_step`` from ``specialise.for_vehicle(specialise.HOTLOOP, vehicle)``.
 
 Under saturation the applied u1 differs from alpha_1, and alpha-dot must be
 taken along the flow the vehicle actually follows, driven by the applied u1.
@@ -16,10 +18,8 @@ fixed point and nothing is iterated.
 
 from __future__ import annotations
 
-import numpy as np
-
 from ._jit import njit
-from .control import kernel
+from .control.kernel import law, law_along  # mjtrack: specialise
 from .linalg import mv
 from .plants.base import planar_read, spatial_read
 
@@ -51,7 +51,7 @@ def control_step(C, I, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
         p, R, v, w = spatial_read(qpos, qvel)
     else:
         raise ValueError("unknown layout")
-    u, info = kernel.law(C, I, ref, p, R, v, w)
+    u, info = law(C, I, ref, p, R, v, w)
     ctrl = mv(Ainv, u)
     if clip:
         ctrl, hit = _clip(Ainv, lo, hi, u)
@@ -61,7 +61,7 @@ def control_step(C, I, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
             if not hit or abs(applied[0] - u1_flow) <= SAT_TOL * max(1.0, abs(applied[0])):
                 break
             u1_flow = applied[0]
-            u, info = kernel.law_along(C, I, ref, p, R, v, w, u1_flow)
+            u, info = law_along(C, I, ref, p, R, v, w, u1_flow)
             ctrl, hit = _clip(Ainv, lo, hi, u)
             applied = mv(A, ctrl)
         u = applied

@@ -9,11 +9,10 @@ from typing import Callable
 
 import numpy as np
 
-from . import _signals
+from . import _signals, specialise
 from .control.law import LawOutput
 from .errors import RankError
 from .geometry import rot_to_euler
-from .hotloop import control_step
 from .logformat import log_columns
 from .plants.base import Plant, layout_for
 from .plants.mujoco import MujocoPlant
@@ -148,13 +147,13 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     -------
     Result
     """
-    veh = setup.vehicle
     model = setup.controller_model
     dim = model.dim
     law = setup.law
     if law is not None:
         error_at, health_at, rank_at, v3_at = (law.index(k) for k in ("error", "health", "rank", "V3"))
         C, I = law.packed
+        control_step = specialise.for_vehicle(specialise.HOTLOOP, law.vehicle).control_step
     acts = model.actuators
     lo, hi, clip = setup.command_limits()
 
@@ -185,7 +184,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     frames = []
     max_err = 0.0
     v3_0 = v3_peak = math.nan
-    blowup = None  # (t, V3, |det B| / |det B(0)|) when V3 first exceeded BLOWUP_FACTOR V3(0)
+    blowup = None  # (t, V3, |det B| / |det B(0)|, saturated) when V3 first exceeded BLOWUP_FACTOR V3(0)
     rank0 = math.nan
     t0 = time.perf_counter()
     k = 0
@@ -221,7 +220,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                 elif v3 > v3_peak:
                     v3_peak = v3
                     if blowup is None and v3 > BLOWUP_FACTOR * max(v3_0, 1e-12):
-                        blowup = (t, v3, info[rank_at] / rank0 if rank0 > 0 else math.nan)
+                        saturated = bool(clip and np.any((cmd <= lo) | (cmd >= hi)))
+                        blowup = (t, v3, info[rank_at] / rank0 if rank0 > 0 else math.nan, saturated)
                 if not info[rank_at] > law.rank_tol:  # cheap test first; the SVD decides
                     try:
                         law.check_rank(LawOutput(u, info, law).B)
@@ -272,11 +272,16 @@ NEAR_SINGULAR = 1e-2
 def _blowup_note(blowup, v3_0) -> str:
     if blowup is None:
         return ""
-    t, v3, rank = blowup
-    why = (f"B of eq. (3) was already near-singular then (|det B| at {rank:.2g} of its initial value), so "
-           "Assumption 2 failing along the trajectory drove it" if rank < NEAR_SINGULAR else
-           "with B still well-conditioned, which Theorem 1 rules out for the continuous law: the sampled loop "
-           "blew up (control period too long for these gains? see sampling_estimate in summary.json)")
+    t, v3, rank, saturated = blowup
+    if rank < NEAR_SINGULAR:
+        why = (f"B of eq. (3) was already near-singular then (|det B| at {rank:.2g} of its initial value), so "
+               "Assumption 2 failing along the trajectory drove it")
+    elif saturated:
+        why = ("with actuators at their limits (physics.actuator_limits), outside Theorem 1, which assumes the "
+               "law's inputs are delivered")
+    else:
+        why = ("with B still well-conditioned, which Theorem 1 rules out for the continuous law: the sampled loop "
+               "blew up (control period too long for these gains? see sampling_estimate in summary.json)")
     return f"; before that, at t = {t:.3f} s, V3 had grown from {v3_0:.3g} to {v3:.3g} (over {BLOWUP_FACTOR:g} x V3(0)) {why}"
 
 

@@ -50,11 +50,11 @@ _TYPES = {
 
 #: section -> key -> type; a section of None is a top-level key. "reference" is checked by its type.
 SCHEMA: dict[str | None, dict[str, str]] = {
-    None: {"name": _STR, "description": _STR, "vehicle": _STR, "duration": _NUM},
+    None: {"name": _STR, "description": _STR, "vehicle": _STR, "vehicle_type": _STR, "duration": _NUM},
     "physics": {"timestep": _NUM, "integrator": _STR, "actuator_limits": _BOOL, "added_mass": _STR},
     "environment": {"current": _LIST},
     "controller": {"type": _STR, "rate": _NUM, "ke": _NUM, "K_phi": _NUM_OR_LIST, "K_z2": _NUM_OR_LIST,
-                   "delta": _LIST, "z2_weight": _NUM, "h_form": _STR, "synthesis": _TABLE, "model": _TABLE,
+                   "delta": _LIST, "z2_weight": _NUM, "phi_weight": _NUM, "h_form": _STR, "synthesis": _TABLE, "model": _TABLE,
                    "commands": _LIST},
     "reference": {},
     "initial": {"position": _LIST, "yaw": _NUM, "euler": _LIST, "quaternion": _LIST, "velocity": _LIST,
@@ -300,6 +300,7 @@ def _gains(ctl: dict, veh) -> Gains:
         raise ConfigError("controller.delta", "is required for the aguiar-hespanha controller")
     delta = vector("controller.delta", ctl["delta"], n)
     c = positive("controller.z2_weight", ctl.get("z2_weight", 1.0))
+    b = positive("controller.phi_weight", ctl.get("phi_weight", 1.0))
     h_form = ctl.get("h_form", "section3")
     if h_form not in ("section3", "section5"):
         raise ConfigError("controller.h_form", f'expected "section3" or "section5", got {h_form!r}')
@@ -316,13 +317,14 @@ def _gains(ctl: dict, veh) -> Gains:
                 raise ConfigError(f"controller.synthesis.{k}", "is required")
         Ja = veh.J[np.ix_(veh.actuated, veh.actuated)]
         g = synthesize(positive("controller.synthesis.epsilon", syn["epsilon"]),
-                       positive("controller.synthesis.rate", syn["rate"]), delta, veh.M, Ja, c)
-        return Gains(g.ke, g.K_phi, g.K_z2, g.delta, g.z2_weight, h_form)
+                       positive("controller.synthesis.rate", syn["rate"]), delta, veh.M, Ja, c, b)
+        return Gains(g.ke, g.K_phi, g.K_z2, g.delta, g.z2_weight, h_form, b)
     for k in ("ke", "K_phi", "K_z2"):
         if k not in ctl:
             raise ConfigError(f"controller.{k}", "is required (or give [controller.synthesis])")
     return Gains(ke=positive("controller.ke", ctl["ke"]), K_phi=spd_matrix("controller.K_phi", ctl["K_phi"], n),
-                 K_z2=spd_matrix("controller.K_z2", ctl["K_z2"], m), delta=delta, z2_weight=c, h_form=h_form)
+                 K_z2=spd_matrix("controller.K_z2", ctl["K_z2"], m), delta=delta, z2_weight=c, h_form=h_form,
+                 phi_weight=b)
 
 
 def _initial(ini: dict, veh) -> tuple[np.ndarray, np.ndarray]:
@@ -359,7 +361,7 @@ def _initial(ini: dict, veh) -> tuple[np.ndarray, np.ndarray]:
 def build(raw: dict) -> Setup:
     """Compile the vehicle and check everything that depends on it (pass 2)."""
     raw = copy.deepcopy(raw)
-    veh = vehicles.load(raw["vehicle"])
+    veh = vehicles.load(raw["vehicle"], raw.get("vehicle_type"))
     duration = positive("duration", raw["duration"])
     phys = raw.get("physics", {})
     dt = positive("physics.timestep", phys.get("timestep", float(veh.mjmodel.opt.timestep)))
@@ -376,7 +378,7 @@ def build(raw: dict) -> Setup:
             raise ConfigError(f"controller.{extra[0]}", "applies to the open-loop controller only")
         gains = _gains(ctl, model)
     else:
-        extra = sorted(set(ctl) & {"ke", "K_phi", "K_z2", "delta", "z2_weight", "h_form", "synthesis", "model"})
+        extra = sorted(set(ctl) & {"ke", "K_phi", "K_z2", "delta", "z2_weight", "phi_weight", "h_form", "synthesis", "model"})
         if extra:
             raise ConfigError(f"controller.{extra[0]}", "applies to the aguiar-hespanha controller only")
         if "commands" not in ctl:

@@ -1,21 +1,25 @@
-"""The layers: the law, the runner, the plants and the outputs name no vehicle; the vehicles never import the law."""
+"""The layers: the law, the runner, the plants and the outputs name no vehicle; the vehicles never
+import the law; each vehicle's law is compiled from its own forces, with no switch over vehicles."""
 
 import ast
-from pathlib import Path
+import subprocess
+import sys
 
+import numpy as np
 import pytest
+from numpy.testing import assert_array_equal
 
-from mjtrack import vehicles
-from mjtrack.vehicles.dynamics import KINDS
+from mjtrack import specialise, vehicles
 
 from conftest import ROOT
 
 PKG = ROOT / "mjtrack"
-GENERIC = [*sorted((PKG / "control").glob("*.py")), PKG / "runner.py", PKG / "hotloop.py",
-           *sorted((PKG / "plants").glob("*.py")), *sorted((PKG / "outputs").glob("*.py"))]
-NAMES = sorted(set(vehicles.VEHICLES) | set(KINDS))
-VEHICLE_MODULES = sorted(p.stem for p in (PKG / "vehicles").glob("*.py") if p.stem not in ("__init__", "base",
-                                                                                          "dynamics"))
+GENERIC = [*sorted((PKG / "control").glob("*.py")), PKG / "runner.py", PKG / "hotloop.py", PKG / "specialise.py",
+           *sorted((PKG / "plants").glob("*.py")), *sorted((PKG / "outputs").glob("*.py")),
+           *(PKG / "vehicles" / f for f in ("base.py", "dynamics.py", "equations.py", "slot.py"))]
+VEHICLE_MODULES = sorted(p.stem for p in (PKG / "vehicles").glob("*.py")
+                         if p.stem not in ("__init__", "base", "dynamics", "equations", "slot"))
+NAMES = sorted(set(vehicles.VEHICLES) | set(VEHICLE_MODULES))
 
 
 def _docstrings(tree) -> set[int]:
@@ -65,3 +69,61 @@ def test_the_vehicles_never_import_the_law_the_runner_or_the_plants(path):
            if m.lstrip(".").split(".")[0] in ("control", "runner", "hotloop", "plants", "outputs", "scenario")
            or m.startswith("mjtrack.control")]
     assert not bad, f"{path.name} imports {bad}"
+
+
+def test_a_template_binds_to_one_vehicle_and_no_other():
+    hover = specialise.specialise(specialise.HOTLOOP, "mjtrack.vehicles.hovercraft")
+    auv = specialise.specialise(specialise.HOTLOOP, "mjtrack.vehicles.auv")
+    assert hover is not auv and hover is specialise.specialise(specialise.HOTLOOP, "mjtrack.vehicles.hovercraft")
+    kernel = sys.modules[specialise.specialised_name(specialise.KERNEL, "mjtrack.vehicles.hovercraft")]
+    assert kernel.forces_v is vehicles.hovercraft.forces_v and kernel.damping is vehicles.hovercraft.damping
+    text = open(kernel.__file__).read()
+    assert "mjtrack.vehicles.slot" not in text and "auv" not in text
+    # The kernel's (2a)-(2b) are the hovercraft's specialised copy, not the unbound template.
+    assert kernel.v_dot is sys.modules[specialise.specialised_name(specialise.EQUATIONS,
+                                                                   "mjtrack.vehicles.hovercraft")].v_dot
+
+
+def test_the_unspecialised_template_says_what_to_do():
+    from mjtrack.vehicles import equations
+
+    with pytest.raises(RuntimeError, match="for_vehicle"):
+        equations.forces_v(None, None, None)
+
+
+def test_a_forces_module_without_the_four_functions_is_refused():
+    with pytest.raises(ImportError, match="lacks forces_v, forces_w, damping, angular_damping"):
+        specialise.specialise(specialise.KERNEL, "mjtrack.geometry")
+
+
+def test_a_vehicles_specialised_law_is_cached_across_processes(tmp_path):
+    # numba never caches a closure over a compiled function (its cache key pickles the cells, which
+    # differ per process); the specialised law is a real module, so a second process loads it.
+    code = ("from mjtrack import specialise, vehicles; import numpy as np; "
+            "m = vehicles.load('hovercraft').model; "
+            "e = specialise.for_vehicle(specialise.EQUATIONS, m); "
+            "e.v_dot(m.prm, m.M, m.inverse('M'), m.g1, np.ones(2), np.ones(1), np.eye(2), 1.0); "
+            "print(sum(e.v_dot.stats.cache_hits.values()), sum(e.v_dot.stats.cache_misses.values()))")
+    env = {"XDG_CACHE_HOME": str(tmp_path), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
+    first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    second = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert first.stdout.split() == ["0", "1"] and second.stdout.split() == ["1", "0"], (first, second)
+    generated = list(tmp_path.rglob("specialised/*.py"))
+    assert {p.name for p in generated} == {"mjtrack.vehicles.equations__mjtrack_vehicles_hovercraft.py"}
+
+
+def test_pack_and_unpack_agree_on_every_field():
+    from mjtrack.control import kernel
+
+    rng = np.random.default_rng(0)
+    n, nw, na, m2 = 3, 3, 2, 2
+    shapes = {"prm": (7,), "M": (n, n), "Minv": (n, n), "keMinv": (n, n), "Ce": (n, n), "MKphi": (n, n),
+              "Smd": (n, nw), "delta": (n,), "ke": (), "g1": (n,), "J": (nw, nw), "Jinv": (nw, nw), "Ja": (na, na),
+              "Jainv": (na, na), "b": (), "c": (), "Kz2": (na, na), "Pinv": (m2, na), "rank_tol": ()}
+    fields = {k: rng.standard_normal(s) if s else float(rng.standard_normal()) for k, s in shapes.items()}
+    fields.update(act=np.array([1, 2]), unact=np.array([0]), gamma_kin=True, split=False)
+    out = dict(zip(kernel.FIELDS, specialise.specialise(specialise.KERNEL, "mjtrack.vehicles.auv")
+                   .unpack(*kernel.pack(fields))))
+    assert set(out) == set(kernel.FIELDS) == set(fields)
+    for k in kernel.FIELDS:
+        assert_array_equal(np.asarray(out[k]), np.asarray(fields[k]), err_msg=k)

@@ -20,7 +20,8 @@ from mjtrack.plants.ode import OdePlant
 from conftest import build, simulate
 
 #: (scenario, overrides, sample times, h): the paper's Example 1 in Section 5.1's form (as printed) and
-#: in Section 3's, and the AUV with roll unactuated and the z2 weight, in both forms, sampled through
+#: in Section 3's, the AUV with roll unactuated and the z2 weight, and the quadrotor (the wide B and
+#: the phi weight), in both forms, sampled through
 #: the transient and at steady state. h is the step of a five-point central difference (truncation
 #: ~h^4 |x^(5)| / 30): 1e-4 for the hovercraft; the AUV's larger signals (u1 ~ 1e3 N, so integration
 #: round-off / h grows as h shrinks) want 1e-3, where the truncation is still ~1e-10 relative.
@@ -31,6 +32,10 @@ CASES = {
     "hovercraft-s3": ("hovercraft_unicycle_section3", ("duration=12", "output.log_rate=10"), _T, 1e-4),
     "auv-s5": ("auv_helix", ("duration=30", "output.log_rate=10"), _TA, 1e-3),
     "auv-s3": ("auv_helix", ("duration=30", "output.log_rate=10", 'controller.h_form="section3"'), _TA, 1e-3),
+    # The wide B (3 x 4, minimum-norm alpha), the phi weight b and all three angular axes actuated.
+    "quadrotor-s3": ("quadrotor_figure8", ("duration=12", "output.log_rate=10"), _T, 1e-4),
+    "quadrotor-s5": ("quadrotor_figure8", ("duration=12", "output.log_rate=10", 'controller.h_form="section5"'), _T,
+                     1e-4),
 }
 
 
@@ -95,32 +100,32 @@ def _errors(gains, M, ref, s):
 
 
 def _V3(setup, law, s):
-    """(9) with the z2 weight c: 1/2 e'e + 1/2 phi' M^2 phi + c/2 z2' J_a z2, z2 = w_act - alpha_w."""
+    """(9) with the weights b, c: 1/2 e'e + b/2 phi' M^2 phi + c/2 z2' J_a z2, z2 = w_act - alpha_w."""
     veh, g = setup.vehicle.model, law.gains
     ref = setup.reference(s.t)
     e, _, phi = _errors(g, veh.M, ref, s)
     act = list(veh.actuated)
     z2 = s.w[act] - law.alpha(ref, s.p, s.R, s.v, s.w)[1:]
     Mphi = veh.M @ phi
-    return 0.5 * (e @ e + Mphi @ Mphi + g.z2_weight * z2 @ veh.J[np.ix_(act, act)] @ z2)
+    return 0.5 * (e @ e + g.phi_weight * Mphi @ Mphi + g.z2_weight * z2 @ veh.J[np.ix_(act, act)] @ z2)
 
 
 def _extra_damping(veh, g, phi, s, z2, form):
-    """What each form adds to -V3' beyond (11): nothing in Section 3's; phi' M D(v) phi + c z2' D_w z2 in
+    """What each form adds to -V3' beyond (11): nothing in Section 3's; b phi' M D(v) phi + c z2' D_w z2 in
     Section 5's (-D(v) phi kept out of h, -D_w z2 out of u2), with D and D_w the vehicle model's own."""
     if form == "section3":
         return 0.0
     act = list(veh.actuated)
     Dw = veh.angular_damping(veh.prm, s.v, s.w)[np.ix_(act, act)]
-    return phi @ veh.M @ veh.damping(veh.prm, s.v) @ phi + g.z2_weight * z2 @ Dw @ z2
+    return g.phi_weight * phi @ veh.M @ veh.damping(veh.prm, s.v) @ phi + g.z2_weight * z2 @ Dw @ z2
 
 
 def _V3_dot(setup, g, s, z2, form):
-    """(11) with the z2 weight c, written out: -k_e e'M^-1 e + e'delta - phi'K_phi phi - c z2'K_z2 z2,
+    """(11) with the weights b, c, written out: -k_e e'M^-1 e + e'delta - b phi'K_phi phi - c z2'K_z2 z2,
     less the form's extra damping."""
     veh = setup.vehicle.model
     e, _, phi = _errors(g, veh.M, setup.reference(s.t), s)
-    eleven = -g.ke * e @ np.linalg.solve(veh.M, e) + e @ g.delta - phi @ g.K_phi @ phi \
+    eleven = -g.ke * e @ np.linalg.solve(veh.M, e) + e @ g.delta - g.phi_weight * phi @ g.K_phi @ phi \
         - g.z2_weight * z2 @ g.K_z2 @ z2
     return eleven - _extra_damping(veh, g, phi, s, z2, form)
 
@@ -169,11 +174,13 @@ def test_V3_derivative_is_eq_11_with_each_forms_damping(trajectory):
     assert distinguished >= 3, "the two forms' V3' should differ along the trajectory"
 
 
-def test_V3_identity_holds_for_any_z2_weight(hover_trajectory):
-    # N5: K_z2 keeps its meaning (J_a z2' = -(1/c) B_b' M phi - K_z2 z2) and (11) has -c z2'K_z2 z2.
+@pytest.mark.parametrize("b, c", [(1.0, 7.5), (40.0, 1.0), (0.02, 300.0)])
+def test_V3_identity_holds_for_any_weights(hover_trajectory, b, c):
+    # N5, N11: J_a z2' = -(b/c) B_b' M phi - K_z2 z2, M phi' has -(1/b) M^-1 e, and (11) has
+    # -b phi'K_phi phi - c z2'K_z2 z2, for every b, c > 0.
     setup, states, H = hover_trajectory
     g = setup.gains
-    law = AguiarHespanha(setup.vehicle.model, Gains(g.ke, g.K_phi, g.K_z2, g.delta, z2_weight=7.5))
+    law = AguiarHespanha(setup.vehicle.model, Gains(g.ke, g.K_phi, g.K_z2, g.delta, z2_weight=c, phi_weight=b))
     for t, qpos, qvel in states[:3]:
         st, out, around = _neighbours(setup, law, t, qpos, qvel, H)
         fd = _ddt(lambda s: _V3(setup, law, s), around, H)
@@ -225,7 +232,7 @@ def test_u1_and_u2_are_the_printed_formulas_at_random_states(case):
     scenario_name, overrides, _, _ = CASES[case]
     setup = build(scenario_name, *overrides)
     veh, g, law = setup.vehicle.model, setup.gains, setup.law
-    M, Minv, J, c = veh.M, np.linalg.inv(veh.M), veh.J, g.z2_weight
+    M, Minv, J, b, c = veh.M, np.linalg.inv(veh.M), veh.J, g.phi_weight, g.z2_weight
     n, act = veh.dim, list(veh.actuated)
     unact = [i for i in range(veh.nw) if i not in act]
     rng = np.random.default_rng(11)
@@ -246,7 +253,9 @@ def test_u1_and_u2_are_the_printed_formulas_at_random_states(case):
                 assert_allclose(h + dv * phi, h_printed, rtol=1e-12, atol=1e-12)
             h = h + veh.damping(veh.prm, v) @ phi
         B = np.column_stack((veh.g1, Bw[:, act]))
-        alpha = np.linalg.solve(B, -h - Minv @ e - Minv @ g.K_phi @ phi)
+        rhs = -h - Minv @ e / b - Minv @ g.K_phi @ phi
+        # Square B: the inverse; wide B (a quadrotor's 3 x 4): the minimum-norm B'(B B')^-1 (Section 3).
+        alpha = np.linalg.solve(B, rhs) if B.shape[0] == B.shape[1] else B.T @ np.linalg.solve(B @ B.T, rhs)
         assert_allclose(out.u1, alpha[0], rtol=1e-9, err_msg=f"{case} u1, sample {k}")  # (8)
         z2 = w[act] - alpha[1:]
         Bb = B[:, 1:]
@@ -258,8 +267,8 @@ def test_u1_and_u2_are_the_printed_formulas_at_random_states(case):
             z2w[act] = z2
             drift = drift + veh.angular_damping(veh.prm, v, w) @ z2w
         Ja = J[np.ix_(act, act)]
-        # (10) solved for u2: J_a z2' = -(1/c) B_b' M phi - K_z2 z2 on the actuated axes.
-        want = out.alpha_dot[1:] - np.linalg.solve(Ja, Bb.T @ M @ phi / c + g.K_z2 @ z2) \
+        # (10) solved for u2: J_a z2' = -(b/c) B_b' M phi - K_z2 z2 on the actuated axes.
+        want = out.alpha_dot[1:] - np.linalg.solve(Ja, Bb.T @ M @ phi * (b / c) + g.K_z2 @ z2) \
             - np.linalg.solve(J, drift)[act]
         u2 = np.linalg.solve(np.linalg.solve(J, veh.G2)[act], want)
         assert_allclose(out.u2, u2, rtol=1e-9, atol=1e-9 * np.abs(u2).max(), err_msg=f"{case} u2, sample {k}")
@@ -332,16 +341,16 @@ def test_u2_must_not_drive_an_unactuated_axis():
         AguiarHespanha(veh, build("auv_helix").gains)
 
 
-def test_an_unregistered_vehicle_model_is_a_config_error():
-    import copy
-
+def test_a_vehicle_model_without_compiled_forces_is_a_config_error():
     from mjtrack.errors import ConfigError
 
     setup = build("hovercraft_unicycle")
-    veh = copy.copy(setup.vehicle.model)
-    veh.name = "zeppelin"
-    with pytest.raises(ConfigError, match="zeppelin"):
-        AguiarHespanha(veh, setup.gains)
+    veh = setup.vehicle.model
+    zeppelin = type("Zeppelin", (type(veh),), {"name": "zeppelin", "forces_module": "mjtrack.geometry"})
+    bad = zeppelin.__new__(zeppelin)
+    bad.__dict__.update(veh.__dict__)
+    with pytest.raises(ConfigError, match="zeppelin.*lacks forces_v"):
+        AguiarHespanha(bad, setup.gains)
 
 
 def test_compiled_law_matches_the_same_source_run_as_python(hover_trajectory):
@@ -381,7 +390,7 @@ def test_V3_under_saturation_follows_the_applied_input():
     #   V3' = (11) - extra damping + phi' M g1 (u1_applied - u1) + c z2' J_a (J^-1 G2 (u2_applied - u2))_a,
     # which is (11) itself wherever the fans are inside their limits. Along the saturated transient of
     # hovercraft_unicycle_saturated (both fans at +-4.5 N for t < 0.11 s).
-    from mjtrack.hotloop import control_step
+    from mjtrack import specialise
 
     overrides = ("duration=3", "output.log_rate=1000")
     setup = build("hovercraft_unicycle_saturated", *overrides)
@@ -404,6 +413,7 @@ def test_V3_under_saturation_follows_the_applied_input():
         st = PlanarLayout.from_generalized(t, qpos, qvel)
         ref = setup.reference(t)
         ctrl = np.zeros(2)
+        control_step = specialise.for_vehicle(specialise.HOTLOOP, law.vehicle).control_step
         applied, info = control_step(C, I, 0, acts.A, Ainv, lo, hi, True, ref, qpos, qvel, ctrl, np.zeros(2))
         commanded = law(ref, st.p, st.R, st.v, st.w, u1_flow=applied[0])  # the law at the same fixed point
         assert_allclose(info, commanded.info, rtol=1e-12, atol=1e-300)

@@ -48,7 +48,7 @@ def test_parameters_follow_the_compiled_mjcf(tmp_path):
 
 
 @pytest.mark.parametrize("edit, message", [
-    (('<text name="mjtrack.vehicle" data="hovercraft"/>', ""), "lacks"),
+    (('<text name="mjtrack.vehicle" data="hovercraft"/>', ""), "declares no mjtrack.vehicle: name its type"),
     (('data="hovercraft"', 'data="zeppelin"'), "zeppelin"),
     (('<site name="fan_s" pos="-0.1 -0.123 0"/>', '<site name="fan_s" pos="-0.1 -0.123 0" euler="0 0 0.3"/>'), "outside span"),
 ])

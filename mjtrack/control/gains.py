@@ -26,6 +26,8 @@ class Gains:
         The constant of Assumption 2 (m/s, the units of z1).
     z2_weight : float
         c > 0 in V3 = V2 + c/2 z2' J z2 (c = 1 is the paper's (9)).
+    phi_weight : float
+        b > 0 in V2 = 1/2 e'e + b/2 phi' M^2 phi (b = 1 is the paper's (9); paper-notes N11).
     h_form : {"section3", "section5"}
         Section 3 puts all of f_v1 in h; Section 5 keeps -D(v) phi out of h, where it adds
         -phi' M D(v) phi to V3' (paper-notes H2).
@@ -37,6 +39,7 @@ class Gains:
     delta: np.ndarray
     z2_weight: float = 1.0
     h_form: str = "section3"
+    phi_weight: float = 1.0
 
     def check_dims(self, n: int, m: int) -> None:
         """Raise ConfigError unless the shapes fit an n-D vehicle with m actuated angular axes."""
@@ -89,12 +92,13 @@ def vector(key: str, value, n: int) -> np.ndarray:
 
 
 def synthesize(epsilon: float, rate: float, delta: np.ndarray, M: np.ndarray, Ja: np.ndarray,
-               z2_weight: float = 1.0) -> Gains:
+               z2_weight: float = 1.0, phi_weight: float = 1.0) -> Gains:
     """Gains that certify ||p - p_d|| <= exp(-rate t) c0 + epsilon, as in the proof of Theorem 1(ii).
 
     gamma = |delta|^2 / (epsilon^2 rate); k_e is the smallest value with
     k_e M^-1 - gamma/2 I >= rate/2 I; K_phi = rate/2 M^2; K_z2 = rate/2 J_a. With V3 weighting
-    z2 by c, (11) has -c z2'K_z2 z2, so (14) holds for every c (paper-notes N5).
+    phi by b and z2 by c, (11) has -b phi'K_phi phi - c z2'K_z2 z2, so (14) holds for every b
+    and c (paper-notes N5, N11).
 
     Parameters
     ----------
@@ -104,8 +108,8 @@ def synthesize(epsilon: float, rate: float, delta: np.ndarray, M: np.ndarray, Ja
         Target exponential rate lambda of V3 (1/s).
     delta, M, Ja : ndarray
         Assumption 2's delta, the mass matrix and the actuated block of J.
-    z2_weight : float
-        The weight c of z2 in V3.
+    z2_weight, phi_weight : float
+        The weights c of z2 and b of phi in V3.
     """
     nd = float(np.linalg.norm(delta))
     if nd == 0.0:
@@ -113,4 +117,4 @@ def synthesize(epsilon: float, rate: float, delta: np.ndarray, M: np.ndarray, Ja
     gamma = nd**2 / (epsilon**2 * rate)
     ke = (rate + gamma) / 2.0 * float(np.linalg.eigvalsh(M).max())
     return Gains(ke=ke, K_phi=rate / 2.0 * M @ M, K_z2=rate / 2.0 * Ja, delta=np.asarray(delta, float),
-                 z2_weight=z2_weight)
+                 z2_weight=z2_weight, phi_weight=phi_weight)

@@ -3,9 +3,14 @@
 Everything here is numba-compiled and cached on disk (``mjtrack._jit``). One
 evaluation computes e, z1, phi, B and alpha, then alpha-dot by a complex step
 along the model's flow, then u1 (8) and u2 (10). The vehicle's forces, and the
-class's equations of motion (2a)-(2b), belong to the vehicle layer
-(``mjtrack.vehicles.dynamics``): the law imports them, and the vehicles never
-import the law.
+class's equations of motion (2a)-(2b), belong to the vehicle layer: the law
+imports them, and the vehicles never import the law.
+
+This module is a template (``mjtrack.specialise``): the imports marked
+``# mjtrack: specialise`` are bound to one vehicle's forces, so each vehicle gets
+its own compiled law with its forces inlined, and no switch over vehicles exists.
+``law.AguiarHespanha`` holds the specialised copy; ``pack`` and ``TAIL`` are
+plain Python and the same in every copy.
 """
 
 from __future__ import annotations
@@ -15,29 +20,30 @@ import numpy as np
 from .._jit import njit
 from ..geometry import omega_hat, skew
 from ..linalg import det_small, mm, mtv, mv, solve_small
-from ..vehicles.dynamics import torque_drift, v_dot, vehicle_angular_damping, vehicle_damping, vehicle_forces
+from ..vehicles.equations import torque_drift, v_dot  # mjtrack: specialise
+from ..vehicles.slot import angular_damping, damping, forces_v  # mjtrack: specialise
 
 #: Complex-step size: only the first-order term is used, so any tiny h is exact to round-off.
 H = 1e-30
 
 
 @njit
-def _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split, ref, p, R, v, w):
+def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split, ref, p, R, v, w):
     """e, z1, phi, B and alpha at one state (Steps 1-3); real or complex."""
     e = mtv(R, p - ref[0])
     a = mtv(R, ref[1])
     z1 = v - a + mv(keMinv, e)
     phi = z1 - delta
-    fv1, fv2, _ = vehicle_forces(kind, prm, v, w, R)
+    fv1, fv2 = forces_v(prm, v, R)
     Bw = Smd + fv2
     if gamma_kin:  # S(M a) - M S(a), zero whenever M is a multiple of I
         Bw = Bw + skew(mv(M, a)) - mm(M, skew(a))
-    # -h - M^-1 e - M^-1 K_phi phi, with h = f_v1 - M R'p_d'' + k_e z1 - k_e^2 M^-1 e (N1).
+    # -h - (1/b) M^-1 e - M^-1 K_phi phi, with h = f_v1 - M R'p_d'' + k_e z1 - k_e^2 M^-1 e (N1, N11).
     rhs = mv(M, mtv(R, ref[2])) - fv1 - ke * z1 + mv(Ce, e) - mv(MKphi, phi)
     for j in unact:  # unactuated angular rates stay states: their column of B moves into h
         rhs = rhs - Bw[:, j] * w[j]
     if split:  # Section 5's h keeps -D(v) phi out of h: it stays in V2' as -phi' M D phi (paper-notes H2)
-        rhs = rhs - mv(vehicle_damping(kind, prm, v), phi)
+        rhs = rhs - mv(damping(prm, v), phi)
     n, na = M.shape[0], act.shape[0]
     B = np.full((n, 1 + na), Bw[0, 0] * 0.0)
     B[:, 0] = g1
@@ -53,23 +59,34 @@ def _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamm
     return e, z1, phi, B, alpha, d
 
 
-def pack(kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
-         J, Jinv, Ja, Jainv, c, Kz2, Pinv, rank_tol):
-    """The law's constants as one float and one int array: numba's dispatch costs ~0.15 us per
-    argument, so two arrays beat nineteen. ``unpack`` is the inverse, inside compiled code."""
-    ints = np.array([kind, M.shape[0], J.shape[0], act.shape[0], Pinv.shape[0], int(gamma_kin), unact.shape[0],
-                     prm.shape[0], int(split), *act, *unact], dtype=np.int64)
-    floats = np.concatenate([np.ravel(x).astype(float) for x in
-                             (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, g1, [ke], J, Jinv, Ja, Jainv, Kz2, [c],
-                              Pinv, [rank_tol])])
+#: The law's constants by name, in the order ``unpack`` returns them.
+FIELDS = ("prm", "M", "Minv", "keMinv", "Ce", "MKphi", "Smd", "delta", "ke", "g1", "act", "unact", "gamma_kin",
+          "split", "J", "Jinv", "Ja", "Jainv", "b", "c", "Kz2", "Pinv", "rank_tol")
+_FLOATS = ("prm", "M", "Minv", "keMinv", "Ce", "MKphi", "Smd", "delta", "g1", "ke", "J", "Jinv", "Ja", "Jainv", "Kz2",
+           "b", "c", "Pinv", "rank_tol")
+
+
+def pack(fields: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The law's constants (a dict over ``FIELDS``) as one float and one int array.
+
+    numba's dispatch costs ~0.15 us per argument, so two arrays beat twenty-three. ``unpack``
+    is the inverse inside compiled code; ``unpack(*pack(f))`` returns f's values in
+    ``FIELDS`` order (tests/test_law_identities.py checks the round trip).
+    """
+    if set(fields) != set(FIELDS):
+        raise ValueError(f"pack needs exactly {FIELDS}")
+    f = fields
+    ints = np.array([f["M"].shape[0], f["J"].shape[0], f["act"].shape[0], f["Pinv"].shape[0], int(f["gamma_kin"]),
+                     f["unact"].shape[0], f["prm"].shape[0], int(f["split"]), *f["act"], *f["unact"]], dtype=np.int64)
+    floats = np.concatenate([np.ravel(f[k]).astype(float) for k in _FLOATS])
     return floats, ints
 
 
 @njit
 def unpack(C, I):
-    kind, n, nw, na, m2, gamma_kin, nu, np_ = I[0], I[1], I[2], I[3], I[4], I[5] != 0, I[6], I[7]
-    split = I[8] != 0
-    act, unact = I[9: 9 + na], I[9 + na: 9 + na + nu]
+    n, nw, na, m2, gamma_kin, nu, np_ = I[0], I[1], I[2], I[3], I[4] != 0, I[5], I[6]
+    split = I[7] != 0
+    act, unact = I[8: 8 + na], I[8 + na: 8 + na + nu]
     k = 0
     prm = C[k: k + np_]
     k += np_
@@ -92,12 +109,12 @@ def unpack(C, I):
     Jainv = C[k + na * na: k + 2 * na * na].reshape((na, na))
     Kz2 = C[k + 2 * na * na: k + 3 * na * na].reshape((na, na))
     k += 3 * na * na
-    c = C[k]
-    k += 1
+    b, c = C[k], C[k + 1]
+    k += 2
     Pinv = C[k: k + m2 * na].reshape((m2, na))
     rank_tol = C[k + m2 * na]
-    return (kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
-            J, Jinv, Ja, Jainv, c, Kz2, Pinv, rank_tol)
+    return (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
+            J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol)
 
 
 #: Entries after the packed internals in ``info``.
@@ -118,8 +135,8 @@ def law(C, I, ref, p, R, v, w):
         e, z1, phi (n each), z2 (n_a), alpha, alpha-dot (1 + n_a each), B row-major, then
         ``rank`` = |det B| / max(1, max |B_ij|)^(1 + n_a) (B B' when B is wide), ``error`` = |e|
         = |p - p_d|, ``health``, a sum that is finite iff u and e are, ``extra_damping``, what
-        Section 5's form adds to -V3' beyond (11): phi' M D(v) phi + c z2' D_w,a z2 (0 in
-        Section 3's form), and ``V3`` of (9) with the z2 weight c.
+        Section 5's form adds to -V3' beyond (11): b phi' M D(v) phi + c z2' D_w,a z2 (0 in
+        Section 3's form), and ``V3`` of (9) with the phi weight b and the z2 weight c.
     """
     return law_along(C, I, ref, p, R, v, w, np.nan)
 
@@ -127,9 +144,9 @@ def law(C, I, ref, p, R, v, w):
 @njit
 def law_along(C, I, ref, p, R, v, w, u1_flow):
     """``law`` with alpha-dot along the flow driven by ``u1_flow`` (NaN: by alpha_1 itself)."""
-    (kind, prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
-     J, Jinv, Ja, Jainv, c, Kz2, Pinv, rank_tol) = unpack(C, I)
-    e, z1, phi, B, alpha, d = _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
+    (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
+     J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol) = unpack(C, I)
+    e, z1, phi, B, alpha, d = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
                                      gamma_kin, split, ref, p, R, v, w)
     u1 = alpha[0]  # (8)
     u1f = u1 if np.isnan(u1_flow) else u1_flow  # the u1 driving the flow that alpha-dot follows
@@ -139,12 +156,12 @@ def law_along(C, I, ref, p, R, v, w, u1_flow):
     hi = 1j * H
     w_c = w + 0j
     if unact.shape[0] > 0:
-        wdot = mv(Jinv, torque_drift(kind, prm, M, J, v, w, R))  # u2 does not reach w_unact (checked)
+        wdot = mv(Jinv, torque_drift(prm, M, J, v, w, R))  # u2 does not reach w_unact (checked)
         for j in unact:
             w_c[j] += hi * wdot[j]
-    _, _, _, _, alpha_c, _ = _alpha(kind, prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
+    _, _, _, _, alpha_c, _ = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
                                     split, ref[:3] + hi * ref[1:4], p + hi * mv(R, v), R + hi * mm(R, omega_hat(w)),
-                                    v + hi * v_dot(kind, prm, M, Minv, g1, v, w, R, u1f), w_c)
+                                    v + hi * v_dot(prm, M, Minv, g1, v, w, R, u1f), w_c)
     alpha_dot = alpha_c.imag / H
 
     na = act.shape[0]
@@ -152,17 +169,17 @@ def law_along(C, I, ref, p, R, v, w, u1_flow):
     for i in range(na):
         z2[i] = w[act[i]] - alpha[1 + i]
     Mphi = mv(M, phi)
-    # (10) on the actuated rows: J_a z2' = -(1/c) Bb' M phi - K_z2 z2 (N5), plus what (10) cancels.
-    wdot_act = alpha_dot[1:] - mv(Jainv, mtv(B[:, 1:].copy(), Mphi) / c + mv(Kz2, z2))
-    drift_torque = torque_drift(kind, prm, M, J, v, w, R)
+    # (10) on the actuated rows: J_a z2' = -(b/c) Bb' M phi - K_z2 z2 (N5, N11), plus what (10) cancels.
+    wdot_act = alpha_dot[1:] - mv(Jainv, mtv(B[:, 1:].copy(), Mphi) * (b / c) + mv(Kz2, z2))
+    drift_torque = torque_drift(prm, M, J, v, w, R)
     extra = 0.0
     if split:  # Section 5's u2 cancels f_w but for -D_w z2, which stays as damping (paper-notes H2, A10)
-        Dw = vehicle_angular_damping(kind, prm, v, w)
+        Dw = angular_damping(prm, v, w)
         z2w = np.zeros(w.shape[0])
         for i in range(na):
             z2w[act[i]] = z2[i]
         drift_torque = drift_torque + mv(Dw, z2w)
-        extra = Mphi @ mv(vehicle_damping(kind, prm, v), phi) + c * (z2w @ mv(Dw, z2w))
+        extra = b * (Mphi @ mv(damping(prm, v), phi)) + c * (z2w @ mv(Dw, z2w))
     drift = mv(Jinv, drift_torque)
     for i in range(na):
         wdot_act[i] -= drift[act[i]]
@@ -183,5 +200,5 @@ def law_along(C, I, ref, p, R, v, w, u1_flow):
     info[k + 1] = np.sqrt(e @ e)
     info[k + 2] = u.sum() + info[k + 1]
     info[k + 3] = extra
-    info[k + 4] = 0.5 * (e @ e + Mphi @ Mphi + c * (z2 @ mv(Ja, z2)))
+    info[k + 4] = 0.5 * (e @ e + b * (Mphi @ Mphi) + c * (z2 @ mv(Ja, z2)))
     return u, info

@@ -12,18 +12,19 @@ Notation (equation numbers are the paper's):
     h      = f_v1 - M R' p_d'' + k_e z1 - k_e^2 M^-1 e (+ unactuated terms)
              (printed with p_d'; the derivation gives p_d'', paper-notes N1)
     mu     = [u1, w_act]                         virtual control (7)
-    alpha  = B^+ (-h - M^-1 e - M^-1 K_phi phi)  desired mu (Step 3); u1 = alpha_1 (8)
+    alpha  = B^+ (-h - (1/b) M^-1 e - M^-1 K_phi phi)   desired mu (Step 3); u1 = alpha_1 (8)
+             (B^+ = B'(B B')^-1 when B is wide, as for a quadrotor)
     z2     = w_act - alpha_w                     angular-velocity error (Step 4)
-    V3     = 1/2 e'e + 1/2 phi' M^2 phi + c/2 z2' J_a z2                     (9)
-    u2     = law (10), with its phi-term divided by the z2 weight c, so that
-             J_a z2' = -(1/c) B_b' M phi - K_z2 z2 for every c (paper-notes N5)
+    V3     = 1/2 e'e + b/2 phi' M^2 phi + c/2 z2' J_a z2                     (9)
+    u2     = law (10), with its phi-term scaled by b/c, so that
+             J_a z2' = -(b/c) B_b' M phi - K_z2 z2 for every b, c (paper-notes N5, N11)
 
-so that dV3/dt = -k_e e'M^-1 e + e'delta - phi'K_phi phi - c z2'K_z2 z2 (11)
-holds exactly along the model's trajectories, for every c > 0 (c = 1 is
-the paper's V3; paper-notes N5 and A7 explain why heavy vehicles want c > 1).
-With ``h_form = "section5"`` (Section 5's examples) -D(v) phi stays out of h
-and -D_w z2 out of u2, as damping; (11) gains -phi' M D(v) phi - c z2' D_w z2
-(paper-notes H2, A8, A10).
+so that dV3/dt = -k_e e'M^-1 e + e'delta - b phi'K_phi phi - c z2'K_z2 z2 (11)
+holds exactly along the model's trajectories, for every b, c > 0 (b = c = 1
+is the paper's V3; paper-notes N5, N11 and A7 explain why heavy vehicles want
+c > 1 and light ones b > 1). With ``h_form = "section5"`` (Section 5's examples)
+-D(v) phi stays out of h and -D_w z2 out of u2, as damping; (11) gains
+-b phi' M D(v) phi - c z2' D_w z2 (paper-notes H2, A8, A10).
 
 Angular axes outside ``vehicle.actuated`` (AUV roll) remain states: their
 column of S(M delta) + Gamma moves into h, as Section 5.2 does, and the
@@ -45,8 +46,8 @@ import numpy as np
 
 from ..errors import ConfigError, RankError
 from ..geometry import skew
+from .. import specialise
 from ..vehicles.base import VehicleModel
-from ..vehicles.dynamics import KINDS
 from . import kernel
 from .gains import Gains
 
@@ -95,18 +96,18 @@ class LawOutput:
 
     @property
     def V3(self) -> float:
-        """V3 = 1/2 e'e + 1/2 phi' M^2 phi + c/2 z2' J_a z2, eq. (9) with the z2 weight c."""
+        """V3 = 1/2 e'e + b/2 phi' M^2 phi + c/2 z2' J_a z2, eq. (9) with the weights b and c."""
         return self.law.V3(self.e, self.phi, self.z2)
 
     @property
     def V3_dot(self) -> float:
-        """dV3/dt = -k_e e'M^-1 e + e'delta - phi'K_phi phi - c z2'K_z2 z2, eq. (11) with the z2
-        weight c, less phi' M D(v) phi + c z2' D_w z2 in Section 5's form (h and u2)."""
+        """dV3/dt = -k_e e'M^-1 e + e'delta - b phi'K_phi phi - c z2'K_z2 z2, eq. (11) with the
+        weights b and c, less b phi' M D(v) phi + c z2' D_w z2 in Section 5's form (h and u2)."""
         return self.law.V3_dot(self.e, self.phi, self.z2) - self.extra_damping
 
     @property
     def extra_damping(self) -> float:
-        """What Section 5's form adds to -V3' beyond (11): phi' M D(v) phi + c z2' D_w z2 (0 in Section 3's)."""
+        """What Section 5's form adds to -V3' beyond (11): b phi' M D(v) phi + c z2' D_w z2 (0 in Section 3's)."""
         return float(self._part("extra_damping")[0])
 
     @property
@@ -147,25 +148,25 @@ class AguiarHespanha:
         if unact and np.abs(self.Jinv[unact] @ vehicle.G2).max() > 1e-12:
             raise ConfigError("vehicle", "u2 accelerates an unactuated axis; the law needs J^-1 G2 zero there")
         self.rank_tol = rank_tol
-        if vehicle.name not in KINDS:
-            raise ConfigError("vehicle", f"no compiled law for the vehicle model {vehicle.name!r} (known: "
-                                         f"{', '.join(KINDS)})")
-        kind = KINDS[vehicle.name]
+        try:  # the law compiled for this vehicle's own forces (mjtrack.specialise)
+            self.kernel = specialise.for_vehicle(specialise.KERNEL, vehicle)
+        except ImportError as exc:
+            raise ConfigError("vehicle", f"no compiled law for the vehicle model {vehicle.name!r}: {exc}") from None
         ke = gains.ke
         na = len(act)
         # Constant pieces, fused once. With z1 = v - a + k_e M^-1 e substituted,
-        # -h - M^-1 e - M^-1 K_phi phi = -f_v1 + M R'p_d'' - k_e z1 + (k_e^2 - 1) M^-1 e - M^-1 K_phi phi.
+        # -h - (1/b) M^-1 e - M^-1 K_phi phi = -f_v1 + M R'p_d'' - k_e z1 + (k_e^2 - 1/b) M^-1 e - M^-1 K_phi phi.
         self._Smd = skew(self.M @ gains.delta)
-        self._args = [
-            kind, vehicle.prm, self.M, self.Minv, ke * self.Minv,
-            (ke * ke - 1.0) * self.Minv, self.Minv @ gains.K_phi, self._Smd, gains.delta, float(ke),
-            vehicle.g1.astype(float), np.array(act, dtype=np.int64), np.array(unact, dtype=np.int64),
+        self._fields = dict(
+            prm=vehicle.prm, M=self.M, Minv=self.Minv, keMinv=ke * self.Minv, Ce=(ke * ke - 1.0 / gains.phi_weight) * self.Minv,
+            MKphi=self.Minv @ gains.K_phi, Smd=self._Smd, delta=gains.delta, ke=float(ke), g1=vehicle.g1.astype(float),
+            act=np.array(act, dtype=np.int64), unact=np.array(unact, dtype=np.int64),
             # S(M a) - M S(a) vanishes identically when M is a multiple of I.
-            not np.array_equal(self.M, self.M[0, 0] * np.eye(n)), gains.h_form == "section5",
-            self.J, self.Jinv, self.Ja, np.linalg.inv(self.Ja), float(gains.z2_weight), gains.K_z2, np.linalg.inv(P),
-            rank_tol,
-        ]
-        self._C, self._I = kernel.pack(*self._args)
+            gamma_kin=not np.array_equal(self.M, self.M[0, 0] * np.eye(n)), split=gains.h_form == "section5",
+            J=self.J, Jinv=self.Jinv, Ja=self.Ja, Jainv=np.linalg.inv(self.Ja), b=float(gains.phi_weight),
+            c=float(gains.z2_weight),
+            Kz2=gains.K_z2, Pinv=np.linalg.inv(P), rank_tol=rank_tol)
+        self._C, self._I = kernel.pack(self._fields)
         sizes = {"e": n, "z1": n, "phi": n, "z2": na, "alpha": 1 + na, "alpha_dot": 1 + na, "B": n * (1 + na),
                  **{name: 1 for name in kernel.TAIL}}
         self._slices, k = {}, 0
@@ -181,27 +182,27 @@ class AguiarHespanha:
         The printed sign is an erratum (docs/paper-notes.md, H1); this exists so the regression
         tests can show what it does. Returns self.
         """
-        self._args[7] = -self._Smd
-        self._C, self._I = kernel.pack(*self._args)
+        self._fields["Smd"] = -self._Smd
+        self._C, self._I = kernel.pack(self._fields)
         return self
 
     # --- Lyapunov function ---------------------------------------------------------------------
 
     def V3(self, e, phi, z2) -> float:
         Mphi = self.M @ phi
-        return float(0.5 * (e @ e + Mphi @ Mphi + self.gains.z2_weight * z2 @ self.Ja @ z2))
+        return float(0.5 * (e @ e + self.gains.phi_weight * Mphi @ Mphi + self.gains.z2_weight * z2 @ self.Ja @ z2))
 
     def V3_dot(self, e, phi, z2) -> float:
-        """(11) with the z2 weight c: -k_e e'M^-1 e + e'delta - phi'K_phi phi - c z2'K_z2 z2."""
+        """(11) with the weights b, c: -k_e e'M^-1 e + e'delta - b phi'K_phi phi - c z2'K_z2 z2."""
         g = self.gains
-        return float(-g.ke * e @ self.Minv @ e + e @ g.delta - phi @ g.K_phi @ phi
+        return float(-g.ke * e @ self.Minv @ e + e @ g.delta - g.phi_weight * phi @ g.K_phi @ phi
                      - g.z2_weight * z2 @ g.K_z2 @ z2)
 
     # --- evaluation ----------------------------------------------------------------------------
 
     @property
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
-        """(C, I): the law's constants as the compiled kernel takes them (``kernel.law(C, I, ...)``)."""
+        """(C, I): the law's constants as the compiled kernel takes them (``self.kernel.law(C, I, ...)``)."""
         return self._C, self._I
 
     def index(self, name: str) -> int:
@@ -236,7 +237,7 @@ class AguiarHespanha:
         RankError
             If B is singular here.
         """
-        u, info = kernel.law_along(self._C, self._I, ref, p, R, v, w, float(u1_flow))
+        u, info = self.kernel.law_along(self._C, self._I, ref, p, R, v, w, float(u1_flow))
         if not info[self._rank_at] > self.rank_tol:  # |det B| against the scale of B, before paying for an SVD
             self.check_rank(LawOutput(u, info, self).B)
         return u, info

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import ode
 
-from ..hotloop import control_step
+from .. import specialise
 from .ode import IntegratedPlant
 
 
@@ -50,6 +50,7 @@ class ContinuousPlant(IntegratedPlant):
         self.reference = setup.reference
         acts = setup.controller_model.actuators
         self._C, self._I = setup.law.packed
+        self._control_step = specialise.for_vehicle(specialise.HOTLOOP, setup.law.vehicle).control_step
         lo, hi, clip = setup.command_limits()
         self._acts = (acts.A, acts.commands(np.eye(len(acts.names))), lo, hi, clip)
         self._ctrl = np.zeros(len(acts.names))
@@ -63,7 +64,7 @@ class ContinuousPlant(IntegratedPlant):
         qpos, v, w = self._split(y)
         R = self.layout.rotation(qpos)
         A, Ainv, lo, hi, clip = self._acts
-        u, _ = control_step(self._C, self._I, self.layout.kind, A, Ainv, lo, hi, clip, self.reference(t), qpos,
+        u, _ = self._control_step(self._C, self._I, self.layout.kind, A, Ainv, lo, hi, clip, self.reference(t), qpos,
                             np.concatenate((R @ v, w)), self._ctrl, self._umax)
         return self._dynamics(y, u)
 

@@ -17,9 +17,10 @@ from ..errors import ConfigError
 from .auv import Auv
 from .base import VehicleModel
 from .hovercraft import Hovercraft
+from .quadrotor import Quadrotor
 
-#: Nominal-model classes by the name an MJCF declares.
-VEHICLES: dict[str, type[VehicleModel]] = {"hovercraft": Hovercraft, "auv": Auv}
+#: Nominal-model classes by the name an MJCF declares (or a scenario's ``vehicle_type``).
+VEHICLES: dict[str, type[VehicleModel]] = {"hovercraft": Hovercraft, "auv": Auv, "quadrotor": Quadrotor}
 
 def models_dir() -> Path:
     """The shipped MJCF files; override with MJTRACK_MODELS."""
@@ -55,23 +56,35 @@ def resolve(name_or_path: str) -> Path:
     return scene
 
 
-def declared_name(mjmodel: mujoco.MjModel) -> str:
-    """The nominal-model name the MJCF declares in its custom text ``mjtrack.vehicle``."""
+def declared_name(mjmodel: mujoco.MjModel) -> str | None:
+    """The nominal-model name the MJCF declares in its custom text ``mjtrack.vehicle``, if any."""
     tid = mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_TEXT, "mjtrack.vehicle")
     if tid < 0:
-        raise ConfigError("vehicle", 'the MJCF lacks <custom><text name="mjtrack.vehicle" data="..."/></custom>')
+        return None
     adr, size = mjmodel.text_adr[tid], mjmodel.text_size[tid]
     return bytes(mjmodel.text_data[adr: adr + size - 1]).decode()
 
 
-def load(name_or_path: str) -> LoadedVehicle:
-    """Compile a vehicle's MJCF and read its nominal model from it."""
+def load(name_or_path: str, vehicle_type: str | None = None) -> LoadedVehicle:
+    """Compile a vehicle's MJCF and read its nominal model from it.
+
+    The nominal model is the one the MJCF declares (``mjtrack.vehicle``) or, for a third-party
+    MJCF that declares none (a Menagerie model), the scenario's ``vehicle_type``.
+    """
     path = resolve(name_or_path)
     try:
         mjmodel = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
         raise ConfigError("vehicle", f"MuJoCo could not load {path}: {str(exc).splitlines()[0]}") from None
-    name = declared_name(mjmodel)
-    if name not in VEHICLES:
-        raise ConfigError("vehicle", f"the MJCF declares mjtrack.vehicle={name!r}; known: {', '.join(VEHICLES)}")
+    declared = declared_name(mjmodel)
+    known = ", ".join(VEHICLES)
+    if vehicle_type is not None and vehicle_type not in VEHICLES:
+        raise ConfigError("vehicle_type", f"expected one of {known}, got {vehicle_type!r}")
+    if declared is not None and declared not in VEHICLES:
+        raise ConfigError("vehicle", f"the MJCF declares mjtrack.vehicle={declared!r}; known: {known}")
+    if declared is not None and vehicle_type is not None and declared != vehicle_type:
+        raise ConfigError("vehicle_type", f"{vehicle_type!r} contradicts the MJCF's mjtrack.vehicle={declared!r}")
+    name = vehicle_type or declared
+    if name is None:
+        raise ConfigError("vehicle_type", f"{path.name} declares no mjtrack.vehicle: name its type, one of {known}")
     return LoadedVehicle(name, path, mjmodel, VEHICLES[name].from_mujoco(mjmodel))

@@ -14,8 +14,8 @@ the controller's copy for mismatch studies.
 
 from __future__ import annotations
 
+import importlib
 import math
-
 from dataclasses import dataclass, field
 
 import mujoco
@@ -88,33 +88,23 @@ class VehicleModel:
     #: The parameter vector the compiled force functions read.
     prm: np.ndarray
 
-    # Subclasses set these to numba-compiled functions (mjtrack._jit.njit) so that the law's
-    # kernel and Python callers share one implementation; both accept complex v and w.
-    @staticmethod
-    def forces_v(prm, v, R):
-        """(f_v1(v, R), f_v2(v, R)): force terms independent of w and the (n, n_w) matrix linear in w."""
-        raise NotImplementedError
+    @property
+    def forces_module(self) -> str:
+        """The module whose compiled forces (the four of ``mjtrack.vehicles.slot``) this model
+        has; the law is compiled for them (``mjtrack.specialise``). Default: the class's module."""
+        return type(self).__module__
 
-    @staticmethod
-    def forces_w(prm, v, w, R):
-        """f_w(v, w, R): the remaining torques, body frame."""
-        raise NotImplementedError
+    @property
+    def forces(self):
+        """The module ``forces_module``: its ``forces_v``, ``forces_w``, ``damping`` and
+        ``angular_damping`` accept complex v and w and are shared by the law and Python callers."""
+        return importlib.import_module(self.forces_module)
 
-    @staticmethod
-    def damping(prm, v):
-        """D(v), n x n with M D(v) positive semidefinite, such that f_v1 = -D(v) v + the rest.
-
-        Used by Section 5's form of h, which keeps -D(v) phi out of h as extra damping.
-        """
-        raise NotImplementedError
-
-    @staticmethod
-    def angular_damping(prm, v, w):
-        """D_w(v, w), n_w x n_w, such that f_w = -D_w w + the rest.
-
-        Used by Section 5's form of u2, which keeps -D_w z2 in place as extra damping.
-        """
-        raise NotImplementedError
+    forces_v = property(lambda self: self.forces.forces_v, doc="forces_v(prm, v, R) -> (f_v1, f_v2)")
+    forces_w = property(lambda self: self.forces.forces_w, doc="forces_w(prm, v, w, R) -> f_w")
+    damping = property(lambda self: self.forces.damping, doc="damping(prm, v) -> D(v), Section 5's form")
+    angular_damping = property(lambda self: self.forces.angular_damping,
+                               doc="angular_damping(prm, v, w) -> D_w, Section 5's form")
 
     def f_v1(self, v, R):
         """Force terms independent of w (Assumption 1), body frame."""

@@ -1,91 +1,28 @@
-"""The paper's class of vehicles as compiled code: each vehicle's forces under an integer kind, and (2a)-(2b).
+"""The class's equations of motion (2a)-(2b) for Python callers (the ODE plant, the analyses).
 
-The law (``mjtrack.control.kernel``) and the ODE plant reach a vehicle's forces through
-``vehicle_forces``, ``vehicle_damping`` and ``vehicle_angular_damping``. Compiled code cannot call a
-Python method, and a jitted function passed as an argument is never cached by numba and costs
-about 9 us per call from Python, so each vehicle registers its compiled force functions here under
-an integer kind. This switch is the one place outside a vehicle's own module that a new vehicle
-touches (docs/adding-a-vehicle.md).
+Each call runs the compiled (2a)-(2b) of ``mjtrack.vehicles.equations`` specialised to the
+model's own forces module (``mjtrack.specialise``), so the plant and the law share one source.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
-from ..geometry import moment_cross, omega_cross
-from ..linalg import mv
-from . import auv as _auv
-from . import hovercraft as _hovercraft
-
-#: Vehicle name -> kind used by the compiled dispatch below. A new vehicle adds one entry and one branch.
-KINDS = {"hovercraft": 0, "auv": 1, "auv_diagonal": 2}
+from .. import specialise
 
 
-@njit
-def vehicle_forces(kind, prm, v, w, R):
-    """(f_v1, f_v2, f_w) of the registered vehicle ``kind``."""
-    if kind == 0:
-        fv1, fv2 = _hovercraft.forces_v(prm, v, R)
-        return fv1, fv2, _hovercraft.forces_w(prm, v, w, R)
-    if kind == 1:
-        fv1, fv2 = _auv.forces_v(prm, v, R)
-        return fv1, fv2, _auv.forces_w(prm, v, w, R)
-    if kind == 2:
-        fv1, fv2 = _auv.diagonal_forces_v(prm, v, R)
-        return fv1, fv2, _auv.diagonal_forces_w(prm, v, w, R)
-    raise ValueError("unknown vehicle kind")
-
-
-@njit
-def vehicle_damping(kind, prm, v):
-    """D(v) of the registered vehicle ``kind`` (Section 5's form of h)."""
-    if kind == 0:
-        return _hovercraft.damping(prm, v)
-    if kind == 1:
-        return _auv.damping(prm, v)
-    if kind == 2:
-        return _auv.diagonal_damping(prm, v)
-    raise ValueError("unknown vehicle kind")
-
-
-@njit
-def vehicle_angular_damping(kind, prm, v, w):
-    """D_w(v, w) of the registered vehicle ``kind``: the damping part of f_w is -D_w w (Section 5's u2)."""
-    if kind == 0:
-        return _hovercraft.angular_damping(prm, v, w)
-    if kind == 1:
-        return _auv.angular_damping(prm, v, w)
-    if kind == 2:
-        return _auv.diagonal_angular_damping(prm, v, w)
-    raise ValueError("unknown vehicle kind")
-
-
-@njit
-def torque_drift(kind, prm, M, J, v, w, R):
-    """-S(v) M v - S(w) J w + f_w: the right side of (2b) without G2 u2 (N3)."""
-    _, _, fw = vehicle_forces(kind, prm, v, w, R)
-    return -moment_cross(v, mv(M, v)) - moment_cross(w, mv(J, w)) + fw
-
-
-@njit
-def v_dot(kind, prm, M, Minv, g1, v, w, R, u1):
-    """dv/dt from (2a)."""
-    fv1, fv2, _ = vehicle_forces(kind, prm, v, w, R)
-    return mv(Minv, -omega_cross(w, mv(M, v)) + fv1 + mv(fv2, w) + g1 * u1)
-
-
-# --- the same equations for Python callers (the ODE plant, the analyses) ---------------------
+def _equations(model):
+    return specialise.for_vehicle(specialise.EQUATIONS, model)
 
 
 def vehicle_v_dot(model, v, w, R, u1):
     """dv/dt from (2a) for a vehicle model; the law's compiled copy."""
-    return v_dot(KINDS[model.name], model.prm, model.M, model.inverse("M"), model.g1, v, w, R, float(u1))
+    return _equations(model).v_dot(model.prm, model.M, model.inverse("M"), model.g1, v, w, R, float(u1))
 
 
 def vehicle_w_dot(model, v, w, R, u2):
     """dw/dt from (2b): J^-1 (-S(v) M v - S(w) J w + f_w + G2 u2)."""
-    return model.inverse("J") @ (torque_drift(KINDS[model.name], model.prm, model.M, model.J, v, w, R) + model.G2 @ u2)
+    return model.inverse("J") @ (_equations(model).torque_drift(model.prm, model.M, model.J, v, w, R) + model.G2 @ u2)
 
 
 def accelerations(model, v, w, R, u, current=None) -> tuple[np.ndarray, np.ndarray]:

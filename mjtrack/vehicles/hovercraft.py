@@ -81,11 +81,6 @@ class Hovercraft(VehicleModel):
         """l, half the torque-per-thrust difference of the two fans (m)."""
         return float(self.actuators.A[1, 0] - self.actuators.A[1, 1]) / 2.0
 
-    forces_v = staticmethod(forces_v)
-    forces_w = staticmethod(forces_w)
-    damping = staticmethod(damping)
-    angular_damping = staticmethod(angular_damping)
-
     def perturbed(self, **scales):
         p = scaled(self.params, scales, self.SCALES)
         return Hovercraft(p["m"], p["J"], p["d_v"], p["d_w"], self.actuators)

@@ -1,0 +1,78 @@
+"""The AUV's diagonal (Fossen) hydrodynamics: Section 5.2's model, the controller's mismatch case.
+
+Rigid body, added mass and buoyancy are the MJCF's (``mjtrack.vehicles.auv``); the hydrodynamic
+forces are Section 5.2's diagonal linear-plus-quadratic drag, identified from MuJoCo towing runs
+(``mjtrack.identify``), without MuJoCo's Kutta and Magnus lift. Its own module, because a
+vehicle's compiled forces are a module's four functions (``mjtrack.vehicles.slot``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._jit import njit
+from ..geometry import cross3
+from .auv import PARAMS, Auv
+from .base import check_scale
+
+#: The twelve coefficients after PARAMS in the diagonal model's parameter vector (mjtrack.identify).
+DIAGONAL = tuple(f"{a}_{k}" for a in ("u", "v", "w", "p", "q", "r") for k in ("lin", "quad"))
+
+
+@njit
+def _diag_drag(c, x):
+    """diag(X + X_|x|x |x|), |x| written sqrt(x^2) so that complex steps pass through."""
+    D = np.full((3, 3), x[0] * 0.0)
+    for i in range(3):
+        D[i, i] = c[2 * i] + c[2 * i + 1] * np.sqrt(x[i] * x[i])
+    return D
+
+
+@njit
+def damping(prm, v):
+    return _diag_drag(prm[15:21], v)
+
+
+@njit
+def angular_damping(prm, v, w):
+    return _diag_drag(prm[21:27], w) + v[0] * 0.0
+
+
+@njit
+def forces_v(prm, v, R):
+    """(f_v1, f_v2) = (-D_v1(v) v + R'(0, 0, B - W), 0): no lift, no coupling (Section 5.2's model)."""
+    fv1 = -(_diag_drag(prm[15:21], v) @ v) + (prm[11] - prm[10]) * R[2, :]
+    return fv1, np.zeros((3, 3), dtype=v.dtype)
+
+
+@njit
+def forces_w(prm, v, w, R):
+    """f_w = -D_v2(w) w + S(r_B) R'(0, 0, B)."""
+    return -(_diag_drag(prm[21:27], w) @ w) + cross3(prm[12:15], R[2, :] * prm[11]) + v[0] * 0.0
+
+
+class AuvDiagonal(Auv):
+    """The AUV with Section 5.2's diagonal linear-plus-quadratic drag, identified from MuJoCo towing runs.
+
+    Rigid body, added mass and buoyancy are the MJCF's; only the hydrodynamic forces differ from the
+    plant's (no Kutta or Magnus lift, no coupling): ``controller.model.hydrodynamics = "diagonal"``.
+    """
+
+    name = "auv_diagonal"
+
+    def __init__(self, *args, coefficients: dict, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.coefficients = dict(coefficients)
+        self.params.update(self.coefficients)
+        self.prm = np.concatenate((self.prm, [self.coefficients[k] for k in DIAGONAL]))
+
+    @classmethod
+    def from_auv(cls, auv: Auv, coefficients: dict) -> "AuvDiagonal":
+        p = auv.params
+        return cls(p["m"], p["J_RB"], p["M_A"], p["J_A"], {k: p[k] for k in PARAMS[:10]}, p["W"], p["B"], p["r_B"],
+                   auv.actuators, coefficients=coefficients)
+
+    def perturbed(self, **scales):
+        drag = check_scale("drag_scale", scales.pop("drag_scale", 1.0))
+        base = Auv.perturbed(self, **scales)
+        return AuvDiagonal.from_auv(base, {k: v * drag for k, v in self.coefficients.items()})
