@@ -229,7 +229,9 @@ def test_a_signal_while_rendering_leaves_no_video_and_no_temporary(tmp_path, mon
 def test_sigint_during_start_up_is_one_quiet_line(tmp_path, delay):
     # From 0.4 s on, the interpreter's own start-up is over and mjtrack is importing numpy, MuJoCo and
     # numba (about 1.5 s) or compiling: each must end in one line and exit 130.
-    proc = _spawn(["run", "hovercraft_unicycle", "--out", "o", "--set", "duration=60", "--quiet"], tmp_path)
+    # 300 s of simulation take about 7 s warm, so every delay here lands inside the run (60 s did not
+    # outlast 2 s once the law got faster, and the test skipped).
+    proc = _spawn(["run", "hovercraft_unicycle", "--out", "o", "--set", "duration=300", "--quiet"], tmp_path)
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     code = proc.wait(timeout=60)
