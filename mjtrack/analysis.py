@@ -109,7 +109,7 @@ def closed_loop_jacobian(setup, t: float = 0.0, qpos=None, qvel=None, law=None) 
     n, nw = veh.dim, len(st.w)
     ref = setup.reference(t)
     C, I = law.packed
-    control_step = specialise.for_vehicle(specialise.HOTLOOP, law.vehicle).control_step
+    control_step = specialise.control_step(law.vehicle)
     A = acts.A
     Ainv = acts.commands(np.eye(len(acts.names)))
     inf = np.full(A.shape[1], np.inf)

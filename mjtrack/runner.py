@@ -153,7 +153,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     if law is not None:
         error_at, health_at, rank_at, v3_at = (law.index(k) for k in ("error", "health", "rank", "V3"))
         C, I = law.packed
-        control_step = specialise.for_vehicle(specialise.HOTLOOP, law.vehicle).control_step
+        control_step = specialise.control_step(law.vehicle)
     acts = model.actuators
     lo, hi, clip = setup.command_limits()
 

@@ -17,7 +17,7 @@ import copy
 import json
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,8 +54,8 @@ SCHEMA: dict[str | None, dict[str, str]] = {
     "physics": {"timestep": _NUM, "integrator": _STR, "actuator_limits": _BOOL, "added_mass": _STR},
     "environment": {"current": _LIST},
     "controller": {"type": _STR, "rate": _NUM, "ke": _NUM, "K_phi": _NUM_OR_LIST, "K_z2": _NUM_OR_LIST,
-                   "delta": _LIST, "z2_weight": _NUM, "phi_weight": _NUM, "h_form": _STR, "synthesis": _TABLE, "model": _TABLE,
-                   "commands": _LIST},
+                   "delta": _LIST, "z2_weight": _NUM, "phi_weight": _NUM, "h_form": _STR, "synthesis": _TABLE,
+                   "model": _TABLE, "commands": _LIST},
     "reference": {},
     "initial": {"position": _LIST, "yaw": _NUM, "euler": _LIST, "quaternion": _LIST, "velocity": _LIST,
                 "angular_velocity": _NUM_OR_LIST},
@@ -318,7 +318,7 @@ def _gains(ctl: dict, veh) -> Gains:
         Ja = veh.J[np.ix_(veh.actuated, veh.actuated)]
         g = synthesize(positive("controller.synthesis.epsilon", syn["epsilon"]),
                        positive("controller.synthesis.rate", syn["rate"]), delta, veh.M, Ja, c, b)
-        return Gains(g.ke, g.K_phi, g.K_z2, g.delta, g.z2_weight, h_form, b)
+        return replace(g, h_form=h_form)
     for k in ("ke", "K_phi", "K_z2"):
         if k not in ctl:
             raise ConfigError(f"controller.{k}", "is required (or give [controller.synthesis])")
@@ -378,7 +378,7 @@ def build(raw: dict) -> Setup:
             raise ConfigError(f"controller.{extra[0]}", "applies to the open-loop controller only")
         gains = _gains(ctl, model)
     else:
-        extra = sorted(set(ctl) & {"ke", "K_phi", "K_z2", "delta", "z2_weight", "phi_weight", "h_form", "synthesis", "model"})
+        extra = sorted(set(ctl) & (set(SCHEMA["controller"]) - {"type", "rate", "commands"}))
         if extra:
             raise ConfigError(f"controller.{extra[0]}", "applies to the aguiar-hespanha controller only")
         if "commands" not in ctl:

@@ -127,3 +127,18 @@ def test_pack_and_unpack_agree_on_every_field():
     assert set(out) == set(kernel.FIELDS) == set(fields)
     for k in kernel.FIELDS:
         assert_array_equal(np.asarray(out[k]), np.asarray(fields[k]), err_msg=k)
+
+
+def test_a_copy_replaces_only_a_file_mjtrack_wrote(tmp_path):
+    from mjtrack.errors import MjtrackError
+
+    path = tmp_path / "copy.py"
+    specialise._write(path, f"{specialise.HEADER} v1\n")
+    specialise._write(path, f"{specialise.HEADER} v2\n")  # its own earlier copy: replaced
+    assert path.read_text() == f"{specialise.HEADER} v2\n"
+    mine = tmp_path / "mine.py"
+    mine.write_text("a user's file\n")
+    with pytest.raises(MjtrackError, match="refusing to replace .*mine.py: mjtrack did not write it"):
+        specialise._write(mine, f"{specialise.HEADER} v1\n")
+    assert mine.read_text() == "a user's file\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["copy.py", "mine.py"]  # no temporaries left

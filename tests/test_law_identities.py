@@ -413,7 +413,7 @@ def test_V3_under_saturation_follows_the_applied_input():
         st = PlanarLayout.from_generalized(t, qpos, qvel)
         ref = setup.reference(t)
         ctrl = np.zeros(2)
-        control_step = specialise.for_vehicle(specialise.HOTLOOP, law.vehicle).control_step
+        control_step = specialise.control_step(law.vehicle)
         applied, info = control_step(C, I, 0, acts.A, Ainv, lo, hi, True, ref, qpos, qvel, ctrl, np.zeros(2))
         commanded = law(ref, st.p, st.R, st.v, st.w, u1_flow=applied[0])  # the law at the same fixed point
         assert_allclose(info, commanded.info, rtol=1e-12, atol=1e-300)

@@ -108,12 +108,8 @@ def test_menagerie_layout_flies_as_well_as_the_four_rotor_model():
     # An order-of-magnitude check, hence the factor 2 either way.
     speed = 2 * math.pi * 1.0 / 10.0
     face = 0.0848 * 0.0848  # the largest face of the inertia box (sides sqrt(6 (J_j + J_k - J_i) / m))
-    shift = 0.5 * 1.225 * face * speed**2 / theirs_ke()
+    shift = 0.5 * 1.225 * face * speed**2 / build("quadrotor_helix").gains.ke
     assert shift / 2 < e_theirs - e_ours < 2 * shift
-
-
-def theirs_ke():
-    return build("quadrotor_helix").gains.ke
 
 
 @pytest.mark.parametrize("edit, key, message", [

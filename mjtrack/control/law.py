@@ -158,14 +158,14 @@ class AguiarHespanha:
         # -h - (1/b) M^-1 e - M^-1 K_phi phi = -f_v1 + M R'p_d'' - k_e z1 + (k_e^2 - 1/b) M^-1 e - M^-1 K_phi phi.
         self._Smd = skew(self.M @ gains.delta)
         self._fields = dict(
-            prm=vehicle.prm, M=self.M, Minv=self.Minv, keMinv=ke * self.Minv, Ce=(ke * ke - 1.0 / gains.phi_weight) * self.Minv,
-            MKphi=self.Minv @ gains.K_phi, Smd=self._Smd, delta=gains.delta, ke=float(ke), g1=vehicle.g1.astype(float),
+            prm=vehicle.prm, M=self.M, Minv=self.Minv, keMinv=ke * self.Minv,
+            Ce=(ke * ke - 1.0 / gains.phi_weight) * self.Minv, MKphi=self.Minv @ gains.K_phi, Smd=self._Smd,
+            delta=gains.delta, ke=float(ke), g1=vehicle.g1.astype(float),
             act=np.array(act, dtype=np.int64), unact=np.array(unact, dtype=np.int64),
             # S(M a) - M S(a) vanishes identically when M is a multiple of I.
             gamma_kin=not np.array_equal(self.M, self.M[0, 0] * np.eye(n)), split=gains.h_form == "section5",
             J=self.J, Jinv=self.Jinv, Ja=self.Ja, Jainv=np.linalg.inv(self.Ja), b=float(gains.phi_weight),
-            c=float(gains.z2_weight),
-            Kz2=gains.K_z2, Pinv=np.linalg.inv(P), rank_tol=rank_tol)
+            c=float(gains.z2_weight), Kz2=gains.K_z2, Pinv=np.linalg.inv(P), rank_tol=rank_tol)
         self._C, self._I = kernel.pack(self._fields)
         sizes = {"e": n, "z1": n, "phi": n, "z2": na, "alpha": 1 + na, "alpha_dot": 1 + na, "B": n * (1 + na),
                  **{name: 1 for name in kernel.TAIL}}

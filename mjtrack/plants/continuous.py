@@ -50,7 +50,7 @@ class ContinuousPlant(IntegratedPlant):
         self.reference = setup.reference
         acts = setup.controller_model.actuators
         self._C, self._I = setup.law.packed
-        self._control_step = specialise.for_vehicle(specialise.HOTLOOP, setup.law.vehicle).control_step
+        self._control_step = specialise.control_step(setup.law.vehicle)
         lo, hi, clip = setup.command_limits()
         self._acts = (acts.A, acts.commands(np.eye(len(acts.names))), lo, hi, clip)
         self._ctrl = np.zeros(len(acts.names))
