@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import disturbance, references, vehicles
+from .vehicles.base import hull_hydrodynamics
 from .control.certificate import Certificate, certify
 from .control.gains import Gains, positive, spd_matrix, synthesize, vector
 from .control.law import AguiarHespanha
@@ -457,10 +458,17 @@ def _check_sizes(raw: dict, duration: float, dt: float, veh) -> int:
 
 
 def _in_fluid(veh) -> bool:
+    """True for a body in MuJoCo's ellipsoid fluid model (the AUV)."""
     return bool((veh.mjmodel.geom_fluid[:, 0] > 0).any())
 
 
 def _added_mass(phys: dict, veh) -> str | None:
+    if hull_hydrodynamics(veh.mjmodel) is not None:  # a surface hull: MuJoCo has no model of its water at all
+        mode = phys.get("added_mass", "complete")
+        if mode != "complete":
+            raise ConfigError("physics.added_mass", f'a surface hull accepts only "complete" (its added mass and '
+                                                    f'damping exist only in the completion), got {mode!r}')
+        return mode
     if not _in_fluid(veh):
         if "added_mass" in phys:
             raise ConfigError("physics.added_mass", f"applies only to vehicles in a fluid; {veh.name} has none")
@@ -475,5 +483,6 @@ def _environment(env: dict, veh) -> None:
     """An ocean current is MuJoCo's opt.wind: the fluid's velocity, unknown to the controller."""
     if "current" in env:
         if not _in_fluid(veh):
-            raise ConfigError("environment.current", f"applies only to vehicles in a fluid; {veh.name} has none")
+            raise ConfigError("environment.current", f"applies only to vehicles in MuJoCo's fluid model (opt.wind); "
+                                                     f"{veh.name} has none")
         veh.mjmodel.opt.wind[:] = vector("environment.current", env["current"], 3)

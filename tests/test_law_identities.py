@@ -20,8 +20,8 @@ from mjtrack.plants.ode import OdePlant
 from conftest import build, simulate
 
 #: (scenario, overrides, sample times, h): the paper's Example 1 in Section 5.1's form (as printed) and
-#: in Section 3's, the AUV with roll unactuated and the z2 weight, and the quadrotor (the wide B and
-#: the phi weight), in both forms, sampled through
+#: in Section 3's, the AUV with roll unactuated and the z2 weight, the quadrotor (the wide B and
+#: the phi weight) and the ship (Gamma != 0), in both forms, sampled through
 #: the transient and at steady state. h is the step of a five-point central difference (truncation
 #: ~h^4 |x^(5)| / 30): 1e-4 for the hovercraft; the AUV's larger signals (u1 ~ 1e3 N, so integration
 #: round-off / h grows as h shrinks) want 1e-3, where the truncation is still ~1e-10 relative.
@@ -36,6 +36,9 @@ CASES = {
     "quadrotor-s3": ("quadrotor_figure8", ("duration=12", "output.log_rate=10"), _T, 1e-4),
     "quadrotor-s5": ("quadrotor_figure8", ("duration=12", "output.log_rate=10", 'controller.h_form="section5"'), _T,
                      1e-4),
+    # Gamma != 0 (M = diag(m11, m22)) on a real vehicle, with quadratic damping in Section 5's D(v).
+    "ship-s3": ("ship_circle", ("duration=12", "output.log_rate=10"), _T, 1e-4),
+    "ship-s5": ("ship_circle", ("duration=12", "output.log_rate=10", 'controller.h_form="section5"'), _T, 1e-4),
 }
 
 
@@ -262,6 +265,8 @@ def test_u1_and_u2_are_the_printed_formulas_at_random_states(case):
         drift = veh.f_w(v, w, R)
         if n == 3:
             drift = drift - np.cross(v, M @ v) - np.cross(w, J @ w)
+        else:  # planar: the Munk moment -(v x M v)_z = (m11 - m22) u v, zero only when M = m I
+            drift = drift - np.array([v[0] * (M @ v)[1] - v[1] * (M @ v)[0]])
         if g.h_form == "section5":
             z2w = np.zeros(veh.nw)
             z2w[act] = z2

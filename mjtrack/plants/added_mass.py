@@ -26,6 +26,18 @@ That callback is process-global, and MuJoCo's compiler runs ``mj_forward`` too
 (a model loaded while a Python callback is set fails to compile), so the
 completion installs it only around the plant's own ``mj_step``/``mj_forward``
 (``with completion.installed(): ...``) and removes it straight after.
+
+**A planar hull** (a surface vessel on slides x, y and a yaw hinge) is the second
+layout. Native MuJoCo cannot give it a body-frame anisotropic mass at all: its
+slides move along world axes, so their mass block is m I whatever the heading, and
+joint damping acts along world axes too. MuJoCo has no hydrodynamic model of a
+surface hull either. ``PlanarHullCompletion`` adds, from the MJCF's ``mjtrack.hull.*``
+numerics, ``R diag(a11, a22) R'`` to the slides' block and a33 to the hinge, and as
+forces (body axes, rotated to world) what the added mass and the hull's damping give
+beyond that block: ``(a22 - a11) r (v, u) - D(v) v`` on the slides and the Munk
+moment ``(a11 - a22) u v - d33(r) r`` on the hinge. With them MuJoCo integrates
+Pettersen and Nijmeijer's ship model exactly; without damping, energy and world
+momentum are conserved (tests/test_ship.py).
 """
 
 from __future__ import annotations
@@ -37,6 +49,7 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import ConfigError
+from ..vehicles.base import check_planar_joints, hull_hydrodynamics
 
 @njit
 def _complete(Mcsr, index, xmat, qvel, dof, MA, JA, qfrc_applied):
@@ -58,7 +71,37 @@ def _complete(Mcsr, index, xmat, qvel, dof, MA, JA, qfrc_applied):
         qfrc_applied[dof + i] = R[i, 0] * c[0] + R[i, 1] * c[1] + R[i, 2] * c[2]
 
 
-class AddedMassCompletion:
+def block_index(model: mujoco.MjModel, dof: int, n: int) -> np.ndarray:
+    """Where each (row, col) of the n x n mass-matrix block from ``dof`` on sits in the sparse d.M
+    (lower triangle), or ConfigError if MuJoCo does not store it in full."""
+    index = np.full((n, n), -1, dtype=np.int64)
+    for r in range(n):
+        row = dof + r
+        adr, nnz = model.M_rowadr[row], model.M_rownnz[row]
+        for k in range(nnz):
+            col = model.M_colind[adr + k] - dof
+            if 0 <= col <= r:
+                index[r, col] = adr + k
+    if (index[np.tril_indices(n)] < 0).any():
+        raise ConfigError("physics.added_mass", "the vehicle's mass-matrix block is not stored densely (a lone body "
+                                                "is simple, with a diagonal M: give it a child body)")
+    return index
+
+
+class _Installed:
+    """Installs ``self._callback`` as MuJoCo's control callback around a block (see the module's notes)."""
+
+    @contextmanager
+    def installed(self):
+        """MuJoCo's control callback set to this completion, for the duration of the block."""
+        mujoco.set_mjcb_control(self._callback)
+        try:
+            yield
+        finally:
+            mujoco.set_mjcb_control(None)
+
+
+class AddedMassCompletion(_Installed):
     """Adds the missing added-mass inertia of one free ellipsoid body to a MuJoCo simulation.
 
     Parameters
@@ -81,17 +124,7 @@ class AddedMassCompletion:
         rho = model.opt.density
         self.M_A = rho * model.geom_fluid[geom, 6:9].copy()
         self.J_A = rho * model.geom_fluid[geom, 9:12].copy()
-        # Where each (row, col) of the free joint's 6x6 block sits in the sparse d.M.
-        self.index = np.full((6, 6), -1, dtype=np.int64)
-        for r in range(6):
-            row = self.dof + r
-            adr, nnz = model.M_rowadr[row], model.M_rownnz[row]
-            for k in range(nnz):
-                col = model.M_colind[adr + k] - self.dof
-                if 0 <= col <= r:
-                    self.index[r, col] = adr + k
-        if (self.index[np.tril_indices(6)] < 0).any():
-            raise ConfigError("physics.added_mass", "the free body's mass-matrix block is not stored densely")
+        self.index = block_index(model, self.dof, 6)
         self._views = (data.M, data.xmat[body], data.qvel, data.qfrc_applied)
         self._callback = self.apply
 
@@ -124,11 +157,62 @@ class AddedMassCompletion:
         _complete(Mcsr, self.index, xmat, qvel, self.dof, self.M_A, self.J_A, qfrc)
         mujoco.mj_factorM(m, d)
 
-    @contextmanager
-    def installed(self):
-        """MuJoCo's control callback set to this completion, for the duration of the block."""
-        mujoco.set_mjcb_control(self._callback)
-        try:
-            yield
-        finally:
-            mujoco.set_mjcb_control(None)
+
+@njit
+def _complete_planar(Mcsr, index, qpos, qvel, dof, MA, lin, quad, qfrc_applied):
+    c, s = np.cos(qpos[dof + 2]), np.sin(qpos[dof + 2])
+    u = c * qvel[dof] + s * qvel[dof + 1]
+    v = -s * qvel[dof] + c * qvel[dof + 1]
+    r = qvel[dof + 2]
+    a11, a22, a33 = MA[0], MA[1], MA[2]
+    # R diag(a11, a22) R' on the slides (lower triangle), a33 on the hinge.
+    Mcsr[index[0, 0]] += c * c * a11 + s * s * a22
+    Mcsr[index[1, 0]] += c * s * (a11 - a22)
+    Mcsr[index[1, 1]] += s * s * a11 + c * c * a22
+    Mcsr[index[2, 2]] += a33
+    # What the block leaves out: M_A S(r) v - S(r) M_A v less the damping, in body axes.
+    fx = (a22 - a11) * r * v - (lin[0] + quad[0] * abs(u)) * u
+    fy = (a22 - a11) * r * u - (lin[1] + quad[1] * abs(v)) * v
+    qfrc_applied[dof] = c * fx - s * fy
+    qfrc_applied[dof + 1] = s * fx + c * fy
+    qfrc_applied[dof + 2] = (a11 - a22) * u * v - (lin[2] + quad[2] * abs(r)) * r
+
+
+class PlanarHullCompletion(_Installed):
+    """Adds a surface hull's added mass and hydrodynamics (``mjtrack.hull.*``) to a planar MuJoCo body.
+
+    Parameters
+    ----------
+    model, data : mujoco.MjModel, mujoco.MjData
+        Joints slide x, slide y, hinge z on the hull body, its centre of mass on the yaw axis.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData):
+        hull = hull_hydrodynamics(model)
+        self.check_layout(model, hull)
+        self.dof = 0
+        self.M_A, self.linear, self.quadratic = hull["added_mass"], hull["linear_damping"], hull["quadratic_damping"]
+        self.index = block_index(model, self.dof, 3)
+        self._views = (data.M, data.qpos, data.qvel, data.qfrc_applied)
+        self._callback = self.apply
+
+    @staticmethod
+    def check_layout(model: mujoco.MjModel, hull) -> None:
+        if hull is None:
+            raise ConfigError("physics.added_mass", "a planar completion needs the MJCF's mjtrack.hull.* numerics")
+        check_planar_joints(model, "hull")
+
+    def apply(self, m, d) -> None:
+        Mcsr, qpos, qvel, qfrc = self._views
+        _complete_planar(Mcsr, self.index, qpos, qvel, self.dof, self.M_A, self.linear, self.quadratic, qfrc)
+        mujoco.mj_factorM(m, d)
+
+
+def completion_for(model: mujoco.MjModel, data: mujoco.MjData):
+    """The completion that fits the model: a planar hull (``mjtrack.hull.*``) or one free fluid ellipsoid."""
+    if hull_hydrodynamics(model) is not None:
+        return PlanarHullCompletion(model, data)
+    free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+    if len(free) != 1:
+        raise ConfigError("physics.added_mass", '"complete" needs exactly one free body')
+    return AddedMassCompletion(model, data, int(model.jnt_bodyid[free[0]]))

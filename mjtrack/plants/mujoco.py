@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 
 from ..errors import ConfigError
-from .added_mass import AddedMassCompletion
+from .added_mass import completion_for
 from .base import State
 
 INTEGRATORS = {
@@ -71,10 +71,7 @@ class MujocoPlant:
         if added_mass not in (None, "complete", "native"):
             raise ConfigError("physics.added_mass", f'expected "complete" or "native", got {added_mass!r}')
         if added_mass == "complete":
-            free = [j for j in range(mjmodel.njnt) if mjmodel.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
-            if len(free) != 1:
-                raise ConfigError("physics.added_mass", '"complete" needs exactly one free body')
-            self.completion = AddedMassCompletion(mjmodel, self.data, int(mjmodel.jnt_bodyid[free[0]]))
+            self.completion = completion_for(mjmodel, self.data)
         # Views into MjData's own memory, made once: each attribute access builds a new array object.
         self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
         # The scene's optional "reference" mocap body shows p_d(t); it adds no degrees of freedom.

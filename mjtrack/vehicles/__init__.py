@@ -18,9 +18,11 @@ from .auv import Auv
 from .base import VehicleModel
 from .hovercraft import Hovercraft
 from .quadrotor import Quadrotor
+from .ship import Ship
 
 #: Nominal-model classes by the name an MJCF declares (or a scenario's ``vehicle_type``).
-VEHICLES: dict[str, type[VehicleModel]] = {"hovercraft": Hovercraft, "auv": Auv, "quadrotor": Quadrotor}
+VEHICLES: dict[str, type[VehicleModel]] = {"hovercraft": Hovercraft, "auv": Auv, "quadrotor": Quadrotor,
+                                              "ship": Ship}
 
 def models_dir() -> Path:
     """The shipped MJCF files; override with MJTRACK_MODELS."""

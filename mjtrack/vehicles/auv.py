@@ -25,8 +25,8 @@ import numpy as np
 from .._jit import njit
 from ..geometry import cross3
 from ..errors import ConfigError
-from .base import (VehicleModel, actuator_map, actuator_wrenches, mass_matrix, reference_configuration,
-                   scaled)
+from .base import (VehicleModel, actuator_map, actuator_wrenches, check_surge_bound, mass_matrix,
+                   reference_configuration, scaled)
 
 #: Layout of the parameter vector the compiled forces read.
 PARAMS = ("rho", "mu", "a", "b", "c", "C_blunt", "C_slender", "C_angular", "C_kutta", "C_magnus",
@@ -178,11 +178,7 @@ class Auv(VehicleModel):
         """Section 5.2's bound, with its absolute values restored (paper-notes A2):
         m11 |delta1| > |a1| max(|m11 - m22|, |m11 - m33|), with |a1| <= |p_d'|."""
         m11, m22, m33 = np.diag(self.M)
-        need = speed_max * max(abs(m11 - m22), abs(m11 - m33))
-        if not m11 * abs(delta[0]) > need:
-            raise ConfigError("controller.delta", f"violates the rank bound m11 |delta1| > max|p_d'| max(|m11 - m22|, "
-                                                  f"|m11 - m33|): {m11 * abs(delta[0]):.4g} <= {need:.4g} kg m/s; "
-                                                  f"|delta1| must exceed {need / m11:.4g} m/s")
+        check_surge_bound(self.M, delta, speed_max, max(abs(m11 - m22), abs(m11 - m33)), "max(|m11 - m22|, |m11 - m33|)")
 
     def perturbed(self, **scales):
         p = scaled(self.params, scales, self.SCALES)

@@ -175,6 +175,17 @@ def scaled(params: dict, scales: dict, mapping: dict[str, tuple[str, ...]]) -> d
     return out
 
 
+def check_surge_bound(M: np.ndarray, delta: np.ndarray, speed_max: float, spread: float, spread_text: str) -> None:
+    """ConfigError unless m11 |delta1| > max|p_d'| ``spread``: the rank bound of a vehicle whose det B,
+    m11 delta1 plus Gamma's terms in a1 = (R' p_d')_1, could otherwise vanish (AUV A2, ship S2)."""
+    m11 = M[0, 0]
+    need = speed_max * spread
+    if not m11 * abs(delta[0]) > need:
+        raise ConfigError("controller.delta", f"violates the rank bound m11 |delta1| > max|p_d'| {spread_text}: "
+                                              f"{m11 * abs(delta[0]):.4g} <= {need:.4g} kg m/s; |delta1| must exceed "
+                                              f"{need / m11:.4g} m/s")
+
+
 # --- reading the compiled MJCF -----------------------------------------------------------------
 
 
@@ -190,6 +201,48 @@ def mass_matrix(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     out = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, out)
     return out
+
+
+def check_planar_joints(model: mujoco.MjModel, vehicle: str) -> None:
+    """ConfigError unless the joints are slide x, slide y, hinge z, in that order (the planar layout)."""
+    if model.nv != 3 or list(model.jnt_type) != [mujoco.mjtJoint.mjJNT_SLIDE] * 2 + [mujoco.mjtJoint.mjJNT_HINGE]:
+        raise ConfigError("vehicle", f"a {vehicle} needs joints slide x, slide y, hinge z, in that order")
+    if not np.allclose(model.jnt_axis, np.eye(3)):
+        raise ConfigError("vehicle", f"{vehicle} joint axes must be x, y, z")
+
+
+def custom_numeric(model: mujoco.MjModel, name: str, size: int) -> np.ndarray | None:
+    """The MJCF's ``<custom><numeric name=... data=.../>`` of ``size`` numbers, None if absent."""
+    nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+    if nid < 0:
+        return None
+    adr, n = model.numeric_adr[nid], model.numeric_size[nid]
+    if n != size:
+        raise ConfigError("vehicle", f"the MJCF's numeric {name} needs {size} numbers, has {n}")
+    return model.numeric_data[adr: adr + n].copy()
+
+
+#: A planar hull's hydrodynamics in body axes (surge, sway, yaw), as ``<numeric name="mjtrack.hull.<key>">``:
+#: added mass (kg, kg, kg m^2) and linear and quadratic damping coefficients, all >= 0.
+HULL = ("added_mass", "linear_damping", "quadratic_damping")
+
+
+def hull_hydrodynamics(model: mujoco.MjModel) -> dict[str, np.ndarray] | None:
+    """The MJCF's ``mjtrack.hull.*`` numerics (a surface vessel's hydrodynamics), None if it has none.
+
+    MuJoCo has no model of a hull moving on the surface; the planar completion
+    (``mjtrack.plants.added_mass``) applies these in the plant and the nominal model reads them.
+    """
+    found = {k: custom_numeric(model, f"mjtrack.hull.{k}", 3) for k in HULL}
+    if all(v is None for v in found.values()):
+        return None
+    missing = [k for k, v in found.items() if v is None]
+    if missing:
+        raise ConfigError("vehicle", f"the MJCF gives some mjtrack.hull numerics but lacks mjtrack.hull.{missing[0]}")
+    bad = [k for k, v in found.items() if not (np.isfinite(v).all() and (v >= 0).all())]
+    if bad:
+        raise ConfigError("vehicle", f"mjtrack.hull.{bad[0]} must be 3 finite numbers >= 0, got {found[bad[0]].tolist()}")
+    return found
 
 
 def actuator_wrenches(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import ConfigError
-from .base import (ActuatorMap, VehicleModel, actuator_map, actuator_wrenches, mass_matrix,
+from .base import (ActuatorMap, VehicleModel, actuator_map, actuator_wrenches, check_planar_joints, mass_matrix,
                    reference_configuration, scaled)
 
 
@@ -93,10 +93,7 @@ class Hovercraft(VehicleModel):
         is the centre of mass, which makes the joint-space mass matrix
         diag(m, m, J) and joint damping the paper's D_v and d_w.
         """
-        if model.nv != 3 or list(model.jnt_type) != [mujoco.mjtJoint.mjJNT_SLIDE] * 2 + [mujoco.mjtJoint.mjJNT_HINGE]:
-            raise ConfigError("vehicle", "a hovercraft needs joints slide x, slide y, hinge z, in that order")
-        if not np.allclose(model.jnt_axis, np.eye(3)):
-            raise ConfigError("vehicle", "hovercraft joint axes must be x, y, z")
+        check_planar_joints(model, "hovercraft")
         data = reference_configuration(model)
         Mq = mass_matrix(model, data)
         if not np.allclose(Mq, np.diag(np.diag(Mq)), atol=1e-12) or Mq[0, 0] != Mq[1, 1]:
