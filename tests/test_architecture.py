@@ -142,3 +142,10 @@ def test_a_copy_replaces_only_a_file_mjtrack_wrote(tmp_path):
         specialise._write(mine, f"{specialise.HEADER} v1\n")
     assert mine.read_text() == "a user's file\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["copy.py", "mine.py"]  # no temporaries left
+
+
+def test_a_vehicle_module_is_all_the_registration_there_is():
+    # Every model class with from_mujoco is found by its name; a subclass that only swaps forces
+    # (the AUV's diagonal model, read through the AUV) is not an MJCF type of its own.
+    assert set(vehicles.VEHICLES) == {"auv", "hovercraft", "quadrotor", "ship"}
+    assert all(cls.__module__ == f"mjtrack.vehicles.{name}" for name, cls in vehicles.VEHICLES.items())

@@ -132,7 +132,7 @@ def test_an_mjcf_without_a_declared_type_needs_vehicle_type():
     assert exc.value.key == "vehicle_type"
     with pytest.raises(ConfigError, match="contradicts"):
         vehicles.load("quadrotor", "hovercraft")
-    with pytest.raises(ConfigError, match="expected one of hovercraft, auv, quadrotor"):
+    with pytest.raises(ConfigError, match="expected one of auv, hovercraft, quadrotor, ship"):
         vehicles.load(str(MENAGERIE), "zeppelin")
 
 

@@ -7,22 +7,33 @@ works too. The MJCF names its nominal model in
 
 from __future__ import annotations
 
+import importlib
 import os
+import pkgutil
 from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 
 from ..errors import ConfigError
-from .auv import Auv
 from .base import VehicleModel
-from .hovercraft import Hovercraft
-from .quadrotor import Quadrotor
-from .ship import Ship
+
+
+def _discover() -> dict[str, type[VehicleModel]]:
+    """Every model class in this package that reads itself from an MJCF (defines ``from_mujoco``),
+    by its ``name``: adding a vehicle module is all the registration there is."""
+    found = {}
+    for info in pkgutil.iter_modules(__path__):
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        for obj in vars(module).values():
+            if isinstance(obj, type) and issubclass(obj, VehicleModel) and obj.__module__ == module.__name__ \
+                    and "from_mujoco" in vars(obj):
+                found[obj.name] = obj
+    return dict(sorted(found.items()))
+
 
 #: Nominal-model classes by the name an MJCF declares (or a scenario's ``vehicle_type``).
-VEHICLES: dict[str, type[VehicleModel]] = {"hovercraft": Hovercraft, "auv": Auv, "quadrotor": Quadrotor,
-                                              "ship": Ship}
+VEHICLES: dict[str, type[VehicleModel]] = _discover()
 
 def models_dir() -> Path:
     """The shipped MJCF files; override with MJTRACK_MODELS."""
