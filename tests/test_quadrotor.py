@@ -136,6 +136,42 @@ def test_an_mjcf_without_a_declared_type_needs_vehicle_type():
         vehicles.load(str(MENAGERIE), "zeppelin")
 
 
+OPEN_LOOP = """
+name = "quadrotor_open_loop"
+vehicle = "quadrotor"
+duration = 3.0
+[controller]
+type = "open-loop"
+commands = [0.068, 0.066, 0.067, 0.0665]   # N per rotor, about hover (0.0662) and unbalanced: it climbs, rolls, yaws
+[reference]
+type = "setpoint"
+position = [0.0, 0.0, 1.0]
+[initial]
+position = [0.0, 0.0, 1.0]
+euler = [0.2, -0.1, 0.5]
+velocity = [0.3, 0.0, 0.1]
+angular_velocity = [0.5, -0.3, 1.0]
+[output]
+log_rate = 100.0
+"""
+
+
+def test_the_ode_plant_matches_mujoco_open_loop(tmp_path):
+    from mjtrack import runner, scenario
+
+    f = tmp_path / "ol.toml"
+    f.write_text(OPEN_LOOP)
+    runs = []
+    for plant in ("mujoco", "ode"):
+        setup = scenario.build(scenario.load(f))
+        runs.append(runner.run(setup, runner.make_plant(setup, plant)))
+    cols = ("x", "y", "z", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r")
+    sa, sb = (np.column_stack([r.column(c) for c in cols]) for r in runs)
+    # RK4 at 1 ms on smooth motion with the inputs held, against DOP853 at 1e-10: ~1e-11 expected; 1e-9 allowed.
+    assert_allclose(sa, sb, atol=1e-9)
+    assert np.ptp(runs[0].column("yaw")) > 0.5 and np.ptp(runs[0].column("z")) > 0.1  # it moved: not vacuous
+
+
 def test_the_ode_plant_matches_mujoco_closed_loop():
     a = simulate("quadrotor_figure8", "duration=10", "output.log_rate=10")
     b = simulate("quadrotor_figure8", "duration=10", "output.log_rate=10", plant="ode")
