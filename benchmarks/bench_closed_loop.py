@@ -2,12 +2,17 @@
 
     python benchmarks/bench_closed_loop.py --json
 
-engine_steps_per_s:      bare mj_step on the same model, timestep and integrator (for the AUV: native
-                         MuJoCo, without the added-mass completion)
+engine_steps_per_s:      bare mj_step on the same model, timestep and integrator, called from a compiled
+                         loop as the runner calls it (for the AUV: native MuJoCo, without the completion)
 closed_loop_steps_per_s: the full runner with the law evaluated every step (completion included)
 ratio:                   closed_loop / engine (1.0 would mean the controller is free)
 realtime_factor:         simulated seconds per wall-clock second, closed loop
-completion_us_per_step:  AUV only: mj_step with the completion minus bare mj_step
+engine_us_per_step:      1e6 / engine_steps_per_s
+law_us_per_call:         one evaluation of the compiled law (kernel.law), timed in a compiled loop at the
+                         run's initial state
+completion_us_per_step:  AUV only: mj_step with the compiled added-mass completion minus bare mj_step
+plumbing_us_per_step:    what is left of a closed-loop step: closed-loop time less the engine, the
+                         completion and the law (reading the state, the actuator map, checks, logging)
 
 The two are measured alternately, several rounds, and the medians reported, so
 machine noise hits both alike.
@@ -16,13 +21,14 @@ machine noise hits both alike.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import statistics
 import sys
 import time
 from pathlib import Path
 
-import mujoco
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -33,21 +39,63 @@ CASES = {"hovercraft_unicycle": ROOT / "scenarios" / "hovercraft_unicycle.toml",
          "auv_helix": ROOT / "scenarios" / "auv_helix.toml"}
 
 
+def _compiled_loops():
+    """A compiled bare mj_step loop and a compiled law loop (made on first use; numba compiles in ~1 s)."""
+    from numba import njit
+
+    from mjtrack.plants import engine
+
+    step = engine.mj_step
+
+    @njit
+    def steps(m, d, n):
+        for _ in range(n):
+            step(m, d)
+
+    return steps
+
+
+_STEPS = None
+
+
 def engine_rate(setup, steps: int, completed: bool = False) -> float:
-    """Bare mj_step; with ``completed``, inside the added-mass completion's callback."""
+    """Bare mj_step from compiled code; with ``completed``, with the added-mass completion's cfunc installed."""
+    global _STEPS
+    _STEPS = _STEPS or _compiled_loops()
     plant = runner.make_plant(setup, "mujoco")
     plant.reset(setup.qpos0, setup.qvel0)
     m, d = plant.model, plant.data
     d.ctrl[:] = 0.1
+    _STEPS(m._address, d._address, 1)
+    ctx = plant.completion.stepping() if completed else contextlib.nullcontext()
+    with ctx:
+        t0 = time.perf_counter()
+        _STEPS(m._address, d._address, steps)
+        return steps / (time.perf_counter() - t0)
+
+
+def law_us(setup, calls: int = 20000) -> float:
+    """Microseconds per call of the vehicle's compiled law, at the scenario's initial state."""
+    from numba import njit
+
+    law = setup.law.kernel.law
+
+    @njit
+    def many(C, I, ref, p, R, v, w, n):
+        s = 0.0
+        for _ in range(n):
+            s += law(C, I, ref, p, R, v, w)[0][0]
+        return s
+
+    plant = runner.make_plant(setup, "mujoco")
+    plant.reset(setup.qpos0, setup.qvel0)
+    st = plant.state()
+    ref = np.ascontiguousarray(setup.reference.table(np.array([0.0]))[0])
+    C, I = setup.law.packed
+    many(C, I, ref, st.p, st.R, st.v, st.w, 10)
     t0 = time.perf_counter()
-    if completed:
-        with plant.completion.installed():
-            for _ in range(steps):
-                mujoco.mj_step(m, d)
-    else:
-        for _ in range(steps):
-            mujoco.mj_step(m, d)
-    return steps / (time.perf_counter() - t0)
+    many(C, I, ref, st.p, st.R, st.v, st.w, calls)
+    return (time.perf_counter() - t0) / calls * 1e6
 
 
 def closed_loop_rate(path: Path, seconds: float) -> float:
@@ -67,7 +115,9 @@ def bench(name: str, path: Path, seconds: float, rounds: int) -> dict:
         if completes:
             completed.append(engine_rate(setup, steps, completed=True))
     e, c = statistics.median(engine), statistics.median(closed)
-    extra = {"completion_us_per_step": 1e6 / statistics.median(completed) - 1e6 / e} if completes else {}
+    lw = statistics.median(law_us(setup) for _ in range(rounds))
+    completion = 1e6 / statistics.median(completed) - 1e6 / e if completes else 0.0
+    extra = {"completion_us_per_step": completion} if completes else {}
     return {
         "scenario": name,
         "timestep_s": setup.timestep,
@@ -77,7 +127,9 @@ def bench(name: str, path: Path, seconds: float, rounds: int) -> dict:
         "ratio": c / e,
         "realtime_factor": c * setup.timestep,
         "engine_us_per_step": 1e6 / e,
+        "law_us_per_call": lw,
         "controller_and_plumbing_us_per_step": 1e6 / c - 1e6 / e,
+        "plumbing_us_per_step": 1e6 / c - 1e6 / e - completion - lw / setup.control_every,
         "rounds": rounds,
         "simulated_s_per_round": seconds,
         **extra,

@@ -8,11 +8,11 @@ with them is as reproducible as one without.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
+from ._jit import njit
 from .control.gains import finite
 from .errors import ConfigError
 
@@ -43,55 +43,104 @@ class SensorNoise:
     def reset(self) -> None:
         self.rng = np.random.default_rng(self.seed)
 
+    @property
+    def sigmas(self) -> np.ndarray:
+        """The four standard deviations in ``NOISE_SIGNALS`` order, as the compiled loop takes them."""
+        return np.array([getattr(self, k) for k in NOISE_SIGNALS])
+
+    @staticmethod
+    def draw_size(dim: int) -> int:
+        """Normal draws per measurement: position, attitude, velocity and angular velocity."""
+        nw = 1 if dim == 2 else 3
+        return 2 * dim + 2 * nw
+
+    def draws(self, count: int, dim: int) -> np.ndarray:
+        """The next ``count`` measurements' draws, one row each (the same stream as ``count`` calls of measure)."""
+        return self.rng.standard_normal((count, self.draw_size(dim)))
+
     def measure(self, qpos: np.ndarray, qvel: np.ndarray, dim: int) -> tuple[np.ndarray, np.ndarray]:
         """Noisy copies of (qpos, qvel) in the plant's generalized layout (planar or free joint)."""
-        n, nw = dim, (1 if dim == 2 else 3)  # the attitude error has nw components too
-        z = self.rng.standard_normal(2 * n + 2 * nw)
-        qp, qv = qpos.copy(), qvel.copy()
-        qp[:n] += self.position * z[:n]
-        if dim == 2:
-            qp[2] += self.attitude * z[n]
-            k = n + 1
-        else:
-            half = 0.5 * self.attitude * z[n:n + 3]
-            ang = math.sqrt(float(half @ half))
-            dq = np.concatenate(([math.cos(ang)], (math.sin(ang) / ang if ang > 0 else 1.0) * half))
-            qp[3:7] = quat_mul(qpos[3:7], dq)  # R exp(S(sigma n)): a rotation about a body axis
-            k = n + 3
-        qv[:n] += self.velocity * z[k:k + n]
-        qv[n:n + nw] += self.angular_velocity * z[k + n:]
-        return qp, qv
+        return noisy(qpos, qvel, dim, self.sigmas, self.draws(1, dim)[0])
 
 
-def quat_mul(a, b):
-    """Hamilton product a b of quaternions [w, x, y, z]."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+@njit
+def noisy(qpos, qvel, dim, sig, z):
+    """(qpos, qvel) with the noise ``sig`` (``SensorNoise.sigmas``) drawn as ``z`` added; compiled, for the loop."""
+    n, nw = dim, (1 if dim == 2 else 3)  # the attitude error has nw components too
+    qp, qv = qpos.copy(), qvel.copy()
+    for i in range(n):
+        qp[i] += sig[0] * z[i]
+    if dim == 2:
+        qp[2] += sig[1] * z[n]
+        k = n + 1
+    else:
+        hx, hy, hz = 0.5 * sig[1] * z[n], 0.5 * sig[1] * z[n + 1], 0.5 * sig[1] * z[n + 2]
+        ang = math.sqrt(hx * hx + hy * hy + hz * hz)
+        s = math.sin(ang) / ang if ang > 0 else 1.0
+        # q (x) dq with dq = (cos|h|, sin|h| h/|h|): R exp(S(sigma n)), a rotation about a body axis
+        bw, bx, by, bz = math.cos(ang), s * hx, s * hy, s * hz
+        aw, ax, ay, az = qpos[3], qpos[4], qpos[5], qpos[6]
+        qp[3] = aw * bw - ax * bx - ay * by - az * bz
+        qp[4] = aw * bx + ax * bw + ay * bz - az * by
+        qp[5] = aw * by - ax * bz + ay * bw + az * bx
+        qp[6] = aw * bz + ax * by - ay * bx + az * bw
+        k = n + 3
+    for i in range(n):
+        qv[i] += sig[2] * z[k + i]
+    for i in range(nw):
+        qv[n + i] += sig[3] * z[k + n + i]
+    return qp, qv
 
 
 class InputDelay:
     """A pure delay of ``steps`` physics steps on the actuator commands, on top of the zero-order hold.
 
     A command computed at t_k reaches the actuators at t_k + delay; until the first one arrives
-    the actuators are idle (zero command).
+    the actuators are idle (zero command). The line is a ring of ``steps + 1`` slots (at most one
+    command is pushed per step), run by the compiled ``delay_push`` and ``delay_release``.
     """
 
     def __init__(self, steps: int):
         self.steps = steps
-        self.queue: deque = deque()
+        self.due = np.zeros(steps + 1, dtype=np.int64)
+        self.cmds = np.zeros((steps + 1, 0))
+        self.ring = np.zeros(2, dtype=np.int64)  # head, length
 
-    def reset(self) -> None:
-        self.queue.clear()
+    def reset(self, n_commands: int | None = None) -> None:
+        if n_commands is not None and self.cmds.shape[1] != n_commands:
+            self.cmds = np.zeros((self.steps + 1, n_commands))
+        self.ring[:] = 0
 
     def push(self, k: int, ctrl: np.ndarray) -> None:
-        self.queue.append((k + self.steps, ctrl.copy()))
+        if self.cmds.shape[1] != len(ctrl):
+            self.reset(len(ctrl))
+        delay_push(self.due, self.cmds, self.ring, k + self.steps, ctrl)
 
     def release(self, k: int, ctrl: np.ndarray) -> None:
         """Write into ``ctrl`` the latest command due by step k."""
-        while self.queue and self.queue[0][0] <= k:
-            ctrl[:] = self.queue.popleft()[1]
+        delay_release(self.due, self.cmds, self.ring, k, ctrl)
+
+
+@njit
+def delay_push(due, cmds, ring, at, ctrl):
+    """Queue ``ctrl`` to be released at step ``at``."""
+    cap = due.shape[0]
+    if ring[1] == cap:
+        raise ValueError("delay line overflow: more than one command pushed per step")
+    slot = (ring[0] + ring[1]) % cap
+    due[slot] = at
+    cmds[slot, :] = ctrl
+    ring[1] += 1
+
+
+@njit
+def delay_release(due, cmds, ring, k, ctrl):
+    """Write into ``ctrl`` the latest queued command due by step k, dropping it and any before it."""
+    cap = due.shape[0]
+    while ring[1] > 0 and due[ring[0]] <= k:
+        ctrl[:] = cmds[ring[0], :]
+        ring[0] = (ring[0] + 1) % cap
+        ring[1] -= 1
 
 
 def from_config(table: dict, dt: float) -> tuple[SensorNoise | None, InputDelay | None]:

@@ -18,8 +18,10 @@ fixed point and nothing is iterated.
 
 from __future__ import annotations
 
+import numpy as np
+
 from ._jit import njit
-from .control.kernel import law, law_along  # mjtrack: specialise
+from .control.kernel import law_of, unpack  # mjtrack: specialise
 from .linalg import mv
 from .plants.base import planar_read, spatial_read
 
@@ -45,13 +47,19 @@ def control_step(C, I, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
     With ``clip``, commands are held to [lo, hi] and u is recomputed from them, so the
     logged u is what the actuators deliver; alpha-dot then follows the delivered u1.
     """
+    return control_step_of(unpack(C, I), layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max)
+
+
+@njit
+def control_step_of(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max):
+    """``control_step`` with the law's constants unpacked (``F = kernel.unpack(C, I)``), as the loop keeps them."""
     if layout == 0:
         p, R, v, w = planar_read(qpos, qvel)
     elif layout == 1:
         p, R, v, w = spatial_read(qpos, qvel)
     else:
         raise ValueError("unknown layout")
-    u, info = law(C, I, ref, p, R, v, w)
+    u, info = law_of(F, ref, p, R, v, w, np.nan)
     ctrl = mv(Ainv, u)
     if clip:
         ctrl, hit = _clip(Ainv, lo, hi, u)
@@ -61,7 +69,7 @@ def control_step(C, I, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
             if not hit or abs(applied[0] - u1_flow) <= SAT_TOL * max(1.0, abs(applied[0])):
                 break
             u1_flow = applied[0]
-            u, info = law_along(C, I, ref, p, R, v, w, u1_flow)
+            u, info = law_of(F, ref, p, R, v, w, u1_flow)
             ctrl, hit = _clip(Ainv, lo, hi, u)
             applied = mv(A, ctrl)
         u = applied

@@ -10,9 +10,10 @@ from typing import Callable
 import numpy as np
 
 from . import _signals, specialise
+from .bound import BoundTracker
+from .control.kernel import no_law
 from .control.law import LawOutput
 from .errors import RankError
-from .geometry import rot_to_euler
 from .logformat import log_columns
 from .plants.base import Plant, layout_for
 from .plants.mujoco import MujocoPlant
@@ -66,57 +67,6 @@ class Result:
         return self.log[:, self.columns.index(name)]
 
 
-#: Relative slack of the bound check on ||e||. Round-off is ~1e-15 of the envelope; the zero-order
-#: hold perturbs V3' by O(control period): against the continuous-time plant it moves the bound's
-#: V3 level by up to 6.0e-4 (hovercraft, 1 ms) and 1.3e-3 (AUV, 5 ms) in the first 20 s, so ||e||
-#: by half that, under this slack (tests/test_certificate.py measures it). A longer period is the
-#: sampling effect a campaign is meant to show, and fails the check.
-BOUND_SLACK = 1e-3
-
-
-class BoundTracker:
-    """Theorem 1's claim checked at every control step: ||p - p_d|| <= sqrt(2 V3(0) e^(-lambda t) + eps^2).
-
-    Also tracks when ||p - p_d|| last left the certified ball, and the measured rate: the largest
-    lambda_m with V3(t) - V_inf <= (V3(0) - V_inf) exp(-lambda_m t) at every control step where V3
-    is above V_inf = eps^2 / 2, the level (15) converges to (docs/campaigns.md).
-    """
-
-    def __init__(self, cert, period: float):
-        self.eps, self.lam, self.v_inf, self.period = cert.epsilon, cert.rate, cert.v3_limit, period
-        self.v3_0 = math.nan
-        self.margin = math.inf
-        self.t_out = -math.inf  # last control time with ||e|| > eps
-        self.inside = True
-        self.lam_m = math.inf
-
-    def update(self, t: float, err: float, v3: float) -> None:
-        if t == 0.0:
-            self.v3_0 = v3
-        bound = math.sqrt(2.0 * self.v3_0 * math.exp(-self.lam * t) + self.eps * self.eps)
-        self.margin = min(self.margin, (bound - err) / bound)
-        self.inside = err <= self.eps
-        if not self.inside:
-            self.t_out = t
-        excess0 = self.v3_0 - self.v_inf
-        if t > 0.0 and v3 > self.v_inf and excess0 > 0.0:
-            self.lam_m = min(self.lam_m, -math.log((v3 - self.v_inf) / excess0) / t)
-
-    def metrics(self, finished: bool) -> dict:
-        """certified_epsilon_m, certified_lambda_per_s, bound_holds, bound_margin_min, time_to_epsilon_s,
-        lambda_measured_per_s (None where undefined: never inside the ball, or V3(0) already below V_inf)."""
-        margin = self.margin if math.isfinite(self.margin) else math.nan
-        settled = finished and self.inside
-        return {
-            "certified_epsilon_m": self.eps,
-            "certified_lambda_per_s": self.lam,
-            "bound_holds": bool(finished and margin >= -BOUND_SLACK),
-            "bound_margin_min": margin,
-            "time_to_epsilon_s": (0.0 if self.t_out < 0 else self.t_out + self.period) if settled else math.nan,
-            "lambda_measured_per_s": self.lam_m if math.isfinite(self.lam_m) else math.nan,
-        }
-
-
 def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None = None,
         frame_every: int | None = None, deadline: float | None = None) -> Result:
     """Simulate a scenario in closed loop.
@@ -130,6 +80,10 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     and whether V3 had already grown without bound (the sampled loop blew up)
     before B lost rank.
 
+    The steps run in one compiled loop (``mjtrack.loop``), which calls MuJoCo itself;
+    Python wakes between segments of ``REFERENCE_CHUNK`` steps (progress, signals, the
+    wall-time limit). A plant without an engine (the ODEs) is stepped from here.
+
     Parameters
     ----------
     setup : Setup
@@ -137,7 +91,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     plant : Plant
         Where the vehicle lives (MuJoCo, the held-input ODE, or the continuous-time ODE).
     progress : callable, optional
-        Called as ``progress(steps_done, steps_total)`` at each log row.
+        Called as ``progress(steps_done, steps_total)`` between segments.
     frame_every : int, optional
         Record the full qpos every this many steps, for rendering exactly this run.
     deadline : float, optional
@@ -148,121 +102,144 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     Result
     """
     model = setup.controller_model
-    dim = model.dim
-    law = setup.law
-    if law is not None:
-        error_at, health_at, rank_at, v3_at = (law.index(k) for k in ("error", "health", "rank", "V3"))
-        C, I = law.packed
-        control_step = specialise.control_step(law.vehicle)
-    acts = model.actuators
+    dim, law, acts = model.dim, setup.law, model.actuators
+    loop = specialise.for_vehicle(specialise.LOOP, model)
     lo, hi, clip = setup.command_limits()
+    layout = layout_for(dim)
+    n_steps = int(round(setup.duration / setup.timestep))
+    nq, dt, ce, le = len(setup.qpos0), setup.timestep, setup.control_every, setup.log_every
 
     plant.reset(setup.qpos0, setup.qvel0)
     noise, delay = setup.noise, setup.delay
-    for d in (noise, delay):
-        if d is not None:
-            d.reset()
-    tracker = BoundTracker(setup.certificate, setup.control_every * setup.timestep) if law is not None else None
-    warnings = plant.warnings  # a list the plant appends MuJoCo's warning texts to
-    n_steps = int(round(setup.duration / setup.timestep))
-    nq = len(setup.qpos0)
     columns = log_columns(dim, acts.names, nq, len(model.actuated))
-    rows = np.full((n_steps // setup.log_every + 2, len(columns)), np.nan)
-    n_rows = 0
-    ce, le, dt, emax = setup.control_every, setup.log_every, setup.timestep, setup.max_position_error
-    Ainv = acts.commands(np.eye(len(acts.names)))  # A^-1, so the hot loop does one product
-
-    layout = layout_for(dim)
+    rows = np.full((n_steps // le + 2, len(columns)), np.nan)
     ctrl = plant.ctrl_buffer()
     ctrl[:] = setup.commands if law is None else 0.0
     cmd = ctrl if delay is None else np.zeros_like(ctrl)  # what the law writes; the delay line feeds ctrl
     with np.errstate(over="ignore"):  # open-loop commands may be huge; MuJoCo then warns and the run stops
         u = acts.inputs(ctrl)
     u_max = np.abs(u) if law is None else np.zeros_like(u)
-    info = None
-    status, message = "ok", ""
-    frames = []
-    max_err = 0.0
-    v3_0 = v3_peak = math.nan
-    blowup = None  # (t, V3, |det B| / |det B(0)|, saturated) when V3 first exceeded BLOWUP_FACTOR V3(0)
-    rank0 = math.nan
+    if law is not None:
+        C, I = law.packed
+        info = np.zeros(law.info_size)
+        at = [law.index(k) for k in ("error", "health", "rank", "V3")]
+        tracker = BoundTracker(setup.certificate, ce * dt)
+    else:
+        (C, I), info, at = no_law(), np.zeros(0), [0, 0, 0, 0]
+        tracker = None
+    bound = tracker.state if tracker is not None else np.zeros(8)
+    info_rows = np.zeros((len(rows), len(info)))
+    for dist in (noise, delay):
+        if dist is not None:
+            dist.reset()
+    if delay is not None:
+        delay.reset(len(ctrl))
+        due, cmds, ring = delay.due, delay.cmds, delay.ring
+    else:
+        due, cmds, ring = np.zeros(1, dtype=np.int64), np.zeros((1, len(ctrl))), np.zeros(2, dtype=np.int64)
+    nf = n_steps // frame_every + 2 if frame_every else 0
+    frames = np.zeros((nf, 2 + dim + nq))
+    engine = plant.engine()
+    if engine is not None:
+        qpos, qvel = plant.generalized()  # MjData's own arrays: mj_step updates them in place
+        m_addr, d_addr, warnings, mocap_pos, marker, marker_z = engine
+    else:
+        qpos, qvel = (np.array(a, dtype=float) for a in plant.generalized())
+        m_addr = d_addr = 0
+        warnings = np.zeros(2, dtype=np.int32)[::2]  # a strided view, as MjData's counters are
+        mocap_pos, marker, marker_z = np.zeros((1, 3)), -1, 0.0
+    cfg = np.zeros(loop.N_CFG, dtype=np.int64)
+    cfg[[loop.HAS_LAW, loop.LAYOUT, loop.CLIP, loop.CONTROL_EVERY, loop.LOG_EVERY, loop.FRAME_EVERY, loop.N_STEPS,
+         loop.ERROR_AT, loop.HEALTH_AT, loop.RANK_AT, loop.V3_AT, loop.NOISE, loop.DELAY_STEPS, loop.MOCAP, loop.DIM,
+         loop.ENGINE]] = [law is not None, layout.kind, bool(clip), ce, le, frame_every or 0, n_steps, *at,
+                          noise is not None, delay.steps if delay is not None else 0, marker, dim, engine is not None]
+    cfgf = np.zeros(loop.N_CFGF)
+    cfgf[[loop.DT, loop.MAX_POSITION_ERROR, loop.RANK_TOL, loop.BLOWUP_FACTOR, loop.MARKER_Z]] = [
+        dt, setup.max_position_error, law.rank_tol if law is not None else 0.0, BLOWUP_FACTOR, marker_z]
+    s = np.full(loop.N_S, np.nan)
+    s[[loop.MAX_ERR, loop.ERR]] = 0.0
+    si = np.zeros(loop.N_SI, dtype=np.int64)
+    Ainv = acts.commands(np.eye(len(acts.names)))  # A^-1, so the loop does one product
+    sig = noise.sigmas if noise is not None else np.zeros(4)
+    z, z_base = np.zeros((1, 1)), 0
+    message = ""
     t0 = time.perf_counter()
-    k = 0
+    k, resume = 0, 0
     table, chunk_at = None, 0
-    with _signals.deferred():  # a signal is raised at the next log row, never inside compiled code
+    # A signal is raised between segments, never inside compiled code.
+    with plant.stepping(), _signals.deferred():
         while True:
-            t = k * dt
             if table is None or k - chunk_at >= len(table):
                 chunk_at = k
-                table = setup.reference.table(np.arange(k, min(k + REFERENCE_CHUNK, n_steps + 1)) * dt)
-            ref = table[k - chunk_at]
-            qpos, qvel = plant.generalized()
-            st = None
-            if warnings:
-                status, message = "diverged", _warning_message(warnings, t, blowup, v3_0)
-                err = math.dist(layout.from_generalized(t, qpos, qvel).p, ref[0])
-            elif law is not None and k % ce == 0:
-                qpos_m, qvel_m = (qpos, qvel) if noise is None else noise.measure(qpos, qvel, dim)
-                u, info = control_step(C, I, layout.kind, acts.A, Ainv, lo, hi, clip, ref, qpos_m, qvel_m, cmd,
-                                       u_max)
-                if delay is not None:
-                    delay.push(k, cmd)
-                err, health, v3 = info[error_at], info[health_at], info[v3_at]
-                if noise is None:
-                    tracker.update(t, err, v3)
-                else:  # the theorem bounds the true error, from the true V3(0)
-                    st = layout.from_generalized(t, qpos, qvel)
-                    v3_true = law(ref, st.p, st.R, st.v, st.w).V3 if k == 0 else v3
-                    tracker.update(t, math.dist(st.p, ref[0]), v3_true)
-                if k == 0:
-                    v3_0 = v3_peak = v3
-                    rank0 = info[rank_at]
-                elif v3 > v3_peak:
-                    v3_peak = v3
-                    if blowup is None and v3 > BLOWUP_FACTOR * max(v3_0, 1e-12):
-                        saturated = bool(clip and np.any((cmd <= lo) | (cmd >= hi)))
-                        blowup = (t, v3, info[rank_at] / rank0 if rank0 > 0 else math.nan, saturated)
-                if not info[rank_at] > law.rank_tol:  # cheap test first; the SVD decides
-                    try:
-                        law.check_rank(LawOutput(u, info, law).B)
-                    except RankError as exc:
-                        status, message = "diverged", _rank_message(exc, t, v3, blowup, v3_0)
-            else:
-                st = layout.from_generalized(t, qpos, qvel)
-                err = math.dist(st.p, ref[0])
-                health = err + st.v.sum() + st.w.sum()
-            if status == "ok":
-                if not math.isfinite(health):
-                    status, message = "diverged", f"non-finite state at t = {t:.3f} s{_blowup_note(blowup, v3_0)}"
-                    err = math.inf
-                elif err > emax:
-                    status, message = "diverged", (f"position error {err:.3g} m exceeds limits.max_position_error = "
-                                                   f"{emax} m at t = {t:.3f} s{_blowup_note(blowup, v3_0)}")
-            if delay is not None:  # before logging: a row shows the commands held over [t_k, t_k+1)
-                delay.release(k, ctrl)
-            max_err = max(max_err, err)
-            final = k == n_steps or status != "ok"
-            if frame_every and k % frame_every == 0:
-                frames.append((t, *ref[0], err, *qpos))
-            if k % le == 0 or final:
-                st = st or layout.from_generalized(t, qpos, qvel)
-                out = LawOutput(u, info, law) if info is not None else None
-                rows[n_rows] = _row(st, t, ref, u, ctrl, out, dim)
-                n_rows += 1
-                plant.set_marker(ref[0])
-                if progress is not None:
-                    progress(k, n_steps)
-                _signals.check()
-                if deadline is not None and status == "ok" and not final and time.perf_counter() > deadline:
-                    status, message, final = "timeout", f"wall-time limit reached at t = {t:.3f} s", True
-            if final:
+                times = np.arange(k, min(k + REFERENCE_CHUNK, n_steps + 1)) * dt
+                table = np.ascontiguousarray(setup.reference.table(times))
+                if noise is not None:  # the draws of this chunk's control steps, in order
+                    z_base = -(-chunk_at // ce)
+                    z = noise.draws(max(0, (chunk_at + len(table) - 1) // ce - z_base + 1), dim)
+            code = loop.advance(k, chunk_at + len(table), resume, cfg, cfgf, C, I, acts.A, Ainv, lo, hi, table,
+                                chunk_at, qpos, qvel, ctrl, cmd, u, info, u_max, m_addr, d_addr, warnings, sig, z,
+                                z_base, due, cmds, ring, rows, info_rows, frames, mocap_pos, s, si, bound)
+            resume = 0
+            k = int(si[loop.K])
+            if code == loop.DONE:
                 break
-            plant.step(ctrl)
-            k += 1
+            if code == loop.RANK_CHECK:
+                try:
+                    law.check_rank(LawOutput(u, info, law).B)
+                except RankError as exc:
+                    si[loop.STATUS] = loop.SINGULAR
+                    message = _rank_message(exc, k * dt, info[at[3]], _blowup(loop, s), s[loop.V3_0])
+                resume = 1
+                continue
+            if code == loop.STEP:
+                plant.step(ctrl)
+                qpos[:], qvel[:] = plant.generalized()
+                k += 1
+                if k % le and k - chunk_at < len(table):
+                    continue  # an ODE plant wakes Python every step anyway: report at log rows
+            if progress is not None:
+                progress(k, n_steps)
+            _signals.check()
+            if plant.warnings and si[loop.STATUS] == loop.OK:  # a warning MuJoCo did not count
+                si[loop.STATUS] = loop.WARNED
+            elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
+                si[loop.STATUS] = loop.TIMEOUT  # the next call writes the last row and ends the run
+    wall = time.perf_counter() - t0
+    n_rows, t = int(si[loop.ROWS]), k * dt
+    rows, info_rows = rows[:n_rows], info_rows[:n_rows]
+    if law is not None:
+        for name, values in zip(("V3", "V3_dot", "sigma_min_B"), law.log_terms(info_rows)):
+            rows[:, columns.index(name)] = values
+    status, message = _outcome(loop, int(si[loop.STATUS]), t, s, setup, plant.warnings, message)
     max_u1, max_u2 = float(u_max[0]), float(u_max[1:].max())
-    bound = tracker.metrics(finished=status == "ok") if tracker is not None else None
-    return Result(columns, rows[:n_rows], status, message, k, time.perf_counter() - t0, max_err, max_u1, max_u2,
-                  np.array(frames) if frame_every else None, bound)
+    metrics = tracker.metrics(finished=status == "ok") if tracker is not None else None
+    return Result(columns, rows, status, message, k, wall, float(s[loop.MAX_ERR]), max_u1, max_u2,
+                  frames[:int(si[loop.FRAMES])] if frame_every else None, metrics)
+
+
+def _blowup(loop, s):
+    """(t, V3, |det B| / |det B(0)|, saturated) when V3 first exceeded BLOWUP_FACTOR V3(0), else None."""
+    if math.isnan(s[loop.BLOW_T]):
+        return None
+    return float(s[loop.BLOW_T]), float(s[loop.BLOW_V3]), float(s[loop.BLOW_RANK]), bool(s[loop.BLOW_SAT])
+
+
+def _outcome(loop, code, t, s, setup, warnings, message) -> tuple[str, str]:
+    """(status, message) for the loop's final status code."""
+    blowup, v3_0 = _blowup(loop, s), s[loop.V3_0]
+    if code == loop.OK:
+        return "ok", ""
+    if code == loop.WARNED:
+        return "diverged", _warning_message(warnings or ["a warning without text"], t, blowup, v3_0)
+    if code == loop.NONFINITE:
+        return "diverged", f"non-finite state at t = {t:.3f} s{_blowup_note(blowup, v3_0)}"
+    if code == loop.TOO_FAR:
+        emax = setup.max_position_error
+        return "diverged", (f"position error {s[loop.ERR]:.3g} m exceeds limits.max_position_error = {emax} m at "
+                            f"t = {t:.3f} s{_blowup_note(blowup, v3_0)}")
+    if code == loop.SINGULAR:
+        return "diverged", message
+    return "timeout", f"wall-time limit reached at t = {t:.3f} s"
 
 
 #: B counts as already near-singular when V3 starts to blow up if |det B| fell below this fraction of its start.
@@ -303,11 +280,3 @@ def _warning_message(warnings, t, blowup, v3_0) -> str:
     text = warnings[0].strip().rstrip(".")
     return (f"MuJoCo warned after the step to t = {t:.3f} s: \"{text}\"; it resets a state it finds invalid, so "
             f"nothing after this is the vehicle's motion{_blowup_note(blowup, v3_0)}")
-
-
-def _row(st, t, ref, u, ctrl, out, dim):
-    attitude = st.qpos[2:3] if dim == 2 else rot_to_euler(st.R)
-    e = st.R.T @ (st.p - ref[0])
-    # V3 and B belong to the last control update (held between updates).
-    law_part = (out.V3, out.V3_dot, out.sigma_min_B) if out is not None else (math.nan,) * 3
-    return [t, *st.p, *attitude, *ref[0], *ref[1], *e, *st.v, *st.w, *u, *ctrl, *law_part, *st.qpos]

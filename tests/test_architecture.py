@@ -14,7 +14,8 @@ from mjtrack import specialise, vehicles
 from conftest import ROOT
 
 PKG = ROOT / "mjtrack"
-GENERIC = [*sorted((PKG / "control").glob("*.py")), PKG / "runner.py", PKG / "hotloop.py", PKG / "specialise.py",
+GENERIC = [*sorted((PKG / "control").glob("*.py")),
+           *(PKG / f for f in ("runner.py", "hotloop.py", "loop.py", "bound.py", "specialise.py")),
            *sorted((PKG / "plants").glob("*.py")), *sorted((PKG / "outputs").glob("*.py")),
            *(PKG / "vehicles" / f for f in ("base.py", "dynamics.py", "equations.py", "slot.py"))]
 VEHICLE_MODULES = sorted(p.stem for p in (PKG / "vehicles").glob("*.py")

@@ -8,7 +8,7 @@ from numpy.testing import assert_allclose
 
 from mjtrack.control.certificate import certify
 from mjtrack.control.gains import Gains, synthesize
-from mjtrack.runner import BOUND_SLACK, BoundTracker
+from mjtrack.bound import BOUND_SLACK, BoundTracker
 
 from conftest import build, simulate
 

@@ -82,6 +82,15 @@ def pack(fields: dict) -> tuple[np.ndarray, np.ndarray]:
     return floats, ints
 
 
+def no_law() -> tuple[np.ndarray, np.ndarray]:
+    """(C, I) of a law of dimension zero: what a run without the law passes, so ``unpack`` stays in bounds."""
+    empty = np.zeros((0, 0))
+    fields = {k: empty for k in FIELDS}
+    fields.update(prm=np.zeros(0), delta=np.zeros(0), g1=np.zeros(0), act=np.zeros(0, dtype=np.int64),
+                  unact=np.zeros(0, dtype=np.int64), ke=0.0, b=0.0, c=0.0, rank_tol=0.0, gamma_kin=False, split=False)
+    return pack(fields)
+
+
 @njit
 def unpack(C, I):
     n, nw, na, m2, gamma_kin, nu, np_ = I[0], I[1], I[2], I[3], I[4] != 0, I[5], I[6]
@@ -144,8 +153,15 @@ def law(C, I, ref, p, R, v, w):
 @njit
 def law_along(C, I, ref, p, R, v, w, u1_flow):
     """``law`` with alpha-dot along the flow driven by ``u1_flow`` (NaN: by alpha_1 itself)."""
+    return law_of(unpack(C, I), ref, p, R, v, w, u1_flow)
+
+
+@njit
+def law_of(F, ref, p, R, v, w, u1_flow):
+    """``law_along`` from the constants already unpacked, ``F = unpack(C, I)``: the compiled loop
+    unpacks once per segment, not once per step."""
     (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
-     J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol) = unpack(C, I)
+     J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol) = F
     e, z1, phi, B, alpha, d = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
                                      gamma_kin, split, ref, p, R, v, w)
     u1 = alpha[0]  # (8)

@@ -188,15 +188,37 @@ class AguiarHespanha:
 
     # --- Lyapunov function ---------------------------------------------------------------------
 
-    def V3(self, e, phi, z2) -> float:
-        Mphi = self.M @ phi
-        return float(0.5 * (e @ e + self.gains.phi_weight * Mphi @ Mphi + self.gains.z2_weight * z2 @ self.Ja @ z2))
+    def V3(self, e, phi, z2):
+        """V3 of (9) with the weights b, c; e, phi and z2 may be stacked along a leading axis."""
+        Mphi = np.einsum("ij,...j->...i", self.M, phi)
+        quad = np.einsum("...i,ij,...j->...", z2, self.Ja, z2)
+        out = 0.5 * (np.einsum("...i,...i->...", e, e) + self.gains.phi_weight * np.einsum("...i,...i->...", Mphi, Mphi)
+                     + self.gains.z2_weight * quad)
+        return float(out) if np.ndim(out) == 0 else out
 
-    def V3_dot(self, e, phi, z2) -> float:
-        """(11) with the weights b, c: -k_e e'M^-1 e + e'delta - b phi'K_phi phi - c z2'K_z2 z2."""
+    def V3_dot(self, e, phi, z2):
+        """(11) with the weights b, c: -k_e e'M^-1 e + e'delta - b phi'K_phi phi - c z2'K_z2 z2 (stackable)."""
         g = self.gains
-        return float(-g.ke * e @ self.Minv @ e + e @ g.delta - g.phi_weight * phi @ g.K_phi @ phi
-                     - g.z2_weight * z2 @ g.K_z2 @ z2)
+        out = (-g.ke * np.einsum("...i,ij,...j->...", e, self.Minv, e) + np.einsum("...i,i->...", e, g.delta)
+               - g.phi_weight * np.einsum("...i,ij,...j->...", phi, g.K_phi, phi)
+               - g.z2_weight * np.einsum("...i,ij,...j->...", z2, g.K_z2, z2))
+        return float(out) if np.ndim(out) == 0 else out
+
+    @property
+    def info_size(self) -> int:
+        """Length of the ``info`` vector the kernel returns."""
+        return max(b for _, b in self._slices.values())
+
+    def log_terms(self, info: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(V3, V3_dot, sigma_min_B) for a stack of ``info`` rows, as ``LawOutput`` computes each."""
+        part = {name: info[:, a:b] for name, (a, b) in self._slices.items()}
+        e, phi, z2 = part["e"], part["phi"], part["z2"]
+        B = part["B"].reshape((len(info), *self._B_shape))
+        ok = np.isfinite(B).all(axis=(1, 2))
+        sigma = np.full(len(info), np.nan)
+        if ok.any():
+            sigma[ok] = np.linalg.svd(B[ok], compute_uv=False)[:, -1]
+        return self.V3(e, phi, z2), self.V3_dot(e, phi, z2) - part["extra_damping"][:, 0], sigma
 
     # --- evaluation ----------------------------------------------------------------------------
 

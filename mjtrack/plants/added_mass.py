@@ -27,6 +27,14 @@ That callback is process-global, and MuJoCo's compiler runs ``mj_forward`` too
 completion installs it only around the plant's own ``mj_step``/``mj_forward``
 (``with completion.installed(): ...``) and removes it straight after.
 
+In the compiled loop (``mjtrack.loop``), which calls ``mj_step`` from machine code, the
+callback is a numba ``cfunc`` instead, installed in libmujoco's ``mjcb_control`` for the
+run's duration (``with completion.stepping(): ...``) and restored after it: it finds
+mjData's arrays through the pointers ``plants/engine.field_offsets`` locates, and runs
+the same compiled completion as the Python callback, with no Python on the way. Where
+that is not available (``MJTRACK_NO_JIT=1``, or a MuJoCo whose layout the offsets search
+does not cover) ``stepping`` installs the Python callback.
+
 **A planar hull** (a surface vessel on slides x, y and a yaw hinge) is the second
 layout. Native MuJoCo cannot give it a body-frame anisotropic mass at all: its
 slides move along world axes, so their mass block is m I whatever the heading, and
@@ -47,9 +55,10 @@ from contextlib import contextmanager
 import mujoco
 import numpy as np
 
-from .._jit import njit
+from .._jit import JIT, njit
 from ..errors import ConfigError
 from ..vehicles.base import check_planar_joints, hull_hydrodynamics
+from . import engine
 
 @njit
 def _complete(Mcsr, index, xmat, qvel, dof, MA, JA, qfrc_applied):
@@ -89,7 +98,12 @@ def block_index(model: mujoco.MjModel, dof: int, n: int) -> np.ndarray:
 
 
 class _Installed:
-    """Installs ``self._callback`` as MuJoCo's control callback around a block (see the module's notes)."""
+    """Installs ``self._callback`` as MuJoCo's control callback around a block (see the module's notes).
+
+    Subclasses set ``_callback`` (a Python callable) and ``_cfunc`` (the compiled twin, or None).
+    """
+
+    _cfunc = None
 
     @contextmanager
     def installed(self):
@@ -99,6 +113,71 @@ class _Installed:
             yield
         finally:
             mujoco.set_mjcb_control(None)
+
+    def stepping(self):
+        """The completion installed for ``mj_step`` called from compiled code: the cfunc, else the Python callback."""
+        if self._cfunc is None:
+            return self.installed()
+        return engine.control_callback(self._cfunc.address)
+
+    @property
+    def compiled(self) -> bool:
+        """True when ``stepping`` installs the compiled callback (no Python inside ``mj_step``)."""
+        return self._cfunc is not None
+
+
+_CFUNCS: dict = {}
+
+
+def _memo(make, *args):
+    """``make(*args)``, built once per process for equal arguments (a plant per campaign sample must not recompile)."""
+    key = (make.__name__, *(a.tobytes() if isinstance(a, np.ndarray) else a for a in args))
+    if key not in _CFUNCS:
+        _CFUNCS[key] = make(*args)
+    return _CFUNCS[key]
+
+
+def _offsets(data, names):
+    """mjData's pointer offsets for ``names``, or None where the compiled callback cannot be used."""
+    return engine.field_offsets(data, names) if JIT and engine.AVAILABLE else None
+
+
+if JIT and engine.AVAILABLE:
+    from numba import carray, cfunc, types
+
+    _CALLBACK = types.void(types.intp, types.intp)  # mjfGeneric: (const mjModel*, mjData*)
+
+    def _array(d, offset, size):
+        return carray(engine.float_pointer(engine.load_address(d + offset)), (size,))
+
+    _array = njit(_array)
+
+    def _spatial_cfunc(offsets, sizes, body, dof, index, MA, JA):
+        """The free-body completion as a C callback; the constants are closed over (numba caches by them)."""
+        o_M, o_xmat, o_qvel, o_qfrc = offsets
+        nM, nx, nv = sizes
+
+        @cfunc(_CALLBACK, cache=True)
+        def callback(m, d):
+            xmat = _array(d, o_xmat, nx)
+            _complete(_array(d, o_M, nM), index, xmat[9 * body: 9 * body + 9], _array(d, o_qvel, nv), dof, MA, JA,
+                      _array(d, o_qfrc, nv))
+            engine.mj_factorM(m, d)
+
+        return callback
+
+    def _planar_cfunc(offsets, sizes, dof, index, MA, lin, quad):
+        """The planar hull's completion as a C callback."""
+        o_M, o_qpos, o_qvel, o_qfrc = offsets
+        nM, nq, nv = sizes
+
+        @cfunc(_CALLBACK, cache=True)
+        def callback(m, d):
+            _complete_planar(_array(d, o_M, nM), index, _array(d, o_qpos, nq), _array(d, o_qvel, nv), dof, MA, lin,
+                             quad, _array(d, o_qfrc, nv))
+            engine.mj_factorM(m, d)
+
+        return callback
 
 
 class AddedMassCompletion(_Installed):
@@ -127,6 +206,10 @@ class AddedMassCompletion(_Installed):
         self.index = block_index(model, self.dof, 6)
         self._views = (data.M, data.xmat[body], data.qvel, data.qfrc_applied)
         self._callback = self.apply
+        offsets = _offsets(data, ("M", "xmat", "qvel", "qfrc_applied"))
+        if offsets is not None:
+            sizes = (model.nM, 9 * model.nbody, model.nv)
+            self._cfunc = _memo(_spatial_cfunc, offsets, sizes, body, self.dof, self.index, self.M_A, self.J_A)
 
     @staticmethod
     def check_layout(model: mujoco.MjModel, body: int) -> int:
@@ -195,6 +278,11 @@ class PlanarHullCompletion(_Installed):
         self.index = block_index(model, self.dof, 3)
         self._views = (data.M, data.qpos, data.qvel, data.qfrc_applied)
         self._callback = self.apply
+        offsets = _offsets(data, ("M", "qpos", "qvel", "qfrc_applied"))
+        if offsets is not None:
+            sizes = (model.nM, model.nq, model.nv)
+            self._cfunc = _memo(_planar_cfunc, offsets, sizes, self.dof, self.index, self.M_A, self.linear,
+                                self.quadratic)
 
     @staticmethod
     def check_layout(model: mujoco.MjModel, hull) -> None:

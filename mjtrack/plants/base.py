@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -21,6 +21,23 @@ def planar_read(qpos, qvel):
     v = np.empty(2)
     v[0], v[1] = c * qvel[0] + s * qvel[1], -s * qvel[0] + c * qvel[1]
     return qpos[:2].copy(), R, v, qvel[2:3].copy()
+
+
+class Engine(NamedTuple):
+    """A MuJoCo simulation as the compiled loop drives it (``MujocoPlant.engine``)."""
+
+    model: int
+    """The mjModel pointer."""
+    data: int
+    """The mjData pointer."""
+    warnings: np.ndarray
+    """mjData.warning[:].number, a view: any count above zero is a warning since the last reset."""
+    mocap_pos: np.ndarray
+    """mjData.mocap_pos, a view (a dummy row when the scene has no reference marker)."""
+    marker: int
+    """The reference marker's mocap index, or -1."""
+    marker_z: float
+    """The planar marker's height."""
 
 
 @dataclass
@@ -59,6 +76,14 @@ class Plant(Protocol):
 
     def ctrl_buffer(self) -> np.ndarray:
         """An array that ``step`` applies when it is passed back (lets the hot loop write in place)."""
+        ...
+
+    def engine(self) -> Engine | None:
+        """The MuJoCo simulation the compiled loop can step itself, or None (the runner calls ``step``)."""
+        ...
+
+    def stepping(self):
+        """A context manager around a run (MuJoCo: the added-mass completion's callback installed)."""
         ...
 
 

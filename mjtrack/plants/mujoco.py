@@ -5,9 +5,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from contextlib import nullcontext
+
 from ..errors import ConfigError
 from .added_mass import completion_for
-from .base import State
+from .base import Engine, State
 
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -99,6 +101,17 @@ class MujocoPlant:
         else:
             with self.completion.installed():
                 mujoco.mj_step(self.model, self.data)
+
+    def engine(self) -> Engine:
+        """What the compiled loop steps (``mjtrack.loop``): the C pointers and MjData's own arrays."""
+        d = self.data
+        mocap = d.mocap_pos if self._mocap >= 0 else np.zeros((1, 3))
+        return Engine(self.model._address, d._address, d.warning.number, mocap, int(self._mocap),
+                      float(self._marker_z))
+
+    def stepping(self):
+        """A context in which ``mj_step`` called from compiled code includes the added-mass completion."""
+        return nullcontext() if self.completion is None else self.completion.stepping()
 
     def state(self) -> State:
         d = self.data

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from contextlib import nullcontext
+
 import numpy as np
 from scipy.integrate import ode
 
@@ -48,6 +50,13 @@ class IntegratedPlant:
 
     def set_marker(self, position) -> None:
         """No scene to draw in."""
+
+    def engine(self):
+        """None: the runner steps this plant from Python."""
+        return None
+
+    def stepping(self):
+        return nullcontext()
 
 
 class OdePlant(IntegratedPlant):
