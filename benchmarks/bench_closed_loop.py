@@ -8,8 +8,8 @@ closed_loop_steps_per_s: the full runner with the law evaluated every step (comp
 ratio:                   closed_loop / engine (1.0 would mean the controller is free)
 realtime_factor:         simulated seconds per wall-clock second, closed loop
 engine_us_per_step:      1e6 / engine_steps_per_s
-law_us_per_call:         one evaluation of the compiled law (kernel.law), timed in a compiled loop at the
-                         run's initial state
+law_us_per_call:         one evaluation of the compiled law as the loop calls it (kernel.law_of, its
+                         constants unpacked once), timed in a compiled loop at the run's initial state
 completion_us_per_step:  AUV only: mj_step with the compiled added-mass completion minus bare mj_step
 plumbing_us_per_step:    what is left of a closed-loop step: closed-loop time less the engine, the
                          completion and the law (reading the state, the actuator map, checks, logging)
@@ -78,13 +78,15 @@ def law_us(setup, calls: int = 20000) -> float:
     """Microseconds per call of the vehicle's compiled law, at the scenario's initial state."""
     from numba import njit
 
-    law = setup.law.kernel.law
+    kernel = setup.law.kernel
+    law_of, unpack = kernel.law_of, kernel.unpack
 
     @njit
     def many(C, I, ref, p, R, v, w, n):
+        F = unpack(C, I)
         s = 0.0
         for _ in range(n):
-            s += law(C, I, ref, p, R, v, w)[0][0]
+            s += law_of(F, ref, p, R, v, w, np.nan)[0][0]
         return s
 
     plant = runner.make_plant(setup, "mujoco")

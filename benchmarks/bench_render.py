@@ -3,9 +3,11 @@
     python benchmarks/bench_render.py --json
 
 render_fps:      frames drawn per second (scene, reference curve, trail, HUD), no encoding
+render_only_fps: a bare frame of the same scene: update, render and read back, nothing drawn on it
 encode_fps:      pre-drawn frames encoded to H.264 per second
 end_to_end_fps:  the full `write_video` pipeline on a logged run (ffmpeg encodes in its own
-                 process, so it overlaps with drawing)
+                 process while the next frame is drawn)
+ratio:           end_to_end_fps / render_fps (1.0: encoding is entirely hidden behind drawing)
 """
 
 from __future__ import annotations
@@ -23,7 +25,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from mjtrack import runner, scenario  # noqa: E402  (mjtrack first: it picks MUJOCO_GL)
-from mjtrack.outputs.video import FrameRenderer, VideoOptions, _hud, _Writer, write_video  # noqa: E402
+import mujoco  # noqa: E402
+
+from mjtrack.outputs.video import FrameRenderer, VideoOptions, _Writer, hud_text, write_video  # noqa: E402
 
 CASES = {"hovercraft_unicycle": ROOT / "scenarios" / "hovercraft_unicycle.toml",
          "auv_helix": ROOT / "scenarios" / "auv_helix.toml"}
@@ -45,12 +49,22 @@ def bench(name: str, path: Path, frames: int, size: str) -> dict:
     drawn = []
     t0 = time.perf_counter()
     for i, r in enumerate(rows):
-        drawn.append(_hud(fr.render(r[dim + 2:], r[1:1 + dim], curve3, trail[: i + 1]), [name, f"t = {r[0]:.2f} s"]))
+        drawn.append(fr.render_gl(r[dim + 2:], r[1:1 + dim], curve3, trail[: i + 1], hud_text(name, r[0], r[1 + dim])))
     render_fps = len(rows) / (time.perf_counter() - t0)
+
+    buf = np.empty_like(drawn[0])
+    t0 = time.perf_counter()
+    for r in rows:  # what the scene alone costs: no curve, trail or HUD
+        fr.data.qpos[:] = r[dim + 2:]
+        mujoco.mj_forward(fr.model, fr.data)
+        mujoco.mjv_updateScene(fr.model, fr.data, fr._opt, fr._pert, fr._cam, mujoco.mjtCatBit.mjCAT_ALL, fr.scene)
+        mujoco.mjr_render(fr._rect, fr.scene, fr._con)
+        mujoco.mjr_readPixels(buf, None, fr._rect, fr._con)
+    render_only_fps = len(rows) / (time.perf_counter() - t0)
     fr.close()
 
     with tempfile.TemporaryDirectory() as tmp:
-        w = _Writer(Path(tmp) / "enc.mp4", fps)
+        w = _Writer(Path(tmp) / "enc.mp4", fps, False, (opts.width, opts.height))
         t0 = time.perf_counter()
         for f in drawn:
             w.append(f)
@@ -62,7 +76,8 @@ def bench(name: str, path: Path, frames: int, size: str) -> dict:
         write_video(setup.vehicle.mjmodel, rows, dim, o, name, curve)
         e2e_fps = len(rows) / (time.perf_counter() - t0)
     return {"scenario": name, "size": size, "frames": len(rows), "render_fps": render_fps,
-            "encode_fps": encode_fps, "end_to_end_fps": e2e_fps}
+            "render_only_fps": render_only_fps, "encode_fps": encode_fps, "end_to_end_fps": e2e_fps,
+            "ratio": e2e_fps / render_fps}
 
 
 def main() -> None:

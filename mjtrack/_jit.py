@@ -41,11 +41,16 @@ if JIT:
     os.environ.setdefault("NUMBA_CACHE_DIR", str(CACHE_DIR))
     from numba import njit as _njit
 
-    def njit(fn):
-        return _njit(cache=True, nogil=True)(fn)
+    def njit(fn=None, *, inline=False):
+        """Compile ``fn`` (cached, nogil). ``inline=True`` inlines it into its callers' numba IR: it
+        then has no machine code of its own, so a large callee is generated once per entry point
+        instead of once more for itself (``mjtrack.control.kernel``)."""
+        if fn is None:
+            return lambda f: njit(f, inline=inline)
+        return _njit(cache=True, nogil=True, inline="always" if inline else "never")(fn)
 else:
-    def njit(fn):
-        return fn
+    def njit(fn=None, *, inline=False):
+        return fn if fn is not None else (lambda f: f)
 
 
 def cache_is_cold() -> bool:

@@ -95,38 +95,27 @@ def closed_loop_jacobian(setup, t: float = 0.0, qpos=None, qvel=None, law=None) 
     planar one. The plant is the vehicle's true model, the input the law (with its nominal
     model, or ``law`` if given), both at time ``t``. Central differences with relative steps of 1e-6.
     """
-    from .geometry import rot_to_quat
-    from . import specialise
     from .plants.base import layout_for
     from scipy.linalg import expm
 
     veh = setup.vehicle.model
-    law, acts = law or setup.law, setup.controller_model.actuators
+    law = law or setup.law
     layout = layout_for(veh.dim)
     qpos = setup.qpos0 if qpos is None else qpos
     qvel = setup.qvel0 if qvel is None else qvel
     st = layout.from_generalized(t, qpos, qvel)
     n, nw = veh.dim, len(st.w)
     ref = setup.reference(t)
-    C, I = law.packed
-    control_step = specialise.control_step(law.vehicle)
-    A = acts.A
-    Ainv = acts.commands(np.eye(len(acts.names)))
-    inf = np.full(A.shape[1], np.inf)
-    ctrl, umax = np.zeros(A.shape[1]), np.zeros(A.shape[0])
 
     def F(x):
         p, eta, v, w = x[:n], x[n:n + nw], x[n + nw:2 * n + nw], x[2 * n + nw:]
         if n == 2:
             R = layout.rotation(np.array([0.0, 0.0, st.qpos[2] + eta[0]]))
-            q = np.array([p[0], p[1], st.qpos[2] + eta[0]])
             eta_dot = w
         else:
             R = st.R @ expm(skew(eta))
-            q = np.concatenate((p, rot_to_quat(R)))
             eta_dot = w + 0.5 * np.cross(eta, w)  # the inverse right Jacobian of SO(3), to first order
-        u, _ = control_step(C, I, layout.kind, A, Ainv, -inf, inf, False, ref, q, np.concatenate((R @ v, w)),
-                            ctrl, umax)
+        u, _ = law.step(ref, p.copy(), R, v.copy(), w.copy())
         vd, wd = accelerations(veh, v, w, R, u)
         return np.concatenate((R @ v, eta_dot, vd, wd))
 

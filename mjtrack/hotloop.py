@@ -50,7 +50,7 @@ def control_step(C, I, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
     return control_step_of(unpack(C, I), layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max)
 
 
-@njit
+@njit(inline=True)  # inlined into the loop: one generation of the law's code fewer
 def control_step_of(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max):
     """``control_step`` with the law's constants unpacked (``F = kernel.unpack(C, I)``), as the loop keeps them."""
     if layout == 0:

@@ -14,7 +14,6 @@ import math
 from typing import Any, Callable
 
 import numpy as np
-from scipy.interpolate import make_interp_spline
 
 from .errors import ConfigError
 
@@ -160,6 +159,8 @@ class Waypoints(Reference):
         self.points = np.asarray(points, dtype=float)
         self.times = np.asarray(times, dtype=float)
         rest = [(1, np.zeros(dim)), (2, np.zeros(dim))]
+        from scipy.interpolate import make_interp_spline  # imported where used: 0.2 s of every start-up otherwise
+
         self._spline = make_interp_spline(self.times, self.points, k=5, bc_type=(rest, rest))
         self._derivs = [self._spline.derivative(k) for k in (1, 2, 3)]
 

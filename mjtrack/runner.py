@@ -17,7 +17,6 @@ from .errors import RankError
 from .logformat import log_columns
 from .plants.base import Plant, layout_for
 from .plants.mujoco import MujocoPlant
-from .plants.ode import OdePlant
 from .scenario import Setup
 
 PLANTS = ("mujoco", "ode", "continuous")
@@ -36,7 +35,9 @@ def make_plant(setup: Setup, kind: str) -> Plant:
         return MujocoPlant(setup.vehicle.mjmodel, layout, setup.timestep, setup.integrator, setup.actuator_limits,
                            setup.added_mass)
     current = np.array(setup.raw.get("environment", {}).get("current", [0.0, 0.0, 0.0]), dtype=float)
-    if kind == "ode":
+    if kind == "ode":  # scipy.integrate costs a third of a second to import: only where it is used
+        from .plants.ode import OdePlant
+
         return OdePlant(setup.vehicle.model, layout, setup.timestep, current=current)
     if kind == "continuous":
         from .plants.continuous import ContinuousPlant

@@ -68,11 +68,8 @@ def write_aggregate(directory: Path, rows: list[dict], meta: dict) -> dict:
 
 
 def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -82,10 +79,7 @@ def _varied(header: list[str]) -> list[str]:
 
 def write_figures(directory: Path, header: list[str], rows: list[dict], meta: dict) -> list[Path]:
     """The four campaign figures (the start-position map for planar vehicles only)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ..outputs.figures import subplots
 
     out = directory / "figures"
     out.mkdir(exist_ok=True)
@@ -98,7 +92,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     status = {int(r["sample"]): r["status"] for r in rows}
 
     # 1. every run's ||e(t)|| on a log axis, with the certified envelope
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = subplots(figsize=(7, 4.2))
     tr = np.load(directory / TRACES) if (directory / TRACES).exists() else None
     if tr is not None and len(tr["sample"]):
         t, e, v3 = tr["t"][0], tr["e"], tr["V3"]
@@ -126,7 +120,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
 
     # 2. final-error histogram
     fe = np.array([_num(r["final_position_error_m"]) for r in rows if r["status"] == "ok"])
-    fig, ax = plt.subplots(figsize=(6, 3.8))
+    fig, ax = subplots(figsize=(6, 3.8))
     fe = fe[np.isfinite(fe) & (fe > 0)]
     if len(fe):
         lo, hi = np.log10(fe.min()), np.log10(fe.max())
@@ -145,7 +139,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     keys = [k for k in _varied(header) if any(r[k] not in ("",) for r in rows)]
     n = max(1, len(keys))
     cols = min(3, n)
-    fig, axes = plt.subplots((n + cols - 1) // cols, cols, figsize=(4.2 * cols, 3.2 * ((n + cols - 1) // cols)),
+    fig, axes = subplots((n + cols - 1) // cols, cols, figsize=(4.2 * cols, 3.2 * ((n + cols - 1) // cols)),
                              squeeze=False)
     colors = {"ok": "tab:blue", "diverged": "tab:red", "invalid": "0.6", "error": "k", "timeout": "tab:orange"}
     for ax, key in zip(axes.flat, keys):
@@ -179,7 +173,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
 
     # 4. planar vehicles: start positions coloured by time-to-epsilon, failures marked
     if "initial.position[0]" in header and "initial.position[2]" not in header:
-        fig, ax = plt.subplots(figsize=(5.5, 4.8))
+        fig, ax = subplots(figsize=(5.5, 4.8))
         good = [r for r in rows if r["status"] == "ok"]
         x = [float(r["initial.position[0]"]) for r in good]
         y = [float(r["initial.position[1]"]) for r in good]

@@ -20,16 +20,16 @@ import numpy as np
 from .._jit import njit
 from ..geometry import omega_hat, skew
 from ..linalg import det_small, mm, mtv, mv, solve_small
-from ..vehicles.equations import torque_drift, v_dot  # mjtrack: specialise
+from ..vehicles.equations import torque_drift, v_dot_with  # mjtrack: specialise
 from ..vehicles.slot import angular_damping, damping, forces_v  # mjtrack: specialise
 
 #: Complex-step size: only the first-order term is used, so any tiny h is exact to round-off.
 H = 1e-30
 
 
-@njit
+@njit(inline=True)  # called twice (real, complex) by law_of only: no code of its own
 def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split, ref, p, R, v, w):
-    """e, z1, phi, B and alpha at one state (Steps 1-3); real or complex."""
+    """e, z1, phi, B and alpha at one state (Steps 1-3), and the forces f_v1, f_v2 there; real or complex."""
     e = mtv(R, p - ref[0])
     a = mtv(R, ref[1])
     z1 = v - a + mv(keMinv, e)
@@ -56,7 +56,7 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
         BBt = mm(B, B.T.copy())
         d = det_small(BBt)
         alpha = mtv(B, solve_small(BBt, rhs)) if d != 0 else np.full(1 + na, np.nan + rhs[0] * 0.0)
-    return e, z1, phi, B, alpha, d
+    return e, z1, phi, B, alpha, d, fv1, fv2
 
 
 #: The law's constants by name, in the order ``unpack`` returns them.
@@ -162,8 +162,8 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     unpacks once per segment, not once per step."""
     (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
      J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol) = F
-    e, z1, phi, B, alpha, d = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
-                                     gamma_kin, split, ref, p, R, v, w)
+    e, z1, phi, B, alpha, d, fv1, fv2 = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
+                                               gamma_kin, split, ref, p, R, v, w)
     u1 = alpha[0]  # (8)
     u1f = u1 if np.isnan(u1_flow) else u1_flow  # the u1 driving the flow that alpha-dot follows
 
@@ -171,13 +171,14 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     # with p_d at t + i h expanded to first order by the reference's own derivatives.
     hi = 1j * H
     w_c = w + 0j
+    drift_torque = torque_drift(prm, M, J, v, w, R)  # the right side of (2b) without G2 u2: used twice
     if unact.shape[0] > 0:
-        wdot = mv(Jinv, torque_drift(prm, M, J, v, w, R))  # u2 does not reach w_unact (checked)
+        wdot = mv(Jinv, drift_torque)  # u2 does not reach w_unact (checked)
         for j in unact:
             w_c[j] += hi * wdot[j]
-    _, _, _, _, alpha_c, _ = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
-                                    split, ref[:3] + hi * ref[1:4], p + hi * mv(R, v), R + hi * mm(R, omega_hat(w)),
-                                    v + hi * v_dot(prm, M, Minv, g1, v, w, R, u1f), w_c)
+    vdot = v_dot_with(M, Minv, g1, v, w, fv1, fv2, u1f)
+    alpha_c = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
+                     ref[:3] + hi * ref[1:4], p + hi * mv(R, v), R + hi * mm(R, omega_hat(w)), v + hi * vdot, w_c)[4]
     alpha_dot = alpha_c.imag / H
 
     na = act.shape[0]
@@ -187,7 +188,6 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     Mphi = mv(M, phi)
     # (10) on the actuated rows: J_a z2' = -(b/c) Bb' M phi - K_z2 z2 (N5, N11), plus what (10) cancels.
     wdot_act = alpha_dot[1:] - mv(Jainv, mtv(B[:, 1:].copy(), Mphi) * (b / c) + mv(Kz2, z2))
-    drift_torque = torque_drift(prm, M, J, v, w, R)
     extra = 0.0
     if split:  # Section 5's u2 cancels f_w but for -D_w z2, which stays as damping (paper-notes H2, A10)
         Dw = angular_damping(prm, v, w)

@@ -167,6 +167,7 @@ class AguiarHespanha:
             J=self.J, Jinv=self.Jinv, Ja=self.Ja, Jainv=np.linalg.inv(self.Ja), b=float(gains.phi_weight),
             c=float(gains.z2_weight), Kz2=gains.K_z2, Pinv=np.linalg.inv(P), rank_tol=rank_tol)
         self._C, self._I = kernel.pack(self._fields)
+        self._F = self.kernel.unpack(self._C, self._I)
         sizes = {"e": n, "z1": n, "phi": n, "z2": na, "alpha": 1 + na, "alpha_dot": 1 + na, "B": n * (1 + na),
                  **{name: 1 for name in kernel.TAIL}}
         self._slices, k = {}, 0
@@ -184,6 +185,7 @@ class AguiarHespanha:
         """
         self._fields["Smd"] = -self._Smd
         self._C, self._I = kernel.pack(self._fields)
+        self._F = self.kernel.unpack(self._C, self._I)
         return self
 
     # --- Lyapunov function ---------------------------------------------------------------------
@@ -259,7 +261,9 @@ class AguiarHespanha:
         RankError
             If B is singular here.
         """
-        u, info = self.kernel.law_along(self._C, self._I, ref, p, R, v, w, float(u1_flow))
+        # law_of with the constants unpacked once: the same compiled entry the loop calls, so a
+        # first run generates the law's code once for Python and once for the loop, not more.
+        u, info = self.kernel.law_of(self._F, ref, p, R, v, w, float(u1_flow))
         if not info[self._rank_at] > self.rank_tol:  # |det B| against the scale of B, before paying for an SVD
             self.check_rank(LawOutput(u, info, self).B)
         return u, info

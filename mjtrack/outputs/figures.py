@@ -4,11 +4,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+# Figures are files, never windows: a bare Figure draws with Agg when saved, and skips pyplot's
+# import (backends, global state), a third of a second of every run's start-up.
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")  # headless: figures are files, never windows
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+
+def subplots(*args, figsize, margins=None, **kwargs):
+    """``pyplot.subplots`` without pyplot: (figure, axes); ``margins`` go to ``subplots_adjust``.
+
+    Fixed margins instead of ``tight_layout``, which measures every text extent and costs a
+    tenth of a second per figure.
+    """
+    fig = Figure(figsize=figsize)
+    axes = fig.subplots(*args, **kwargs)
+    if margins:
+        fig.subplots_adjust(**margins)
+    return fig, axes
 
 
 class Log:
@@ -37,7 +49,7 @@ def heading_error(log: Log) -> np.ndarray:
 
 def figure1(log: Log, title: str):
     """Fig. 1: reference and vehicle trajectories in the xy-plane."""
-    fig, ax = plt.subplots(figsize=(6, 5.5))
+    fig, ax = subplots(figsize=(6, 5.5), margins=dict(left=0.13, right=0.97, bottom=0.1, top=0.93))
     ax.plot(log["x_d"], log["y_d"], "--", color="0.4", label="reference $p_d$")
     ax.plot(log["x"], log["y"], color="C0", label="vehicle $p$")
     ax.plot(log["x"][0], log["y"][0], "o", color="C0", label="vehicle start")
@@ -48,14 +60,14 @@ def figure1(log: Log, title: str):
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(f"Fig. 1 — {title}")
-    fig.tight_layout()
     return fig
 
 
 def figure2(log: Log, title: str):
     """Fig. 2: (a) u, v and w(t); (b) e_x, e_y and theta~ = theta - theta_d."""
     t = log["t"]
-    fig, (a, b) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig, (a, b) = subplots(2, 1, figsize=(7, 6), sharex=True,
+                           margins=dict(left=0.11, right=0.97, bottom=0.09, top=0.94, hspace=0.08))
     a.plot(t, log["u"], label="u [m/s]")
     a.plot(t, log["v"], label="v [m/s]")
     a.plot(t, log["r"], label=r"$\omega$ [rad/s]")
@@ -69,13 +81,12 @@ def figure2(log: Log, title: str):
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     a.set_title(f"Fig. 2 — {title}")
-    fig.tight_layout()
     return fig
 
 
 def figure3(log: Log, title: str):
     """Fig. 3: the vehicle's trajectory in 3-D space, with the reference."""
-    fig = plt.figure(figsize=(7, 6))
+    fig = Figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     ax.plot(log["x_d"], log["y_d"], log["z_d"], "--", color="0.4", label="reference $p_d$")
     ax.plot(log["x"], log["y"], log["z"], color="C0", label="vehicle $p$")
@@ -92,7 +103,8 @@ def figure3(log: Log, title: str):
 def figure4(log: Log, title: str):
     """Fig. 4: (a) e; (b) roll, pitch, yaw from R; (c) u, v, w; (d) p, q, r."""
     t = log["t"]
-    fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
+    fig, axes = subplots(4, 1, figsize=(7, 9), sharex=True,
+                         margins=dict(left=0.12, right=0.97, bottom=0.06, top=0.96, hspace=0.08))
     panels = [
         ("(a) error e [m]", [("e_x", "$e_x$"), ("e_y", "$e_y$"), ("e_z", "$e_z$")], 1.0),
         ("(b) Euler angles [deg]", [("roll", r"roll $\phi$"), ("pitch", r"pitch $\theta$"), ("yaw", r"yaw $\psi$")],
@@ -108,7 +120,6 @@ def figure4(log: Log, title: str):
         ax.legend(loc="upper right", fontsize=7, ncol=3)
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title(f"Fig. 4 — {title}")
-    fig.tight_layout()
     return fig
 
 
@@ -121,7 +132,6 @@ def write_figures(directory: Path, columns: list[str], data: np.ndarray, title: 
         fig = make(log, title)
         path = directory / name
         fig.savefig(path, dpi=120)
-        plt.close(fig)
         paths.append(path)
     return paths
 

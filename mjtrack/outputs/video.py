@@ -2,19 +2,27 @@
 
 Frames replay logged states (full qpos at the frame times), so a video shows
 exactly the run whose numbers sit in summary.json. Rendering is offscreen
-through ``mujoco.Renderer`` (EGL or OSMesa, see ``mjtrack._gl``); MP4 is H.264
-in yuv420p through imageio-ffmpeg, which ships its own ffmpeg binary; GIF goes
+through MuJoCo's own GL context and renderer (EGL or OSMesa, see ``mjtrack._gl``),
+the HUD drawn by MuJoCo's text overlay in the same GL pass; MP4 is H.264 in
+yuv420p through imageio-ffmpeg, which ships its own ffmpeg binary; GIF goes
 through Pillow. Files are written under a temporary name and renamed at the
 end, so an interrupted render leaves no broken file.
+
+The pipeline overlaps its two halves: the main thread draws frame k + 1 while a
+writer thread feeds frame k to ffmpeg, which encodes in its own process. Frames
+stay in OpenGL's bottom-up row order all the way (ffmpeg's ``vflip`` turns them
+upright), so no frame is copied on the way.
 """
 
 from __future__ import annotations
 
 import functools
 import os
+import queue
 import re
 import subprocess
 import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +39,9 @@ FPS_RANGE = (1.0, 240.0)
 SPEED_RANGE = (1e-3, 1e6)
 MAX_FRAMES = 200_000  # about 2 h of clip at 30 fps; every frame's qpos is kept in memory for the render
 MAX_SEGMENTS = 80  # per polyline: each segment is a draw call (~20 us on llvmpipe); 80 still looks smooth
+#: x264's speed preset: "veryfast" took a core's worth of time per frame from the renderer, which
+#: shares the same two cores; "superfast" keeps the clip's quality at crf 23 for about 1.5x the bytes.
+PRESET = "superfast"
 
 
 class RenderError(MjtrackError):
@@ -137,8 +148,20 @@ def _polyline(scene: mujoco.MjvScene, points: np.ndarray, rgba: np.ndarray, widt
         scene.ngeom += 1
 
 
+#: MuJoCo's overlay font, by frame height: about 1/28 of the height, as the HUD has always been.
+_FONT_SCALES = ((360, mujoco.mjtFontScale.mjFONTSCALE_100), (720, mujoco.mjtFontScale.mjFONTSCALE_150),
+                (10**9, mujoco.mjtFontScale.mjFONTSCALE_200))
+#: Below this height a frame has no room for the HUD.
+HUD_MIN_HEIGHT = 96
+
+
 class FrameRenderer:
-    """Draws frames of one vehicle scene from qpos, with the reference marker, curve and trail."""
+    """Draws frames of one vehicle scene from qpos, with the reference marker, curve, trail and HUD.
+
+    MuJoCo's public rendering API (``GLContext``, ``MjrContext``, ``mjv_updateScene``,
+    ``mjr_render``, ``mjr_overlay``, ``mjr_readPixels``) rather than ``mujoco.Renderer``, so the
+    HUD is drawn in the same GL pass and the pixels are read into the caller's buffer.
+    """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str):
         check_camera(model, camera)
@@ -146,10 +169,21 @@ class FrameRenderer:
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         model.vis.quality.offsamples = 0  # multisampling costs more than the whole frame on llvmpipe
         require_gl()
-        self.renderer = mujoco.Renderer(model, height, width)
+        self.width, self.height = width, height
+        self._gl = mujoco.GLContext(model.vis.global_.offwidth, model.vis.global_.offheight)
+        self._gl.make_current()
+        font = next(scale for limit, scale in _FONT_SCALES if height < limit)
+        self._con = mujoco.MjrContext(model, font)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        self.scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 2 * MAX_SEGMENTS + 200)
         # Shadows and reflections are the dearest passes on a CPU rasterizer (README: Speed).
-        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        self._opt, self._pert = mujoco.MjvOption(), mujoco.MjvPerturb()
+        self._rect = mujoco.MjrRect(0, 0, width, height)
         self.model, self.camera = model, camera
         self.data = mujoco.MjData(model)
         bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "reference")
@@ -163,16 +197,35 @@ class FrameRenderer:
             return points
         return np.column_stack((points, np.full(len(points), self._marker_z)))
 
-    def render(self, qpos: np.ndarray, p_d: np.ndarray, curve: np.ndarray, trail: np.ndarray) -> np.ndarray:
+    def render_gl(self, qpos: np.ndarray, p_d: np.ndarray, curve: np.ndarray, trail: np.ndarray,
+                  hud: tuple[str, str] | None = None, out: np.ndarray | None = None) -> np.ndarray:
+        """The frame in OpenGL's row order (bottom row first), into ``out`` if given.
+
+        ``hud`` is MuJoCo's two overlay columns (labels, values), drawn top left.
+        """
         d = self.data
         d.qpos[:] = qpos
         if self._mocap >= 0:
             d.mocap_pos[self._mocap] = self.lift(p_d[None])[0]
         mujoco.mj_forward(self.model, d)
-        self.renderer.update_scene(d, camera=self.camera)
-        _polyline(self.renderer.scene, curve, CURVE_COLOR, 2.0)
-        _polyline(self.renderer.scene, trail, TRAIL_COLOR, 3.0)
-        return self.renderer.render()
+        mujoco.mjv_updateScene(self.model, d, self._opt, self._pert, self._cam, mujoco.mjtCatBit.mjCAT_ALL,
+                               self.scene)
+        _polyline(self.scene, curve, CURVE_COLOR, 2.0)
+        _polyline(self.scene, trail, TRAIL_COLOR, 3.0)
+        self._gl.make_current()
+        mujoco.mjr_render(self._rect, self.scene, self._con)
+        if hud is not None:
+            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT, self._rect, hud[0],
+                               hud[1], self._con)
+        if out is None:
+            out = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(out, None, self._rect, self._con)
+        return out
+
+    def render(self, qpos: np.ndarray, p_d: np.ndarray, curve: np.ndarray, trail: np.ndarray,
+               hud: tuple[str, str] | None = None) -> np.ndarray:
+        """The frame upright (top row first), as an image viewer expects."""
+        return np.flipud(self.render_gl(qpos, p_d, curve, trail, hud))
 
     def body_position(self, qpos: np.ndarray) -> np.ndarray:
         self.data.qpos[:] = qpos
@@ -180,35 +233,25 @@ class FrameRenderer:
         return self.data.xpos[self._vehicle_body].copy()
 
     def close(self):
-        self.renderer.close()
+        self._con.free()
+        self._gl.free()
 
 
-def _hud(image: np.ndarray, lines: list[str]) -> np.ndarray:
-    """Write text in the top-left corner (in place), drawing only on that strip: Pillow on the
-    whole frame costs more than the text."""
-    from PIL import Image, ImageDraw, ImageFont
-
-    size = max(8, image.shape[0] // 28)
-    strip_h = min(image.shape[0], 6 + len(lines) * (size + 3))
-    strip = Image.fromarray(image[:strip_h])
-    draw = ImageDraw.Draw(strip)
-    try:
-        font = ImageFont.load_default(size=size)
-    except TypeError:  # Pillow < 10.1 has no sized default font
-        font = None
-    y = 4
-    for line in lines:
-        draw.text((6, y), line, fill=(255, 255, 255), font=font, stroke_width=1, stroke_fill=(0, 0, 0))
-        y += size + 3
-    image[:strip_h] = np.asarray(strip)
-    return image
+def hud_text(title: str, t: float, err: float) -> tuple[str, str]:
+    """The HUD's two columns: what is shown, and its value."""
+    return f"{title}\nt\n|p - p_d|", f"\n{t:.2f} s\n{err:.3f} m"
 
 
 class _Writer:
     """MP4 (H.264, yuv420p) or GIF, written in a marked temporary directory beside the target and moved
-    into place on close; both carry ``rundir.MARK`` in their metadata, so a later ``--force`` knows them."""
+    into place on close; both carry ``rundir.MARK`` in their metadata, so a later ``--force`` knows them.
 
-    def __init__(self, path: Path, fps: float, force: bool):
+    ``append`` takes frames in OpenGL's row order (bottom row first). For MP4 a writer thread hands
+    them to ffmpeg, which flips them upright; ``append`` returns at once unless ``depth`` frames are
+    already waiting, and the caller must not touch a frame's buffer until ``recycle`` gives it back.
+    """
+
+    def __init__(self, path: Path, fps: float, force: bool, size: tuple[int, int], depth: int = 3):
         from . import rundir
 
         self.path, self.force = path, force
@@ -217,23 +260,63 @@ class _Writer:
         self.fps = fps
         self.gif = path.suffix.lower() == ".gif"
         self.count = 0
-        if self.gif:
-            self._frames = []
-        else:
-            import imageio.v2 as imageio
+        self._frames = []
+        self._free: queue.Queue = queue.Queue()  # buffers the writer is done with
+        self._error: BaseException | None = None
+        self._thread = None
+        if not self.gif:
+            import imageio_ffmpeg
 
+            width, height = size
             # macro_block_size=2: keep the requested size exactly (yuv420p only needs even sides).
-            self._w = imageio.get_writer(self.tmp, format="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p",
-                                         macro_block_size=2, ffmpeg_log_level="error",
-                                         ffmpeg_params=["-preset", "veryfast", "-crf", "23",
-                                                        "-metadata", f"comment={rundir.MARK}"])
+            self._encoder = imageio_ffmpeg.write_frames(
+                str(self.tmp), (width, height), fps=fps, codec="libx264", pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
+                quality=None, macro_block_size=2, ffmpeg_log_level="error",
+                output_params=["-vf", "vflip", "-preset", PRESET, "-crf", "23", "-metadata", f"comment={rundir.MARK}"])
+            self._encoder.send(None)  # starts ffmpeg
+            self._queue: queue.Queue = queue.Queue(maxsize=depth)
+            self._thread = threading.Thread(target=self._feed, name="mjtrack-encoder", daemon=True)
+            self._thread.start()
+
+    def _feed(self) -> None:
+        try:
+            while True:
+                frame = self._queue.get()
+                if frame is None:
+                    return
+                self._encoder.send(frame)  # a blocking pipe write: it releases the GIL
+                self._free.put(frame)
+        except BaseException as exc:  # handed to the main thread at its next append or close
+            self._error = exc
+            while self._queue.get() is not None:  # drain, so the main thread's puts never block
+                pass
+
+    def _check(self) -> None:
+        if self._error is not None:
+            first = (str(self._error).strip().splitlines() or [type(self._error).__name__])[0]
+            raise MjtrackError(f"ffmpeg failed while encoding {self.path}: {first}")
 
     def append(self, frame: np.ndarray) -> None:
+        self._check()
         if self.gif:
-            self._frames.append(frame)
+            self._frames.append(np.flipud(frame).copy())
+            self._free.put(frame)
         else:
-            self._w.append_data(frame)
+            self._queue.put(frame)
         self.count += 1
+
+    def recycle(self) -> np.ndarray | None:
+        """A buffer the writer has finished with, or None if none is free yet."""
+        try:
+            return self._free.get_nowait()
+        except queue.Empty:
+            return None
+
+    def _stop(self) -> None:
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
 
     def close(self) -> None:
         from . import rundir
@@ -245,7 +328,9 @@ class _Writer:
             imgs[0].save(self.tmp, format="GIF", save_all=True, append_images=imgs[1:],
                          duration=int(round(1000 / self.fps)), loop=0, comment=rundir.MARK.encode())
         else:
-            self._w.close()
+            self._stop()
+            self._check()
+            self._encoder.close()  # closes ffmpeg's input and waits for it to finish the file
         try:
             if self.force and rundir.is_marked_file(self.path):
                 os.replace(self.tmp, self.path)
@@ -263,7 +348,8 @@ class _Writer:
 
         if not self.gif:
             try:
-                self._w.close()
+                self._stop()
+                self._encoder.close()
             except Exception:
                 pass
         rundir.discard(self.dir)
@@ -295,16 +381,16 @@ def write_video(model: mujoco.MjModel, frames: np.ndarray, dim: int, opts: Video
     if len(frames) == 0:
         raise ConfigError("--video", "the run has no frames to render")
     fr = FrameRenderer(model, opts.width, opts.height, opts.camera)
-    writer = _Writer(opts.path, opts.fps, force)
+    writer = _Writer(opts.path, opts.fps, force, (opts.width, opts.height))
     try:
         curve3 = fr.lift(curve)
         trail = np.array([fr.body_position(row[dim + 2:]) for row in frames])
         with _signals.deferred():  # a signal ends the render between frames, never inside GL or ffmpeg
             for i, row in enumerate(frames):
                 t, p_d, err, qpos = row[0], row[1:1 + dim], row[1 + dim], row[dim + 2:]
-                image = fr.render(qpos, p_d, curve3, trail[: i + 1])
-                hud = [f"{title}", f"t = {t:7.2f} s   |p - p_d| = {err:.3f} m"]
-                writer.append(_hud(image, hud) if opts.height >= 96 else image)
+                hud = hud_text(title, t, err) if opts.height >= HUD_MIN_HEIGHT else None
+                # The writer gives each buffer back once ffmpeg has it, so a few frames are in flight.
+                writer.append(fr.render_gl(qpos, p_d, curve3, trail[: i + 1], hud, out=writer.recycle()))
                 if progress is not None:
                     progress(1)
                 _signals.check()

@@ -25,4 +25,10 @@ def torque_drift(prm, M, J, v, w, R):
 def v_dot(prm, M, Minv, g1, v, w, R, u1):
     """dv/dt from (2a)."""
     fv1, fv2 = forces_v(prm, v, R)
+    return v_dot_with(M, Minv, g1, v, w, fv1, fv2, u1)
+
+
+@njit
+def v_dot_with(M, Minv, g1, v, w, fv1, fv2, u1):
+    """dv/dt from (2a) with the forces f_v1, f_v2 at (v, R) already evaluated (the law has them)."""
     return mv(Minv, -omega_cross(w, mv(M, v)) + fv1 + mv(fv2, w) + g1 * u1)
