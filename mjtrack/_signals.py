@@ -114,6 +114,21 @@ def startup() -> None:
         signal.signal(s, _leave_now)
 
 
+@contextmanager
+def before_writing():
+    """Back to phase 1 for a block that writes nothing (building the scenario, loading the compiled law).
+
+    numba loads and compiles through ctypes callbacks from LLVM, where an exception raised by a
+    handler is printed and swallowed, and the run carries on; an immediate exit is both safe and
+    quicker there than deferring the signal past a first run's compile.
+    """
+    startup()
+    try:
+        yield
+    finally:
+        running()
+
+
 def running() -> None:
     """Phase 2: the signals become exceptions, so clean-up code runs."""
     import threading

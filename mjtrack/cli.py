@@ -206,11 +206,12 @@ def _run(raw: dict, args) -> int:
     out = rundir.check_dir_target("--out", args.out, args.force)
     if cache_is_cold() and not args.quiet and sys.stderr.isatty():  # a note for people; scripts get one line
         print("mjtrack: compiling the control law with numba (first run only, about a minute)...", file=sys.stderr)
-    setup = scenario_mod.build(raw)
-    video = _video_options(args, setup, inside=out)
-    # A continuous-time plant holds nothing, so the control period cannot be too long there.
-    sampling = None if args.plant == "continuous" else _check_sampling(setup, args.strict)
-    plant = make_plant(setup, args.plant)
+    with _signals.before_writing():  # nothing is written until the run directory's temporary
+        setup = scenario_mod.build(raw)
+        video = _video_options(args, setup, inside=out)
+        # A continuous-time plant holds nothing, so the control period cannot be too long there.
+        sampling = None if args.plant == "continuous" else _check_sampling(setup, args.strict)
+        plant = make_plant(setup, args.plant)
     rundir.clean_stale(out)
     if video is not None:
         rundir.clean_stale(video.path)

@@ -206,7 +206,7 @@ def test_a_signal_while_rendering_leaves_no_video_and_no_temporary(tmp_path, mon
     pytest.importorskip("mujoco")
     if video.gl_unavailable():
         pytest.skip(f"no offscreen GL here: {video.gl_unavailable()}")
-    real, calls = video.FrameRenderer.render, []
+    real, calls = video.FrameRenderer.render_gl, []
 
     def render_then_terminate(self, *a, **k):
         calls.append(1)
@@ -214,7 +214,7 @@ def test_a_signal_while_rendering_leaves_no_video_and_no_temporary(tmp_path, mon
             os.kill(os.getpid(), signal.SIGTERM)  # a real signal, deferred by the render loop to a safe point
         return real(self, *a, **k)
 
-    monkeypatch.setattr(video.FrameRenderer, "render", render_then_terminate)
+    monkeypatch.setattr(video.FrameRenderer, "render_gl", render_then_terminate)
     out, clip = tmp_path / "o", tmp_path / "clip.mp4"
     code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(out), "--video", str(clip), "--size", "64x48",
                          "--fps", "10", "--set", "duration=2", "--no-figures"], capsys)
@@ -224,10 +224,12 @@ def test_a_signal_while_rendering_leaves_no_video_and_no_temporary(tmp_path, mon
     assert _signals._pending is None
 
 
-@pytest.mark.parametrize("delay", [0.4, 0.7, 1.0, 1.3, 2.0])
+@pytest.mark.parametrize("delay", [0.4, 0.5, 0.6, 0.7, 1.0, 1.3, 2.0])
 def test_sigint_during_start_up_is_one_quiet_line(tmp_path, delay):
     # From 0.4 s on, the interpreter's own start-up is over and mjtrack is importing numpy, MuJoCo and
-    # numba (about 1.5 s) or compiling: each must end in one line and exit 130.
+    # numba, or loading (or compiling) the law: each must end in one line and exit 130. Around 0.5 s
+    # numba loads the cached law through LLVM's ctypes callbacks, where a raised KeyboardInterrupt
+    # was swallowed and the run went on (exit 0, or -2 later); _signals.before_writing covers it.
     # 300 s of simulation take about 7 s warm, so every delay here lands inside the run (60 s did not
     # outlast 2 s once the law got faster, and the test skipped).
     proc = _spawn(["run", "hovercraft_unicycle", "--out", "o", "--set", "duration=300", "--quiet"], tmp_path)
