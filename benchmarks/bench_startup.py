@@ -5,6 +5,7 @@
 cold_s:  wall time of ``mjtrack run SCENARIO --set duration=1.0`` with an empty cache
          (XDG_CACHE_HOME pointed at a fresh directory: numba compiles the vehicle's law and loop)
 warm_s:  the same command again, the median of ``--rounds`` runs, with that cache filled
+warm_no_figures_s: the same with ``--no-figures`` (matplotlib is then never imported), for scale
 import_s: ``python -c "import mjtrack.cli"`` alone, for scale (median)
 
 Each is a fresh process, as a user's command is; the scenario's own run time is part of
@@ -44,10 +45,14 @@ def main() -> None:
         run = [sys.executable, "-m", "mjtrack", "run", args.scenario, "--set", "duration=1.0", "--out",
                str(Path(tmp) / "run"), "--force", "--quiet"]
         cold = _timed(run, env)
-        warm = [_timed(run, env) for _ in range(args.rounds)]
+        warm, bare = [], []
+        for _ in range(args.rounds):  # alternated, so machine noise hits both alike
+            warm.append(_timed(run, env))
+            bare.append(_timed([*run, "--no-figures"], env))
         imports = [_timed([sys.executable, "-c", "import mjtrack.cli"], env) for _ in range(args.rounds)]
     out = {"scenario": args.scenario, "cold_s": cold, "warm_s": statistics.median(warm), "warm_min_s": min(warm),
-           "warm_max_s": max(warm), "import_s": statistics.median(imports), "rounds": args.rounds}
+           "warm_max_s": max(warm), "warm_no_figures_s": statistics.median(bare),
+           "import_s": statistics.median(imports), "rounds": args.rounds}
     if args.json:
         print(json.dumps(out, indent=2))
     else:

@@ -39,9 +39,10 @@ FPS_RANGE = (1.0, 240.0)
 SPEED_RANGE = (1e-3, 1e6)
 MAX_FRAMES = 200_000  # about 2 h of clip at 30 fps; every frame's qpos is kept in memory for the render
 MAX_SEGMENTS = 80  # per polyline: each segment is a draw call (~20 us on llvmpipe); 80 still looks smooth
-#: x264's speed preset: "veryfast" took a core's worth of time per frame from the renderer, which
-#: shares the same two cores; "superfast" keeps the clip's quality at crf 23 for about 1.5x the bytes.
-PRESET = "superfast"
+#: x264's speed preset. Measured side by side on 150 frames at 640x480 (two rounds): superfast is no
+#: faster end to end (72-79 fps against 72-76) for 1.6-1.8x the bytes; ultrafast gains 10-25 %
+#: (84-98 fps) for 2.3-3.3x the bytes. Drawing, not encoding, bounds the pipeline (README: Speed).
+PRESET = "veryfast"
 
 
 class RenderError(MjtrackError):
