@@ -53,9 +53,14 @@ else:
         return fn if fn is not None else (lambda f: f)
 
 
+#: numba's index files of the two entry points a run compiles: the law Python calls, and the loop.
+#: The names follow ``mjtrack.specialise.specialised_name`` and the functions' names.
+COMPILED_RUN = ("*kernel__*.law_of-*.nbi", "*loop__*.advance-*.nbi")
+
+
 def cache_is_cold() -> bool:
-    """True when no vehicle's compiled law is cached yet (the first run compiles one, ~1 min)."""
+    """True when no vehicle's law and loop are both cached yet (the first run compiles them, ~25 s)."""
     if not JIT:
         return False
     cache = Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))
-    return not any(cache.rglob("*kernel__*.law-*.nbi"))
+    return not all(any(cache.rglob(pattern)) for pattern in COMPILED_RUN)

@@ -117,3 +117,12 @@ def test_the_control_callback_is_restored_after_the_block():
             assert slot.value == 12345
             raise RuntimeError
     assert slot.value == before
+
+
+@COMPILED
+def test_after_a_run_the_cache_is_warm():
+    # The CLI's "compiling (first run only)" note keys on numba's index files of law_of and advance.
+    from mjtrack._jit import cache_is_cold
+
+    simulate("hovercraft_unicycle", "duration=0.01")
+    assert not cache_is_cold()
