@@ -29,7 +29,7 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .errors import ConfigError, MjtrackError  # noqa: E402
-from .shipped import campaigns_dir, scenarios_dir  # noqa: E402
+from .shipped import campaigns_dir, find, scenarios_dir  # noqa: E402
 
 EXIT_DIVERGED, EXIT_USAGE, EXIT_OUTPUT = 1, 2, 3
 
@@ -159,15 +159,6 @@ def _render(setup, frames, opts, quiet, force) -> None:
         bar.close()
 
 
-def _scenario_path(arg: str, shipped_in: Path | None = None) -> Path:
-    p = Path(arg)
-    if p.suffix != ".toml" and not p.is_file():  # a directory of that name (a run's output) is not the file
-        shipped = (shipped_in or scenarios_dir()) / f"{arg}.toml"
-        if shipped.is_file():
-            return shipped
-    return p
-
-
 def _check_sampling(setup, strict: bool) -> dict | None:
     """Warn (or, with --strict, refuse) when the control period is too long for the loop's fastest rate."""
     with _signals.deferred():
@@ -190,7 +181,7 @@ def cmd_run(args) -> int:
     with _signals.deferred():
         from . import scenario as scenario_mod
 
-    return _run(scenario_mod.load(_scenario_path(args.scenario), args.overrides), args)
+    return _run(scenario_mod.load(find(args.scenario), args.overrides), args)
 
 
 def _run(raw: dict, args) -> int:
@@ -199,9 +190,9 @@ def _run(raw: dict, args) -> int:
         from . import scenario as scenario_mod
         from ._jit import cache_is_cold
         from .outputs import rundir
+        from .api import simulate
         from .outputs.save import save_run
-        from .outputs.summary import summarize
-        from .runner import make_plant, run
+        from .runner import make_plant
 
     out = rundir.check_dir_target("--out", args.out, args.force)
     if cache_is_cold() and not args.quiet and sys.stderr.isatty():  # a note for people; scripts get one line
@@ -211,19 +202,16 @@ def _run(raw: dict, args) -> int:
         video = _video_options(args, setup, inside=out)
         # A continuous-time plant holds nothing, so the control period cannot be too long there.
         sampling = None if args.plant == "continuous" else _check_sampling(setup, args.strict)
-        plant = make_plant(setup, args.plant)
+        plant = make_plant(setup, args.plant)  # the AUV's completion loads its compiled callback here
     rundir.clean_stale(out)
     if video is not None:
         rundir.clean_stale(video.path)
     bar = _Progress(int(round(setup.duration / setup.timestep)), "simulate", args.quiet)
     try:
-        result = run(setup, plant, progress=bar.to,
-                     frame_every=video.frame_every(setup.timestep) if video else None)
+        result, summary = simulate(setup, args.plant, progress=bar.to, sampling=sampling, engine=plant,
+                                   frame_every=video.frame_every(setup.timestep) if video else None)
     finally:
         bar.close()
-    summary = summarize(result, setup.name, setup.vehicle.name, args.plant, setup.duration)
-    if sampling is not None:
-        summary["sampling_estimate"] = sampling
 
     save_run(out, result, summary, scenario_mod.dumps(raw), setup.name, args.force, figures=not args.no_figures)
     if video is not None:
@@ -268,7 +256,7 @@ def cmd_campaign(args) -> int:
     with _signals.deferred():
         from . import campaign
 
-    camp = campaign.load(_scenario_path(args.file, campaigns_dir()))
+    camp = campaign.load(find(args.file, campaigns_dir()))
     if args.sample is not None:
         from .campaign.sample import scenario_for
 

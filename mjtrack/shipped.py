@@ -16,3 +16,13 @@ def scenarios_dir() -> Path:
 def campaigns_dir() -> Path:
     """Shipped campaign files; override with MJTRACK_CAMPAIGNS."""
     return Path(os.environ.get("MJTRACK_CAMPAIGNS", _ROOT / "campaigns"))
+
+
+def find(arg: str | Path, folder: Path | None = None) -> Path:
+    """``arg`` as a file, or else the shipped ``<arg>.toml`` in ``folder`` (default: the scenarios)."""
+    p = Path(arg)
+    if p.suffix != ".toml" and not p.is_file():  # a directory of that name (a run's output) is not the file
+        shipped = (folder or scenarios_dir()) / f"{arg}.toml"
+        if shipped.is_file():
+            return shipped
+    return p

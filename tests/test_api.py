@@ -1,0 +1,93 @@
+"""The Python API (mjtrack.api): the README's example, the same results as the command line, errors by key."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+import mjtrack
+from conftest import ROOT, SCENARIOS
+
+pytestmark = pytest.mark.physics
+
+
+def test_the_readme_example_runs(tmp_path, monkeypatch):
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"## Python API\n.*?```python\n(.*?)```", text, re.S).group(1)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "scenarios").symlink_to(SCENARIOS)
+    env = {}
+    exec(block, env)
+    result = env["result"]
+    assert result.summary["status"] == "ok"
+    assert len(result.log) == len(result.result.log) > 100
+    assert json.loads((tmp_path / "runs" / "x" / "summary.json").read_text())["status"] == "ok"
+
+
+def test_a_run_from_python_is_the_command_lines(tmp_path):
+    from mjtrack.cli import main
+
+    over = {"duration": 3.0, "controller.ke": 0.8}
+    assert main(["run", "hovercraft_unicycle", "--out", str(tmp_path / "cli"), "--quiet", "--no-figures",
+                 *(a for k, v in over.items() for a in ("--set", f"{k}={v}"))]) == 0
+    result = mjtrack.run("hovercraft_unicycle", set=over)
+    result.save(tmp_path / "api", figures=False)
+    for name in ("log.csv", "scenario.toml"):
+        cli, api = ((tmp_path / d / name).read_text() for d in ("cli", "api"))
+        assert api.splitlines()[1:] == cli.splitlines()[1:]  # the first line of scenario.toml names the source
+    cli, api = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("cli", "api"))
+    cli.pop("wall_time_s"), api.pop("wall_time_s")
+    assert api == cli
+
+
+def test_a_scenario_built_in_code():
+    # hovercraft_setpoint's tables, written in code
+    table = {"name": "in_code", "vehicle": "hovercraft", "duration": 2.0, "physics": {"actuator_limits": False},
+             "controller": {"type": "aguiar-hespanha", "ke": 1.0, "K_phi": 2.0, "K_z2": 2.0, "delta": [-0.01, 0.0]},
+             "reference": {"type": "setpoint", "position": [1.0, 1.0]},
+             "initial": {"position": [-0.5, -0.3], "yaw": 3.14159}}
+    scen = mjtrack.Scenario(table, set={"duration": 1.0})
+    assert scen.raw["duration"] == 1.0 and table["duration"] == 2.0  # the table is copied
+    result = mjtrack.run(scen)
+    assert result.status == "ok" and result.summary["steps"] == 1000
+    again = mjtrack.run(scen)  # the same scenario and seed give the same numbers
+    assert_array_equal(again.result.log, result.result.log)
+
+
+@pytest.mark.parametrize("set_, key", [
+    ({"controller.kee": 1.0}, "controller.kee"),
+    ({"duration": "long"}, "duration"),
+    ({"controller.K_phi": -2.0}, "controller.K_phi"),
+])
+def test_bad_input_raises_config_error_by_key(set_, key):
+    with pytest.raises(mjtrack.ConfigError) as exc:
+        mjtrack.run("hovercraft_unicycle", set=set_)
+    assert str(exc.value).startswith(key)
+
+
+def test_a_missing_file_and_an_unknown_plant_are_config_errors(tmp_path):
+    with pytest.raises(mjtrack.ConfigError, match="no such file"):
+        mjtrack.load_scenario(tmp_path / "nothing.toml")
+    with pytest.raises(mjtrack.ConfigError, match="plant.*mujoco"):
+        mjtrack.run("hovercraft_unicycle", plant="gazebo")
+
+
+def test_the_log_without_pandas_is_a_record_array(monkeypatch):
+    import builtins
+
+    real = builtins.__import__
+
+    def no_pandas(name, *a, **k):
+        if name == "pandas":
+            raise ImportError(name)
+        return real(name, *a, **k)
+
+    result = mjtrack.run("hovercraft_unicycle", set={"duration": 0.2})
+    monkeypatch.setattr(builtins, "__import__", no_pandas)
+    log = result.log
+    assert isinstance(log, np.recarray) and log.dtype.names == tuple(result.result.columns)
+    assert_array_equal(log["x"], result.result.column("x"))
