@@ -8,11 +8,12 @@ through libmujoco (``plants/engine.py``). Python (``mjtrack.runner``) sets the r
 between segments of a few thousand steps for the progress bar, signals and the wall-time
 limit, and turns the final state into a ``Result``.
 
-It returns early in three cases, each with the step in ``si[K]``: the run ended (``DONE``,
+It returns early in four cases, each with the step in ``si[K]``: the run ended (``DONE``,
 its last row written), B of (3) looks singular by its cheap test and needs the SVD in
 ``AguiarHespanha.check_rank`` (``RANK_CHECK``; call again with ``resume=1`` to finish that
-step), or there is no engine to step (``STEP``: a Python plant, e.g. the ODE, steps and
-calls again at k + 1).
+step), a controller other than the law is due (``CONTROL``: Python evaluates it, writes
+``cmd`` and ``u``, and calls again with ``resume=1``; ``mjtrack.control.protocol``), or there
+is no engine to step (``STEP``: a Python plant, e.g. the ODE, steps and calls again at k + 1).
 
 The run's state lives in three arrays the caller owns (``s``, ``si``, and the bound
 tracker's), so a run resumes exactly where a segment stopped. Under ``MJTRACK_NO_JIT=1``
@@ -35,8 +36,8 @@ from .plants.engine import mj_step
 
 #: Integer settings (``cfg``), by index.
 HAS_LAW, LAYOUT, CLIP, CONTROL_EVERY, LOG_EVERY, FRAME_EVERY, N_STEPS, ERROR_AT, HEALTH_AT, RANK_AT, V3_AT, \
-    NOISE, DELAY_STEPS, MOCAP, DIM, ENGINE = range(16)
-N_CFG = 16
+    NOISE, DELAY_STEPS, MOCAP, DIM, ENGINE, EXTERNAL = range(17)
+N_CFG = 17
 #: Float settings (``cfgf``), by index.
 DT, MAX_POSITION_ERROR, RANK_TOL, BLOWUP_FACTOR, MARKER_Z = range(5)
 N_CFGF = 5
@@ -50,7 +51,7 @@ N_S = 9
 #: Statuses: running (OK), or why the run stopped.
 OK, WARNED, NONFINITE, TOO_FAR, SINGULAR, TIMEOUT = range(6)
 #: What ``advance`` returned for.
-DONE, SEGMENT, RANK_CHECK, STEP = range(4)
+DONE, SEGMENT, RANK_CHECK, STEP, CONTROL = range(5)
 
 
 @njit
@@ -166,6 +167,15 @@ def advance(k_begin, k_end, resume, cfg, cfgf, C, I, A, Ainv, lo, hi, table, chu
                     si[K] = k
                     return RANK_CHECK
             err, health = info[error_at], info[health_at]
+        elif cfg[EXTERNAL] != 0 and k % ce == 0:
+            if not (resume != 0 and k == k_begin):
+                si[K] = k
+                return CONTROL
+            if delay > 0:
+                delay_push(due, cmds, ring, k + delay, cmd)
+            p, R, v, w = read(layout, qpos, qvel)
+            err = _distance(p, ref[0])
+            health = err + v.sum() + w.sum() + u.sum()
         else:
             p, R, v, w = read(layout, qpos, qvel)
             err = _distance(p, ref[0])

@@ -11,7 +11,9 @@ import numpy as np
 
 from . import _signals, specialise
 from .bound import BoundTracker
+from .control import protocol
 from .control.kernel import no_law
+from .disturbance import noisy
 from .control.law import LawOutput
 from .errors import RankError
 from .logformat import log_columns
@@ -115,7 +117,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     columns = log_columns(dim, acts.names, nq, len(model.actuated))
     rows = np.full((n_steps // le + 2, len(columns)), np.nan)
     ctrl = plant.ctrl_buffer()
-    ctrl[:] = setup.commands if law is None else 0.0
+    ctrl[:] = setup.commands if setup.commands is not None else 0.0
     cmd = ctrl if delay is None else np.zeros_like(ctrl)  # what the law writes; the delay line feeds ctrl
     with np.errstate(over="ignore"):  # open-loop commands may be huge; MuJoCo then warns and the run stops
         u = acts.inputs(ctrl)
@@ -130,7 +132,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         tracker = None
     bound = tracker.state if tracker is not None else np.zeros(8)
     info_rows = np.zeros((len(rows), len(info)))
-    for dist in (noise, delay):
+    for dist in (noise, delay, setup.controller):
         if dist is not None:
             dist.reset()
     if delay is not None:
@@ -152,8 +154,9 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     cfg = np.zeros(loop.N_CFG, dtype=np.int64)
     cfg[[loop.HAS_LAW, loop.LAYOUT, loop.CLIP, loop.CONTROL_EVERY, loop.LOG_EVERY, loop.FRAME_EVERY, loop.N_STEPS,
          loop.ERROR_AT, loop.HEALTH_AT, loop.RANK_AT, loop.V3_AT, loop.NOISE, loop.DELAY_STEPS, loop.MOCAP, loop.DIM,
-         loop.ENGINE]] = [law is not None, layout.kind, bool(clip), ce, le, frame_every or 0, n_steps, *at,
-                          noise is not None, delay.steps if delay is not None else 0, marker, dim, engine is not None]
+         loop.ENGINE, loop.EXTERNAL]] = [law is not None, layout.kind, bool(clip), ce, le, frame_every or 0, n_steps,
+                                         *at, noise is not None, delay.steps if delay is not None else 0, marker,
+                                         dim, engine is not None, setup.controller is not None]
     cfgf = np.zeros(loop.N_CFGF)
     cfgf[[loop.DT, loop.MAX_POSITION_ERROR, loop.RANK_TOL, loop.BLOWUP_FACTOR, loop.MARKER_Z]] = [
         dt, setup.max_position_error, law.rank_tol if law is not None else 0.0, BLOWUP_FACTOR, marker_z]
@@ -184,6 +187,17 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
             k = int(si[loop.K])
             if code == loop.DONE:
                 break
+            if code == loop.CONTROL:  # a controller other than the law: evaluated here, then the step goes on
+                state = (qpos, qvel) if noise is None else noisy(qpos, qvel, dim, sig, z[k // ce - z_base])
+                wanted = protocol.evaluate(setup.controller, k * dt, layout.from_generalized(k * dt, *state),
+                                           table[k - chunk_at], model, len(u))
+                command = Ainv @ wanted
+                cmd[:] = np.clip(command, lo, hi) if clip else command
+                with np.errstate(over="ignore", invalid="ignore"):
+                    u[:] = acts.inputs(cmd)  # what the actuators deliver, as for the law
+                np.maximum(u_max, np.abs(u), out=u_max)
+                resume = 1
+                continue
             if code == loop.RANK_CHECK:
                 try:
                     law.check_rank(LawOutput(u, info, law).B)

@@ -25,6 +25,7 @@ import numpy as np
 
 from . import disturbance, references, vehicles
 from .vehicles.base import hull_hydrodynamics
+from .control import protocol
 from .control.certificate import Certificate, certify
 from .control.gains import Gains, positive, spd_matrix, synthesize, vector
 from .control.law import AguiarHespanha
@@ -56,7 +57,7 @@ SCHEMA: dict[str | None, dict[str, str]] = {
     "environment": {"current": _LIST},
     "controller": {"type": _STR, "rate": _NUM, "ke": _NUM, "K_phi": _NUM_OR_LIST, "K_z2": _NUM_OR_LIST,
                    "delta": _LIST, "z2_weight": _NUM, "phi_weight": _NUM, "h_form": _STR, "synthesis": _TABLE,
-                   "model": _TABLE, "commands": _LIST},
+                   "model": _TABLE, "commands": _LIST, "target": _STR, "params": _TABLE},
     "reference": {},
     "initial": {"position": _LIST, "yaw": _NUM, "euler": _LIST, "quaternion": _LIST, "velocity": _LIST,
                 "angular_velocity": _NUM_OR_LIST},
@@ -66,7 +67,7 @@ SCHEMA: dict[str | None, dict[str, str]] = {
 }
 REQUIRED = {None: ("name", "vehicle", "duration"), "controller": ("type",), "reference": ("type",),
             "initial": ("position",)}
-CONTROLLERS = ("aguiar-hespanha", "open-loop")
+CONTROLLERS = ("aguiar-hespanha", "open-loop", "python", *protocol.BUILTIN)
 
 
 def _check_types(raw: dict) -> None:
@@ -158,6 +159,10 @@ def check_key(raw: dict, path: str, model=None) -> None:
         raise ConfigError(path, f"not a key of [{section}] (accepted: {', '.join(SCHEMA[section])})")
     nested = {("controller", "synthesis"): ("epsilon", "rate"),
               ("disturbance", "sensor_noise"): (*disturbance.NOISE_SIGNALS, "seed")}
+    if (section, sub) == ("controller", "params"):  # the controller's own keyword arguments
+        if len(rest) != 1:
+            raise ConfigError(path, "name one key of controller.params, e.g. controller.params.b")
+        return
     if (section, sub) == ("controller", "model"):
         if model is None:  # its keys are the vehicle's: build checks them (scaled, _controller_model)
             if len(rest) != 1:
@@ -259,6 +264,8 @@ class Setup:
     """Theorem 1's (epsilon, lambda) for the law's gains on the controller's nominal model."""
     noise: disturbance.SensorNoise | None = None
     delay: disturbance.InputDelay | None = None
+    controller: Any = None
+    """A controller of the protocol (``mjtrack.control.protocol``) when it is neither the law nor open-loop."""
 
     def command_limits(self) -> tuple[np.ndarray, np.ndarray, bool]:
         """(lo, hi, clip): each actuator's command range, -inf..inf where the MJCF sets none or
@@ -372,14 +379,20 @@ def build(raw: dict) -> Setup:
     if ctl["type"] not in CONTROLLERS:
         raise ConfigError("controller.type", f"expected one of {', '.join(CONTROLLERS)}, got {ctl['type']!r}")
     model = _controller_model(veh, dict(ctl.get("model", {})))
-    gains = commands = None
+    gains = commands = controller = None
     if ctl["type"] == "aguiar-hespanha":
-        extra = sorted(set(ctl) & {"commands"})
+        extra = sorted(set(ctl) & {"commands", "target", "params"})
         if extra:
-            raise ConfigError(f"controller.{extra[0]}", "applies to the open-loop controller only")
+            raise ConfigError(f"controller.{extra[0]}", "does not apply to the aguiar-hespanha controller")
         gains = _gains(ctl, model)
+    elif ctl["type"] != "open-loop":  # the controller protocol: a user's class or a shipped baseline
+        extra = sorted(set(ctl) - {"type", "rate", "target", "params"})
+        if extra:
+            raise ConfigError(f"controller.{extra[0]}", f"does not apply to type {ctl['type']!r} "
+                                                        "(accepted: type, rate, target, params)")
+        controller = protocol.from_config(ctl["type"], ctl, model)
     else:
-        extra = sorted(set(ctl) & (set(SCHEMA["controller"]) - {"type", "rate", "commands"}))
+        extra = sorted(set(ctl) & (set(SCHEMA["controller"]) - {"type", "rate", "commands"}))  # open-loop
         if extra:
             raise ConfigError(f"controller.{extra[0]}", "applies to the aguiar-hespanha controller only")
         if "commands" not in ctl:
@@ -395,8 +408,8 @@ def build(raw: dict) -> Setup:
     references.check_table(table, raw["reference"]["type"])
     law = certificate = None
     noise, delay = disturbance.from_config(raw.get("disturbance", {}), dt)
-    if gains is None and (noise or delay):
-        raise ConfigError("disturbance", "applies to the aguiar-hespanha controller only (open-loop reads nothing)")
+    if ctl["type"] == "open-loop" and (noise or delay):
+        raise ConfigError("disturbance", "does not apply to the open-loop controller (it reads nothing)")
     if gains is not None:
         model.check_delta(gains.delta, float(np.linalg.norm(table[:, 1], axis=1).max()))
         law = AguiarHespanha(model, gains)
@@ -422,7 +435,7 @@ def build(raw: dict) -> Setup:
         qpos0=qpos0, qvel0=qvel0,
         max_position_error=positive("limits.max_position_error", limits.get("max_position_error", 100.0)),
         gains=gains, commands=commands, law=law, added_mass=added_mass, certificate=certificate,
-        noise=noise, delay=delay,
+        noise=noise, delay=delay, controller=controller,
     )
 
 

@@ -1,0 +1,112 @@
+"""The controller protocol: what the runner calls, at the control rate, for a controller other than the paper's law.
+
+A controller is any object with
+
+    reset()                                      at the start of each run
+    compute(t, p, R, v, w, ref, model) -> u      the generalised inputs [u1, u2] of (2)
+
+and, optionally, ``check(model)``, called once when the scenario is built, which raises
+``ConfigError`` for a vehicle the controller cannot serve.
+
+``p, R, v, w`` are what the controller reads (after any sensor noise): position, rotation, body
+velocity and angular velocity, as in (1). ``ref`` is p_d and its first three derivatives at t (4 x n),
+``model`` the vehicle's nominal model (``mjtrack.vehicles.base.VehicleModel``). The runner turns u
+into actuator commands through the vehicle's actuator map, clips them to the actuators' limits, and
+logs the u the actuators deliver, exactly as for the paper's law, whose compiled fast path
+(``mjtrack.loop``) it keeps.
+
+Scenarios name a controller by ``controller.type``: ``"python"`` with ``controller.target =
+"package.module:ClassName"``, or one of the baselines shipped here (``BUILTIN``). The table
+``[controller.params]`` is passed to the class's constructor as keyword arguments.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+
+import numpy as np
+
+from ..errors import ConfigError, MjtrackError
+
+#: Baselines shipped with mjtrack, by ``controller.type``, each with its published source in its docstring.
+BUILTIN = {"lookahead": "mjtrack.control.lookahead:LookAhead"}
+
+
+class Controller:
+    """A base class for controllers (subclassing it is optional: the protocol is the two methods)."""
+
+    def reset(self) -> None:
+        """Called at the start of each run."""
+
+    def compute(self, t: float, p: np.ndarray, R: np.ndarray, v: np.ndarray, w: np.ndarray, ref: np.ndarray,
+                model) -> np.ndarray:
+        """The generalised inputs [u1, u2] at time t (see the module's notes)."""
+        raise NotImplementedError
+
+
+def satisfies(obj) -> bool:
+    """True when ``obj`` has ``reset()`` and ``compute(t, p, R, v, w, ref, model)``."""
+    reset, compute = getattr(obj, "reset", None), getattr(obj, "compute", None)
+    if not (callable(reset) and callable(compute)):
+        return False
+    try:
+        inspect.signature(compute).bind(0.0, None, None, None, None, None, None)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def load(target: str, params: dict, key: str = "controller.target"):
+    """Import ``"package.module:ClassName"`` and build it with ``params``; ConfigError naming ``key`` otherwise."""
+    module_name, sep, class_name = target.partition(":")
+    if not sep or not module_name or not class_name.isidentifier():
+        raise ConfigError(key, f'expected "package.module:ClassName", got {target!r}')
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ConfigError(key, f"cannot import the module {module_name!r}: {exc}") from None
+    cls = getattr(module, class_name, None)
+    if cls is None:
+        raise ConfigError(key, f"the module {module_name!r} has no {class_name!r}")
+    if not callable(cls):
+        raise ConfigError(key, f"{target} is not a class")
+    try:
+        obj = cls(**params)
+    except (TypeError, ValueError, ConfigError) as exc:
+        raise ConfigError("controller.params", f"{target} refused its parameters: {exc}") from None
+    if not satisfies(obj):
+        raise ConfigError(key, f"{target} does not satisfy the controller protocol: it needs reset() and "
+                               "compute(t, p, R, v, w, ref, model) (mjtrack.control.protocol)")
+    return obj
+
+
+def from_config(kind: str, ctl: dict, model):
+    """The controller a scenario's ``[controller]`` table names (``kind`` is ``"python"`` or a key of
+    ``BUILTIN``), checked against the vehicle's nominal ``model`` if it has ``check``."""
+    params = ctl.get("params", {})
+    if kind == "python":
+        if "target" not in ctl:
+            raise ConfigError("controller.target", 'required for type "python": "package.module:ClassName"')
+        controller = load(ctl["target"], params)
+    else:
+        if "target" in ctl:
+            raise ConfigError("controller.target", 'applies to type "python" only')
+        controller = load(BUILTIN[kind], params, key="controller.type")
+    if callable(getattr(controller, "check", None)):
+        controller.check(model)
+    return controller
+
+
+def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
+    """``controller.compute`` at one control step, its answer checked: a float vector of ``n_inputs``."""
+    try:
+        u = controller.compute(t, state.p, state.R, state.v, state.w, ref, model)
+    except Exception as exc:
+        raise MjtrackError(f"the controller {type(controller).__name__} raised {type(exc).__name__} at "
+                           f"t = {t:.3f} s: {exc}") from None
+    u = np.asarray(u, dtype=float).reshape(-1) if np.ndim(u) <= 1 else np.asarray(u)
+    if u.shape != (n_inputs,):
+        raise MjtrackError(f"the controller {type(controller).__name__} returned {np.shape(u)} inputs at t = "
+                           f"{t:.3f} s; expected [u1, u2] with {n_inputs} entries")
+    return u

@@ -1,0 +1,100 @@
+"""The controller protocol (mjtrack.control.protocol): a user's class by target, the look-ahead baseline, errors by key."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from conftest import ROOT, build, run_cli, simulate
+from mjtrack import runner
+from mjtrack.errors import ConfigError
+
+DATA = ROOT / "tests" / "data"
+
+
+@pytest.fixture
+def user_module(monkeypatch):
+    monkeypatch.syspath_prepend(str(DATA))
+
+
+def _user_scenario(tmp_path, *controller_lines: str) -> str:
+    """hovercraft_unicycle_lookahead with its [controller] tables replaced by ``controller_lines``."""
+    text = (ROOT / "scenarios" / "hovercraft_unicycle_lookahead.toml").read_text()
+    head, rest = text.split("[controller]", 1)
+    tail = rest[rest.index("[reference]"):]
+    f = tmp_path / "user.toml"
+    f.write_text(head + "[controller]\n" + "\n".join(controller_lines) + "\n\n" + tail)
+    return str(f)
+
+
+@pytest.mark.physics
+def test_the_look_ahead_point_tracks_the_reference_exactly():
+    # mjtrack/control/lookahead.py: with the nominal model equal to the MJCF's, h = p + b R e1 obeys
+    # e'' + kd e' + kp e = 0 but for the zero-order hold. Measured on MuJoCo (1 ms, RK4): |h - p_d| is
+    # 5e-7 m at 20 s, 9e-9 at 30 s, 9e-11 at 40 s (100x per 10 s: the heading-sway internal mode leaks
+    # in through the hold), 3e-12 at 50 s and 3e-13 by 100 s. 1e-9 m from 60 s on would catch a wrong
+    # sign or a dropped term of h'', each worth more than 1e-3 m.
+    res = simulate("hovercraft_unicycle_lookahead", "duration=70")
+    assert res.status == "ok"
+    b = 0.2
+    p = np.column_stack([res.column("x"), res.column("y")])
+    p_d = np.column_stack([res.column("x_d"), res.column("y_d")])
+    yaw = res.column("yaw")
+    h = p + b * np.column_stack([np.cos(yaw), np.sin(yaw)])
+    t = res.column("t")
+    late = t >= 60
+    assert np.linalg.norm(h - p_d, axis=1)[late].max() < 1e-9
+    # the method's price: the centre of mass settles b behind p_d (Siciliano et al. 2009, Ch. 11)
+    assert_allclose(np.linalg.norm(p - p_d, axis=1)[late], b, atol=1e-9)
+
+
+@pytest.mark.physics
+def test_a_users_controller_by_target(user_module, tmp_path):
+    from mjtrack import scenario
+
+    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_example:Constant"')
+    setup = scenario.build(scenario.load(path, ["duration=0.5", "controller.params.u1=0.3",
+                                                "controller.params.u2=0.01", "output.log_rate=100"]))
+    ctl = setup.controller
+    res = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    assert res.status == "ok" and ctl.resets == 1 and ctl.calls == 501  # every step, t = 0 .. 0.5 s
+    assert_allclose(res.column("u1"), 0.3) and assert_allclose(res.column("u2_0"), 0.01)
+    assert np.isnan(res.column("V3")).all() and res.bound is None  # Theorem 1 is the paper's law's claim
+    Ainv = setup.controller_model.actuators.commands(np.eye(2))
+    ctrl = np.column_stack([res.column("ctrl_fan_s"), res.column("ctrl_fan_p")])
+    assert_allclose(ctrl, np.tile(Ainv @ [0.3, 0.01], (len(ctrl), 1)))
+
+
+@pytest.mark.parametrize("lines, key, text", [
+    (['target = "no_such_module:X"'], "controller.target", "cannot import"),
+    (['target = "ctl_example:Missing"'], "controller.target", "has no 'Missing'"),
+    (['target = "ctl_example:NoCompute"'], "controller.target", "does not satisfy the controller protocol"),
+    (['target = "ctl_example"'], "controller.target", "package.module:ClassName"),
+    (['target = "ctl_example:Constant"', "params = { thrust = 1 }"], "controller.params", "refused its parameters"),
+    ([], "controller.target", "required"),
+])
+def test_a_bad_target_is_a_one_line_error(user_module, tmp_path, capsys, lines, key, text):
+    args = ["run", _user_scenario(tmp_path, 'type = "python"', *lines), "--out", str(tmp_path / "o")]
+    code, _, err = run_cli(args, capsys)
+    assert code == 2 and err.startswith(f"mjtrack: error: {key}") and text in err, err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_law_keys_do_not_apply_to_another_controller():
+    with pytest.raises(ConfigError, match="controller.ke.*does not apply"):
+        build("hovercraft_unicycle_lookahead", "controller.ke=0.4")
+    with pytest.raises(ConfigError, match="controller.params.b"):
+        build("hovercraft_unicycle_lookahead", "controller.params.b=-0.1")
+    with pytest.raises(ConfigError, match="controller.type: lookahead is for planar vehicles; this one is 3-D"):
+        build("hovercraft_unicycle_lookahead", 'vehicle="auv"', "reference.type=\"setpoint\"",
+              "reference.position=[1, 2, 3]", "initial.position=[0, 0, 0]")
+
+
+@pytest.mark.physics
+def test_a_controller_that_raises_is_one_line(user_module, tmp_path, capsys):
+    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_example:Raises"')
+    code, _, err = run_cli(["run", path, "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and "raised ValueError at t = 0.000 s: the user's bug" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
