@@ -62,6 +62,18 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--no-figures", action="store_true", help="skip drawing figures")
     _video_args(r, required=False)
 
+    cp = sub.add_parser("compare", help="run one scenario under several controllers, side by side")
+    cp.add_argument("scenario", help="a scenario .toml file, or the name of a shipped one")
+    cp.add_argument("--controllers", required=True,
+                    help="comma-separated: the scenario's own controller type and shipped baselines (lookahead)")
+    cp.add_argument("--out", required=True, help="output directory: a run directory per controller, "
+                                                 "comparison.json, comparison.png")
+    cp.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario value for every controller (repeatable)")
+    cp.add_argument("--plant", choices=("mujoco", "ode", "continuous"), default="mujoco")
+    cp.add_argument("--force", action="store_true", help="replace a comparison directory that mjtrack wrote")
+    cp.add_argument("--no-figures", action="store_true", help="skip drawing figures")
+
     rd = sub.add_parser("render", help="render a video of a finished run from its logged states")
     rd.add_argument("dir", type=Path)
     rd.add_argument("--force", action="store_true", help="replace a video that mjtrack wrote")
@@ -321,6 +333,23 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    with _signals.deferred():
+        from . import scenario as scenario_mod
+        from .compare import compare
+        from .outputs import rundir
+
+    raw = scenario_mod.load(find(args.scenario), args.overrides)
+    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
+    out = rundir.check_dir_target("--out", args.out, args.force, kind="comparison")
+    record = compare(raw, names, out, plant=args.plant, force=args.force, figures=not args.no_figures)
+    for name, m in record["controllers"].items():
+        print(f"{name}: {m['status']} - final error {m['final_position_error_m']:.4g} m, max |u1| "
+              f"{m['max_abs_u1']:.3g}, max |u2| {m['max_abs_u2']:.3g}")
+    print(f"-> {out}")
+    return 0 if all(m["status"] == "ok" for m in record["controllers"].values()) else EXIT_DIVERGED
+
+
 def cmd_render(args) -> int:
     with _signals.deferred():
         from . import scenario as scenario_mod
@@ -380,7 +409,7 @@ def cmd_identify(args) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "campaign": cmd_campaign, "list": cmd_list, "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify}
+COMMANDS = {"run": cmd_run, "compare": cmd_compare, "campaign": cmd_campaign, "list": cmd_list, "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -383,13 +383,15 @@ def build(raw: dict) -> Setup:
     if ctl["type"] == "aguiar-hespanha":
         extra = sorted(set(ctl) & {"commands", "target", "params"})
         if extra:
-            raise ConfigError(f"controller.{extra[0]}", "does not apply to the aguiar-hespanha controller")
+            owner = "the open-loop controller" if extra[0] == "commands" else \
+                f"type \"python\" and the baselines ({', '.join(protocol.BUILTIN)})"
+            raise ConfigError(f"controller.{extra[0]}", f"applies to {owner} only")
         gains = _gains(ctl, model)
     elif ctl["type"] != "open-loop":  # the controller protocol: a user's class or a shipped baseline
-        extra = sorted(set(ctl) - {"type", "rate", "target", "params"})
+        extra = sorted(set(ctl) - {"type", "rate", "target", "params", "model"})
         if extra:
             raise ConfigError(f"controller.{extra[0]}", f"does not apply to type {ctl['type']!r} "
-                                                        "(accepted: type, rate, target, params)")
+                                                        "(accepted: type, rate, target, params, model)")
         controller = protocol.from_config(ctl["type"], ctl, model)
     else:
         extra = sorted(set(ctl) & (set(SCHEMA["controller"]) - {"type", "rate", "commands"}))  # open-loop

@@ -98,3 +98,40 @@ def test_a_controller_that_raises_is_one_line(user_module, tmp_path, capsys):
     code, _, err = run_cli(["run", path, "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and "raised ValueError at t = 0.000 s: the user's bug" in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+@pytest.mark.physics
+def test_compare_runs_each_controller_as_run_does(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "cmp"
+    code, stdout, _ = run_cli(["compare", "hovercraft_unicycle", "--controllers", "aguiar-hespanha,lookahead",
+                               "--out", str(out), "--set", "duration=3", "--no-figures"], capsys)
+    assert code == 0 and "lookahead: ok" in stdout
+    record = json.loads((out / "comparison.json").read_text())
+    assert list(record["controllers"]) == ["aguiar-hespanha", "lookahead"]
+    # each run directory is what `mjtrack run` writes for that controller on the same case
+    alone = tmp_path / "alone"
+    assert run_cli(["run", "hovercraft_unicycle", "--out", str(alone), "--set", "duration=3", "--no-figures",
+                    "--quiet"], capsys)[0] == 0
+    assert (out / "aguiar-hespanha" / "log.csv").read_text() == (alone / "log.csv").read_text()
+    summary = json.loads((out / "lookahead" / "summary.json").read_text())
+    assert record["controllers"]["lookahead"]["final_position_error_m"] == summary["final_position_error_m"]
+    assert 'type = "lookahead"' in (out / "lookahead" / "scenario.toml").read_text()
+
+
+@pytest.mark.parametrize("names, text", [
+    ("aguiar-hespanha,pid", "got 'pid'"),
+    ("lookahead,lookahead", "distinct"),
+])
+def test_compare_refuses_a_controller_it_cannot_run(tmp_path, capsys, names, text):
+    code, _, err = run_cli(["compare", "hovercraft_unicycle", "--controllers", names, "--out",
+                            str(tmp_path / "cmp")], capsys)
+    assert code == 2 and err.startswith("mjtrack: error: --controllers") and text in err
+    assert len(err.strip().splitlines()) == 1 and list(tmp_path.iterdir()) == []
+
+
+def test_the_paper_law_cannot_join_a_comparison_without_its_gains(tmp_path, capsys):
+    code, _, err = run_cli(["compare", "hovercraft_unicycle_lookahead", "--controllers", "lookahead,aguiar-hespanha",
+                            "--out", str(tmp_path / "cmp")], capsys)
+    assert code == 2 and "needs the scenario's own gains" in err

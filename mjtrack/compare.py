@@ -1,0 +1,104 @@
+"""``mjtrack compare``: one scenario under several controllers, side by side, with the same metrics.
+
+Each controller runs the scenario's reference, start, plant and disturbances. The scenario's
+own controller keeps its ``[controller]`` table; a shipped baseline (``protocol.BUILTIN``) runs
+with its published defaults, and keeps the scenario's ``controller.rate`` and its nominal-model
+mismatch ``[controller.model]``, so every controller knows the vehicle equally well. The directory holds
+one run directory per controller (as ``mjtrack run`` writes it), ``comparison.json`` with each
+one's summary metrics, and ``comparison.png``: their paths and their ||p - p_d|| over time. It
+is written in a marked temporary and published whole.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import _signals
+from .control import protocol
+from .errors import ConfigError
+
+#: The metrics of summary.json that comparison.json lists for each controller.
+METRICS = ("status", "message", "final_position_error_m", "mean_position_error_last_10pct_m", "max_position_error_m",
+           "max_abs_u1", "max_abs_u2", "steps", "wall_time_s")
+
+
+def variants(raw: dict, names: list[str]) -> list[tuple[str, dict]]:
+    """(controller name, scenario) for each name; ConfigError naming ``--controllers`` for one that cannot run."""
+    own = raw["controller"]["type"]
+    accepted = sorted({own, *protocol.BUILTIN})
+    if not names or len(set(names)) != len(names):
+        raise ConfigError("--controllers", f"expected distinct names, comma-separated, from {', '.join(accepted)}")
+    out = []
+    for name in names:
+        scen = copy.deepcopy(raw)
+        if name != own:
+            if name not in protocol.BUILTIN:
+                why = (" (the paper's law needs the scenario's own gains: compare from one of its scenarios)"
+                       if name == "aguiar-hespanha" else "")
+                raise ConfigError("--controllers", f"expected names from {', '.join(accepted)}, got {name!r}{why}")
+            shared = {k: raw["controller"][k] for k in ("rate", "model") if k in raw["controller"]}
+            scen["controller"] = {"type": name, **shared}
+        out.append((name, scen))
+    return out
+
+
+def compare(raw: dict, names: list[str], out: Path, plant: str = "mujoco", force: bool = False,
+            figures: bool = True) -> dict:
+    """Run ``raw`` under each controller of ``names`` and publish the comparison at ``out``; returns comparison.json."""
+    from . import scenario
+    from .api import simulate
+    from .outputs import rundir
+    from .outputs.save import save_run
+    from .runner import make_plant
+
+    runs = variants(raw, names)
+    with _signals.before_writing():  # every scenario is checked before anything is written or run
+        setups = [(name, scen, scenario.build(scen)) for name, scen in runs]
+    rundir.clean_stale(out)
+    tmp = rundir.make_temp(out)
+    try:
+        record = {"scenario": raw["name"], "plant": plant, "controllers": {}}
+        results = []
+        for name, scen, setup in setups:
+            result, summary = simulate(setup, plant, engine=make_plant(setup, plant))
+            save_run(tmp / name, result, summary, scenario.dumps(scen), setup.name, False, figures=figures)
+            record["controllers"][name] = {k: summary[k] for k in METRICS if k in summary}
+            results.append((name, result))
+        (tmp / "comparison.json").write_text(json.dumps(record, indent=2, allow_nan=False, default=float) + "\n")
+        if figures:
+            _figure(tmp / "comparison.png", results, raw["name"])
+        rundir.mark_run(tmp, kind="comparison", scenario=raw["name"], controllers=names)
+        rundir.publish(tmp, out, force, kind="comparison")
+    except BaseException:
+        rundir.discard(tmp)
+        raise
+    return record
+
+
+def _figure(path: Path, results, title: str) -> None:
+    from .outputs.figures import subplots
+
+    fig, (paths, errors) = subplots(1, 2, figsize=(11, 4.6), margins=dict(left=0.07, right=0.98, bottom=0.12,
+                                                                         top=0.9, wspace=0.25))
+    first = results[0][1]
+    paths.plot(first.column("x_d"), first.column("y_d"), "--", color="0.4", label="reference $p_d$")
+    for name, res in results:
+        paths.plot(res.column("x"), res.column("y"), label=name)
+        axes = [a for a in "xyz" if f"e_{a}" in res.columns]
+        err = np.linalg.norm(np.column_stack([res.column(f"e_{a}") for a in axes]), axis=1)
+        errors.semilogy(res.column("t"), np.maximum(err, 1e-16), label=name)
+    paths.set_xlabel("x [m]")
+    paths.set_ylabel("y [m]")
+    paths.set_aspect("equal", adjustable="datalim")
+    paths.legend(fontsize=8)
+    paths.set_title(f"paths — {title}")
+    errors.set_xlabel("t [s]")
+    errors.set_ylabel("||p - p_d|| [m]")
+    errors.grid(True, alpha=0.3)
+    errors.legend(fontsize=8)
+    errors.set_title("position error")
+    fig.savefig(path, dpi=110)
