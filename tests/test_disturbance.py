@@ -35,7 +35,7 @@ def test_bad_disturbances_name_their_key(override, key):
 def test_open_loop_takes_no_disturbance():
     raw = scenario.load(SCENARIOS / "hovercraft_unicycle.toml", ["disturbance.input_delay=0.01"])
     raw["controller"] = {"type": "open-loop", "commands": [1.0, 1.0]}
-    with pytest.raises(ConfigError, match="disturbance: applies to the aguiar-hespanha"):
+    with pytest.raises(ConfigError, match="disturbance: does not apply to the open-loop controller"):
         scenario.build(raw)
 
 
