@@ -135,3 +135,27 @@ def test_the_paper_law_cannot_join_a_comparison_without_its_gains(tmp_path, caps
     code, _, err = run_cli(["compare", "hovercraft_unicycle_lookahead", "--controllers", "lookahead,aguiar-hespanha",
                             "--out", str(tmp_path / "cmp")], capsys)
     assert code == 2 and "needs the scenario's own gains" in err
+
+
+@pytest.mark.physics
+def test_the_geometric_controller_converges_to_its_drag_offset():
+    # Lee, Leok and McClamroch (2010) prove exponential convergence for the exact model. The quadrotor's
+    # Stokes drag d v is left out of the law, so the error settles where m (e'' + kv e' + kx e) = -d v
+    # balances on the helix (angular rate w = 2 pi / T): |e| = d |v_d| / (m |kx - w^2 + i kv w|)
+    # = 8.1 mm. MuJoCo gives 8.0 mm from t = 2 s (1.5 % below: the climb's share differs); 5 % bounds
+    # that, and a missing w_d (a 0.29 s attitude lag, measured: it rings at 0.1-0.27 m for 6 s) fails.
+    res = simulate("quadrotor_helix_geometric", "duration=12")
+    assert res.status == "ok"
+    setup = build("quadrotor_helix_geometric")
+    m, d = setup.controller_model.M[0, 0], setup.controller_model.prm[2]
+    w = 2 * np.pi / 10.0
+    predicted = d * np.hypot(w * 1.0, 0.05) / (m * abs(16.0 - w**2 + 1j * 5.6 * w))
+    err = np.linalg.norm(np.column_stack([res.column(f"e_{a}") for a in "xyz"]), axis=1)
+    late = res.column("t") >= 4.0
+    assert_allclose(err[late], predicted, rtol=0.05)
+
+
+def test_the_geometric_controller_wants_a_quadrotor():
+    with pytest.raises(ConfigError, match="controller.type: geometric-se3 needs u1 a thrust along body z"):
+        build("quadrotor_helix_geometric", 'vehicle="hovercraft"', 'reference.type="setpoint"',
+              "reference.position=[1, 2]", "initial.position=[0, 0]")

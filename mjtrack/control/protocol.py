@@ -30,7 +30,8 @@ import numpy as np
 from ..errors import ConfigError, MjtrackError
 
 #: Baselines shipped with mjtrack, by ``controller.type``, each with its published source in its docstring.
-BUILTIN = {"lookahead": "mjtrack.control.lookahead:LookAhead"}
+BUILTIN = {"lookahead": "mjtrack.control.lookahead:LookAhead",
+           "geometric-se3": "mjtrack.control.geometric:GeometricSE3"}
 
 
 class Controller:
