@@ -298,8 +298,33 @@ def test_resume_refuses_another_campaigns_directory(tmp_path, capsys):
 
 
 @pytest.mark.physics
+def test_a_worker_that_dies_idle_is_replaced_and_its_next_sample_runs(tmp_path, monkeypatch):
+    # A worker killed between two samples has no sample to fail: the next one it was given goes to a
+    # fresh worker. (Once the compiled loop made a 40 s sample take 0.6 s, the killed-worker test
+    # below sometimes killed an idle worker, and the executor raised BrokenPipeError.)
+    from mjtrack import campaign
+    from mjtrack.campaign import execute
+
+    camp = campaign.load(_file(tmp_path, samples=2, duration=1.0))
+    real_init, killed = execute._Worker.__init__, []
+
+    def dies_at_once(self, *args):
+        real_init(self, *args)
+        if not killed:
+            self.proc.kill()
+            self.proc.join()
+            killed.append(self.proc.pid)
+
+    monkeypatch.setattr(execute._Worker, "__init__", dies_at_once)
+    outs = []
+    execute.LocalExecutor(camp, 2, None).run(list(range(camp.total)), outs.append)
+    assert killed and sorted(o.sample for o in outs) == list(range(camp.total))
+    assert all(o.row["status"] == "ok" for o in outs)
+
+
 def test_a_killed_worker_is_an_error_row_and_the_campaign_finishes(tmp_path):
-    f = _file(tmp_path, samples=3, duration=40.0)
+    # 400 s of simulation per sample (about 6 s of wall time) so that the kill lands inside a sample.
+    f = _file(tmp_path, samples=3, duration=400.0)
     out = tmp_path / "c"
     proc = _start(["campaign", str(f), "--out", str(out), "--quiet", "--workers", "2"], tmp_path)
     deadline = time.time() + 120

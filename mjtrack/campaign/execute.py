@@ -132,9 +132,20 @@ class LocalExecutor:
         hard = None if self.camp.timeout_s is None else self.camp.timeout_s + max(HARD_TIMEOUT_GRACE_S,
                                                                                     0.5 * self.camp.timeout_s)
         pool = [_Worker(self.ctx, self.camp, self.keep_logs) for _ in range(min(self.workers, len(queue)))]
+
+        def give(k: int, i: int) -> None:
+            """Sample i to worker k; a worker that died idle (its pipe broken) is replaced, and the sample,
+            which never started, goes to the new one."""
+            try:
+                pool[k].give(i)
+            except OSError:
+                pool[k].stop(kill=True)
+                pool[k] = _Worker(self.ctx, self.camp, self.keep_logs)
+                pool[k].give(i)
+
         try:
-            for w in pool:
-                w.give(queue.popleft())
+            for k in range(len(pool)):
+                give(k, queue.popleft())
             while any(w.sample is not None for w in pool):
                 busy = [w for w in pool if w.sample is not None]
                 ready = set(wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout=1.0))
@@ -165,7 +176,7 @@ class LocalExecutor:
                     w.sample = None
                     on_done(out)
                     if queue:
-                        w.give(queue.popleft())
+                        give(k, queue.popleft())
         finally:
             for w in pool:
                 w.stop(kill=w.sample is not None)
