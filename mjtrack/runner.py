@@ -69,6 +69,11 @@ class Result:
     def column(self, name: str) -> np.ndarray:
         return self.log[:, self.columns.index(name)]
 
+    def position_error(self) -> np.ndarray:
+        """||p - p_d|| = ||e|| at every logged row."""
+        axes = [a for a in "xyz" if f"e_{a}" in self.columns]
+        return np.linalg.norm(np.column_stack([self.column(f"e_{a}") for a in axes]), axis=1)
+
 
 def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None = None,
         frame_every: int | None = None, deadline: float | None = None) -> Result:
@@ -132,7 +137,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         tracker = None
     bound = tracker.state if tracker is not None else np.zeros(8)
     info_rows = np.zeros((len(rows), len(info)))
-    for dist in (noise, delay, setup.controller):
+    for dist in (noise, setup.controller):
         if dist is not None:
             dist.reset()
     if delay is not None:
@@ -220,6 +225,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
             elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
                 si[loop.STATUS] = loop.TIMEOUT  # the next call writes the last row and ends the run
     wall = time.perf_counter() - t0
+    if plant.warnings and si[loop.STATUS] == loop.OK:  # uncounted, and raised after the last wake-up
+        si[loop.STATUS] = loop.WARNED
     n_rows, t = int(si[loop.ROWS]), k * dt
     rows, info_rows = rows[:n_rows], info_rows[:n_rows]
     if law is not None:

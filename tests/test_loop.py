@@ -126,3 +126,23 @@ def test_after_a_run_the_cache_is_warm():
 
     simulate("hovercraft_unicycle", "duration=0.01")
     assert not cache_is_cold()
+
+
+def test_a_warning_mujoco_did_not_count_still_ends_the_run_as_not_ok(monkeypatch):
+    # Warnings reach the runner two ways: MjData's counters, read every step inside the loop, and the
+    # texts MuJoCo's handler appends to plants.mujoco.WARNINGS, read between segments. A text with no
+    # count (mju_warning called directly) in a run shorter than one segment is seen only at its end.
+    from mjtrack.plants import mujoco as mj_plant
+
+    setup = build("hovercraft_unicycle", "duration=0.5")
+    plant = runner.make_plant(setup, "mujoco")
+    real_reset = plant.reset
+
+    def reset_then_warn(qpos, qvel):
+        real_reset(qpos, qvel)
+        engine.LIB.mju_warning(b"a warning with no counter")  # libmujoco's own: the handler, no counter
+
+    monkeypatch.setattr(plant, "reset", reset_then_warn)
+    result = runner.run(setup, plant)
+    assert mj_plant.WARNINGS == ["a warning with no counter"]
+    assert result.status == "diverged" and "a warning with no counter" in result.message
