@@ -88,9 +88,7 @@ def _figure(path: Path, results, title: str) -> None:
     paths.plot(first.column("x_d"), first.column("y_d"), "--", color="0.4", label="reference $p_d$")
     for name, res in results:
         paths.plot(res.column("x"), res.column("y"), label=name)
-        axes = [a for a in "xyz" if f"e_{a}" in res.columns]
-        err = np.linalg.norm(np.column_stack([res.column(f"e_{a}") for a in axes]), axis=1)
-        errors.semilogy(res.column("t"), np.maximum(err, 1e-16), label=name)
+        errors.semilogy(res.column("t"), np.maximum(res.position_error(), 1e-16), label=name)
     paths.set_xlabel("x [m]")
     paths.set_ylabel("y [m]")
     paths.set_aspect("equal", adjustable="datalim")

@@ -32,9 +32,19 @@ def simulate(name: str, *overrides: str, plant: str = "mujoco") -> runner.Result
     return runner.run(setup, runner.make_plant(setup, plant))
 
 
+def on_each_plant(tmp_path, text: str, plants=("mujoco", "ode")) -> list[runner.Result]:
+    """The scenario ``text`` (a whole TOML file) run once on each of ``plants``."""
+    f = tmp_path / "scenario.toml"
+    f.write_text(text)
+    out = []
+    for plant in plants:
+        setup = scenario.build(scenario.load(f))
+        out.append(runner.run(setup, runner.make_plant(setup, plant)))
+    return out
+
+
 def position_error(result: runner.Result) -> np.ndarray:
-    axes = [a for a in "xyz" if f"e_{a}" in result.columns]
-    return np.linalg.norm(np.column_stack([result.column(f"e_{a}") for a in axes]), axis=1)
+    return result.position_error()
 
 
 @pytest.fixture(scope="session")

@@ -150,7 +150,7 @@ def test_the_geometric_controller_converges_to_its_drag_offset():
     m, d = setup.controller_model.M[0, 0], setup.controller_model.prm[2]
     w = 2 * np.pi / 10.0
     predicted = d * np.hypot(w * 1.0, 0.05) / (m * abs(16.0 - w**2 + 1j * 5.6 * w))
-    err = np.linalg.norm(np.column_stack([res.column(f"e_{a}") for a in "xyz"]), axis=1)
+    err = res.position_error()
     late = res.column("t") >= 4.0
     assert_allclose(err[late], predicted, rtol=0.05)
 

@@ -13,7 +13,7 @@ from mjtrack.plants.base import SpatialLayout
 from mjtrack.plants.mujoco import MujocoPlant
 from mjtrack.vehicles.quadrotor import stokes_drag
 
-from conftest import ROOT, build, position_error, simulate
+from conftest import ROOT, build, on_each_plant, position_error, simulate
 
 MENAGERIE = ROOT / "tests" / "data" / "cf2_menagerie_layout.xml"
 
@@ -157,14 +157,7 @@ log_rate = 100.0
 
 
 def test_the_ode_plant_matches_mujoco_open_loop(tmp_path):
-    from mjtrack import runner, scenario
-
-    f = tmp_path / "ol.toml"
-    f.write_text(OPEN_LOOP)
-    runs = []
-    for plant in ("mujoco", "ode"):
-        setup = scenario.build(scenario.load(f))
-        runs.append(runner.run(setup, runner.make_plant(setup, plant)))
+    runs = on_each_plant(tmp_path, OPEN_LOOP)
     cols = ("x", "y", "z", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r")
     sa, sb = (np.column_stack([r.column(c) for c in cols]) for r in runs)
     # RK4 at 1 ms on smooth motion with the inputs held, against DOP853 at 1e-10: ~1e-11 expected; 1e-9 allowed.

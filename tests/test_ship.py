@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack import runner, scenario, vehicles
+from mjtrack import vehicles
 from mjtrack.plants.added_mass import PlanarHullCompletion
 from mjtrack.plants.base import PlanarLayout
 from mjtrack.plants.mujoco import MujocoPlant
 from mjtrack.vehicles.base import mass_matrix
 
-from conftest import SCENARIOS, build, position_error, run_cli, simulate
+from conftest import SCENARIOS, build, on_each_plant, position_error, run_cli, simulate
 
 
 @pytest.fixture(scope="module")
@@ -116,12 +116,7 @@ def _states(result):
 
 
 def test_open_loop_mujoco_matches_the_ship_model(tmp_path):
-    f = tmp_path / "ol.toml"
-    f.write_text(OPEN_LOOP)
-    runs = []
-    for plant in ("mujoco", "ode"):
-        setup = scenario.build(scenario.load(f))
-        runs.append(runner.run(setup, runner.make_plant(setup, plant)))
+    runs = on_each_plant(tmp_path, OPEN_LOOP)
     # RK4 at 10 ms on smooth motion (inputs held), against DOP853 at 1e-10: ~1e-9 over 30 s; the |u| kinks
     # of the quadratic damping are never crossed here (u, v, r keep their signs). 1e-7 leaves margin.
     assert_allclose(_states(runs[0]), _states(runs[1]), atol=1e-7)

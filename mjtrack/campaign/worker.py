@@ -48,16 +48,14 @@ class Outcome:
 
 
 def _trace(result, duration: float) -> np.ndarray:
-    c = result.column
-    axes = [a for a in "xyz" if f"e_{a}" in result.columns]
-    err = np.linalg.norm(np.column_stack([c(f"e_{a}") for a in axes]), axis=1)
-    t = c("t")
+    err = result.position_error()
+    t = result.column("t")
     grid = np.linspace(0.0, duration, TRACE_POINTS)
     inside = grid <= t[-1] + 1e-12
     out = np.full((3, TRACE_POINTS), np.nan)
     out[0] = grid
     out[1, inside] = np.interp(grid[inside], t, err)
-    v3 = c("V3")
+    v3 = result.column("V3")
     ok = np.isfinite(v3)
     if ok.any():
         out[2, inside] = np.interp(grid[inside], t[ok], v3[ok])

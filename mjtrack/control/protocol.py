@@ -106,7 +106,7 @@ def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
     except Exception as exc:
         raise MjtrackError(f"the controller {type(controller).__name__} raised {type(exc).__name__} at "
                            f"t = {t:.3f} s: {exc}") from None
-    u = np.asarray(u, dtype=float).reshape(-1) if np.ndim(u) <= 1 else np.asarray(u)
+    u = np.asarray(u, dtype=float)
     if u.shape != (n_inputs,):
         raise MjtrackError(f"the controller {type(controller).__name__} returned {np.shape(u)} inputs at t = "
                            f"{t:.3f} s; expected [u1, u2] with {n_inputs} entries")

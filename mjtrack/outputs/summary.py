@@ -20,7 +20,7 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     c = result.column
     dim = 3 if "z" in result.columns else 2
     axes = "xyz"[:dim]
-    err = np.linalg.norm(np.column_stack([c(f"e_{a}") for a in axes]), axis=1)
+    err = result.position_error()
     last = -1
     final = {
         "time": float(c("t")[last]),

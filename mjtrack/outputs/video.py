@@ -223,11 +223,6 @@ class FrameRenderer:
         mujoco.mjr_readPixels(out, None, self._rect, self._con)
         return out
 
-    def render(self, qpos: np.ndarray, p_d: np.ndarray, curve: np.ndarray, trail: np.ndarray,
-               hud: tuple[str, str] | None = None) -> np.ndarray:
-        """The frame upright (top row first), as an image viewer expects."""
-        return np.flipud(self.render_gl(qpos, p_d, curve, trail, hud))
-
     def body_position(self, qpos: np.ndarray) -> np.ndarray:
         self.data.qpos[:] = qpos
         mujoco.mj_kinematics(self.model, self.data)
