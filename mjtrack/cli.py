@@ -232,6 +232,10 @@ def _run(raw: dict, args) -> int:
     print(f"{setup.name}: {summary['status']} - final error {summary['final_position_error_m']:.4g} m, "
           f"mean over last 10% {summary['mean_position_error_last_10pct_m']:.4g} m, "
           f"{summary['steps']} steps in {summary['wall_time_s']:.1f} s -> {out}")
+    if summary["theorem1"] is not None:
+        from .theorem1 import describe
+
+        print(f"  {describe(summary['theorem1'])}")
     if summary["status"] != "ok":
         print(f"mjtrack: {summary['message']}", file=sys.stderr)
         return EXIT_DIVERGED
@@ -278,8 +282,10 @@ def cmd_campaign(args) -> int:
         for opt in ("workers", "scheduler"):
             if getattr(args, opt) is not None:
                 raise ConfigError(f"--{opt}", "does not apply to --sample, which replays one run here")
-        raw, _, _ = scenario_for(camp, args.sample)
-        args.plant, args.strict, args.no_figures, args.video = "mujoco", False, False, None
+        from .campaign.sample import plant_for
+
+        raw, values, _ = scenario_for(camp, args.sample)
+        args.plant, args.strict, args.no_figures, args.video = plant_for(camp, values), False, False, None
         return _run(raw, args)
     try:
         agg = campaign.run(camp, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
@@ -289,13 +295,17 @@ def cmd_campaign(args) -> int:
             print(f"mjtrack: the finished samples are in {Path(args.out, 'runs.csv')}; add --resume to run the rest",
                   file=sys.stderr)
         raise
+    from .theorem1 import describe_campaign
+
     counts = ", ".join(f"{k} {v}" for k, v in agg["status_counts"].items() if v)
-    held = agg["bound_holds_fraction"]
     fe = agg["final_position_error_m"]
-    print(f"{camp.name}: {agg['completed']} of {agg['samples']} runs ({counts}); Theorem 1's bound held in "
-          f"{'-' if held is None else f'{100 * held:.1f} %'} of ok runs; final error median "
+    print(f"{camp.name}: {agg['completed']} of {agg['samples']} runs ({counts}); final error median "
           f"{_g(fe['median'])} m, max {_g(fe['max'])} m; {agg['wall_time_s']:.1f} s on {agg['workers']} "
           f"{agg['backend']} workers -> {args.out}")
+    if agg["theorem1"]["runs_with_law"]:
+        print(f"  {describe_campaign(agg['theorem1'])}")
+    for name, part in agg.get("by_plant", {}).items():
+        print(f"  {name}: {describe_campaign(part['theorem1'])}")
     for name, part in agg.get("by_controller", {}).items():
         counts = ", ".join(f"{k} {v}" for k, v in part["status_counts"].items() if v)
         fe, u1 = part["final_position_error_m"], part["max_abs_u1"]

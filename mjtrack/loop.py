@@ -2,7 +2,8 @@
 
 ``advance`` runs physics steps k_begin .. k_end - 1 of a run without returning to Python:
 at each step it reads the state, evaluates the law every ``control_every`` steps (through
-the sensor noise and into the delay line, if any), folds the step into Theorem 1's bound,
+the sensor noise and into the delay line, if any), folds the step into Theorem 1's verdict
+(``mjtrack.theorem1``: the true ||e|| at every step, the true V3 at every control step),
 checks for divergence, logs a row every ``log_every`` steps, and calls MuJoCo's ``mj_step``
 through libmujoco (``plants/engine.py``). Python (``mjtrack.runner``) sets the run up, wakes
 between segments of a few thousand steps for the progress bar, signals and the wall-time
@@ -15,8 +16,8 @@ step), a controller other than the law is due (``CONTROL``: Python evaluates it,
 ``cmd`` and ``u``, and calls again with ``resume=1``; ``mjtrack.control.protocol``), or there
 is no engine to step (``STEP``: a Python plant, e.g. the ODE, steps and calls again at k + 1).
 
-The run's state lives in three arrays the caller owns (``s``, ``si``, and the bound
-tracker's), so a run resumes exactly where a segment stopped. Under ``MJTRACK_NO_JIT=1``
+The run's state lives in three arrays the caller owns (``s``, ``si``, and the
+verdict's), so a run resumes exactly where a segment stopped. Under ``MJTRACK_NO_JIT=1``
 this same function runs as plain Python, ``mj_step`` being a ctypes call. The module is a
 template (``mjtrack.specialise``), bound to one vehicle's law.
 """
@@ -26,18 +27,18 @@ from __future__ import annotations
 import math
 
 from ._jit import njit
-from .bound import bound_update
 from .control.kernel import law_of, unpack  # mjtrack: specialise
 from .disturbance import delay_push, delay_release, noisy
 from .hotloop import control_step_of  # mjtrack: specialise
 from .linalg import mtv
 from .plants.base import planar_read, spatial_read
 from .plants.engine import mj_step
+from .theorem1 import decay_update, error_update
 
 #: Integer settings (``cfg``), by index.
 HAS_LAW, LAYOUT, CLIP, CONTROL_EVERY, LOG_EVERY, FRAME_EVERY, N_STEPS, ERROR_AT, HEALTH_AT, RANK_AT, V3_AT, \
-    NOISE, DELAY_STEPS, MOCAP, DIM, ENGINE, EXTERNAL = range(17)
-N_CFG = 17
+    NOISE, DELAY_STEPS, MOCAP, DIM, ENGINE, EXTERNAL, DAMPING_AT = range(18)
+N_CFG = 18
 #: Float settings (``cfgf``), by index.
 DT, MAX_POSITION_ERROR, RANK_TOL, BLOWUP_FACTOR, MARKER_Z = range(5)
 N_CFGF = 5
@@ -106,7 +107,7 @@ def log_row(row, layout, dim, t, qpos, qvel, ref, u, ctrl):
 @njit
 def advance(k_begin, k_end, resume, cfg, cfgf, C, I, A, Ainv, lo, hi, table, chunk_at, qpos, qvel, ctrl, cmd, u,
             info, u_max, m, d, warnings, sig, z, z_base, due, cmds, ring, rows, info_rows, frames, mocap_pos, s, si,
-            bound):
+            verdict):
     """Run steps k_begin .. k_end - 1 (see the module's notes); returns DONE, SEGMENT, RANK_CHECK or STEP.
 
     ``table[k - chunk_at]`` is p_d and its three derivatives at step k; ``z[k // control_every - z_base]``
@@ -117,6 +118,7 @@ def advance(k_begin, k_end, resume, cfg, cfgf, C, I, A, Ainv, lo, hi, table, chu
     has_law, layout, clip, ce, le = cfg[HAS_LAW] != 0, cfg[LAYOUT], cfg[CLIP] != 0, cfg[CONTROL_EVERY], cfg[LOG_EVERY]
     fe, n_steps, dim, delay = cfg[FRAME_EVERY], cfg[N_STEPS], cfg[DIM], cfg[DELAY_STEPS]
     error_at, health_at, rank_at, v3_at = cfg[ERROR_AT], cfg[HEALTH_AT], cfg[RANK_AT], cfg[V3_AT]
+    damping_at = cfg[DAMPING_AT]
     dt, emax = cfgf[DT], cfgf[MAX_POSITION_ERROR]
     F = unpack(C, I)
     for k in range(k_begin, k_end):
@@ -139,15 +141,12 @@ def advance(k_begin, k_end, resume, cfg, cfgf, C, I, A, Ainv, lo, hi, table, chu
                 if delay > 0:
                     delay_push(due, cmds, ring, k + delay, cmd)
                 v3 = info[v3_at]
-                if cfg[NOISE] != 0:  # the theorem bounds the true error, from the true V3(0)
+                if cfg[NOISE] != 0:  # the theorem is about the true state: V3 and the damping there
                     p, R, v, w = read(layout, qpos, qvel)
-                    v3_true = v3
-                    if k == 0:
-                        _, info_true = law_of(F, ref, p, R, v, w, math.nan)
-                        v3_true = info_true[v3_at]
-                    bound_update(bound, t, _distance(p, ref[0]), v3_true)
+                    _, info_true = law_of(F, ref, p, R, v, w, math.nan)
+                    decay_update(verdict, t, info_true[v3_at], info_true[damping_at])
                 else:
-                    bound_update(bound, t, info[error_at], v3)
+                    decay_update(verdict, t, v3, info[damping_at])
                 if k == 0:
                     s[V3_0] = v3
                     s[V3_PEAK] = v3
@@ -166,7 +165,12 @@ def advance(k_begin, k_end, resume, cfg, cfgf, C, I, A, Ainv, lo, hi, table, chu
                 if not info[rank_at] > cfgf[RANK_TOL]:  # cheap test first; the SVD, in Python, decides
                     si[K] = k
                     return RANK_CHECK
-            err, health = info[error_at], info[health_at]
+            health = info[health_at]
+            if cfg[NOISE] != 0:  # info's error is the measured one
+                p, R, v, w = read(layout, qpos, qvel)
+                err = _distance(p, ref[0])
+            else:
+                err = info[error_at]
         elif cfg[EXTERNAL] != 0 and k % ce == 0:
             if not (resume != 0 and k == k_begin):
                 si[K] = k
@@ -187,6 +191,8 @@ def advance(k_begin, k_end, resume, cfg, cfgf, C, I, A, Ainv, lo, hi, table, chu
             elif err > emax:
                 si[STATUS] = TOO_FAR
         s[ERR] = err
+        if has_law and si[STATUS] != WARNED and math.isfinite(err):  # Theorem 1's error bound, every step
+            error_update(verdict, t, err)
         if delay > 0:  # before logging: a row shows the commands held over [t_k, t_k+1)
             delay_release(due, cmds, ring, k, ctrl)
         if err > s[MAX_ERR]:

@@ -10,7 +10,6 @@ from typing import Callable
 import numpy as np
 
 from . import _signals, specialise
-from .bound import BoundTracker
 from .control import protocol
 from .control.kernel import no_law
 from .disturbance import noisy
@@ -20,6 +19,7 @@ from .logformat import log_columns
 from .plants.base import Plant, layout_for
 from .plants.mujoco import MujocoPlant
 from .scenario import Setup
+from .theorem1 import N_STATE, Verdict
 
 PLANTS = ("mujoco", "ode", "continuous")
 
@@ -63,8 +63,8 @@ class Result:
     max_abs_u2: float
     frames: np.ndarray | None = None
     """Rows (t, p_d, |p - p_d|, qpos) at every frame step, when frames were requested."""
-    bound: dict | None = None
-    """Theorem 1's bound along the run (see ``BoundTracker.metrics``), for the paper's law."""
+    theorem1: dict | None = None
+    """Theorem 1's verdict on the run (``mjtrack.theorem1.Verdict.record``), for the paper's law."""
 
     def column(self, name: str) -> np.ndarray:
         return self.log[:, self.columns.index(name)]
@@ -130,12 +130,12 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     if law is not None:
         C, I = law.packed
         info = np.zeros(law.info_size)
-        at = [law.index(k) for k in ("error", "health", "rank", "V3")]
-        tracker = BoundTracker(setup.certificate, ce * dt)
+        at = [law.index(k) for k in ("error", "health", "rank", "V3", "damping_min")]
+        verdict = Verdict(setup.certificate, dt, plant.kind, setup.max_position_error)
     else:
-        (C, I), info, at = no_law(), np.zeros(0), [0, 0, 0, 0]
-        tracker = None
-    bound = tracker.state if tracker is not None else np.zeros(8)
+        (C, I), info, at = no_law(), np.zeros(0), [0, 0, 0, 0, 0]
+        verdict = None
+    vstate = verdict.state if verdict is not None else np.zeros(N_STATE)
     info_rows = np.zeros((len(rows), len(info)))
     for dist in (noise, setup.controller):
         if dist is not None:
@@ -159,9 +159,9 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     cfg = np.zeros(loop.N_CFG, dtype=np.int64)
     cfg[[loop.HAS_LAW, loop.LAYOUT, loop.CLIP, loop.CONTROL_EVERY, loop.LOG_EVERY, loop.FRAME_EVERY, loop.N_STEPS,
          loop.ERROR_AT, loop.HEALTH_AT, loop.RANK_AT, loop.V3_AT, loop.NOISE, loop.DELAY_STEPS, loop.MOCAP, loop.DIM,
-         loop.ENGINE, loop.EXTERNAL]] = [law is not None, layout.kind, bool(clip), ce, le, frame_every or 0, n_steps,
-                                         *at, noise is not None, delay.steps if delay is not None else 0, marker,
-                                         dim, engine is not None, setup.controller is not None]
+         loop.ENGINE, loop.EXTERNAL, loop.DAMPING_AT]] = [
+        law is not None, layout.kind, bool(clip), ce, le, frame_every or 0, n_steps, *at[:4], noise is not None,
+        delay.steps if delay is not None else 0, marker, dim, engine is not None, setup.controller is not None, at[4]]
     cfgf = np.zeros(loop.N_CFGF)
     cfgf[[loop.DT, loop.MAX_POSITION_ERROR, loop.RANK_TOL, loop.BLOWUP_FACTOR, loop.MARKER_Z]] = [
         dt, setup.max_position_error, law.rank_tol if law is not None else 0.0, BLOWUP_FACTOR, marker_z]
@@ -187,7 +187,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                     z = noise.draws(max(0, (chunk_at + len(table) - 1) // ce - z_base + 1), dim)
             code = loop.advance(k, chunk_at + len(table), resume, cfg, cfgf, C, I, acts.A, Ainv, lo, hi, table,
                                 chunk_at, qpos, qvel, ctrl, cmd, u, info, u_max, m_addr, d_addr, warnings, sig, z,
-                                z_base, due, cmds, ring, rows, info_rows, frames, mocap_pos, s, si, bound)
+                                z_base, due, cmds, ring, rows, info_rows, frames, mocap_pos, s, si, vstate)
             resume = 0
             k = int(si[loop.K])
             if code == loop.DONE:
@@ -234,9 +234,12 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
             rows[:, columns.index(name)] = values
     status, message = _outcome(loop, int(si[loop.STATUS]), t, s, setup, plant.warnings, message)
     max_u1, max_u2 = float(u_max[0]), float(u_max[1:].max())
-    metrics = tracker.metrics(finished=status == "ok") if tracker is not None else None
+    record = None
+    if verdict is not None:
+        e0 = float(np.linalg.norm(rows[0, columns.index("e_x"):columns.index("e_x") + dim])) if n_rows else math.nan
+        record = verdict.record(status, e0)
     return Result(columns, rows, status, message, k, wall, float(s[loop.MAX_ERR]), max_u1, max_u2,
-                  frames[:int(si[loop.FRAMES])] if frame_every else None, metrics)
+                  frames[:int(si[loop.FRAMES])] if frame_every else None, record)
 
 
 def _blowup(loop, s):

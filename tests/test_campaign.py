@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from mjtrack import theorem1
 from mjtrack.campaign import load
 from mjtrack.campaign.sample import draws
 from mjtrack.campaign.store import fmt
@@ -194,21 +195,25 @@ def test_the_bound_holds_on_a_small_nominal_campaign_and_a_sample_replays(tmp_pa
     f = _file(tmp_path, samples=3, duration=40.0)
     code, _, _ = run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--keep-logs"], capsys)
     rows = _table(tmp_path / "c")
-    assert code == 0 and all(r["status"] == "ok" and r["bound_holds"] == "true" for r in rows)
-    assert all(float(r["bound_margin_min"]) > 0 for r in rows)
+    assert code == 0 and all(r["status"] == "ok" and r["theorem1.error_bound.holds"] == "true" for r in rows)
+    assert all(float(r["theorem1.error_bound.margin_min"]) > 0 for r in rows)
+    assert all(r["theorem1.plant"] == "mujoco" for r in rows)
     # the paper's gains with k_e = 0.4 certify epsilon = 0.6875 m; with k_e = 0.8, a = 1.6 / 5.5 puts a/2
     # above lambda_phi = 4 / 5.5^2, which then binds: gamma = a - lambda_phi
-    eps = {r["controller.ke"]: float(r["certified_epsilon_m"]) for r in rows}
+    eps = {r["controller.ke"]: float(r["theorem1.epsilon_m"]) for r in rows}
     lam_phi = 4 / 5.5**2
     assert_allclose([eps["0.4"], eps["0.8"]], [0.6875, 0.05 / np.sqrt(lam_phi * (1.6 / 5.5 - lam_phi))], rtol=1e-12)
     code, _, _ = run_cli(["campaign", str(f), "--sample", "3", "--out", str(tmp_path / "r3")], capsys)
     summary = json.loads((tmp_path / "r3" / "summary.json").read_text())
     kept = json.loads((tmp_path / "c" / "runs" / "3" / "summary.json").read_text())
     row = rows[3]
-    for key in ("status", "final_position_error_m", "max_abs_u2", "min_sigma_B", "certified_epsilon_m",
-                "bound_margin_min", "time_to_epsilon_s", "lambda_measured_per_s"):
+    for key in ("status", "final_position_error_m", "max_abs_u2", "min_sigma_B"):
         assert row[key] == fmt(summary[key]), key  # the row's text reads back to the replay's value
         assert kept[key] == summary[key], key
+    replayed = theorem1.flatten(summary["theorem1"])
+    for key in theorem1.COLUMNS:
+        assert row[key] == fmt(replayed[key]), key
+    assert kept["theorem1"] == summary["theorem1"]
 
 
 @pytest.mark.physics
@@ -402,7 +407,7 @@ def test_figures_draw_a_density_above_a_few_hundred_runs(tmp_path):
     e = (rng.uniform(1, 20, (n, 1)) * np.exp(-0.1 * t) + 0.3).astype(np.float32)
     np.savez(tmp_path / "traces.npz", sample=np.arange(n), t=np.tile(t, (n, 1)), e=e, V3=0.5 * e**2)
     header = ["sample", "seed", "initial.position[0]", "initial.position[1]", "status", "message",
-              "final_position_error_m", "certified_epsilon_m", "certified_lambda_per_s", "time_to_epsilon_s"]
+              "final_position_error_m", "theorem1.epsilon_m", "theorem1.lambda_per_s", "theorem1.time_to_epsilon_s"]
     rows = [dict(zip(header, [str(i), "1", f"{rng.uniform(-5, 5)}", f"{rng.uniform(-5, 5)}",
                               "ok" if i % 7 else "diverged", "", f"{e[i, -1]}", "0.6875", "0.0727", "30.0"]))
             for i in range(n)]
@@ -411,7 +416,7 @@ def test_figures_draw_a_density_above_a_few_hundred_runs(tmp_path):
     agg = report.aggregate(rows, {"campaign": "synthetic", "scenario": "s", "samples": n,
                                           "wall_time_s": 1.0, "workers": 2, "backend": "local"})
     assert agg["status_counts"]["diverged"] == len(range(0, n, 7)) and agg["completed"] == n
-    assert agg["bound_holds_fraction"] is None  # no bound_holds column: nothing to count
+    assert agg["theorem1"]["runs_with_law"] == 0  # no verdict columns: nothing to count
     # with controller.type varied: each controller's median is drawn over the density, and counted apart
     header.insert(4, "controller.type")
     for i, r in enumerate(rows):
@@ -437,7 +442,8 @@ def test_a_sample_over_its_time_limit_is_a_timeout_row(tmp_path, capsys):
     rows = _table(tmp_path / "c")
     assert code == 0 and [r["status"] for r in rows] == ["timeout", "timeout"]
     assert all("wall-time limit" in r["message"] for r in rows)
-    assert all(r["bound_holds"] == "false" for r in rows)  # a run cut short certifies nothing
+    # a run cut short is neither bounded nor unbounded: its verdict stays open, never "held"
+    assert all(r["theorem1.bounded"] == "" and r["theorem1.holds"] != "true" for r in rows)
 
 
 def test_a_sample_that_raises_is_an_error_row_and_the_rest_run(tmp_path, capsys, monkeypatch):
@@ -551,7 +557,7 @@ def test_a_campaign_compares_controllers_on_the_same_draws(tmp_path, capsys):
     for a, b in (rows[0:2], rows[2:4]):  # the grid crosses each draw with each controller
         assert a["initial.position[0]"] == b["initial.position[0]"] and a["seed"] == b["seed"]
         assert a["controller.model.mass_scale"] == b["controller.model.mass_scale"]
-        assert a["bound_holds"] in ("true", "false") and b["bound_holds"] == ""  # Theorem 1 is the law's only
+        assert a["theorem1.holds"] in ("true", "false") and b["theorem1.holds"] == ""  # Theorem 1 is the law's only
     agg = json.loads((tmp_path / "c" / "campaign.json").read_text())
     assert list(agg["by_controller"]) == ["aguiar-hespanha", "lookahead"]
     assert all(part["completed"] == 2 and part["status_counts"]["ok"] == 2 for part in agg["by_controller"].values())
@@ -577,4 +583,39 @@ def test_a_drawn_controller_runs_with_its_own_table(tmp_path, capsys):
     drawn = [r["controller.type"] for r in rows]
     assert set(drawn) == {"aguiar-hespanha", "lookahead"}  # (seed 5 draws both among six)
     for i, name in enumerate(drawn):  # each row is the controller it names: the law's rows alone carry its bound
-        assert (rows[i]["certified_epsilon_m"] != "") == (name == "aguiar-hespanha")
+        assert (rows[i]["theorem1.epsilon_m"] != "") == (name == "aguiar-hespanha")
+
+
+@pytest.mark.physics
+def test_a_campaign_on_both_plants_tells_the_sampled_loop_from_the_theorem(tmp_path, capsys):
+    # ship_circle's gains on MuJoCo at 5 ms break (15) (tests/test_theorem1.py); the same starts under the
+    # continuous loop keep it. Each check is counted per plant, with its Clopper-Pearson bound.
+    f = tmp_path / "plants.toml"
+    f.write_text('name = "ship_plants"\nscenario = "ship_circle"\nsamples = 2\nseed = 1\n'
+                 'plant = ["mujoco", "continuous"]\n[set]\nduration = 20.0\n'
+                 '[vary]\n"initial.yaw" = { uniform = [1.4, 1.7] }\n')
+    code, out, _ = run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--workers", "1", "--quiet"], capsys)
+    assert code == 0
+    rows = _table(tmp_path / "c")
+    assert [r["plant"] for r in rows] == ["mujoco", "continuous"] * 2
+    assert [r["theorem1.plant"] for r in rows] == [r["plant"] for r in rows]
+    assert [r["theorem1.decay.holds"] for r in rows] == ["false", "true"] * 2
+    agg = json.loads((tmp_path / "c" / "campaign.json").read_text())
+    sampled, theorem = agg["by_plant"]["mujoco"]["theorem1"], agg["by_plant"]["continuous"]["theorem1"]
+    assert sampled["plant"] == "mujoco" and theorem["plant"] == "continuous"
+    assert sampled["checks"]["decay"] == {"runs": 2, "held": 0, "violated": 2, "fraction_held": 0.0,
+                                          "violation_upper_95": 1.0}
+    assert theorem["checks"]["holds"]["held"] == 2
+    assert_allclose(theorem["checks"]["holds"]["violation_upper_95"], theorem1.clopper_pearson_upper(0, 2))
+    assert agg["theorem1"]["plant"] == ["continuous", "mujoco"] and agg["theorem1"]["checks"]["decay"]["runs"] == 4
+    assert "  continuous: Theorem 1 on continuous: held in 2 of 2 judged runs" in out
+    # --sample replays a row on its own plant
+    code, _, _ = run_cli(["campaign", str(f), "--sample", "1", "--out", str(tmp_path / "s1")], capsys)
+    replay = json.loads((tmp_path / "s1" / "summary.json").read_text())
+    assert code == 0 and replay["plant"] == "continuous" and replay["theorem1"]["decay"]["holds"] is True
+
+
+def test_an_unknown_plant_is_refused_by_name(tmp_path, capsys):
+    for value in ('"rk4"', '[]', '["mujoco", "mujoco"]', '3'):
+        _refused(tmp_path, capsys, f'name = "a"\nscenario = "ship_circle"\nsamples = 2\nplant = {value}\n',
+                 "plant: expected one of mujoco, ode, continuous")

@@ -8,7 +8,7 @@ from numpy.testing import assert_allclose
 
 from mjtrack.control.certificate import certify
 from mjtrack.control.gains import Gains, synthesize
-from mjtrack.bound import BOUND_SLACK, BoundTracker
+from mjtrack.theorem1 import SLACK
 
 from conftest import build, simulate
 
@@ -71,49 +71,25 @@ def test_no_delta_means_no_ball():
     assert cert.epsilon == 0.0 and cert.rate > 0
 
 
-class _Cert:
-    epsilon, rate, v3_limit = 0.5, 0.2, 0.125
-
-
-def test_tracker_on_an_exact_exponential():
-    tr = BoundTracker(_Cert, 0.01)
-    v3_0, lam_m = 10.0, 0.7
-    for k in range(2001):
-        t = 0.01 * k
-        v3 = 0.125 + (v3_0 - 0.125) * math.exp(-lam_m * t)
-        tr.update(t, math.sqrt(2 * v3) * 0.9, v3)
-    m = tr.metrics(finished=True)
-    assert_allclose(m["lambda_measured_per_s"], lam_m, rtol=1e-9)
-    assert m["bound_holds"] and m["bound_margin_min"] > 0.09
-    # ||e|| = 0.9 sqrt(2 V3) falls to epsilon = 0.5 when V3 = (0.5 / 0.9)^2 / 2
-    t_eps = -math.log(((0.5 / 0.9) ** 2 / 2 - 0.125) / (v3_0 - 0.125)) / lam_m
-    assert abs(m["time_to_epsilon_s"] - t_eps) <= 0.01 + 1e-9
-
-
-def test_tracker_flags_a_violation_and_a_run_that_never_settles():
-    tr = BoundTracker(_Cert, 0.01)
-    tr.update(0.0, 1.0, 1.0)
-    tr.update(1.0, 3.0, 5.0)  # above sqrt(2 V3(0) e^-0.2 + 0.25)
-    m = tr.metrics(finished=True)
-    assert not m["bound_holds"] and m["bound_margin_min"] < -BOUND_SLACK
-    assert math.isnan(m["time_to_epsilon_s"]) and m["lambda_measured_per_s"] < 0
-
-
 def test_summary_carries_the_certificate_of_the_nominal_model():
     s = build("hovercraft_unicycle", "controller.model.mass_scale=1.2")
     assert_allclose(s.certificate.epsilon, 0.05 / (0.4 / (5.5 * 1.2)), rtol=1e-12)
 
 
 @pytest.mark.physics
-@pytest.mark.parametrize("name", ["hovercraft_unicycle", "auv_helix"])
-def test_the_zero_order_hold_moves_the_bound_by_less_than_the_slack(name):
-    # Held input (the ODE plant) against the law inside an adaptive integrator (continuous time),
-    # over the transient: the V3 gap, relative to the bound's V3 level, halved for ||e||.
+@pytest.mark.parametrize("name, most", [("hovercraft_unicycle", 1e-3), ("auv_helix", 2e-3)])
+def test_the_zero_order_hold_moves_v3_by_a_measured_fraction_of_its_bound(name, most):
+    # Held input (the ODE plant) against the law inside an adaptive integrator (continuous time), over
+    # the transient: the V3 gap relative to the bound's V3 level. A finding, not a tolerance: 6.0e-4
+    # (hovercraft, 1 ms) and 1.3e-3 (AUV, 5 ms) measured, and the verdict's slack (round-off) is far under
+    # it. Theorem 1 holds on the continuous loop, and each verdict names its plant.
     a = simulate(name, "duration=20.0", plant="ode")
     b = simulate(name, "duration=20.0", plant="continuous")
     cert = build(name).certificate
     n = min(len(a.log), len(b.log))
     t, va, vb = a.column("t")[:n], a.column("V3")[:n], b.column("V3")[:n]
     level = va[0] * np.exp(-cert.rate * t) + cert.v3_limit
-    assert 0.5 * np.nanmax(np.abs(va - vb) / level) < BOUND_SLACK
-    assert a.bound["bound_holds"] and b.bound["bound_holds"]
+    gap = np.nanmax(np.abs(va - vb) / level)
+    assert 1e3 * SLACK < gap < most
+    assert (a.theorem1["plant"], b.theorem1["plant"]) == ("ode", "continuous")
+    assert b.theorem1["holds"] is True

@@ -16,9 +16,8 @@ SUMMARY_KEYS = {
     "scenario", "vehicle", "plant", "status", "message", "duration_s", "steps", "wall_time_s",
     "final_position_error_m", "mean_position_error_last_10pct_m", "max_position_error_m", "final",
     "max_abs_u1", "max_abs_u2", "min_sigma_B", "sampling_estimate",
-    # Theorem 1 along the run (mjtrack.control.certificate, runner.BoundTracker)
-    "certified_epsilon_m", "certified_lambda_per_s", "bound_holds", "bound_margin_min", "time_to_epsilon_s",
-    "lambda_measured_per_s",
+    # Theorem 1's verdict on the run (mjtrack.theorem1)
+    "theorem1",
 }
 
 
@@ -40,6 +39,13 @@ def test_run_writes_summary_log_and_figures(tmp_path, capsys):
     assert sorted(p.name for p in (out / "figures").iterdir()) == ["figure1_xy.png", "figure2_states.png"]
     assert (out / "figures" / "figure1_xy.png").read_bytes()[:4] == b"\x89PNG"
     assert "final error" in stdout
+    t1 = summary["theorem1"]  # each check apart, with its margin, and the plant it is about
+    assert {"epsilon_m", "lambda_per_s", "plant", "error_bound", "decay", "bounded", "holds", "envelope_ratio",
+            "vacuous"} <= set(t1)
+    assert {"holds", "margin_min"} <= set(t1["error_bound"])
+    assert {"holds", "margin_min", "lambda_measured_per_s"} <= set(t1["decay"])
+    assert t1["plant"] == "mujoco" and t1["holds"] is True and t1["bounded"] is True
+    assert "Theorem 1 on mujoco (sampled loop): holds - error bound holds (margin" in stdout
     # summary.json agrees with the log it sits beside.
     rows = np.loadtxt(out / "log.csv", delimiter=",", skiprows=1)
     assert summary["final_position_error_m"] == pytest.approx(np.hypot(*rows[-1, [header.index("e_x"), header.index("e_y")]]))

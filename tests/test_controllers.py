@@ -60,7 +60,7 @@ def test_a_users_controller_by_target(user_module, tmp_path):
     res = runner.run(setup, runner.make_plant(setup, "mujoco"))
     assert res.status == "ok" and ctl.resets == 1 and ctl.calls == 501  # every step, t = 0 .. 0.5 s
     assert_allclose(res.column("u1"), 0.3) and assert_allclose(res.column("u2_0"), 0.01)
-    assert np.isnan(res.column("V3")).all() and res.bound is None  # Theorem 1 is the paper's law's claim
+    assert np.isnan(res.column("V3")).all() and res.theorem1 is None  # Theorem 1 is the paper's law's claim
     Ainv = setup.controller_model.actuators.commands(np.eye(2))
     ctrl = np.column_stack([res.column("ctrl_fan_s"), res.column("ctrl_fan_p")])
     assert_allclose(ctrl, np.tile(Ainv @ [0.3, 0.01], (len(ctrl), 1)))

@@ -63,7 +63,7 @@ def test_segment_boundaries_change_nothing(monkeypatch):
     monkeypatch.setattr(runner, "REFERENCE_CHUNK", 7)
     pieces = simulate("hovercraft_unicycle", *over)
     assert_array_equal(pieces.log, whole.log)
-    assert (pieces.max_position_error, pieces.bound) == (whole.max_position_error, whole.bound)
+    assert (pieces.max_position_error, pieces.theorem1) == (whole.max_position_error, whole.theorem1)
 
 
 def test_a_progress_callback_sees_every_segment(monkeypatch):

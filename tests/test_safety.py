@@ -232,16 +232,43 @@ def test_sigint_during_start_up_is_one_quiet_line(tmp_path, delay):
     # was swallowed and the run went on (exit 0, or -2 later); _signals.before_writing covers it.
     # 300 s of simulation take about 7 s warm, so every delay here lands inside the run (60 s did not
     # outlast 2 s once the law got faster, and the test skipped).
+    # Exit 0 is a failure, never a skip: it is also what a swallowed interrupt gives.
     proc = _spawn(["run", "hovercraft_unicycle", "--out", "o", "--set", "duration=300", "--quiet"], tmp_path)
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     code = proc.wait(timeout=60)
     err = proc.stderr.read()
-    if code == 0:  # pragma: no cover - the machine was too fast to interrupt
-        pytest.skip("the run finished before the signal")
     assert code == 130, err
     assert "Traceback" not in err and "Error" not in err and len(err.strip().splitlines()) == 1, err
     assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_to_a_run_in_its_loop_ends_it(tmp_path, sig):
+    # The signal lands once the run is in its loop, as a marker its controller writes at its first step
+    # shows (no sleep that start-up might outlast): deferred there, it must be raised at the next safe
+    # point. A handler that swallowed deferred signals would let the run finish: exit 0 fails this test.
+    text = (ROOT / "scenarios" / "hovercraft_unicycle_lookahead.toml").read_text()
+    head, rest = text.split("[controller]", 1)
+    marker = tmp_path / "in-the-loop"
+    (tmp_path / "user.toml").write_text(
+        head + f'[controller]\ntype = "python"\ntarget = "ctl_example:Marker"\n[controller.params]\n'
+        f'marker = "{marker}"\n\n' + rest[rest.index("[reference]"):])
+    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{ROOT / 'tests' / 'data'}"}
+    proc = subprocess.Popen([sys.executable, "-m", "mjtrack", "run", "user.toml", "--out", "o", "--quiet",
+                             "--set", "duration=3000"], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 300
+    while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert marker.exists(), proc.communicate()[1]
+    proc.send_signal(sig)
+    code = proc.wait(timeout=60)
+    err = proc.stderr.read()
+    assert code == 128 + sig, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    marker.unlink()
+    assert _leftovers(tmp_path) == ["user.toml"]
 
 
 def test_stale_temporaries_of_a_killed_run_are_removed_by_their_mark(tmp_path, capsys):

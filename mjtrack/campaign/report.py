@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from ..outputs.summary import write_summary
+from ..theorem1 import clopper_pearson_upper
+from .spec import PLANT_KEY
 from .store import ROWS, STATUSES, TRACES, read_rows
 
 #: The campaign's own record: its plan, its digest (what --resume checks), workers, backend, wall time.
@@ -36,20 +38,57 @@ def _stats(values: list[float], which: tuple[str, ...]) -> dict:
     return {k: float(f[k](v)) for k in which}
 
 
+#: Each check's column in runs.csv (``mjtrack.theorem1.COLUMNS``).
+CHECK_COLUMNS = {"holds": "theorem1.holds", "error_bound": "theorem1.error_bound.holds",
+                 "decay": "theorem1.decay.holds", "bounded": "theorem1.bounded"}
+
+
+def verdicts(rows: list[dict]) -> dict:
+    """Theorem 1 over ``rows``: for each check the runs it judged, how many held and were violated, the
+    fraction held and the Clopper-Pearson 95 % upper bound on the violation probability.
+
+    A check judges the runs of the paper's law that are certified (Section 5's damping condition held)
+    and not vacuous, and that the check could decide (a timeout leaves ``bounded`` undecided). Vacuous
+    and uncertified runs are counted apart, never as held.
+    """
+    law = [r for r in rows if r.get("theorem1.certified", "") != ""]
+    vacuous = [r for r in law if r["theorem1.vacuous"] == "true"]
+    uncertified = [r for r in law if r["theorem1.certified"] == "false"]
+    pool = [r for r in law if r["theorem1.vacuous"] != "true" and r["theorem1.certified"] == "true"]
+    checks = {}
+    for name, col in CHECK_COLUMNS.items():
+        decided = [r[col] for r in pool if r[col] != ""]
+        n, bad = len(decided), decided.count("false")
+        checks[name] = {"runs": n, "held": n - bad, "violated": bad, "fraction_held": (n - bad) / n if n else None,
+                        "violation_upper_95": clopper_pearson_upper(bad, n)}
+    plants = sorted({r["theorem1.plant"] for r in law})
+    return {
+        "plant": plants[0] if len(plants) == 1 else plants,
+        "runs_with_law": len(law), "vacuous": len(vacuous), "uncertified": len(uncertified), "judged": len(pool),
+        "checks": checks,
+        "error_bound_margin_min": _stats([_num(r["theorem1.error_bound.margin_min"]) for r in pool], ("min", "median")),
+        "decay_margin_min": _stats([_num(r["theorem1.decay.margin_min"]) for r in pool], ("min", "median")),
+        "lambda_measured_per_s": _stats([_num(r["theorem1.decay.lambda_measured_per_s"]) for r in pool],
+                                        ("min", "median")),
+        "epsilon_m": _stats([_num(r["theorem1.epsilon_m"]) for r in law], ("min", "max")),
+        "lambda_per_s": _stats([_num(r["theorem1.lambda_per_s"]) for r in law], ("min", "max")),
+    }
+
+
 def _outcomes(rows: list[dict]) -> dict:
-    """Status counts, the fraction of ok runs whose bound held, and error (final and peak) and input
+    """Status counts, Theorem 1's checks (``verdicts``), and error (final and peak) and input
     statistics of ``rows``."""
     counts = dict.fromkeys(STATUSES, 0)
     for r in rows:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
     ok = [r for r in rows if r["status"] == "ok"]
-    held = [r["bound_holds"] == "true" for r in ok if r.get("bound_holds", "") != ""]
     return {
         "status_counts": counts,
-        "bound_holds_fraction": (sum(held) / len(held)) if held else None,
+        "theorem1": verdicts(rows),
         "final_position_error_m": _stats([_num(r["final_position_error_m"]) for r in ok],
                                          ("min", "median", "p95", "max")),
-        "time_to_epsilon_s": _stats([_num(r["time_to_epsilon_s"]) for r in ok], ("median", "p95", "max")),
+        "time_to_epsilon_s": _stats([_num(r.get("theorem1.time_to_epsilon_s", "")) for r in ok],
+                                    ("median", "p95", "max")),
         "max_position_error_m": _stats([_num(r.get("max_position_error_m", "")) for r in ok], ("median", "max")),
         "max_abs_u1": _stats([_num(r.get("max_abs_u1", "")) for r in ok], ("median", "max")),
         "max_abs_u2": _stats([_num(r.get("max_abs_u2", "")) for r in ok], ("median", "max")),
@@ -63,17 +102,15 @@ CONTROLLER_COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:
 
 
 def aggregate(rows: list[dict], meta: dict) -> dict:
-    """campaign.json: counts, the fraction of ok runs whose bound held, and error statistics; with
-    ``controller.type`` varied, the same again for each controller (``by_controller``)."""
+    """campaign.json: counts, Theorem 1's checks with their bounds, and error statistics; with
+    ``controller.type`` or the plant varied, the same again for each (``by_controller``, ``by_plant``)."""
     out = {"campaign": meta["campaign"], "scenario": meta["scenario"], "samples": meta["samples"],
            "completed": len(rows), **_outcomes(rows)}
-    out["certified_epsilon_m"] = _stats([_num(r["certified_epsilon_m"]) for r in rows
-                                         if r.get("certified_epsilon_m", "")], ("min", "max"))
-    if rows and CONTROLLER_KEY in rows[0]:
-        names = list(dict.fromkeys(r[CONTROLLER_KEY] for r in rows))
-        out["by_controller"] = {name: {"completed": sum(r[CONTROLLER_KEY] == name for r in rows),
-                                       **_outcomes([r for r in rows if r[CONTROLLER_KEY] == name])}
-                                for name in names}
+    for key, name in ((CONTROLLER_KEY, "by_controller"), (PLANT_KEY, "by_plant")):
+        if rows and key in rows[0]:
+            values = list(dict.fromkeys(r[key] for r in rows))
+            out[name] = {v: {"completed": sum(r[key] == v for r in rows), **_outcomes([r for r in rows if r[key] == v])}
+                         for v in values}
     out.update(wall_time_s=meta["wall_time_s"], workers=meta["workers"], backend=meta["backend"])
     return out
 
@@ -103,9 +140,9 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     out.mkdir(exist_ok=True)
     paths = []
     name = meta["campaign"]
-    eps = [_num(r.get("certified_epsilon_m", "")) for r in rows]
+    eps = [_num(r.get("theorem1.epsilon_m", "")) for r in rows]
     eps = float(np.nanmedian(eps)) if np.isfinite(eps).any() else math.nan
-    lam = [_num(r.get("certified_lambda_per_s", "")) for r in rows]
+    lam = [_num(r.get("theorem1.lambda_per_s", "")) for r in rows]
     lam = float(np.nanmedian(lam)) if np.isfinite(lam).any() else math.nan
     status = {int(r["sample"]): r["status"] for r in rows}
 
@@ -141,7 +178,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
             ax.set_ylabel("||p - p_d|| (m)")
         if math.isfinite(eps) and eps > 0:
             v30 = np.nanmax(v3[:, 0]) if np.isfinite(v3[:, 0]).any() else math.nan
-            env = np.sqrt(2 * v30 * np.exp(-lam * t) + eps**2)
+            env = np.sqrt(eps**2 + (2 * v30 - eps**2) * np.exp(-lam * t))  # mjtrack.theorem1.envelope
             yfun = np.log10 if len(e) > DENSITY_ABOVE else (lambda x: x)
             whose = " (the paper's law)" if by else ""
             ax.plot(t, yfun(np.full_like(t, eps)), "k--", lw=1, label=f"certified epsilon = {eps:.3g} m{whose}")
@@ -211,7 +248,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
         good = [r for r in rows if r["status"] == "ok"]
         x = [float(r["initial.position[0]"]) for r in good]
         y = [float(r["initial.position[1]"]) for r in good]
-        c = [_num(r["time_to_epsilon_s"]) for r in good]
+        c = [_num(r["theorem1.time_to_epsilon_s"]) for r in good]
         sc = ax.scatter(x, y, c=c, s=14, cmap="viridis")
         fig.colorbar(sc, ax=ax, label="time to epsilon (s); blank: never")
         bad = [r for r in rows if r["status"] not in ("ok", "invalid")]

@@ -17,7 +17,7 @@ import numpy as np
 from .. import scenario as scenario_mod
 from ..control import protocol
 from ..geometry import quat_to_rot, rot_to_euler
-from .spec import Campaign, Distribution
+from .spec import PLANT_KEY, Campaign, Distribution
 
 
 def _rng(*words: int) -> np.random.Generator:
@@ -71,13 +71,18 @@ def draws(camp: Campaign, i: int) -> dict[str, Any]:
     return out
 
 
+def plant_for(camp: Campaign, values: dict[str, Any]) -> str:
+    """The plant sample ``values`` runs on: its grid point's, or the campaign's one."""
+    return values.get(PLANT_KEY, camp.plant)
+
+
 def scenario_for(camp: Campaign, i: int) -> tuple[dict, dict[str, Any], int]:
     """(raw scenario, drawn values, per-sample seed) of sample ``i``; the raw dict is not yet validated."""
     values = draws(camp, i)
     seed = sample_seed(camp.seed, i // len(camp.grid_points))
     raw = copy.deepcopy(camp.base)
     for key, value in values.items():
-        if key != "controller.type":  # a drawn controller replaces the whole table, below
+        if key not in ("controller.type", PLANT_KEY):  # a drawn controller replaces the whole table, below
             scenario_mod.set_path(raw, key, value)
     if "controller.type" in values:  # the scenario's own, or a baseline (spec checked the name)
         raw["controller"] = protocol.switched(raw["controller"], values["controller.type"])

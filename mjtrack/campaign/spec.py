@@ -3,6 +3,7 @@
 A campaign is a scenario plus a rule for drawing thousands of variations of it::
 
     name, description, scenario, samples, seed, timeout_s
+    plant   "mujoco" (default), "ode" or "continuous", or a list of them: every run on each
     [set]   keys applied to every sample (as ``--set``)
     [vary]  "section.key" = { uniform | normal | loguniform | choice | uniform_rotation = ... }
     [grid]  "section.key" = [values]: every combination, crossed with every random sample
@@ -29,7 +30,12 @@ from ..control.gains import finite
 from ..errors import ConfigError
 from ..shipped import scenarios_dir
 
-TOP_KEYS = ("name", "description", "scenario", "samples", "seed", "timeout_s", "set", "vary", "grid")
+TOP_KEYS = ("name", "description", "scenario", "samples", "seed", "timeout_s", "plant", "set", "vary", "grid")
+#: Where a campaign's runs may live: the sampled loop on MuJoCo (default) or on the paper's ODE, or the
+#: continuous-time loop, the setting of Theorem 1 itself (``mjtrack.runner.PLANTS``).
+PLANTS = ("mujoco", "ode", "continuous")
+#: The row column and grid key of the plant, when a campaign lists several.
+PLANT_KEY = "plant"
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice", "uniform_rotation")
 #: Vector lengths of list-valued keys that are not in the base scenario (dim: the vehicle's n).
 _VECTOR_LENGTHS = {"initial.position": "dim", "initial.velocity": "dim", "controller.delta": "dim",
@@ -142,6 +148,8 @@ class Campaign:
     text: str = ""
     dim: int = 2
     """The vehicle's dimension n (2 planar, 3 spatial)."""
+    plant: str = "mujoco"
+    """The plant of every run; with several, they are the grid key ``plant`` instead."""
 
     @property
     def grid_points(self) -> list[tuple]:
@@ -262,6 +270,14 @@ def _check_controller_choice(base: dict, vary: dict[str, Distribution], grid: di
                                                   "varied, vary only controller.rate and controller.model.* with it")
 
 
+def _plants(value) -> str | list[str]:
+    """``plant``: one of PLANTS, or a non-empty list of distinct ones."""
+    names = value if isinstance(value, list) else [value]
+    if not names or len(set(map(repr, names))) != len(names) or any(p not in PLANTS for p in names):
+        raise ConfigError("plant", f"expected one of {', '.join(PLANTS)}, or a list of distinct ones; got {value!r}")
+    return value
+
+
 def load(path: str | Path) -> Campaign:
     """Read and check a campaign file in full (the scenario is compiled once to check the keys).
 
@@ -329,9 +345,13 @@ def load(path: str | Path) -> Campaign:
             raise ConfigError(f'grid."{key}"', f"expected a non-empty list of values, got {values!r}")
         grid[key] = values
     _check_controller_choice(base, vary, grid)
+    plant = _plants(raw.get("plant", "mujoco"))
+    if isinstance(plant, list):
+        grid = {PLANT_KEY: plant, **grid}
+        plant = plant[0]
     camp = Campaign(name=raw["name"], description=raw.get("description", ""), path=path, scenario=raw["scenario"],
                     samples=samples, seed=seed, timeout_s=timeout, base=base, vary=vary, grid=grid, set=settings,
-                    text=text, dim=dim)
+                    text=text, dim=dim, plant=plant)
     if camp.total > MAX_RUNS:
         raise ConfigError("samples", f"samples x grid points = {camp.total} runs, more than the limit of {MAX_RUNS}")
     return camp

@@ -16,20 +16,20 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _signals, runner
+from .. import _signals, runner, theorem1
 from .. import scenario as scenario_mod
 from ..errors import ConfigError
 from ..outputs.save import save_run
 from ..outputs.summary import summarize
-from .sample import scenario_for
+from .sample import plant_for, scenario_for
 from .spec import Campaign
 
 #: Points of each run's decimated ||e(t)|| and V3(t) in traces.npz, on a uniform grid over the duration.
 TRACE_POINTS = 256
-#: Summary metrics copied into each row, in order (max_abs_roll_deg only for spatial vehicles).
+#: Summary metrics copied into each row, in order (max_abs_roll_deg only for spatial vehicles), then
+#: Theorem 1's verdict as dotted columns (``mjtrack.theorem1.COLUMNS``).
 METRICS = ("final_position_error_m", "mean_position_error_last_10pct_m", "max_position_error_m", "max_abs_u1",
-           "max_abs_u2", "min_sigma_B", "max_abs_roll_deg", "certified_epsilon_m", "certified_lambda_per_s",
-           "bound_holds", "bound_margin_min", "time_to_epsilon_s", "lambda_measured_per_s")
+           "max_abs_u2", "min_sigma_B", "max_abs_roll_deg", *theorem1.COLUMNS)
 
 
 #: One sample at a time per process: MuJoCo's warning handler (plants/mujoco.py) and the added-mass
@@ -62,18 +62,18 @@ def _trace(result, duration: float) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def _head(camp: Campaign, i: int) -> tuple[dict, dict]:
-    """(raw scenario, the row's first columns: sample, seed, the drawn values) of sample ``i``."""
+def _head(camp: Campaign, i: int) -> tuple[dict, dict, str]:
+    """(raw scenario, the row's first columns: sample, seed, the drawn values, and the plant) of sample ``i``."""
     raw, values, seed = scenario_for(camp, i)
-    return raw, {"sample": i, "seed": seed, **values}
+    return raw, {"sample": i, "seed": seed, **values}, plant_for(camp, values)
 
 
-def simulate(raw: dict, deadline: float | None = None):
-    """(setup, result, summary) of a drawn scenario on MuJoCo; raises ConfigError for an invalid draw."""
+def simulate(raw: dict, deadline: float | None = None, plant: str = "mujoco"):
+    """(setup, result, summary) of a drawn scenario on ``plant``; raises ConfigError for an invalid draw."""
     scenario_mod.check(raw)
     setup = scenario_mod.build(raw)
-    result = runner.run(setup, runner.make_plant(setup, "mujoco"), deadline=deadline)
-    return setup, result, summarize(result, setup.name, setup.vehicle.name, "mujoco", setup.duration)
+    result = runner.run(setup, runner.make_plant(setup, plant), deadline=deadline)
+    return setup, result, summarize(result, setup.name, setup.vehicle.name, plant, setup.duration)
 
 
 def run_sample(camp: Campaign, i: int, keep_logs: str | None = None) -> Outcome:
@@ -84,13 +84,14 @@ def run_sample(camp: Campaign, i: int, keep_logs: str | None = None) -> Outcome:
 
 def _run_sample(camp: Campaign, i: int, keep_logs: str | None) -> Outcome:
     t0 = time.perf_counter()
-    raw, row = _head(camp, i)
+    raw, row, plant = _head(camp, i)
     trace = None
     try:
         deadline = None if camp.timeout_s is None else t0 + camp.timeout_s
-        setup, result, summary = simulate(raw, deadline)
+        setup, result, summary = simulate(raw, deadline, plant)
         row.update(status=summary["status"], message=summary["message"])
-        row.update({k: summary.get(k) for k in METRICS})
+        row.update({k: summary.get(k) for k in METRICS if not k.startswith("theorem1.")})
+        row.update(theorem1.flatten(summary["theorem1"]))
         trace = _trace(result, setup.duration)
         if keep_logs is not None:
             save_run(Path(keep_logs) / str(i), result, summary, scenario_mod.dumps(raw), setup.name, force=True,
@@ -109,5 +110,5 @@ def _run_sample(camp: Campaign, i: int, keep_logs: str | None) -> Outcome:
 
 def failed(camp: Campaign, i: int, status: str, message: str, wall_time_s: float = math.nan) -> Outcome:
     """The row of a sample that never returned (its worker died, or it overran a hard time limit)."""
-    _, row = _head(camp, i)
+    _, row, _ = _head(camp, i)
     return Outcome(i, {**row, "status": status, "message": message, "wall_time_s": wall_time_s}, None)

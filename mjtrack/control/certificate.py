@@ -14,8 +14,9 @@ weighted by c, paper-notes N5):
 and (15) with ||e||^2 <= 2 V3 gives ||p - p_d|| <= sqrt(2 V3(0) exp(-lambda t) + epsilon^2), with
 epsilon^2 = |delta|^2 / (lambda gamma). The smallest epsilon maximises lambda gamma over the
 admissible (gamma, lambda): gamma = max(a/2, a - lambda_b), lambda = min(a/2, lambda_b), with
-lambda_b = min(lambda_phi, lambda_z2). Section 5's form of the law only adds damping to -V3'
-(paper-notes H2), so the same certificate holds for it.
+lambda_b = min(lambda_phi, lambda_z2). Section 5's form of the law adds b phi' M D(v) phi + c z2' D_w,a z2
+to -V3' (paper-notes H2): the same certificate holds for it where sym(M D(v)) >= 0 and sym(D_w) >= 0,
+which ``mjtrack.theorem1`` checks along every run (paper-notes N10).
 
 Under model mismatch, noise, delay or saturation the certificate is still the nominal model's:
 that is what the theorem covers, and how often the bound then fails measures robustness.

@@ -59,6 +59,16 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
     return e, z1, phi, B, alpha, d, fv1, fv2
 
 
+@njit
+def _psd_margin(A):
+    """The smallest eigenvalue of sym(A) over its Frobenius norm (0 for A = 0): >= 0 iff sym(A) >= 0."""
+    S = 0.5 * (A + A.T)
+    norm = np.sqrt((S * S).sum())
+    if norm == 0.0:
+        return 0.0
+    return np.linalg.eigvalsh(S).min() / norm
+
+
 #: The law's constants by name, in the order ``unpack`` returns them.
 FIELDS = ("prm", "M", "Minv", "keMinv", "Ce", "MKphi", "Smd", "delta", "ke", "g1", "act", "unact", "gamma_kin",
           "split", "J", "Jinv", "Ja", "Jainv", "b", "c", "Kz2", "Pinv", "rank_tol")
@@ -127,7 +137,7 @@ def unpack(C, I):
 
 
 #: Entries after the packed internals in ``info``.
-TAIL = ("rank", "error", "health", "extra_damping", "V3")
+TAIL = ("rank", "error", "health", "extra_damping", "damping_min", "V3")
 
 
 @njit
@@ -145,7 +155,9 @@ def law(C, I, ref, p, R, v, w):
         ``rank`` = |det B| / max(1, max |B_ij|)^(1 + n_a) (B B' when B is wide), ``error`` = |e|
         = |p - p_d|, ``health``, a sum that is finite iff u and e are, ``extra_damping``, what
         Section 5's form adds to -V3' beyond (11): b phi' M D(v) phi + c z2' D_w,a z2 (0 in
-        Section 3's form), and ``V3`` of (9) with the phi weight b and the z2 weight c.
+        Section 3's form), ``damping_min``, the smallest eigenvalue over its norm of sym(M D(v)) and of
+        sym(D_w) on the actuated axes, which Section 5's form needs >= 0 (``mjtrack.theorem1``; +inf in
+        Section 3's form, which keeps no damping), and ``V3`` of (9) with the phi weight b and the z2 weight c.
     """
     return law_along(C, I, ref, p, R, v, w, np.nan)
 
@@ -188,14 +200,20 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     Mphi = mv(M, phi)
     # (10) on the actuated rows: J_a z2' = -(b/c) Bb' M phi - K_z2 z2 (N5, N11), plus what (10) cancels.
     wdot_act = alpha_dot[1:] - mv(Jainv, mtv(B[:, 1:].copy(), Mphi) * (b / c) + mv(Kz2, z2))
-    extra = 0.0
+    extra, damping_min = 0.0, np.inf
     if split:  # Section 5's u2 cancels f_w but for -D_w z2, which stays as damping (paper-notes H2, A10)
         Dw = angular_damping(prm, v, w)
         z2w = np.zeros(w.shape[0])
         for i in range(na):
             z2w[act[i]] = z2[i]
         drift_torque = drift_torque + mv(Dw, z2w)
-        extra = b * (Mphi @ mv(damping(prm, v), phi)) + c * (z2w @ mv(Dw, z2w))
+        Dv = damping(prm, v)
+        extra = b * (Mphi @ mv(Dv, phi)) + c * (z2w @ mv(Dw, z2w))
+        Dwa = np.empty((na, na))
+        for i in range(na):
+            for j in range(na):
+                Dwa[i, j] = Dw[act[i], act[j]]
+        damping_min = min(_psd_margin(mm(M, Dv)), _psd_margin(Dwa))
     drift = mv(Jinv, drift_torque)
     for i in range(na):
         wdot_act[i] -= drift[act[i]]
@@ -216,5 +234,6 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     info[k + 1] = np.sqrt(e @ e)
     info[k + 2] = u.sum() + info[k + 1]
     info[k + 3] = extra
-    info[k + 4] = 0.5 * (e @ e + b * (Mphi @ Mphi) + c * (z2 @ mv(Ja, z2)))
+    info[k + 4] = damping_min
+    info[k + 5] = 0.5 * (e @ e + b * (Mphi @ Mphi) + c * (z2 @ mv(Ja, z2)))
     return u, info

@@ -54,8 +54,8 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
         "max_abs_u2": float(result.max_abs_u2),
         "min_sigma_B": float(np.nanmin(sigma)) if np.isfinite(sigma).any() else None,
         **extra,
-        # Theorem 1 for this run's gains on the nominal model (mjtrack.control.certificate)
-        **(result.bound or {}),
+        # Theorem 1's verdict for this run's gains on the nominal model (mjtrack.theorem1); None without the law
+        "theorem1": result.theorem1,
     }
 
 

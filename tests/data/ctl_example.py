@@ -26,3 +26,16 @@ class NoCompute:
 class Raises(Constant):
     def compute(self, t, p, R, v, w, ref, model):
         raise ValueError("the user's bug")
+
+
+class Marker(Constant):
+    """Constant, and touches the file ``marker`` at its first ``compute``: the run is then in its loop."""
+
+    def __init__(self, marker, u1=0.0, u2=0.0):
+        super().__init__(u1, u2)
+        self.marker = marker
+
+    def compute(self, t, p, R, v, w, ref, model):
+        if self.calls == 0:
+            open(self.marker, "w").close()
+        return super().compute(t, p, R, v, w, ref, model)

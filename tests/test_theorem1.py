@@ -1,0 +1,240 @@
+"""Theorem 1's verdict (mjtrack.theorem1): each check on exact sequences, and on physics runs that must break it."""
+
+import math
+import shutil
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from mjtrack import theorem1
+from mjtrack.theorem1 import SLACK, Verdict, clopper_pearson_upper, decay_update, error_update
+
+from conftest import ROOT, build, simulate
+
+
+class _Cert:
+    epsilon, rate, v3_limit = 0.5, 0.2, 0.125
+
+
+def _verdict(emax=100.0, dt=0.01):
+    return Verdict(_Cert, dt, "continuous", emax)
+
+
+def _feed(v, ts, v3s, errs, damping=1.0):
+    for t, v3, e in zip(ts, v3s, errs):
+        decay_update(v.state, float(t), float(v3), damping)
+        error_update(v.state, float(t), float(e))
+
+
+def _sharp(t, v3_0, lam=0.2, v_inf=0.125):
+    return v_inf + (v3_0 - v_inf) * np.exp(-lam * t)
+
+
+# --- each check on sequences whose margins are known in closed form -------------------------------------
+
+
+def test_an_exact_exponential_faster_than_certified_holds_every_check():
+    v = _verdict()
+    t = np.arange(2001) * 0.01
+    v3 = _sharp(t, 10.0, lam=0.7)
+    _feed(v, t, v3, 0.9 * np.sqrt(2 * v3))
+    r = v.record("ok", 0.9 * math.sqrt(20.0))
+    assert r["holds"] is True and r["error_bound"]["holds"] and r["decay"]["holds"] and r["bounded"]
+    assert_allclose(r["decay"]["lambda_measured_per_s"], 0.7, rtol=1e-9)
+    # the decay margin is smallest at the first step after 0: 1 - V3(h) / bound(h)
+    assert_allclose(r["decay"]["margin_min"], 1 - v3[1] / _sharp(0.01, 10.0), rtol=1e-12)
+    # ||e|| = 0.9 sqrt(2 V3) against sqrt(2 bound): the margin is 1 - 0.9 sqrt(V3 / bound), smallest at t = 0
+    assert_allclose(r["error_bound"]["margin_min"], 0.1, rtol=1e-12)
+    assert_allclose(r["envelope_ratio"], 1 / 0.9, rtol=1e-12)
+    # ||e|| falls to epsilon = 0.5 when V3 = (0.5 / 0.9)^2 / 2; resolution one step
+    t_eps = -math.log(((0.5 / 0.9) ** 2 / 2 - 0.125) / (10.0 - 0.125)) / 0.7
+    assert abs(r["time_to_epsilon_s"] - t_eps) <= 0.01 + 1e-9
+
+
+def test_a_decay_slower_than_certified_fails_by_its_exact_margin():
+    # V3 at 0.15 /s against the certified 0.2: the relative excess grows with t, largest at the end.
+    v = _verdict()
+    t = np.arange(1001) * 0.01
+    v3 = _sharp(t, 10.0, lam=0.15)
+    _feed(v, t, v3, np.full_like(t, 1e-3))
+    r = v.record("ok", 1e-3)
+    bound = _sharp(t, 10.0)
+    assert r["decay"]["holds"] is False and r["holds"] is False and r["error_bound"]["holds"]
+    assert_allclose(r["decay"]["margin_min"], ((bound - v3) / bound)[1:].min(), rtol=1e-12)
+    assert r["decay"]["t_margin_min_s"] == 10.0
+    # the first step whose excess passes the slack
+    first = t[1:][((bound - v3) / bound)[1:] < -SLACK][0]
+    assert r["decay"]["t_first_violation_s"] == first
+    assert_allclose(r["decay"]["lambda_measured_per_s"], 0.15, rtol=1e-9)
+    # the printed (15) is weaker by V_inf e^(-lambda t): its margin is larger
+    assert r["decay"]["printed_15_margin_min"] > r["decay"]["margin_min"]
+
+
+def test_an_error_above_the_envelope_fails_by_its_exact_margin_at_its_time():
+    v = _verdict()
+    t = np.arange(501) * 0.01
+    v3 = _sharp(t, 2.0)
+    env = np.sqrt(2 * v3)  # sqrt(eps^2 + (2 V3(0) - eps^2) e^(-lambda t)) = sqrt(2 x the sharp bound)
+    err = 0.5 * env
+    err[300] = 1.25 * env[300]  # one step out, at t = 3 s
+    _feed(v, t, v3, err)
+    r = v.record("ok", err[0])
+    assert r["error_bound"]["holds"] is False and r["decay"]["holds"] and r["holds"] is False
+    assert_allclose(r["error_bound"]["margin_min"], -0.25, rtol=1e-12)
+    assert r["error_bound"]["t_margin_min_s"] == r["error_bound"]["t_first_violation_s"] == 3.0
+
+
+def test_an_excess_within_the_round_off_slack_holds_and_one_just_past_it_fails():
+    for excess, held in ((0.5 * SLACK, True), (2 * SLACK, False)):
+        v = _verdict()
+        _feed(v, [0.0, 1.0], [2.0, _sharp(1.0, 2.0) * (1 + excess)], [0.1, 0.1])
+        assert v.record("ok", 0.1)["decay"]["holds"] is held
+
+
+def test_bounded_is_the_status_and_a_timeout_leaves_the_verdict_open():
+    for status, bounded, holds in (("ok", True, True), ("diverged", False, False), ("timeout", None, None)):
+        v = _verdict()
+        _feed(v, [0.0, 1.0], [2.0, 1.0], [0.1, 0.1])
+        r = v.record(status, 0.1)
+        assert (r["bounded"], r["holds"]) == (bounded, holds), status
+    v = _verdict()  # a violation seen before the timeout is a violation
+    _feed(v, [0.0, 1.0], [2.0, 3.0], [0.1, 0.1])
+    assert v.record("timeout", 0.1)["holds"] is False
+
+
+def test_a_damping_that_adds_energy_gets_no_certificate_and_no_verdict():
+    v = _verdict()
+    _feed(v, [0.0, 1.0, 2.0], [2.0, 1.0, 0.5], [0.1, 0.1, 0.1], damping=0.3)
+    assert v.record("ok", 0.1)["certified"]
+    decay_update(v.state, 3.0, 0.4, -0.01)
+    r = v.record("ok", 0.1)
+    assert r["certified"] is False and r["holds"] is None and "t = 3.000 s" in r["reason"]
+    assert "-0.01" in r["reason"]
+
+
+def test_vacuous_is_an_envelope_that_never_falls_below_the_divergence_limit():
+    v = Verdict(_Cert, 0.01, "mujoco", 0.4)  # epsilon 0.5 >= 0.4
+    _feed(v, [0.0, 1.0], [2.0, 1.0], [0.1, 0.1])
+    r = v.record("ok", 0.1)
+    assert r["vacuous"] and "epsilon = 0.5 m is at least limits.max_position_error = 0.4 m" in r["vacuous_reason"]
+    v = Verdict(_Cert, 0.01, "mujoco", 1.5)  # epsilon under the limit, but V3(0) = 200 keeps the envelope above it
+    t = np.arange(11) * 0.1
+    _feed(v, t, _sharp(t, 200.0), np.full(11, 0.1))
+    r = v.record("ok", 0.1)
+    assert r["vacuous"] and "never fell below" in r["vacuous_reason"]
+    v = Verdict(_Cert, 0.01, "mujoco", 1.5)
+    t = np.arange(401) * 0.1  # 40 s: the envelope comes down to sqrt(0.25 + 399.75 e^-8) = 0.62 m
+    _feed(v, t, _sharp(t, 200.0), np.full(401, 0.1))
+    assert not v.record("ok", 0.1)["vacuous"]
+
+
+def test_clopper_pearson_upper_bounds_by_hand():
+    assert_allclose(clopper_pearson_upper(0, 256), 1 - 0.05 ** (1 / 256), rtol=1e-10)  # 1.16 %
+    assert_allclose(clopper_pearson_upper(0, 256), 0.011634, atol=1e-6)
+    assert clopper_pearson_upper(5, 5) == 1.0 and clopper_pearson_upper(0, 0) is None
+    # 1 of 10: the 0.95 quantile of Beta(2, 9), which solves 1 - (1 - p)^10 - 10 p (1 - p)^9 = 0.05
+    p = clopper_pearson_upper(1, 10)
+    assert_allclose(1 - (1 - p) ** 10 - 10 * p * (1 - p) ** 9, 0.95, rtol=1e-9)
+
+
+def test_flatten_gives_every_column_and_none_without_the_law():
+    v = _verdict()
+    _feed(v, [0.0, 1.0], [2.0, 1.0], [0.1, 0.1])
+    flat = theorem1.flatten(v.record("ok", 0.1))
+    assert list(flat) == list(theorem1.COLUMNS)
+    assert flat["theorem1.decay.holds"] is True and flat["theorem1.plant"] == "continuous"
+    assert all(x is None for x in theorem1.flatten(None).values())
+
+
+# --- physics runs that must break a check, and runs that must keep it ------------------------------------
+
+
+@pytest.mark.physics
+def test_the_hovercraft_at_20_hz_breaks_the_error_bound():
+    # Sample 102 of hover_sampling at 20 Hz: the loop stays ok (bounded), but the yaw loop (42 /s, N9) held
+    # for 50 ms drives ||e|| out of the envelope from t = 7.176 s; by 10 s it is 32 % over. At 1 kHz the
+    # same start keeps the bound with a 30 % margin.
+    start = ("initial.position=[0.18457353511584618, -0.8623991827532791]", "initial.yaw=-1.6458288606309397")
+    r = simulate("hovercraft_unicycle", "duration=10.0", "controller.rate=20.0", *start)
+    t1 = r.theorem1
+    assert r.status == "ok" and t1["bounded"] and t1["certified"] and not t1["vacuous"]
+    assert t1["error_bound"]["holds"] is False and t1["holds"] is False
+    assert abs(t1["error_bound"]["t_first_violation_s"] - 7.176) < 1e-9  # a physics step, exactly
+    assert -0.34 < t1["error_bound"]["margin_min"] < -0.31  # -0.3248 measured
+    assert t1["decay"]["holds"] is False and t1["decay"]["lambda_measured_per_s"] < 0  # V3 grows
+    fast = simulate("hovercraft_unicycle", "duration=10.0", *start).theorem1
+    assert fast["holds"] and fast["error_bound"]["margin_min"] > 0.25
+
+
+@pytest.mark.physics
+def test_the_ship_on_mujoco_breaks_the_decay_and_the_continuous_loop_keeps_it():
+    # ship_circle at 5 ms: V3 decays at 0.0797 /s against the certified 0.1 /s, 5.2 % over the bound by
+    # t = 11 s, while ||e|| stays 95 % under its envelope (so the error bound alone would say "holds").
+    # The same gains under --plant continuous keep (15), at 0.102 /s: the zero-order hold breaks it.
+    sampled = simulate("ship_circle", "duration=20.0").theorem1
+    assert sampled["plant"] == "mujoco" and sampled["loop"] == "sampled"
+    assert sampled["decay"]["holds"] is False and sampled["holds"] is False
+    assert sampled["error_bound"]["holds"] and sampled["error_bound"]["margin_min"] > 0.9
+    assert -0.055 < sampled["decay"]["margin_min"] < -0.05  # -0.05225 measured
+    assert abs(sampled["decay"]["t_margin_min_s"] - 11.065) < 0.05
+    assert sampled["decay"]["lambda_measured_per_s"] < 0.081
+    theorem = simulate("ship_circle", "duration=20.0", plant="continuous").theorem1
+    assert theorem["plant"] == "continuous" and theorem["loop"] == "continuous" and theorem["holds"] is True
+    # the smallest margin, 1.0e-5 at the first step, is three orders above the slack: LSODA's error is not near it
+    assert theorem["decay"]["margin_min"] > 1000 * SLACK
+    assert theorem["decay"]["lambda_measured_per_s"] > 0.1
+
+
+@pytest.mark.physics
+def test_the_verdict_judges_the_true_error_and_v3_under_sensor_noise():
+    # Every physics step logged and the law at every step, so the margins can be recomputed here from
+    # the true state: the logged e is the true one, and V3 is re-evaluated by the law at the true state.
+    # 0.1 m of position noise moves the measured V3 by tens of percent, so the measured margins differ.
+    setup = build("hovercraft_unicycle", "duration=3.0", "output.log_rate=1000.0",
+                  "disturbance.sensor_noise.position=0.1", "disturbance.sensor_noise.seed=3")
+    from mjtrack import runner
+
+    r = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    t1, law = r.theorem1, setup.law
+    t = r.column("t")
+    v3_true = np.empty(len(t))
+    for k in range(len(t)):
+        c, s = math.cos(r.column("yaw")[k]), math.sin(r.column("yaw")[k])
+        p = np.array([r.column("x")[k], r.column("y")[k]])
+        v, w = np.array([r.column("u")[k], r.column("v")[k]]), np.array([r.column("r")[k]])
+        v3_true[k] = law(setup.reference(t[k]), p, np.array([[c, -s], [s, c]]), v, w).V3
+    err_true = r.position_error()
+    eps, lam = t1["epsilon_m"], t1["lambda_per_s"]
+    env = np.sqrt(eps**2 + (2 * v3_true[0] - eps**2) * np.exp(-lam * t))
+    bound = eps**2 / 2 + (v3_true[0] - eps**2 / 2) * np.exp(-lam * t)
+    assert_allclose(t1["V3_0"], v3_true[0], rtol=1e-12)
+    assert_allclose(t1["error_bound"]["margin_min"], ((env - err_true) / env).min(), rtol=1e-9)
+    assert_allclose(t1["decay"]["margin_min"], ((bound - v3_true) / bound)[1:].min(), rtol=1e-9)
+    v3_measured = r.column("V3")  # what the law saw
+    assert np.abs(v3_measured / v3_true - 1).max() > 0.1
+
+
+@pytest.mark.physics
+def test_the_printed_auv_example_is_vacuous():
+    # auv_helix_paper's gains certify epsilon = 32,688 m: above the scenario's 200 m divergence limit, the
+    # certificate says nothing the harness does not already enforce. Flagged, not passed.
+    t1 = simulate("auv_helix_paper", "duration=0.5").theorem1
+    assert t1["vacuous"] and t1["epsilon_m"] > 3.2e4
+    assert "is at least limits.max_position_error = 200 m" in t1["vacuous_reason"]
+
+
+@pytest.mark.physics
+def test_negative_yaw_damping_under_section_5s_form_gets_no_certificate(tmp_path):
+    # Section 5's u2 keeps -d_w z2 in place: with d_w < 0 that term adds energy and H2's argument fails.
+    for name in ("hovercraft.xml", "hovercraft_scene.xml"):
+        shutil.copy(ROOT / "models" / name, tmp_path / name)
+    mjcf = tmp_path / "hovercraft.xml"
+    mjcf.write_text(mjcf.read_text().replace('damping="0.41"', 'damping="-0.41"'))
+    scene = f'vehicle="{tmp_path / "hovercraft_scene.xml"}"'
+    t1 = simulate("hovercraft_unicycle", "duration=1.0", scene).theorem1
+    assert t1["certified"] is False and t1["holds"] is None
+    assert "eigenvalue of -1 of its norm at t = 0.000 s" in t1["reason"]
+    # Section 3's form cancels the damping instead: certified whatever its sign
+    t3 = simulate("hovercraft_unicycle", "duration=1.0", scene, 'controller.h_form="section3"').theorem1
+    assert t3["certified"] and t3["holds"]
