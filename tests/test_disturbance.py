@@ -99,4 +99,4 @@ def test_noise_is_seeded_and_zero_noise_changes_nothing():
     assert_array_equal(a.log, b.log)
     assert not np.array_equal(a.log, c.log)
     # the bound is on the true error: the logged e is true, the law read a noisy one
-    assert a.bound["bound_holds"]
+    assert a.theorem1["error_bound"]["holds"] and a.theorem1["decay"]["holds"]

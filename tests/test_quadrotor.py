@@ -97,7 +97,7 @@ def test_menagerie_layout_flies_as_well_as_the_four_rotor_model():
     theirs = simulate("quadrotor_helix", "duration=20", *layout)
     nominal = simulate("quadrotor_helix", "duration=20", *layout, plant="ode")
     assert ours.status == theirs.status == nominal.status == "ok", theirs.message
-    assert theirs.bound["bound_holds"]  # inside its certificate, unmodelled drag and all
+    assert theirs.theorem1["error_bound"]["holds"]  # inside its certificate, unmodelled drag and all
     e_ours, e_theirs, e_nominal = (position_error(r)[-1] for r in (ours, theirs, nominal))
     assert e_theirs < 0.1  # the certified epsilon
     # Its own nominal model (air's Stokes drag only) settles where ours does: the matched offset
@@ -175,9 +175,13 @@ def test_the_ode_plant_matches_mujoco_closed_loop():
     assert np.ptp(a.column("x")) > 1.0
 
 
-def test_upside_down_start_recovers_upright_and_holds_the_bound():
+def test_upside_down_start_recovers_upright_and_keeps_the_error_bound():
     r = simulate("quadrotor_setpoint_inverted")
-    assert r.status == "ok" and r.bound["bound_holds"]
+    t1 = r.theorem1
+    assert r.status == "ok" and t1["error_bound"]["holds"] and t1["bounded"]
+    # The sampled loop breaks (15): the 1 ms hold of a loop this fast (1 /s certified, V3 mostly phi and
+    # z2) puts V3 10.1 % over its bound from t = 0.025 s, while ||e|| stays 56 % under its envelope.
+    assert t1["decay"]["holds"] is False and -0.103 < t1["decay"]["margin_min"] < -0.099
     roll = r.column("roll")
     assert abs(abs(roll[0]) - math.pi) < 1e-9  # started upside down
     # delta3 < 0 makes the upright hover the attractor (paper-notes Q2): it ends level, thrust up.
@@ -189,13 +193,13 @@ def test_the_inverted_equilibrium_with_the_other_delta_sign():
     # delta3 > 0: the law recovers the position but hovers upside down on negative thrust, which the
     # paper's unsaturated class allows; Theorem 1 claims position, not attitude (paper-notes Q2).
     r = simulate("quadrotor_setpoint_inverted", "controller.delta=[0.0, 0.0, 0.2]")
-    assert r.status == "ok" and r.bound["bound_holds"]
+    assert r.status == "ok" and r.theorem1["error_bound"]["holds"]
     assert abs(abs(r.column("roll")[-1]) - math.pi) < 1e-3 and r.column("u1")[-1] < 0
 
 
 def test_real_rotors_track_the_helix_within_their_limits():
     r = simulate("quadrotor_helix_limits")
-    assert r.status == "ok" and r.bound["bound_holds"]
+    assert r.status == "ok" and r.theorem1["holds"]
     ctrl = np.column_stack([r.column(f"ctrl_rotor{i}") for i in range(4)])
     assert ctrl.min() >= 0.0 and ctrl.max() <= 0.14899
     assert position_error(r)[-1] < 0.1

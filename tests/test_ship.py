@@ -132,11 +132,20 @@ def test_closed_loop_mujoco_matches_the_ode_plant(name):
     assert_allclose(_states(a), _states(b), atol=2e-5)
 
 
-@pytest.mark.parametrize("name, final", [("ship_circle", 0.1744), ("ship_line", 0.1750), ("ship_setpoint", 0.0990)])
-def test_each_case_holds_theorem_1s_bound(name, final):
+# The error bound holds in each case; the decay (15) on V3 does not on the circle and the line: the 5 ms
+# hold slows V3 to 0.0797 /s (circle, 5.2 % over the bound) and 0.0969 /s (line, 0.15 % over) against the
+# certified 0.1 /s. The continuous loop keeps it (tests/test_theorem1.py); the set point does on MuJoCo too.
+@pytest.mark.parametrize("name, final, decay, margin", [("ship_circle", 0.1744, False, -0.0522),
+                                                        ("ship_line", 0.1750, False, -0.00152),
+                                                        ("ship_setpoint", 0.0990, True, 2.45e-5)])
+def test_each_case_keeps_the_error_bound_and_the_sampled_loop_breaks_15_where_measured(name, final, decay, margin):
     r = simulate(name)
     setup = build(name)
-    assert r.status == "ok" and r.bound["bound_holds"], r.message
+    t1 = r.theorem1
+    assert r.status == "ok" and t1["error_bound"]["holds"] and t1["bounded"], r.message
+    assert t1["decay"]["holds"] is decay and t1["holds"] is decay
+    # the measured smallest margin to the 3 digits the README quotes
+    assert_allclose(t1["decay"]["margin_min"], margin, rtol=5e-3)
     err = position_error(r)[-1]
     assert err < setup.certificate.epsilon  # inside the certified ball
     # The measured final error, to the 4 digits the README quotes: it has settled (the last 10 % of the
