@@ -92,7 +92,7 @@ class RunResult:
     Attributes
     ----------
     summary : dict
-        The record written as summary.json (status, errors, inputs, Theorem 1's bound).
+        The record written as summary.json (status, errors, inputs, Theorem 1's verdict).
     result : mjtrack.runner.Result
         The runner's own result (``columns``, ``log`` as a 2-D array, ``frames``).
     scenario : Scenario

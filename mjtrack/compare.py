@@ -21,9 +21,10 @@ from . import _signals
 from .control import protocol
 from .errors import ConfigError
 
-#: The metrics of summary.json that comparison.json lists for each controller.
+#: The metrics of summary.json that comparison.json lists for each controller (``theorem1``: the paper's
+#: law's verdict, null for the others).
 METRICS = ("status", "message", "final_position_error_m", "mean_position_error_last_10pct_m", "max_position_error_m",
-           "max_abs_u1", "max_abs_u2", "steps", "wall_time_s")
+           "max_abs_u1", "max_abs_u2", "steps", "wall_time_s", "theorem1")
 
 
 def variants(raw: dict, names: list[str]) -> list[tuple[str, dict]]:

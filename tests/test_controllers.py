@@ -117,6 +117,10 @@ def test_compare_runs_each_controller_as_run_does(tmp_path, capsys):
     assert (out / "aguiar-hespanha" / "log.csv").read_text() == (alone / "log.csv").read_text()
     summary = json.loads((out / "lookahead" / "summary.json").read_text())
     assert record["controllers"]["lookahead"]["final_position_error_m"] == summary["final_position_error_m"]
+    # Theorem 1's verdict is the law's: in comparison.json as in its summary, null for the baseline
+    law = json.loads((out / "aguiar-hespanha" / "summary.json").read_text())
+    assert record["controllers"]["aguiar-hespanha"]["theorem1"] == law["theorem1"] and law["theorem1"]["holds"]
+    assert record["controllers"]["lookahead"]["theorem1"] is None
     assert 'type = "lookahead"' in (out / "lookahead" / "scenario.toml").read_text()
 
 
