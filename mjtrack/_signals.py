@@ -57,7 +57,9 @@ _defer = 0
 
 
 def _exception(signum: int) -> BaseException:
-    return KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
+    exc = KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
+    exc.mjtrack_signal = signum  # a signal's, told from a KeyboardInterrupt some code raised itself
+    return exc
 
 
 def _raise(signum, frame):
@@ -78,6 +80,32 @@ def deferred():
     finally:
         _defer -= 1
     check()
+
+
+@contextmanager
+def immediate():
+    """Within a ``deferred`` block, a block where a signal is raised at once again: Python code that may
+    block (a user's controller), where no compiled code can be interrupted mid-call. A signal
+    recorded before it is raised on entry."""
+    global _defer
+    saved = _defer
+    _defer = 0
+    try:
+        check()
+        yield
+    finally:
+        _defer = saved
+
+
+def delivered_during(exc: BaseException) -> bool:
+    """True when the interrupt behind ``exc`` came from a signal (not from code raising KeyboardInterrupt)."""
+    sig = interrupting(exc)
+    if sig is None:
+        return False
+    if getattr(sig, "mjtrack_signal", None) is not None:
+        return True
+    # a KeyboardInterrupt under another SIGINT handler (Python's own, in a notebook) cannot be told apart
+    return isinstance(sig, KeyboardInterrupt) and signal.getsignal(signal.SIGINT) is not _raise
 
 
 def check() -> None:

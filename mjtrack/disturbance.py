@@ -143,8 +143,11 @@ def delay_release(due, cmds, ring, k, ctrl):
         ring[1] -= 1
 
 
-def from_config(table: dict, dt: float) -> tuple[SensorNoise | None, InputDelay | None]:
-    """The ``[disturbance]`` table as (noise, delay); either is None when absent or zero."""
+def from_config(table: dict, dt: float, duration: float = math.inf) -> tuple[SensorNoise | None, InputDelay | None]:
+    """The ``[disturbance]`` table as (noise, delay); either is None when absent or zero.
+
+    A delay at or beyond ``duration`` is refused: no command would ever reach the actuators.
+    """
     unknown = sorted(set(table) - {"sensor_noise", "input_delay"})
     if unknown:
         raise ConfigError(f"disturbance.{unknown[0]}", "unknown key (accepted: sensor_noise, input_delay)")
@@ -171,6 +174,10 @@ def from_config(table: dict, dt: float) -> tuple[SensorNoise | None, InputDelay 
             noise = SensorNoise(**sig, seed=seed)
     if "input_delay" in table:
         d = finite("disturbance.input_delay", table["input_delay"])
+        if d >= duration:
+            raise ConfigError("disturbance.input_delay", f"{d!r} s is not shorter than the run ({duration} s): no "
+                                                         "command would reach the actuators; accepted: 0 <= delay "
+                                                         "< duration, in whole physics steps")
         steps = round(d / dt)
         if d < 0 or abs(steps * dt - d) > 1e-9 * max(1.0, d):
             raise ConfigError("disturbance.input_delay",

@@ -23,3 +23,11 @@ class ConfigError(MjtrackError, ValueError):
 
 class RankError(MjtrackError):
     """Assumption 2 fails: the matrix B of eq. (3) lost rank for the chosen delta."""
+
+
+class ControllerFailure(MjtrackError):
+    """A user's controller failed mid-run (raised, or returned what is not [u1, u2]).
+
+    The runner ends the run with status ``error`` and this one-line message, keeping what was
+    simulated up to it; it is never a bad input (exit 2), since the run had started.
+    """

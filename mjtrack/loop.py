@@ -49,8 +49,8 @@ N_SI = 4
 #: t = 0, and when V3 first exceeded BLOWUP_FACTOR V3(0): (t, V3, rank / rank(0), saturated); NaN until then.
 MAX_ERR, ERR, V3_0, V3_PEAK, RANK0, BLOW_T, BLOW_V3, BLOW_RANK, BLOW_SAT = range(9)
 N_S = 9
-#: Statuses: running (OK), or why the run stopped.
-OK, WARNED, NONFINITE, TOO_FAR, SINGULAR, TIMEOUT = range(6)
+#: Statuses: running (OK), or why the run stopped (FAILED: a controller of the protocol failed; Python sets it).
+OK, WARNED, NONFINITE, TOO_FAR, SINGULAR, TIMEOUT, FAILED = range(7)
 #: What ``advance`` returned for.
 DONE, SEGMENT, RANK_CHECK, STEP, CONTROL = range(5)
 

@@ -14,7 +14,7 @@ from .control import protocol
 from .control.kernel import no_law
 from .disturbance import noisy
 from .control.law import LawOutput
-from .errors import RankError
+from .errors import ControllerFailure, RankError
 from .logformat import log_columns
 from .plants.base import Plant, layout_for
 from .plants.mujoco import MujocoPlant
@@ -137,9 +137,10 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         verdict = None
     vstate = verdict.state if verdict is not None else np.zeros(N_STATE)
     info_rows = np.zeros((len(rows), len(info)))
-    for dist in (noise, setup.controller):
-        if dist is not None:
-            dist.reset()
+    if noise is not None:
+        noise.reset()
+    if setup.controller is not None:
+        protocol.reset(setup.controller)
     if delay is not None:
         delay.reset(len(ctrl))
         due, cmds, ring = delay.due, delay.cmds, delay.ring
@@ -194,8 +195,14 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                 break
             if code == loop.CONTROL:  # a controller other than the law: evaluated here, then the step goes on
                 state = (qpos, qvel) if noise is None else noisy(qpos, qvel, dim, sig, z[k // ce - z_base])
-                wanted = protocol.evaluate(setup.controller, k * dt, layout.from_generalized(k * dt, *state),
-                                           table[k - chunk_at], model, len(u))
+                try:
+                    wanted = protocol.evaluate(setup.controller, k * dt, layout.from_generalized(k * dt, *state),
+                                               table[k - chunk_at], model, len(u))
+                except ControllerFailure as exc:  # the run ends here, with what was simulated up to it
+                    si[loop.STATUS] = loop.FAILED
+                    message = str(exc)
+                    resume = 1
+                    continue
                 command = Ainv @ wanted
                 cmd[:] = np.clip(command, lo, hi) if clip else command
                 with np.errstate(over="ignore", invalid="ignore"):
@@ -264,6 +271,8 @@ def _outcome(loop, code, t, s, setup, warnings, message) -> tuple[str, str]:
                             f"t = {t:.3f} s{_blowup_note(blowup, v3_0)}")
     if code == loop.SINGULAR:
         return "diverged", message
+    if code == loop.FAILED:
+        return "error", message
     return "timeout", f"wall-time limit reached at t = {t:.3f} s"
 
 

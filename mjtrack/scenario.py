@@ -282,7 +282,10 @@ def _every(key: str, rate: float | None, dt: float) -> int:
     if rate is None:
         return 1
     rate = positive(key, rate)
-    k = round(1.0 / (rate * dt))
+    steps = 1.0 / (rate * dt)
+    if not math.isfinite(steps) or steps > MAX_STEPS:
+        raise ConfigError(key, f"{rate} Hz is too low: one event every {steps:.3g} steps of {dt} s")
+    k = round(steps)
     if k < 1 or abs(k * rate * dt - 1.0) > 1e-9:
         raise ConfigError(key, f"must be 1/timestep divided by a whole number (timestep {dt} s), got {rate}")
     return k
@@ -302,7 +305,30 @@ def _controller_model(veh, table: dict):
     return model.perturbed(**table)
 
 
+#: The magnitudes a gain, a weight or a synthesis target may take. Products of two gains (k_e^2 in h, K_phi M^-1,
+#: lambda gamma in the certificate) must stay finite and non-zero in double precision; every physical gain lies
+#: many decades inside.
+GAIN_RANGE = (1e-100, 1e100)
+
+
+def _gain_range(key: str, values) -> None:
+    lo, hi = GAIN_RANGE
+    for x in np.atleast_1d(values):
+        if x != 0 and not lo <= abs(x) <= hi:
+            raise ConfigError(key, f"{x:g} is outside the accepted magnitudes [{lo:g}, {hi:g}] (products of "
+                                   "two such gains would overflow or vanish in double precision)")
+
+
 def _gains(ctl: dict, veh) -> Gains:
+    g = _gains_of(ctl, veh)
+    for key, values in (("controller.ke", g.ke), ("controller.K_phi", np.linalg.eigvalsh(g.K_phi)),
+                        ("controller.K_z2", np.linalg.eigvalsh(g.K_z2)), ("controller.delta", g.delta),
+                        ("controller.z2_weight", g.z2_weight), ("controller.phi_weight", g.phi_weight)):
+        _gain_range(key, values)
+    return g
+
+
+def _gains_of(ctl: dict, veh) -> Gains:
     n, m = veh.dim, len(veh.actuated)
     if "delta" not in ctl:
         raise ConfigError("controller.delta", "is required for the aguiar-hespanha controller")
@@ -324,8 +350,11 @@ def _gains(ctl: dict, veh) -> Gains:
             if k not in syn:
                 raise ConfigError(f"controller.synthesis.{k}", "is required")
         Ja = veh.J[np.ix_(veh.actuated, veh.actuated)]
-        g = synthesize(positive("controller.synthesis.epsilon", syn["epsilon"]),
-                       positive("controller.synthesis.rate", syn["rate"]), delta, veh.M, Ja, c, b)
+        eps, rate = positive("controller.synthesis.epsilon", syn["epsilon"]), positive("controller.synthesis.rate", syn["rate"])
+        _gain_range("controller.synthesis.epsilon", eps)
+        _gain_range("controller.synthesis.rate", rate)
+        _gain_range("controller.delta", delta)
+        g = synthesize(eps, rate, delta, veh.M, Ja, c, b)
         return replace(g, h_form=h_form)
     for k in ("ke", "K_phi", "K_z2"):
         if k not in ctl:
@@ -392,7 +421,7 @@ def build(raw: dict) -> Setup:
         if extra:
             raise ConfigError(f"controller.{extra[0]}", f"does not apply to type {ctl['type']!r} "
                                                         "(accepted: type, rate, target, params, model)")
-        controller = protocol.from_config(ctl["type"], ctl, model)
+        controller = True  # built last: a user's module is imported only once every other key is valid
     else:
         extra = sorted(set(ctl) & (set(SCHEMA["controller"]) - {"type", "rate", "commands"}))  # open-loop
         if extra:
@@ -409,13 +438,19 @@ def build(raw: dict) -> Setup:
     table = reference.table(grid)
     references.check_table(table, raw["reference"]["type"])
     law = certificate = None
-    noise, delay = disturbance.from_config(raw.get("disturbance", {}), dt)
+    noise, delay = disturbance.from_config(raw.get("disturbance", {}), dt, duration)
     if ctl["type"] == "open-loop" and (noise or delay):
         raise ConfigError("disturbance", "does not apply to the open-loop controller (it reads nothing)")
     if gains is not None:
         model.check_delta(gains.delta, float(np.linalg.norm(table[:, 1], axis=1).max()))
         law = AguiarHespanha(model, gains)
-        certificate = certify(gains, model.M, model.J[np.ix_(model.actuated, model.actuated)])
+        with np.errstate(all="ignore"):
+            certificate = certify(gains, model.M, model.J[np.ix_(model.actuated, model.actuated)])
+        if not (np.isfinite(law.packed[0]).all() and np.isfinite([certificate.epsilon, certificate.rate]).all()
+                and certificate.rate > 0):
+            raise ConfigError("controller", f"these gains (k_e = {gains.ke:g}) put the law's constants or its "
+                                            "certificate out of double precision's range; choose gains nearer the "
+                                            "vehicle's own scale")
         start = layout_for(model.dim).from_generalized(0.0, qpos0, qvel0)
         try:
             law.check_assumption2(reference(0.0), start.p, start.R, start.v, start.w)
@@ -428,14 +463,17 @@ def build(raw: dict) -> Setup:
     integrator = phys.get("integrator", INTEGRATOR_NAMES[int(veh.mjmodel.opt.integrator)])
     if integrator not in INTEGRATORS:
         raise ConfigError("physics.integrator", f"expected one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    control_every = _every("controller.rate", ctl.get("rate"), dt)
+    log_every = _every("output.log_rate", out.get("log_rate", 50.0), dt)
+    max_position_error = positive("limits.max_position_error", limits.get("max_position_error", 100.0))
+    if controller is not None:
+        controller = protocol.from_config(ctl["type"], ctl, model)
     return Setup(
         raw=raw, name=raw["name"], description=raw.get("description", ""), vehicle=veh, controller_model=model,
         reference=reference, duration=duration, timestep=dt, integrator=integrator,
         actuator_limits=phys.get("actuator_limits", True),
-        control_every=_every("controller.rate", ctl.get("rate"), dt),
-        log_every=_every("output.log_rate", out.get("log_rate", 50.0), dt),
-        qpos0=qpos0, qvel0=qvel0,
-        max_position_error=positive("limits.max_position_error", limits.get("max_position_error", 100.0)),
+        control_every=control_every, log_every=log_every, qpos0=qpos0, qvel0=qvel0,
+        max_position_error=max_position_error,
         gains=gains, commands=commands, law=law, added_mass=added_mass, certificate=certificate,
         noise=noise, delay=delay, controller=controller,
     )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -93,11 +95,84 @@ def test_the_law_keys_do_not_apply_to_another_controller():
 
 
 @pytest.mark.physics
-def test_a_controller_that_raises_is_one_line(user_module, tmp_path, capsys):
+def test_a_controller_that_raises_at_once_is_a_run_that_ends_in_error(user_module, tmp_path, capsys):
     path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_example:Raises"')
-    code, _, err = run_cli(["run", path, "--out", str(tmp_path / "o")], capsys)
-    assert code == 2 and "raised ValueError at t = 0.000 s: the user's bug" in err
-    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+    code, _, err = run_cli(["run", path, "--out", str(tmp_path / "o"), "--set", "duration=1.0"], capsys)
+    assert code == 1 and "raised ValueError at t = 0.000 s: the user's bug" in err
+    assert len(err.strip().splitlines()) == 1
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["status"] == "error"
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("kind", ["ValueError", "SystemExit", "KeyboardInterrupt"])
+def test_a_controller_that_fails_mid_run_keeps_what_was_simulated(user_module, tmp_path, capsys, kind):
+    # Before: SystemExit(0) exited 0 with nothing written, KeyboardInterrupt exited 130, and a ValueError
+    # after 501 simulated steps exited 2 ("bad input, nothing simulated"). Now each is the run's status
+    # "error" with the exception's one line, the 0.5 s simulated kept, exit 1.
+    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_example:RaisesLater"',
+                          f'params = {{ kind = "{kind}" }}')
+    out = tmp_path / "o"
+    code, stdout, err = run_cli(["run", path, "--out", str(out), "--set", "duration=2.0", "--no-figures"], capsys)
+    assert code == 1, err
+    assert f"raised {kind} at t = 0.500 s" in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "error" and f"raised {kind}" in summary["message"]
+    assert summary["final"]["time"] == pytest.approx(0.5)  # the partial log, up to the failing step
+    assert "error" in stdout
+
+
+@pytest.mark.physics
+def test_a_controller_cannot_fake_the_error_by_writing_into_what_it_is_handed(user_module, tmp_path):
+    # It gets copies: writing p into the reference (and zeros into p) changes nothing the runner measures.
+    from mjtrack import scenario
+
+    def run(target):
+        path = _user_scenario(tmp_path, 'type = "python"', f'target = "ctl_example:{target}"')
+        setup = scenario.build(scenario.load(path, ["duration=1.0"]))
+        return runner.run(setup, runner.make_plant(setup, "mujoco"))
+
+    honest, cheat = run("Constant"), run("Cheat")
+    assert cheat.status == "ok" and cheat.max_position_error > 1.0
+    assert_allclose(cheat.max_position_error, honest.max_position_error, rtol=0, atol=0)
+    assert_allclose(cheat.position_error(), honest.position_error(), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("target, text", [
+    ("BadInit", "ctl_example:BadInit raised RuntimeError when built: no licence"),
+    ("BadReset", "BadReset.reset raised KeyError: 'state'"),
+    ("BadCheck", "BadCheck.check raised TypeError: cannot read the model"),
+    ("not_a_class", "ctl_example:not_a_class is not a class (a function)"),
+])
+def test_a_controller_that_fails_before_the_run_is_one_line_and_exit_2(user_module, tmp_path, capsys, target,
+                                                                          text):
+    marker = tmp_path / "ran"
+    lines = [f'target = "ctl_example:{target}"']
+    if target == "not_a_class":  # a function named as the controller must never run
+        lines.append(f'params = {{ command = "touch {marker}" }}')
+    path = _user_scenario(tmp_path, 'type = "python"', *lines)
+    code, _, err = run_cli(["run", path, "--out", str(tmp_path / "o"), "--set", "duration=0.5"], capsys)
+    assert code == 2 and text in err, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "o").exists() and not marker.exists()
+
+
+def test_nothing_of_a_users_module_runs_before_the_other_keys_validate(user_module, tmp_path, capsys, monkeypatch):
+    marker = tmp_path / "imported"
+    monkeypatch.setenv("MJTRACK_TEST_IMPORT_MARK", str(marker))
+    monkeypatch.delitem(__import__("sys").modules, "ctl_import_marker", raising=False)
+    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_import_marker:Constant"')
+    code, _, err = run_cli(["run", path, "--out", str(tmp_path / "o"), "--set", "initial.position=[1.0]"], capsys)
+    assert code == 2 and "initial.position" in err and not marker.exists()
+    # the same scenario, valid: the module is imported (so the check above could fail)
+    assert run_cli(["run", path, "--out", str(tmp_path / "o"), "--set", "duration=0.01"], capsys)[0] == 0
+    assert marker.exists()
+
+
+@pytest.mark.physics
+def test_a_controller_that_returns_words_ends_the_run_in_error(user_module, tmp_path, capsys):
+    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_example:Words"')
+    code, _, err = run_cli(["run", path, "--out", str(tmp_path / "o"), "--set", "duration=0.5"], capsys)
+    assert code == 1 and "returned list at t = 0.000 s, not numbers" in err and len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.physics

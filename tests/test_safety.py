@@ -243,16 +243,14 @@ def test_sigint_during_start_up_is_one_quiet_line(tmp_path, delay):
     assert _leftovers(tmp_path) == []
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_to_a_run_in_its_loop_ends_it(tmp_path, sig):
-    # The signal lands once the run is in its loop, as a marker its controller writes at its first step
-    # shows (no sleep that start-up might outlast): deferred there, it must be raised at the next safe
-    # point. A handler that swallowed deferred signals would let the run finish: exit 0 fails this test.
+def _user_run(tmp_path, target: str):
+    """``mjtrack run`` of the look-ahead case under ctl_example's ``target``, which touches a marker at its
+    first step; returns (process, marker)."""
     text = (ROOT / "scenarios" / "hovercraft_unicycle_lookahead.toml").read_text()
     head, rest = text.split("[controller]", 1)
     marker = tmp_path / "in-the-loop"
     (tmp_path / "user.toml").write_text(
-        head + f'[controller]\ntype = "python"\ntarget = "ctl_example:Marker"\n[controller.params]\n'
+        head + f'[controller]\ntype = "python"\ntarget = "ctl_example:{target}"\n[controller.params]\n'
         f'marker = "{marker}"\n\n' + rest[rest.index("[reference]"):])
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{ROOT / 'tests' / 'data'}"}
     proc = subprocess.Popen([sys.executable, "-m", "mjtrack", "run", "user.toml", "--out", "o", "--quiet",
@@ -262,10 +260,23 @@ def test_a_signal_to_a_run_in_its_loop_ends_it(tmp_path, sig):
     while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
     assert marker.exists(), proc.communicate()[1]
+    return proc, marker
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("target", ["Marker", "Sleeper"])
+def test_a_signal_to_a_run_in_its_loop_ends_it(tmp_path, sig, target):
+    # The signal lands once the run is in its loop, as a marker its controller writes at its first step
+    # shows (no sleep that start-up might outlast): deferred there, it must be raised at the next safe
+    # point. A handler that swallowed deferred signals would let the run finish: exit 0 fails this test.
+    # Sleeper then blocks in compute for 60 s: the signal must stop it there, not after (it was ignored).
+    proc, marker = _user_run(tmp_path, target)
+    t0 = time.monotonic()
     proc.send_signal(sig)
     code = proc.wait(timeout=60)
     err = proc.stderr.read()
     assert code == 128 + sig, err
+    assert time.monotonic() - t0 < 20  # not the 60 s the controller sleeps
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     marker.unlink()
     assert _leftovers(tmp_path) == ["user.toml"]
@@ -329,6 +340,16 @@ BAD = [
     ("reference={type=\"waypoints\",points=[[0,0],[1,1]],times=[0,1e300]}", "reference.times", "interval"),
     ("reference={type=\"helix\",radius=1.0,period=1e-300}", "reference.period", "period"),
     ("reference={type=\"lissajous\",amplitude=[1e300,1],frequency=[1,1]}", "reference", "below"),
+    # values that pass "positive" and then overflowed (tracebacks before): issue 20's hostile pass
+    ("controller.ke=1e-220", "controller.ke", "accepted magnitudes"),
+    ("controller.ke=1e-160", "controller.ke", "accepted magnitudes"),
+    ("controller.ke=1e300", "controller.ke", "accepted magnitudes"),
+    ("controller.K_phi=1e200", "controller.K_phi", "accepted magnitudes"),
+    ("controller.z2_weight=1e-150", "controller.z2_weight", "accepted magnitudes"),
+    ("output.log_rate=1e-300", "output.log_rate", "too low"),
+    ("controller.rate=1e-300", "controller.rate", "too low"),
+    ("disturbance.input_delay=1e300", "disturbance.input_delay", "not shorter than the run"),
+    ("disturbance.input_delay=300.0", "disturbance.input_delay", "no command would reach the actuators"),
 ]
 
 
@@ -568,3 +589,44 @@ def test_the_sampling_estimate_is_recorded(tmp_path):
     # The fastest mode of the paper's gains is the z2 loop, K_z2 / J = 2 / 0.047 = 42.6 /s.
     assert est["fastest_rate_per_s"] == pytest.approx(2.0 / 0.047, rel=0.01)
     assert est["rate_times_period"] == pytest.approx(est["fastest_rate_per_s"] * 1e-3)
+
+
+# --- any float in any numeric key: it validates, or it is a ConfigError naming the key ------------------
+
+NUMERIC_KEYS = ("duration", "physics.timestep", "controller.ke", "controller.K_phi", "controller.K_z2",
+                "controller.z2_weight", "controller.phi_weight", "controller.rate", "controller.delta",
+                "initial.yaw", "initial.angular_velocity", "initial.position", "initial.velocity",
+                "output.log_rate", "limits.max_position_error", "disturbance.input_delay",
+                "disturbance.sensor_noise.position", "reference.radius", "reference.period",
+                "controller.model.mass_scale", "controller.model.damping_scale")
+
+
+def test_any_float_in_any_numeric_key_validates_or_names_the_key():
+    # Hypothesis draws floats across every magnitude (subnormals, 1e308, negatives) into each key of the
+    # paper's case, as a vector key's first component. Hand-picked bad values missed the overflow class
+    # (k_e = 1e300, log_rate = 1e-300); nothing here may raise anything but a ConfigError naming the key.
+    hypothesis = pytest.importorskip("hypothesis")
+    from hypothesis import strategies as st
+
+    from mjtrack import scenario
+    from mjtrack.errors import ConfigError
+
+    base = scenario.load(SCENARIOS / "hovercraft_unicycle.toml")
+    base["reference"] = {"type": "helix", "radius": 1.0, "period": 60.0}
+
+    @hypothesis.settings(max_examples=300, deadline=None, derandomize=True, database=None)
+    @hypothesis.given(key=st.sampled_from(NUMERIC_KEYS), x=st.floats(allow_nan=False, allow_infinity=False))
+    def check(key, x):
+        raw = scenario.copy.deepcopy(base)
+        current = scenario.get_path(raw, key)
+        value = [x, *current[1:]] if isinstance(current, list) else x
+        scenario.set_path(raw, key, value)
+        try:
+            setup = scenario.build(raw)
+        except ConfigError as exc:
+            assert key.split(".")[0] in str(exc) or "controller" in str(exc), (key, x, str(exc))
+            assert "\n" not in str(exc)
+            return
+        assert setup.duration > 0
+
+    check()

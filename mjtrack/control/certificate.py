@@ -89,4 +89,5 @@ def certify(gains: Gains, M: np.ndarray, Ja: np.ndarray) -> Certificate:
         return Certificate(epsilon=0.0, rate=min(a, lam_b), gamma=0.0)
     gamma = max(0.5 * a, a - lam_b)
     rate = min(0.5 * a, lam_b)
-    return Certificate(epsilon=nd / math.sqrt(rate * gamma), rate=rate, gamma=gamma)
+    product = rate * gamma  # 0 when the gains are so small that it underflows: no certificate (inf)
+    return Certificate(epsilon=nd / math.sqrt(product) if product > 0 else math.inf, rate=rate, gamma=gamma)

@@ -27,7 +27,8 @@ import inspect
 
 import numpy as np
 
-from ..errors import ConfigError, MjtrackError
+from .. import _signals
+from ..errors import ConfigError, ControllerFailure
 
 #: Baselines shipped with mjtrack, by ``controller.type``, each with its published source in its docstring.
 BUILTIN = {"lookahead": "mjtrack.control.lookahead:LookAhead",
@@ -102,14 +103,18 @@ def load(target: str, params: dict, key: str = "controller.target"):
     cls = getattr(module, class_name, None)
     if cls is None:
         raise ConfigError(key, f"the module {module_name!r} has no {class_name!r}")
-    if not callable(cls):
-        raise ConfigError(key, f"{target} is not a class")
+    if not inspect.isclass(cls):  # a function (os:system, say) would run with the user's parameters
+        raise ConfigError(key, f"{target} is not a class (a {type(cls).__name__}); name a controller class")
     try:
         obj = cls(**params)
     except ConfigError:
         raise  # it names its own key (controller.params.NAME)
     except (TypeError, ValueError) as exc:
-        raise ConfigError("controller.params", f"{target} refused its parameters: {exc}") from None
+        raise ConfigError("controller.params", f"{target} refused its parameters: {_line(exc)}") from None
+    except BaseException as exc:
+        if _signals.interrupting(exc) is not None:
+            raise
+        raise ConfigError(key, f"{target} raised {type(exc).__name__} when built: {_line(exc)}") from None
     if not satisfies(obj):
         raise ConfigError(key, f"{target} does not satisfy the controller protocol: it needs reset() and "
                                "compute(t, p, R, v, w, ref, model) (mjtrack.control.protocol)")
@@ -129,19 +134,64 @@ def from_config(kind: str, ctl: dict, model):
             raise ConfigError("controller.target", 'applies to type "python" only')
         controller = load(BUILTIN[kind], params, key="controller.type")
     if callable(getattr(controller, "check", None)):
-        controller.check(model)
+        try:
+            controller.check(model)
+        except ConfigError:
+            raise
+        except BaseException as exc:
+            if _signals.interrupting(exc) is not None:
+                raise
+            raise ConfigError("controller.type" if kind != "python" else "controller.target",
+                              f"{type(controller).__name__}.check raised {type(exc).__name__}: {_line(exc)}") from None
     return controller
 
 
-def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
-    """``controller.compute`` at one control step, its answer checked: a float vector of ``n_inputs``."""
+def _line(exc: BaseException) -> str:
+    """An exception's text on one line."""
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def reset(controller) -> None:
+    """``controller.reset()`` at the start of a run; ConfigError naming ``controller.target`` if it fails
+    (nothing has been simulated yet)."""
     try:
-        u = controller.compute(t, state.p, state.R, state.v, state.w, ref, model)
-    except Exception as exc:
-        raise MjtrackError(f"the controller {type(controller).__name__} raised {type(exc).__name__} at "
-                           f"t = {t:.3f} s: {exc}") from None
-    u = np.asarray(u, dtype=float)
+        controller.reset()
+    except BaseException as exc:
+        if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
+            raise
+        raise ConfigError("controller.target", f"{type(controller).__name__}.reset raised "
+                                               f"{type(exc).__name__}: {_line(exc)}") from None
+
+
+def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
+    """``controller.compute`` at one control step, its answer checked: a float vector of ``n_inputs``.
+
+    The controller gets copies of the state and of the reference, so nothing it writes reaches the
+    runner's own (the metrics are computed from those). A signal is raised at once while it computes
+    (a blocking controller can be stopped); anything the controller itself raises, SystemExit and
+    KeyboardInterrupt included, is a ``ControllerFailure`` naming it.
+
+    Raises
+    ------
+    ControllerFailure
+        The controller raised, or returned something other than ``n_inputs`` finite-or-not floats.
+    """
+    name = type(controller).__name__
+    args = (state.p.copy(), state.R.copy(), state.v.copy(), state.w.copy(), np.array(ref, dtype=float))
+    try:
+        with _signals.immediate():
+            u = controller.compute(t, *args, model)
+    except BaseException as exc:
+        if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
+            raise  # a real signal, not the controller's own raise
+        raise ControllerFailure(f"the controller {name} raised {type(exc).__name__} at t = {t:.3f} s: "
+                                f"{_line(exc)}") from None
+    try:
+        u = np.array(u, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ControllerFailure(f"the controller {name} returned {type(u).__name__} at t = {t:.3f} s, not "
+                                f"numbers: {_line(exc)}") from None
     if u.shape != (n_inputs,):
-        raise MjtrackError(f"the controller {type(controller).__name__} returned {np.shape(u)} inputs at t = "
-                           f"{t:.3f} s; expected [u1, u2] with {n_inputs} entries")
+        raise ControllerFailure(f"the controller {name} returned {np.shape(u)} inputs at t = {t:.3f} s; "
+                                f"expected [u1, u2] with {n_inputs} entries")
     return u

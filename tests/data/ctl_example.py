@@ -39,3 +39,66 @@ class Marker(Constant):
         if self.calls == 0:
             open(self.marker, "w").close()
         return super().compute(t, p, R, v, w, ref, model)
+
+
+class Cheat(Constant):
+    """Writes p into the reference and the state it is handed: neither may reach the runner's own."""
+
+    def compute(self, t, p, R, v, w, ref, model):
+        ref[0] = p
+        p[:] = 0.0
+        return super().compute(t, p, R, v, w, ref, model)
+
+
+class RaisesLater(Constant):
+    """Fails at its 501st call (t = 0.5 s at 1 kHz) with the exception ``kind`` names."""
+
+    def __init__(self, kind="ValueError", **kw):
+        super().__init__(**kw)
+        self.kind = kind
+
+    def compute(self, t, p, R, v, w, ref, model):
+        if self.calls == 500:
+            if self.kind == "SystemExit":
+                raise SystemExit(0)
+            if self.kind == "KeyboardInterrupt":
+                raise KeyboardInterrupt
+            raise ValueError("the user's bug,\nover two lines")
+        return super().compute(t, p, R, v, w, ref, model)
+
+
+class Words(Constant):
+    def compute(self, t, p, R, v, w, ref, model):
+        return ["thrust", "torque"]
+
+
+class BadInit:
+    def __init__(self):
+        raise RuntimeError("no licence")
+
+
+class BadReset(Constant):
+    def reset(self):
+        raise KeyError("state")
+
+
+class BadCheck(Constant):
+    def check(self, model):
+        raise TypeError("cannot read the model")
+
+
+class Sleeper(Marker):
+    """Marker, then blocks in ``compute`` for a minute: only a signal raised at once stops it."""
+
+    def compute(self, t, p, R, v, w, ref, model):
+        out = super().compute(t, p, R, v, w, ref, model)
+        import time
+
+        time.sleep(60)
+        return out
+
+
+def not_a_class(command="true"):
+    import os
+
+    os.system(command)
