@@ -254,6 +254,52 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.physics
+def test_workers_die_with_a_killed_parent(tmp_path):
+    # kill -KILL of the campaign's parent left both workers running (each held its own end of its pipe).
+    f = _file(tmp_path, samples=8, duration=30.0)
+    proc = _start(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--workers", "2"], tmp_path)
+    deadline = time.time() + 600  # a first row: both workers are up (600 s leaves room for a cold compile)
+    while _rows_written(tmp_path / "c") < 1 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    workers = _children(proc.pid)
+    assert len(workers) >= 2, proc.communicate()[1]
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 10
+    while any(_alive(w) for w in workers) and time.time() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(w) for w in workers)
+
+
+@pytest.mark.physics
+def test_two_resumes_at_once_one_runs_and_the_other_is_refused(tmp_path, capsys):
+    # The lock used to be taken after warm-up, so two resumes started together both passed the check and
+    # both ran. Now the first takes it before anything else and the second is one line, exit 2.
+    f = _file(tmp_path, samples=4, duration=10.0)
+    out = tmp_path / "c"
+    assert run_cli(["campaign", str(f), "--out", str(out), "--quiet"], capsys)[0] == 0
+    whole = _text_without_wall_time(out)
+    lines = (out / "runs.csv").read_text().splitlines(True)
+    (out / "runs.csv").write_text("".join(lines[:3]))  # two rows left: six to rerun
+    procs = [_start(["campaign", str(f), "--out", str(out), "--resume", "--quiet", "--workers", "1"], tmp_path)
+             for _ in range(2)]
+    results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
+    codes = sorted(c for c, _ in results)
+    assert codes == [0, 2], results
+    refused = next(err for c, err in results if c == 2)
+    assert "being written by a running campaign" in refused and len(refused.strip().splitlines()) == 1
+    assert _text_without_wall_time(out) == whole and not (out / ".mjtrack-running").exists()
+
+
 @pytest.mark.physics
 def test_an_interrupted_campaign_resumed_equals_an_uninterrupted_one(tmp_path, capsys):
     f = _file(tmp_path, samples=4, duration=12.0)

@@ -42,6 +42,27 @@ def _lock_holder(out: Path) -> int | None:
     return pid if rundir._pid_alive(pid) else None
 
 
+def _take_lock(out: Path) -> None:
+    """Create ``out/LOCK`` for this process, atomically; ConfigError naming --resume if a live campaign holds it.
+
+    A lock whose writer is gone (a crash, a kill) is stale and is replaced.
+    """
+    path = out / LOCK
+    for _ in range(3):
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            holder = _lock_holder(out)
+            if holder is not None:
+                raise ConfigError("--resume", f"{out} is being written by a running campaign (pid {holder})") from None
+            path.unlink(missing_ok=True)  # stale
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(json.dumps({"pid": os.getpid()}))
+        return
+    raise ConfigError("--resume", f"{out}: could not take its lock {LOCK} (another campaign keeps taking it)")
+
+
 def _target(camp: Campaign, out_arg: str, resume: bool, force: bool) -> tuple[Path, bool]:
     """(directory, resuming): checked before anything runs or is written."""
     out = Path(out_arg)
@@ -78,36 +99,44 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
 
     t0 = time.perf_counter()
     out, resuming = _target(camp, out_arg, resume, force)
-    if workers is not None and workers < 1:
-        raise ConfigError("--workers", f"expected a whole number >= 1, got {workers}")
-    if scheduler is not None and workers is not None:
-        raise ConfigError("--workers", "the Dask cluster decides its workers; give --workers or --scheduler")
-    keep = str(out.resolve() / "runs") if keep_logs else None
-    executor = (DaskExecutor(camp, scheduler, keep) if scheduler else
-                LocalExecutor(camp, workers or available_cores(), keep))
-    warm_up(camp)  # the compiled law is loaded here once; forked workers inherit it
-    store = Store(out, camp)
-    meta = {"campaign": camp.name, "scenario": camp.scenario, "samples": camp.total, "digest": camp.digest,
-            "workers": executor.workers, "backend": executor.backend, "wall_time_s": 0.0}
-    if resuming:
-        done = store.resume()
-        meta["wall_time_s"] = json.loads((out / META).read_text()).get("wall_time_s", 0.0)
-    else:
-        rundir.clean_stale(out)
-        tmp = rundir.make_temp(out)
-        try:
-            (tmp / "campaign.toml").write_text(camp.text)
-            (tmp / META).write_text(json.dumps(meta, indent=2) + "\n")
-            Store(tmp, camp).start()
-            rundir.mark_run(tmp, kind="campaign", campaign=camp.name)
-            rundir.publish(tmp, out, force, kind="campaign")
-        except BaseException:
-            rundir.discard(tmp)
-            raise
-        done = set()
-    if keep:
-        Path(keep).mkdir(exist_ok=True)
-    (out / LOCK).write_text(json.dumps({"pid": os.getpid()}))
+    if resuming:  # before anything else: two resumes on one directory must not both pass the check
+        _take_lock(out)
+    try:
+        if workers is not None and workers < 1:
+            raise ConfigError("--workers", f"expected a whole number >= 1, got {workers}")
+        if scheduler is not None and workers is not None:
+            raise ConfigError("--workers", "the Dask cluster decides its workers; give --workers or --scheduler")
+        keep = str(out.resolve() / "runs") if keep_logs else None
+        executor = (DaskExecutor(camp, scheduler, keep) if scheduler else
+                    LocalExecutor(camp, workers or available_cores(), keep))
+        warm_up(camp)  # the compiled law is loaded here once; forked workers inherit it
+        store = Store(out, camp)
+        meta = {"campaign": camp.name, "scenario": camp.scenario, "samples": camp.total, "digest": camp.digest,
+                "workers": executor.workers, "backend": executor.backend, "wall_time_s": 0.0}
+        if resuming:
+            done = store.resume()
+            meta["wall_time_s"] = json.loads((out / META).read_text()).get("wall_time_s", 0.0)
+        else:
+            rundir.clean_stale(out)
+            tmp = rundir.make_temp(out)
+            try:
+                (tmp / "campaign.toml").write_text(camp.text)
+                (tmp / META).write_text(json.dumps(meta, indent=2) + "\n")
+                Store(tmp, camp).start()
+                rundir.mark_run(tmp, kind="campaign", campaign=camp.name)
+                rundir.publish(tmp, out, force, kind="campaign")
+            except BaseException:
+                rundir.discard(tmp)
+                raise
+            done = set()
+        if keep:
+            Path(keep).mkdir(exist_ok=True)
+        if not resuming:
+            (out / LOCK).write_text(json.dumps({"pid": os.getpid()}))
+    except BaseException:
+        if resuming:  # the lock taken above is ours: a failed start must not leave it
+            (out / LOCK).unlink(missing_ok=True)
+        raise
     todo = [i for i in range(camp.total) if i not in done]
     bar = _Bar(camp, len(done), store, quiet)
     finished = False

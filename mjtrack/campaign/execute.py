@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
+import sys
 import signal
 import time
 import uuid
@@ -72,12 +73,36 @@ def _describe_exit(code: int | None) -> str:
     return f"exit code {code}"
 
 
-def _worker_main(conn, camp: Campaign, keep_logs: str | None) -> None:
+#: prctl's PR_SET_PDEATHSIG (linux/prctl.h): the signal the kernel sends a process when its parent dies.
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with(parent: int) -> None:
+    """Have the kernel kill this worker when its parent dies (Linux), and leave now if it already has.
+
+    A forked worker inherits the parent's ends of every pipe, so it would never see its own pipe close:
+    after a ``kill -KILL`` of the campaign, workers lived on (120 s and counting). Elsewhere the pipe is
+    still the only sign.
+    """
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL))
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:
+        os._exit(0)
+
+
+def _worker_main(conn, camp: Campaign, keep_logs: str | None, parent: int | None = None) -> None:
     # The parent owns interrupts: a signal to the whole process group (Ctrl-C, kill -TERM -PGID) must
     # not look like workers dying. The parent stops its workers itself and writes what finished;
-    # a worker whose parent is gone finds its pipe closed and exits.
+    # a worker whose parent is gone is killed by the kernel (or finds its pipe closed) and exits.
     for s in _signals.SIGNALS:
         signal.signal(s, signal.SIG_IGN)
+    if parent is not None:
+        _die_with(parent)
     try:
         while True:
             i = conn.recv()
@@ -91,7 +116,7 @@ def _worker_main(conn, camp: Campaign, keep_logs: str | None) -> None:
 class _Worker:
     def __init__(self, ctx, camp: Campaign, keep_logs: str | None):
         self.conn, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_worker_main, args=(child, camp, keep_logs), daemon=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, camp, keep_logs, os.getpid()), daemon=True)
         self.proc.start()
         child.close()
         self.sample: int | None = None
