@@ -80,7 +80,19 @@ def load_scenario(path: str | Path, set: Mapping | None = None) -> Scenario:
 
 
 def as_scenario(scenario: Scenario | str | Path, set: Mapping | None = None) -> Scenario:
-    """A ``Scenario`` from a Scenario, a scenario file or a shipped scenario's name, with ``set`` applied on top."""
+    """A ``Scenario`` from a Scenario, a scenario file or a shipped scenario's name, with ``set`` applied on top.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``scenario`` or ``set`` when either is of the wrong type.
+    """
+    if set is not None and not isinstance(set, Mapping):
+        raise ConfigError("set", f"expected a mapping of dotted keys to values, e.g. {{'controller.ke': 0.8}}; "
+                                 f"got {type(set).__name__} {set!r}")
+    if not isinstance(scenario, (Scenario, str, Path)):
+        raise ConfigError("scenario", f"expected a Scenario, a scenario file or a shipped scenario's name; got "
+                                      f"{type(scenario).__name__} {scenario!r}")
     if not isinstance(scenario, Scenario):
         return Scenario.from_file(scenario, set)
     return Scenario(scenario.raw, set) if set else scenario

@@ -69,6 +69,18 @@ def test_bad_input_raises_config_error_by_key(set_, key):
     assert str(exc.value).startswith(key)
 
 
+@pytest.mark.parametrize("args, kwargs, key", [
+    (("hovercraft_unicycle",), {"set": "duration=1"}, "set"),   # was AttributeError
+    (("hovercraft_unicycle",), {"set": ["duration=1"]}, "set"),
+    ((123,), {}, "scenario"),                                  # was TypeError
+    ((None,), {}, "scenario"),
+])
+def test_arguments_of_the_wrong_type_are_config_errors_by_name(args, kwargs, key):
+    with pytest.raises(mjtrack.ConfigError) as exc:
+        mjtrack.run(*args, **kwargs)
+    assert str(exc.value).startswith(f"{key}: expected")
+
+
 def test_a_missing_file_and_an_unknown_plant_are_config_errors(tmp_path):
     with pytest.raises(mjtrack.ConfigError, match="no such file"):
         mjtrack.load_scenario(tmp_path / "nothing.toml")

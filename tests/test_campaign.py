@@ -78,6 +78,11 @@ BAD = [
     ('[vary]\n"reference.wobble" = { uniform = [0.9, 1.1] }\n', "unicycle reference"),
     ('[vary]\n"duration" = { uniform = [1.0, 2.0] }\n', "also in [set]"),
     ('[grid]\n"controller.rate" = []\n', "non-empty list"),
+    # issue 20: an OverflowError after the directory existed, and a grid built in memory (7.6 GB) first
+    ('[vary]\n"initial.yaw" = { uniform = [-1e308, 1e308] }\n', "too wide to draw from"),
+    ('[grid]\n"initial.yaw" = [' + ", ".join(["0.0"] * 1000) + ']\n"controller.ke" = ['
+     + ", ".join(["0.4"] * 1000) + ']\n"controller.rate" = [' + ", ".join(["1000.0"] * 1000) + "]\n",
+     "more than the limit"),
 ]
 
 
@@ -665,3 +670,14 @@ def test_an_unknown_plant_is_refused_by_name(tmp_path, capsys):
     for value in ('"rk4"', '[]', '["mujoco", "mujoco"]', '3'):
         _refused(tmp_path, capsys, f'name = "a"\nscenario = "ship_circle"\nsamples = 2\nplant = {value}\n',
                  "plant: expected one of mujoco, ode, continuous")
+
+
+def test_a_grid_point_is_the_product_s_without_building_the_product(tmp_path):
+    import itertools
+
+    f = tmp_path / "g.toml"
+    f.write_text('name = "g"\nscenario = "hovercraft_unicycle"\nsamples = 2\n[grid]\n"controller.rate" = [1000.0, '
+                 '500.0]\n"controller.ke" = [0.4, 0.5, 0.6]\n"initial.yaw" = [0.0, 1.0]\n')
+    camp = load(f)
+    assert camp.grid_size == 12 and camp.total == 24
+    assert [camp.grid_point(g) for g in range(12)] == list(itertools.product(*camp.grid.values()))

@@ -74,6 +74,9 @@ def test_interrupted_render_leaves_no_file(tmp_path):
 @pytest.mark.parametrize("extra, key", [
     (["--size", "64x"], "--size"),
     (["--size", "63x48"], "--size"),
+    (["--size", "0x0"], "--size"),
+    (["--size", "-5x48"], "--size"),
+    (["--size", "100000x100000"], "--size"),  # crashed the GL context
     (["--fps", "0"], "--fps"),
     (["--speed", "-2"], "--speed"),
     (["--camera", "drone"], "--camera"),

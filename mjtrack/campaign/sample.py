@@ -64,10 +64,9 @@ def draw_value(dist: Distribution, rng: np.random.Generator) -> Any:
 
 def draws(camp: Campaign, i: int) -> dict[str, Any]:
     """The varied and gridded values of sample ``i``, key -> value, in the row's order."""
-    points = camp.grid_points
-    r, g = divmod(i, len(points))
+    r, g = divmod(i, camp.grid_size)
     out = {key: draw_value(dist, _rng(camp.seed, r, zlib.crc32(key.encode()))) for key, dist in camp.vary.items()}
-    out.update(zip(camp.grid, copy.deepcopy(points[g])))
+    out.update(zip(camp.grid, copy.deepcopy(camp.grid_point(g))))
     return out
 
 
@@ -79,7 +78,7 @@ def plant_for(camp: Campaign, values: dict[str, Any]) -> str:
 def scenario_for(camp: Campaign, i: int) -> tuple[dict, dict[str, Any], int]:
     """(raw scenario, drawn values, per-sample seed) of sample ``i``; the raw dict is not yet validated."""
     values = draws(camp, i)
-    seed = sample_seed(camp.seed, i // len(camp.grid_points))
+    seed = sample_seed(camp.seed, i // camp.grid_size)
     raw = copy.deepcopy(camp.base)
     for key, value in values.items():
         if key not in ("controller.type", PLANT_KEY):  # a drawn controller replaces the whole table, below

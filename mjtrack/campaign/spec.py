@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
-import itertools
+import math
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,6 +88,9 @@ def _pair(key: str, kind: str, value, size: int | None) -> tuple:
     for lo, hi in pairs:
         if kind in ("uniform", "loguniform") and lo > hi:
             raise ConfigError(key, f"{kind} low {lo!r} > high {hi!r}")
+        if kind == "uniform" and not math.isfinite(hi - lo):
+            raise ConfigError(key, f"uniform [{lo!r}, {hi!r}] is too wide to draw from (high - low overflows); "
+                                   "accepted: finite bounds whose difference is finite")
         if kind == "loguniform" and lo <= 0:
             raise ConfigError(key, f"loguniform needs 0 < low <= high, got low {lo!r}")
         if kind == "normal" and hi < 0:
@@ -152,13 +155,22 @@ class Campaign:
     """The plant of every run; with several, they are the grid key ``plant`` instead."""
 
     @property
-    def grid_points(self) -> list[tuple]:
-        return list(itertools.product(*self.grid.values())) if self.grid else [()]
+    def grid_size(self) -> int:
+        """How many grid points: the product of the grid's lengths, never the points themselves."""
+        return math.prod(len(v) for v in self.grid.values())
+
+    def grid_point(self, g: int) -> tuple:
+        """The ``g``-th point of the grid (the first key slowest, as ``itertools.product``)."""
+        point = []
+        for values in reversed(list(self.grid.values())):
+            g, j = divmod(g, len(values))
+            point.append(values[j])
+        return tuple(reversed(point))
 
     @property
     def total(self) -> int:
         """Runs planned: samples x grid points."""
-        return self.samples * len(self.grid_points)
+        return self.samples * self.grid_size
 
     @property
     def digest(self) -> str:

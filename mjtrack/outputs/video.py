@@ -84,6 +84,11 @@ def require_gl() -> None:
 
 
 @dataclass(frozen=True)
+#: The largest frame side: an 8K frame (7680 x 4320); beyond, the offscreen buffer outgrows memory (a
+#: 100000-pixel side asked for 30 GB and crashed the GL context).
+MAX_SIDE = 7680
+
+
 class VideoOptions:
     """What the user asked for; validated by ``from_args``."""
 
@@ -100,8 +105,9 @@ class VideoOptions:
         if path.suffix.lower() not in FORMATS:
             raise ConfigError("--video", f"expected a file ending in {' or '.join(FORMATS)}, got {path.name!r}")
         m = re.fullmatch(r"(\d+)x(\d+)", str(size))
-        if not m or int(m[1]) < 16 or int(m[2]) < 16 or int(m[1]) % 2 or int(m[2]) % 2:
-            raise ConfigError("--size", f"expected WIDTHxHEIGHT with even values of at least 16 (e.g. 640x480), got {size!r}")
+        if not m or not all(16 <= int(x) <= MAX_SIDE and int(x) % 2 == 0 for x in m.groups()):
+            raise ConfigError("--size", f"expected WIDTHxHEIGHT with even values from 16 to {MAX_SIDE} (e.g. 640x480), "
+                                        f"got {size!r}")
         if not (isinstance(fps, (int, float)) and FPS_RANGE[0] <= fps <= FPS_RANGE[1]):
             raise ConfigError("--fps", f"expected a number in [{FPS_RANGE[0]:g}, {FPS_RANGE[1]:g}], got {fps!r}")
         if not (isinstance(speed, (int, float)) and SPEED_RANGE[0] <= speed <= SPEED_RANGE[1]):
