@@ -75,6 +75,20 @@ def test_a_diverging_run_terminates_with_the_runners_reason():
     assert "exceeds limits.max_position_error = 1 m" in info["message"] and reward == -1.0
 
 
+def test_in_a_vector_of_environments_each_judges_its_own_warnings():
+    # MuJoCo's warning handler is process-wide: a NaN action in env 0 used to end the healthy env 1 as
+    # "diverged" too. Each environment now judges the warnings raised while it stepped.
+    envs = gym.vector.SyncVectorEnv([lambda: TrackingEnv("hovercraft_unicycle") for _ in range(2)],
+                                    autoreset_mode=gym.vector.AutoresetMode.DISABLED)
+    envs.reset(seed=1)
+    action = np.zeros(envs.action_space.shape)
+    action[0] = np.nan
+    _, _, terminated, _, info = envs.step(action)
+    assert terminated.tolist() == [True, False], info["status"]
+    assert list(info["status"]) == ["diverged", "ok"] and "MuJoCo warned" in info["message"][0]
+    envs.close()
+
+
 @needs_gl
 @pytest.mark.filterwarnings("ignore:.*(symmetric and normalized|infinity).*:UserWarning")
 def test_rgb_array_frames_are_what_the_video_draws():

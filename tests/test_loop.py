@@ -130,10 +130,8 @@ def test_after_a_run_the_cache_is_warm():
 
 def test_a_warning_mujoco_did_not_count_still_ends_the_run_as_not_ok(monkeypatch):
     # Warnings reach the runner two ways: MjData's counters, read every step inside the loop, and the
-    # texts MuJoCo's handler appends to plants.mujoco.WARNINGS, read between segments. A text with no
+    # texts MuJoCo's handler appends to the plant's own list, read between segments. A text with no
     # count (mju_warning called directly) in a run shorter than one segment is seen only at its end.
-    from mjtrack.plants import mujoco as mj_plant
-
     setup = build("hovercraft_unicycle", "duration=0.5")
     plant = runner.make_plant(setup, "mujoco")
     real_reset = plant.reset
@@ -144,5 +142,5 @@ def test_a_warning_mujoco_did_not_count_still_ends_the_run_as_not_ok(monkeypatch
 
     monkeypatch.setattr(plant, "reset", reset_then_warn)
     result = runner.run(setup, plant)
-    assert mj_plant.WARNINGS == ["a warning with no counter"]
+    assert plant.warnings == ["a warning with no counter"]
     assert result.status == "diverged" and "a warning with no counter" in result.message

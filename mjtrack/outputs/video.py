@@ -83,12 +83,12 @@ def require_gl() -> None:
         raise RenderError(reason)
 
 
-@dataclass(frozen=True)
 #: The largest frame side: an 8K frame (7680 x 4320); beyond, the offscreen buffer outgrows memory (a
 #: 100000-pixel side asked for 30 GB and crashed the GL context).
 MAX_SIDE = 7680
 
 
+@dataclass(frozen=True)
 class VideoOptions:
     """What the user asked for; validated by ``from_args``."""
 

@@ -19,14 +19,16 @@ INTEGRATORS = {
 }
 
 
-#: MuJoCo's warning texts since the running plant's last reset. MuJoCo's warning handler is
-#: process-global, so one list serves every plant; ``reset`` empties it. Without a handler MuJoCo
-#: prints the text and appends it to MUJOCO_LOG.TXT in the working directory.
+#: MuJoCo's warning handler is process-global, so each text goes to the list of the plant that last
+#: reset or stepped (``_SINK``): two plants in one process (a vector of environments) each judge their
+#: own. Texts raised before any plant acted land here. Without a handler MuJoCo prints the text and
+#: appends it to MUJOCO_LOG.TXT in the working directory.
 WARNINGS: list[str] = []
+_SINK = {"to": WARNINGS}
 
 
 def _on_warning(text: str) -> None:
-    WARNINGS.append(text)
+    _SINK["to"].append(text)
 
 
 def install_warning_handler() -> None:
@@ -56,7 +58,6 @@ class MujocoPlant:
     """
 
     kind = "mujoco"
-    warnings = WARNINGS
 
     def __init__(self, mjmodel: mujoco.MjModel, layout, timestep: float, integrator: str, actuator_limits: bool,
                  added_mass: str | None = None):
@@ -68,6 +69,7 @@ class MujocoPlant:
         if not actuator_limits:
             mjmodel.actuator_ctrllimited[:] = 0
         self.data = mujoco.MjData(mjmodel)
+        self.warnings: list[str] = []  # MuJoCo's warning texts since this plant's reset
         self.dt = timestep
         self.completion = None
         if added_mass not in (None, "complete", "native"):
@@ -83,7 +85,8 @@ class MujocoPlant:
 
     def reset(self, qpos, qvel):
         install_warning_handler()
-        WARNINGS.clear()
+        self.warnings.clear()
+        _SINK["to"] = self.warnings
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = qpos
         self.data.qvel[:] = qvel
@@ -94,6 +97,7 @@ class MujocoPlant:
                 mujoco.mj_forward(self.model, self.data)
 
     def step(self, ctrl):
+        _SINK["to"] = self.warnings
         if ctrl is not self._ctrl:
             self._ctrl[:] = ctrl
         if self.completion is None:
@@ -110,7 +114,9 @@ class MujocoPlant:
                       float(self._marker_z))
 
     def stepping(self):
-        """A context in which ``mj_step`` called from compiled code includes the added-mass completion."""
+        """A context in which ``mj_step`` called from compiled code includes the added-mass completion, and
+        MuJoCo's warnings are this plant's."""
+        _SINK["to"] = self.warnings
         return nullcontext() if self.completion is None else self.completion.stepping()
 
     def state(self) -> State:
