@@ -378,7 +378,9 @@ def test_a_worker_that_dies_idle_is_replaced_and_its_next_sample_runs(tmp_path, 
     assert all(o.row["status"] == "ok" for o in outs)
 
 
-def test_a_killed_worker_is_an_error_row_and_the_campaign_finishes(tmp_path):
+def test_a_killed_worker_is_a_lost_row_the_campaign_finishes_and_resume_reruns_it(tmp_path, capsys):
+    # Its row used to be an "error" forever: --resume never reran it, so the table never equalled an
+    # uninterrupted one. A sample lost to its worker's death is now "lost", which resume reruns.
     # 400 s of simulation per sample (about 6 s of wall time) so that the kill lands inside a sample.
     f = _file(tmp_path, samples=3, duration=400.0)
     out = tmp_path / "c"
@@ -395,9 +397,11 @@ def test_a_killed_worker_is_an_error_row_and_the_campaign_finishes(tmp_path):
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     rows = _table(out)
-    errors = [r for r in rows if r["status"] == "error"]
-    assert len(rows) == 6 and len(errors) == 1 and "killed by SIGKILL" in errors[0]["message"]
-    assert all(r["status"] == "ok" for r in rows if r not in errors)
+    lost = [r for r in rows if r["status"] == "lost"]
+    assert len(rows) == 6 and len(lost) == 1 and "killed by SIGKILL" in lost[0]["message"]
+    assert all(r["status"] == "ok" for r in rows if r not in lost)
+    assert run_cli(["campaign", str(f), "--out", str(out), "--resume", "--quiet"], capsys)[0] == 0
+    assert all(r["status"] == "ok" for r in _table(out)) and len(_table(out)) == 6
 
 
 def _free_port() -> int:

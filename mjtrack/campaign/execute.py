@@ -185,7 +185,7 @@ class LocalExecutor:
                             out = None
                         if out is None:  # no result and the process ended: it died running this sample
                             w.proc.join(5.0)
-                            out = failed(self.camp, w.sample, "error", "the worker process died running this "
+                            out = failed(self.camp, w.sample, "lost", "the worker process died running this "
                                          f"sample ({_describe_exit(w.proc.exitcode)})",
                                          time.perf_counter() - w.started)
                             w.stop(kill=True)
@@ -247,7 +247,7 @@ class DaskExecutor:
                 except Exception as exc:  # KilledWorker after Dask's retries, or a task that could not run
                     if self.client.status not in ("running", "connecting"):
                         raise
-                    out = failed(self.camp, i, "error", f"the Dask task failed: {type(exc).__name__}: {exc}"
+                    out = failed(self.camp, i, "lost", f"the Dask task failed: {type(exc).__name__}: {exc}"
                                  .replace("\n", " "))
                 fut.release()
                 on_done(out)

@@ -212,7 +212,8 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     cols = min(3, n)
     fig, axes = subplots((n + cols - 1) // cols, cols, figsize=(4.2 * cols, 3.2 * ((n + cols - 1) // cols)),
                              squeeze=False)
-    colors = {"ok": "tab:blue", "diverged": "tab:red", "invalid": "0.6", "error": "k", "timeout": "tab:orange"}
+    colors = {"ok": "tab:blue", "diverged": "tab:red", "invalid": "0.6", "error": "k", "timeout": "tab:orange",
+              "lost": "tab:brown"}
     for ax, key in zip(axes.flat, keys):
         for st, c in colors.items():
             sel = [r for r in rows if r["status"] == st]

@@ -26,7 +26,10 @@ from .spec import Campaign
 from .worker import METRICS, TRACE_POINTS, Outcome
 
 ROWS, TRACES_LOG, TRACES = "runs.csv", "traces.bin", "traces.npz"
-STATUSES = ("ok", "diverged", "invalid", "error", "timeout")
+STATUSES = ("ok", "diverged", "invalid", "error", "timeout", "lost")
+#: Statuses that say nothing about the sample itself: its worker died or the cluster lost it ("lost"), or
+#: the wall clock ran out ("timeout"). ``--resume`` reruns them; every other status is final.
+RETRIED = ("timeout", "lost")
 _RECORD = 8 + 3 * TRACE_POINTS * 4  # int64 sample, then float32 (t, |e|, V3) x TRACE_POINTS
 
 
@@ -87,7 +90,9 @@ class Store:
         (self.dir / TRACES_LOG).write_bytes(b"")
 
     def resume(self) -> set[int]:
-        """Read what an earlier, interrupted run of this campaign wrote; returns the finished samples."""
+        """Read what an earlier, interrupted run of this campaign wrote; returns the finished samples.
+
+        Rows whose status is in ``RETRIED`` are left out, so their samples run again."""
         path = self.dir / ROWS
         text = path.read_text()
         complete = text[:text.rfind("\n") + 1]  # a line without its newline was cut short: drop it
@@ -97,7 +102,7 @@ class Store:
 
             raise ConfigError("--resume", f"{path} does not have this campaign's columns; start it anew with --force")
         for cells_ in lines[1:]:
-            if len(cells_) == len(self.header):
+            if len(cells_) == len(self.header) and cells_[self._status] not in RETRIED:
                 self._put(int(cells_[0]), cells_)
         path.write_text(complete)
         tpath = self.dir / TRACES_LOG
