@@ -15,7 +15,7 @@ from conftest import ROOT
 
 PKG = ROOT / "mjtrack"
 GENERIC = [*sorted((PKG / "control").glob("*.py")),
-           *(PKG / f for f in ("runner.py", "hotloop.py", "loop.py", "bound.py", "specialise.py")),
+           *(PKG / f for f in ("runner.py", "hotloop.py", "loop.py", "theorem1.py", "specialise.py")),
            *sorted((PKG / "plants").glob("*.py")), *sorted((PKG / "outputs").glob("*.py")),
            *sorted((PKG / "envs").glob("*.py")),
            *(PKG / "vehicles" / f for f in ("base.py", "dynamics.py", "equations.py", "slot.py"))]
