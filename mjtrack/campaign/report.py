@@ -249,7 +249,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
         good = [r for r in rows if r["status"] == "ok"]
         x = [float(r["initial.position[0]"]) for r in good]
         y = [float(r["initial.position[1]"]) for r in good]
-        c = [_num(r["theorem1.time_to_epsilon_s"]) for r in good]
+        c = [_num(r.get("theorem1.time_to_epsilon_s", "")) for r in good]
         sc = ax.scatter(x, y, c=c, s=14, cmap="viridis")
         fig.colorbar(sc, ax=ax, label="time to epsilon (s); blank: never")
         bad = [r for r in rows if r["status"] not in ("ok", "invalid")]
