@@ -78,6 +78,11 @@ BAD = [
     ('[vary]\n"reference.wobble" = { uniform = [0.9, 1.1] }\n', "unicycle reference"),
     ('[vary]\n"duration" = { uniform = [1.0, 2.0] }\n', "also in [set]"),
     ('[grid]\n"controller.rate" = []\n', "non-empty list"),
+    # issue 20: an OverflowError after the directory existed, and a grid built in memory (7.6 GB) first
+    ('[vary]\n"initial.yaw" = { uniform = [-1e308, 1e308] }\n', "too wide to draw from"),
+    ('[grid]\n"initial.yaw" = [' + ", ".join(["0.0"] * 1000) + ']\n"controller.ke" = ['
+     + ", ".join(["0.4"] * 1000) + ']\n"controller.rate" = [' + ", ".join(["1000.0"] * 1000) + "]\n",
+     "more than the limit"),
 ]
 
 
@@ -254,6 +259,52 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.physics
+def test_workers_die_with_a_killed_parent(tmp_path):
+    # kill -KILL of the campaign's parent left both workers running (each held its own end of its pipe).
+    f = _file(tmp_path, samples=8, duration=30.0)
+    proc = _start(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--workers", "2"], tmp_path)
+    deadline = time.time() + 600  # a first row: both workers are up (600 s leaves room for a cold compile)
+    while _rows_written(tmp_path / "c") < 1 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    workers = _children(proc.pid)
+    assert len(workers) >= 2, proc.communicate()[1]
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 10
+    while any(_alive(w) for w in workers) and time.time() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(w) for w in workers)
+
+
+@pytest.mark.physics
+def test_two_resumes_at_once_one_runs_and_the_other_is_refused(tmp_path, capsys):
+    # The lock used to be taken after warm-up, so two resumes started together both passed the check and
+    # both ran. Now the first takes it before anything else and the second is one line, exit 2.
+    f = _file(tmp_path, samples=4, duration=10.0)
+    out = tmp_path / "c"
+    assert run_cli(["campaign", str(f), "--out", str(out), "--quiet"], capsys)[0] == 0
+    whole = _text_without_wall_time(out)
+    lines = (out / "runs.csv").read_text().splitlines(True)
+    (out / "runs.csv").write_text("".join(lines[:3]))  # two rows left: six to rerun
+    procs = [_start(["campaign", str(f), "--out", str(out), "--resume", "--quiet", "--workers", "1"], tmp_path)
+             for _ in range(2)]
+    results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
+    codes = sorted(c for c, _ in results)
+    assert codes == [0, 2], results
+    refused = next(err for c, err in results if c == 2)
+    assert "being written by a running campaign" in refused and len(refused.strip().splitlines()) == 1
+    assert _text_without_wall_time(out) == whole and not (out / ".mjtrack-running").exists()
+
+
 @pytest.mark.physics
 def test_an_interrupted_campaign_resumed_equals_an_uninterrupted_one(tmp_path, capsys):
     f = _file(tmp_path, samples=4, duration=12.0)
@@ -327,7 +378,9 @@ def test_a_worker_that_dies_idle_is_replaced_and_its_next_sample_runs(tmp_path, 
     assert all(o.row["status"] == "ok" for o in outs)
 
 
-def test_a_killed_worker_is_an_error_row_and_the_campaign_finishes(tmp_path):
+def test_a_killed_worker_is_a_lost_row_the_campaign_finishes_and_resume_reruns_it(tmp_path, capsys):
+    # Its row used to be an "error" forever: --resume never reran it, so the table never equalled an
+    # uninterrupted one. A sample lost to its worker's death is now "lost", which resume reruns.
     # 400 s of simulation per sample (about 6 s of wall time) so that the kill lands inside a sample.
     f = _file(tmp_path, samples=3, duration=400.0)
     out = tmp_path / "c"
@@ -344,9 +397,11 @@ def test_a_killed_worker_is_an_error_row_and_the_campaign_finishes(tmp_path):
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     rows = _table(out)
-    errors = [r for r in rows if r["status"] == "error"]
-    assert len(rows) == 6 and len(errors) == 1 and "killed by SIGKILL" in errors[0]["message"]
-    assert all(r["status"] == "ok" for r in rows if r not in errors)
+    lost = [r for r in rows if r["status"] == "lost"]
+    assert len(rows) == 6 and len(lost) == 1 and "killed by SIGKILL" in lost[0]["message"]
+    assert all(r["status"] == "ok" for r in rows if r not in lost)
+    assert run_cli(["campaign", str(f), "--out", str(out), "--resume", "--quiet"], capsys)[0] == 0
+    assert all(r["status"] == "ok" for r in _table(out)) and len(_table(out)) == 6
 
 
 def _free_port() -> int:
@@ -619,3 +674,14 @@ def test_an_unknown_plant_is_refused_by_name(tmp_path, capsys):
     for value in ('"rk4"', '[]', '["mujoco", "mujoco"]', '3'):
         _refused(tmp_path, capsys, f'name = "a"\nscenario = "ship_circle"\nsamples = 2\nplant = {value}\n',
                  "plant: expected one of mujoco, ode, continuous")
+
+
+def test_a_grid_point_is_the_product_s_without_building_the_product(tmp_path):
+    import itertools
+
+    f = tmp_path / "g.toml"
+    f.write_text('name = "g"\nscenario = "hovercraft_unicycle"\nsamples = 2\n[grid]\n"controller.rate" = [1000.0, '
+                 '500.0]\n"controller.ke" = [0.4, 0.5, 0.6]\n"initial.yaw" = [0.0, 1.0]\n')
+    camp = load(f)
+    assert camp.grid_size == 12 and camp.total == 24
+    assert [camp.grid_point(g) for g in range(12)] == list(itertools.product(*camp.grid.values()))
