@@ -90,8 +90,9 @@ def test_the_law_keys_do_not_apply_to_another_controller():
     with pytest.raises(ConfigError, match="controller.params.b"):
         build("hovercraft_unicycle_lookahead", "controller.params.b=-0.1")
     with pytest.raises(ConfigError, match="controller.type: lookahead is for planar vehicles; this one is 3-D"):
-        build("hovercraft_unicycle_lookahead", 'vehicle="auv"', "reference.type=\"setpoint\"",
-              "reference.position=[1, 2, 3]", "initial.position=[0, 0, 0]")
+        # every other key valid for the AUV: the controller is built (and checks the vehicle) last
+        build("hovercraft_unicycle_lookahead", 'vehicle="auv"', 'reference={type="setpoint", position=[1, 2, 3]}',
+              "initial={position=[0, 0, 0]}")
 
 
 @pytest.mark.physics
