@@ -238,8 +238,8 @@ def test_the_geometric_controller_converges_to_its_drag_offset():
 
 def test_the_geometric_controller_wants_a_quadrotor():
     with pytest.raises(ConfigError, match="controller.type: geometric-se3 needs u1 a thrust along body z"):
-        build("quadrotor_helix_geometric", 'vehicle="hovercraft"', 'reference.type="setpoint"',
-              "reference.position=[1, 2]", "initial.position=[0, 0]")
+        build("quadrotor_helix_geometric", 'vehicle="hovercraft"', 'reference={type="setpoint", position=[1, 2]}',
+              "initial={position=[0, 0]}")
 
 
 def _path_errors(res: runner.Result) -> np.ndarray:
@@ -324,7 +324,7 @@ def test_line_of_sight_parameters_are_checked_by_name(override, text):
 
 def test_line_of_sight_wants_surge_pitch_and_yaw():
     with pytest.raises(ConfigError, match="controller.type: los-pid needs u1 a surge force"):
-        build("auv_helix_los", 'vehicle="quadrotor"', "physics.timestep=0.001", 'physics.added_mass="none"')
+        build("auv_helix_los", 'vehicle="quadrotor"', 'physics={timestep=0.001, integrator="rk4"}')
 
 
 @pytest.mark.physics

@@ -623,9 +623,8 @@ def test_any_float_in_any_numeric_key_validates_or_names_the_key():
         scenario.set_path(raw, key, value)
         try:
             setup = scenario.build(raw)
-        except ConfigError as exc:
-            assert key.split(".")[0] in str(exc) or "controller" in str(exc), (key, x, str(exc))
-            assert "\n" not in str(exc)
+        except ConfigError as exc:  # it names the key at fault (another key, if x made that one invalid)
+            assert exc.key and str(exc).startswith(exc.key) and "\n" not in str(exc), (key, x, str(exc))
             return
         assert setup.duration > 0
 
