@@ -3,8 +3,8 @@
 Exit codes:
 
 - 0 success;
-- 1 the run diverged (its outputs are still written); a campaign exits 0 whatever its
-  samples' statuses, which are its results;
+- 1 the run diverged, or its controller failed (status error); its outputs are still
+  written; a campaign exits 0 whatever its samples' statuses, which are its results;
 - 2 bad input (one-line message on stderr, nothing written, nothing simulated);
 - 3 a finished run could not be put at ``--out`` (the target appeared meanwhile):
   the message names the directory that keeps its results; for a campaign, the Dask
