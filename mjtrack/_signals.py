@@ -35,6 +35,41 @@ class Terminated(BaseException):
         super().__init__(signal.Signals(signum).name)
 
 
+class Deadline(BaseException):
+    """A wall-time limit (a campaign's ``timeout_s``) passed while a user's controller computed."""
+
+
+@contextmanager
+def alarm(deadline: float | None):
+    """Within the block, raise ``Deadline`` at the ``time.perf_counter()`` value ``deadline`` (SIGALRM).
+
+    For a user's controller that blocks: the compiled loop checks its deadline between segments, but
+    Python code that never returns would otherwise hold a sample until its hard limit. Only the main
+    thread can take a signal; elsewhere (a Dask worker's thread) the block runs unguarded.
+    """
+    import threading
+    import time
+
+    if deadline is None or threading.current_thread() is not threading.main_thread() \
+            or not hasattr(signal, "setitimer"):
+        yield
+        return
+    left = deadline - time.perf_counter()
+    if left <= 0:
+        raise Deadline()
+
+    def _fire(signum, frame):
+        raise Deadline()
+
+    saved = signal.signal(signal.SIGALRM, _fire)
+    signal.setitimer(signal.ITIMER_REAL, left)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, saved)
+
+
 def exit_code(signum: int) -> int:
     return 128 + int(signum)
 

@@ -279,9 +279,10 @@ def cmd_campaign(args) -> int:
 
         if not 0 <= args.sample < camp.total:
             raise ConfigError("--sample", f"expected a sample in 0..{camp.total - 1}, got {args.sample}")
-        for opt in ("workers", "scheduler"):
-            if getattr(args, opt) is not None:
-                raise ConfigError(f"--{opt}", "does not apply to --sample, which replays one run here")
+        for opt in ("workers", "scheduler", "resume", "keep_logs"):
+            if getattr(args, opt) not in (None, False):
+                raise ConfigError(f"--{opt.replace('_', '-')}", "does not apply to --sample, which replays one run "
+                                                                 "here into a new --out")
         from .campaign.sample import plant_for
 
         raw, values, _ = scenario_for(camp, args.sample)

@@ -196,8 +196,13 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
             if code == loop.CONTROL:  # a controller other than the law: evaluated here, then the step goes on
                 state = (qpos, qvel) if noise is None else noisy(qpos, qvel, dim, sig, z[k // ce - z_base])
                 try:
-                    wanted = protocol.evaluate(setup.controller, k * dt, layout.from_generalized(k * dt, *state),
-                                               table[k - chunk_at], model, len(u))
+                    with _signals.alarm(deadline):
+                        wanted = protocol.evaluate(setup.controller, k * dt, layout.from_generalized(k * dt, *state),
+                                                   table[k - chunk_at], model, len(u))
+                except _signals.Deadline:  # the controller blocked past the wall-time limit
+                    si[loop.STATUS] = loop.TIMEOUT
+                    resume = 1
+                    continue
                 except ControllerFailure as exc:  # the run ends here, with what was simulated up to it
                     si[loop.STATUS] = loop.FAILED
                     message = str(exc)
@@ -234,6 +239,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     wall = time.perf_counter() - t0
     if plant.warnings and si[loop.STATUS] == loop.OK:  # uncounted, and raised after the last wake-up
         si[loop.STATUS] = loop.WARNED
+    elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
+        si[loop.STATUS] = loop.TIMEOUT  # a run shorter than one segment overran the limit too
     n_rows, t = int(si[loop.ROWS]), k * dt
     rows, info_rows = rows[:n_rows], info_rows[:n_rows]
     if law is not None:

@@ -124,7 +124,7 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
                 (tmp / META).write_text(json.dumps(meta, indent=2) + "\n")
                 Store(tmp, camp).start()
                 rundir.mark_run(tmp, kind="campaign", campaign=camp.name)
-                rundir.publish(tmp, out, force, kind="campaign")
+                rundir.publish(tmp, out, force, kind="campaign", keep_loser=False)
             except BaseException:
                 rundir.discard(tmp)
                 raise

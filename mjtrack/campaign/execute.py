@@ -59,6 +59,8 @@ def warm_up(camp: Campaign) -> None:
     raw = copy.deepcopy(camp.base)
     setup = scenario_mod.build(raw)
     setup.duration = 2 * setup.control_every * setup.timestep
+    if raw["controller"]["type"] == "python":
+        setup.controller = None  # a user's compute is untrusted (it may block): the loop compiles the same without it
     run(setup, make_plant(setup, "mujoco"))
 
 

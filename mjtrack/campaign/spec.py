@@ -356,7 +356,6 @@ def load(path: str | Path) -> Campaign:
         if not isinstance(values, list) or not values:
             raise ConfigError(f'grid."{key}"', f"expected a non-empty list of values, got {values!r}")
         grid[key] = values
-    _check_controller_choice(base, vary, grid)
     plant = _plants(raw.get("plant", "mujoco"))
     if isinstance(plant, list):
         grid = {PLANT_KEY: plant, **grid}
@@ -364,9 +363,26 @@ def load(path: str | Path) -> Campaign:
     camp = Campaign(name=raw["name"], description=raw.get("description", ""), path=path, scenario=raw["scenario"],
                     samples=samples, seed=seed, timeout_s=timeout, base=base, vary=vary, grid=grid, set=settings,
                     text=text, dim=dim, plant=plant)
-    if camp.total > MAX_RUNS:
+    if camp.total > MAX_RUNS:  # the product of the lengths, before any value is looked at
         raise ConfigError("samples", f"samples x grid points = {camp.total} runs, more than the limit of {MAX_RUNS}")
+    _check_grid_values(base, grid)
+    _check_controller_choice(base, vary, grid)
     return camp
+
+
+def _check_grid_values(base: dict, grid: dict[str, list]) -> None:
+    """Every grid value has the scenario's type for its key (pass 1 of the scenario, one value at a time):
+    a bad value is the file's error, not a column of ``invalid`` rows."""
+    for key, values in grid.items():
+        if key in (PLANT_KEY, "controller.type"):
+            continue  # checked by _plants and _check_controller_choice
+        for j, value in enumerate(values):
+            scen = copy.deepcopy(base)
+            scenario_mod.set_path(scen, key, copy.deepcopy(value))
+            try:
+                scenario_mod.check(scen)
+            except ConfigError as exc:
+                raise ConfigError(f'grid."{key}"[{j}]', exc.message) from None
 
 
 def read_description(path: Path) -> dict:

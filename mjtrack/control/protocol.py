@@ -182,8 +182,9 @@ def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
         with _signals.immediate():
             u = controller.compute(t, *args, model)
     except BaseException as exc:
-        if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
-            raise  # a real signal, not the controller's own raise
+        if isinstance(exc, _signals.Deadline) or (_signals.interrupting(exc) is not None
+                                                   and _signals.delivered_during(exc)):
+            raise  # a real signal or the wall-time limit, not the controller's own raise
         raise ControllerFailure(f"the controller {name} raised {type(exc).__name__} at t = {t:.3f} s: "
                                 f"{_line(exc)}") from None
     try:

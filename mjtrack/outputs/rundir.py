@@ -62,6 +62,33 @@ def _check_parent(key: str, path: Path) -> None:
         raise ConfigError(key, f"cannot create {path}: {anc} is not writable")
 
 
+#: Bytes the temporaries' names add to a target's (``.<name>.mjtrack-tmp.XXXXXXXX``, and ``-old.``).
+_NAME_OVERHEAD = 1 + len(_TMP_INFIX) + 8
+
+
+def _check_length(key: str, path: Path) -> None:
+    """Every component of ``path`` fits the filesystem's name limit, the last one with room for the
+    temporary beside it, and the whole path fits PATH_MAX: else the run would simulate and then fail
+    to write (or crash on the first stat)."""
+    anc = _nearest_existing(Path(os.path.abspath(path)).parent)
+    try:
+        name_max = os.pathconf(anc, "PC_NAME_MAX")
+        path_max = os.pathconf(anc, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = 255, 4096
+    parts = path.parts
+    for j, part in enumerate(parts):
+        room = name_max - (_NAME_OVERHEAD if j == len(parts) - 1 else 0)
+        if len(os.fsencode(part)) > room:
+            raise ConfigError(key, f"refusing {part[:40]}...: a name of {len(os.fsencode(part))} bytes; at most "
+                                   f"{room} fit here (the filesystem allows {name_max}, and mjtrack's temporary "
+                                   f"beside it adds {_NAME_OVERHEAD})")
+    total = len(os.fsencode(os.path.abspath(path))) + _NAME_OVERHEAD
+    if total >= path_max:
+        raise ConfigError(key, f"refusing a path of {total - _NAME_OVERHEAD} bytes: with mjtrack's temporary it "
+                               f"would pass this filesystem's limit of {path_max}")
+
+
 def is_run_dir(path: Path, kind: str = "run") -> bool:
     """True iff ``path`` is a real directory (not a symlink) that an mjtrack ``kind`` wrote."""
     if path.is_symlink() or not path.is_dir():
@@ -101,6 +128,7 @@ def check_dir_target(key: str, arg: str, force: bool, kind: str = "run") -> Path
     path = Path(arg)
     if path.name in ("", ".", ".."):
         raise ConfigError(key, f"refusing {arg!r}: name a new directory, not . or .. or /")
+    _check_length(key, path)
     if path.is_symlink():
         what = "a dangling symlink" if not path.exists() else "a symlink"
         raise ConfigError(key, f"refusing {path}: it is {what}; name a real directory")
@@ -128,6 +156,7 @@ def check_file_target(key: str, path: Path, force: bool, inside: Path | None = N
     ``inside`` is a directory the same command is about to create: a file there
     needs no existing parent.
     """
+    _check_length(key, path)
     if path.is_symlink():
         raise ConfigError(key, f"refusing {path}: it is a symlink; name a regular file")
     if path.is_dir():
@@ -265,7 +294,7 @@ def rename_noreplace(src: Path, dst: Path) -> None:
         os.unlink(src)
 
 
-def publish(tmp: Path, target: Path, force: bool, kind: str = "run") -> None:
+def publish(tmp: Path, target: Path, force: bool, kind: str = "run", keep_loser: bool = True) -> None:
     """Move a finished temporary directory onto ``target``.
 
     Without ``force`` an existing target is never touched. With ``force`` only a
@@ -277,7 +306,16 @@ def publish(tmp: Path, target: Path, force: bool, kind: str = "run") -> None:
     OutputError
         If the target appeared meanwhile, or is no longer replaceable; ``tmp`` is kept
         (unmarked as partial, so no later run cleans it) and the message names it.
+    ConfigError
+        Instead, with ``keep_loser=False`` (a campaign's empty start, which holds no results):
+        ``tmp`` is removed.
     """
+    if not keep_loser:
+        try:
+            return publish(tmp, target, force, kind)
+        except OutputError as exc:
+            shutil.rmtree(exc.kept, ignore_errors=True)  # ours: it was our temporary a moment ago
+            raise ConfigError("--out", f"{exc.why}; nothing was run") from None
     old = None
     if force and os.path.lexists(target):
         if not is_run_dir(target, kind):
@@ -327,7 +365,9 @@ def keep(src: Path, target: Path) -> Path:
 def _keep(tmp: Path, target: Path, why: str):
     kept = keep(tmp, target)
     (kept / PARTIAL_MARK).unlink(missing_ok=True)
-    raise OutputError(f"{why}; this run's results are in {kept}")
+    exc = OutputError(f"{why}; this run's results are in {kept}")
+    exc.kept, exc.why = kept, why
+    raise exc
 
 
 def mark_run(directory: Path, kind: str = "run", **extra) -> None:

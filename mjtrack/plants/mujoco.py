@@ -7,6 +7,7 @@ import numpy as np
 
 from contextlib import nullcontext
 
+from .. import _mjlog
 from ..errors import ConfigError
 from .added_mass import completion_for
 from .base import Engine, State
@@ -19,22 +20,9 @@ INTEGRATORS = {
 }
 
 
-#: MuJoCo's warning handler is process-global, so each text goes to the list of the plant that last
-#: reset or stepped (``_SINK``): two plants in one process (a vector of environments) each judge their
-#: own. Texts raised before any plant acted land here. Without a handler MuJoCo prints the text and
-#: appends it to MUJOCO_LOG.TXT in the working directory.
-WARNINGS: list[str] = []
-_SINK = {"to": WARNINGS}
-
-
-def _on_warning(text: str) -> None:
-    _SINK["to"].append(text)
-
-
-def install_warning_handler() -> None:
-    """Route MuJoCo's warnings into ``WARNINGS`` (idempotent)."""
-    if mujoco.get_mju_user_warning() is not _on_warning:
-        mujoco.set_mju_user_warning(_on_warning)
+#: MuJoCo's warnings go to the plant that last reset or stepped (``_mjlog``).
+_SINK = _mjlog.SINK
+install_warning_handler = _mjlog.install
 
 
 class MujocoPlant:

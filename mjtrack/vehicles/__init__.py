@@ -15,6 +15,7 @@ from pathlib import Path
 
 import mujoco
 
+from .. import _mjlog
 from ..errors import ConfigError
 from .base import VehicleModel
 
@@ -85,10 +86,12 @@ def load(name_or_path: str, vehicle_type: str | None = None) -> LoadedVehicle:
     MJCF that declares none (a Menagerie model), the scenario's ``vehicle_type``.
     """
     path = resolve(name_or_path)
-    try:
-        mjmodel = mujoco.MjModel.from_xml_path(str(path))
-    except ValueError as exc:
-        raise ConfigError("vehicle", f"MuJoCo could not load {path}: {str(exc).splitlines()[0]}") from None
+    with _mjlog.collected() as warned:  # else a warning while compiling lands in ./MUJOCO_LOG.TXT
+        try:
+            mjmodel = mujoco.MjModel.from_xml_path(str(path))
+        except ValueError as exc:
+            why = "; ".join([str(exc).splitlines()[0], *(w.strip() for w in warned)])
+            raise ConfigError("vehicle", f"MuJoCo could not load {path}: {why}") from None
     declared = declared_name(mjmodel)
     known = ", ".join(VEHICLES)
     if vehicle_type is not None and vehicle_type not in VEHICLES:

@@ -102,3 +102,13 @@ def not_a_class(command="true"):
     import os
 
     os.system(command)
+
+
+class Blocks(Constant):
+    """Blocks in its first ``compute`` for ten minutes, and says nothing."""
+
+    def compute(self, t, p, R, v, w, ref, model):
+        import time
+
+        time.sleep(600)
+        return super().compute(t, p, R, v, w, ref, model)
