@@ -20,7 +20,7 @@ JIT = os.environ.get("MJTRACK_NO_JIT") != "1"
 _PACKAGE = Path(__file__).resolve().parent
 
 
-def _cache_dir() -> Path:
+def _source_hash() -> str:
     h = hashlib.sha256()
     for f in sorted(_PACKAGE.rglob("*.py")):
         h.update(f.relative_to(_PACKAGE).as_posix().encode())
@@ -31,11 +31,12 @@ def _cache_dir() -> Path:
         h.update(version("numba").encode())
     except Exception:
         pass
-    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
-    return base / "mjtrack" / f"numba-{h.hexdigest()[:16]}"
+    return h.hexdigest()[:16]
 
 
-CACHE_DIR = _cache_dir()
+#: A hash of every mjtrack source file and the numba version: names the cache, and a campaign's inputs.
+SOURCE_HASH = _source_hash()
+CACHE_DIR = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "mjtrack" / f"numba-{SOURCE_HASH}"
 
 if JIT:
     os.environ.setdefault("NUMBA_CACHE_DIR", str(CACHE_DIR))

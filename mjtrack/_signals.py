@@ -192,6 +192,17 @@ def before_writing():
         running()
 
 
+def closing() -> None:
+    """Phase 3, once the command is done and cleaned up: the process exits with its code in a moment,
+    and a signal now (a second Ctrl-C) is ignored. A handler of Python's own would not do: the
+    interpreter resets those to SIG_DFL as it finalizes, and a SIGINT then killed the process (-2)."""
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        for s in SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
+
+
 def running() -> None:
     """Phase 2: the signals become exceptions, so clean-up code runs."""
     import threading

@@ -159,6 +159,39 @@ def sampling_estimate(setup) -> dict | None:
             "suggested_period_s": SAMPLING_LIMIT / rate if rate > 0 else float("inf"), "limit": SAMPLING_LIMIT}
 
 
+def weights_hint(setup, est: dict) -> dict | None:
+    """What V3's weights would do for a loop too fast for its control period (paper-notes N11).
+
+    At the paper's b = c = 1, V3 adds metres squared to momenta squared, and alpha carries a spring
+    of stiffness M^-1 on e: on a light vehicle that alone makes the loop stiff. The estimate is rerun
+    with b = 1/|M|^2 and c = 1/|J_a| (the weights that make V3 metres and metres per second), and
+    returned only if it is at least twice slower.
+
+    Returns
+    -------
+    dict or None
+        ``phi_weight`` (b), ``z2_weight`` (c), and that law's ``fastest_rate_per_s`` and ``rate_times_period``.
+    """
+    from dataclasses import replace
+
+    from .control.law import AguiarHespanha
+
+    law = setup.law
+    if law is None or (law.gains.phi_weight, law.gains.z2_weight) != (1.0, 1.0):
+        return None
+    model = setup.controller_model
+    b = 1.0 / float(np.linalg.norm(model.M, 2)) ** 2
+    c = 1.0 / float(np.linalg.norm(np.atleast_2d(model.J[np.ix_(model.actuated, model.actuated)]), 2))
+    if max(abs(np.log10(b)), abs(np.log10(c))) < 1.0:
+        return None  # weights within 10x of 1 change little
+    other = AguiarHespanha(law.vehicle, replace(law.gains, phi_weight=b, z2_weight=c), law.rank_tol)
+    alt = sampling_estimate(replace(setup, law=other))
+    if alt is None or not alt["fastest_rate_per_s"] < 0.5 * est["fastest_rate_per_s"]:
+        return None
+    return {"phi_weight": b, "z2_weight": c, "fastest_rate_per_s": alt["fastest_rate_per_s"],
+            "rate_times_period": alt["rate_times_period"]}
+
+
 # --- the spatial helix ------------------------------------------------------------------------------
 
 

@@ -149,11 +149,17 @@ def simulate(setup, plant: str = "mujoco", progress: Callable[[int, int], None] 
     from .outputs.summary import summarize
     from .runner import make_plant, run as run_loop
 
+    from .diagnose import divergence_cause
+
     engine = engine if engine is not None else make_plant(setup, plant)
     result = run_loop(setup, engine, progress=progress, frame_every=frame_every)
     summary = summarize(result, setup.name, setup.vehicle.name, plant, setup.duration)
     if sampling is not None:
         summary["sampling_estimate"] = sampling
+    cause = divergence_cause(setup, result, plant)  # None unless the law's sampled run diverged
+    if cause is not None:
+        summary["divergence_cause"] = cause
+        summary["message"] = f"{summary['message']}; {cause['sentence']}"
     return result, summary
 
 

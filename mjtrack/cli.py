@@ -175,7 +175,7 @@ def _render(setup, frames, opts, quiet, force) -> None:
 def _check_sampling(setup, strict: bool) -> dict | None:
     """Warn (or, with --strict, refuse) when the control period is too long for the loop's fastest rate."""
     with _signals.deferred():
-        from .analysis import SAMPLING_LIMIT, sampling_estimate
+        from .analysis import SAMPLING_LIMIT, sampling_estimate, weights_hint
 
     est = sampling_estimate(setup)
     if est is None or est["rate_times_period"] <= SAMPLING_LIMIT:
@@ -184,6 +184,13 @@ def _check_sampling(setup, strict: bool) -> dict | None:
            f"rate x control period = {est['rate_times_period']:.3g} > {SAMPLING_LIMIT}: the sampled loop may "
            f"blow up; a control period of {est['suggested_period_s']:.3g} s or less would do (set physics.timestep "
            "and controller.rate)")
+    hint = weights_hint(setup, est)
+    if hint is not None:
+        est["weights_hint"] = hint
+        msg += (f"; or the V3 weights: at the paper's b = c = 1 they make this loop stiff (paper-notes N11), and "
+                f"controller.phi_weight = {hint['phi_weight']:.4g}, controller.z2_weight = {hint['z2_weight']:.4g} "
+                f"would bring the rate to {hint['fastest_rate_per_s']:.3g} /s (rate x period "
+                f"{hint['rate_times_period']:.3g})")
     if strict:
         raise ConfigError("physics.timestep", msg)
     print(f"mjtrack: warning: {msg}", file=sys.stderr)
@@ -343,6 +350,8 @@ def cmd_plot(args) -> int:
                                  f"marked ({rundir.RUN_MARK})")
     try:
         paths = write_figures(args.dir / "figures", run_dir.columns, run_dir.data, run_dir.name)
+        if rundir.is_run_dir(args.dir):  # figures a --no-figures run lacked are mjtrack's too (--force)
+            rundir.declare(args.dir, [args.dir / "figures", *paths])
     except OSError as exc:
         raise ConfigError("dir", f"cannot write figures into {args.dir}: {exc.strerror or exc}") from None
     for path in paths:
@@ -454,6 +463,8 @@ def main(argv: list[str] | None = None) -> int:
         sig = _signals.interrupting(exc)
         if sig is None:
             raise
+        if argv is None:  # cleaned up: another signal while this says so must not kill the process (-2)
+            _signals.closing()
         if isinstance(sig, KeyboardInterrupt):
             print("mjtrack: interrupted; temporaries removed, nothing half-written left", file=sys.stderr)
             return _signals.exit_code(signal.SIGINT)
@@ -461,9 +472,12 @@ def main(argv: list[str] | None = None) -> int:
               "half-written left", file=sys.stderr)
         return _signals.exit_code(sig.signum)
     finally:
-        for s, h in saved.items():
-            if h is not None:
-                signal.signal(s, h)
+        if argv is None:  # the command line: the process ends next
+            _signals.closing()
+        else:  # a caller in Python keeps its own handlers
+            for s, h in saved.items():
+                if h is not None:
+                    signal.signal(s, h)
 
 
 if __name__ == "__main__":

@@ -178,3 +178,362 @@ def test_an_mjcf_include_over_2_gb_is_one_line_and_writes_no_mujoco_log(tmp_path
                            capsys)
     _one_line_exit_2(code, err, "over 2GB")
     assert sorted(os.listdir(tmp_path)) == ["big.xml", "inc.xml"]
+
+
+# --- resume trusts only what it can check ----------------------------------------------------------
+
+
+def _rewrite_row(d: Path, k: int, edit, fix_checksum: bool) -> None:
+    """Row k of d/runs.csv changed by ``edit(dict)``; its checksum recomputed if ``fix_checksum``."""
+    from mjtrack.campaign.store import CHECKSUM, checksum
+
+    with open(d / "runs.csv", newline="") as f:
+        lines = list(csv.reader(f))
+    header, rows = lines[0], lines[1:]
+    row = dict(zip(header, rows[k]))
+    extra = edit(row)
+    cells = [row[h] for h in header]
+    if fix_checksum:
+        cells[header.index(CHECKSUM)] = checksum(cells, header)
+    rows[k] = cells
+    rows += extra or []
+    with open(d / "runs.csv", "w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows([header, *rows])
+
+
+def _metric_cut(row):
+    row["max_abs_u1"] = row["max_abs_u1"][:5]
+
+
+def _bogus_status(row):
+    row["status"] = "bogus"
+
+
+def _sample(value):
+    def edit(row):
+        row["sample"] = value
+    return edit
+
+
+def _other_seed(row):
+    row["seed"] = str(int(row["seed"]) + 1)
+
+
+def _conflicting_copy(row):
+    copy = dict(row, final_position_error_m="0.0")
+    from mjtrack.campaign.store import checksum
+
+    header = list(row)
+    cells = [copy[h] for h in header]
+    cells[header.index("row_crc32")] = checksum(cells, header)
+    return [cells]
+
+
+DAMAGE = [  # (edit, recompute the checksum?): the checksum alone, and each check without it
+    (_metric_cut, False), (_bogus_status, True), (_sample("99"), True), (_sample("-1"), True),
+    (_sample("abc"), True), (_other_seed, True), (_conflicting_copy, True),
+]
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("edit, fix", DAMAGE, ids=[f"{e.__name__}{'+crc' if f else ''}" for e, f in DAMAGE])
+def test_resume_reruns_a_row_it_cannot_trust(tmp_path, capsys, edit, fix):
+    # Resume trusted any row with the right number of cells: a metric cut short, status "bogus", a
+    # conflicting duplicate (the last won), samples 99 and -1 ("8 of 6 runs"), a sample "abc" (a traceback).
+    f = _campaign(tmp_path, samples=3)
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    for d in (whole, part):
+        assert run_cli(["campaign", str(f), "--out", str(d), "--quiet"], capsys)[0] == 0
+    _rewrite_row(part, 1, edit, fix)
+    code, _, err = run_cli(["campaign", str(f), "--out", str(part), "--resume", "--quiet"], capsys)
+    assert code == 0, err
+    assert "dropped" in err and len(err.strip().splitlines()) == 1, err
+    strip = [{k: v for k, v in r.items() if k != "wall_time_s"} for r in _rows(part)]
+    assert strip == [{k: v for k, v in r.items() if k != "wall_time_s"} for r in _rows(whole)]
+    assert json.loads((part / "campaign.json").read_text())["completed"] == 3
+
+
+@pytest.mark.physics
+def test_resume_drops_damaged_trace_records_and_reruns_their_samples(tmp_path, capsys):
+    # Random bytes in traces.bin gave a corrupt traces.npz: its records were taken as they came.
+    import numpy as np
+
+    f = _campaign(tmp_path, samples=3)
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    for d in (whole, part):
+        assert run_cli(["campaign", str(f), "--out", str(d), "--quiet"], capsys)[0] == 0
+    raw = bytearray((part / "traces.bin").read_bytes())
+    raw[len(raw) // 2: len(raw) // 2 + 64] = os.urandom(64)  # inside the second record
+    (part / "traces.bin").write_bytes(bytes(raw) + os.urandom(1000))
+    code, _, err = run_cli(["campaign", str(f), "--out", str(part), "--resume", "--quiet"], capsys)
+    assert code == 0 and "trace records whose checksum fails" in err, err
+    a, b = np.load(part / "traces.npz"), np.load(whole / "traces.npz")
+    assert all(np.array_equal(a[k], b[k], equal_nan=True) for k in ("sample", "t", "e", "V3"))
+
+
+def test_resume_without_runs_csv_is_one_line(tmp_path, capsys):
+    f = _campaign(tmp_path, samples=1, duration=0.05)
+    assert run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet"], capsys)[0] == 0
+    (tmp_path / "c" / "runs.csv").unlink()
+    code, _, err = run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--resume", "--quiet"], capsys)
+    _one_line_exit_2(code, err, "runs.csv")
+    assert not (tmp_path / "c" / ".mjtrack-running").exists()
+
+
+def test_plot_of_a_campaign_with_a_corrupt_traces_npz_is_one_line(tmp_path, capsys):
+    f = _campaign(tmp_path, samples=1, duration=0.05)
+    assert run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet"], capsys)[0] == 0
+    (tmp_path / "c" / "traces.npz").write_bytes(os.urandom(500))
+    code, _, err = run_cli(["plot", str(tmp_path / "c")], capsys)
+    _one_line_exit_2(code, err, "traces.npz is damaged")
+
+
+# --- --force deletes only what mjtrack wrote --------------------------------------------------------
+
+
+def _short_run(out: Path, capsys, *extra) -> None:
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=0.05", *extra],
+                           capsys)
+    assert code == 0, err
+
+
+@pytest.mark.parametrize("kind", ["run", "campaign"])
+def test_force_refuses_a_marked_directory_holding_a_users_file(tmp_path, capsys, kind):
+    # --force deleted user files placed inside a marked directory along with mjtrack's own.
+    out = tmp_path / "o"
+    if kind == "run":
+        _short_run(out, capsys)
+        again = ["run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=0.05", "--force"]
+    else:
+        f = _campaign(tmp_path, samples=1, duration=0.05)
+        assert run_cli(["campaign", str(f), "--out", str(out), "--quiet", "--keep-logs"], capsys)[0] == 0
+        again = ["campaign", str(f), "--out", str(out), "--quiet", "--force"]
+    notes = out / "figures" / "my-notes.txt"
+    notes.write_text("mine")
+    code, _, err = run_cli(again, capsys)
+    _one_line_exit_2(code, err, "my-notes.txt")
+    assert notes.read_text() == "mine"
+    notes.unlink()  # without it, --force replaces the directory
+    assert run_cli(again, capsys)[0] == 0 and not notes.exists()
+
+
+def test_force_refuses_a_hand_written_mark(tmp_path, capsys):
+    # Any directory with a hand-written .mjtrack-run was replaced, whatever it held.
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / ".mjtrack-run").write_text('{"mjtrack": "run"}')
+    (out / "thesis.tex").write_text("years of work")
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(out), "--force"], capsys)
+    _one_line_exit_2(code, err, "lists none of the files")
+    assert (out / "thesis.tex").read_text() == "years of work"
+
+
+def test_force_replaces_what_mjtrack_added_later(tmp_path, capsys):
+    # Figures drawn by `mjtrack plot` into a --no-figures run count as mjtrack's: the mark lists them.
+    out = tmp_path / "o"
+    _short_run(out, capsys, "--no-figures")
+    assert run_cli(["plot", str(out)], capsys)[0] == 0
+    from mjtrack.outputs import rundir
+
+    assert rundir.foreign(out) is None
+    _short_run(out, capsys, "--force")
+
+
+def test_a_mark_lists_what_is_in_its_directory(tmp_path, capsys):
+    from mjtrack.outputs import rundir
+
+    out = tmp_path / "o"
+    _short_run(out, capsys)
+    files = json.loads((out / rundir.RUN_MARK).read_text())["files"]
+    assert {"log.csv", "summary.json", "scenario.toml", "figures"} <= set(files)
+    assert rundir.foreign(out) is None
+    (out / "x").mkdir()
+    assert rundir.foreign(out) == out / "x"
+
+
+# --- a campaign's identity covers every input of its rows ------------------------------------------
+
+
+@pytest.mark.physics
+def test_resume_refuses_when_the_vehicles_mjcf_changed(tmp_path, capsys):
+    # --resume after the MJCF's mass went 5.5 -> 8.0 ran and mixed rows of both models.
+    for name in ("hovercraft.xml",):
+        (tmp_path / name).write_text((ROOT / "models" / name).read_text())
+    f = _campaign(tmp_path, samples=2, duration=0.05, extra="")
+    f.write_text(f.read_text().replace("[set]\n", f'[set]\nvehicle = "{tmp_path / "hovercraft.xml"}"\n'))
+    out = tmp_path / "c"
+    assert run_cli(["campaign", str(f), "--out", str(out), "--quiet"], capsys)[0] == 0
+    xml = tmp_path / "hovercraft.xml"
+    text = xml.read_text()
+    assert 'mass="5.5"' in text
+    xml.write_text(text.replace('mass="5.5"', 'mass="8.0"'))
+    code, _, err = run_cli(["campaign", str(f), "--out", str(out), "--resume", "--quiet"], capsys)
+    _one_line_exit_2(code, err, f"vehicle file {xml} changed")
+    xml.write_text(text)  # the same inputs again: resume goes on
+    assert run_cli(["campaign", str(f), "--out", str(out), "--resume", "--quiet"], capsys)[0] == 0
+
+
+def test_a_campaigns_inputs_cover_sources_versions_mjcf_and_a_users_module(tmp_path, user_module):
+    from mjtrack import scenario
+    from mjtrack.provenance import inputs
+
+    setup = scenario.build(scenario.load(_user_scenario(tmp_path, "Constant")))
+    got = inputs(setup)
+    assert {"mjtrack sources", "mujoco", "numpy"} <= set(got)
+    assert any(k.startswith("vehicle file ") and k.endswith("hovercraft.xml") for k in got)
+    assert any(k.startswith("controller module ") and k.endswith("ctl_example.py") for k in got)
+
+
+# --- interrupts ------------------------------------------------------------------------------------
+
+
+def _children(pid: int) -> list[int]:
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                kids.append(int(stat.parent.name))
+        except (OSError, IndexError, ValueError):
+            continue
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("gap", [0.0, 0.01, 0.05])
+def test_two_interrupts_in_quick_succession_end_the_campaign(tmp_path, gap):
+    # Two SIGINTs within about 50 ms hung the campaign forever after its "interrupted" line: the second
+    # cut the loop that stops the workers short, and the one left alive hung the interpreter's exit.
+    f = _campaign(tmp_path, samples=4, duration=400.0)
+    out = tmp_path / "c"
+    proc = subprocess.Popen([sys.executable, "-m", "mjtrack", "campaign", str(f), "--out", str(out), "--quiet",
+                             "--workers", "2"], cwd=tmp_path, env=ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 300
+    workers = []
+    while time.monotonic() < deadline and proc.poll() is None and len(workers) < 2:
+        if (out / ".mjtrack-running").exists():
+            workers = _children(proc.pid)
+        time.sleep(0.05)
+    assert len(workers) >= 2, proc.communicate()[1]
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(gap)
+    proc.send_signal(signal.SIGINT)
+    try:
+        code = proc.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail("the campaign hung after two interrupts")
+    assert code == 130, proc.stderr.read()
+    time.sleep(0.5)
+    assert not [w for w in workers if _alive(w)]
+    assert not (out / ".mjtrack-running").exists()
+
+
+def test_an_action_of_the_wrong_shape_is_refused(tmp_path):
+    # TrackingEnv broadcast a scalar (or a longer vector) over the actuators.
+    from mjtrack.envs import TrackingEnv  # gymnasium is in the dev extra: CI has it
+
+    env = TrackingEnv("hovercraft_unicycle")
+    env.reset(seed=0)
+    for bad in (0.5, [0.1, 0.2, 0.3], [[0.1, 0.2]]):
+        with pytest.raises(ValueError, match="shape"):
+            env.step(bad)
+    env.step(env.action_space.sample())
+
+
+# --- a divergence names its cause by experiment ----------------------------------------------------
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("overrides, cause, rerun, words, until", [
+    # At 10 Hz the paper's hovercraft loop (fastest rate 42 /s, rate x period 4.2) blows up on MuJoCo at
+    # t = 2.0 s; the same law in continuous time from the same start stays bounded over those 2.2 s.
+    (["duration=30", "controller.rate=10"], "sampled loop", "ok", "the sampled loop diverged", (2.0, 3.5)),
+    # A limit the start already breaks fails in continuous time too: the law (with its limits), not sampling.
+    (["duration=5", "limits.max_position_error=0.5"], "the law", "diverged", "the law itself fails here", (0, 0.2)),
+], ids=["sampling", "law"])
+def test_a_divergence_is_named_by_a_continuous_rerun(tmp_path, capsys, overrides, cause, rerun, words, until):
+    sets = [a for o in overrides for a in ("--set", o)]
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), *sets, "--no-figures"],
+                           capsys)
+    got = json.loads((tmp_path / "o" / "summary.json").read_text())["divergence_cause"]
+    assert code == 1 and got["cause"] == cause and got["rerun_status"] == rerun, got
+    assert until[0] < got["rerun_until_s"] < until[1]  # up to the divergence and a tenth more, not the duration
+    assert words in err
+
+
+def test_an_ok_run_has_no_divergence_cause(tmp_path, capsys):
+    assert run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--set", "duration=0.05",
+                    "--no-figures"], capsys)[0] == 0
+    assert "divergence_cause" not in json.loads((tmp_path / "o" / "summary.json").read_text())
+
+
+def test_a_stiff_loop_at_the_papers_weights_gets_the_weights_hint(tmp_path, capsys, monkeypatch):
+    # The warning suggested a 0.15 ms step only; the weights are what make the quadrotor stiff (N11).
+    from mjtrack import runner
+
+    monkeypatch.setattr(runner, "run", lambda *a, **k: pytest.fail("simulated"))
+    code, _, err = run_cli(["run", "quadrotor_setpoint_inverted", "--out", str(tmp_path / "o"), "--strict",
+                            "--set", "controller.phi_weight=1.0", "--set", "controller.z2_weight=1.0"], capsys)
+    assert code == 2 and "paper-notes N11" in err and "controller.phi_weight = 1372" in err, err
+    from conftest import build
+    from mjtrack.analysis import sampling_estimate, weights_hint
+
+    setup = build("quadrotor_setpoint_inverted", "controller.phi_weight=1.0", "controller.z2_weight=1.0")
+    est = sampling_estimate(setup)
+    hint = weights_hint(setup, est)
+    # the suggested weights' own estimate, recomputed: 46 /s against 3.4e3 /s at b = c = 1
+    assert hint["fastest_rate_per_s"] < 0.05 * est["fastest_rate_per_s"]
+    assert weights_hint(build("quadrotor_setpoint_inverted"), est) is None  # the shipped weights: no hint
+
+
+# --- a full disk -----------------------------------------------------------------------------------
+
+
+def _enospc(*a, **k):
+    import errno
+
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def test_a_full_disk_while_writing_a_run_is_one_line(tmp_path, monkeypatch, capsys):
+    # It crashed with a traceback (the temporary was cleaned).
+    from mjtrack.outputs import summary
+
+    monkeypatch.setattr(summary, "write_log", _enospc)
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", "o", "--set", "duration=0.05"], capsys)
+    assert code == 3 and len(err.strip().splitlines()) == 1 and "No space left" in err, err
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.physics
+def test_a_full_disk_during_a_campaign_is_one_line_and_resumable(tmp_path, monkeypatch, capsys):
+    # It crashed with a traceback and left its lock (and an empty figures/).
+    from mjtrack.campaign.store import Store
+
+    real, calls = Store.append, []
+
+    def fills(self, out):
+        calls.append(out.sample)
+        if len(calls) == 2:
+            _enospc()
+        return real(self, out)
+
+    monkeypatch.setattr(Store, "append", fills)
+    f = _campaign(tmp_path, samples=3, duration=0.05)
+    out = tmp_path / "c"
+    code, _, err = run_cli(["campaign", str(f), "--out", str(out), "--quiet", "--workers", "1"], capsys)
+    assert code == 3 and len(err.strip().splitlines()) == 1 and "--resume" in err, err
+    assert not (out / ".mjtrack-running").exists() and len(_rows(out)) == 1
+    monkeypatch.setattr(Store, "append", real)
+    assert run_cli(["campaign", str(f), "--out", str(out), "--quiet", "--resume"], capsys)[0] == 0
+    assert len(_rows(out)) == 3

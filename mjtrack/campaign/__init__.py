@@ -21,9 +21,10 @@ import sys
 import time
 from pathlib import Path
 
-from .. import _signals
+from .. import _signals, provenance
 from ..errors import ConfigError
 from ..outputs import rundir
+from ..outputs.rundir import OutputError
 from . import report
 from .spec import Campaign, load
 from .store import Store
@@ -74,8 +75,11 @@ def _target(camp: Campaign, out_arg: str, resume: bool, force: bool) -> tuple[Pa
         except (OSError, ValueError):
             raise ConfigError("--resume", f"{out} has no readable {META}; start anew with --force") from None
         if meta.get("digest") != camp.digest:
-            raise ConfigError("--resume", f"{out} holds campaign {meta.get('campaign')!r} with other settings "
-                                          f"(its file or scenario changed); start anew with --force")
+            changed = provenance.changed(meta.get("inputs", {}), camp.inputs)
+            why = (f"{changed[0]} changed" + (f" (and {len(changed) - 1} more)" if len(changed) > 1 else "")
+                   if changed else "its file or scenario changed")
+            raise ConfigError("--resume", f"{out} holds campaign {meta.get('campaign')!r} run with other inputs "
+                                          f"({why}): its rows would mix with these; start anew with --force")
         holder = _lock_holder(out)
         if holder is not None:
             raise ConfigError("--resume", f"{out} is being written by a running campaign (pid {holder})")
@@ -112,9 +116,12 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
         warm_up(camp)  # the compiled law is loaded here once; forked workers inherit it
         store = Store(out, camp)
         meta = {"campaign": camp.name, "scenario": camp.scenario, "samples": camp.total, "digest": camp.digest,
-                "workers": executor.workers, "backend": executor.backend, "wall_time_s": 0.0}
+                "inputs": camp.inputs, "workers": executor.workers, "backend": executor.backend, "wall_time_s": 0.0}
         if resuming:
             done = store.resume()
+            if store.dropped:
+                print(f"mjtrack: --resume: dropped {', '.join(f'{n} {why}' for why, n in store.dropped.items())}; "
+                      "their samples run again", file=sys.stderr)
             meta["wall_time_s"] = json.loads((out / META).read_text()).get("wall_time_s", 0.0)
         else:
             rundir.clean_stale(out)
@@ -123,7 +130,7 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
                 (tmp / "campaign.toml").write_text(camp.text)
                 (tmp / META).write_text(json.dumps(meta, indent=2) + "\n")
                 Store(tmp, camp).start()
-                rundir.mark_run(tmp, kind="campaign", campaign=camp.name)
+                rundir.mark_run(tmp, kind="campaign", campaign=camp.name, will_write=report.WRITES)
                 rundir.publish(tmp, out, force, kind="campaign", keep_loser=False)
             except BaseException:
                 rundir.discard(tmp)
@@ -150,21 +157,30 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
         executor.run(todo, on_done)
         meta["loop_wall_time_s"] = time.perf_counter() - t_loop  # the samples alone (bench_campaign.py reads it)
         finished = True
+    except OSError as exc:  # a full disk while appending a row: what is on disk is whole, and resumable
+        raise OutputError(f"could not write to {out} ({exc.strerror or exc}); the samples finished before are in "
+                          f"{out / 'runs.csv'}: free the space and add --resume") from None
     finally:
-        bar.close()
-        with _signals.deferred():
-            store.finish()
-            meta["workers"] = executor.workers
-            rows = [dict(zip(store.header, store.rows[i])) for i in sorted(store.rows)]
-            if finished:
-                report.write_figures(out, store.header, rows, meta)
-            # every run of this campaign, resumes included: checks, loading the law, the samples, the figures
-            meta["wall_time_s"] += time.perf_counter() - t0
-            (out / META).write_text(json.dumps(meta, indent=2) + "\n")
-            agg = report.write_aggregate(out, rows, meta)
-            (out / LOCK).unlink(missing_ok=True)
-            if hasattr(executor, "close"):
-                executor.close()
+        with _signals.deferred():  # a second interrupt waits until the table is whole and the lock gone
+            bar.close()
+            try:
+                store.finish()
+                meta["workers"] = executor.workers
+                rows = [dict(zip(store.header, store.rows[i])) for i in sorted(store.rows)]
+                if finished:
+                    report.write_figures(out, store.header, rows, meta)
+                # every run of this campaign, resumes included: checks, loading the law, the samples, the figures
+                meta["wall_time_s"] += time.perf_counter() - t0
+                (out / META).write_text(json.dumps(meta, indent=2) + "\n")
+                agg = report.write_aggregate(out, rows, meta)
+            except OSError as exc:
+                if finished:  # else the error that ended the loop is the one to report
+                    raise OutputError(f"could not finish {out} ({exc.strerror or exc}); its rows are in "
+                                      f"{out / 'runs.csv'}: free the space and add --resume") from None
+            finally:
+                (out / LOCK).unlink(missing_ok=True)  # never left behind, whatever failed above
+                if hasattr(executor, "close"):
+                    executor.close()
     return agg
 
 

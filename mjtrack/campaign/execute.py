@@ -205,8 +205,11 @@ class LocalExecutor:
                     if queue:
                         give(k, queue.popleft())
         finally:
-            for w in pool:
-                w.stop(kill=w.sample is not None)
+            # Deferred: a second Ctrl-C 10 ms after the first cut this loop short, and the worker it
+            # never stopped (it ignores SIGTERM) hung the interpreter's exit, which joins its children.
+            with _signals.deferred():
+                for w in pool:
+                    w.stop(kill=w.sample is not None)
 
 
 class DaskExecutor:

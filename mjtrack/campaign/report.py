@@ -16,13 +16,16 @@ import numpy as np
 from ..outputs.summary import write_summary
 from ..theorem1 import clopper_pearson_upper
 from .spec import PLANT_KEY
-from .store import ROWS, STATUSES, TRACES, read_rows
+from .store import ROWS, STATUSES, TRACES, TRACES_LOG, read_rows
 
 #: The campaign's own record: its plan, its digest (what --resume checks), workers, backend, wall time.
 META = "campaign-meta.json"
 #: Above this many runs the error traces are drawn as a density, not as lines.
 DENSITY_ABOVE = 300
 FIGURES = ("error_traces.png", "final_error_hist.png", "final_error_vs_keys.png", "start_positions.png")
+#: Everything a campaign writes into its directory after its start (its mark lists them up front).
+WRITES = ("campaign.json", META, ROWS, TRACES, TRACES_LOG, ".mjtrack-running", f".{ROWS}.tmp", f".{TRACES_LOG}.tmp",
+          "figures", "runs", *(f"figures/{f}" for f in FIGURES))
 
 
 def _num(text: str) -> float:
@@ -148,7 +151,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
 
     # 1. every run's ||e(t)|| on a log axis, with the certified envelope
     fig, ax = subplots(figsize=(7, 4.2))
-    tr = np.load(directory / TRACES) if (directory / TRACES).exists() else None
+    tr = _traces(directory / TRACES)
     # with controller.type varied, each controller has its colour (and the envelope is the law's alone)
     by = {int(r["sample"]): r[CONTROLLER_KEY] for r in rows} if CONTROLLER_KEY in header else {}
     colour = {name: CONTROLLER_COLOURS[i % len(CONTROLLER_COLOURS)] for i, name in enumerate(dict.fromkeys(by.values()))}
@@ -268,6 +271,24 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
 def read_meta(directory: Path) -> dict:
     """The campaign's own record (written at its start, updated at its end)."""
     return json.loads((directory / META).read_text())
+
+
+def _traces(path: Path) -> dict | None:
+    """traces.npz as arrays, or None if absent; ConfigError naming ``dir`` if it is damaged."""
+    if not path.exists():
+        return None
+    from ..errors import ConfigError
+
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            tr = {k: npz[k] for k in ("sample", "t", "e", "V3")}
+        n = len(tr["sample"])
+        if tr["sample"].ndim != 1 or any(tr[k].ndim != 2 or len(tr[k]) != n for k in ("t", "e", "V3")):
+            raise ValueError("its arrays do not agree in shape")
+    except Exception as exc:  # zipfile, pickle and format errors all mean one thing here
+        raise ConfigError("dir", f"{path} is damaged ({type(exc).__name__}: {str(exc)[:80]}); --resume "
+                                 "rebuilds it from traces.bin") from None
+    return tr
 
 
 def replot(directory: Path) -> list[Path]:

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .. import provenance
 from .. import scenario as scenario_mod
 from ..control import protocol
 from ..control.gains import finite
@@ -153,6 +154,8 @@ class Campaign:
     """The vehicle's dimension n (2 planar, 3 spatial)."""
     plant: str = "mujoco"
     """The plant of every run; with several, they are the grid key ``plant`` instead."""
+    inputs: dict[str, str] = field(default_factory=dict)
+    """What else decides the rows, hashed (``mjtrack.provenance.inputs``): sources, versions, files."""
 
     @property
     def grid_size(self) -> int:
@@ -175,7 +178,7 @@ class Campaign:
     @property
     def digest(self) -> str:
         """A hash of everything that decides the rows: resume refuses a directory of another campaign."""
-        body = json.dumps({"text": self.text, "base": self.base}, sort_keys=True, default=str)
+        body = json.dumps({"text": self.text, "base": self.base, "inputs": self.inputs}, sort_keys=True, default=str)
         return hashlib.sha256(body.encode()).hexdigest()[:16]
 
     def sizes(self) -> dict[str, int | None]:
@@ -362,7 +365,7 @@ def load(path: str | Path) -> Campaign:
         plant = plant[0]
     camp = Campaign(name=raw["name"], description=raw.get("description", ""), path=path, scenario=raw["scenario"],
                     samples=samples, seed=seed, timeout_s=timeout, base=base, vary=vary, grid=grid, set=settings,
-                    text=text, dim=dim, plant=plant)
+                    text=text, dim=dim, plant=plant, inputs=provenance.inputs(setup))
     if camp.total > MAX_RUNS:  # the product of the lengths, before any value is looked at
         raise ConfigError("samples", f"samples x grid points = {camp.total} runs, more than the limit of {MAX_RUNS}")
     _check_grid_values(base, grid)

@@ -9,6 +9,12 @@ worker count, completion order or backend (all but ``wall_time_s``, which is mea
 
 Values are written so that they read back exactly: floats by ``repr`` (the shortest text that
 round-trips), NaN and None as an empty field, booleans as ``true``/``false``.
+
+Every row carries ``row_crc32``, a CRC-32 of its other cells but the measured ``wall_time_s``, and
+every trace record a CRC-32 of its bytes. ``--resume`` trusts a row only if its checksum holds, its
+sample is one of this campaign's, its status is one of ``STATUSES``, its seed and drawn values are
+what the campaign draws for that sample, and no other copy of it disagrees; a trace only if its
+checksum holds. Anything else is dropped, and its sample runs again.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import io
 import json
 import math
 import os
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +37,11 @@ STATUSES = ("ok", "diverged", "invalid", "error", "timeout", "lost")
 #: Statuses that say nothing about the sample itself: its worker died or the cluster lost it ("lost"), or
 #: the wall clock ran out ("timeout"). ``--resume`` reruns them; every other status is final.
 RETRIED = ("timeout", "lost")
-_RECORD = 8 + 3 * TRACE_POINTS * 4  # int64 sample, then float32 (t, |e|, V3) x TRACE_POINTS
+_BODY = 8 + 3 * TRACE_POINTS * 4  # int64 sample, then float32 (t, |e|, V3) x TRACE_POINTS
+_RECORD = _BODY + 4  # then the body's CRC-32 (uint32)
+CHECKSUM = "row_crc32"
+#: Statuses whose sample always has a trace (a run that simulated to its end or its divergence).
+TRACED = ("ok", "diverged")
 
 
 def columns(camp: Campaign) -> list[str]:
@@ -39,7 +50,13 @@ def columns(camp: Campaign) -> list[str]:
     for key, size in camp.sizes().items():
         varied += [key] if size is None else [f"{key}[{j}]" for j in range(size)]
     metrics = [m for m in METRICS if camp.dim == 3 or m != "max_abs_roll_deg"]  # roll: spatial vehicles
-    return ["sample", "seed", *varied, "status", "message", *metrics, "wall_time_s"]
+    return ["sample", "seed", *varied, "status", "message", *metrics, CHECKSUM, "wall_time_s"]
+
+
+def checksum(c: list[str], header: list[str]) -> str:
+    """The row's CRC-32 over every cell but its own and the measured wall time, as 8 hex digits."""
+    body = "\x1f".join(v for k, v in zip(header, c) if k not in (CHECKSUM, "wall_time_s"))
+    return f"{zlib.crc32(body.encode()):08x}"
 
 
 def fmt(value) -> str:
@@ -83,6 +100,7 @@ class Store:
         self.rows: dict[int, list[str]] = {}  # sample -> cells: scalars only, no per-sample log
         self._status = self.header.index("status")
         self.counts = dict.fromkeys(STATUSES, 0)  # rows so far by status, kept as rows arrive (the progress bar)
+        self.dropped: dict[str, int] = {}  # what resume would not trust: reason -> count
 
     def start(self) -> None:
         """A new table: the header alone."""
@@ -92,24 +110,66 @@ class Store:
     def resume(self) -> set[int]:
         """Read what an earlier, interrupted run of this campaign wrote; returns the finished samples.
 
-        Rows whose status is in ``RETRIED`` are left out, so their samples run again."""
-        path = self.dir / ROWS
-        text = path.read_text()
-        complete = text[:text.rfind("\n") + 1]  # a line without its newline was cut short: drop it
-        lines = list(csv.reader(io.StringIO(complete)))
-        if not lines or lines[0] != self.header:
-            from ..errors import ConfigError
+        Rows whose status is in ``RETRIED`` are left out, so their samples run again; so is every row
+        or trace that fails validation (the module docstring), each counted in ``self.dropped``."""
+        from ..errors import ConfigError
 
+        path = self.dir / ROWS
+        try:
+            text = path.read_text()
+            lines = list(csv.reader(io.StringIO(text[:text.rfind("\n") + 1])))  # a line cut short: dropped
+        except (OSError, UnicodeDecodeError, csv.Error) as exc:
+            raise ConfigError("--resume", f"cannot read {path} ({getattr(exc, 'strerror', None) or exc}); start "
+                                          "the campaign anew with --force") from None
+        if not lines or lines[0] != self.header:
             raise ConfigError("--resume", f"{path} does not have this campaign's columns; start it anew with --force")
-        for cells_ in lines[1:]:
-            if len(cells_) == len(self.header) and cells_[self._status] not in RETRIED:
-                self._put(int(cells_[0]), cells_)
-        path.write_text(complete)
-        tpath = self.dir / TRACES_LOG
-        size = tpath.stat().st_size if tpath.exists() else 0
-        with open(tpath, "ab") as f:
-            f.truncate(size - size % _RECORD)
+        found: dict[int, list[str]] = {}
+        conflicting: set[int] = set()
+        for c in lines[1:]:
+            why = self._invalid(c)
+            if why is not None:
+                self.dropped[why] = self.dropped.get(why, 0) + 1
+            elif c[self._status] not in RETRIED and found.setdefault(int(c[0]), c)[:-1] != c[:-1]:
+                conflicting.add(int(c[0]))  # two copies that disagree (but in the measured wall time)
+        for i in conflicting:
+            del found[i]
+            self.dropped["copies of one sample that disagree"] = self.dropped.get(
+                "copies of one sample that disagree", 0) + 1
+        samples, data, bad = read_trace_log(self.dir / TRACES_LOG)
+        if bad:
+            self.dropped["trace records whose checksum fails"] = bad
+        traced = set(samples.tolist())
+        for i, c in sorted(found.items()):
+            if c[self._status] in TRACED and i not in traced:
+                self.dropped["rows whose trace is missing or damaged"] = self.dropped.get(
+                    "rows whose trace is missing or damaged", 0) + 1
+                continue
+            self._put(i, c)
+        keep = np.isin(samples, np.fromiter(self.rows, np.int64, len(self.rows)))
+        _replace(self.dir / TRACES_LOG, b"".join(_record(int(i), d) for i, d in zip(samples[keep], data[keep])))
+        _replace(path, (_line(self.header) + "".join(_line(self.rows[i]) for i in sorted(self.rows))).encode())
         return set(self.rows)
+
+    def _invalid(self, c: list[str]) -> str | None:
+        """Why a row read back cannot be trusted, or None."""
+        if len(c) != len(self.header):
+            return "rows with the wrong number of cells"
+        if c[self.header.index(CHECKSUM)] != checksum(c, self.header):
+            return "rows whose checksum fails"
+        try:
+            i = int(c[0])
+        except ValueError:
+            return "rows whose sample is not a number"
+        if not 0 <= i < self.camp.total:
+            return f"rows for samples outside 0..{self.camp.total - 1}"
+        if c[self._status] not in STATUSES:
+            return "rows with an unknown status"
+        from .worker import _head
+
+        head = cells(_head(self.camp, i)[1], self.camp, self.header)[:self._status]
+        if c[:self._status] != head:
+            return "rows whose seed or drawn values are not this campaign's"
+        return None
 
     def _put(self, sample: int, c: list[str]) -> None:
         if sample in self.rows:
@@ -120,11 +180,11 @@ class Store:
     def append(self, out: Outcome) -> None:
         """Add one finished sample, flushed to disk before returning."""
         c = cells(out.row, self.camp, self.header)
+        c[self.header.index(CHECKSUM)] = checksum(c, self.header)
         self._put(out.sample, c)
         # The trace first, the row last: a row on disk is the sample's commit, so a crash between the
         # two leaves a trace without a row (ignored, and rewritten when resume reruns the sample).
-        for name, data in ((TRACES_LOG, None if out.trace is None else
-                            np.int64(out.sample).tobytes() + np.ascontiguousarray(out.trace, np.float32).tobytes()),
+        for name, data in ((TRACES_LOG, None if out.trace is None else _record(out.sample, out.trace)),
                            (ROWS, _line(c).encode())):
             if data is None:
                 continue
@@ -139,7 +199,7 @@ class Store:
         tmp = self.dir / f".{ROWS}.tmp"
         tmp.write_text(_line(self.header) + body)
         os.replace(tmp, self.dir / ROWS)
-        samples, data = read_trace_log(self.dir / TRACES_LOG)
+        samples, data, _ = read_trace_log(self.dir / TRACES_LOG)
         committed = np.isin(samples, np.fromiter(self.rows, np.int64, len(self.rows)))
         samples, data = samples[committed], data[committed]
         order = np.argsort(samples, kind="stable")
@@ -147,19 +207,38 @@ class Store:
                             V3=data[order, 2])
 
 
-def read_trace_log(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(samples, traces of shape (n, 3, TRACE_POINTS)) from ``traces.bin``; the last of duplicates wins."""
+def _record(sample: int, trace) -> bytes:
+    body = np.int64(sample).tobytes() + np.ascontiguousarray(trace, np.float32).tobytes()
+    return body + np.uint32(zlib.crc32(body)).tobytes()
+
+
+def _replace(path: Path, data: bytes) -> None:
+    """Write ``path`` anew, atomically (a crash leaves the old file or the new one, never half)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def read_trace_log(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
+    """(samples, traces of shape (n, 3, TRACE_POINTS), records dropped) from ``traces.bin``.
+
+    A record whose checksum fails is dropped, as is a tail cut short; the last of duplicates wins."""
     raw = path.read_bytes() if path.exists() else b""
     n = len(raw) // _RECORD
     samples = np.empty(n, np.int64)
     data = np.empty((n, 3, TRACE_POINTS), np.float32)
+    good = np.zeros(n, bool)
     for k in range(n):
         rec = raw[k * _RECORD:(k + 1) * _RECORD]
+        good[k] = np.frombuffer(rec[_BODY:], np.uint32)[0] == zlib.crc32(rec[:_BODY])
         samples[k] = np.frombuffer(rec[:8], np.int64)[0]
-        data[k] = np.frombuffer(rec[8:], np.float32).reshape(3, TRACE_POINTS)
-    last = {int(s): k for k, s in enumerate(samples)}
+        data[k] = np.frombuffer(rec[8:_BODY], np.float32).reshape(3, TRACE_POINTS)
+    last = {int(s): k for k, s in enumerate(samples) if good[k]}
     keep = np.array(sorted(last.values()), dtype=np.int64)
-    return samples[keep], data[keep]
+    return samples[keep], data[keep], int(n - good.sum())
 
 
 def read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:

@@ -146,7 +146,11 @@ class TrackingEnv(gym.Env):
         return obs, self._info(state, ref)
 
     def step(self, action):
-        c = np.clip(np.asarray(action, dtype=np.float64), self._lo, self._hi)
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:  # numpy would broadcast a scalar or a wrong length silently
+            raise ValueError(f"expected an action of shape {self.action_space.shape} (one command per actuator), "
+                             f"got shape {a.shape}")
+        c = np.clip(a, self._lo, self._hi)
         plant = self.plant
         for _ in range(self.setup.control_every):
             plant.step(c)

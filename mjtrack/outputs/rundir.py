@@ -144,6 +144,9 @@ def check_dir_target(key: str, arg: str, force: bool, kind: str = "run") -> Path
         if not is_run_dir(path, kind):
             raise ConfigError(key, f"refusing to replace {path}: it is not an mjtrack {kind} directory (no "
                                    f"{RUN_MARK}); --force replaces only what mjtrack wrote")
+        bad = foreign(path)
+        if bad is not None:
+            raise ConfigError(key, f"refusing to replace {path}: {_foreign_why(path, bad)}")
         if not os.access(path.parent, os.W_OK | os.X_OK):
             raise ConfigError(key, f"cannot replace {path}: {path.parent} is not writable")
     _check_parent(key, path)
@@ -326,7 +329,7 @@ def publish(tmp: Path, target: Path, force: bool, kind: str = "run", keep_loser:
             rename_noreplace(target, old)
         except OSError as exc:
             _keep(tmp, target, f"could not move the earlier {target} aside ({exc.strerror})")
-        if not is_run_dir(old, kind):  # someone swapped in another directory between the check and the move
+        if not is_run_dir(old, kind) or foreign(old) is not None:  # swapped or added to since the check
             _restore(old, target)
             _keep(tmp, target, f"{target} changed while this run wrote; it is left as it was")
     try:
@@ -339,6 +342,13 @@ def publish(tmp: Path, target: Path, force: bool, kind: str = "run", keep_loser:
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
     (target / PARTIAL_MARK).unlink(missing_ok=True)
+
+
+def _foreign_why(path: Path, bad: Path) -> str:
+    if bad.name == RUN_MARK:
+        return (f"its mark {bad} lists none of the files mjtrack wrote (written by hand, or by an older "
+                "mjtrack); --force replaces only a directory whose mark vouches for everything in it")
+    return f"{bad} is not something mjtrack wrote there; move it out first (--force deletes only mjtrack's files)"
 
 
 def _restore(old: Path, target: Path) -> None:
@@ -370,8 +380,65 @@ def _keep(tmp: Path, target: Path, why: str):
     raise exc
 
 
-def mark_run(directory: Path, kind: str = "run", **extra) -> None:
-    """Write the mark that says mjtrack wrote ``directory`` (before it is published)."""
+def _listing(directory: Path) -> list[str]:
+    return sorted(p.relative_to(directory).as_posix() for p in directory.rglob("*")
+                  if p.name not in (RUN_MARK, PARTIAL_MARK))
+
+
+def mark_run(directory: Path, kind: str = "run", will_write: tuple[str, ...] = (), **extra) -> None:
+    """Write the mark that says mjtrack wrote ``directory`` (before it is published).
+
+    The mark lists every file and directory in it (``files``), and those it ``will_write`` later (a
+    campaign's table and figures): ``--force`` replaces the directory only if nothing else is there.
+    """
     from .. import __version__
 
-    (directory / RUN_MARK).write_text(json.dumps({"mjtrack": kind, "version": __version__, **extra}) + "\n")
+    files = sorted(set(_listing(directory)) | set(will_write))
+    (directory / RUN_MARK).write_text(json.dumps({"mjtrack": kind, "version": __version__, **extra,
+                                                  "files": files}) + "\n")
+
+
+def declare(directory: Path, paths) -> None:
+    """Add ``paths`` (inside ``directory``) to its mark's list of what mjtrack wrote there."""
+    mark = directory / RUN_MARK
+    rec = json.loads(mark.read_text())
+    rec["files"] = sorted(set(rec.get("files", [])) | {Path(p).relative_to(directory).as_posix() for p in paths})
+    tmp = directory / f".{RUN_MARK}.tmp"
+    tmp.write_text(json.dumps(rec) + "\n")
+    os.replace(tmp, mark)
+
+
+def foreign(directory: Path) -> Path | None:
+    """The first thing inside a marked ``directory`` that mjtrack did not write there, or None.
+
+    What mjtrack wrote is what the mark lists, a nested marked directory whose own mark covers its
+    contents (a campaign's ``runs/<i>/``), or a video carrying ``MARK``. A mark without a list (written
+    by hand, or by mjtrack before 0.2) vouches for nothing: the mark itself is returned.
+    """
+    try:
+        files = json.loads((directory / RUN_MARK).read_text())["files"]
+        if not isinstance(files, list):
+            raise TypeError
+    except (OSError, ValueError, KeyError, TypeError):
+        return directory / RUN_MARK
+    listed = set(files) | {RUN_MARK, PARTIAL_MARK}
+    for root, dirs, names in os.walk(directory):
+        here = Path(root)
+        for d in sorted(dirs):
+            p = here / d
+            if p.is_symlink():
+                return p
+            if (p / PARTIAL_MARK).is_file() and _TMP_INFIX in d:
+                dirs.remove(d)  # a temporary of ours, left by a killed writer
+            elif (p / RUN_MARK).is_file() and p.relative_to(directory).parent.as_posix() in listed:
+                bad = foreign(p)  # a nested run directory answers for its own contents
+                if bad is not None:
+                    return bad
+                dirs.remove(d)
+            elif p.relative_to(directory).as_posix() not in listed:
+                return p
+        for n in sorted(names):
+            p = here / n
+            if p.relative_to(directory).as_posix() not in listed and not is_marked_file(p):
+                return p
+    return None

@@ -29,6 +29,12 @@ def save_run(out: Path, result, summary: dict, scenario_text: str, name: str, fo
             write_figures(tmp / "figures", result.columns, result.log, name)
         rundir.mark_run(tmp, scenario=name, status=summary["status"])
         rundir.publish(tmp, out, force)
+    except OSError as exc:  # a full disk, a quota, a vanished mount: the run's results cannot be kept
+        rundir.discard(tmp)
+        if isinstance(exc, rundir.OutputError):
+            raise
+        raise rundir.OutputError(f"could not write the results of this run beside {out} ({exc.strerror or exc}); "
+                                 "nothing was kept") from None
     except BaseException:
         rundir.discard(tmp)
         raise
