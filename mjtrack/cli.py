@@ -463,8 +463,6 @@ def main(argv: list[str] | None = None) -> int:
         sig = _signals.interrupting(exc)
         if sig is None:
             raise
-        if argv is None:  # cleaned up: another signal while this says so must not kill the process (-2)
-            _signals.closing()
         if isinstance(sig, KeyboardInterrupt):
             print("mjtrack: interrupted; temporaries removed, nothing half-written left", file=sys.stderr)
             return _signals.exit_code(signal.SIGINT)

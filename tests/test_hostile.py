@@ -229,18 +229,33 @@ def _conflicting_copy(row):
     return [cells]
 
 
+def _beyond_the_last(row):
+    """A copy of the row as sample 3 of 3 would be drawn, self-consistent and "invalid" (a status without a
+    trace, so no missing record gives it away): only the range check sees it."""
+    from mjtrack.campaign import load
+    from mjtrack.campaign.store import cells, checksum
+    from mjtrack.campaign.worker import _head
+
+    camp = load(Path(os.environ["MJTRACK_TEST_CAMPAIGN"]))
+    header = list(row)
+    c = cells({**row, **_head(camp, 3)[1], "status": "invalid"}, camp, header)
+    c[header.index("row_crc32")] = checksum(c, header)
+    return [c]
+
+
 DAMAGE = [  # (edit, recompute the checksum?): the checksum alone, and each check without it
     (_metric_cut, False), (_bogus_status, True), (_sample("99"), True), (_sample("-1"), True),
-    (_sample("abc"), True), (_other_seed, True), (_conflicting_copy, True),
+    (_sample("abc"), True), (_other_seed, True), (_conflicting_copy, True), (_beyond_the_last, True),
 ]
 
 
 @pytest.mark.physics
 @pytest.mark.parametrize("edit, fix", DAMAGE, ids=[f"{e.__name__}{'+crc' if f else ''}" for e, f in DAMAGE])
-def test_resume_reruns_a_row_it_cannot_trust(tmp_path, capsys, edit, fix):
+def test_resume_reruns_a_row_it_cannot_trust(tmp_path, capsys, monkeypatch, edit, fix):
     # Resume trusted any row with the right number of cells: a metric cut short, status "bogus", a
     # conflicting duplicate (the last won), samples 99 and -1 ("8 of 6 runs"), a sample "abc" (a traceback).
     f = _campaign(tmp_path, samples=3)
+    monkeypatch.setenv("MJTRACK_TEST_CAMPAIGN", str(f))
     whole, part = tmp_path / "whole", tmp_path / "part"
     for d in (whole, part):
         assert run_cli(["campaign", str(f), "--out", str(d), "--quiet"], capsys)[0] == 0
