@@ -336,6 +336,8 @@ def test_magnus_lift_makes_a_small_delta_lose_rank_at_rest():
     assert result.status == "diverged" and "Assumption 2 fails" in result.message
     assert "rank loss came first" in result.message  # not the sampled loop: B was already near-singular
     # It loses rank where the surge speed reaches the singular one (to the 0.1 % that the log's last row,
-    # one control step after the rank test, allows), at t = 28.49 s (26.8 s with Section 3's u2).
+    # one control step after the rank test, allows), at t = 18.17 s (31.85 s with Section 3's u2). Both moved
+    # (from 28.49 s and 26.8 s) when the first step's alpha-dot at rest was corrected (the mjMINVAL floor,
+    # test_law_identities.py -k at_rest): a 4 % torque change at t = 0 drifts the surge along a flat valley.
     assert abs(result.column("u")[-1] - u_singular) < 1e-3 * abs(u_singular)
-    assert abs(result.column("t")[-1] - 28.49) < 0.01
+    assert abs(result.column("t")[-1] - 18.17) < 0.01

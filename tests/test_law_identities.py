@@ -113,6 +113,22 @@ def _V3(setup, law, s):
     return 0.5 * (e @ e + g.phi_weight * Mphi @ Mphi + g.z2_weight * z2 @ veh.J[np.ix_(act, act)] @ z2)
 
 
+def _V3_scale(setup, law, s):
+    """(9) with each difference's operands added instead of subtracted: the size of V3's round-off.
+
+    Near steady state phi = z1 - delta and z2 = w_a - alpha_w are small differences of O(1)
+    terms, so V3 (0.55 on the AUV at 29 s) carries the round-off of terms 1e6 times larger.
+    """
+    veh, g = setup.vehicle.model, law.gains
+    ref = setup.reference(s.t)
+    e = s.R.T @ (s.p - ref[0])
+    act = list(veh.actuated)
+    z1_size = np.abs(s.v) + np.abs(s.R.T @ ref[1]) + g.ke * np.abs(np.linalg.solve(veh.M, e)) + np.abs(g.delta)
+    z2_size = np.abs(s.w[act]) + np.abs(law.alpha(ref, s.p, s.R, s.v, s.w)[1:])
+    Mphi = np.abs(veh.M) @ z1_size
+    return 0.5 * (e @ e + g.phi_weight * Mphi @ Mphi + g.z2_weight * z2_size @ np.abs(veh.J[np.ix_(act, act)]) @ z2_size)
+
+
 def _extra_damping(veh, g, phi, s, z2, form):
     """What each form adds to -V3' beyond (11): nothing in Section 3's; b phi' M D(v) phi + c z2' D_w z2 in
     Section 5's (-D(v) phi kept out of h, -D_w z2 out of u2), with D and D_w the vehicle model's own."""
@@ -168,7 +184,7 @@ def test_V3_derivative_is_eq_11_with_each_forms_damping(trajectory):
         predicted = _V3_dot(setup, g, st, out.z2, form)
         # FD truncation is ~1e-9 relative here; 1e-6 relative (or 1e-9 absolute near V3' = 0).
         assert abs(fd - predicted) < 1e-6 * abs(predicted) + 1e-9, (t, fd, predicted)
-        assert abs(_V3(setup, law, st) - out.V3) <= 1e-12 * abs(out.V3), t  # the log's V3 is (9)
+        assert abs(_V3(setup, law, st) - out.V3) <= 1e-13 * _V3_scale(setup, law, st), t  # the log's V3 is (9)
         assert abs(out.V3_dot - predicted) <= 1e-9 * abs(predicted) + 1e-12, t  # and its V3' this formula
         wrong = _V3_dot(setup, g, st, out.z2, other)
         if abs(wrong - predicted) > 1e-4 * abs(predicted):  # where the forms' V3' differ, FD tells them apart
@@ -215,6 +231,27 @@ def test_alpha_dot_matches_a_central_difference_along_the_flow(trajectory):
         st, out, around = _neighbours(setup, law, t, qpos, qvel, H)
         fd = _ddt(lambda s: law.alpha(setup.reference(s.t), s.p, s.R, s.v, s.w), around, H)
         assert_allclose(out.alpha_dot, fd, rtol=1e-6, atol=1e-9 * np.abs(fd).max(), err_msg=f"t = {t}")
+
+
+def test_alpha_dot_at_rest_matches_a_forward_difference_along_the_flow():
+    # At v = 0 MuJoCo's drag has |v| A(v/|v|): a kink, so only the one-sided derivative exists, and
+    # the law's complex step met MuJoCo's mjMINVAL floor there (issue 20: u1' 29 % low, the first
+    # 5 ms of yaw torque 4 % low). The AUV in Section 5's form, started at rest as its scenario is.
+    setup = build("auv_helix")
+    veh, law, H = setup.vehicle.model, setup.law, 1e-4
+    layout = layout_for(3)
+    qpos, qvel = np.r_[15.0, 5.0, 0.0, 1.0, 0.0, 0.0, 0.0], np.zeros(6)
+    st = layout.from_generalized(0.0, qpos, qvel)
+    out = law(setup.reference(0.0), st.p, st.R, st.v, st.w)
+    f = [law.alpha(setup.reference(0.0), st.p, st.R, st.v, st.w)]
+    for k in (1, 2):
+        plant = OdePlant(veh, layout, k * H, rtol=1e-13, atol=1e-15)
+        plant.reset(qpos, qvel)
+        plant.step(veh.actuators.commands(out.u))
+        s = plant.state()
+        f.append(law.alpha(setup.reference(k * H), s.p, s.R, s.v, s.w))
+    fd = (-3 * f[0] + 4 * f[1] - f[2]) / (2 * H)  # truncation O(h^2): ~3e-9 of |fd| at h = 1e-4
+    assert_allclose(out.alpha_dot, fd, rtol=0, atol=1e-7 * np.abs(fd).max())
 
 
 def _random_state(rng, dim):

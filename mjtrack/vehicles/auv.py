@@ -36,8 +36,18 @@ MINVAL = 1e-15  # MuJoCo's mjMINVAL
 
 @njit
 def _floor(x):
-    """MuJoCo's max(mjMINVAL, x), comparing real parts so that complex steps pass through."""
-    return x if x.real > MINVAL else x * 0.0 + MINVAL
+    """MuJoCo's max(mjMINVAL, x), comparing real parts, except at the complex step's own h^2 term.
+
+    The floored quantities are sums of squares of v. A real one is never negative, so a negative
+    real part is the law's complex step v + i h v' at v = 0 exactly: -h^2 (...), below the floor
+    only through the step. There MuJoCo's max is at a kink (|v| A(v/|v|)), and flooring would
+    freeze the projected area and drop its share of alpha-dot (issue 20: u1' 29 % low at rest,
+    against a forward difference over 1e-6 to 1e-4 s), so the value passes unfloored. Elsewhere, and
+    for every real input (every value the law returns), this is MuJoCo's floor exactly.
+    """
+    if x.real > MINVAL or x.real < 0.0:
+        return x
+    return x * 0.0 + MINVAL
 
 
 @njit
