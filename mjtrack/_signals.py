@@ -139,8 +139,9 @@ def delivered_during(exc: BaseException) -> bool:
         return False
     if getattr(sig, "mjtrack_signal", None) is not None:
         return True
-    # a KeyboardInterrupt under another SIGINT handler (Python's own, in a notebook) cannot be told apart
-    return isinstance(sig, KeyboardInterrupt) and signal.getsignal(signal.SIGINT) is not _raise
+    # a KeyboardInterrupt under another SIGINT handler (Python's own, in a notebook) cannot be told apart;
+    # where SIGINT is ignored (an isolated run's child) it is the code's own
+    return isinstance(sig, KeyboardInterrupt) and signal.getsignal(signal.SIGINT) not in (_raise, signal.SIG_IGN)
 
 
 def check() -> None:

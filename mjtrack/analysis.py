@@ -130,33 +130,64 @@ def closed_loop_jacobian(setup, t: float = 0.0, qpos=None, qvel=None, law=None) 
     return Jac
 
 
+#: Control periods the held-input model is advanced before Section 5's form is linearised: its split
+#: D(v) phi has a kink at every v_i = 0 (paper-notes A8), so a start at rest has no Jacobian.
+FLOW_PERIODS = 3
+
+
 def sampling_estimate(setup) -> dict | None:
-    """The closed loop's fastest rate at the initial state, against the control period.
+    """The closed loop's fastest rate near the start, against the control period, for the form that runs.
+
+    Section 3's form is smooth and is linearised at the initial state. Section 5's keeps -D(v) phi,
+    whose quadratic drag |v| v has a kink at every v_i = 0: at rest a central difference straddles
+    it, and Section 3's form stood in (issue 20: a 25.5 kg AUV that Section 5's form blows up at a
+    0.5 ms step was estimated at Section 3's 645 /s, rate x period 0.32). Section 5's form is
+    linearised instead at the ends of its first ``FLOW_PERIODS`` control periods along the true
+    model with the law's input held, where v is off the kink, and the fastest of those is reported.
 
     Returns
     -------
     dict or None
-        ``fastest_rate_per_s`` (the largest |eigenvalue| of ``closed_loop_jacobian``),
-        ``control_period_s``, ``rate_times_period`` and ``suggested_period_s``
-        (SAMPLING_LIMIT / rate); None for a controller without a law (open loop).
+        ``fastest_rate_per_s`` (the largest |eigenvalue| of ``closed_loop_jacobian`` over the states
+        used), ``control_period_s``, ``rate_times_period``, ``suggested_period_s``
+        (SAMPLING_LIMIT / rate), ``limit`` and ``at_s`` (the times linearised at); None for a
+        controller without a law (open loop).
     """
     if setup.law is None:
         return None
-    law = setup.law
-    if law.gains.h_form == "section5":
-        # Section 5's split D(v) phi has a kink at v_i = 0 (paper-notes A8), where alpha-dot jumps and a
-        # linearisation at rest is meaningless. Section 3's form with the same gains is smooth and has the
-        # same fast modes (the phi-z2 coupling (1/c) B_b' M phi and K_z2), so it stands in.
-        from dataclasses import replace
-
-        from .control.law import AguiarHespanha
-
-        law = AguiarHespanha(law.vehicle, replace(law.gains, h_form="section3"), law.rank_tol)
-    eig = np.linalg.eigvals(closed_loop_jacobian(setup, law=law))
-    rate = float(np.abs(eig).max()) if np.isfinite(eig).all() else float("inf")
     period = setup.control_every * setup.timestep
+    states = [(0.0, setup.qpos0, setup.qvel0)]
+    if setup.law.gains.h_form == "section5":
+        states = _along_the_flow(setup, period, FLOW_PERIODS)
+    rate = 0.0
+    for t, qpos, qvel in states:
+        eig = np.linalg.eigvals(closed_loop_jacobian(setup, t=t, qpos=qpos, qvel=qvel))
+        rate = max(rate, float(np.abs(eig).max()) if np.isfinite(eig).all() else float("inf"))
     return {"fastest_rate_per_s": rate, "control_period_s": period, "rate_times_period": rate * period,
-            "suggested_period_s": SAMPLING_LIMIT / rate if rate > 0 else float("inf"), "limit": SAMPLING_LIMIT}
+            "suggested_period_s": SAMPLING_LIMIT / rate if rate > 0 else float("inf"), "limit": SAMPLING_LIMIT,
+            "at_s": [float(t) for t, _, _ in states]}
+
+
+def _along_the_flow(setup, period: float, count: int) -> list:
+    """(t, qpos, qvel) at the ends of the first ``count`` control periods: the true model, the law's input held
+    and clipped as the runner clips it."""
+    from .plants.base import layout_for
+    from .plants.ode import OdePlant
+
+    veh = setup.vehicle.model
+    layout = layout_for(veh.dim)
+    plant = OdePlant(veh, layout, period)
+    plant.reset(setup.qpos0, setup.qvel0)
+    lo, hi, clip = setup.command_limits()
+    out, t = [], 0.0
+    for k in range(count):
+        st = plant.state()
+        u, _ = setup.law.step(setup.reference(t), st.p, st.R, st.v, st.w)
+        command = veh.actuators.commands(u)
+        plant.step(np.clip(command, lo, hi) if clip else command)
+        t = (k + 1) * period
+        out.append((t, *plant.generalized()))
+    return out
 
 
 def weights_hint(setup, est: dict) -> dict | None:

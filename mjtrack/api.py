@@ -158,8 +158,13 @@ def simulate(setup, plant: str = "mujoco", progress: Callable[[int, int], None] 
         summary["sampling_estimate"] = sampling
     cause = divergence_cause(setup, result, plant)  # None unless the law's sampled run diverged
     if cause is not None:
+        from .runner import BLAME_B, BLAME_SAMPLING
+
         summary["divergence_cause"] = cause
-        summary["message"] = f"{summary['message']}; {cause['sentence']}"
+        message = summary["message"]
+        if cause["cause"] != "undetermined":  # the experiment's verdict, not the log's guess
+            message = message.replace(BLAME_B, "").replace(BLAME_SAMPLING, "")
+        summary["message"] = f"{message}; {cause['sentence']}"
     return result, summary
 
 

@@ -20,6 +20,9 @@ class ConfigError(MjtrackError, ValueError):
         self.key, self.message = key, message
         super().__init__(f"{key}: {message}" if key else message)
 
+    def __reduce__(self):  # it crosses from an isolated run's child process (mjtrack.control.isolate)
+        return type(self), (self.key, self.message)
+
 
 class RankError(MjtrackError):
     """Assumption 2 fails: the matrix B of eq. (3) lost rank for the chosen delta."""

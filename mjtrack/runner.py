@@ -75,8 +75,39 @@ class Result:
         return np.linalg.norm(np.column_stack([self.column(f"e_{a}") for a in axes]), axis=1)
 
 
+def buffer_shapes(setup: Setup, frame_every: int | None) -> dict:
+    """name -> (shape, dtype) of the arrays a run writes its results into as it goes: the log, the frames,
+    the loop's float and integer state (``mjtrack.loop``'s S and SI) and the largest inputs so far.
+    An isolated run (``mjtrack.control.isolate``) makes them in memory its parent shares."""
+    from . import loop as loop_mod
+
+    model = setup.controller_model
+    n_steps = int(round(setup.duration / setup.timestep))
+    columns = log_columns(model.dim, model.actuators.names, len(setup.qpos0), len(model.actuated))
+    nf = n_steps // frame_every + 2 if frame_every else 0
+    return {"rows": ((n_steps // setup.log_every + 2, len(columns)), np.float64),
+            "frames": ((nf, 2 + model.dim + len(setup.qpos0)), np.float64),
+            "s": ((loop_mod.N_S,), np.float64), "si": ((loop_mod.N_SI,), np.int64),
+            "u_max": ((model.actuators.A.shape[0],), np.float64)}
+
+
+def partial_result(setup: Setup, buffers: dict, status: str, message: str, wall: float,
+                   frame_every: int | None) -> Result:
+    """The Result of a run that ended outside its own process (an isolated controller's crash), from
+    what it had written into ``buffers`` (``buffer_shapes``): the log up to its last row."""
+    from . import loop as loop_mod
+
+    model = setup.controller_model
+    si, s, u_max = buffers["si"], buffers["s"], buffers["u_max"]
+    columns = log_columns(model.dim, model.actuators.names, len(setup.qpos0), len(model.actuated))
+    n_rows = int(si[loop_mod.ROWS])
+    return Result(columns, buffers["rows"][:n_rows].copy(), status, message, int(si[loop_mod.K]), wall,
+                  float(s[loop_mod.MAX_ERR]), float(u_max[0]), float(u_max[1:].max()),
+                  buffers["frames"][:int(si[loop_mod.FRAMES])].copy() if frame_every else None, None)
+
+
 def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None = None,
-        frame_every: int | None = None, deadline: float | None = None) -> Result:
+        frame_every: int | None = None, deadline: float | None = None, buffers: dict | None = None) -> Result:
     """Simulate a scenario in closed loop.
 
     The control is computed at t_k = k dt for every ``control_every``-th step and
@@ -104,11 +135,19 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         Record the full qpos every this many steps, for rendering exactly this run.
     deadline : float, optional
         A ``time.perf_counter()`` value: past it, the run stops with status "timeout".
+    buffers : dict, optional
+        Arrays of ``buffer_shapes`` to write the results into (else made here).
 
     Returns
     -------
     Result
     """
+    from .control.isolate import Isolated, run_isolated
+
+    if isinstance(setup.controller, Isolated):  # a user's controller: the run goes on in a child process
+        return run_isolated(run, setup, plant, progress, frame_every, deadline)
+    new = buffers if buffers is not None else \
+        {name: np.zeros(shape, dtype) for name, (shape, dtype) in buffer_shapes(setup, frame_every).items()}
     model = setup.controller_model
     dim, law, acts = model.dim, setup.law, model.actuators
     loop = specialise.for_vehicle(specialise.LOOP, model)
@@ -120,13 +159,15 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     plant.reset(setup.qpos0, setup.qvel0)
     noise, delay = setup.noise, setup.delay
     columns = log_columns(dim, acts.names, nq, len(model.actuated))
-    rows = np.full((n_steps // le + 2, len(columns)), np.nan)
+    rows = new["rows"]
+    rows[:] = np.nan
     ctrl = plant.ctrl_buffer()
     ctrl[:] = setup.commands if setup.commands is not None else 0.0
     cmd = ctrl if delay is None else np.zeros_like(ctrl)  # what the law writes; the delay line feeds ctrl
     with np.errstate(over="ignore"):  # open-loop commands may be huge; MuJoCo then warns and the run stops
         u = acts.inputs(ctrl)
-    u_max = np.abs(u) if law is None else np.zeros_like(u)
+    u_max = new["u_max"]
+    u_max[:] = np.abs(u) if law is None else 0.0
     if law is not None:
         C, I = law.packed
         info = np.zeros(law.info_size)
@@ -146,8 +187,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         due, cmds, ring = delay.due, delay.cmds, delay.ring
     else:
         due, cmds, ring = np.zeros(1, dtype=np.int64), np.zeros((1, len(ctrl))), np.zeros(2, dtype=np.int64)
-    nf = n_steps // frame_every + 2 if frame_every else 0
-    frames = np.zeros((nf, 2 + dim + nq))
+    frames = new["frames"]
     engine = plant.engine()
     if engine is not None:
         qpos, qvel = plant.generalized()  # MjData's own arrays: mj_step updates them in place
@@ -166,9 +206,11 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     cfgf = np.zeros(loop.N_CFGF)
     cfgf[[loop.DT, loop.MAX_POSITION_ERROR, loop.RANK_TOL, loop.BLOWUP_FACTOR, loop.MARKER_Z]] = [
         dt, setup.max_position_error, law.rank_tol if law is not None else 0.0, BLOWUP_FACTOR, marker_z]
-    s = np.full(loop.N_S, np.nan)
+    s = new["s"]
+    s[:] = np.nan
     s[[loop.MAX_ERR, loop.ERR]] = 0.0
-    si = np.zeros(loop.N_SI, dtype=np.int64)
+    si = new["si"]
+    si[:] = 0
     Ainv = acts.commands(np.eye(len(acts.names)))  # A^-1, so the loop does one product
     sig = noise.sigmas if noise is not None else np.zeros(4)
     z, z_base = np.zeros((1, 1)), 0
@@ -285,6 +327,11 @@ def _outcome(loop, code, t, s, setup, warnings, message) -> tuple[str, str]:
 
 #: B counts as already near-singular when V3 starts to blow up if |det B| fell below this fraction of its start.
 NEAR_SINGULAR = 1e-2
+#: The log's guesses at a blow-up's cause. ``mjtrack run`` replaces them by a continuous rerun's verdict
+#: (``mjtrack.diagnose``) when that decides it; campaigns, which do not rerun, keep them.
+BLAME_B = ", so Assumption 2 failing along the trajectory drove it"
+BLAME_SAMPLING = (", which Theorem 1 rules out for the continuous law: the sampled loop blew up (control period too "
+                  "long for these gains? see sampling_estimate in summary.json)")
 
 
 def _blowup_note(blowup, v3_0) -> str:
@@ -292,14 +339,12 @@ def _blowup_note(blowup, v3_0) -> str:
         return ""
     t, v3, rank, saturated = blowup
     if rank < NEAR_SINGULAR:
-        why = (f"B of eq. (3) was already near-singular then (|det B| at {rank:.2g} of its initial value), so "
-               "Assumption 2 failing along the trajectory drove it")
+        why = f"B of eq. (3) was already near-singular then (|det B| at {rank:.2g} of its initial value){BLAME_B}"
     elif saturated:
         why = ("with actuators at their limits (physics.actuator_limits), outside Theorem 1, which assumes the "
                "law's inputs are delivered")
     else:
-        why = ("with B still well-conditioned, which Theorem 1 rules out for the continuous law: the sampled loop "
-               "blew up (control period too long for these gains? see sampling_estimate in summary.json)")
+        why = f"with B still well-conditioned{BLAME_SAMPLING}"
     return f"; before that, at t = {t:.3f} s, V3 had grown from {v3_0:.3g} to {v3:.3g} (over {BLOWUP_FACTOR:g} x V3(0)) {why}"
 
 

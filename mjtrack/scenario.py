@@ -26,6 +26,7 @@ import numpy as np
 from . import disturbance, references, vehicles
 from .vehicles.base import hull_hydrodynamics
 from .control import protocol
+from .control.isolate import ISOLATION
 from .control.certificate import Certificate, certify
 from .control.gains import Gains, positive, spd_matrix, synthesize, vector
 from .control.law import AguiarHespanha
@@ -57,7 +58,7 @@ SCHEMA: dict[str | None, dict[str, str]] = {
     "environment": {"current": _LIST},
     "controller": {"type": _STR, "rate": _NUM, "ke": _NUM, "K_phi": _NUM_OR_LIST, "K_z2": _NUM_OR_LIST,
                    "delta": _LIST, "z2_weight": _NUM, "phi_weight": _NUM, "h_form": _STR, "synthesis": _TABLE,
-                   "model": _TABLE, "commands": _LIST, "target": _STR, "params": _TABLE},
+                   "model": _TABLE, "commands": _LIST, "target": _STR, "params": _TABLE, "isolation": _STR},
     "reference": {},
     "initial": {"position": _LIST, "yaw": _NUM, "euler": _LIST, "quaternion": _LIST, "velocity": _LIST,
                 "angular_velocity": _NUM_OR_LIST},
@@ -407,6 +408,8 @@ def build(raw: dict) -> Setup:
     ctl = raw["controller"]
     if ctl["type"] not in CONTROLLERS:
         raise ConfigError("controller.type", f"expected one of {', '.join(CONTROLLERS)}, got {ctl['type']!r}")
+    if "isolation" in ctl and ctl["type"] != "python":
+        raise ConfigError("controller.isolation", f'applies to type "python" only, not {ctl["type"]!r}')
     model = _controller_model(veh, dict(ctl.get("model", {})))
     gains = commands = controller = None
     if ctl["type"] == "aguiar-hespanha":
@@ -417,10 +420,14 @@ def build(raw: dict) -> Setup:
             raise ConfigError(f"controller.{extra[0]}", f"applies to {owner} only")
         gains = _gains(ctl, model)
     elif ctl["type"] != "open-loop":  # the controller protocol: a user's class or a shipped baseline
-        extra = sorted(set(ctl) - {"type", "rate", "target", "params", "model"})
+        accepted = ("type", "rate", "target", "params", "model") + (("isolation",) if ctl["type"] == "python" else ())
+        extra = sorted(set(ctl) - set(accepted))
         if extra:
             raise ConfigError(f"controller.{extra[0]}", f"does not apply to type {ctl['type']!r} "
-                                                        "(accepted: type, rate, target, params, model)")
+                                                        f"(accepted: {', '.join(accepted)})")
+        if ctl.get("isolation", "process") not in ISOLATION:
+            raise ConfigError("controller.isolation", f"expected one of {', '.join(ISOLATION)}, "
+                                                      f"got {ctl['isolation']!r}")
         controller = True  # built last: a user's module is imported only once every other key is valid
     else:
         extra = sorted(set(ctl) & (set(SCHEMA["controller"]) - {"type", "rate", "commands"}))  # open-loop

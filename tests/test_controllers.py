@@ -55,7 +55,8 @@ def test_the_look_ahead_point_tracks_the_reference_exactly():
 def test_a_users_controller_by_target(user_module, tmp_path):
     from mjtrack import scenario
 
-    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_example:Constant"')
+    # In mjtrack's own process (isolation = "none"), so that the calls can be counted here.
+    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_example:Constant"', 'isolation = "none"')
     setup = scenario.build(scenario.load(path, ["duration=0.5", "controller.params.u1=0.3",
                                                 "controller.params.u2=0.01", "output.log_rate=100"]))
     ctl = setup.controller
@@ -66,6 +67,37 @@ def test_a_users_controller_by_target(user_module, tmp_path):
     Ainv = setup.controller_model.actuators.commands(np.eye(2))
     ctrl = np.column_stack([res.column("ctrl_fan_s"), res.column("ctrl_fan_p")])
     assert_allclose(ctrl, np.tile(Ainv @ [0.3, 0.01], (len(ctrl), 1)))
+
+
+@pytest.mark.physics
+def test_an_isolated_controller_gives_the_same_run_bit_for_bit_and_leaves_no_process(user_module, tmp_path):
+    # The default for type "python" is a forked child per run (mjtrack/control/isolate.py): only where it runs
+    # changes, and the child is gone when the run returns.
+    import os
+
+    from mjtrack import scenario
+    from mjtrack.control.isolate import Isolated
+
+    def run(isolation):
+        path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_example:Cheat"', f'isolation = "{isolation}"')
+        setup = scenario.build(scenario.load(path, ["duration=0.5", "controller.params.u1=0.3"]))
+        return setup, runner.run(setup, runner.make_plant(setup, "mujoco"))
+
+    (inside, a), (alone, b) = run("process"), run("none")
+    assert isinstance(inside.controller, Isolated) and not isinstance(alone.controller, Isolated)
+    assert a.status == b.status == "ok" and a.columns == b.columns
+    assert a.log.shape[0] == 26 and np.array_equal(a.log, b.log, equal_nan=True)  # 0 .. 0.5 s at 50 Hz
+    assert open(f"/proc/{os.getpid()}/task/{os.getpid()}/children").read().split() == []
+
+
+def test_isolation_is_checked_and_is_for_python_controllers_only(user_module, tmp_path):
+    from mjtrack import scenario
+
+    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_example:Constant"', 'isolation = "thread"')
+    with pytest.raises(ConfigError, match="controller.isolation: expected one of process, none, got 'thread'"):
+        scenario.build(scenario.load(path))
+    with pytest.raises(ConfigError, match='controller.isolation: applies to type "python" only'):
+        build("hovercraft_unicycle_lookahead", 'controller.isolation="none"')
 
 
 @pytest.mark.parametrize("lines, key, text", [

@@ -96,6 +96,56 @@ def test_timeout_s_stops_a_controller_that_blocks_in_compute(tmp_path, capsys, u
     assert took < 25, took  # the hard limit would be 31 s; the controller's sleep 600 s
 
 
+# --- a user's controller that kills its own process ------------------------------------------------
+
+
+def _mjtrack(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "mjtrack", *map(str, args)], env=ENV, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("kind, how", [("segfault", "killed by SIGSEGV"), ("exit", "exit code 7")])
+def test_a_controller_that_kills_its_process_ends_the_run_in_error(tmp_path, kind, how):
+    # It exited 139 (or 7) with no message and nothing written: the controller's crash was mjtrack's. Run
+    # in a subprocess, so that a regression fails this test instead of crashing pytest.
+    user = _user_scenario(tmp_path, "Crashes")
+    out = tmp_path / "o"
+    got = _mjtrack("run", user, "--out", out, "--set", "duration=2.0", "--set", f'controller.params.kind="{kind}"',
+                   "--no-figures")
+    err = got.stderr.strip()
+    assert got.returncode == 1 and len(err.splitlines()) == 1 and "Traceback" not in err, (got.returncode, err)
+    assert f"the controller Crashes's process ended at t = 0.500 s ({how})" in err, err
+    summary = json.loads((out / "summary.json").read_text())
+    # the log kept to its last row before the crash (50 Hz): the row at the crash itself died with the child
+    assert summary["status"] == "error" and summary["final"]["time"] == pytest.approx(0.48)
+
+
+@pytest.mark.physics
+def test_a_controller_that_crashes_is_an_error_row_and_the_campaign_goes_on(tmp_path, capsys, user_module):
+    user = _user_scenario(tmp_path, "Crashes")
+    f = _campaign(tmp_path, samples=3, duration=1.0, scenario=user.name)
+    code, _, err = run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--workers", "2"], capsys)
+    rows = _rows(tmp_path / "c")
+    assert code == 0 and [r["status"] for r in rows] == ["error"] * 3, (err, rows)
+    assert all("killed by SIGSEGV" in r["message"] for r in rows), rows
+
+
+@pytest.mark.physics
+def test_timeout_s_stops_a_controller_that_blocks_every_signal(tmp_path, capsys, user_module):
+    # Blocked in C with every signal masked, it held its sample to the executor's hard limit (31 s) in the
+    # runner's process; in its own, the parent's alarm kills it at the 1 s limit.
+    user = _user_scenario(tmp_path, "Crashes")
+    f = _campaign(tmp_path, samples=1, duration=1.0, top="timeout_s = 1.0", scenario=user.name,
+                  extra='"controller.params.kind" = { choice = ["hang"] }')
+    t0 = time.monotonic()
+    code, _, err = run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet", "--workers", "1"], capsys)
+    took = time.monotonic() - t0
+    rows = _rows(tmp_path / "c")
+    assert code == 0 and [r["status"] for r in rows] == ["timeout"], (err, rows)
+    assert took < 25, took
+
+
 # --- campaign files --------------------------------------------------------------------------------
 
 
@@ -508,6 +558,59 @@ def test_a_stiff_loop_at_the_papers_weights_gets_the_weights_hint(tmp_path, caps
     # the suggested weights' own estimate, recomputed: 46 /s against 3.4e3 /s at b = c = 1
     assert hint["fastest_rate_per_s"] < 0.05 * est["fastest_rate_per_s"]
     assert weights_hint(build("quadrotor_setpoint_inverted"), est) is None  # the shipped weights: no hint
+
+
+def _small_auv(tmp_path) -> Path:
+    """A REMUS-100-sized AUV (25.5 kg, roll inertia 0.092 kg m^2) on a 5 m helix at a 0.5 ms step, with gains
+    synthesized for epsilon = 0.1 m: the issue's user vehicle, made from models/auv.xml."""
+    xml = (ROOT / "models" / "auv.xml").read_text()
+    for old, new in (('mass="6600.863156310585" diaginertia="2112.804279071892 6548.5843201126045 6125.601009056223"',
+                      'mass="25.5" diaginertia="0.09206 3.3091 3.3091"'),
+                     ('size="2.0 0.8 0.98" material="hull"', 'size="0.8 0.095 0.095" material="hull"'),
+                     ('pos="0 0 0.15" gravcomp="6.56802304110506e+19"', 'pos="0 0 0.01" gravcomp="2.5627e+17"'),
+                     ('ctrlrange="-5000 5000"', 'ctrlrange="-500 500"'),
+                     ('ctrlrange="-20000 20000"', 'ctrlrange="-2000 2000"')):
+        assert old in xml
+        xml = xml.replace(old, new)
+    (tmp_path / "small_auv.xml").write_text(xml)
+    toml = (ROOT / "scenarios" / "auv_helix.toml").read_text()
+    for old, new in (('vehicle = "auv"', 'vehicle = "small_auv.xml"\nvehicle_type = "auv"'),
+                     ("timestep = 0.005", "timestep = 0.0005"), ("radius = 20.0", "radius = 5.0"),
+                     ("position = [15.0, 5.0, 0.0]", "position = [4.0, 1.0, 0.0]"),
+                     ("z2_weight = 6600.0", "z2_weight = 25.5"), ("epsilon = 2.0", "epsilon = 0.1"),
+                     ("duration = 400.0", "duration = 1.0")):
+        assert old in toml
+        toml = toml.replace(old, new)
+    (tmp_path / "small_auv.toml").write_text(toml)
+    return tmp_path / "small_auv.toml"
+
+
+def test_the_sampling_estimate_linearises_the_form_that_runs(tmp_path):
+    # Section 3's form stood in for Section 5's (whose |v| v has a kink at rest) and said 0.32 for both; the
+    # loop that runs is four times faster along its first periods, and it is the one that blows up (below).
+    from mjtrack import scenario
+    from mjtrack.analysis import FLOW_PERIODS, sampling_estimate
+
+    f = _small_auv(tmp_path)
+    s5 = sampling_estimate(scenario.build(scenario.load(f)))
+    s3 = sampling_estimate(scenario.build(scenario.load(f, ['controller.h_form="section3"'])))
+    assert s5["at_s"] == pytest.approx([(k + 1) * 5e-4 for k in range(FLOW_PERIODS)]) and s3["at_s"] == [0.0]
+    # 2000 /s against 645 /s; the limit 0.5 lies between them with a margin of 1.5x either way.
+    assert s5["rate_times_period"] > 0.75 and s3["rate_times_period"] < 0.35, (s5, s3)
+
+
+@pytest.mark.physics
+def test_the_form_the_estimate_warns_about_is_the_one_that_blows_up(tmp_path, capsys):
+    f = _small_auv(tmp_path)
+    code, _, err = run_cli(["run", str(f), "--out", str(tmp_path / "s5"), "--no-figures"], capsys)
+    assert code == 1 and "warning: the closed loop's fastest rate" in err, err
+    got = json.loads((tmp_path / "s5" / "summary.json").read_text())
+    # MuJoCo resets the state at 0.56 s; the continuous rerun stays bounded, so the log's guess that Assumption
+    # 2 drove it (B near-singular by then) gives way to the experiment's verdict.
+    assert got["divergence_cause"]["cause"] == "sampled loop" and "Assumption 2 failing" not in got["message"], got
+    code, _, err = run_cli(["run", str(f), "--out", str(tmp_path / "s3"), "--no-figures",
+                            "--set", 'controller.h_form="section3"'], capsys)
+    assert code == 0 and "warning" not in err, err
 
 
 # --- a full disk -----------------------------------------------------------------------------------

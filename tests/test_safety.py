@@ -586,8 +586,10 @@ def test_the_sampling_estimate_is_recorded(tmp_path):
     out = tmp_path / "o"
     assert main(["run", "hovercraft_unicycle", "--out", str(out), *SHORT]) == 0
     est = json.loads((out / "summary.json").read_text())["sampling_estimate"]
-    # The fastest mode of the paper's gains is the z2 loop, K_z2 / J = 2 / 0.047 = 42.6 /s.
-    assert est["fastest_rate_per_s"] == pytest.approx(2.0 / 0.047, rel=0.01)
+    # The fastest mode of the paper's gains in Section 5's form is the z2 loop with the yaw damping that
+    # form keeps, (K_z2 + d_w) / J = 2.41 / 0.047 = 51.3 /s (Section 3's form, standing in before issue 20,
+    # gave K_z2 / J = 42.6 /s).
+    assert est["fastest_rate_per_s"] == pytest.approx((2.0 + 0.41) / 0.047, rel=0.01)
     assert est["rate_times_period"] == pytest.approx(est["fastest_rate_per_s"] * 1e-3)
 
 

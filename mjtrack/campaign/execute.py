@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
-import sys
 import signal
 import time
 import uuid
@@ -32,6 +31,7 @@ from multiprocessing.connection import wait
 from typing import Callable
 
 from .. import _signals
+from .._children import describe_exit, die_with
 from ..errors import ConfigError
 from ..outputs.rundir import OutputError
 from .spec import Campaign
@@ -64,39 +64,6 @@ def warm_up(camp: Campaign) -> None:
     run(setup, make_plant(setup, "mujoco"))
 
 
-def _describe_exit(code: int | None) -> str:
-    if code is None:
-        return "it vanished"
-    if code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return f"exit code {code}"
-
-
-#: prctl's PR_SET_PDEATHSIG (linux/prctl.h): the signal the kernel sends a process when its parent dies.
-PR_SET_PDEATHSIG = 1
-
-
-def _die_with(parent: int) -> None:
-    """Have the kernel kill this worker when its parent dies (Linux), and leave now if it already has.
-
-    A forked worker inherits the parent's ends of every pipe, so it would never see its own pipe close:
-    after a ``kill -KILL`` of the campaign, workers lived on (120 s and counting). Elsewhere the pipe is
-    still the only sign.
-    """
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL))
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent:
-        os._exit(0)
-
-
 def _worker_main(conn, camp: Campaign, keep_logs: str | None, parent: int | None = None) -> None:
     # The parent owns interrupts: a signal to the whole process group (Ctrl-C, kill -TERM -PGID) must
     # not look like workers dying. The parent stops its workers itself and writes what finished;
@@ -104,7 +71,7 @@ def _worker_main(conn, camp: Campaign, keep_logs: str | None, parent: int | None
     for s in _signals.SIGNALS:
         signal.signal(s, signal.SIG_IGN)
     if parent is not None:
-        _die_with(parent)
+        die_with(parent)
     try:
         while True:
             i = conn.recv()
@@ -188,7 +155,7 @@ class LocalExecutor:
                         if out is None:  # no result and the process ended: it died running this sample
                             w.proc.join(5.0)
                             out = failed(self.camp, w.sample, "lost", "the worker process died running this "
-                                         f"sample ({_describe_exit(w.proc.exitcode)})",
+                                         f"sample ({describe_exit(w.proc.exitcode)})",
                                          time.perf_counter() - w.started)
                             w.stop(kill=True)
                             pool[k] = w = _Worker(self.ctx, self.camp, self.keep_logs)

@@ -17,7 +17,9 @@ logs the u the actuators deliver, exactly as for the paper's law, whose compiled
 
 Scenarios name a controller by ``controller.type``: ``"python"`` with ``controller.target =
 "package.module:ClassName"``, or one of the baselines shipped here (``BUILTIN``). The table
-``[controller.params]`` is passed to the class's constructor as keyword arguments.
+``[controller.params]`` is passed to the class's constructor as keyword arguments. A ``"python"``
+controller's runs go on in a child process (``mjtrack.control.isolate``) unless ``controller.isolation
+= "none"``: its crash ends the run with status ``error``, not mjtrack.
 """
 
 from __future__ import annotations
@@ -143,6 +145,10 @@ def from_config(kind: str, ctl: dict, model):
                 raise
             raise ConfigError("controller.type" if kind != "python" else "controller.target",
                               f"{type(controller).__name__}.check raised {type(exc).__name__}: {_line(exc)}") from None
+    if kind == "python" and ctl.get("isolation", "process") == "process":  # untrusted: its crash is not mjtrack's
+        from .isolate import Isolated
+
+        return Isolated(controller)
     return controller
 
 

@@ -112,3 +112,28 @@ class Blocks(Constant):
 
         time.sleep(600)
         return super().compute(t, p, R, v, w, ref, model)
+
+
+class Crashes(Constant):
+    """Crashes its process at its 501st call (t = 0.5 s at 1 kHz): ``kind`` "segfault" reads address 0,
+    "exit" calls os._exit(7), "hang" blocks every signal and sleeps in C."""
+
+    def __init__(self, kind="segfault", **kw):
+        super().__init__(**kw)
+        self.kind = kind
+
+    def compute(self, t, p, R, v, w, ref, model):
+        if self.calls == 500:
+            import ctypes
+            import os
+            import signal
+            import time
+
+            if self.kind == "segfault":
+                ctypes.string_at(0)
+            elif self.kind == "exit":
+                os._exit(7)
+            else:
+                signal.pthread_sigmask(signal.SIG_BLOCK, set(signal.Signals) - {signal.SIGKILL, signal.SIGSTOP})
+                time.sleep(600)
+        return super().compute(t, p, R, v, w, ref, model)
