@@ -119,15 +119,25 @@ def _video_args(p, required: bool) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
+def _video_settings(args):
+    """The video options that need no scenario (format, size, fps, speed): checked before the law compiles."""
+    if args.video is None:
+        return None
+    with _signals.deferred():  # an import cut short by a signal can surface as anything
+        from .outputs.video import VideoOptions
+
+    return VideoOptions.from_args(args.video, args.fps, args.size, args.camera, args.speed)
+
+
 def _video_options(args, setup, inside: Path | None = None):
     """Video options checked in full before anything is simulated or written."""
     if args.video is None:
         return None
     with _signals.deferred():  # an import cut short by a signal can surface as anything
         from .outputs import rundir
-        from .outputs.video import VideoOptions, check_camera, require_gl
+        from .outputs.video import check_camera, require_gl
 
-    opts = VideoOptions.from_args(args.video, args.fps, args.size, args.camera, args.speed)
+    opts = _video_settings(args)
     opts.check_length(setup.duration, setup.timestep)
     rundir.check_file_target("--video", opts.path, args.force, inside=inside)
     check_camera(setup.vehicle.mjmodel, opts.camera)
@@ -215,6 +225,7 @@ def _run(raw: dict, args) -> int:
         from .runner import make_plant
 
     out = rundir.check_dir_target("--out", args.out, args.force)
+    _video_settings(args)  # a bad --size costs nothing: on a cold cache the build below compiles for a minute
     if cache_is_cold() and not args.quiet and sys.stderr.isatty():  # a note for people; scripts get one line
         print("mjtrack: compiling the control law with numba (first run only, about half a minute)...", file=sys.stderr)
     with _signals.before_writing():  # nothing is written until the run directory's temporary

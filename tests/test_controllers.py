@@ -105,6 +105,9 @@ def test_isolation_is_checked_and_is_for_python_controllers_only(user_module, tm
     (['target = "ctl_example:Missing"'], "controller.target", "has no 'Missing'"),
     (['target = "ctl_example:NoCompute"'], "controller.target", "does not satisfy the controller protocol"),
     (['target = "ctl_example"'], "controller.target", "package.module:ClassName"),
+    # a relative module was a TypeError traceback, a module raising at import any exception's
+    (['target = ".probectl:Zero"'], "controller.target", "package.module:ClassName"),
+    (['target = "ctl_import_raises:X"'], "controller.target", "raised RuntimeError: no licence file"),
     (['target = "ctl_example:Constant"', "params = { thrust = 1 }"], "controller.params", "refused its parameters"),
     ([], "controller.target", "required"),
 ])

@@ -96,6 +96,29 @@ def test_timeout_s_stops_a_controller_that_blocks_in_compute(tmp_path, capsys, u
     assert took < 25, took  # the hard limit would be 31 s; the controller's sleep 600 s
 
 
+def test_a_bad_video_size_is_refused_before_the_scenario_is_built(tmp_path, capsys, monkeypatch):
+    # 0x0 and 100000x100000 were refused only after the build, which compiles the law (67 s on a cold cache).
+    from mjtrack import scenario
+
+    monkeypatch.setattr(scenario, "build", lambda *a, **k: pytest.fail("built"))
+    for size in ("0x0", "100000x100000"):
+        code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--video",
+                                str(tmp_path / "v.mp4"), "--size", size], capsys)
+        _one_line_exit_2(code, err, "--size")
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_negative_mjcf_damping_is_the_vehicles_error(tmp_path, capsys):
+    # It ran "ok" for 1 s on a vehicle that pumps energy into its own motion.
+    xml = (ROOT / "models" / "hovercraft.xml").read_text()
+    (tmp_path / "neg.xml").write_text(xml.replace('damping="4.5"', 'damping="-3.0"', 1))
+    assert 'damping="-3.0"' in (tmp_path / "neg.xml").read_text()
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--set",
+                            f'vehicle="{tmp_path / "neg.xml"}"'], capsys)
+    _one_line_exit_2(code, err, "vehicle")
+    assert "joint damping must be >= 0" in err and "-3" in err, err
+
+
 # --- a user's controller that kills its own process ------------------------------------------------
 
 

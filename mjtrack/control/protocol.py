@@ -96,12 +96,18 @@ def satisfies(obj) -> bool:
 def load(target: str, params: dict, key: str = "controller.target"):
     """Import ``"package.module:ClassName"`` and build it with ``params``; ConfigError naming ``key`` otherwise."""
     module_name, sep, class_name = target.partition(":")
-    if not sep or not module_name or not class_name.isidentifier():
+    # every part a name: a relative ".mod" has no package to be relative to (import_module's TypeError)
+    if not sep or not all(part.isidentifier() for part in module_name.split(".")) or not class_name.isidentifier():
         raise ConfigError(key, f'expected "package.module:ClassName", got {target!r}')
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
         raise ConfigError(key, f"cannot import the module {module_name!r}: {exc}") from None
+    except BaseException as exc:  # the module itself raised (a SyntaxError, its own checks) while importing
+        if _signals.interrupting(exc) is not None:
+            raise
+        raise ConfigError(key, f"importing the module {module_name!r} raised {type(exc).__name__}: "
+                               f"{_line(exc)}") from None
     cls = getattr(module, class_name, None)
     if cls is None:
         raise ConfigError(key, f"the module {module_name!r} has no {class_name!r}")
