@@ -27,12 +27,11 @@ from ..outputs import rundir
 from ..outputs.rundir import OutputError
 from . import report
 from .spec import Campaign, load
-from .store import Store
+from .store import LOCK, Store
 
 __all__ = ["Campaign", "load", "run"]
 
 META = report.META
-LOCK = ".mjtrack-running"
 
 
 def _lock_holder(out: Path) -> int | None:

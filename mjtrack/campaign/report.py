@@ -16,7 +16,7 @@ import numpy as np
 from ..outputs.summary import write_summary
 from ..theorem1 import clopper_pearson_upper
 from .spec import PLANT_KEY
-from .store import ROWS, STATUSES, TRACES, TRACES_LOG, read_rows
+from .store import LOCK, ROWS, STATUSES, TRACES, TRACES_LOG, read_rows
 
 #: The campaign's own record: its plan, its digest (what --resume checks), workers, backend, wall time.
 META = "campaign-meta.json"
@@ -24,7 +24,7 @@ META = "campaign-meta.json"
 DENSITY_ABOVE = 300
 FIGURES = ("error_traces.png", "final_error_hist.png", "final_error_vs_keys.png", "start_positions.png")
 #: Everything a campaign writes into its directory after its start (its mark lists them up front).
-WRITES = ("campaign.json", META, ROWS, TRACES, TRACES_LOG, ".mjtrack-running", f".{ROWS}.tmp", f".{TRACES_LOG}.tmp",
+WRITES = ("campaign.json", META, ROWS, TRACES, TRACES_LOG, LOCK, f".{ROWS}.tmp", f".{TRACES_LOG}.tmp",
           "figures", "runs", *(f"figures/{f}" for f in FIGURES))
 
 

@@ -29,10 +29,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..outputs.rundir import replace_file
 from .spec import Campaign
 from .worker import METRICS, TRACE_POINTS, Outcome
 
 ROWS, TRACES_LOG, TRACES = "runs.csv", "traces.bin", "traces.npz"
+#: A live campaign's lock in its directory: the pid that holds it.
+LOCK = ".mjtrack-running"
 STATUSES = ("ok", "diverged", "invalid", "error", "timeout", "lost")
 #: Statuses that say nothing about the sample itself: its worker died or the cluster lost it ("lost"), or
 #: the wall clock ran out ("timeout"). ``--resume`` reruns them; every other status is final.
@@ -146,8 +149,8 @@ class Store:
                 continue
             self._put(i, c)
         keep = np.isin(samples, np.fromiter(self.rows, np.int64, len(self.rows)))
-        _replace(self.dir / TRACES_LOG, b"".join(_record(int(i), d) for i, d in zip(samples[keep], data[keep])))
-        _replace(path, (_line(self.header) + "".join(_line(self.rows[i]) for i in sorted(self.rows))).encode())
+        replace_file(self.dir / TRACES_LOG, b"".join(_record(int(i), d) for i, d in zip(samples[keep], data[keep])))
+        replace_file(path, (_line(self.header) + "".join(_line(self.rows[i]) for i in sorted(self.rows))).encode())
         return set(self.rows)
 
     def _invalid(self, c: list[str]) -> str | None:
@@ -196,9 +199,7 @@ class Store:
     def finish(self) -> None:
         """runs.csv sorted by sample, and traces.npz (sample, t, e, V3) sorted likewise."""
         body = "".join(_line(self.rows[i]) for i in sorted(self.rows))
-        tmp = self.dir / f".{ROWS}.tmp"
-        tmp.write_text(_line(self.header) + body)
-        os.replace(tmp, self.dir / ROWS)
+        replace_file(self.dir / ROWS, (_line(self.header) + body).encode())
         samples, data, _ = read_trace_log(self.dir / TRACES_LOG)
         committed = np.isin(samples, np.fromiter(self.rows, np.int64, len(self.rows)))
         samples, data = samples[committed], data[committed]
@@ -210,16 +211,6 @@ class Store:
 def _record(sample: int, trace) -> bytes:
     body = np.int64(sample).tobytes() + np.ascontiguousarray(trace, np.float32).tobytes()
     return body + np.uint32(zlib.crc32(body)).tobytes()
-
-
-def _replace(path: Path, data: bytes) -> None:
-    """Write ``path`` anew, atomically (a crash leaves the old file or the new one, never half)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def read_trace_log(path: Path) -> tuple[np.ndarray, np.ndarray, int]:

@@ -398,14 +398,23 @@ def mark_run(directory: Path, kind: str = "run", will_write: tuple[str, ...] = (
                                                   "files": files}) + "\n")
 
 
+def replace_file(path: Path, data: bytes) -> None:
+    """Write ``path`` anew, atomically: through ``.<name>.tmp`` beside it, synced, then renamed over it, so
+    a crash leaves the old file or the new one, never half of either."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
 def declare(directory: Path, paths) -> None:
     """Add ``paths`` (inside ``directory``) to its mark's list of what mjtrack wrote there."""
     mark = directory / RUN_MARK
     rec = json.loads(mark.read_text())
     rec["files"] = sorted(set(rec.get("files", [])) | {Path(p).relative_to(directory).as_posix() for p in paths})
-    tmp = directory / f".{RUN_MARK}.tmp"
-    tmp.write_text(json.dumps(rec) + "\n")
-    os.replace(tmp, mark)
+    replace_file(mark, (json.dumps(rec) + "\n").encode())
 
 
 def foreign(directory: Path) -> Path | None:
