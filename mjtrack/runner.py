@@ -145,7 +145,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     from .control.isolate import Isolated, run_isolated
 
     if isinstance(setup.controller, Isolated):  # a user's controller: the run goes on in a child process
-        return run_isolated(run, setup, plant, progress, frame_every, deadline)
+        return run_isolated(run, partial_result, buffer_shapes(setup, frame_every), setup, plant, progress,
+                            frame_every, deadline)
     new = buffers if buffers is not None else \
         {name: np.zeros(shape, dtype) for name, (shape, dtype) in buffer_shapes(setup, frame_every).items()}
     model = setup.controller_model

@@ -75,18 +75,19 @@ def _flush() -> None:
             pass
 
 
-def run_isolated(run, setup, plant, progress, frame_every, deadline):
+def run_isolated(run, partial, shapes: dict, setup, plant, progress, frame_every, deadline):
     """``run(setup, ...)`` with ``setup.controller``'s own controller, in a forked child; its Result.
 
-    Raises what the child's run raised (a ConfigError from the controller's ``reset``, say); a signal
-    to the parent kills the child and is raised here.
+    ``shapes`` are the arrays the run writes as it goes (``runner.buffer_shapes``), made here in
+    shared memory; ``partial(setup, buffers, status, message, wall, frame_every)`` makes the Result
+    of a child that died from them (``runner.partial_result``). Raises what the child's run raised
+    (a ConfigError from the controller's ``reset``, say); a signal to the parent kills the child
+    and is raised here.
     """
     from multiprocessing import Pipe
     from multiprocessing.connection import wait
 
-    from ..runner import buffer_shapes, partial_result
-
-    buffers = {name: _shared(shape, dtype) for name, (shape, dtype) in buffer_shapes(setup, frame_every).items()}
+    buffers = {name: _shared(shape, dtype) for name, (shape, dtype) in shapes.items()}
     inner = dataclasses.replace(setup, controller=setup.controller.inner)
     name = setup.controller.name
     reader, writer = Pipe(duplex=False)
@@ -137,10 +138,10 @@ def run_isolated(run, setup, plant, progress, frame_every, deadline):
     t = int(buffers["si"][K]) * setup.timestep  # the steps taken
     if answer is None:  # it overran its limit and did not stop itself
         _kill(pid)
-        return partial_result(setup, buffers, "timeout", f"wall-time limit reached at t = {t:.3f} s (the controller "
+        return partial(setup, buffers, "timeout", f"wall-time limit reached at t = {t:.3f} s (the controller "
                               f"{name} did not return; its process was killed)", time.perf_counter() - t0, frame_every)
     code = _reap(pid)
-    return partial_result(setup, buffers, "error", f"the controller {name}'s process ended at t = {t:.3f} s "
+    return partial(setup, buffers, "error", f"the controller {name}'s process ended at t = {t:.3f} s "
                           f"({describe_exit(code)})", time.perf_counter() - t0, frame_every)
 
 
