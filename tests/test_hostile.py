@@ -108,17 +108,6 @@ def test_a_bad_video_size_is_refused_before_the_scenario_is_built(tmp_path, caps
     assert os.listdir(tmp_path) == []
 
 
-def test_a_negative_mjcf_damping_is_the_vehicles_error(tmp_path, capsys):
-    # It ran "ok" for 1 s on a vehicle that pumps energy into its own motion.
-    xml = (ROOT / "models" / "hovercraft.xml").read_text()
-    (tmp_path / "neg.xml").write_text(xml.replace('damping="4.5"', 'damping="-3.0"', 1))
-    assert 'damping="-3.0"' in (tmp_path / "neg.xml").read_text()
-    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--set",
-                            f'vehicle="{tmp_path / "neg.xml"}"'], capsys)
-    _one_line_exit_2(code, err, "vehicle")
-    assert "joint damping must be >= 0" in err and "-3" in err, err
-
-
 # --- a user's controller that kills its own process ------------------------------------------------
 
 

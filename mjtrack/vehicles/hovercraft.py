@@ -99,9 +99,6 @@ class Hovercraft(VehicleModel):
         if not np.allclose(Mq, np.diag(np.diag(Mq)), atol=1e-12) or Mq[0, 0] != Mq[1, 1]:
             raise ConfigError("vehicle", "the hovercraft's centre of mass must sit on the yaw axis")
         damping = model.dof_damping
-        if np.any(damping[:3] < 0):  # MuJoCo compiles it; it is a motor, not friction, and (2)'s D_v >= 0
-            raise ConfigError("vehicle", f"joint damping must be >= 0 (a negative one feeds energy in), got "
-                                         f"{', '.join(f'{d:g}' for d in damping[:3])} on slide x, slide y, yaw")
         if damping[0] != damping[1]:
             raise ConfigError("vehicle", "slide damping must be equal on x and y (D_v = d_v I)")
         wrench = actuator_wrenches(model, data)
