@@ -153,7 +153,8 @@ def simulate(setup, plant: str = "mujoco", progress: Callable[[int, int], None] 
 
     engine = engine if engine is not None else make_plant(setup, plant)
     result = run_loop(setup, engine, progress=progress, frame_every=frame_every)
-    summary = summarize(result, setup.name, setup.vehicle.name, plant, setup.duration)
+    summary = summarize(result, setup.name, setup.vehicle.name, plant, setup.duration,
+                        setup.requirements, setup.signals)
     if sampling is not None:
         summary["sampling_estimate"] = sampling
     cause = divergence_cause(setup, result, plant)  # None unless the law's sampled run diverged

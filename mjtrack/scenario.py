@@ -17,13 +17,13 @@ import copy
 import json
 import math
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import disturbance, references, vehicles
+from . import disturbance, references, requirements, vehicles
 from .vehicles.base import hull_hydrodynamics
 from .control import protocol
 from .control.isolate import ISOLATION
@@ -51,7 +51,8 @@ _TYPES = {
     _NUM_OR_LIST: lambda v: isinstance(v, (int, float, list)) and not isinstance(v, bool),
 }
 
-#: section -> key -> type; a section of None is a top-level key. "reference" is checked by its type.
+#: section -> key -> type; a section of None is a top-level key. "reference" is checked by its type,
+#: "requirements" (name = "STL formula") by ``mjtrack.requirements`` against the vehicle's signals.
 SCHEMA: dict[str | None, dict[str, str]] = {
     None: {"name": _STR, "description": _STR, "vehicle": _STR, "vehicle_type": _STR, "duration": _NUM},
     "physics": {"timestep": _NUM, "integrator": _STR, "actuator_limits": _BOOL, "added_mass": _STR},
@@ -65,6 +66,7 @@ SCHEMA: dict[str | None, dict[str, str]] = {
     "output": {"log_rate": _NUM},
     "limits": {"max_position_error": _NUM},
     "disturbance": {"sensor_noise": _TABLE, "input_delay": _NUM},
+    "requirements": {},
 }
 REQUIRED = {None: ("name", "vehicle", "duration"), "controller": ("type",), "reference": ("type",),
             "initial": ("position",)}
@@ -79,7 +81,7 @@ def _check_types(raw: dict) -> None:
         elif key in sections:
             if not isinstance(value, dict):
                 raise ConfigError(key, f"expected a table [{key}]")
-            if key == "reference":
+            if key in ("reference", "requirements"):
                 continue
             for sub, subval in value.items():
                 if sub not in SCHEMA[key]:
@@ -155,6 +157,10 @@ def check_key(raw: dict, path: str, model=None) -> None:
         accepted = {"type"} | (set().union(*references.REFERENCES[kind][1:]) if kind in references.REFERENCES else set())
         if sub not in accepted or rest:
             raise ConfigError(path, f"not a key of a {kind} reference (accepted: {', '.join(sorted(accepted))})")
+        return
+    if section == "requirements":
+        if rest:
+            raise ConfigError(path, "name one requirement, e.g. requirements.settles")
         return
     if sub not in SCHEMA[section]:
         raise ConfigError(path, f"not a key of [{section}] (accepted: {', '.join(SCHEMA[section])})")
@@ -267,6 +273,10 @@ class Setup:
     delay: disturbance.InputDelay | None = None
     controller: Any = None
     """A controller of the protocol (``mjtrack.control.protocol``) when it is neither the law nor open-loop."""
+    requirements: dict = field(default_factory=dict)
+    """``[requirements]``: name -> ``mjtrack.requirements.Requirement``, checked against ``signals``."""
+    signals: dict = field(default_factory=dict)
+    """The signals a requirement may name (``mjtrack.requirements.signals``)."""
 
     def command_limits(self) -> tuple[np.ndarray, np.ndarray, bool]:
         """(lo, hi, clip): each actuator's command range, -inf..inf where the MJCF sets none or
@@ -475,6 +485,8 @@ def build(raw: dict) -> Setup:
     max_position_error = positive("limits.max_position_error", limits.get("max_position_error", 100.0))
     if controller is not None:
         controller = protocol.from_config(ctl["type"], ctl, model)
+    signals = requirements.signals(model.dim, model.actuators.names, len(model.actuated))
+    reqs = requirements.parse_table(raw.get("requirements", {}), signals)
     return Setup(
         raw=raw, name=raw["name"], description=raw.get("description", ""), vehicle=veh, controller_model=model,
         reference=reference, duration=duration, timestep=dt, integrator=integrator,
@@ -482,7 +494,7 @@ def build(raw: dict) -> Setup:
         control_every=control_every, log_every=log_every, qpos0=qpos0, qvel0=qvel0,
         max_position_error=max_position_error,
         gains=gains, commands=commands, law=law, added_mass=added_mass, certificate=certificate,
-        noise=noise, delay=delay, controller=controller,
+        noise=noise, delay=delay, controller=controller, requirements=reqs, signals=signals,
     )
 
 

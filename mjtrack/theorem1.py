@@ -106,6 +106,14 @@ def error_update(b, t, err):
     b[T_LAST] = t
 
 
+def envelope_of(record: dict | None, t: np.ndarray) -> np.ndarray:
+    """``envelope`` at the times ``t`` from a run's theorem1 record (NaN where the law never ran)."""
+    if not record or record.get("V3_0") is None:
+        return np.full(np.shape(t), np.nan)
+    eps, lam, v0 = record["epsilon_m"], record["lambda_per_s"], record["V3_0"]
+    return np.sqrt(np.maximum(eps * eps + (2.0 * v0 - eps * eps) * np.exp(-lam * np.asarray(t)), 0.0))
+
+
 def _num(x) -> float | None:
     x = float(x)
     return x if math.isfinite(x) else None

@@ -1,5 +1,6 @@
 """Campaigns: the file's validation, reproducible draws, one table for any backend, nothing lost."""
 
+import contextlib
 import csv
 import json
 import os
@@ -373,7 +374,11 @@ def test_a_worker_that_dies_idle_is_replaced_and_its_next_sample_runs(tmp_path, 
 
     monkeypatch.setattr(execute._Worker, "__init__", dies_at_once)
     outs = []
-    execute.LocalExecutor(camp, 2, None).run(list(range(camp.total)), outs.append)
+    ex = execute.LocalExecutor(camp, 2, None)
+    try:
+        ex.run(list(range(camp.total)), outs.append)
+    finally:
+        ex.close()
     assert killed and sorted(o.sample for o in outs) == list(range(camp.total))
     assert all(o.row["status"] == "ok" for o in outs)
 
@@ -410,28 +415,36 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@contextlib.contextmanager
+def dask_cluster(workers: int):
+    """A real ``dask scheduler`` on 127.0.0.1 with ``workers`` single-threaded ``dask worker`` processes; yields
+    its address, and stops them all afterwards."""
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                               "--port", str(port), "--no-dashboard"], env=ENV, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]
+    try:
+        time.sleep(1.0)
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers",
+                                       str(workers), "--nthreads", "1", "--no-dashboard"], env=ENV,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        yield address
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            p.wait(30)
+
+
 @pytest.mark.physics
 def test_a_real_dask_cluster_gives_the_identical_table(tmp_path, capsys):
     pytest.importorskip("distributed", reason="the cluster extra (pip install 'mjtrack[cluster]') is not installed")
     f = _file(tmp_path, samples=2, duration=2.0)
     assert run_cli(["campaign", str(f), "--out", str(tmp_path / "local"), "--quiet"], capsys)[0] == 0
-    port = _free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
-    procs = [subprocess.Popen([*dask, "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], env=ENV,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
-    try:
-        time.sleep(1.0)
-        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers",
-                                       "2", "--nthreads", "1", "--no-dashboard"], env=ENV,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    with dask_cluster(workers=2) as address:
         code, out, err = run_cli(["campaign", str(f), "--out", str(tmp_path / "dask"), "--scheduler", address,
-                               "--quiet"], capsys)
+                                  "--quiet"], capsys)
         assert code == 0, err
-    finally:
-        for p in reversed(procs):
-            p.terminate()
-            p.wait(30)
     assert _text_without_wall_time(tmp_path / "dask") == _text_without_wall_time(tmp_path / "local")
     agg = json.loads((tmp_path / "dask" / "campaign.json").read_text())
     assert agg["backend"] == "dask" and agg["workers"] == 2

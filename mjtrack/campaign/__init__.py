@@ -63,12 +63,12 @@ def _take_lock(out: Path) -> None:
     raise ConfigError("--resume", f"{out}: could not take its lock {LOCK} (another campaign keeps taking it)")
 
 
-def _target(camp: Campaign, out_arg: str, resume: bool, force: bool) -> tuple[Path, bool]:
+def _target(camp: Campaign, out_arg: str, resume: bool, force: bool, kind: str = "campaign") -> tuple[Path, bool]:
     """(directory, resuming): checked before anything runs or is written."""
     out = Path(out_arg)
     if resume and out.exists():
-        if not rundir.is_run_dir(out, "campaign"):
-            raise ConfigError("--resume", f"{out} is not a campaign directory mjtrack wrote ({rundir.RUN_MARK})")
+        if not rundir.is_run_dir(out, kind):
+            raise ConfigError("--resume", f"{out} is not a {kind} directory mjtrack wrote ({rundir.RUN_MARK})")
         try:
             meta = json.loads((out / META).read_text())
         except (OSError, ValueError):
@@ -77,31 +77,59 @@ def _target(camp: Campaign, out_arg: str, resume: bool, force: bool) -> tuple[Pa
             changed = provenance.changed(meta.get("inputs", {}), camp.inputs)
             why = (f"{changed[0]} changed" + (f" (and {len(changed) - 1} more)" if len(changed) > 1 else "")
                    if changed else "its file or scenario changed")
-            raise ConfigError("--resume", f"{out} holds campaign {meta.get('campaign')!r} run with other inputs "
+            raise ConfigError("--resume", f"{out} holds {kind} {meta.get('campaign')!r} run with other inputs "
                                           f"({why}): its rows would mix with these; start anew with --force")
         holder = _lock_holder(out)
         if holder is not None:
-            raise ConfigError("--resume", f"{out} is being written by a running campaign (pid {holder})")
+            raise ConfigError("--resume", f"{out} is being written by a running {kind} (pid {holder})")
         return out, True
-    out = rundir.check_dir_target("--out", out_arg, force, kind="campaign")
+    out = rundir.check_dir_target("--out", out_arg, force, kind=kind)
     holder = _lock_holder(out) if out.exists() else None
     if holder is not None:
-        raise ConfigError("--out", f"{out} is being written by a running campaign (pid {holder})")
+        raise ConfigError("--out", f"{out} is being written by a running {kind} (pid {holder})")
     return out, False
 
 
-def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str | None = None,
-        resume: bool = False, keep_logs: bool = False, force: bool = False, quiet: bool = False) -> dict:
-    """Run (or resume) a campaign into ``out_arg``; returns the aggregate written as campaign.json.
+class Session:
+    """One campaign directory opened for writing: its executor, its table, its meta record.
 
-    Rows are appended and flushed as samples finish; on an interrupt the samples in flight are
-    lost, the table is sorted and campaign.json written with what finished, and the interrupt
-    propagates. ``--resume`` then runs only the missing samples.
+    ``open_session`` checks the target, takes the lock (a resume) or publishes a new directory with
+    its mark, starts the executor and loads the compiled law once; ``close`` sorts the table, writes
+    the meta record and removes the lock, whatever happened. ``mjtrack campaign`` and ``mjtrack
+    falsify`` both drive one (``run`` here, ``mjtrack.falsify.search``).
     """
+
+    def __init__(self, out: Path, executor, store: Store, meta: dict, done: set[int], t0: float):
+        self.out, self.executor, self.store, self.meta, self.done, self.t0 = out, executor, store, meta, done, t0
+
+    def rows(self) -> list[dict]:
+        """The table so far, as text cells, sorted by sample."""
+        return [dict(zip(self.store.header, self.store.rows[i])) for i in sorted(self.store.rows)]
+
+    def close(self, then=None) -> None:
+        """The table sorted, ``then()`` (the figures), the meta record's wall time and workers written, the lock
+        removed and the executor stopped, whatever failed before."""
+        try:
+            self.store.finish()
+            self.meta["workers"] = self.executor.workers
+            if then is not None:
+                then()
+            self.meta["wall_time_s"] += time.perf_counter() - self.t0  # every run of it, resumes included
+            (self.out / META).write_text(json.dumps(self.meta, indent=2) + "\n")
+        finally:
+            (self.out / LOCK).unlink(missing_ok=True)  # never left behind, whatever failed above
+            self.executor.close()
+
+
+def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler: str | None, resume: bool,
+                 keep_logs: bool, force: bool, kind: str = "campaign", store_type: type = Store,
+                 writes: tuple[str, ...] = report.WRITES, first_files: dict[str, str] | None = None) -> Session:
+    """Open ``out_arg`` for ``camp``'s rows (a ``kind`` directory): everything checked before anything is
+    written, and a failed start leaves nothing of its own behind (module ``run``'s notes)."""
     from .execute import DaskExecutor, LocalExecutor, available_cores, warm_up
 
     t0 = time.perf_counter()
-    out, resuming = _target(camp, out_arg, resume, force)
+    out, resuming = _target(camp, out_arg, resume, force, kind)
     if resuming:  # before anything else: two resumes on one directory must not both pass the check
         _take_lock(out)
     try:
@@ -112,39 +140,60 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
         keep = str(out.resolve() / "runs") if keep_logs else None
         executor = (DaskExecutor(camp, scheduler, keep) if scheduler else
                     LocalExecutor(camp, workers or available_cores(), keep))
-        warm_up(camp)  # the compiled law is loaded here once; forked workers inherit it
-        store = Store(out, camp)
-        meta = {"campaign": camp.name, "scenario": camp.scenario, "samples": camp.total, "digest": camp.digest,
-                "inputs": camp.inputs, "workers": executor.workers, "backend": executor.backend, "wall_time_s": 0.0}
-        if resuming:
-            done = store.resume()
-            if store.dropped:
-                print(f"mjtrack: --resume: dropped {', '.join(f'{n} {why}' for why, n in store.dropped.items())}; "
-                      "their samples run again", file=sys.stderr)
-            meta["wall_time_s"] = json.loads((out / META).read_text()).get("wall_time_s", 0.0)
-        else:
-            rundir.clean_stale(out)
-            tmp = rundir.make_temp(out)
-            try:
-                (tmp / "campaign.toml").write_text(camp.text)
-                (tmp / META).write_text(json.dumps(meta, indent=2) + "\n")
-                Store(tmp, camp).start()
-                rundir.mark_run(tmp, kind="campaign", campaign=camp.name, will_write=report.WRITES)
-                rundir.publish(tmp, out, force, kind="campaign", keep_loser=False)
-            except BaseException:
-                rundir.discard(tmp)
-                raise
-            done = set()
-        if keep:
-            Path(keep).mkdir(exist_ok=True)
-        if not resuming:
-            (out / LOCK).write_text(json.dumps({"pid": os.getpid()}))
+        try:
+            warm_up(camp)  # the compiled law is loaded here once; forked workers inherit it
+            store = store_type(out, camp)
+            meta = {"campaign": camp.name, "scenario": camp.scenario, "samples": camp.total, "digest": camp.digest,
+                    "inputs": camp.inputs, "workers": executor.workers, "backend": executor.backend,
+                    "wall_time_s": 0.0}
+            if resuming:
+                done = store.resume()
+                if store.dropped:
+                    print(f"mjtrack: --resume: dropped {', '.join(f'{n} {why}' for why, n in store.dropped.items())}; "
+                          "their samples run again", file=sys.stderr)
+                meta["wall_time_s"] = json.loads((out / META).read_text()).get("wall_time_s", 0.0)
+            else:
+                rundir.clean_stale(out)
+                tmp = rundir.make_temp(out)
+                try:
+                    (tmp / f"{kind}.toml").write_text(camp.text)
+                    for name, text in (first_files or {}).items():
+                        (tmp / name).write_text(text)
+                    (tmp / META).write_text(json.dumps(meta, indent=2) + "\n")
+                    store_type(tmp, camp).start()
+                    rundir.mark_run(tmp, kind=kind, campaign=camp.name, will_write=writes)
+                    rundir.publish(tmp, out, force, kind=kind, keep_loser=False)
+                except BaseException:
+                    rundir.discard(tmp)
+                    raise
+                done = set()
+            if keep:
+                Path(keep).mkdir(exist_ok=True)
+            if not resuming:
+                (out / LOCK).write_text(json.dumps({"pid": os.getpid()}))
+        except BaseException:
+            executor.close()
+            raise
     except BaseException:
         if resuming:  # the lock taken above is ours: a failed start must not leave it
             (out / LOCK).unlink(missing_ok=True)
         raise
-    todo = [i for i in range(camp.total) if i not in done]
-    bar = _Bar(camp, len(done), store, quiet)
+    return Session(out, executor, store, meta, done, t0)
+
+
+def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str | None = None,
+        resume: bool = False, keep_logs: bool = False, force: bool = False, quiet: bool = False) -> dict:
+    """Run (or resume) a campaign into ``out_arg``; returns the aggregate written as campaign.json.
+
+    Rows are appended and flushed as samples finish; on an interrupt the samples in flight are
+    lost, the table is sorted and campaign.json written with what finished, and the interrupt
+    propagates. ``--resume`` then runs only the missing samples.
+    """
+    ses = open_session(camp, out_arg, workers=workers, scheduler=scheduler, resume=resume, keep_logs=keep_logs,
+                       force=force)
+    out, store, meta = ses.out, ses.store, ses.meta
+    todo = [i for i in range(camp.total) if i not in ses.done]
+    bar = _Bar(camp, len(ses.done), store, quiet)
     finished = False
     try:
         def on_done(outcome):
@@ -153,7 +202,7 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
                 bar.update()
 
         t_loop = time.perf_counter()
-        executor.run(todo, on_done)
+        ses.executor.run(todo, on_done)
         meta["loop_wall_time_s"] = time.perf_counter() - t_loop  # the samples alone (bench_campaign.py reads it)
         finished = True
     except OSError as exc:  # a full disk while appending a row: what is on disk is whole, and resumable
@@ -163,23 +212,12 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
         with _signals.deferred():  # a second interrupt waits until the table is whole and the lock gone
             bar.close()
             try:
-                store.finish()
-                meta["workers"] = executor.workers
-                rows = [dict(zip(store.header, store.rows[i])) for i in sorted(store.rows)]
-                if finished:
-                    report.write_figures(out, store.header, rows, meta)
-                # every run of this campaign, resumes included: checks, loading the law, the samples, the figures
-                meta["wall_time_s"] += time.perf_counter() - t0
-                (out / META).write_text(json.dumps(meta, indent=2) + "\n")
-                agg = report.write_aggregate(out, rows, meta)
+                ses.close(then=(lambda: report.write_figures(out, store.header, ses.rows(), meta)) if finished else None)
+                agg = report.write_aggregate(out, ses.rows(), meta)
             except OSError as exc:
                 if finished:  # else the error that ended the loop is the one to report
                     raise OutputError(f"could not finish {out} ({exc.strerror or exc}); its rows are in "
                                       f"{out / 'runs.csv'}: free the space and add --resume") from None
-            finally:
-                (out / LOCK).unlink(missing_ok=True)  # never left behind, whatever failed above
-                if hasattr(executor, "close"):
-                    executor.close()
     return agg
 
 

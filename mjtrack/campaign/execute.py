@@ -2,7 +2,9 @@
 
 Both backends sit behind one loop: submit the missing samples, take each ``Outcome`` as it
 completes, hand it to the store. Each sample is a pure function of (campaign, index), so the
-backend, the worker count and the completion order never change a row.
+backend, the worker count and the completion order never change a row. A task is an index, or an
+(index, values) pair when a search (``mjtrack.falsify``) chose the values; ``run`` may be called
+again with more tasks, on the same workers, until ``close``.
 
 Local
     One process per worker, forked (spawned where fork is unavailable) after the parent has
@@ -64,6 +66,11 @@ def warm_up(camp: Campaign) -> None:
     run(setup, make_plant(setup, "mujoco"))
 
 
+def _task(task) -> tuple[int, dict | None]:
+    """(index, values or None) of a task: an index, or an (index, values) pair."""
+    return (task, None) if isinstance(task, int) else task
+
+
 def _worker_main(conn, camp: Campaign, keep_logs: str | None, parent: int | None = None) -> None:
     # The parent owns interrupts: a signal to the whole process group (Ctrl-C, kill -TERM -PGID) must
     # not look like workers dying. The parent stops its workers itself and writes what finished;
@@ -74,10 +81,11 @@ def _worker_main(conn, camp: Campaign, keep_logs: str | None, parent: int | None
         die_with(parent)
     try:
         while True:
-            i = conn.recv()
-            if i is None:
+            task = conn.recv()
+            if task is None:
                 return
-            conn.send(run_sample(camp, i, keep_logs))
+            i, values = _task(task)
+            conn.send(run_sample(camp, i, keep_logs, values))
     except (EOFError, OSError):
         return
 
@@ -88,12 +96,12 @@ class _Worker:
         self.proc = ctx.Process(target=_worker_main, args=(child, camp, keep_logs, os.getpid()), daemon=True)
         self.proc.start()
         child.close()
-        self.sample: int | None = None
+        self.sample = None  # the task it runs: an index, or (index, values)
         self.started = math.nan
 
-    def give(self, i: int) -> None:
-        self.sample, self.started = i, time.perf_counter()
-        self.conn.send(i)
+    def give(self, task) -> None:
+        self.sample, self.started = task, time.perf_counter()
+        self.conn.send(task)
 
     def stop(self, kill: bool = False) -> None:
         if self.proc.is_alive():
@@ -112,7 +120,7 @@ class _Worker:
 
 
 class LocalExecutor:
-    """Samples on ``workers`` local processes."""
+    """Samples on ``workers`` local processes (started at the first ``run``, kept until ``close``)."""
 
     backend = "local"
 
@@ -120,25 +128,35 @@ class LocalExecutor:
         self.camp, self.workers, self.keep_logs = camp, workers, keep_logs
         methods = mp.get_all_start_methods()
         self.ctx = mp.get_context("fork" if "fork" in methods else "spawn")
+        self.pool: list[_Worker] = []
 
-    def run(self, todo: list[int], on_done: Callable[[Outcome], None]) -> None:
+    def close(self) -> None:
+        """Stop every worker (killing any still running a task)."""
+        with _signals.deferred():
+            for w in self.pool:
+                w.stop(kill=w.sample is not None)
+            self.pool = []
+
+    def run(self, todo: list, on_done: Callable[[Outcome], None]) -> None:
         queue = deque(todo)
         hard = None if self.camp.timeout_s is None else self.camp.timeout_s + max(HARD_TIMEOUT_GRACE_S,
                                                                                     0.5 * self.camp.timeout_s)
-        pool = [_Worker(self.ctx, self.camp, self.keep_logs) for _ in range(min(self.workers, len(queue)))]
+        while len(self.pool) < min(self.workers, len(queue)):
+            self.pool.append(_Worker(self.ctx, self.camp, self.keep_logs))
+        pool = self.pool
 
-        def give(k: int, i: int) -> None:
-            """Sample i to worker k; a worker that died idle (its pipe broken) is replaced, and the sample,
+        def give(k: int, task) -> None:
+            """A task to worker k; a worker that died idle (its pipe broken) is replaced, and the task,
             which never started, goes to the new one."""
             try:
-                pool[k].give(i)
+                pool[k].give(task)
             except OSError:
                 pool[k].stop(kill=True)
                 pool[k] = _Worker(self.ctx, self.camp, self.keep_logs)
-                pool[k].give(i)
+                pool[k].give(task)
 
         try:
-            for k in range(len(pool)):
+            for k in range(min(len(pool), len(queue))):
                 give(k, queue.popleft())
             while any(w.sample is not None for w in pool):
                 busy = [w for w in pool if w.sample is not None]
@@ -154,15 +172,17 @@ class LocalExecutor:
                             out = None
                         if out is None:  # no result and the process ended: it died running this sample
                             w.proc.join(5.0)
-                            out = failed(self.camp, w.sample, "lost", "the worker process died running this "
+                            i, values = _task(w.sample)
+                            out = failed(self.camp, i, "lost", "the worker process died running this "
                                          f"sample ({describe_exit(w.proc.exitcode)})",
-                                         time.perf_counter() - w.started)
+                                         time.perf_counter() - w.started, values)
                             w.stop(kill=True)
                             pool[k] = w = _Worker(self.ctx, self.camp, self.keep_logs)
                     elif hard is not None and time.perf_counter() - w.started > hard:
-                        out = failed(self.camp, w.sample, "timeout", f"no result {hard:.0f} s after it started "
+                        i, values = _task(w.sample)
+                        out = failed(self.camp, i, "timeout", f"no result {hard:.0f} s after it started "
                                      f"(timeout_s = {self.camp.timeout_s} s); its worker was killed",
-                                     time.perf_counter() - w.started)
+                                     time.perf_counter() - w.started, values)
                         w.stop(kill=True)
                         pool[k] = w = _Worker(self.ctx, self.camp, self.keep_logs)
                     if out is None:
@@ -171,12 +191,11 @@ class LocalExecutor:
                     on_done(out)
                     if queue:
                         give(k, queue.popleft())
-        finally:
+        except BaseException:
             # Deferred: a second Ctrl-C 10 ms after the first cut this loop short, and the worker it
             # never stopped (it ignores SIGTERM) hung the interpreter's exit, which joins its children.
-            with _signals.deferred():
-                for w in pool:
-                    w.stop(kill=w.sample is not None)
+            self.close()
+            raise
 
 
 class DaskExecutor:
@@ -190,6 +209,7 @@ class DaskExecutor:
         except ImportError:
             raise ConfigError("--scheduler", "needs Dask distributed: pip install 'mjtrack[cluster]'") from None
         self.camp, self.keep_logs = camp, keep_logs
+        self._scattered = None
         try:
             self.client = Client(address, timeout="10s")
         except (OSError, TimeoutError, ValueError) as exc:
@@ -208,19 +228,24 @@ class DaskExecutor:
         from distributed import as_completed
 
         run_id = uuid.uuid4().hex[:8]
-        camp = self.client.scatter(self.camp, broadcast=True)
-        futures = {self.client.submit(run_sample, camp, i, self.keep_logs, key=f"mjtrack-{run_id}-{i}", pure=False): i
-                   for i in todo}
+        if self._scattered is None:
+            self._scattered = self.client.scatter(self.camp, broadcast=True)
+        camp = self._scattered
+        futures = {}
+        for task in todo:
+            i, values = _task(task)
+            futures[self.client.submit(run_sample, camp, i, self.keep_logs, values, key=f"mjtrack-{run_id}-{i}",
+                                       pure=False)] = task
         try:
             for fut in as_completed(futures):
-                i = futures[fut]
+                i, values = _task(futures[fut])
                 try:
                     out = fut.result()
                 except Exception as exc:  # KilledWorker after Dask's retries, or a task that could not run
                     if self.client.status not in ("running", "connecting"):
                         raise
                     out = failed(self.camp, i, "lost", f"the Dask task failed: {type(exc).__name__}: {exc}"
-                                 .replace("\n", " "))
+                                 .replace("\n", " "), values=values)
                 fut.release()
                 on_done(out)
                 _signals.check()

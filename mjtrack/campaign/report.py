@@ -17,6 +17,7 @@ from ..outputs.summary import write_summary
 from ..theorem1 import clopper_pearson_upper
 from .spec import PLANT_KEY
 from .store import LOCK, ROWS, STATUSES, TRACES, TRACES_LOG, read_rows
+from .worker import REQUIREMENT
 
 #: The campaign's own record: its plan, its digest (what --resume checks), workers, backend, wall time.
 META = "campaign-meta.json"
@@ -95,7 +96,22 @@ def _outcomes(rows: list[dict]) -> dict:
         "max_position_error_m": _stats([_num(r.get("max_position_error_m", "")) for r in ok], ("median", "max")),
         "max_abs_u1": _stats([_num(r.get("max_abs_u1", "")) for r in ok], ("median", "max")),
         "max_abs_u2": _stats([_num(r.get("max_abs_u2", "")) for r in ok], ("median", "max")),
+        "requirements": requirement_counts(rows),
     }
+
+
+def requirement_counts(rows: list[dict]) -> dict:
+    """Each requirement over ``rows``: the runs it judged (robustness known), how many satisfied it
+    (robustness >= 0), its smallest robustness and the sample that had it, and the 95 % bound."""
+    out = {}
+    for col in (c for c in (rows[0] if rows else {}) if c.startswith(REQUIREMENT)):
+        judged = [(_num(r[col]), int(r["sample"])) for r in rows if r[col] != ""]
+        bad = sum(v < 0 for v, _ in judged)
+        worst = min(judged, default=(None, None))
+        out[col[len(REQUIREMENT):]] = {"runs": len(judged), "satisfied": len(judged) - bad, "violated": bad,
+                                       "violation_upper_95": clopper_pearson_upper(bad, len(judged)),
+                                       "robustness_min": worst[0], "sample_min": worst[1]}
+    return out
 
 
 #: The row column that names each sample's controller when a campaign varies it.

@@ -75,9 +75,12 @@ def plant_for(camp: Campaign, values: dict[str, Any]) -> str:
     return values.get(PLANT_KEY, camp.plant)
 
 
-def scenario_for(camp: Campaign, i: int) -> tuple[dict, dict[str, Any], int]:
-    """(raw scenario, drawn values, per-sample seed) of sample ``i``; the raw dict is not yet validated."""
-    values = draws(camp, i)
+def scenario_for(camp: Campaign, i: int, values: dict[str, Any] | None = None) -> tuple[dict, dict[str, Any], int]:
+    """(raw scenario, drawn values, per-sample seed) of sample ``i``; the raw dict is not yet validated.
+
+    ``values`` replaces the draws when a search chose them (``mjtrack.falsify``): sample ``i`` then
+    only seeds the sensor noise."""
+    values = draws(camp, i) if values is None else copy.deepcopy(values)
     seed = sample_seed(camp.seed, i // camp.grid_size)
     raw = copy.deepcopy(camp.base)
     for key, value in values.items():

@@ -7,6 +7,7 @@ A campaign is a scenario plus a rule for drawing thousands of variations of it::
     [set]   keys applied to every sample (as ``--set``)
     [vary]  "section.key" = { uniform | normal | loguniform | choice | uniform_rotation = ... }
     [grid]  "section.key" = [values]: every combination, crossed with every random sample
+    [requirements]  name = "STL formula": added to the scenario's own (``mjtrack.requirements``)
 
 Everything is checked before any output exists: an unknown key or distribution, low > high, a
 wrong length, samples <= 0, an unknown scenario, a vary key the scenario does not have. Each
@@ -31,7 +32,8 @@ from ..control.gains import finite
 from ..errors import ConfigError
 from ..shipped import scenarios_dir
 
-TOP_KEYS = ("name", "description", "scenario", "samples", "seed", "timeout_s", "plant", "set", "vary", "grid")
+TOP_KEYS = ("name", "description", "scenario", "samples", "seed", "timeout_s", "plant", "set", "vary", "grid",
+            "requirements")
 #: Where a campaign's runs may live: the sampled loop on MuJoCo (default) or on the paper's ODE, or the
 #: continuous-time loop, the setting of Theorem 1 itself (``mjtrack.runner.PLANTS``).
 PLANTS = ("mujoco", "ode", "continuous")
@@ -156,6 +158,8 @@ class Campaign:
     """The plant of every run; with several, they are the grid key ``plant`` instead."""
     inputs: dict[str, str] = field(default_factory=dict)
     """What else decides the rows, hashed (``mjtrack.provenance.inputs``): sources, versions, files."""
+    falsify: Any = None
+    """A falsification file's ``[falsify]`` table as read (``mjtrack.falsify.spec`` checks it)."""
 
     @property
     def grid_size(self) -> int:
@@ -293,8 +297,11 @@ def _plants(value) -> str | list[str]:
     return value
 
 
-def load(path: str | Path) -> Campaign:
+def load(path: str | Path, falsify: bool = False) -> Campaign:
     """Read and check a campaign file in full (the scenario is compiled once to check the keys).
+
+    With ``falsify``, the file is a falsification's (``mjtrack.falsify``): it has a ``[falsify]`` table
+    (kept as ``Campaign.falsify`` for that package to check) and no ``samples`` (its budget decides).
 
     Raises
     ------
@@ -305,9 +312,21 @@ def load(path: str | Path) -> Campaign:
     if not path.is_file():
         raise ConfigError("campaign", f"no such file: {path}")
     raw, text = scenario_mod.read_toml(path, "campaign")
-    unknown = [k for k in raw if k not in TOP_KEYS]
+    accepted = (*TOP_KEYS, "falsify") if falsify else TOP_KEYS
+    if not falsify and "falsify" in raw:
+        raise ConfigError("falsify", "this is a falsification file: run it with mjtrack falsify")
+    if falsify and "samples" in raw:
+        raise ConfigError("samples", "does not apply to a falsification: [falsify]'s budget and trials decide "
+                                     "how many runs it makes")
+    unknown = [k for k in raw if k not in accepted]
     if unknown:
-        raise ConfigError(unknown[0], f"unknown campaign key (accepted: {', '.join(TOP_KEYS)})")
+        raise ConfigError(unknown[0], f"unknown {'falsification' if falsify else 'campaign'} key (accepted: "
+                                      f"{', '.join(accepted)})")
+    if falsify:
+        if "falsify" not in raw:
+            raise ConfigError("falsify", "is required in a falsification file: a table [falsify] with objective, "
+                                         "budget, trials and optimizer")
+        raw["samples"] = 1  # replaced by trials x budget once [falsify] is checked
     for k in ("name", "scenario", "samples"):
         if k not in raw:
             raise ConfigError(k, "is required in a campaign file")
@@ -321,7 +340,7 @@ def load(path: str | Path) -> Campaign:
         timeout = finite("timeout_s", timeout)
         if timeout <= 0:
             raise ConfigError("timeout_s", f"expected a positive number of seconds, got {timeout!r}")
-    for k in ("set", "vary", "grid"):
+    for k in ("set", "vary", "grid", "requirements"):
         if k in raw and not isinstance(raw[k], dict):
             raise ConfigError(k, f"expected a table [{k}]")
 
@@ -331,6 +350,10 @@ def load(path: str | Path) -> Campaign:
     for key, value in settings.items():
         _check_key("set", base, key)
         scenario_mod.set_path(base, key, copy.deepcopy(value))
+    for name, formula in raw.get("requirements", {}).items():
+        if name in base.get("requirements", {}):
+            raise ConfigError(f"requirements.{name}", f"is also a requirement of {sc_path.name}: give it another name")
+        base.setdefault("requirements", {})[name] = formula
     vehicle_path = settings.get("vehicle")
     if isinstance(vehicle_path, str) and vehicle_path.endswith(".xml") and not Path(vehicle_path).is_absolute():
         base["vehicle"] = str((path.resolve().parent / vehicle_path).resolve())
@@ -338,6 +361,8 @@ def load(path: str | Path) -> Campaign:
         scenario_mod.check(base)
         setup = scenario_mod.build(base)  # the base scenario itself must be valid
     except ConfigError as exc:
+        if exc.key.startswith("requirements.") and exc.key.split(".", 1)[1] in raw.get("requirements", {}):
+            raise  # the campaign file's own formula: its key says where
         raise ConfigError("scenario" if not settings else "set", f"{sc_path.name} with [set] applied: {exc}"
                           if settings else f"{sc_path.name}: {exc}") from None
     model = setup.controller_model
@@ -365,7 +390,7 @@ def load(path: str | Path) -> Campaign:
         plant = plant[0]
     camp = Campaign(name=raw["name"], description=raw.get("description", ""), path=path, scenario=raw["scenario"],
                     samples=samples, seed=seed, timeout_s=timeout, base=base, vary=vary, grid=grid, set=settings,
-                    text=text, dim=dim, plant=plant, inputs=provenance.inputs(setup))
+                    text=text, dim=dim, plant=plant, inputs=provenance.inputs(setup), falsify=raw.get("falsify"))
     if camp.total > MAX_RUNS:  # the product of the lengths, before any value is looked at
         raise ConfigError("samples", f"samples x grid points = {camp.total} runs, more than the limit of {MAX_RUNS}")
     _check_grid_values(base, grid)
@@ -389,5 +414,12 @@ def _check_grid_values(base: dict, grid: dict[str, list]) -> None:
 
 
 def read_description(path: Path) -> dict:
-    """``{"description": ...}`` of a campaign file, after checking it in full (for ``mjtrack list``)."""
+    """``{"description": ...}`` of a campaign (or falsification) file, after checking it in full (for
+    ``mjtrack list``)."""
+    raw, _ = scenario_mod.read_toml(path, "campaign")
+    if "falsify" in raw:
+        from ..falsify import load as load_falsification
+
+        f = load_falsification(path)
+        return {"description": f"[falsify] {f.camp.description}"}
     return {"description": load(path).description}

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..outputs.rundir import replace_file
 from .spec import Campaign
-from .worker import METRICS, TRACE_POINTS, Outcome
+from .worker import METRICS, REQUIREMENT, TRACE_POINTS, Outcome
 
 ROWS, TRACES_LOG, TRACES = "runs.csv", "traces.bin", "traces.npz"
 #: A live campaign's lock in its directory: the pid that holds it.
@@ -53,7 +53,8 @@ def columns(camp: Campaign) -> list[str]:
     for key, size in camp.sizes().items():
         varied += [key] if size is None else [f"{key}[{j}]" for j in range(size)]
     metrics = [m for m in METRICS if camp.dim == 3 or m != "max_abs_roll_deg"]  # roll: spatial vehicles
-    return ["sample", "seed", *varied, "status", "message", *metrics, CHECKSUM, "wall_time_s"]
+    reqs = [f"{REQUIREMENT}{name}" for name in camp.base.get("requirements", {})]
+    return ["sample", "seed", *varied, "status", "message", *metrics, *reqs, CHECKSUM, "wall_time_s"]
 
 
 def checksum(c: list[str], header: list[str]) -> str:
@@ -97,9 +98,12 @@ def _line(values: list[str]) -> str:
 class Store:
     """The table of one campaign directory."""
 
+    #: The table's file name in the directory.
+    rows_file = ROWS
+
     def __init__(self, directory: Path, camp: Campaign):
         self.dir, self.camp = Path(directory), camp
-        self.header = columns(camp)
+        self.header = self.columns(camp)
         self.rows: dict[int, list[str]] = {}  # sample -> cells: scalars only, no per-sample log
         self._status = self.header.index("status")
         self.counts = dict.fromkeys(STATUSES, 0)  # rows so far by status, kept as rows arrive (the progress bar)
@@ -107,7 +111,7 @@ class Store:
 
     def start(self) -> None:
         """A new table: the header alone."""
-        (self.dir / ROWS).write_text(_line(self.header))
+        (self.dir / self.rows_file).write_text(_line(self.header))
         (self.dir / TRACES_LOG).write_bytes(b"")
 
     def resume(self) -> set[int]:
@@ -117,7 +121,7 @@ class Store:
         or trace that fails validation (the module docstring), each counted in ``self.dropped``."""
         from ..errors import ConfigError
 
-        path = self.dir / ROWS
+        path = self.dir / self.rows_file
         try:
             text = path.read_text()
             lines = list(csv.reader(io.StringIO(text[:text.rfind("\n") + 1])))  # a line cut short: dropped
@@ -153,6 +157,8 @@ class Store:
         replace_file(path, (_line(self.header) + "".join(_line(self.rows[i]) for i in sorted(self.rows))).encode())
         return set(self.rows)
 
+    columns = staticmethod(columns)
+
     def _invalid(self, c: list[str]) -> str | None:
         """Why a row read back cannot be trusted, or None."""
         if len(c) != len(self.header):
@@ -167,6 +173,10 @@ class Store:
             return f"rows for samples outside 0..{self.camp.total - 1}"
         if c[self._status] not in STATUSES:
             return "rows with an unknown status"
+        return self._foreign(i, c)
+
+    def _foreign(self, i: int, c: list[str]) -> str | None:
+        """Why row ``c`` is not sample ``i`` of this campaign (its seed and draws), or None."""
         from .worker import _head
 
         head = cells(_head(self.camp, i)[1], self.camp, self.header)[:self._status]
@@ -188,7 +198,7 @@ class Store:
         # The trace first, the row last: a row on disk is the sample's commit, so a crash between the
         # two leaves a trace without a row (ignored, and rewritten when resume reruns the sample).
         for name, data in ((TRACES_LOG, None if out.trace is None else _record(out.sample, out.trace)),
-                           (ROWS, _line(c).encode())):
+                           (self.rows_file, _line(c).encode())):
             if data is None:
                 continue
             with open(self.dir / name, "ab") as f:
@@ -199,7 +209,7 @@ class Store:
     def finish(self) -> None:
         """runs.csv sorted by sample, and traces.npz (sample, t, e, V3) sorted likewise."""
         body = "".join(_line(self.rows[i]) for i in sorted(self.rows))
-        replace_file(self.dir / ROWS, (_line(self.header) + body).encode())
+        replace_file(self.dir / self.rows_file, (_line(self.header) + body).encode())
         samples, data, _ = read_trace_log(self.dir / TRACES_LOG)
         committed = np.isin(samples, np.fromiter(self.rows, np.int64, len(self.rows)))
         samples, data = samples[committed], data[committed]

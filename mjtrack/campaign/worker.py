@@ -32,6 +32,9 @@ METRICS = ("final_position_error_m", "mean_position_error_last_10pct_m", "max_po
            "max_abs_u2", "min_sigma_B", "max_abs_roll_deg", *theorem1.COLUMNS)
 
 
+#: The prefix of each requirement's robustness column (``requirements.settles``).
+REQUIREMENT = "requirements."
+
 #: One sample at a time per process: MuJoCo's warning handler (plants/mujoco.py) and the added-mass
 #: completion's mjcb_control callback are process-global, so two runs in two threads of one process
 #: (a ``dask worker`` with --nthreads > 1) would see each other's warnings and callbacks.
@@ -62,9 +65,10 @@ def _trace(result, duration: float) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def _head(camp: Campaign, i: int) -> tuple[dict, dict, str]:
-    """(raw scenario, the row's first columns: sample, seed, the drawn values, and the plant) of sample ``i``."""
-    raw, values, seed = scenario_for(camp, i)
+def _head(camp: Campaign, i: int, values: dict | None = None) -> tuple[dict, dict, str]:
+    """(raw scenario, the row's first columns: sample, seed, the drawn values, and the plant) of sample ``i``
+    (with ``values`` instead of its draws, when a search chose them)."""
+    raw, values, seed = scenario_for(camp, i, values)
     return raw, {"sample": i, "seed": seed, **values}, plant_for(camp, values)
 
 
@@ -73,18 +77,20 @@ def simulate(raw: dict, deadline: float | None = None, plant: str = "mujoco"):
     scenario_mod.check(raw)
     setup = scenario_mod.build(raw)
     result = runner.run(setup, runner.make_plant(setup, plant), deadline=deadline)
-    return setup, result, summarize(result, setup.name, setup.vehicle.name, plant, setup.duration)
+    return setup, result, summarize(result, setup.name, setup.vehicle.name, plant, setup.duration,
+                                          setup.requirements, setup.signals)
 
 
-def run_sample(camp: Campaign, i: int, keep_logs: str | None = None) -> Outcome:
-    """Run sample ``i`` and return its row; ``keep_logs`` names a directory for ``<i>/`` run directories."""
+def run_sample(camp: Campaign, i: int, keep_logs: str | None = None, values: dict | None = None) -> Outcome:
+    """Run sample ``i`` (with ``values`` for its draws, if given) and return its row; ``keep_logs`` names a
+    directory for ``<i>/`` run directories."""
     with PROCESS_LOCK:
-        return _run_sample(camp, i, keep_logs)
+        return _run_sample(camp, i, keep_logs, values)
 
 
-def _run_sample(camp: Campaign, i: int, keep_logs: str | None) -> Outcome:
+def _run_sample(camp: Campaign, i: int, keep_logs: str | None, values: dict | None) -> Outcome:
     t0 = time.perf_counter()
-    raw, row, plant = _head(camp, i)
+    raw, row, plant = _head(camp, i, values)
     trace = None
     try:
         deadline = None if camp.timeout_s is None else t0 + camp.timeout_s
@@ -92,6 +98,7 @@ def _run_sample(camp: Campaign, i: int, keep_logs: str | None) -> Outcome:
         row.update(status=summary["status"], message=summary["message"])
         row.update({k: summary.get(k) for k in METRICS if not k.startswith("theorem1.")})
         row.update(theorem1.flatten(summary["theorem1"]))
+        row.update({f"{REQUIREMENT}{k}": v for k, v in summary["requirements"].items()})
         trace = _trace(result, setup.duration)
         if keep_logs is not None:
             save_run(Path(keep_logs) / str(i), result, summary, scenario_mod.dumps(raw), setup.name, force=True,
@@ -108,7 +115,8 @@ def _run_sample(camp: Campaign, i: int, keep_logs: str | None) -> Outcome:
     return Outcome(i, row, trace)
 
 
-def failed(camp: Campaign, i: int, status: str, message: str, wall_time_s: float = math.nan) -> Outcome:
+def failed(camp: Campaign, i: int, status: str, message: str, wall_time_s: float = math.nan,
+           values: dict | None = None) -> Outcome:
     """The row of a sample that never returned (its worker died, or it overran a hard time limit)."""
-    _, row, _ = _head(camp, i)
+    _, row, _ = _head(camp, i, values)
     return Outcome(i, {**row, "status": status, "message": message, "wall_time_s": wall_time_s}, None)

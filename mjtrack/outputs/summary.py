@@ -15,8 +15,15 @@ def _final_window(t: np.ndarray) -> np.ndarray:
     return t >= t[-1] - 0.1 * (t[-1] - t[0])
 
 
-def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration: float) -> dict:
-    """The summary.json record for a finished (or diverged) run."""
+def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration: float,
+              requirements: dict | None = None, signals: dict | None = None) -> dict:
+    """The summary.json record for a finished (or diverged) run.
+
+    ``requirements`` (name -> ``mjtrack.requirements.Requirement``, on the vehicle's ``signals``)
+    are judged on the log: their robustness is the record's ``requirements``, name -> float or None.
+    """
+    from ..requirements import evaluate
+
     c = result.column
     dim = 3 if "z" in result.columns else 2
     axes = "xyz"[:dim]
@@ -56,6 +63,7 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
         **extra,
         # Theorem 1's verdict for this run's gains on the nominal model (mjtrack.theorem1); None without the law
         "theorem1": result.theorem1,
+        "requirements": evaluate(requirements or {}, result, result.theorem1, signals or {}),
     }
 
 

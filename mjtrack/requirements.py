@@ -1,0 +1,215 @@
+"""Requirements in signal temporal logic (STL) over a run's log, and their robustness.
+
+A scenario or campaign declares them by name::
+
+    [requirements]
+    settles = "eventually[0:60] always[0:40] (err <= 0.5)"
+    effort  = "always (abs(u2[0]) <= 20000)"
+
+Each is judged by its quantitative semantics (robustness): > 0 satisfied, < 0 violated, in the
+signal's units, at t = 0. The monitor is rtamt's dense-time offline interpreter (pure Python, on
+PyPI): it reads the log's rows (``output.log_rate``, 50 Hz by default, plus the last row) as a
+piecewise-linear signal, so time bounds are in seconds and need not fall on the log's grid. Theorem
+1's own checks are not formulas: they fold every physics and control step in the compiled loop
+(``mjtrack.theorem1``), and falsification reads them as the built-in objectives ``BUILTIN``.
+
+The signals, for a vehicle of dimension n (2 planar, 3 spatial):
+
+- ``err``: ||p - p_d|| (m); ``e[j]``: its body-frame components e = R'(p - p_d), j < n (eq. 3);
+- ``u1``: the thrust; ``u2[j]``: the torques, one per actuated rotation;
+- ``ctrl[j]`` or ``ctrl_<name>``: each actuator's command, by index or by its MJCF name;
+- ``V3``: the law's Lyapunov function (9), ``envelope``: Theorem 1's bound on ``err``
+  (``mjtrack.theorem1``), both for the paper's law only (else the requirement is None);
+- ``roll``, ``pitch`` (rad): spatial vehicles only; ``yaw`` (rad) for every vehicle.
+
+A formula that does not parse, or names a signal this vehicle has not, is a ConfigError naming
+``requirements.<name>``. A requirement whose signals are not finite from the first row is None;
+a run whose log turns non-finite (a divergence) is judged on its rows before that.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConfigError
+
+__all__ = ["BUILTIN", "Requirement", "evaluate", "parse_table", "signals"]
+
+#: Theorem 1's checks as objectives: their relative margin plus the verdict's slack, so < 0 exactly
+#: where the verdict says the check fails (``mjtrack.theorem1.SLACK``).
+BUILTIN = ("theorem1.error_bound", "theorem1.decay")
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+_INDEXED = re.compile(r"\b([A-Za-z][A-Za-z0-9_]*)\[\s*(\d+)\s*\]")
+_VAR_PREFIX = "s_"  # rtamt's identifiers: s_<signal>, with an index as __j, so no name meets its keywords
+
+
+def signals(dim: int, actuators: tuple[str, ...], n_u2: int) -> dict[str, str]:
+    """The signals a formula may name for this vehicle: user name -> log column (or a derived name)."""
+    axes = "xyz"[:dim]
+    out = {"err": "err", **{f"e[{j}]": f"e_{a}" for j, a in enumerate(axes)}, "u1": "u1",
+           **{f"u2[{j}]": f"u2_{j}" for j in range(n_u2)},
+           **{f"ctrl[{j}]": f"ctrl_{a}" for j, a in enumerate(actuators)},
+           **{f"ctrl_{a}": f"ctrl_{a}" for a in actuators if _NAME.match(f"ctrl_{a}")},
+           "V3": "V3", "envelope": "envelope", "yaw": "yaw"}
+    if dim == 3:
+        out.update(roll="roll", pitch="pitch")
+    return out
+
+
+def _rtamt():
+    """rtamt, importable on Python 3.13 too: its generated antlr parsers import ``typing.io``, which 3.13
+    removed (it only ever re-exported ``typing.TextIO``)."""
+    import sys
+    import types
+    import typing
+
+    if "typing.io" not in sys.modules and sys.version_info >= (3, 13):
+        sys.modules["typing.io"] = types.SimpleNamespace(TextIO=typing.TextIO)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # the same typing.io import, on 3.11 and 3.12
+        import rtamt
+    return rtamt
+
+
+def _rtamt_name(user: str) -> str:
+    m = re.fullmatch(r"([A-Za-z][A-Za-z0-9_]*)\[(\d+)\]", user)
+    return _VAR_PREFIX + (f"{m[1]}__{m[2]}" if m else user)
+
+
+def _translate(formula: str, known: dict[str, str]) -> tuple[str, list[str]]:
+    """The formula in rtamt's identifiers, and the signal names it uses, known or not (first use first).
+
+    ``u2[0]`` becomes ``s_u2__0`` and ``err`` ``s_err``; any other bare name is left to rtamt, which
+    reads a keyword as one and anything else as a free variable (an unknown signal, below)."""
+    used: list[str] = []
+
+    def indexed(m):
+        name = f"{m[1]}[{int(m[2])}]"
+        used.append(name)
+        return _rtamt_name(name)
+
+    text = _INDEXED.sub(indexed, formula)
+    made = set(map(_rtamt_name, used))
+
+    def bare(m):
+        if m[1] in known:
+            used.append(m[1])
+            return _rtamt_name(m[1])
+        return m[1]
+
+    text = re.sub(r"(?<![\w.])([A-Za-z][A-Za-z0-9_]*)\b", lambda m: m[1] if m[1] in made else bare(m), text)
+    return text, list(dict.fromkeys(used))
+
+
+@dataclass(frozen=True)
+class Requirement:
+    """One named STL requirement, checked against a vehicle's signals.
+
+    Attributes
+    ----------
+    name : str
+        Its key in ``[requirements]``: the column ``requirements.<name>`` of runs.csv.
+    formula : str
+        As the file gives it.
+    signals : tuple of str
+        The signals it names (``signals()``'s keys).
+    text : str
+        The formula in rtamt's identifiers.
+    """
+
+    name: str
+    formula: str
+    signals: tuple[str, ...]
+    text: str
+
+    def spec(self):
+        """A parsed rtamt monitor (made anew for each evaluation: it keeps state)."""
+        spec = _rtamt().StlDenseTimeOfflineSpecification()
+        for s in self.signals:
+            spec.declare_var(_rtamt_name(s), "float")
+        spec.spec = self.text
+        previous = logging.root.manager.disable
+        logging.disable(logging.WARNING)  # rtamt logs each undeclared name; _parse names it in its error
+        try:
+            spec.parse()
+        finally:
+            logging.disable(previous)
+        return spec
+
+
+def _parse(key: str, formula, known: dict[str, str]) -> Requirement:
+    if not isinstance(formula, str) or not formula.strip():
+        raise ConfigError(key, f"expected an STL formula as a string, e.g. \"always (err <= 0.5)\", got {formula!r}")
+    text, used = _translate(formula, known)
+    bad = [u for u in used if u not in known]
+    if bad:
+        raise ConfigError(key, f"unknown signal {bad[0]!r} (this vehicle has: {', '.join(known)})")
+    req = Requirement(key.split(".", 1)[1], formula, tuple(used), text)
+    try:
+        spec = req.spec()
+    except KeyError as exc:  # rtamt's parser meets a name nobody declared: not one of this vehicle's signals
+        raise ConfigError(key, f"unknown signal {exc.args[0]!r} (this vehicle has: {', '.join(known)})") from None
+    except Exception as exc:  # rtamt raises its own RTAMTException (and antlr's) for a malformed formula
+        why = " ".join(str(exc).replace("RTAMT Exception:", "").split()).split(" expecting ")[0]
+        for u in used:
+            why = why.replace(_rtamt_name(u), u)
+        raise ConfigError(key, f"is not an STL formula rtamt reads: {why[:160]}") from None
+    unknown = sorted(v for v in spec.free_vars if v not in set(map(_rtamt_name, used)))
+    if unknown:
+        raise ConfigError(key, f"unknown signal {unknown[0]!r} (this vehicle has: {', '.join(known)})")
+    return req
+
+
+def parse_table(table, known: dict[str, str]) -> dict[str, Requirement]:
+    """``[requirements]`` as name -> Requirement; ConfigError naming ``requirements.<name>`` on any fault."""
+    if not isinstance(table, dict):
+        raise ConfigError("requirements", f"expected a table of name = \"formula\", got {table!r}")
+    out = {}
+    for name, formula in table.items():
+        key = f"requirements.{name}"
+        if not _NAME.match(name):
+            raise ConfigError(key, "a requirement's name is a letter, then letters, digits or _ (it names a column)")
+        out[name] = _parse(key, formula, known)
+    return out
+
+
+def _series(result, theorem1: dict | None, column: str) -> np.ndarray:
+    if column == "err":
+        return result.position_error()
+    if column == "envelope":
+        from .theorem1 import envelope_of
+
+        return envelope_of(theorem1, result.column("t"))
+    return result.column(column)
+
+
+def evaluate(reqs: dict[str, Requirement], result, theorem1: dict | None, known: dict[str, str]) -> dict:
+    """Each requirement's robustness at t = 0 on ``result``'s log (None where its signals are not finite)."""
+    if not reqs:
+        return {}
+    t = result.column("t")
+    out = {}
+    for name, req in reqs.items():
+        data = {s: _series(result, theorem1, known[s]) for s in req.signals}
+        finite = np.isfinite(t)
+        for x in data.values():
+            finite &= np.isfinite(x)
+        n = len(t) if finite.all() else int(np.argmin(finite))  # rows before the first non-finite one
+        if n == 0:
+            out[name] = None
+            continue
+        spec = req.spec()
+        args = [[_rtamt_name(s), np.column_stack([t[:n], x[:n]]).tolist()] for s, x in data.items()]
+        if not args:  # a formula of constants: rtamt needs a time base
+            spec.declare_var("s_t", "float")
+            args = [["s_t", np.column_stack([t[:n], t[:n]]).tolist()]]
+        value = float(spec.evaluate(*args)[0][1])
+        out[name] = value if math.isfinite(value) else None
+    return out
