@@ -84,10 +84,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("file", help="a campaign .toml file, or the name of a shipped one (see `mjtrack list`)")
     c.add_argument("--out", required=True, help="output directory (a campaign directory; with --sample, a run "
                                                 "directory)")
-    c.add_argument("--workers", type=int, default=None, help="local worker processes (default: the cores "
-                                                             "available to this process)")
-    c.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                   help="run on a Dask distributed cluster at this scheduler address instead of local processes")
+    _executor_args(c)
     c.add_argument("--resume", action="store_true", help="continue an interrupted campaign in --out: run only the "
                                                          "missing samples")
     c.add_argument("--keep-logs", action="store_true", help="also write every sample as a run directory, "
@@ -97,7 +94,19 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--sample", type=int, default=None, metavar="I",
                    help="replay sample I as an ordinary run into --out (its summary equals the sample's row)")
 
-    sub.add_parser("list", help="list the shipped scenarios and campaigns")
+    fz = sub.add_parser("falsify", help="search for the run that violates a requirement (or Theorem 1): trials of an "
+                                        "optimizer over a campaign's [vary] box")
+    fz.add_argument("file", help="a falsification .toml file (a campaign file with a [falsify] table), or the name "
+                                 "of a shipped one")
+    fz.add_argument("--out", required=True, help="output directory: evaluations.csv, falsify.json, witnesses/, "
+                                                 "figures/")
+    _executor_args(fz)
+    fz.add_argument("--optimizer", default=None, help="replace the file's optimizer: cmaes, tpe or random")
+    fz.add_argument("--resume", action="store_true", help="continue an interrupted falsification in --out")
+    fz.add_argument("--force", action="store_true", help="replace a directory an earlier mjtrack falsify wrote")
+    fz.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    sub.add_parser("list", help="list the shipped scenarios, campaigns and falsifications")
 
     pl = sub.add_parser("plot", help="redraw the figures of a finished run from its log")
     pl.add_argument("dir", type=Path)
@@ -107,6 +116,14 @@ def _parser() -> argparse.ArgumentParser:
     idf.add_argument("--out", required=True, help="output directory (refused if it exists, unless --force)")
     idf.add_argument("--force", action="store_true")
     return p
+
+
+def _executor_args(p) -> None:
+    """Where a campaign's (or a falsification's) runs go: local processes or a Dask cluster."""
+    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: the cores "
+                                                             "available to this process)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run on a Dask distributed cluster at this scheduler address instead of local processes")
 
 
 def _video_args(p, required: bool) -> None:
@@ -254,6 +271,10 @@ def _run(raw: dict, args) -> int:
         from .theorem1 import describe
 
         print(f"  {describe(summary['theorem1'])}")
+    if summary["requirements"]:
+        print("  requirements: " + ", ".join(
+            f"{k} {'undecided' if v is None else ('satisfied' if v >= 0 else 'violated')} (robustness {_g(v)})"
+            for k, v in summary["requirements"].items()))
     if summary["status"] != "ok":
         print(f"mjtrack: {summary['message']}", file=sys.stderr)
         return EXIT_DIVERGED
@@ -269,7 +290,7 @@ def cmd_list(args) -> int:
         raise ConfigError("MJTRACK_SCENARIOS", f"{d} is not a directory of scenario files")
     groups = [(d, scenario_mod.load, "")]
     if campaigns_dir().is_dir():
-        groups.append((campaigns_dir(), spec.read_description, "[campaign] "))
+        groups.append((campaigns_dir(), _describe_campaign, "[campaign] "))
     paths = [p for g, _, _ in groups for p in g.glob("*.toml")]
     width = max((len(p.stem) for p in paths), default=0) + 2
     bad = total = 0
@@ -281,10 +302,22 @@ def cmd_list(args) -> int:
             except MjtrackError as exc:
                 bad += 1
                 desc = f"(invalid: {exc})"
-            print(f"{path.stem:<{width}}{tag}{desc}")
+            print(f"{path.stem:<{width}}{'' if desc.startswith('[falsify]') else tag}{desc}")
     if bad:
         print(f"mjtrack: {bad} of {total} files listed are invalid (marked above)", file=sys.stderr)
     return EXIT_USAGE if bad else 0
+
+
+def _describe_campaign(path: Path) -> dict:
+    """A campaign or falsification file's description, checked in full; a falsification's marked [falsify]."""
+    from . import scenario as scenario_mod
+    from .campaign import spec
+
+    if "falsify" in scenario_mod.read_toml(path, "campaign")[0]:
+        from . import falsify
+
+        return {"description": f"[falsify] {falsify.load(path).camp.description}"}
+    return spec.read_description(path)
 
 
 def cmd_campaign(args) -> int:
@@ -446,7 +479,24 @@ def cmd_identify(args) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "compare": cmd_compare, "campaign": cmd_campaign, "list": cmd_list, "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify}
+def cmd_falsify(args) -> int:
+    with _signals.deferred():
+        from . import falsify
+
+    f = falsify.load(find(args.file, campaigns_dir()), optimizer=args.optimizer)
+    try:
+        result = falsify.run(f, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                             force=args.force, quiet=args.quiet)
+    except BaseException as exc:
+        if _signals.interrupting(exc) is not None and Path(args.out, "evaluations.csv").is_file():
+            print(f"mjtrack: the finished simulations are in {Path(args.out, 'evaluations.csv')}; add --resume to "
+                  "go on", file=sys.stderr)
+        raise
+    print(f"{falsify.describe(result)}; {result['wall_time_s']:.1f} s -> {args.out}")
+    return 0
+
+
+COMMANDS = {"falsify": cmd_falsify, "run": cmd_run, "compare": cmd_compare, "campaign": cmd_campaign, "list": cmd_list, "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,6 +18,8 @@ SUMMARY_KEYS = {
     "max_abs_u1", "max_abs_u2", "min_sigma_B", "sampling_estimate",
     # Theorem 1's verdict on the run (mjtrack.theorem1)
     "theorem1",
+    # each [requirements] formula's robustness (mjtrack.requirements); {} when there are none
+    "requirements",
 }
 
 
@@ -88,10 +90,12 @@ def test_list_shows_every_shipped_scenario_and_campaign(capsys):
     code, stdout, _ = run_cli(["list"], capsys)
     assert code == 0
     lines = stdout.splitlines()
-    names = [line.split()[0] for line in lines if "[campaign]" not in line]
+    names = [line.split()[0] for line in lines if "[campaign]" not in line and "[falsify]" not in line]
     assert names == sorted(p.stem for p in SCENARIOS.glob("*.toml"))
-    campaigns = [line.split()[0] for line in lines if "[campaign]" in line]
+    campaigns = [line.split()[0] for line in lines if "[campaign]" in line or "[falsify]" in line]
     assert campaigns == sorted(p.stem for p in (ROOT / "campaigns").glob("*.toml")) and campaigns
+    falsifications = [line.split()[0] for line in lines if "[falsify]" in line]
+    assert falsifications == sorted(p.stem for p in (ROOT / "campaigns").glob("*falsify*.toml")) and falsifications
     assert all(len(line.split(maxsplit=1)) == 2 for line in lines)  # each has a description
 
 

@@ -41,8 +41,19 @@ def test_every_shipped_scenario_is_valid(path):
     scenario.build(raw)
 
 
+def _is_falsification(path) -> bool:
+    return "[falsify]" in path.read_text()
+
+
 @pytest.mark.parametrize("path", sorted((ROOT / "campaigns").glob("*.toml")), ids=lambda p: p.stem)
 def test_every_shipped_campaign_is_valid(path):
+    if _is_falsification(path):
+        from mjtrack import falsify
+
+        f = falsify.load(path)
+        assert f.camp.name == path.stem and f.camp.description and f.trials >= 3 and f.budget >= f.population
+        assert f"`{path.stem}`" in (ROOT / "README.md").read_text()  # its measured result is there
+        return
     camp = load_campaign(path)
     assert camp.name == path.stem and camp.description and camp.total >= 8
 

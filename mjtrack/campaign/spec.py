@@ -414,12 +414,5 @@ def _check_grid_values(base: dict, grid: dict[str, list]) -> None:
 
 
 def read_description(path: Path) -> dict:
-    """``{"description": ...}`` of a campaign (or falsification) file, after checking it in full (for
-    ``mjtrack list``)."""
-    raw, _ = scenario_mod.read_toml(path, "campaign")
-    if "falsify" in raw:
-        from ..falsify import load as load_falsification
-
-        f = load_falsification(path)
-        return {"description": f"[falsify] {f.camp.description}"}
+    """``{"description": ...}`` of a campaign file, after checking it in full (for ``mjtrack list``)."""
     return {"description": load(path).description}

@@ -1,0 +1,354 @@
+"""Falsification and STL requirements: the box, the optimizers, the robustness, and one result for any backend."""
+
+import csv
+import json
+import math
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from mjtrack import requirements, theorem1
+from mjtrack.campaign.spec import Distribution
+from mjtrack.errors import ConfigError
+from mjtrack.falsify import optimizers, search
+from mjtrack.falsify.space import Space
+
+from conftest import run_cli
+from test_campaign import _start, dask_cluster
+
+FILE = """
+name = "tiny"
+description = "short hovercraft runs under model mismatch"
+scenario = "hovercraft_unicycle"
+seed = 5
+
+[set]
+duration = {duration}
+
+[vary]
+"initial.position" = {{ uniform = [[-5.0, -5.0], [5.0, 5.0]] }}
+"controller.model.damping_scale" = {{ uniform = [0.2, 1.5] }}
+
+[requirements]
+near = "always (err <= 4.5)"
+{extra}
+[falsify]
+objective = "{objective}"
+budget = {budget}
+trials = 2
+population = 3
+optimizer = "{optimizer}"
+"""
+
+
+def _file(tmp_path, duration=3.0, objective="near", budget=6, optimizer="cmaes", extra="", name="f.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(FILE.format(duration=duration, objective=objective, budget=budget, optimizer=optimizer,
+                             extra=extra))
+    return p
+
+
+def _result(d: Path) -> dict:
+    """falsify.json without its wall time, the one value that is measured rather than computed."""
+    r = json.loads((d / "falsify.json").read_text())
+    r.pop("wall_time_s")
+    return r
+
+
+def _evaluations(d: Path) -> str:
+    return "\n".join(line.rsplit(",", 1)[0] for line in (d / "evaluations.csv").read_text().splitlines())
+
+
+# --- the box ---------------------------------------------------------------------------------------
+
+def test_the_cube_maps_onto_each_distribution_exactly():
+    vary = {"a": Distribution("uniform", (-2.0, 6.0), None),
+            "b": Distribution("loguniform", (0.01, 100.0), None),
+            "c": Distribution("uniform", ((0.0, 10.0), (1.0, 20.0)), 2),
+            "d": Distribution("uniform", (2.0, 2.0), 3),
+            "e": Distribution("choice", ("x", "y", "z"), None),
+            "q": Distribution("uniform_rotation", (), 4)}
+    s = Space.of(vary)
+    assert s.dim == 1 + 1 + 2 + 3 + 1 + 3
+    lo, hi, mid = s.values(np.zeros(s.dim)), s.values(np.ones(s.dim)), s.values(np.full(s.dim, 0.5))
+    assert (lo["a"], hi["a"], mid["a"]) == (-2.0, 6.0, 2.0)
+    assert_allclose([lo["b"], mid["b"], hi["b"]], [0.01, 1.0, 100.0], rtol=1e-14)  # the geometric mean at 0.5
+    assert lo["c"] == [0.0, 10.0] and hi["c"] == [1.0, 20.0]
+    assert (lo["e"], mid["e"], hi["e"]) == ("x", "y", "z")  # three equal parts, the top edge in the last
+    e = [s.values(np.full(s.dim, u))["e"] for u in (0.2, 0.34, 0.65, 0.7)]
+    assert e == ["x", "y", "y", "z"]  # [0, 1/3), [1/3, 2/3), [2/3, 1]
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        v = s.values(rng.random(s.dim))
+        assert_allclose(np.linalg.norm(v["d"]), 2.0, rtol=1e-14)
+        assert_allclose(np.linalg.norm(v["q"]), 1.0, rtol=1e-14) and v["q"][0] >= 0
+
+
+def test_a_uniform_point_of_the_cube_is_a_uniform_direction():
+    # Archimedes: z = 2u - 1 is uniform on [-1, 1] for a uniform direction on the sphere, and the mean is 0.
+    s = Space.of({"v": Distribution("uniform", (1.0, 1.0), 3)})
+    d = np.array([s.values(x)["v"] for x in np.random.default_rng(1).random((4000, 3))])
+    assert_allclose(d.mean(axis=0), 0.0, atol=0.05)  # 3 sigma of a mean of 4000 unit components is 0.03
+    assert_allclose((d[:, 2] < 0.5).mean(), 0.75, atol=0.03)  # P(z < 1/2) = 3/4 on the sphere
+
+
+def test_an_unbounded_distribution_is_refused():
+    with pytest.raises(ConfigError, match=r'vary."a".normal: is unbounded'):
+        Space.of({"a": Distribution("normal", (0.0, 1.0), None)})
+
+
+# --- the optimizers --------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", optimizers.OPTIMIZERS)
+def test_a_trial_is_a_function_of_its_seed_alone(name):
+    # numpy's global generator is moved between asks, as other code in the process might: cma draws from
+    # it, and must not see that.
+    def asks(disturb):
+        opt = optimizers.make(name, 4, 5, seed=7, trial=2)
+        out = []
+        for g in range(3):
+            if disturb:
+                np.random.seed(g + 100)
+                np.random.random(17)
+            xs = opt.ask()
+            out.append(np.array(xs))
+            opt.tell(xs, [float(np.sum((x - 0.9) ** 2)) for x in xs])
+        return out
+
+    a, b = asks(False), asks(True)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert all(((x >= 0) & (x <= 1)).all() for x in a)
+    other = optimizers.make(name, 4, 5, seed=7, trial=3).ask()
+    assert not np.array_equal(np.array(other), a[0])  # another trial, another stream
+
+
+def test_cmaes_finds_the_corner_random_sampling_misses():
+    # A violation in a corner of 0.05^3 of the cube: CMA-ES reaches it in a few generations, uniform
+    # sampling almost never (each point has a 1.25e-4 chance).
+    def trial(name, k):
+        opt = optimizers.make(name, 3, 8, seed=1, trial=k)
+        for n in range(0, 200, 8):
+            xs = opt.ask()
+            fs = [float(np.max(x - 0.05)) for x in xs]  # < 0 only where every coordinate < 0.05
+            if min(fs) < 0:
+                return True
+            opt.tell(xs, fs)
+        return False
+
+    assert sum(trial("cmaes", k) for k in range(10)) >= 8
+    assert sum(trial("random", k) for k in range(10)) <= 2
+
+
+# --- the robustness --------------------------------------------------------------------------------
+
+def test_theorem1s_robustness_is_negative_exactly_where_the_verdict_says_the_check_fails():
+    slack = theorem1.SLACK
+    for margin, fails in ((-0.5 * slack, False), (-2 * slack, True), (0.3, False), (-0.1, True)):
+        r = search.robustness("theorem1.error_bound", {"theorem1.error_bound.margin_min": margin})
+        assert (r < 0) == fails, margin
+    assert math.isnan(search.robustness("theorem1.decay", {"theorem1.decay.margin_min": None}))
+    assert search.robustness("near", {"requirements.near": -0.25}) == -0.25
+
+
+def test_a_trial_counts_the_simulations_to_its_first_violation():
+    t = search._Trial(0)
+    for i, r in enumerate([0.3, 0.2, -0.1, -0.5, 0.4]):
+        t.seen(i, r)
+    assert t.first == 3 and t.used == 5 and t.best == -0.5 and t.best_at == 3
+    assert t.curve == [0.3, 0.2, -0.1, -0.5, -0.5]
+
+
+class _Log:
+    """A Result stand-in: the columns a requirement reads."""
+
+    def __init__(self, t, **cols):
+        self.columns = ["t", *cols]
+        self.log = np.column_stack([t, *cols.values()])
+
+    def column(self, name):
+        return self.log[:, self.columns.index(name)]
+
+    def position_error(self):
+        return np.hypot(self.column("e_x"), self.column("e_y"))
+
+
+def test_requirements_robustness_against_hand_computation():
+    t = np.linspace(0.0, 10.0, 1001)
+    log = _Log(t, e_x=np.exp(-t), e_y=0 * t, u2_0=np.sin(t))
+    known = requirements.signals(2, ("a", "b"), 1)
+    reqs = requirements.parse_table({"small": "always (err <= 2)", "settle": "eventually[0:1] (err <= 0.5)",
+                                     "late": "always[2:3] (err <= 0.1)", "effort": "always (abs(u2[0]) <= 0.5)"},
+                                    known)
+    r = requirements.evaluate(reqs, log, None, known)
+    assert_allclose(r["small"], 1.0, rtol=1e-12)  # 2 - max err = 2 - e^0
+    assert_allclose(r["settle"], 0.5 - math.exp(-1.0), rtol=1e-12)  # the best time in [0, 1] is t = 1
+    assert_allclose(r["late"], 0.1 - math.exp(-2.0), rtol=1e-12)  # negative: violated
+    assert r["late"] < 0
+    assert_allclose(r["effort"], 0.5 - 1.0, atol=1e-4)  # max |sin| on the grid is 1 to 1e-5
+
+
+def test_a_requirement_sees_the_rows_before_the_log_turns_non_finite():
+    t = np.arange(5.0)
+    log = _Log(t, e_x=np.array([1.0, 2.0, 3.0, np.nan, np.nan]), e_y=0 * t)
+    known = requirements.signals(2, (), 0)
+    r = requirements.evaluate(requirements.parse_table({"a": "always (err <= 5)"}, known), log, None, known)
+    assert r["a"] == 2.0
+
+
+@pytest.mark.parametrize("formula, message", [
+    ("always (foo <= 1)", "unknown signal 'foo'"),
+    ("always (u2[1] <= 1)", "unknown signal 'u2[1]'"),
+    ("always (roll <= 1)", "unknown signal 'roll'"),
+    ("always (err <= ", "is not an STL formula rtamt reads"),
+    ("", "expected an STL formula"),
+])
+def test_a_bad_formula_is_one_line_naming_its_key(tmp_path, capsys, formula, message):
+    p = tmp_path / "s.toml"
+    scen = (Path(__file__).parents[1] / "scenarios" / "hovercraft_unicycle.toml").read_text()
+    p.write_text(scen + f'\n[requirements]\nbad = {json.dumps(formula)}\n')
+    code, _, err = run_cli(["run", str(p), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and f"requirements.bad: {message}" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+# --- the file --------------------------------------------------------------------------------------
+
+BAD = [
+    ({"objective": "nowhere"}, "falsify.objective: expected one of theorem1.error_bound, theorem1.decay, near"),
+    ({"budget": 0}, "falsify.budget: expected a whole number >= 1"),
+    ({"optimizer": "annealing"}, "falsify.optimizer: expected one of cmaes, tpe, random"),
+    ({"extra": '[grid]\n"controller.rate" = [1000.0, 100.0]\n'}, "a falsification searches [vary]'s box alone"),
+    ({"extra": '[vary2]\n'}, "vary2: unknown falsification key"),
+]
+
+
+@pytest.mark.parametrize("change, message", BAD)
+def test_a_bad_falsify_table_is_one_line_and_writes_nothing(tmp_path, capsys, change, message):
+    f = _file(tmp_path, **change)
+    code, _, err = run_cli(["falsify", str(f), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("text, message", [
+    ('name = "x"\nscenario = "hovercraft_unicycle"\nsamples = 3\n[vary]\n"initial.yaw" = { uniform = [0.0, 1.0] }\n'
+     '[falsify]\nobjective = "theorem1.decay"\nbudget = 3\ntrials = 1\n', "samples: does not apply"),
+    ('name = "x"\nscenario = "hovercraft_unicycle"\n[vary]\n"initial.yaw" = { normal = [0.0, 1.0] }\n'
+     '[falsify]\nobjective = "theorem1.decay"\nbudget = 3\ntrials = 1\n', "is unbounded"),
+    ('name = "x"\nscenario = "hovercraft_unicycle"\n[falsify]\nobjective = "theorem1.decay"\nbudget = 3\n'
+     'trials = 1\n', "vary: a falsification searches [vary]'s box"),
+    ('name = "x"\nscenario = "hovercraft_unicycle"\n[falsify]\nobjective = "theorem1.decay"\nbudget = 3\n'
+     'trials = 1\nsteps = 4\n', "falsify.steps: unknown key"),
+    ('name = "x"\nscenario = "hovercraft_unicycle_lookahead"\n[vary]\n"initial.yaw" = { uniform = [0.0, 1.0] }\n'
+     '[falsify]\nobjective = "theorem1.decay"\nbudget = 3\ntrials = 1\n', "Theorem 1's check of the paper's law"),
+    ('name = "x"\nscenario = "hovercraft_unicycle"\nsamples = 3\n[falsify]\nobjective = "theorem1.decay"\n',
+     "campaign", ),
+    ('name = "x"\nscenario = "hovercraft_unicycle"\n[vary]\n"disturbance.input_delay" = { uniform = [0.0, 0.05] }\n'
+     '[falsify]\nobjective = "theorem1.decay"\nbudget = 3\ntrials = 1\n',
+     'vary."disturbance.input_delay": the box\'s golden-section point is not a valid scenario'),
+])
+def test_a_bad_falsification_file_is_one_line(tmp_path, capsys, text, message):
+    f = tmp_path / "f.toml"
+    f.write_text(text)
+    cmd = "campaign" if message == "campaign" else "falsify"
+    code, _, err = run_cli([cmd, str(f), "--out", str(tmp_path / "o")], capsys)
+    if cmd == "campaign":
+        message = "falsify: this is a falsification file: run it with mjtrack falsify"
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+# --- runs ------------------------------------------------------------------------------------------
+
+@pytest.mark.physics
+def test_one_result_for_one_or_two_workers_and_a_real_dask_cluster(tmp_path, capsys):
+    f = _file(tmp_path)
+    for w in ("1", "2"):
+        code, out, err = run_cli(["falsify", str(f), "--out", str(tmp_path / f"w{w}"), "--workers", w, "--quiet"],
+                                 capsys)
+        assert code == 0, err
+    assert _result(tmp_path / "w1") == _result(tmp_path / "w2")
+    assert _evaluations(tmp_path / "w1") == _evaluations(tmp_path / "w2")
+    with dask_cluster(workers=2) as address:
+        code, out, err = run_cli(["falsify", str(f), "--out", str(tmp_path / "dask"), "--scheduler", address,
+                                  "--quiet"], capsys)
+        assert code == 0, err
+    assert _result(tmp_path / "dask") == _result(tmp_path / "w1")
+    assert _evaluations(tmp_path / "dask") == _evaluations(tmp_path / "w1")
+    r = _result(tmp_path / "w1")
+    # The box holds starts both inside and outside 4.5 m of the reference: some trial must see both.
+    rows = list(csv.DictReader(open(tmp_path / "w1" / "evaluations.csv")))
+    rs = [float(x["robustness"]) for x in rows]
+    assert min(rs) < 0 < max(rs)
+    for t in r["per_trial"]:
+        mine = [float(x["robustness"]) for x in rows if x["trial"] == str(t["trial"])]
+        assert t["simulated"] == len(mine) and t["robustness_min"] == min(mine)
+        if t["falsified"]:  # the first violation in ask order, counted one at a time
+            assert mine[t["simulations"] - 1] < 0 and all(x >= 0 for x in mine[:t["simulations"] - 1])
+            assert len(mine) < r["budget"] or t["simulations"] == len(mine) or len(mine) % r["population"] == 0
+        else:
+            assert t["simulations"] == r["budget"] and min(mine) >= 0
+    wins = [t["simulations"] for t in r["per_trial"] if t["falsified"]]
+    assert r["falsification_rate"] == len(wins) / 2
+    assert r["simulations_mean"] == (sum(wins) / len(wins) if wins else None)
+
+
+@pytest.mark.physics
+def test_every_witness_reruns_to_its_robustness_bit_for_bit(tmp_path, capsys):
+    f = _file(tmp_path, objective="theorem1.error_bound", budget=3, duration=4.0)
+    code, _, err = run_cli(["falsify", str(f), "--out", str(tmp_path / "o"), "--quiet"], capsys)
+    assert code == 0, err
+    r = _result(tmp_path / "o")
+    assert r["worst_rerun"]["bit_identical"]
+    for t in r["per_trial"]:
+        out = tmp_path / f"rerun{t['trial']}"
+        code, _, err = run_cli(["run", str(tmp_path / "o" / t["witness"]), "--out", str(out), "--no-figures"], capsys)
+        summary = json.loads((out / "summary.json").read_text())
+        again = summary["theorem1"]["error_bound"]["margin_min"] + theorem1.SLACK
+        assert again == t["robustness_min"], t  # exact: the same floats, read back from repr
+        assert summary["requirements"]["near"] is not None
+
+
+@pytest.mark.physics
+def test_an_interrupted_falsification_resumed_equals_an_uninterrupted_one(tmp_path, capsys):
+    f = _file(tmp_path, duration=8.0, budget=6, optimizer="tpe")
+    code, _, err = run_cli(["falsify", str(f), "--out", str(tmp_path / "whole"), "--quiet"], capsys)
+    assert code == 0, err
+    part = tmp_path / "part"
+    proc = _start(["falsify", str(f), "--out", str(part), "--quiet", "--workers", "2"], tmp_path)
+    deadline = time.time() + 300
+    rows = lambda: max(0, (part / "evaluations.csv").read_text().count("\n") - 1) if (part / "evaluations.csv").exists() else 0  # noqa: E731
+    while rows() < 4 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err and "--resume" in err, err
+    assert not (part / "falsify.json").exists()
+    code, _, err = run_cli(["falsify", str(f), "--out", str(part), "--resume", "--quiet"], capsys)
+    assert code == 0, err
+    assert _result(part) == _result(tmp_path / "whole")
+    assert _evaluations(part) == _evaluations(tmp_path / "whole")
+    # another optimizer's rows are not this falsification's: resume refuses them
+    code, _, err = run_cli(["falsify", str(f), "--out", str(part), "--resume", "--optimizer", "random"], capsys)
+    assert code == 2 and "falsify.optimizer changed" in err, err
+
+
+@pytest.mark.physics
+def test_a_campaign_reports_each_requirement(tmp_path, capsys):
+    text = ('name = "c"\nscenario = "hovercraft_unicycle"\nsamples = 3\nseed = 2\n[set]\nduration = 2.0\n'
+            '[vary]\n"initial.position" = { uniform = [[-5.0, -5.0], [5.0, 5.0]] }\n'
+            '[requirements]\nnear = "always (err <= 4.5)"\nenvelope = "always (err <= envelope)"\n')
+    (tmp_path / "c.toml").write_text(text)
+    code, _, err = run_cli(["campaign", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), "--quiet"], capsys)
+    assert code == 0, err
+    rows = list(csv.DictReader(open(tmp_path / "o" / "runs.csv")))
+    agg = json.loads((tmp_path / "o" / "campaign.json").read_text())["requirements"]
+    near = [float(r["requirements.near"]) for r in rows]
+    assert agg["near"]["robustness_min"] == min(near) and agg["near"]["violated"] == sum(x < 0 for x in near)
+    # Theorem 1's envelope bounds ||e|| on the log's rows as the verdict does on every step
+    assert all(float(r["requirements.envelope"]) >= 0 for r in rows)
+    assert all(r["theorem1.error_bound.holds"] == "true" for r in rows)
