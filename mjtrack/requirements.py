@@ -23,8 +23,8 @@ The signals, for a vehicle of dimension n (2 planar, 3 spatial):
 - ``roll``, ``pitch`` (rad): spatial vehicles only; ``yaw`` (rad) for every vehicle.
 
 A formula that does not parse, or names a signal this vehicle has not, is a ConfigError naming
-``requirements.<name>``. A requirement whose signals are not finite from the first row is None;
-a run whose log turns non-finite (a divergence) is judged on its rows before that.
+``requirements.<name>``. A requirement whose signals are not all finite (``envelope`` or ``V3``
+without the paper's law, a log that left the number line) is None: undecided, never satisfied.
 """
 
 from __future__ import annotations
@@ -198,13 +198,12 @@ def evaluate(reqs: dict[str, Requirement], result, theorem1: dict | None, known:
     out = {}
     for name, req in reqs.items():
         data = {s: _series(result, theorem1, known[s]) for s in req.signals}
-        finite = np.isfinite(t)
-        for x in data.values():
-            finite &= np.isfinite(x)
-        n = len(t) if finite.all() else int(np.argmin(finite))  # rows before the first non-finite one
-        if n == 0:
+        # A non-finite sample is undecided, never a pass: rtamt skips NaN, and judging only the rows before
+        # it would call "always (err <= 5)" satisfied on a run whose error left the number line.
+        if not all(np.isfinite(x).all() for x in data.values()):
             out[name] = None
             continue
+        n = len(t)
         spec = req.spec()
         args = [[_rtamt_name(s), np.column_stack([t[:n], x[:n]]).tolist()] for s, x in data.items()]
         if not args:  # a formula of constants: rtamt needs a time base

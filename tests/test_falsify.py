@@ -191,12 +191,15 @@ def test_requirements_robustness_against_hand_computation():
     assert_allclose(r["effort"], 0.5 - 1.0, atol=1e-4)  # max |sin| on the grid is 1 to 1e-5
 
 
-def test_a_requirement_sees_the_rows_before_the_log_turns_non_finite():
+def test_a_requirement_on_a_non_finite_log_is_undecided_never_satisfied():
+    # rtamt skips NaN samples: on its own it calls this log's "always (err <= 5)" satisfied (2.0).
     t = np.arange(5.0)
-    log = _Log(t, e_x=np.array([1.0, 2.0, 3.0, np.nan, np.nan]), e_y=0 * t)
     known = requirements.signals(2, (), 0)
-    r = requirements.evaluate(requirements.parse_table({"a": "always (err <= 5)"}, known), log, None, known)
-    assert r["a"] == 2.0
+    reqs = requirements.parse_table({"a": "always (err <= 5)"}, known)
+    for bad in (np.nan, np.inf):
+        log = _Log(t, e_x=np.array([1.0, 2.0, 3.0, bad, bad]), e_y=0 * t)
+        assert requirements.evaluate(reqs, log, None, known)["a"] is None
+    assert requirements.evaluate(reqs, _Log(t, e_x=t, e_y=0 * t), None, known)["a"] == 1.0
 
 
 @pytest.mark.parametrize("formula, message", [
