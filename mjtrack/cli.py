@@ -282,8 +282,8 @@ def _run(raw: dict, args) -> int:
 
 
 def cmd_list(args) -> int:
+    """Names and descriptions only: nothing is built, so nothing compiles (a cold list costs an import)."""
     from . import scenario as scenario_mod
-    from .campaign import spec
 
     d = scenarios_dir()
     if not d.is_dir():
@@ -309,15 +309,15 @@ def cmd_list(args) -> int:
 
 
 def _describe_campaign(path: Path) -> dict:
-    """A campaign or falsification file's description, checked in full; a falsification's marked [falsify]."""
+    """A campaign or falsification file's description, read and never built (nothing compiles); a
+    falsification's marked [falsify]. ``mjtrack campaign`` and ``mjtrack falsify`` check it in full."""
     from . import scenario as scenario_mod
-    from .campaign import spec
 
-    if "falsify" in scenario_mod.read_toml(path, "campaign")[0]:
-        from . import falsify
-
-        return {"description": f"[falsify] {falsify.load(path).camp.description}"}
-    return spec.read_description(path)
+    raw = scenario_mod.read_toml(path, "campaign")[0]
+    desc = raw.get("description", "")
+    if not isinstance(desc, str):
+        raise ConfigError("description", f"expected a string, got {type(desc).__name__}")
+    return {"description": f"[falsify] {desc}" if "falsify" in raw else desc}
 
 
 def cmd_campaign(args) -> int:

@@ -157,6 +157,16 @@ def test_missing_scenario_file(tmp_path, capsys):
     assert code == 2 and "no such file" in err
 
 
+def test_list_reads_names_and_descriptions_and_never_compiles(tmp_path):
+    # On an empty cache a list that built any scenario would compile its law (minutes, issue 22) and
+    # leave numba's index files behind; reading names and descriptions leaves none.
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env.update(PYTHONPATH=str(ROOT), XDG_CACHE_HOME=str(tmp_path))
+    proc = subprocess.run([sys.executable, "-m", "mjtrack", "list"], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0 and "hover_falsify_mismatch" in proc.stdout
+    assert not list(tmp_path.rglob("*.nbi"))
+
+
 def test_console_script_and_module_entry_point(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.run([sys.executable, "-m", "mjtrack", "list"], capture_output=True, text=True, env=env)

@@ -411,8 +411,3 @@ def _check_grid_values(base: dict, grid: dict[str, list]) -> None:
                 scenario_mod.check(scen)
             except ConfigError as exc:
                 raise ConfigError(f'grid."{key}"[{j}]', exc.message) from None
-
-
-def read_description(path: Path) -> dict:
-    """``{"description": ...}`` of a campaign file, after checking it in full (for ``mjtrack list``)."""
-    return {"description": load(path).description}
