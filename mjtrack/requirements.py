@@ -40,8 +40,8 @@ from .errors import ConfigError
 
 __all__ = ["BUILTIN", "Requirement", "evaluate", "parse_table", "signals"]
 
-#: Theorem 1's checks as objectives: their relative margin plus the verdict's slack, so < 0 exactly
-#: where the verdict says the check fails (``mjtrack.theorem1.SLACK``).
+#: Theorem 1's checks as objectives: the verdict's robustness of each, < 0 exactly where the verdict
+#: says the check fails (``mjtrack.theorem1.robustness_term``).
 BUILTIN = ("theorem1.error_bound", "theorem1.decay")
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 _INDEXED = re.compile(r"\b([A-Za-z][A-Za-z0-9_]*)\[\s*(\d+)\s*\]")

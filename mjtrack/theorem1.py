@@ -51,8 +51,8 @@ DAMPING_SLACK = 1e-12
 
 # Where each quantity sits in the verdict's state array.
 (V3_0, LAM, EPS, V_INF, ERR_MARGIN, ERR_T, ERR_FAIL, DEC_MARGIN, DEC_T, DEC_FAIL, PRINTED_MARGIN, LAM_M, T_OUT,
- INSIDE, ENV_MIN, T_LAST, DAMP_MIN, DAMP_T, SLACK_AT) = range(19)
-N_STATE = 19
+ INSIDE, ENV_MIN, T_LAST, DAMP_MIN, DAMP_T, SLACK_AT, ERR_ROB, DEC_ROB) = range(21)
+N_STATE = 21
 
 
 @njit
@@ -63,14 +63,37 @@ def envelope(b, t):
 
 
 @njit
-def _fold(b, at_margin, at_t, at_fail, t, bound, value):
-    """Fold one check's relative margin (bound - value) / bound at t: its minimum, when, and the first violation."""
+def _fold(b, at_margin, at_t, at_fail, at_rob, t, bound, value):
+    """Fold one check's relative margin (bound - value) / bound at t: its minimum, when, the first violation,
+    and its robustness (``robustness_term``)."""
     margin = (bound - value) / bound if bound > 0.0 else (0.0 if value <= 0.0 else -math.inf)
     if margin < b[at_margin]:
         b[at_margin] = margin
         b[at_t] = t
     if margin < -b[SLACK_AT] and math.isnan(b[at_fail]):
         b[at_fail] = t
+    if t > 0.0:
+        r = robustness_term(margin, b[SLACK_AT], b[LAM], t)
+        if r < b[at_rob]:
+            b[at_rob] = r
+
+
+@njit
+def robustness_term(margin, slack, lam, t):
+    """(margin + slack) / min(1, lambda t): a check's robustness at t > 0, the search objective of falsification.
+
+    Both checks start tight by construction: (14)'s bound equals V3 at t = 0, and the error bound's
+    envelope starts at sqrt(2 V3(0)) >= ||e(0)|| ((9), with equality where phi(0) = z2(0) = 0). So each
+    margin tends to a limit >= 0 as t -> 0 that no dynamics can push below zero, and a search that
+    minimises the plain margin converges onto those starts (hover_falsify_mismatch's four missed
+    CMA-ES trials all ended at margins of 0.0002-0.002 at t = 0). Dividing by min(1, lambda t) weighs
+    each instant by how much of the theorem's decay has had time to act, and never changes a sign: the
+    minimum over t > 0 is < 0 exactly where some margin < -slack, which is where the verdict says the
+    check fails. Near t = 0 the decay's term tends to the excess of V3's decay rate over lambda, in
+    units of lambda, instead of to 0.
+    """
+    w = lam * t
+    return (margin + slack) / w if 0.0 < w < 1.0 else margin + slack
 
 
 @njit
@@ -84,7 +107,7 @@ def decay_update(b, t, v3, damping):
         return
     decay = math.exp(-b[LAM] * t)
     bound = b[V_INF] + (b[V3_0] - b[V_INF]) * decay
-    _fold(b, DEC_MARGIN, DEC_T, DEC_FAIL, t, bound, v3)
+    _fold(b, DEC_MARGIN, DEC_T, DEC_FAIL, DEC_ROB, t, bound, v3)
     printed = b[V3_0] * decay + b[V_INF]  # (15) as printed
     b[PRINTED_MARGIN] = min(b[PRINTED_MARGIN], (printed - v3) / printed if printed > 0.0 else 0.0)
     excess0 = b[V3_0] - b[V_INF]
@@ -96,7 +119,7 @@ def decay_update(b, t, v3, damping):
 def error_update(b, t, err):
     """Fold a physics step (t, the true ||p - p_d||) into ``b``; V3(0) must be in already."""
     env = envelope(b, t)
-    _fold(b, ERR_MARGIN, ERR_T, ERR_FAIL, t, env, err)
+    _fold(b, ERR_MARGIN, ERR_T, ERR_FAIL, ERR_ROB, t, env, err)
     if env < b[ENV_MIN]:
         b[ENV_MIN] = env
     inside = err <= b[EPS]
@@ -152,7 +175,7 @@ class Verdict:
         self.cert, self.dt, self.plant, self.max_position_error = cert, dt, plant, max_position_error
         b = np.full(N_STATE, math.nan)
         b[[LAM, EPS, V_INF, SLACK_AT]] = cert.rate, cert.epsilon, cert.v3_limit, SLACK
-        b[[ERR_MARGIN, DEC_MARGIN, PRINTED_MARGIN, LAM_M, ENV_MIN, DAMP_MIN]] = math.inf
+        b[[ERR_MARGIN, DEC_MARGIN, PRINTED_MARGIN, LAM_M, ENV_MIN, DAMP_MIN, ERR_ROB, DEC_ROB]] = math.inf
         b[[T_OUT, T_LAST]] = -math.inf
         b[INSIDE] = 0.0
         self.state = b
@@ -210,10 +233,10 @@ class Verdict:
             "certified": certified,
             "reason": reason,
             "error_bound": {"holds": err_holds, "margin_min": _num(b[ERR_MARGIN]), "t_margin_min_s": _num(b[ERR_T]),
-                            "t_first_violation_s": _num(b[ERR_FAIL])},
+                            "t_first_violation_s": _num(b[ERR_FAIL]), "robustness": _num(b[ERR_ROB])},
             "decay": {"holds": dec_holds, "margin_min": _num(b[DEC_MARGIN]), "t_margin_min_s": _num(b[DEC_T]),
                       "t_first_violation_s": _num(b[DEC_FAIL]), "printed_15_margin_min": _num(b[PRINTED_MARGIN]),
-                      "lambda_measured_per_s": _num(b[LAM_M])},
+                      "lambda_measured_per_s": _num(b[LAM_M]), "robustness": _num(b[DEC_ROB])},
             "bounded": bounded,
             "holds": holds,
             "vacuous": vacuous,
@@ -225,7 +248,8 @@ class Verdict:
 
 #: The ``theorem1`` entries a campaign's runs.csv carries, as dotted column names (``flatten``).
 COLUMNS = ("theorem1.holds", "theorem1.error_bound.holds", "theorem1.error_bound.margin_min",
-           "theorem1.decay.holds", "theorem1.decay.margin_min", "theorem1.decay.lambda_measured_per_s",
+           "theorem1.error_bound.robustness", "theorem1.decay.holds", "theorem1.decay.margin_min",
+           "theorem1.decay.robustness", "theorem1.decay.lambda_measured_per_s",
            "theorem1.bounded", "theorem1.certified", "theorem1.vacuous", "theorem1.envelope_ratio",
            "theorem1.epsilon_m", "theorem1.lambda_per_s", "theorem1.plant", "theorem1.time_to_epsilon_s")
 #: The checks a campaign counts, each a column of ``COLUMNS``.

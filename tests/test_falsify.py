@@ -145,12 +145,12 @@ def test_cmaes_finds_the_corner_random_sampling_misses():
 
 # --- the robustness --------------------------------------------------------------------------------
 
-def test_theorem1s_robustness_is_negative_exactly_where_the_verdict_says_the_check_fails():
-    slack = theorem1.SLACK
-    for margin, fails in ((-0.5 * slack, False), (-2 * slack, True), (0.3, False), (-0.1, True)):
-        r = search.robustness("theorem1.error_bound", {"theorem1.error_bound.margin_min": margin})
-        assert (r < 0) == fails, margin
-    assert math.isnan(search.robustness("theorem1.decay", {"theorem1.decay.margin_min": None}))
+def test_theorem1s_robustness_is_the_verdicts():
+    # its sign against the verdict's: tests/test_theorem1.py
+    r = search.robustness("theorem1.error_bound", {"theorem1.error_bound.robustness": -0.25,
+                                                   "theorem1.error_bound.margin_min": 0.5})
+    assert r == -0.25
+    assert math.isnan(search.robustness("theorem1.decay", {"theorem1.decay.robustness": None}))
     assert search.robustness("near", {"requirements.near": -0.25}) == -0.25
 
 

@@ -52,6 +52,38 @@ def test_an_exact_exponential_faster_than_certified_holds_every_check():
     assert abs(r["time_to_epsilon_s"] - t_eps) <= 0.01 + 1e-9
 
 
+def test_the_robustness_weighs_each_margin_by_the_decay_that_has_had_time_to_act():
+    # V3 at 0.7 /s against the certified 0.2, and ||e|| = sqrt(2 V3): (9) tight, so the error bound's margin
+    # is 0 at t = 0 and the decay's is O(t) after it; both plain minima sit at t -> 0, where no dynamics
+    # can break either. The robustness is each margin over min(1, lambda t), at t > 0 only.
+    v = _verdict()
+    t = np.arange(2001) * 0.01
+    v3 = _sharp(t, 10.0, lam=0.7)
+    e = np.sqrt(2 * v3)
+    _feed(v, t, v3, e)
+    r = v.record("ok", float(e[0]))
+    w = np.minimum(1.0, 0.2 * t[1:])
+    dec = 1 - v3[1:] / _sharp(t[1:], 10.0)
+    env = np.sqrt(0.25 + (20.0 - 0.25) * np.exp(-0.2 * t[1:]))
+    err = 1 - e[1:] / env
+    assert r["error_bound"]["margin_min"] == 0.0 and r["decay"]["margin_min"] < 0.005
+    assert_allclose(r["decay"]["robustness"], np.min((dec + SLACK) / w), rtol=1e-12)
+    assert_allclose(r["error_bound"]["robustness"], np.min((err + SLACK) / w), rtol=1e-12)
+    # At t -> 0 the decay's term tends to V3's excess rate over lambda in units of lambda, (0.7 - 0.2) / 0.2
+    # times V3(0)'s share above V_inf, 2.47; both minima move to the end (0.59 and 0.36), far from 0.
+    assert_allclose((dec[0] + SLACK) / w[0], 2.5 * (10.0 - 0.125) / 10.0, rtol=0.01)  # O(h) at h = 0.01 s
+    assert r["decay"]["robustness"] > 100 * r["decay"]["margin_min"] and r["error_bound"]["robustness"] > 0.3
+
+
+@pytest.mark.parametrize("lam", [0.2, 5.0])
+def test_a_checks_robustness_is_negative_exactly_where_its_margin_breaks_the_slack(lam):
+    for t in (1e-3, 1.0, 50.0):
+        for margin in (-0.3, -2 * SLACK, -0.5 * SLACK, 0.0, 0.2):
+            r = theorem1.robustness_term(margin, SLACK, lam, t)
+            assert (r < 0) == (margin < -SLACK), (t, margin)
+            assert abs(r) >= abs(margin + SLACK)
+
+
 def test_a_decay_slower_than_certified_fails_by_its_exact_margin():
     # V3 at 0.15 /s against the certified 0.2: the relative excess grows with t, largest at the end.
     v = _verdict()

@@ -22,7 +22,6 @@ from ..campaign.store import STATUSES, Store, cells
 from ..campaign.worker import REQUIREMENT
 from ..outputs.rundir import OutputError, replace_file
 from ..outputs.summary import write_summary
-from ..theorem1 import SLACK
 from .optimizers import NO_ROBUSTNESS, make
 from .spec import Falsification
 
@@ -46,11 +45,11 @@ def writes(f: Falsification) -> tuple[str, ...]:
 def robustness(objective: str, row: dict) -> float:
     """The objective's robustness in a row (its values, not text): NaN where the run has none.
 
-    Theorem 1's checks: the relative margin plus the verdict's slack, so it is < 0 exactly where the
-    verdict says the check fails. A requirement: its robustness as rtamt gives it."""
+    Theorem 1's checks: the verdict's ``robustness``, the smallest (margin + slack) / min(1, lambda t)
+    over t > 0 (``mjtrack.theorem1.robustness_term``), < 0 exactly where the verdict says the check
+    fails. A requirement: its robustness as rtamt gives it."""
     if objective.startswith("theorem1."):
-        value = row.get(f"{objective}.margin_min")
-        value = None if value is None else value + SLACK
+        value = row.get(f"{objective}.robustness")
     else:
         value = row.get(f"{REQUIREMENT}{objective}")
     return math.nan if value is None or not math.isfinite(value) else float(value)
