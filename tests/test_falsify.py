@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack import requirements, theorem1
+from mjtrack import requirements
 from mjtrack.campaign.spec import Distribution
 from mjtrack.errors import ConfigError
 from mjtrack.falsify import optimizers, search
@@ -311,7 +311,7 @@ def test_every_witness_reruns_to_its_robustness_bit_for_bit(tmp_path, capsys):
         out = tmp_path / f"rerun{t['trial']}"
         code, _, err = run_cli(["run", str(tmp_path / "o" / t["witness"]), "--out", str(out), "--no-figures"], capsys)
         summary = json.loads((out / "summary.json").read_text())
-        again = summary["theorem1"]["error_bound"]["margin_min"] + theorem1.SLACK
+        again = summary["theorem1"]["error_bound"]["robustness"]
         assert again == t["robustness_min"], t  # exact: the same floats, read back from repr
         assert summary["requirements"]["near"] is not None
 
