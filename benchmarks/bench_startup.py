@@ -7,6 +7,13 @@ cold_s:  wall time of ``mjtrack run SCENARIO --set duration=1.0`` with an empty 
 warm_s:  the same command again, the median of ``--rounds`` runs, with that cache filled
 warm_no_figures_s: the same with ``--no-figures`` (matplotlib is then never imported), for scale
 import_s: ``python -c "import mjtrack.cli"`` alone, for scale (median)
+floor_s: ``python -c "import numpy, mujoco"`` (median), what no mjtrack command can beat
+list_cold_s: ``mjtrack list`` with an empty cache, a newcomer's first command after the install
+first_cold_s, first_warm_s: the README's first command (``mjtrack run scenarios/hovercraft_unicycle.toml
+         --out DIR``, 150 s of simulated time and the figures) on an empty cache, then again
+first_compile_s: the compile time that cold run reported (summary.json's ``compile_time_s``)
+*_over_*: the ratios issue 22 sets goals on (warm_s / floor_s <= 2.5, first_cold_s / first_warm_s <= 2,
+         list_cold_s / floor_s <= 2), each from numbers measured in this one run
 
 Each is a fresh process, as a user's command is; the scenario's own run time is part of
 both (1 s of simulated time, about 0.02 s of wall time).
@@ -42,22 +49,36 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="mjtrack-startup-") as tmp:
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
         env["XDG_CACHE_HOME"] = str(Path(tmp) / "cache")
+        list_cold = _timed([sys.executable, "-m", "mjtrack", "list"], env)
         run = [sys.executable, "-m", "mjtrack", "run", args.scenario, "--set", "duration=1.0", "--out",
                str(Path(tmp) / "run"), "--force", "--quiet"]
         cold = _timed(run, env)
-        warm, bare = [], []
-        for _ in range(args.rounds):  # alternated, so machine noise hits both alike
+        warm, bare, floor = [], [], []
+        for _ in range(args.rounds):  # alternated, so machine noise hits all alike
             warm.append(_timed(run, env))
             bare.append(_timed([*run, "--no-figures"], env))
+            floor.append(_timed([sys.executable, "-c", "import numpy, mujoco"], env))
         imports = [_timed([sys.executable, "-c", "import mjtrack.cli"], env) for _ in range(args.rounds)]
+        first_env = {**env, "XDG_CACHE_HOME": str(Path(tmp) / "cache-first")}
+        first = [sys.executable, "-m", "mjtrack", "run", "scenarios/hovercraft_unicycle.toml", "--out",
+                 str(Path(tmp) / "h1"), "--force", "--quiet"]
+        first_cold = _timed(first, first_env)
+        first_compile = json.loads((Path(tmp) / "h1" / "summary.json").read_text())["compile_time_s"]
+        first_warm = _timed(first, first_env)
+    floor_s = statistics.median(floor)
     out = {"scenario": args.scenario, "cold_s": cold, "warm_s": statistics.median(warm), "warm_min_s": min(warm),
            "warm_max_s": max(warm), "warm_no_figures_s": statistics.median(bare),
-           "import_s": statistics.median(imports), "rounds": args.rounds}
+           "import_s": statistics.median(imports), "floor_s": floor_s, "list_cold_s": list_cold,
+           "first_cold_s": first_cold, "first_warm_s": first_warm, "first_compile_s": first_compile,
+           "rounds": args.rounds}
+    out.update(warm_over_floor=out["warm_s"] / floor_s, first_cold_over_first_warm=first_cold / first_warm,
+               list_cold_over_floor=list_cold / floor_s)
     if args.json:
         print(json.dumps(out, indent=2))
     else:
         print(f"cold {cold:.1f} s, warm {out['warm_s']:.2f} s (min {min(warm):.2f}, max {max(warm):.2f}), "
-              f"import {out['import_s']:.2f} s")
+              f"import {out['import_s']:.2f} s, floor {floor_s:.2f} s, cold list {list_cold:.2f} s, "
+              f"first command {first_cold:.1f} s cold ({first_compile:.1f} s compiling), {first_warm:.1f} s warm")
 
 
 if __name__ == "__main__":

@@ -266,7 +266,7 @@ def _run(raw: dict, args) -> int:
         _render(setup, result.frames, video, args.quiet, args.force)
     print(f"{setup.name}: {summary['status']} - final error {summary['final_position_error_m']:.4g} m, "
           f"mean over last 10% {summary['mean_position_error_last_10pct_m']:.4g} m, "
-          f"{summary['steps']} steps in {summary['wall_time_s']:.1f} s -> {out}")
+          f"{summary['steps']} steps in {summary['wall_time_s']:.1f} s{_compiling(summary)} -> {out}")
     if summary["theorem1"] is not None:
         from .theorem1 import describe
 
@@ -279,6 +279,13 @@ def _run(raw: dict, args) -> int:
         print(f"mjtrack: {summary['message']}", file=sys.stderr)
         return EXIT_DIVERGED
     return 0
+
+
+def _compiling(summary: dict) -> str:
+    c = summary.get("compile_time_s") or 0.0
+    if summary.get("compiled"):
+        return f" (and {c:.1f} s compiling, once: numba caches it)"
+    return f" (and {c:.1f} s loading the compiled loop)" if c >= 0.05 else ""
 
 
 def cmd_list(args) -> int:

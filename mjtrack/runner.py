@@ -65,6 +65,10 @@ class Result:
     """Rows (t, p_d, |p - p_d|, qpos) at every frame step, when frames were requested."""
     theorem1: dict | None = None
     """Theorem 1's verdict on the run (``mjtrack.theorem1.Verdict.record``), for the paper's law."""
+    compile_time_s: float = 0.0
+    """Compiling the loop for this run's types, or loading it from numba's cache: not in ``wall_time_s``."""
+    compiled: bool = False
+    """Whether that was a compile (a cold cache) rather than a load."""
 
     def column(self, name: str) -> np.ndarray:
         return self.log[:, self.columns.index(name)]
@@ -73,6 +77,20 @@ class Result:
         """||p - p_d|| = ||e|| at every logged row."""
         axes = [a for a in "xyz" if f"e_{a}" in self.columns]
         return np.linalg.norm(np.column_stack([self.column(f"e_{a}") for a in axes]), axis=1)
+
+
+def compile_loop(fn, args: tuple) -> tuple[float, bool]:
+    """Compile the numba function ``fn`` for the types of ``args``, or load it from the cache, so that a run
+    reports it apart from its simulation: (seconds, whether numba compiled rather than loaded). (0, False)
+    where ``fn`` is plain Python (MJTRACK_NO_JIT=1) or was ready already."""
+    if not hasattr(fn, "compile"):
+        return 0.0, False
+    from numba import typeof
+
+    misses = sum(fn.stats.cache_misses.values())
+    t0 = time.perf_counter()
+    fn.compile(tuple(typeof(a) for a in args))
+    return time.perf_counter() - t0, sum(fn.stats.cache_misses.values()) > misses
 
 
 def buffer_shapes(setup: Setup, frame_every: int | None) -> dict:
@@ -217,6 +235,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     z, z_base = np.zeros((1, 1)), 0
     message = ""
     t0 = time.perf_counter()
+    compile_s, compiled = None, False
     k, resume = 0, 0
     table, chunk_at = None, 0
     # A signal is raised between segments, never inside compiled code.
@@ -229,9 +248,12 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                 if noise is not None:  # the draws of this chunk's control steps, in order
                     z_base = -(-chunk_at // ce)
                     z = noise.draws(max(0, (chunk_at + len(table) - 1) // ce - z_base + 1), dim)
-            code = loop.advance(k, chunk_at + len(table), resume, cfg, cfgf, C, I, acts.A, Ainv, lo, hi, table,
-                                chunk_at, qpos, qvel, ctrl, cmd, u, info, u_max, m_addr, d_addr, warnings, sig, z,
-                                z_base, due, cmds, ring, rows, info_rows, frames, mocap_pos, s, si, vstate)
+            args = (k, chunk_at + len(table), resume, cfg, cfgf, C, I, acts.A, Ainv, lo, hi, table, chunk_at, qpos,
+                    qvel, ctrl, cmd, u, info, u_max, m_addr, d_addr, warnings, sig, z, z_base, due, cmds, ring, rows,
+                    info_rows, frames, mocap_pos, s, si, vstate)
+            if compile_s is None:
+                compile_s, compiled = compile_loop(loop.advance, args)
+            code = loop.advance(*args)
             resume = 0
             k = int(si[loop.K])
             if code == loop.DONE:
@@ -279,7 +301,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                 si[loop.STATUS] = loop.WARNED
             elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
                 si[loop.STATUS] = loop.TIMEOUT  # the next call writes the last row and ends the run
-    wall = time.perf_counter() - t0
+    wall = time.perf_counter() - t0 - (compile_s or 0.0)
     if plant.warnings and si[loop.STATUS] == loop.OK:  # uncounted, and raised after the last wake-up
         si[loop.STATUS] = loop.WARNED
     elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
@@ -296,7 +318,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         e0 = float(np.linalg.norm(rows[0, columns.index("e_x"):columns.index("e_x") + dim])) if n_rows else math.nan
         record = verdict.record(status, e0)
     return Result(columns, rows, status, message, k, wall, float(s[loop.MAX_ERR]), max_u1, max_u2,
-                  frames[:int(si[loop.FRAMES])] if frame_every else None, record)
+                  frames[:int(si[loop.FRAMES])] if frame_every else None, record, compile_s or 0.0, compiled)
 
 
 def _blowup(loop, s):

@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from mjtrack.cli import main
 from conftest import ROOT, SCENARIOS, run_cli
 
 SUMMARY_KEYS = {
-    "scenario", "vehicle", "plant", "status", "message", "duration_s", "steps", "wall_time_s",
+    "scenario", "vehicle", "plant", "status", "message", "duration_s", "steps", "wall_time_s", "compile_time_s", "compiled",
     "final_position_error_m", "mean_position_error_last_10pct_m", "max_position_error_m", "final",
     "max_abs_u1", "max_abs_u2", "min_sigma_B", "sampling_estimate",
     # Theorem 1's verdict on the run (mjtrack.theorem1)
@@ -155,6 +156,25 @@ def test_malformed_scenario_files(tmp_path, capsys, text, key):
 def test_missing_scenario_file(tmp_path, capsys):
     code, _, err = run_cli(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and "no such file" in err
+
+
+def test_compiling_is_timed_apart_from_the_simulation(tmp_path, monkeypatch, capsys):
+    from mjtrack import runner
+
+    real = runner.compile_loop
+
+    def slow(fn, args):  # a compile of a known 0.5 s, as a cold cache would take (minutes, really)
+        time.sleep(0.5)
+        seconds, _ = real(fn, args)
+        return seconds + 0.5, True
+
+    monkeypatch.setattr(runner, "compile_loop", slow)
+    code, out, _ = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "r"), "--set", "duration=0.2",
+                            "--no-figures"], capsys)
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert code == 0 and summary["compile_time_s"] >= 0.5 and summary["compiled"] is True
+    assert summary["wall_time_s"] < 0.5  # 200 steps take milliseconds; the compile is not in them
+    assert "s compiling, once" in out
 
 
 def test_list_reads_names_and_descriptions_and_never_compiles(tmp_path):

@@ -53,6 +53,9 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
         "duration_s": duration,
         "steps": result.steps,
         "wall_time_s": result.wall_time_s,
+        # compiling the loop (a cold cache: "compiled") or loading it, apart from wall_time_s
+        "compile_time_s": result.compile_time_s,
+        "compiled": result.compiled,
         "final_position_error_m": float(err[last]),
         "mean_position_error_last_10pct_m": float(err[_final_window(c("t"))].mean()),
         "max_position_error_m": float(result.max_position_error),
