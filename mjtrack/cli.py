@@ -290,23 +290,24 @@ def _compiling(summary: dict) -> str:
 
 
 def cmd_list(args) -> int:
-    """Names and descriptions only: nothing is built, so nothing compiles (a cold list costs an import)."""
-    from . import scenario as scenario_mod
+    """Names and descriptions only: nothing is built and nothing numerical imported (a cold list costs
+    Python's start-up and the TOML)."""
+    from .tomlfile import description
 
     d = scenarios_dir()
     if not d.is_dir():
         raise ConfigError("MJTRACK_SCENARIOS", f"{d} is not a directory of scenario files")
-    groups = [(d, scenario_mod.load, "")]
+    groups = [(d, "scenario", "")]
     if campaigns_dir().is_dir():
-        groups.append((campaigns_dir(), _describe_campaign, "[campaign] "))
+        groups.append((campaigns_dir(), "campaign", "[campaign] "))
     paths = [p for g, _, _ in groups for p in g.glob("*.toml")]
     width = max((len(p.stem) for p in paths), default=0) + 2
     bad = total = 0
-    for folder, read, tag in groups:
+    for folder, key, tag in groups:
         for path in sorted(folder.glob("*.toml")):
             total += 1
             try:
-                desc = read(path).get("description", "")
+                desc = description(path, key)
             except MjtrackError as exc:
                 bad += 1
                 desc = f"(invalid: {exc})"
@@ -314,18 +315,6 @@ def cmd_list(args) -> int:
     if bad:
         print(f"mjtrack: {bad} of {total} files listed are invalid (marked above)", file=sys.stderr)
     return EXIT_USAGE if bad else 0
-
-
-def _describe_campaign(path: Path) -> dict:
-    """A campaign or falsification file's description, read and never built (nothing compiles); a
-    falsification's marked [falsify]. ``mjtrack campaign`` and ``mjtrack falsify`` check it in full."""
-    from . import scenario as scenario_mod
-
-    raw = scenario_mod.read_toml(path, "campaign")[0]
-    desc = raw.get("description", "")
-    if not isinstance(desc, str):
-        raise ConfigError("description", f"expected a string, got {type(desc).__name__}")
-    return {"description": f"[falsify] {desc}" if "falsify" in raw else desc}
 
 
 def cmd_campaign(args) -> int:
@@ -512,15 +501,16 @@ def main(argv: list[str] | None = None) -> int:
     saved = _signals.SAVED or {s: signal.getsignal(s) for s in _signals.SIGNALS}
     _signals.startup()
     try:
-        from . import _gl  # noqa: F401  (before MuJoCo loads: it picks the GL backend)
-        # The heavy imports (numpy, scipy, MuJoCo, numba), while a signal still ends the process at
-        # once: an exception raised in the middle of an import can surface as anything.
-        from . import runner, scenario  # noqa: F401
-        from .outputs import rundir, summary  # noqa: F401
         from .outputs.rundir import OutputError
 
-        _signals.running()
         args = _parser().parse_args(argv)
+        if args.command != "list":  # which reads names and descriptions only (a cold list: an import's time)
+            from . import _gl  # noqa: F401  (before MuJoCo loads: it picks the GL backend)
+            # The heavy imports (numpy, scipy, MuJoCo, numba), while a signal still ends the process at
+            # once: an exception raised in the middle of an import can surface as anything.
+            from . import runner, scenario  # noqa: F401
+            from .outputs import rundir, summary  # noqa: F401
+        _signals.running()
         return COMMANDS[args.command](args)
     except OutputError as exc:
         print(f"mjtrack: error: {exc}", file=sys.stderr)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import disturbance, references, requirements, vehicles
+from .tomlfile import read_toml
 from .vehicles.base import hull_hydrodynamics
 from .control import protocol
 from .control.isolate import ISOLATION
@@ -188,20 +189,6 @@ def check_key(raw: dict, path: str, model=None) -> None:
 def check(raw: dict) -> None:
     """Pass 1 on a scenario held as a dict (keys and types), as ``load`` does for a file."""
     _check_types({k: v for k, v in raw.items() if not k.startswith("_")})  # "_path" is load's note
-
-
-def read_toml(path: Path, key: str) -> tuple[dict, str]:
-    """(parsed table, text) of a TOML file; every failure a one-line ConfigError under ``key``."""
-    try:
-        # utf-8-sig: a byte-order mark, which some editors write, is valid UTF-8 and not part of the TOML.
-        text = path.read_bytes().decode("utf-8-sig")
-        return tomllib.loads(text), text
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(key, f"{path} is not valid TOML: {exc}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(key, f"{path} is not a UTF-8 text file") from None
-    except OSError as exc:
-        raise ConfigError(key, f"cannot read {path}: {exc.strerror or exc}") from None
 
 
 def load(path: str | Path, overrides: list[str] = ()) -> dict:

@@ -185,6 +185,10 @@ def test_list_reads_names_and_descriptions_and_never_compiles(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "mjtrack", "list"], capture_output=True, text=True, env=env)
     assert proc.returncode == 0 and "hover_falsify_mismatch" in proc.stdout
     assert not list(tmp_path.rglob("*.nbi"))
+    # nor imports what a build needs: the import of numpy, MuJoCo and numba alone is most of a second
+    code = "import sys; from mjtrack.cli import main; main(['list']); print(sorted({'numpy', 'mujoco', 'numba'} & set(sys.modules)))"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0 and proc.stdout.splitlines()[-1] == "[]", proc.stderr
 
 
 def test_console_script_and_module_entry_point(tmp_path):
