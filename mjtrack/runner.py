@@ -81,8 +81,9 @@ class Result:
 
 def compile_loop(fn, args: tuple) -> tuple[float, bool]:
     """Compile the numba function ``fn`` for the types of ``args``, or load it from the cache, so that a run
-    reports it apart from its simulation: (seconds, whether numba compiled rather than loaded). (0, False)
-    where ``fn`` is plain Python (MJTRACK_NO_JIT=1) or was ready already."""
+    reports it apart from its simulation: (seconds, whether numba compiled rather than loaded). Where ``fn``
+    is ready already the seconds are a lookup's (microseconds); (0, False) where it is plain Python
+    (MJTRACK_NO_JIT=1)."""
     if not hasattr(fn, "compile"):
         return 0.0, False
     from numba import typeof

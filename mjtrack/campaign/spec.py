@@ -31,6 +31,7 @@ from ..control import protocol
 from ..control.gains import finite
 from ..errors import ConfigError
 from ..shipped import scenarios_dir
+from ..tomlfile import read_toml
 
 TOP_KEYS = ("name", "description", "scenario", "samples", "seed", "timeout_s", "plant", "set", "vary", "grid",
             "requirements")
@@ -311,7 +312,7 @@ def load(path: str | Path, falsify: bool = False) -> Campaign:
     path = Path(path)
     if not path.is_file():
         raise ConfigError("campaign", f"no such file: {path}")
-    raw, text = scenario_mod.read_toml(path, "campaign")
+    raw, text = read_toml(path, "campaign")
     accepted = (*TOP_KEYS, "falsify") if falsify else TOP_KEYS
     if not falsify and "falsify" in raw:
         raise ConfigError("falsify", "this is a falsification file: run it with mjtrack falsify")
