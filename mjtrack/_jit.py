@@ -9,21 +9,65 @@ and for checking the compiled code against the interpreter).
 numba's cache checks only the source file of the function it caches, not of
 the functions it calls and inlines, so a change to the law would leave the
 runner's cached step stale. The cache therefore lives in a directory named
-after a hash of every mjtrack source file and the numba version.
+after a hash of the compiled code's sources and the numba version: every file
+that defines a compiled function, with every mjtrack module those import, and
+the specialiser that copies them. An edit elsewhere (the CLI, the outputs, a
+campaign) keeps the cache warm; compiled code can only reach a name through
+an import, so the closure covers everything it can read.
 """
 
+import ast
 import hashlib
 import os
+import re
 from pathlib import Path
 
 JIT = os.environ.get("MJTRACK_NO_JIT") != "1"
 _PACKAGE = Path(__file__).resolve().parent
 
 
-def _source_hash() -> str:
+def _module_file(package: Path, name: str) -> Path | None:
+    base = package.parent.joinpath(*name.split("."))
+    return next((c for c in (base.with_suffix(".py"), base / "__init__.py") if c.is_file()), None)
+
+
+def _imported(package: Path, f: Path) -> set[Path]:
+    """The source files of ``package`` that ``f`` imports (absolute or relative), modules or packages."""
+    out = set()
+    here = list(f.relative_to(package.parent).parts[:-1])
+    for node in ast.walk(ast.parse(f.read_bytes())):
+        if isinstance(node, ast.ImportFrom):
+            mod = ".".join(here[:len(here) - node.level + 1] + [node.module or ""]).strip(".") if node.level \
+                else node.module or ""
+            names = [f"{mod}.{a.name}" for a in node.names] + [mod]
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        else:
+            continue
+        for name in names:
+            if name.split(".")[0] == package.name and (m := _module_file(package, name)) is not None:
+                out.add(m)
+                break
+    return out
+
+
+def compiled_sources(package: Path = _PACKAGE) -> list[Path]:
+    """Every file whose text the compiled code depends on (the module docstring says why these)."""
+    seeds = [f for f in package.rglob("*.py") if re.search(rb"@njit|\bnjit\(", f.read_bytes())]
+    done, todo = set(), [*seeds, package / "specialise.py"]
+    while todo:
+        f = todo.pop()
+        if f not in done:
+            done.add(f)
+            todo += _imported(package, f) - done
+    return sorted(done)
+
+
+def source_hash(package: Path = _PACKAGE, compiled: bool = False) -> str:
+    """A hash of ``package``'s sources (only ``compiled_sources`` with ``compiled``) and numba's version."""
     h = hashlib.sha256()
-    for f in sorted(_PACKAGE.rglob("*.py")):
-        h.update(f.relative_to(_PACKAGE).as_posix().encode())
+    for f in sorted(compiled_sources(package) if compiled else package.rglob("*.py")):
+        h.update(f.relative_to(package).as_posix().encode())
         h.update(f.read_bytes())
     try:
         from importlib.metadata import version
@@ -34,9 +78,11 @@ def _source_hash() -> str:
     return h.hexdigest()[:16]
 
 
-#: A hash of every mjtrack source file and the numba version: names the cache, and a campaign's inputs.
-SOURCE_HASH = _source_hash()
-CACHE_DIR = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "mjtrack" / f"numba-{SOURCE_HASH}"
+#: A hash of every mjtrack source file and the numba version: a campaign's inputs (``mjtrack.provenance``).
+SOURCE_HASH = source_hash()
+#: A hash of the compiled code's sources (``compiled_sources``) and the numba version: names the cache.
+CACHE_HASH = source_hash(compiled=True)
+CACHE_DIR = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "mjtrack" / f"numba-{CACHE_HASH}"
 
 if JIT:
     os.environ.setdefault("NUMBA_CACHE_DIR", str(CACHE_DIR))

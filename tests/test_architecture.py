@@ -114,6 +114,37 @@ def test_a_vehicles_specialised_law_is_cached_across_processes(tmp_path):
     assert {p.name for p in generated} == {"mjtrack.vehicles.equations__mjtrack_vehicles_hovercraft.py"}
 
 
+def test_the_cache_is_named_by_the_compiled_codes_sources_only(tmp_path):
+    # Every source file named the cache, so an edit to the CLI or a figure recompiled every law (minutes).
+    # Now only what compiled code can reach does; the full hash still names a campaign's inputs.
+    import shutil
+
+    from mjtrack import _jit
+
+    pkg = shutil.copytree(PKG, tmp_path / "mjtrack", ignore=shutil.ignore_patterns("__pycache__"))
+    names = {str(f.relative_to(pkg)) for f in _jit.compiled_sources(pkg)}
+    # the seeds (they define compiled functions), and what they import without defining any
+    assert {"control/kernel.py", "loop.py", "vehicles/hovercraft.py", "specialise.py"} <= names
+    assert {"control/gains.py", "errors.py", "vehicles/base.py"} <= names
+    assert not names & {"cli.py", "runner.py", "outputs/figures.py", "campaign/execute.py"}
+    before = _jit.source_hash(pkg, compiled=True), _jit.source_hash(pkg)
+
+    def edited(rel):
+        f = pkg / rel
+        text = f.read_text()
+        f.write_text(text + "\n# edited\n")
+        try:
+            return _jit.source_hash(pkg, compiled=True), _jit.source_hash(pkg)
+        finally:
+            f.write_text(text)
+
+    cached, full = edited("cli.py")
+    assert cached == before[0] and full != before[1]
+    for rel in ("control/kernel.py", "control/gains.py", "vehicles/base.py"):
+        cached, full = edited(rel)
+        assert cached != before[0] and full != before[1], rel
+
+
 def test_pack_and_unpack_agree_on_every_field():
     from mjtrack.control import kernel
 
