@@ -42,7 +42,33 @@ class Reference:
         return self(t)[0]
 
 
-class Unicycle(Reference):
+class ClosedForm(Reference):
+    """A reference whose ``components`` are formulas in t: one call evaluates them on the scalar t.
+
+    ``components(t)`` gives, for each axis, (p, p', p'', p-triple-dot) for an array of times or for
+    one time, by the same numpy operations in the same order, so a call and ``table`` agree bit for
+    bit (tests/test_references.py) while a call skips the array machinery (the continuous-time plant's
+    adaptive integrator calls it hundreds of thousands of times).
+    """
+
+    def components(self, t):
+        raise NotImplementedError
+
+    def __call__(self, t: float) -> np.ndarray:
+        out = np.zeros((4, self.dim))
+        for j, axis in enumerate(self.components(np.float64(t))):
+            out[:, j] = axis
+        return out
+
+    def table(self, times):
+        out = np.zeros((len(times), 4, self.dim))
+        for j, axis in enumerate(self.components(np.asarray(times, dtype=float))):
+            for i, value in enumerate(axis):
+                out[:, i, j] = value
+        return out
+
+
+class Unicycle(ClosedForm):
     """The paper's virtual unicycle (Section 5.1).
 
     x' = u_d cos(theta), y' = u_d sin(theta), theta = theta0 + w_d t, integrated
@@ -68,22 +94,19 @@ class Unicycle(Reference):
     def heading(self, t: float) -> float:
         return self.theta0 + self.turn_rate * t
 
-    def table(self, times):
+    def components(self, t):
         u, w = self.speed, self.turn_rate
-        th = self.theta0 + w * times
+        th = self.theta0 + w * t
         c, s = np.cos(th), np.sin(th)
         if w != 0.0:
             x = self.x0 + u / w * (s - math.sin(self.theta0))
             y = self.y0 - u / w * (c - math.cos(self.theta0))
         else:
-            x, y = self.x0 + u * c * times, self.y0 + u * s * times
-        out = np.zeros((len(times), 4, self.dim))
-        out[:, :, 0] = np.column_stack((x, u * c, -u * w * s, -u * w * w * c))
-        out[:, :, 1] = np.column_stack((y, u * s, u * w * c, -u * w * w * s))
-        return out
+            x, y = self.x0 + u * c * t, self.y0 + u * s * t
+        return [(x, u * c, -u * w * s, -u * w * w * c), (y, u * s, u * w * c, -u * w * w * s)]
 
 
-class Helix(Reference):
+class Helix(ClosedForm):
     """p_d(t) = center + [r cos(2 pi t / T), r sin(2 pi t / T), climb_rate t] (Section 5.2).
 
     A planar vehicle gets the circle (the third component is dropped and
@@ -97,17 +120,14 @@ class Helix(Reference):
         self.radius, self.period, self.climb_rate = float(radius), float(period), float(climb_rate)
         self.center = np.zeros(dim) if center is None else np.asarray(center, dtype=float)
 
-    def table(self, times):
-        r, w = self.radius, 2.0 * math.pi / self.period
-        c, s = np.cos(w * times), np.sin(w * times)
-        out = np.zeros((len(times), 4, self.dim))
-        out[:, :, 0] = np.column_stack((r * c, -r * w * s, -r * w * w * c, r * w**3 * s))
-        out[:, :, 1] = np.column_stack((r * s, r * w * c, -r * w * w * s, -r * w**3 * c))
+    def components(self, t):
+        r, w, k = self.radius, 2.0 * math.pi / self.period, self.center
+        c, s = np.cos(w * t), np.sin(w * t)
+        axes = [(r * c + k[0], -r * w * s, -r * w * w * c, r * w**3 * s),
+                (r * s + k[1], r * w * c, -r * w * w * s, -r * w**3 * c)]
         if self.dim == 3:
-            out[:, 0, 2] = self.climb_rate * times
-            out[:, 1, 2] = self.climb_rate
-        out[:, 0] += self.center
-        return out
+            axes.append((self.climb_rate * t + k[2], self.climb_rate, 0.0, 0.0))
+        return axes
 
 
 class Setpoint(Reference):

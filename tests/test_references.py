@@ -32,6 +32,17 @@ def test_derivatives_match_central_differences(ref):
             assert_allclose(fd, ref(t)[k + 1], atol=1e-7 * scale, err_msg=f"derivative {k + 1} at t={t}")
 
 
+@pytest.mark.parametrize("ref", CASES, ids=lambda r: f"{r.kind}-{r.dim}d")
+def test_one_call_is_the_tables_row_bit_for_bit(ref):
+    # The continuous-time plant calls a reference at single times, the sampled loop reads its table: a
+    # run on either must see the same p_d, so the scalar path (ClosedForm) may not differ in one bit.
+    times = np.linspace(0.0, 250.0, 2001)
+    table = ref.table(times)
+    assert table.shape == (len(times), 4, ref.dim)
+    for i in range(0, len(times), 7):
+        assert np.array_equal(ref(times[i]), table[i]), times[i]
+
+
 def test_unicycle_is_the_virtual_vehicle():
     ref = Unicycle(2, speed=0.2, turn_rate=0.1, pose=[0.0, 0.0, 0.0])
     for t in (0.0, 3.0, 40.0):

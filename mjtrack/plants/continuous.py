@@ -66,7 +66,7 @@ class ContinuousPlant(IntegratedPlant):
         A, Ainv, lo, hi, clip = self._acts
         u, _ = self._control_step(self._C, self._I, self.layout.kind, A, Ainv, lo, hi, clip, self.reference(t), qpos,
                             np.concatenate((R @ v, w)), self._ctrl, self._umax)
-        return self._dynamics(y, u)
+        return self._dynamics(y, u, R)
 
     def reset(self, qpos, qvel):
         self.t = 0.0

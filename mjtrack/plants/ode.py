@@ -29,10 +29,10 @@ class IntegratedPlant:
         self._nq = len(qpos)
         return np.concatenate((st.qpos, st.v, st.w))
 
-    def _dynamics(self, y, u) -> np.ndarray:
-        """dy/dt from (1)-(2) with the input u, in the current if there is one."""
+    def _dynamics(self, y, u, R=None) -> np.ndarray:
+        """dy/dt from (1)-(2) with the input u, in the current if there is one (``R``: y's rotation, if known)."""
         qpos, v, w = self._split(y)
-        R = self.layout.rotation(qpos)
+        R = self.layout.rotation(qpos) if R is None else R
         return np.concatenate((self.layout.qpos_dot(qpos, R, v, w),
                                *accelerations(self.vehicle, v, w, R, u, self.current)))
 
