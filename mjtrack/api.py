@@ -149,6 +149,7 @@ def simulate(setup, plant: str = "mujoco", progress: Callable[[int, int], None] 
     from .outputs.summary import summarize
     from .runner import make_plant, run as run_loop
 
+    from . import provenance
     from .diagnose import divergence_cause
 
     engine = engine if engine is not None else make_plant(setup, plant)
@@ -166,6 +167,7 @@ def simulate(setup, plant: str = "mujoco", progress: Callable[[int, int], None] 
         if cause["cause"] != "undetermined":  # the experiment's verdict, not the log's guess
             message = message.replace(BLAME_B, "").replace(BLAME_SAMPLING, "")
         summary["message"] = f"{message}; {cause['sentence']}"
+    summary["provenance"] = provenance.record(provenance.input_files(setup))
     return result, summary
 
 

@@ -28,12 +28,26 @@ import signal  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from . import provenance  # noqa: E402  (the standard library only, as here)
 from .errors import ConfigError, MjtrackError  # noqa: E402
 from .shipped import campaigns_dir, find, scenarios_dir  # noqa: E402
 
 EXIT_DIVERGED, EXIT_USAGE, EXIT_OUTPUT = 1, 2, 3
 
 
+
+
+class _Version(argparse.Action):
+    """``--version``, worked out only when asked for (it runs git)."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .provenance import version_line
+
+        print(version_line())
+        parser.exit(0)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -45,6 +59,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="mjtrack", description="Aguiar-Hespanha position tracking, checked against MuJoCo.")
+    p.add_argument("--version", action=_Version, help="print mjtrack's version (and git commit, from a checkout)")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     r = sub.add_parser("run", help="simulate a scenario and write summary.json, log.csv and figures/")
@@ -60,6 +75,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--strict", action="store_true",
                    help="refuse a control step too long for the closed loop's fastest rate (else a warning)")
     r.add_argument("--no-figures", action="store_true", help="skip drawing figures")
+    r.add_argument("--no-report", action="store_true", help="skip writing report.html")
     _video_args(r, required=False)
 
     cp = sub.add_parser("compare", help="run one scenario under several controllers, side by side")
@@ -69,14 +85,17 @@ def _parser() -> argparse.ArgumentParser:
                          "(lookahead, geometric-se3, los-pid)")
     cp.add_argument("--out", required=True, help="output directory: a run directory per controller, "
                                                  "comparison.json, comparison.png")
-    cp.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a scenario value for every controller (repeatable)")
-    cp.add_argument("--plant", choices=("mujoco", "ode", "continuous"), default="mujoco")
+    cp.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
+                    help="override a scenario value for every controller, parsed as TOML (repeatable)")
+    cp.add_argument("--plant", choices=("mujoco", "ode", "continuous"), default="mujoco",
+                    help="the plant every controller runs on, as in `mjtrack run` (default mujoco)")
     cp.add_argument("--force", action="store_true", help="replace a comparison directory that mjtrack wrote")
     cp.add_argument("--no-figures", action="store_true", help="skip drawing figures")
+    cp.add_argument("--quiet", action="store_true", help="no progress bar")
+    cp.add_argument("--no-report", action="store_true", help="skip writing report.html (and each run's)")
 
     rd = sub.add_parser("render", help="render a video of a finished run from its logged states")
-    rd.add_argument("dir", type=Path)
+    rd.add_argument("dir", type=Path, help="a run directory that `mjtrack run` wrote")
     rd.add_argument("--force", action="store_true", help="replace a video that mjtrack wrote")
     _video_args(rd, required=True)
 
@@ -91,6 +110,12 @@ def _parser() -> argparse.ArgumentParser:
                                                             "DIR/runs/<i>/")
     c.add_argument("--force", action="store_true", help="replace a campaign directory an earlier mjtrack campaign wrote")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.add_argument("--no-report", action="store_true", help="skip writing report.html")
+    c.add_argument("--samples", type=int, default=None, metavar="N",
+                   help="replace the file's number of samples (the first N draws are the same)")
+    c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="set a scenario value in every sample, over the file's [set] (repeatable); the campaign.toml "
+                        "written beside the results records it")
     c.add_argument("--sample", type=int, default=None, metavar="I",
                    help="replay sample I as an ordinary run into --out (its summary equals the sample's row)")
 
@@ -105,16 +130,21 @@ def _parser() -> argparse.ArgumentParser:
     fz.add_argument("--resume", action="store_true", help="continue an interrupted falsification in --out")
     fz.add_argument("--force", action="store_true", help="replace a directory an earlier mjtrack falsify wrote")
     fz.add_argument("--quiet", action="store_true", help="no progress bar")
+    fz.add_argument("--no-report", action="store_true", help="skip writing report.html")
 
     sub.add_parser("list", help="list the shipped scenarios, campaigns and falsifications")
 
+    rp = sub.add_parser("report", help="write DIR/report.html: one self-contained page of a run, campaign, "
+                                       "comparison or falsification")
+    rp.add_argument("dir", type=Path, help="an output directory that mjtrack wrote")
+
     pl = sub.add_parser("plot", help="redraw the figures of a finished run from its log")
-    pl.add_argument("dir", type=Path)
+    pl.add_argument("dir", type=Path, help="a run or campaign directory that mjtrack wrote")
 
     idf = sub.add_parser("identify", help="fit the diagonal hydrodynamic model to MuJoCo towing runs")
     idf.add_argument("vehicle", help="a vehicle in a fluid (auv) or a path to its MJCF")
     idf.add_argument("--out", required=True, help="output directory (refused if it exists, unless --force)")
-    idf.add_argument("--force", action="store_true")
+    idf.add_argument("--force", action="store_true", help="replace an output directory an earlier identify wrote")
     return p
 
 
@@ -131,8 +161,8 @@ def _video_args(p, required: bool) -> None:
                    help="render the run to an MP4 (H.264) or GIF")
     p.add_argument("--fps", type=float, default=30.0, help="frames per second of the clip (default 30)")
     p.add_argument("--size", default="640x480", help="WIDTHxHEIGHT in pixels (default 640x480)")
-    p.add_argument("--camera", default="track", help="a camera of the scene: track (follows the vehicle) or overview")
-    p.add_argument("--speed", type=float, default=1.0, help="playback speed-up: 10 turns 400 s into a 40 s clip")
+    p.add_argument("--camera", default="track", help="a camera of the scene: track (follows the vehicle; the default) or overview")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed-up: 10 turns 400 s into a 40 s clip (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -165,13 +195,13 @@ def _video_options(args, setup, inside: Path | None = None):
 class _Progress:
     """A tqdm bar on stderr, only on a terminal and only once a task runs for a couple of seconds."""
 
-    def __init__(self, total, desc, quiet):
+    def __init__(self, total, desc, quiet, unit=None):
         self.bar = None
         if not quiet and sys.stderr.isatty():
             with _signals.deferred():
                 from tqdm import tqdm
 
-            self.bar = tqdm(total=total, desc=desc, unit="step" if desc == "simulate" else "frame",
+            self.bar = tqdm(total=total, desc=desc, unit=unit or ("frame" if desc == "render" else "step"),
                             file=sys.stderr, delay=2.0, dynamic_ncols=True, leave=False)
 
     def to(self, done, total=None):
@@ -262,10 +292,14 @@ def _run(raw: dict, args) -> int:
     finally:
         bar.close()
 
-    save_run(out, result, summary, scenario_mod.dumps(raw), setup.name, args.force, figures=not args.no_figures)
+    save_run(out, result, summary, scenario_mod.dumps(raw), setup.name, args.force, figures=not args.no_figures,
+             report=not getattr(args, "no_report", False))
     if video is not None:
         _render(setup, result.frames, video, args.quiet, args.force)
-    print(f"{setup.name}: {summary['status']} - final error {summary['final_position_error_m']:.4g} m, "
+    final = (f"error {summary['final_position_error_m']:.4g} m at the last valid step (t = "
+             f"{summary['final']['time']:.4g} s; the state after it was reset or not finite)"
+             if summary["final_is_last_valid_step"] else f"final error {summary['final_position_error_m']:.4g} m")
+    print(f"{setup.name}: {summary['status']} - {final}, "
           f"mean over last 10% {summary['mean_position_error_last_10pct_m']:.4g} m, "
           f"{summary['steps']} steps in {summary['wall_time_s']:.1f} s{_compiling(summary)} -> {out}")
     if summary["theorem1"] is not None:
@@ -321,7 +355,7 @@ def cmd_campaign(args) -> int:
     with _signals.deferred():
         from . import campaign
 
-    camp = campaign.load(find(args.file, campaigns_dir()))
+    camp = campaign.load(find(args.file, campaigns_dir()), overrides=args.overrides, samples=args.samples)
     if args.sample is not None:
         from .campaign.sample import scenario_for
 
@@ -338,7 +372,8 @@ def cmd_campaign(args) -> int:
         return _run(raw, args)
     try:
         agg = campaign.run(camp, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                           keep_logs=args.keep_logs, force=args.force, quiet=args.quiet)
+                           keep_logs=args.keep_logs, force=args.force, quiet=args.quiet,
+                           write_report=not args.no_report)
     except BaseException as exc:
         if _signals.interrupting(exc) is not None and Path(args.out, "runs.csv").is_file():
             print(f"mjtrack: the finished samples are in {Path(args.out, 'runs.csv')}; add --resume to run the rest",
@@ -409,7 +444,8 @@ def cmd_compare(args) -> int:
     raw = scenario_mod.load(find(args.scenario), args.overrides)
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     out = rundir.check_dir_target("--out", args.out, args.force, kind="comparison")
-    record = compare(raw, names, out, plant=args.plant, force=args.force, figures=not args.no_figures)
+    record = compare(raw, names, out, plant=args.plant, force=args.force, figures=not args.no_figures,
+                     progress=lambda name, total: _Progress(total, name, args.quiet), report=not args.no_report)
     for name, m in record["controllers"].items():
         print(f"{name}: {m['status']} - final error {m['final_position_error_m']:.4g} m, max |u1| "
               f"{m['max_abs_u1']:.3g}, max |u2| {m['max_abs_u2']:.3g}")
@@ -483,7 +519,7 @@ def cmd_falsify(args) -> int:
     f = falsify.load(find(args.file, campaigns_dir()), optimizer=args.optimizer)
     try:
         result = falsify.run(f, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                             force=args.force, quiet=args.quiet)
+                             force=args.force, quiet=args.quiet, report=not args.no_report)
     except BaseException as exc:
         if _signals.interrupting(exc) is not None and Path(args.out, "evaluations.csv").is_file():
             print(f"mjtrack: the finished simulations are in {Path(args.out, 'evaluations.csv')}; add --resume to "
@@ -493,7 +529,22 @@ def cmd_falsify(args) -> int:
     return 0
 
 
-COMMANDS = {"falsify": cmd_falsify, "run": cmd_run, "compare": cmd_compare, "campaign": cmd_campaign, "list": cmd_list, "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify}
+def cmd_report(args) -> int:
+    with _signals.deferred():
+        from .outputs import report, rundir
+
+    kind = report.kind_of(args.dir)
+    try:
+        path = report.write(args.dir, kind)
+        rundir.declare(args.dir, [path])  # mjtrack's own, for a later --force
+    except OSError as exc:
+        raise ConfigError("dir", f"cannot write {args.dir / report.NAME}: {exc.strerror or exc}") from None
+    print(path)
+    return 0
+
+
+COMMANDS = {"falsify": cmd_falsify, "run": cmd_run, "compare": cmd_compare, "campaign": cmd_campaign, "list": cmd_list,
+            "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify, "report": cmd_report}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -503,6 +554,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from .outputs.rundir import OutputError
 
+        provenance.begin(["mjtrack", *(sys.argv[1:] if argv is None else argv)])
         args = _parser().parse_args(argv)
         if args.command != "list":  # which reads names and descriptions only (a cold list: an import's time)
             from . import _gl  # noqa: F401  (before MuJoCo loads: it picks the GL backend)
@@ -511,7 +563,14 @@ def main(argv: list[str] | None = None) -> int:
             from . import runner, scenario  # noqa: F401
             from .outputs import rundir, summary  # noqa: F401
         _signals.running()
-        return COMMANDS[args.command](args)
+        code = COMMANDS[args.command](args)
+        sys.stdout.flush()  # here, not at exit: a reader that has gone is then a BrokenPipeError below
+        return code
+    except BrokenPipeError:  # `mjtrack list | head`: the reader has gone, so there is no one to tell
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # Python's own flush at exit fails too
+        return _signals.exit_code(signal.SIGPIPE)
     except OutputError as exc:
         print(f"mjtrack: error: {exc}", file=sys.stderr)
         return EXIT_OUTPUT
@@ -529,6 +588,7 @@ def main(argv: list[str] | None = None) -> int:
               "half-written left", file=sys.stderr)
         return _signals.exit_code(sig.signum)
     finally:
+        provenance.begin(None)  # a caller in Python goes on with its own command line
         if argv is None:  # the command line: the process ends next
             _signals.closing()
         else:  # a caller in Python keeps its own handlers

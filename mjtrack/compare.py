@@ -54,9 +54,12 @@ def _build(scenario, name: str, scen: dict, raw: dict):
 
 
 def compare(raw: dict, names: list[str], out: Path, plant: str = "mujoco", force: bool = False,
-            figures: bool = True) -> dict:
-    """Run ``raw`` under each controller of ``names`` and publish the comparison at ``out``; returns comparison.json."""
-    from . import scenario
+            figures: bool = True, progress=None, report: bool = True) -> dict:
+    """Run ``raw`` under each controller of ``names`` and publish the comparison at ``out``; returns comparison.json.
+
+    ``progress(name, steps)``, if given, makes a bar for each controller's run: ``.to(done)`` and ``.close()``.
+    """
+    from . import provenance, scenario
     from .api import simulate
     from .outputs import rundir
     from .outputs.save import save_run
@@ -69,15 +72,28 @@ def compare(raw: dict, names: list[str], out: Path, plant: str = "mujoco", force
     tmp = rundir.make_temp(out)
     try:
         record = {"scenario": raw["name"], "plant": plant, "controllers": {}}
+        files = dict.fromkeys(f for _, _, setup in setups for f in provenance.input_files(setup))
         results = []
         for name, scen, setup in setups:
-            result, summary = simulate(setup, plant, engine=make_plant(setup, plant))
-            save_run(tmp / name, result, summary, scenario.dumps(scen), setup.name, False, figures=figures)
+            bar = progress(name, int(round(setup.duration / setup.timestep))) if progress else None
+            try:
+                result, summary = simulate(setup, plant, engine=make_plant(setup, plant),
+                                           progress=bar.to if bar else None)
+            finally:
+                if bar is not None:
+                    bar.close()
+            save_run(tmp / name, result, summary, scenario.dumps(scen), setup.name, False, figures=figures,
+                     report=report, shown_as=out / name)
             record["controllers"][name] = {k: summary[k] for k in METRICS if k in summary}
             results.append((name, result))
+        record["provenance"] = provenance.record(files)
         (tmp / "comparison.json").write_text(json.dumps(record, indent=2, allow_nan=False, default=float) + "\n")
         if figures:
             _figure(tmp / "comparison.png", results, raw["name"])
+        if report:
+            from .outputs import report as report_page
+
+            report_page.write(tmp, "comparison", shown_as=out)
         rundir.mark_run(tmp, kind="comparison", scenario=raw["name"], controllers=names)
         rundir.publish(tmp, out, force, kind="comparison")
     except BaseException:

@@ -1,21 +1,36 @@
 """What a result was computed from: every file and version that decides a run's numbers, hashed.
 
 ``--resume`` compares these with the ones a campaign began with, so that rows computed from two
-different models (an MJCF edited between the runs, say) are never mixed in one table.
+different models (an MJCF edited between the runs, say) are never mixed in one table. ``record``
+is the ``provenance`` block of every summary.json, campaign.json, comparison.json and falsify.json:
+which mjtrack (and commit), which libraries, which machine, which command, and each input file's
+SHA-256, so that a result can be traced and a changed input noticed.
 """
 
 from __future__ import annotations
 
+import datetime
 import hashlib
+import importlib.metadata
 import importlib.util
+import platform
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
+
+#: The command line and the start time of this process's command (``begin``; the CLI calls it).
+_COMMAND: list[str] | None = None
+_STARTED: str | None = None
+_CHECKOUT = Path(__file__).resolve().parents[1]
+#: Libraries whose versions decide the numbers (numba's compiled code, scipy's integrators).
+LIBRARIES = ("mujoco", "numpy", "scipy", "numba")
 
 #: MJCF compiler attributes under which asset files are looked up, beside the model's own directory.
 _ASSET_DIRS = ("meshdir", "texturedir", "assetdir")
 
 
-def _sha(path: Path) -> str:
+def _sha(path: Path, length: int = 16) -> str:
     h = hashlib.sha256()
     try:
         with open(path, "rb") as f:
@@ -23,7 +38,7 @@ def _sha(path: Path) -> str:
                 h.update(block)
     except OSError as exc:
         return f"unreadable ({exc.strerror})"
-    return h.hexdigest()[:16]
+    return h.hexdigest()[:length]
 
 
 def mjcf_files(path: Path) -> list[Path]:
@@ -85,3 +100,93 @@ def inputs(setup) -> dict[str, str]:
 def changed(before: dict[str, str], now: dict[str, str]) -> list[str]:
     """The labels whose hash differs between two ``inputs`` records (added and removed ones too)."""
     return [k for k in {**before, **now} if before.get(k) != now.get(k)]
+
+
+def begin(command: list[str] | None) -> None:
+    """Note the command line and its start time for the records written until the next ``begin``;
+    ``None`` forgets them (records then give ``sys.argv`` and their own time)."""
+    global _COMMAND, _STARTED
+    _COMMAND, _STARTED = (None, None) if command is None else (list(command), _now())
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def _git(args: list[str]) -> str | None:
+    try:
+        out = subprocess.run(["git", "-C", str(_CHECKOUT), *args], capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout if out.returncode == 0 else None
+
+
+def git() -> dict | None:
+    """{"commit", "dirty"} when mjtrack runs from a git checkout of its own, else None (an installed wheel).
+
+    ``dirty`` counts tracked files only: a run's own outputs under the checkout do not make it dirty.
+    """
+    if not (_CHECKOUT / ".git").exists() or not (_CHECKOUT / "pyproject.toml").is_file():
+        return None
+    commit = _git(["rev-parse", "HEAD"])
+    if commit is None:
+        return None
+    status = _git(["status", "--porcelain", "--untracked-files=no"])
+    return {"commit": commit.strip(), "dirty": None if status is None else bool(status.strip())}
+
+
+def version_line() -> str:
+    """``mjtrack --version``: mjtrack's version, and its commit when run from a checkout."""
+    from . import __version__
+
+    g = git()
+    where = "" if g is None else f" (git {g['commit'][:12]}{', dirty' if g['dirty'] else ''})"
+    return f"mjtrack {__version__}{where}"
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _version(name: str) -> str | None:
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def input_files(setup) -> list[Path]:
+    """The files a scenario's run reads: the scenario file, the vehicle's MJCF with everything it
+    includes, and a user controller's module."""
+    files = [Path(setup.raw["_path"]).resolve()] if setup.raw.get("_path") else []
+    files += mjcf_files(setup.vehicle.path)
+    ctl = setup.raw.get("controller", {})
+    if ctl.get("type") == "python" and isinstance(ctl.get("target"), str):
+        f = _module_file(ctl["target"])
+        files += [f.resolve()] if f is not None else []
+    return files
+
+
+def record(files=()) -> dict:
+    """The ``provenance`` block: versions, commit, machine, command, start time, and SHA-256 of ``files``."""
+    from . import __version__
+
+    hashes = {str(f): _sha(Path(f), 64) for f in files}
+    return {
+        "mjtrack": __version__,
+        "git": git(),
+        "python": platform.python_version(),
+        "libraries": {name: _version(name) for name in LIBRARIES},
+        "platform": platform.platform(),
+        "cpu": _cpu(),
+        "command": _COMMAND if _COMMAND is not None else list(sys.argv),
+        "started": _STARTED or _now(),
+        "input_files_sha256": hashes,
+    }
+

@@ -69,6 +69,9 @@ class Result:
     """Compiling the loop for this run's types, or loading it from numba's cache: not in ``wall_time_s``."""
     compiled: bool = False
     """Whether that was a compile (a cold cache) rather than a load."""
+    last_valid: int = -1
+    """The index of the last row whose state is the plant's own: -2 where the last row is the state
+    MuJoCo reset to after a warning, or a non-finite one, and -1 otherwise."""
 
     def column(self, name: str) -> np.ndarray:
         return self.log[:, self.columns.index(name)]
@@ -318,8 +321,11 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     if verdict is not None:
         e0 = float(np.linalg.norm(rows[0, columns.index("e_x"):columns.index("e_x") + dim])) if n_rows else math.nan
         record = verdict.record(status, e0)
+    # After a warning MuJoCo has reset the state the last row logs; a non-finite row is no state at all.
+    last_valid = -2 if int(si[loop.STATUS]) in (loop.WARNED, loop.NONFINITE) and n_rows > 1 else -1
     return Result(columns, rows, status, message, k, wall, float(s[loop.MAX_ERR]), max_u1, max_u2,
-                  frames[:int(si[loop.FRAMES])] if frame_every else None, record, compile_s or 0.0, compiled)
+                  frames[:int(si[loop.FRAMES])] if frame_every else None, record, compile_s or 0.0, compiled,
+                  last_valid)
 
 
 def _blowup(loop, s):

@@ -105,8 +105,8 @@ def _check_one(key: str, value: Any, kind: str) -> None:
         raise ConfigError(key, f"expected a finite number, got {value!r}")
 
 
-def apply_override(raw: dict, assignment: str) -> None:
-    """Apply one ``key.path=value`` (value parsed as TOML, bare words as strings)."""
+def parse_assignment(assignment: str) -> tuple[str, Any]:
+    """``key.path=value`` as (``key.path``, value): the value parsed as TOML, bare words as strings."""
     path, sep, text = assignment.partition("=")
     if not sep or not all(path.strip().split(".")):
         raise ConfigError("--set", f"expected key.path=value, got {assignment!r}")
@@ -114,7 +114,12 @@ def apply_override(raw: dict, assignment: str) -> None:
         value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         value = text.strip()
-    set_path(raw, path.strip(), value)
+    return path.strip(), value
+
+
+def apply_override(raw: dict, assignment: str) -> None:
+    """Apply one ``key.path=value`` (``parse_assignment``)."""
+    set_path(raw, *parse_assignment(assignment))
 
 
 def set_path(raw: dict, path: str, value: Any) -> None:

@@ -40,7 +40,8 @@ def test_a_run_from_python_is_the_command_lines(tmp_path):
         cli, api = ((tmp_path / d / name).read_text() for d in ("cli", "api"))
         assert api.splitlines()[1:] == cli.splitlines()[1:]  # the first line of scenario.toml names the source
     cli, api = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("cli", "api"))
-    for measured in ("wall_time_s", "compile_time_s", "compiled"):  # the first of the two runs may compile
+    # the first of the two runs may compile; provenance holds each one's command line and start time
+    for measured in ("wall_time_s", "compile_time_s", "compiled", "provenance"):
         cli.pop(measured), api.pop(measured)
     assert api == cli
 

@@ -1,5 +1,7 @@
 """The AUV: its nominal model against MuJoCo, the shipped scenarios on MuJoCo, and its bad inputs."""
 
+import json
+
 import mujoco
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ from mjtrack.cli import main
 from mjtrack.geometry import quat_to_rot
 from mjtrack.plants.base import SpatialLayout
 
-from conftest import SCENARIOS, build, position_error, simulate
+from conftest import SCENARIOS, build, position_error, run_cli, simulate
 
 T_LITERAL_5MS = 0.035  # where the c = 1 run at 5 ms stops (measured; docs/paper-notes.md A7)
 
@@ -192,6 +194,24 @@ def test_papers_literal_gains_blow_up_a_5_ms_hold_first():
     assert "MuJoCo warned" in result.message and "CTRL" in result.message
     assert "sampled loop blew up" in result.message  # V3 grew 20x in one step with B well-conditioned
     assert abs(result.column("t")[-1] - T_LITERAL_5MS) <= 0.010
+
+
+@pytest.mark.physics
+def test_a_diverged_runs_headline_is_the_last_valid_step(tmp_path, capsys):
+    # The headline gave the error of the state MuJoCo reset to after its warning, not the run's own.
+    import csv
+
+    out = tmp_path / "o"
+    code, stdout, err = run_cli(["run", "auv_helix_paper_literal", "--out", str(out), "--set", "duration=20",
+                                 "--no-figures", "--quiet"], capsys)
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 1 and "MuJoCo warned" in summary["message"] and summary["final_is_last_valid_step"]
+    with open(out / "log.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    e = [float(np.linalg.norm([float(r[f"e_{a}"]) for a in "xyz"])) for r in rows[-2:]]
+    assert summary["final_position_error_m"] == e[0] != e[1]  # the row before the warning's, exactly
+    assert summary["final"]["time"] == float(rows[-2]["t"]) < float(rows[-1]["t"])
+    assert f"error {e[0]:.4g} m at the last valid step (t = {float(rows[-2]['t']):.4g} s" in stdout, stdout
 
 
 @pytest.mark.physics

@@ -178,6 +178,37 @@ def test_uniform_rotation_is_uniform_on_so3(tmp_path):
 
 
 @pytest.mark.physics
+@pytest.mark.physics
+def test_samples_and_set_on_the_command_line_are_the_file_changed_and_recorded(tmp_path, capsys):
+    # A campaign could not be shrunk or changed from the command line; now --samples and --set change it,
+    # and the campaign.toml beside the results is the file as changed, so it reruns to the same table.
+    f = _file(tmp_path, samples=5, duration=2.0)
+    code, _, err = run_cli(["campaign", str(f), "--out", str(tmp_path / "cli"), "--quiet", "--workers", "1",
+                            "--samples", "2", "--set", "duration=0.3", "--set", "controller.K_phi=2.5"], capsys)
+    assert code == 0, err
+    literal = _file(tmp_path, samples=2, duration=0.3, extra='', name="lit.toml")
+    literal.write_text(literal.read_text().replace("[vary]", "\"controller.K_phi\" = 2.5\n\n[vary]"))
+    assert run_cli(["campaign", str(literal), "--out", str(tmp_path / "lit"), "--quiet", "--workers", "1"],
+                   capsys)[0] == 0
+    assert _table(tmp_path / "cli") == _table(tmp_path / "lit")  # 4 rows: 2 samples x the 2-point grid
+    written = tmp_path / "cli" / "campaign.toml"
+    assert '"--samples", "2", "--set", "duration=0.3"' in written.read_text().splitlines()[0]
+    assert run_cli(["campaign", str(written), "--out", str(tmp_path / "again"), "--quiet", "--workers", "1"],
+                   capsys)[0] == 0
+    assert _table(tmp_path / "again") == _table(tmp_path / "cli")
+    # a resume of the changed campaign with the file as it is would mix two campaigns' rows: refused
+    code, _, err = run_cli(["campaign", str(f), "--out", str(tmp_path / "cli"), "--resume", "--quiet"], capsys)
+    assert code == 2 and "other inputs" in err
+
+
+@pytest.mark.parametrize("extra, key", [(["--samples", "0"], "--samples"), (["--set", "controller.nokey=1"],
+                                                                             "controller.nokey")])
+def test_bad_samples_or_set_on_the_command_line_is_one_line(tmp_path, capsys, extra, key):
+    code, _, err = run_cli(["campaign", str(_file(tmp_path)), "--out", str(tmp_path / "o"), *extra], capsys)
+    assert code == 2 and key in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert not (tmp_path / "o").exists()
+
+
 def test_one_and_two_workers_give_the_same_table(tmp_path, capsys):
     f = _file(tmp_path)
     for n in (1, 2):
@@ -386,8 +417,9 @@ def test_a_worker_that_dies_idle_is_replaced_and_its_next_sample_runs(tmp_path, 
 def test_a_killed_worker_is_a_lost_row_the_campaign_finishes_and_resume_reruns_it(tmp_path, capsys):
     # Its row used to be an "error" forever: --resume never reran it, so the table never equalled an
     # uninterrupted one. A sample lost to its worker's death is now "lost", which resume reruns.
-    # 400 s of simulation per sample (about 6 s of wall time) so that the kill lands inside a sample.
-    f = _file(tmp_path, samples=3, duration=400.0)
+    # 400 s of simulation per sample (about 6 s of wall time) so that the kill lands inside a sample; one
+    # sample on the 2-point grid gives each of the two workers one run, so one is killed and one finishes.
+    f = _file(tmp_path, samples=1, duration=400.0)
     out = tmp_path / "c"
     proc = _start(["campaign", str(f), "--out", str(out), "--quiet", "--workers", "2"], tmp_path)
     deadline = time.time() + 120
@@ -403,10 +435,10 @@ def test_a_killed_worker_is_a_lost_row_the_campaign_finishes_and_resume_reruns_i
     assert proc.returncode == 0, err
     rows = _table(out)
     lost = [r for r in rows if r["status"] == "lost"]
-    assert len(rows) == 6 and len(lost) == 1 and "killed by SIGKILL" in lost[0]["message"]
+    assert len(rows) == 2 and len(lost) == 1 and "killed by SIGKILL" in lost[0]["message"]
     assert all(r["status"] == "ok" for r in rows if r not in lost)
     assert run_cli(["campaign", str(f), "--out", str(out), "--resume", "--quiet"], capsys)[0] == 0
-    assert all(r["status"] == "ok" for r in _table(out)) and len(_table(out)) == 6
+    assert all(r["status"] == "ok" for r in _table(out)) and len(_table(out)) == 2
 
 
 def _free_port() -> int:

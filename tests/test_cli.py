@@ -2,6 +2,7 @@
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -15,12 +16,14 @@ from conftest import ROOT, SCENARIOS, run_cli
 
 SUMMARY_KEYS = {
     "scenario", "vehicle", "plant", "status", "message", "duration_s", "steps", "wall_time_s", "compile_time_s", "compiled",
-    "final_position_error_m", "mean_position_error_last_10pct_m", "max_position_error_m", "final",
+    "final_position_error_m", "final_is_last_valid_step", "mean_position_error_last_10pct_m", "max_position_error_m", "final",
     "max_abs_u1", "max_abs_u2", "min_sigma_B", "sampling_estimate",
     # Theorem 1's verdict on the run (mjtrack.theorem1)
     "theorem1",
     # each [requirements] formula's robustness (mjtrack.requirements); {} when there are none
     "requirements",
+    # what made it: versions, commit, machine, command, start time, input files' SHA-256 (mjtrack.provenance)
+    "provenance",
 }
 
 
@@ -219,3 +222,23 @@ def test_plot_draws_figures_3_and_4_for_the_auv(tmp_path):
     assert sorted(p.name for p in (out / "figures").iterdir()) == ["figure3_trajectory.png", "figure4_states.png"]
     summary = json.loads((out / "summary.json").read_text())
     assert {"max_abs_roll_deg", "max_abs_pitch_deg"} <= set(summary) and "euler_rpy" in summary["final"]
+
+
+def test_version_names_the_release_and_the_checkouts_commit():
+    import mjtrack
+
+    out = subprocess.run([sys.executable, "-m", "mjtrack", "--version"], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0 and out.stderr == "", out
+    assert out.stdout.startswith(f"mjtrack {mjtrack.__version__}"), out.stdout
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.returncode == 0:  # a checkout (CI's clone is one); an installed wheel has no commit to name
+        assert f"(git {head.stdout.strip()[:12]}" in out.stdout, out.stdout
+
+
+def test_a_reader_that_goes_away_is_not_a_traceback():
+    # `mjtrack list | head -1` ended in a BrokenPipeError traceback.
+    proc = subprocess.Popen([sys.executable, "-m", "mjtrack", "list"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, cwd=ROOT)
+    proc.stdout.close()  # before the child has written anything: its first write meets a closed pipe
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 128 + signal.SIGPIPE and err == "", err

@@ -8,7 +8,7 @@ import pytest
 from mjtrack import scenario
 from mjtrack.campaign import load as load_campaign
 
-from conftest import ROOT, SCENARIOS
+from conftest import ROOT, SCENARIOS, needs_gl
 
 
 def _readme_commands():
@@ -71,3 +71,32 @@ def test_every_test_the_docs_cite_exists():
         cited |= set(re.findall(r"\b(test_\w+?)(?:\[[^\]]*\])?`", d.read_text()))
     missing = sorted(c for c in cited if c not in defined and c not in files)
     assert not missing, missing
+
+
+def _readme_video_hints() -> list[str]:
+    """Every `mjtrack ...` command in backticks in the README that writes a video."""
+    text = (ROOT / "README.md").read_text()
+    return [c for c in re.findall(r"`(mjtrack [^`]+)`", text) if "--video" in c and "FILE" not in c]
+
+
+@pytest.mark.physics
+@needs_gl
+def test_the_readmes_video_hints_work_as_written(tmp_path, monkeypatch, capsys):
+    # The README said "add --video runs/h1/run.mp4 to the first command", which --out then refused
+    # (runs/h1 exists), and its GIF command wrote over the shipped docs/media file, which was refused too.
+    from mjtrack.cli import main
+
+    hints = _readme_video_hints()
+    assert any(h.startswith("mjtrack render runs/h1 ") for h in hints) and len(hints) >= 3, hints
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "scenarios").symlink_to(SCENARIOS)
+    first = shlex.split(_readme_commands()[1])[1:]
+    # Shortened: each clip then holds a few frames (the shortest hint plays 40 x faster at 10 frames/s).
+    assert main([*first, "--set", "duration=8", "--quiet"]) == 0
+    for hint in hints:
+        argv = shlex.split(hint)[1:]
+        if argv[0] == "run":
+            argv += ["--set", "duration=8"]
+        assert main([*argv, "--quiet"]) == 0, (hint, capsys.readouterr().err)
+        video = argv[argv.index("--video") + 1]
+        assert (tmp_path / video).stat().st_size > 0, hint

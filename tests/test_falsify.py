@@ -53,9 +53,10 @@ def _file(tmp_path, duration=3.0, objective="near", budget=6, optimizer="cmaes",
 
 
 def _result(d: Path) -> dict:
-    """falsify.json without its wall time, the one value that is measured rather than computed."""
+    """falsify.json without its wall time and provenance (the command line and start time): the values
+    that are measured or recorded rather than computed."""
     r = json.loads((d / "falsify.json").read_text())
-    r.pop("wall_time_s")
+    r.pop("wall_time_s"), r.pop("provenance")
     return r
 
 

@@ -357,6 +357,16 @@ def test_resume_without_runs_csv_is_one_line(tmp_path, capsys):
     assert not (tmp_path / "c" / ".mjtrack-running").exists()
 
 
+@pytest.mark.parametrize("command", ["campaign", "falsify"])
+def test_resume_of_a_directory_that_does_not_exist_is_refused(tmp_path, capsys, command):
+    # --resume on a missing directory silently started every sample, as if --resume were not there.
+    f = _campaign(tmp_path, samples=1, duration=0.05) if command == "campaign" else \
+        ROOT / "campaigns" / "hover_falsify_sampling.toml"
+    code, _, err = run_cli([command, str(f), "--out", str(tmp_path / "nowhere"), "--resume", "--quiet"], capsys)
+    _one_line_exit_2(code, err, "does not exist, so there is nothing to resume")
+    assert not (tmp_path / "nowhere").exists()
+
+
 def test_plot_of_a_campaign_with_a_corrupt_traces_npz_is_one_line(tmp_path, capsys):
     f = _campaign(tmp_path, samples=1, duration=0.05)
     assert run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet"], capsys)[0] == 0

@@ -126,6 +126,36 @@ def test_force_replaces_only_a_marked_run(tmp_path, capsys):
     assert [p.name for p in tmp_path.iterdir()] == ["run"]  # no temporaries or old copies left
 
 
+@pytest.mark.parametrize("force", [[], ["--force"]])
+def test_an_output_of_another_kind_is_named_for_what_it_is(tmp_path, capsys, never_simulate, force):
+    # compare --out onto a run directory said "pass --force to replace an earlier comparison" and, with
+    # --force, that the directory had no .mjtrack-run although it had one (a run's).
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "summary.json").write_text("{}")
+    rundir.mark_run(out, "run")
+    before = _snapshot(tmp_path)
+    code, _, err = run_cli(["compare", "hovercraft_unicycle", "--controllers", "aguiar-hespanha,lookahead",
+                            "--out", str(out), *force], capsys)
+    line = _one_line(err)
+    assert code == 2 and "is an mjtrack run directory, not a comparison" in line, line
+    assert _snapshot(tmp_path) == before
+
+
+@pytest.mark.physics
+def test_force_replaces_an_earlier_comparison_and_nothing_a_user_put_in_it(tmp_path, capsys):
+    # A comparison's own run directories (at its top, not under a listed folder as a campaign's runs/<i>/)
+    # were taken for foreign files, so --force refused every earlier comparison.
+    argv = ["compare", "hovercraft_unicycle", "--controllers", "aguiar-hespanha,lookahead", "--out",
+            str(tmp_path / "k"), "--set", "duration=0.05", "--no-figures", "--quiet"]
+    assert run_cli(argv, capsys)[0] == 0
+    assert run_cli([*argv, "--force"], capsys)[0] == 0
+    mine = tmp_path / "k" / "lookahead" / "notes.txt"
+    mine.write_text("mine")
+    code, _, err = run_cli([*argv, "--force"], capsys)
+    assert code == 2 and "notes.txt" in _one_line(err) and mine.read_text() == "mine"
+
+
 def test_a_target_that_appears_during_the_run_is_never_replaced(tmp_path, monkeypatch, capsys):
     out = tmp_path / "X"
     real = runner.run

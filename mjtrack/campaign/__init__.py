@@ -66,6 +66,9 @@ def _take_lock(out: Path) -> None:
 def _target(camp: Campaign, out_arg: str, resume: bool, force: bool, kind: str = "campaign") -> tuple[Path, bool]:
     """(directory, resuming): checked before anything runs or is written."""
     out = Path(out_arg)
+    if resume and not out.exists() and not out.is_symlink():  # silently starting every sample is not a resume
+        raise ConfigError("--resume", f"{out} does not exist, so there is nothing to resume; drop --resume to "
+                                      f"start the {kind} there")
     if resume and out.exists():
         if not rundir.is_run_dir(out, kind):
             raise ConfigError("--resume", f"{out} is not a {kind} directory mjtrack wrote ({rundir.RUN_MARK})")
@@ -145,7 +148,7 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
             store = store_type(out, camp)
             meta = {"campaign": camp.name, "scenario": camp.scenario, "samples": camp.total, "digest": camp.digest,
                     "inputs": camp.inputs, "workers": executor.workers, "backend": executor.backend,
-                    "wall_time_s": 0.0}
+                    "wall_time_s": 0.0, "provenance": provenance.record(camp.files)}
             if resuming:
                 done = store.resume()
                 if store.dropped:
@@ -182,8 +185,10 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
 
 
 def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str | None = None,
-        resume: bool = False, keep_logs: bool = False, force: bool = False, quiet: bool = False) -> dict:
-    """Run (or resume) a campaign into ``out_arg``; returns the aggregate written as campaign.json.
+        resume: bool = False, keep_logs: bool = False, force: bool = False, quiet: bool = False,
+        write_report: bool = True) -> dict:
+    """Run (or resume) a campaign into ``out_arg``; returns the aggregate written as campaign.json (and,
+    with ``write_report``, report.html once every sample has run).
 
     Rows are appended and flushed as samples finish; on an interrupt the samples in flight are
     lost, the table is sorted and campaign.json written with what finished, and the interrupt
@@ -214,6 +219,10 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
             try:
                 ses.close(then=(lambda: report.write_figures(out, store.header, ses.rows(), meta)) if finished else None)
                 agg = report.write_aggregate(out, ses.rows(), meta)
+                if finished and write_report:
+                    from ..outputs import report as report_page
+
+                    report_page.write(out, "campaign")
             except OSError as exc:
                 if finished:  # else the error that ended the loop is the one to report
                     raise OutputError(f"could not finish {out} ({exc.strerror or exc}); its rows are in "

@@ -26,7 +26,7 @@ DENSITY_ABOVE = 300
 FIGURES = ("error_traces.png", "final_error_hist.png", "final_error_vs_keys.png", "start_positions.png")
 #: Everything a campaign writes into its directory after its start (its mark lists them up front).
 WRITES = ("campaign.json", META, ROWS, TRACES, TRACES_LOG, LOCK, f".{ROWS}.tmp", f".{TRACES_LOG}.tmp",
-          "figures", "runs", *(f"figures/{f}" for f in FIGURES))
+          "figures", "runs", *(f"figures/{f}" for f in FIGURES), "report.html", ".report.html.tmp")
 
 
 def _num(text: str) -> float:
@@ -130,7 +130,8 @@ def aggregate(rows: list[dict], meta: dict) -> dict:
             values = list(dict.fromkeys(r[key] for r in rows))
             out[name] = {v: {"completed": sum(r[key] == v for r in rows), **_outcomes([r for r in rows if r[key] == v])}
                          for v in values}
-    out.update(wall_time_s=meta["wall_time_s"], workers=meta["workers"], backend=meta["backend"])
+    out.update(wall_time_s=meta["wall_time_s"], workers=meta["workers"], backend=meta["backend"],
+               provenance=meta.get("provenance"))  # of the command that ran the rows (a resume's, if resumed)
     return out
 
 

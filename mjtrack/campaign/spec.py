@@ -23,7 +23,7 @@ import math
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from .. import provenance
 from .. import scenario as scenario_mod
@@ -161,6 +161,8 @@ class Campaign:
     """What else decides the rows, hashed (``mjtrack.provenance.inputs``): sources, versions, files."""
     falsify: Any = None
     """A falsification file's ``[falsify]`` table as read (``mjtrack.falsify.spec`` checks it)."""
+    files: list[Path] = field(default_factory=list)
+    """The input files, for the records' provenance: this file, its scenario's, and the vehicle's MJCF."""
 
     @property
     def grid_size(self) -> int:
@@ -205,6 +207,26 @@ def _flatten(table: dict, prefix: str = "") -> dict[str, Any]:
         else:
             out[path] = v
     return out
+
+
+def _changed(path: Path, raw: dict, overrides: Sequence[str], samples: int | None) -> tuple[dict, str]:
+    """The file's table with the command line's ``--set`` and ``--samples`` applied, and its TOML text."""
+    import tomli_w
+
+    if samples is not None:
+        raw["samples"] = _whole("--samples", samples, 1, "a whole number of samples > 0")
+    if overrides:
+        if "set" in raw and not isinstance(raw["set"], dict):
+            raise ConfigError("set", "expected a table [set]")
+        flat = _flatten(raw.get("set", {}))
+        for assignment in overrides:
+            key, value = scenario_mod.parse_assignment(assignment)
+            flat[key] = value
+        raw["set"] = flat
+    given = [*(["--samples", str(samples)] if samples is not None else []),
+             *(a for o in overrides for a in ("--set", o))]
+    header = f"# {path.name} with these from the command line: {json.dumps(given)}\n"
+    return raw, header + tomli_w.dumps(raw)
 
 
 def _whole(key: str, x, low: int, what: str) -> int:
@@ -298,11 +320,14 @@ def _plants(value) -> str | list[str]:
     return value
 
 
-def load(path: str | Path, falsify: bool = False) -> Campaign:
+def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (), samples: int | None = None) -> Campaign:
     """Read and check a campaign file in full (the scenario is compiled once to check the keys).
 
     With ``falsify``, the file is a falsification's (``mjtrack.falsify``): it has a ``[falsify]`` table
     (kept as ``Campaign.falsify`` for that package to check) and no ``samples`` (its budget decides).
+    ``overrides`` (``key.path=value``, as ``--set``) join its ``[set]``, over the file's own values, and
+    ``samples`` replaces its ``samples``; with either, the campaign's text (its identity, and the
+    ``campaign.toml`` written beside its results) is the file as changed, so it reruns as it ran.
 
     Raises
     ------
@@ -313,6 +338,8 @@ def load(path: str | Path, falsify: bool = False) -> Campaign:
     if not path.is_file():
         raise ConfigError("campaign", f"no such file: {path}")
     raw, text = read_toml(path, "campaign")
+    if overrides or samples is not None:
+        raw, text = _changed(path, raw, overrides, samples)
     accepted = (*TOP_KEYS, "falsify") if falsify else TOP_KEYS
     if not falsify and "falsify" in raw:
         raise ConfigError("falsify", "this is a falsification file: run it with mjtrack falsify")
@@ -391,7 +418,8 @@ def load(path: str | Path, falsify: bool = False) -> Campaign:
         plant = plant[0]
     camp = Campaign(name=raw["name"], description=raw.get("description", ""), path=path, scenario=raw["scenario"],
                     samples=samples, seed=seed, timeout_s=timeout, base=base, vary=vary, grid=grid, set=settings,
-                    text=text, dim=dim, plant=plant, inputs=provenance.inputs(setup), falsify=raw.get("falsify"))
+                    text=text, dim=dim, plant=plant, inputs=provenance.inputs(setup), falsify=raw.get("falsify"),
+                    files=[Path(path).resolve(), *provenance.input_files(setup)])
     if camp.total > MAX_RUNS:  # the product of the lengths, before any value is looked at
         raise ConfigError("samples", f"samples x grid points = {camp.total} runs, more than the limit of {MAX_RUNS}")
     _check_grid_values(base, grid)

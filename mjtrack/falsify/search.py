@@ -39,7 +39,7 @@ def writes(f: Falsification) -> tuple[str, ...]:
     return (RESULT, report.META, EVALUATIONS, TRACES, TRACES_LOG, LOCK, f".{EVALUATIONS}.tmp", f".{TRACES_LOG}.tmp",
             f".{RESULT}.tmp", "figures", *(f"figures/{n}" for n in FIGURES), WITNESSES,
             *(f"{WITNESSES}/trial{k}.toml" for k in range(f.trials)),
-            *(f"{WITNESSES}/.trial{k}.toml.tmp" for k in range(f.trials)))
+            *(f"{WITNESSES}/.trial{k}.toml.tmp" for k in range(f.trials)), "report.html", ".report.html.tmp")
 
 
 def robustness(objective: str, row: dict) -> float:
@@ -205,11 +205,12 @@ def summarize(f: Falsification, trials: list[_Trial], ses: Session) -> dict:
             "robustness_min": None if worst is None else worst["robustness_min"],
             "worst_trial": None if worst is None else worst["trial"],
             "simulated": sum(p["simulated"] for p in per), "status_counts": counts,
-            "per_trial": per}
+            "per_trial": per, "provenance": ses.meta.get("provenance")}
 
 
 def run(f: Falsification, out_arg: str, workers: int | None = None, scheduler: str | None = None,
-        resume: bool = False, force: bool = False, quiet: bool = False, figures: bool = True) -> dict:
+        resume: bool = False, force: bool = False, quiet: bool = False, figures: bool = True,
+        report: bool = True) -> dict:
     """Run (or resume) a falsification into ``out_arg``; returns the record written as falsify.json."""
     ses = open_session(f.camp, out_arg, workers=workers, scheduler=scheduler, resume=resume, keep_logs=False,
                        force=force, kind="falsify", store_type=EvaluationStore, writes=writes(f))
@@ -236,6 +237,10 @@ def run(f: Falsification, out_arg: str, workers: int | None = None, scheduler: s
                     raise _bad_table(exc, ses.out) from None
     result["wall_time_s"] = ses.meta["wall_time_s"]
     write_summary(ses.out / RESULT, result)
+    if report:
+        from ..outputs import report as report_page
+
+        report_page.write(ses.out, "falsify")
     return result
 
 

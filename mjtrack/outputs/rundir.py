@@ -89,14 +89,23 @@ def _check_length(key: str, path: Path) -> None:
                                f"would pass this filesystem's limit of {path_max}")
 
 
+def mark_kind(path: Path) -> str | None:
+    """The kind of output (``run``, ``campaign``, ``comparison``, ...) whose mark ``path`` holds, or None.
+
+    None for a symlink, a non-directory, or a directory without a readable mark.
+    """
+    if path.is_symlink() or not path.is_dir():
+        return None
+    try:
+        kind = json.loads((path / RUN_MARK).read_text()).get("mjtrack")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return kind if isinstance(kind, str) else None
+
+
 def is_run_dir(path: Path, kind: str = "run") -> bool:
     """True iff ``path`` is a real directory (not a symlink) that an mjtrack ``kind`` wrote."""
-    if path.is_symlink() or not path.is_dir():
-        return False
-    try:
-        return json.loads((path / RUN_MARK).read_text()).get("mjtrack") == kind
-    except (OSError, ValueError, AttributeError):
-        return False
+    return mark_kind(path) == kind
 
 
 def check_dir_target(key: str, arg: str, force: bool, kind: str = "run") -> Path:
@@ -139,9 +148,13 @@ def check_dir_target(key: str, arg: str, force: bool, kind: str = "run") -> Path
     if path.exists():
         if not path.is_dir():
             raise ConfigError(key, f"refusing {path}: it is a file, not a {kind} directory")
+        found = mark_kind(path)
+        if found is not None and found != kind:  # --force would be refused below: say what it is instead
+            raise ConfigError(key, f"refusing {path}: it is an mjtrack {found} directory, not a {kind} one; "
+                                   f"name a new directory (--force replaces only an earlier mjtrack {kind})")
         if not force:
             raise ConfigError(key, f"{path} already exists (pass --force to replace an earlier mjtrack {kind})")
-        if not is_run_dir(path, kind):
+        if found != kind:
             raise ConfigError(key, f"refusing to replace {path}: it is not an mjtrack {kind} directory (no "
                                    f"{RUN_MARK}); --force replaces only what mjtrack wrote")
         bad = foreign(path)
@@ -430,7 +443,7 @@ def foreign(directory: Path) -> Path | None:
             raise TypeError
     except (OSError, ValueError, KeyError, TypeError):
         return directory / RUN_MARK
-    listed = set(files) | {RUN_MARK, PARTIAL_MARK}
+    listed = set(files) | {RUN_MARK, PARTIAL_MARK, "."}  # ".": a run directory at the top (a comparison's)
     for root, dirs, names in os.walk(directory):
         here = Path(root)
         for d in sorted(dirs):

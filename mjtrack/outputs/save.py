@@ -10,8 +10,9 @@ from . import rundir, summary as summary_io
 
 
 def save_run(out: Path, result, summary: dict, scenario_text: str, name: str, force: bool,
-             figures: bool = True) -> None:
-    """Write log.csv, summary.json, scenario.toml (and frames.npy, figures/) and publish them at ``out``.
+             figures: bool = True, report: bool = True, shown_as: Path | None = None) -> None:
+    """Write log.csv, summary.json, scenario.toml (and frames.npy, figures/, report.html) and publish them at
+    ``out``; the report's commands name ``shown_as`` (default ``out``: a comparison writes into its temporary).
 
     Never leaves a half-written ``out``: on any failure the temporary is removed, and a target that
     appeared meanwhile raises OutputError naming where the results were kept.
@@ -27,6 +28,10 @@ def save_run(out: Path, result, summary: dict, scenario_text: str, name: str, fo
             from .figures import write_figures
 
             write_figures(tmp / "figures", result.columns, result.log, name)
+        if report:
+            from . import report as report_page
+
+            report_page.write(tmp, "run", shown_as=shown_as or out)
         rundir.mark_run(tmp, scenario=name, status=summary["status"])
         rundir.publish(tmp, out, force)
     except OSError as exc:  # a full disk, a quota, a vanished mount: the run's results cannot be kept

@@ -28,7 +28,7 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     dim = 3 if "z" in result.columns else 2
     axes = "xyz"[:dim]
     err = result.position_error()
-    last = -1
+    last = result.last_valid  # "final" is the last state of the plant's own (not one MuJoCo reset to)
     final = {
         "time": float(c("t")[last]),
         "position": [float(c(a)[last]) for a in axes],
@@ -57,6 +57,8 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
         "compile_time_s": result.compile_time_s,
         "compiled": result.compiled,
         "final_position_error_m": float(err[last]),
+        # the time of the row ``final`` and the final error describe: the run's end, or the last valid step
+        "final_is_last_valid_step": last != -1,
         "mean_position_error_last_10pct_m": float(err[_final_window(c("t"))].mean()),
         "max_position_error_m": float(result.max_position_error),
         "final": final,

@@ -8,7 +8,6 @@ works too. The MJCF names its nominal model in
 from __future__ import annotations
 
 import importlib
-import os
 import pkgutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,8 +36,10 @@ def _discover() -> dict[str, type[VehicleModel]]:
 VEHICLES: dict[str, type[VehicleModel]] = _discover()
 
 def models_dir() -> Path:
-    """The shipped MJCF files; override with MJTRACK_MODELS."""
-    return Path(os.environ.get("MJTRACK_MODELS", Path(__file__).resolve().parents[2] / "models"))
+    """The shipped MJCF files; override with MJTRACK_MODELS (``mjtrack.shipped``)."""
+    from ..shipped import models_dir as shipped_models
+
+    return shipped_models()
 
 
 @dataclass

@@ -1,0 +1,255 @@
+"""report.html: one self-contained page for a run, campaign, comparison or falsification directory.
+
+The page is rendered by Jinja2 from ``templates/report.html.j2`` with the figures embedded as data URIs,
+its style inline and no script, so it opens offline, from a mail attachment or a CI artifact, and makes no
+network request. It reads only what the directory's JSON and tables say: every number it shows carries its
+JSON key (``data-key``) and exact value (``data-value``), which the browser test compares with the file.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import json
+import math
+import shlex
+from pathlib import Path
+
+from ..errors import ConfigError
+from ..scenario import get_path
+from . import rundir
+
+NAME = "report.html"
+#: Each kind of output directory, by its mark, and the JSON record that describes it.
+RECORDS = {"run": "summary.json", "campaign": "campaign.json", "comparison": "comparison.json",
+           "falsify": "falsify.json"}
+#: The page's sections, in the template's order; a kind fills those it has.
+SECTIONS = ("message", "numbers", "theorem1", "checks", "requirements", "varied", "samples", "trials", "controllers",
+            "reruns", "figures", "scenario_text")
+#: Campaign samples shown with the command that replays each.
+WORST = 5
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return str(v)
+        return f"{v:.4g}"
+    return str(v)
+
+
+class _Number:
+    """A value shown rounded, carrying its JSON key and its exact value for a reader (and the test)."""
+
+    def __init__(self, label: str, key: str, value, unit: str = ""):
+        self.label, self.key, self.value, self.unit = label, key, value, unit
+
+    @property
+    def text(self) -> str:
+        return _fmt(self.value) + (f" {self.unit}" if self.unit and self.value is not None else "")
+
+    @property
+    def exact(self) -> str:
+        return json.dumps(self.value)
+
+
+def _numbers(record: dict, spec, prefix: str = "") -> list[_Number]:
+    """The values of ``record`` that ``spec`` names (label, dotted key, unit) and it has; each cell's key is
+    ``prefix`` + key, its path from the top of the JSON file (``record`` may be a part of it)."""
+    return [_Number(label, prefix + key, get_path(record, key), unit) for label, key, unit in spec
+            if get_path(record, key) is not None or key in record]
+
+
+def _figures(directory: Path, names=None) -> list[dict]:
+    paths = sorted((directory / "figures").glob("*.png")) if names is None else [directory / n for n in names]
+    out = []
+    for p in paths:
+        if p.is_file():
+            data = base64.b64encode(p.read_bytes()).decode()
+            out.append({"name": p.relative_to(directory).as_posix(), "uri": f"data:image/png;base64,{data}"})
+    return out
+
+
+def _command(*argv) -> str:
+    return shlex.join(["mjtrack", *map(str, argv)])
+
+
+def _theorem1(t1: dict | None) -> dict | None:
+    if not t1:
+        return None
+    checks = []
+    for name, label in (("error_bound", "error bound (9)"), ("decay", "decay (15)")):
+        c = t1.get(name) or {}
+        checks.append({"label": label, "holds": c.get("holds"),
+                       "numbers": _numbers(t1, [("smallest margin", f"{name}.margin_min", ""),
+                                                ("robustness", f"{name}.robustness", ""),
+                                                ("first violation at", f"{name}.t_first_violation_s", "s")],
+                                           "theorem1.")})
+    return {"holds": t1.get("holds"), "vacuous": t1.get("vacuous"), "vacuous_reason": t1.get("vacuous_reason"),
+            "checks": checks,
+            "numbers": _numbers(t1, [("epsilon", "epsilon_m", "m"), ("lambda", "lambda_per_s", "/s"),
+                                     ("certified", "certified", ""), ("bounded", "bounded", "")], "theorem1.")}
+
+
+def _run(directory: Path, summary: dict, shown: Path) -> dict:
+    numbers = _numbers(summary, [
+        ("status", "status", ""), ("final error", "final_position_error_m", "m"),
+        ("mean error, last 10 %", "mean_position_error_last_10pct_m", "m"),
+        ("largest error", "max_position_error_m", "m"), ("steps", "steps", ""),
+        ("simulated", "duration_s", "s"), ("wall time", "wall_time_s", "s"), ("max |u1|", "max_abs_u1", ""),
+        ("max |u2|", "max_abs_u2", ""), ("smallest sigma(B)", "min_sigma_B", "")])
+    scenario = directory / "scenario.toml"
+    return {"numbers": numbers, "message": summary.get("message"),
+            "theorem1": [{"title": "Theorem 1", "t1": _theorem1(summary.get("theorem1"))}],
+            "requirements": [{"name": k, "robustness": _Number(k, f"requirements.{k}", v)}
+                             for k, v in (summary.get("requirements") or {}).items()],
+            "scenario_text": scenario.read_text() if scenario.is_file() else None,
+            "reruns": [{"what": "this run", "command": _command("run", shown / "scenario.toml", "--out",
+                                                                f"{shown}-rerun")}],
+            "figures": _figures(directory)}
+
+
+def _rows(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _float(x: str) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _checks(t1: dict) -> list[dict]:
+    out = []
+    for name, c in (t1.get("checks") or {}).items():
+        out.append({"name": name, "numbers": _numbers(t1, [
+            ("runs judged", f"checks.{name}.runs", ""), ("held", f"checks.{name}.held", ""),
+            ("violated", f"checks.{name}.violated", ""), ("fraction held", f"checks.{name}.fraction_held", ""),
+            ("violation probability, 95 % upper bound", f"checks.{name}.violation_upper_95", "")], "theorem1.")})
+    return out
+
+
+def _campaign(directory: Path, agg: dict, shown: Path) -> dict:
+    from ..tomlfile import read_toml
+
+    spec_path = directory / "campaign.toml"
+    try:
+        spec, _ = read_toml(spec_path, "campaign")
+    except ConfigError:
+        spec = {}
+    varied = [{"key": k, "what": json.dumps(v)} for k, v in (spec.get("vary") or {}).items()]
+    varied += [{"key": k, "what": f"grid {json.dumps(v)}"} for k, v in (spec.get("grid") or {}).items()]
+    rows = _rows(directory / "runs.csv")
+    # The worst first: any run that did not finish "ok", then the largest final errors.
+    worst = sorted(rows, key=lambda r: (r["status"] == "ok", -_float(r.get("final_position_error_m"))))[:WORST]
+    t1 = agg.get("theorem1") or {}
+    return {"numbers": _numbers(agg, [("samples", "samples", ""), ("completed", "completed", ""),
+                                      *((f"status {k}", f"status_counts.{k}", "") for k in agg.get("status_counts", {})),
+                                      ("final error, median", "final_position_error_m.median", "m"),
+                                      ("final error, p95", "final_position_error_m.p95", "m"),
+                                      ("final error, max", "final_position_error_m.max", "m"),
+                                      ("runs of the law", "theorem1.runs_with_law", ""),
+                                      ("judged", "theorem1.judged", ""), ("vacuous", "theorem1.vacuous", ""),
+                                      ("uncertified", "theorem1.uncertified", ""),
+                                      ("wall time", "wall_time_s", "s"), ("workers", "workers", "")]),
+            "varied": varied, "checks": [{"title": "Theorem 1", "rows": _checks(t1)}] if t1.get("checks") else [],
+            "scenario_text": spec_path.read_text() if spec_path.is_file() else None,
+            "samples": [{"sample": r["sample"], "status": r["status"],
+                         "error": _fmt(_float(r.get("final_position_error_m"))),
+                         "command": _command("campaign", shown / "campaign.toml", "--sample", r["sample"], "--out",
+                                             f"{shown}-sample{r['sample']}")} for r in worst],
+            "figures": _figures(directory)}
+
+
+def _comparison(directory: Path, record: dict, shown: Path) -> dict:
+    keys = [("final error", "final_position_error_m", "m"), ("mean error, last 10 %", "mean_position_error_last_10pct_m",
+                                                           "m"), ("max |u1|", "max_abs_u1", ""), ("max |u2|", "max_abs_u2", "")]
+    controllers = []
+    for name, m in (record.get("controllers") or {}).items():
+        controllers.append({"name": name, "status": m.get("status"),
+                            "numbers": [_Number(label, f"controllers.{name}.{k}", m.get(k), unit) for label, k, unit in keys],
+                            "report": f"{name}/{NAME}" if (directory / name / NAME).is_file() else None})
+    return {"controllers": controllers, "figures": _figures(directory, ["comparison.png"]),
+            "reruns": [{"what": name, "command": _command("run", shown / name / "scenario.toml", "--out",
+                                                          f"{shown}-{name}")} for name in record.get("controllers", {})]}
+
+
+def _falsify(directory: Path, record: dict, shown: Path) -> dict:
+    trials = []
+    for t in record.get("per_trial", []):
+        w = t.get("witness")
+        trials.append({"trial": t.get("trial"), "falsified": t.get("falsified"), "simulations": t.get("simulations"),
+                       "robustness": _fmt(t.get("robustness_min")), "status": t.get("status"),
+                       "command": _command("run", shown / w, "--out", f"{shown}-trial{t.get('trial')}")
+                       if w else None})
+    return {"numbers": _numbers(record, [
+        ("objective", "objective", ""), ("optimizer", "optimizer", ""), ("trials", "trials", ""),
+        ("budget per trial", "budget", ""), ("falsified trials", "falsified_trials", ""),
+        ("falsification rate", "falsification_rate", ""), ("simulations, mean", "simulations_mean", ""),
+        ("simulations, median", "simulations_median", ""), ("smallest robustness", "robustness_min", ""),
+        ("worst trial", "worst_trial", ""), ("worst rerun bit-identical", "worst_rerun.bit_identical", ""),
+        ("simulated", "simulated", ""), ("wall time", "wall_time_s", "s")]),
+        "trials": trials, "figures": _figures(directory),
+        "scenario_text": (directory / "falsify.toml").read_text() if (directory / "falsify.toml").is_file() else None}
+
+
+def _provenance(block: dict | None) -> list[tuple[str, str]]:
+    if not block:
+        return []
+    git = block.get("git")
+    rows = [("mjtrack", block.get("mjtrack")),
+            ("git", None if git is None else f"{git.get('commit')}{' (dirty)' if git.get('dirty') else ''}"),
+            ("python", block.get("python")),
+            *((name, v) for name, v in (block.get("libraries") or {}).items()),
+            ("platform", block.get("platform")), ("cpu", block.get("cpu")),
+            ("command", shlex.join(block.get("command") or [])), ("started", block.get("started"))]
+    rows += [(f"sha256 {Path(f).name}", h) for f, h in (block.get("input_files_sha256") or {}).items()]
+    return [(k, _fmt(v)) for k, v in rows]
+
+
+def kind_of(directory: Path) -> str:
+    """The kind of output ``directory`` holds, by its mark; a one-line ConfigError otherwise."""
+    kind = rundir.mark_kind(directory)
+    if kind not in RECORDS:
+        what = "no mjtrack mark" if kind is None else f"an mjtrack {kind} directory"
+        raise ConfigError("dir", f"{directory} has {what}; a report is made for a run, campaign, comparison or "
+                                 "falsify directory")
+    return kind
+
+
+def render(directory: Path, kind: str | None = None, shown_as: Path | None = None) -> str:
+    """The report page of ``directory`` as HTML text; its commands name the directory ``shown_as`` (where a
+    temporary is about to be published; default ``directory``)."""
+    import jinja2
+
+    kind = kind or kind_of(directory)
+    path = directory / RECORDS[kind]
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError("dir", f"cannot read {path} ({exc})") from None
+    body = dict.fromkeys(SECTIONS) | {"run": _run, "campaign": _campaign, "comparison": _comparison,
+                                      "falsify": _falsify}[kind](directory, record, Path(shown_as or directory))
+    name = record.get("scenario") if kind in ("run", "comparison") else record.get(
+        "campaign" if kind == "campaign" else "falsification")
+    env = jinja2.Environment(loader=jinja2.PackageLoader("mjtrack.outputs", "templates"),
+                             autoescape=True, undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
+    return env.get_template("report.html.j2").render(
+        kind=kind, name=name, record_name=RECORDS[kind], body=body, provenance=_provenance(record.get("provenance")),
+        status=record.get("status"), escape=html.escape)
+
+
+def write(directory: Path, kind: str | None = None, shown_as: Path | None = None) -> Path:
+    """Write ``directory/report.html`` (atomically: a reader never sees half a page) and return its path."""
+    out = directory / NAME
+    rundir.replace_file(out, render(directory, kind, shown_as).encode())
+    return out
