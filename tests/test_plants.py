@@ -105,3 +105,29 @@ def test_scene_includes_the_vehicle_and_a_trackcom_camera():
     assert cam >= 0 and m.cam_mode[cam] == mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM
     assert m.nmocap == 1 and m.nv == 3
     assert (m.geom_contype == 0).all() and (m.geom_conaffinity == 0).all()
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("name, current", [("hovercraft", None), ("auv", None), ("auv", [0.2, -0.1, 0.05]),
+                                           ("quadrotor", None), ("ship", None), ("ship", [0.1, 0.2, 0.0])])
+def test_the_compiled_vector_field_is_the_papers_equations(name, current):
+    # The scipy plants integrate mjtrack.plants.flow (compiled); mjtrack.vehicles.dynamics is (1)-(2) as
+    # numpy writes it. Both sum the same terms, in orders that may differ by rounding: 1e-12 relative bounds it.
+    from mjtrack import vehicles
+    from mjtrack.plants.base import layout_for
+    from mjtrack.plants.ode import OdePlant
+    from mjtrack.vehicles.dynamics import accelerations
+
+    rng = np.random.default_rng(7)
+    model = vehicles.load(name).model
+    layout = layout_for(model.dim)
+    cur = None if current is None else np.array(current)
+    plant = OdePlant(model, layout, 0.01, current=cur)
+    nq = 3 if model.dim == 2 else 7
+    for _ in range(20):
+        y = plant._initial(rng.normal(size=nq), rng.normal(size=3 if model.dim == 2 else 6))
+        u = rng.normal(size=model.actuators.A.shape[0]) * 10
+        qpos, v, w = y[:nq], y[nq:nq + model.dim], y[nq + model.dim:]
+        R = layout.rotation(qpos)
+        expected = np.concatenate((layout.qpos_dot(qpos, R, v, w), *accelerations(model, v, w, R, u, cur)))
+        assert_allclose(plant._dynamics(y, u), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())

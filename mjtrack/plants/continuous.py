@@ -61,12 +61,11 @@ class ContinuousPlant(IntegratedPlant):
 
     def _rhs(self, t, y):
         self.rhs_calls += 1
-        qpos, v, w = self._split(y)
-        R = self.layout.rotation(qpos)
         A, Ainv, lo, hi, clip = self._acts
-        u, _ = self._control_step(self._C, self._I, self.layout.kind, A, Ainv, lo, hi, clip, self.reference(t), qpos,
-                            np.concatenate((R @ v, w)), self._ctrl, self._umax)
-        return self._dynamics(y, u, R)
+        kind, nq = self.layout.kind, self._nq
+        u, _ = self._control_step(self._C, self._I, kind, A, Ainv, lo, hi, clip, self.reference(t), y[:nq],
+                                  self._flow.qvel_of(kind, nq, y), self._ctrl, self._umax)
+        return self._dynamics(y, u)
 
     def reset(self, qpos, qvel):
         self.t = 0.0

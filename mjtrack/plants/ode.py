@@ -7,8 +7,8 @@ from contextlib import nullcontext
 import numpy as np
 from scipy.integrate import ode
 
+from .. import specialise
 from ..vehicles.base import VehicleModel
-from ..vehicles.dynamics import accelerations
 from .base import State
 
 
@@ -27,14 +27,20 @@ class IntegratedPlant:
     def _initial(self, qpos, qvel) -> np.ndarray:
         st = self.layout.from_generalized(0.0, np.asarray(qpos, float), np.asarray(qvel, float))
         self._nq = len(qpos)
+        m = self.vehicle
+        # (1)-(2) compiled for this vehicle (mjtrack.plants.flow), and the true model's constants it reads
+        self._flow = specialise.for_vehicle(specialise.FLOW, m)
+        current = np.zeros(m.dim) if self.current is None else np.array(self.current[:m.dim], float)
+        self._flow_args = tuple(np.ascontiguousarray(a, dtype=float) for a in (
+            m.M, m.inverse("M"), m.g1, m.J, m.inverse("J"), m.G2, m.rigid_mass, current))
+        self._has_current = self.current is not None
         return np.concatenate((st.qpos, st.v, st.w))
 
-    def _dynamics(self, y, u, R=None) -> np.ndarray:
-        """dy/dt from (1)-(2) with the input u, in the current if there is one (``R``: y's rotation, if known)."""
-        qpos, v, w = self._split(y)
-        R = self.layout.rotation(qpos) if R is None else R
-        return np.concatenate((self.layout.qpos_dot(qpos, R, v, w),
-                               *accelerations(self.vehicle, v, w, R, u, self.current)))
+    def _dynamics(self, y, u) -> np.ndarray:
+        """dy/dt from (1)-(2) with the input u, in the current if there is one."""
+        M, Minv, g1, J, Jinv, G2, Mrb, current = self._flow_args
+        return self._flow.state_dot(self.layout.kind, self._nq, self.vehicle.prm, M, Minv, g1, J, Jinv, G2, Mrb,
+                                    current, self._has_current, y, np.asarray(u, dtype=float))
 
     def state(self) -> State:
         qpos, v, w = self._split(self._y)
