@@ -15,8 +15,8 @@ from conftest import ROOT, SCENARIOS
 pytestmark = pytest.mark.physics
 
 
-def test_the_readme_example_runs(tmp_path, monkeypatch):
-    text = (ROOT / "README.md").read_text()
+def test_the_docs_api_example_runs(tmp_path, monkeypatch):
+    text = (ROOT / "docs" / "api.md").read_text()
     block = re.search(r"## Python API\n.*?```python\n(.*?)```", text, re.S).group(1)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "scenarios").symlink_to(SCENARIOS)

@@ -1,5 +1,7 @@
-"""The README's three commands are the ones CI runs, and every shipped scenario is valid."""
+"""The README's three commands are the ones CI runs, every shipped scenario is valid, and the docs hold:
+the site builds with strict link checks, every cited test exists, and the video hints run as written."""
 
+import os
 import re
 import shlex
 
@@ -52,7 +54,7 @@ def test_every_shipped_campaign_is_valid(path):
 
         f = falsify.load(path)
         assert f.camp.name == path.stem and f.camp.description and f.trials >= 3 and f.budget >= f.population
-        assert f"`{path.stem}`" in (ROOT / "README.md").read_text()  # its measured result is there
+        assert f"`{path.stem}`" in (ROOT / "docs" / "falsification-results.md").read_text()  # its measured result
         return
     camp = load_campaign(path)
     assert camp.name == path.stem and camp.description and camp.total >= 8
@@ -64,8 +66,7 @@ def test_every_test_the_docs_cite_exists():
     for f in (ROOT / "tests").glob("test_*.py"):
         defined |= set(re.findall(r"^def (test_\w+)", f.read_text(), re.M))
     files = {f.stem for f in (ROOT / "tests").glob("test_*.py")}
-    docs = [ROOT / "docs" / "paper-notes.md", ROOT / "README.md", ROOT / "models" / "README.md",
-            ROOT / "docs" / "campaigns.md"]
+    docs = [ROOT / "README.md", ROOT / "models" / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
     cited = set()
     for d in docs:
         cited |= set(re.findall(r"\b(test_\w+?)(?:\[[^\]]*\])?`", d.read_text()))
@@ -74,8 +75,8 @@ def test_every_test_the_docs_cite_exists():
 
 
 def _readme_video_hints() -> list[str]:
-    """Every `mjtrack ...` command in backticks in the README that writes a video."""
-    text = (ROOT / "README.md").read_text()
+    """Every `mjtrack ...` command in backticks in the README and the docs that writes a video."""
+    text = "\n".join(p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))])
     return [c for c in re.findall(r"`(mjtrack [^`]+)`", text) if "--video" in c and "FILE" not in c]
 
 
@@ -100,3 +101,25 @@ def test_the_readmes_video_hints_work_as_written(tmp_path, monkeypatch, capsys):
         assert main([*argv, "--quiet"]) == 0, (hint, capsys.readouterr().err)
         video = argv[argv.index("--video") + 1]
         assert (tmp_path / video).stat().st_size > 0, hint
+
+
+def test_the_readme_is_a_landing_page():
+    # The README was a 716-line manual; the reference now lives in the docs site, the README links to it.
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 150
+    for page in re.findall(r"\]\((docs/[^)#]+)", text):
+        assert (ROOT / page).is_file(), page
+
+
+def test_the_docs_site_builds_with_strict_link_checks(tmp_path):
+    # mkdocs.yml sets strict and warns on a link to a missing page or file: either fails the build.
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+    out = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml"), "-d",
+                          str(tmp_path / "site")], capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert (tmp_path / "site" / "index.html").is_file()
+    for page in ("results", "campaign-results", "falsification-results", "outputs", "paper-notes"):
+        assert (tmp_path / "site" / page / "index.html").is_file(), page
