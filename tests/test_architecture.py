@@ -98,6 +98,7 @@ def test_a_forces_module_without_the_four_functions_is_refused():
         specialise.specialise(specialise.KERNEL, "mjtrack.geometry")
 
 
+@pytest.mark.physics
 def test_a_vehicles_specialised_law_is_cached_across_processes(tmp_path):
     # numba never caches a closure over a compiled function (its cache key pickles the cells, which
     # differ per process); the specialised law is a real module, so a second process loads it.

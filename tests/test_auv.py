@@ -56,6 +56,7 @@ def test_lambs_added_masses(auv):
     assert_allclose(auv.model.params["M_A"], lamb, rtol=1e-6)
 
 
+@pytest.mark.physics
 def test_nominal_hydrodynamics_match_mujocos_qfrc_fluid(auv):
     # The controller's "mujoco" hydrodynamics re-implement MuJoCo's ellipsoid model; with the
     # added-mass Coriolis and Munk terms, they must equal qfrc_fluid (1e-9 relative; observed 1e-15).

@@ -414,6 +414,7 @@ def test_a_worker_that_dies_idle_is_replaced_and_its_next_sample_runs(tmp_path, 
     assert all(o.row["status"] == "ok" for o in outs)
 
 
+@pytest.mark.physics
 def test_a_killed_worker_is_a_lost_row_the_campaign_finishes_and_resume_reruns_it(tmp_path, capsys):
     # Its row used to be an "error" forever: --resume never reran it, so the table never equalled an
     # uninterrupted one. A sample lost to its worker's death is now "lost", which resume reruns.
@@ -482,6 +483,7 @@ def test_a_real_dask_cluster_gives_the_identical_table(tmp_path, capsys):
     assert agg["backend"] == "dask" and agg["workers"] == 2
 
 
+@pytest.mark.physics
 def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
     code, _, err = run_cli(["campaign", str(_file(tmp_path)), "--out", str(tmp_path / "o"), "--scheduler",
                          f"tcp://127.0.0.1:{_free_port()}"], capsys)
@@ -499,6 +501,7 @@ def test_plot_redraws_a_campaign(tmp_path, capsys):
     assert code == 0 and "error_traces.png" in out and (tmp_path / "c" / "figures" / "error_traces.png").exists()
 
 
+@pytest.mark.physics
 def test_figures_draw_a_density_above_a_few_hundred_runs(tmp_path):
     from mjtrack.campaign import report
 
@@ -546,6 +549,7 @@ def test_a_sample_over_its_time_limit_is_a_timeout_row(tmp_path, capsys):
     assert all(r["theorem1.bounded"] == "" and r["theorem1.holds"] != "true" for r in rows)
 
 
+@pytest.mark.physics
 def test_a_sample_that_raises_is_an_error_row_and_the_rest_run(tmp_path, capsys, monkeypatch):
     from mjtrack import runner
 

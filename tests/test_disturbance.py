@@ -66,6 +66,7 @@ def test_spatial_attitude_noise_is_a_small_body_rotation():
     assert_allclose(np.sqrt(np.mean(np.square(angles))), 0.01 * np.sqrt(3), rtol=0.02)
 
 
+@pytest.mark.physics
 def test_the_delay_line_releases_each_command_after_its_delay():
     d = InputDelay(3)
     ctrl = np.zeros(1)

@@ -91,6 +91,7 @@ def test_menagerie_layout_reads_its_actuators_and_drag():
     assert_allclose((veh.params["d_v"], veh.params["d_w"]), (d_v, d_w), rtol=1e-12)
 
 
+@pytest.mark.physics
 def test_menagerie_layout_flies_as_well_as_the_four_rotor_model():
     ours = simulate("quadrotor_helix", "duration=20")
     layout = (f'vehicle="{MENAGERIE}"', 'vehicle_type="quadrotor"')
@@ -165,6 +166,7 @@ def test_the_ode_plant_matches_mujoco_open_loop(tmp_path):
     assert np.ptp(runs[0].column("yaw")) > 0.5 and np.ptp(runs[0].column("z")) > 0.1  # it moved: not vacuous
 
 
+@pytest.mark.physics
 def test_the_ode_plant_matches_mujoco_closed_loop():
     a = simulate("quadrotor_figure8", "duration=10", "output.log_rate=10")
     b = simulate("quadrotor_figure8", "duration=10", "output.log_rate=10", plant="ode")
@@ -197,6 +199,7 @@ def test_the_inverted_equilibrium_with_the_other_delta_sign():
     assert abs(abs(r.column("roll")[-1]) - math.pi) < 1e-3 and r.column("u1")[-1] < 0
 
 
+@pytest.mark.physics
 def test_real_rotors_track_the_helix_within_their_limits():
     r = simulate("quadrotor_helix_limits")
     assert r.status == "ok" and r.theorem1["holds"]

@@ -175,6 +175,7 @@ def test_a_target_that_appears_during_the_run_is_never_replaced(tmp_path, monkey
     assert kept.parent == tmp_path and (kept / "summary.json").is_file() and rundir.is_run_dir(kept)
 
 
+@pytest.mark.physics
 def test_two_concurrent_runs_on_one_target_exactly_one_wins(tmp_path):
     out = tmp_path / "shared"
     cmd = [sys.executable, "-m", "mjtrack", "run", "hovercraft_unicycle", "--out", str(out), "--set", "duration=2",
@@ -203,6 +204,7 @@ def _leftovers(d: Path) -> list[str]:
     return sorted(p.name for p in d.iterdir())
 
 
+@pytest.mark.physics
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
 def test_a_signal_while_simulating_cleans_up_and_exits_128_plus_n(tmp_path, sig):
     # 3000 s of simulation take about a minute: the signal lands while building or simulating.
@@ -293,6 +295,7 @@ def _user_run(tmp_path, target: str):
     return proc, marker
 
 
+@pytest.mark.physics
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize("target", ["Marker", "Sleeper"])
 def test_a_signal_to_a_run_in_its_loop_ends_it(tmp_path, sig, target):
@@ -442,6 +445,7 @@ def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
     assert main(["run", str(f), "--out", str(tmp_path / "o"), *SHORT]) == 0
 
 
+@pytest.mark.physics
 def test_an_invalid_mujoco_gl_breaks_only_rendering(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": "bogus"}
     py = [sys.executable, "-m", "mjtrack"]
@@ -633,6 +637,7 @@ NUMERIC_KEYS = ("duration", "physics.timestep", "controller.ke", "controller.K_p
                 "controller.model.mass_scale", "controller.model.damping_scale")
 
 
+@pytest.mark.physics
 def test_any_float_in_any_numeric_key_validates_or_names_the_key():
     # Hypothesis draws floats across every magnitude (subnormals, 1e308, negatives) into each key of the
     # paper's case, as a vector key's first component. Hand-picked bad values missed the overflow class

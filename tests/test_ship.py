@@ -115,6 +115,7 @@ def _states(result):
     return np.column_stack([result.column(c) for c in ("x", "y", "yaw", "u", "v", "r")])
 
 
+@pytest.mark.physics
 def test_open_loop_mujoco_matches_the_ship_model(tmp_path):
     runs = on_each_plant(tmp_path, OPEN_LOOP)
     # RK4 at 10 ms on smooth motion (inputs held), against DOP853 at 1e-10: ~1e-9 over 30 s; the |u| kinks
@@ -123,6 +124,7 @@ def test_open_loop_mujoco_matches_the_ship_model(tmp_path):
     assert np.ptp(runs[0].column("yaw")) > 1.0 and np.ptp(runs[0].column("v")) > 0.05  # it turned and slipped
 
 
+@pytest.mark.physics
 @pytest.mark.parametrize("name", ["ship_circle", "ship_line", "ship_setpoint"])
 def test_closed_loop_mujoco_matches_the_ode_plant(name):
     a = simulate(name, "duration=60")
@@ -135,6 +137,7 @@ def test_closed_loop_mujoco_matches_the_ode_plant(name):
 # The error bound holds in each case; the decay (15) on V3 does not on the circle and the line: the 5 ms
 # hold slows V3 to 0.0797 /s (circle, 5.2 % over the bound) and 0.0969 /s (line, 0.15 % over) against the
 # certified 0.1 /s. The continuous loop keeps it (tests/test_theorem1.py); the set point does on MuJoCo too.
+@pytest.mark.physics
 @pytest.mark.parametrize("name, final, decay, margin", [("ship_circle", 0.1744, False, -0.0522),
                                                         ("ship_line", 0.1750, False, -0.00152),
                                                         ("ship_setpoint", 0.0990, True, 2.45e-5)])
@@ -153,6 +156,7 @@ def test_each_case_keeps_the_error_bound_and_the_sampled_loop_breaks_15_where_me
     assert abs(err - final) < 1e-3
 
 
+@pytest.mark.physics
 def test_the_ship_runs_ahead_on_the_circle_and_the_line():
     for name in ("ship_circle", "ship_line"):
         r = simulate(name)

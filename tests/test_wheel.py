@@ -31,8 +31,10 @@ def test_a_wheel_installed_elsewhere_finds_its_shipped_files(tmp_path):
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
-    inst = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", str(wheel)],
-                          capture_output=True, text=True)
+    # --ignore-installed: the venv sees this interpreter's editable mjtrack, of the same version, which pip
+    # would otherwise take as the wheel already installed
+    inst = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps",
+                           "--ignore-installed", str(wheel)], capture_output=True, text=True)
     assert inst.returncode == 0, inst.stderr[-2000:]
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
