@@ -11,6 +11,11 @@ overhead_fraction:       one worker: the loop's wall time beyond the sum of the 
 overhead_fraction_all_workers: the same with every worker (wall x workers against the sum)
 fixed_cost_s:            per campaign, outside the loop: checking the file, loading the compiled law,
                          making the directory, the figures (paid once, whatever the sample count)
+engine_steps_per_s:      bare mj_step on the same model from compiled code (bench_closed_loop.engine_rate),
+                         measured between the campaigns
+per_worker_ratio:        simulated steps per second per worker, with every worker, against that bare
+                         mj_step: 1.0 would mean a campaign costs only its physics; the goal is 0.7
+per_worker_ratio_1_worker: the same with one worker
 
 The two campaigns alternate over ``--rounds`` rounds and the medians are reported.
 """
@@ -31,7 +36,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mjtrack import campaign  # noqa: E402
+from bench_closed_loop import engine_rate  # noqa: E402
+from mjtrack import campaign, scenario  # noqa: E402
 from mjtrack.campaign.execute import available_cores  # noqa: E402
 
 FILE = """
@@ -73,11 +79,16 @@ def main() -> None:
         path = Path(tmp) / "bench.toml"
         path.write_text(FILE.format(runs=args.runs, duration=args.duration))
         one(path, 1, Path(tmp) / "warm")  # numba cache, page cache
-        res = {1: [], workers: []}
+        setup = scenario.build(scenario.load(ROOT / "scenarios" / "hovercraft_unicycle.toml",
+                                             [f"duration={args.duration}"]))
+        steps = int(round(args.duration / setup.timestep))
+        res, engine = {1: [], workers: []}, []
         for _ in range(args.rounds):
             for w in res:
                 res[w].append(one(path, w, Path(tmp) / f"w{w}"))
+            engine.append(engine_rate(setup, steps))
     med = {w: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for w, rs in res.items()}
+    e = statistics.median(engine)
     out = {
         "runs": args.runs,
         "duration_s": args.duration,
@@ -88,6 +99,9 @@ def main() -> None:
         "overhead_fraction": med[1]["overhead"],
         "overhead_fraction_all_workers": med[workers]["overhead"],
         "fixed_cost_s": med[1]["fixed"],
+        "engine_steps_per_s": e,
+        "per_worker_ratio": med[workers]["rate"] * steps / workers / e,
+        "per_worker_ratio_1_worker": med[1]["rate"] * steps / e,
     }
     print(json.dumps(out, indent=2) if args.json else "\n".join(f"{k:32s} {v}" for k, v in out.items()))
 

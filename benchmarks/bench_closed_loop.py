@@ -6,6 +6,8 @@ engine_steps_per_s:      bare mj_step on the same model, timestep and integrator
                          loop as the runner calls it (for the AUV: native MuJoCo, without the completion)
 closed_loop_steps_per_s: the full runner with the law evaluated every step (completion included)
 ratio:                   closed_loop / engine (1.0 would mean the controller is free)
+controller:              the controller of the row: the paper's law (aguiar-hespanha, compiled into the loop)
+                         or a baseline (lookahead, geometric-se3, los-pid: called from Python every step)
 realtime_factor:         simulated seconds per wall-clock second, closed loop
 engine_us_per_step:      1e6 / engine_steps_per_s
 law_us_per_call:         one evaluation of the compiled law as the loop calls it (kernel.law_of, its
@@ -37,6 +39,10 @@ from mjtrack import runner, scenario  # noqa: E402
 
 CASES = {"hovercraft_unicycle": ROOT / "scenarios" / "hovercraft_unicycle.toml",
          "auv_helix": ROOT / "scenarios" / "auv_helix.toml"}
+#: One row per baseline controller, on the shipped case that runs it.
+BASELINES = {"hovercraft_unicycle_lookahead": ROOT / "scenarios" / "hovercraft_unicycle_lookahead.toml",
+             "quadrotor_helix_geometric": ROOT / "scenarios" / "quadrotor_helix_geometric.toml",
+             "auv_helix_los": ROOT / "scenarios" / "auv_helix_los.toml"}
 
 
 def _compiled_loops():
@@ -117,11 +123,12 @@ def bench(name: str, path: Path, seconds: float, rounds: int) -> dict:
         if completes:
             completed.append(engine_rate(setup, steps, completed=True))
     e, c = statistics.median(engine), statistics.median(closed)
-    lw = statistics.median(law_us(setup) for _ in range(rounds))
+    lw = statistics.median(law_us(setup) for _ in range(rounds)) if setup.law is not None else 0.0
     completion = 1e6 / statistics.median(completed) - 1e6 / e if completes else 0.0
     extra = {"completion_us_per_step": completion} if completes else {}
     return {
         "scenario": name,
+        "controller": setup.raw["controller"]["type"],
         "timestep_s": setup.timestep,
         "integrator": setup.integrator,
         "engine_steps_per_s": e,
@@ -129,7 +136,7 @@ def bench(name: str, path: Path, seconds: float, rounds: int) -> dict:
         "ratio": c / e,
         "realtime_factor": c * setup.timestep,
         "engine_us_per_step": 1e6 / e,
-        "law_us_per_call": lw,
+        "law_us_per_call": lw if setup.law is not None else None,
         "controller_and_plumbing_us_per_step": 1e6 / c - 1e6 / e,
         "plumbing_us_per_step": 1e6 / c - 1e6 / e - completion - lw / setup.control_every,
         "rounds": rounds,
@@ -144,13 +151,13 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per round")
     p.add_argument("--rounds", type=int, default=3)
     args = p.parse_args()
-    results = [bench(n, path, args.seconds, args.rounds) for n, path in CASES.items()]
+    results = [bench(n, path, args.seconds, args.rounds) for n, path in {**CASES, **BASELINES}.items()]
     out = results[0] if len(results) == 1 else {"cases": results}
     if args.json:
         print(json.dumps(out, indent=2))
     else:
         for r in results:
-            print(f"{r['scenario']}: engine {r['engine_steps_per_s']:.0f} steps/s, closed loop "
+            print(f"{r['scenario']} ({r['controller']}): engine {r['engine_steps_per_s']:.0f} steps/s, closed loop "
                   f"{r['closed_loop_steps_per_s']:.0f} steps/s, ratio {r['ratio']:.3f}, "
                   f"real-time factor {r['realtime_factor']:.2f}")
 
