@@ -209,6 +209,7 @@ def test_bad_samples_or_set_on_the_command_line_is_one_line(tmp_path, capsys, ex
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.physics
 def test_one_and_two_workers_give_the_same_table(tmp_path, capsys):
     f = _file(tmp_path)
     for n in (1, 2):

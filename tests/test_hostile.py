@@ -384,6 +384,7 @@ def _short_run(out: Path, capsys, *extra) -> None:
     assert code == 0, err
 
 
+@pytest.mark.physics
 @pytest.mark.parametrize("kind", ["run", "campaign"])
 def test_force_refuses_a_marked_directory_holding_a_users_file(tmp_path, capsys, kind):
     # --force deleted user files placed inside a marked directory along with mjtrack's own.

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import mujoco
 import numpy
+import pytest
 
 import mjtrack
 from mjtrack import provenance
@@ -43,6 +44,7 @@ def test_a_runs_summary_names_its_inputs_versions_and_command(tmp_path, capsys):
     _check(block, argv, [SCENARIOS / "hovercraft_unicycle.toml", *MJCF])
 
 
+@pytest.mark.physics
 def test_a_campaign_a_comparison_and_a_falsification_name_theirs(tmp_path, capsys):
     camp = tmp_path / "c.toml"
     camp.write_text('name = "p"\nscenario = "hovercraft_unicycle"\nsamples = 1\nseed = 1\n[set]\nduration = 0.05\n'

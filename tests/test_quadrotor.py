@@ -157,6 +157,7 @@ log_rate = 100.0
 """
 
 
+@pytest.mark.physics
 def test_the_ode_plant_matches_mujoco_open_loop(tmp_path):
     runs = on_each_plant(tmp_path, OPEN_LOOP)
     cols = ("x", "y", "z", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r")
