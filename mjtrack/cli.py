@@ -47,6 +47,7 @@ class _Version(argparse.Action):
         from .provenance import version_line
 
         print(version_line())
+        sys.stdout.flush()  # as main does: a reader that has gone is a BrokenPipeError there, not at exit
         parser.exit(0)
 
 

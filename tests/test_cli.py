@@ -235,10 +235,19 @@ def test_version_names_the_release_and_the_checkouts_commit():
         assert f"(git {head.stdout.strip()[:12]}" in out.stdout, out.stdout
 
 
-def test_a_reader_that_goes_away_is_not_a_traceback():
-    # `mjtrack list | head -1` ended in a BrokenPipeError traceback.
-    proc = subprocess.Popen([sys.executable, "-m", "mjtrack", "list"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, cwd=ROOT)
+@pytest.mark.parametrize("argv, small", [(["list"], False), (["list"], True), (["--version"], True)])
+def test_a_reader_that_goes_away_is_not_a_traceback(tmp_path, argv, small):
+    # `mjtrack list | head -1` ended in a BrokenPipeError traceback. An output larger than the pipe's
+    # buffer meets the closed pipe inside print; a small one only when it is flushed, which must happen
+    # before the interpreter exits (there, Python reports "Exception ignored" and exits 120).
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # a pipe then buffers, as for users
+    if small:
+        (tmp_path / "s").mkdir()
+        (tmp_path / "c").mkdir()
+        (tmp_path / "s" / "one.toml").write_text((SCENARIOS / "hovercraft_unicycle.toml").read_text())
+        env.update(MJTRACK_SCENARIOS=str(tmp_path / "s"), MJTRACK_CAMPAIGNS=str(tmp_path / "c"))
+    proc = subprocess.Popen([sys.executable, "-m", "mjtrack", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, cwd=ROOT, env=env)
     proc.stdout.close()  # before the child has written anything: its first write meets a closed pipe
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 128 + signal.SIGPIPE and err == "", err
