@@ -13,3 +13,53 @@ def log_columns(dim: int, actuator_names: tuple[str, ...], nq: int, n_u2: int) -
              *(f"e_{a}" for a in axes), *vel, *rates, "u1", *(f"u2_{i}" for i in range(n_u2)),
              *(f"ctrl_{n}" for n in actuator_names), "V3", "V3_dot", "sigma_min_B"]
             + [f"qpos_{i}" for i in range(nq)])
+
+
+#: (unit, meaning) of each kind of log.csv column; ``describe`` fills in the axis or index.
+_MEANINGS = {
+    "t": ("s", "time"),
+    "p": ("m", "vehicle position p, world frame"),
+    "attitude": ("rad", "attitude, R = Rz(yaw) Ry(pitch) Rx(roll) body to world (planar: the heading, unwrapped)"),
+    "p_d": ("m", "desired position p_d(t), world frame"),
+    "pdot_d": ("m/s", "desired velocity p_d'(t), world frame"),
+    "e": ("m", "position error e = R' (p - p_d), in the BODY frame (the paper's (3)); ||e|| = ||p - p_d||"),
+    "v": ("m/s", "linear velocity v, body frame"),
+    "w": ("rad/s", "angular velocity w, body frame"),
+    "u1": ("N", "the law's force input u1 (along g1), as the actuators deliver it"),
+    "u2": ("N m", "the law's torque input u2, component"),
+    "ctrl": ("actuator units", "the command held on actuator (its MJCF ctrlrange units)"),
+    "V3": ("mixed", "the Lyapunov function V3 of Section 3 (its terms weighted by the gains), at the control step"),
+    "V3_dot": ("mixed/s", "dV3/dt along the nominal model, (11)"),
+    "sigma_min_B": ("-", "smallest singular value of B, the law's rank check (Section 3)"),
+    "qpos": ("MuJoCo", "MuJoCo's qpos, entry"),
+}
+
+
+def describe(columns: list[str]) -> dict[str, dict[str, str]]:
+    """column -> {"unit", "meaning"} for log.csv's ``columns`` (written beside it as log.columns.json)."""
+    out = {}
+    for c in columns:
+        if c in ("t", "u1", "V3", "V3_dot", "sigma_min_B"):
+            kind, what = c, ""
+        elif c in ("x", "y", "z"):
+            kind, what = "p", c
+        elif c in ("roll", "pitch", "yaw"):
+            kind, what = "attitude", c
+        elif c.endswith("dot_d"):
+            kind, what = "pdot_d", c[0]
+        elif c.endswith("_d"):
+            kind, what = "p_d", c[0]
+        elif c.startswith("e_"):
+            kind, what = "e", c[2:]
+        elif c in ("u", "v", "w"):
+            kind, what = "v", c
+        elif c in ("p", "q", "r"):
+            kind, what = "w", c
+        else:
+            kind, _, what = c.partition("_")
+            kind = {"u2": "u2", "ctrl": "ctrl", "qpos": "qpos"}.get(kind, kind)
+            if c.startswith("u2_"):
+                kind, what = "u2", c[3:]
+        unit, meaning = _MEANINGS.get(kind, ("", c))
+        out[c] = {"unit": unit, "meaning": f"{meaning}: {what}" if what else meaning}
+    return out

@@ -735,3 +735,13 @@ def test_a_grid_point_is_the_product_s_without_building_the_product(tmp_path):
     camp = load(f)
     assert camp.grid_size == 12 and camp.total == 24
     assert [camp.grid_point(g) for g in range(12)] == list(itertools.product(*camp.grid.values()))
+
+
+def test_a_varied_keys_axis_says_its_unit():
+    # The final-error-against-keys panels named the key without its unit.
+    from mjtrack.campaign.report import key_unit
+
+    assert [key_unit(k) for k in ("initial.position[0]", "initial.yaw", "initial.velocity", "controller.rate",
+                                  "controller.model.mass_scale", "environment.current[2]",
+                                  "disturbance.sensor_noise.attitude", "controller.type")] == \
+        ["m", "rad", "m/s", "Hz", "x nominal", "m/s", "rad", ""]

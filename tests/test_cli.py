@@ -42,6 +42,11 @@ def test_run_writes_summary_log_and_figures(tmp_path, capsys):
                 "ctrl_fan_p", "V3", "sigma_min_B"):
         assert col in header
     assert len((out / "log.csv").read_text().splitlines()) == 1 + 201
+    # log.csv's units and frames, beside it: every column, and the error said to be in the body frame
+    columns = json.loads((out / "log.columns.json").read_text())
+    assert list(columns) == header and all(columns[c]["unit"] and columns[c]["meaning"] for c in header)
+    assert columns["e_x"]["unit"] == "m" and "BODY frame" in columns["e_x"]["meaning"]
+    assert columns["t"]["unit"] == "s" and columns["r"]["unit"] == "rad/s" and columns["u2_0"]["unit"] == "N m"
     assert sorted(p.name for p in (out / "figures").iterdir()) == ["figure1_xy.png", "figure2_states.png"]
     assert (out / "figures" / "figure1_xy.png").read_bytes()[:4] == b"\x89PNG"
     assert "final error" in stdout
@@ -251,3 +256,19 @@ def test_a_reader_that_goes_away_is_not_a_traceback(tmp_path, argv, small):
     proc.stdout.close()  # before the child has written anything: its first write meets a closed pipe
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 128 + signal.SIGPIPE and err == "", err
+
+
+def test_figure_2_traces_the_error_norm_and_keeps_a_start_spike_off_scale():
+    # Fig. 2's omega spike at t = 0 squashed panel (a), and ||e|| (the headline number) was not drawn.
+    from mjtrack.outputs.figures import Log, figure2
+
+    t = np.linspace(0.0, 20.0, 201)
+    cols = ["t", "u", "v", "r", "e_x", "e_y", "yaw", "xdot_d", "ydot_d"]
+    data = np.column_stack([t, 0.2 * (1 - np.exp(-t)), -0.01 * t / 20, np.where(t < 0.3, 2.0, 0.05),
+                            -0.4 + 0 * t, 0.3 + 0 * t, 0.1 * t, 0.2 + 0 * t, 0 * t])
+    fig = figure2(Log(cols, data), "synthetic")
+    a, b = fig.axes
+    assert a.get_ylim()[1] < 0.5  # the spike of 2.0 runs off the top; the settled traces fill the panel
+    assert any("off scale" in txt.get_text() for txt in a.texts)
+    norm = [ln for ln in b.get_lines() if "p - p_d" in ln.get_label()]
+    assert len(norm) == 1 and np.allclose(norm[0].get_ydata(), 0.5)

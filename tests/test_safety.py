@@ -156,6 +156,19 @@ def test_force_replaces_an_earlier_comparison_and_nothing_a_user_put_in_it(tmp_p
     assert code == 2 and "notes.txt" in _one_line(err) and mine.read_text() == "mine"
 
 
+@pytest.mark.parametrize("command", ["plot", "render"])
+def test_plot_and_render_name_a_comparison_directory_and_its_runs(tmp_path, capsys, command):
+    # They said "not a run directory (no log.csv)" of a comparison, which holds one run per controller.
+    k = tmp_path / "k"
+    (k / "lookahead").mkdir(parents=True)
+    rundir.mark_run(k / "lookahead", "run")
+    rundir.mark_run(k, "comparison")
+    extra = ["--video", str(tmp_path / "v.mp4")] if command == "render" else []
+    code, _, err = run_cli([command, str(k), *extra], capsys)
+    line = _one_line(err)
+    assert code == 2 and "is an mjtrack comparison directory" in line and str(k / "lookahead") in line, line
+
+
 def test_a_target_that_appears_during_the_run_is_never_replaced(tmp_path, monkeypatch, capsys):
     out = tmp_path / "X"
     real = runner.run

@@ -101,3 +101,14 @@ def test_missing_gl_is_a_one_line_error(tmp_path, monkeypatch, capsys):
 def test_unknown_video_format(tmp_path, capsys):
     code = main(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--video", str(tmp_path / "v.avi")])
     assert code == 2 and ".mp4 or .gif" in capsys.readouterr().err
+
+
+def test_a_narrow_frame_gets_the_compact_hud():
+    # At 320x240 the HUD's first line, the scenario's name, covered a third of the frame's width.
+    from mjtrack.outputs.video import HUD_FULL_WIDTH, hud_text
+
+    full, compact = hud_text("hovercraft_unicycle", 12.5, 0.3431), hud_text("hovercraft_unicycle", 12.5, 0.3431, True)
+    assert "hovercraft_unicycle" in full[0] and "hovercraft_unicycle" not in compact[0]
+    assert compact[1].splitlines() == ["12.5 s", "0.343 m"] and 320 < HUD_FULL_WIDTH <= 640
+    widest = max(len(s) for col in compact for s in col.splitlines())
+    assert widest <= len("0.343 m")  # the widest line of either column: a few characters, not a name

@@ -148,7 +148,8 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
             store = store_type(out, camp)
             meta = {"campaign": camp.name, "scenario": camp.scenario, "samples": camp.total, "digest": camp.digest,
                     "inputs": camp.inputs, "workers": executor.workers, "backend": executor.backend,
-                    "wall_time_s": 0.0, "provenance": provenance.record(camp.files)}
+                    "wall_time_s": 0.0, "provenance": provenance.record(camp.files),
+                    "reference_path": camp.reference_path}
             if resuming:
                 done = store.resume()
                 if store.dropped:
@@ -215,7 +216,10 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
                           f"{out / 'runs.csv'}: free the space and add --resume") from None
     finally:
         with _signals.deferred():  # a second interrupt waits until the table is whole and the lock gone
+            shown = bar.bar is not None
             bar.close()
+            if finished and shown:  # the figures take seconds after the bar's 100 %: say so
+                print(f"mjtrack: drawing {out}'s figures and report...", file=sys.stderr, flush=True)
             try:
                 ses.close(then=(lambda: report.write_figures(out, store.header, ses.rows(), meta)) if finished else None)
                 agg = report.write_aggregate(out, ses.rows(), meta)

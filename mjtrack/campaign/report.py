@@ -215,9 +215,13 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     fe = fe[np.isfinite(fe) & (fe > 0)]
     if len(fe):
         lo, hi = np.log10(fe.min()), np.log10(fe.max())
-        bins = np.logspace(lo - 0.05, hi + 0.05, 40) if hi > lo else 10
-        ax.hist(fe, bins=bins, color="tab:blue")
+        nbins = int(min(40, max(6, round(2 * math.sqrt(len(fe))))))  # bars wide enough to read at any count
+        bins = np.logspace(lo - 0.05, hi + 0.05, nbins + 1) if hi > lo else 10
+        ax.hist(fe, bins=bins, color="tab:blue", edgecolor="white", linewidth=0.5)
         ax.set_xscale("log")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts of runs are whole
     if math.isfinite(eps) and eps > 0:
         ax.axvline(eps, color="k", ls="--", label=f"certified epsilon = {eps:.3g} m")
         ax.legend(fontsize=8)
@@ -254,8 +258,10 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
                 ax.set_xscale("log")
         except ValueError:
             pass
-        ax.set_xlabel(key, fontsize=8)
-        ax.set_ylabel("final error (m); x = not ok", fontsize=8)
+        unit = key_unit(key)
+        ax.set_xlabel(f"{key} ({unit})" if unit else key, fontsize=8)
+        if ax in axes[:, 0]:  # one label per row of panels
+            ax.set_ylabel("final error (m); x = not ok", fontsize=8)
     for ax in list(axes.flat)[len(keys):]:
         ax.axis("off")
     if keys:
@@ -270,12 +276,24 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
         x = [float(r["initial.position[0]"]) for r in good]
         y = [float(r["initial.position[1]"]) for r in good]
         c = [_num(r.get("theorem1.time_to_epsilon_s", "")) for r in good]
-        sc = ax.scatter(x, y, c=c, s=14, cmap="viridis")
-        fig.colorbar(sc, ax=ax, label="time to epsilon (s); blank: never")
+        ref = np.array(meta.get("reference_path") or [], dtype=float)
+        if ref.ndim == 2 and len(ref):  # where the runs were sent: the reference, from its start
+            ax.plot(ref[:, 0], ref[:, 1], "--", color="tab:orange", lw=1.2, label="reference $p_d$ (before [vary])")
+            ax.plot(ref[0, 0], ref[0, 1], "s", color="tab:orange", label="$p_d(0)$")
+        reached = np.isfinite(np.array(c, dtype=float)) if c else np.zeros(0, bool)
+        never = [i for i in range(len(c)) if not reached[i]]
+        if never:  # a NaN colour is not drawn at all: these starts get a marker of their own
+            ax.scatter([x[i] for i in never], [y[i] for i in never], s=16, facecolors="none", edgecolors="0.45",
+                       label="never within epsilon")
+        if reached.any():
+            sc = ax.scatter([x[i] for i in range(len(c)) if reached[i]], [y[i] for i in range(len(c)) if reached[i]],
+                            c=[c[i] for i in range(len(c)) if reached[i]], s=14, cmap="viridis")
+            fig.colorbar(sc, ax=ax, label="time to epsilon (s)")
         bad = [r for r in rows if r["status"] not in ("ok", "invalid")]
         if bad:
             ax.scatter([float(r["initial.position[0]"]) for r in bad], [float(r["initial.position[1]"]) for r in bad],
                        marker="x", color="tab:red", s=30, label="diverged / error / timeout")
+        if bad or len(ref) or never:
             ax.legend(fontsize=8)
         ax.set_aspect("equal")
         ax.set_xlabel("x0 (m)")
@@ -283,6 +301,21 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
         ax.set_title(f"{name}: where the runs started")
         paths.append(_save(fig, out / FIGURES[3]))
     return paths
+
+
+#: The unit of a varied key, by its leading dotted path (the scenario schema's units).
+KEY_UNITS = (("initial.position", "m"), ("initial.velocity", "m/s"), ("initial.angular_velocity", "rad/s"),
+             ("initial.yaw", "rad"), ("initial.euler", "rad"), ("controller.rate", "Hz"),
+             ("controller.model.", "x nominal"), ("environment.current", "m/s"), ("disturbance.input_delay", "s"),
+             ("disturbance.sensor_noise.position", "m"), ("disturbance.sensor_noise.attitude", "rad"),
+             ("disturbance.sensor_noise.velocity", "m/s"), ("disturbance.sensor_noise.angular_velocity", "rad/s"),
+             ("duration", "s"), ("physics.timestep", "s"))
+
+
+def key_unit(key: str) -> str:
+    """The unit of a varied key's values ('' where it has none or it is not known)."""
+    base = key.split("[")[0]
+    return next((unit for prefix, unit in KEY_UNITS if base == prefix or base.startswith(prefix)), "")
 
 
 def read_meta(directory: Path) -> dict:

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
+import numpy as np
+
 from .. import provenance
 from .. import scenario as scenario_mod
 from ..control import protocol
@@ -163,6 +165,8 @@ class Campaign:
     """A falsification file's ``[falsify]`` table as read (``mjtrack.falsify.spec`` checks it)."""
     files: list[Path] = field(default_factory=list)
     """The input files, for the records' provenance: this file, its scenario's, and the vehicle's MJCF."""
+    reference_path: list = field(default_factory=list)
+    """p_d at 200 times over the base scenario's duration (before [vary]), for the start map."""
 
     @property
     def grid_size(self) -> int:
@@ -419,7 +423,8 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
     camp = Campaign(name=raw["name"], description=raw.get("description", ""), path=path, scenario=raw["scenario"],
                     samples=samples, seed=seed, timeout_s=timeout, base=base, vary=vary, grid=grid, set=settings,
                     text=text, dim=dim, plant=plant, inputs=provenance.inputs(setup), falsify=raw.get("falsify"),
-                    files=[Path(path).resolve(), *provenance.input_files(setup)])
+                    files=[Path(path).resolve(), *provenance.input_files(setup)],
+                    reference_path=setup.reference.table(np.linspace(0.0, setup.duration, 200))[:, 0].tolist())
     if camp.total > MAX_RUNS:  # the product of the lengths, before any value is looked at
         raise ConfigError("samples", f"samples x grid points = {camp.total} runs, more than the limit of {MAX_RUNS}")
     _check_grid_values(base, grid)

@@ -63,23 +63,41 @@ def figure1(log: Log, title: str):
     return fig
 
 
+def _settled_limits(ax, series, t) -> None:
+    """y-limits from the run after its first 5 % (at least what it ends in), so that a spike at the start
+    does not squash the rest of the panel; the spike runs off the top, its peak noted in the panel."""
+    late = t >= t[0] + 0.05 * (t[-1] - t[0])
+    if late.sum() < 2:
+        return
+    lo = min(float(np.min(y[late])) for y in series)
+    hi = max(float(np.max(y[late])) for y in series)
+    peak = max(float(np.max(np.abs(y))) for y in series)
+    pad = 0.08 * max(hi - lo, 1e-9)
+    if peak > max(abs(lo), abs(hi)) + 4 * pad:
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.text(0.01, 0.97, f"peak {peak:.3g} at the start, off scale", transform=ax.transAxes, fontsize=7,
+                va="top", color="0.35")
+
+
 def figure2(log: Log, title: str):
-    """Fig. 2: (a) u, v and w(t); (b) e_x, e_y and theta~ = theta - theta_d."""
+    """Fig. 2: (a) u, v and w(t); (b) e_x, e_y, ||e|| and theta~ = theta - theta_d."""
     t = log["t"]
     fig, (a, b) = subplots(2, 1, figsize=(7, 6), sharex=True,
                            margins=dict(left=0.11, right=0.97, bottom=0.09, top=0.94, hspace=0.08))
     a.plot(t, log["u"], label="u [m/s]")
     a.plot(t, log["v"], label="v [m/s]")
     a.plot(t, log["r"], label=r"$\omega$ [rad/s]")
+    _settled_limits(a, [log["u"], log["v"], log["r"]], t)
     a.set_ylabel("(a) velocities")
-    b.plot(t, log["e_x"], label="$e_x$ [m]")
-    b.plot(t, log["e_y"], label="$e_y$ [m]")
-    b.plot(t, heading_error(log), label=r"$\tilde\theta$ [rad]")
+    b.plot(t, log["e_x"], label="$e_x$ [m] (body frame)")
+    b.plot(t, log["e_y"], label="$e_y$ [m] (body frame)")
+    b.plot(t, np.hypot(log["e_x"], log["e_y"]), color="k", lw=1.2, label=r"$\|e\| = \|p - p_d\|$ [m]")
+    b.plot(t, heading_error(log), label=r"$\tilde\theta = \theta - \theta_d$ [rad], $\theta_d$ the heading of $p_d'$")
     b.set_ylabel("(b) errors")
     b.set_xlabel("t [s]")
     for ax in (a, b):
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="best", fontsize=8)
     a.set_title(f"Fig. 2 — {title}")
     return fig
 
@@ -88,8 +106,9 @@ def figure3(log: Log, title: str):
     """Fig. 3: the vehicle's trajectory in 3-D space, with the reference."""
     fig = Figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
-    ax.plot(log["x_d"], log["y_d"], log["z_d"], "--", color="0.4", label="reference $p_d$")
     ax.plot(log["x"], log["y"], log["z"], color="C0", label="vehicle $p$")
+    # drawn after the path and dashed, so that where the two coincide the reference still shows
+    ax.plot(log["x_d"], log["y_d"], log["z_d"], "--", color="C1", lw=1.4, label="reference $p_d$")
     ax.scatter([log["x"][0]], [log["y"][0]], [log["z"][0]], color="C0", label="vehicle start")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -106,15 +125,17 @@ def figure4(log: Log, title: str):
     fig, axes = subplots(4, 1, figsize=(7, 9), sharex=True,
                          margins=dict(left=0.12, right=0.97, bottom=0.06, top=0.96, hspace=0.08))
     panels = [
-        ("(a) error e [m]", [("e_x", "$e_x$"), ("e_y", "$e_y$"), ("e_z", "$e_z$")], 1.0),
-        ("(b) Euler angles [deg]", [("roll", r"roll $\phi$"), ("pitch", r"pitch $\theta$"), ("yaw", r"yaw $\psi$")],
+        ("(a) error e [m], body frame", [("e_x", "$e_x$"), ("e_y", "$e_y$"), ("e_z", "$e_z$")], 1.0),
+        ("(b) Euler angles [deg],\nunwrapped", [("roll", r"roll $\phi$"), ("pitch", r"pitch $\theta$"), ("yaw", r"yaw $\psi$")],
          180.0 / np.pi),
         ("(c) body velocity [m/s]", [("u", "u"), ("v", "v"), ("w", "w")], 1.0),
         ("(d) body rates [rad/s]", [("p", "p"), ("q", "q"), ("r", "r")], 1.0),
     ]
     for ax, (label, series, scale) in zip(axes, panels):
         for col, name in series:
-            ax.plot(t, log[col] * scale, label=name)
+            # angles unwrapped: a heading that turns on passes +-180 degrees without a jump
+            y = np.unwrap(log[col]) if col in ("roll", "pitch", "yaw") else log[col]
+            ax.plot(t, y * scale, label=name)
         ax.set_ylabel(label, fontsize=9)
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=7, ncol=3)

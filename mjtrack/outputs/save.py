@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
+from ..logformat import describe
 from . import rundir, summary as summary_io
 
 
 def save_run(out: Path, result, summary: dict, scenario_text: str, name: str, force: bool,
              figures: bool = True, report: bool = True, shown_as: Path | None = None) -> None:
-    """Write log.csv, summary.json, scenario.toml (and frames.npy, figures/, report.html) and publish them at
+    """Write log.csv (with log.columns.json: each column's unit and meaning), summary.json, scenario.toml (and
+    frames.npy, figures/, report.html) and publish them at
     ``out``; the report's commands name ``shown_as`` (default ``out``: a comparison writes into its temporary).
 
     Never leaves a half-written ``out``: on any failure the temporary is removed, and a target that
@@ -20,6 +23,8 @@ def save_run(out: Path, result, summary: dict, scenario_text: str, name: str, fo
     tmp = rundir.make_temp(out)
     try:
         summary_io.write_log(tmp / "log.csv", result)
+        # log.csv's header stays one line of names (any CSV reader takes it); units and frames go beside it
+        (tmp / "log.columns.json").write_text(json.dumps(describe(result.columns), indent=1) + "\n")
         summary_io.write_summary(tmp / "summary.json", summary)
         (tmp / "scenario.toml").write_text(scenario_text)
         if result.frames is not None:

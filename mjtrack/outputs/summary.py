@@ -148,6 +148,15 @@ def read_run(d: Path, need_scenario: bool = False) -> RunDir:
     """Read a run directory for ``plot`` or ``render``; every problem is a one-line ConfigError."""
     if not d.is_dir():
         raise _bad("dir", f"{d} is not a directory")
+    from .rundir import mark_kind
+
+    kind = mark_kind(d)
+    if kind == "comparison":  # its runs are inside it, one directory per controller
+        runs = sorted(p.name for p in d.iterdir() if mark_kind(p) == "run")
+        raise _bad("dir", f"{d} is an mjtrack comparison directory: give one of its runs, "
+                          f"{', '.join(str(d / r) for r in runs) or '(none)'}")
+    if kind not in (None, "run"):
+        raise _bad("dir", f"{d} is an mjtrack {kind} directory, not a run directory")
     needed = ["log.csv", "summary.json"] + (["scenario.toml"] if need_scenario else [])
     for name in needed:
         if not (d / name).is_file():

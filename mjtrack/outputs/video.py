@@ -160,6 +160,8 @@ _FONT_SCALES = ((360, mujoco.mjtFontScale.mjFONTSCALE_100), (720, mujoco.mjtFont
                 (10**9, mujoco.mjtFontScale.mjFONTSCALE_200))
 #: Below this height a frame has no room for the HUD.
 HUD_MIN_HEIGHT = 96
+#: Narrower frames get the compact HUD (``hud_text``).
+HUD_FULL_WIDTH = 480
 
 
 class FrameRenderer:
@@ -239,8 +241,11 @@ class FrameRenderer:
         self._gl.free()
 
 
-def hud_text(title: str, t: float, err: float) -> tuple[str, str]:
-    """The HUD's two columns: what is shown, and its value."""
+def hud_text(title: str, t: float, err: float, compact: bool = False) -> tuple[str, str]:
+    """The HUD's two columns: what is shown, and its value; ``compact`` (a narrow frame) drops the title,
+    whose width set the HUD's: at 320 px a scenario's name took a third of the frame."""
+    if compact:
+        return "t\n|e|", f"{t:.1f} s\n{err:.3f} m"
     return f"{title}\nt\n|p - p_d|", f"\n{t:.2f} s\n{err:.3f} m"
 
 
@@ -390,7 +395,7 @@ def write_video(model: mujoco.MjModel, frames: np.ndarray, dim: int, opts: Video
         with _signals.deferred():  # a signal ends the render between frames, never inside GL or ffmpeg
             for i, row in enumerate(frames):
                 t, p_d, err, qpos = row[0], row[1:1 + dim], row[1 + dim], row[dim + 2:]
-                hud = hud_text(title, t, err) if opts.height >= HUD_MIN_HEIGHT else None
+                hud = hud_text(title, t, err, opts.width < HUD_FULL_WIDTH) if opts.height >= HUD_MIN_HEIGHT else None
                 # The writer gives each buffer back once ffmpeg has it, so a few frames are in flight.
                 writer.append(fr.render_gl(qpos, p_d, curve3, trail[: i + 1], hud, out=writer.recycle()))
                 if progress is not None:
