@@ -409,7 +409,7 @@ def cmd_plot(args) -> int:
     if rundir.is_run_dir(args.dir, "campaign"):
         from .campaign import report
 
-        for path in report.replot(args.dir):
+        for path in [*report.replot(args.dir), *_refresh_report(args.dir, "campaign")]:
             print(path)
         return 0
     with _signals.deferred():
@@ -431,9 +431,21 @@ def cmd_plot(args) -> int:
             rundir.declare(args.dir, [args.dir / "figures", *paths])
     except OSError as exc:
         raise ConfigError("dir", f"cannot write figures into {args.dir}: {exc.strerror or exc}") from None
-    for path in paths:
+    for path in [*paths, *(_refresh_report(args.dir, "run") if rundir.is_run_dir(args.dir) else [])]:
         print(path)
     return 0
+
+
+def _refresh_report(directory: Path, kind: str) -> list[Path]:
+    """Rewrite ``directory``'s report.html, if it has one, so that its embedded figures are the new ones."""
+    from .outputs import report
+
+    if not (directory / report.NAME).is_file():
+        return []
+    try:
+        return [report.write(directory, kind)]
+    except OSError as exc:
+        raise ConfigError("dir", f"cannot write {directory / report.NAME}: {exc.strerror or exc}") from None
 
 
 def cmd_compare(args) -> int:

@@ -188,3 +188,22 @@ def test_the_browser_renders_each_report_offline_with_its_jsons_numbers(outputs,
         assert shown.strip() and shown.strip() != "undefined", key
     assert not _blank(shot)
     assert overflow <= 1, f"the page is {overflow} px wider than a {width} px screen"
+
+
+@pytest.mark.physics
+def test_plot_refreshes_the_figures_a_report_embeds(outputs, capsys):
+    # plot redrew figures/ but left report.html showing the old ones.
+    import base64
+
+    for kind in ("run", "campaign"):
+        d = outputs / kind
+        figure = sorted((d / "figures").glob("*.png"))[0]
+        embedded = base64.b64encode(figure.read_bytes()).decode()
+        page = (d / report.NAME).read_text()
+        assert embedded in page
+        (d / report.NAME).write_text(page.replace(embedded, "STALE"))  # as if drawn before the figures changed
+        code, out, _ = run_cli(["plot", str(d)], capsys)
+        assert code == 0 and str(d / report.NAME) in out
+        page = (d / report.NAME).read_text()
+        assert "STALE" not in page and base64.b64encode(figure.read_bytes()).decode() in page, kind
+        assert rundir.foreign(d) is None
