@@ -4,6 +4,7 @@ the site builds with strict link checks, every cited test exists, and the video 
 import os
 import re
 import shlex
+from pathlib import Path
 
 import pytest
 
@@ -123,3 +124,42 @@ def test_the_docs_site_builds_with_strict_link_checks(tmp_path):
     assert (tmp_path / "site" / "index.html").is_file()
     for page in ("results", "campaign-results", "falsification-results", "outputs", "paper-notes"):
         assert (tmp_path / "site" / page / "index.html").is_file(), page
+
+
+def _doc_commands() -> list[tuple[str, str]]:
+    """(page, command) for every `mjtrack ...` the README and the docs show, in backticks or shell blocks."""
+    out = []
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        text = page.read_text()
+        out += [(page.name, m) for m in re.findall(r"`(mjtrack [^`\n]+)`", text)]
+        for block in re.findall(r"```(?:bash|sh|console)?\n(.*?)```", text, re.S):
+            out += [(page.name, line.split(" #")[0].strip()) for line in block.splitlines()
+                    if line.strip().startswith("mjtrack ")]
+    return out
+
+
+def test_every_command_the_docs_show_parses_and_names_a_real_file():
+    # Docs rot first in their commands: a renamed option, a required one left out, a scenario that
+    # moved. Every full command (more than `mjtrack <command>` named in prose; no [optional] synopsis)
+    # must parse with the CLI's own parser, and a shipped name or path it gives must exist.
+    from mjtrack.cli import _parser
+    from mjtrack.errors import ConfigError
+    from mjtrack.shipped import campaigns_dir, find
+
+    commands = [(p, c) for p, c in _doc_commands() if len(shlex.split(c)) > 2 and "[" not in c]
+    assert len(commands) >= 25, commands
+    bad = []
+    for page, command in commands:
+        argv = shlex.split(command)[1:]
+        try:
+            args = _parser().parse_args(argv)
+        except (ConfigError, SystemExit) as exc:
+            bad.append(f"{page}: {command} -> {exc}")
+            continue
+        target = getattr(args, "scenario", None) or getattr(args, "file", None)
+        # NAME, FILE: placeholders; my.toml: the docs' example of a file the user writes
+        if target and not re.search(r"[A-Z]{2,}", str(target)) and Path(target).name != "my.toml":
+            shipped = find(target, campaigns_dir() if args.command in ("campaign", "falsify") else None)
+            if not (shipped.is_file() or (ROOT / shipped).is_file() or str(target).startswith("runs/")):
+                bad.append(f"{page}: {command} -> no such file {target}")
+    assert not bad, "\n".join(bad)
