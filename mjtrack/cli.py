@@ -440,12 +440,19 @@ def _refresh_report(directory: Path, kind: str) -> list[Path]:
     """Rewrite ``directory``'s report.html, if it has one, so that its embedded figures are the new ones."""
     from .outputs import report
 
-    if not (directory / report.NAME).is_file():
-        return []
+    return [_write_report(directory, kind)] if (directory / report.NAME).is_file() else []
+
+
+def _write_report(directory: Path, kind: str) -> Path:
+    """Write ``directory``'s report.html and list it in the mark (mjtrack's own, for a later --force)."""
+    from .outputs import report, rundir
+
     try:
-        return [report.write(directory, kind)]
+        path = report.write(directory, kind)
+        rundir.declare(directory, [path])
     except OSError as exc:
         raise ConfigError("dir", f"cannot write {directory / report.NAME}: {exc.strerror or exc}") from None
+    return path
 
 
 def cmd_compare(args) -> int:
@@ -544,15 +551,9 @@ def cmd_falsify(args) -> int:
 
 def cmd_report(args) -> int:
     with _signals.deferred():
-        from .outputs import report, rundir
+        from .outputs import report
 
-    kind = report.kind_of(args.dir)
-    try:
-        path = report.write(args.dir, kind)
-        rundir.declare(args.dir, [path])  # mjtrack's own, for a later --force
-    except OSError as exc:
-        raise ConfigError("dir", f"cannot write {args.dir / report.NAME}: {exc.strerror or exc}") from None
-    print(path)
+    print(_write_report(args.dir, report.kind_of(args.dir)))
     return 0
 
 

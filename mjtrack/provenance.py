@@ -10,6 +10,7 @@ SHA-256, so that a result can be traced and a changed input noticed.
 from __future__ import annotations
 
 import datetime
+import functools
 import hashlib
 import importlib.metadata
 import importlib.util
@@ -90,11 +91,19 @@ def inputs(setup) -> dict[str, str]:
     out = {"mjtrack sources": _jit.SOURCE_HASH, "mujoco": mujoco.__version__, "numpy": numpy.__version__}
     for f in mjcf_files(setup.vehicle.path):
         out[f"vehicle file {f}"] = _sha(f)
+    user = _controller_module(setup)
+    if user is not None:
+        target, f = user
+        out[f"controller module {f or target}"] = _sha(f) if f is not None else "not found"
+    return out
+
+
+def _controller_module(setup) -> tuple[str, Path | None] | None:
+    """(target, its module's file or None) for a user's ``controller.type = "python"``; None otherwise."""
     ctl = setup.raw.get("controller", {})
     if ctl.get("type") == "python" and isinstance(ctl.get("target"), str):
-        f = _module_file(ctl["target"])
-        out[f"controller module {f or ctl['target']}"] = _sha(f) if f is not None else "not found"
-    return out
+        return ctl["target"], _module_file(ctl["target"])
+    return None
 
 
 def changed(before: dict[str, str], now: dict[str, str]) -> list[str]:
@@ -121,10 +130,13 @@ def _git(args: list[str]) -> str | None:
     return out.stdout if out.returncode == 0 else None
 
 
+@functools.cache
 def git() -> dict | None:
     """{"commit", "dirty"} when mjtrack runs from a git checkout of its own, else None (an installed wheel).
 
     ``dirty`` counts tracked files only: a run's own outputs under the checkout do not make it dirty.
+    Asked once per process: the code that runs is the one imported, whatever the checkout does later,
+    and a comparison or a replay writes several records.
     """
     if not (_CHECKOUT / ".git").exists() or not (_CHECKOUT / "pyproject.toml").is_file():
         return None
@@ -144,6 +156,7 @@ def version_line() -> str:
     return f"mjtrack {__version__}{where}"
 
 
+@functools.cache
 def _cpu() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -166,10 +179,9 @@ def input_files(setup) -> list[Path]:
     includes, and a user controller's module."""
     files = [Path(setup.raw["_path"]).resolve()] if setup.raw.get("_path") else []
     files += mjcf_files(setup.vehicle.path)
-    ctl = setup.raw.get("controller", {})
-    if ctl.get("type") == "python" and isinstance(ctl.get("target"), str):
-        f = _module_file(ctl["target"])
-        files += [f.resolve()] if f is not None else []
+    user = _controller_module(setup)
+    if user is not None and user[1] is not None:
+        files.append(user[1].resolve())
     return files
 
 

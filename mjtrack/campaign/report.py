@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..outputs.report import FILES as REPORT_FILES
 from ..outputs.summary import write_summary
 from ..theorem1 import clopper_pearson_upper
 from .spec import PLANT_KEY
@@ -26,7 +27,7 @@ DENSITY_ABOVE = 300
 FIGURES = ("error_traces.png", "final_error_hist.png", "final_error_vs_keys.png", "start_positions.png")
 #: Everything a campaign writes into its directory after its start (its mark lists them up front).
 WRITES = ("campaign.json", META, ROWS, TRACES, TRACES_LOG, LOCK, f".{ROWS}.tmp", f".{TRACES_LOG}.tmp",
-          "figures", "runs", *(f"figures/{f}" for f in FIGURES), "report.html", ".report.html.tmp")
+          "figures", "runs", *(f"figures/{f}" for f in FIGURES), *REPORT_FILES)
 
 
 def _num(text: str) -> float:

@@ -101,8 +101,9 @@ def _run_sample(camp: Campaign, i: int, keep_logs: str | None, values: dict | No
         row.update({f"{REQUIREMENT}{k}": v for k, v in summary["requirements"].items()})
         trace = _trace(result, setup.duration)
         if keep_logs is not None:
+            # as lean as the figures: a page per sample is `mjtrack report DIR/runs/<i>` away
             save_run(Path(keep_logs) / str(i), result, summary, scenario_mod.dumps(raw), setup.name, force=True,
-                     figures=False)
+                     figures=False, report=False)
     except ConfigError as exc:
         row.update(status="invalid", message=str(exc))
     except (KeyboardInterrupt, SystemExit, _signals.Terminated):

@@ -20,6 +20,7 @@ from .. import _signals
 from ..campaign import Session, _Bar, open_session
 from ..campaign.store import STATUSES, Store, cells
 from ..campaign.worker import REQUIREMENT
+from ..outputs.report import FILES as REPORT_FILES
 from ..outputs.rundir import OutputError, replace_file
 from ..outputs.summary import write_summary
 from .optimizers import NO_ROBUSTNESS, make
@@ -39,7 +40,7 @@ def writes(f: Falsification) -> tuple[str, ...]:
     return (RESULT, report.META, EVALUATIONS, TRACES, TRACES_LOG, LOCK, f".{EVALUATIONS}.tmp", f".{TRACES_LOG}.tmp",
             f".{RESULT}.tmp", "figures", *(f"figures/{n}" for n in FIGURES), WITNESSES,
             *(f"{WITNESSES}/trial{k}.toml" for k in range(f.trials)),
-            *(f"{WITNESSES}/.trial{k}.toml.tmp" for k in range(f.trials)), "report.html", ".report.html.tmp")
+            *(f"{WITNESSES}/.trial{k}.toml.tmp" for k in range(f.trials)), *REPORT_FILES)
 
 
 def robustness(objective: str, row: dict) -> float:

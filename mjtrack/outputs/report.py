@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import base64
 import csv
-import html
+import functools
 import json
 import math
 import shlex
@@ -21,6 +21,8 @@ from ..scenario import get_path
 from . import rundir
 
 NAME = "report.html"
+#: What writing the page puts in a directory (``write``: the page, through its temporary), for marks.
+FILES = (NAME, f".{NAME}.tmp")
 #: Each kind of output directory, by its mark, and the JSON record that describes it.
 RECORDS = {"run": "summary.json", "campaign": "campaign.json", "comparison": "comparison.json",
            "falsify": "falsify.json"}
@@ -114,13 +116,6 @@ def _run(directory: Path, summary: dict, shown: Path) -> dict:
             "figures": _figures(directory)}
 
 
-def _rows(path: Path) -> list[dict]:
-    if not path.is_file():
-        return []
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
-
-
 def _float(x: str) -> float:
     try:
         return float(x)
@@ -148,7 +143,10 @@ def _campaign(directory: Path, agg: dict, shown: Path) -> dict:
         spec = {}
     varied = [{"key": k, "what": json.dumps(v)} for k, v in (spec.get("vary") or {}).items()]
     varied += [{"key": k, "what": f"grid {json.dumps(v)}"} for k, v in (spec.get("grid") or {}).items()]
-    rows = _rows(directory / "runs.csv")
+    rows = []
+    if (directory / "runs.csv").is_file():  # read here, not by campaign.store: outputs import no campaign code
+        with open(directory / "runs.csv", newline="") as f:
+            rows = list(csv.DictReader(f))
     # The worst first: any run that did not finish "ok", then the largest final errors.
     worst = sorted(rows, key=lambda r: (r["status"] == "ok", -_float(r.get("final_position_error_m"))))[:WORST]
     t1 = agg.get("theorem1") or {}
@@ -229,8 +227,6 @@ def kind_of(directory: Path) -> str:
 def render(directory: Path, kind: str | None = None, shown_as: Path | None = None) -> str:
     """The report page of ``directory`` as HTML text; its commands name the directory ``shown_as`` (where a
     temporary is about to be published; default ``directory``)."""
-    import jinja2
-
     kind = kind or kind_of(directory)
     path = directory / RECORDS[kind]
     try:
@@ -241,11 +237,18 @@ def render(directory: Path, kind: str | None = None, shown_as: Path | None = Non
                                       "falsify": _falsify}[kind](directory, record, Path(shown_as or directory))
     name = record.get("scenario") if kind in ("run", "comparison") else record.get(
         "campaign" if kind == "campaign" else "falsification")
+    return _template().render(kind=kind, name=name, record_name=RECORDS[kind], body=body,
+                              provenance=_provenance(record.get("provenance")), status=record.get("status"))
+
+
+@functools.cache
+def _template():
+    """The page's template, loaded and compiled once per process (a campaign may write many pages)."""
+    import jinja2
+
     env = jinja2.Environment(loader=jinja2.PackageLoader("mjtrack.outputs", "templates"),
                              autoescape=True, undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
-    return env.get_template("report.html.j2").render(
-        kind=kind, name=name, record_name=RECORDS[kind], body=body, provenance=_provenance(record.get("provenance")),
-        status=record.get("status"), escape=html.escape)
+    return env.get_template("report.html.j2")
 
 
 def write(directory: Path, kind: str | None = None, shown_as: Path | None = None) -> Path:
