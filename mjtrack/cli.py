@@ -444,9 +444,13 @@ def _refresh_report(directory: Path, kind: str) -> list[Path]:
 
 
 def _write_report(directory: Path, kind: str) -> Path:
-    """Write ``directory``'s report.html and list it in the mark (mjtrack's own, for a later --force)."""
+    """Write ``directory``'s report.html and list it in the mark (mjtrack's own, for a later --force); a
+    report.html the mark does not list is someone else's, and is never replaced."""
     from .outputs import report, rundir
 
+    page = directory / report.NAME
+    if (page.exists() or page.is_symlink()) and not rundir.listed(directory, page):
+        raise ConfigError("dir", f"refusing to replace {page}: mjtrack did not write it (its mark does not list it)")
     try:
         path = report.write(directory, kind)
         rundir.declare(directory, [path])

@@ -207,3 +207,19 @@ def test_plot_refreshes_the_figures_a_report_embeds(outputs, capsys):
         page = (d / report.NAME).read_text()
         assert "STALE" not in page and base64.b64encode(figure.read_bytes()).decode() in page, kind
         assert rundir.foreign(d) is None
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("command", ["report", "plot"])
+def test_a_report_html_mjtrack_did_not_write_is_never_replaced(outputs, tmp_path, capsys, command):
+    # report and plot rewrote DIR/report.html whatever it was: a user's own page of that name went.
+    d = tmp_path / "run"
+    shutil.copytree(outputs / "run", d)
+    (d / report.NAME).unlink()
+    mark = json.loads((d / rundir.RUN_MARK).read_text())
+    mark["files"].remove(report.NAME)
+    (d / rundir.RUN_MARK).write_text(json.dumps(mark))
+    (d / report.NAME).write_text("my own notes")
+    code, _, err = run_cli([command, str(d)], capsys)
+    assert code == 2 and "mjtrack did not write it" in err and len(err.strip().splitlines()) == 1, err
+    assert (d / report.NAME).read_text() == "my own notes"

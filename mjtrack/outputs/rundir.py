@@ -422,6 +422,15 @@ def replace_file(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
+def listed(directory: Path, path: Path) -> bool:
+    """True iff ``directory``'s mark lists ``path`` (inside it) among what mjtrack wrote there."""
+    try:
+        files = json.loads((directory / RUN_MARK).read_text()).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        return False
+    return isinstance(files, list) and Path(path).relative_to(directory).as_posix() in files
+
+
 def declare(directory: Path, paths) -> None:
     """Add ``paths`` (inside ``directory``) to its mark's list of what mjtrack wrote there."""
     mark = directory / RUN_MARK
