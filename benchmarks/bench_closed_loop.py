@@ -7,7 +7,8 @@ engine_steps_per_s:      bare mj_step on the same model, timestep and integrator
 closed_loop_steps_per_s: the full runner with the law evaluated every step (completion included)
 ratio:                   closed_loop / engine (1.0 would mean the controller is free)
 controller:              the controller of the row: the paper's law (aguiar-hespanha, compiled into the loop)
-                         or a baseline (lookahead, geometric-se3, los-pid: called from Python every step)
+                         or a shipped baseline (lookahead, geometric-se3, los-pid), each compiled into the
+                         loop too (mjtrack.control.compiled)
 realtime_factor:         simulated seconds per wall-clock second, closed loop
 engine_us_per_step:      1e6 / engine_steps_per_s
 law_us_per_call:         one evaluation of the compiled law as the loop calls it (kernel.law_of, its

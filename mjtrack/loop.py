@@ -27,18 +27,19 @@ from __future__ import annotations
 import math
 
 from ._jit import njit
+from .control.compiled import step as builtin_step  # mjtrack: specialise
 from .control.kernel import law_of, unpack  # mjtrack: specialise
 from .disturbance import delay_push, delay_release, noisy
 from .hotloop import control_step_of  # mjtrack: specialise
-from .linalg import mtv
+from .linalg import mtv, mv
 from .plants.base import planar_read, spatial_read
 from .plants.engine import mj_step
 from .theorem1 import decay_update, error_update
 
 #: Integer settings (``cfg``), by index.
 HAS_LAW, LAYOUT, CLIP, CONTROL_EVERY, LOG_EVERY, FRAME_EVERY, N_STEPS, ERROR_AT, HEALTH_AT, RANK_AT, V3_AT, \
-    NOISE, DELAY_STEPS, MOCAP, DIM, ENGINE, EXTERNAL, DAMPING_AT = range(18)
-N_CFG = 18
+    NOISE, DELAY_STEPS, MOCAP, DIM, ENGINE, EXTERNAL, DAMPING_AT, BUILTIN = range(19)
+N_CFG = 19
 #: Float settings (``cfgf``), by index.
 DT, MAX_POSITION_ERROR, RANK_TOL, BLOWUP_FACTOR, MARKER_Z = range(5)
 N_CFGF = 5
@@ -69,6 +70,21 @@ def _distance(p, q):
     for i in range(p.shape[0]):
         s += (p[i] - q[i]) ** 2
     return math.sqrt(s)
+
+
+@njit
+def command(A, Ainv, lo, hi, clip, wanted, cmd, u, u_max):
+    """The actuator commands A^-1 u for the inputs ``wanted`` (clipped to [lo, hi] with ``clip``) into
+    ``cmd``, the inputs they deliver into ``u``, and |u| into ``u_max``: the protocol's step, as
+    ``mjtrack.runner`` does it for a controller Python evaluates."""
+    ctrl = mv(Ainv, wanted)
+    if clip:
+        for i in range(ctrl.shape[0]):
+            ctrl[i] = min(max(ctrl[i], lo[i]), hi[i])
+    cmd[:] = ctrl
+    u[:] = mv(A, ctrl)
+    for i in range(u.shape[0]):
+        u_max[i] = max(u_max[i], abs(u[i]))
 
 
 @njit
@@ -107,13 +123,15 @@ def log_row(row, layout, dim, t, qpos, qvel, ref, u, ctrl):
 @njit
 def advance(k_begin, k_end, resume, cfg, cfgf, C, I, A, Ainv, lo, hi, table, chunk_at, qpos, qvel, ctrl, cmd, u,
             info, u_max, m, d, warnings, sig, z, z_base, due, cmds, ring, rows, info_rows, frames, mocap_pos, s, si,
-            verdict):
+            verdict, P, X):
     """Run steps k_begin .. k_end - 1 (see the module's notes); returns DONE, SEGMENT, RANK_CHECK or STEP.
 
     ``table[k - chunk_at]`` is p_d and its three derivatives at step k; ``z[k // control_every - z_base]``
     the noise draws of the control step k; ``warnings`` MuJoCo's warning counters (mjData.warning.number).
     ``ctrl`` is what the actuators hold, ``cmd`` what the law writes (the same array without a delay);
-    ``u`` and ``info`` keep the law's last output between control steps.
+    ``u`` and ``info`` keep the law's last output between control steps. ``cfg[BUILTIN]``, when not 0,
+    names a shipped baseline (``mjtrack.control.compiled.KINDS``) evaluated here, with its constants
+    ``P`` and its state ``X``.
     """
     has_law, layout, clip, ce, le = cfg[HAS_LAW] != 0, cfg[LAYOUT], cfg[CLIP] != 0, cfg[CONTROL_EVERY], cfg[LOG_EVERY]
     fe, n_steps, dim, delay = cfg[FRAME_EVERY], cfg[N_STEPS], cfg[DIM], cfg[DELAY_STEPS]
@@ -171,6 +189,19 @@ def advance(k_begin, k_end, resume, cfg, cfgf, C, I, A, Ainv, lo, hi, table, chu
                 err = _distance(p, ref[0])
             else:
                 err = info[error_at]
+        elif cfg[BUILTIN] != 0 and k % ce == 0:  # a shipped baseline, compiled: as the protocol's CONTROL, inline
+            if cfg[NOISE] != 0:
+                qpos_m, qvel_m = noisy(qpos, qvel, dim, sig, z[k // ce - z_base])
+            else:
+                qpos_m, qvel_m = qpos, qvel
+            p, R, v, w = read(layout, qpos_m, qvel_m)
+            wanted = builtin_step(cfg[BUILTIN], P, X, t, ref, p, R, v, w)
+            command(A, Ainv, lo, hi, clip, wanted, cmd, u, u_max)
+            if delay > 0:
+                delay_push(due, cmds, ring, k + delay, cmd)
+            p, R, v, w = read(layout, qpos, qvel)
+            err = _distance(p, ref[0])
+            health = err + v.sum() + w.sum() + u.sum() + wanted.sum()  # a NaN the clip would hide, too
         elif cfg[EXTERNAL] != 0 and k % ce == 0:
             if not (resume != 0 and k == k_begin):
                 si[K] = k

@@ -173,7 +173,6 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         {name: np.zeros(shape, dtype) for name, (shape, dtype) in buffer_shapes(setup, frame_every).items()}
     model = setup.controller_model
     dim, law, acts = model.dim, setup.law, model.actuators
-    loop = specialise.for_vehicle(specialise.LOOP, model)
     lo, hi, clip = setup.command_limits()
     layout = layout_for(dim)
     n_steps = int(round(setup.duration / setup.timestep))
@@ -203,8 +202,12 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     info_rows = np.zeros((len(rows), len(info)))
     if noise is not None:
         noise.reset()
+    kind, P, X = 0, np.zeros(0), np.zeros(0)
     if setup.controller is not None:
         protocol.reset(setup.controller)
+        kind, P, X = protocol.kernel(setup.controller, model, setup.reference.table(np.zeros(1))[0])
+    loop = specialise.for_vehicle(specialise.LOOP, model,
+                                  specialise.BASELINE_LOOP if kind else specialise.LAW_LOOP)
     if delay is not None:
         delay.reset(len(ctrl))
         due, cmds, ring = delay.due, delay.cmds, delay.ring
@@ -223,9 +226,10 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     cfg = np.zeros(loop.N_CFG, dtype=np.int64)
     cfg[[loop.HAS_LAW, loop.LAYOUT, loop.CLIP, loop.CONTROL_EVERY, loop.LOG_EVERY, loop.FRAME_EVERY, loop.N_STEPS,
          loop.ERROR_AT, loop.HEALTH_AT, loop.RANK_AT, loop.V3_AT, loop.NOISE, loop.DELAY_STEPS, loop.MOCAP, loop.DIM,
-         loop.ENGINE, loop.EXTERNAL, loop.DAMPING_AT]] = [
+         loop.ENGINE, loop.EXTERNAL, loop.DAMPING_AT, loop.BUILTIN]] = [
         law is not None, layout.kind, bool(clip), ce, le, frame_every or 0, n_steps, *at[:4], noise is not None,
-        delay.steps if delay is not None else 0, marker, dim, engine is not None, setup.controller is not None, at[4]]
+        delay.steps if delay is not None else 0, marker, dim, engine is not None,
+        setup.controller is not None and kind == 0, at[4], kind]
     cfgf = np.zeros(loop.N_CFGF)
     cfgf[[loop.DT, loop.MAX_POSITION_ERROR, loop.RANK_TOL, loop.BLOWUP_FACTOR, loop.MARKER_Z]] = [
         dt, setup.max_position_error, law.rank_tol if law is not None else 0.0, BLOWUP_FACTOR, marker_z]
@@ -254,7 +258,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                     z = noise.draws(max(0, (chunk_at + len(table) - 1) // ce - z_base + 1), dim)
             args = (k, chunk_at + len(table), resume, cfg, cfgf, C, I, acts.A, Ainv, lo, hi, table, chunk_at, qpos,
                     qvel, ctrl, cmd, u, info, u_max, m_addr, d_addr, warnings, sig, z, z_base, due, cmds, ring, rows,
-                    info_rows, frames, mocap_pos, s, si, vstate)
+                    info_rows, frames, mocap_pos, s, si, vstate, P, X)
             if compile_s is None:
                 compile_s, compiled = compile_loop(loop.advance, args)
             code = loop.advance(*args)
@@ -277,11 +281,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                     message = str(exc)
                     resume = 1
                     continue
-                command = Ainv @ wanted
-                cmd[:] = np.clip(command, lo, hi) if clip else command
-                with np.errstate(over="ignore", invalid="ignore"):
-                    u[:] = acts.inputs(cmd)  # what the actuators deliver, as for the law
-                np.maximum(u_max, np.abs(u), out=u_max)
+                # the commands and the inputs they deliver (into u), as the loop does for a compiled controller
+                loop.command(acts.A, Ainv, lo, hi, bool(clip), wanted, cmd, u, u_max)
                 resume = 1
                 continue
             if code == loop.RANK_CHECK:

@@ -43,32 +43,49 @@ EQUATIONS, KERNEL = "mjtrack.vehicles.equations", "mjtrack.control.kernel"
 HOTLOOP, LOOP = "mjtrack.hotloop", "mjtrack.loop"
 #: (1)-(2) in a scipy plant's state (the ODE and continuous-time plants).
 FLOW = "mjtrack.plants.flow"
+#: The shipped baselines' laws (``mjtrack.control.compiled``).
+BASELINES = "mjtrack.control.compiled"
 
 _IMPORT = re.compile(r"^(\s*)from\s+(\S+)\s+import\s+(.+?)\s*" + re.escape(MARK) + r"\s*$")
 _DONE: dict[tuple[str, str], ModuleType] = {}
 
 
-def specialised_name(template: str, forces: str) -> str:
-    """The module name of ``template`` specialised to the forces module ``forces``."""
-    return f"{template}__{forces.replace('.', '_')}"
+#: Where a template compiled ``without`` some of its marked imports finds their stand-ins.
+ABSENT = "mjtrack.control.absent"
+#: The loop's two variants: the paper's law compiled in (it runs the law, Python's controllers and
+#: open-loop commands), or the shipped baselines in its place. Each leaves the other's code out: numba
+#: compiles everything a function can reach, and the baselines cost a law's loop 23 s of compiling.
+LAW_LOOP, BASELINE_LOOP = (BASELINES,), (KERNEL, HOTLOOP)
 
 
-def specialise(template: str, forces: str) -> ModuleType:
+def specialised_name(template: str, forces: str, without: tuple[str, ...] = ()) -> str:
+    """The module name of ``template`` specialised to the forces module ``forces`` (``without``: see
+    ``specialise``)."""
+    tail = "".join(f"__without_{t.rpartition('.')[2]}" for t in sorted(without))
+    return f"{template}__{forces.replace('.', '_')}{tail}"
+
+
+def specialise(template: str, forces: str, without: tuple[str, ...] = ()) -> ModuleType:
     """``template`` with its marked imports bound to the vehicle forces module ``forces``.
 
     Parameters
     ----------
     template : str
-        A template module's absolute name (``EQUATIONS``, ``KERNEL``, ``HOTLOOP``, ``LOOP`` or ``FLOW``).
+        A template module's absolute name (``EQUATIONS``, ``KERNEL``, ``HOTLOOP``, ``LOOP``, ``FLOW`` or
+        ``BASELINES``).
     forces : str
         The vehicle module that defines ``FORCES`` (e.g. ``VehicleModel.forces_module``).
+    without : tuple of str
+        Templates whose marked imports take ``ABSENT``'s stand-ins instead: code the copy's callers
+        never reach, left out of its compile (``LAW_LOOP``, ``BASELINE_LOOP``).
 
     Raises
     ------
     ImportError
         If ``forces`` cannot be imported or lacks one of ``FORCES``.
     """
-    key = (template, forces)
+    without = tuple(sorted(without))
+    key = (template, forces, without)
     if key in _DONE:
         return _DONE[key]
     vehicle = importlib.import_module(forces)
@@ -83,13 +100,13 @@ def specialise(template: str, forces: str) -> ModuleType:
         if m:
             indent, source, names = m.groups()
             target = importlib.util.resolve_name(source, package)
-            bound = forces if target == SLOT else specialise(target, forces).__name__
+            bound = forces if target == SLOT else ABSENT if target in without else specialise(target, forces).__name__
             line = f"{indent}from {bound} import {names}"
         lines.append(line)
     origin = Path(vehicle.__file__)
     header = (f"{HEADER} from {template} for the vehicle module {forces}; do not edit.\n"
               f"# {forces}: sha256 {hashlib.sha256(origin.read_bytes()).hexdigest()[:16]}\n")
-    name = specialised_name(template, forces)
+    name = specialised_name(template, forces, without)
     path = _write(CACHE_DIR / "specialised" / f"{name}.py", header + "\n".join(lines) + "\n")
     module_spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(module_spec)
@@ -130,9 +147,9 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
-def for_vehicle(template: str, vehicle) -> ModuleType:
+def for_vehicle(template: str, vehicle, without: tuple[str, ...] = ()) -> ModuleType:
     """``template`` specialised to a vehicle model (anything with a ``forces_module``)."""
-    return specialise(template, vehicle.forces_module)
+    return specialise(template, vehicle.forces_module, without)
 
 
 def control_step(vehicle):

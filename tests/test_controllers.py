@@ -392,6 +392,45 @@ def test_the_paper_law_and_open_loop_are_implementations_of_the_protocol(name):
         assert np.array_equal(b.column(col), a.column(col)), col
 
 
+@pytest.mark.physics
+@pytest.mark.parametrize("name, overrides", [
+    ("hovercraft_unicycle_lookahead", ("duration=4",)),
+    ("quadrotor_helix_geometric", ("duration=2",)),
+    ("auv_helix_los", ("duration=4",)),
+    # noise and a delay take the loop's other branches around the baseline
+    ("auv_helix_los", ("duration=2", "disturbance.sensor_noise={position=0.01, velocity=0.01, seed=3}",
+                       "disturbance.input_delay=0.02")),
+])
+def test_a_shipped_baseline_runs_in_the_compiled_loop_as_from_python(name, overrides):
+    # The loop evaluates a shipped baseline itself (mjtrack.control.compiled): it must not call Python,
+    # and through the protocol instead (Python calling the same compiled law at every control step) it
+    # must give the same trajectory, bit for bit: the same law on the same states.
+    import dataclasses
+
+    setup = build(name, *overrides)
+    kernel_calls, python_calls = [], []
+    ctl = setup.controller
+    ctl.compute = lambda *a: python_calls.append(1) or type(ctl).compute(ctl, *a)
+
+    class Plain:  # the same controller with no kernel: Python evaluates it
+        def reset(self):
+            ctl.reset()
+
+        def compute(self, *a):
+            kernel_calls.append(1)
+            return type(ctl).compute(ctl, *a)
+
+    fast = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    assert not python_calls  # the loop never came back to Python for it
+    slow_setup = dataclasses.replace(setup, controller=Plain())
+    slow = runner.run(slow_setup, runner.make_plant(slow_setup, "mujoco"))
+    assert len(kernel_calls) == fast.steps // setup.control_every + 1
+    assert fast.status == slow.status == "ok" and fast.steps == slow.steps
+    for col in fast.columns:  # the same commands (loop.command on both paths), so the same states and inputs
+        if col != "t":
+            assert np.array_equal(fast.column(col), slow.column(col), equal_nan=True), col
+
+
 def test_compare_help_names_every_shipped_baseline():
     from mjtrack.cli import _parser
     from mjtrack.control.protocol import BUILTIN

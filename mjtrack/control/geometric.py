@@ -26,21 +26,11 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..vehicles.dynamics import accelerations
+from . import compiled
 from .gains import positive
 from .protocol import Controller
 
 E1, E3 = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
-
-
-def _vee(S: np.ndarray) -> np.ndarray:
-    return np.array([S[2, 1], S[0, 2], S[1, 0]])
-
-
-def _unit(x: np.ndarray, x_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(x / |x|, its time derivative)."""
-    n = np.linalg.norm(x)
-    u = x / n
-    return u, (x_dot - u * (u @ x_dot)) / n
 
 
 class GeometricSE3(Controller):
@@ -66,29 +56,23 @@ class GeometricSE3(Controller):
                                                  "body torques (g1 = e3, G2 = I, M = m I)")
 
     def compute(self, t, p, R, v, w, ref, model):
-        m = float(model.M[0, 0])
-        e_x, e_v = p - ref[0], R @ v - ref[1]
-        F = m * (-self.kx * e_x - self.kv * e_v - self._rest(model) + ref[2])
-        u1 = float(F @ R[:, 2])
-        # dF/dt along the flow: de_v/dt = a - p_d'' with a the model's acceleration under this u1 (world frame)
-        v_dot = accelerations(model, v, w, R, np.array([u1, 0.0, 0.0, 0.0]))[0]
-        a = R @ (v_dot + np.cross(w, v))
-        F_dot = m * (-self.kx * e_v - self.kv * (a - ref[2]) + ref[3])
-        b3, b3_dot = _unit(F, F_dot)
-        b2, b2_dot = _unit(np.cross(b3, E1), np.cross(b3_dot, E1))
-        b1, b1_dot = np.cross(b2, b3), np.cross(b2_dot, b3) + np.cross(b2, b3_dot)
-        Rd = np.column_stack((b1, b2, b3))
-        w_d = _vee(Rd.T @ np.column_stack((b1_dot, b2_dot, b3_dot)))
-        e_R = 0.5 * _vee(Rd.T @ R - R.T @ Rd)
-        w_dr = R.T @ Rd @ w_d  # w_d seen in the body frame
-        J = model.J
-        u2 = -J @ (self.kR * e_R + self.kw * (w - w_dr)) + np.cross(w, J @ w) - J @ np.cross(w, w_dr)
-        return np.concatenate(([u1], u2))
+        return compiled.for_model(model).step(compiled.GEOMETRIC, self.constants(model), _NO_STATE, t, ref, p, R,
+                                              v, w)
 
-    def _rest(self, model) -> np.ndarray:
-        """The acceleration at rest, level, with no input: -g e3 (made once per model)."""
+    def kernel(self, model, ref0):
+        """(kind, P, X) for the compiled loop (``mjtrack.control.compiled``): the law with no state."""
+        return compiled.GEOMETRIC, self.constants(model), _NO_STATE
+
+    def constants(self, model) -> np.ndarray:
+        """``compiled.geometric``'s P: the gains, m, and the acceleration at rest, level, with no input,
+        -g e3 (made once per model)."""
         if getattr(self, "_rest_for", None) is not model:
             zero = np.zeros(3)
-            self._rest_a = accelerations(model, zero, zero, np.eye(3), np.zeros(4))[0]
+            rest = accelerations(model, zero, zero, np.eye(3), np.zeros(4))[0]
+            self._P = compiled.pack(model, self.kx, self.kv, self.kR, self.kw, model.M[0, 0], rest)
             self._rest_for = model
-        return self._rest_a
+        return self._P
+
+
+#: The state of a law without one (``compiled.step``'s X).
+_NO_STATE = np.zeros(0)

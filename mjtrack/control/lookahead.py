@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError
-from ..vehicles.dynamics import accelerations
+from . import compiled
 from .gains import positive
 from .protocol import Controller
 
@@ -57,21 +57,23 @@ class LookAhead(Controller):
             raise ConfigError("controller.type", "lookahead needs u1 to reach the surge axis (g1 . e1 != 0)")
 
     def compute(self, t, p, R, v, w, ref, model):
-        b, r = self.b, w[0]
-        h, hdot = self.hand(p, R, v, w)
-        a = ref[2] + self.kd * (ref[1] - hdot) + self.kp * (ref[0] - h)
-        a_v, a_w = accelerations(model, v, w, R, np.zeros(1 + model.G2.shape[1]))
-        e2 = np.array([0.0, 1.0])
-        q = v + b * r * e2
-        rhs = R.T @ a - r * np.array([-q[1], q[0]]) - a_v - b * a_w[0] * e2
-        B = self._input_map(model)
-        return np.linalg.solve(B, rhs) if B.shape[1] == 2 else np.linalg.lstsq(B, rhs, rcond=None)[0]
+        return compiled.for_model(model).step(compiled.LOOKAHEAD, self.constants(model), _NO_STATE, t, ref, p, R, v, w)
 
-    def _input_map(self, model) -> np.ndarray:
-        """d(R' h'')/du = [M^-1 g1, b e2 (J^-1 G2)_z], the same at every state (made once per model)."""
+    def kernel(self, model, ref0):
+        """(kind, P, X) for the compiled loop (``mjtrack.control.compiled``): the law with no state."""
+        return compiled.LOOKAHEAD, self.constants(model), _NO_STATE
+
+    def constants(self, model) -> np.ndarray:
+        """``compiled.lookahead``'s P: b, k_p, k_d and d(R' h'')/du = [M^-1 g1, b e2 (J^-1 G2)_z], the same at
+        every state (made once per model)."""
         if getattr(self, "_map_for", None) is not model:
             gain_w = np.linalg.solve(model.J, model.G2)[0]
             e2 = np.array([0.0, 1.0])
-            self._map = np.column_stack((np.linalg.solve(model.M, model.g1), *(self.b * e2 * g for g in gain_w)))
+            B = np.column_stack((np.linalg.solve(model.M, model.g1), *(self.b * e2 * g for g in gain_w)))
+            self._P = compiled.pack(model, self.b, self.kp, self.kd, B.shape[1], B)
             self._map_for = model
-        return self._map
+        return self._P
+
+
+#: The state of a law without one (``compiled.step``'s X).
+_NO_STATE = np.zeros(0)

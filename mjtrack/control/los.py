@@ -63,19 +63,15 @@ import math
 import numpy as np
 
 from ..errors import ConfigError
+from . import compiled
 from .gains import positive
 from .protocol import Controller
 
 E1 = np.array([1.0, 0.0, 0.0])
 #: Below this path speed (m/s) the path has no direction, and the line of sight points at p_d itself.
-STILL = 1e-6
+STILL = compiled.STILL
 #: Below this surge (m/s) the sideslip and angle of attack are taken as zero: they mean nothing at rest.
-MOVING = 0.1
-
-
-def _ssa(angle: float) -> float:
-    """The smallest signed angle, in [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+MOVING = compiled.MOVING
 
 
 def pid_gains(m: float, d: float, k: float, omega: float, zeta: float) -> tuple[float, float, float]:
@@ -84,29 +80,10 @@ def pid_gains(m: float, d: float, k: float, omega: float, zeta: float) -> tuple[
     return kp, 2.0 * zeta * omega * m - d, omega / 10.0 * kp
 
 
-def path_frame(ref: np.ndarray, p: np.ndarray):
-    """(R_p, pi_h, pi_v, pi_h', pi_v'): the path-tangential frame at p_d and the path angles' rates.
-
-    A still reference (set-point) has no tangent: the frame then points from p to p_d, turning
-    the guidance into pure pursuit, with rates zero."""
-    d1, d2 = ref[1], ref[2]
-    horizontal = math.hypot(d1[0], d1[1])
-    if math.hypot(horizontal, d1[2]) < STILL:
-        d1, d2 = ref[0] - p, np.zeros(3)
-        horizontal = math.hypot(d1[0], d1[1])
-    pi_h, pi_v = math.atan2(d1[1], d1[0]), math.atan2(d1[2], horizontal)
-    if horizontal > STILL:
-        pi_h_dot = (d1[0] * d2[1] - d1[1] * d2[0]) / horizontal ** 2
-        horizontal_dot = (d1[0] * d2[0] + d1[1] * d2[1]) / horizontal
-    else:
-        pi_h_dot = horizontal_dot = 0.0
-    speed2 = horizontal ** 2 + d1[2] ** 2
-    pi_v_dot = (d2[2] * horizontal - d1[2] * horizontal_dot) / speed2 if speed2 > STILL ** 2 else 0.0
-    ch, sh, cv, sv = math.cos(pi_h), math.sin(pi_h), math.cos(pi_v), math.sin(pi_v)
-    R_p = np.array([[ch * cv, -sh, -ch * sv],
-                    [sh * cv, ch, -sh * sv],
-                    [sv, 0.0, cv]])
-    return R_p, pi_h, pi_v, pi_h_dot, pi_v_dot
+#: (R_p, pi_h, pi_v, pi_h', pi_v'): the path-tangential frame at p_d and the path angles' rates. A still
+#: reference (set-point) has no tangent: the frame then points from p to p_d, turning the guidance into
+#: pure pursuit, with rates zero.
+path_frame = compiled.path_frame
 
 
 class LosPid(Controller):
@@ -141,9 +118,9 @@ class LosPid(Controller):
         self.reset()
 
     def reset(self) -> None:
-        self._t = None
         self._g = None  # the loops' gains, made at the first call, at that call's path speed
-        self._int = np.zeros(3)  # int u~, int theta~, int psi~
+        self._P = self._P_for = None
+        self._X = np.array([np.nan, 0.0, 0.0, 0.0])  # the last call's t (NaN: none yet), int u~, theta~, psi~
 
     def check(self, model) -> None:
         """ConfigError unless u1 is a surge force and u2 the pitch and yaw torques, and the pitch
@@ -179,40 +156,31 @@ class LosPid(Controller):
 
     def guidance(self, p, R, v, ref):
         """(u_d, u_d', U, theta_d, theta_d', psi_d, psi_d', (s, e, h)): the loops' references at this
-        state, and U the speed they regulate."""
-        R_p, pi_h, pi_v, pi_h_dot, pi_v_dot = path_frame(ref, p)
-        s, e, h = R_p.T @ (p - ref[0])
-        speed = float(np.linalg.norm(ref[1]))
-        speed_dot = float(ref[1] @ ref[2]) / speed if speed > STILL else 0.0
-        u_d = speed - self.approach_speed * s / math.hypot(s, self.along_track_distance)
-        forward = v[0] > MOVING  # beta and alpha_a mean nothing at rest
-        beta = math.atan2(v[1], v[0]) if forward else 0.0
-        alpha_a = math.atan2(v[2], v[0]) if forward else 0.0
-        chi_d = pi_h - math.atan(e / self.lookahead)
-        gamma_d = pi_v - math.atan(h / self.lookahead_vertical)
-        along = math.copysign(float(np.linalg.norm(v)), v[0])  # the speed, signed by the surge
-        return u_d, speed_dot, along, -(gamma_d - alpha_a), -pi_v_dot, chi_d - beta, pi_h_dot, (s, e, h)
+        state, and U the speed they regulate (``compiled.los_guidance``)."""
+        return compiled.los_guidance(self.constants(None), np.asarray(ref, float), np.asarray(p, float),
+                                     np.asarray(v, float))
 
     def compute(self, t, p, R, v, w, ref, model):
-        dt = 0.0 if self._t is None else t - self._t
-        self._t = t
+        kind, P, X = self.kernel(model, ref)
+        return compiled.for_model(model).step(kind, P, X, t, ref, p, R, v, w)
+
+    def kernel(self, model, ref0):
+        """(kind, P, X) for the compiled loop (``mjtrack.control.compiled.los``); the gains are made at the
+        first call, at the path speed of its reference ``ref0``, and X is this controller's own state."""
         if self._g is None:
-            self._g = self.gains(model, max(float(np.linalg.norm(ref[1])), 0.1))
-        g = self._g
-        u_d, u_d_dot, along, theta_d, theta_d_dot, psi_d, psi_d_dot, _ = self.guidance(p, R, v, ref)
-        # geometry.rot_to_euler's ZYX angles, in scalar math: numpy's vectorised atan2 and arcsin differ
-        # from libm's in the last bit, and this baseline's runs were measured with these
-        phi, theta, psi = math.atan2(R[2, 1], R[2, 2]), -math.asin(max(-1.0, min(1.0, R[2, 0]))), \
-            math.atan2(R[1, 0], R[0, 0])
-        # ZYX Euler rates from the body rates (q, r)
-        q, r = w[1], w[2]
-        theta_dot = q * math.cos(phi) - r * math.sin(phi)
-        psi_dot = (q * math.sin(phi) + r * math.cos(phi)) / max(math.cos(theta), 1e-3)
-        err = np.array([along - u_d, _ssa(theta - theta_d), _ssa(psi - psi_d)])
-        err_dot = np.array([0.0, theta_dot - theta_d_dot, psi_dot - psi_d_dot])
-        bands = np.array([self.speed_band, self.angle_band, self.angle_band])
-        self._int += dt * np.where(np.abs(err) < bands, err, 0.0)
-        tau = -g[:, 0] * err - g[:, 1] * err_dot - g[:, 2] * self._int
-        m11 = float(model.M[0, 0])
-        tau[0] += m11 * u_d_dot - model.f_v1(u_d * E1, R)[0]
-        return tau
+            self._g = self.gains(model, max(float(np.linalg.norm(ref0[1])), 0.1))
+            self._P = None
+        return compiled.LOS, self.constants(model), self._X
+
+    def constants(self, model) -> np.ndarray:
+        """``compiled.los``'s P (``model`` None: the guidance's constants only, for ``guidance``)."""
+        if model is None:
+            return np.concatenate([[0.0, 0.0, 0.0], self._guidance_constants()])
+        if self._P is None or self._P_for is not model:
+            self._P = compiled.pack(model, self._guidance_constants(), self.speed_band, self.angle_band,
+                                    model.M[0, 0], self._g)
+            self._P_for = model
+        return self._P
+
+    def _guidance_constants(self):
+        return [self.lookahead, self.lookahead_vertical, self.approach_speed, self.along_track_distance]

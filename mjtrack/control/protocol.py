@@ -175,6 +175,17 @@ def reset(controller) -> None:
                                                f"{type(exc).__name__}: {_line(exc)}") from None
 
 
+def kernel(controller, model, ref0) -> tuple[int, np.ndarray, np.ndarray]:
+    """(kind, P, X) of a controller the compiled loop evaluates itself (``mjtrack.control.compiled``),
+    from its ``kernel(model, ref0)``; (0, empty, empty) for one Python evaluates at every control step.
+
+    Only the shipped baselines have one: a user's controller is untrusted, and runs in Python."""
+    if type(controller).__module__ not in {target.partition(":")[0] for target in BUILTIN.values()}:
+        return 0, np.zeros(0), np.zeros(0)
+    kind, P, X = controller.kernel(model, ref0)
+    return int(kind), np.ascontiguousarray(P, dtype=float), X
+
+
 def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
     """``controller.compute`` at one control step, its answer checked: a float vector of ``n_inputs``.
 
