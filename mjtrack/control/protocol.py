@@ -13,7 +13,9 @@ velocity and angular velocity, as in (1). ``ref`` is p_d and its first three der
 ``model`` the vehicle's nominal model (``mjtrack.vehicles.base.VehicleModel``). The runner turns u
 into actuator commands through the vehicle's actuator map, clips them to the actuators' limits, and
 logs the u the actuators deliver, exactly as for the paper's law, whose compiled fast path
-(``mjtrack.loop``) it keeps.
+(``mjtrack.loop``) it keeps. The shipped baselines keep one too: their ``kernel(model, ref0)`` gives
+the compiled law the loop calls in place of Python (``mjtrack.control.compiled``, ``kernel`` here).
+A user's controller is always called from Python.
 
 Scenarios name a controller by ``controller.type``: ``"python"`` with ``controller.target =
 "package.module:ClassName"``, or one of the baselines shipped here (``BUILTIN``). The table
