@@ -1,4 +1,4 @@
-"""mjtrack command line: run | campaign | list | plot | render | identify.
+"""mjtrack command line: run | compare | campaign | falsify | list | compile | report | plot | render | identify.
 
 Exit codes:
 
@@ -134,6 +134,14 @@ def _parser() -> argparse.ArgumentParser:
     fz.add_argument("--no-report", action="store_true", help="skip writing report.html")
 
     sub.add_parser("list", help="list the shipped scenarios, campaigns and falsifications")
+
+    co = sub.add_parser("compile", help="fill numba's cache with every shipped vehicle's law and loops, in parallel, "
+                                        "so that no later run waits for the compiler")
+    co.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                    help="scenario files or shipped names to compile for (default: one shipped scenario of each "
+                         "vehicle and controller)")
+    co.add_argument("--jobs", type=int, default=None, help="processes at once (default: the cores available)")
+    co.add_argument("--quiet", action="store_true", help="only the last line")
 
     rp = sub.add_parser("report", help="write DIR/report.html: one self-contained page of a run, campaign, "
                                        "comparison or falsification")
@@ -561,7 +569,35 @@ def cmd_report(args) -> int:
     return 0
 
 
-COMMANDS = {"falsify": cmd_falsify, "run": cmd_run, "compare": cmd_compare, "campaign": cmd_campaign, "list": cmd_list,
+def cmd_compile(args) -> int:
+    """Every shipped (vehicle, controller) pair's compiled code into numba's cache (``mjtrack.precompile``)."""
+    import time
+
+    from . import precompile
+    from . import scenario as scenario_mod
+    from ._jit import CACHE_DIR, JIT
+    from .campaign.execute import available_cores
+
+    if not JIT:
+        print("mjtrack compile: MJTRACK_NO_JIT=1 is set, so nothing is compiled")
+        return 0
+    jobs = available_cores() if args.jobs is None else args.jobs
+    if jobs < 1:
+        raise ConfigError("--jobs", f"expected a positive number of processes, got {jobs}")
+    paths = [find(a) for a in args.scenarios] or precompile.targets()
+    for path in paths:  # every bad name or file is one line here, before any process starts
+        scenario_mod.load(path, [precompile.DURATION])
+    if not args.quiet:
+        print(f"compiling for {len(paths)} scenarios ({', '.join(p.stem for p in paths)}), {jobs} at a time: a "
+              "minute or two each on a cold cache, a second or two once cached", flush=True)
+    t0 = time.perf_counter()
+    precompile.compile_all(jobs, paths,
+                           None if args.quiet else (lambda name, s: print(f"  {name}: {s:.1f} s", flush=True)))
+    print(f"compiled for {len(paths)} scenarios in {time.perf_counter() - t0:.0f} s into {CACHE_DIR}")
+    return 0
+
+
+COMMANDS = {"compile": cmd_compile, "falsify": cmd_falsify, "run": cmd_run, "compare": cmd_compare, "campaign": cmd_campaign, "list": cmd_list,
             "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify, "report": cmd_report}
 
 

@@ -185,6 +185,41 @@ def test_compiling_is_timed_apart_from_the_simulation(tmp_path, monkeypatch, cap
     assert "s compiling, once" in out
 
 
+def test_compile_targets_one_shipped_scenario_per_vehicle_and_controller():
+    import tomllib
+
+    from mjtrack import precompile
+
+    pairs = {(t["vehicle"], t["controller"]["type"]) for t in
+             (tomllib.loads(f.read_text()) for f in SCENARIOS.glob("*.toml"))}
+    chosen = [tomllib.loads(f.read_text()) for f in precompile.targets()]
+    assert sorted((t["vehicle"], t["controller"]["type"]) for t in chosen) == sorted(pairs)
+
+
+@pytest.mark.physics
+def test_compile_runs_each_named_scenario_in_a_process_of_its_own():
+    # Two targets in two spawned processes; each line names its scenario as it ends (the law's on two plants).
+    # A command of its own: multiprocessing's spawn leaves its resource tracker running until the caller exits.
+    proc = subprocess.run([sys.executable, "-m", "mjtrack", "compile", "hovercraft_unicycle",
+                           "hovercraft_unicycle_lookahead", "--jobs", "2"], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    code, out = proc.returncode, proc.stdout
+    lines = out.splitlines()
+    assert code == 0 and len(lines) == 4, out + proc.stderr
+    assert sorted(line.split(":")[0].strip() for line in lines[1:3]) == ["hovercraft_unicycle",
+                                                                         "hovercraft_unicycle_lookahead"]
+    assert lines[-1].startswith("compiled for 2 scenarios in ")
+
+
+@pytest.mark.parametrize("argv, text", [
+    (["compile", "--jobs", "0"], "mjtrack: error: --jobs: expected a positive number of processes, got 0"),
+    (["compile", "hovercraft_unicycle", "nosuch"], "mjtrack: error: scenario: no such file: nosuch"),
+])
+def test_compile_refuses_bad_input_in_one_line_before_starting(capsys, argv, text):
+    code, out, err = run_cli(argv, capsys)
+    assert code == 2 and err.strip() == text and out == ""
+
+
 def test_list_reads_names_and_descriptions_and_never_compiles(tmp_path):
     # On an empty cache a list that built any scenario would compile its law (minutes, issue 22) and
     # leave numba's index files behind; reading names and descriptions leaves none.
