@@ -32,17 +32,17 @@ from .control.kernel import law_of, unpack  # mjtrack: specialise
 from .disturbance import delay_push, delay_release, noisy
 from .hotloop import control_step_of  # mjtrack: specialise
 from .linalg import mtv, mv
+from .loopdata import FLOAT_SETTINGS, INT_SETTINGS
 from .plants.base import planar_read, spatial_read
 from .plants.engine import mj_step
 from .theorem1 import decay_update, error_update
 
-#: Integer settings (``cfg``), by index.
+#: Integer settings (``cfg``), by index: ``loopdata.INT_SETTINGS`` names them, and ``loopdata.settings``
+#: fills them by name.
 HAS_LAW, LAYOUT, CLIP, CONTROL_EVERY, LOG_EVERY, FRAME_EVERY, N_STEPS, ERROR_AT, HEALTH_AT, RANK_AT, V3_AT, \
-    NOISE, DELAY_STEPS, MOCAP, DIM, ENGINE, EXTERNAL, DAMPING_AT, BUILTIN = range(19)
-N_CFG = 19
-#: Float settings (``cfgf``), by index.
-DT, MAX_POSITION_ERROR, RANK_TOL, BLOWUP_FACTOR, MARKER_Z = range(5)
-N_CFGF = 5
+    NOISE, DELAY_STEPS, MOCAP, DIM, ENGINE, EXTERNAL, DAMPING_AT, BUILTIN = range(len(INT_SETTINGS))
+#: Float settings (``cfgf``), by index (``loopdata.FLOAT_SETTINGS``).
+DT, MAX_POSITION_ERROR, RANK_TOL, BLOWUP_FACTOR, MARKER_Z = range(len(FLOAT_SETTINGS))
 #: Integer run state (``si``): the step reached, the status, rows and frames written.
 K, STATUS, ROWS, FRAMES = range(4)
 N_SI = 4
@@ -121,10 +121,10 @@ def log_row(row, layout, dim, t, qpos, qvel, ref, u, ctrl):
 
 
 @njit
-def advance(k_begin, k_end, resume, cfg, cfgf, C, I, A, Ainv, lo, hi, table, chunk_at, qpos, qvel, ctrl, cmd, u,
-            info, u_max, m, d, warnings, sig, z, z_base, due, cmds, ring, rows, info_rows, frames, mocap_pos, s, si,
-            verdict, P, X):
+def advance(k_begin, k_end, resume, table, chunk_at, z, z_base, st):
     """Run steps k_begin .. k_end - 1 (see the module's notes); returns DONE, SEGMENT, RANK_CHECK or STEP.
+
+    ``st`` is the run's ``loopdata.LoopState``: its settings and every array it keeps across segments.
 
     ``table[k - chunk_at]`` is p_d and its three derivatives at step k; ``z[k // control_every - z_base]``
     the noise draws of the control step k; ``warnings`` MuJoCo's warning counters (mjData.warning.number).
@@ -133,6 +133,12 @@ def advance(k_begin, k_end, resume, cfg, cfgf, C, I, A, Ainv, lo, hi, table, chu
     names a shipped baseline (``mjtrack.control.compiled.KINDS``) evaluated here, with its constants
     ``P`` and its state ``X``.
     """
+    cfg, cfgf, C, I, A, Ainv, lo, hi = st.cfg, st.cfgf, st.C, st.I, st.A, st.Ainv, st.lo, st.hi
+    qpos, qvel, ctrl, cmd, u, info, u_max = st.qpos, st.qvel, st.ctrl, st.cmd, st.u, st.info, st.u_max
+    m, d, warnings, sig, due, cmds, ring = st.m, st.d, st.warnings, st.sig, st.due, st.cmds, st.ring
+    rows, info_rows, frames, mocap_pos, s, si, verdict = st.rows, st.info_rows, st.frames, st.mocap_pos, st.s, st.si, \
+        st.verdict
+    P, X = st.P, st.X
     has_law, layout, clip, ce, le = cfg[HAS_LAW] != 0, cfg[LAYOUT], cfg[CLIP] != 0, cfg[CONTROL_EVERY], cfg[LOG_EVERY]
     fe, n_steps, dim, delay = cfg[FRAME_EVERY], cfg[N_STEPS], cfg[DIM], cfg[DELAY_STEPS]
     error_at, health_at, rank_at, v3_at = cfg[ERROR_AT], cfg[HEALTH_AT], cfg[RANK_AT], cfg[V3_AT]

@@ -16,6 +16,7 @@ from .disturbance import noisy
 from .control.law import LawOutput
 from .errors import ControllerFailure, RankError
 from .logformat import log_columns
+from .loopdata import LoopState, settings
 from .plants.base import Plant, layout_for
 from .plants.mujoco import MujocoPlant
 from .scenario import Setup
@@ -223,16 +224,13 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         m_addr = d_addr = 0
         warnings = np.zeros(2, dtype=np.int32)[::2]  # a strided view, as MjData's counters are
         mocap_pos, marker, marker_z = np.zeros((1, 3)), -1, 0.0
-    cfg = np.zeros(loop.N_CFG, dtype=np.int64)
-    cfg[[loop.HAS_LAW, loop.LAYOUT, loop.CLIP, loop.CONTROL_EVERY, loop.LOG_EVERY, loop.FRAME_EVERY, loop.N_STEPS,
-         loop.ERROR_AT, loop.HEALTH_AT, loop.RANK_AT, loop.V3_AT, loop.NOISE, loop.DELAY_STEPS, loop.MOCAP, loop.DIM,
-         loop.ENGINE, loop.EXTERNAL, loop.DAMPING_AT, loop.BUILTIN]] = [
-        law is not None, layout.kind, bool(clip), ce, le, frame_every or 0, n_steps, *at[:4], noise is not None,
-        delay.steps if delay is not None else 0, marker, dim, engine is not None,
-        setup.controller is not None and kind == 0, at[4], kind]
-    cfgf = np.zeros(loop.N_CFGF)
-    cfgf[[loop.DT, loop.MAX_POSITION_ERROR, loop.RANK_TOL, loop.BLOWUP_FACTOR, loop.MARKER_Z]] = [
-        dt, setup.max_position_error, law.rank_tol if law is not None else 0.0, BLOWUP_FACTOR, marker_z]
+    cfg, cfgf = settings(
+        has_law=law is not None, layout=layout.kind, clip=bool(clip), control_every=ce, log_every=le,
+        frame_every=frame_every or 0, n_steps=n_steps, error_at=at[0], health_at=at[1], rank_at=at[2], v3_at=at[3],
+        damping_at=at[4], noise=noise is not None, delay_steps=delay.steps if delay is not None else 0, mocap=marker,
+        dim=dim, engine=engine is not None, external=setup.controller is not None and kind == 0, builtin=kind,
+        dt=dt, max_position_error=setup.max_position_error, rank_tol=law.rank_tol if law is not None else 0.0,
+        blowup_factor=BLOWUP_FACTOR, marker_z=marker_z)
     s = new["s"]
     s[:] = np.nan
     s[[loop.MAX_ERR, loop.ERR]] = 0.0
@@ -241,6 +239,10 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     Ainv = acts.commands(np.eye(len(acts.names)))  # A^-1, so the loop does one product
     sig = noise.sigmas if noise is not None else np.zeros(4)
     z, z_base = np.zeros((1, 1)), 0
+    arrays = LoopState(cfg=cfg, cfgf=cfgf, C=C, I=I, A=acts.A, Ainv=Ainv, lo=lo, hi=hi, qpos=qpos, qvel=qvel, ctrl=ctrl,
+                       cmd=cmd, u=u, info=info, u_max=u_max, m=m_addr, d=d_addr, warnings=warnings, sig=sig, due=due,
+                       cmds=cmds, ring=ring, rows=rows, info_rows=info_rows, frames=frames, mocap_pos=mocap_pos, s=s,
+                       si=si, verdict=vstate, P=P, X=X)
     message = ""
     t0 = time.perf_counter()
     compile_s, compiled = None, False
@@ -256,9 +258,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                 if noise is not None:  # the draws of this chunk's control steps, in order
                     z_base = -(-chunk_at // ce)
                     z = noise.draws(max(0, (chunk_at + len(table) - 1) // ce - z_base + 1), dim)
-            args = (k, chunk_at + len(table), resume, cfg, cfgf, C, I, acts.A, Ainv, lo, hi, table, chunk_at, qpos,
-                    qvel, ctrl, cmd, u, info, u_max, m_addr, d_addr, warnings, sig, z, z_base, due, cmds, ring, rows,
-                    info_rows, frames, mocap_pos, s, si, vstate, P, X)
+            args = (k, chunk_at + len(table), resume, table, chunk_at, z, z_base, arrays)
             if compile_s is None:
                 compile_s, compiled = compile_loop(loop.advance, args)
             code = loop.advance(*args)

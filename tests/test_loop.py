@@ -144,3 +144,18 @@ def test_a_warning_mujoco_did_not_count_still_ends_the_run_as_not_ok(monkeypatch
     result = runner.run(setup, plant)
     assert plant.warnings == ["a warning with no counter"]
     assert result.status == "diverged" and "a warning with no counter" in result.message
+
+
+def test_the_loops_settings_are_named_once_and_filled_by_name():
+    # loop.py's index constants and loopdata's names are one list: a setting added to one and not the
+    # other, or out of order, would make the runner fill the wrong slot.
+    from mjtrack import loop as template
+    from mjtrack import loopdata
+
+    for names in (loopdata.INT_SETTINGS, loopdata.FLOAT_SETTINGS):
+        assert [getattr(template, n.upper()) for n in names] == list(range(len(names)))
+    values = {n: i + 1 for i, n in enumerate(loopdata.INT_SETTINGS + loopdata.FLOAT_SETTINGS)}
+    cfg, cfgf = loopdata.settings(**values)
+    assert cfg[template.BUILTIN] == values["builtin"] and cfgf[template.MARKER_Z] == values["marker_z"]
+    with pytest.raises(TypeError, match=r"missing or unknown: \['builtin', 'wobble'\]"):
+        loopdata.settings(**{k: v for k, v in values.items() if k != "builtin"}, wobble=1)
