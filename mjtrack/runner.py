@@ -203,12 +203,12 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     info_rows = np.zeros((len(rows), len(info)))
     if noise is not None:
         noise.reset()
-    kind, P, X = 0, np.zeros(0), np.zeros(0)
+    kind, P, X, module = 0, np.zeros(0), np.zeros(0), None
     if setup.controller is not None:
         protocol.reset(setup.controller)
-        kind, P, X = protocol.kernel(setup.controller, model, setup.reference.table(np.zeros(1))[0])
-    loop = specialise.for_vehicle(specialise.LOOP, model,
-                                  specialise.BASELINE_LOOP if kind else specialise.LAW_LOOP)
+        kind, P, X, module = protocol.kernel(setup.controller, model, setup.reference.table(np.zeros(1))[0])
+    loop = specialise.for_vehicle(specialise.LOOP, model, specialise.LAW_LOOP if not kind else
+                                  specialise.BASELINE_LOOP if module is None else specialise.user_loop(module))
     if delay is not None:
         delay.reset(len(ctrl))
         due, cmds, ring = delay.due, delay.cmds, delay.ring

@@ -47,25 +47,32 @@ FLOW = "mjtrack.plants.flow"
 BASELINES = "mjtrack.control.compiled"
 
 _IMPORT = re.compile(r"^(\s*)from\s+(\S+)\s+import\s+(.+?)\s*" + re.escape(MARK) + r"\s*$")
-_DONE: dict[tuple[str, str], ModuleType] = {}
+_DONE: dict[tuple, ModuleType] = {}
 
 
-#: Where a template compiled ``without`` some of its marked imports finds their stand-ins.
+#: The stand-ins a template's marked import of code its copy never reaches is bound to (``bind``).
 ABSENT = "mjtrack.control.absent"
-#: The loop's two variants: the paper's law compiled in (it runs the law, Python's controllers and
+#: The loop's variants, as ``bind``: the paper's law compiled in (it runs the law, Python's controllers and
 #: open-loop commands), or the shipped baselines in its place. Each leaves the other's code out: numba
 #: compiles everything a function can reach, and the baselines cost a law's loop 23 s of compiling.
-LAW_LOOP, BASELINE_LOOP = (BASELINES,), (KERNEL, HOTLOOP)
+LAW_LOOP = ((BASELINES, ABSENT),)
+BASELINE_LOOP = ((HOTLOOP, ABSENT), (KERNEL, ABSENT))
 
 
-def specialised_name(template: str, forces: str, without: tuple[str, ...] = ()) -> str:
-    """The module name of ``template`` specialised to the forces module ``forces`` (``without``: see
+def user_loop(module: str) -> tuple[tuple[str, str], ...]:
+    """The loop's variant for a user's compiled controller: ``module``'s ``step`` in the baselines' place."""
+    return (HOTLOOP, ABSENT), (KERNEL, ABSENT), (BASELINES, module)
+
+
+def specialised_name(template: str, forces: str, bind: tuple[tuple[str, str], ...] = ()) -> str:
+    """The module name of ``template`` specialised to the forces module ``forces`` (``bind``: see
     ``specialise``)."""
-    tail = "".join(f"__without_{t.rpartition('.')[2]}" for t in sorted(without))
+    tail = "".join(f"__without_{t.rpartition('.')[2]}" if m == ABSENT else
+                   f"__{t.rpartition('.')[2]}_as_{m.replace('.', '_')}" for t, m in sorted(bind))
     return f"{template}__{forces.replace('.', '_')}{tail}"
 
 
-def specialise(template: str, forces: str, without: tuple[str, ...] = ()) -> ModuleType:
+def specialise(template: str, forces: str, bind: tuple[tuple[str, str], ...] = ()) -> ModuleType:
     """``template`` with its marked imports bound to the vehicle forces module ``forces``.
 
     Parameters
@@ -75,17 +82,21 @@ def specialise(template: str, forces: str, without: tuple[str, ...] = ()) -> Mod
         ``BASELINES``).
     forces : str
         The vehicle module that defines ``FORCES`` (e.g. ``VehicleModel.forces_module``).
-    without : tuple of str
-        Templates whose marked imports take ``ABSENT``'s stand-ins instead: code the copy's callers
-        never reach, left out of its compile (``LAW_LOOP``, ``BASELINE_LOOP``).
+    bind : tuple of (str, str)
+        (template, module) pairs: a marked import of that template in ``template`` imports the
+        module instead, as it stands, not specialised: ``ABSENT``'s stand-ins for code the copy's
+        callers never reach, left out of its compile (``LAW_LOOP``, ``BASELINE_LOOP``), or a user's
+        compiled controller (``user_loop``). A bound module outside mjtrack is hashed into the
+        copy's header, as the vehicle's is.
 
     Raises
     ------
     ImportError
         If ``forces`` cannot be imported or lacks one of ``FORCES``.
     """
-    without = tuple(sorted(without))
-    key = (template, forces, without)
+    bind = tuple(sorted(bind))
+    bound_to = dict(bind)
+    key = (template, forces, bind)
     if key in _DONE:
         return _DONE[key]
     vehicle = importlib.import_module(forces)
@@ -100,13 +111,14 @@ def specialise(template: str, forces: str, without: tuple[str, ...] = ()) -> Mod
         if m:
             indent, source, names = m.groups()
             target = importlib.util.resolve_name(source, package)
-            bound = forces if target == SLOT else ABSENT if target in without else specialise(target, forces).__name__
+            bound = forces if target == SLOT else bound_to.get(target) or specialise(target, forces).__name__
             line = f"{indent}from {bound} import {names}"
         lines.append(line)
-    origin = Path(vehicle.__file__)
-    header = (f"{HEADER} from {template} for the vehicle module {forces}; do not edit.\n"
-              f"# {forces}: sha256 {hashlib.sha256(origin.read_bytes()).hexdigest()[:16]}\n")
-    name = specialised_name(template, forces, without)
+    header = f"{HEADER} from {template} for the vehicle module {forces}; do not edit.\n"
+    for source in (forces, *(m for _, m in bind if not m.startswith("mjtrack."))):
+        origin = Path(importlib.import_module(source).__file__)
+        header += f"# {source}: sha256 {hashlib.sha256(origin.read_bytes()).hexdigest()[:16]}\n"
+    name = specialised_name(template, forces, bind)
     path = _write(CACHE_DIR / "specialised" / f"{name}.py", header + "\n".join(lines) + "\n")
     module_spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(module_spec)
@@ -147,9 +159,9 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
-def for_vehicle(template: str, vehicle, without: tuple[str, ...] = ()) -> ModuleType:
+def for_vehicle(template: str, vehicle, bind: tuple[tuple[str, str], ...] = ()) -> ModuleType:
     """``template`` specialised to a vehicle model (anything with a ``forces_module``)."""
-    return specialise(template, vehicle.forces_module, without)
+    return specialise(template, vehicle.forces_module, bind)
 
 
 def control_step(vehicle):

@@ -431,6 +431,54 @@ def test_a_shipped_baseline_runs_in_the_compiled_loop_as_from_python(name, overr
             assert np.array_equal(fast.column(col), slow.column(col), equal_nan=True), col
 
 
+@pytest.mark.physics
+def test_a_users_numba_controller_runs_in_the_compiled_loop_as_from_python(user_module, tmp_path):
+    # docs/controllers.md's example (tests/data/ctl_compiled.py): the loop is compiled with its step and
+    # never calls Python; through the protocol, from Python, the same step gives the same run bit for bit,
+    # and in its own process (isolation "process", the default) too.
+    import dataclasses
+
+    from mjtrack import scenario
+
+    runs = {}
+    for isolation in ("none", "process"):
+        path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_compiled:Pursuit"',
+                              f'isolation = "{isolation}"')
+        setup = scenario.build(scenario.load(path, ["duration=2"]))
+        runs[isolation] = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    setup = scenario.build(scenario.load(path, ["duration=2", 'controller.isolation="none"']))
+    ctl = setup.controller
+    python_calls = []
+    ctl.compute = lambda *a: python_calls.append(1) or type(ctl).compute(ctl, *a)
+    fast = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    assert not python_calls and ctl.X[0] == fast.steps // setup.control_every + 1  # every call in the loop
+
+    class Plain:  # the same controller without its kernel: Python calls it
+        def reset(self):
+            ctl.reset()
+
+        def compute(self, *a):
+            return type(ctl).compute(ctl, *a)
+
+    slow_setup = dataclasses.replace(setup, controller=Plain())
+    slow = runner.run(slow_setup, runner.make_plant(slow_setup, "mujoco"))
+    assert fast.status == slow.status == runs["process"].status == "ok"
+    for other in (slow, runs["none"], runs["process"]):
+        assert np.array_equal(fast.log, other.log, equal_nan=True)
+    # a pursuit that holds its gap to the moving reference: 1.02 m at the start, at most 1.06 m over these 2 s
+    assert fast.position_error().max() < 1.2
+
+
+def test_a_users_kernel_must_name_a_compiled_step(user_module, tmp_path):
+    from mjtrack import scenario
+
+    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_compiled:NoStep"', 'isolation = "none"')
+    setup = scenario.build(scenario.load(path, ["duration=0.01"]))
+    with pytest.raises(ConfigError, match=r"controller.target: NoStep.kernel names the module 'math', which has no "
+                                          r"numba-compiled step"):
+        runner.run(setup, runner.make_plant(setup, "mujoco"))
+
+
 def test_compare_help_names_every_shipped_baseline():
     from mjtrack.cli import _parser
     from mjtrack.control.protocol import BUILTIN

@@ -163,3 +163,12 @@ def test_every_command_the_docs_show_parses_and_names_a_real_file():
             if not (shipped.is_file() or (ROOT / shipped).is_file() or str(target).startswith("runs/")):
                 bad.append(f"{page}: {command} -> no such file {target}")
     assert not bad, "\n".join(bad)
+
+
+def test_the_compiled_controller_example_is_the_file_the_tests_run():
+    # docs/controllers.md shows tests/data/ctl_compiled.py as a user would write it; the test of the
+    # compiled controller protocol runs that file, so the page and the test cannot drift apart.
+    text = (ROOT / "docs" / "controllers.md").read_text()
+    block = re.search(r"```python\n(\"\"\"A user's controller compiled with numba.*?)```", text, re.S).group(1)
+    code = (ROOT / "tests" / "data" / "ctl_compiled.py").read_text()
+    assert code.startswith(block) and "class Pursuit" in block and "def kernel" in block

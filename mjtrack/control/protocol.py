@@ -14,8 +14,9 @@ velocity and angular velocity, as in (1). ``ref`` is p_d and its first three der
 into actuator commands through the vehicle's actuator map, clips them to the actuators' limits, and
 logs the u the actuators deliver, exactly as for the paper's law, whose compiled fast path
 (``mjtrack.loop``) it keeps. The shipped baselines keep one too: their ``kernel(model, ref0)`` gives
-the compiled law the loop calls in place of Python (``mjtrack.control.compiled``, ``kernel`` here).
-A user's controller is always called from Python.
+the compiled law the loop calls in place of Python (``mjtrack.control.compiled``, ``kernel`` here),
+and a user's controller may offer its own numba-compiled step the same way (``kernel`` says how;
+``docs/controllers.md`` has an example).
 
 Scenarios name a controller by ``controller.type``: ``"python"`` with ``controller.target =
 "package.module:ClassName"``, or one of the baselines shipped here (``BUILTIN``). The table
@@ -177,15 +178,44 @@ def reset(controller) -> None:
                                                f"{type(exc).__name__}: {_line(exc)}") from None
 
 
-def kernel(controller, model, ref0) -> tuple[int, np.ndarray, np.ndarray]:
-    """(kind, P, X) of a controller the compiled loop evaluates itself (``mjtrack.control.compiled``),
-    from its ``kernel(model, ref0)``; (0, empty, empty) for one Python evaluates at every control step.
+def kernel(controller, model, ref0) -> tuple[int, np.ndarray, np.ndarray, str | None]:
+    """(kind, P, X, module) of a controller the compiled loop evaluates itself, from its optional
+    ``kernel(model, ref0)``; (0, empty, empty, None) for one Python evaluates at every control step.
 
-    Only the shipped baselines have one: a user's controller is untrusted, and runs in Python."""
-    if type(controller).__module__ not in {target.partition(":")[0] for target in BUILTIN.values()}:
-        return 0, np.zeros(0), np.zeros(0)
-    kind, P, X = controller.kernel(model, ref0)
-    return int(kind), np.ascontiguousarray(P, dtype=float), X
+    A shipped baseline's ``kernel`` gives its kind in ``mjtrack.control.compiled`` (module None). A
+    user's gives ``(module, P, X)``: the name of a module whose numba-compiled ``step(kind, P, X, t,
+    ref, p, R, v, w) -> u`` the loop is compiled with (kind 1), its constants ``P`` and its state
+    ``X``, two 1-D float arrays that the loop passes to every call (``X`` persists between them).
+    The loop then never calls Python for it; an isolated controller's loop runs in its child process.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``controller.target``, for a user's ``kernel`` that raises or gives anything else.
+    """
+    if not callable(getattr(controller, "kernel", None)):
+        return 0, np.zeros(0), np.zeros(0), None
+    if type(controller).__module__ in {target.partition(":")[0] for target in BUILTIN.values()}:
+        kind, P, X = controller.kernel(model, ref0)
+        return int(kind), np.ascontiguousarray(P, dtype=float), X, None
+    name = type(controller).__name__
+    try:
+        module, P, X = controller.kernel(model, ref0)
+        step = getattr(importlib.import_module(module), "step", None)
+    except BaseException as exc:
+        if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
+            raise
+        raise ConfigError("controller.target", f"{name}.kernel raised {type(exc).__name__}: {_line(exc)} (it "
+                                               "returns (module, P, X): mjtrack.control.protocol.kernel)") from None
+    if not callable(getattr(step, "py_func", None)):
+        raise ConfigError("controller.target", f"{name}.kernel names the module {module!r}, which has no numba-"
+                                               "compiled step(kind, P, X, t, ref, p, R, v, w)")
+    for label, a in (("P", P), ("X", X)):
+        if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 1 and a.flags.c_contiguous
+                and a.flags.writeable):
+            raise ConfigError("controller.target", f"{name}.kernel's {label} must be a writeable 1-D float64 "
+                                                   f"numpy array, got {type(a).__name__} {getattr(a, 'dtype', '')}")
+    return 1, P, X, module
 
 
 def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
