@@ -202,7 +202,11 @@ def advance(k_begin, k_end, resume, table, chunk_at, z, z_base, st):
                 qpos_m, qvel_m = qpos, qvel
             p, R, v, w = read(layout, qpos_m, qvel_m)
             wanted = builtin_step(cfg[BUILTIN], P, X, t, ref, p, R, v, w)
-            command(A, Ainv, lo, hi, clip, wanted, cmd, u, u_max)
+            if wanted.shape[0] != u.shape[0]:  # a user's step: the run ends here, as for the protocol's checks
+                si[STATUS] = FAILED
+                wanted = u.copy()
+            else:
+                command(A, Ainv, lo, hi, clip, wanted, cmd, u, u_max)
             if delay > 0:
                 delay_push(due, cmds, ring, k + delay, cmd)
             p, R, v, w = read(layout, qpos, qvel)

@@ -261,7 +261,15 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
             args = (k, chunk_at + len(table), resume, table, chunk_at, z, z_base, arrays)
             if compile_s is None:
                 compile_s, compiled = compile_loop(loop.advance, args)
-            code = loop.advance(*args)
+            try:
+                code = loop.advance(*args)
+            except Exception as exc:  # only a user's compiled step raises in there (numba's ZeroDivisionError...)
+                if module is None:
+                    raise
+                si[loop.STATUS] = loop.FAILED
+                message = (f"the controller {type(setup.controller).__name__}'s compiled step raised "
+                           f"{type(exc).__name__} at or after t = {int(si[loop.K]) * dt:.3f} s: {protocol.line(exc)}")
+                break
             resume = 0
             k = int(si[loop.K])
             if code == loop.DONE:
@@ -316,6 +324,9 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     if law is not None:
         for name, values in zip(("V3", "V3_dot", "sigma_min_B"), law.log_terms(info_rows)):
             rows[:, columns.index(name)] = values
+    if int(si[loop.STATUS]) == loop.FAILED and not message:  # the loop refused a user's compiled step's answer
+        message = (f"the controller {type(setup.controller).__name__}'s compiled step returned other than the "
+                   f"{len(u)} inputs [u1, u2] at t = {t:.3f} s")
     status, message = _outcome(loop, int(si[loop.STATUS]), t, s, setup, plant.warnings, message)
     max_u1, max_u2 = float(u_max[0]), float(u_max[1:].max())
     record = None

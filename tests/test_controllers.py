@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -477,6 +478,24 @@ def test_a_users_kernel_must_name_a_compiled_step(user_module, tmp_path):
     with pytest.raises(ConfigError, match=r"controller.target: NoStep.kernel names the module 'math', which has no "
                                           r"numba-compiled step"):
         runner.run(setup, runner.make_plant(setup, "mujoco"))
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("target, text", [
+    ("ThreeInputs", r"the controller ThreeInputs's compiled step returned other than the 2 inputs \[u1, u2\] at "
+                    r"t = 0.000 s"),
+    ("Divides", r"the controller Divides's compiled step raised ZeroDivisionError at or after t = 0.000 s: "),
+])
+def test_a_users_compiled_step_that_fails_ends_the_run_as_an_error(user_module, tmp_path, target, text):
+    # As the protocol's own checks end a Python controller's run: status error, the message names it,
+    # the log keeps what was simulated, and nothing escapes as a traceback.
+    from mjtrack import scenario
+
+    path = _user_scenario(tmp_path, 'type = "python"', f'target = "ctl_compiled:{target}"', 'isolation = "none"')
+    setup = scenario.build(scenario.load(path, ["duration=0.5"]))
+    res = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    assert res.status == "error" and re.match(text, res.message), res.message
+    assert len(res.log) >= 1
 
 
 def test_compare_help_names_every_shipped_baseline():

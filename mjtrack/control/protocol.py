@@ -110,7 +110,7 @@ def load(target: str, params: dict, key: str = "controller.target"):
         if _signals.interrupting(exc) is not None:
             raise
         raise ConfigError(key, f"importing the module {module_name!r} raised {type(exc).__name__}: "
-                               f"{_line(exc)}") from None
+                               f"{line(exc)}") from None
     cls = getattr(module, class_name, None)
     if cls is None:
         raise ConfigError(key, f"the module {module_name!r} has no {class_name!r}")
@@ -121,11 +121,11 @@ def load(target: str, params: dict, key: str = "controller.target"):
     except ConfigError:
         raise  # it names its own key (controller.params.NAME)
     except (TypeError, ValueError) as exc:
-        raise ConfigError("controller.params", f"{target} refused its parameters: {_line(exc)}") from None
+        raise ConfigError("controller.params", f"{target} refused its parameters: {line(exc)}") from None
     except BaseException as exc:
         if _signals.interrupting(exc) is not None:
             raise
-        raise ConfigError(key, f"{target} raised {type(exc).__name__} when built: {_line(exc)}") from None
+        raise ConfigError(key, f"{target} raised {type(exc).__name__} when built: {line(exc)}") from None
     if not satisfies(obj):
         raise ConfigError(key, f"{target} does not satisfy the controller protocol: it needs reset() and "
                                "compute(t, p, R, v, w, ref, model) (mjtrack.control.protocol)")
@@ -153,7 +153,7 @@ def from_config(kind: str, ctl: dict, model):
             if _signals.interrupting(exc) is not None:
                 raise
             raise ConfigError("controller.type" if kind != "python" else "controller.target",
-                              f"{type(controller).__name__}.check raised {type(exc).__name__}: {_line(exc)}") from None
+                              f"{type(controller).__name__}.check raised {type(exc).__name__}: {line(exc)}") from None
     if kind == "python" and ctl.get("isolation", "process") == "process":  # untrusted: its crash is not mjtrack's
         from .isolate import Isolated
 
@@ -161,7 +161,7 @@ def from_config(kind: str, ctl: dict, model):
     return controller
 
 
-def _line(exc: BaseException) -> str:
+def line(exc: BaseException) -> str:
     """An exception's text on one line."""
     return " ".join(str(exc).split()) or type(exc).__name__
 
@@ -175,7 +175,7 @@ def reset(controller) -> None:
         if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
             raise
         raise ConfigError("controller.target", f"{type(controller).__name__}.reset raised "
-                                               f"{type(exc).__name__}: {_line(exc)}") from None
+                                               f"{type(exc).__name__}: {line(exc)}") from None
 
 
 def kernel(controller, model, ref0) -> tuple[int, np.ndarray, np.ndarray, str | None]:
@@ -205,7 +205,7 @@ def kernel(controller, model, ref0) -> tuple[int, np.ndarray, np.ndarray, str | 
     except BaseException as exc:
         if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
             raise
-        raise ConfigError("controller.target", f"{name}.kernel raised {type(exc).__name__}: {_line(exc)} (it "
+        raise ConfigError("controller.target", f"{name}.kernel raised {type(exc).__name__}: {line(exc)} (it "
                                                "returns (module, P, X): mjtrack.control.protocol.kernel)") from None
     if not callable(getattr(step, "py_func", None)):
         raise ConfigError("controller.target", f"{name}.kernel names the module {module!r}, which has no numba-"
@@ -241,12 +241,12 @@ def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
                                                    and _signals.delivered_during(exc)):
             raise  # a real signal or the wall-time limit, not the controller's own raise
         raise ControllerFailure(f"the controller {name} raised {type(exc).__name__} at t = {t:.3f} s: "
-                                f"{_line(exc)}") from None
+                                f"{line(exc)}") from None
     try:
         u = np.array(u, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ControllerFailure(f"the controller {name} returned {type(u).__name__} at t = {t:.3f} s, not "
-                                f"numbers: {_line(exc)}") from None
+                                f"numbers: {line(exc)}") from None
     if u.shape != (n_inputs,):
         raise ControllerFailure(f"the controller {name} returned {np.shape(u)} inputs at t = {t:.3f} s; "
                                 f"expected [u1, u2] with {n_inputs} entries")

@@ -39,3 +39,23 @@ class Pursuit:
 class NoStep(Pursuit):
     def kernel(self, model, ref0):
         return "math", self.P, self.X
+
+
+@njit(cache=True)
+def _three(kind, P, X, t, ref, p, R, v, w):
+    return np.zeros(3)
+
+
+@njit(cache=True)
+def _divides(kind, P, X, t, ref, p, R, v, w):
+    return np.full(2, 1.0 / (t - t)) if t > 0.05 else np.zeros(2)  # numba raises ZeroDivisionError here
+
+
+class ThreeInputs(Pursuit):  # for a two-input vehicle: the loop refuses the answer
+    def kernel(self, model, ref0):
+        return "ctl_compiled_three", self.P, self.X
+
+
+class Divides(Pursuit):  # raises inside the loop at t = 0.06 s
+    def kernel(self, model, ref0):
+        return "ctl_compiled_divides", self.P, self.X
