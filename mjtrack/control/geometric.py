@@ -30,7 +30,7 @@ from . import compiled
 from .gains import positive
 from .protocol import Controller
 
-E1, E3 = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+E3 = np.array([0.0, 0.0, 1.0])
 
 
 class GeometricSE3(Controller):
