@@ -78,10 +78,40 @@ def solve_small(A, b):
     elif n == 2:
         out[0] = (A[1, 1] * b[0] - A[0, 1] * b[1]) / d
         out[1] = (A[0, 0] * b[1] - A[1, 0] * b[0]) / d
-    else:
-        for k in range(3):  # replace column k by b
-            C = A.copy() * (b[0] * 0.0 + 1.0)
-            for i in range(3):
-                C[i, k] = b[i]
-            out[k] = det_small(C) / d
+    else:  # Cramer's rule with the cofactors written out: no copy of A per column
+        out[0] = (b[0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]) - A[0, 1] * (b[1] * A[2, 2] - A[1, 2] * b[2])
+                  + A[0, 2] * (b[1] * A[2, 1] - A[1, 1] * b[2])) / d
+        out[1] = (A[0, 0] * (b[1] * A[2, 2] - A[1, 2] * b[2]) - b[0] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
+                  + A[0, 2] * (A[1, 0] * b[2] - b[1] * A[2, 0])) / d
+        out[2] = (A[0, 0] * (A[1, 1] * b[2] - b[1] * A[2, 1]) - A[0, 1] * (A[1, 0] * b[2] - b[1] * A[2, 0])
+                  + b[0] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0])) / d
     return out
+
+
+@njit
+def sym_eigmin(S):
+    """The smallest eigenvalue of a real symmetric matrix, in closed form for sizes 1 to 3.
+
+    LAPACK's eigvalsh costs microseconds per call on matrices this small (the law takes it twice
+    per step); the closed forms cost nanoseconds. Size 3 is the trigonometric solution of the
+    characteristic cubic (Smith, CACM 4(4), 1961), exact for a diagonal S; larger sizes call LAPACK.
+    """
+    n = S.shape[0]
+    if n == 1:
+        return S[0, 0]
+    if n == 2:
+        mean, half = 0.5 * (S[0, 0] + S[1, 1]), 0.5 * (S[0, 0] - S[1, 1])
+        return mean - np.sqrt(half * half + S[0, 1] * S[0, 1])
+    if n != 3:
+        return np.linalg.eigvalsh(S).min()
+    off = S[0, 1] ** 2 + S[0, 2] ** 2 + S[1, 2] ** 2
+    if off == 0.0:
+        return min(S[0, 0], S[1, 1], S[2, 2])
+    q = (S[0, 0] + S[1, 1] + S[2, 2]) / 3.0
+    a, b, c = S[0, 0] - q, S[1, 1] - q, S[2, 2] - q
+    p = np.sqrt((a * a + b * b + c * c + 2.0 * off) / 6.0)
+    # det((S - q I) / p) / 2, the cosine of three times the eigenvalues' angle
+    r = (a * (b * c - S[1, 2] ** 2) - S[0, 1] * (S[0, 1] * c - S[1, 2] * S[0, 2])
+         + S[0, 2] * (S[0, 1] * S[1, 2] - b * S[0, 2])) / (2.0 * p ** 3)
+    r = min(1.0, max(-1.0, r))
+    return q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0)

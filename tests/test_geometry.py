@@ -6,7 +6,7 @@ from numpy.testing import assert_allclose
 
 from mjtrack.geometry import (euler_to_rot, is_rotation, moment_cross, omega_cross, omega_hat, quat_to_rot, rot2,
                               rot_to_euler, rot_to_quat, skew)
-from mjtrack.linalg import det_small, solve_small
+from mjtrack.linalg import det_small, solve_small, sym_eigmin
 
 rng = np.random.default_rng(20031)
 
@@ -89,6 +89,25 @@ def test_solve_small_matches_numpy(n, dtype):
         A = A + 1j * rng.normal(size=(n, n))
     assert_allclose(solve_small(A, b), np.linalg.solve(A, b), rtol=1e-12)
     assert_allclose(det_small(A), np.linalg.det(A), rtol=1e-12)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_sym_eigmin_is_lapacks_smallest_eigenvalue(n):
+    # The damping condition's margin (the law's damping_min) is this over |S|_F, and Theorem 1's verdict
+    # reads its sign: so the closed forms are held to LAPACK to 1e-13 |S|_F (the trigonometric form loses
+    # a few ulps where eigenvalues nearly coincide; 5.9e-15 was the worst of 60,000 draws), including
+    # repeated eigenvalues, where that form is least accurate, and exactly on diagonal matrices.
+    for k in range(400):
+        A = rng.normal(size=(n, n)) * 10.0 ** rng.uniform(-3, 3)
+        S = A + A.T
+        if k % 4 == 0:  # a double (and for n = 3 a triple at k % 8 == 0) eigenvalue in a random basis
+            Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
+            ev = np.array([1.0, 1.0, 1.0 if k % 8 == 0 else -2.0, 3.0][:n]) * rng.uniform(0.1, 10.0)
+            S = Q @ np.diag(ev) @ Q.T
+            S = 0.5 * (S + S.T)
+        assert abs(sym_eigmin(S) - np.linalg.eigvalsh(S).min()) <= 1e-13 * np.linalg.norm(S), S
+    D = np.diag([3.0, -0.0, 2.0, 1.0][:n])
+    assert sym_eigmin(D) == np.diag(D).min()
 
 
 def test_solve_small_raises_on_singular():

@@ -19,7 +19,7 @@ import numpy as np
 
 from .._jit import njit
 from ..geometry import omega_hat, skew
-from ..linalg import det_small, mm, mtv, mv, solve_small
+from ..linalg import det_small, mm, mtv, mv, solve_small, sym_eigmin
 from ..vehicles.equations import torque_drift, v_dot_with  # mjtrack: specialise
 from ..vehicles.slot import angular_damping, damping, forces_v  # mjtrack: specialise
 
@@ -66,7 +66,7 @@ def _psd_margin(A):
     norm = np.sqrt((S * S).sum())
     if norm == 0.0:
         return 0.0
-    return np.linalg.eigvalsh(S).min() / norm
+    return sym_eigmin(S) / norm
 
 
 #: The law's constants by name, in the order ``unpack`` returns them.
