@@ -132,6 +132,11 @@ def _parser() -> argparse.ArgumentParser:
     fz.add_argument("--force", action="store_true", help="replace a directory an earlier mjtrack falsify wrote")
     fz.add_argument("--quiet", action="store_true", help="no progress bar")
     fz.add_argument("--no-report", action="store_true", help="skip writing report.html")
+    fz.add_argument("--budget", type=int, default=None, metavar="N",
+                    help="replace [falsify]'s budget: simulations per trial (recorded in the search's identity)")
+    fz.add_argument("--trials", type=int, default=None, metavar="N", help="replace [falsify]'s number of trials")
+    fz.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
+                    help="set a scenario value in every simulation, over the file's [set] (repeatable)")
 
     sub.add_parser("list", help="list the shipped scenarios, campaigns and falsifications")
 
@@ -548,7 +553,8 @@ def cmd_falsify(args) -> int:
     with _signals.deferred():
         from . import falsify
 
-    f = falsify.load(find(args.file, campaigns_dir()), optimizer=args.optimizer)
+    f = falsify.load(find(args.file, campaigns_dir()), optimizer=args.optimizer, overrides=args.overrides,
+                     budget=args.budget, trials=args.trials)
     try:
         result = falsify.run(f, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
                              force=args.force, quiet=args.quiet, report=not args.no_report)

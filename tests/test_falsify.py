@@ -356,3 +356,30 @@ def test_a_campaign_reports_each_requirement(tmp_path, capsys):
     # Theorem 1's envelope bounds ||e|| on the log's rows as the verdict does on every step
     assert all(float(r["requirements.envelope"]) >= 0 for r in rows)
     assert all(r["theorem1.error_bound.holds"] == "true" for r in rows)
+
+
+@pytest.mark.physics
+def test_budget_trials_and_set_on_the_command_line_are_the_file_changed_and_recorded(tmp_path, capsys):
+    # A falsification could not be shortened from the command line (the docs' commands run in the tests
+    # shortened so); --budget, --trials and --set change the file, and falsify.toml records them.
+    f = _file(tmp_path, duration=3.0, budget=6)
+    code, _, err = run_cli(["falsify", str(f), "--out", str(tmp_path / "cli"), "--quiet", "--workers", "1",
+                            "--budget", "2", "--trials", "1", "--set", "duration=0.4"], capsys)
+    assert code == 0, err
+    literal = _file(tmp_path, duration=0.4, budget=2, name="lit.toml")
+    literal.write_text(literal.read_text().replace("trials = 2", "trials = 1"))
+    assert run_cli(["falsify", str(literal), "--out", str(tmp_path / "lit"), "--quiet", "--workers", "1"],
+                   capsys)[0] == 0
+    assert _evaluations(tmp_path / "cli") == _evaluations(tmp_path / "lit")
+    assert _evaluations(tmp_path / "cli").count("\n") == 2  # the header and 1 trial x 2 simulations
+    assert '["--budget", "2", "--trials", "1", "--set", "duration=0.4"]' in \
+        (tmp_path / "cli" / "falsify.toml").read_text().splitlines()[0]
+
+
+@pytest.mark.parametrize("extra, key", [(["--budget", "0"], "--budget: expected a whole number >= 1"),
+                                        (["--trials", "-1"], "--trials: expected a whole number >= 1"),
+                                        (["--set", "controller.nokey=1"], "controller.nokey")])
+def test_a_bad_budget_trials_or_set_on_the_command_line_is_one_line(tmp_path, capsys, extra, key):
+    code, _, err = run_cli(["falsify", str(_file(tmp_path)), "--out", str(tmp_path / "o"), *extra], capsys)
+    assert code == 2 and key in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert not (tmp_path / "o").exists()

@@ -213,12 +213,22 @@ def _flatten(table: dict, prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def _changed(path: Path, raw: dict, overrides: Sequence[str], samples: int | None) -> tuple[dict, str]:
-    """The file's table with the command line's ``--set`` and ``--samples`` applied, and its TOML text."""
+def _changed(path: Path, raw: dict, overrides: Sequence[str], samples: int | None,
+             search: dict | None = None) -> tuple[dict, str]:
+    """The file's table with the command line's ``--set`` and ``--samples`` (or a falsification's
+    ``--budget`` and ``--trials``, ``search``) applied, and its TOML text."""
     import tomli_w
 
     if samples is not None:
         raw["samples"] = _whole("--samples", samples, 1, "a whole number of samples > 0")
+    given_search = []
+    for key, value in (search or {}).items():
+        if value is None:
+            continue
+        if not isinstance(raw.get("falsify"), dict):
+            raise ConfigError("falsify", "expected a table [falsify]")
+        raw["falsify"][key] = _whole(f"--{key}", value, 1, "a whole number >= 1")
+        given_search += [f"--{key}", str(value)]
     if overrides:
         if "set" in raw and not isinstance(raw["set"], dict):
             raise ConfigError("set", "expected a table [set]")
@@ -227,7 +237,7 @@ def _changed(path: Path, raw: dict, overrides: Sequence[str], samples: int | Non
             key, value = scenario_mod.parse_assignment(assignment)
             flat[key] = value
         raw["set"] = flat
-    given = [*(["--samples", str(samples)] if samples is not None else []),
+    given = [*(["--samples", str(samples)] if samples is not None else []), *given_search,
              *(a for o in overrides for a in ("--set", o))]
     header = f"# {path.name} with these from the command line: {json.dumps(given)}\n"
     return raw, header + tomli_w.dumps(raw)
@@ -324,14 +334,17 @@ def _plants(value) -> str | list[str]:
     return value
 
 
-def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (), samples: int | None = None) -> Campaign:
+def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (), samples: int | None = None,
+         search: dict | None = None) -> Campaign:
     """Read and check a campaign file in full (the scenario is compiled once to check the keys).
 
     With ``falsify``, the file is a falsification's (``mjtrack.falsify``): it has a ``[falsify]`` table
     (kept as ``Campaign.falsify`` for that package to check) and no ``samples`` (its budget decides).
     ``overrides`` (``key.path=value``, as ``--set``) join its ``[set]``, over the file's own values, and
-    ``samples`` replaces its ``samples``; with either, the campaign's text (its identity, and the
-    ``campaign.toml`` written beside its results) is the file as changed, so it reruns as it ran.
+    ``samples`` replaces its ``samples`` (``search``, a falsification's ``{"budget": N, "trials": N}``,
+    its ``[falsify]`` values; None leaves one as the file has it); with any, the campaign's text (its
+    identity, and the ``campaign.toml`` written beside its results) is the file as changed, so it
+    reruns as it ran.
 
     Raises
     ------
@@ -342,8 +355,8 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
     if not path.is_file():
         raise ConfigError("campaign", f"no such file: {path}")
     raw, text = read_toml(path, "campaign")
-    if overrides or samples is not None:
-        raw, text = _changed(path, raw, overrides, samples)
+    if overrides or samples is not None or any(v is not None for v in (search or {}).values()):
+        raw, text = _changed(path, raw, overrides, samples, search)
     accepted = (*TOP_KEYS, "falsify") if falsify else TOP_KEYS
     if not falsify and "falsify" in raw:
         raise ConfigError("falsify", "this is a falsification file: run it with mjtrack falsify")

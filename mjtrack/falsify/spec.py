@@ -17,6 +17,7 @@ Theorem 1 objective where the paper's law does not run.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 
 from ..campaign import spec as campaign_spec
@@ -85,15 +86,20 @@ def _check_centre(camp: Campaign, space: Space) -> None:
                                      "box must be one (choice takes a list of valid values)") from None
 
 
-def load(path: str | Path, optimizer: str | None = None) -> Falsification:
+def load(path: str | Path, optimizer: str | None = None, overrides: Sequence[str] = (), budget: int | None = None,
+         trials: int | None = None) -> Falsification:
     """Read and check a falsification file; ``optimizer`` (``--optimizer``) replaces the file's.
+
+    ``overrides`` (``--set key.path=value``) join the file's ``[set]``, and ``budget`` and ``trials``
+    (``--budget``, ``--trials``) replace ``[falsify]``'s, in the falsification's identity (its
+    ``campaign.toml``) as in a campaign's, so a shortened search reruns as it ran.
 
     Raises
     ------
     ConfigError
         Naming the key, for any fault of the campaign part or of ``[falsify]``.
     """
-    camp = campaign_spec.load(path, falsify=True)
+    camp = campaign_spec.load(path, falsify=True, overrides=overrides, search={"budget": budget, "trials": trials})
     table = camp.falsify
     if not isinstance(table, dict):
         raise ConfigError("falsify", "expected a table [falsify]")
