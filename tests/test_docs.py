@@ -4,6 +4,7 @@ the site builds with strict link checks, every cited test exists, and the video 
 import os
 import re
 import shlex
+from contextlib import ExitStack
 from pathlib import Path
 
 import pytest
@@ -75,33 +76,137 @@ def test_every_test_the_docs_cite_exists():
     assert not missing, missing
 
 
-def _readme_video_hints() -> list[str]:
-    """Every `mjtrack ...` command in backticks in the README and the docs that writes a video."""
-    text = "\n".join(p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))])
-    return [c for c in re.findall(r"`(mjtrack [^`]+)`", text) if "--video" in c and "FILE" not in c]
+#: What the docs' runnable steps are shortened by, as docs/index.md states: a run to 8 s (a clip at the
+#: docs' fastest --speed 40 and 10 frames/s still holds two frames), a campaign to 2 samples and a
+#: falsification to 4 trials of 2 simulations (the docs rerun trial 3's witness), each of 0.5 s, and
+#: --workers to at most the 2 cores here (to 1 where a command leaves it to the cores: a worker's start
+#: costs more than two short samples).
+SHORTEN = {"run": ["--set", "duration=8"], "compare": ["--set", "duration=8"],
+           "campaign": ["--samples", "2", "--set", "duration=0.5"],
+           "falsify": ["--budget", "2", "--trials", "4", "--set", "duration=0.5"]}
+#: Steps that another test runs already, by the test that does: not run twice.
+RUN_ELSEWHERE = {"compile": "tests/test_cli.py::test_compile_runs_each_named_scenario_in_a_process_of_its_own",
+                 "api.md python 1": "tests/test_api.py::test_the_docs_api_example_runs",
+                 # a module of its own (numba caches by file): the page holds the file the tests run
+                 "controllers.md python 1": "tests/test_docs.py::test_the_compiled_controller_example_is_the_file_the_tests_run"}
+_STEP = re.compile(r"```(\w*)\n(.*?)```|`(mjtrack [^`\n]+)`", re.S)
+
+
+def _page_steps(page: Path) -> list[tuple[str, str]]:
+    """("mjtrack", argv string) and ("python", source) for every command and Python block on ``page``, in the
+    page's order (a later step may use what an earlier one wrote)."""
+    steps, blocks = [], 0
+    for m in _STEP.finditer(page.read_text()):
+        if m.group(3):
+            steps.append(("mjtrack", m.group(3)))
+        elif m.group(1) in ("", "bash", "sh", "console"):
+            steps += [("mjtrack", line.split(" #")[0].strip()) for line in m.group(2).splitlines()
+                      if line.strip().startswith("mjtrack ")]
+        elif m.group(1) == "python":
+            blocks += 1
+            steps.append((f"python {blocks}", m.group(2)))
+    return steps
+
+
+def _runnable(command: str, scheduler: str | None) -> list[str] | None:
+    """``command``'s argv as the test runs it (shortened, a real scheduler's address for the docs' one), or
+    None for prose (`mjtrack run` alone, which does not parse) and synopses (NAME, FILE, [options], ...)."""
+    from mjtrack.cli import _parser
+    from mjtrack.errors import ConfigError
+
+    argv = shlex.split(command)[1:]
+    if "--scheduler" in argv:
+        argv[argv.index("--scheduler") + 1] = scheduler
+    if "--out" in argv and argv[argv.index("--out") + 1] == "DIR":
+        argv[argv.index("--out") + 1] = "runs/dir"
+    if any(re.search(r"[A-Z]{2,}", a) for a in argv) or "..." in argv or "[" in command:
+        return None
+    try:
+        _parser().parse_args(argv)
+    except (ConfigError, SystemExit):
+        assert len(argv) == 1, f"{command} does not parse"  # a full command must (the test above says why)
+        return None
+    if "--workers" in argv:
+        i = argv.index("--workers") + 1
+        argv[i] = str(min(int(argv[i]), 2))
+    elif argv[0] in ("campaign", "falsify") and "--scheduler" not in argv and "--sample" not in argv:
+        argv += ["--workers", "1"]
+    extra = [] if any(a.startswith("duration=") for a in argv) else list(SHORTEN.get(argv[0], []))
+    if argv[0] == "campaign" and "--sample" in argv:
+        extra = extra[2:]  # one sample replayed: --samples does not apply
+    if argv[0] == "run" and any(a.endswith(".toml") and "witnesses" in a for a in argv):
+        extra = []  # a witness reruns as it was found
+    return argv + extra
+
+
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def _runs_something(page: Path) -> bool:
+    """Whether a step of ``page`` runs here (pages of synopses alone, as outputs.md, have nothing to run)."""
+    return any((_runnable(c, "tcp://127.0.0.1:1") or ["compile"])[0] not in RUN_ELSEWHERE if k == "mjtrack"
+               else f"{page.name} {k}" not in RUN_ELSEWHERE for k, c in _page_steps(page))
 
 
 @pytest.mark.physics
 @needs_gl
-def test_the_readmes_video_hints_work_as_written(tmp_path, monkeypatch, capsys):
-    # The README said "add --video runs/h1/run.mp4 to the first command", which --out then refused
-    # (runs/h1 exists), and its GIF command wrote over the shipped docs/media file, which was refused too.
+@pytest.mark.parametrize("page", [p for p in PAGES if _runs_something(p)], ids=lambda p: p.name)
+def test_every_command_and_python_block_the_docs_show_runs(page, tmp_path, monkeypatch, capsys):
+    # The docs rot first in what they tell a user to type: the README's video hint once failed with
+    # "--out: runs/h1 already exists", its GIF command wrote over the shipped docs/media file. Each page's
+    # commands and Python blocks run here in the page's order, in a fresh directory holding scenarios/ (a
+    # user's file, my.toml, is a copy of the page's first shipped campaign or falsification), shortened as
+    # SHORTEN says; each must exit 0 and write its --out (and --video). A `--scheduler` runs on a real Dask
+    # cluster started here. Named in RUN_ELSEWHERE: the steps another test runs.
     from mjtrack.cli import main
+    from mjtrack.shipped import campaigns_dir
 
-    hints = _readme_video_hints()
-    assert any(h.startswith("mjtrack render runs/h1 ") for h in hints) and len(hints) >= 3, hints
+    from test_campaign import dask_cluster
+
     monkeypatch.chdir(tmp_path)
     (tmp_path / "scenarios").symlink_to(SCENARIOS)
-    first = shlex.split(_readme_commands()[1])[1:]
-    # Shortened: each clip then holds a few frames (the shortest hint plays 40 x faster at 10 frames/s).
-    assert main([*first, "--set", "duration=8", "--quiet"]) == 0
-    for hint in hints:
-        argv = shlex.split(hint)[1:]
-        if argv[0] == "run":
-            argv += ["--set", "duration=8"]
-        assert main([*argv, "--quiet"]) == 0, (hint, capsys.readouterr().err)
-        video = argv[argv.index("--video") + 1]
-        assert (tmp_path / video).stat().st_size > 0, hint
+    steps = _page_steps(page)
+    named = [a for kind, c in steps if kind == "mjtrack" for a in shlex.split(c)
+             if (campaigns_dir() / f"{a}.toml").is_file()]
+    if named:
+        (tmp_path / "my.toml").write_text((campaigns_dir() / f"{named[0]}.toml").read_text())
+    ran, seen = 0, set()
+    with ExitStack() as stack:
+        scheduler = None
+        for kind, text in steps:
+            if kind != "mjtrack":
+                if f"{page.name} {kind}" not in RUN_ELSEWHERE:
+                    exec(compile(text, f"{page.name} {kind}", "exec"), {})
+                    ran += 1
+                continue
+            if "--scheduler" in text and scheduler is None:
+                scheduler = stack.enter_context(dask_cluster(workers=1))
+            argv = _runnable(text, scheduler)
+            if argv is None or argv[0] in RUN_ELSEWHERE or text in seen:  # a page may show a command twice
+                continue
+            seen.add(text)
+            code = main([*argv, "--quiet"] if argv[0] in ("run", "campaign", "falsify", "compare", "render") else argv)
+            assert code == 0, (page.name, text, capsys.readouterr().err[-2000:])
+            for flag in ("--out", "--video"):
+                if flag in argv:
+                    assert Path(argv[argv.index(flag) + 1]).exists(), (page.name, text, flag)
+            ran += 1
+    assert ran, f"{page.name}: nothing ran"
+
+
+def test_the_docs_runnable_steps_are_found():
+    # The runner above is parametrized by the pages with a step to run: a collector that found nothing
+    # would leave it with no cases, a silent pass. These counts are today's, at the least.
+    runnable = [c for p in PAGES for k, c in _page_steps(p) if k == "mjtrack" and _runnable(c, "tcp://127.0.0.1:1")]
+    assert len(runnable) >= 30, runnable
+    assert {"README.md", "api.md", "campaigns.md", "falsification.md", "results.md"} <= \
+        {p.name for p in PAGES if _runs_something(p)}
+
+
+def test_the_steps_run_elsewhere_name_real_tests():
+    for where in RUN_ELSEWHERE.values():
+        path, name = where.split("::")
+        assert re.search(rf"^def {name}\(", (ROOT / path).read_text(), re.M), where
 
 
 def test_the_readme_is_a_landing_page():
