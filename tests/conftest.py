@@ -40,6 +40,15 @@ def simulate(name: str, *overrides: str, plant: str = "mujoco") -> runner.Result
     return runner.run(setup, runner.make_plant(setup, plant))
 
 
+def summary_of(name: str, result: runner.Result, plant: str = "mujoco") -> dict:
+    """The summary.json that ``mjtrack run`` writes for ``result``, a full-length run of the shipped ``name``."""
+    from mjtrack.outputs.summary import summarize
+
+    setup = build(name)
+    return summarize(result, setup.name, setup.vehicle.name, plant, setup.duration, setup.requirements,
+                     setup.signals)
+
+
 def on_each_plant(tmp_path, text: str, plants=("mujoco", "ode")) -> list[runner.Result]:
     """The scenario ``text`` (a whole TOML file) run once on each of ``plants``."""
     f = tmp_path / "scenario.toml"

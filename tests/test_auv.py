@@ -12,7 +12,8 @@ from mjtrack.cli import main
 from mjtrack.geometry import quat_to_rot
 from mjtrack.plants.base import SpatialLayout
 
-from conftest import SCENARIOS, build, position_error, run_cli, simulate
+from conftest import SCENARIOS, build, position_error, run_cli, simulate, summary_of
+from test_docs import check_results_row
 
 T_LITERAL_5MS = 0.035  # where the c = 1 run at 5 ms stops (measured; docs/paper-notes.md A7)
 
@@ -221,6 +222,7 @@ def test_papers_literal_gains_hold_in_continuous_time():
     # and settles on its own relative equilibrium, with torques near 1e8 N m in the transient (paper-notes A7).
     # The same slow mode as above leaves ~1e-5 m at 400 s (observed 9.6e-6 m): 1e-4 m bounds it.
     result = simulate("auv_helix_paper_literal", plant="continuous")
+    assert not check_results_row("auv_helix_paper_literal", summary_of("auv_helix_paper_literal", result, "continuous"))
     assert result.status == "ok", result.message
     assert abs(position_error(result)[-1] - _offset("auv_helix_paper_literal")) < 1e-4
     assert 5e7 < result.max_abs_u2 < 2e8  # 9.7e7 N m

@@ -1,6 +1,7 @@
 """The README's three commands are the ones CI runs, every shipped scenario is valid, and the docs hold:
 the site builds with strict link checks, every cited test exists, and the video hints run as written."""
 
+import json
 import os
 import re
 import shlex
@@ -277,3 +278,142 @@ def test_the_compiled_controller_example_is_the_file_the_tests_run():
     block = re.search(r"```python\n(\"\"\"A user's controller compiled with numba.*?)```", text, re.S).group(1)
     code = (ROOT / "tests" / "data" / "ctl_compiled.py").read_text()
     assert code.startswith(block) and "class Pursuit" in block and "def kernel" in block
+
+
+def _results_table(page: Path = ROOT / "README.md") -> list[tuple[str, str, str]]:
+    """(scenario, final error cell, Theorem 1 cell) of each row of the README's results table."""
+    rows = re.findall(r"^\| `(\w+)` \| [^|]*\| ([^|]*)\| [^|]*\| ([^|]*)\|$", page.read_text(), re.M)
+    return [(name, err.strip(), verdict.strip()) for name, err, verdict in rows]
+
+
+def _shown(text: str) -> tuple[float, float]:
+    """A number as the README shows it ("0.3431", "+1.2", "7.9e-6", "32,688") and half its last digit."""
+    text = text.replace(",", "")
+    mantissa = text.lower().split("e")[0]
+    decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+    exponent = int(text.lower().split("e")[1]) if "e" in text.lower() else 0
+    return float(text), 0.5 * 10.0 ** (exponent - decimals)
+
+
+def _quoted(final: str, verdict: str) -> list[tuple[str, str]]:
+    """(summary.json field, the README's number) for each number of a row that the test checks: the final
+    error (the first in its cell), Theorem 1's margins in %, its measured and required rates, the time of
+    a first violation and epsilon; the rest of a cell (what a case is, its transient) is prose."""
+    out = [("final_position_error_m", re.match(r"([\d.]+) m", final).group(1))]
+    for check, key in (("decay", "decay"), ("error", "error_bound")):
+        m = re.search(rf"\b{check}(?: broken)?(?: by the [\w ]+?)?\*{{0,2}}:? ([+-][\d.]+(?:e-?\d+)?)( %)?", verdict)
+        if m:
+            out.append((f"theorem1.{key}.margin_min" + (" %" if m.group(2) else ""), m.group(1)))
+    m = re.search(r"\(([\d.]+) /s vs ([\d.]+)", verdict)
+    if m:
+        out += [("theorem1.decay.lambda_measured_per_s", m.group(1)), ("theorem1.lambda_per_s", m.group(2))]
+    m = re.search(r"from ([\d.]+) s", verdict)
+    if m:
+        out.append(("theorem1.decay.t_first_violation_s", m.group(1)))
+    m = re.search(r"epsilon = ([\d,.]+) m", verdict)
+    if m:
+        out.append(("theorem1.epsilon_m", m.group(1)))
+    return out
+
+
+def _verdict_word(verdict: str) -> dict:
+    """The verdict a Theorem 1 cell opens with, as summary.json's theorem1 fields."""
+    if verdict.startswith("holds"):
+        return {"holds": True}
+    if verdict.startswith("**decay broken"):
+        return {"holds": False, "decay.holds": False}
+    if verdict.startswith("**vacuous**") or verdict.startswith("vacuous"):
+        return {"vacuous": True}
+    raise AssertionError(f"a Theorem 1 cell this test cannot read: {verdict}")
+
+
+def _field(summary: dict, path: str):
+    value = summary
+    for part in path.split("."):
+        value = value[part]
+    return value
+
+
+def check_results_row(name: str, summary: dict) -> list[str]:
+    """What in the README's row for ``name`` differs from ``summary`` (a run's summary.json) beyond the
+    rounding shown; also used by the test that runs the row's case in continuous time."""
+    (row,) = [r for r in _results_table() if r[0] == name]
+    _, final, verdict = row
+    bad = []
+    for path, text in _quoted(final, verdict):
+        scale = 100.0 if path.endswith(" %") else 1.0
+        quoted, half = _shown(text)
+        actual = _field(summary, path.removesuffix(" %")) * scale
+        if not abs(actual - quoted) <= half * (1 + 1e-9):
+            bad.append(f"{name}: {path} is {actual:.6g}, the README says {text}")
+    for path, value in _verdict_word(verdict).items():
+        if _field(summary["theorem1"], path) != value:
+            bad.append(f"{name}: theorem1.{path} is {_field(summary['theorem1'], path)}, the README says {value}")
+    return bad
+
+
+def test_a_number_off_by_its_last_shown_digit_is_reported():
+    # The check on a summary built from a row's own numbers: each as shown passes, each moved by 0.4 of its
+    # last digit (within the rounding) passes, and each moved by a whole last digit is reported.
+    name, final, verdict = _results_table()[0]
+    quoted = _quoted(final, verdict)
+
+    def summary(moved=None, by=0.0):
+        out = {"theorem1": {"holds": True, "vacuous": False, "decay": {"holds": True}, "error_bound": {}}}
+        for path, text in quoted:
+            value, half = _shown(text)
+            value += 2.0 * half * by if path == moved else 0.0
+            *parents, leaf = path.removesuffix(" %").split(".")
+            node = out
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = value / (100.0 if path.endswith(" %") else 1.0)
+        return out
+
+    assert len(quoted) >= 5 and not check_results_row(name, summary())
+    for path, _ in quoted:
+        assert not check_results_row(name, summary(path, 0.4)), path
+        assert len(check_results_row(name, summary(path, 1.0))) == 1, path
+        assert len(check_results_row(name, summary(path, -1.0))) == 1, path
+
+
+#: Rows whose run another test makes at full length, by that test (it calls check_results_row).
+TABLE_ELSEWHERE = {
+    "auv_helix_paper_literal": "tests/test_auv.py::test_papers_literal_gains_hold_in_continuous_time",
+    "hovercraft_unicycle": "tests/test_regression.py::test_each_form_settles_on_its_predicted_relative_equilibrium",
+    "hovercraft_unicycle_section3": "tests/test_regression.py::test_each_form_settles_on_its_predicted_relative_equilibrium",
+    "hovercraft_unicycle_saturated": "tests/test_regression.py::test_saturated_fans_reach_the_same_equilibrium",
+    "quadrotor_setpoint_inverted": "tests/test_quadrotor.py::test_upside_down_start_recovers_upright_and_keeps_the_error_bound",
+    "quadrotor_helix_limits": "tests/test_quadrotor.py::test_real_rotors_track_the_helix_within_their_limits",
+}
+
+
+def test_the_results_table_is_read_whole():
+    # A row the parser skipped would go unchecked: every shipped case in the table is read, with its final
+    # error and its verdict, and the numbers it checks are at least today's.
+    rows = _results_table()
+    assert len(rows) >= 18 and all((SCENARIOS / f"{n}.toml").is_file() for n, _, _ in rows), rows
+    assert sum(len(_quoted(f, v)) for _, f, v in rows) >= 70
+    for _, f, v in rows:
+        _verdict_word(v)
+    assert _results_table(ROOT / "docs" / "results.md") == rows  # the results page repeats the table: the same
+    for where in TABLE_ELSEWHERE.values():
+        path, test = where.split("::")
+        assert "check_results_row" in (ROOT / path).read_text().split(f"def {test}(")[1].split("\ndef ")[0], where
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("name", [n for n, _, _ in _results_table() if n not in TABLE_ELSEWHERE])
+def test_the_readmes_results_table_is_what_its_command_gives(name, tmp_path, capsys):
+    # The table's numbers were typed in by hand from summary.json; a change to the law, a model or a
+    # scenario must fail here rather than leave the landing page wrong. Each row's command, as the text
+    # above the table gives it (`mjtrack run scenarios/NAME.toml --out runs/NAME`, full length; figures
+    # and report skipped, which do not change a number), against every number of the row the README
+    # rounds (_quoted), to half its last digit.
+    from conftest import run_cli
+
+    code, _, err = run_cli(["run", str(SCENARIOS / f"{name}.toml"), "--out", str(tmp_path / name), "--no-figures",
+                            "--no-report", "--quiet"], capsys)
+    assert code == 0, err
+    bad = check_results_row(name, json.loads((tmp_path / name / "summary.json").read_text()))
+    assert not bad, "\n".join(bad)

@@ -13,7 +13,8 @@ from mjtrack.plants.base import SpatialLayout
 from mjtrack.plants.mujoco import MujocoPlant
 from mjtrack.vehicles.quadrotor import stokes_drag
 
-from conftest import ROOT, build, on_each_plant, position_error, simulate
+from conftest import ROOT, build, on_each_plant, position_error, simulate, summary_of
+from test_docs import check_results_row
 
 MENAGERIE = ROOT / "tests" / "data" / "cf2_menagerie_layout.xml"
 
@@ -180,6 +181,7 @@ def test_the_ode_plant_matches_mujoco_closed_loop():
 
 def test_upside_down_start_recovers_upright_and_keeps_the_error_bound():
     r = simulate("quadrotor_setpoint_inverted")
+    assert not check_results_row("quadrotor_setpoint_inverted", summary_of("quadrotor_setpoint_inverted", r))
     t1 = r.theorem1
     assert r.status == "ok" and t1["error_bound"]["holds"] and t1["bounded"]
     # The sampled loop breaks (15): the 1 ms hold of a loop this fast (1 /s certified, V3 mostly phi and
@@ -203,6 +205,7 @@ def test_the_inverted_equilibrium_with_the_other_delta_sign():
 @pytest.mark.physics
 def test_real_rotors_track_the_helix_within_their_limits():
     r = simulate("quadrotor_helix_limits")
+    assert not check_results_row("quadrotor_helix_limits", summary_of("quadrotor_helix_limits", r))
     assert r.status == "ok" and r.theorem1["holds"]
     ctrl = np.column_stack([r.column(f"ctrl_rotor{i}") for i in range(4)])
     assert ctrl.min() >= 0.0 and ctrl.max() <= 0.14899

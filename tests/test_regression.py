@@ -8,7 +8,8 @@ from numpy.testing import assert_allclose
 from mjtrack import runner
 from mjtrack.analysis import planar_relative_equilibrium
 
-from conftest import build, position_error, simulate
+from conftest import build, position_error, simulate, summary_of
+from test_docs import check_results_row
 
 pytestmark = pytest.mark.physics
 
@@ -53,6 +54,8 @@ def test_each_form_settles_on_its_predicted_relative_equilibrium(paper_case, sec
     late = _window(result, 100.0)  # once converged it stays: within 1 mm over the last third
     assert np.abs(position_error(result)[late] - np.linalg.norm(eq["e"])).max() < 1e-3
     assert result.status == "ok"
+    name = "hovercraft_unicycle" if form == "section5" else "hovercraft_unicycle_section3"
+    assert not check_results_row(name, summary_of(name, result))  # the README's row (tests/test_docs.py)
 
 
 @pytest.mark.parametrize("form, surge", [("section5", 0.177), ("section3", 0.207)])
@@ -143,6 +146,7 @@ def test_saturated_fans_reach_the_same_equilibrium(paper_case):
     # above 2 N m, so the yaw torque saturates in the transient. Theorem 1 assumes no saturation, but here the
     # loop recovers and lands on the same relative equilibrium (the limits are inactive at steady state).
     result = simulate("hovercraft_unicycle_saturated")
+    assert not check_results_row("hovercraft_unicycle_saturated", summary_of("hovercraft_unicycle_saturated", result))
     assert_allclose(result.max_abs_u2, 2 * 4.5 * 0.123, rtol=1e-9)
     assert paper_case.max_abs_u2 > 2.0
     eq = _equilibrium("hovercraft_unicycle_saturated")
