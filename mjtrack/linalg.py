@@ -14,16 +14,31 @@ from ._jit import njit
 
 
 @njit
-def mv(A, x):
-    """A @ x for a matrix and a vector of any mix of real and complex dtypes."""
-    n, m = A.shape
-    out = np.full(n, A[0, 0] * x[0] * 0.0)
-    for i in range(n):
-        s = out[i]
-        for j in range(m):
+def mv_to(out, A, x):
+    """out = A @ x, written in place (any dtype mix; ``out`` of the product's dtype): no allocation."""
+    for i in range(A.shape[0]):
+        s = 0.0
+        for j in range(A.shape[1]):
             s += A[i, j] * x[j]
         out[i] = s
     return out
+
+
+@njit
+def mtv_to(out, A, x):
+    """out = A' @ x, written in place."""
+    for i in range(A.shape[1]):
+        s = 0.0
+        for j in range(A.shape[0]):
+            s += A[j, i] * x[j]
+        out[i] = s
+    return out
+
+
+@njit
+def mv(A, x):
+    """A @ x for a matrix and a vector of any mix of real and complex dtypes."""
+    return mv_to(np.full(A.shape[0], A[0, 0] * x[0] * 0.0), A, x)
 
 
 @njit
@@ -68,11 +83,16 @@ def solve_small(A, b):
     np.linalg.LinAlgError
         If A is exactly singular.
     """
-    n = A.shape[0]
     d = det_small(A)
     if d == 0:
         raise np.linalg.LinAlgError("Singular matrix")
-    out = np.full(n, A[0, 0] * b[0] * 0.0)
+    return solve_small_to(np.full(A.shape[0], A[0, 0] * b[0] * 0.0), A, b, d)
+
+
+@njit
+def solve_small_to(out, A, b, d):
+    """out = A^-1 b by Cramer's rule, in place, for a square A of size 1 to 3 with d = det A != 0."""
+    n = A.shape[0]
     if n == 1:
         out[0] = b[0] / d
     elif n == 2:

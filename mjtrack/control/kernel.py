@@ -19,7 +19,7 @@ import numpy as np
 
 from .._jit import njit
 from ..geometry import omega_hat, skew
-from ..linalg import det_small, mm, mtv, mv, solve_small, sym_eigmin
+from ..linalg import det_small, mm, mtv_to, mv, mv_to, solve_small_to, sym_eigmin
 from ..vehicles.equations import torque_drift, v_dot_with  # mjtrack: specialise
 from ..vehicles.slot import angular_damping, damping, forces_v  # mjtrack: specialise
 
@@ -27,35 +27,81 @@ from ..vehicles.slot import angular_damping, damping, forces_v  # mjtrack: speci
 H = 1e-30
 
 
+@njit
+def _alpha_size(n, nw, na):
+    """The length of ``_alpha``'s work array: e, a, z1, phi, rhs and two temporaries, B_w, B, alpha, B B'."""
+    return 7 * n + n * nw + n * (1 + na) + (1 + na) + n * n
+
+
 @njit(inline=True)  # called twice (real, complex) by law_of only: no code of its own
-def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split, ref, p, R, v, w):
-    """e, z1, phi, B and alpha at one state (Steps 1-3), and the forces f_v1, f_v2 there; real or complex."""
-    e = mtv(R, p - ref[0])
-    a = mtv(R, ref[1])
-    z1 = v - a + mv(keMinv, e)
-    phi = z1 - delta
+def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split, ref, p, R, v, w, work):
+    """e, z1, phi, B and alpha at one state (Steps 1-3), and the forces f_v1, f_v2 there; real or complex.
+
+    The vectors and matrices returned are views of ``work`` (``_alpha_size`` long, of the evaluation's
+    dtype): the law allocates its work once per call, not once per product.
+    """
+    n, nw, na = M.shape[0], Smd.shape[1], act.shape[0]
+    m = 1 + na
+    e, a, z1, phi = work[0:n], work[n:2 * n], work[2 * n:3 * n], work[3 * n:4 * n]
+    rhs, t1, t2 = work[4 * n:5 * n], work[5 * n:6 * n], work[6 * n:7 * n]
+    k = 7 * n
+    Bw = work[k:k + n * nw].reshape((n, nw))
+    k += n * nw
+    B = work[k:k + n * m].reshape((n, m))
+    k += n * m
+    alpha = work[k:k + m]
+    k += m
+    for i in range(n):
+        t1[i] = p[i] - ref[0, i]
+    mtv_to(e, R, t1)
+    mtv_to(a, R, ref[1])
+    mv_to(t1, keMinv, e)
+    for i in range(n):
+        z1[i] = v[i] - a[i] + t1[i]
+        phi[i] = z1[i] - delta[i]
     fv1, fv2 = forces_v(prm, v, R)
-    Bw = Smd + fv2
+    for i in range(n):
+        for j in range(nw):
+            Bw[i, j] = Smd[i, j] + fv2[i, j]
     if gamma_kin:  # S(M a) - M S(a), zero whenever M is a multiple of I
-        Bw = Bw + skew(mv(M, a)) - mm(M, skew(a))
+        Bw[:, :] = Bw + skew(mv(M, a)) - mm(M, skew(a))
     # -h - (1/b) M^-1 e - M^-1 K_phi phi, with h = f_v1 - M R'p_d'' + k_e z1 - k_e^2 M^-1 e (N1, N11).
-    rhs = mv(M, mtv(R, ref[2])) - fv1 - ke * z1 + mv(Ce, e) - mv(MKphi, phi)
+    mtv_to(t1, R, ref[2])
+    mv_to(rhs, M, t1)
+    mv_to(t1, Ce, e)
+    mv_to(t2, MKphi, phi)
+    for i in range(n):
+        rhs[i] = rhs[i] - fv1[i] - ke * z1[i] + t1[i] - t2[i]
     for j in unact:  # unactuated angular rates stay states: their column of B moves into h
-        rhs = rhs - Bw[:, j] * w[j]
+        for i in range(n):
+            rhs[i] = rhs[i] - Bw[i, j] * w[j]
     if split:  # Section 5's h keeps -D(v) phi out of h: it stays in V2' as -phi' M D phi (paper-notes H2)
-        rhs = rhs - mv(damping(prm, v), phi)
-    n, na = M.shape[0], act.shape[0]
-    B = np.full((n, 1 + na), Bw[0, 0] * 0.0)
-    B[:, 0] = g1
-    for c in range(na):
-        B[:, 1 + c] = Bw[:, act[c]]
-    if n == 1 + na:
+        mv_to(t1, damping(prm, v), phi)
+        for i in range(n):
+            rhs[i] = rhs[i] - t1[i]
+    for i in range(n):
+        B[i, 0] = g1[i]
+        for c in range(na):
+            B[i, 1 + c] = Bw[i, act[c]]
+    if n == m:
         d = det_small(B)
-        alpha = solve_small(B, rhs) if d != 0 else np.full(1 + na, np.nan + rhs[0] * 0.0)
+        if d != 0:
+            solve_small_to(alpha, B, rhs, d)
+        else:
+            alpha[:] = np.nan
     else:  # more inputs than dimensions: the minimum-norm alpha of Section 3
-        BBt = mm(B, B.T.copy())
+        BBt = work[k:k + n * n].reshape((n, n))
+        for i in range(n):
+            for j in range(n):
+                s = 0.0
+                for r in range(m):
+                    s += B[i, r] * B[j, r]
+                BBt[i, j] = s
         d = det_small(BBt)
-        alpha = mtv(B, solve_small(BBt, rhs)) if d != 0 else np.full(1 + na, np.nan + rhs[0] * 0.0)
+        if d != 0:
+            mtv_to(alpha, B, solve_small_to(t1, BBt, rhs, d))
+        else:
+            alpha[:] = np.nan
     return e, z1, phi, B, alpha, d, fv1, fv2
 
 
@@ -174,66 +220,128 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     unpacks once per segment, not once per step."""
     (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
      J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol) = F
+    n, nw, na = M.shape[0], w.shape[0], act.shape[0]
+    m = 1 + na
+    size = _alpha_size(n, nw, na)
+    work = np.empty(size)
+    cwork = np.empty(size + 3 * n + n * n + n + nw, dtype=np.complex128)  # then the complex step's state
+    # the real temporaries: R v, alpha-dot, z2, M phi, three on the actuated axes, two on w, D_w,a, M D
+    lw = np.empty(2 * n + m + 4 * na + 3 * nw + na * na + n * n)
     e, z1, phi, B, alpha, d, fv1, fv2 = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
-                                               gamma_kin, split, ref, p, R, v, w)
+                                               gamma_kin, split, ref, p, R, v, w, work)
     u1 = alpha[0]  # (8)
     u1f = u1 if np.isnan(u1_flow) else u1_flow  # the u1 driving the flow that alpha-dot follows
 
     # alpha-dot along the flow (N7): alpha(x + i h x', t + i h) = alpha + i h alpha-dot + O(h^2),
     # with p_d at t + i h expanded to first order by the reference's own derivatives.
     hi = 1j * H
-    w_c = w + 0j
+    k = size
+    ref_c = cwork[k:k + 3 * n].reshape((3, n))
+    k += 3 * n
+    R_c = cwork[k:k + n * n].reshape((n, n))
+    k += n * n
+    p_c, w_c = cwork[k:k + n], cwork[k + n:k + n + nw]
+    Rv, alpha_dot, z2, Mphi = lw[0:n], lw[n:n + m], lw[n + m:n + m + na], lw[n + m + na:2 * n + m + na]
+    j0 = 2 * n + m + na
+    tA, tB, wdot_act = lw[j0:j0 + na], lw[j0 + na:j0 + 2 * na], lw[j0 + 2 * na:j0 + 3 * na]
+    j0 += 3 * na
+    z2w, tw, drift = lw[j0:j0 + nw], lw[j0 + nw:j0 + 2 * nw], lw[j0 + 2 * nw:j0 + 3 * nw]
+    j0 += 3 * nw
+    Dwa = lw[j0:j0 + na * na].reshape((na, na))
+    MDv = lw[j0 + na * na:j0 + na * na + n * n].reshape((n, n))
+    for r in range(3):
+        for i in range(n):
+            ref_c[r, i] = ref[r, i] + hi * ref[r + 1, i]
+    mv_to(Rv, R, v)
+    Rw = mm(R, omega_hat(w))
+    for i in range(n):
+        p_c[i] = p[i] + hi * Rv[i]
+        for j in range(n):
+            R_c[i, j] = R[i, j] + hi * Rw[i, j]
+    for i in range(nw):
+        w_c[i] = w[i] + 0j
     drift_torque = torque_drift(prm, M, J, v, w, R)  # the right side of (2b) without G2 u2: used twice
     if unact.shape[0] > 0:
-        wdot = mv(Jinv, drift_torque)  # u2 does not reach w_unact (checked)
+        mv_to(tw, Jinv, drift_torque)  # u2 does not reach w_unact (checked)
         for j in unact:
-            w_c[j] += hi * wdot[j]
-    vdot = v_dot_with(M, Minv, g1, v, w, fv1, fv2, u1f)
+            w_c[j] += hi * tw[j]
+    v_c = v + hi * v_dot_with(M, Minv, g1, v, w, fv1, fv2, u1f)
     alpha_c = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
-                     ref[:3] + hi * ref[1:4], p + hi * mv(R, v), R + hi * mm(R, omega_hat(w)), v + hi * vdot, w_c)[4]
-    alpha_dot = alpha_c.imag / H
+                     ref_c, p_c, R_c, v_c, w_c, cwork)[4]
+    for i in range(m):
+        alpha_dot[i] = alpha_c[i].imag / H
 
-    na = act.shape[0]
-    z2 = np.empty(na)
     for i in range(na):
         z2[i] = w[act[i]] - alpha[1 + i]
-    Mphi = mv(M, phi)
+    mv_to(Mphi, M, phi)
     # (10) on the actuated rows: J_a z2' = -(b/c) Bb' M phi - K_z2 z2 (N5, N11), plus what (10) cancels.
-    wdot_act = alpha_dot[1:] - mv(Jainv, mtv(B[:, 1:].copy(), Mphi) * (b / c) + mv(Kz2, z2))
+    for i in range(na):
+        s = 0.0
+        for r in range(n):
+            s += B[r, 1 + i] * Mphi[r]
+        tA[i] = s * (b / c)
+    mv_to(tB, Kz2, z2)
+    for i in range(na):
+        tA[i] = tA[i] + tB[i]
+    mv_to(tB, Jainv, tA)
+    for i in range(na):
+        wdot_act[i] = alpha_dot[1 + i] - tB[i]
     extra, damping_min = 0.0, np.inf
     if split:  # Section 5's u2 cancels f_w but for -D_w z2, which stays as damping (paper-notes H2, A10)
         Dw = angular_damping(prm, v, w)
-        z2w = np.zeros(w.shape[0])
+        z2w[:] = 0.0
         for i in range(na):
             z2w[act[i]] = z2[i]
-        drift_torque = drift_torque + mv(Dw, z2w)
+        mv_to(tw, Dw, z2w)
+        for i in range(nw):
+            drift_torque[i] = drift_torque[i] + tw[i]
         Dv = damping(prm, v)
-        extra = b * (Mphi @ mv(Dv, phi)) + c * (z2w @ mv(Dw, z2w))
-        Dwa = np.empty((na, na))
+        mv_to(Rv, Dv, phi)  # R v is spent: D(v) phi
+        extra = b * _dot(Mphi, Rv) + c * _dot(z2w, tw)
         for i in range(na):
             for j in range(na):
                 Dwa[i, j] = Dw[act[i], act[j]]
-        damping_min = min(_psd_margin(mm(M, Dv)), _psd_margin(Dwa))
-    drift = mv(Jinv, drift_torque)
+        for i in range(n):
+            for j in range(n):
+                s = 0.0
+                for r in range(n):
+                    s += M[i, r] * Dv[r, j]
+                MDv[i, j] = s
+        damping_min = min(_psd_margin(MDv), _psd_margin(Dwa))
+    mv_to(drift, Jinv, drift_torque)
     for i in range(na):
         wdot_act[i] -= drift[act[i]]
-    u2 = mv(Pinv, wdot_act)
 
-    u = np.empty(1 + u2.shape[0])
+    u = np.empty(1 + Pinv.shape[0])
     u[0] = u1
-    u[1:] = u2
-    n = M.shape[0]
-    info = np.empty(3 * n + na + 2 * (1 + na) + B.size + len(TAIL))
+    mv_to(u[1:], Pinv, wdot_act)
+    info = np.empty(3 * n + na + 2 * m + B.size + len(TAIL))
     k = 0
-    for part in (e, z1, phi, z2, alpha, alpha_dot, B.ravel()):
-        info[k: k + part.shape[0]] = part
+    for part in (e, z1, phi, z2, alpha, alpha_dot):
+        for i in range(part.shape[0]):
+            info[k + i] = part[i]
         k += part.shape[0]
-    scale = max(1.0, np.abs(B).max())
+    scale = 1.0
+    for i in range(n):
+        for j in range(m):
+            info[k] = B[i, j]
+            k += 1
+            scale = max(scale, abs(B[i, j]))
     # det B scales as scale^n; det(B B') of a wide B as scale^(2n).
-    info[k] = abs(d) / scale ** (n if B.shape[1] == n else 2 * n)
-    info[k + 1] = np.sqrt(e @ e)
+    info[k] = abs(d) / scale ** (n if m == n else 2 * n)
+    info[k + 1] = np.sqrt(_dot(e, e))
     info[k + 2] = u.sum() + info[k + 1]
     info[k + 3] = extra
     info[k + 4] = damping_min
-    info[k + 5] = 0.5 * (e @ e + b * (Mphi @ Mphi) + c * (z2 @ mv(Ja, z2)))
+    mv_to(tB, Ja, z2)
+    info[k + 5] = 0.5 * (_dot(e, e) + b * _dot(Mphi, Mphi) + c * _dot(z2, tB))
     return u, info
+
+
+@njit
+def _dot(x, y):
+    """x' y for two real vectors, summed in order (numba's @ on views warns and may copy)."""
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i] * y[i]
+    return s
