@@ -26,13 +26,18 @@ def mv_to(out, A, x):
 
 @njit
 def mtv_to(out, A, x):
-    """out = A' @ x, written in place."""
-    for i in range(A.shape[1]):
-        s = 0.0
-        for j in range(A.shape[0]):
-            s += A[j, i] * x[j]
-        out[i] = s
-    return out
+    """out = A' @ x, written in place (the transpose is a view)."""
+    return mv_to(out, A.T, x)
+
+
+@njit
+def dot(a, b):
+    """a . b for real vectors of any layout, summed in order (numba's ``@`` warns on a strided view, such
+    as a column of R)."""
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
 
 
 @njit
@@ -48,18 +53,21 @@ def mtv(A, x):
 
 
 @njit
-def mm(A, B):
-    """A @ B (any dtype mix)."""
-    n, k = A.shape
-    m = B.shape[1]
-    out = np.full((n, m), A[0, 0] * B[0, 0] * 0.0)
-    for i in range(n):
-        for j in range(m):
-            s = out[i, j]
-            for r in range(k):
+def mm_to(out, A, B):
+    """out = A @ B, written in place (any dtype mix)."""
+    for i in range(A.shape[0]):
+        for j in range(B.shape[1]):
+            s = 0.0
+            for r in range(A.shape[1]):
                 s += A[i, r] * B[r, j]
             out[i, j] = s
     return out
+
+
+@njit
+def mm(A, B):
+    """A @ B (any dtype mix)."""
+    return mm_to(np.full((A.shape[0], B.shape[1]), A[0, 0] * B[0, 0] * 0.0), A, B)
 
 
 @njit

@@ -24,7 +24,7 @@ import numpy as np
 
 from .._jit import njit
 from ..geometry import cross3
-from ..linalg import det_small, mm, mtv, mv, solve_small
+from ..linalg import det_small, dot, mm, mtv, mv, solve_small
 from ..vehicles.equations import torque_drift, v_dot  # mjtrack: specialise
 from ..vehicles.slot import forces_v  # mjtrack: specialise
 
@@ -95,22 +95,13 @@ def lookahead(P, t, ref, p, R, v, w):
 
 
 @njit
-def _dot(a, b):
-    """a . b for vectors of any layout (numba's ``@`` warns on a strided view, such as a column of R)."""
-    s = 0.0
-    for i in range(a.shape[0]):
-        s += a[i] * b[i]
-    return s
-
-
-@njit
 def _unit(x, x_dot):
     """(x / |x|, its time derivative); NaN for x = 0."""
-    n = math.sqrt(_dot(x, x))
+    n = math.sqrt(dot(x, x))
     if n == 0.0:
         return np.full(3, np.nan), np.full(3, np.nan)
     u = x / n
-    return u, (x_dot - u * _dot(u, x_dot)) / n
+    return u, (x_dot - u * dot(u, x_dot)) / n
 
 
 @njit
@@ -137,7 +128,7 @@ def geometric(P, t, ref, p, R, v, w):
     e1[0] = 1.0
     e_x, e_v = p - ref[0], mv(R, v) - ref[1]
     F = m * (-kx * e_x - kv * e_v - rest + ref[2])
-    u1 = _dot(F, R[:, 2])
+    u1 = dot(F, R[:, 2])
     # dF/dt along the flow: de_v/dt = a - p_d'' with a the model's acceleration under this u1 (world frame)
     a = mv(R, v_dot(prm, M, Minv, g1, v, w, R, u1) + cross3(w, v))
     F_dot = m * (-kx * e_v - kv * (a - ref[2]) + ref[3])
@@ -194,15 +185,15 @@ def los_guidance(P, ref, p, v):
     R_p, pi_h, pi_v, pi_h_dot, pi_v_dot = path_frame(ref, p)
     seh = mtv(R_p, p - ref[0])
     s, e, h = seh[0], seh[1], seh[2]
-    speed = math.sqrt(_dot(ref[1], ref[1]))
-    speed_dot = _dot(ref[1], ref[2]) / speed if speed > STILL else 0.0
+    speed = math.sqrt(dot(ref[1], ref[1]))
+    speed_dot = dot(ref[1], ref[2]) / speed if speed > STILL else 0.0
     u_d = speed - approach * s / math.hypot(s, along_d)
     forward = v[0] > MOVING  # beta and alpha_a mean nothing at rest
     beta = math.atan2(v[1], v[0]) if forward else 0.0
     alpha_a = math.atan2(v[2], v[0]) if forward else 0.0
     chi_d = pi_h - math.atan(e / look_h)
     gamma_d = pi_v - math.atan(h / look_v)
-    along = math.copysign(math.sqrt(_dot(v, v)), v[0])  # the speed, signed by the surge
+    along = math.copysign(math.sqrt(dot(v, v)), v[0])  # the speed, signed by the surge
     return u_d, speed_dot, along, -(gamma_d - alpha_a), -pi_v_dot, chi_d - beta, pi_h_dot, seh
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from .._jit import njit
 from ..geometry import omega_hat, skew
-from ..linalg import det_small, mm, mtv_to, mv, mv_to, solve_small_to, sym_eigmin
+from ..linalg import det_small, dot, mm, mm_to, mtv_to, mv, mv_to, solve_small_to, sym_eigmin
 from ..vehicles.equations import torque_drift, v_dot_with  # mjtrack: specialise
 from ..vehicles.slot import angular_damping, damping, forces_v  # mjtrack: specialise
 
@@ -90,13 +90,7 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
         else:
             alpha[:] = np.nan
     else:  # more inputs than dimensions: the minimum-norm alpha of Section 3
-        BBt = work[k:k + n * n].reshape((n, n))
-        for i in range(n):
-            for j in range(n):
-                s = 0.0
-                for r in range(m):
-                    s += B[i, r] * B[j, r]
-                BBt[i, j] = s
+        BBt = mm_to(work[k:k + n * n].reshape((n, n)), B, B.T)
         d = det_small(BBt)
         if d != 0:
             mtv_to(alpha, B, solve_small_to(t1, BBt, rhs, d))
@@ -297,16 +291,11 @@ def law_of(F, ref, p, R, v, w, u1_flow):
             drift_torque[i] = drift_torque[i] + tw[i]
         Dv = damping(prm, v)
         mv_to(Rv, Dv, phi)  # R v is spent: D(v) phi
-        extra = b * _dot(Mphi, Rv) + c * _dot(z2w, tw)
+        extra = b * dot(Mphi, Rv) + c * dot(z2w, tw)
         for i in range(na):
             for j in range(na):
                 Dwa[i, j] = Dw[act[i], act[j]]
-        for i in range(n):
-            for j in range(n):
-                s = 0.0
-                for r in range(n):
-                    s += M[i, r] * Dv[r, j]
-                MDv[i, j] = s
+        mm_to(MDv, M, Dv)
         damping_min = min(_psd_margin(MDv), _psd_margin(Dwa))
     mv_to(drift, Jinv, drift_torque)
     for i in range(na):
@@ -329,19 +318,11 @@ def law_of(F, ref, p, R, v, w, u1_flow):
             scale = max(scale, abs(B[i, j]))
     # det B scales as scale^n; det(B B') of a wide B as scale^(2n).
     info[k] = abs(d) / scale ** (n if m == n else 2 * n)
-    info[k + 1] = np.sqrt(_dot(e, e))
+    info[k + 1] = np.sqrt(dot(e, e))
     info[k + 2] = u.sum() + info[k + 1]
     info[k + 3] = extra
     info[k + 4] = damping_min
     mv_to(tB, Ja, z2)
-    info[k + 5] = 0.5 * (_dot(e, e) + b * _dot(Mphi, Mphi) + c * _dot(z2, tB))
+    info[k + 5] = 0.5 * (dot(e, e) + b * dot(Mphi, Mphi) + c * dot(z2, tB))
     return u, info
 
-
-@njit
-def _dot(x, y):
-    """x' y for two real vectors, summed in order (numba's @ on views warns and may copy)."""
-    s = 0.0
-    for i in range(x.shape[0]):
-        s += x[i] * y[i]
-    return s
