@@ -498,6 +498,19 @@ def test_a_users_compiled_step_that_fails_ends_the_run_as_an_error(user_module, 
     assert len(res.log) >= 1
 
 
+@pytest.mark.physics
+def test_a_users_compiled_step_that_answers_inf_ends_the_run_as_diverged_there(user_module, tmp_path):
+    # The loop's health sum holds the compiled step's answer itself, not only the commands: under actuator
+    # limits the clip turns an infinite answer into a bound, the commands stay finite, and the run would be
+    # "ok". Here it ends in the step the infinity is answered (t = 0.051 s).
+    from mjtrack import scenario
+
+    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_compiled:Infinite"', 'isolation = "none"')
+    setup = scenario.build(scenario.load(path, ["duration=0.5", "physics.actuator_limits=true"]))
+    res = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    assert res.status == "diverged" and res.message.startswith("non-finite state at t = 0.051 s"), res.message
+
+
 def test_compare_help_names_every_shipped_baseline():
     from mjtrack.cli import _parser
     from mjtrack.control.protocol import BUILTIN

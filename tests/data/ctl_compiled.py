@@ -59,3 +59,8 @@ class ThreeInputs(Pursuit):  # for a two-input vehicle: the loop refuses the ans
 class Divides(Pursuit):  # raises inside the loop at t = 0.06 s
     def kernel(self, model, ref0):
         return "ctl_compiled_divides", self.P, self.X
+
+
+class Infinite(Pursuit):  # answers +inf from t = 0.051 s: the loop must call the run non-finite there
+    def kernel(self, model, ref0):
+        return "ctl_compiled_inf", self.P, self.X
