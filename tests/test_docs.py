@@ -233,14 +233,12 @@ def test_the_docs_site_builds_with_strict_link_checks(tmp_path):
 
 
 def _doc_commands() -> list[tuple[str, str]]:
-    """(page, command) for every `mjtrack ...` the README and the docs show, in backticks or shell blocks."""
+    """(page, command) for every `mjtrack ...` the README and the docs show: the steps of ``_page_steps``, and a
+    command in backticks anywhere, a code block's comment included."""
     out = []
-    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
-        text = page.read_text()
-        out += [(page.name, m) for m in re.findall(r"`(mjtrack [^`\n]+)`", text)]
-        for block in re.findall(r"```(?:bash|sh|console)?\n(.*?)```", text, re.S):
-            out += [(page.name, line.split(" #")[0].strip()) for line in block.splitlines()
-                    if line.strip().startswith("mjtrack ")]
+    for page in PAGES:
+        steps = [c for kind, c in _page_steps(page) if kind == "mjtrack"]
+        out += [(page.name, c) for c in dict.fromkeys([*steps, *re.findall(r"`(mjtrack [^`\n]+)`", page.read_text())])]
     return out
 
 
