@@ -179,6 +179,7 @@ def test_the_ode_plant_matches_mujoco_closed_loop():
     assert np.ptp(a.column("x")) > 1.0
 
 
+@pytest.mark.physics
 def test_upside_down_start_recovers_upright_and_keeps_the_error_bound():
     r = simulate("quadrotor_setpoint_inverted")
     assert not check_results_row("quadrotor_setpoint_inverted", summary_of("quadrotor_setpoint_inverted", r))
@@ -194,6 +195,7 @@ def test_upside_down_start_recovers_upright_and_keeps_the_error_bound():
     assert position_error(r)[-1] < 0.1  # the certified epsilon
 
 
+@pytest.mark.physics
 def test_the_inverted_equilibrium_with_the_other_delta_sign():
     # delta3 > 0: the law recovers the position but hovers upside down on negative thrust, which the
     # paper's unsaturated class allows; Theorem 1 claims position, not attitude (paper-notes Q2).
@@ -212,6 +214,7 @@ def test_real_rotors_track_the_helix_within_their_limits():
     assert position_error(r)[-1] < 0.1
 
 
+@pytest.mark.physics
 def test_real_rotors_cannot_recover_from_upside_down():
     # Clipped to [0, f_max], the law's negative thrust becomes zero thrust and zero torque: it falls.
     r = simulate("quadrotor_setpoint_inverted", "physics.actuator_limits=true")
