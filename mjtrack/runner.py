@@ -130,7 +130,8 @@ def partial_result(setup: Setup, buffers: dict, status: str, message: str, wall:
 
 
 def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None = None,
-        frame_every: int | None = None, deadline: float | None = None, buffers: dict | None = None) -> Result:
+        frame_every: int | None = None, deadline: float | None = None, buffers: dict | None = None,
+        compile_only: bool = False) -> Result | None:
     """Simulate a scenario in closed loop.
 
     The control is computed at t_k = k dt for every ``control_every``-th step and
@@ -160,6 +161,9 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         A ``time.perf_counter()`` value: past it, the run stops with status "timeout".
     buffers : dict, optional
         Arrays of ``buffer_shapes`` to write the results into (else made here).
+    compile_only : bool
+        Compile (or load) the loop for this run's types, in this process, and return None: no step
+        runs, and nothing of the controller's is called but its ``kernel`` (a campaign's warm-up).
 
     Returns
     -------
@@ -167,7 +171,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     """
     from .control.isolate import Isolated, run_isolated
 
-    if isinstance(setup.controller, Isolated):  # a user's controller: the run goes on in a child process
+    if isinstance(setup.controller, Isolated) and not compile_only:  # a user's: the run goes on in a child process
         return run_isolated(run, partial_result, buffer_shapes(setup, frame_every), setup, plant, progress,
                             frame_every, deadline)
     new = buffers if buffers is not None else \
@@ -205,7 +209,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         noise.reset()
     kind, P, X, module = 0, np.zeros(0), np.zeros(0), None
     if setup.controller is not None:
-        protocol.reset(setup.controller)
+        if not compile_only:
+            protocol.reset(setup.controller)
         kind, P, X, module = protocol.kernel(setup.controller, model, setup.reference.table(np.zeros(1))[0])
     loop = specialise.for_vehicle(specialise.LOOP, model, specialise.LAW_LOOP if not kind else
                                   specialise.BASELINE_LOOP if module is None else specialise.user_loop(module))
@@ -261,6 +266,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
             args = (k, chunk_at + len(table), resume, table, chunk_at, z, z_base, arrays)
             if compile_s is None:
                 compile_s, compiled = compile_loop(loop.advance, args)
+                if compile_only:
+                    return None
             try:
                 code = loop.advance(*args)
             except Exception as exc:  # only a user's compiled step raises in there (numba's ZeroDivisionError...)

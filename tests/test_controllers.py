@@ -511,6 +511,28 @@ def test_a_users_compiled_step_that_answers_inf_ends_the_run_as_diverged_there(u
     assert res.status == "diverged" and res.message.startswith("non-finite state at t = 0.051 s"), res.message
 
 
+@pytest.mark.physics  # on a cold cache the user's loop compiles here: about a minute on these machines
+def test_a_campaigns_warm_up_compiles_the_loop_with_a_users_compiled_step(tmp_path):
+    # It compiled the law's loop instead (the controller set aside), so each worker's first sample compiled
+    # the user's, about a minute inside its own timeout_s (a timeout row), and the executor's hard limit
+    # could kill it there. A fresh process, since this one may hold that loop from another test already.
+    import subprocess
+    import sys
+
+    user = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_compiled:Pursuit"')
+    camp = tmp_path / "c.toml"
+    camp.write_text('name = "u"\nscenario = "user.toml"\nsamples = 1\n[set]\nduration = 1.0\n')
+    code = ("import sys; from mjtrack import campaign, scenario, specialise; from mjtrack.campaign.execute import warm_up\n"
+            "camp = campaign.load(sys.argv[1]); warm_up(camp)\n"
+            "model = scenario.build(scenario.load(sys.argv[2], [])).controller_model\n"
+            "loop = specialise.for_vehicle(specialise.LOOP, model, specialise.user_loop('ctl_compiled'))\n"
+            "print(len(loop.advance.signatures))")
+    env = {**__import__("os").environ, "PYTHONPATH": f"{ROOT}:{DATA}"}
+    got = subprocess.run([sys.executable, "-c", code, str(camp), user], env=env, capture_output=True, text=True,
+                         timeout=900)
+    assert got.returncode == 0, got.stderr
+    assert got.stdout.split() == ["1"], got.stdout
+
 def test_compare_help_names_every_shipped_baseline():
     from mjtrack.cli import _parser
     from mjtrack.control.protocol import BUILTIN

@@ -52,7 +52,12 @@ def available_cores() -> int:
 
 
 def warm_up(camp: Campaign) -> None:
-    """Load (or compile, once) everything a sample runs, in this process, before any worker starts."""
+    """Load (or compile, once) everything a sample runs, in this process, before any worker starts.
+
+    Forked workers inherit it, and the others find it in numba's cache, so no sample's wall-time
+    limit pays a compile. The loop is compiled with the samples' own controller, a user's compiled
+    step included, without running it; then two control steps run what a run calls around its loop.
+    """
     import copy
 
     from .. import scenario as scenario_mod
@@ -61,8 +66,9 @@ def warm_up(camp: Campaign) -> None:
     raw = copy.deepcopy(camp.base)
     setup = scenario_mod.build(raw)
     setup.duration = 2 * setup.control_every * setup.timestep
+    run(setup, make_plant(setup, "mujoco"), compile_only=True)
     if raw["controller"]["type"] == "python":
-        setup.controller = None  # a user's compute is untrusted (it may block): the loop compiles the same without it
+        setup.controller = None  # a user's compute is untrusted (it may block): nothing of it runs here
     run(setup, make_plant(setup, "mujoco"))
 
 
