@@ -172,11 +172,11 @@ def _along_the_flow(setup, period: float, count: int) -> list:
     """(t, qpos, qvel) at the ends of the first ``count`` control periods: the true model, the law's input held
     and clipped as the runner clips it."""
     from .plants.base import layout_for
-    from .plants.ode import OdePlant
+    from .plants.ode import HeldRK4
 
     veh = setup.vehicle.model
     layout = layout_for(veh.dim)
-    plant = OdePlant(veh, layout, period)
+    plant = HeldRK4(veh, layout, period)
     plant.reset(setup.qpos0, setup.qvel0)
     lo, hi, clip = setup.command_limits()
     out, t = [], 0.0

@@ -131,3 +131,31 @@ def test_the_compiled_vector_field_is_the_papers_equations(name, current):
         R = layout.rotation(qpos)
         expected = np.concatenate((layout.qpos_dot(qpos, R, v, w), *accelerations(model, v, w, R, u, cur)))
         assert_allclose(plant._dynamics(y, u), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+
+
+@pytest.mark.parametrize("name", ["hovercraft_unicycle", "auv_helix", "quadrotor_figure8", "ship_circle",
+                                  "auv_helix_current"])
+def test_the_sampling_estimates_rk4_is_dop853_over_its_periods(name):
+    # mjtrack.analysis._along_the_flow integrates its first control periods by HeldRK4 (64 substeps), which
+    # spares every run scipy.integrate's import; it must be the DOP853 plant (rtol 1e-10). Over a 1-5 ms
+    # period with the input held both are at round-off: measured at most 8.9e-16 of the state's largest
+    # entry (ship_circle), so 1e-14 is 10x that. One stage's slip shows above it: k4 taken at k2's point
+    # is 3.6e-14 off, the weights 1, 3, 1, 1 for 1, 2, 2, 1 are 1.8e-10 off.
+    from mjtrack.analysis import FLOW_PERIODS
+    from mjtrack.plants.base import layout_for
+    from mjtrack.plants.ode import HeldRK4, OdePlant
+
+    setup = build(name)
+    veh = setup.vehicle.model
+    period = setup.control_every * setup.timestep
+    current = np.array(setup.raw.get("environment", {}).get("current", [0.0, 0.0, 0.0]))
+    plants = [cls(veh, layout_for(veh.dim), period, current=current) for cls in (HeldRK4, OdePlant)]
+    for plant in plants:
+        plant.reset(setup.qpos0, setup.qvel0)
+    for k in range(FLOW_PERIODS):
+        st = plants[0].state()
+        u, _ = setup.law.step(setup.reference(k * period), st.p, st.R, st.v, st.w)
+        for plant in plants:
+            plant.step(veh.actuators.commands(u))
+        a, b = (p._y for p in plants)
+        assert np.abs(a - b).max() <= 1e-14 * np.abs(b).max(), (k, np.abs(a - b).max() / np.abs(b).max())

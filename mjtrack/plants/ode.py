@@ -1,11 +1,15 @@
-"""The paper's equations of motion (1)-(2) integrated by scipy: the cross-check on MuJoCo."""
+"""The paper's equations of motion (1)-(2) integrated by scipy: the cross-check on MuJoCo.
+
+scipy.integrate is imported by the plants that use it: it costs half a second of every run's
+start-up otherwise, and the sampling estimate each run makes integrates only a few periods
+(``HeldRK4``).
+"""
 
 from __future__ import annotations
 
 from contextlib import nullcontext
 
 import numpy as np
-from scipy.integrate import ode
 
 from .. import specialise
 from ..vehicles.base import VehicleModel
@@ -35,6 +39,10 @@ class IntegratedPlant:
             m.M, m.inverse("M"), m.g1, m.J, m.inverse("J"), m.G2, m.rigid_mass, current))
         self._has_current = self.current is not None
         return np.concatenate((st.qpos, st.v, st.w))
+
+    def reset(self, qpos, qvel):
+        self.t = 0.0
+        self._y = self._initial(qpos, qvel)
 
     def _dynamics(self, y, u) -> np.ndarray:
         """dy/dt from (1)-(2) with the input u, in the current if there is one."""
@@ -92,15 +100,13 @@ class OdePlant(IntegratedPlant):
                  current=None):
         self.vehicle, self.layout, self.dt = vehicle, layout, timestep
         self.current = None if current is None or not np.any(current) else np.asarray(current, float)
+        from scipy.integrate import ode
+
         self._nq = None
         self.t = 0.0
         self._u = None
         self._ode = ode(lambda t, y: self._dynamics(y, self._u)).set_integrator(
             "dop853", rtol=rtol, atol=atol, nsteps=100000)
-
-    def reset(self, qpos, qvel):
-        self.t = 0.0
-        self._y = self._initial(qpos, qvel)
 
     def step(self, ctrl):
         self._u = self.vehicle.actuators.inputs(np.asarray(ctrl, float))
@@ -110,3 +116,34 @@ class OdePlant(IntegratedPlant):
         if not self._ode.successful():
             self._y = np.full_like(self._y, np.nan)
         self.t += self.dt
+
+
+class HeldRK4(IntegratedPlant):
+    """(1)-(2) over each step with the input held, by classical RK4 on ``substeps`` equal steps.
+
+    For a few steps where scipy's import would cost more than the integration
+    (``mjtrack.analysis.sampling_estimate``'s first control periods). Over a 1-5 ms period with
+    the input held, 64 substeps put it at round-off, as ``OdePlant`` is: ``tests/test_plants.py``
+    holds the two to 1e-14 of the state on every vehicle.
+    """
+
+    kind = "ode"
+
+    def __init__(self, vehicle: VehicleModel, layout, timestep: float, substeps: int = 64, current=None):
+        self.vehicle, self.layout, self.dt, self.substeps = vehicle, layout, timestep, substeps
+        self.current = None if current is None or not np.any(current) else np.asarray(current, float)
+        self._nq = None
+        self.t = 0.0
+
+    def step(self, ctrl):
+        u = self.vehicle.actuators.inputs(np.asarray(ctrl, float))
+        f, y, h = self._dynamics, self._y, self.dt / self.substeps
+        for _ in range(self.substeps):
+            k1 = f(y, u)
+            k2 = f(y + 0.5 * h * k1, u)
+            k3 = f(y + 0.5 * h * k2, u)
+            k4 = f(y + h * k3, u)
+            y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        self._y = y
+        self.t += self.dt
+
