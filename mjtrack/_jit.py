@@ -18,12 +18,14 @@ an import, so the closure covers everything it can read.
 
 import ast
 import hashlib
+import json
 import os
 import re
 from pathlib import Path
 
 JIT = os.environ.get("MJTRACK_NO_JIT") != "1"
 _PACKAGE = Path(__file__).resolve().parent
+_CACHE_ROOT = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "mjtrack"
 
 
 def _module_file(package: Path, name: str) -> Path | None:
@@ -52,15 +54,37 @@ def _imported(package: Path, f: Path) -> set[Path]:
 
 
 def compiled_sources(package: Path = _PACKAGE) -> list[Path]:
-    """Every file whose text the compiled code depends on (the module docstring says why these)."""
-    seeds = [f for f in package.rglob("*.py") if re.search(rb"@njit|\bnjit\(", f.read_bytes())]
+    """Every file whose text the compiled code depends on (the module docstring says why these).
+
+    Parsing the imports costs a fifth of a second, at every start of every process; the list is
+    kept beside the caches and reused while no source file's size or modification time has changed
+    (what Python's own bytecode cache trusts). Only the list is kept: the hash reads the files.
+    """
+    files = sorted(package.rglob("*.py"))
+    stamp = [[str(f), st.st_mtime_ns, st.st_size] for f in files for st in (f.stat(),)]
+    memo = _CACHE_ROOT / f"compiled-sources-{hashlib.sha256(str(package).encode()).hexdigest()[:16]}.json"
+    try:
+        kept = json.loads(memo.read_text())
+        if kept["stamp"] == stamp:
+            return [Path(f) for f in kept["closure"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    seeds = [f for f in files if re.search(rb"@njit|\bnjit\(", f.read_bytes())]
     done, todo = set(), [*seeds, package / "specialise.py"]
     while todo:
         f = todo.pop()
         if f not in done:
             done.add(f)
             todo += _imported(package, f) - done
-    return sorted(done)
+    closure = sorted(done)
+    try:  # a read-only or full cache directory only costs the parse next time
+        memo.parent.mkdir(parents=True, exist_ok=True)
+        tmp = memo.with_name(f"{memo.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"stamp": stamp, "closure": [str(f) for f in closure]}))
+        os.replace(tmp, memo)
+    except OSError:
+        pass
+    return closure
 
 
 def source_hash(package: Path = _PACKAGE, compiled: bool = False) -> str:
@@ -82,7 +106,7 @@ def source_hash(package: Path = _PACKAGE, compiled: bool = False) -> str:
 SOURCE_HASH = source_hash()
 #: A hash of the compiled code's sources (``compiled_sources``) and the numba version: names the cache.
 CACHE_HASH = source_hash(compiled=True)
-CACHE_DIR = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "mjtrack" / f"numba-{CACHE_HASH}"
+CACHE_DIR = _CACHE_ROOT / f"numba-{CACHE_HASH}"
 
 if JIT:
     os.environ.setdefault("NUMBA_CACHE_DIR", str(CACHE_DIR))

@@ -146,6 +146,28 @@ def test_the_cache_is_named_by_the_compiled_codes_sources_only(tmp_path):
         assert cached != before[0] and full != before[1], rel
 
 
+def test_the_sources_list_kept_between_processes_follows_every_edit(tmp_path, monkeypatch):
+    # compiled_sources keeps its list beside the caches, by each file's size and modification time: an
+    # import that brings a file into the compiled code's reach must show at once, and its removal too.
+    import shutil
+
+    from mjtrack import _jit
+
+    monkeypatch.setattr(_jit, "_CACHE_ROOT", tmp_path / "cache")
+    pkg = shutil.copytree(PKG, tmp_path / "mjtrack", ignore=shutil.ignore_patterns("__pycache__"))
+    kernel = pkg / "control" / "kernel.py"
+    text = kernel.read_text()
+
+    def names():
+        return {str(f.relative_to(pkg)) for f in _jit.compiled_sources(pkg)}
+
+    first = names()
+    assert "cli.py" not in first and names() == first and list((tmp_path / "cache").glob("compiled-sources-*.json"))
+    kernel.write_text(text + "from .. import cli  # noqa: F401\n")
+    assert "cli.py" in names() and first < names()  # with everything the CLI imports
+    kernel.write_text(text)
+    assert names() == first
+
 def test_pack_and_unpack_agree_on_every_field():
     from mjtrack.control import kernel
 
