@@ -22,7 +22,7 @@ import numpy as np
 
 from ._jit import njit
 from .control.kernel import law_of, unpack  # mjtrack: specialise
-from .linalg import mv
+from .linalg import clamp, mv
 from .plants.base import planar_read, spatial_read
 
 #: Fixed-point iterations of the saturated u1 at most, and the relative change that ends them.
@@ -32,12 +32,7 @@ SAT_ITERATIONS, SAT_TOL = 20, 1e-13
 @njit
 def _clip(Ainv, lo, hi, u):
     ctrl = mv(Ainv, u)
-    hit = False
-    for i in range(ctrl.shape[0]):
-        c = min(max(ctrl[i], lo[i]), hi[i])
-        hit = hit or c != ctrl[i]
-        ctrl[i] = c
-    return ctrl, hit
+    return ctrl, clamp(ctrl, lo, hi)
 
 
 @njit

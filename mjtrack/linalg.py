@@ -41,6 +41,17 @@ def dot(a, b):
 
 
 @njit
+def clamp(x, lo, hi):
+    """x held to the box [lo, hi] in place; whether any entry moved (an actuator at its limit)."""
+    hit = False
+    for i in range(x.shape[0]):
+        c = min(max(x[i], lo[i]), hi[i])
+        hit = hit or c != x[i]
+        x[i] = c
+    return hit
+
+
+@njit
 def mv(A, x):
     """A @ x for a matrix and a vector of any mix of real and complex dtypes."""
     return mv_to(np.full(A.shape[0], A[0, 0] * x[0] * 0.0), A, x)

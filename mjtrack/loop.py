@@ -31,7 +31,7 @@ from .control.compiled import step as builtin_step  # mjtrack: specialise
 from .control.kernel import law_of, unpack  # mjtrack: specialise
 from .disturbance import delay_push, delay_release, noisy
 from .hotloop import control_step_of  # mjtrack: specialise
-from .linalg import mtv, mv
+from .linalg import clamp, mtv, mv
 from .loopdata import FLOAT_SETTINGS, INT_SETTINGS
 from .plants.base import planar_read, spatial_read
 from .plants.engine import mj_step
@@ -79,8 +79,7 @@ def command(A, Ainv, lo, hi, clip, wanted, cmd, u, u_max):
     ``mjtrack.runner`` does it for a controller Python evaluates."""
     ctrl = mv(Ainv, wanted)
     if clip:
-        for i in range(ctrl.shape[0]):
-            ctrl[i] = min(max(ctrl[i], lo[i]), hi[i])
+        clamp(ctrl, lo, hi)
     cmd[:] = ctrl
     u[:] = mv(A, ctrl)
     for i in range(u.shape[0]):

@@ -6,7 +6,7 @@ from numpy.testing import assert_allclose
 
 from mjtrack.geometry import (euler_to_rot, is_rotation, moment_cross, omega_cross, omega_hat, quat_to_rot, rot2,
                               rot_to_euler, rot_to_quat, skew)
-from mjtrack.linalg import det_small, solve_small, sym_eigmin
+from mjtrack.linalg import clamp, det_small, solve_small, sym_eigmin
 
 rng = np.random.default_rng(20031)
 
@@ -113,3 +113,13 @@ def test_sym_eigmin_is_lapacks_smallest_eigenvalue(n):
 def test_solve_small_raises_on_singular():
     with pytest.raises(np.linalg.LinAlgError):
         solve_small(np.array([[1.0, 2.0], [2.0, 4.0]]), np.ones(2))
+
+
+def test_clamp_holds_a_vector_to_its_box_and_says_whether_it_moved():
+    # The actuators' limits on both paths (mjtrack.hotloop for the law, mjtrack.loop.command for the rest).
+    lo, hi = np.array([-1.0, 0.0, -2.0]), np.array([1.0, 0.5, 2.0])
+    x = np.array([-3.0, 0.25, 2.0])  # below, inside, on the bound: only the first moves
+    assert clamp(x, lo, hi) and np.array_equal(x, [-1.0, 0.25, 2.0])
+    assert not clamp(x, lo, hi) and np.array_equal(x, [-1.0, 0.25, 2.0])
+    x = np.array([0.0, 0.7, 0.0])
+    assert clamp(x, lo, hi) and np.array_equal(x, [0.0, 0.5, 0.0])
