@@ -265,8 +265,7 @@ def _write_outputs(f: Falsification, trials: list[_Trial], ses: Session, figures
                 from .figures import draw
 
                 draw(ses.out, f, trials, res, summary)
-    write_summary(ses.out / RESULT, result)
-    return result
+    return result  # written by run, once the session's wall time (these outputs included) is known
 
 
 def _flat(summary: dict) -> dict:
