@@ -181,7 +181,7 @@ def check_key(raw: dict, path: str, model=None) -> None:
             if len(rest) != 1:
                 raise ConfigError(path, "name one key of controller.model, e.g. controller.model.mass_scale")
             return
-        nested[section, sub] = (*model.SCALES, *(("hydrodynamics",) if hasattr(model, "HYDRODYNAMICS") else ()))
+        nested[section, sub] = (*model.SCALES, *(("hydrodynamics",) if vehicles.hydrodynamics(model) else ()))
     if rest:
         accepted = nested.get((section, sub))
         if accepted is None or len(rest) > 1 or rest[0] not in accepted:
@@ -299,12 +299,12 @@ def _controller_model(veh, table: dict):
     model = veh.model
     hydro = table.pop("hydrodynamics", None)
     if hydro is not None:
-        if not hasattr(model, "HYDRODYNAMICS"):
+        choices = vehicles.hydrodynamics(model)
+        if not choices:
             raise ConfigError("controller.model.hydrodynamics", f"applies only to vehicles in a fluid; {veh.name} has none")
-        if hydro not in model.HYDRODYNAMICS:
-            raise ConfigError("controller.model.hydrodynamics",
-                              f"expected one of {', '.join(model.HYDRODYNAMICS)}, got {hydro!r}")
-        model = model.with_hydrodynamics(hydro, veh.mjmodel)
+        if hydro not in choices:
+            raise ConfigError("controller.model.hydrodynamics", f"expected one of {', '.join(choices)}, got {hydro!r}")
+        model = vehicles.with_hydrodynamics(model, hydro, veh.mjmodel)
     return model.perturbed(**table)
 
 

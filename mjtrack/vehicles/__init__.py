@@ -19,21 +19,37 @@ from ..errors import ConfigError
 from .base import VehicleModel
 
 
-def _discover() -> dict[str, type[VehicleModel]]:
-    """Every model class in this package that reads itself from an MJCF (defines ``from_mujoco``),
-    by its ``name``: adding a vehicle module is all the registration there is."""
-    found = {}
+def _discover() -> tuple[dict[str, type[VehicleModel]], dict[type, dict[str, type]]]:
+    """Every model class in this package that reads itself from an MJCF (defines ``from_mujoco``), by
+    its ``name``, and every other model of one of their hulls (defines ``variant_of``), by that class and
+    its ``hydrodynamics``: adding a vehicle module is all the registration there is."""
+    found, variants = {}, {}
     for info in pkgutil.iter_modules(__path__):
         module = importlib.import_module(f"{__name__}.{info.name}")
         for obj in vars(module).values():
-            if isinstance(obj, type) and issubclass(obj, VehicleModel) and obj.__module__ == module.__name__ \
-                    and "from_mujoco" in vars(obj):
-                found[obj.name] = obj
-    return dict(sorted(found.items()))
+            if isinstance(obj, type) and issubclass(obj, VehicleModel) and obj.__module__ == module.__name__:
+                if "from_mujoco" in vars(obj):
+                    found[obj.name] = obj
+                if "variant_of" in vars(obj):
+                    variants.setdefault(obj.variant_of, {})[obj.hydrodynamics] = obj
+    return dict(sorted(found.items())), variants
 
 
-#: Nominal-model classes by the name an MJCF declares (or a scenario's ``vehicle_type``).
-VEHICLES: dict[str, type[VehicleModel]] = _discover()
+#: Nominal-model classes by the name an MJCF declares (or a scenario's ``vehicle_type``), and the
+#: models of other hydrodynamics for the same hull, by the class they stand in for.
+VEHICLES, VARIANTS = _discover()
+
+
+def hydrodynamics(model: VehicleModel) -> tuple[str, ...]:
+    """The values ``controller.model.hydrodynamics`` takes for ``model``: its own, then its variants'
+    (none for a model without a choice)."""
+    others = VARIANTS.get(type(model), {})
+    return (model.hydrodynamics, *others) if others else ()
+
+
+def with_hydrodynamics(model: VehicleModel, kind: str, mjmodel: mujoco.MjModel) -> VehicleModel:
+    """``model``, or its variant of hydrodynamics ``kind`` made from it and the compiled ``mjmodel``."""
+    return model if kind == model.hydrodynamics else VARIANTS[type(model)][kind].variant(model, mjmodel)
 
 def models_dir() -> Path:
     """The shipped MJCF files; override with MJTRACK_MODELS (``mjtrack.shipped``)."""

@@ -172,17 +172,9 @@ class Auv(VehicleModel):
         """m I: the hull's own mass, without the fluid's added mass M_A."""
         return self.params["m"] * np.eye(3)
 
-    #: controller.model.hydrodynamics: MuJoCo's own formulas (matched), or the identified diagonal model.
-    HYDRODYNAMICS = ("mujoco", "diagonal")
-
-    def with_hydrodynamics(self, kind: str, mjmodel) -> "Auv":
-        """This model with the chosen hydrodynamics; "diagonal" is identified from ``mjmodel`` (mjtrack.identify)."""
-        if kind == "mujoco":
-            return self
-        from ..identify import identify
-        from .auv_diagonal import AuvDiagonal
-
-        return AuvDiagonal.from_auv(self, identify(mjmodel))
+    #: controller.model.hydrodynamics of this model: MuJoCo's own formulas, matched. Other models of the
+    #: same hull declare ``variant_of`` (``mjtrack.vehicles.hydrodynamics``).
+    hydrodynamics = "mujoco"
 
     def check_delta(self, delta, speed_max):
         """Section 5.2's bound, with its absolute values restored (paper-notes A2):

@@ -59,12 +59,22 @@ class AuvDiagonal(Auv):
     """
 
     name = "auv_diagonal"
+    #: controller.model.hydrodynamics = "diagonal" picks this model in place of an ``Auv`` (its ``variant``).
+    hydrodynamics = "diagonal"
+    variant_of = Auv
 
     def __init__(self, *args, coefficients: dict, **kwargs):
         super().__init__(*args, **kwargs)
         self.coefficients = dict(coefficients)
         self.params.update(self.coefficients)
         self.prm = np.concatenate((self.prm, [self.coefficients[k] for k in DIAGONAL]))
+
+    @classmethod
+    def variant(cls, auv: Auv, mjmodel) -> "AuvDiagonal":
+        """``auv`` with the diagonal drag identified from the compiled ``mjmodel`` (mjtrack.identify)."""
+        from ..identify import identify
+
+        return cls.from_auv(auv, identify(mjmodel))
 
     @classmethod
     def from_auv(cls, auv: Auv, coefficients: dict) -> "AuvDiagonal":

@@ -73,6 +73,8 @@ class VehicleModel:
     """
 
     name = "vehicle"
+    #: The hydrodynamics this model's forces are (``mjtrack.vehicles.hydrodynamics``); None: no choice.
+    hydrodynamics: str | None = None
     dim: int
     M: np.ndarray
     J: np.ndarray
