@@ -31,6 +31,20 @@ def _user_scenario(tmp_path, *controller_lines: str) -> str:
     return str(f)
 
 
+class _WithoutKernel:
+    """``ctl`` without its ``kernel``: Python evaluates it at every control step (``calls`` counts them)."""
+
+    def __init__(self, ctl):
+        self.ctl, self.calls = ctl, 0
+
+    def reset(self):
+        self.ctl.reset()
+
+    def compute(self, *a):
+        self.calls += 1
+        return type(self.ctl).compute(self.ctl, *a)
+
+
 @pytest.mark.physics
 def test_the_look_ahead_point_tracks_the_reference_exactly():
     # mjtrack/control/lookahead.py: with the nominal model equal to the MJCF's, h = p + b R e1 obeys
@@ -409,23 +423,15 @@ def test_a_shipped_baseline_runs_in_the_compiled_loop_as_from_python(name, overr
     import dataclasses
 
     setup = build(name, *overrides)
-    kernel_calls, python_calls = [], []
+    python_calls = []
     ctl = setup.controller
     ctl.compute = lambda *a: python_calls.append(1) or type(ctl).compute(ctl, *a)
-
-    class Plain:  # the same controller with no kernel: Python evaluates it
-        def reset(self):
-            ctl.reset()
-
-        def compute(self, *a):
-            kernel_calls.append(1)
-            return type(ctl).compute(ctl, *a)
-
     fast = runner.run(setup, runner.make_plant(setup, "mujoco"))
     assert not python_calls  # the loop never came back to Python for it
-    slow_setup = dataclasses.replace(setup, controller=Plain())
+    plain = _WithoutKernel(ctl)
+    slow_setup = dataclasses.replace(setup, controller=plain)
     slow = runner.run(slow_setup, runner.make_plant(slow_setup, "mujoco"))
-    assert len(kernel_calls) == fast.steps // setup.control_every + 1
+    assert plain.calls == fast.steps // setup.control_every + 1
     assert fast.status == slow.status == "ok" and fast.steps == slow.steps
     for col in fast.columns:  # the same commands (loop.command on both paths), so the same states and inputs
         if col != "t":
@@ -454,14 +460,7 @@ def test_a_users_numba_controller_runs_in_the_compiled_loop_as_from_python(user_
     fast = runner.run(setup, runner.make_plant(setup, "mujoco"))
     assert not python_calls and ctl.X[0] == fast.steps // setup.control_every + 1  # every call in the loop
 
-    class Plain:  # the same controller without its kernel: Python calls it
-        def reset(self):
-            ctl.reset()
-
-        def compute(self, *a):
-            return type(ctl).compute(ctl, *a)
-
-    slow_setup = dataclasses.replace(setup, controller=Plain())
+    slow_setup = dataclasses.replace(setup, controller=_WithoutKernel(ctl))
     slow = runner.run(slow_setup, runner.make_plant(slow_setup, "mujoco"))
     assert fast.status == slow.status == runs["process"].status == "ok"
     for other in (slow, runs["none"], runs["process"]):
