@@ -178,10 +178,11 @@ def path_frame(ref, p):
 
 
 @njit
-def los_guidance(P, ref, p, v):
-    """``LosPid.guidance``: (u_d, u_d', U, theta_d, theta_d', psi_d, psi_d', (s, e, h))."""
-    k = vehicle_of(P)[6]
-    look_h, look_v, approach, along_d = P[k], P[k + 1], P[k + 2], P[k + 3]
+def los_guidance(G, ref, p, v):
+    """The LOS loops' references at this state and U, the speed they regulate: (u_d, u_d', U, theta_d,
+    theta_d', psi_d, psi_d', (s, e, h)), for the guidance constants G = (Delta_h, Delta_v, U_a, Delta_s),
+    which ``los``'s P holds after its vehicle block."""
+    look_h, look_v, approach, along_d = G[0], G[1], G[2], G[3]
     R_p, pi_h, pi_v, pi_h_dot, pi_v_dot = path_frame(ref, p)
     seh = mtv(R_p, p - ref[0])
     s, e, h = seh[0], seh[1], seh[2]
@@ -207,7 +208,7 @@ def los(P, X, t, ref, p, R, v, w):
     g = P[k + 7: k + 16].reshape((3, 3))
     dt = 0.0 if math.isnan(X[0]) else t - X[0]
     X[0] = t
-    u_d, u_d_dot, along, theta_d, theta_d_dot, psi_d, psi_d_dot, _ = los_guidance(P, ref, p, v)
+    u_d, u_d_dot, along, theta_d, theta_d_dot, psi_d, psi_d_dot, _ = los_guidance(P[k:k + 4], ref, p, v)
     # geometry.rot_to_euler's ZYX angles in libm's scalar math
     phi, theta, psi = math.atan2(R[2, 1], R[2, 2]), -math.asin(max(-1.0, min(1.0, R[2, 0]))), \
         math.atan2(R[1, 0], R[0, 0])

@@ -154,12 +154,6 @@ class LosPid(Controller):
         g[1:, 1] = np.maximum(g[1:, 1], 0.0)  # the hull's own damping already exceeds what zeta asks
         return g
 
-    def guidance(self, p, R, v, ref):
-        """(u_d, u_d', U, theta_d, theta_d', psi_d, psi_d', (s, e, h)): the loops' references at this
-        state, and U the speed they regulate (``compiled.los_guidance``)."""
-        return compiled.los_guidance(self.constants(None), np.asarray(ref, float), np.asarray(p, float),
-                                     np.asarray(v, float))
-
     def compute(self, t, p, R, v, w, ref, model):
         kind, P, X = self.kernel(model, ref)
         return compiled.for_model(model).step(kind, P, X, t, ref, p, R, v, w)
@@ -173,9 +167,7 @@ class LosPid(Controller):
         return compiled.LOS, self.constants(model), self._X
 
     def constants(self, model) -> np.ndarray:
-        """``compiled.los``'s P (``model`` None: the guidance's constants only, for ``guidance``)."""
-        if model is None:
-            return np.concatenate([[0.0, 0.0, 0.0], self._guidance_constants()])
+        """``compiled.los``'s P for ``model``, made once per model."""
         if self._P is None or self._P_for is not model:
             self._P = compiled.pack(model, self._guidance_constants(), self.speed_band, self.angle_band,
                                     model.M[0, 0], self._g)
