@@ -21,36 +21,6 @@ if gl_unavailable() is not None and os.environ.get("MJTRACK_REQUIRE_GL") == "1":
 needs_gl = pytest.mark.skipif(gl_unavailable() is not None, reason=gl_unavailable() or "")
 
 
-def pytest_sessionstart(session):
-    """The whole suite on several workers with a cold cache: fill numba's cache once first.
-
-    Otherwise pytest-xdist's workers start on the same vehicles and each compiles the same law and
-    loops side by side, a minute or more apiece. ``mjtrack compile`` compiles every shipped
-    (vehicle, controller) pair once, on every core; the tests then load them. Not for a chosen file
-    or marker (a developer's run compiles only what it needs), and a failure here is left to the
-    tests, which compile again and say what failed.
-    """
-    import subprocess
-    import sys
-    import time
-
-    from mjtrack import _jit
-
-    config = session.config
-    whole = not config.args or [Path(a).resolve() for a in config.args] == [ROOT / "tests"]
-    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None) or not whole \
-            or config.option.markexpr or config.option.keyword or not _jit.cache_is_cold():
-        return
-    t0 = time.perf_counter()
-    got = subprocess.run([sys.executable, "-m", "mjtrack", "compile", "--quiet"], cwd=ROOT, capture_output=True,
-                         text=True)
-    tell = config.pluginmanager.get_plugin("terminalreporter")
-    line = (f"numba's cache was cold: mjtrack compile filled it in {time.perf_counter() - t0:.0f} s" if got.returncode == 0
-            else f"mjtrack compile failed ({got.stderr.strip().splitlines()[-1:]}); the tests compile what they need")
-    if tell is not None:
-        tell.write_line(line)
-
-
 def run_cli(args: list[str], capsys) -> tuple[int, str, str]:
     """(exit code, stdout, stderr) of ``mjtrack ARGS`` run in this process."""
     from mjtrack.cli import main
