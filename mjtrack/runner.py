@@ -211,7 +211,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     if setup.controller is not None:
         if not compile_only:
             protocol.reset(setup.controller)
-        kind, P, X, module = protocol.kernel(setup.controller, model, setup.reference.table(np.zeros(1))[0])
+        ctl = setup.controller.inner if isinstance(setup.controller, Isolated) else setup.controller  # by its name
+        kind, P, X, module = protocol.kernel(ctl, model, setup.reference.table(np.zeros(1))[0])
     loop = specialise.for_vehicle(specialise.LOOP, model, specialise.LAW_LOOP if not kind else
                                   specialise.BASELINE_LOOP if module is None else specialise.user_loop(module))
     if delay is not None:

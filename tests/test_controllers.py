@@ -532,6 +532,20 @@ def test_a_campaigns_warm_up_compiles_the_loop_with_a_users_compiled_step(tmp_pa
     assert got.returncode == 0, got.stderr
     assert got.stdout.split() == ["1"], got.stdout
 
+def test_a_campaign_of_a_kernel_without_a_compiled_step_is_one_line_naming_the_users_class(user_module, tmp_path,
+                                                                                          capsys):
+    # The warm-up compiles the samples' loop with the user's step, so a kernel that names no compiled step
+    # ends the campaign at its start; the line names the user's class, not the Isolated wrapper around it.
+    import os
+
+    _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_compiled:NoStep"')  # isolation "process"
+    camp = tmp_path / "c.toml"
+    camp.write_text('name = "u"\nscenario = "user.toml"\nsamples = 2\n[set]\nduration = 0.5\n')
+    code, _, err = run_cli(["campaign", str(camp), "--out", str(tmp_path / "o"), "--workers", "1", "--quiet"], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "controller.target: NoStep.kernel names the module 'math'" in err, err
+    assert not os.path.exists(tmp_path / "o")
+
 def test_compare_help_names_every_shipped_baseline():
     from mjtrack.cli import _parser
     from mjtrack.control.protocol import BUILTIN
