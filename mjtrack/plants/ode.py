@@ -40,6 +40,13 @@ class IntegratedPlant:
         self._has_current = self.current is not None
         return np.concatenate((st.qpos, st.v, st.w))
 
+    def _held(self, vehicle: VehicleModel, layout, timestep: float, current) -> None:
+        """The fields of a plant that holds each input over ``timestep``, in a ``current`` (None or zero: still water)."""
+        self.vehicle, self.layout, self.dt = vehicle, layout, timestep
+        self.current = None if current is None or not np.any(current) else np.asarray(current, float)
+        self._nq = None
+        self.t = 0.0
+
     def reset(self, qpos, qvel):
         self.t = 0.0
         self._y = self._initial(qpos, qvel)
@@ -98,12 +105,9 @@ class OdePlant(IntegratedPlant):
 
     def __init__(self, vehicle: VehicleModel, layout, timestep: float, rtol: float = 1e-10, atol: float = 1e-12,
                  current=None):
-        self.vehicle, self.layout, self.dt = vehicle, layout, timestep
-        self.current = None if current is None or not np.any(current) else np.asarray(current, float)
         from scipy.integrate import ode
 
-        self._nq = None
-        self.t = 0.0
+        self._held(vehicle, layout, timestep, current)
         self._u = None
         self._ode = ode(lambda t, y: self._dynamics(y, self._u)).set_integrator(
             "dop853", rtol=rtol, atol=atol, nsteps=100000)
@@ -130,10 +134,8 @@ class HeldRK4(IntegratedPlant):
     kind = "ode"
 
     def __init__(self, vehicle: VehicleModel, layout, timestep: float, substeps: int = 64, current=None):
-        self.vehicle, self.layout, self.dt, self.substeps = vehicle, layout, timestep, substeps
-        self.current = None if current is None or not np.any(current) else np.asarray(current, float)
-        self._nq = None
-        self.t = 0.0
+        self._held(vehicle, layout, timestep, current)
+        self.substeps = substeps
 
     def step(self, ctrl):
         u = self.vehicle.actuators.inputs(np.asarray(ctrl, float))
