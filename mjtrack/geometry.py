@@ -33,16 +33,23 @@ def skew(x):
     ndarray, shape (2, 1) for planar x, (3, 3) for spatial x.
     """
     if x.shape[0] == 3:
-        out = np.zeros((3, 3), dtype=x.dtype)
+        return skew_to(np.empty((3, 3), dtype=x.dtype), x)
+    if x.shape[0] == 2:
+        return skew_to(np.empty((2, 1), dtype=x.dtype), x)
+    raise ValueError("skew: expected a 2- or 3-vector")
+
+
+@njit
+def skew_to(out, x):
+    """``skew`` written into ``out``, (2, 1) or (3, 3) by x's length."""
+    out[:, :] = 0.0
+    if x.shape[0] == 3:
         out[0, 1], out[0, 2] = -x[2], x[1]
         out[1, 0], out[1, 2] = x[2], -x[0]
         out[2, 0], out[2, 1] = -x[1], x[0]
-        return out
-    if x.shape[0] == 2:
-        out = np.zeros((2, 1), dtype=x.dtype)
+    else:
         out[0, 0], out[1, 0] = x[1], -x[0]
-        return out
-    raise ValueError("skew: expected a 2- or 3-vector")
+    return out
 
 
 @njit
@@ -81,11 +88,17 @@ def moment_cross(a, b):
 @njit
 def omega_hat(w):
     """The matrix S(w) acting on vectors, so that ``R' dR/dt = S(w)`` (eq. 1b)."""
-    if w.shape[0] == 1:
-        out = np.zeros((2, 2), dtype=w.dtype)
-        out[0, 1], out[1, 0] = -w[0], w[0]
-        return out
-    return skew(w)
+    n = 2 if w.shape[0] == 1 else 3
+    return omega_hat_to(np.empty((n, n), dtype=w.dtype), w)
+
+
+@njit
+def omega_hat_to(out, w):
+    """``omega_hat`` written into ``out`` (2 x 2 for a planar rate, else 3 x 3)."""
+    if w.shape[0] != 1:
+        return skew_to(out, w)
+    out[0, 0], out[0, 1], out[1, 0], out[1, 1] = 0.0, -w[0], w[0], 0.0
+    return out
 
 
 def rot2(theta):

@@ -41,6 +41,24 @@ def dot(a, b):
 
 
 @njit
+def row_dot(A, i, x):
+    """Row i of A times x, summed in order from 0.0, as ``mv_to`` sums it: a scalar, no array."""
+    s = 0.0
+    for j in range(A.shape[1]):
+        s += A[i, j] * x[j]
+    return s
+
+
+@njit
+def eye_times(n, c):
+    """c I, n x n, in c's dtype (real or complex): one array, where ``c * np.eye(n)`` makes two."""
+    D = np.full((n, n), c * 0.0)
+    for i in range(n):
+        D[i, i] = c
+    return D
+
+
+@njit
 def clamp(x, lo, hi):
     """x held to the box [lo, hi] in place; whether any entry moved (an actuator at its limit)."""
     hit = False

@@ -83,7 +83,7 @@ def test_a_template_binds_to_one_vehicle_and_no_other():
     assert "mjtrack.vehicles.slot" not in text and "auv" not in text
     # The kernel's (2a)-(2b) are the hovercraft's specialised copy, not the unbound template.
     equations = sys.modules[specialise.specialised_name(specialise.EQUATIONS, "mjtrack.vehicles.hovercraft")]
-    assert kernel.v_dot_with is equations.v_dot_with and kernel.torque_drift is equations.torque_drift
+    assert kernel.v_dot_to is equations.v_dot_to and kernel.torque_drift_to is equations.torque_drift_to
 
 
 def test_the_unspecialised_template_says_what_to_do():

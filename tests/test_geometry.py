@@ -6,7 +6,7 @@ from numpy.testing import assert_allclose
 
 from mjtrack.geometry import (euler_to_rot, is_rotation, moment_cross, omega_cross, omega_hat, quat_to_rot, rot2,
                               rot_to_euler, rot_to_quat, skew)
-from mjtrack.linalg import clamp, det_small, solve_small, sym_eigmin
+from mjtrack.linalg import clamp, det_small, eye_times, row_dot, solve_small, sym_eigmin
 
 rng = np.random.default_rng(20031)
 
@@ -123,3 +123,12 @@ def test_clamp_holds_a_vector_to_its_box_and_says_whether_it_moved():
     assert not clamp(x, lo, hi) and np.array_equal(x, [-1.0, 0.25, 2.0])
     x = np.array([0.0, 0.7, 0.0])
     assert clamp(x, lo, hi) and np.array_equal(x, [0.0, 0.5, 0.0])
+
+
+def test_eye_times_and_row_dot_are_numpys_in_either_dtype():
+    assert_allclose(eye_times(3, 2.5), 2.5 * np.eye(3), atol=0)
+    D = eye_times(2, 1.5 + 2e-30j)  # the law's complex step passes through: c's dtype, not float's
+    assert D.dtype == np.complex128 and D[0, 0] == 1.5 + 2e-30j and D[0, 1] == 0 and D[1, 1] == D[0, 0]
+    A, x = rng.normal(size=(3, 4)), rng.normal(size=4) + 1j * rng.normal(size=4)
+    for i in range(3):
+        assert row_dot(A, i, x) == sum(A[i, j] * x[j] for j in range(4))  # summed in order, as mv_to

@@ -63,3 +63,37 @@ def test_mjcf_outside_the_class_is_refused(tmp_path, edit, message):
 def test_missing_vehicle_lists_the_shipped_ones():
     with pytest.raises(ConfigError, match="hovercraft"):
         vehicles.load("zeppelin")
+
+
+def _cross(a, b):
+    """a x b in the plane's convention (paper-notes N2): planar vectors lie in z = 0, rates along z."""
+    pad = (lambda x: np.array([0.0, 0.0, x[0]]) if len(x) == 1 else np.append(x, 0.0) if len(x) == 2 else x)
+    return np.cross(pad(a), pad(b))
+
+
+@pytest.mark.parametrize("name", ["hovercraft", "auv", "quadrotor", "ship"])
+def test_the_compiled_2a_2b_are_the_papers_equations_as_numpy_writes_them(name):
+    # vehicles.equations writes (2a)-(2b) in scalars for the law's hot path; here they are np.cross and
+    # np.linalg.solve, sharing only the vehicle's forces. M^-1 is precomputed there and solved for here:
+    # the two differ by a few ulps times cond(M) (< 10 for every vehicle), so 1e-13 relative bounds it.
+    from mjtrack import specialise
+
+    model = vehicles.load(name).model
+    eq = specialise.for_vehicle(specialise.EQUATIONS, model)
+    M, J, n = model.M, model.J, model.dim
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        v, w = rng.normal(size=n), rng.normal(size=J.shape[0])
+        R = np.linalg.qr(rng.normal(size=(n, n)))[0]
+        R *= np.linalg.det(R)  # a rotation, det +1 (n = 2 and 3 both)
+        u1 = rng.normal() * 5
+        fv1, fv2 = model.f_v1(v, R), model.f_v2(v, R)
+        rhs = -_cross(w, M @ v)[:n] + fv1 + fv2 @ w + model.g1 * u1
+        expected_v = np.linalg.solve(M, rhs)
+        got_v = eq.v_dot_with(M, model.inverse("M"), model.g1, v, w, fv1, fv2, u1)
+        assert_allclose(got_v, expected_v, rtol=1e-13, atol=1e-13 * np.abs(expected_v).max())
+        moment = -_cross(v, M @ v) - _cross(w, J @ w)
+        expected_w = (moment[2:] if n == 2 else moment) + model.f_w(v, w, R)
+        got_w = eq.torque_drift(model.prm, M, J, v, w, R)
+        assert_allclose(got_w, expected_w, rtol=1e-13, atol=1e-13 * np.abs(expected_w).max())
+        assert_allclose(eq.v_dot(model.prm, M, model.inverse("M"), model.g1, v, w, R, u1), got_v, rtol=0, atol=0)

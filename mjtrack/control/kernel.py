@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit
-from ..geometry import omega_hat, skew
-from ..linalg import det_small, dot, mm, mm_to, mtv_to, mv, mv_to, solve_small_to, sym_eigmin
-from ..vehicles.equations import torque_drift, v_dot_with  # mjtrack: specialise
+from ..geometry import omega_hat_to, skew_to
+from ..linalg import det_small, dot, mm_to, mtv_to, mv_to, solve_small_to, sym_eigmin
+from ..vehicles.equations import torque_drift_to, v_dot_to  # mjtrack: specialise
 from ..vehicles.slot import angular_damping, damping, forces_v  # mjtrack: specialise
 
 #: Complex-step size: only the first-order term is used, so any tiny h is exact to round-off.
@@ -29,8 +29,9 @@ H = 1e-30
 
 @njit
 def _alpha_size(n, nw, na):
-    """The length of ``_alpha``'s work array: e, a, z1, phi, rhs and two temporaries, B_w, B, alpha, B B'."""
-    return 7 * n + n * nw + n * (1 + na) + (1 + na) + n * n
+    """The length of ``_alpha``'s work array: e, a, z1, phi, rhs and two temporaries, B_w, a skew matrix, B,
+    alpha, B B'."""
+    return 7 * n + 2 * n * nw + n * (1 + na) + (1 + na) + n * n
 
 
 @njit(inline=True)  # called twice (real, complex) by law_of only: no code of its own
@@ -46,7 +47,8 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
     rhs, t1, t2 = work[4 * n:5 * n], work[5 * n:6 * n], work[6 * n:7 * n]
     k = 7 * n
     Bw = work[k:k + n * nw].reshape((n, nw))
-    k += n * nw
+    Sx = work[k + n * nw:k + 2 * n * nw].reshape((n, nw))
+    k += 2 * n * nw
     B = work[k:k + n * m].reshape((n, m))
     k += n * m
     alpha = work[k:k + m]
@@ -63,8 +65,18 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
     for i in range(n):
         for j in range(nw):
             Bw[i, j] = Smd[i, j] + fv2[i, j]
-    if gamma_kin:  # S(M a) - M S(a), zero whenever M is a multiple of I
-        Bw[:, :] = Bw + skew(mv(M, a)) - mm(M, skew(a))
+    if gamma_kin:  # + S(M a) - M S(a), zero whenever M is a multiple of I
+        skew_to(Sx, mv_to(t1, M, a))
+        for i in range(n):
+            for j in range(nw):
+                Bw[i, j] += Sx[i, j]
+        skew_to(Sx, a)
+        for i in range(n):
+            for j in range(nw):
+                s = 0.0
+                for r in range(n):
+                    s += M[i, r] * Sx[r, j]
+                Bw[i, j] -= s
     # -h - (1/b) M^-1 e - M^-1 K_phi phi, with h = f_v1 - M R'p_d'' + k_e z1 - k_e^2 M^-1 e (N1, N11).
     mtv_to(t1, R, ref[2])
     mv_to(rhs, M, t1)
@@ -101,12 +113,20 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
 
 @njit
 def _psd_margin(A):
-    """The smallest eigenvalue of sym(A) over its Frobenius norm (0 for A = 0): >= 0 iff sym(A) >= 0."""
-    S = 0.5 * (A + A.T)
-    norm = np.sqrt((S * S).sum())
+    """The smallest eigenvalue of sym(A) over its Frobenius norm (0 for A = 0): >= 0 iff sym(A) >= 0.
+
+    A, a temporary of the law's, is overwritten by sym(A): no array of its own.
+    """
+    n = A.shape[0]
+    ss = 0.0
+    for i in range(n):
+        for j in range(i, n):
+            A[i, j] = A[j, i] = 0.5 * (A[i, j] + A[j, i])
+            ss += A[i, j] * A[i, j] * (1.0 if i == j else 2.0)
+    norm = np.sqrt(ss)
     if norm == 0.0:
         return 0.0
-    return sym_eigmin(S) / norm
+    return sym_eigmin(A) / norm
 
 
 #: The law's constants by name, in the order ``unpack`` returns them.
@@ -218,9 +238,10 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     m = 1 + na
     size = _alpha_size(n, nw, na)
     work = np.empty(size)
-    cwork = np.empty(size + 3 * n + n * n + n + nw, dtype=np.complex128)  # then the complex step's state
-    # the real temporaries: R v, alpha-dot, z2, M phi, three on the actuated axes, two on w, D_w,a, M D
-    lw = np.empty(2 * n + m + 4 * na + 3 * nw + na * na + n * n)
+    cwork = np.empty(size + 3 * n + n * n + 2 * n + nw, dtype=np.complex128)  # then the complex step's state
+    # the real temporaries: R v, alpha-dot, z2, M phi, three on the actuated axes, three on w, D_w,a, M D,
+    # S(w), R S(w), v' and (2b)'s drift torque
+    lw = np.empty(2 * n + m + 4 * na + 4 * nw + na * na + 3 * n * n + n)
     e, z1, phi, B, alpha, d, fv1, fv2 = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
                                                gamma_kin, split, ref, p, R, v, w, work)
     u1 = alpha[0]  # (8)
@@ -234,7 +255,7 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     k += 3 * n
     R_c = cwork[k:k + n * n].reshape((n, n))
     k += n * n
-    p_c, w_c = cwork[k:k + n], cwork[k + n:k + n + nw]
+    p_c, w_c, v_c = cwork[k:k + n], cwork[k + n:k + n + nw], cwork[k + n + nw:k + 2 * n + nw]
     Rv, alpha_dot, z2, Mphi = lw[0:n], lw[n:n + m], lw[n + m:n + m + na], lw[n + m + na:2 * n + m + na]
     j0 = 2 * n + m + na
     tA, tB, wdot_act = lw[j0:j0 + na], lw[j0 + na:j0 + 2 * na], lw[j0 + 2 * na:j0 + 3 * na]
@@ -243,23 +264,29 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     j0 += 3 * nw
     Dwa = lw[j0:j0 + na * na].reshape((na, na))
     MDv = lw[j0 + na * na:j0 + na * na + n * n].reshape((n, n))
+    j0 += na * na + n * n
+    Sw, Rw = lw[j0:j0 + n * n].reshape((n, n)), lw[j0 + n * n:j0 + 2 * n * n].reshape((n, n))
+    vdot = lw[j0 + 2 * n * n:j0 + 2 * n * n + n]
+    torque = lw[j0 + 2 * n * n + n:j0 + 2 * n * n + n + nw]
     for r in range(3):
         for i in range(n):
             ref_c[r, i] = ref[r, i] + hi * ref[r + 1, i]
     mv_to(Rv, R, v)
-    Rw = mm(R, omega_hat(w))
+    mm_to(Rw, R, omega_hat_to(Sw, w))
     for i in range(n):
         p_c[i] = p[i] + hi * Rv[i]
         for j in range(n):
             R_c[i, j] = R[i, j] + hi * Rw[i, j]
     for i in range(nw):
         w_c[i] = w[i] + 0j
-    drift_torque = torque_drift(prm, M, J, v, w, R)  # the right side of (2b) without G2 u2: used twice
+    drift_torque = torque_drift_to(torque, prm, M, J, v, w, R)  # the right side of (2b) without G2 u2: used twice
     if unact.shape[0] > 0:
         mv_to(tw, Jinv, drift_torque)  # u2 does not reach w_unact (checked)
         for j in unact:
             w_c[j] += hi * tw[j]
-    v_c = v + hi * v_dot_with(M, Minv, g1, v, w, fv1, fv2, u1f)
+    v_dot_to(vdot, M, Minv, g1, v, w, fv1, fv2, u1f)
+    for i in range(n):
+        v_c[i] = v[i] + hi * vdot[i]
     alpha_c = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
                      ref_c, p_c, R_c, v_c, w_c, cwork)[4]
     for i in range(m):

@@ -23,8 +23,8 @@ import mujoco
 import numpy as np
 
 from .._jit import njit
-from ..geometry import cross3
 from ..errors import ConfigError
+from ..linalg import eye_times
 from .base import (VehicleModel, actuator_map, actuator_wrenches, check_surge_bound, mass_matrix,
                    reference_configuration, scaled)
 
@@ -69,7 +69,7 @@ def _drag_coefficient(prm, v):
 @njit
 def damping(prm, v):
     """D(v) = coef(v) I: MuJoCo's drag acts along -v (the Kutta lift, orthogonal to v, is not damping)."""
-    return _drag_coefficient(prm, v) * np.eye(3)
+    return eye_times(3, _drag_coefficient(prm, v))
 
 
 @njit
@@ -84,13 +84,17 @@ def forces_v(prm, v, R):
     proj_num = (bc * v[0]) ** 2 + (ca * v[1]) ** 2 + (ab * v[2]) ** 2
     A_proj = np.pi * np.sqrt(proj_denom / _floor(proj_num))
     speed = np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
-    norm = np.full(3, v[0] * 0.0)
-    norm[0], norm[1], norm[2] = bc ** 2 * v[0], ca ** 2 * v[1], ab ** 2 * v[2]
+    n0, n1, n2 = bc ** 2 * v[0], ca ** 2 * v[1], ab ** 2 * v[2]  # MuJoCo's normal of the projected area
     cos_alpha = proj_num / _floor(speed * proj_denom)
-    kutta = cross3(cross3(norm, v) * (Ck * rho * cos_alpha * A_proj), v)
-    fv1 = kutta - _drag_coefficient(prm, v) * v
-    # Net weight in body axes, z up: R'(0, 0, B - W).
-    fv1 = fv1 + (B - W) * R[2, :]
+    # Kutta lift ((norm x v) s) x v, drag -coef(v) v and the net weight in body axes, z up: R'(0, 0, B - W).
+    # Written in scalars (the law takes this twice a call); the sums run as cross3's and numpy's would.
+    s = Ck * rho * cos_alpha * A_proj
+    k0, k1, k2 = (n1 * v[2] - n2 * v[1]) * s, (n2 * v[0] - n0 * v[2]) * s, (n0 * v[1] - n1 * v[0]) * s
+    drag = _drag_coefficient(prm, v)
+    fv1 = np.full(3, v[0] * R[0, 0] * 0.0)
+    fv1[0] = k1 * v[2] - k2 * v[1] - drag * v[0] + (B - W) * R[2, 0]
+    fv1[1] = k2 * v[0] - k0 * v[2] - drag * v[1] + (B - W) * R[2, 1]
+    fv1[2] = k0 * v[1] - k1 * v[0] - drag * v[2] + (B - W) * R[2, 2]
     # Magnus: C_M rho V (w x v) = -C_M rho V S(v) w.
     k = Cm * rho * volume
     fv2 = np.full((3, 3), v[0] * 0.0)
@@ -105,30 +109,38 @@ def _angular_drag_coefficient(prm, w):
     """MuJoCo's linear-plus-quadratic angular drag coefficient: the torque is -coef(w) w."""
     rho, mu, a, b, c = prm[0], prm[1], prm[2], prm[3], prm[4]
     Cs, Ca = prm[6], prm[7]
-    size = np.array([a, b, c])
     d_max, d_min = max(a, b, c), min(a, b, c)
     d_mid = a + b + c - d_max - d_min
     I_max = 8.0 / 15.0 * np.pi * d_mid * d_max ** 4
-    mom = np.full(3, w[0] * 0.0)
-    for i in range(3):
-        II = 8.0 / 15.0 * np.pi * size[i] * max(size[(i + 1) % 3], size[(i + 2) % 3]) ** 4
-        mom[i] = w[i] * (Ca * II + Cs * (I_max - II))
+    # each axis' moment, from its own semi-axis and the larger of the other two
+    I0 = 8.0 / 15.0 * np.pi * a * max(b, c) ** 4
+    I1 = 8.0 / 15.0 * np.pi * b * max(c, a) ** 4
+    I2 = 8.0 / 15.0 * np.pi * c * max(a, b) ** 4
+    m0 = w[0] * (Ca * I0 + Cs * (I_max - I0))
+    m1 = w[1] * (Ca * I1 + Cs * (I_max - I1))
+    m2 = w[2] * (Ca * I2 + Cs * (I_max - I2))
     D = 2.0 / 3.0 * (a + b + c)
-    return mu * np.pi * D ** 3 + rho * np.sqrt(mom[0] ** 2 + mom[1] ** 2 + mom[2] ** 2)
+    return mu * np.pi * D ** 3 + rho * np.sqrt(m0 ** 2 + m1 ** 2 + m2 ** 2)
 
 
 @njit
 def forces_w(prm, v, w, R):
     """f_w: angular drag (MuJoCo's linear-plus-quadratic form) and the buoyancy restoring moment."""
-    up = R[2, :] * prm[11]  # R'(0, 0, B)
-    rB = prm[12:15]
-    return -_angular_drag_coefficient(prm, w) * w + cross3(rB, up) + v[0] * 0.0
+    coef = _angular_drag_coefficient(prm, w)
+    u0, u1, u2 = R[2, 0] * prm[11], R[2, 1] * prm[11], R[2, 2] * prm[11]  # R'(0, 0, B)
+    r0, r1, r2 = prm[12], prm[13], prm[14]  # r_B
+    z = v[0] * 0.0
+    fw = np.full(3, w[0] * R[0, 0] * z)
+    fw[0] = -coef * w[0] + (r1 * u2 - r2 * u1) + z
+    fw[1] = -coef * w[1] + (r2 * u0 - r0 * u2) + z
+    fw[2] = -coef * w[2] + (r0 * u1 - r1 * u0) + z
+    return fw
 
 
 @njit
 def angular_damping(prm, v, w):
     """D_w(w) = coef(w) I, the damping part of f_w (Section 5's u2 leaves -D_w z2 in place)."""
-    return _angular_drag_coefficient(prm, w) * np.eye(3) + v[0] * 0.0
+    return eye_times(3, _angular_drag_coefficient(prm, w) + v[0] * 0.0)
 
 
 class Auv(VehicleModel):

@@ -9,16 +9,36 @@ vehicle's module. Python callers use ``mjtrack.vehicles.dynamics``.
 
 from __future__ import annotations
 
+import numpy as np
+
 from .._jit import njit
-from ..geometry import moment_cross, omega_cross
-from ..linalg import mv
+from ..linalg import row_dot
 from .slot import forces_v, forces_w  # mjtrack: specialise
 
 
 @njit
 def torque_drift(prm, M, J, v, w, R):
     """-S(v) M v - S(w) J w + f_w: the right side of (2b) without G2 u2 (N3)."""
-    return -moment_cross(v, mv(M, v)) - moment_cross(w, mv(J, w)) + forces_w(prm, v, w, R)
+    return torque_drift_to(np.full(w.shape[0], v[0] * w[0] * 0.0), prm, M, J, v, w, R)
+
+
+@njit
+def torque_drift_to(out, prm, M, J, v, w, R):
+    """``torque_drift`` written into ``out``: f_w's array is its only allocation, where the products took nine.
+
+    The sums run in the order ``linalg.mv`` and ``geometry.cross3`` take, so the two agree to the bit.
+    """
+    fw = forces_w(prm, v, w, R)
+    if v.shape[0] == 2:  # v x M v is a moment about z; two planar rates are parallel, so w x J w = 0
+        a0, a1 = row_dot(M, 0, v), row_dot(M, 1, v)
+        out[0] = -(v[0] * a1 - v[1] * a0) + fw[0]
+        return out
+    a0, a1, a2 = row_dot(M, 0, v), row_dot(M, 1, v), row_dot(M, 2, v)
+    b0, b1, b2 = row_dot(J, 0, w), row_dot(J, 1, w), row_dot(J, 2, w)
+    out[0] = -(v[1] * a2 - v[2] * a1) - (w[1] * b2 - w[2] * b1) + fw[0]
+    out[1] = -(v[2] * a0 - v[0] * a2) - (w[2] * b0 - w[0] * b2) + fw[1]
+    out[2] = -(v[0] * a1 - v[1] * a0) - (w[0] * b1 - w[1] * b0) + fw[2]
+    return out
 
 
 @njit
@@ -31,4 +51,26 @@ def v_dot(prm, M, Minv, g1, v, w, R, u1):
 @njit
 def v_dot_with(M, Minv, g1, v, w, fv1, fv2, u1):
     """dv/dt from (2a) with the forces f_v1, f_v2 at (v, R) already evaluated (the law has them)."""
-    return mv(Minv, -omega_cross(w, mv(M, v)) + fv1 + mv(fv2, w) + g1 * u1)
+    return v_dot_to(np.full(v.shape[0], v[0] * w[0] * 0.0), M, Minv, g1, v, w, fv1, fv2, u1)
+
+
+@njit
+def v_dot_to(out, M, Minv, g1, v, w, fv1, fv2, u1):
+    """``v_dot_with`` written into ``out``, without temporaries (the law's complex step takes it every call).
+
+    M^-1 (-S(w) M v + f_v1 + f_v2 w + g1 u1), summed in ``v_dot_with``'s former order, to the bit.
+    """
+    if v.shape[0] == 2:  # S(w) x = (-w x1, w x0) for a planar rate
+        a0, a1 = row_dot(M, 0, v), row_dot(M, 1, v)
+        f0 = w[0] * a1 + fv1[0] + row_dot(fv2, 0, w) + g1[0] * u1
+        f1 = -(w[0] * a0) + fv1[1] + row_dot(fv2, 1, w) + g1[1] * u1
+        out[0] = Minv[0, 0] * f0 + Minv[0, 1] * f1
+        out[1] = Minv[1, 0] * f0 + Minv[1, 1] * f1
+        return out
+    a0, a1, a2 = row_dot(M, 0, v), row_dot(M, 1, v), row_dot(M, 2, v)
+    f0 = -(w[1] * a2 - w[2] * a1) + fv1[0] + row_dot(fv2, 0, w) + g1[0] * u1
+    f1 = -(w[2] * a0 - w[0] * a2) + fv1[1] + row_dot(fv2, 1, w) + g1[1] * u1
+    f2 = -(w[0] * a1 - w[1] * a0) + fv1[2] + row_dot(fv2, 2, w) + g1[2] * u1
+    for i in range(3):
+        out[i] = Minv[i, 0] * f0 + Minv[i, 1] * f1 + Minv[i, 2] * f2
+    return out

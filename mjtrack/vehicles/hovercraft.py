@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from .._jit import njit
+from ..linalg import eye_times
 from ..errors import ConfigError
 from .base import (ActuatorMap, VehicleModel, actuator_map, actuator_wrenches, check_planar_joints, mass_matrix,
                    reference_configuration, scaled)
@@ -39,13 +40,13 @@ def forces_w(prm, v, w, R):
 @njit
 def damping(prm, v):
     """D(v) with f_v1 = -D(v) v + ...: here D_v = d_v I (Section 5.1)."""
-    return prm[2] * np.eye(2) + v[0] * 0.0
+    return eye_times(2, prm[2] + v[0] * 0.0)
 
 
 @njit
 def angular_damping(prm, v, w):
     """D_w with f_w = -D_w w: here d_w (Section 5.1's u2 leaves -d_w z2 in place)."""
-    return prm[3] * np.eye(1) + v[0] * 0.0
+    return eye_times(1, prm[3] + v[0] * 0.0)
 
 
 class Hovercraft(VehicleModel):

@@ -26,6 +26,7 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import ConfigError
+from ..linalg import eye_times
 from .base import VehicleModel, actuator_map, actuator_wrenches, mass_matrix, reference_configuration, scaled
 
 #: Layout of the parameter vector the compiled forces read.
@@ -35,7 +36,10 @@ PARAMS = ("m", "g", "d_v", "d_w")
 @njit
 def forces_v(prm, v, R):
     """(f_v1, f_v2) = (-d_v v - m g R'e3, 0): Stokes drag and weight; nothing linear in w."""
-    return -prm[2] * v - (prm[0] * prm[1]) * R[2, :], np.zeros((3, 3), dtype=v.dtype)
+    fv1 = np.full(3, v[0] * R[0, 0] * 0.0)
+    for i in range(3):
+        fv1[i] = -prm[2] * v[i] - (prm[0] * prm[1]) * R[2, i]
+    return fv1, np.zeros((3, 3), dtype=v.dtype)
 
 
 @njit
@@ -47,13 +51,13 @@ def forces_w(prm, v, w, R):
 @njit
 def damping(prm, v):
     """D(v) = d_v I (Section 5's form of h keeps -d_v phi as damping)."""
-    return prm[2] * np.eye(3) + v[0] * 0.0
+    return eye_times(3, prm[2] + v[0] * 0.0)
 
 
 @njit
 def angular_damping(prm, v, w):
     """D_w = d_w I."""
-    return prm[3] * np.eye(3) + v[0] * 0.0
+    return eye_times(3, prm[3] + v[0] * 0.0)
 
 
 def stokes_drag(mass: float, inertia: np.ndarray, viscosity: float) -> tuple[float, float]:

@@ -23,6 +23,7 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import ConfigError
+from ..linalg import eye_times
 from .base import (VehicleModel, actuator_map, actuator_wrenches, check_planar_joints, check_surge_bound,
                    hull_hydrodynamics, mass_matrix, reference_configuration, scaled)
 
@@ -42,22 +43,22 @@ def damping(prm, v):
 @njit
 def angular_damping(prm, v, w):
     """D_w = d33 + q33 |r|: f_w = -D_w r."""
-    return (prm[2] + prm[5] * np.sqrt(w[0] * w[0])) * np.eye(1) + v[0] * 0.0
+    return eye_times(1, prm[2] + prm[5] * np.sqrt(w[0] * w[0]) + v[0] * 0.0)
 
 
 @njit
 def forces_v(prm, v, R):
     """(f_v1, f_v2) = (-D(v) v, 0): hull damping; nothing linear in r (Assumption 1)."""
-    D = damping(prm, v)
     fv1 = np.full(2, v[0] * 0.0)
-    fv1[0], fv1[1] = -D[0, 0] * v[0], -D[1, 1] * v[1]
+    fv1[0] = -(prm[0] + prm[3] * np.sqrt(v[0] * v[0])) * v[0]
+    fv1[1] = -(prm[1] + prm[4] * np.sqrt(v[1] * v[1])) * v[1]
     return fv1, np.zeros((2, 1), dtype=v.dtype)
 
 
 @njit
 def forces_w(prm, v, w, R):
     """f_w = -(d33 + q33 |r|) r."""
-    return -angular_damping(prm, v, w)[0] * w
+    return -(prm[2] + prm[5] * np.sqrt(w[0] * w[0]) + v[0] * 0.0) * w
 
 
 class Ship(VehicleModel):
