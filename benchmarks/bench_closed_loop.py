@@ -3,7 +3,8 @@
     python benchmarks/bench_closed_loop.py --json
 
 engine_steps_per_s:      bare mj_step on the same model, timestep and integrator, called from a compiled
-                         loop as the runner calls it (for the AUV: native MuJoCo, without the completion)
+                         loop as the runner calls it, stage timers off (for the AUV: native MuJoCo, without the
+                         completion)
 closed_loop_steps_per_s: the full runner with the law evaluated every step (completion included)
 ratio:                   closed_loop / engine (1.0 would mean the controller is free)
 controller:              the controller of the row: the paper's law (aguiar-hespanha, compiled into the loop)
@@ -11,6 +12,8 @@ controller:              the controller of the row: the paper's law (aguiar-hesp
                          loop too (mjtrack.control.compiled)
 realtime_factor:         simulated seconds per wall-clock second, closed loop
 engine_us_per_step:      1e6 / engine_steps_per_s
+engine_with_timers_us_per_step: the same bare loop with MuJoCo's stage timers on, as the mujoco bindings
+                         leave them at import (a run turns them off: plants.engine.stage_timers_off)
 law_us_per_call:         one evaluation of the compiled law as the loop calls it (kernel.law_of, its
                          constants unpacked once), timed in a compiled loop at the run's initial state
 completion_us_per_step:  AUV only: mj_step with the compiled added-mass completion minus bare mj_step
@@ -65,8 +68,11 @@ def _compiled_loops():
 _STEPS = None
 
 
-def engine_rate(setup, steps: int, completed: bool = False) -> float:
-    """Bare mj_step from compiled code; with ``completed``, with the added-mass completion's cfunc installed."""
+def engine_rate(setup, steps: int, completed: bool = False, timers: bool = False) -> float:
+    """Bare mj_step from compiled code, with MuJoCo's stage timers off as a run has them (``timers``: on, as
+    the mujoco bindings leave them); with ``completed``, with the added-mass completion's cfunc installed."""
+    from mjtrack.plants import engine
+
     global _STEPS
     _STEPS = _STEPS or _compiled_loops()
     plant = runner.make_plant(setup, "mujoco")
@@ -74,7 +80,11 @@ def engine_rate(setup, steps: int, completed: bool = False) -> float:
     m, d = plant.model, plant.data
     d.ctrl[:] = 0.1
     _STEPS(m._address, d._address, 1)
-    ctx = plant.completion.stepping() if completed else contextlib.nullcontext()
+    ctx = contextlib.ExitStack()
+    if not timers:
+        ctx.enter_context(engine.stage_timers_off())
+    if completed:
+        ctx.enter_context(plant.completion.stepping())
     with ctx:
         t0 = time.perf_counter()
         _STEPS(m._address, d._address, steps)
@@ -117,9 +127,10 @@ def bench(name: str, path: Path, seconds: float, rounds: int) -> dict:
     setup = scenario.build(scenario.load(path, [f"duration={seconds}"]))
     steps = int(round(seconds / setup.timestep))
     completes = setup.added_mass == "complete"
-    engine, closed, completed = [], [], []
+    engine, closed, completed, timed = [], [], [], []
     for _ in range(rounds):
         engine.append(engine_rate(setup, steps))
+        timed.append(engine_rate(setup, steps, timers=True))
         closed.append(closed_loop_rate(path, seconds))
         if completes:
             completed.append(engine_rate(setup, steps, completed=True))
@@ -137,6 +148,7 @@ def bench(name: str, path: Path, seconds: float, rounds: int) -> dict:
         "ratio": c / e,
         "realtime_factor": c * setup.timestep,
         "engine_us_per_step": 1e6 / e,
+        "engine_with_timers_us_per_step": 1e6 / statistics.median(timed),
         "law_us_per_call": lw if setup.law is not None else None,
         "controller_and_plumbing_us_per_step": 1e6 / c - 1e6 / e,
         "plumbing_us_per_step": 1e6 / c - 1e6 / e - completion - lw / setup.control_every,
@@ -151,8 +163,11 @@ def main() -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per round")
     p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--case", action="append", choices=[*CASES, *BASELINES],
+                   help="only this case (repeatable; default: every case)")
     args = p.parse_args()
-    results = [bench(n, path, args.seconds, args.rounds) for n, path in {**CASES, **BASELINES}.items()]
+    cases = {n: path for n, path in {**CASES, **BASELINES}.items() if not args.case or n in args.case}
+    results = [bench(n, path, args.seconds, args.rounds) for n, path in cases.items()]
     out = results[0] if len(results) == 1 else {"cases": results}
     if args.json:
         print(json.dumps(out, indent=2))

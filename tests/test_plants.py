@@ -159,3 +159,26 @@ def test_the_sampling_estimates_rk4_is_dop853_over_its_periods(name):
             plant.step(veh.actuators.commands(u))
         a, b = (p._y for p in plants)
         assert np.abs(a - b).max() <= 1e-14 * np.abs(b).max(), (k, np.abs(a - b).max() / np.abs(b).max())
+
+
+def test_a_run_switches_mujocos_stage_timers_off_and_back():
+    # The bindings' clock in mjcb_time is read at every stage of mj_step (docs/speed.md); a run needs
+    # none of mjData.timer, so plant.stepping() clears the slot and restores it, nested or not.
+    import ctypes
+
+    from mjtrack.plants import engine
+
+    slot = ctypes.c_void_p.in_dll(engine.LIB, "mjcb_time")
+    before = slot.value
+    assert before, "the mujoco bindings no longer install a clock: this guard's premise is gone"
+    setup = build("hovercraft_unicycle", "duration=0.05")
+    plant = runner.make_plant(setup, "mujoco")
+    assert runner.run(setup, plant).status == "ok"
+    timer = plant.data.timer[mujoco.mjtTimer.mjTIMER_STEP]
+    assert timer.number > 0 and timer.duration == 0.0  # stepped, never timed
+    assert slot.value == before
+    with engine.stage_timers_off():
+        with engine.stage_timers_off():
+            assert slot.value is None
+        assert slot.value is None
+    assert slot.value == before

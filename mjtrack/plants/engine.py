@@ -1,4 +1,4 @@
-"""libmujoco's C entry points for compiled code: ``mj_step`` by symbol, mjData's arrays, the control callback.
+"""libmujoco's C entry points for compiled code: ``mj_step`` by symbol, mjData's arrays, the global callbacks.
 
 The mujoco wheel ships ``libmujoco.so`` beside its bindings, and ``MjModel._address`` and
 ``MjData._address`` give the C pointers the bindings wrap. Compiled code calls
@@ -20,6 +20,7 @@ Under ``MJTRACK_NO_JIT=1`` the same names are ctypes functions, callable from pl
 from __future__ import annotations
 
 import ctypes
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -132,16 +133,54 @@ def field_offsets(data: mujoco.MjData, names: tuple[str, ...]) -> tuple[int, ...
 
 
 @contextmanager
-def control_callback(address: int):
-    """libmujoco's ``mjcb_control`` set to the C function at ``address`` for the block, then restored.
-
-    The callback is process-global: MuJoCo's compiler runs ``mj_forward`` too, so no model may be
-    compiled inside the block (see ``plants/added_mass.py``).
-    """
-    slot = ctypes.c_void_p.in_dll(LIB, "mjcb_control")
+def _callback(name: str, address: int | None):
+    """libmujoco's global callback ``name`` set to the C function at ``address`` (None: none) for the
+    block, then restored."""
+    slot = ctypes.c_void_p.in_dll(LIB, name)
     previous = slot.value
     slot.value = address
     try:
         yield
     finally:
         slot.value = previous
+
+
+def control_callback(address: int):
+    """libmujoco's ``mjcb_control`` set to the C function at ``address`` for the block, then restored.
+
+    The callback is process-global: MuJoCo's compiler runs ``mj_forward`` too, so no model may be
+    compiled inside the block (see ``plants/added_mass.py``).
+    """
+    return _callback("mjcb_control", address)
+
+
+_TIMERS_OFF = {"depth": 0, "saved": None}
+_TIMERS_LOCK = threading.Lock()
+
+
+@contextmanager
+def stage_timers_off():
+    """MuJoCo's stage timers (``mjcb_time``) off for the block, then back as they were.
+
+    The mujoco bindings install a clock in ``mjcb_time`` at import, and ``mj_step`` reads it at the
+    start and end of every stage: with RK4's four evaluations that is a clock read every microsecond
+    or so, a third of a hovercraft step on these machines (docs/speed.md). Nothing here reads
+    ``mjData.timer``, and the timer feeds no physics. Nested or concurrent blocks share one switch:
+    the first in turns it off, the last out restores it.
+    """
+    if LIB is None:
+        yield
+        return
+    slot = ctypes.c_void_p.in_dll(LIB, "mjcb_time")
+    with _TIMERS_LOCK:
+        if _TIMERS_OFF["depth"] == 0:
+            _TIMERS_OFF["saved"] = slot.value
+            slot.value = None
+        _TIMERS_OFF["depth"] += 1
+    try:
+        yield
+    finally:
+        with _TIMERS_LOCK:
+            _TIMERS_OFF["depth"] -= 1
+            if _TIMERS_OFF["depth"] == 0:
+                slot.value = _TIMERS_OFF["saved"]

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager, nullcontext
+
 import mujoco
 import numpy as np
 
-from contextlib import nullcontext
-
 from .. import _mjlog
 from ..errors import ConfigError
+from .engine import stage_timers_off
 from .added_mass import completion_for
 from .base import Engine, State
 
@@ -101,11 +102,13 @@ class MujocoPlant:
         return Engine(self.model._address, d._address, d.warning.number, mocap, int(self._mocap),
                       float(self._marker_z))
 
+    @contextmanager
     def stepping(self):
-        """A context in which ``mj_step`` called from compiled code includes the added-mass completion, and
-        MuJoCo's warnings are this plant's."""
+        """A context in which ``mj_step`` called from compiled code includes the added-mass completion,
+        MuJoCo's warnings are this plant's, and its stage timers are off (``engine.stage_timers_off``)."""
         _SINK["to"] = self.warnings
-        return nullcontext() if self.completion is None else self.completion.stepping()
+        with stage_timers_off(), (nullcontext() if self.completion is None else self.completion.stepping()):
+            yield
 
     def state(self) -> State:
         d = self.data
