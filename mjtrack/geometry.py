@@ -110,8 +110,12 @@ def rot2(theta):
 @njit
 def quat_to_rot(q):
     """Rotation matrix from a unit quaternion [w, x, y, z] (MuJoCo's order)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    R = np.empty((3, 3))
+    return quat_to_rot_to(np.empty((3, 3)), q[0], q[1], q[2], q[3])
+
+
+@njit
+def quat_to_rot_to(R, w, x, y, z):
+    """``quat_to_rot`` of the unit quaternion (w, x, y, z) written into R."""
     R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
     R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
     R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)

@@ -22,8 +22,9 @@ import numpy as np
 
 from ._jit import njit
 from .control.kernel import law_of, unpack  # mjtrack: specialise
-from .linalg import clamp, mv
-from .plants.base import planar_read, spatial_read
+from .linalg import clamp, mv, mv_to
+from .plants.base import planar_read_to, spatial_read_to
+from .scratch import buffer
 
 #: Fixed-point iterations of the saturated u1 at most, and the relative change that ends them.
 SAT_ITERATIONS, SAT_TOL = 20, 1e-13
@@ -48,15 +49,21 @@ def control_step(C, I, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
 @njit(inline=True)  # inlined into the loop: one generation of the law's code fewer
 def control_step_of(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max):
     """``control_step`` with the law's constants unpacked (``F = kernel.unpack(C, I)``), as the loop keeps them."""
+    dim = 2 if layout == 0 else 3
+    nw = 1 if layout == 0 else 3
+    s = buffer(np.float64)  # the state read on this call's stack: no heap, no reference counts
+    p, R = s[0:dim], s[dim:dim + dim * dim].reshape((dim, dim))
+    v, w = s[dim + dim * dim:2 * dim + dim * dim], s[2 * dim + dim * dim:2 * dim + dim * dim + nw]
     if layout == 0:
-        p, R, v, w = planar_read(qpos, qvel)
+        planar_read_to(p, R, v, w, qpos, qvel)
     elif layout == 1:
-        p, R, v, w = spatial_read(qpos, qvel)
+        spatial_read_to(p, R, v, w, qpos, qvel)
     else:
         raise ValueError("unknown layout")
     u, info = law_of(F, ref, p, R, v, w, np.nan)
-    ctrl = mv(Ainv, u)
-    if clip:
+    if not clip:
+        mv_to(ctrl_out, Ainv, u)
+    else:
         ctrl, hit = _clip(Ainv, lo, hi, u)
         applied = mv(A, ctrl)
         u1_flow = u[0]  # alpha-dot was taken along this u1
@@ -68,7 +75,7 @@ def control_step_of(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
             ctrl, hit = _clip(Ainv, lo, hi, u)
             applied = mv(A, ctrl)
         u = applied
-    ctrl_out[:] = ctrl
+        ctrl_out[:] = ctrl
     for i in range(u.shape[0]):
         u_max[i] = max(u_max[i], abs(u[i]))
     return u, info

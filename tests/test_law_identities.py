@@ -483,3 +483,32 @@ def test_V3_under_saturation_follows_the_applied_input():
         else:
             assert abs(correction) < 1e-12
     assert saturated == 3
+
+
+@pytest.mark.parametrize("name", ["hovercraft_unicycle", "auv_helix"])
+def test_the_laws_outputs_outlive_its_stack_frame(name):
+    # law_of takes its work arrays from its own stack frame (mjtrack.scratch). u and info must be arrays
+    # of their own: were either a view of that memory, the next call, reusing the frame, would overwrite it.
+    setup = build(name)
+    layout = layout_for(setup.vehicle.model.dim)
+    st = layout.from_generalized(0.0, setup.qpos0, setup.qvel0)
+    u, info = setup.law.step(setup.reference(0.0), st.p, st.R, st.v, st.w)
+    kept = u.copy(), info.copy()
+    other = layout.from_generalized(0.5, setup.qpos0, setup.qvel0 + 0.3)
+    u2, info2 = setup.law.step(setup.reference(0.5), other.p, other.R, other.v, other.w)
+    assert not np.array_equal(info2, kept[1])  # the second call computed something else...
+    np.testing.assert_array_equal(u, kept[0])  # ...and left the first call's outputs as they were
+    np.testing.assert_array_equal(info, kept[1])
+
+
+@pytest.mark.parametrize("name", ["hovercraft", "auv", "quadrotor", "ship"])
+def test_every_vehicles_law_works_on_its_stack(name):
+    # Past scratch.CAPACITY, law_of takes its work from the heap instead: the same numbers, slower, and
+    # silently so. Each shipped vehicle's three work arrays fit (the quadrotor's, the largest, take 137).
+    from mjtrack import scratch, vehicles
+    from mjtrack.control import kernel
+
+    model = vehicles.load(name).model
+    sizes = getattr(kernel.work_sizes, "py_func", kernel.work_sizes)
+    size, n_l, n_c = sizes(model.dim, model.J.shape[0], len(model.actuated))
+    assert size + n_l <= scratch.CAPACITY and n_c <= scratch.CAPACITY

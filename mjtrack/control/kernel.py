@@ -20,6 +20,7 @@ import numpy as np
 from .._jit import njit
 from ..geometry import omega_hat_to, skew_to
 from ..linalg import det_small, dot, mm_to, mtv_to, mv_to, solve_small_to, sym_eigmin
+from ..scratch import CAPACITY, buffer
 from ..vehicles.equations import torque_drift_to, v_dot_to  # mjtrack: specialise
 from ..vehicles.slot import angular_damping, damping, forces_v  # mjtrack: specialise
 
@@ -34,12 +35,22 @@ def _alpha_size(n, nw, na):
     return 7 * n + 2 * n * nw + n * (1 + na) + (1 + na) + n * n
 
 
+@njit
+def work_sizes(n, nw, na):
+    """``law_of``'s three work arrays' lengths: ``_alpha``'s (real), the real temporaries (R v, alpha-dot,
+    z2, M phi, three on the actuated axes, three on w, D_w,a, M D, S(w), R S(w), v' and (2b)'s drift
+    torque), and the complex one (``_alpha``'s, then the complex step's state)."""
+    size = _alpha_size(n, nw, na)
+    return size, 2 * n + (1 + na) + 4 * na + 4 * nw + na * na + 3 * n * n + n, size + 3 * n + n * n + 2 * n + nw
+
+
 @njit(inline=True)  # called twice (real, complex) by law_of only: no code of its own
 def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split, ref, p, R, v, w, work):
     """e, z1, phi, B and alpha at one state (Steps 1-3), and the forces f_v1, f_v2 there; real or complex.
 
     The vectors and matrices returned are views of ``work`` (``_alpha_size`` long, of the evaluation's
-    dtype): the law allocates its work once per call, not once per product.
+    dtype): the law takes its work once per call, from its stack frame (``mjtrack.scratch``), not once
+    per product.
     """
     n, nw, na = M.shape[0], Smd.shape[1], act.shape[0]
     m = 1 + na
@@ -236,12 +247,12 @@ def law_of(F, ref, p, R, v, w, u1_flow):
      J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol) = F
     n, nw, na = M.shape[0], w.shape[0], act.shape[0]
     m = 1 + na
-    size = _alpha_size(n, nw, na)
-    work = np.empty(size)
-    cwork = np.empty(size + 3 * n + n * n + 2 * n + nw, dtype=np.complex128)  # then the complex step's state
-    # the real temporaries: R v, alpha-dot, z2, M phi, three on the actuated axes, three on w, D_w,a, M D,
-    # S(w), R S(w), v' and (2b)'s drift torque
-    lw = np.empty(2 * n + m + 4 * na + 4 * nw + na * na + 3 * n * n + n)
+    size, n_l, n_c = work_sizes(n, nw, na)
+    if size + n_l <= CAPACITY and n_c <= CAPACITY:  # on this call's stack: no heap, no reference counts
+        real, cwork = buffer(np.float64), buffer(np.complex128)
+        work, lw, cwork = real[:size], real[size:size + n_l], cwork[:n_c]
+    else:
+        work, lw, cwork = np.empty(size), np.empty(n_l), np.empty(n_c, dtype=np.complex128)
     e, z1, phi, B, alpha, d, fv1, fv2 = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
                                                gamma_kin, split, ref, p, R, v, w, work)
     u1 = alpha[0]  # (8)

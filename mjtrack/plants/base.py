@@ -9,18 +9,23 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import ConfigError
-from ..geometry import quat_dot, quat_to_rot, rot2, rot_to_quat
+from ..geometry import quat_dot, quat_to_rot, quat_to_rot_to, rot2, rot_to_quat
 
 
 @njit
 def planar_read(qpos, qvel):
     """(p, R, v, w) from the planar layout's (qpos, qvel); compiled, for the hot loop too."""
+    return planar_read_to(np.empty(2), np.empty((2, 2)), np.empty(2), np.empty(1), qpos, qvel)
+
+
+@njit
+def planar_read_to(p, R, v, w, qpos, qvel):
+    """``planar_read`` written into (p, R, v, w): the hot loop's, on its stack (``mjtrack.scratch``)."""
     c, s = np.cos(qpos[2]), np.sin(qpos[2])
-    R = np.empty((2, 2))
     R[0, 0], R[0, 1], R[1, 0], R[1, 1] = c, -s, s, c
-    v = np.empty(2)
     v[0], v[1] = c * qvel[0] + s * qvel[1], -s * qvel[0] + c * qvel[1]
-    return qpos[:2].copy(), R, v, qvel[2:3].copy()
+    p[0], p[1], w[0] = qpos[0], qpos[1], qvel[2]
+    return p, R, v, w
 
 
 class Engine(NamedTuple):
@@ -136,12 +141,18 @@ class PlanarLayout(Layout):
 def spatial_read(qpos, qvel):
     """(p, R, v, w) from a free joint's (qpos, qvel); MuJoCo's free-joint linear velocity is in the
     world frame and its angular velocity in the body frame."""
-    q = qpos[3:7] / np.sqrt(qpos[3] ** 2 + qpos[4] ** 2 + qpos[5] ** 2 + qpos[6] ** 2)
-    R = quat_to_rot(q)
-    v = np.empty(3)
+    return spatial_read_to(np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3), qpos, qvel)
+
+
+@njit
+def spatial_read_to(p, R, v, w, qpos, qvel):
+    """``spatial_read`` written into (p, R, v, w)."""
+    norm = np.sqrt(qpos[3] ** 2 + qpos[4] ** 2 + qpos[5] ** 2 + qpos[6] ** 2)
+    quat_to_rot_to(R, qpos[3] / norm, qpos[4] / norm, qpos[5] / norm, qpos[6] / norm)
     for i in range(3):
         v[i] = R[0, i] * qvel[0] + R[1, i] * qvel[1] + R[2, i] * qvel[2]
-    return qpos[:3].copy(), R, v, qvel[3:6].copy()
+        p[i], w[i] = qpos[i], qvel[3 + i]
+    return p, R, v, w
 
 
 class SpatialLayout(Layout):
