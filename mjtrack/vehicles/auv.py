@@ -127,14 +127,21 @@ def _angular_drag_coefficient(prm, w):
 def forces_w(prm, v, w, R):
     """f_w: angular drag (MuJoCo's linear-plus-quadratic form) and the buoyancy restoring moment."""
     coef = _angular_drag_coefficient(prm, w)
-    u0, u1, u2 = R[2, 0] * prm[11], R[2, 1] * prm[11], R[2, 2] * prm[11]  # R'(0, 0, B)
-    r0, r1, r2 = prm[12], prm[13], prm[14]  # r_B
+    b0, b1, b2 = buoyancy_moment(prm, R)
     z = v[0] * 0.0
     fw = np.full(3, w[0] * R[0, 0] * z)
-    fw[0] = -coef * w[0] + (r1 * u2 - r2 * u1) + z
-    fw[1] = -coef * w[1] + (r2 * u0 - r0 * u2) + z
-    fw[2] = -coef * w[2] + (r0 * u1 - r1 * u0) + z
+    fw[0] = -coef * w[0] + b0 + z
+    fw[1] = -coef * w[1] + b1 + z
+    fw[2] = -coef * w[2] + b2 + z
     return fw
+
+
+@njit
+def buoyancy_moment(prm, R):
+    """S(r_B) R'(0, 0, B), the buoyancy's restoring moment, as three scalars (no array)."""
+    u0, u1, u2 = R[2, 0] * prm[11], R[2, 1] * prm[11], R[2, 2] * prm[11]  # R'(0, 0, B)
+    r0, r1, r2 = prm[12], prm[13], prm[14]  # r_B
+    return r1 * u2 - r2 * u1, r2 * u0 - r0 * u2, r0 * u1 - r1 * u0
 
 
 @njit

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit
-from .auv import PARAMS, Auv
+from .auv import PARAMS, Auv, buoyancy_moment
 from .base import check_scale
 
 #: The twelve coefficients after PARAMS in the diagonal model's parameter vector (mjtrack.identify).
@@ -19,12 +19,17 @@ DIAGONAL = tuple(f"{a}_{k}" for a in ("u", "v", "w", "p", "q", "r") for k in ("l
 
 
 @njit
+def _coef(c, x, i):
+    """X + X_|x|x |x| on axis i, |x| written sqrt(x^2) so that complex steps pass through."""
+    return c[2 * i] + c[2 * i + 1] * np.sqrt(x[i] * x[i])
+
+
+@njit
 def _diag_drag(c, x, z):
-    """diag(X + X_|x|x |x|) + z, |x| written sqrt(x^2) so that complex steps pass through (z: a zero of
-    another argument's dtype)."""
+    """diag(X + X_|x|x |x|) + z (z: a zero of another argument's dtype)."""
     D = np.full((3, 3), x[0] * 0.0 + z)
     for i in range(3):
-        D[i, i] = c[2 * i] + c[2 * i + 1] * np.sqrt(x[i] * x[i]) + z
+        D[i, i] = _coef(c, x, i) + z
     return D
 
 
@@ -44,20 +49,18 @@ def forces_v(prm, v, R):
     c = prm[15:21]
     fv1 = np.full(3, v[0] * R[0, 0] * 0.0)
     for i in range(3):
-        fv1[i] = -((c[2 * i] + c[2 * i + 1] * np.sqrt(v[i] * v[i])) * v[i]) + (prm[11] - prm[10]) * R[2, i]
+        fv1[i] = -(_coef(c, v, i) * v[i]) + (prm[11] - prm[10]) * R[2, i]
     return fv1, np.zeros((3, 3), dtype=v.dtype)
 
 
 @njit
 def forces_w(prm, v, w, R):
     """f_w = -D_v2(w) w + S(r_B) R'(0, 0, B)."""
-    c, r = prm[21:27], prm[12:15]
-    u0, u1, u2 = R[2, 0] * prm[11], R[2, 1] * prm[11], R[2, 2] * prm[11]  # R'(0, 0, B)
+    c, b = prm[21:27], buoyancy_moment(prm, R)
     z = v[0] * 0.0
     fw = np.full(3, w[0] * R[0, 0] * z)
-    fw[0] = -((c[0] + c[1] * np.sqrt(w[0] * w[0])) * w[0]) + (r[1] * u2 - r[2] * u1) + z
-    fw[1] = -((c[2] + c[3] * np.sqrt(w[1] * w[1])) * w[1]) + (r[2] * u0 - r[0] * u2) + z
-    fw[2] = -((c[4] + c[5] * np.sqrt(w[2] * w[2])) * w[2]) + (r[0] * u1 - r[1] * u0) + z
+    for i in range(3):
+        fw[i] = -(_coef(c, w, i) * w[i]) + b[i] + z
     return fw
 
 
