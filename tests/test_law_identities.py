@@ -505,10 +505,8 @@ def test_the_laws_outputs_outlive_its_stack_frame(name):
 def test_every_vehicles_law_works_on_its_stack(name):
     # Past scratch.CAPACITY, law_of takes its work from the heap instead: the same numbers, slower, and
     # silently so. Each shipped vehicle's three work arrays fit (the quadrotor's, the largest, take 137).
-    from mjtrack import scratch, vehicles
+    from mjtrack import vehicles
     from mjtrack.control import kernel
 
     model = vehicles.load(name).model
-    sizes = getattr(kernel.work_sizes, "py_func", kernel.work_sizes)
-    size, n_l, n_c = sizes(model.dim, model.J.shape[0], len(model.actuated))
-    assert size + n_l <= scratch.CAPACITY and n_c <= scratch.CAPACITY
+    assert kernel.fits_stack(model.dim, model.J.shape[0], len(model.actuated))

@@ -44,6 +44,13 @@ def work_sizes(n, nw, na):
     return size, 2 * n + (1 + na) + 4 * na + 4 * nw + na * na + 3 * n * n + n, size + 3 * n + n * n + 2 * n + nw
 
 
+@njit
+def fits_stack(n, nw, na):
+    """Whether ``law_of``'s work arrays fit two ``scratch.buffer``s (else they come from the heap)."""
+    size, n_l, n_c = work_sizes(n, nw, na)
+    return size + n_l <= CAPACITY and n_c <= CAPACITY
+
+
 @njit(inline=True)  # called twice (real, complex) by law_of only: no code of its own
 def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split, ref, p, R, v, w, work):
     """e, z1, phi, B and alpha at one state (Steps 1-3), and the forces f_v1, f_v2 there; real or complex.
@@ -248,7 +255,7 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     n, nw, na = M.shape[0], w.shape[0], act.shape[0]
     m = 1 + na
     size, n_l, n_c = work_sizes(n, nw, na)
-    if size + n_l <= CAPACITY and n_c <= CAPACITY:  # on this call's stack: no heap, no reference counts
+    if fits_stack(n, nw, na):  # on this call's stack: no heap, no reference counts
         real, cwork = buffer(np.float64), buffer(np.complex128)
         work, lw, cwork = real[:size], real[size:size + n_l], cwork[:n_c]
     else:
