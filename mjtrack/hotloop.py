@@ -24,7 +24,7 @@ from ._jit import njit
 from .control.kernel import law_of, unpack  # mjtrack: specialise
 from .linalg import clamp, mv, mv_to
 from .plants.base import planar_read_to, spatial_read_to
-from .scratch import buffer
+from .scratch import buffer, matrix
 
 #: Fixed-point iterations of the saturated u1 at most, and the relative change that ends them.
 SAT_ITERATIONS, SAT_TOL = 20, 1e-13
@@ -52,7 +52,7 @@ def control_step_of(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
     dim = 2 if layout == 0 else 3
     nw = 1 if layout == 0 else 3
     s = buffer(np.float64)  # the state read on this call's stack: no heap, no reference counts
-    p, R = s[0:dim], s[dim:dim + dim * dim].reshape((dim, dim))
+    p, R = s[0:dim], matrix(s, dim, dim, dim)
     v, w = s[dim + dim * dim:2 * dim + dim * dim], s[2 * dim + dim * dim:2 * dim + dim * dim + nw]
     if layout == 0:
         planar_read_to(p, R, v, w, qpos, qvel)

@@ -35,6 +35,7 @@ from .linalg import clamp, mtv, mv
 from .loopdata import FLOAT_SETTINGS, INT_SETTINGS
 from .plants.base import planar_read, spatial_read
 from .plants.engine import mj_step
+from .scratch import borrowed
 from .theorem1 import decay_update, error_update
 
 #: Integer settings (``cfg``), by index: ``loopdata.INT_SETTINGS`` names them, and ``loopdata.settings``
@@ -132,12 +133,14 @@ def advance(k_begin, k_end, resume, table, chunk_at, z, z_base, st):
     names a shipped baseline (``mjtrack.control.compiled.KINDS``) evaluated here, with its constants
     ``P`` and its state ``X``.
     """
-    cfg, cfgf, C, I, A, Ainv, lo, hi = st.cfg, st.cfgf, st.C, st.I, st.A, st.Ainv, st.lo, st.hi
-    qpos, qvel, ctrl, cmd, u, info, u_max = st.qpos, st.qvel, st.ctrl, st.cmd, st.u, st.info, st.u_max
-    m, d, warnings, sig, due, cmds, ring = st.m, st.d, st.warnings, st.sig, st.due, st.cmds, st.ring
-    rows, info_rows, frames, mocap_pos, s, si, verdict = st.rows, st.info_rows, st.frames, st.mocap_pos, st.s, st.si, \
-        st.verdict
-    P, X = st.P, st.X
+    # The caller holds st, table and z for this call: views of their arrays without reference counts, each
+    # of which would be counted atomically at every use in every step (mjtrack.scratch).
+    cfg, cfgf, C, I, A, Ainv, lo, hi = borrowed((st.cfg, st.cfgf, st.C, st.I, st.A, st.Ainv, st.lo, st.hi))
+    qpos, qvel, ctrl, cmd, u, info, u_max = borrowed((st.qpos, st.qvel, st.ctrl, st.cmd, st.u, st.info, st.u_max))
+    m, d, warnings, sig, due, cmds, ring = borrowed((st.m, st.d, st.warnings, st.sig, st.due, st.cmds, st.ring))
+    rows, info_rows, frames, mocap_pos, s, si, verdict = borrowed((st.rows, st.info_rows, st.frames, st.mocap_pos,
+                                                                   st.s, st.si, st.verdict))
+    P, X, table, z = borrowed((st.P, st.X, table, z))
     has_law, layout, clip, ce, le = cfg[HAS_LAW] != 0, cfg[LAYOUT], cfg[CLIP] != 0, cfg[CONTROL_EVERY], cfg[LOG_EVERY]
     fe, n_steps, dim, delay = cfg[FRAME_EVERY], cfg[N_STEPS], cfg[DIM], cfg[DELAY_STEPS]
     error_at, health_at, rank_at, v3_at = cfg[ERROR_AT], cfg[HEALTH_AT], cfg[RANK_AT], cfg[V3_AT]

@@ -25,6 +25,7 @@ import numpy as np
 from .._jit import njit
 from ..geometry import cross3
 from ..linalg import det_small, dot, mm, mtv, mv, solve_small
+from ..scratch import borrowed, matrix
 from ..vehicles.equations import torque_drift, v_dot  # mjtrack: specialise
 from ..vehicles.slot import forces_v  # mjtrack: specialise
 
@@ -63,11 +64,11 @@ def vehicle_of(P):
     k = 3
     prm = P[k: k + npr]
     k += npr
-    M, Minv = P[k: k + n * n].reshape((n, n)), P[k + n * n: k + 2 * n * n].reshape((n, n))
+    M, Minv = matrix(P, k, n, n), matrix(P, k + n * n, n, n)
     k += 2 * n * n
     g1 = P[k: k + n]
     k += n
-    J, Jinv = P[k: k + nw * nw].reshape((nw, nw)), P[k + nw * nw: k + 2 * nw * nw].reshape((nw, nw))
+    J, Jinv = matrix(P, k, nw, nw), matrix(P, k + nw * nw, nw, nw)
     return prm, M, Minv, g1, J, Jinv, k + 2 * nw * nw
 
 
@@ -77,7 +78,7 @@ def lookahead(P, t, ref, p, R, v, w):
     B (2 x m) of h'' in the body frame; u solves B u = rhs (least norm when m > 2)."""
     prm, M, Minv, g1, J, Jinv, k = vehicle_of(P)
     b, kp, kd, m = P[k], P[k + 1], P[k + 2], int(P[k + 3])
-    B = P[k + 4: k + 4 + 2 * m].reshape((2, m))
+    B = matrix(P, k + 4, 2, m)
     r = w[0]
     q = np.empty(2)
     q[0], q[1] = v[0], v[1] + b * r  # v + b w e2
@@ -205,7 +206,7 @@ def los(P, X, t, ref, p, R, v, w):
     NaN before the first; the three integrals)."""
     prm, M, Minv, g1, J, Jinv, k = vehicle_of(P)
     speed_band, angle_band, m11 = P[k + 4], P[k + 5], P[k + 6]
-    g = P[k + 7: k + 16].reshape((3, 3))
+    g = matrix(P, k + 7, 3, 3)
     dt = 0.0 if math.isnan(X[0]) else t - X[0]
     X[0] = t
     u_d, u_d_dot, along, theta_d, theta_d_dot, psi_d, psi_d_dot, _ = los_guidance(P[k:k + 4], ref, p, v)
@@ -233,6 +234,7 @@ def los(P, X, t, ref, p, R, v, w):
 @njit
 def step(kind, P, X, t, ref, p, R, v, w):
     """The generalised inputs [u1, u2] of the baseline ``kind`` (``KINDS``) at one control step."""
+    P, X, ref, p, R, v, w = borrowed((P, X, ref, p, R, v, w))  # held by the caller: no reference counts
     if kind == LOOKAHEAD:
         return lookahead(P, t, ref, p, R, v, w)
     if kind == GEOMETRIC:

@@ -20,7 +20,7 @@ import numpy as np
 from .._jit import njit
 from ..geometry import omega_hat_to, skew_to
 from ..linalg import det_small, dot, mm_to, mtv_to, mv_to, solve_small_to, sym_eigmin
-from ..scratch import CAPACITY, buffer
+from ..scratch import CAPACITY, borrowed, buffer, matrix
 from ..vehicles.equations import torque_drift_to, v_dot_to  # mjtrack: specialise
 from ..vehicles.slot import angular_damping, damping, forces_v  # mjtrack: specialise
 
@@ -64,10 +64,9 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
     e, a, z1, phi = work[0:n], work[n:2 * n], work[2 * n:3 * n], work[3 * n:4 * n]
     rhs, t1, t2 = work[4 * n:5 * n], work[5 * n:6 * n], work[6 * n:7 * n]
     k = 7 * n
-    Bw = work[k:k + n * nw].reshape((n, nw))
-    Sx = work[k + n * nw:k + 2 * n * nw].reshape((n, nw))
+    Bw, Sx = matrix(work, k, n, nw), matrix(work, k + n * nw, n, nw)
     k += 2 * n * nw
-    B = work[k:k + n * m].reshape((n, m))
+    B = matrix(work, k, n, m)
     k += n * m
     alpha = work[k:k + m]
     k += m
@@ -120,7 +119,7 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
         else:
             alpha[:] = np.nan
     else:  # more inputs than dimensions: the minimum-norm alpha of Section 3
-        BBt = mm_to(work[k:k + n * n].reshape((n, n)), B, B.T)
+        BBt = mm_to(matrix(work, k, n, n), B, B.T)
         d = det_small(BBt)
         if d != 0:
             mtv_to(alpha, B, solve_small_to(t1, BBt, rhs, d))
@@ -250,8 +249,10 @@ def law_along(C, I, ref, p, R, v, w, u1_flow):
 def law_of(F, ref, p, R, v, w, u1_flow):
     """``law_along`` from the constants already unpacked, ``F = unpack(C, I)``: the compiled loop
     unpacks once per segment, not once per step."""
+    # The caller holds F and the state for this call: views of them without reference counts (mjtrack.scratch).
     (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
-     J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol) = F
+     J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol) = borrowed(F)
+    ref, p, R, v, w = borrowed((ref, p, R, v, w))
     n, nw, na = M.shape[0], w.shape[0], act.shape[0]
     m = 1 + na
     size, n_l, n_c = work_sizes(n, nw, na)
@@ -269,9 +270,9 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     # with p_d at t + i h expanded to first order by the reference's own derivatives.
     hi = 1j * H
     k = size
-    ref_c = cwork[k:k + 3 * n].reshape((3, n))
+    ref_c = matrix(cwork, k, 3, n)
     k += 3 * n
-    R_c = cwork[k:k + n * n].reshape((n, n))
+    R_c = matrix(cwork, k, n, n)
     k += n * n
     p_c, w_c, v_c = cwork[k:k + n], cwork[k + n:k + n + nw], cwork[k + n + nw:k + 2 * n + nw]
     Rv, alpha_dot, z2, Mphi = lw[0:n], lw[n:n + m], lw[n + m:n + m + na], lw[n + m + na:2 * n + m + na]
@@ -280,10 +281,9 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     j0 += 3 * na
     z2w, tw, drift = lw[j0:j0 + nw], lw[j0 + nw:j0 + 2 * nw], lw[j0 + 2 * nw:j0 + 3 * nw]
     j0 += 3 * nw
-    Dwa = lw[j0:j0 + na * na].reshape((na, na))
-    MDv = lw[j0 + na * na:j0 + na * na + n * n].reshape((n, n))
+    Dwa, MDv = matrix(lw, j0, na, na), matrix(lw, j0 + na * na, n, n)
     j0 += na * na + n * n
-    Sw, Rw = lw[j0:j0 + n * n].reshape((n, n)), lw[j0 + n * n:j0 + 2 * n * n].reshape((n, n))
+    Sw, Rw = matrix(lw, j0, n, n), matrix(lw, j0 + n * n, n, n)
     vdot = lw[j0 + 2 * n * n:j0 + 2 * n * n + n]
     torque = lw[j0 + 2 * n * n + n:j0 + 2 * n * n + n + nw]
     for r in range(3):
