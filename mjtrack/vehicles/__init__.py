@@ -17,6 +17,7 @@ import mujoco
 from .. import _mjlog
 from ..errors import ConfigError
 from .base import VehicleModel
+from .mjcf import compile_scene
 
 
 def _discover() -> tuple[dict[str, type[VehicleModel]], dict[type, dict[str, type]]]:
@@ -105,7 +106,7 @@ def load(name_or_path: str, vehicle_type: str | None = None) -> LoadedVehicle:
     path = resolve(name_or_path)
     with _mjlog.collected() as warned:  # else a warning while compiling lands in ./MUJOCO_LOG.TXT
         try:
-            mjmodel = mujoco.MjModel.from_xml_path(str(path))
+            mjmodel = compile_scene(path)  # a copy of this process's compile, when its sources are unchanged
         except ValueError as exc:
             why = "; ".join([str(exc).splitlines()[0], *(w.strip() for w in warned)])
             raise ConfigError("vehicle", f"MuJoCo could not load {path}: {why}") from None

@@ -1,0 +1,85 @@
+"""mjtrack.vehicles.mjcf: a scene compiled once per process, copied for each use, compiled again when any
+file it reads changes."""
+
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from mjtrack import runner, vehicles
+from mjtrack.vehicles import mjcf
+
+from conftest import build
+
+
+@pytest.fixture
+def scene(tmp_path):
+    """The shipped hovercraft scene and the model it includes, copied where the test may edit them."""
+    for name in ("hovercraft_scene.xml", "hovercraft.xml"):
+        shutil.copy(vehicles.models_dir() / name, tmp_path / name)
+    return tmp_path / "hovercraft_scene.xml"
+
+
+def test_each_load_gets_its_own_copy_of_one_compile(scene):
+    first, second, third = (vehicles.load(str(scene)).mjmodel for _ in range(3))
+    assert len({id(first), id(second), id(third)}) == 3
+    for m in (first, second):  # a plant writes its timestep, integrator and limits into its model
+        m.opt.timestep = 0.123
+        m.body_mass[1] = 99.0
+    fourth = vehicles.load(str(scene)).mjmodel
+    assert third.opt.timestep == fourth.opt.timestep != 0.123
+    assert third.body_mass[1] == fourth.body_mass[1] == 5.5
+
+
+def test_an_edit_to_an_included_file_compiles_again(scene):
+    assert vehicles.load(str(scene)).model.params["m"] == 5.5
+    inner = scene.parent / "hovercraft.xml"
+    stat = inner.stat()
+    inner.write_text(inner.read_text().replace('mass="5.5"', 'mass="7.0"'))
+    os.utime(inner, ns=(stat.st_atime_ns, stat.st_mtime_ns))  # the same time stamp: the key reads the bytes
+    assert vehicles.load(str(scene)).model.params["m"] == 7.0
+
+
+def _tetrahedron(scale: float) -> str:
+    return "".join(f"v {x * scale} {y * scale} {z * scale}\n" for x, y, z in
+                   ((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1))) + "f 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+
+
+def test_an_edit_to_a_mesh_it_names_compiles_again(scene):
+    (scene.parent / "assets").mkdir()
+    mesh = scene.parent / "assets" / "fin.obj"
+    mesh.write_text(_tetrahedron(0.1))
+    xml = scene.read_text().replace("<worldbody>", '<compiler meshdir="assets"/><asset><mesh name="fin" '
+                                                   'file="fin.obj"/></asset><worldbody>', 1)
+    scene.write_text(xml)
+    before = vehicles.load(str(scene)).mjmodel.mesh_vert.max()
+    mesh.write_text(_tetrahedron(0.25))
+    # MuJoCo keeps meshes in an asset cache of its own, which misses an edit in the same second as the
+    # last compile: a later time stamp, as any real edit has, gets past it.
+    st = mesh.stat()
+    os.utime(mesh, ns=(st.st_atime_ns, st.st_mtime_ns + 10**10))
+    after = vehicles.load(str(scene)).mjmodel.mesh_vert.max()
+    assert after > before
+
+
+def test_a_scene_that_does_not_compile_is_never_kept(scene):
+    good = scene.read_text()
+    scene.write_text(good.replace("<worldbody>", "<worldbody><geom type='nonsense'/>", 1))
+    for _ in range(2):
+        with pytest.raises(Exception, match="nonsense"):
+            vehicles.load(str(scene))
+    scene.write_text(good)
+    assert vehicles.load(str(scene)).model.params["m"] == 5.5
+
+
+@pytest.mark.physics
+def test_a_run_on_a_copy_is_bit_identical_to_one_on_a_fresh_compile():
+    # 0.5 s of the paper's case, on a fresh compile and then on the cached copy: the same bits.
+    mjcf.forget()
+    runs = []
+    for _ in range(2):
+        setup = build("hovercraft_unicycle", "duration=0.5")
+        runs.append(runner.run(setup, runner.make_plant(setup, "mujoco")))
+    assert runs[0].steps == runs[1].steps > 0
+    np.testing.assert_array_equal(runs[0].log, runs[1].log)
