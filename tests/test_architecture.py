@@ -19,8 +19,9 @@ GENERIC = [*sorted((PKG / "control").glob("*.py")),
            *sorted((PKG / "plants").glob("*.py")), *sorted((PKG / "outputs").glob("*.py")),
            *sorted((PKG / "envs").glob("*.py")),
            *(PKG / "vehicles" / f for f in ("base.py", "dynamics.py", "equations.py", "slot.py"))]
-VEHICLE_MODULES = sorted(p.stem for p in (PKG / "vehicles").glob("*.py")
-                         if p.stem not in ("__init__", "base", "dynamics", "equations", "slot"))
+# The modules that define a vehicle's model (the vehicles package also holds generic ones: base, mjcf, ...).
+VEHICLE_MODULES = sorted({c.__module__.rpartition(".")[2] for c in
+                          [*vehicles.VEHICLES.values(), *(v for d in vehicles.VARIANTS.values() for v in d.values())]})
 NAMES = sorted(set(vehicles.VEHICLES) | set(VEHICLE_MODULES))
 
 

@@ -83,3 +83,12 @@ def test_a_run_on_a_copy_is_bit_identical_to_one_on_a_fresh_compile():
         runs.append(runner.run(setup, runner.make_plant(setup, "mujoco")))
     assert runs[0].steps == runs[1].steps > 0
     np.testing.assert_array_equal(runs[0].log, runs[1].log)
+
+
+def test_an_xml_source_over_the_cap_is_not_read_and_not_cached(scene, monkeypatch):
+    # A hostile include (a sparse 2 GB file) took seconds to read before MuJoCo refused it: past the cap the
+    # key is not built, and MuJoCo compiles the scene uncached.
+    assert mjcf.sources(scene) is not None
+    monkeypatch.setattr(mjcf, "MAX_XML_BYTES", (scene.parent / "hovercraft.xml").stat().st_size - 1)
+    assert mjcf.sources(scene) is None
+    assert vehicles.load(str(scene)).model.params["m"] == 5.5

@@ -25,6 +25,9 @@ import mujoco
 
 #: Scenes kept per process (each a few MB with its generated textures).
 KEPT = 8
+#: An XML source larger than this is not read here: the scene is left to MuJoCo, uncached (MuJoCo
+#: refuses a file over 2 GB with one line; reading it first would take seconds).
+MAX_XML_BYTES = 64 << 20
 #: Attributes that name a file MuJoCo reads (a texture's six cube faces included).
 _FILE_ATTRIBUTES = ("file", "fileright", "fileleft", "fileup", "filedown", "filefront", "fileback")
 _DIR_ATTRIBUTES = ("meshdir", "texturedir", "assetdir")
@@ -43,7 +46,7 @@ def _stat(path: Path) -> tuple:
 
 def sources(path: Path) -> tuple | None:
     """What compiling the scene ``path`` reads, as a comparable key; None if an XML source cannot be read or
-    parsed (or includes itself)."""
+    parsed, is over ``MAX_XML_BYTES``, or includes itself."""
     path = path.resolve()
     base = path.parent
     texts, named, dirs = [], set(), {""}
@@ -54,9 +57,11 @@ def sources(path: Path) -> tuple | None:
             return None
         seen.add(f)
         try:
+            if f.stat().st_size > MAX_XML_BYTES:
+                return None
             data = f.read_bytes()
             root = ET.fromstring(data)
-        except (OSError, ET.ParseError):
+        except (OSError, ValueError, OverflowError, MemoryError, RecursionError, ET.ParseError):
             return None
         texts.append((str(f), data))
         for el in root.iter():
