@@ -167,3 +167,14 @@ def for_vehicle(template: str, vehicle, bind: tuple[tuple[str, str], ...] = ()) 
 def control_step(vehicle):
     """The runner's compiled control step (``mjtrack.hotloop.control_step``) for a law's vehicle model."""
     return for_vehicle(HOTLOOP, vehicle).control_step
+
+
+def closed_loop(plant_vehicle, law_vehicle) -> ModuleType:
+    """``FLOW`` for the continuous-time closed loop: (1)-(2) bound to the plant's true vehicle, the law (its
+    ``KERNEL`` and ``HOTLOOP``) to the controller's nominal one, which may have other forces (a variant's
+    hydrodynamics)."""
+    plant, law = plant_vehicle.forces_module, law_vehicle.forces_module
+    if plant == law:
+        return specialise(FLOW, plant)
+    return specialise(FLOW, plant, ((HOTLOOP, specialise(HOTLOOP, law).__name__),
+                                    (KERNEL, specialise(KERNEL, law).__name__)))

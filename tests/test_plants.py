@@ -182,3 +182,38 @@ def test_a_run_switches_mujocos_stage_timers_off_and_back():
             assert slot.value is None
         assert slot.value is None
     assert slot.value == before
+
+
+@pytest.mark.parametrize("name, extra", [("hovercraft_unicycle_saturated", ()), ("auv_helix", ()),
+                                         ("auv_helix", ("controller.model.hydrodynamics=diagonal",))])
+def test_the_continuous_loops_one_compiled_call_is_the_control_step_then_state_dot(name, extra):
+    # ContinuousPlant's right side is one compiled call (plants/flow.py: closed_loop_dot); it must give the
+    # same bits as the two calls it replaced, hotloop's control step on the state y holds and then (1)-(2)
+    # with its u. The law is the nominal model's (the diagonal variant's forces, in the third case), (1)-(2)
+    # the true one's. States: the start, and perturbed ones where the commands clip.
+    from mjtrack import specialise
+
+    setup = build(name, *extra)
+    plant = runner.make_plant(setup, "continuous")
+    plant.reset(setup.qpos0, setup.qvel0)
+    assert (setup.law.vehicle.forces_module != plant.vehicle.forces_module) == bool(extra)
+    y0 = plant._y.copy()
+    A, Ainv, lo, hi, clip = plant._acts
+    step = specialise.control_step(setup.law.vehicle)
+    rng = np.random.default_rng(7)
+    clipped = 0
+    for k in range(4):
+        y = y0 + (0.0 if k == 0 else rng.normal(scale=0.5, size=y0.shape))
+        t = 0.7 * k
+        ctrl_a, ctrl_b = np.zeros_like(plant._ctrl), np.zeros_like(plant._ctrl)
+        umax_a, umax_b = np.zeros_like(plant._umax), np.zeros_like(plant._umax)
+        qvel = plant._flow.qvel_of(plant.layout.kind, plant._nq, y)
+        u, _ = step(plant._C, plant._I, plant.layout.kind, A, Ainv, lo, hi, clip, plant.reference(t), y[:plant._nq],
+                    qvel, ctrl_a, umax_a)
+        want = plant._dynamics(y, u)
+        got = plant._closed(plant._C, plant._I, plant._K, plant._Ki, plant.reference(t), y, ctrl_b, umax_b)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(ctrl_b, ctrl_a)
+        np.testing.assert_array_equal(umax_b, umax_a)
+        clipped += bool(clip) and bool(np.any((ctrl_a <= lo) | (ctrl_a >= hi)))
+    assert clipped or not clip  # the saturated case reaches its limits at some of these states

@@ -26,6 +26,7 @@ from .._jit import njit
 from ..geometry import cross3
 from ..linalg import det_small, dot, mm, mtv, mv, solve_small
 from ..scratch import borrowed, matrix
+from ..vehicles.block import vehicle_block, vehicle_of
 from ..vehicles.equations import torque_drift, v_dot  # mjtrack: specialise
 from ..vehicles.slot import forces_v  # mjtrack: specialise
 
@@ -45,31 +46,9 @@ def for_model(model):
     return specialise.for_vehicle(specialise.BASELINES, model)
 
 
-def vehicle_block(model) -> np.ndarray:
-    """The nominal model as ``P`` starts: (n, n_w, len(prm)), prm, M, M^-1, g1, J, J^-1."""
-    n, nw = model.dim, model.J.shape[0]
-    return np.concatenate([[n, nw, len(model.prm)], model.prm, np.ravel(model.M), np.ravel(model.inverse("M")),
-                           model.g1, np.ravel(model.J), np.ravel(model.inverse("J"))]).astype(float)
-
-
 def pack(model, *constants) -> np.ndarray:
     """``P`` for a law: the vehicle block, then ``constants`` (numbers and arrays, flattened in order)."""
     return np.concatenate([vehicle_block(model), *(np.ravel(np.asarray(c, dtype=float)) for c in constants)])
-
-
-@njit
-def vehicle_of(P):
-    """(prm, M, M^-1, g1, J, J^-1, k): the vehicle block of ``P`` and where the law's constants start."""
-    n, nw, npr = int(P[0]), int(P[1]), int(P[2])
-    k = 3
-    prm = P[k: k + npr]
-    k += npr
-    M, Minv = matrix(P, k, n, n), matrix(P, k + n * n, n, n)
-    k += 2 * n * n
-    g1 = P[k: k + n]
-    k += n
-    J, Jinv = matrix(P, k, nw, nw), matrix(P, k + nw * nw, nw, nw)
-    return prm, M, Minv, g1, J, Jinv, k + 2 * nw * nw
 
 
 @njit

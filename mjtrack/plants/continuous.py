@@ -50,7 +50,7 @@ class ContinuousPlant(IntegratedPlant):
         self.reference = setup.reference
         acts = setup.controller_model.actuators
         self._C, self._I = setup.law.packed
-        self._control_step = specialise.control_step(setup.law.vehicle)
+        self._law_vehicle = setup.law.vehicle
         lo, hi, clip = setup.command_limits()
         self._acts = (acts.A, acts.commands(np.eye(len(acts.names))), lo, hi, clip)
         self._ctrl = np.zeros(len(acts.names))
@@ -61,15 +61,18 @@ class ContinuousPlant(IntegratedPlant):
 
     def _rhs(self, t, y):
         self.rhs_calls += 1
-        A, Ainv, lo, hi, clip = self._acts
-        kind, nq = self.layout.kind, self._nq
-        u, _ = self._control_step(self._C, self._I, kind, A, Ainv, lo, hi, clip, self.reference(t), y[:nq],
-                                  self._flow.qvel_of(kind, nq, y), self._ctrl, self._umax)
-        return self._dynamics(y, u)
+        return self._closed(self._C, self._I, self._K, self._Ki, self.reference(t), y, self._ctrl, self._umax)
 
     def reset(self, qpos, qvel):
         self.t = 0.0
-        self._ode.set_initial_value(self._initial(qpos, qvel), 0.0)
+        y0 = self._initial(qpos, qvel)
+        # the law and (1)-(2) in one compiled call (plants/flow.py): the true model's constants in K, the
+        # nominal model's in (C, I)
+        self._closed = specialise.closed_loop(self.vehicle, self._law_vehicle).closed_loop_dot
+        current = self._flow_args[-1]
+        self._K, self._Ki = self._flow.closed_loop_constants(self.vehicle, self.layout.kind, self._nq, current,
+                                                             self._has_current, *self._acts)
+        self._ode.set_initial_value(y0, 0.0)
 
     def step(self, ctrl):
         """Integrate the closed loop over one step; ``ctrl`` is ignored (the law acts continuously)."""
