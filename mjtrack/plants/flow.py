@@ -6,6 +6,10 @@ on 3-vectors cost a quarter of a millisecond each. It is (1) for qpos (the layou
 ``mjtrack.vehicles.equations``'s (2a)-(2b) for v and w, specialised to the plant's own vehicle
 (``mjtrack.specialise``), in a steady uniform current as ``mjtrack.vehicles.dynamics.accelerations``
 says: the fluid sees v_r = v - R' current, and (2a) needs -M^-1 M_RB (w x R' current) beside it.
+
+``closed_loop_dot`` is ``ContinuousPlant``'s whole right side, the law's control step and then (1)-(2),
+in one compiled call; its copy binds the law's imports to the controller's nominal vehicle
+(``specialise.closed_loop``), and (1)-(2) to the plant's true one.
 """
 
 from __future__ import annotations
