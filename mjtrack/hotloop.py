@@ -5,7 +5,8 @@ compiled call that writes the actuator commands straight into the plant's
 buffer. The law itself stays in ``control/kernel.py``; this module only
 composes the layers (plant layout -> law -> actuator map), as the runner does.
 Like the kernel it is a template, specialised per vehicle (``mjtrack.specialise``):
-callers take ``specialise.control_step(vehicle)``.
+the loop (``mjtrack.loop``) and the continuous-time plant (``plants/flow.py``) inline
+``control_step_of``; ``specialise.control_step(vehicle)`` gives the same step to Python.
 
 Under saturation the applied u1 differs from alpha_1, and alpha-dot must be
 taken along the flow the vehicle actually follows, driven by the applied u1.

@@ -135,12 +135,13 @@ def advance(k_begin, k_end, resume, table, chunk_at, z, z_base, st):
     """
     # The caller holds st, table and z for this call: views of their arrays without reference counts, each
     # of which would be counted atomically at every use in every step (mjtrack.scratch).
-    cfg, cfgf, C, I, A, Ainv, lo, hi = borrowed((st.cfg, st.cfgf, st.C, st.I, st.A, st.Ainv, st.lo, st.hi))
-    qpos, qvel, ctrl, cmd, u, info, u_max = borrowed((st.qpos, st.qvel, st.ctrl, st.cmd, st.u, st.info, st.u_max))
-    m, d, warnings, sig, due, cmds, ring = borrowed((st.m, st.d, st.warnings, st.sig, st.due, st.cmds, st.ring))
-    rows, info_rows, frames, mocap_pos, s, si, verdict = borrowed((st.rows, st.info_rows, st.frames, st.mocap_pos,
-                                                                   st.s, st.si, st.verdict))
-    P, X, table, z = borrowed((st.P, st.X, table, z))
+    st, table, z = borrowed((st, table, z))
+    cfg, cfgf, C, I, A, Ainv, lo, hi = st.cfg, st.cfgf, st.C, st.I, st.A, st.Ainv, st.lo, st.hi
+    qpos, qvel, ctrl, cmd, u, info, u_max = st.qpos, st.qvel, st.ctrl, st.cmd, st.u, st.info, st.u_max
+    m, d, warnings, sig, due, cmds, ring = st.m, st.d, st.warnings, st.sig, st.due, st.cmds, st.ring
+    rows, info_rows, frames, mocap_pos, s, si, verdict = st.rows, st.info_rows, st.frames, st.mocap_pos, st.s, st.si, \
+        st.verdict
+    P, X = st.P, st.X
     has_law, layout, clip, ce, le = cfg[HAS_LAW] != 0, cfg[LAYOUT], cfg[CLIP] != 0, cfg[CONTROL_EVERY], cfg[LOG_EVERY]
     fe, n_steps, dim, delay = cfg[FRAME_EVERY], cfg[N_STEPS], cfg[DIM], cfg[DELAY_STEPS]
     error_at, health_at, rank_at, v3_at = cfg[ERROR_AT], cfg[HEALTH_AT], cfg[RANK_AT], cfg[V3_AT]

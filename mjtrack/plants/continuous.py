@@ -50,7 +50,9 @@ class ContinuousPlant(IntegratedPlant):
         self.reference = setup.reference
         acts = setup.controller_model.actuators
         self._C, self._I = setup.law.packed
-        self._law_vehicle = setup.law.vehicle
+        # the law and (1)-(2) in one compiled call (plants/flow.py): the nominal model's constants in (C, I),
+        # the true one's in K (made at reset, once the state's layout is known)
+        self._closed = specialise.closed_loop(self.vehicle, setup.law.vehicle).closed_loop_dot
         lo, hi, clip = setup.command_limits()
         self._acts = (acts.A, acts.commands(np.eye(len(acts.names))), lo, hi, clip)
         self._ctrl = np.zeros(len(acts.names))
@@ -66,9 +68,6 @@ class ContinuousPlant(IntegratedPlant):
     def reset(self, qpos, qvel):
         self.t = 0.0
         y0 = self._initial(qpos, qvel)
-        # the law and (1)-(2) in one compiled call (plants/flow.py): the true model's constants in K, the
-        # nominal model's in (C, I)
-        self._closed = specialise.closed_loop(self.vehicle, self._law_vehicle).closed_loop_dot
         current = self._flow_args[-1]
         self._K, self._Ki = self._flow.closed_loop_constants(self.vehicle, self.layout.kind, self._nq, current,
                                                              self._has_current, *self._acts)
