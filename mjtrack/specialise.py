@@ -101,6 +101,8 @@ def specialise(template: str, forces: str, bind: tuple[tuple[str, str], ...] = (
         return _DONE[key]
     vehicle = importlib.import_module(forces)
     missing = [f for f in FORCES if not callable(getattr(vehicle, f, None))]
+    if _dims(vehicle) is None:
+        missing.append("DIMS = (n, n_w, n_a), three integers with n, n_w >= 1 and 0 <= n_a <= n_w")
     if missing:
         raise ImportError(f"the vehicle module {forces} lacks {', '.join(missing)} (see mjtrack.vehicles.slot)")
     spec = importlib.util.find_spec(template)
@@ -159,9 +161,36 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
+def _dims(module: ModuleType) -> tuple[int, int, int] | None:
+    """The module's ``DIMS`` if it is a valid (n, n_w, n_a), else None."""
+    dims = getattr(module, "DIMS", None)
+    if not (isinstance(dims, tuple) and len(dims) == 3 and all(type(d) is int for d in dims)):
+        return None
+    n, nw, na = dims
+    return dims if n >= 1 and nw >= 1 and 0 <= na <= nw else None
+
+
+def model_dims(vehicle) -> tuple[int, int, int]:
+    """(n, n_w, n_a) of a vehicle model: the sizes of M and J, and its actuated angular axes."""
+    return vehicle.M.shape[0], vehicle.J.shape[0], len(vehicle.actuated)
+
+
+def check_dims(vehicle) -> None:
+    """Raise ``ImportError`` (as for a module without the slot's names) unless the model's (n, n_w, n_a) are
+    its forces module's ``DIMS``, the constants the law is compiled with: a law compiled for other sizes
+    would read past the model's arrays, or stop short of them."""
+    module = importlib.import_module(vehicle.forces_module)
+    if getattr(module, "DIMS", None) != model_dims(vehicle):
+        raise ImportError(f"the vehicle model {type(vehicle).__name__} has (n, n_w, n_a) = {model_dims(vehicle)}, "
+                           f"but its forces module {vehicle.forces_module} declares DIMS = "
+                           f"{getattr(module, 'DIMS', None)}")
+
+
 def for_vehicle(template: str, vehicle, bind: tuple[tuple[str, str], ...] = ()) -> ModuleType:
     """``template`` specialised to a vehicle model (anything with a ``forces_module``)."""
-    return specialise(template, vehicle.forces_module, bind)
+    module = specialise(template, vehicle.forces_module, bind)
+    check_dims(vehicle)
+    return module
 
 
 def control_step(vehicle):
@@ -174,6 +203,8 @@ def closed_loop(plant_vehicle, law_vehicle) -> ModuleType:
     ``KERNEL`` and ``HOTLOOP``) to the controller's nominal one, which may have other forces (a variant's
     hydrodynamics)."""
     plant, law = plant_vehicle.forces_module, law_vehicle.forces_module
+    for vehicle in (plant_vehicle, law_vehicle):
+        check_dims(vehicle)
     if plant == law:
         return specialise(FLOW, plant)
     return specialise(FLOW, plant, ((HOTLOOP, specialise(HOTLOOP, law).__name__),

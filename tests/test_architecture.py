@@ -99,6 +99,25 @@ def test_a_forces_module_without_the_four_functions_is_refused():
         specialise.specialise(specialise.KERNEL, "mjtrack.geometry")
 
 
+@pytest.mark.parametrize("dims", [None, "(2, 1, 1)[:2]", "(2, 1.0, 1)", "(2, 1, 2)", "(0, 1, 1)", "(2, 1, -1)",
+                                  "(2, 1, 1)"])
+def test_a_forces_module_without_valid_dims_is_refused(tmp_path, monkeypatch, dims):
+    # DIMS are the law's compile-time sizes: a module without them, or with sizes no vehicle has (n_a > n_w,
+    # a float), must not reach the compiler. The last case, the hovercraft's own, is accepted.
+    line = "" if dims is None else f"DIMS = {dims}\n"
+    (tmp_path / "mjtrack_test_dims.py").write_text(
+        "from mjtrack.vehicles.hovercraft import angular_damping, damping, forces_v, forces_w\n" + line)
+    monkeypatch.syspath_prepend(str(tmp_path))  # (which invalidates the import caches)
+    monkeypatch.delitem(sys.modules, "mjtrack_test_dims", raising=False)  # the last case's module
+    if dims == "(2, 1, 1)":  # its copies go to this test's directory, not to the cache
+        monkeypatch.setattr(specialise, "CACHE_DIR", tmp_path)
+        monkeypatch.setattr(specialise, "_DONE", {})
+        assert specialise.specialise(specialise.KERNEL, "mjtrack_test_dims").DIMS == (2, 1, 1)
+        return
+    with pytest.raises(ImportError, match=r"mjtrack_test_dims lacks DIMS = \(n, n_w, n_a\)"):
+        specialise.specialise(specialise.KERNEL, "mjtrack_test_dims")
+
+
 @pytest.mark.physics
 def test_a_vehicles_specialised_law_is_cached_across_processes(tmp_path):
     # numba never caches a closure over a compiled function (its cache key pickles the cells, which

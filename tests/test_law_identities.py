@@ -344,13 +344,11 @@ def test_synthesized_gains_certify_the_requested_ball():
 
 
 def test_wide_B_alpha_is_the_minimum_norm_solution():
-    # Section 3 with more inputs than dimensions: alpha = B'(BB')^-1 (...). Three actuated angular axes on
-    # the AUV's model (a synthetic variant: G2 = I) make B 3 x 4; compare with numpy's pseudo-inverse.
-    import copy
-
-    setup = build("auv_helix")
-    veh = copy.copy(setup.vehicle.model)
-    veh.actuated, veh.G2 = (0, 1, 2), np.eye(3)
+    # Section 3 with more inputs than dimensions: alpha = B'(BB')^-1 (...). The quadrotor's three actuated
+    # angular axes make B 3 x 4; compare with numpy's pseudo-inverse. (It was a synthetic AUV with G2 = I:
+    # the law is now compiled for its forces module's DIMS, which fix the AUV's actuated axes at two.)
+    setup = build("quadrotor_helix")
+    veh = setup.vehicle.model
     g = setup.gains
     wide = AguiarHespanha(veh, Gains(g.ke, g.K_phi, np.eye(3) * g.K_z2[0, 0], g.delta, g.z2_weight, "section3"))
     rng = np.random.default_rng(3)
@@ -383,15 +381,21 @@ def test_u2_must_not_drive_an_unactuated_axis():
         AguiarHespanha(veh, build("auv_helix").gains)
 
 
-def test_a_vehicle_model_without_compiled_forces_is_a_config_error():
+@pytest.mark.parametrize("name, forces, message", [
+    ("Zeppelin", "mjtrack.geometry", "zeppelin.*lacks forces_v"),
+    # The law is compiled with its forces module's DIMS as constants: the hovercraft's model, (2, 1, 1), on
+    # the AUV's forces, (3, 3, 2), would run a law that reads past its arrays.
+    ("Skewed", "mjtrack.vehicles.auv", r"Skewed has \(n, n_w, n_a\) = \(2, 1, 1\).*mjtrack.vehicles.auv declares "
+                                       r"DIMS = \(3, 3, 2\)")])
+def test_a_vehicle_model_without_compiled_forces_that_fit_it_is_a_config_error(name, forces, message):
     from mjtrack.errors import ConfigError
 
     setup = build("hovercraft_unicycle")
     veh = setup.vehicle.model
-    zeppelin = type("Zeppelin", (type(veh),), {"name": "zeppelin", "forces_module": "mjtrack.geometry"})
-    bad = zeppelin.__new__(zeppelin)
+    cls = type(name, (type(veh),), {"name": name.lower(), "forces_module": forces})
+    bad = cls.__new__(cls)
     bad.__dict__.update(veh.__dict__)
-    with pytest.raises(ConfigError, match="zeppelin.*lacks forces_v"):
+    with pytest.raises(ConfigError, match=message):
         AguiarHespanha(bad, setup.gains)
 
 

@@ -22,7 +22,7 @@ from ..geometry import omega_hat_to, skew_to
 from ..linalg import det_small, dot, mm_to, mtv_to, mv_to, solve_small_to, sym_eigmin
 from ..scratch import CAPACITY, borrowed, buffer, matrix
 from ..vehicles.equations import torque_drift_to, v_dot_to  # mjtrack: specialise
-from ..vehicles.slot import angular_damping, damping, forces_v  # mjtrack: specialise
+from ..vehicles.slot import DIMS, angular_damping, damping, forces_v  # mjtrack: specialise
 
 #: Complex-step size: only the first-order term is used, so any tiny h is exact to round-off.
 H = 1e-30
@@ -59,7 +59,7 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
     dtype): the law takes its work once per call, from its stack frame (``mjtrack.scratch``), not once
     per product.
     """
-    n, nw, na = M.shape[0], Smd.shape[1], act.shape[0]
+    n, nw, na = DIMS  # constants of the vehicle's copy: the loops over them unroll
     m = 1 + na
     e, a, z1, phi = work[0:n], work[n:2 * n], work[2 * n:3 * n], work[3 * n:4 * n]
     rhs, t1, t2 = work[4 * n:5 * n], work[5 * n:6 * n], work[6 * n:7 * n]
@@ -253,7 +253,7 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
      J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol) = borrowed(F)
     ref, p, R, v, w = borrowed((ref, p, R, v, w))
-    n, nw, na = M.shape[0], w.shape[0], act.shape[0]
+    n, nw, na = DIMS  # as in _alpha; specialise checked them against the model
     m = 1 + na
     size, n_l, n_c = work_sizes(n, nw, na)
     if fits_stack(n, nw, na):  # on this call's stack: no heap, no reference counts

@@ -28,6 +28,8 @@ from ..linalg import eye_times
 from .base import (VehicleModel, actuator_map, actuator_wrenches, check_surge_bound, mass_matrix,
                    reference_configuration, scaled)
 
+#: (n, n_w, n_a) of ``mjtrack.vehicles.slot``: pitch and yaw actuated, roll not.
+DIMS = (3, 3, 2)
 #: Layout of the parameter vector the compiled forces read.
 PARAMS = ("rho", "mu", "a", "b", "c", "C_blunt", "C_slender", "C_angular", "C_kutta", "C_magnus",
           "W", "B", "r_Bx", "r_By", "r_Bz")

@@ -11,9 +11,12 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import njit
+from . import auv
 from .auv import PARAMS, Auv, buoyancy_moment
 from .base import check_scale
 
+#: (n, n_w, n_a) of ``mjtrack.vehicles.slot``: the AUV's.
+DIMS = auv.DIMS
 #: The twelve coefficients after PARAMS in the diagonal model's parameter vector (mjtrack.identify).
 DIAGONAL = tuple(f"{a}_{k}" for a in ("u", "v", "w", "p", "q", "r") for k in ("lin", "quad"))
 

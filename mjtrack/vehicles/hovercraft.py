@@ -21,6 +21,8 @@ from .base import (ActuatorMap, VehicleModel, actuator_map, actuator_wrenches, c
                    reference_configuration, scaled)
 
 
+#: (n, n_w, n_a) of ``mjtrack.vehicles.slot``: planar, yaw actuated.
+DIMS = (2, 1, 1)
 #: Layout of the parameter vector the compiled forces read.
 PARAMS = ("m", "J", "d_v", "d_w")
 

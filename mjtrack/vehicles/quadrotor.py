@@ -29,6 +29,8 @@ from ..errors import ConfigError
 from ..linalg import eye_times
 from .base import VehicleModel, actuator_map, actuator_wrenches, mass_matrix, reference_configuration, scaled
 
+#: (n, n_w, n_a) of ``mjtrack.vehicles.slot``: every axis actuated.
+DIMS = (3, 3, 3)
 #: Layout of the parameter vector the compiled forces read.
 PARAMS = ("m", "g", "d_v", "d_w")
 

@@ -27,6 +27,8 @@ from ..linalg import eye_times
 from .base import (VehicleModel, actuator_map, actuator_wrenches, check_planar_joints, check_surge_bound,
                    hull_hydrodynamics, mass_matrix, reference_configuration, scaled)
 
+#: (n, n_w, n_a) of ``mjtrack.vehicles.slot``: planar, yaw actuated.
+DIMS = (2, 1, 1)
 #: Layout of the parameter vector the compiled forces read: linear, then quadratic damping (surge, sway, yaw).
 PARAMS = ("d11", "d22", "d33", "q11", "q22", "q33")
 

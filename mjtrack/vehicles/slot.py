@@ -5,7 +5,7 @@ The compiled templates (``mjtrack.vehicles.equations``, ``mjtrack.control.kernel
 ``mjtrack.specialise`` rewrites that import to the vehicle's own module, so the law is compiled
 for one vehicle with its forces inlined. A vehicle module defines all four with these signatures,
 numba-compiled (``mjtrack._jit.njit``), reading the flat parameter vector ``prm`` and accepting
-complex v and w (alpha-dot is a complex step). The stand-ins here only say what is missing.
+complex v and w (alpha-dot is a complex step), and ``DIMS``. The stand-ins here only say what is missing.
 """
 
 
@@ -26,3 +26,8 @@ forces_w = _unbound("forces_w")
 damping = _unbound("damping")
 #: angular_damping(prm, v, w) -> D_w, n_w x n_w, with f_w = -D_w w + the rest (Section 5's u2).
 angular_damping = _unbound("angular_damping")
+
+#: DIMS = (n, n_w, n_a): the dimensions of p and of w, and the number of actuated angular axes. The law
+#: is compiled with them as constants, so that its loops over them unroll (``mjtrack.specialise``
+#: checks them against each model of the module). The stand-in fails to compile.
+DIMS = None
