@@ -52,9 +52,16 @@ def row_dot(A, i, x):
 @njit
 def eye_times(n, c):
     """c I, n x n, in c's dtype (real or complex): one array, where ``c * np.eye(n)`` makes two."""
-    D = np.full((n, n), c * 0.0)
-    for i in range(n):
-        D[i, i] = c
+    return eye_times_to(np.full((n, n), c * 0.0), c)
+
+
+@njit
+def eye_times_to(D, c):
+    """c I written into the square ``D`` (c * 0 off the diagonal, as ``eye_times``)."""
+    z = c * 0.0
+    for i in range(D.shape[0]):
+        for j in range(D.shape[1]):
+            D[i, j] = c if i == j else z
     return D
 
 

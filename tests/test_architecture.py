@@ -79,7 +79,8 @@ def test_a_template_binds_to_one_vehicle_and_no_other():
     auv = specialise.specialise(specialise.HOTLOOP, "mjtrack.vehicles.auv")
     assert hover is not auv and hover is specialise.specialise(specialise.HOTLOOP, "mjtrack.vehicles.hovercraft")
     kernel = sys.modules[specialise.specialised_name(specialise.KERNEL, "mjtrack.vehicles.hovercraft")]
-    assert kernel.forces_v is vehicles.hovercraft.forces_v and kernel.damping is vehicles.hovercraft.damping
+    assert kernel.forces_v_to is vehicles.hovercraft.forces_v_to
+    assert kernel.damping_to is vehicles.hovercraft.damping_to
     text = open(kernel.__file__).read()
     assert "mjtrack.vehicles.slot" not in text and "auv" not in text
     # The kernel's (2a)-(2b) are the hovercraft's specialised copy, not the unbound template.
@@ -91,11 +92,11 @@ def test_the_unspecialised_template_says_what_to_do():
     from mjtrack.vehicles import equations
 
     with pytest.raises(RuntimeError, match="for_vehicle"):
-        equations.forces_v(None, None, None)
+        equations.forces_v_to(None, None, None, None, None)
 
 
 def test_a_forces_module_without_the_four_functions_is_refused():
-    with pytest.raises(ImportError, match="lacks forces_v, forces_w, damping, angular_damping"):
+    with pytest.raises(ImportError, match="lacks forces_v_to, forces_w_to, damping_to, angular_damping_to"):
         specialise.specialise(specialise.KERNEL, "mjtrack.geometry")
 
 
@@ -106,7 +107,7 @@ def test_a_forces_module_without_valid_dims_is_refused(tmp_path, monkeypatch, di
     # a float), must not reach the compiler. The last case, the hovercraft's own, is accepted.
     line = "" if dims is None else f"DIMS = {dims}\n"
     (tmp_path / "mjtrack_test_dims.py").write_text(
-        "from mjtrack.vehicles.hovercraft import angular_damping, damping, forces_v, forces_w\n" + line)
+        "from mjtrack.vehicles.hovercraft import angular_damping_to, damping_to, forces_v_to, forces_w_to\n" + line)
     monkeypatch.syspath_prepend(str(tmp_path))  # (which invalidates the import caches)
     monkeypatch.delitem(sys.modules, "mjtrack_test_dims", raising=False)  # the last case's module
     if dims == "(2, 1, 1)":  # its copies go to this test's directory, not to the cache

@@ -508,9 +508,58 @@ def test_the_laws_outputs_outlive_its_stack_frame(name):
 @pytest.mark.parametrize("name", ["hovercraft", "auv", "quadrotor", "ship"])
 def test_every_vehicles_law_works_on_its_stack(name):
     # Past scratch.CAPACITY, law_of takes its work from the heap instead: the same numbers, slower, and
-    # silently so. Each shipped vehicle's three work arrays fit (the quadrotor's, the largest, take 137).
+    # silently so. Each shipped vehicle's three work arrays fit (the quadrotor's, the largest, take 167).
     from mjtrack import vehicles
     from mjtrack.control import kernel
 
     model = vehicles.load(name).model
     assert kernel.fits_stack(model.dim, model.J.shape[0], len(model.actuated))
+
+
+_ALLOCATIONS = """
+import os, sys
+os.environ["NUMBA_NRT_STATS"] = "1"
+import numpy as np
+from numba import njit
+from numba.core.runtime import rtsys
+from mjtrack import runner, scenario
+
+
+@njit
+def nothing(C, I, ref, p, R, v, w):  # what passing the law's seven arrays in from Python allocates
+    pass
+
+
+def per_call(f, *args):
+    f(*args)
+    before = rtsys.get_allocation_stats().alloc
+    for _ in range(50):
+        f(*args)
+    return (rtsys.get_allocation_stats().alloc - before) / 50
+
+
+for path in sys.argv[1:]:
+    setup = scenario.build(scenario.load(path))
+    plant = runner.make_plant(setup, "mujoco")
+    plant.reset(setup.qpos0, setup.qvel0)
+    st = plant.state()
+    args = (*setup.law.packed, np.ascontiguousarray(setup.reference.table(np.array([0.0]))[0]), st.p, st.R, st.v,
+            st.w)
+    print(per_call(setup.law.kernel.law, *args) - per_call(nothing, *args))
+"""
+
+
+@pytest.mark.physics  # seconds: a process of its own, for numba's allocation counters
+def test_the_law_allocates_nothing_but_its_two_outputs():
+    # Every temporary of an evaluation, the vehicle's forces among them (the slot's functions write into the
+    # law's stack frame), is on the stack: the heap gives only u and info, which leave the call. A force
+    # function that returns a new array again would show here, on its own vehicle.
+    import subprocess
+    import sys
+
+    from conftest import SCENARIOS
+
+    cases = ["hovercraft_unicycle", "auv_helix", "quadrotor_helix", "ship_circle"]
+    out = subprocess.run([sys.executable, "-c", _ALLOCATIONS, *(str(SCENARIOS / f"{c}.toml") for c in cases)],
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert [float(x) for x in out] == [2.0] * len(cases), dict(zip(cases, out))

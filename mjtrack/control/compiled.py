@@ -27,8 +27,7 @@ from ..geometry import cross3
 from ..linalg import det_small, dot, mm, mtv, mv, solve_small
 from ..scratch import borrowed, matrix
 from ..vehicles.block import vehicle_block, vehicle_of
-from ..vehicles.equations import torque_drift, v_dot  # mjtrack: specialise
-from ..vehicles.slot import forces_v  # mjtrack: specialise
+from ..vehicles.equations import forces_v, torque_drift, v_dot  # mjtrack: specialise
 
 #: ``step``'s kinds, by ``controller.type`` (0 is no compiled controller: the law, or Python's).
 KINDS = {"lookahead": 1, "geometric-se3": 2, "los-pid": 3}

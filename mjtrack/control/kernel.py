@@ -22,7 +22,7 @@ from ..geometry import omega_hat_to, skew_to
 from ..linalg import det_small, dot, mm_to, mtv_to, mv_to, solve_small_to, sym_eigmin
 from ..scratch import CAPACITY, borrowed, buffer, matrix
 from ..vehicles.equations import torque_drift_to, v_dot_to  # mjtrack: specialise
-from ..vehicles.slot import DIMS, angular_damping, damping, forces_v  # mjtrack: specialise
+from ..vehicles.slot import DIMS, angular_damping_to, damping_to, forces_v_to  # mjtrack: specialise
 
 #: Complex-step size: only the first-order term is used, so any tiny h is exact to round-off.
 H = 1e-30
@@ -31,17 +31,18 @@ H = 1e-30
 @njit
 def _alpha_size(n, nw, na):
     """The length of ``_alpha``'s work array: e, a, z1, phi, rhs and two temporaries, B_w, a skew matrix, B,
-    alpha, B B'."""
-    return 7 * n + 2 * n * nw + n * (1 + na) + (1 + na) + n * n
+    alpha, B B', and the forces f_v1, f_v2 and D(v)."""
+    return 7 * n + 2 * n * nw + n * (1 + na) + (1 + na) + n * n + n + n * nw + n * n
 
 
 @njit
 def work_sizes(n, nw, na):
     """``law_of``'s three work arrays' lengths: ``_alpha``'s (real), the real temporaries (R v, alpha-dot,
-    z2, M phi, three on the actuated axes, three on w, D_w,a, M D, S(w), R S(w), v' and (2b)'s drift
-    torque), and the complex one (``_alpha``'s, then the complex step's state)."""
+    z2, M phi, three on the actuated axes, three on w, D_w,a, M D, S(w), R S(w), v', (2b)'s drift
+    torque and D_w), and the complex one (``_alpha``'s, then the complex step's state)."""
     size = _alpha_size(n, nw, na)
-    return size, 2 * n + (1 + na) + 4 * na + 4 * nw + na * na + 3 * n * n + n, size + 3 * n + n * n + 2 * n + nw
+    return size, 2 * n + (1 + na) + 4 * na + 4 * nw + na * na + 3 * n * n + n + nw * nw, \
+        size + 3 * n + n * n + 2 * n + nw
 
 
 @njit
@@ -53,7 +54,8 @@ def fits_stack(n, nw, na):
 
 @njit(inline=True)  # called twice (real, complex) by law_of only: no code of its own
 def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split, ref, p, R, v, w, work):
-    """e, z1, phi, B and alpha at one state (Steps 1-3), and the forces f_v1, f_v2 there; real or complex.
+    """e, z1, phi, B and alpha at one state (Steps 1-3), and the forces f_v1, f_v2 and (with ``split``) D(v)
+    there; real or complex.
 
     The vectors and matrices returned are views of ``work`` (``_alpha_size`` long, of the evaluation's
     dtype): the law takes its work once per call, from its stack frame (``mjtrack.scratch``), not once
@@ -70,6 +72,9 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
     k += n * m
     alpha = work[k:k + m]
     k += m
+    kb = k  # B B', for a wide B
+    k += n * n
+    fv1, fv2, Dv = work[k:k + n], matrix(work, k + n, n, nw), matrix(work, k + n + n * nw, n, n)
     for i in range(n):
         t1[i] = p[i] - ref[0, i]
     mtv_to(e, R, t1)
@@ -78,7 +83,7 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
     for i in range(n):
         z1[i] = v[i] - a[i] + t1[i]
         phi[i] = z1[i] - delta[i]
-    fv1, fv2 = forces_v(prm, v, R)
+    forces_v_to(fv1, fv2, prm, v, R)
     for i in range(n):
         for j in range(nw):
             Bw[i, j] = Smd[i, j] + fv2[i, j]
@@ -105,7 +110,8 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
         for i in range(n):
             rhs[i] = rhs[i] - Bw[i, j] * w[j]
     if split:  # Section 5's h keeps -D(v) phi out of h: it stays in V2' as -phi' M D phi (paper-notes H2)
-        mv_to(t1, damping(prm, v), phi)
+        damping_to(Dv, prm, v)
+        mv_to(t1, Dv, phi)
         for i in range(n):
             rhs[i] = rhs[i] - t1[i]
     for i in range(n):
@@ -119,13 +125,13 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
         else:
             alpha[:] = np.nan
     else:  # more inputs than dimensions: the minimum-norm alpha of Section 3
-        BBt = mm_to(matrix(work, k, n, n), B, B.T)
+        BBt = mm_to(matrix(work, kb, n, n), B, B.T)
         d = det_small(BBt)
         if d != 0:
             mtv_to(alpha, B, solve_small_to(t1, BBt, rhs, d))
         else:
             alpha[:] = np.nan
-    return e, z1, phi, B, alpha, d, fv1, fv2
+    return e, z1, phi, B, alpha, d, fv1, fv2, Dv
 
 
 @njit
@@ -261,8 +267,8 @@ def law_of(F, ref, p, R, v, w, u1_flow):
         work, lw, cwork = real[:size], real[size:size + n_l], cwork[:n_c]
     else:
         work, lw, cwork = np.empty(size), np.empty(n_l), np.empty(n_c, dtype=np.complex128)
-    e, z1, phi, B, alpha, d, fv1, fv2 = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
-                                               gamma_kin, split, ref, p, R, v, w, work)
+    e, z1, phi, B, alpha, d, fv1, fv2, Dv = _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact,
+                                                   gamma_kin, split, ref, p, R, v, w, work)
     u1 = alpha[0]  # (8)
     u1f = u1 if np.isnan(u1_flow) else u1_flow  # the u1 driving the flow that alpha-dot follows
 
@@ -286,6 +292,7 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     Sw, Rw = matrix(lw, j0, n, n), matrix(lw, j0 + n * n, n, n)
     vdot = lw[j0 + 2 * n * n:j0 + 2 * n * n + n]
     torque = lw[j0 + 2 * n * n + n:j0 + 2 * n * n + n + nw]
+    Dw = matrix(lw, j0 + 2 * n * n + n + nw, nw, nw)
     for r in range(3):
         for i in range(n):
             ref_c[r, i] = ref[r, i] + hi * ref[r + 1, i]
@@ -327,15 +334,14 @@ def law_of(F, ref, p, R, v, w, u1_flow):
         wdot_act[i] = alpha_dot[1 + i] - tB[i]
     extra, damping_min = 0.0, np.inf
     if split:  # Section 5's u2 cancels f_w but for -D_w z2, which stays as damping (paper-notes H2, A10)
-        Dw = angular_damping(prm, v, w)
+        angular_damping_to(Dw, prm, v, w)
         z2w[:] = 0.0
         for i in range(na):
             z2w[act[i]] = z2[i]
         mv_to(tw, Dw, z2w)
         for i in range(nw):
             drift_torque[i] = drift_torque[i] + tw[i]
-        Dv = damping(prm, v)
-        mv_to(Rv, Dv, phi)  # R v is spent: D(v) phi
+        mv_to(Rv, Dv, phi)  # R v is spent: D(v) phi, D(v) as _alpha's real pass took it
         extra = b * dot(Mphi, Rv) + c * dot(z2w, tw)
         for i in range(na):
             for j in range(na):

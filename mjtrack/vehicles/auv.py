@@ -24,7 +24,7 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import ConfigError
-from ..linalg import eye_times
+from ..linalg import eye_times_to
 from .base import (VehicleModel, actuator_map, actuator_wrenches, check_surge_bound, mass_matrix,
                    reference_configuration, scaled)
 
@@ -69,13 +69,13 @@ def _drag_coefficient(prm, v):
 
 
 @njit
-def damping(prm, v):
+def damping_to(D, prm, v):
     """D(v) = coef(v) I: MuJoCo's drag acts along -v (the Kutta lift, orthogonal to v, is not damping)."""
-    return eye_times(3, _drag_coefficient(prm, v))
+    eye_times_to(D, _drag_coefficient(prm, v))
 
 
 @njit
-def forces_v(prm, v, R):
+def forces_v_to(fv1, fv2, prm, v, R):
     """(f_v1, f_v2): Kutta lift, linear-plus-quadratic drag and net weight; Magnus lift as a matrix on w."""
     rho, a, b, c = prm[0], prm[2], prm[3], prm[4]
     Ck, Cm = prm[8], prm[9]
@@ -93,17 +93,15 @@ def forces_v(prm, v, R):
     s = Ck * rho * cos_alpha * A_proj
     k0, k1, k2 = (n1 * v[2] - n2 * v[1]) * s, (n2 * v[0] - n0 * v[2]) * s, (n0 * v[1] - n1 * v[0]) * s
     drag = _drag_coefficient(prm, v)
-    fv1 = np.full(3, v[0] * R[0, 0] * 0.0)
     fv1[0] = k1 * v[2] - k2 * v[1] - drag * v[0] + (B - W) * R[2, 0]
     fv1[1] = k2 * v[0] - k0 * v[2] - drag * v[1] + (B - W) * R[2, 1]
     fv1[2] = k0 * v[1] - k1 * v[0] - drag * v[2] + (B - W) * R[2, 2]
     # Magnus: C_M rho V (w x v) = -C_M rho V S(v) w.
     k = Cm * rho * volume
-    fv2 = np.full((3, 3), v[0] * 0.0)
+    fv2[0, 0] = fv2[1, 1] = fv2[2, 2] = v[0] * 0.0
     fv2[0, 1], fv2[0, 2] = k * v[2], -k * v[1]
     fv2[1, 0], fv2[1, 2] = -k * v[2], k * v[0]
     fv2[2, 0], fv2[2, 1] = k * v[1], -k * v[0]
-    return fv1, fv2
 
 
 @njit
@@ -126,16 +124,14 @@ def _angular_drag_coefficient(prm, w):
 
 
 @njit
-def forces_w(prm, v, w, R):
+def forces_w_to(fw, prm, v, w, R):
     """f_w: angular drag (MuJoCo's linear-plus-quadratic form) and the buoyancy restoring moment."""
     coef = _angular_drag_coefficient(prm, w)
     b0, b1, b2 = buoyancy_moment(prm, R)
     z = v[0] * 0.0
-    fw = np.full(3, w[0] * R[0, 0] * z)
     fw[0] = -coef * w[0] + b0 + z
     fw[1] = -coef * w[1] + b1 + z
     fw[2] = -coef * w[2] + b2 + z
-    return fw
 
 
 @njit
@@ -147,9 +143,9 @@ def buoyancy_moment(prm, R):
 
 
 @njit
-def angular_damping(prm, v, w):
+def angular_damping_to(Dw, prm, v, w):
     """D_w(w) = coef(w) I, the damping part of f_w (Section 5's u2 leaves -D_w z2 in place)."""
-    return eye_times(3, _angular_drag_coefficient(prm, w) + v[0] * 0.0)
+    eye_times_to(Dw, _angular_drag_coefficient(prm, w) + v[0] * 0.0)
 
 
 class Auv(VehicleModel):

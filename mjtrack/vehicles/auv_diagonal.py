@@ -28,43 +28,40 @@ def _coef(c, x, i):
 
 
 @njit
-def _diag_drag(c, x, z):
-    """diag(X + X_|x|x |x|) + z (z: a zero of another argument's dtype)."""
-    D = np.full((3, 3), x[0] * 0.0 + z)
+def _diag_drag_to(D, c, x, z):
+    """diag(X + X_|x|x |x|) + z into D (z: a zero of another argument's dtype)."""
     for i in range(3):
-        D[i, i] = _coef(c, x, i) + z
-    return D
+        for j in range(3):
+            D[i, j] = _coef(c, x, i) + z if i == j else x[0] * 0.0 + z
 
 
 @njit
-def damping(prm, v):
-    return _diag_drag(prm[15:21], v, 0.0)
+def damping_to(D, prm, v):
+    _diag_drag_to(D, prm[15:21], v, 0.0)
 
 
 @njit
-def angular_damping(prm, v, w):
-    return _diag_drag(prm[21:27], w, v[0] * 0.0)
+def angular_damping_to(Dw, prm, v, w):
+    _diag_drag_to(Dw, prm[21:27], w, v[0] * 0.0)
 
 
 @njit
-def forces_v(prm, v, R):
+def forces_v_to(fv1, fv2, prm, v, R):
     """(f_v1, f_v2) = (-D_v1(v) v + R'(0, 0, B - W), 0): no lift, no coupling (Section 5.2's model)."""
     c = prm[15:21]
-    fv1 = np.full(3, v[0] * R[0, 0] * 0.0)
     for i in range(3):
         fv1[i] = -(_coef(c, v, i) * v[i]) + (prm[11] - prm[10]) * R[2, i]
-    return fv1, np.zeros((3, 3), dtype=v.dtype)
+        for j in range(3):
+            fv2[i, j] = 0.0
 
 
 @njit
-def forces_w(prm, v, w, R):
+def forces_w_to(fw, prm, v, w, R):
     """f_w = -D_v2(w) w + S(r_B) R'(0, 0, B)."""
     c, b = prm[21:27], buoyancy_moment(prm, R)
     z = v[0] * 0.0
-    fw = np.full(3, w[0] * R[0, 0] * z)
     for i in range(3):
         fw[i] = -(_coef(c, w, i) * w[i]) + b[i] + z
-    return fw
 
 
 class AuvDiagonal(Auv):

@@ -14,13 +14,13 @@ the controller's copy for mismatch studies.
 
 from __future__ import annotations
 
-import importlib
 import math
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
+from .. import specialise
 from ..errors import ConfigError
 
 
@@ -98,9 +98,10 @@ class VehicleModel:
 
     @property
     def forces(self):
-        """The module ``forces_module``: its ``forces_v``, ``forces_w``, ``damping`` and
-        ``angular_damping`` accept complex v and w and are shared by the law and Python callers."""
-        return importlib.import_module(self.forces_module)
+        """The model's compiled forces as new arrays: ``mjtrack.vehicles.equations`` specialised to
+        ``forces_module``, whose ``forces_v``, ``forces_w``, ``damping`` and ``angular_damping`` call
+        the module's own (the slot's, which write into given arrays) and accept complex v and w."""
+        return specialise.for_vehicle(specialise.EQUATIONS, self)
 
     forces_v = property(lambda self: self.forces.forces_v, doc="forces_v(prm, v, R) -> (f_v1, f_v2)")
     forces_w = property(lambda self: self.forces.forces_w, doc="forces_w(prm, v, w, R) -> f_w")

@@ -4,7 +4,9 @@
     J w'  = -S(v) M v - S(w) J w + f_w(v, w, R) + G2 u2               (2b, the Munk term as N3 reads it)
 
 The vehicle's forces come from ``mjtrack.vehicles.slot``; ``mjtrack.specialise`` binds them to one
-vehicle's module. Python callers use ``mjtrack.vehicles.dynamics``.
+vehicle's module. Python callers use ``mjtrack.vehicles.dynamics``, and the forces as new arrays
+(``forces_v``, ``forces_w``, ``damping``, ``angular_damping``: ``VehicleModel.forces`` is this
+module specialised to the model), where the slot's write into given ones.
 """
 
 from __future__ import annotations
@@ -13,7 +15,41 @@ import numpy as np
 
 from .._jit import njit
 from ..linalg import row_dot
-from .slot import forces_v, forces_w  # mjtrack: specialise
+from .slot import DIMS, angular_damping_to, damping_to, forces_v_to, forces_w_to  # mjtrack: specialise
+
+
+@njit
+def forces_v(prm, v, R):
+    """(f_v1, f_v2) as new arrays, in the dtype of v and R (``forces_v_to``)."""
+    n, nw, _ = DIMS
+    z = v[0] * R[0, 0] * 0.0
+    fv1, fv2 = np.full(n, z), np.full((n, nw), z)
+    forces_v_to(fv1, fv2, prm, v, R)
+    return fv1, fv2
+
+
+@njit
+def forces_w(prm, v, w, R):
+    """f_w as a new array, in the dtype of v, w and R (``forces_w_to``)."""
+    fw = np.full(DIMS[1], v[0] * w[0] * R[0, 0] * 0.0)
+    forces_w_to(fw, prm, v, w, R)
+    return fw
+
+
+@njit
+def damping(prm, v):
+    """D(v) as a new array, in v's dtype (``damping_to``)."""
+    D = np.full((DIMS[0], DIMS[0]), v[0] * 0.0)
+    damping_to(D, prm, v)
+    return D
+
+
+@njit
+def angular_damping(prm, v, w):
+    """D_w as a new array, in the dtype of v and w (``angular_damping_to``)."""
+    Dw = np.full((DIMS[1], DIMS[1]), v[0] * w[0] * 0.0)
+    angular_damping_to(Dw, prm, v, w)
+    return Dw
 
 
 @njit
@@ -24,20 +60,20 @@ def torque_drift(prm, M, J, v, w, R):
 
 @njit
 def torque_drift_to(out, prm, M, J, v, w, R):
-    """``torque_drift`` written into ``out``: f_w's array is its only allocation, where the products took nine.
+    """``torque_drift`` written into ``out``, which holds f_w first: no allocation.
 
     The sums run in the order ``linalg.mv`` and ``geometry.cross3`` take, so the two agree to the bit.
     """
-    fw = forces_w(prm, v, w, R)
+    forces_w_to(out, prm, v, w, R)  # f_w, each entry read once below where it is replaced
     if v.shape[0] == 2:  # v x M v is a moment about z; two planar rates are parallel, so w x J w = 0
         a0, a1 = row_dot(M, 0, v), row_dot(M, 1, v)
-        out[0] = -(v[0] * a1 - v[1] * a0) + fw[0]
+        out[0] = -(v[0] * a1 - v[1] * a0) + out[0]
         return out
     a0, a1, a2 = row_dot(M, 0, v), row_dot(M, 1, v), row_dot(M, 2, v)
     b0, b1, b2 = row_dot(J, 0, w), row_dot(J, 1, w), row_dot(J, 2, w)
-    out[0] = -(v[1] * a2 - v[2] * a1) - (w[1] * b2 - w[2] * b1) + fw[0]
-    out[1] = -(v[2] * a0 - v[0] * a2) - (w[2] * b0 - w[0] * b2) + fw[1]
-    out[2] = -(v[0] * a1 - v[1] * a0) - (w[0] * b1 - w[1] * b0) + fw[2]
+    out[0] = -(v[1] * a2 - v[2] * a1) - (w[1] * b2 - w[2] * b1) + out[0]
+    out[1] = -(v[2] * a0 - v[0] * a2) - (w[2] * b0 - w[0] * b2) + out[1]
+    out[2] = -(v[0] * a1 - v[1] * a0) - (w[0] * b1 - w[1] * b0) + out[2]
     return out
 
 

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 from .._jit import njit
-from ..linalg import eye_times
+from ..linalg import eye_times_to
 from ..errors import ConfigError
 from .base import (ActuatorMap, VehicleModel, actuator_map, actuator_wrenches, check_planar_joints, mass_matrix,
                    reference_configuration, scaled)
@@ -28,27 +28,29 @@ PARAMS = ("m", "J", "d_v", "d_w")
 
 
 @njit
-def forces_v(prm, v, R):
+def forces_v_to(fv1, fv2, prm, v, R):
     """(f_v1, f_v2) = (-d_v v, 0): viscous friction, nothing linear in w (Assumption 1)."""
-    return -prm[2] * v, np.zeros((2, 1), dtype=v.dtype)
+    for i in range(2):
+        fv1[i] = -prm[2] * v[i]
+        fv2[i, 0] = 0.0
 
 
 @njit
-def forces_w(prm, v, w, R):
+def forces_w_to(fw, prm, v, w, R):
     """f_w = -d_w w: rotational friction."""
-    return -prm[3] * w
+    fw[0] = -prm[3] * w[0]
 
 
 @njit
-def damping(prm, v):
+def damping_to(D, prm, v):
     """D(v) with f_v1 = -D(v) v + ...: here D_v = d_v I (Section 5.1)."""
-    return eye_times(2, prm[2] + v[0] * 0.0)
+    eye_times_to(D, prm[2] + v[0] * 0.0)
 
 
 @njit
-def angular_damping(prm, v, w):
+def angular_damping_to(Dw, prm, v, w):
     """D_w with f_w = -D_w w: here d_w (Section 5.1's u2 leaves -d_w z2 in place)."""
-    return eye_times(1, prm[3] + v[0] * 0.0)
+    eye_times_to(Dw, prm[3] + v[0] * 0.0)
 
 
 class Hovercraft(VehicleModel):

@@ -26,7 +26,7 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import ConfigError
-from ..linalg import eye_times
+from ..linalg import eye_times_to
 from .base import VehicleModel, actuator_map, actuator_wrenches, mass_matrix, reference_configuration, scaled
 
 #: (n, n_w, n_a) of ``mjtrack.vehicles.slot``: every axis actuated.
@@ -36,30 +36,31 @@ PARAMS = ("m", "g", "d_v", "d_w")
 
 
 @njit
-def forces_v(prm, v, R):
+def forces_v_to(fv1, fv2, prm, v, R):
     """(f_v1, f_v2) = (-d_v v - m g R'e3, 0): Stokes drag and weight; nothing linear in w."""
-    fv1 = np.full(3, v[0] * R[0, 0] * 0.0)
     for i in range(3):
         fv1[i] = -prm[2] * v[i] - (prm[0] * prm[1]) * R[2, i]
-    return fv1, np.zeros((3, 3), dtype=v.dtype)
+        for j in range(3):
+            fv2[i, j] = 0.0
 
 
 @njit
-def forces_w(prm, v, w, R):
+def forces_w_to(fw, prm, v, w, R):
     """f_w = -d_w w: the Stokes drag torque."""
-    return -prm[3] * w + v[0] * 0.0
+    for i in range(3):
+        fw[i] = -prm[3] * w[i] + v[0] * 0.0
 
 
 @njit
-def damping(prm, v):
+def damping_to(D, prm, v):
     """D(v) = d_v I (Section 5's form of h keeps -d_v phi as damping)."""
-    return eye_times(3, prm[2] + v[0] * 0.0)
+    eye_times_to(D, prm[2] + v[0] * 0.0)
 
 
 @njit
-def angular_damping(prm, v, w):
+def angular_damping_to(Dw, prm, v, w):
     """D_w = d_w I."""
-    return eye_times(3, prm[3] + v[0] * 0.0)
+    eye_times_to(Dw, prm[3] + v[0] * 0.0)
 
 
 def stokes_drag(mass: float, inertia: np.ndarray, viscosity: float) -> tuple[float, float]:

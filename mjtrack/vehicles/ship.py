@@ -23,7 +23,7 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import ConfigError
-from ..linalg import eye_times
+from ..linalg import eye_times_to
 from .base import (VehicleModel, actuator_map, actuator_wrenches, check_planar_joints, check_surge_bound,
                    hull_hydrodynamics, mass_matrix, reference_configuration, scaled)
 
@@ -34,33 +34,31 @@ PARAMS = ("d11", "d22", "d33", "q11", "q22", "q33")
 
 
 @njit
-def damping(prm, v):
+def damping_to(D, prm, v):
     """D(v) = diag(d11 + q11 |u|, d22 + q22 |v|): f_v1 = -D(v) v."""
-    D = np.full((2, 2), v[0] * 0.0)
+    D[0, 1] = D[1, 0] = v[0] * 0.0
     D[0, 0] = prm[0] + prm[3] * np.sqrt(v[0] * v[0])
     D[1, 1] = prm[1] + prm[4] * np.sqrt(v[1] * v[1])
-    return D
 
 
 @njit
-def angular_damping(prm, v, w):
+def angular_damping_to(Dw, prm, v, w):
     """D_w = d33 + q33 |r|: f_w = -D_w r."""
-    return eye_times(1, prm[2] + prm[5] * np.sqrt(w[0] * w[0]) + v[0] * 0.0)
+    eye_times_to(Dw, prm[2] + prm[5] * np.sqrt(w[0] * w[0]) + v[0] * 0.0)
 
 
 @njit
-def forces_v(prm, v, R):
+def forces_v_to(fv1, fv2, prm, v, R):
     """(f_v1, f_v2) = (-D(v) v, 0): hull damping; nothing linear in r (Assumption 1)."""
-    fv1 = np.full(2, v[0] * 0.0)
     fv1[0] = -(prm[0] + prm[3] * np.sqrt(v[0] * v[0])) * v[0]
     fv1[1] = -(prm[1] + prm[4] * np.sqrt(v[1] * v[1])) * v[1]
-    return fv1, np.zeros((2, 1), dtype=v.dtype)
+    fv2[0, 0] = fv2[1, 0] = 0.0
 
 
 @njit
-def forces_w(prm, v, w, R):
+def forces_w_to(fw, prm, v, w, R):
     """f_w = -(d33 + q33 |r|) r."""
-    return -(prm[2] + prm[5] * np.sqrt(w[0] * w[0]) + v[0] * 0.0) * w
+    fw[0] = -(prm[2] + prm[5] * np.sqrt(w[0] * w[0]) + v[0] * 0.0) * w[0]
 
 
 class Ship(VehicleModel):
