@@ -1,28 +1,22 @@
 """The class's equations of motion (2a)-(2b) for Python callers (the ODE plant, the analyses).
 
 Each call runs the compiled (2a)-(2b) of ``mjtrack.vehicles.equations`` specialised to the
-model's own forces module (``mjtrack.specialise``), so the plant and the law share one source.
+model's own forces module (``VehicleModel.forces``), so the plant and the law share one source.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .. import specialise
-
-
-def _equations(model):
-    return specialise.for_vehicle(specialise.EQUATIONS, model)
-
 
 def vehicle_v_dot(model, v, w, R, u1):
     """dv/dt from (2a) for a vehicle model; the law's compiled copy."""
-    return _equations(model).v_dot(model.prm, model.M, model.inverse("M"), model.g1, v, w, R, float(u1))
+    return model.forces.v_dot(model.prm, model.M, model.inverse("M"), model.g1, v, w, R, float(u1))
 
 
 def vehicle_w_dot(model, v, w, R, u2):
     """dw/dt from (2b): J^-1 (-S(v) M v - S(w) J w + f_w + G2 u2)."""
-    return model.inverse("J") @ (_equations(model).torque_drift(model.prm, model.M, model.J, v, w, R) + model.G2 @ u2)
+    return model.inverse("J") @ (model.forces.torque_drift(model.prm, model.M, model.J, v, w, R) + model.G2 @ u2)
 
 
 def accelerations(model, v, w, R, u, current=None) -> tuple[np.ndarray, np.ndarray]:
