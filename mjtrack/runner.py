@@ -228,7 +228,9 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     else:
         qpos, qvel = (np.array(a, dtype=float) for a in plant.generalized())
         m_addr = d_addr = 0
-        warnings = np.zeros(2, dtype=np.int32)[::2]  # a strided view, as MjData's counters are
+        # A strided view, as MjData's counters are: numba types it as MuJoCo's (layout 'A'), so both plants
+        # run one compiled loop. Two elements at least: a one-element view counts as contiguous ('C').
+        warnings = np.zeros(4, dtype=np.int32)[::2]
         mocap_pos, marker, marker_z = np.zeros((1, 3)), -1, 0.0
     cfg, cfgf = settings(
         has_law=law is not None, layout=layout.kind, clip=bool(clip), control_every=ce, log_every=le,

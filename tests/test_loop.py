@@ -128,6 +128,21 @@ def test_after_a_run_the_cache_is_warm():
     assert not cache_is_cold()
 
 
+@COMPILED
+def test_both_plants_run_one_compiled_loop():
+    # numba compiles advance once per tuple of argument types. The ODE plant's stand-in for MjData's
+    # warning counters must type as MuJoCo's strided view (layout 'A'), or its first run compiles the
+    # whole loop a second time (8-20 s a vehicle, in every cold process: docs/speed.md).
+    from mjtrack import specialise
+
+    setup = build("hovercraft_unicycle", "duration=0.01")
+    loop = specialise.for_vehicle(specialise.LOOP, setup.controller_model, specialise.LAW_LOOP)
+    assert runner.run(setup, runner.make_plant(setup, "mujoco")).status == "ok"
+    after_mujoco = set(loop.advance.signatures)
+    assert runner.run(setup, runner.make_plant(setup, "ode")).status == "ok"
+    assert set(loop.advance.signatures) == after_mujoco
+
+
 def test_a_warning_mujoco_did_not_count_still_ends_the_run_as_not_ok(monkeypatch):
     # Warnings reach the runner two ways: MjData's counters, read every step inside the loop, and the
     # texts MuJoCo's handler appends to the plant's own list, read between segments. A text with no
