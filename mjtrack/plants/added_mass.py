@@ -62,22 +62,24 @@ from . import engine
 
 @njit
 def _complete(Mcsr, index, xmat, qvel, dof, MA, JA, qfrc_applied):
-    R = xmat.reshape((3, 3))
-    v_b = np.empty(3)
-    for i in range(3):
-        v_b[i] = R[0, i] * qvel[dof] + R[1, i] * qvel[dof + 1] + R[2, i] * qvel[dof + 2]
-    w = qvel[dof + 3: dof + 6]
+    # Scalars, not small arrays: this runs inside each of RK4's four mj_forward calls, where two heap
+    # arrays and a reshape cost more than the arithmetic (docs/speed.md).
+    x, q0, q1, q2 = xmat, qvel[dof], qvel[dof + 1], qvel[dof + 2]
+    vb0 = x[0] * q0 + x[3] * q1 + x[6] * q2  # v_b = R' v_world, R = xmat row-major
+    vb1 = x[1] * q0 + x[4] * q1 + x[7] * q2
+    vb2 = x[2] * q0 + x[5] * q1 + x[8] * q2
+    w0, w1, w2 = qvel[dof + 3], qvel[dof + 4], qvel[dof + 5]
     for i in range(3):
         for j in range(i + 1):  # the sparse matrix stores the lower triangle
-            Mcsr[index[i, j]] += R[i, 0] * MA[0] * R[j, 0] + R[i, 1] * MA[1] * R[j, 1] + R[i, 2] * MA[2] * R[j, 2]
+            Mcsr[index[i, j]] += x[3 * i] * MA[0] * x[3 * j] + x[3 * i + 1] * MA[1] * x[3 * j + 1] + \
+                x[3 * i + 2] * MA[2] * x[3 * j + 2]
         Mcsr[index[3 + i, 3 + i]] += JA[i]
     # M_A (w x v_b), back in world axes.
-    c = np.empty(3)
-    c[0] = MA[0] * (w[1] * v_b[2] - w[2] * v_b[1])
-    c[1] = MA[1] * (w[2] * v_b[0] - w[0] * v_b[2])
-    c[2] = MA[2] * (w[0] * v_b[1] - w[1] * v_b[0])
+    c0 = MA[0] * (w1 * vb2 - w2 * vb1)
+    c1 = MA[1] * (w2 * vb0 - w0 * vb2)
+    c2 = MA[2] * (w0 * vb1 - w1 * vb0)
     for i in range(3):
-        qfrc_applied[dof + i] = R[i, 0] * c[0] + R[i, 1] * c[1] + R[i, 2] * c[2]
+        qfrc_applied[dof + i] = x[3 * i] * c0 + x[3 * i + 1] * c1 + x[3 * i + 2] * c2
 
 
 def block_index(model: mujoco.MjModel, dof: int, n: int) -> np.ndarray:
