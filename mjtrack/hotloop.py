@@ -22,8 +22,8 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import njit
-from .control.kernel import law_of, unpack  # mjtrack: specialise
-from .linalg import clamp, mv, mv_to
+from .control.kernel import law_into, outputs, unpack  # mjtrack: specialise
+from .linalg import clamp, mv_to
 from .plants.base import planar_read_to, spatial_read_to
 from .scratch import buffer, matrix
 
@@ -32,9 +32,9 @@ SAT_ITERATIONS, SAT_TOL = 20, 1e-13
 
 
 @njit
-def _clip(Ainv, lo, hi, u):
-    ctrl = mv(Ainv, u)
-    return ctrl, clamp(ctrl, lo, hi)
+def _clip(ctrl, Ainv, lo, hi, u):
+    """A^-1 u into ``ctrl``, held to [lo, hi]; whether any command was."""
+    return clamp(mv_to(ctrl, Ainv, u), lo, hi)
 
 
 @njit
@@ -47,9 +47,18 @@ def control_step(C, I, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
     return control_step_of(unpack(C, I), layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max)
 
 
-@njit(inline=True)  # inlined into the loop: one generation of the law's code fewer
+@njit(inline=True)
 def control_step_of(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max):
-    """``control_step`` with the law's constants unpacked (``F = kernel.unpack(C, I)``), as the loop keeps them."""
+    """``control_step`` with the law's constants unpacked (``F = kernel.unpack(C, I)``)."""
+    u, info = outputs(F)
+    control_step_into(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max, u, info)
+    return u, info
+
+
+@njit(inline=True)  # inlined into the loop: one generation of the law's code fewer
+def control_step_into(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max, u, info):
+    """``control_step_of`` written into ``u`` and ``info``, which the caller owns: the loop's, which keep the
+    law's last output between control steps, so a step allocates nothing."""
     dim = 2 if layout == 0 else 3
     nw = 1 if layout == 0 else 3
     s = buffer(np.float64)  # the state read on this call's stack: no heap, no reference counts
@@ -61,22 +70,23 @@ def control_step_of(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
         spatial_read_to(p, R, v, w, qpos, qvel)
     else:
         raise ValueError("unknown layout")
-    u, info = law_of(F, ref, p, R, v, w, np.nan)
+    law_into(F, ref, p, R, v, w, np.nan, u, info)
     if not clip:
         mv_to(ctrl_out, Ainv, u)
     else:
-        ctrl, hit = _clip(Ainv, lo, hi, u)
-        applied = mv(A, ctrl)
+        k = 2 * dim + dim * dim + nw
+        ctrl, applied = s[k:k + ctrl_out.shape[0]], s[k + ctrl_out.shape[0]:k + ctrl_out.shape[0] + u.shape[0]]
+        hit = _clip(ctrl, Ainv, lo, hi, u)
+        mv_to(applied, A, ctrl)
         u1_flow = u[0]  # alpha-dot was taken along this u1
         for _ in range(SAT_ITERATIONS):
             if not hit or abs(applied[0] - u1_flow) <= SAT_TOL * max(1.0, abs(applied[0])):
                 break
             u1_flow = applied[0]
-            u, info = law_of(F, ref, p, R, v, w, u1_flow)
-            ctrl, hit = _clip(Ainv, lo, hi, u)
-            applied = mv(A, ctrl)
-        u = applied
+            law_into(F, ref, p, R, v, w, u1_flow, u, info)
+            hit = _clip(ctrl, Ainv, lo, hi, u)
+            mv_to(applied, A, ctrl)
+        u[:] = applied
         ctrl_out[:] = ctrl
     for i in range(u.shape[0]):
         u_max[i] = max(u_max[i], abs(u[i]))
-    return u, info

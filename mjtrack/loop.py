@@ -30,7 +30,7 @@ from ._jit import njit
 from .control.compiled import step as builtin_step  # mjtrack: specialise
 from .control.kernel import law_of, unpack  # mjtrack: specialise
 from .disturbance import delay_push, delay_release, noisy
-from .hotloop import control_step_of  # mjtrack: specialise
+from .hotloop import control_step_into  # mjtrack: specialise
 from .linalg import clamp, mtv, mv
 from .loopdata import FLOAT_SETTINGS, INT_SETTINGS
 from .plants.base import planar_read, spatial_read
@@ -162,9 +162,7 @@ def advance(k_begin, k_end, resume, table, chunk_at, z, z_base, st):
                     qpos_m, qvel_m = noisy(qpos, qvel, dim, sig, z[k // ce - z_base])
                 else:
                     qpos_m, qvel_m = qpos, qvel
-                u_new, info_new = control_step_of(F, layout, A, Ainv, lo, hi, clip, ref, qpos_m, qvel_m, cmd, u_max)
-                u[:] = u_new
-                info[:] = info_new
+                control_step_into(F, layout, A, Ainv, lo, hi, clip, ref, qpos_m, qvel_m, cmd, u_max, u, info)
                 if delay > 0:
                     delay_push(due, cmds, ring, k + delay, cmd)
                 v3 = info[v3_at]

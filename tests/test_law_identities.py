@@ -549,6 +549,46 @@ for path in sys.argv[1:]:
 """
 
 
+_LOOP_ALLOCATIONS = """
+import os, sys
+os.environ["NUMBA_NRT_STATS"] = "1"
+from numba.core.runtime import rtsys
+from mjtrack import runner, scenario
+
+
+def allocations(path, seconds):
+    setup = scenario.build(scenario.load(path, [f"duration={seconds}", "output.log_rate=1"]))
+    before = rtsys.get_allocation_stats().alloc
+    assert runner.run(setup, runner.make_plant(setup, "mujoco")).status == "ok"
+    return rtsys.get_allocation_stats().alloc - before, round(seconds / setup.timestep)
+
+
+for path in sys.argv[1:]:
+    allocations(path, 0.1)  # compiled (or loaded) before anything is counted
+    (a1, k1), (a2, k2) = allocations(path, 1.0), allocations(path, 3.0)
+    print((a2 - a1) / (k2 - k1))
+"""
+
+
+@pytest.mark.physics  # seconds: a process of its own, for numba's allocation counters
+def test_a_closed_loop_step_allocates_nothing():
+    # The loop's law writes u and info into the run's own arrays, the saturated commands' fixed point
+    # (auv_setpoint) works on the stack, and the AUV's added-mass completion (four calls a step under RK4) on
+    # scalars. What a run allocates beyond that is per segment (the arrays passed in from Python: some
+    # thirty) and per logged row (here one a second): over the extra 2 s of a 3 s run against a 1 s one,
+    # well under 0.1 a step. An evaluation that allocated u and info again would give 2 a step, and the old
+    # completion 8.
+    import subprocess
+    import sys
+
+    from conftest import SCENARIOS
+
+    cases = ["hovercraft_unicycle", "auv_helix", "auv_setpoint", "ship_circle"]
+    out = subprocess.run([sys.executable, "-c", _LOOP_ALLOCATIONS, *(str(SCENARIOS / f"{c}.toml") for c in cases)],
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert all(float(x) < 0.1 for x in out), dict(zip(cases, out))
+
+
 @pytest.mark.physics  # seconds: a process of its own, for numba's allocation counters
 def test_the_law_allocates_nothing_but_its_two_outputs():
     # Every temporary of an evaluation, the vehicle's forces among them (the slot's functions write into the

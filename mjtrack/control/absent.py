@@ -35,6 +35,12 @@ def control_step_of(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out,
 
 
 @njit
+def control_step_into(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max, u, info):
+    """Stands in for ``hotloop.control_step_into``."""
+    law_of(F, ref, qpos, A, qvel, qvel, np.nan)
+
+
+@njit
 def step(kind, P, X, t, ref, p, R, v, w):
     """Stands in for ``compiled.step``."""
     if kind >= 0:

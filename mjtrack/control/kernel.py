@@ -157,6 +157,7 @@ FIELDS = ("prm", "M", "Minv", "keMinv", "Ce", "MKphi", "Smd", "delta", "ke", "g1
           "split", "J", "Jinv", "Ja", "Jainv", "b", "c", "Kz2", "Pinv", "rank_tol")
 _FLOATS = ("prm", "M", "Minv", "keMinv", "Ce", "MKphi", "Smd", "delta", "g1", "ke", "J", "Jinv", "Ja", "Jainv", "Kz2",
            "b", "c", "Pinv", "rank_tol")
+_PINV = FIELDS.index("Pinv")
 
 
 def pack(fields: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -252,13 +253,30 @@ def law_along(C, I, ref, p, R, v, w, u1_flow):
 
 
 @njit
+def outputs(F):
+    """New (u, info) arrays of the sizes ``law_into`` writes, for the law with the constants ``F``."""
+    n, nw, na = DIMS
+    m = 1 + na
+    return np.empty(1 + F[_PINV].shape[0]), np.empty(3 * n + na + 2 * m + n * m + len(TAIL))  # u2: a row of P^-1 each
+
+
+@njit
 def law_of(F, ref, p, R, v, w, u1_flow):
     """``law_along`` from the constants already unpacked, ``F = unpack(C, I)``: the compiled loop
     unpacks once per segment, not once per step."""
+    u, info = outputs(F)
+    law_into(F, ref, p, R, v, w, u1_flow, u, info)
+    return u, info
+
+
+@njit
+def law_into(F, ref, p, R, v, w, u1_flow, u, info):
+    """``law_of`` written into ``u`` and ``info``, arrays of their sizes the caller owns (the compiled loop's:
+    no heap at all)."""
     # The caller holds F and the state for this call: views of them without reference counts (mjtrack.scratch).
     (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
      J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol) = borrowed(F)
-    ref, p, R, v, w = borrowed((ref, p, R, v, w))
+    ref, p, R, v, w, u, info = borrowed((ref, p, R, v, w, u, info))
     n, nw, na = DIMS  # as in _alpha; specialise checked them against the model
     m = 1 + na
     size, n_l, n_c = work_sizes(n, nw, na)
@@ -352,10 +370,8 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     for i in range(na):
         wdot_act[i] -= drift[act[i]]
 
-    u = np.empty(1 + Pinv.shape[0])
     u[0] = u1
     mv_to(u[1:], Pinv, wdot_act)
-    info = np.empty(3 * n + na + 2 * m + B.size + len(TAIL))
     k = 0
     for part in (e, z1, phi, z2, alpha, alpha_dot):
         for i in range(part.shape[0]):
@@ -375,5 +391,3 @@ def law_of(F, ref, p, R, v, w, u1_flow):
     info[k + 4] = damping_min
     mv_to(tB, Ja, z2)
     info[k + 5] = 0.5 * (dot(e, e) + b * dot(Mphi, Mphi) + c * dot(z2, tB))
-    return u, info
-
