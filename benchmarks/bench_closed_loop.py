@@ -42,7 +42,9 @@ sys.path.insert(0, str(ROOT))
 from mjtrack import runner, scenario  # noqa: E402
 
 CASES = {"hovercraft_unicycle": ROOT / "scenarios" / "hovercraft_unicycle.toml",
-         "auv_helix": ROOT / "scenarios" / "auv_helix.toml"}
+         "auv_helix": ROOT / "scenarios" / "auv_helix.toml",
+         "quadrotor_helix": ROOT / "scenarios" / "quadrotor_helix.toml",
+         "ship_circle": ROOT / "scenarios" / "ship_circle.toml"}
 #: One row per baseline controller, on the shipped case that runs it.
 BASELINES = {"hovercraft_unicycle_lookahead": ROOT / "scenarios" / "hovercraft_unicycle_lookahead.toml",
              "quadrotor_helix_geometric": ROOT / "scenarios" / "quadrotor_helix_geometric.toml",

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import njit
+from .scratch import buffer, matrix
 
 
 @njit
@@ -179,3 +180,47 @@ def sym_eigmin(S):
          + S[0, 2] * (S[0, 1] * S[1, 2] - b * S[0, 2])) / (2.0 * p ** 3)
     r = min(1.0, max(-1.0, r))
     return q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0)
+
+
+#: The backward error allowed for forming B B' and factorising it, relative to its trace (which bounds its
+#: norm): 64 machine epsilons, above the n m eps and the Cholesky's few n eps for n <= 3, m <= 4.
+GRAM_SLACK = 64 * 2.220446049250313e-16
+
+
+@njit
+def surely_full_rank(b, n, m, tol):
+    """Whether the n x m matrix B stored row-major in ``b`` (n <= m, n <= 3) certainly has
+    sigma_min(B) > tol max(sigma_max(B), 1), the SVD test of ``AguiarHespanha.check_rank``.
+
+    sigma_min^2 is the smallest eigenvalue of G = B B', and sigma_max^2 <= trace G. So the test holds
+    if G - c I is positive definite for c = tol^2 max(trace G, 1): a Cholesky factorisation, which is
+    backward stable, succeeds on it less ``GRAM_SLACK`` trace G more, the rounding of G and of the
+    factorisation (Higham, Accuracy and Stability, Thm 10.7). False where that cannot be certified
+    (near the tolerance, or a non-finite B): the SVD decides. No heap: the loop calls it.
+    """
+    s = buffer(np.float64)
+    G = matrix(s, 0, n, n)
+    trace = 0.0
+    for i in range(n):
+        for j in range(i + 1):
+            acc = 0.0
+            for k in range(m):
+                acc += b[i * m + k] * b[j * m + k]
+            G[i, j] = acc
+        trace += G[i, i]
+    if not np.isfinite(trace):
+        return False
+    c = tol * tol * max(trace, 1.0) + GRAM_SLACK * trace
+    for j in range(n):  # Cholesky of G - c I in G's lower triangle
+        d = G[j, j] - c
+        for k in range(j):
+            d -= G[j, k] * G[j, k]
+        if not d > 0.0:
+            return False
+        G[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            acc = G[i, j]
+            for k in range(j):
+                acc -= G[i, k] * G[j, k]
+            G[i, j] = acc / G[j, j]
+    return True

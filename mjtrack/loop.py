@@ -31,7 +31,7 @@ from .control.compiled import step as builtin_step  # mjtrack: specialise
 from .control.kernel import law_of, unpack  # mjtrack: specialise
 from .disturbance import delay_push, delay_release, noisy
 from .hotloop import control_step_into  # mjtrack: specialise
-from .linalg import clamp, mtv, mv
+from .linalg import clamp, mtv, mv, surely_full_rank
 from .loopdata import FLOAT_SETTINGS, INT_SETTINGS
 from .plants.base import planar_read, spatial_read
 from .plants.engine import mj_step
@@ -41,7 +41,7 @@ from .theorem1 import decay_update, error_update
 #: Integer settings (``cfg``), by index: ``loopdata.INT_SETTINGS`` names them, and ``loopdata.settings``
 #: fills them by name.
 HAS_LAW, LAYOUT, CLIP, CONTROL_EVERY, LOG_EVERY, FRAME_EVERY, N_STEPS, ERROR_AT, HEALTH_AT, RANK_AT, V3_AT, \
-    NOISE, DELAY_STEPS, MOCAP, DIM, ENGINE, EXTERNAL, DAMPING_AT, BUILTIN = range(len(INT_SETTINGS))
+    NOISE, DELAY_STEPS, MOCAP, DIM, ENGINE, EXTERNAL, DAMPING_AT, BUILTIN, B_AT, B_COLS = range(len(INT_SETTINGS))
 #: Float settings (``cfgf``), by index (``loopdata.FLOAT_SETTINGS``).
 DT, MAX_POSITION_ERROR, RANK_TOL, BLOWUP_FACTOR, MARKER_Z = range(len(FLOAT_SETTINGS))
 #: Integer run state (``si``): the step reached, the status, rows and frames written.
@@ -187,7 +187,10 @@ def advance(k_begin, k_end, resume, table, chunk_at, z, z_base, st):
                         s[BLOW_V3] = v3
                         s[BLOW_RANK] = info[rank_at] / s[RANK0] if s[RANK0] > 0 else math.nan
                         s[BLOW_SAT] = 1.0 if saturated else 0.0
-                if not info[rank_at] > cfgf[RANK_TOL]:  # cheap test first; the SVD, in Python, decides
+                # Cheap tests first (|det B| against B's scale, then sigma_min(B) from B B'); the SVD, in
+                # Python, decides where neither certifies B (the quadrotor's |det B| is 8.5e-10 at full rank).
+                if not info[rank_at] > cfgf[RANK_TOL] and \
+                        not surely_full_rank(info[cfg[B_AT]:], dim, cfg[B_COLS], cfgf[RANK_TOL]):
                     si[K] = k
                     return RANK_CHECK
             health = info[health_at]

@@ -14,7 +14,7 @@ import numpy as np
 #: The integer settings, in the order of ``cfg`` (``mjtrack.loop``'s constants of the same names, upper case).
 INT_SETTINGS = ("has_law", "layout", "clip", "control_every", "log_every", "frame_every", "n_steps", "error_at",
                 "health_at", "rank_at", "v3_at", "noise", "delay_steps", "mocap", "dim", "engine", "external",
-                "damping_at", "builtin")
+                "damping_at", "builtin", "b_at", "b_cols")
 #: The float settings, in the order of ``cfgf``.
 FLOAT_SETTINGS = ("dt", "max_position_error", "rank_tol", "blowup_factor", "marker_z")
 

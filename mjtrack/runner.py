@@ -237,6 +237,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         frame_every=frame_every or 0, n_steps=n_steps, error_at=at[0], health_at=at[1], rank_at=at[2], v3_at=at[3],
         damping_at=at[4], noise=noise is not None, delay_steps=delay.steps if delay is not None else 0, mocap=marker,
         dim=dim, engine=engine is not None, external=setup.controller is not None and kind == 0, builtin=kind,
+        b_at=law.slice_of("B")[0] if law is not None else 0, b_cols=law.B_shape[1] if law is not None else 0,
         dt=dt, max_position_error=setup.max_position_error, rank_tol=law.rank_tol if law is not None else 0.0,
         blowup_factor=BLOWUP_FACTOR, marker_z=marker_z)
     s = new["s"]

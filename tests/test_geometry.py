@@ -6,7 +6,7 @@ from numpy.testing import assert_allclose
 
 from mjtrack.geometry import (euler_to_rot, is_rotation, moment_cross, omega_cross, omega_hat, quat_to_rot, rot2,
                               rot_to_euler, rot_to_quat, skew)
-from mjtrack.linalg import clamp, det_small, eye_times, row_dot, solve_small, sym_eigmin
+from mjtrack.linalg import clamp, det_small, eye_times, row_dot, solve_small, surely_full_rank, sym_eigmin
 
 rng = np.random.default_rng(20031)
 
@@ -108,6 +108,35 @@ def test_sym_eigmin_is_lapacks_smallest_eigenvalue(n):
         assert abs(sym_eigmin(S) - np.linalg.eigvalsh(S).min()) <= 1e-13 * np.linalg.norm(S), S
     D = np.diag([3.0, -0.0, 2.0, 1.0][:n])
     assert sym_eigmin(D) == np.diag(D).min()
+
+
+@pytest.mark.parametrize("tol", [1e-9, 1e-3])
+@pytest.mark.parametrize("n, m", [(2, 2), (3, 3), (3, 4)])
+def test_surely_full_rank_never_certifies_what_the_svd_refuses(n, m, tol):
+    # The loop's second cheap test of Assumption 2: True must imply check_rank's SVD test, sigma_min >
+    # tol max(sigma_max, 1). Draws span sigma_min / sigma_max from 1 down to 1e-5 tol, for the law's
+    # tol = 1e-9 and a coarse one, and scales from 1e-6 to 1e6 (below 1 the tolerance is absolute). Where
+    # sigma_min is above twice the tolerance and 1e-5 sigma_max it must certify: that is what spares the
+    # loop a return to Python for the SVD.
+    certified = 0
+    for k in range(3000):
+        U = np.linalg.qr(rng.normal(size=(n, n)))[0]
+        V = np.linalg.qr(rng.normal(size=(m, m)))[0][:n]
+        sv = np.sort(10.0 ** rng.uniform(np.log10(tol) - 5, 0, size=n))[::-1]
+        sv[0] = 1.0
+        B = U @ np.diag(sv * 10.0 ** rng.uniform(-6, 6)) @ V
+        s = np.linalg.svd(B, compute_uv=False)
+        got = surely_full_rank(B.ravel(), n, m, tol)
+        if got:
+            assert s[-1] > tol * max(s[0], 1.0), (s, B)
+            certified += 1
+        if s[-1] / s[0] > 1e-5 and s[-1] > 2.0 * tol * max(s[0], 1.0):
+            assert got, s
+    assert 50 < certified < 2950  # both answers drawn, each dozens of times at least
+    B = np.array([[0.0, 0.0054, 0.0, 0.0], [0.0, 0.0, 0.0054, 0.0], [1.0, 0.0, 0.0, 0.0]])  # the quadrotor's
+    assert np.linalg.det(B @ B.T) < 1e-9 and surely_full_rank(B.ravel(), 3, 4, 1e-9)
+    assert not surely_full_rank(np.array([1.0, np.nan, 0.0, 1.0]), 2, 2, tol)
+    assert not surely_full_rank(np.array([1.0, 2.0, 2.0, 4.0]), 2, 2, tol)
 
 
 def test_solve_small_raises_on_singular():

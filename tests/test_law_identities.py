@@ -573,17 +573,18 @@ for path in sys.argv[1:]:
 @pytest.mark.physics  # seconds: a process of its own, for numba's allocation counters
 def test_a_closed_loop_step_allocates_nothing():
     # The loop's law writes u and info into the run's own arrays, the saturated commands' fixed point
-    # (auv_setpoint) works on the stack, and the AUV's added-mass completion (four calls a step under RK4) on
-    # scalars. What a run allocates beyond that is per segment (the arrays passed in from Python: some
-    # thirty) and per logged row (here one a second): over the extra 2 s of a 3 s run against a 1 s one,
-    # well under 0.1 a step. An evaluation that allocated u and info again would give 2 a step, and the old
-    # completion 8.
+    # (auv_setpoint) works on the stack, the AUV's added-mass completion (four calls a step under RK4) on
+    # scalars, and Assumption 2's test stays compiled where |det B| is small at full rank (the quadrotor).
+    # What a run allocates beyond that is per segment (the arrays passed in from Python: some thirty) and
+    # per logged row (here one a second): over the extra 2 s of a 3 s run against a 1 s one, well under
+    # 0.1 a step. An evaluation that allocated u and info again would give 2 a step, the old completion 8,
+    # and a return to Python for the SVD some thirty.
     import subprocess
     import sys
 
     from conftest import SCENARIOS
 
-    cases = ["hovercraft_unicycle", "auv_helix", "auv_setpoint", "ship_circle"]
+    cases = ["hovercraft_unicycle", "auv_helix", "auv_setpoint", "quadrotor_helix", "ship_circle"]
     out = subprocess.run([sys.executable, "-c", _LOOP_ALLOCATIONS, *(str(SCENARIOS / f"{c}.toml") for c in cases)],
                          capture_output=True, text=True, check=True).stdout.split()
     assert all(float(x) < 0.1 for x in out), dict(zip(cases, out))

@@ -46,6 +46,7 @@ import numpy as np
 
 from ..errors import ConfigError, RankError
 from ..geometry import skew
+from ..linalg import surely_full_rank
 from .. import specialise
 from ..vehicles.base import VehicleModel
 from . import kernel
@@ -229,6 +230,16 @@ class AguiarHespanha:
         """(C, I): the law's constants as the compiled kernel takes them (``self.kernel.law(C, I, ...)``)."""
         return self._C, self._I
 
+    def slice_of(self, name: str) -> tuple[int, int]:
+        """Where the part ``name`` of ``info`` (e, z1, phi, z2, alpha, alpha_dot, B, or an entry of ``kernel.TAIL``)
+        sits: (start, stop)."""
+        return self._slices[name]
+
+    @property
+    def B_shape(self) -> tuple[int, int]:
+        """The shape of B (3), n x (1 + n_a), stored row-major in ``info``."""
+        return self._B_shape
+
     def index(self, name: str) -> int:
         """Where the scalar entry ``name`` of ``kernel.TAIL`` (rank, error, health, ...) sits in ``info``."""
         return self._slices[name][0]
@@ -264,7 +275,9 @@ class AguiarHespanha:
         # law_of with the constants unpacked once: the same compiled entry the loop calls, so a
         # first run generates the law's code once for Python and once for the loop, not more.
         u, info = self.kernel.law_of(self._F, ref, p, R, v, w, float(u1_flow))
-        if not info[self._rank_at] > self.rank_tol:  # |det B| against the scale of B, before paying for an SVD
+        # |det B| against the scale of B, then sigma_min from B B', as the loop tests them, before an SVD
+        if not info[self._rank_at] > self.rank_tol and \
+                not surely_full_rank(info[self._slices["B"][0]:], *self._B_shape, self.rank_tol):
             self.check_rank(LawOutput(u, info, self).B)
         return u, info
 
