@@ -5,10 +5,15 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
-import pytest
+# numba's heap-allocation counters, for the tests that count them (tests/test_law_identities.py): read when
+# numba's runtime starts, so before anything imports numba. They are counters in its runtime, not in the
+# compiled code, so the cache is the same with them on.
+os.environ.setdefault("NUMBA_NRT_STATS", "1")
 
-from mjtrack import runner, scenario
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from mjtrack import runner, scenario  # noqa: E402
 from mjtrack.outputs.video import gl_unavailable
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from mjtrack import runner
 from mjtrack.control.gains import Gains, synthesize
 from mjtrack.control.law import AguiarHespanha
 from mjtrack.geometry import skew
@@ -516,61 +517,63 @@ def test_every_vehicles_law_works_on_its_stack(name):
     assert kernel.fits_stack(model.dim, model.J.shape[0], len(model.actuated))
 
 
-_ALLOCATIONS = """
-import os, sys
-os.environ["NUMBA_NRT_STATS"] = "1"
-import numpy as np
-from numba import njit
-from numba.core.runtime import rtsys
-from mjtrack import runner, scenario
+def _allocations():
+    """numba's count of heap allocations so far in this process (conftest.py turns the count on)."""
+    from numba.core.runtime import rtsys
+
+    return rtsys.get_allocation_stats().alloc
 
 
-@njit
-def nothing(C, I, ref, p, R, v, w):  # what passing the law's seven arrays in from Python allocates
-    pass
+def _law_allocations_per_call(name: str) -> float:
+    """Heap allocations per call of the shipped case ``name``'s compiled law, less what passing its seven
+    arrays in from Python costs (a compiled no-op with the same arguments)."""
+    from numba import njit
 
+    @njit
+    def nothing(C, I, ref, p, R, v, w):
+        pass
 
-def per_call(f, *args):
-    f(*args)
-    before = rtsys.get_allocation_stats().alloc
-    for _ in range(50):
+    def per_call(f, *args):
         f(*args)
-    return (rtsys.get_allocation_stats().alloc - before) / 50
+        before = _allocations()
+        for _ in range(50):
+            f(*args)
+        return (_allocations() - before) / 50
 
-
-for path in sys.argv[1:]:
-    setup = scenario.build(scenario.load(path))
+    setup = build(name)
     plant = runner.make_plant(setup, "mujoco")
     plant.reset(setup.qpos0, setup.qvel0)
     st = plant.state()
     args = (*setup.law.packed, np.ascontiguousarray(setup.reference.table(np.array([0.0]))[0]), st.p, st.R, st.v,
             st.w)
-    print(per_call(setup.law.kernel.law, *args) - per_call(nothing, *args))
-"""
+    return per_call(setup.law.kernel.law, *args) - per_call(nothing, *args)
 
 
-_LOOP_ALLOCATIONS = """
-import os, sys
-os.environ["NUMBA_NRT_STATS"] = "1"
-from numba.core.runtime import rtsys
-from mjtrack import runner, scenario
+@pytest.mark.physics  # a short run of each vehicle
+def test_the_law_allocates_nothing_but_its_two_outputs():
+    # Every temporary of an evaluation, the vehicle's forces among them (the slot's functions write into the
+    # law's stack frame), is on the stack: the heap gives only u and info, which leave the call. A force
+    # function that returns a new array again would show here, on its own vehicle.
+    cases = ["hovercraft_unicycle", "auv_helix", "quadrotor_helix", "ship_circle"]
+    got = {c: _law_allocations_per_call(c) for c in cases}
+    assert list(got.values()) == [2.0] * len(cases), got
 
 
-def allocations(path, seconds):
-    setup = scenario.build(scenario.load(path, [f"duration={seconds}", "output.log_rate=1"]))
-    before = rtsys.get_allocation_stats().alloc
-    assert runner.run(setup, runner.make_plant(setup, "mujoco")).status == "ok"
-    return rtsys.get_allocation_stats().alloc - before, round(seconds / setup.timestep)
+def _loop_allocations_per_step(name: str) -> float:
+    """Heap allocations per step of the shipped case ``name``'s closed loop: over the extra 2 s of a 3 s
+    run against a 1 s one, a row logged each second."""
+    def allocations(seconds):
+        setup = build(name, f"duration={seconds}", "output.log_rate=1")
+        before = _allocations()
+        assert runner.run(setup, runner.make_plant(setup, "mujoco")).status == "ok"
+        return _allocations() - before, round(seconds / setup.timestep)
+
+    allocations(0.1)  # compiled (or loaded) before anything is counted
+    (a1, k1), (a2, k2) = allocations(1.0), allocations(3.0)
+    return (a2 - a1) / (k2 - k1)
 
 
-for path in sys.argv[1:]:
-    allocations(path, 0.1)  # compiled (or loaded) before anything is counted
-    (a1, k1), (a2, k2) = allocations(path, 1.0), allocations(path, 3.0)
-    print((a2 - a1) / (k2 - k1))
-"""
-
-
-@pytest.mark.physics  # seconds: a process of its own, for numba's allocation counters
+@pytest.mark.physics  # 2 s of runs on each of five cases
 def test_a_closed_loop_step_allocates_nothing():
     # The loop's law writes u and info into the run's own arrays, the saturated commands' fixed point
     # (auv_setpoint) works on the stack, the AUV's added-mass completion (four calls a step under RK4) on
@@ -579,28 +582,6 @@ def test_a_closed_loop_step_allocates_nothing():
     # per logged row (here one a second): over the extra 2 s of a 3 s run against a 1 s one, well under
     # 0.1 a step. An evaluation that allocated u and info again would give 2 a step, the old completion 8,
     # and a return to Python for the SVD some thirty.
-    import subprocess
-    import sys
-
-    from conftest import SCENARIOS
-
     cases = ["hovercraft_unicycle", "auv_helix", "auv_setpoint", "quadrotor_helix", "ship_circle"]
-    out = subprocess.run([sys.executable, "-c", _LOOP_ALLOCATIONS, *(str(SCENARIOS / f"{c}.toml") for c in cases)],
-                         capture_output=True, text=True, check=True).stdout.split()
-    assert all(float(x) < 0.1 for x in out), dict(zip(cases, out))
-
-
-@pytest.mark.physics  # seconds: a process of its own, for numba's allocation counters
-def test_the_law_allocates_nothing_but_its_two_outputs():
-    # Every temporary of an evaluation, the vehicle's forces among them (the slot's functions write into the
-    # law's stack frame), is on the stack: the heap gives only u and info, which leave the call. A force
-    # function that returns a new array again would show here, on its own vehicle.
-    import subprocess
-    import sys
-
-    from conftest import SCENARIOS
-
-    cases = ["hovercraft_unicycle", "auv_helix", "quadrotor_helix", "ship_circle"]
-    out = subprocess.run([sys.executable, "-c", _ALLOCATIONS, *(str(SCENARIOS / f"{c}.toml") for c in cases)],
-                         capture_output=True, text=True, check=True).stdout.split()
-    assert [float(x) for x in out] == [2.0] * len(cases), dict(zip(cases, out))
+    got = {c: _loop_allocations_per_step(c) for c in cases}
+    assert all(x < 0.1 for x in got.values()), got
