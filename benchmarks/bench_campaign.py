@@ -12,9 +12,10 @@ overhead_fraction_all_workers: the same with every worker (wall x workers agains
 fixed_cost_s:            per campaign, outside the loop: checking the file, loading the compiled law,
                          making the directory, the figures (paid once, whatever the sample count)
 engine_steps_per_s:      bare mj_step on the same model from compiled code (bench_closed_loop.engine_rate),
-                         measured between the campaigns
-per_worker_ratio:        simulated steps per second per worker, with every worker, against that bare
-                         mj_step: 1.0 would mean a campaign costs only its physics; the goal is 0.7
+                         timed just before and just after each campaign (the median of those)
+per_worker_ratio:        simulated steps per second per worker, with every worker, against the mean of
+                         the bare mj_step timed just before and after that campaign; the median over the
+                         rounds. 1.0 would mean a campaign costs only its physics; the goal is 0.7
 per_worker_ratio_1_worker: the same with one worker
 
 The two campaigns alternate over ``--rounds`` rounds and the medians are reported.
@@ -83,10 +84,16 @@ def main() -> None:
                                              [f"duration={args.duration}"]))
         steps = int(round(args.duration / setup.timestep))
         res, engine = {1: [], workers: []}, []
+        ratio = {1: [], workers: []}
         for _ in range(args.rounds):
             for w in res:
+                before = engine_rate(setup, steps)
                 res[w].append(one(path, w, Path(tmp) / f"w{w}"))
-            engine.append(engine_rate(setup, steps))
+                after = engine_rate(setup, steps)
+                engine += [before, after]
+                # the campaign against the bare step timed just before and just after it: the machine's
+                # speed drifts within minutes, so each campaign is set beside its own engine
+                ratio[w].append(res[w][-1]["rate"] * steps / w / (0.5 * (before + after)))
     med = {w: {k: statistics.median(r[k] for r in rs) for k in rs[0]} for w, rs in res.items()}
     e = statistics.median(engine)
     out = {
@@ -100,8 +107,8 @@ def main() -> None:
         "overhead_fraction_all_workers": med[workers]["overhead"],
         "fixed_cost_s": med[1]["fixed"],
         "engine_steps_per_s": e,
-        "per_worker_ratio": med[workers]["rate"] * steps / workers / e,
-        "per_worker_ratio_1_worker": med[1]["rate"] * steps / e,
+        "per_worker_ratio": statistics.median(ratio[workers]),
+        "per_worker_ratio_1_worker": statistics.median(ratio[1]),
     }
     print(json.dumps(out, indent=2) if args.json else "\n".join(f"{k:32s} {v}" for k, v in out.items()))
 
