@@ -5,8 +5,9 @@ compiled call that writes the actuator commands straight into the plant's
 buffer. The law itself stays in ``control/kernel.py``; this module only
 composes the layers (plant layout -> law -> actuator map), as the runner does.
 Like the kernel it is a template, specialised per vehicle (``mjtrack.specialise``):
-the loop (``mjtrack.loop``) and the continuous-time plant (``plants/flow.py``) inline
-``control_step_of``; ``specialise.control_step(vehicle)`` gives the same step to Python.
+the loop (``mjtrack.loop``) inlines ``control_step_into``, which writes u and the law's info into
+the run's own arrays, and the continuous-time plant (``plants/flow.py``) ``control_step_of``, which
+returns new ones; ``specialise.control_step(vehicle)`` gives the same step to Python.
 
 Under saturation the applied u1 differs from alpha_1, and alpha-dot must be
 taken along the flow the vehicle actually follows, driven by the applied u1.
