@@ -29,12 +29,6 @@ def law_of(F, ref, p, R, v, w, u1_flow):
 
 
 @njit
-def control_step_of(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max):
-    """Stands in for ``hotloop.control_step_of``."""
-    return law_of(F, ref, qpos, A, qvel, qvel, np.nan)
-
-
-@njit
 def control_step_into(F, layout, A, Ainv, lo, hi, clip, ref, qpos, qvel, ctrl_out, u_max, u, info):
     """Stands in for ``hotloop.control_step_into``."""
     law_of(F, ref, qpos, A, qvel, qvel, np.nan)
