@@ -97,6 +97,37 @@ def test_a_uniform_point_of_the_cube_is_a_uniform_direction():
     assert_allclose((d[:, 2] < 0.5).mean(), 0.75, atol=0.03)  # P(z < 1/2) = 3/4 on the sphere
 
 
+def test_the_nominal_point_is_the_scenarios_values_inside_the_box():
+    vary = {"a": Distribution("uniform", (-2.0, 6.0), None),
+            "b": Distribution("loguniform", (0.01, 100.0), None),
+            "c": Distribution("uniform", ((0.0, 10.0), (1.0, 20.0)), 2),
+            "e": Distribution("choice", ("x", "y", "z"), None),
+            "out": Distribution("uniform", (5.0, 6.0), None),
+            "q": Distribution("uniform_rotation", (), 4)}
+    s = Space.of(vary)
+    base = {"a": 4.0, "b": 1.0, "c": [0.25, 12.5], "e": "z", "out": 7.0, "q": [1.0, 0.0, 0.0, 0.0]}
+    x = s.nominal(base)
+    assert_allclose(x, [0.75, 0.5, 0.25, 0.25, 5 / 6, 0.5, 0.5, 0.5, 0.5], rtol=1e-14)
+    back = s.values(x)
+    assert back["a"] == 4.0 and back["e"] == "z" and back["c"] == [0.25, 12.5]
+    assert_allclose(back["b"], 1.0, rtol=1e-14)
+    assert back["out"] == 5.5  # outside the box: its centre
+    assert_allclose(s.nominal({}), 0.5)  # no value given: the centre
+
+
+@pytest.mark.parametrize("kind", ["uniform", "loguniform"])
+def test_the_nominal_point_maps_back_to_its_value(kind):
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        lo = float(rng.uniform(0.01, 5.0))
+        hi = lo + float(rng.uniform(1e-6, 50.0))
+        v = float(rng.uniform(lo, hi))
+        s = Space.of({"k": Distribution(kind, (lo, hi), None)})
+        x = s.nominal({"k": v})
+        assert 0.0 <= x[0] <= 1.0
+        assert_allclose(s.values(x)["k"], v, rtol=1e-9)
+
+
 def test_an_unbounded_distribution_is_refused():
     with pytest.raises(ConfigError, match=r'vary."a".normal: is unbounded'):
         Space.of({"a": Distribution("normal", (0.0, 1.0), None)})
@@ -224,7 +255,7 @@ def test_a_bad_formula_is_one_line_naming_its_key(tmp_path, capsys, formula, mes
 BAD = [
     ({"objective": "nowhere"}, "falsify.objective: expected one of theorem1.error_bound, theorem1.decay, near"),
     ({"budget": 0}, "falsify.budget: expected a whole number >= 1"),
-    ({"optimizer": "annealing"}, "falsify.optimizer: expected one of cmaes, tpe, random"),
+    ({"optimizer": "annealing"}, f"falsify.optimizer: expected one of {', '.join(optimizers.OPTIMIZERS)}"),
     ({"extra": '[grid]\n"controller.rate" = [1000.0, 100.0]\n'}, "a falsification searches [vary]'s box alone"),
     ({"extra": '[vary2]\n'}, "vary2: unknown falsification key"),
 ]

@@ -107,3 +107,44 @@ class Space:
                     s = math.sqrt(max(1 - z * z, 0.0))
                     out[key] = [float(r * s * math.cos(th)), float(r * s * math.sin(th)), float(r * z)]
         return out
+
+    def nominal(self, base: dict) -> np.ndarray:
+        """The cube's point of the scenario's own values (``base``, the raw scenario), key by key.
+
+        A coordinate whose value the scenario does not give, or gives outside the box, is the box's
+        centre (0.5): so is every direction coordinate of a vector key and of a rotation, whose
+        scenario value need not be a point of the map."""
+        from .. import scenario as scenario_mod
+
+        x = np.full(self.dim, 0.5)
+        for key, dist, sl in zip(self.keys, self.dists, self.slices):
+            value = scenario_mod.get_path(base, key)
+            if value is None:
+                continue
+            if dist.kind == "choice":
+                if value in dist.params:
+                    x[sl.start] = (list(dist.params).index(value) + 0.5) / len(dist.params)
+            elif dist.kind == "uniform_rotation":
+                continue
+            elif dist.per_component:
+                lo, hi = dist.params
+                for j, (a, b, v) in enumerate(zip(lo, hi, value)):
+                    x[sl.start + j] = _inverse(dist.kind, a, b, v)
+            elif dist.size is None:
+                x[sl.start] = _inverse(dist.kind, *dist.params, value)
+            else:
+                x[sl.start] = _inverse(dist.kind, *dist.params, float(np.linalg.norm(value)))
+        return x
+
+
+def _inverse(kind: str, lo: float, hi: float, v) -> float:
+    """``_scalar``'s inverse: the coordinate of value ``v``, or 0.5 where ``v`` is outside [lo, hi] (or not a number)."""
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return 0.5
+    if not lo <= v <= hi or hi == lo:
+        return 0.5
+    if kind == "uniform":
+        return (v - lo) / (hi - lo)
+    return (math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo))

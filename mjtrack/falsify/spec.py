@@ -24,7 +24,7 @@ from ..campaign import spec as campaign_spec
 from ..campaign.spec import Campaign
 from ..errors import ConfigError
 from ..requirements import BUILTIN
-from .optimizers import OPTIMIZERS, default_population
+from .optimizers import DEFAULT, OPTIMIZERS, default_population
 from .space import Space
 
 #: 2 - the golden ratio: a coordinate that no evenly spaced grid of valid values (whole steps, rates) contains.
@@ -47,6 +47,9 @@ class Falsification:
         What each trial minimises: a name of ``mjtrack.requirements.BUILTIN`` or a requirement's.
     space : Space
         ``[vary]`` as the unit cube.
+    nominal : numpy.ndarray
+        The cube's point of the scenario's own values (``Space.nominal``), where ``cmaes-nominal``
+        and ``probe-cmaes`` start.
     """
 
     camp: Campaign
@@ -56,6 +59,7 @@ class Falsification:
     optimizer: str
     population: int
     space: Space
+    nominal: object = None
 
     def sample(self, trial: int, k: int) -> int:
         """The campaign sample of trial ``trial``'s k-th simulation (it seeds the run's sensor noise)."""
@@ -86,6 +90,34 @@ def _check_centre(camp: Campaign, space: Space) -> None:
                                      "box must be one (choice takes a list of valid values)") from None
 
 
+def search_table(camp: Campaign, name: str, keys: tuple[str, ...], no_grid: str) -> dict:
+    """A search file's own table (``[falsify]``, ``[margins]``): a table of known keys, in a file without a grid."""
+    table = camp.falsify
+    if not isinstance(table, dict):
+        raise ConfigError(name, f"expected a table [{name}]")
+    unknown = [k for k in table if k not in keys]
+    if unknown:
+        raise ConfigError(f"{name}.{unknown[0]}", f"unknown key (accepted: {', '.join(keys)})")
+    if camp.grid:
+        key = next(iter(camp.grid))
+        raise ConfigError("plant" if key == campaign_spec.PLANT_KEY else f'grid."{key}"', no_grid)
+    return table
+
+
+def search_objective(camp: Campaign, where: str, objective) -> str:
+    """A search's objective: Theorem 1's checks (where the paper's law runs, unvaried) or a requirement's name."""
+    reqs = camp.base.get("requirements", {})
+    if not isinstance(objective, str) or (objective not in BUILTIN and objective not in reqs):
+        names = [*BUILTIN, *reqs]
+        raise ConfigError(where, f"expected one of {', '.join(names)} (a requirement's name, or Theorem 1's checks), "
+                                 f"got {objective!r}")
+    if objective in BUILTIN and (camp.base["controller"]["type"] != "aguiar-hespanha" or
+                                 "controller.type" in camp.vary):
+        raise ConfigError(where, f"{objective} is Theorem 1's check of the paper's law: the scenario must run "
+                                 "controller.type = \"aguiar-hespanha\" (and not vary it)")
+    return objective
+
+
 def load(path: str | Path, optimizer: str | None = None, overrides: Sequence[str] = (), budget: int | None = None,
          trials: int | None = None) -> Falsification:
     """Read and check a falsification file; ``optimizer`` (``--optimizer``) replaces the file's.
@@ -100,36 +132,18 @@ def load(path: str | Path, optimizer: str | None = None, overrides: Sequence[str
         Naming the key, for any fault of the campaign part or of ``[falsify]``.
     """
     camp = campaign_spec.load(path, falsify=True, overrides=overrides, search={"budget": budget, "trials": trials})
-    table = camp.falsify
-    if not isinstance(table, dict):
-        raise ConfigError("falsify", "expected a table [falsify]")
-    unknown = [k for k in table if k not in KEYS]
-    if unknown:
-        raise ConfigError(f"falsify.{unknown[0]}", f"unknown key (accepted: {', '.join(KEYS)})")
+    table = search_table(camp, "falsify", KEYS, "a falsification searches [vary]'s box alone: give one plant, and "
+                                             "put a gridded key in [set] (one falsification per value) or in [vary]")
     for k in ("objective", "budget", "trials"):
         if k not in table:
             raise ConfigError(f"falsify.{k}", "is required")
-    if camp.grid:
-        key = next(iter(camp.grid))
-        where = "plant" if key == campaign_spec.PLANT_KEY else f'grid."{key}"'
-        raise ConfigError(where, "a falsification searches [vary]'s box alone: give one plant, and put a gridded "
-                                 "key in [set] (one falsification per value) or in [vary]")
-    reqs = camp.base.get("requirements", {})
-    objective = table["objective"]
-    if not isinstance(objective, str) or (objective not in BUILTIN and objective not in reqs):
-        names = [*BUILTIN, *reqs]
-        raise ConfigError("falsify.objective", f"expected one of {', '.join(names)} (a requirement's name, or "
-                                               f"Theorem 1's checks), got {objective!r}")
-    if objective in BUILTIN and (camp.base["controller"]["type"] != "aguiar-hespanha" or
-                                 "controller.type" in camp.vary):
-        raise ConfigError("falsify.objective", f"{objective} is Theorem 1's check of the paper's law: the scenario "
-                                               "must run controller.type = \"aguiar-hespanha\" (and not vary it)")
+    objective = search_objective(camp, "falsify.objective", table["objective"])
     budget = _whole("falsify.budget", table["budget"], 1)
     trials = _whole("falsify.trials", table["trials"], 1)
     if budget * trials > MAX_RUNS:
         raise ConfigError("falsify.budget", f"budget x trials = {budget * trials} runs, more than the limit of "
                                             f"{MAX_RUNS}")
-    name = optimizer if optimizer is not None else table.get("optimizer", "cmaes")
+    name = optimizer if optimizer is not None else table.get("optimizer", DEFAULT)
     if name not in OPTIMIZERS:
         raise ConfigError("--optimizer" if optimizer is not None else "falsify.optimizer",
                           f"expected one of {', '.join(OPTIMIZERS)}, got {name!r}")
@@ -138,4 +152,4 @@ def load(path: str | Path, optimizer: str | None = None, overrides: Sequence[str
     _check_centre(camp, space)
     camp.samples = budget * trials
     camp.inputs = {**camp.inputs, "falsify.optimizer": name}  # resume refuses a directory another optimizer wrote
-    return Falsification(camp, objective, budget, trials, name, population, space)
+    return Falsification(camp, objective, budget, trials, name, population, space, space.nominal(camp.base))
