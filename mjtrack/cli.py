@@ -122,23 +122,18 @@ def _parser() -> argparse.ArgumentParser:
 
     fz = sub.add_parser("falsify", help="search for the run that violates a requirement (or Theorem 1): trials of an "
                                         "optimizer over a campaign's [vary] box")
-    fz.add_argument("file", help="a falsification .toml file (a campaign file with a [falsify] table), or the name "
-                                 "of a shipped one")
-    fz.add_argument("--out", required=True, help="output directory: evaluations.csv, falsify.json, witnesses/, "
-                                                 "figures/")
-    _executor_args(fz)
-    fz.add_argument("--optimizer", default=None, help="replace the file's optimizer: cmaes, tpe or random")
-    fz.add_argument("--resume", action="store_true", help="continue an interrupted falsification in --out")
-    fz.add_argument("--force", action="store_true", help="replace a directory an earlier mjtrack falsify wrote")
-    fz.add_argument("--quiet", action="store_true", help="no progress bar")
+    _search_args(fz, "falsify", "a falsification", "falsify.json",
+                 "simulations per trial (recorded in the search's identity)")
+    fz.add_argument("--optimizer", default=None, help="replace the file's optimizer: one of "
+                                                      "cmaes, cmaes-nominal, bipop, probe-cmaes, sobol-cmaes, tpe, random")
     fz.add_argument("--no-report", action="store_true", help="skip writing report.html")
-    fz.add_argument("--budget", type=int, default=None, metavar="N",
-                    help="replace [falsify]'s budget: simulations per trial (recorded in the search's identity)")
     fz.add_argument("--trials", type=int, default=None, metavar="N", help="replace [falsify]'s number of trials")
-    fz.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
-                    help="set a scenario value in every simulation, over the file's [set] (repeatable)")
 
-    sub.add_parser("list", help="list the shipped scenarios, campaigns and falsifications")
+    mg = sub.add_parser("margins", help="how far each direction (model error, control rate, delay, current...) can "
+                                        "go before a requirement or Theorem 1 fails: brackets, witnesses, a region")
+    _search_args(mg, "margins", "a margins search", "margins.json", "runs of the worst-case search at each level")
+
+    sub.add_parser("list", help="list the shipped scenarios, campaigns, falsifications and margins searches")
 
     co = sub.add_parser("compile", help="fill numba's cache with every shipped vehicle's law and loops, in parallel, "
                                         "so that no later run waits for the compiler")
@@ -168,6 +163,20 @@ def _executor_args(p) -> None:
                                                              "available to this process)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="run on a Dask distributed cluster at this scheduler address instead of local processes")
+
+
+def _search_args(p, table: str, what: str, record: str, budget: str) -> None:
+    """The options a search (``falsify``, ``margins``) shares: its file, its directory, its executors, its budget."""
+    p.add_argument("file", help=f"{what} .toml file (a campaign file with a [{table}] table), or the name of a "
+                                "shipped one")
+    p.add_argument("--out", required=True, help=f"output directory: evaluations.csv, {record}, witnesses/, figures/")
+    _executor_args(p)
+    p.add_argument("--resume", action="store_true", help=f"continue {what} interrupted in --out")
+    p.add_argument("--force", action="store_true", help=f"replace a directory an earlier mjtrack {table} wrote")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--budget", type=int, default=None, metavar="N", help=f"replace [{table}]'s budget: {budget}")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="set a scenario value in every simulation, over the file's [set] (repeatable)")
 
 
 def _video_args(p, required: bool) -> None:
@@ -359,7 +368,7 @@ def cmd_list(args) -> int:
             except MjtrackError as exc:
                 bad += 1
                 desc = f"(invalid: {exc})"
-            print(f"{path.stem:<{width}}{'' if desc.startswith('[falsify]') else tag}{desc}")
+            print(f"{path.stem:<{width}}{'' if desc.startswith(('[falsify]', '[margins]')) else tag}{desc}")
     if bad:
         print(f"mjtrack: {bad} of {total} files listed are invalid (marked above)", file=sys.stderr)
     return EXIT_USAGE if bad else 0
@@ -549,21 +558,38 @@ def cmd_identify(args) -> int:
     return 0
 
 
+def _searching(run, out: str):
+    """``run()``, saying on an interrupt where the finished simulations are and how to go on."""
+    try:
+        return run()
+    except BaseException as exc:
+        if _signals.interrupting(exc) is not None and Path(out, "evaluations.csv").is_file():
+            print(f"mjtrack: the finished simulations are in {Path(out, 'evaluations.csv')}; add --resume to go on",
+                  file=sys.stderr)
+        raise
+
+
 def cmd_falsify(args) -> int:
     with _signals.deferred():
         from . import falsify
 
     f = falsify.load(find(args.file, campaigns_dir()), optimizer=args.optimizer, overrides=args.overrides,
                      budget=args.budget, trials=args.trials)
-    try:
-        result = falsify.run(f, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                             force=args.force, quiet=args.quiet, report=not args.no_report)
-    except BaseException as exc:
-        if _signals.interrupting(exc) is not None and Path(args.out, "evaluations.csv").is_file():
-            print(f"mjtrack: the finished simulations are in {Path(args.out, 'evaluations.csv')}; add --resume to "
-                  "go on", file=sys.stderr)
-        raise
+    result = _searching(lambda: falsify.run(f, args.out, workers=args.workers, scheduler=args.scheduler,
+                                            resume=args.resume, force=args.force, quiet=args.quiet,
+                                            report=not args.no_report), args.out)
     print(f"{falsify.describe(result)}; {result['wall_time_s']:.1f} s -> {args.out}")
+    return 0
+
+
+def cmd_margins(args) -> int:
+    with _signals.deferred():
+        from . import margins
+
+    m = margins.load(find(args.file, campaigns_dir()), overrides=args.overrides, budget=args.budget)
+    result = _searching(lambda: margins.run(m, args.out, workers=args.workers, scheduler=args.scheduler,
+                                            resume=args.resume, force=args.force, quiet=args.quiet), args.out)
+    print(f"{margins.describe(result)}; {result['wall_time_s']:.1f} s -> {args.out}")
     return 0
 
 
@@ -603,7 +629,7 @@ def cmd_compile(args) -> int:
     return 0
 
 
-COMMANDS = {"compile": cmd_compile, "falsify": cmd_falsify, "run": cmd_run, "compare": cmd_compare, "campaign": cmd_campaign, "list": cmd_list,
+COMMANDS = {"compile": cmd_compile, "falsify": cmd_falsify, "margins": cmd_margins, "run": cmd_run, "compare": cmd_compare, "campaign": cmd_campaign, "list": cmd_list,
             "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify, "report": cmd_report}
 
 

@@ -27,10 +27,13 @@ def read_toml(path: Path, key: str) -> tuple[dict, str]:
 
 
 def description(path: Path, key: str) -> str:
-    """A scenario, campaign or falsification file's ``description``, read and never built; a falsification's
-    marked ``[falsify]``."""
+    """A scenario, campaign, falsification or margins file's ``description``, read and never built; a
+    falsification's marked ``[falsify]``, a margins search's ``[margins]``."""
     raw = read_toml(path, key)[0]
     desc = raw.get("description", "")
     if not isinstance(desc, str):
         raise ConfigError("description", f"expected a string, got {type(desc).__name__}")
-    return f"[falsify] {desc}" if "falsify" in raw else desc
+    for table in ("falsify", "margins"):
+        if table in raw:
+            return f"[{table}] {desc}"
+    return desc

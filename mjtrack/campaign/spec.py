@@ -214,7 +214,7 @@ def _flatten(table: dict, prefix: str = "") -> dict[str, Any]:
 
 
 def _changed(path: Path, raw: dict, overrides: Sequence[str], samples: int | None,
-             search: dict | None = None) -> tuple[dict, str]:
+             search: dict | None = None, table: str = "falsify") -> tuple[dict, str]:
     """The file's table with the command line's ``--set`` and ``--samples`` (or a falsification's
     ``--budget`` and ``--trials``, ``search``) applied, and its TOML text."""
     import tomli_w
@@ -225,9 +225,9 @@ def _changed(path: Path, raw: dict, overrides: Sequence[str], samples: int | Non
     for key, value in (search or {}).items():
         if value is None:
             continue
-        if not isinstance(raw.get("falsify"), dict):
-            raise ConfigError("falsify", "expected a table [falsify]")
-        raw["falsify"][key] = _whole(f"--{key}", value, 1, "a whole number >= 1")
+        if not isinstance(raw.get(table), dict):
+            raise ConfigError(table, f"expected a table [{table}]")
+        raw[table][key] = _whole(f"--{key}", value, 1, "a whole number >= 1")
         given_search += [f"--{key}", str(value)]
     if overrides:
         if "set" in raw and not isinstance(raw["set"], dict):
@@ -335,11 +335,12 @@ def _plants(value) -> str | list[str]:
 
 
 def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (), samples: int | None = None,
-         search: dict | None = None) -> Campaign:
+         search: dict | None = None, search_table: str = "falsify") -> Campaign:
     """Read and check a campaign file in full (the scenario is compiled once to check the keys).
 
-    With ``falsify``, the file is a falsification's (``mjtrack.falsify``): it has a ``[falsify]`` table
-    (kept as ``Campaign.falsify`` for that package to check) and no ``samples`` (its budget decides).
+    With ``falsify``, the file is a search's: a falsification's (``mjtrack.falsify``) or, with ``search_table =
+    "margins"``, a margins search's (``mjtrack.margins``). It has that table (kept as ``Campaign.falsify``
+    for its package to check) and no ``samples`` (its budget decides).
     ``overrides`` (``key.path=value``, as ``--set``) join its ``[set]``, over the file's own values, and
     ``samples`` replaces its ``samples`` (``search``, a falsification's ``{"budget": N, "trials": N}``,
     its ``[falsify]`` values; None leaves one as the file has it); with any, the campaign's text (its
@@ -356,22 +357,27 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
         raise ConfigError("campaign", f"no such file: {path}")
     raw, text = read_toml(path, "campaign")
     if overrides or samples is not None or any(v is not None for v in (search or {}).values()):
-        raw, text = _changed(path, raw, overrides, samples, search)
-    accepted = (*TOP_KEYS, "falsify") if falsify else TOP_KEYS
-    if not falsify and "falsify" in raw:
-        raise ConfigError("falsify", "this is a falsification file: run it with mjtrack falsify")
+        raw, text = _changed(path, raw, overrides, samples, search, search_table)
+    table = search_table
+    accepted = (*TOP_KEYS, table) if falsify else TOP_KEYS
+    kind = {"falsify": "falsification", "margins": "margins"}[table] if falsify else "campaign"
+    for other, command in (("falsify", "mjtrack falsify"), ("margins", "mjtrack margins")):
+        if other in raw and (not falsify or other != table):
+            raise ConfigError(other, f"this is a {other if other == 'margins' else 'falsification'} file: run it "
+                                     f"with {command}")
     if falsify and "samples" in raw:
-        raise ConfigError("samples", "does not apply to a falsification: [falsify]'s budget and trials decide "
-                                     "how many runs it makes")
+        decide = "budget and trials decide" if table == "falsify" else "directions and budget decide"
+        raise ConfigError("samples", f"does not apply to a {kind} search: [{table}]'s {decide} how many runs it "
+                                     "makes")
     unknown = [k for k in raw if k not in accepted]
     if unknown:
-        raise ConfigError(unknown[0], f"unknown {'falsification' if falsify else 'campaign'} key (accepted: "
-                                      f"{', '.join(accepted)})")
+        raise ConfigError(unknown[0], f"unknown {kind} key (accepted: {', '.join(accepted)})")
     if falsify:
-        if "falsify" not in raw:
-            raise ConfigError("falsify", "is required in a falsification file: a table [falsify] with objective, "
-                                         "budget, trials and optimizer")
-        raw["samples"] = 1  # replaced by trials x budget once [falsify] is checked
+        if table not in raw:
+            what = ("objective, budget, trials and optimizer" if table == "falsify" else
+                    "objective, tolerance and [margins.directions]")
+            raise ConfigError(table, f"is required in a {kind} file: a table [{table}] with {what}")
+        raw["samples"] = 1  # replaced by the search's own count once its table is checked
     for k in ("name", "scenario", "samples"):
         if k not in raw:
             raise ConfigError(k, "is required in a campaign file")
@@ -435,7 +441,8 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
         plant = plant[0]
     camp = Campaign(name=raw["name"], description=raw.get("description", ""), path=path, scenario=raw["scenario"],
                     samples=samples, seed=seed, timeout_s=timeout, base=base, vary=vary, grid=grid, set=settings,
-                    text=text, dim=dim, plant=plant, inputs=provenance.inputs(setup), falsify=raw.get("falsify"),
+                    text=text, dim=dim, plant=plant, inputs=provenance.inputs(setup), 
+                    falsify=raw.get(search_table) if falsify else None,
                     files=[Path(path).resolve(), *provenance.input_files(setup)],
                     reference_path=setup.reference.table(np.linspace(0.0, setup.duration, 200))[:, 0].tolist())
     if camp.total > MAX_RUNS:  # the product of the lengths, before any value is looked at

@@ -68,13 +68,15 @@ class EvaluationStore(Store):
     asked for."""
 
     rows_file = EVALUATIONS
+    #: The columns that say where in the search a row is, after ``sample``.
+    where = ("trial", "generation")
 
-    @staticmethod
-    def columns(camp) -> list[str]:
+    @classmethod
+    def columns(cls, camp) -> list[str]:
         from ..campaign.store import columns
 
         c = columns(camp)
-        c = [c[0], "trial", "generation", *c[1:]]
+        c = [c[0], *cls.where, *c[1:]]
         c.insert(c.index("status"), ROBUSTNESS)
         return c
 
@@ -110,7 +112,7 @@ def search(f: Falsification, ses: Session, bar: _Bar) -> list[_Trial]:
     camp = f.camp
     trials = []
     for k in range(f.trials):
-        opt = make(f.optimizer, f.space.dim, f.population, camp.seed, k)
+        opt = make(f.optimizer, f.space.dim, f.population, camp.seed, k, nominal=f.nominal)
         trial = _Trial(k)
         gen = 0
         while trial.used < f.budget and trial.first is None:
@@ -213,13 +215,30 @@ def run(f: Falsification, out_arg: str, workers: int | None = None, scheduler: s
         resume: bool = False, force: bool = False, quiet: bool = False, figures: bool = True,
         report: bool = True) -> dict:
     """Run (or resume) a falsification into ``out_arg``; returns the record written as falsify.json."""
-    ses = open_session(f.camp, out_arg, workers=workers, scheduler=scheduler, resume=resume, keep_logs=False,
-                       force=force, kind="falsify", store_type=EvaluationStore, writes=writes(f))
-    bar = _Bar(f.camp, len(ses.done), ses.store, quiet)
-    finished = False
-    result = None
+    result = run_session(f.camp, out_arg, kind="falsify", store_type=EvaluationStore, writes=writes(f),
+                         search=lambda ses, bar: search(f, ses, bar),
+                         outputs=lambda ses, trials: _write_outputs(f, trials, ses, figures), result_file=RESULT,
+                         workers=workers, scheduler=scheduler, resume=resume, force=force, quiet=quiet)
+    if report:
+        from ..outputs import report as report_page
+
+        report_page.write(Path(out_arg), "falsify")
+    return result
+
+
+def run_session(camp, out_arg: str, *, kind: str, store_type: type, writes: tuple[str, ...], search, outputs,
+                result_file: str, workers: int | None, scheduler: str | None, resume: bool, force: bool,
+                quiet: bool) -> dict:
+    """A search's directory from start to end: ``search(ses, bar)`` on an open session, then, once it finished,
+    ``outputs(ses, found)`` (the record, with the files it writes) inside the session's close, and the record
+    written as ``result_file`` with the session's wall time. ``mjtrack falsify`` and ``mjtrack margins`` both
+    run here: an interrupt or a full disk leaves the table whole and resumable, and no record."""
+    ses = open_session(camp, out_arg, workers=workers, scheduler=scheduler, resume=resume, keep_logs=False,
+                       force=force, kind=kind, store_type=store_type, writes=writes)
+    bar = _Bar(camp, len(ses.done), ses.store, quiet)
+    finished, found, result = False, None, None
     try:
-        trials = search(f, ses, bar)
+        found = search(ses, bar)
         finished = True
     except OSError as exc:
         raise _bad_table(exc, ses.out) from None
@@ -227,21 +246,17 @@ def run(f: Falsification, out_arg: str, workers: int | None = None, scheduler: s
         with _signals.deferred():
             bar.close()
 
-            def outputs():
+            def then():
                 nonlocal result
-                result = _write_outputs(f, trials, ses, figures)
+                result = outputs(ses, found)
 
             try:
-                ses.close(then=outputs if finished else None)
+                ses.close(then=then if finished else None)
             except OSError as exc:
                 if finished:
                     raise _bad_table(exc, ses.out) from None
     result["wall_time_s"] = ses.meta["wall_time_s"]
-    write_summary(ses.out / RESULT, result)
-    if report:
-        from ..outputs import report as report_page
-
-        report_page.write(ses.out, "falsify")
+    write_summary(ses.out / result_file, result)
     return result
 
 

@@ -1,0 +1,112 @@
+"""Where to look next along one direction: the bracket of the farthest level that held and the nearest that broke.
+
+A direction (or a ray) is a path t in [0, 1] from the nominal point (t = 0) to the far end (t = 1).
+Its search runs in stages, every level of a stage at once: first a scan of ``SCAN + 1`` evenly
+spaced levels, then, each stage, ``SPLIT - 1`` levels evenly inside the bracket (h, c), where h is
+the farthest level such that every level evaluated from 0 up to it held and c the nearest level
+past h that did not. It stops when the bracket is narrower than the tolerance (in t), or holds two
+neighbouring points of a lattice. Nothing here assumes that a level past one that broke breaks too:
+a held level found past a broken one makes the direction non-monotone, and it is reported, never
+hidden (``Bracket.monotone``).
+
+An outcome is ``HELD`` (every run of the level kept the objective), ``BROKEN`` (a run violated it)
+or ``UNDECIDED`` (no violation, and a run without a verdict: an error, a timeout, an invalid
+draw). An undecided level is not a level that held: it ends the held stretch like a broken one,
+but it is never ``broken_at``.
+"""
+
+from __future__ import annotations
+
+import math
+
+HELD, BROKEN, UNDECIDED = "held", "broken", "undecided"
+#: Intervals of the first stage's scan.
+SCAN = 8
+#: Intervals each later stage cuts the bracket into.
+SPLIT = 4
+
+
+class Bracket:
+    """One direction's levels and outcomes, along t in [0, 1].
+
+    Parameters
+    ----------
+    tolerance : float
+        Stop when the bracket is at most this wide, in t.
+    points : int or None
+        None for a continuous direction; else the number of lattice points, at t = i / (points - 1).
+    """
+
+    def __init__(self, tolerance: float, points: int | None = None):
+        if points is not None and points < 2:
+            raise ValueError("a lattice direction needs two points at least")
+        self.tolerance, self.points = tolerance, points
+        self.outcomes: dict[float, str] = {}
+
+    def _t(self, i: int) -> float:
+        return i / (self.points - 1)
+
+    def _index(self, t: float) -> int:
+        return round(t * (self.points - 1))
+
+    def record(self, t: float, outcome: str) -> None:
+        if outcome not in (HELD, BROKEN, UNDECIDED):
+            raise ValueError(f"unknown outcome {outcome!r}")
+        self.outcomes[t] = outcome
+
+    @property
+    def held_up_to(self) -> float | None:
+        """The farthest level such that every level evaluated from 0 up to it held; None if 0 did not."""
+        h = None
+        for t in sorted(self.outcomes):
+            if self.outcomes[t] != HELD:
+                break
+            h = t
+        return h
+
+    @property
+    def broken_at(self) -> float | None:
+        """The nearest level that broke, wherever it is; None if none did."""
+        return min((t for t, o in self.outcomes.items() if o == BROKEN), default=None)
+
+    @property
+    def monotone(self) -> bool:
+        """False where a level broke nearer than a level that held."""
+        b = self.broken_at
+        return b is None or not any(o == HELD and t > b for t, o in self.outcomes.items())
+
+    def _gap(self) -> tuple[float, float] | None:
+        """(h, c): the held stretch's end and the next level evaluated past it; None when nothing lies past h."""
+        h = self.held_up_to
+        if h is None:
+            return None
+        past = [t for t in self.outcomes if t > h]
+        return (h, min(past)) if past else None
+
+    def next(self) -> list[float]:
+        """The levels of the next stage, nearest first; [] when the search is done."""
+        if not self.outcomes:
+            if self.points is None:
+                return [j / SCAN for j in range(SCAN + 1)]
+            return [self._t(i) for i in sorted({round(j * (self.points - 1) / SCAN) for j in range(SCAN + 1)})]
+        gap = self._gap()
+        if gap is None:
+            return []
+        h, c = gap
+        if self.points is None:
+            if c - h <= self.tolerance:
+                return []
+            return [h + (c - h) * k / SPLIT for k in range(1, SPLIT)]
+        i, j = self._index(h), self._index(c)
+        if j - i <= 1:
+            return []
+        inside = sorted({i + round((j - i) * k / SPLIT) for k in range(1, SPLIT)} - {i, j})
+        return [self._t(k) for k in inside]
+
+    def stages_at_most(self) -> int:
+        """An upper bound on the stages this search can take (the scan included)."""
+        if self.points is None:
+            width = 1.0 / SCAN
+            return 1 + max(0, math.ceil(math.log(max(width / max(self.tolerance, 1e-300), 1.0)) / math.log(SPLIT)))
+        width = math.ceil((self.points - 1) / SCAN) + 1
+        return 1 + max(0, math.ceil(math.log(max(width, 1)) / math.log(SPLIT - 1)) + 1)
