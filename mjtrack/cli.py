@@ -126,7 +126,6 @@ def _parser() -> argparse.ArgumentParser:
                  "simulations per trial (recorded in the search's identity)")
     fz.add_argument("--optimizer", default=None, help="replace the file's optimizer: one of "
                                                       "cmaes, cmaes-nominal, bipop, probe-cmaes, sobol-cmaes, tpe, random")
-    fz.add_argument("--no-report", action="store_true", help="skip writing report.html")
     fz.add_argument("--trials", type=int, default=None, metavar="N", help="replace [falsify]'s number of trials")
 
     mg = sub.add_parser("margins", help="how far each direction (model error, control rate, delay, current...) can "
@@ -174,6 +173,7 @@ def _search_args(p, table: str, what: str, record: str, budget: str) -> None:
     p.add_argument("--resume", action="store_true", help=f"continue {what} interrupted in --out")
     p.add_argument("--force", action="store_true", help=f"replace a directory an earlier mjtrack {table} wrote")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-report", action="store_true", help="skip writing report.html")
     p.add_argument("--budget", type=int, default=None, metavar="N", help=f"replace [{table}]'s budget: {budget}")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
                    help="set a scenario value in every simulation, over the file's [set] (repeatable)")
@@ -588,7 +588,8 @@ def cmd_margins(args) -> int:
 
     m = margins.load(find(args.file, campaigns_dir()), overrides=args.overrides, budget=args.budget)
     result = _searching(lambda: margins.run(m, args.out, workers=args.workers, scheduler=args.scheduler,
-                                            resume=args.resume, force=args.force, quiet=args.quiet), args.out)
+                                            resume=args.resume, force=args.force, quiet=args.quiet,
+                                            report=not args.no_report), args.out)
     print(f"{margins.describe(result)}; {result['wall_time_s']:.1f} s -> {args.out}")
     return 0
 

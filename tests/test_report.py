@@ -45,6 +45,14 @@ trials = 1
 population = 2
 optimizer = "random"
 """
+MARGINS = """[margins]
+objective = "theorem1.error_bound"
+tolerance = 0.2
+rays = 1
+[margins.directions]
+"controller.model.damping_scale" = { from = 1.0, to = 0.5 }
+"controller.rate" = { from = 1000.0, to = 500.0 }
+"""
 
 
 @pytest.fixture(scope="module")
@@ -55,19 +63,22 @@ def outputs(tmp_path_factory):
 
     (d / "c.toml").write_text(CAMPAIGN.format(samples="samples = 2\n", extra=""))
     (d / "f.toml").write_text(CAMPAIGN.format(samples="", extra=FALSIFY).replace('"rep"', '"repf"'))
+    (d / "m.toml").write_text(CAMPAIGN.format(samples="", extra=MARGINS).replace('"rep"', '"repm"').replace(
+        '[vary]\n"initial.yaw" = { uniform = [-1.0, 1.0] }\n', ""))
     runs = {
         "run": ["run", "hovercraft_unicycle", "--out", str(d / "run"), "--set", "duration=2", "--quiet"],
         "campaign": ["campaign", str(d / "c.toml"), "--out", str(d / "campaign"), "--quiet", "--workers", "1"],
         "comparison": ["compare", "hovercraft_unicycle", "--controllers", "aguiar-hespanha,lookahead", "--out",
                        str(d / "comparison"), "--set", "duration=0.5", "--quiet"],
         "falsify": ["falsify", str(d / "f.toml"), "--out", str(d / "falsify"), "--quiet", "--workers", "1"],
+        "margins": ["margins", str(d / "m.toml"), "--out", str(d / "margins"), "--quiet", "--workers", "1"],
     }
     for kind, argv in runs.items():
         assert main(argv) == 0, kind
     return d
 
 
-KINDS = ["run", "campaign", "comparison", "falsify"]
+KINDS = ["run", "campaign", "comparison", "falsify", "margins"]
 
 
 class _Page(HTMLParser):
@@ -97,7 +108,7 @@ def _parse(path: Path) -> _Page:
 
 def _at(record, key):
     for part in key.split("."):
-        record = record[part]
+        record = record[int(part)] if isinstance(record, list) else record[part]
     return record
 
 

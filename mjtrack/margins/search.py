@@ -25,12 +25,15 @@ from ..campaign import Session, _Bar
 from ..campaign.store import STATUSES, cells
 from ..falsify.optimizers import NO_ROBUSTNESS, make
 from ..falsify.search import ROBUSTNESS, EvaluationStore, _cell_float, _parse_cell, robustness, run_session
+from ..outputs.report import FILES as REPORT_FILES
 from ..outputs.rundir import replace_file
 from .levels import BROKEN, HELD, UNDECIDED, Bracket
 from .spec import Margins
 
 RESULT, EVALUATIONS, WITNESSES = "margins.json", "evaluations.csv", "witnesses"
-FIGURES = ("region.png",)
+def figures(m) -> tuple[str, ...]:
+    """The figures of a two-direction search: one region per objective."""
+    return ("region.png",) if len(m.objectives) == 1 else tuple(f"region-{o}.png" for o in m.objectives)
 HELD_MEANS = "held: no violation found at this budget, not a proof"
 
 
@@ -63,29 +66,31 @@ def ray_points(k: int, dim: int) -> np.ndarray:
 
 @dataclass
 class Path_:
-    """One direction or ray: ``weights[i]`` is how far direction i moves at s = 1."""
+    """One direction or ray for one objective: ``weights[i]`` is how far direction i moves at s = 1."""
 
     name: str
     kind: str
     weights: np.ndarray
     bracket: Bracket
+    objective: str
     levels: dict = field(default_factory=dict)
     simulations: int = 0
 
 
 def _paths(m: Margins) -> list[Path_]:
+    """Every direction, then every ray, for each objective (named ``NAME--OBJECTIVE`` where there are several)."""
     n = len(m.directions)
-    out = []
+    shapes = []
     for i, d in enumerate(m.directions):
         w = np.zeros(n)
         w[i] = 1.0
-        out.append(Path_(d.name, "direction", w, Bracket(d.t_tolerance, None if d.lattice is None else len(d.lattice))))
+        shapes.append((d.name, "direction", w, d.t_tolerance, None if d.lattice is None else len(d.lattice)))
     for k, p in enumerate(ray_points(m.rays, n) if m.rays else []):
         tols = [d.t_tolerance / w for d, w in zip(m.directions, p) if w > 0 and d.lattice is None]
         lattices = [len(d.lattice) for d, w in zip(m.directions, p) if w > 0 and d.lattice is not None]
-        tol = min(tols) if tols else 1.0 / (max(lattices) - 1)
-        out.append(Path_(f"ray{k}", "ray", p, Bracket(tol)))
-    return out
+        shapes.append((f"ray{k}", "ray", p, min(tols) if tols else 1.0 / (max(lattices) - 1), None))
+    return [Path_(name if len(m.objectives) == 1 else f"{name}--{o}", kind, w, Bracket(tol, points), o)
+            for o in m.objectives for name, kind, w, tol, points in shapes]
 
 
 def point_values(m: Margins, weights: np.ndarray, s: float) -> dict:
@@ -177,6 +182,7 @@ def search(m: Margins, ses: Session, bar: _Bar) -> list[Path_]:
     varied = slice(header.index("seed") + 1, header.index(ROBUSTNESS))
     r_col, s_col = header.index(ROBUSTNESS), header.index("status")
     paths = _paths(m)
+    paths_of = {p.name: p for p in paths}
     counter, trials = iter(range(m.camp.total)), iter(range(m.camp.total))
 
     def stage(p: Path_) -> list[_Level]:
@@ -200,7 +206,7 @@ def search(m: Margins, ses: Session, bar: _Bar) -> list[Path_]:
         def on_done(out):
             name, s, gen = where[out.sample]
             out.row.update(path=name, level=s, generation=gen)
-            out.row[ROBUSTNESS] = robustness(m.objective, out.row)
+            out.row[ROBUSTNESS] = robustness(paths_of[name].objective, out.row)
             with _signals.deferred():  # an interrupt waits until the row is on disk
                 store.append(out)
                 bar.update()
@@ -243,7 +249,7 @@ def scenario_text(m: Margins, ses: Session, sample: int, title: str) -> str:
     raw, _, _ = scenario_for(m.camp, sample, _values_of(m, row))
     raw["name"] = f"{m.camp.name}-{title.split(':')[0]}"
     plant = "" if m.camp.plant == "mujoco" else f" --plant {m.camp.plant}"
-    head = (f"# Margins {m.camp.name!r}, {title} (robustness of {m.objective}: {row[ROBUSTNESS] or 'none'}).\n"
+    head = (f"# Margins {m.camp.name!r}, {title} (robustness of its objective: {row[ROBUSTNESS] or 'none'}).\n"
             f"# Rerun it: mjtrack run THIS_FILE --out DIR{plant}\n")
     return head + scenario_mod.dumps(raw)
 
@@ -265,7 +271,7 @@ def summarize(m: Margins, paths: list[Path_], ses: Session) -> tuple[dict, dict[
     for p in paths:
         b = p.bracket
         h, c = b.held_up_to, b.broken_at
-        entry = {"name": p.name}
+        entry = {"name": p.name, "objective": p.objective}
         if p.kind == "direction":
             d = m.directions[int(np.argmax(p.weights))]
             entry.update(key=d.key, **{"from": _value(m, p, 0.0), "to": _value(m, p, 1.0)},
@@ -293,7 +299,8 @@ def summarize(m: Margins, paths: list[Path_], ses: Session) -> tuple[dict, dict[
     counts = dict.fromkeys(STATUSES, 0)
     for c in ses.store.rows.values():
         counts[c[ses.store.header.index("status")]] += 1
-    rec = {"margins": m.camp.name, "scenario": m.camp.scenario, "objective": m.objective, "held_means": HELD_MEANS,
+    rec = {"margins": m.camp.name, "scenario": m.camp.scenario, "objectives": list(m.objectives),
+           "held_means": HELD_MEANS,
            "tolerance": m.tolerance, "budget": m.budget, "optimizer": m.optimizer if m.space is not None else None,
            "plant": m.camp.plant, "seed": m.camp.seed, "directions": entries["direction"], "rays": entries["ray"],
            "simulated": len(ses.store.rows), "status_counts": counts, "provenance": ses.meta.get("provenance")}
@@ -308,13 +315,14 @@ def writes(m: Margins) -> tuple[str, ...]:
     names = [p.name for p in _paths(m)]
     wit = [f"{WITNESSES}/{n}-{w}.toml" for n in names for w in ("broken", "held")]
     return (RESULT, report.META, EVALUATIONS, TRACES, TRACES_LOG, LOCK, f".{EVALUATIONS}.tmp", f".{TRACES_LOG}.tmp",
-            f".{RESULT}.tmp", "figures", *(f"figures/{n}" for n in FIGURES), *(f"figures/.{n}.tmp" for n in FIGURES),
-            WITNESSES, *wit, *(f"{WITNESSES}/.{Path(w).name}.tmp" for w in wit))
+            f".{RESULT}.tmp", "figures", *(f"figures/{n}" for n in figures(m)), *(f"figures/.{n}.tmp" for n in figures(m)),
+            WITNESSES, *wit, *(f"{WITNESSES}/.{Path(w).name}.tmp" for w in wit), *REPORT_FILES)
 
 
 def run(m: Margins, out_arg: str, workers: int | None = None, scheduler: str | None = None, resume: bool = False,
-        force: bool = False, quiet: bool = False, figures: bool = True) -> dict:
-    """Run (or resume) a margins search into ``out_arg``; returns the record written as margins.json."""
+        force: bool = False, quiet: bool = False, figures: bool = True, report: bool = True) -> dict:
+    """Run (or resume) a margins search into ``out_arg``; returns the record written as margins.json (and, with
+    ``report``, report.html)."""
     m.camp.samples = planned(m)
 
     def outputs(ses: Session, paths: list[Path_]) -> dict:
@@ -328,9 +336,14 @@ def run(m: Margins, out_arg: str, workers: int | None = None, scheduler: str | N
             draw_region(ses.out / "figures", m, result)
         return result
 
-    return run_session(m.camp, out_arg, kind="margins", store_type=MarginStore, writes=writes(m),
-                       search=lambda ses, bar: search(m, ses, bar), outputs=outputs, result_file=RESULT,
-                       workers=workers, scheduler=scheduler, resume=resume, force=force, quiet=quiet)
+    result = run_session(m.camp, out_arg, kind="margins", store_type=MarginStore, writes=writes(m),
+                         search=lambda ses, bar: search(m, ses, bar), outputs=outputs, result_file=RESULT,
+                         workers=workers, scheduler=scheduler, resume=resume, force=force, quiet=quiet)
+    if report:
+        from ..outputs import report as report_page
+
+        report_page.write(Path(out_arg), "margins")
+    return result
 
 
 def describe(result: dict) -> str:
@@ -344,5 +357,5 @@ def describe(result: dict) -> str:
         mono = "" if d["monotone"] else " (not monotone: a nearer level broke than one that held)"
         parts.append(f"{d['name']}: {held}, {broke}{mono}")
     rays = f"; {len(result['rays'])} rays" if result["rays"] else ""
-    return (f"{result['margins']} ({result['objective']}): " + "; ".join(parts) + rays +
+    return (f"{result['margins']} ({', '.join(result['objectives'])}): " + "; ".join(parts) + rays +
             f"; {result['simulated']} simulations ({HELD_MEANS})")

@@ -3,7 +3,7 @@
 ::
 
     [margins]
-    objective = "theorem1.error_bound"   # or "theorem1.decay", or a name in [requirements]
+    objective = "theorem1.error_bound"   # or "theorem1.decay", a name in [requirements], or a list of them
     tolerance = 0.01                     # stop a direction when its bracket is this narrow (the key's units)
     budget = 24                          # with a [vary] box: the search's runs at each level
     rays = 8                             # with 2+ directions: the region's boundary along this many rays
@@ -97,7 +97,7 @@ class Margins:
     """
 
     camp: Campaign
-    objective: str
+    objectives: tuple[str, ...]
     tolerance: float | None
     budget: int
     rays: int
@@ -106,6 +106,11 @@ class Margins:
     nominal: np.ndarray | None
     population: int
     optimizer: str = DEFAULT
+
+    @property
+    def objective(self) -> str:
+        """The objectives, as one text (a single objective's name)."""
+        return ", ".join(self.objectives)
 
 
 def _number(where: str, value) -> float:
@@ -218,7 +223,11 @@ def load(path: str | Path, overrides: Sequence[str] = (), budget: int | None = N
                                                "in [vary] or in a direction")
     if "objective" not in table:
         raise ConfigError("margins.objective", "is required")
-    objective = search_objective(camp, "margins.objective", table["objective"])
+    given = table["objective"]
+    names = given if isinstance(given, list) and given else [given]
+    objectives = tuple(search_objective(camp, "margins.objective", o) for o in names)
+    if len(set(objectives)) != len(objectives):
+        raise ConfigError("margins.objective", f"expected distinct objectives, got {given!r}")
     tolerance = table.get("tolerance")
     if tolerance is not None:
         tolerance = _number("margins.tolerance", tolerance)
@@ -255,4 +264,4 @@ def load(path: str | Path, overrides: Sequence[str] = (), budget: int | None = N
     camp.vary = {**columns, **own_vary}
     nominal = None if space is None else space.nominal(camp.base)
     population = default_population(space.dim) if space is not None else 1
-    return Margins(camp, objective, tolerance, run_budget, rays, directions, space, nominal, population)
+    return Margins(camp, objectives, tolerance, run_budget, rays, directions, space, nominal, population)

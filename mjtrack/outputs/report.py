@@ -1,4 +1,4 @@
-"""report.html: one self-contained page for a run, campaign, comparison or falsification directory.
+"""report.html: one self-contained page for a run, campaign, comparison, falsification or margins directory.
 
 The page is rendered by Jinja2 from ``templates/report.html.j2`` with the figures embedded as data URIs,
 its style inline and no script, so it opens offline, from a mail attachment or a CI artifact, and makes no
@@ -25,10 +25,10 @@ NAME = "report.html"
 FILES = (NAME, f".{NAME}.tmp")
 #: Each kind of output directory, by its mark, and the JSON record that describes it.
 RECORDS = {"run": "summary.json", "campaign": "campaign.json", "comparison": "comparison.json",
-           "falsify": "falsify.json"}
+           "falsify": "falsify.json", "margins": "margins.json"}
 #: The page's sections, in the template's order; a kind fills those it has.
-SECTIONS = ("message", "numbers", "theorem1", "checks", "requirements", "varied", "samples", "trials", "controllers",
-            "reruns", "figures", "scenario_text")
+SECTIONS = ("message", "numbers", "theorem1", "checks", "requirements", "varied", "samples", "trials", "margins",
+            "controllers", "reruns", "figures", "scenario_text")
 #: Campaign samples shown with the command that replays each.
 WORST = 5
 
@@ -200,6 +200,27 @@ def _falsify(directory: Path, record: dict, shown: Path) -> dict:
         "scenario_text": (directory / "falsify.toml").read_text() if (directory / "falsify.toml").is_file() else None}
 
 
+def _margins(directory: Path, record: dict, shown: Path) -> dict:
+    paths = []
+    for kind in ("directions", "rays"):
+        for k, e in enumerate(record.get(kind, [])):
+            rerun = {}
+            for what in ("witness", "held_scenario"):
+                w = e.get(what)
+                rerun[what] = _command("run", shown / w, "--out", f"{shown}-{Path(w).stem}") if w else None
+            paths.append({"name": e.get("name"), "objective": e.get("objective"), "key": e.get("key", "ray"), "from": _fmt(e.get("from")),
+                          "to": _fmt(e.get("to")),
+                          "held": _Number("held up to", f"{kind}.{k}.held_up_to", e.get("held_up_to")),
+                          "broken": _Number("broken at", f"{kind}.{k}.broken_at", e.get("broken_at")),
+                          "monotone": e.get("monotone"), "simulations": e.get("simulations"), **rerun})
+    return {"numbers": _numbers(record, [
+        ("tolerance", "tolerance", ""), ("budget per level", "budget", ""),
+        ("optimizer at each level", "optimizer", ""), ("plant", "plant", ""), ("simulated", "simulated", ""),
+        ("wall time", "wall_time_s", "s")]),
+        "margins": {"held_means": record.get("held_means"), "paths": paths}, "figures": _figures(directory),
+        "scenario_text": (directory / "margins.toml").read_text() if (directory / "margins.toml").is_file() else None}
+
+
 def _provenance(block: dict | None) -> list[tuple[str, str]]:
     if not block:
         return []
@@ -219,8 +240,8 @@ def kind_of(directory: Path) -> str:
     kind = rundir.mark_kind(directory)
     if kind not in RECORDS:
         what = "no mjtrack mark" if kind is None else f"an mjtrack {kind} directory"
-        raise ConfigError("dir", f"{directory} has {what}; a report is made for a run, campaign, comparison or "
-                                 "falsify directory")
+        raise ConfigError("dir", f"{directory} has {what}; a report is made for a run, campaign, comparison, "
+                                 "falsify or margins directory")
     return kind
 
 
@@ -234,9 +255,10 @@ def render(directory: Path, kind: str | None = None, shown_as: Path | None = Non
     except (OSError, ValueError) as exc:
         raise ConfigError("dir", f"cannot read {path} ({exc})") from None
     body = dict.fromkeys(SECTIONS) | {"run": _run, "campaign": _campaign, "comparison": _comparison,
-                                      "falsify": _falsify}[kind](directory, record, Path(shown_as or directory))
+                                      "falsify": _falsify, "margins": _margins}[kind](directory, record,
+                                                                                      Path(shown_as or directory))
     name = record.get("scenario") if kind in ("run", "comparison") else record.get(
-        "campaign" if kind == "campaign" else "falsification")
+        {"campaign": "campaign", "falsify": "falsification", "margins": "margins"}[kind])
     return _template().render(kind=kind, name=name, record_name=RECORDS[kind], body=body,
                               provenance=_provenance(record.get("provenance")), status=record.get("status"))
 
