@@ -25,7 +25,7 @@ import numpy as np
 
 from . import disturbance, references, requirements, vehicles
 from .tomlfile import read_toml
-from .vehicles.base import hull_hydrodynamics
+from .vehicles.base import SCALE_RANGE, hull_hydrodynamics
 from .control import protocol
 from .control.isolate import ISOLATION
 from .control.certificate import Certificate, certify
@@ -56,7 +56,8 @@ _TYPES = {
 #: "requirements" (name = "STL formula") by ``mjtrack.requirements`` against the vehicle's signals.
 SCHEMA: dict[str | None, dict[str, str]] = {
     None: {"name": _STR, "description": _STR, "vehicle": _STR, "vehicle_type": _STR, "duration": _NUM},
-    "physics": {"timestep": _NUM, "integrator": _STR, "actuator_limits": _BOOL, "added_mass": _STR},
+    "physics": {"timestep": _NUM, "integrator": _STR, "actuator_limits": _BOOL, "actuator_limit_scale": _NUM,
+                "added_mass": _STR},
     "environment": {"current": _LIST},
     "controller": {"type": _STR, "rate": _NUM, "ke": _NUM, "K_phi": _NUM_OR_LIST, "K_z2": _NUM_OR_LIST,
                    "delta": _LIST, "z2_weight": _NUM, "phi_weight": _NUM, "h_form": _STR, "synthesis": _TABLE,
@@ -407,6 +408,15 @@ def build(raw: dict) -> Setup:
     dt = positive("physics.timestep", phys.get("timestep", float(veh.mjmodel.opt.timestep)))
     if dt > duration:
         raise ConfigError("physics.timestep", f"must not exceed duration ({duration} s)")
+    if "actuator_limit_scale" in phys:  # the plant's limits (a weaker fan, a smaller rotor): the law never sees them
+        if not phys.get("actuator_limits", True):
+            raise ConfigError("physics.actuator_limit_scale", "scales the MJCF's ctrlrange, which "
+                                                              "physics.actuator_limits = false removes")
+        scale = positive("physics.actuator_limit_scale", phys["actuator_limit_scale"])
+        if not SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]:
+            raise ConfigError("physics.actuator_limit_scale", f"expected a number in [{SCALE_RANGE[0]:g}, "
+                                                              f"{SCALE_RANGE[1]:g}], got {scale!r}")
+        veh.mjmodel.actuator_ctrlrange[:] *= scale  # the vehicle's own copy of the compiled model
     ctl = raw["controller"]
     if ctl["type"] not in CONTROLLERS:
         raise ConfigError("controller.type", f"expected one of {', '.join(CONTROLLERS)}, got {ctl['type']!r}")

@@ -6,6 +6,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from mjtrack import runner, scenario, vehicles
+from mjtrack.errors import ConfigError
 from mjtrack.plants.base import PlanarLayout
 from mjtrack.plants.mujoco import MujocoPlant
 
@@ -217,3 +218,25 @@ def test_the_continuous_loops_one_compiled_call_is_the_control_step_then_state_d
         np.testing.assert_array_equal(umax_b, umax_a)
         clipped += bool(clip) and bool(np.any((ctrl_a <= lo) | (ctrl_a >= hi)))
     assert clipped or not clip  # the saturated case reaches its limits at some of these states
+
+
+def test_actuator_limit_scale_scales_the_plants_limits_and_not_the_law():
+    from mjtrack import scenario as scenario_mod
+    from mjtrack.shipped import find
+
+    def setup(*over):
+        return scenario_mod.build(scenario_mod.load(find("hovercraft_unicycle_saturated"), ["duration=1", *over]))
+
+    full, half = setup(), setup("physics.actuator_limit_scale=0.5")
+    assert_allclose(half.command_limits()[1], 0.5 * full.command_limits()[1], rtol=0)
+    assert_allclose(half.vehicle.mjmodel.actuator_ctrlrange, 0.5 * full.vehicle.mjmodel.actuator_ctrlrange, rtol=0)
+    assert half.controller_model.describe() == full.controller_model.describe()  # the law's model is unchanged
+    assert_allclose(setup().command_limits()[1], full.command_limits()[1], rtol=0)  # no scale left behind
+    for bad, msg in (("-1", "expected a positive number"), ("1e9", "expected a number in"),
+                     ("true", "expected a number")):
+        with pytest.raises(ConfigError, match=f"physics.actuator_limit_scale: {msg}"):
+            scenario_mod.check(scenario_mod.load(find("hovercraft_unicycle_saturated"),
+                                                 [f"physics.actuator_limit_scale={bad}"]))
+            setup(f"physics.actuator_limit_scale={bad}")
+    with pytest.raises(ConfigError, match="physics.actuator_limits = false removes"):
+        setup("physics.actuator_limits=false", "physics.actuator_limit_scale=0.5")
