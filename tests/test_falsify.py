@@ -137,6 +137,8 @@ def test_an_unbounded_distribution_is_refused():
 
 @pytest.mark.parametrize("name", optimizers.OPTIMIZERS)
 def test_a_trial_is_a_function_of_its_seed_alone(name):
+    if name == "gp":
+        pytest.importorskip("torch", reason="gp is optuna's GPSampler, which needs PyTorch (not a dependency)")
     # numpy's global generator is moved between asks, as other code in the process might: cma draws from
     # it, and must not see that.
     def asks(disturb):

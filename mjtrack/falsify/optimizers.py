@@ -11,6 +11,7 @@
   where they fit in one generation, else a random subset), then CMA-ES from the best;
 - ``sobol-cmaes``: a first generation of scrambled Sobol points, then CMA-ES from the best;
 - ``tpe``: optuna's Tree-structured Parzen Estimator (multivariate), asked a population at a time;
+- ``gp``: optuna's Gaussian-process sampler (Bayesian optimisation for small budgets; needs PyTorch);
 - ``random``: uniform points of the cube, the baseline every claim is measured against.
 
 Each is seeded by (seed, trial) only, and told each generation's robustness in ask order, so a
@@ -26,7 +27,7 @@ import math
 
 import numpy as np
 
-OPTIMIZERS = ("cmaes", "cmaes-nominal", "bipop", "probe-cmaes", "sobol-cmaes", "tpe", "random")
+OPTIMIZERS = ("cmaes", "cmaes-nominal", "bipop", "probe-cmaes", "sobol-cmaes", "tpe", "gp", "random")
 #: The optimizer of a file that names none (chosen on benchmarks/falsification; docs/falsification-results.md).
 DEFAULT = "cmaes"
 #: CMA-ES's initial step, in the cube's units: a third of the box.
@@ -211,9 +212,13 @@ class TPE:
 
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         seed32 = int(_stream(seed, trial).integers(0, 2**31 - 1))
-        self.study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed32, multivariate=True))
+        self.study = optuna.create_study(sampler=self.sampler(optuna, seed32))
         self.dists = {f"x{j}": optuna.distributions.FloatDistribution(0.0, 1.0) for j in range(dim)}
         self.population, self.pending = population, []
+
+    @staticmethod
+    def sampler(optuna, seed: int):
+        return optuna.samplers.TPESampler(seed=seed, multivariate=True)
 
     def ask(self) -> list[np.ndarray]:
         self.pending = [self.study.ask(self.dists) for _ in range(self.population)]
@@ -225,8 +230,25 @@ class TPE:
         self.pending = []
 
 
+class GP(TPE):
+    """optuna's Gaussian-process sampler (Bayesian optimisation; it needs PyTorch), a population at a time.
+
+    Its first generation is optuna's independent (uniform) sampling, as ``n_startup_trials`` says."""
+
+    @staticmethod
+    def sampler(optuna, seed: int):
+        try:
+            import torch  # noqa: F401
+        except ImportError:
+            from ..errors import ConfigError
+
+            raise ConfigError("falsify.optimizer", "gp is optuna's GPSampler, which needs PyTorch: pip install torch "
+                                                   "(or choose another optimizer)") from None
+        return optuna.samplers.GPSampler(seed=seed, n_startup_trials=8, deterministic_objective=True)
+
+
 _TYPES = {"cmaes": CMAES, "cmaes-nominal": NominalCMAES, "bipop": BIPOP, "probe-cmaes": ProbeCMAES,
-          "sobol-cmaes": SobolCMAES, "tpe": TPE, "random": Random}
+          "sobol-cmaes": SobolCMAES, "tpe": TPE, "gp": GP, "random": Random}
 
 
 def make(name: str, dim: int, population: int, seed: int, trial: int, nominal=None):
