@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import statistics
+import time
 from pathlib import Path
 
 from .. import _signals
@@ -238,7 +239,9 @@ def run_session(camp, out_arg: str, *, kind: str, store_type: type, writes: tupl
     bar = _Bar(camp, len(ses.done), ses.store, quiet)
     finished, found, result = False, None, None
     try:
+        t_loop = time.perf_counter()
         found = search(ses, bar)
+        ses.meta["loop_wall_time_s"] = time.perf_counter() - t_loop  # the search alone (benchmarks read it)
         finished = True
     except OSError as exc:
         raise _bad_table(exc, ses.out) from None

@@ -98,10 +98,11 @@ def point_values(m: Margins, weights: np.ndarray, s: float) -> dict:
     out = {}
     for d in m.directions:
         out.setdefault(d.key, d.start if np.ndim(d.start) == 0 else list(d.start))
+    moving = [d.key for d, w in zip(m.directions, weights) if w != 0]
     for d, w in zip(m.directions, weights):
         if w == 0:
             continue
-        if d.lattice is not None:
+        if d.lattice is not None or moving.count(d.key) == 1:  # the key's own value, exact at the ends
             out[d.key] = d.value(s * w)
         else:
             out[d.key] = (float(out[d.key] + d.step(s * w)) if np.ndim(d.start) == 0 else

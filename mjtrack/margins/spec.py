@@ -79,7 +79,7 @@ class Direction:
         """The key's value at level t (the nearest lattice point for a lattice key)."""
         if self.lattice is not None:
             return self.lattice[round(t * (len(self.lattice) - 1))]
-        v = np.add(self.start, np.subtract(self.stop, self.start) * t)
+        v = np.add(np.multiply(self.start, 1.0 - t), np.multiply(self.stop, t))  # exact at both ends
         return float(v) if np.ndim(v) == 0 else [float(x) for x in v]
 
 
