@@ -23,6 +23,8 @@ nav:
   - Campaign files: campaigns.md
   - Falsification: falsification-results.md
   - Falsification files: falsification.md
+  - Margins: margins-results.md
+  - Margins files: margins.md
   - Scenarios: scenarios.md
   - Other controllers: controllers.md
   - Python API and Gymnasium: api.md

@@ -5,6 +5,7 @@ import json
 import os
 import re
 import shlex
+import sys
 from contextlib import ExitStack
 from pathlib import Path
 
@@ -50,6 +51,10 @@ def _is_falsification(path) -> bool:
     return "[falsify]" in path.read_text()
 
 
+def _is_margins(path) -> bool:
+    return "[margins]" in path.read_text()
+
+
 @pytest.mark.parametrize("path", sorted((ROOT / "campaigns").glob("*.toml")), ids=lambda p: p.stem)
 def test_every_shipped_campaign_is_valid(path):
     if _is_falsification(path):
@@ -58,6 +63,13 @@ def test_every_shipped_campaign_is_valid(path):
         f = falsify.load(path)
         assert f.camp.name == path.stem and f.camp.description and f.trials >= 3 and f.budget >= f.population
         assert f"`{path.stem}`" in (ROOT / "docs" / "falsification-results.md").read_text()  # its measured result
+        return
+    if _is_margins(path):
+        from mjtrack import margins
+
+        m = margins.load(path)
+        assert m.camp.name == path.stem and m.camp.description and m.directions
+        assert f"`{path.stem}`" in (ROOT / "docs" / "margins-results.md").read_text()  # its measured result
         return
     camp = load_campaign(path)
     assert camp.name == path.stem and camp.description and camp.total >= 8
@@ -84,7 +96,8 @@ def test_every_test_the_docs_cite_exists():
 #: costs more than two short samples).
 SHORTEN = {"run": ["--set", "duration=8"], "compare": ["--set", "duration=8"],
            "campaign": ["--samples", "2", "--set", "duration=0.5"],
-           "falsify": ["--budget", "2", "--trials", "4", "--set", "duration=0.5"]}
+           "falsify": ["--budget", "2", "--trials", "4", "--set", "duration=0.5"],
+           "margins": ["--set", "duration=0.5"]}
 #: Steps that another test runs already, by the test that does: not run twice.
 RUN_ELSEWHERE = {"compile": "tests/test_cli.py::test_compile_runs_each_named_scenario_in_a_process_of_its_own",
                  "api.md python 1": "tests/test_api.py::test_the_docs_api_example_runs",
@@ -130,14 +143,24 @@ def _runnable(command: str, scheduler: str | None) -> list[str] | None:
     if "--workers" in argv:
         i = argv.index("--workers") + 1
         argv[i] = str(min(int(argv[i]), 2))
-    elif argv[0] in ("campaign", "falsify") and "--scheduler" not in argv and "--sample" not in argv:
+    elif argv[0] in ("campaign", "falsify", "margins") and "--scheduler" not in argv and "--sample" not in argv:
         argv += ["--workers", "1"]
     extra = [] if any(a.startswith("duration=") for a in argv) else list(SHORTEN.get(argv[0], []))
+    if argv[0] == "margins" and "--budget" not in argv:
+        extra += ["--budget", "2"] if _margins_vary(argv[1]) else []  # a level's worst-case search, cut to 2 runs
     if argv[0] == "campaign" and "--sample" in argv:
         extra = extra[2:]  # one sample replayed: --samples does not apply
     if argv[0] == "run" and any(a.endswith(".toml") and "witnesses" in a for a in argv):
         extra = []  # a witness reruns as it was found
     return argv + extra
+
+
+def _margins_vary(name: str) -> bool:
+    """Whether the margins file ``name`` (a shipped name, or my.toml: a copy of one) has a [vary] box."""
+    from mjtrack.shipped import campaigns_dir, find
+
+    path = find(name, campaigns_dir())
+    return path.is_file() and "[vary]" in path.read_text()
 
 
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -186,7 +209,8 @@ def test_every_command_and_python_block_the_docs_show_runs(page, tmp_path, monke
             if argv is None or argv[0] in RUN_ELSEWHERE or text in seen:  # a page may show a command twice
                 continue
             seen.add(text)
-            code = main([*argv, "--quiet"] if argv[0] in ("run", "campaign", "falsify", "compare", "render") else argv)
+            code = main([*argv, "--quiet"] if argv[0] in ("run", "campaign", "falsify", "margins", "compare", "render")
+                        else argv)
             assert code == 0, (page.name, text, capsys.readouterr().err[-2000:])
             for flag in ("--out", "--video"):
                 if flag in argv:
@@ -263,7 +287,7 @@ def test_every_command_the_docs_show_parses_and_names_a_real_file():
         target = getattr(args, "scenario", None) or getattr(args, "file", None)
         # NAME, FILE: placeholders; my.toml: the docs' example of a file the user writes
         if target and not re.search(r"[A-Z]{2,}", str(target)) and Path(target).name != "my.toml":
-            shipped = find(target, campaigns_dir() if args.command in ("campaign", "falsify") else None)
+            shipped = find(target, campaigns_dir() if args.command in ("campaign", "falsify", "margins") else None)
             if not (shipped.is_file() or (ROOT / shipped).is_file() or str(target).startswith("runs/")):
                 bad.append(f"{page}: {command} -> no such file {target}")
     assert not bad, "\n".join(bad)
@@ -415,3 +439,20 @@ def test_the_readmes_results_table_is_what_its_command_gives(name, tmp_path, cap
     assert code == 0, err
     bad = check_results_row(name, json.loads((tmp_path / name / "summary.json").read_text()))
     assert not bad, "\n".join(bad)
+
+
+def test_the_margins_tables_are_the_measured_records():
+    # docs/margins-results.md's tables are docs/tools/margins_table.py's rendering of the margins.json files kept
+    # in docs/tools/margins-measured/, one per shipped margins file: a number edited by hand, or a file shipped
+    # and never measured, fails here.
+    sys.path.insert(0, str(ROOT / "docs" / "tools"))
+    import margins_table
+
+    page = (ROOT / "docs" / "margins-results.md").read_text()
+    assert margins_table.tables(margins_table.MEASURED) in page
+    measured = sorted(p.stem for p in margins_table.MEASURED.glob("*.json"))
+    assert measured == margins_table.shipped()
+    for name in measured:
+        rec = json.loads((margins_table.MEASURED / f"{name}.json").read_text())
+        assert rec["margins"] == name and rec["held_means"].endswith("not a proof")
+
