@@ -157,6 +157,8 @@ def _file(tmp_path, duration=6.0, tolerance=0.02, directions=DAMPING, extra="", 
     (DAMPING, "", '"controller.model.damping_scale" = 0.5',
      'margins.directions."controller.model.damping_scale": controller.model.damping_scale is also in [set]'),
     ("", "", "", "margins.directions: expected a table [margins.directions] with at least one direction"),
+    (DAMPING, "budget = 100000000", '[vary]\n"initial.yaw" = { uniform = [-0.3, 0.3] }',
+     "margins.budget: the search may make up to"),
 ])
 def test_a_bad_margins_table_is_one_line_and_writes_nothing(tmp_path, capsys, directions, margins, extra, message):
     f = _file(tmp_path, directions=directions, margins=margins, extra=extra)
@@ -170,6 +172,18 @@ def test_a_margins_file_is_refused_by_campaign_and_falsify(tmp_path, capsys):
     for command in ("campaign", "falsify"):
         code, _, err = run_cli([command, str(f), "--out", str(tmp_path / "o")], capsys)
         assert code == 2 and "this is a margins file: run it with mjtrack margins" in err, err
+
+
+@pytest.mark.parametrize("objective, message", [
+    ('["theorem1.decay", "theorem1.decay"]', "margins.objective: expected distinct objectives"),
+    ('["theorem1.decay", "settles"]', "margins.objective: expected one of theorem1.error_bound, theorem1.decay"),
+    ("[]", "margins.objective: expected one of"),
+])
+def test_a_bad_objective_list_is_one_line(tmp_path, capsys, objective, message):
+    f = _file(tmp_path)
+    f.write_text(f.read_text().replace('objective = "theorem1.error_bound"', f"objective = {objective}"))
+    code, _, err = run_cli(["margins", str(f), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_a_tolerance_that_is_not_positive_is_refused(tmp_path, capsys):

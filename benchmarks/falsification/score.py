@@ -3,6 +3,7 @@
     python benchmarks/falsification/score.py                         # every problem, every optimizer
     python benchmarks/falsification/score.py --problems corner,slab --optimizers random,bipop
     python benchmarks/falsification/score.py --table                 # print the table of results.json
+    python benchmarks/falsification/score.py --set heldout --optimizers random,sobol-cmaes   # the held-out problems
 
 Each (problem, optimizer) is ``mjtrack falsify`` itself (``mjtrack.falsify.search.run``) on the
 problem file with ``--optimizer``: its trials, budget and seeds are the file's, so every optimizer
@@ -23,18 +24,23 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-RESULTS = HERE / "results.json"
+#: The problem sets: the suite the default is chosen on, and problems built apart from that choice, by
+#: someone who did not know it, to measure it on cases it was not tuned on. Each: its folder of files,
+#: its truth/ folder and its results file.
+SETS = {"suite": (HERE / "problems", HERE / "truth", HERE / "results.json"),
+        "heldout": (HERE / "heldout", HERE / "heldout" / "truth", HERE / "heldout" / "results.json")}
+SET = "suite"
 
 
 def problems() -> list[str]:
-    return sorted(p.stem for p in (HERE / "problems").glob("*.toml"))
+    return sorted(p.stem for p in SETS[SET][0].glob("*.toml"))
 
 
 def score(problem: str, optimizer: str, workers: int | None) -> dict:
     from mjtrack.falsify import search
     from mjtrack.falsify.spec import load
 
-    f = load(HERE / "problems" / f"{problem}.toml", optimizer=optimizer)
+    f = load(SETS[SET][0] / f"{problem}.toml", optimizer=optimizer)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = search.run(f, str(Path(tmp) / "fz"), workers=workers, quiet=True, figures=False, report=False)
@@ -48,11 +54,12 @@ def score(problem: str, optimizer: str, workers: int | None) -> dict:
 
 
 def load_results() -> dict:
-    return json.loads(RESULTS.read_text()) if RESULTS.exists() else {"scores": {}}
+    path = SETS[SET][2]
+    return json.loads(path.read_text()) if path.exists() else {"scores": {}}
 
 
 def truth(problem: str) -> dict | None:
-    p = HERE / "truth" / f"{problem}.json"
+    p = SETS[SET][1] / f"{problem}.json"
     return json.loads(p.read_text()) if p.exists() else None
 
 
@@ -97,21 +104,26 @@ def main(argv: list[str] | None = None) -> int:
     from mjtrack.falsify.optimizers import DEFAULT, OPTIMIZERS
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--problems", default=",".join(problems()))
+    ap.add_argument("--set", default="suite", choices=list(SETS), dest="which",
+                    help="the problem set: the suite (problems/) or the held-out problems (heldout/)")
+    ap.add_argument("--problems", default=None, help="comma-separated names (default: every problem of the set)")
     ap.add_argument("--optimizers", default=",".join(OPTIMIZERS))
     ap.add_argument("--workers", type=int)
     ap.add_argument("--table", action="store_true", help="print the table of results.json and stop")
     ap.add_argument("--default", default=DEFAULT, help="the optimizer the goal is checked for")
     args = ap.parse_args(argv)
+    global SET
+    SET = args.which
     opts = args.optimizers.split(",")
     results = load_results()
     if not args.table:
-        for p in args.problems.split(","):
+        for p in (args.problems.split(",") if args.problems else problems()):
             for o in opts:
                 s = score(p, o, args.workers)
-                s["command"] = f"python benchmarks/falsification/score.py --problems {p} --optimizers {o}"
+                s["command"] = f"python benchmarks/falsification/score.py --set {SET} --problems {p} --optimizers {o}"
+                results = load_results()  # another scorer may have added rows meanwhile
                 results["scores"][f"{p}/{o}"] = s
-                RESULTS.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
+                SETS[SET][2].write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
                 print(f"{p:12s} {o:14s} {s['falsified_trials']}/{s['trials']} "
                       f"mean {s['simulations_mean']} median {s['simulations_median']} "
                       f"rmin {s['robustness_min']} {s['wall_time_s']} s", flush=True)

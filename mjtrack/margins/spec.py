@@ -264,4 +264,12 @@ def load(path: str | Path, overrides: Sequence[str] = (), budget: int | None = N
     camp.vary = {**columns, **own_vary}
     nominal = None if space is None else space.nominal(camp.base)
     population = default_population(space.dim) if space is not None else 1
-    return Margins(camp, objectives, tolerance, run_budget, rays, directions, space, nominal, population)
+    m = Margins(camp, objectives, tolerance, run_budget, rays, directions, space, nominal, population)
+    from .search import planned
+
+    most = planned(m)
+    if most > campaign_spec.MAX_RUNS:
+        raise ConfigError("margins.budget" if space is not None else "margins.directions",
+                          f"the search may make up to {most} runs, more than the limit of {campaign_spec.MAX_RUNS}: "
+                          "fewer directions, rays or objectives, a coarser tolerance or a smaller budget")
+    return m
