@@ -90,6 +90,20 @@ def test_an_undecided_level_ends_the_held_stretch_but_is_not_broken_at():
     assert 0.3 - 0.01 <= b.held_up_to <= 0.3 and b.broken_at == 0.625  # the scan's first broken level
 
 
+def test_a_run_that_did_not_end_ok_never_holds_a_level():
+    # A diverged run whose bound was still kept when MuJoCo reset it counted as held, and a shipped
+    # scenario's period margin read 200 ms where every run past 52 ms diverged.
+    nan = float("nan")
+    assert levels.outcome([(0.5, "ok"), (0.2, "ok")]) == HELD
+    for bad in ("diverged", "error", "timeout", "invalid", "lost"):
+        assert levels.outcome([(0.5, "ok"), (0.4, bad)]) == UNDECIDED, bad
+        assert levels.outcome([(nan, bad)]) == UNDECIDED, bad
+        assert levels.outcome([(0.5, "ok"), (-0.1, bad)]) == BROKEN, bad  # a violation before it ended
+    assert levels.outcome([(-0.0, "ok")]) == HELD  # zero is no violation
+    assert levels.outcome([(-1e-300, "ok")]) == BROKEN
+    assert levels.outcome([]) == UNDECIDED
+
+
 def test_an_unknown_outcome_is_refused():
     with pytest.raises(ValueError):
         Bracket(0.1).record(0.5, "fine")

@@ -9,10 +9,13 @@ neighbouring points of a lattice. Nothing here assumes that a level past one tha
 a held level found past a broken one makes the direction non-monotone, and it is reported, never
 hidden (``Bracket.monotone``).
 
-An outcome is ``HELD`` (every run of the level kept the objective), ``BROKEN`` (a run violated it)
-or ``UNDECIDED`` (no violation, and a run without a verdict: an error, a timeout, an invalid
-draw). An undecided level is not a level that held: it ends the held stretch like a broken one,
-but it is never ``broken_at``.
+An outcome (``outcome``) is ``HELD`` (every run of the level ended ``ok`` and kept the objective),
+``BROKEN`` (a run violated it: its robustness is below zero, whatever ended the run after) or
+``UNDECIDED`` (no violation, and a run that did not end ``ok``: it diverged, MuJoCo warned about or
+reset it, its controller failed, it timed out or its draw was invalid). A run that diverged with its
+bound still kept has not kept it: the bound held only up to where the run stopped being the
+vehicle's motion. An undecided level is not a level that held: it ends the held stretch like a
+broken one, but it is never ``broken_at``.
 """
 
 from __future__ import annotations
@@ -20,6 +23,14 @@ from __future__ import annotations
 import math
 
 HELD, BROKEN, UNDECIDED = "held", "broken", "undecided"
+
+
+def outcome(runs) -> str:
+    """A level's outcome from its runs, each (robustness, status); NaN robustness: the run has none."""
+    runs = list(runs)
+    if any(r < 0 for r, _ in runs):
+        return BROKEN
+    return HELD if runs and all(status == "ok" and math.isfinite(r) for r, status in runs) else UNDECIDED
 #: Intervals of the first stage's scan.
 SCAN = 8
 #: Intervals each later stage cuts the bracket into.

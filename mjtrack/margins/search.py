@@ -27,7 +27,7 @@ from ..falsify.optimizers import NO_ROBUSTNESS, make
 from ..falsify.search import ROBUSTNESS, EvaluationStore, _cell_float, _parse_cell, robustness, run_session
 from ..outputs.report import FILES as REPORT_FILES
 from ..outputs.rundir import replace_file
-from .levels import BROKEN, HELD, UNDECIDED, Bracket
+from .levels import UNDECIDED, Bracket, outcome
 from .spec import Margins
 
 RESULT, EVALUATIONS, WITNESSES = "margins.json", "evaluations.csv", "witnesses"
@@ -151,9 +151,7 @@ class _Level:
 
     @property
     def outcome(self) -> str:
-        if self.first is not None:
-            return BROKEN
-        return HELD if all(math.isfinite(r) for _, r, _ in self.rows) else UNDECIDED
+        return outcome((r, status) for _, r, status in self.rows)
 
     @property
     def worst(self) -> int | None:
