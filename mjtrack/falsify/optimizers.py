@@ -10,7 +10,9 @@
 - ``probe-cmaes``: a first generation of the nominal point and the box's corners (all of them
   where they fit in one generation, else a random subset), then CMA-ES from the best;
 - ``sobol-cmaes``: a first generation of scrambled Sobol points, then CMA-ES from the best;
+- ``nominal-sobol-cmaes``: the nominal point and scrambled Sobol points, then CMA-ES from the best;
 - ``tpe``: optuna's Tree-structured Parzen Estimator (multivariate), asked a population at a time;
+- ``tpe-nominal``: the same, with the box's nominal point as its first trial;
 - ``gp``: optuna's Gaussian-process sampler (Bayesian optimisation for small budgets; needs PyTorch);
 - ``random``: uniform points of the cube, the baseline every claim is measured against.
 
@@ -27,9 +29,10 @@ import math
 
 import numpy as np
 
-OPTIMIZERS = ("cmaes", "cmaes-nominal", "bipop", "probe-cmaes", "sobol-cmaes", "tpe", "gp", "random")
+OPTIMIZERS = ("cmaes", "cmaes-nominal", "bipop", "probe-cmaes", "sobol-cmaes", "nominal-sobol-cmaes", "tpe",
+              "tpe-nominal", "gp", "random")
 #: The optimizer of a file that names none (chosen on benchmarks/falsification; docs/falsification-results.md).
-DEFAULT = "cmaes"
+DEFAULT = "tpe"
 #: CMA-ES's initial step, in the cube's units: a third of the box.
 SIGMA0 = 0.3
 #: CMA-ES's step when started from the best point of a first design: a local search around it.
@@ -204,6 +207,23 @@ class SobolCMAES(_Designed):
         super().__init__(dim, population, seed, trial + 1_000_003, list(design))
 
 
+class NominalSobolCMAES(_Designed):
+    """The nominal point and scrambled Sobol points as the first generation, then CMA-ES from the best.
+
+    The two levers the suite found each to help on different shapes, together: a start at the nominal
+    point (a failing set near the design, as a start near the reference under a drag mismatch) and a
+    space-filling first look (a corner, a pocket far from it)."""
+
+    def __init__(self, dim: int, population: int, seed: int, trial: int, nominal=None):
+        from scipy.stats import qmc
+
+        rng = _stream(seed, trial)
+        m = max(0, math.ceil(math.log2(max(population - 1, 1))))
+        design = qmc.Sobol(dim, scramble=True, seed=rng).random_base2(m)[:max(population - 1, 1)]
+        centre = np.full(dim, 0.5) if nominal is None else nominal
+        super().__init__(dim, population, seed, trial + 1_000_003, [centre, *design])
+
+
 class TPE:
     """optuna's TPE sampler, a population of trials asked before any is told."""
 
@@ -230,6 +250,15 @@ class TPE:
         self.pending = []
 
 
+class NominalTPE(TPE):
+    """optuna's TPE with the box's nominal point as its first trial (``study.enqueue_trial``)."""
+
+    def __init__(self, dim: int, population: int, seed: int, trial: int, nominal=None):
+        super().__init__(dim, population, seed, trial)
+        centre = np.full(dim, 0.5) if nominal is None else nominal
+        self.study.enqueue_trial({f"x{j}": float(v) for j, v in enumerate(centre)})
+
+
 class GP(TPE):
     """optuna's Gaussian-process sampler (Bayesian optimisation; it needs PyTorch), a population at a time.
 
@@ -248,7 +277,8 @@ class GP(TPE):
 
 
 _TYPES = {"cmaes": CMAES, "cmaes-nominal": NominalCMAES, "bipop": BIPOP, "probe-cmaes": ProbeCMAES,
-          "sobol-cmaes": SobolCMAES, "tpe": TPE, "gp": GP, "random": Random}
+          "sobol-cmaes": SobolCMAES, "nominal-sobol-cmaes": NominalSobolCMAES, "tpe": TPE, "tpe-nominal": NominalTPE, "gp": GP,
+          "random": Random}
 
 
 def make(name: str, dim: int, population: int, seed: int, trial: int, nominal=None):
