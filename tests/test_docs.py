@@ -455,4 +455,41 @@ def test_the_margins_tables_are_the_measured_records():
     for name in measured:
         rec = json.loads((margins_table.MEASURED / f"{name}.json").read_text())
         assert rec["margins"] == name and rec["held_means"].endswith("not a proof")
+    import sampling_margins  # the sampled-data margins' table: the rows kept beside it, every scenario of the law
+
+    rows = json.loads(sampling_margins.MEASURED.read_text())
+    assert sampling_margins.table(rows) in page
+    assert [r["scenario"] for r in rows] == [p.stem for p in sampling_margins.scenarios()]
+
+
+def _score_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("score", ROOT / "benchmarks" / "falsification" / "score.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("which", ["suite", "heldout"])
+def test_the_falsification_suites_tables_are_its_results(which):
+    # docs/falsification-results.md's table of each problem set is score.py's rendering of its results.json and
+    # its truths, and the goal's misses the page reports are the ones those results give for the default.
+    from mjtrack.falsify.optimizers import DEFAULT, OPTIMIZERS
+
+    score = _score_module()
+    score.SET = which
+    results = score.load_results()
+    shown = [o for o in OPTIMIZERS if any(k.endswith(f"/{o}") for k in results["scores"])]
+    page = (ROOT / "docs" / "falsification-results.md").read_text()
+    assert score.table(results, shown, DEFAULT) in page
+    assert DEFAULT in shown and "random" in shown
+    for p in score.problems():  # every problem has its truth and is scored by the default and by random
+        assert score.truth(p) is not None, p
+        for o in (DEFAULT, "random"):
+            assert f"{p}/{o}" in results["scores"], (p, o)
+    misses = score.goal(results, DEFAULT)
+    if which == "suite":
+        assert misses == ["many_keys"]  # reported on the page, with its reason
+        assert "It misses the goal on `many_keys`" in page
 

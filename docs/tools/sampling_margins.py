@@ -81,6 +81,7 @@ def rows(out: Path) -> list[dict]:
                 row[f"period_{obj}"] = None if d["held_up_to"] is None else 1.0 / d["held_up_to"]
                 row[f"period_{obj}_broken"] = None if d["broken_at"] is None else 1.0 / d["broken_at"]
                 row[f"period_{obj}_monotone"] = d["monotone"]
+                row[f"period_{obj}_undecided"] = None if d["undecided_at"] is None else 1.0 / d["undecided_at"]
             else:
                 row[f"delay_{obj}"] = d["held_up_to"]
                 row[f"delay_{obj}_broken"] = d["broken_at"]
@@ -100,13 +101,17 @@ def table(got: list[dict]) -> str:
         kept = r.get("period_error_bound")
         marks = {obj: "" if r.get(f"period_{obj}_monotone", True) else "*" for obj in ("error_bound", "decay")}
         # nothing broke up to the slowest rate tried: the margin is at least that, the ratio at most this
-        open_ = {obj: "≥ " if r.get(f"period_{obj}") is not None and r.get(f"period_{obj}_broken") is None else ""
-                 for obj in ("error_bound", "decay")}
+        open_ = {obj: "≥ " if r.get(f"period_{obj}") is not None and r.get(f"period_{obj}_broken") is None
+                 and r.get(f"period_{obj}_undecided") is None else "" for obj in ("error_bound", "decay")}
+        # where no run broke the check but runs stopped ending ok (diverged): the first such period
+        first = {obj: ms(r.get(f"period_{obj}_broken")) if r.get(f"period_{obj}_broken") is not None else
+                 (f"diverged {ms(r[f'period_{obj}_undecided'])}" if r.get(f"period_{obj}_undecided") is not None
+                  else "-") for obj in ("error_bound", "decay")}
         ratio = ("-" if kept is None or r["estimate_period_s"] is None else
                  f"{'≤ ' if open_['error_bound'] else ''}{r['estimate_period_s'] / kept:.3g}")
         lines.append(f"| `{r['scenario']}` | {open_['error_bound']}{ms(kept)}{marks['error_bound']} / "
                      f"{open_['decay']}{ms(r.get('period_decay'))}{marks['decay']} | "
-                     f"{ms(r.get('period_error_bound_broken'))} / {ms(r.get('period_decay_broken'))} | "
+                     f"{first['error_bound']} / {first['decay']} | "
                      f"{ms(r.get('delay_error_bound'))} / {ms(r.get('delay_decay'))} | "
                      f"{ms(r['estimate_period_s'])} | {ratio} |")
     return "\n".join(lines)
