@@ -99,12 +99,15 @@ def test_list_shows_every_shipped_scenario_and_campaign(capsys):
     code, stdout, _ = run_cli(["list"], capsys)
     assert code == 0
     lines = stdout.splitlines()
-    names = [line.split()[0] for line in lines if "[campaign]" not in line and "[falsify]" not in line]
+    tags = ("[campaign]", "[falsify]", "[margins]")
+    names = [line.split()[0] for line in lines if not any(t in line for t in tags)]
     assert names == sorted(p.stem for p in SCENARIOS.glob("*.toml"))
-    campaigns = [line.split()[0] for line in lines if "[campaign]" in line or "[falsify]" in line]
+    campaigns = [line.split()[0] for line in lines if any(t in line for t in tags)]
     assert campaigns == sorted(p.stem for p in (ROOT / "campaigns").glob("*.toml")) and campaigns
     falsifications = [line.split()[0] for line in lines if "[falsify]" in line]
     assert falsifications == sorted(p.stem for p in (ROOT / "campaigns").glob("*falsify*.toml")) and falsifications
+    margins = [line.split()[0] for line in lines if "[margins]" in line]
+    assert margins == sorted(p.stem for p in (ROOT / "campaigns").glob("*margins*.toml")) and margins
     assert all(len(line.split(maxsplit=1)) == 2 for line in lines)  # each has a description
 
 
