@@ -2,18 +2,22 @@
 
     python docs/tools/margins_mutants.py
 
-Each mutant is a bug the bracket or a level's outcome could plausibly have. The file is restored
-after each, and after an interrupt.
+Each mutant is a bug the bracket or a level's outcome could plausibly have. It is applied to a copy
+of the checkout in a temporary folder, never to the checkout itself: a run of mjtrack started
+meanwhile would import the mutant (it did once, and a margins record measured a diverged level as
+held).
 """
 
 from __future__ import annotations
 
+import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-LEVELS = ROOT / "mjtrack" / "margins" / "levels.py"
 MUTANTS = [
     ('status == "ok" and math.isfinite(r)', "math.isfinite(r)"),  # a diverged run holds its level
     ("if any(r < 0 for r, _ in runs):", "if any(r <= 0 for r, _ in runs):"),  # a robustness of 0 breaks
@@ -27,19 +31,26 @@ MUTANTS = [
 
 
 def main() -> int:
-    original = LEVELS.read_text()
     survived = 0
-    try:
+    with tempfile.TemporaryDirectory() as tmp:
+        copy = Path(tmp) / "mjtrack-mutants"
+        shutil.copytree(ROOT, copy, ignore=shutil.ignore_patterns(".git", "runs", "__pycache__", "*.egg-info"))
+        levels = copy / "mjtrack" / "margins" / "levels.py"
+        original = levels.read_text()
+        env = {**os.environ, "PYTHONPATH": str(copy)}  # the copy's mjtrack, not the installed checkout's
         for old, new in MUTANTS:
             assert old in original, old
-            LEVELS.write_text(original.replace(old, new, 1))
+            levels.write_text(original.replace(old, new, 1))
             r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "tests/test_margins.py", "-m",
-                                "not physics", "-p", "no:cacheprovider"], capture_output=True, text=True, cwd=ROOT)
+                                "not physics", "-p", "no:cacheprovider"], capture_output=True, text=True, cwd=copy,
+                               env=env)
             killed = r.returncode != 0
             survived += not killed
             print("killed  " if killed else "SURVIVED", "|", old.strip().splitlines()[0][:70], "->", new.strip()[:40])
-    finally:
-        LEVELS.write_text(original)
+        levels.write_text(original)
+        r = subprocess.run([sys.executable, "-c", "import mjtrack; print(mjtrack.__file__)"], capture_output=True,
+                           text=True, cwd=copy, env=env)
+        assert r.stdout.startswith(str(copy)), r.stdout  # the tests ran on the copy
     return 1 if survived else 0
 
 
