@@ -489,7 +489,6 @@ def test_the_falsification_suites_tables_are_its_results(which):
         for o in (DEFAULT, "random"):
             assert f"{p}/{o}" in results["scores"], (p, o)
     misses = score.goal(results, DEFAULT)
-    if which == "suite":
-        assert misses == ["many_keys"]  # reported on the page, with its reason
-        assert "It misses the goal on `many_keys`" in page
+    assert misses == []  # the page says the default meets the goal on every problem
+    assert "It meets\n  the goal on every problem" in page
 

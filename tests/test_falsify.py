@@ -160,6 +160,13 @@ def test_a_trial_is_a_function_of_its_seed_alone(name):
     assert not np.array_equal(np.array(other), a[0])  # another trial, another stream
 
 
+def test_a_generation_is_cmaes_population_but_for_the_model_based_samplers():
+    assert [optimizers.default_population(d) for d in (1, 2, 3, 9, 100)] == [4, 6, 7, 10, 17]  # 4 + floor(3 ln d)
+    for name in optimizers.SEQUENTIAL:
+        assert [optimizers.default_population(d, name) for d in (1, 2, 9, 100)] == [4] * 4
+    assert optimizers.default_population(9, "random") == optimizers.default_population(9, "cmaes") == 10
+
+
 def test_cmaes_finds_the_corner_random_sampling_misses():
     # A violation in a corner of 0.05^3 of the cube: CMA-ES reaches it in a few generations, uniform
     # sampling almost never (each point has a 1.25e-4 chance).

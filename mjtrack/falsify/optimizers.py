@@ -44,8 +44,20 @@ STALL_GENERATIONS = 2
 NO_ROBUSTNESS = 1e12
 
 
-def default_population(dim: int) -> int:
-    """CMA-ES's default population, 4 + floor(3 ln d), used by every optimizer so that generations align."""
+#: The model-based samplers, which learn only between generations: their generation is kept small.
+SEQUENTIAL = ("tpe", "tpe-nominal", "gp")
+#: A model-based sampler's generation: CMA-ES's smallest population, whatever the dimension. TPE and the
+#: Gaussian process are sequential methods asked a batch at a time only so that the executors have work;
+#: at a budget of 40, a generation of 10 (CMA-ES's size at d = 9) leaves them three updates of their
+#: model, a generation of 4 nine (the suite: tpe on many_keys 7 -> 9 of 10, docs/falsification-results.md).
+SEQUENTIAL_POPULATION = 4
+
+
+def default_population(dim: int, optimizer: str | None = None) -> int:
+    """The runs of a generation when the file gives none: CMA-ES's default population, 4 + floor(3 ln d), for
+    every optimizer but the model-based ones (``SEQUENTIAL``), whose generation is ``SEQUENTIAL_POPULATION``."""
+    if optimizer in SEQUENTIAL:
+        return SEQUENTIAL_POPULATION
     return 4 + int(3 * math.log(max(dim, 1)))
 
 

@@ -148,7 +148,7 @@ def load(path: str | Path, optimizer: str | None = None, overrides: Sequence[str
         raise ConfigError("--optimizer" if optimizer is not None else "falsify.optimizer",
                           f"expected one of {', '.join(OPTIMIZERS)}, got {name!r}")
     space = Space.of(camp.vary)
-    population = _whole("falsify.population", table.get("population", default_population(space.dim)), 2)
+    population = _whole("falsify.population", table.get("population", default_population(space.dim, name)), 2)
     _check_centre(camp, space)
     camp.samples = budget * trials
     camp.inputs = {**camp.inputs, "falsify.optimizer": name}  # resume refuses a directory another optimizer wrote

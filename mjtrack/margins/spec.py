@@ -263,7 +263,7 @@ def load(path: str | Path, overrides: Sequence[str] = (), budget: int | None = N
             columns[d.key] = Distribution("uniform", params, None if np.ndim(lo) == 0 else len(lo))
     camp.vary = {**columns, **own_vary}
     nominal = None if space is None else space.nominal(camp.base)
-    population = default_population(space.dim) if space is not None else 1
+    population = default_population(space.dim, DEFAULT) if space is not None else 1
     m = Margins(camp, objectives, tolerance, run_budget, rays, directions, space, nominal, population)
     from .search import planned
 
