@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 from mjtrack import margins  # noqa: E402
 from mjtrack.campaign import open_session  # noqa: E402
 from mjtrack.campaign.execute import available_cores  # noqa: E402
-from mjtrack.falsify.search import _parse_cell  # noqa: E402
+from mjtrack.falsify.search import row_values  # noqa: E402
 from mjtrack.shipped import campaigns_dir, find  # noqa: E402
 
 
@@ -42,14 +42,8 @@ def search(name: str, duration: float, out: Path) -> tuple[float, list[tuple[int
     with contextlib.redirect_stdout(io.StringIO()):
         rec = margins.run(m, str(out), quiet=True, force=True, figures=False, report=False)
     loop = json.loads((out / "campaign-meta.json").read_text())["loop_wall_time_s"]
-    keys = m.camp.sizes()
     with open(out / "evaluations.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    tasks = []
-    for r in rows:
-        values = {k: _parse_cell(r[k]) if size is None else [_parse_cell(r[f"{k}[{j}]"]) for j in range(size)]
-                  for k, size in keys.items()}
-        tasks.append((int(r["sample"]), values))
+        tasks = [(int(r["sample"]), row_values(m.camp, r)) for r in csv.DictReader(f)]
     assert len(tasks) == rec["simulated"]
     return len(tasks) / loop, tasks, m
 

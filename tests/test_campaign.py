@@ -272,11 +272,25 @@ def _start(args, cwd) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
-def _rows_written(d: Path) -> int:
+def _rows_written(d: Path, table: str = "runs.csv") -> int:
     try:
-        return max(0, (d / "runs.csv").read_text().count("\n") - 1)
+        return max(0, (d / table).read_text().count("\n") - 1)
     except OSError:
         return 0
+
+
+def interrupt_after(args: list[str], out: Path, rows: int, cwd: Path, table: str = "runs.csv",
+                    wait_s: float = 120.0) -> None:
+    """Run ``mjtrack ARGS`` (writing ``out``) and SIGINT it once ``rows`` rows of ``out/table`` are on disk; the
+    interrupt must end it with 130, one message naming --resume and no traceback (a campaign, a falsification
+    and a margins search alike)."""
+    proc = _start(args, cwd)
+    deadline = time.time() + wait_s
+    while _rows_written(out, table) < rows and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err and "--resume" in err, err
 
 
 def _children(pid: int) -> list[int]:
@@ -344,13 +358,7 @@ def test_an_interrupted_campaign_resumed_equals_an_uninterrupted_one(tmp_path, c
     code, _, _ = run_cli(["campaign", str(f), "--out", str(tmp_path / "whole"), "--quiet"], capsys)
     assert code == 0
     part = tmp_path / "part"
-    proc = _start(["campaign", str(f), "--out", str(part), "--quiet", "--workers", "2"], tmp_path)
-    deadline = time.time() + 120
-    while _rows_written(part) < 2 and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err and "--resume" in err, err
+    interrupt_after(["campaign", str(f), "--out", str(part), "--quiet", "--workers", "2"], part, 2, tmp_path)
     done = _rows_written(part)
     assert 2 <= done < 8
     agg = json.loads((part / "campaign.json").read_text())

@@ -3,8 +3,6 @@
 import csv
 import json
 import math
-import signal
-import time
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +16,7 @@ from mjtrack.falsify import optimizers, search
 from mjtrack.falsify.space import Space
 
 from conftest import run_cli
-from test_campaign import _start, dask_cluster
+from test_campaign import dask_cluster, interrupt_after
 
 FILE = """
 name = "tiny"
@@ -363,14 +361,8 @@ def test_an_interrupted_falsification_resumed_equals_an_uninterrupted_one(tmp_pa
     code, _, err = run_cli(["falsify", str(f), "--out", str(tmp_path / "whole"), "--quiet"], capsys)
     assert code == 0, err
     part = tmp_path / "part"
-    proc = _start(["falsify", str(f), "--out", str(part), "--quiet", "--workers", "2"], tmp_path)
-    deadline = time.time() + 300
-    rows = lambda: max(0, (part / "evaluations.csv").read_text().count("\n") - 1) if (part / "evaluations.csv").exists() else 0  # noqa: E731
-    while rows() < 4 and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err and "--resume" in err, err
+    interrupt_after(["falsify", str(f), "--out", str(part), "--quiet", "--workers", "2"], part, 4, tmp_path,
+                    table="evaluations.csv", wait_s=300)
     assert not (part / "falsify.json").exists()
     code, _, err = run_cli(["falsify", str(f), "--out", str(part), "--resume", "--quiet"], capsys)
     assert code == 0, err

@@ -2,8 +2,6 @@
 
 import json
 import math
-import signal
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +13,7 @@ from mjtrack.margins.levels import BROKEN, HELD, UNDECIDED, Bracket
 from mjtrack.margins.search import ray_points
 
 from conftest import run_cli
-from test_campaign import _start, dask_cluster
+from test_campaign import dask_cluster, interrupt_after
 
 
 def _drive(b: Bracket, outcome) -> int:
@@ -289,14 +287,8 @@ def test_one_result_for_one_or_two_workers_a_dask_cluster_and_a_resume(tmp_path,
         assert code == 0, err
     assert _result(tmp_path / "dask") == whole
     part = tmp_path / "part"
-    proc = _start(["margins", str(f), "--out", str(part), "--quiet", "--workers", "2"], tmp_path)
-    deadline = time.time() + 300
-    rows = lambda: max(0, (part / "evaluations.csv").read_text().count("\n") - 1) if (part / "evaluations.csv").exists() else 0  # noqa: E731
-    while rows() < 6 and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err and "--resume" in err, err
+    interrupt_after(["margins", str(f), "--out", str(part), "--quiet", "--workers", "2"], part, 6, tmp_path,
+                    table="evaluations.csv", wait_s=300)
     assert not (part / "margins.json").exists()
     code, _, err = run_cli(["margins", str(f), "--out", str(part), "--resume", "--quiet"], capsys)
     assert code == 0, err

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .. import _signals
 from ..campaign import Session, _Bar, open_session
-from ..campaign.store import STATUSES, Store, cells
+from ..campaign.store import Store, cells
 from ..campaign.worker import REQUIREMENT
 from ..outputs.report import FILES as REPORT_FILES
 from ..outputs.rundir import OutputError, replace_file
@@ -155,12 +155,7 @@ def witness_text(f: Falsification, trial: _Trial, ses: Session) -> tuple[str, di
     from ..campaign.sample import scenario_for
 
     row = _row(ses, trial.best_at)
-    values = {}
-    for key, size in f.camp.sizes().items():
-        parts = [row[key]] if size is None else [row[f"{key}[{j}]"] for j in range(size)]
-        parsed = [_parse_cell(p) for p in parts]
-        values[key] = parsed[0] if size is None else parsed
-    raw, _, _ = scenario_for(f.camp, trial.best_at, values)
+    raw, _, _ = scenario_for(f.camp, trial.best_at, row_values(f.camp, row))
     raw["name"] = f"{f.camp.name}-trial{trial.k}"
     plant = "" if f.camp.plant == "mujoco" else f" --plant {f.camp.plant}"
     verdict = "violates" if trial.first is not None else "comes nearest to violating"
@@ -168,6 +163,17 @@ def witness_text(f: Falsification, trial: _Trial, ses: Session) -> tuple[str, di
             f"# (robustness {row[ROBUSTNESS] or 'none'}, simulation {trial.best_at - trial.k * f.budget + 1} of "
             f"the trial). Rerun it: mjtrack run THIS_FILE --out DIR{plant}\n")
     return head + scenario_mod.dumps(raw), raw
+
+
+def row_values(camp, row: dict) -> dict:
+    """The drawn (or searched) values of a table row, key -> value (a vector key's cells gathered), as the
+    scenario takes them: what ``scenario_for`` needs to rebuild the row's run."""
+    values = {}
+    for key, size in camp.sizes().items():
+        parts = [row[key]] if size is None else [row[f"{key}[{j}]"] for j in range(size)]
+        parsed = [_parse_cell(p) for p in parts]
+        values[key] = parsed[0] if size is None else parsed
+    return values
 
 
 def _parse_cell(text: str):
@@ -196,9 +202,7 @@ def summarize(f: Falsification, trials: list[_Trial], ses: Session) -> dict:
     wins = [p["simulations"] for p in per if p["falsified"]]
     finite = [p for p in per if p["robustness_min"] is not None]
     worst = min(finite, key=lambda p: p["robustness_min"], default=None)
-    counts = dict.fromkeys(STATUSES, 0)
-    for c in ses.store.rows.values():
-        counts[c[ses.store.header.index("status")]] += 1
+    counts = dict(ses.store.counts)  # the store keeps its rows' statuses as they arrive
     return {"falsification": f.camp.name, "scenario": f.camp.scenario, "objective": f.objective,
             "optimizer": f.optimizer, "budget": f.budget, "trials": f.trials, "population": f.population,
             "search_dimension": f.space.dim, "plant": f.camp.plant, "seed": f.camp.seed,

@@ -22,19 +22,21 @@ import numpy as np
 
 from .. import _signals
 from ..campaign import Session, _Bar
-from ..campaign.store import STATUSES, cells
+from ..campaign.store import cells
 from ..falsify.optimizers import NO_ROBUSTNESS, make
-from ..falsify.search import ROBUSTNESS, EvaluationStore, _cell_float, _parse_cell, robustness, run_session
+from ..falsify.search import ROBUSTNESS, EvaluationStore, _cell_float, robustness, row_values, run_session
 from ..outputs.report import FILES as REPORT_FILES
 from ..outputs.rundir import replace_file
-from .levels import UNDECIDED, Bracket, outcome
+from .levels import SCAN, SPLIT, UNDECIDED, Bracket, outcome
 from .spec import Margins
 
 RESULT, EVALUATIONS, WITNESSES = "margins.json", "evaluations.csv", "witnesses"
-def figures(m) -> tuple[str, ...]:
+HELD_MEANS = "held: no violation found at this budget, not a proof"
+
+
+def figure_names(m) -> tuple[str, ...]:
     """The figures of a two-direction search: one region per objective."""
     return ("region.png",) if len(m.objectives) == 1 else tuple(f"region-{o}.png" for o in m.objectives)
-HELD_MEANS = "held: no violation found at this budget, not a proof"
 
 
 class MarginStore(EvaluationStore):
@@ -167,12 +169,10 @@ class _Level:
 
 
 def planned(m: Margins) -> int:
-    """An upper bound on the runs of the search (the table's sample numbers stay below it)."""
-    total = 0
-    for p in _paths(m):
-        stages = p.bracket.stages_at_most()
-        total += (9 + 3 * (stages - 1)) * m.budget
-    return total
+    """An upper bound on the runs of the search (the table's sample numbers stay below it): each path's scan,
+    then SPLIT - 1 levels a stage, each level at most ``budget`` runs."""
+    per_path = (SCAN + 1 + (SPLIT - 1) * (p.bracket.stages_at_most() - 1) for p in _paths(m))
+    return sum(per_path) * m.budget
 
 
 def search(m: Margins, ses: Session, bar: _Bar) -> list[Path_]:
@@ -230,22 +230,13 @@ def _row(ses: Session, sample: int) -> dict:
     return dict(zip(ses.store.header, ses.store.rows[sample]))
 
 
-def _values_of(m: Margins, row: dict) -> dict:
-    values = {}
-    for key, size in m.camp.sizes().items():
-        parts = [row[key]] if size is None else [row[f"{key}[{j}]"] for j in range(size)]
-        parsed = [_parse_cell(p) for p in parts]
-        values[key] = parsed[0] if size is None else parsed
-    return values
-
-
 def scenario_text(m: Margins, ses: Session, sample: int, title: str) -> str:
     """The run of ``sample`` as a scenario file that ``mjtrack run`` reruns, with a first line saying what it is."""
     from .. import scenario as scenario_mod
     from ..campaign.sample import scenario_for
 
     row = _row(ses, sample)
-    raw, _, _ = scenario_for(m.camp, sample, _values_of(m, row))
+    raw, _, _ = scenario_for(m.camp, sample, row_values(m.camp, row))
     raw["name"] = f"{m.camp.name}-{title.split(':')[0]}"
     plant = "" if m.camp.plant == "mujoco" else f" --plant {m.camp.plant}"
     head = (f"# Margins {m.camp.name!r}, {title} (robustness of its objective: {row[ROBUSTNESS] or 'none'}).\n"
@@ -295,14 +286,11 @@ def summarize(m: Margins, paths: list[Path_], ses: Session) -> tuple[dict, dict[
                               "robustness_min": lv.robustness_min(), "runs": lv.used}
                              for s, lv in sorted(p.levels.items())])
         entries[p.kind].append(entry)
-    counts = dict.fromkeys(STATUSES, 0)
-    for c in ses.store.rows.values():
-        counts[c[ses.store.header.index("status")]] += 1
     rec = {"margins": m.camp.name, "scenario": m.camp.scenario, "objectives": list(m.objectives),
            "held_means": HELD_MEANS,
            "tolerance": m.tolerance, "budget": m.budget, "optimizer": m.optimizer if m.space is not None else None,
            "plant": m.camp.plant, "seed": m.camp.seed, "directions": entries["direction"], "rays": entries["ray"],
-           "simulated": len(ses.store.rows), "status_counts": counts, "provenance": ses.meta.get("provenance")}
+           "simulated": len(ses.store.rows), "status_counts": dict(ses.store.counts), "provenance": ses.meta.get("provenance")}
     return rec, files
 
 
@@ -314,7 +302,7 @@ def writes(m: Margins) -> tuple[str, ...]:
     names = [p.name for p in _paths(m)]
     wit = [f"{WITNESSES}/{n}-{w}.toml" for n in names for w in ("broken", "held")]
     return (RESULT, report.META, EVALUATIONS, TRACES, TRACES_LOG, LOCK, f".{EVALUATIONS}.tmp", f".{TRACES_LOG}.tmp",
-            f".{RESULT}.tmp", "figures", *(f"figures/{n}" for n in figures(m)), *(f"figures/.{n}.tmp" for n in figures(m)),
+            f".{RESULT}.tmp", "figures", *(f"figures/{n}" for n in figure_names(m)), *(f"figures/.{n}.tmp" for n in figure_names(m)),
             WITNESSES, *wit, *(f"{WITNESSES}/.{Path(w).name}.tmp" for w in wit), *REPORT_FILES)
 
 
@@ -347,12 +335,13 @@ def run(m: Margins, out_arg: str, workers: int | None = None, scheduler: str | N
 
 def describe(result: dict) -> str:
     """One line per direction: held up to, broken at; and what "held" means."""
+    def shown(v) -> str:
+        return f"{v:g}" if isinstance(v, float) else str(v)
+
     parts = []
     for d in result["directions"]:
-        broke = "nothing broke" if d["broken_at"] is None else f"broke at {d['broken_at']:g}" if isinstance(
-            d["broken_at"], float) else f"broke at {d['broken_at']}"
-        held = "none held" if d["held_up_to"] is None else (f"held up to {d['held_up_to']:g}" if isinstance(
-            d["held_up_to"], float) else f"held up to {d['held_up_to']}")
+        broke = "nothing broke" if d["broken_at"] is None else f"broke at {shown(d['broken_at'])}"
+        held = "none held" if d["held_up_to"] is None else f"held up to {shown(d['held_up_to'])}"
         mono = "" if d["monotone"] else " (not monotone: a nearer level broke than one that held)"
         parts.append(f"{d['name']}: {held}, {broke}{mono}")
     rays = f"; {len(result['rays'])} rays" if result["rays"] else ""

@@ -31,10 +31,11 @@ import numpy as np
 
 from ..campaign import spec as campaign_spec
 from ..campaign.spec import Campaign, Distribution
+from ..control.gains import finite
 from ..errors import ConfigError
 from ..falsify.optimizers import DEFAULT, default_population
 from ..falsify.space import Space
-from ..falsify.spec import search_objective, search_table
+from ..falsify.spec import _whole, search_objective, search_table
 
 KEYS = ("objective", "tolerance", "budget", "rays", "directions")
 DIRECTION_KEYS = ("key", "from", "to", "tolerance")
@@ -113,18 +114,12 @@ class Margins:
         return ", ".join(self.objectives)
 
 
-def _number(where: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(where, f"expected a finite number, got {value!r}")
-    return float(value)
-
-
 def _end(where: str, value, size: int | None):
     if size is None:
-        return _number(where, value)
+        return finite(where, value)
     if not isinstance(value, list) or len(value) != size:
         raise ConfigError(where, f"expected a list of {size} numbers (the key is a vector), got {value!r}")
-    return tuple(_number(f"{where}[{j}]", v) for j, v in enumerate(value))
+    return tuple(finite(f"{where}[{j}]", v) for j, v in enumerate(value))
 
 
 def _lattice(where: str, key: str, start: float, stop: float, dt: float) -> tuple:
@@ -185,7 +180,7 @@ def _direction(name: str, table, base: dict, camp: Campaign, tolerance) -> Direc
     else:
         if tol is None:
             raise ConfigError("margins.tolerance", f"is required (or give {where}.tolerance), in the key's units")
-        tol = _number(f"{where}.tolerance" if "tolerance" in table else "margins.tolerance", tol)
+        tol = finite(f"{where}.tolerance" if "tolerance" in table else "margins.tolerance", tol)
         if tol <= 0:
             raise ConfigError(f"{where}.tolerance" if "tolerance" in table else "margins.tolerance",
                               f"expected a positive number, got {tol!r}")
@@ -199,12 +194,6 @@ def _direction(name: str, table, base: dict, camp: Campaign, tolerance) -> Direc
         except ConfigError as exc:
             raise ConfigError(f"{where}.{end}", f"{d.value(t)!r} is not a valid value of {key} ({exc.message})") from None
     return d
-
-
-def _whole(key: str, value, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(key, f"expected a whole number >= {low}, got {value!r}")
-    return value
 
 
 def load(path: str | Path, overrides: Sequence[str] = (), budget: int | None = None) -> Margins:
@@ -230,7 +219,7 @@ def load(path: str | Path, overrides: Sequence[str] = (), budget: int | None = N
         raise ConfigError("margins.objective", f"expected distinct objectives, got {given!r}")
     tolerance = table.get("tolerance")
     if tolerance is not None:
-        tolerance = _number("margins.tolerance", tolerance)
+        tolerance = finite("margins.tolerance", tolerance)
         if tolerance <= 0:
             raise ConfigError("margins.tolerance", f"expected a positive number, got {tolerance!r}")
     dirs = table.get("directions")
