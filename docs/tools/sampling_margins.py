@@ -61,8 +61,11 @@ def write_file(path: Path, out: Path) -> Path:
     setup = scenario.build(scenario.load(path))
     dt = setup.timestep
     f = out / f"{path.stem}.toml"
-    f.write_text(FILE.format(name=path.stem, path=path, fast=1.0 / (setup.control_every * dt),
-                             slow=1.0 / (SLOWEST * dt), delay=round(LONGEST * dt, 12)))
+    text = FILE.format(name=path.stem, path=path, fast=1.0 / (setup.control_every * dt),
+                       slow=1.0 / (SLOWEST * dt), delay=round(LONGEST * dt, 12))
+    if f.exists() and f.read_text() != text:  # never over a file this tool did not write as it is
+        raise SystemExit(f"sampling_margins.py: {f} exists and is not this tool's margins file; choose another --out")
+    f.write_text(text)
     return f
 
 
