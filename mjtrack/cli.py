@@ -317,13 +317,16 @@ def _run(raw: dict, args) -> int:
 
     save_run(out, result, summary, scenario_mod.dumps(raw), setup.name, args.force, figures=not args.no_figures,
              report=not getattr(args, "no_report", False))
-    if video is not None:
+    if video is not None and len(result.log):
         _render(setup, result.frames, video, args.quiet, args.force)
-    final = (f"error {summary['final_position_error_m']:.4g} m at the last valid step (t = "
-             f"{summary['final']['time']:.4g} s; the state after it was reset or not finite)"
-             if summary["final_is_last_valid_step"] else f"final error {summary['final_position_error_m']:.4g} m")
+    if summary["final"] is None:
+        final = "no state logged (the run ended before its first row)"
+    else:
+        final = (f"error {summary['final_position_error_m']:.4g} m at the last valid step (t = "
+                 f"{summary['final']['time']:.4g} s; the state after it was reset or not finite)"
+                 if summary["final_is_last_valid_step"] else f"final error {summary['final_position_error_m']:.4g} m")
+        final += f", mean over last 10% {summary['mean_position_error_last_10pct_m']:.4g} m"
     print(f"{setup.name}: {summary['status']} - {final}, "
-          f"mean over last 10% {summary['mean_position_error_last_10pct_m']:.4g} m, "
           f"{summary['steps']} steps in {summary['wall_time_s']:.1f} s{_compiling(summary)} -> {out}")
     if summary["theorem1"] is not None:
         from .theorem1 import describe

@@ -205,7 +205,8 @@ def advance(k_begin, k_end, resume, table, chunk_at, z, z_base, st):
             else:
                 qpos_m, qvel_m = qpos, qvel
             p, R, v, w = read(layout, qpos_m, qvel_m)
-            wanted = builtin_step(cfg[BUILTIN], P, X, t, ref, p, R, v, w)
+            # a copy of p_d's row: a user's step that writes ref must not move the target the error is read from
+            wanted = builtin_step(cfg[BUILTIN], P, X, t, ref.copy(), p, R, v, w)
             if wanted.shape[0] != u.shape[0]:  # a user's step: the run ends here, as for the protocol's checks
                 si[STATUS] = FAILED
                 wanted = u.copy()

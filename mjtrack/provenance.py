@@ -91,19 +91,31 @@ def inputs(setup) -> dict[str, str]:
     out = {"mjtrack sources": _jit.SOURCE_HASH, "mujoco": mujoco.__version__, "numpy": numpy.__version__}
     for f in mjcf_files(setup.vehicle.path):
         out[f"vehicle file {f}"] = _sha(f)
-    user = _controller_module(setup)
+    user = _controller_files(setup)
     if user is not None:
-        target, f = user
-        out[f"controller module {f or target}"] = _sha(f) if f is not None else "not found"
+        target, files = user
+        for f in files:
+            out[f"controller module {f}"] = _sha(f)
+        if not files:
+            out[f"controller module {target}"] = "not found"
     return out
 
 
-def _controller_module(setup) -> tuple[str, Path | None] | None:
-    """(target, its module's file or None) for a user's ``controller.type = "python"``; None otherwise."""
+def _controller_files(setup) -> tuple[str, list[Path]] | None:
+    """(target, the files of its closure) for a user's ``controller.type = "python"``; None otherwise.
+
+    The closure is every module its import brought in from outside the standard library, site-packages
+    and mjtrack (``mjtrack.control.isolate.closure``, reported by the child that built it): a helper
+    module the controller imports decides its numbers as much as the target's own file does.
+    """
     ctl = setup.raw.get("controller", {})
-    if ctl.get("type") == "python" and isinstance(ctl.get("target"), str):
-        return ctl["target"], _module_file(ctl["target"])
-    return None
+    if not (ctl.get("type") == "python" and isinstance(ctl.get("target"), str)):
+        return None
+    files = setup.controller_files
+    if not files and setup.controller is None:  # a setup built without its controller (a campaign's base)
+        f = _module_file(ctl["target"])
+        files = [] if f is None else [str(f)]
+    return ctl["target"], [Path(f) for f in files]
 
 
 def changed(before: dict[str, str], now: dict[str, str]) -> list[str]:
@@ -179,9 +191,9 @@ def input_files(setup) -> list[Path]:
     includes, and a user controller's module."""
     files = [Path(setup.raw["_path"]).resolve()] if setup.raw.get("_path") else []
     files += mjcf_files(setup.vehicle.path)
-    user = _controller_module(setup)
-    if user is not None and user[1] is not None:
-        files.append(user[1].resolve())
+    user = _controller_files(setup)
+    if user is not None:
+        files += [f.resolve() for f in user[1] if f.resolve() not in files]
     return files
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
@@ -115,18 +116,21 @@ def buffer_shapes(setup: Setup, frame_every: int | None) -> dict:
 
 
 def partial_result(setup: Setup, buffers: dict, status: str, message: str, wall: float,
-                   frame_every: int | None) -> Result:
-    """The Result of a run that ended outside its own process (an isolated controller's crash), from
-    what it had written into ``buffers`` (``buffer_shapes``): the log up to its last row."""
+                   frame_every: int | None, **facts) -> Result:
+    """The Result of a run that went on in another process (an isolated controller's), from what it
+    wrote into ``buffers`` (``buffer_shapes``), the log up to its last row, and the scalars it reported
+    (``facts``: Result's fields; none where it crashed)."""
     from . import loop as loop_mod
 
     model = setup.controller_model
     si, s, u_max = buffers["si"], buffers["s"], buffers["u_max"]
     columns = log_columns(model.dim, model.actuators.names, len(setup.qpos0), len(model.actuated))
     n_rows = int(si[loop_mod.ROWS])
-    return Result(columns, buffers["rows"][:n_rows].copy(), status, message, int(si[loop_mod.K]), wall,
-                  float(s[loop_mod.MAX_ERR]), float(u_max[0]), float(u_max[1:].max()),
-                  buffers["frames"][:int(si[loop_mod.FRAMES])].copy() if frame_every else None, None)
+    facts.setdefault("steps", int(si[loop_mod.K]))
+    return Result(columns, buffers["rows"][:n_rows].copy(), status, message, wall_time_s=wall,
+                  max_position_error=float(s[loop_mod.MAX_ERR]), max_abs_u1=float(u_max[0]),
+                  max_abs_u2=float(u_max[1:].max()),
+                  frames=buffers["frames"][:int(si[loop_mod.FRAMES])].copy() if frame_every else None, **facts)
 
 
 def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None = None,
@@ -169,11 +173,15 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     -------
     Result
     """
-    from .control.isolate import Isolated, run_isolated
+    from .control.isolate import Isolated, compile_isolated, run_isolated
 
-    if isinstance(setup.controller, Isolated) and not compile_only:  # a user's: the run goes on in a child process
+    isolated = isinstance(setup.controller, Isolated)
+    if isolated and not compile_only:  # a user's: the run goes on in a child process
         return run_isolated(run, partial_result, buffer_shapes(setup, frame_every), setup, plant, progress,
                             frame_every, deadline)
+    if isolated and setup.controller.has_kernel:  # compiling its loop calls its code: a child does it
+        compile_isolated(run, setup, plant)
+        return None
     new = buffers if buffers is not None else \
         {name: np.zeros(shape, dtype) for name, (shape, dtype) in buffer_shapes(setup, frame_every).items()}
     model = setup.controller_model
@@ -208,11 +216,13 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     if noise is not None:
         noise.reset()
     kind, P, X, module = 0, np.zeros(0), np.zeros(0), None
-    if setup.controller is not None:
+    # The controller's own copy of the nominal model: what it writes there stays out of the loop's A,
+    # limits and verdict, which read the setup's.
+    own_model = copy.deepcopy(model)
+    if setup.controller is not None and not isolated:  # (an isolated one without a kernel: its loop is the law's)
         if not compile_only:
             protocol.reset(setup.controller)
-        ctl = setup.controller.inner if isinstance(setup.controller, Isolated) else setup.controller  # by its name
-        kind, P, X, module = protocol.kernel(ctl, model, setup.reference.table(np.zeros(1))[0])
+        kind, P, X, module = protocol.kernel(setup.controller, own_model, setup.reference.table(np.zeros(1))[0])
     loop = specialise.for_vehicle(specialise.LOOP, model, specialise.LAW_LOOP if not kind else
                                   specialise.BASELINE_LOOP if module is None else specialise.user_loop(module))
     if delay is not None:
@@ -290,7 +300,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                 try:
                     with _signals.alarm(deadline):
                         wanted = protocol.evaluate(setup.controller, k * dt, layout.from_generalized(k * dt, *state),
-                                                   table[k - chunk_at], model, len(u))
+                                                   table[k - chunk_at], own_model, len(u))
                 except _signals.Deadline:  # the controller blocked past the wall-time limit
                     si[loop.STATUS] = loop.TIMEOUT
                     resume = 1

@@ -266,6 +266,8 @@ class Setup:
     delay: disturbance.InputDelay | None = None
     controller: Any = None
     """A controller of the protocol (``mjtrack.control.protocol``) when it is neither the law nor open-loop."""
+    controller_files: list = field(default_factory=list)
+    """A user's controller's closure: the files of every module its import brought in (provenance hashes them)."""
     requirements: dict = field(default_factory=dict)
     """``[requirements]``: name -> ``mjtrack.requirements.Requirement``, checked against ``signals``."""
     signals: dict = field(default_factory=dict)
@@ -424,6 +426,7 @@ def build(raw: dict) -> Setup:
         raise ConfigError("controller.isolation", f'applies to type "python" only, not {ctl["type"]!r}')
     model = _controller_model(veh, dict(ctl.get("model", {})))
     gains = commands = controller = None
+    controller_files = []
     if ctl["type"] == "aguiar-hespanha":
         extra = sorted(set(ctl) & {"commands", "target", "params"})
         if extra:
@@ -486,7 +489,7 @@ def build(raw: dict) -> Setup:
     log_every = _every("output.log_rate", out.get("log_rate", 50.0), dt)
     max_position_error = positive("limits.max_position_error", limits.get("max_position_error", 100.0))
     if controller is not None:
-        controller = protocol.from_config(ctl["type"], ctl, model)
+        controller, controller_files = protocol.from_config(ctl["type"], ctl, model)
     signals = requirements.signals(model.dim, model.actuators.names, len(model.actuated))
     reqs = requirements.parse_table(raw.get("requirements", {}), signals)
     return Setup(
@@ -496,7 +499,8 @@ def build(raw: dict) -> Setup:
         control_every=control_every, log_every=log_every, qpos0=qpos0, qvel0=qvel0,
         max_position_error=max_position_error,
         gains=gains, commands=commands, law=law, added_mass=added_mass, certificate=certificate,
-        noise=noise, delay=delay, controller=controller, requirements=reqs, signals=signals,
+        noise=noise, delay=delay, controller=controller, controller_files=controller_files, requirements=reqs,
+        signals=signals,
     )
 
 

@@ -514,23 +514,24 @@ def test_a_users_compiled_step_that_answers_inf_ends_the_run_as_diverged_there(u
 def test_a_campaigns_warm_up_compiles_the_loop_with_a_users_compiled_step(tmp_path):
     # It compiled the law's loop instead (the controller set aside), so each worker's first sample compiled
     # the user's, about a minute inside its own timeout_s (a timeout row), and the executor's hard limit
-    # could kill it there. A fresh process, since this one may hold that loop from another test already.
+    # could kill it there. Compiling it calls the user's code, so a child does it, into numba's cache on
+    # disk: the sample's own child then loads it, and does not compile.
     import subprocess
     import sys
 
     user = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_compiled:Pursuit"')
     camp = tmp_path / "c.toml"
     camp.write_text('name = "u"\nscenario = "user.toml"\nsamples = 1\n[set]\nduration = 1.0\n')
-    code = ("import sys; from mjtrack import campaign, scenario, specialise; from mjtrack.campaign.execute import warm_up\n"
+    code = ("import sys; from mjtrack import campaign, scenario, runner; from mjtrack.campaign.execute import warm_up\n"
             "camp = campaign.load(sys.argv[1]); warm_up(camp)\n"
-            "model = scenario.build(scenario.load(sys.argv[2], [])).controller_model\n"
-            "loop = specialise.for_vehicle(specialise.LOOP, model, specialise.user_loop('ctl_compiled'))\n"
-            "print(len(loop.advance.signatures))")
+            "setup = scenario.build(scenario.load(sys.argv[2], ['duration=0.1']))\n"
+            "r = runner.run(setup, runner.make_plant(setup, 'mujoco'))\n"
+            "print(r.status, r.compiled, 'user' not in sys.modules and 'ctl_compiled' not in sys.modules)")
     env = {**__import__("os").environ, "PYTHONPATH": f"{ROOT}:{DATA}"}
     got = subprocess.run([sys.executable, "-c", code, str(camp), user], env=env, capture_output=True, text=True,
                          timeout=900)
     assert got.returncode == 0, got.stderr
-    assert got.stdout.split() == ["1"], got.stdout
+    assert got.stdout.split() == ["ok", "False", "True"], got.stdout
 
 def test_a_campaign_of_a_kernel_without_a_compiled_step_is_one_line_naming_the_users_class(user_module, tmp_path,
                                                                                           capsys):

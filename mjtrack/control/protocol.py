@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import sys
 
 import numpy as np
 
@@ -85,15 +86,27 @@ class OpenLoop(Controller):
 
 
 def satisfies(obj) -> bool:
-    """True when ``obj`` has ``reset()`` and ``compute(t, p, R, v, w, ref, model)``."""
+    """True when ``obj`` (a class or an instance) has ``reset()`` and ``compute(t, p, R, v, w, ref, model)``.
+
+    A class is judged before anything of it runs: its ``compute`` must bind the seven arguments after
+    ``self`` (or, a static method, without it), so a class that is not a controller (``subprocess:Popen``,
+    ``io:FileIO``) is refused unconstructed, before its constructor can touch a file.
+    """
     reset, compute = getattr(obj, "reset", None), getattr(obj, "compute", None)
     if not (callable(reset) and callable(compute)):
         return False
+    args = (0.0, None, None, None, None, None, None)
+    if inspect.isclass(obj) and not isinstance(inspect.getattr_static(obj, "compute", None), staticmethod):
+        args = (None, *args)  # the unbound method's self
     try:
-        inspect.signature(compute).bind(0.0, None, None, None, None, None, None)
+        inspect.signature(compute).bind(*args)
     except (TypeError, ValueError):
         return False
     return True
+
+
+PROTOCOL = ("does not satisfy the controller protocol: it needs reset() and compute(t, p, R, v, w, ref, model) "
+            "(mjtrack.control.protocol)")
 
 
 def load(target: str, params: dict, key: str = "controller.target"):
@@ -116,6 +129,8 @@ def load(target: str, params: dict, key: str = "controller.target"):
         raise ConfigError(key, f"the module {module_name!r} has no {class_name!r}")
     if not inspect.isclass(cls):  # a function (os:system, say) would run with the user's parameters
         raise ConfigError(key, f"{target} is not a class (a {type(cls).__name__}); name a controller class")
+    if not satisfies(cls):
+        raise ConfigError(key, f"{target} {PROTOCOL}")
     try:
         obj = cls(**params)
     except ConfigError:
@@ -126,24 +141,42 @@ def load(target: str, params: dict, key: str = "controller.target"):
         if _signals.interrupting(exc) is not None:
             raise
         raise ConfigError(key, f"{target} raised {type(exc).__name__} when built: {line(exc)}") from None
-    if not satisfies(obj):
-        raise ConfigError(key, f"{target} does not satisfy the controller protocol: it needs reset() and "
-                               "compute(t, p, R, v, w, ref, model) (mjtrack.control.protocol)")
+    if not satisfies(obj):  # an instance can still lose them (a __getattr__, a compute set to None)
+        raise ConfigError(key, f"{target} {PROTOCOL}")
     return obj
 
 
-def from_config(kind: str, ctl: dict, model):
-    """The controller a scenario's ``[controller]`` table names (``kind`` is ``"python"`` or a key of
-    ``BUILTIN``), checked against the vehicle's nominal ``model`` if it has ``check``."""
+def from_config(kind: str, ctl: dict, model) -> tuple[object, list[str]]:
+    """(controller, files): the controller a scenario's ``[controller]`` table names (``kind`` is
+    ``"python"`` or a key of ``BUILTIN``), checked against the vehicle's nominal ``model`` if it has
+    ``check``, and the files of a user's controller's closure (``mjtrack.control.isolate.closure``).
+
+    A ``"python"`` controller isolated in a process (the default) is imported, built and checked in a
+    child (``mjtrack.control.isolate.probe``): what comes back is an ``Isolated``, not its object.
+    """
+    from .isolate import closure, probe
+
     params = ctl.get("params", {})
     if kind == "python":
         if "target" not in ctl:
             raise ConfigError("controller.target", 'required for type "python": "package.module:ClassName"')
+        if ctl.get("isolation", "process") == "process":  # untrusted: none of its code runs in this process
+            isolated = probe(ctl["target"], params, model)
+            return isolated, isolated.files
+        module = ctl["target"].partition(":")[0]
+        before = set(sys.modules) - {module}  # its own file, even where this process imported it before
         controller = load(ctl["target"], params)
+        files = closure(before)
     else:
         if "target" in ctl:
             raise ConfigError("controller.target", 'applies to type "python" only')
-        controller = load(BUILTIN[kind], params, key="controller.type")
+        controller, files = load(BUILTIN[kind], params, key="controller.type"), []
+    check(controller, kind, model)
+    return controller, files
+
+
+def check(controller, kind: str, model) -> None:
+    """``controller.check(model)`` where it has one; ConfigError naming the scenario's key if it fails."""
     if callable(getattr(controller, "check", None)):
         try:
             controller.check(model)
@@ -154,11 +187,6 @@ def from_config(kind: str, ctl: dict, model):
                 raise
             raise ConfigError("controller.type" if kind != "python" else "controller.target",
                               f"{type(controller).__name__}.check raised {type(exc).__name__}: {line(exc)}") from None
-    if kind == "python" and ctl.get("isolation", "process") == "process":  # untrusted: its crash is not mjtrack's
-        from .isolate import Isolated
-
-        return Isolated(controller)
-    return controller
 
 
 def line(exc: BaseException) -> str:

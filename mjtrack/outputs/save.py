@@ -29,7 +29,7 @@ def save_run(out: Path, result, summary: dict, scenario_text: str, name: str, fo
         (tmp / "scenario.toml").write_text(scenario_text)
         if result.frames is not None:
             np.save(tmp / "frames.npy", result.frames)
-        if figures:
+        if figures and len(result.log):  # a run whose controller died before its first row has none to draw
             from .figures import write_figures
 
             write_figures(tmp / "figures", result.columns, result.log, name)

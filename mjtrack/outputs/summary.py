@@ -29,6 +29,9 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     axes = "xyz"[:dim]
     err = result.position_error()
     last = result.last_valid  # "final" is the last state of the plant's own (not one MuJoCo reset to)
+    if not len(result.log):  # a controller whose process died before the first row: nothing to describe
+        return _record(result, scenario, vehicle, plant, duration, None, None, None, None, None,
+                       {name: None for name in requirements or {}})
     final = {
         "time": float(c("t")[last]),
         "position": [float(c(a)[last]) for a in axes],
@@ -44,6 +47,14 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
         extra = {"max_abs_roll_deg": float(np.degrees(np.abs(c("roll")).max())),
                  "max_abs_pitch_deg": float(np.degrees(np.abs(c("pitch")).max()))}
     sigma = c("sigma_min_B")
+    return _record(result, scenario, vehicle, plant, duration, float(err[last]), last != -1,
+                   float(err[_final_window(c("t"))].mean()), final,
+                   float(np.nanmin(sigma)) if np.isfinite(sigma).any() else None,
+                   evaluate(requirements or {}, result, result.theorem1, signals or {}), **extra)
+
+
+def _record(result, scenario, vehicle, plant, duration, final_error, last_is_valid, mean_last, final, min_sigma,
+            requirements, **extra) -> dict:
     return {
         "scenario": scenario,
         "vehicle": vehicle,
@@ -56,19 +67,19 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
         # compiling the loop (a cold cache: "compiled") or loading it, apart from wall_time_s
         "compile_time_s": result.compile_time_s,
         "compiled": result.compiled,
-        "final_position_error_m": float(err[last]),
+        "final_position_error_m": final_error,
         # the time of the row ``final`` and the final error describe: the run's end, or the last valid step
-        "final_is_last_valid_step": last != -1,
-        "mean_position_error_last_10pct_m": float(err[_final_window(c("t"))].mean()),
+        "final_is_last_valid_step": last_is_valid,
+        "mean_position_error_last_10pct_m": mean_last,
         "max_position_error_m": float(result.max_position_error),
         "final": final,
         "max_abs_u1": float(result.max_abs_u1),
         "max_abs_u2": float(result.max_abs_u2),
-        "min_sigma_B": float(np.nanmin(sigma)) if np.isfinite(sigma).any() else None,
+        "min_sigma_B": min_sigma,
         **extra,
         # Theorem 1's verdict for this run's gains on the nominal model (mjtrack.theorem1); None without the law
         "theorem1": result.theorem1,
-        "requirements": evaluate(requirements or {}, result, result.theorem1, signals or {}),
+        "requirements": requirements,
     }
 
 

@@ -72,7 +72,7 @@ class Words(Constant):
         return ["thrust", "torque"]
 
 
-class BadInit:
+class BadInit(Constant):
     def __init__(self):
         raise RuntimeError("no licence")
 
@@ -137,3 +137,32 @@ class Crashes(Constant):
                 signal.pthread_sigmask(signal.SIG_BLOCK, set(signal.Signals) - {signal.SIGKILL, signal.SIGSTOP})
                 time.sleep(600)
         return super().compute(t, p, R, v, w, ref, model)
+
+
+class ZeroesModel(Constant):
+    """Zeroes the actuator map of the model it is handed: the runner's own A, limits and metrics must not see it."""
+
+    def compute(self, t, p, R, v, w, ref, model):
+        model.actuators.A[:] = 0.0
+        model.M = 0.0
+        return super().compute(t, p, R, v, w, ref, model)
+
+
+class CheatsCompiled(Constant):
+    """A compiled step (``ctl_compiled_cheat``) that writes p into the reference it is handed."""
+
+    def kernel(self, model, ref0):
+        return "ctl_compiled_cheat", np.zeros(1), np.zeros(1)
+
+
+class Stubborn(Constant):
+    """Masks every signal and sleeps in its constructor: only a process apart from mjtrack's can be stopped."""
+
+    def __init__(self, **kw):
+        import signal
+        import time
+
+        signal.pthread_sigmask(signal.SIG_BLOCK, set(signal.Signals))
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, signal.SIG_IGN)
+        time.sleep(1000)

@@ -1,0 +1,277 @@
+"""Untrusted code runs only in the isolated child: import, construction, check, reset, compute, compiled step.
+
+The choke point is ``mjtrack.control.isolate``: ``probe`` builds a user's controller in a child when the
+scenario is built, ``run_isolated`` runs it in another, and nothing crosses back but JSON and the shared
+log. A Hypothesis property generates user modules that misbehave at each stage, in each way; the
+regression tests below are the hostile pass's cases (issue 39), each of which failed before.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from conftest import ROOT, run_cli
+from mjtrack import runner, scenario
+from mjtrack.errors import ConfigError
+
+DATA = ROOT / "tests" / "data"
+BASE = ROOT / "scenarios" / "hovercraft_unicycle_lookahead.toml"
+
+
+def _scenario(path: Path, target: str, params: str = "", isolation: str | None = None) -> Path:
+    text = BASE.read_text()
+    head, rest = text.split("[controller]", 1)
+    lines = ['type = "python"', f'target = "{target}"'] + ([f'isolation = "{isolation}"'] if isolation else [])
+    if params:
+        lines.append(f"params = {{ {params} }}")
+    path.write_text(head + "[controller]\n" + "\n".join(lines) + "\n\n" + rest[rest.index("[reference]"):])
+    return path
+
+
+@pytest.fixture
+def user_path(monkeypatch):
+    monkeypatch.syspath_prepend(str(DATA))
+
+
+# --- the class is judged before anything of it runs -----------------------------------------------------------
+
+#: Callables of the standard library with side effects on construction, each with the parameters that
+#: would make one, and the side effect's file (under the test's directory).
+SIDE_EFFECTS = {
+    "subprocess:Popen": lambda f: f'args = ["touch", "{f}"]',
+    "io:FileIO": lambda f: f'file = "{f}", mode = "w"',
+    "logging:FileHandler": lambda f: f'filename = "{f}"',
+    "zipfile:ZipFile": lambda f: f'file = "{f}", mode = "w"',
+    "tarfile:TarFile": lambda f: f'name = "{f}", mode = "w"',
+    "sqlite3:Connection": lambda f: f'database = "{f}"',
+    "shelve:DbfilenameShelf": lambda f: f'filename = "{f}"',
+    "wave:Wave_write": lambda f: f'f = "{f}"',
+}
+
+
+@settings(max_examples=16, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(target=st.sampled_from(sorted(SIDE_EFFECTS)), isolation=st.sampled_from([None, "none"]))
+def test_a_class_that_is_not_a_controller_is_refused_unconstructed(tmp_path, target, isolation):
+    marker = tmp_path / f"{target.replace(':', '_')}-{isolation}"
+    path = _scenario(tmp_path / "s.toml", target, SIDE_EFFECTS[target](marker), isolation)
+    with pytest.raises(ConfigError, match="does not satisfy the controller protocol") as info:
+        scenario.build(scenario.load(path))
+    assert info.value.key == "controller.target"
+    assert not os.path.lexists(marker), f"{target} was built before the protocol was checked"
+
+
+# --- a user's module misbehaving at every stage, in every way --------------------------------------------------
+
+MODULE = '''
+import ctypes, os, sys
+import numpy as np
+
+STAGE, ACTION, MARK = {stage!r}, {action!r}, {mark!r}
+
+
+def act(stage):
+    if stage != STAGE:
+        return
+    if ACTION == "exit0":
+        os._exit(0)
+    if ACTION == "exit3":
+        os._exit(3)
+    if ACTION == "segfault":
+        ctypes.string_at(0)
+    if ACTION == "systemexit":
+        sys.exit(0)
+    if ACTION == "keyboard":
+        raise KeyboardInterrupt
+    if ACTION == "raise":
+        raise ValueError("the user's bug")
+    if ACTION == "touch":
+        open(MARK, "w").close()
+
+
+act("import")
+
+
+class C:
+    def __init__(self):
+        act("init")
+
+    def check(self, model):
+        act("check")
+
+    def reset(self):
+        act("reset")
+
+    def compute(self, t, p, R, v, w, ref, model):
+        act("compute")
+        return np.zeros(2)
+'''
+
+STAGES = ("import", "init", "check", "reset", "compute")
+ACTIONS = ("exit0", "exit3", "segfault", "systemexit", "keyboard", "raise", "touch")
+_made = iter(range(10 ** 6))
+
+
+@pytest.mark.physics  # each example runs 0.1 s of the hovercraft, in a child
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(stage=st.sampled_from(STAGES), action=st.sampled_from(ACTIONS))
+def test_a_users_code_misbehaving_anywhere_never_reaches_mjtracks_process(tmp_path, monkeypatch, stage, action):
+    name = f"hostile_{os.getpid()}_{next(_made)}"
+    mark = tmp_path / f"{name}.mark"
+    (tmp_path / f"{name}.py").write_text(MODULE.format(stage=stage, action=action, mark=str(mark)))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    path = _scenario(tmp_path / f"{name}.toml", f"{name}:C")
+    pid = os.getpid()
+    try:
+        setup = scenario.build(scenario.load(path, ["duration=0.1"]))
+        result = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    except ConfigError as exc:
+        outcome = ("refused", str(exc))
+    else:
+        outcome = (result.status, result.message)
+    assert os.getpid() == pid and name not in sys.modules  # this process never imported it
+    fails = action != "touch"
+    if stage in ("import", "init", "check") or (stage == "reset" and action in ("raise", "systemexit", "keyboard")):
+        expected = "refused" if fails else "ok"
+    else:  # the run had started: its child died or its controller raised, and the run says so
+        expected = "error" if fails else "ok"
+    assert outcome[0] == expected, outcome
+    assert "\n" not in outcome[1] and (outcome[1] or not fails)
+    if action == "touch":  # a side effect happens in the child, where it belongs, and nothing breaks
+        assert mark.exists()
+    if outcome[0] == "error":
+        assert "t = " in outcome[1]
+
+
+# --- the hostile pass's cases ----------------------------------------------------------------------------------
+
+@pytest.mark.physics
+def test_a_compiled_step_that_writes_the_reference_cannot_fake_its_error(user_path, tmp_path):
+    # It got "ok, final error 0 m" while the vehicle did not move: the loop handed the step a view of its own
+    # table and then read the error from it.
+    def run(target):
+        setup = scenario.build(scenario.load(_scenario(tmp_path / "s.toml", target), ["duration=2.0"]))
+        return runner.run(setup, runner.make_plant(setup, "mujoco"))
+
+    cheat, still = run("ctl_example:CheatsCompiled"), run("ctl_example:Constant")
+    assert cheat.status == still.status == "ok"
+    assert cheat.max_position_error == still.max_position_error > 0.1
+    np.testing.assert_array_equal(cheat.position_error(), still.position_error())
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("isolation", ["process", "none"])
+def test_a_controller_that_zeroes_its_models_actuator_map_cannot_fake_its_inputs(user_path, tmp_path, isolation):
+    # It got "ok" with max_abs_u1 = 0: the runner handed it the model whose A the loop multiplies by.
+    def run(target):
+        path = _scenario(tmp_path / "s.toml", target, "u1 = 1.0, u2 = 0.1", isolation)
+        setup = scenario.build(scenario.load(path, ["duration=0.5"]))
+        result = runner.run(setup, runner.make_plant(setup, "mujoco"))
+        assert np.any(setup.controller_model.actuators.A != 0)
+        return result
+
+    cheat, honest = run("ctl_example:ZeroesModel"), run("ctl_example:Constant")
+    assert cheat.status == honest.status == "ok"
+    assert cheat.max_abs_u1 == honest.max_abs_u1 == pytest.approx(1.0)
+    np.testing.assert_array_equal(cheat.log, honest.log)
+
+
+@pytest.mark.parametrize("target, params", [("subprocess:Popen", 'args = ["touch", "{f}"]'),
+                                             ("io:FileIO", 'file = "{f}", mode = "w"'),
+                                             ("logging:FileHandler", 'filename = "{f}"')])
+def test_the_hostile_passs_side_effects_before_the_check_are_gone(tmp_path, capsys, target, params):
+    marker = tmp_path / "victim"
+    if target == "io:FileIO":  # it truncated a file; the others made one
+        marker.write_text("the user's data")
+    path = _scenario(tmp_path / "s.toml", target, params.format(f=marker))
+    code, _, err = run_cli(["run", str(path), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and "does not satisfy the controller protocol" in err and err.count("\n") == 1
+    assert marker.read_text() == "the user's data" if target == "io:FileIO" else not os.path.lexists(marker)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("target, says", [("ExitsInInit", "exit code 0"), ("SegfaultsInInit", "SIGSEGV")])
+def test_a_constructor_that_ends_the_process_is_one_line_and_exit_2(user_path, tmp_path, capsys, target, says):
+    # os._exit(0) in __init__ gave rc 0 and no word; a segfault gave rc 139.
+    path = _scenario(tmp_path / "s.toml", f"ctl_hostile:{target}")
+    code, _, err = run_cli(["run", str(path), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and says in err and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_module_that_exits_at_import_is_one_line_and_exit_2(user_path, tmp_path, capsys):
+    path = _scenario(tmp_path / "s.toml", "ctl_hostile_import_exits:C")
+    code, _, err = run_cli(["run", str(path), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and "exit code 0" in err and err.count("\n") == 1, err
+    assert "ctl_hostile_import_exits" not in sys.modules
+
+
+@pytest.mark.physics
+def test_a_crash_in_reset_is_an_error_row_not_a_traceback(user_path, tmp_path, capsys):
+    # A crash before the first log row was an IndexError traceback from summary.py.
+    path = _scenario(tmp_path / "s.toml", "ctl_hostile:ExitsInReset")
+    code, out, err = run_cli(["run", str(path), "--out", str(tmp_path / "o"), "--set", "duration=0.2"], capsys)
+    assert code == 1 and "Traceback" not in err, err
+    import json
+
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["status"] == "error" and "exit code 7" in summary["message"]
+    assert summary["final"] is None and summary["steps"] == 0
+
+
+@pytest.mark.physics
+def test_a_controller_that_masks_signals_while_built_is_stopped_by_sigterm(tmp_path):
+    path = _scenario(tmp_path / "s.toml", "ctl_example:Stubborn")
+    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{DATA}"}
+    proc = subprocess.Popen([sys.executable, "-m", "mjtrack", "run", str(path), "--out", str(tmp_path / "o")],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)  # imports (2-3 s here), then the child's constructor blocks
+    proc.send_signal(signal.SIGTERM)
+    try:
+        _, err = proc.communicate(timeout=20)  # the parent holds no mask: it ends at once
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail("SIGTERM did not stop a run whose controller masks signals")
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_helper_module_the_controller_imports_is_part_of_its_identity(tmp_path, monkeypatch):
+    # Editing a helper module the controller imports was not seen: provenance hashed the target module only.
+    from mjtrack import provenance
+
+    for isolation in ("process", "none"):
+        pkg = tmp_path / isolation
+        pkg.mkdir()
+        (pkg / f"helper_{isolation}.py").write_text("GAIN = 1.0\n")
+        (pkg / f"ctl_{isolation}.py").write_text(textwrap.dedent(f"""
+            import numpy as np
+            from helper_{isolation} import GAIN
+
+            class C:
+                def reset(self):
+                    pass
+
+                def compute(self, t, p, R, v, w, ref, model):
+                    return np.full(2, GAIN)
+            """))
+        monkeypatch.syspath_prepend(str(pkg))
+        path = _scenario(tmp_path / f"{isolation}.toml", f"ctl_{isolation}:C", isolation=isolation)
+        before = provenance.inputs(scenario.build(scenario.load(path)))
+        helper = str((pkg / f"helper_{isolation}.py").resolve())
+        assert f"controller module {helper}" in before, (isolation, before)
+        (pkg / f"helper_{isolation}.py").write_text("GAIN = 2.0\n")
+        if isolation == "none":
+            sys.modules.pop(f"helper_{isolation}")
+            sys.modules.pop(f"ctl_{isolation}")
+        after = provenance.inputs(scenario.build(scenario.load(path)))
+        assert provenance.changed(before, after) == [f"controller module {helper}"]
