@@ -35,6 +35,7 @@ import math
 import numpy as np
 
 from ._jit import njit
+from .statuses import judged
 
 __all__ = ["SLACK", "Verdict", "clopper_pearson_upper", "decay_update", "error_update"]
 
@@ -201,8 +202,10 @@ class Verdict:
                       "does not cover this form on this vehicle")
         else:
             reason = None
-        err_holds = bool(b[ERR_MARGIN] >= -SLACK) if started else None
-        dec_holds = bool(b[DEC_MARGIN] >= -SLACK) if started else None
+        # Only a judged run has a verdict (mjtrack.statuses): a timeout stopped for the clock's reason, not the vehicle's
+        decided = started and judged(status)
+        err_holds = bool(b[ERR_MARGIN] >= -SLACK) if decided else None
+        dec_holds = bool(b[DEC_MARGIN] >= -SLACK) if decided else None
         bounded = {"ok": True, "diverged": False}.get(status)
         checks = (err_holds, dec_holds, bounded)
         if not certified:
@@ -233,10 +236,10 @@ class Verdict:
             "certified": certified,
             "reason": reason,
             "error_bound": {"holds": err_holds, "margin_min": _num(b[ERR_MARGIN]), "t_margin_min_s": _num(b[ERR_T]),
-                            "t_first_violation_s": _num(b[ERR_FAIL]), "robustness": _num(b[ERR_ROB])},
+                            "t_first_violation_s": _num(b[ERR_FAIL]), "robustness": _num(b[ERR_ROB]) if decided else None},
             "decay": {"holds": dec_holds, "margin_min": _num(b[DEC_MARGIN]), "t_margin_min_s": _num(b[DEC_T]),
                       "t_first_violation_s": _num(b[DEC_FAIL]), "printed_15_margin_min": _num(b[PRINTED_MARGIN]),
-                      "lambda_measured_per_s": _num(b[LAM_M]), "robustness": _num(b[DEC_ROB])},
+                      "lambda_measured_per_s": _num(b[LAM_M]), "robustness": _num(b[DEC_ROB]) if decided else None},
             "bounded": bounded,
             "holds": holds,
             "vacuous": vacuous,

@@ -186,11 +186,14 @@ def test_cmaes_finds_the_corner_random_sampling_misses():
 
 def test_theorem1s_robustness_is_the_verdicts():
     # its sign against the verdict's: tests/test_theorem1.py
-    r = search.robustness("theorem1.error_bound", {"theorem1.error_bound.robustness": -0.25,
-                                                   "theorem1.error_bound.margin_min": 0.5})
-    assert r == -0.25
-    assert math.isnan(search.robustness("theorem1.decay", {"theorem1.decay.robustness": None}))
-    assert search.robustness("near", {"requirements.near": -0.25}) == -0.25
+    for status in ("ok", "diverged"):
+        r = search.robustness("theorem1.error_bound", {"status": status, "theorem1.error_bound.robustness": -0.25,
+                                                       "theorem1.error_bound.margin_min": 0.5})
+        assert r == -0.25
+        assert math.isnan(search.robustness("theorem1.decay", {"status": status, "theorem1.decay.robustness": None}))
+        assert search.robustness("near", {"status": status, "requirements.near": -0.25}) == -0.25
+    for status in ("error", "timeout", "invalid", "lost", ""):  # a run cut short is no violation (mjtrack.statuses)
+        assert math.isnan(search.robustness("near", {"status": status, "requirements.near": -0.25}))
 
 
 def test_a_trial_counts_the_simulations_to_its_first_violation():

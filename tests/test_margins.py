@@ -96,7 +96,9 @@ def test_a_run_that_did_not_end_ok_never_holds_a_level():
     for bad in ("diverged", "error", "timeout", "invalid", "lost"):
         assert levels.outcome([(0.5, "ok"), (0.4, bad)]) == UNDECIDED, bad
         assert levels.outcome([(nan, bad)]) == UNDECIDED, bad
-        assert levels.outcome([(0.5, "ok"), (-0.1, bad)]) == BROKEN, bad  # a violation before it ended
+        # a violation before it ended breaks the level only if the run is judged (mjtrack.statuses): a
+        # diverged run's is the vehicle's; an error's or a timeout's robustness is no data
+        assert levels.outcome([(0.5, "ok"), (-0.1, bad)]) == (BROKEN if bad == "diverged" else UNDECIDED), bad
     assert levels.outcome([(-0.0, "ok")]) == HELD  # zero is no violation
     assert levels.outcome([(-1e-300, "ok")]) == BROKEN
     assert levels.outcome([]) == UNDECIDED

@@ -124,15 +124,19 @@ def test_an_excess_within_the_round_off_slack_holds_and_one_just_past_it_fails()
         assert v.record("ok", 0.1)["decay"]["holds"] is held
 
 
-def test_bounded_is_the_status_and_a_timeout_leaves_the_verdict_open():
+def test_bounded_is_the_status_and_a_run_cut_short_has_no_verdict():
     for status, bounded, holds in (("ok", True, True), ("diverged", False, False), ("timeout", None, None)):
         v = _verdict()
         _feed(v, [0.0, 1.0], [2.0, 1.0], [0.1, 0.1])
         r = v.record(status, 0.1)
         assert (r["bounded"], r["holds"]) == (bounded, holds), status
-    v = _verdict()  # a violation seen before the timeout is a violation
-    _feed(v, [0.0, 1.0], [2.0, 3.0], [0.1, 0.1])
-    assert v.record("timeout", 0.1)["holds"] is False
+    for status in ("timeout", "error"):  # one status table (mjtrack.statuses): a run cut short has no verdict,
+        v = _verdict()                   # not even from a violation before the cut, and no robustness
+        _feed(v, [0.0, 1.0], [2.0, 3.0], [0.1, 0.1])
+        r = v.record(status, 0.1)
+        assert r["holds"] is r["error_bound"]["holds"] is r["decay"]["holds"] is None, status
+        assert r["error_bound"]["robustness"] is r["decay"]["robustness"] is None, status
+        assert v.record("diverged", 0.1)["holds"] is False
 
 
 def test_a_damping_that_adds_energy_gets_no_certificate_and_no_verdict():

@@ -17,7 +17,8 @@ from ..outputs.report import FILES as REPORT_FILES
 from ..outputs.summary import write_summary
 from ..theorem1 import clopper_pearson_upper
 from .spec import PLANT_KEY
-from .store import LOCK, ROWS, STATUSES, TRACES, TRACES_LOG, read_rows
+from ..statuses import STATUSES, judged, value
+from .store import LOCK, ROWS, TRACES, TRACES_LOG, read_rows
 from .worker import REQUIREMENT
 
 #: The campaign's own record: its plan, its digest (what --resume checks), workers, backend, wall time.
@@ -52,14 +53,15 @@ def verdicts(rows: list[dict]) -> dict:
     """Theorem 1 over ``rows``: for each check the runs it judged, how many held and were violated, the
     fraction held and the Clopper-Pearson 95 % upper bound on the violation probability.
 
-    A check judges the runs of the paper's law that are certified (Section 5's damping condition held)
-    and not vacuous, and that the check could decide (a timeout leaves ``bounded`` undecided). Vacuous
-    and uncertified runs are counted apart, never as held.
+    A check judges the runs of the paper's law that are certified (Section 5's damping condition held),
+    not vacuous, and of a judged status (``mjtrack.statuses``: a timeout is no verdict), and that the
+    check could decide. Vacuous and uncertified runs are counted apart, never as held.
     """
     law = [r for r in rows if r.get("theorem1.certified", "") != ""]
     vacuous = [r for r in law if r["theorem1.vacuous"] == "true"]
     uncertified = [r for r in law if r["theorem1.certified"] == "false"]
-    pool = [r for r in law if r["theorem1.vacuous"] != "true" and r["theorem1.certified"] == "true"]
+    pool = [r for r in law if r["theorem1.vacuous"] != "true" and r["theorem1.certified"] == "true"
+            and judged(r["status"])]
     checks = {}
     for name, col in CHECK_COLUMNS.items():
         decided = [r[col] for r in pool if r[col] != ""]
@@ -106,11 +108,11 @@ def requirement_counts(rows: list[dict]) -> dict:
     (robustness >= 0), its smallest robustness and the sample that had it, and the 95 % bound."""
     out = {}
     for col in (c for c in (rows[0] if rows else {}) if c.startswith(REQUIREMENT)):
-        judged = [(_num(r[col]), int(r["sample"])) for r in rows if r[col] != ""]
-        bad = sum(v < 0 for v, _ in judged)
-        worst = min(judged, default=(None, None))
-        out[col[len(REQUIREMENT):]] = {"runs": len(judged), "satisfied": len(judged) - bad, "violated": bad,
-                                       "violation_upper_95": clopper_pearson_upper(bad, len(judged)),
+        decided = [(v, int(r["sample"])) for r in rows if not math.isnan(v := value(r, col))]
+        bad = sum(v < 0 for v, _ in decided)
+        worst = min(decided, default=(None, None))
+        out[col[len(REQUIREMENT):]] = {"runs": len(decided), "satisfied": len(decided) - bad, "violated": bad,
+                                       "violation_upper_95": clopper_pearson_upper(bad, len(decided)),
                                        "robustness_min": worst[0], "sample_min": worst[1]}
     return out
 

@@ -30,21 +30,18 @@ from pathlib import Path
 import numpy as np
 
 from ..outputs.rundir import replace_file
+from ..statuses import JUDGED, RETRIED, STATUSES  # noqa: F401 (STATUSES, RETRIED: this table's)
 from .spec import Campaign
 from .worker import METRICS, REQUIREMENT, TRACE_POINTS, Outcome
 
 ROWS, TRACES_LOG, TRACES = "runs.csv", "traces.bin", "traces.npz"
 #: A live campaign's lock in its directory: the pid that holds it.
 LOCK = ".mjtrack-running"
-STATUSES = ("ok", "diverged", "invalid", "error", "timeout", "lost")
-#: Statuses that say nothing about the sample itself: its worker died or the cluster lost it ("lost"), or
-#: the wall clock ran out ("timeout"). ``--resume`` reruns them; every other status is final.
-RETRIED = ("timeout", "lost")
 _BODY = 8 + 3 * TRACE_POINTS * 4  # int64 sample, then float32 (t, |e|, V3) x TRACE_POINTS
 _RECORD = _BODY + 4  # then the body's CRC-32 (uint32)
 CHECKSUM = "row_crc32"
-#: Statuses whose sample always has a trace (a run that simulated to its end or its divergence).
-TRACED = ("ok", "diverged")
+#: Statuses whose sample always has a trace: the judged ones (``mjtrack.statuses``).
+TRACED = JUDGED
 
 
 def columns(camp: Campaign) -> list[str]:

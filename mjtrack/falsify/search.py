@@ -17,7 +17,7 @@ import statistics
 import time
 from pathlib import Path
 
-from .. import _signals
+from .. import _signals, statuses
 from ..campaign import Session, _Bar, open_session
 from ..campaign.store import Store, cells
 from ..campaign.worker import REQUIREMENT
@@ -45,16 +45,13 @@ def writes(f: Falsification) -> tuple[str, ...]:
 
 
 def robustness(objective: str, row: dict) -> float:
-    """The objective's robustness in a row (its values, not text): NaN where the run has none.
+    """The objective's robustness in a row: NaN where the run has none (``mjtrack.statuses.value``).
 
     Theorem 1's checks: the verdict's ``robustness``, the smallest (margin + slack) / min(1, lambda t)
     over t > 0 (``mjtrack.theorem1.robustness_term``), < 0 exactly where the verdict says the check
     fails. A requirement: its robustness as rtamt gives it."""
-    if objective.startswith("theorem1."):
-        value = row.get(f"{objective}.robustness")
-    else:
-        value = row.get(f"{REQUIREMENT}{objective}")
-    return math.nan if value is None or not math.isfinite(value) else float(value)
+    column = f"{objective}.robustness" if objective.startswith("theorem1.") else f"{REQUIREMENT}{objective}"
+    return statuses.value(row, column)  # NaN for a run that is not judged: an error is not a violation
 
 
 def _cell_float(text: str) -> float:
@@ -294,7 +291,7 @@ def _flat(summary: dict) -> dict:
     """A run's summary as the row keys ``robustness`` reads."""
     from .. import theorem1
 
-    return {**theorem1.flatten(summary["theorem1"]),
+    return {"status": summary["status"], **theorem1.flatten(summary["theorem1"]),
             **{f"{REQUIREMENT}{k}": v for k, v in summary["requirements"].items()}}
 
 

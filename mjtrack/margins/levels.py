@@ -22,13 +22,18 @@ from __future__ import annotations
 
 import math
 
+from ..statuses import judged
+
 HELD, BROKEN, UNDECIDED = "held", "broken", "undecided"
 
 
 def outcome(runs) -> str:
-    """A level's outcome from its runs, each (robustness, status); NaN robustness: the run has none."""
+    """A level's outcome from its runs, each (robustness, status); NaN robustness: the run has none.
+
+    Broken takes a judged run's violation (``mjtrack.statuses``: an error or a timeout breaks nothing);
+    held, every run ``ok`` with a robustness; anything else is undecided."""
     runs = list(runs)
-    if any(r < 0 for r, _ in runs):
+    if any(judged(status) and r < 0 for r, status in runs):
         return BROKEN
     return HELD if runs and all(status == "ok" and math.isfinite(r) for r, status in runs) else UNDECIDED
 #: Intervals of the first stage's scan.

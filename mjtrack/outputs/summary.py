@@ -23,6 +23,7 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     are judged on the log: their robustness is the record's ``requirements``, name -> float or None.
     """
     from ..requirements import evaluate
+    from ..statuses import judged
 
     c = result.column
     dim = 3 if "z" in result.columns else 2
@@ -50,7 +51,9 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     return _record(result, scenario, vehicle, plant, duration, float(err[last]), last != -1,
                    float(err[_final_window(c("t"))].mean()), final,
                    float(np.nanmin(sigma)) if np.isfinite(sigma).any() else None,
-                   evaluate(requirements or {}, result, result.theorem1, signals or {}), **extra)
+                   # only a judged run has requirement values (mjtrack.statuses): an error is not a violation
+                   evaluate(requirements or {}, result, result.theorem1, signals or {}) if judged(result.status)
+                   else {name: None for name in requirements or {}}, **extra)
 
 
 def _record(result, scenario, vehicle, plant, duration, final_error, last_is_valid, mean_last, final, min_sigma,
