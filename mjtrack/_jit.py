@@ -17,10 +17,14 @@ an import, so the closure covers everything it can read.
 """
 
 import ast
+import atexit
 import hashlib
 import json
 import os
 import re
+import shutil
+import sys
+import tempfile
 from pathlib import Path
 
 JIT = os.environ.get("MJTRACK_NO_JIT") != "1"
@@ -108,8 +112,65 @@ SOURCE_HASH = source_hash()
 CACHE_HASH = source_hash(compiled=True)
 CACHE_DIR = _CACHE_ROOT / f"numba-{CACHE_HASH}"
 
+
+def _say(text: str, said: set = set()) -> None:
+    """One line on stderr, once per process: the cache is a speed, never a reason to stop."""
+    if text not in said:
+        said.add(text)
+        sys.stderr.write(f"mjtrack: {text}\n")
+        sys.stderr.flush()
+
+
+def _unusable(directory: Path) -> str | None:
+    """Why numba could not keep its cache in ``directory`` (it then refuses to compile at all), or None."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=directory, prefix=".mjtrack-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    return None
+
+
+def _degrade() -> None:
+    """Make numba's cache degrade instead of failing (issue 39): an unwritable directory gives way to a
+    private one for this process and its children; an unreadable index or entry (truncated, bit-flipped,
+    another build's) is a miss, compiled afresh and written over. Each says so in one line."""
+    from numba.core import caching
+
+    wanted = Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))
+    why = _unusable(wanted)
+    if why is not None:
+        private = tempfile.mkdtemp(prefix="mjtrack-numba-")
+        owner = os.getpid()
+        atexit.register(lambda: os.getpid() == owner and shutil.rmtree(private, ignore_errors=True))
+        os.environ["NUMBA_CACHE_DIR"] = private
+        _say(f"numba's cache directory {wanted} is unusable ({why}); compiling without it (slower, not cached)")
+    else:
+        os.environ["NUMBA_CACHE_DIR"] = str(wanted)
+    load_index, load_overload = caching.IndexDataCacheFile._load_index, caching.Cache.load_overload
+
+    def index_or_empty(self):
+        try:
+            return load_index(self)
+        except Exception as exc:  # pickle's errors are of many kinds (UnpicklingError, EOFError, ValueError...)
+            _say(f"numba's cache index {self._index_path} is unreadable ({type(exc).__name__}); compiling afresh")
+            return {}
+
+    def overload_or_miss(self, sig, target_context):
+        try:
+            return load_overload(self, sig, target_context)
+        except Exception as exc:  # a damaged entry: LLVM's bitcode reader, pickle, a missing symbol
+            _say(f"numba's cache entry for {self._name} is unreadable ({type(exc).__name__}); compiling afresh")
+            return None
+
+    caching.IndexDataCacheFile._load_index = index_or_empty
+    caching.Cache.load_overload = overload_or_miss
+
+
 if JIT:
-    os.environ.setdefault("NUMBA_CACHE_DIR", str(CACHE_DIR))
+    _degrade()
     from numba import njit as _njit
 
     def njit(fn=None, *, inline=False):

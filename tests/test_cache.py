@@ -1,0 +1,105 @@
+"""numba's cache degrades: an unusable directory or a damaged file costs a compile and one line, never a command.
+
+The choke point is ``mjtrack._jit._degrade``. A Hypothesis property damages a cached function's index or
+entry in each way (truncated anywhere, a bit flipped, emptied, overwritten with noise, another numba's
+version header) and holds a fresh process to the right answer, one line naming the file, and exit 0;
+the cache then heals, so the next process loads it silently.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from conftest import ROOT
+
+# A compiled function of mjtrack's kind (njit from _jit), in a module of its own so that its cache is small.
+MODULE = '''
+from mjtrack._jit import njit
+
+
+@njit
+def triple(x):
+    return 3.0 * x
+'''
+CALL = "import sys; sys.path.insert(0, sys.argv[1]); import cached_triple as m; print(m.triple(2.0))"
+
+
+def _call(where: Path, cache: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
+    env.pop("MJTRACK_NO_JIT", None)
+    return subprocess.run([sys.executable, "-c", CALL, str(where)], env=env, capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.fixture(scope="module")
+def cached(tmp_path_factory):
+    where = tmp_path_factory.mktemp("module")
+    (where / "cached_triple.py").write_text(MODULE)
+    cache = tmp_path_factory.mktemp("cache")
+    first = _call(where, cache)
+    assert first.returncode == 0 and first.stdout.split() == ["6.0"], first.stderr
+    files = {f.suffix: f for f in cache.rglob("*") if f.suffix in (".nbi", ".nbc")}
+    assert set(files) == {".nbi", ".nbc"}
+    return where, cache, {k: f.read_bytes() for k, f in files.items()}, files
+
+
+def _damage(data: bytes, how: str, at: float, bit: int) -> bytes:
+    i = min(len(data) - 1, int(at * len(data)))
+    if how == "truncate":
+        return data[:i]
+    if how == "flip":
+        return data[:i] + bytes([data[i] ^ (1 << bit)]) + data[i + 1:]
+    if how == "empty":
+        return b""
+    if how == "noise":
+        return bytes((31 * j + bit) % 256 for j in range(len(data)))
+    return b"\x80\x04\x95garbage" + data[i:]  # a header that is not numba's pickle
+
+
+@settings(max_examples=14, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(which=st.sampled_from([".nbi", ".nbc"]), how=st.sampled_from(["truncate", "flip", "empty", "noise", "header"]),
+       at=st.floats(0.0, 1.0), bit=st.integers(0, 7))
+def test_a_damaged_cache_file_is_a_compile_and_one_line(cached, which, how, at, bit):
+    where, cache, good, files = cached
+    damaged = _damage(good[which], how, at, bit)
+    files[which].write_bytes(damaged)
+    try:
+        got = _call(where, cache)
+        assert got.returncode == 0 and got.stdout.split() == ["6.0"], got.stderr
+        lines = got.stderr.splitlines()
+        # A flipped bit numba reads past (inside a string it never checks) is no damage it sees: no line then.
+        assert len(lines) <= 1 and "Traceback" not in got.stderr, got.stderr
+        if how in ("truncate", "empty", "header"):
+            assert len(lines) == 1 and lines[0].startswith("mjtrack: numba's cache") and "unreadable" in lines[0]
+        again = _call(where, cache)  # healed: written over by the compile
+        assert again.returncode == 0 and again.stdout.split() == ["6.0"] and again.stderr == "", again.stderr
+    finally:
+        for k, f in files.items():
+            f.write_bytes(good[k])
+
+
+@pytest.mark.parametrize("kind", ["a file in the way", "under a file"])
+def test_an_unusable_cache_directory_gives_way_to_a_private_one(tmp_path, kind):
+    # A cache directory numba cannot write made it refuse to compile ("no locator available"), or a traceback.
+    blocker = tmp_path / "blocker"
+    blocker.write_text("not a directory")
+    cache = blocker if kind == "a file in the way" else blocker / "cache"
+    where = tmp_path / "m"
+    where.mkdir()
+    (where / "cached_triple.py").write_text(MODULE)
+    code = CALL + "; import os; print(os.environ['NUMBA_CACHE_DIR'])"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
+    got = subprocess.run([sys.executable, "-c", code, str(where)], env=env, capture_output=True, text=True, timeout=300)
+    assert got.returncode == 0, got.stderr
+    value, private = got.stdout.split()
+    assert value == "6.0" and private != str(cache)
+    assert not os.path.exists(private)  # the private cache was this process's, and went with it
+    lines = got.stderr.splitlines()
+    assert len(lines) == 1 and f"numba's cache directory {cache} is unusable" in lines[0], got.stderr
+    assert blocker.read_text() == "not a directory"
