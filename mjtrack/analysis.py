@@ -20,6 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from .control.gains import Gains
+from .errors import ConfigError, MjtrackError
+from .validate import finite_array
 from .geometry import omega_hat, skew
 from .vehicles.dynamics import accelerations
 
@@ -145,27 +147,43 @@ def sampling_estimate(setup) -> dict | None:
     linearised instead at the ends of its first ``FLOW_PERIODS`` control periods along the true
     model with the law's input held, where v is off the kink, and the fastest of those is reported.
 
+    An estimate is advice, never a reason for a run to fail: where the Jacobian is not finite (a start
+    of 1e300 m, gains whose products overflow, a held input that blows the model up within its first
+    periods) the estimate is unavailable, with why, and the run goes on.
+
     Returns
     -------
     dict or None
         ``fastest_rate_per_s`` (the largest |eigenvalue| of ``closed_loop_jacobian`` over the states
         used), ``control_period_s``, ``rate_times_period``, ``suggested_period_s``
-        (SAMPLING_LIMIT / rate), ``limit`` and ``at_s`` (the times linearised at); None for a
-        controller without a law (open loop).
+        (SAMPLING_LIMIT / rate), ``limit``, ``at_s`` (the times linearised at) and ``unavailable``
+        (None, or why the first three are None); None for a controller without a law (open loop).
     """
     if setup.law is None:
         return None
     period = setup.control_every * setup.timestep
     states = [(0.0, setup.qpos0, setup.qvel0)]
-    if setup.law.gains.h_form == "section5":
-        states = _along_the_flow(setup, period, FLOW_PERIODS)
-    rate = 0.0
-    for t, qpos, qvel in states:
-        eig = np.linalg.eigvals(closed_loop_jacobian(setup, t=t, qpos=qpos, qvel=qvel))
-        rate = max(rate, float(np.abs(eig).max()) if np.isfinite(eig).all() else float("inf"))
+    rate, why = 0.0, None
+    with np.errstate(all="ignore"):  # an overflow is found below, as a Jacobian that is not finite
+        try:
+            if setup.law.gains.h_form == "section5":
+                states = _along_the_flow(setup, period, FLOW_PERIODS)
+            for t, qpos, qvel in states:
+                jac = finite_array("sampling_estimate", closed_loop_jacobian(setup, t=t, qpos=qpos, qvel=qvel),
+                                   f"the closed loop's Jacobian at t = {t:g} s")
+                eig = np.linalg.eigvals(jac)
+                rate = max(rate, float(np.abs(eig).max()) if np.isfinite(eig).all() else float("inf"))
+        except ConfigError as exc:
+            why = f"{exc.message} (the state or the law left double precision's range near the start)"
+        except (ArithmeticError, ValueError, MjtrackError) as exc:  # LinAlgError is a ValueError
+            why = f"the closed loop could not be linearised near the start: {exc}"
+    if why is not None:
+        return {"fastest_rate_per_s": None, "control_period_s": period, "rate_times_period": None,
+                "suggested_period_s": None, "limit": SAMPLING_LIMIT, "at_s": [float(t) for t, _, _ in states],
+                "unavailable": why}
     return {"fastest_rate_per_s": rate, "control_period_s": period, "rate_times_period": rate * period,
             "suggested_period_s": SAMPLING_LIMIT / rate if rate > 0 else float("inf"), "limit": SAMPLING_LIMIT,
-            "at_s": [float(t) for t, _, _ in states]}
+            "at_s": [float(t) for t, _, _ in states], "unavailable": None}
 
 
 def _along_the_flow(setup, period: float, count: int) -> list:
@@ -217,7 +235,7 @@ def weights_hint(setup, est: dict) -> dict | None:
         return None  # weights within 10x of 1 change little
     other = AguiarHespanha(law.vehicle, replace(law.gains, phi_weight=b, z2_weight=c), law.rank_tol)
     alt = sampling_estimate(replace(setup, law=other))
-    if alt is None or not alt["fastest_rate_per_s"] < 0.5 * est["fastest_rate_per_s"]:
+    if alt is None or alt["unavailable"] or not alt["fastest_rate_per_s"] < 0.5 * est["fastest_rate_per_s"]:
         return None
     return {"phi_weight": b, "z2_weight": c, "fastest_rate_per_s": alt["fastest_rate_per_s"],
             "rate_times_period": alt["rate_times_period"]}

@@ -22,6 +22,7 @@ import numpy as np
 
 from . import scenario as _scenario
 from .errors import ConfigError
+from .validate import plain
 
 
 class Scenario:
@@ -44,9 +45,14 @@ class Scenario:
     def __init__(self, table: Mapping, set: Mapping | None = None):
         if not isinstance(table, Mapping):
             raise ConfigError("scenario", f"expected a table of the scenario's sections, got {type(table).__name__}")
-        raw = copy.deepcopy(dict(table))
+        # numpy's scalars as Python's (np.int64 is no int, np.float32 no float) and every key a string, as a
+        # TOML file gives them: the checks and scenario.toml then see what a file would hold
+        raw = plain(dict(table), "")
         for key, value in (set or {}).items():
-            _scenario.set_path(raw, key, value)
+            if not isinstance(key, str):
+                raise ConfigError("set", f"expected dotted keys as strings, e.g. 'controller.ke'; got "
+                                         f"{type(key).__name__} {key!r}")
+            _scenario.set_path(raw, key, plain(value, key))
         _scenario.check(raw)
         self.raw = raw
 

@@ -258,6 +258,9 @@ def _check_sampling(setup, strict: bool) -> dict | None:
         from .analysis import SAMPLING_LIMIT, sampling_estimate, weights_hint
 
     est = sampling_estimate(setup)
+    if est is not None and est["unavailable"]:  # not known to be too long: a warning, even with --strict
+        print(f"mjtrack: warning: no sampling estimate: {est['unavailable']}", file=sys.stderr)
+        return est
     if est is None or est["rate_times_period"] <= SAMPLING_LIMIT:
         return est
     msg = (f"the closed loop's fastest rate is about {est['fastest_rate_per_s']:.3g} /s at the initial state, so "

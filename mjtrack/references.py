@@ -16,6 +16,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import ConfigError
+from .validate import number
 
 
 class Reference:
@@ -215,8 +216,7 @@ def check_table(table: np.ndarray, kind: str) -> None:
 
 
 def _number(key: str, value: Any, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(key, f"expected a finite number, got {value!r}")
+    value = number(key, value)
     if positive and value <= 0:
         raise ConfigError(key, f"expected a positive number, got {value!r}")
     return float(value)

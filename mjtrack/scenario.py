@@ -32,6 +32,7 @@ from .control.certificate import Certificate, certify
 from .control.gains import Gains, positive, spd_matrix, synthesize, vector
 from .control.law import AguiarHespanha
 from .errors import ConfigError, RankError
+from .validate import shown, is_number, number
 from .logformat import log_columns
 from .geometry import euler_to_rot, quat_to_rot
 from .plants.base import layout_for
@@ -44,12 +45,12 @@ INTEGRATOR_NAMES = {int(v): k for k, v in INTEGRATORS.items()}
 _NUM, _STR, _BOOL, _LIST, _TABLE, _NUM_OR_LIST = "number", "string", "boolean", "list", "table", "number or list"
 
 _TYPES = {
-    _NUM: lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+    _NUM: is_number,
     _STR: lambda v: isinstance(v, str),
     _BOOL: lambda v: isinstance(v, bool),
     _LIST: lambda v: isinstance(v, list),
     _TABLE: lambda v: isinstance(v, dict),
-    _NUM_OR_LIST: lambda v: isinstance(v, (int, float, list)) and not isinstance(v, bool),
+    _NUM_OR_LIST: lambda v: isinstance(v, list) or is_number(v),
 }
 
 #: section -> key -> type; a section of None is a top-level key. "reference" is checked by its type,
@@ -101,9 +102,9 @@ def _check_types(raw: dict) -> None:
 
 def _check_one(key: str, value: Any, kind: str) -> None:
     if not _TYPES[kind](value):
-        raise ConfigError(key, f"expected a {kind}, got {value!r}")
-    if kind in (_NUM, _NUM_OR_LIST) and not isinstance(value, list) and not math.isfinite(value):
-        raise ConfigError(key, f"expected a finite number, got {value!r}")
+        raise ConfigError(key, f"expected a {kind}, got {shown(value)}")
+    if kind in (_NUM, _NUM_OR_LIST) and not isinstance(value, list):
+        number(key, value)
 
 
 def parse_assignment(assignment: str) -> tuple[str, Any]:

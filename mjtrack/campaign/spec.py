@@ -32,6 +32,7 @@ from .. import scenario as scenario_mod
 from ..control import protocol
 from ..control.gains import finite
 from ..errors import ConfigError
+from ..validate import whole
 from ..shipped import scenarios_dir
 from ..tomlfile import read_toml
 
@@ -220,14 +221,14 @@ def _changed(path: Path, raw: dict, overrides: Sequence[str], samples: int | Non
     import tomli_w
 
     if samples is not None:
-        raw["samples"] = _whole("--samples", samples, 1, "a whole number of samples > 0")
+        raw["samples"] = whole("--samples", samples, 1, what="a whole number of samples > 0")
     given_search = []
     for key, value in (search or {}).items():
         if value is None:
             continue
         if not isinstance(raw.get(table), dict):
             raise ConfigError(table, f"expected a table [{table}]")
-        raw[table][key] = _whole(f"--{key}", value, 1, "a whole number >= 1")
+        raw[table][key] = whole(f"--{key}", value, 1)
         given_search += [f"--{key}", str(value)]
     if overrides:
         if "set" in raw and not isinstance(raw["set"], dict):
@@ -241,12 +242,6 @@ def _changed(path: Path, raw: dict, overrides: Sequence[str], samples: int | Non
              *(a for o in overrides for a in ("--set", o))]
     header = f"# {path.name} with these from the command line: {json.dumps(given)}\n"
     return raw, header + tomli_w.dumps(raw)
-
-
-def _whole(key: str, x, low: int, what: str) -> int:
-    if isinstance(x, bool) or not isinstance(x, int) or x < low:
-        raise ConfigError(key, f"expected {what}, got {x!r}")
-    return x
 
 
 def _scenario_path(name: str, base_dir: Path) -> Path:
@@ -384,8 +379,8 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
     for k in ("name", "description", "scenario"):
         if k in raw and not isinstance(raw[k], str):
             raise ConfigError(k, f"expected a string, got {raw[k]!r}")
-    samples = _whole("samples", raw["samples"], 1, "a whole number of samples > 0")
-    seed = _whole("seed", raw.get("seed", 0), 0, "a whole number >= 0")
+    samples = whole("samples", raw["samples"], 1, MAX_RUNS, "a whole number of samples > 0")
+    seed = whole("seed", raw.get("seed", 0), 0)
     timeout = raw.get("timeout_s")
     if timeout is not None:
         timeout = finite("timeout_s", timeout)

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import ConfigError
+from ..validate import is_number, number
 
 
 @dataclass(frozen=True)
@@ -52,10 +52,8 @@ class Gains:
 
 
 def finite(key: str, x) -> float:
-    """x as a float, or ConfigError naming ``key`` unless x is a finite number (not a bool)."""
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-        raise ConfigError(key, f"expected a finite number, got {x!r}")
-    return float(x)
+    """x as a float, or ConfigError naming ``key`` unless x is a finite number (``mjtrack.validate.number``)."""
+    return number(key, x)
 
 
 def positive(key: str, x) -> float:
@@ -69,7 +67,7 @@ def positive(key: str, x) -> float:
 def spd_matrix(key: str, value, n: int) -> np.ndarray:
     """A symmetric positive definite n x n matrix from a scalar, a diagonal list or a full matrix."""
     accepted = f"a positive scalar, {n} positive diagonal entries or a symmetric positive definite {n}x{n} matrix"
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
+    if is_number(value):
         K = finite(key, value) * np.eye(n)
     elif isinstance(value, list) and len(value) == n and all(not isinstance(r, list) for r in value):
         K = np.diag([finite(key, r) for r in value])

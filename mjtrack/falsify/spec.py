@@ -23,6 +23,7 @@ from pathlib import Path
 from ..campaign import spec as campaign_spec
 from ..campaign.spec import Campaign
 from ..errors import ConfigError
+from ..validate import whole
 from ..requirements import BUILTIN
 from .optimizers import DEFAULT, OPTIMIZERS, default_population
 from .space import Space
@@ -64,12 +65,6 @@ class Falsification:
     def sample(self, trial: int, k: int) -> int:
         """The campaign sample of trial ``trial``'s k-th simulation (it seeds the run's sensor noise)."""
         return trial * self.budget + k
-
-
-def _whole(key: str, value, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(key, f"expected a whole number >= {low}, got {value!r}")
-    return value
 
 
 def _check_centre(camp: Campaign, space: Space) -> None:
@@ -138,8 +133,8 @@ def load(path: str | Path, optimizer: str | None = None, overrides: Sequence[str
         if k not in table:
             raise ConfigError(f"falsify.{k}", "is required")
     objective = search_objective(camp, "falsify.objective", table["objective"])
-    budget = _whole("falsify.budget", table["budget"], 1)
-    trials = _whole("falsify.trials", table["trials"], 1)
+    budget = whole("falsify.budget", table["budget"], 1)
+    trials = whole("falsify.trials", table["trials"], 1)
     if budget * trials > MAX_RUNS:
         raise ConfigError("falsify.budget", f"budget x trials = {budget * trials} runs, more than the limit of "
                                             f"{MAX_RUNS}")
@@ -148,7 +143,8 @@ def load(path: str | Path, optimizer: str | None = None, overrides: Sequence[str
         raise ConfigError("--optimizer" if optimizer is not None else "falsify.optimizer",
                           f"expected one of {', '.join(OPTIMIZERS)}, got {name!r}")
     space = Space.of(camp.vary)
-    population = _whole("falsify.population", table.get("population", default_population(space.dim, name)), 2)
+    # bounded before anything is drawn: a generation is allocated whole (10**30 ran out of memory mid-search)
+    population = whole("falsify.population", table.get("population", default_population(space.dim, name)), 2, MAX_RUNS)
     _check_centre(camp, space)
     camp.samples = budget * trials
     camp.inputs = {**camp.inputs, "falsify.optimizer": name}  # resume refuses a directory another optimizer wrote

@@ -33,9 +33,10 @@ from ..campaign import spec as campaign_spec
 from ..campaign.spec import Campaign, Distribution
 from ..control.gains import finite
 from ..errors import ConfigError
+from ..validate import whole
 from ..falsify.optimizers import DEFAULT, default_population
 from ..falsify.space import Space
-from ..falsify.spec import _whole, search_objective, search_table
+from ..falsify.spec import search_objective, search_table
 
 KEYS = ("objective", "tolerance", "budget", "rays", "directions")
 DIRECTION_KEYS = ("key", "from", "to", "tolerance")
@@ -233,12 +234,12 @@ def load(path: str | Path, overrides: Sequence[str] = (), budget: int | None = N
                                                                          f"key {a.key}: one key has one nominal value")
     if camp.vary:
         space = Space.of(camp.vary)
-        run_budget = _whole("margins.budget", table.get("budget", DEFAULT_BUDGET), 1)
+        run_budget = whole("margins.budget", table.get("budget", DEFAULT_BUDGET), 1)
     else:
         if "budget" in table:
             raise ConfigError("margins.budget", "applies only with a [vary] box: without one each level is one run")
         space, run_budget = None, 1
-    rays = _whole("margins.rays", table.get("rays", 0), 0)
+    rays = whole("margins.rays", table.get("rays", 0), 0)
     if rays and len(directions) < 2:
         raise ConfigError("margins.rays", "needs two directions or more: one direction is its own ray")
     if rays > MAX_RAYS:

@@ -16,6 +16,7 @@ import mujoco
 
 from .. import _mjlog
 from ..errors import ConfigError
+from ..validate import model_numbers
 from .base import VehicleModel
 from .mjcf import compile_scene
 
@@ -110,6 +111,7 @@ def load(name_or_path: str, vehicle_type: str | None = None) -> LoadedVehicle:
         except ValueError as exc:
             why = "; ".join([str(exc).splitlines()[0], *(w.strip() for w in warned)])
             raise ConfigError("vehicle", f"MuJoCo could not load {path}: {why}") from None
+    model_numbers(mjmodel, path)
     declared = declared_name(mjmodel)
     known = ", ".join(VEHICLES)
     if vehicle_type is not None and vehicle_type not in VEHICLES:

@@ -14,7 +14,6 @@ the controller's copy for mismatch studies.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import mujoco
@@ -22,6 +21,7 @@ import numpy as np
 
 from .. import specialise
 from ..errors import ConfigError
+from ..validate import number
 
 
 @dataclass(frozen=True)
@@ -160,10 +160,7 @@ SCALE_RANGE = (1e-3, 1e3)
 def check_scale(key: str, factor) -> float:
     """A mismatch factor as a float, or ConfigError naming ``controller.model.<key>``."""
     lo, hi = SCALE_RANGE
-    if not isinstance(factor, (int, float)) or isinstance(factor, bool) or not math.isfinite(factor) \
-            or not lo <= factor <= hi:
-        raise ConfigError(f"controller.model.{key}", f"expected a positive number in [{lo:g}, {hi:g}], got {factor!r}")
-    return float(factor)
+    return number(f"controller.model.{key}", factor, lo, hi, "a positive number")
 
 
 def scaled(params: dict, scales: dict, mapping: dict[str, tuple[str, ...]]) -> dict:
@@ -279,5 +276,15 @@ def actuator_map(model: mujoco.MjModel, wrench: np.ndarray, dim: int, g1: np.nda
     if np.abs(lateral).max(initial=0) > 1e-12 or np.abs(torque[:, ~used]).max(initial=0) > 1e-12:
         raise ConfigError("vehicle", "an actuator pushes outside span(g1) or torques an unactuated axis")
     names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) or f"act{i}" for i in range(model.nu))
+    # The one place the log's names are made: ctrl_<name> is a log.csv column, read by its name, so two
+    # actuators of one name (an unnamed actuator 0 is "act0") would make ctrl[1] read actuator 0.
+    for i, n in enumerate(names):
+        if "," in n:
+            why = f"actuator {i}'s name {n!r} holds a comma, which a log.csv column name cannot"
+        elif n in names[:i]:
+            why = f"actuators {names.index(n)} and {i} are both named {n!r} (an unnamed actuator i is act<i>)"
+        else:
+            continue
+        raise ConfigError("vehicle", f"{why}: give each actuator a distinct name; it logs as the column ctrl_<name>")
     return ActuatorMap(np.vstack([along, torque[:, torque_rows].T]), names)
 
