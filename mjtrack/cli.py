@@ -334,7 +334,8 @@ def _run(raw: dict, args) -> int:
         print(f"  {describe(summary['theorem1'])}")
     if summary["requirements"]:
         print("  requirements: " + ", ".join(
-            f"{k} {'undecided' if v is None else ('satisfied' if v >= 0 else 'violated')} (robustness {_g(v)})"
+            f"{k} undecided ({summary.get('requirements_undecided', {}).get(k, 'no robustness')})" if v is None
+            else f"{k} {'satisfied' if v >= 0 else 'violated'} (robustness {_g(v)})"
             for k, v in summary["requirements"].items()))
     if summary["status"] != "ok":
         print(f"mjtrack: {summary['message']}", file=sys.stderr)

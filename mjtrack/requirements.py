@@ -22,9 +22,16 @@ The signals, for a vehicle of dimension n (2 planar, 3 spatial):
   (``mjtrack.theorem1``), both for the paper's law only (else the requirement is None);
 - ``roll``, ``pitch`` (rad): spatial vehicles only; ``yaw`` (rad) for every vehicle.
 
-A formula that does not parse, or names a signal this vehicle has not, is a ConfigError naming
-``requirements.<name>``. A requirement whose signals are not all finite (``envelope`` or ``V3``
-without the paper's law, a log that left the number line) is None: undecided, never satisfied.
+A formula that does not parse, names a signal this vehicle has not, has a time window that runs
+backwards or starts before 0, or cannot be evaluated on any trace of its signals (rtamt's dense-time
+monitor has no ``prev``, ``next``, ``rise`` or ``fall``; ``err / 0`` divides by zero) is a ConfigError
+naming ``requirements.<name>``, before the run: each is evaluated on small synthetic traces first.
+
+A requirement is None, undecided, never satisfied nor violated, when the log cannot decide it: its
+signals are not all finite (``envelope`` or ``V3`` without the paper's law, a log that left the number
+line), its time windows reach past the logged span (``always[10:20]`` on a 1 s run, or a run that
+stopped early: rtamt would extrapolate the last sample), or its evaluation fails on this log's values
+(``err / u1`` where u1 is 0). ``evaluate`` can say why for each.
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["BUILTIN", "Requirement", "evaluate", "parse_table", "signals"]
+__all__ = ["BUILTIN", "Requirement", "evaluate", "parse_table", "reach", "signals"]
 
 #: Theorem 1's checks as objectives: the verdict's robustness of each, < 0 exactly where the verdict
 #: says the check fails (``mjtrack.theorem1.robustness_term``).
@@ -144,6 +151,97 @@ class Requirement:
         return spec
 
 
+#: rtamt's temporal nodes by class name: those whose window lies ahead of the time they are judged at, and
+#: those whose window lies behind it; a node without an interval ranges over all the data on its side.
+_FUTURE = {"TimedAlways", "TimedEventually", "TimedUntil", "TimedPrecedes", "Always", "Eventually", "Until"}
+_PAST = {"TimedOnce", "TimedHistorically", "TimedSince", "Once", "Historically", "Since"}
+#: Relative slack on the logged span: a window's end given as 1.0 meets a last row logged at 0.9999999999.
+_SPAN_TOL = 1e-9
+
+
+def _window(node, ast) -> tuple[float, float] | None:
+    """A timed node's [begin, end] in seconds, converted as rtamt's dense-time interpreter converts it."""
+    if not hasattr(node, "begin_unit"):
+        return None
+    b_unit = node.begin_unit or node.end_unit or ast.unit
+    e_unit = node.end_unit or b_unit
+    try:
+        return tuple(float(v) * ast.U[u] / ast.U["s"] for v, u in ((node.begin, b_unit), (node.end, e_unit)))
+    except OverflowError:  # always[0:1e400] reads as an integer of 401 digits
+        return float(node.begin) * ast.U[b_unit] / ast.U["s"], math.inf
+
+
+def _windows(node, ast):
+    """(node, its window) for every timed node under ``node``."""
+    w = _window(node, ast)
+    if w is not None:
+        yield node, w
+    for c in node.children:
+        yield from _windows(c, ast)
+
+
+def reach(spec, end: float) -> tuple[float, float]:
+    """The span of time [lo, hi] (s) a parsed formula's value at t = 0 reads, on data that ends at ``end``.
+
+    Only windows claim a span: ``always[10:20] p`` reads [10, 20] whatever the data, while ``always p``
+    reads what there is, [0, end]. So ``always (eventually[0:1] p)`` reads [0, end + 1]: near the end,
+    its eventually looks past the data.
+    """
+    def walk(node, lo, hi):
+        name, w = type(node).__name__, _window(node, spec.ast)
+        spans = [(lo, hi)] * len(node.children)
+        if name in _FUTURE:
+            spans = [(lo + w[0], hi + w[1]) if w else (lo, max(hi, end))] * len(node.children)
+            if name in ("TimedUntil", "Until"):  # the left side holds from t to the right side's time
+                spans[0] = (lo, hi + w[1]) if w else (lo, max(hi, end))
+        elif name in _PAST:
+            spans = [(lo - w[1], hi - w[0]) if w else (min(lo, 0.0), hi)] * len(node.children)
+            if name in ("TimedSince", "Since"):
+                spans[0] = (lo - w[1], hi) if w else (min(lo, 0.0), hi)
+        got = [walk(c, *span) for c, span in zip(node.children, spans)]
+        return min([lo, *(g[0] for g in got)]), max([hi, *(g[1] for g in got)])
+
+    return walk(spec.ast.specs[0], 0.0, 0.0)
+
+
+#: The synthetic traces a formula is tried on before the run, one value for every signal: a formula that
+#: fails on every one of them fails whatever the log holds; one that fails on some is left to the data.
+_TRIAL_VALUES = (1.0, 0.25, 3.0, -2.0)
+
+
+def _run(spec, t: np.ndarray, data: dict) -> float:
+    args = [[_rtamt_name(s), np.column_stack([t, x]).tolist()] for s, x in data.items()]
+    if not args:  # a formula of constants: rtamt needs a time base
+        spec.declare_var("s_t", "float")
+        args = [["s_t", np.column_stack([t, t]).tolist()]]
+    return float(spec.evaluate(*args)[0][1])
+
+
+def _check_decidable(key: str, req: "Requirement") -> None:
+    """Refuse what the formula alone shows the log can never decide: a window that runs backwards or starts
+    before 0, an operator rtamt's dense-time monitor cannot evaluate, a value no signal can make finite."""
+    spec = req.spec()
+    for node, (b, e) in _windows(spec.ast.specs[0], spec.ast):
+        op = type(node).__name__.removeprefix("Timed").lower()
+        if node.begin_unit and not node.end_unit:  # rtamt's interpreter fails on it (a KeyError '')
+            raise ConfigError(key, f"the window of {op} gives a unit for its start only; give both ends one, "
+                                   "e.g. [500ms:2s], or neither (seconds)")
+        if b < 0 or b > e or not math.isfinite(e):
+            raise ConfigError(key, f"the window [{b:g}:{e:g}] of {op} is not a span of time; expected "
+                                   "[a:b] with 0 <= a <= b < inf (seconds)")
+    t = np.array([0.0, 0.5, 1.0])
+    why = None
+    for c in _TRIAL_VALUES:
+        try:
+            _run(req.spec(), t, {s: np.full(3, c) for s in req.signals})
+            return
+        except Exception as exc:  # rtamt's RTAMTException, ZeroDivisionError, a math domain error
+            why = why or " ".join(str(exc).replace("RTAMT Exception:", "").split())
+    for u in req.signals:
+        why = why.replace(_rtamt_name(u), u)
+    raise ConfigError(key, f"cannot be evaluated on any log of its signals: {why[:160]}")
+
+
 def _parse(key: str, formula, known: dict[str, str]) -> Requirement:
     if not isinstance(formula, str) or not formula.strip():
         raise ConfigError(key, f"expected an STL formula as a string, e.g. \"always (err <= 0.5)\", got {formula!r}")
@@ -164,6 +262,7 @@ def _parse(key: str, formula, known: dict[str, str]) -> Requirement:
     unknown = sorted(v for v in spec.free_vars if v not in set(map(_rtamt_name, used)))
     if unknown:
         raise ConfigError(key, f"unknown signal {unknown[0]!r} (this vehicle has: {', '.join(known)})")
+    _check_decidable(key, req)
     return req
 
 
@@ -190,25 +289,38 @@ def _series(result, theorem1: dict | None, column: str) -> np.ndarray:
     return result.column(column)
 
 
-def evaluate(reqs: dict[str, Requirement], result, theorem1: dict | None, known: dict[str, str]) -> dict:
-    """Each requirement's robustness at t = 0 on ``result``'s log (None where its signals are not finite)."""
+def evaluate(reqs: dict[str, Requirement], result, theorem1: dict | None, known: dict[str, str],
+             why: dict | None = None) -> dict:
+    """Each requirement's robustness at t = 0 on ``result``'s log, None where the log cannot decide it.
+
+    ``why``, given, receives name -> the reason of each undecided one. An evaluation that fails is
+    undecided too: a run's results are never lost to a requirement.
+    """
     if not reqs:
         return {}
     t = result.column("t")
-    out = {}
+    out, why = {}, {} if why is None else why
     for name, req in reqs.items():
+        out[name] = None
         data = {s: _series(result, theorem1, known[s]) for s in req.signals}
         # A non-finite sample is undecided, never a pass: rtamt skips NaN, and judging only the rows before
         # it would call "always (err <= 5)" satisfied on a run whose error left the number line.
         if not all(np.isfinite(x).all() for x in data.values()):
-            out[name] = None
+            why[name] = f"{', '.join(s for s, x in data.items() if not np.isfinite(x).all())} not finite on the log"
             continue
-        n = len(t)
         spec = req.spec()
-        args = [[_rtamt_name(s), np.column_stack([t[:n], x[:n]]).tolist()] for s, x in data.items()]
-        if not args:  # a formula of constants: rtamt needs a time base
-            spec.declare_var("s_t", "float")
-            args = [["s_t", np.column_stack([t[:n], t[:n]]).tolist()]]
-        value = float(spec.evaluate(*args)[0][1])
-        out[name] = value if math.isfinite(value) else None
+        lo, hi = reach(spec, float(t[-1]))
+        tol = _SPAN_TOL * max(1.0, abs(float(t[-1])))
+        if lo < t[0] - tol or hi > t[-1] + tol:  # rtamt would extrapolate the first or last sample
+            why[name] = f"reads [{lo:g}, {hi:g}] s, the log spans [{t[0]:g}, {t[-1]:g}] s"
+            continue
+        try:
+            value = _run(spec, t, data)
+        except Exception as exc:  # division by a signal that is 0 on this log, and the like
+            why[name] = f"cannot be evaluated on this log: {' '.join(str(exc).split())[:120]}"
+            continue
+        if math.isfinite(value):
+            out[name] = value
+        else:
+            why[name] = f"robustness {value}"
     return out

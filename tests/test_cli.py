@@ -22,6 +22,8 @@ SUMMARY_KEYS = {
     "theorem1",
     # each [requirements] formula's robustness (mjtrack.requirements); {} when there are none
     "requirements",
+    # why each undecided requirement (robustness None) is undecided; {} when none is
+    "requirements_undecided",
     # what made it: versions, commit, machine, command, start time, input files' SHA-256 (mjtrack.provenance)
     "provenance",
 }

@@ -103,13 +103,16 @@ def _outcomes(rows: list[dict]) -> dict:
 
 def requirement_counts(rows: list[dict]) -> dict:
     """Each requirement over ``rows``: the runs it judged (robustness known), how many satisfied it
-    (robustness >= 0), its smallest robustness and the sample that had it, and the 95 % bound."""
+    (robustness >= 0), how many it could not judge (``undecided``: a run that was not refused as invalid,
+    whose log could not decide it), its smallest robustness and the sample that had it, and the 95 % bound."""
     out = {}
     for col in (c for c in (rows[0] if rows else {}) if c.startswith(REQUIREMENT)):
         judged = [(_num(r[col]), int(r["sample"])) for r in rows if r[col] != ""]
+        undecided = sum(r[col] == "" and r.get("status") != "invalid" for r in rows)
         bad = sum(v < 0 for v, _ in judged)
         worst = min(judged, default=(None, None))
         out[col[len(REQUIREMENT):]] = {"runs": len(judged), "satisfied": len(judged) - bad, "violated": bad,
+                                       "undecided": undecided,
                                        "violation_upper_95": clopper_pearson_upper(bad, len(judged)),
                                        "robustness_min": worst[0], "sample_min": worst[1]}
     return out

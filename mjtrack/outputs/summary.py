@@ -20,7 +20,8 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     """The summary.json record for a finished (or diverged) run.
 
     ``requirements`` (name -> ``mjtrack.requirements.Requirement``, on the vehicle's ``signals``)
-    are judged on the log: their robustness is the record's ``requirements``, name -> float or None.
+    are judged on the log: their robustness is the record's ``requirements``, name -> float or None
+    (undecided), and ``requirements_undecided`` says why of each None.
     """
     from ..requirements import evaluate
 
@@ -44,6 +45,8 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
         extra = {"max_abs_roll_deg": float(np.degrees(np.abs(c("roll")).max())),
                  "max_abs_pitch_deg": float(np.degrees(np.abs(c("pitch")).max()))}
     sigma = c("sigma_min_B")
+    undecided: dict = {}
+    judged = evaluate(requirements or {}, result, result.theorem1, signals or {}, undecided)
     return {
         "scenario": scenario,
         "vehicle": vehicle,
@@ -68,7 +71,8 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
         **extra,
         # Theorem 1's verdict for this run's gains on the nominal model (mjtrack.theorem1); None without the law
         "theorem1": result.theorem1,
-        "requirements": evaluate(requirements or {}, result, result.theorem1, signals or {}),
+        "requirements": judged,
+        "requirements_undecided": undecided,
     }
 
 
