@@ -73,3 +73,17 @@ def position_error(result: runner.Result) -> np.ndarray:
 def paper_case() -> runner.Result:
     """The paper's Example 1 for its full 150 s on MuJoCo (shared by the regression tests)."""
     return simulate("hovercraft_unicycle")
+
+
+class StubLog:
+    """A Result stand-in: the columns a requirement reads, err from e_x and e_y."""
+
+    def __init__(self, t, **cols):
+        self.columns = ["t", *cols]
+        self.log = np.column_stack([t, *cols.values()])
+
+    def column(self, name):
+        return self.log[:, self.columns.index(name)]
+
+    def position_error(self):
+        return np.hypot(self.column("e_x"), self.column("e_y"))

@@ -15,7 +15,7 @@ from mjtrack.errors import ConfigError
 from mjtrack.falsify import optimizers, search
 from mjtrack.falsify.space import Space
 
-from conftest import run_cli
+from conftest import StubLog, run_cli
 from test_campaign import dask_cluster, interrupt_after
 
 FILE = """
@@ -201,23 +201,9 @@ def test_a_trial_counts_the_simulations_to_its_first_violation():
     assert t.curve == [0.3, 0.2, -0.1, -0.5, -0.5]
 
 
-class _Log:
-    """A Result stand-in: the columns a requirement reads."""
-
-    def __init__(self, t, **cols):
-        self.columns = ["t", *cols]
-        self.log = np.column_stack([t, *cols.values()])
-
-    def column(self, name):
-        return self.log[:, self.columns.index(name)]
-
-    def position_error(self):
-        return np.hypot(self.column("e_x"), self.column("e_y"))
-
-
 def test_requirements_robustness_against_hand_computation():
     t = np.linspace(0.0, 10.0, 1001)
-    log = _Log(t, e_x=np.exp(-t), e_y=0 * t, u2_0=np.sin(t))
+    log = StubLog(t, e_x=np.exp(-t), e_y=0 * t, u2_0=np.sin(t))
     known = requirements.signals(2, ("a", "b"), 1)
     reqs = requirements.parse_table({"small": "always (err <= 2)", "settle": "eventually[0:1] (err <= 0.5)",
                                      "late": "always[2:3] (err <= 0.1)", "effort": "always (abs(u2[0]) <= 0.5)"},
@@ -236,9 +222,9 @@ def test_a_requirement_on_a_non_finite_log_is_undecided_never_satisfied():
     known = requirements.signals(2, (), 0)
     reqs = requirements.parse_table({"a": "always (err <= 5)"}, known)
     for bad in (np.nan, np.inf):
-        log = _Log(t, e_x=np.array([1.0, 2.0, 3.0, bad, bad]), e_y=0 * t)
+        log = StubLog(t, e_x=np.array([1.0, 2.0, 3.0, bad, bad]), e_y=0 * t)
         assert requirements.evaluate(reqs, log, None, known)["a"] is None
-    assert requirements.evaluate(reqs, _Log(t, e_x=t, e_y=0 * t), None, known)["a"] == 1.0
+    assert requirements.evaluate(reqs, StubLog(t, e_x=t, e_y=0 * t), None, known)["a"] == 1.0
 
 
 @pytest.mark.parametrize("formula, message", [
