@@ -258,6 +258,9 @@ def _check_sampling(setup, strict: bool) -> dict | None:
         from .analysis import SAMPLING_LIMIT, sampling_estimate, weights_hint
 
     est = sampling_estimate(setup)
+    if est is not None and est["unavailable"]:  # not known to be too long: a warning, even with --strict
+        print(f"mjtrack: warning: no sampling estimate: {est['unavailable']}", file=sys.stderr)
+        return est
     if est is None or est["rate_times_period"] <= SAMPLING_LIMIT:
         return est
     msg = (f"the closed loop's fastest rate is about {est['fastest_rate_per_s']:.3g} /s at the initial state, so "
@@ -334,7 +337,8 @@ def _run(raw: dict, args) -> int:
         print(f"  {describe(summary['theorem1'])}")
     if summary["requirements"]:
         print("  requirements: " + ", ".join(
-            f"{k} {'undecided' if v is None else ('satisfied' if v >= 0 else 'violated')} (robustness {_g(v)})"
+            f"{k} undecided ({summary.get('requirements_undecided', {}).get(k, 'no robustness')})" if v is None
+            else f"{k} {'satisfied' if v >= 0 else 'violated'} (robustness {_g(v)})"
             for k, v in summary["requirements"].items()))
     if summary["status"] != "ok":
         print(f"mjtrack: {summary['message']}", file=sys.stderr)

@@ -51,6 +51,8 @@ def test_every_reader_counts_only_the_judged_rows(rows):
         assert counts["runs"] == len(values)
         assert counts["violated"] == sum(v < 0 for v in values)
         assert counts["satisfied"] == sum(v >= 0 for v in values)
+        ran = [r for r in rows if r["status"] not in ("invalid", "lost")]
+        assert counts["undecided"] == len(ran) - len(values)
 
     # Theorem 1's tally: a certified, non-vacuous row of the law counts only if judged
     law = [{"sample": str(i), "status": r["status"], "theorem1.certified": "true", "theorem1.vacuous": "false",

@@ -105,13 +105,17 @@ def _outcomes(rows: list[dict]) -> dict:
 
 def requirement_counts(rows: list[dict]) -> dict:
     """Each requirement over ``rows``: the runs it judged (robustness known), how many satisfied it
-    (robustness >= 0), its smallest robustness and the sample that had it, and the 95 % bound."""
+    (robustness >= 0), how many it could not judge (``undecided``: a run that ran, but whose status has no
+    requirement values (``mjtrack.statuses``) or whose log could not decide it), its smallest robustness and
+    the sample that had it, and the 95 % bound."""
     out = {}
     for col in (c for c in (rows[0] if rows else {}) if c.startswith(REQUIREMENT)):
         decided = [(v, int(r["sample"])) for r in rows if not math.isnan(v := value(r, col))]
+        undecided = sum(r.get("status") not in ("invalid", "lost") for r in rows) - len(decided)
         bad = sum(v < 0 for v, _ in decided)
         worst = min(decided, default=(None, None))
         out[col[len(REQUIREMENT):]] = {"runs": len(decided), "satisfied": len(decided) - bad, "violated": bad,
+                                       "undecided": undecided,
                                        "violation_upper_95": clopper_pearson_upper(bad, len(decided)),
                                        "robustness_min": worst[0], "sample_min": worst[1]}
     return out

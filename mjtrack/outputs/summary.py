@@ -20,7 +20,8 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     """The summary.json record for a finished (or diverged) run.
 
     ``requirements`` (name -> ``mjtrack.requirements.Requirement``, on the vehicle's ``signals``)
-    are judged on the log: their robustness is the record's ``requirements``, name -> float or None.
+    are judged on the log: their robustness is the record's ``requirements``, name -> float or None
+    (undecided), and ``requirements_undecided`` says why of each None.
     """
     from ..requirements import evaluate
     from ..statuses import judged
@@ -32,7 +33,8 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     last = result.last_valid  # "final" is the last state of the plant's own (not one MuJoCo reset to)
     if not len(result.log):  # a controller whose process died before the first row: nothing to describe
         return _record(result, scenario, vehicle, plant, duration, None, None, None, None, None,
-                       {name: None for name in requirements or {}})
+                       dict.fromkeys(requirements or {}),
+                       dict.fromkeys(requirements or {}, "the run ended before its first row"))
     final = {
         "time": float(c("t")[last]),
         "position": [float(c(a)[last]) for a in axes],
@@ -48,16 +50,19 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
         extra = {"max_abs_roll_deg": float(np.degrees(np.abs(c("roll")).max())),
                  "max_abs_pitch_deg": float(np.degrees(np.abs(c("pitch")).max()))}
     sigma = c("sigma_min_B")
+    undecided: dict = {}
+    if judged(result.status):
+        values = evaluate(requirements or {}, result, result.theorem1, signals or {}, undecided)
+    else:  # only a judged run has requirement values (mjtrack.statuses): an error is not a violation
+        values = {name: None for name in requirements or {}}
+        undecided = {name: f"the run ended {result.status}, which has no requirement values" for name in values}
     return _record(result, scenario, vehicle, plant, duration, float(err[last]), last != -1,
                    float(err[_final_window(c("t"))].mean()), final,
-                   float(np.nanmin(sigma)) if np.isfinite(sigma).any() else None,
-                   # only a judged run has requirement values (mjtrack.statuses): an error is not a violation
-                   evaluate(requirements or {}, result, result.theorem1, signals or {}) if judged(result.status)
-                   else {name: None for name in requirements or {}}, **extra)
+                   float(np.nanmin(sigma)) if np.isfinite(sigma).any() else None, values, undecided, **extra)
 
 
 def _record(result, scenario, vehicle, plant, duration, final_error, last_is_valid, mean_last, final, min_sigma,
-            requirements, **extra) -> dict:
+            requirements, undecided, **extra) -> dict:
     return {
         "scenario": scenario,
         "vehicle": vehicle,
@@ -83,6 +88,7 @@ def _record(result, scenario, vehicle, plant, duration, final_error, last_is_val
         # Theorem 1's verdict for this run's gains on the nominal model (mjtrack.theorem1); None without the law
         "theorem1": result.theorem1,
         "requirements": requirements,
+        "requirements_undecided": undecided,
     }
 
 
