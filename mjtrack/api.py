@@ -15,6 +15,7 @@ message the command line prints.
 from __future__ import annotations
 
 import copy
+import os
 from pathlib import Path
 from typing import Callable, Mapping
 
@@ -132,7 +133,14 @@ class RunResult:
         from .outputs import rundir
         from .outputs.save import save_run
 
-        out = rundir.check_dir_target("directory", str(directory), force)
+        path = os.fspath(directory) if isinstance(directory, (str, os.PathLike)) else None
+        if not isinstance(path, str):  # str(None) is "None": a directory nobody asked for
+            raise ConfigError("directory", f"expected a directory path (str or os.PathLike), got "
+                                           f"{type(directory if path is None else path).__name__}")
+        for key, value in (("force", force), ("figures", figures)):
+            if not isinstance(value, bool):
+                raise ConfigError(key, f"expected True or False, got {type(value).__name__}")
+        out = rundir.check_dir_target("directory", path, force)
         rundir.clean_stale(out)
         save_run(out, self.result, self.summary, self.scenario.to_toml(), self.setup.name, force, figures=figures)
         return out
