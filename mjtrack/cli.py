@@ -448,9 +448,7 @@ def cmd_plot(args) -> int:
         raise ConfigError("dir", f"refusing to overwrite {existing[0]}: {args.dir} is not a run directory mjtrack "
                                  f"marked ({rundir.RUN_MARK})")
     try:
-        paths = write_figures(args.dir / "figures", run_dir.columns, run_dir.data, run_dir.name)
-        if rundir.is_run_dir(args.dir):  # figures a --no-figures run lacked are mjtrack's too (--force)
-            rundir.declare(args.dir, [args.dir / "figures", *paths])
+        paths = write_figures(args.dir, run_dir.columns, run_dir.data, run_dir.name)  # listed in its manifest
     except OSError as exc:
         raise ConfigError("dir", f"cannot write figures into {args.dir}: {exc.strerror or exc}") from None
     for path in [*paths, *(_refresh_report(args.dir, "run") if rundir.is_run_dir(args.dir) else [])]:
@@ -466,16 +464,16 @@ def _refresh_report(directory: Path, kind: str) -> list[Path]:
 
 
 def _write_report(directory: Path, kind: str) -> Path:
-    """Write ``directory``'s report.html and list it in the mark (mjtrack's own, for a later --force); a
-    report.html the mark does not list is someone else's, and is never replaced."""
-    from .outputs import report, rundir
+    """Write ``directory``'s report.html, listed in the manifest (mjtrack's own, for a later --force); a
+    report.html the manifest does not list with its present hash is someone else's, and is never replaced."""
+    from .outputs import files, report
 
     page = directory / report.NAME
-    if (page.exists() or page.is_symlink()) and not rundir.listed(directory, page):
-        raise ConfigError("dir", f"refusing to replace {page}: mjtrack did not write it (its mark does not list it)")
+    if (page.exists() or page.is_symlink()) and not files.owned(directory, report.NAME):
+        raise ConfigError("dir", f"refusing to replace {page}: mjtrack did not write it (its manifest does not "
+                                 "list it with this content)")
     try:
         path = report.write(directory, kind)
-        rundir.declare(directory, [path])
     except OSError as exc:
         raise ConfigError("dir", f"cannot write {directory / report.NAME}: {exc.strerror or exc}") from None
     return path
@@ -529,7 +527,7 @@ def cmd_identify(args) -> int:
 
         from . import vehicles
         from .identify import AXES, fit_diagonal, plot_fit, towing_runs
-        from .outputs import rundir
+        from .outputs import files, rundir
 
     veh = vehicles.load(args.vehicle)
     if not (veh.mjmodel.geom_fluid[:, 0] > 0).any():
@@ -543,11 +541,12 @@ def cmd_identify(args) -> int:
         lines = [f"# Diagonal hydrodynamics of {veh.path.name}, fitted to MuJoCo towing runs:",
                  "# F_i = -(lin + quad |x_i|) x_i on each body axis (N, N m; x in m/s or rad/s)."]
         lines += [f"{k} = {v!r}" for k, v in coef.items()]
-        (tmp / "coefficients.toml").write_text("\n".join(lines) + "\n")
+        files.write(tmp, "coefficients.toml", "\n".join(lines) + "\n")
         cols = [f"{a}" for a in AXES] + [f"F_{a}" for a in AXES]
         table = np.column_stack([data.speeds[a] for a in AXES] + [data.forces[a] for a in AXES])
-        np.savetxt(tmp / "towing.csv", table, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
-        plot_fit(data, coef, tmp / "fit.png")
+        with files.opened(tmp, "towing.csv") as f:
+            np.savetxt(f, table, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+        plot_fit(data, coef, tmp, "fit.png")
         rundir.mark_run(tmp, command="identify")
         rundir.publish(tmp, out, args.force)
     except BaseException:

@@ -61,7 +61,7 @@ def compare(raw: dict, names: list[str], out: Path, plant: str = "mujoco", force
     """
     from . import provenance, scenario
     from .api import simulate
-    from .outputs import rundir
+    from .outputs import files, rundir
     from .outputs.save import save_run
     from .runner import make_plant
 
@@ -72,7 +72,7 @@ def compare(raw: dict, names: list[str], out: Path, plant: str = "mujoco", force
     tmp = rundir.make_temp(out)
     try:
         record = {"scenario": raw["name"], "plant": plant, "controllers": {}}
-        files = dict.fromkeys(f for _, _, setup in setups for f in provenance.input_files(setup))
+        inputs = dict.fromkeys(f for _, _, setup in setups for f in provenance.input_files(setup))
         results = []
         for name, scen, setup in setups:
             bar = progress(name, int(round(setup.duration / setup.timestep))) if progress else None
@@ -86,10 +86,10 @@ def compare(raw: dict, names: list[str], out: Path, plant: str = "mujoco", force
                      report=report, shown_as=out / name)
             record["controllers"][name] = {k: summary[k] for k in METRICS if k in summary}
             results.append((name, result))
-        record["provenance"] = provenance.record(files)
-        (tmp / "comparison.json").write_text(json.dumps(record, indent=2, allow_nan=False, default=float) + "\n")
+        record["provenance"] = provenance.record(inputs)
+        files.write(tmp, "comparison.json", json.dumps(record, indent=2, allow_nan=False, default=float) + "\n")
         if figures:
-            _figure(tmp / "comparison.png", results, raw["name"])
+            _figure(tmp, results, raw["name"])
         if report:
             from .outputs import report as report_page
 
@@ -102,7 +102,8 @@ def compare(raw: dict, names: list[str], out: Path, plant: str = "mujoco", force
     return record
 
 
-def _figure(path: Path, results, title: str) -> None:
+def _figure(directory: Path, results, title: str) -> None:
+    from .outputs import files
     from .outputs.figures import subplots
 
     fig, (paths, errors) = subplots(1, 2, figsize=(11, 4.6), margins=dict(left=0.07, right=0.98, bottom=0.12,
@@ -122,4 +123,4 @@ def _figure(path: Path, results, title: str) -> None:
     errors.grid(True, alpha=0.3)
     errors.legend(fontsize=8)
     errors.set_title("position error")
-    fig.savefig(path, dpi=110)
+    files.savefig(fig, directory, "comparison.png", dpi=110)

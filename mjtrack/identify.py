@@ -71,9 +71,11 @@ def identify(mjmodel: mujoco.MjModel) -> dict[str, float]:
         mjmodel.opt.wind[:] = wind
 
 
-def plot_fit(data: TowingData, coef: dict[str, float], path) -> None:
-    """Fit against data, one panel per axis."""
+def plot_fit(data: TowingData, coef: dict[str, float], directory, name: str) -> None:
+    """Fit against data, one panel per axis, drawn as ``directory/name``."""
     import matplotlib
+
+    from .outputs import files
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -91,5 +93,5 @@ def plot_fit(data: TowingData, coef: dict[str, float], path) -> None:
         ax.legend(fontsize=7)
     fig.suptitle("Diagonal hydrodynamics fitted to MuJoCo's ellipsoid fluid model")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    files.savefig(fig, directory, name, dpi=110)
     plt.close(fig)

@@ -16,7 +16,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from mjtrack import theorem1
-from mjtrack.campaign import load
+from mjtrack.campaign import load, lock_holder
 from mjtrack.campaign.sample import draws
 from mjtrack.campaign.store import fmt
 from mjtrack.geometry import euler_to_rot
@@ -349,7 +349,7 @@ def test_two_resumes_at_once_one_runs_and_the_other_is_refused(tmp_path, capsys)
     assert codes == [0, 2], results
     refused = next(err for c, err in results if c == 2)
     assert "being written by a running campaign" in refused and len(refused.strip().splitlines()) == 1
-    assert _text_without_wall_time(out) == whole and not (out / ".mjtrack-running").exists()
+    assert _text_without_wall_time(out) == whole and lock_holder(out) is None
 
 
 @pytest.mark.physics
@@ -435,7 +435,7 @@ def test_a_killed_worker_is_a_lost_row_the_campaign_finishes_and_resume_reruns_i
     deadline = time.time() + 120
     victims = []
     while time.time() < deadline and proc.poll() is None and not victims:
-        if (out / ".mjtrack-running").exists():
+        if lock_holder(out) is not None:
             victims = _children(proc.pid)
         time.sleep(0.05)
     assert victims, "no worker processes appeared"

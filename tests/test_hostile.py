@@ -16,6 +16,8 @@ import pytest
 
 from conftest import ROOT, run_cli
 
+from mjtrack.campaign import lock_holder
+
 DATA = ROOT / "tests" / "data"
 ENV = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{DATA}"}
 
@@ -354,7 +356,7 @@ def test_resume_without_runs_csv_is_one_line(tmp_path, capsys):
     (tmp_path / "c" / "runs.csv").unlink()
     code, _, err = run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--resume", "--quiet"], capsys)
     _one_line_exit_2(code, err, "runs.csv")
-    assert not (tmp_path / "c" / ".mjtrack-running").exists()
+    assert lock_holder(tmp_path / "c") is None
 
 
 @pytest.mark.parametrize("command", ["campaign", "falsify"])
@@ -506,7 +508,7 @@ def test_two_interrupts_in_quick_succession_end_the_campaign(tmp_path, gap):
     deadline = time.monotonic() + 300
     workers = []
     while time.monotonic() < deadline and proc.poll() is None and len(workers) < 2:
-        if (out / ".mjtrack-running").exists():
+        if lock_holder(out) is not None:
             workers = _children(proc.pid)
         time.sleep(0.05)
     assert len(workers) >= 2, proc.communicate()[1]
@@ -522,7 +524,7 @@ def test_two_interrupts_in_quick_succession_end_the_campaign(tmp_path, gap):
     assert code == 130, proc.stderr.read()
     time.sleep(0.5)
     assert not [w for w in workers if _alive(w)]
-    assert not (out / ".mjtrack-running").exists()
+    assert lock_holder(out) is None
 
 
 def test_an_action_of_the_wrong_shape_is_refused(tmp_path):
@@ -674,7 +676,7 @@ def test_a_full_disk_during_a_campaign_is_one_line_and_resumable(tmp_path, monke
     out = tmp_path / "c"
     code, _, err = run_cli(["campaign", str(f), "--out", str(out), "--quiet", "--workers", "1"], capsys)
     assert code == 3 and len(err.strip().splitlines()) == 1 and "--resume" in err, err
-    assert not (out / ".mjtrack-running").exists() and len(_rows(out)) == 1
+    assert lock_holder(out) is None and len(_rows(out)) == 1
     monkeypatch.setattr(Store, "append", real)
     assert run_cli(["campaign", str(f), "--out", str(out), "--quiet", "--resume"], capsys)[0] == 0
     assert len(_rows(out)) == 3

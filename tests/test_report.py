@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjtrack.outputs import report, rundir
+from mjtrack.outputs import files, report, rundir
 
 from conftest import run_cli
 
@@ -212,7 +212,7 @@ def test_plot_refreshes_the_figures_a_report_embeds(outputs, capsys):
         embedded = base64.b64encode(figure.read_bytes()).decode()
         page = (d / report.NAME).read_text()
         assert embedded in page
-        (d / report.NAME).write_text(page.replace(embedded, "STALE"))  # as if drawn before the figures changed
+        files.write(d, report.NAME, page.replace(embedded, "STALE"))  # as if drawn before the figures changed
         code, out, _ = run_cli(["plot", str(d)], capsys)
         assert code == 0 and str(d / report.NAME) in out
         page = (d / report.NAME).read_text()
@@ -228,7 +228,7 @@ def test_a_report_html_mjtrack_did_not_write_is_never_replaced(outputs, tmp_path
     shutil.copytree(outputs / "run", d)
     (d / report.NAME).unlink()
     mark = json.loads((d / rundir.RUN_MARK).read_text())
-    mark["files"].remove(report.NAME)
+    del mark["files"][report.NAME]
     (d / rundir.RUN_MARK).write_text(json.dumps(mark))
     (d / report.NAME).write_text("my own notes")
     code, _, err = run_cli([command, str(d)], capsys)

@@ -15,15 +15,18 @@ Theorem 1's certificate itself is ``mjtrack.control.certificate``: every run rep
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import json
 import os
+import stat
 import sys
 import time
 from pathlib import Path
 
 from .. import _signals, provenance
 from ..errors import ConfigError
-from ..outputs import rundir
+from ..outputs import files, rundir
 from ..outputs.rundir import OutputError
 from . import report
 from .spec import Campaign, load
@@ -34,33 +37,55 @@ __all__ = ["Campaign", "load", "run"]
 META = report.META
 
 
-def _lock_holder(out: Path) -> int | None:
+def lock_holder(out: Path) -> int | None:
+    """The pid of the live campaign that holds ``out``'s lock, or None (0 if it has not written its pid yet)."""
     try:
-        pid = int(json.loads((out / LOCK).read_text())["pid"])
-    except (OSError, ValueError, KeyError, TypeError):
+        with files.directory(out) as dfd:
+            fd = os.open(LOCK, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK, dir_fd=dfd)
+    except (OSError, files.UnsafeOutput):
         return None
-    return pid if rundir._pid_alive(pid) else None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return None  # nobody holds it (what was written there is stale)
+    except BlockingIOError:
+        return _pid_in(fd)
+    finally:
+        os.close(fd)  # and with it the shared lock, if taken
 
 
-def _take_lock(out: Path) -> None:
-    """Create ``out/LOCK`` for this process, atomically; ConfigError naming --resume if a live campaign holds it.
+def _pid_in(fd: int) -> int:
+    try:
+        return int(json.loads(os.pread(fd, 256, 0))["pid"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
 
-    A lock whose writer is gone (a crash, a kill) is stale and is replaced.
+
+def _take_lock(out: Path) -> int:
+    """Hold ``out/LOCK`` for this process; returns its descriptor, which holds the lock until closed. ConfigError
+    naming --resume if a live campaign holds it.
+
+    The lock is ``flock`` on a file that is never unlinked, so taking it is one atomic step: of any number
+    of processes that find it stale (its holder crashed, or was killed: the kernel released it) exactly one
+    wins. Unlinking a stale lock and creating a new one let two win.
     """
-    path = out / LOCK
-    for _ in range(3):
-        try:
-            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        except FileExistsError:
-            holder = _lock_holder(out)
-            if holder is not None:
-                raise ConfigError("--resume", f"{out} is being written by a running campaign (pid {holder})") from None
-            path.unlink(missing_ok=True)  # stale
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(json.dumps({"pid": os.getpid()}))
-        return
-    raise ConfigError("--resume", f"{out}: could not take its lock {LOCK} (another campaign keeps taking it)")
+    with files.directory(out) as dfd:
+        fd = os.open(LOCK, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK, 0o644, dir_fd=dfd)
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ConfigError("--resume", f"{out / LOCK} is not a regular file; mjtrack takes no lock through it")
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = _pid_in(fd)
+        os.close(fd)
+        raise ConfigError("--resume", f"{out} is being written by a running campaign (pid {holder})") from None
+    except BaseException:
+        os.close(fd)
+        raise
+    text = json.dumps({"pid": os.getpid()}).encode()
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, text, 0)
+    files.record(out, {LOCK: hashlib.sha256(text).hexdigest()})  # mjtrack's file: --force may delete it later
+    return fd
 
 
 def _target(camp: Campaign, out_arg: str, resume: bool, force: bool, kind: str = "campaign") -> tuple[Path, bool]:
@@ -82,12 +107,12 @@ def _target(camp: Campaign, out_arg: str, resume: bool, force: bool, kind: str =
                    if changed else "its file or scenario changed")
             raise ConfigError("--resume", f"{out} holds {kind} {meta.get('campaign')!r} run with other inputs "
                                           f"({why}): its rows would mix with these; start anew with --force")
-        holder = _lock_holder(out)
+        holder = lock_holder(out)
         if holder is not None:
             raise ConfigError("--resume", f"{out} is being written by a running {kind} (pid {holder})")
         return out, True
     out = rundir.check_dir_target("--out", out_arg, force, kind=kind)
-    holder = _lock_holder(out) if out.exists() else None
+    holder = lock_holder(out) if out.exists() else None
     if holder is not None:
         raise ConfigError("--out", f"{out} is being written by a running {kind} (pid {holder})")
     return out, False
@@ -102,8 +127,9 @@ class Session:
     falsify`` both drive one (``run`` here, ``mjtrack.falsify.search``).
     """
 
-    def __init__(self, out: Path, executor, store: Store, meta: dict, done: set[int], t0: float):
+    def __init__(self, out: Path, executor, store: Store, meta: dict, done: set[int], t0: float, lock: int):
         self.out, self.executor, self.store, self.meta, self.done, self.t0 = out, executor, store, meta, done, t0
+        self.lock = lock  # the descriptor that holds the directory's lock (``_take_lock``)
 
     def rows(self) -> list[dict]:
         """The table so far, as text cells, sorted by sample."""
@@ -118,23 +144,26 @@ class Session:
             if then is not None:
                 then()
             self.meta["wall_time_s"] += time.perf_counter() - self.t0  # every run of it, resumes included
-            (self.out / META).write_text(json.dumps(self.meta, indent=2) + "\n")
+            files.write(self.out, META, json.dumps(self.meta, indent=2) + "\n")
         finally:
-            (self.out / LOCK).unlink(missing_ok=True)  # never left behind, whatever failed above
-            self.executor.close()
+            try:
+                self.executor.close()
+            finally:
+                os.close(self.lock)  # released once no worker runs, whatever failed above (the file stays)
 
 
 def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler: str | None, resume: bool,
                  keep_logs: bool, force: bool, kind: str = "campaign", store_type: type = Store,
-                 writes: tuple[str, ...] = report.WRITES, first_files: dict[str, str] | None = None) -> Session:
+                 first_files: dict[str, str] | None = None) -> Session:
     """Open ``out_arg`` for ``camp``'s rows (a ``kind`` directory): everything checked before anything is
     written, and a failed start leaves nothing of its own behind (module ``run``'s notes)."""
     from .execute import DaskExecutor, LocalExecutor, available_cores, warm_up
 
     t0 = time.perf_counter()
     out, resuming = _target(camp, out_arg, resume, force, kind)
+    lock = None
     if resuming:  # before anything else: two resumes on one directory must not both pass the check
-        _take_lock(out)
+        lock = _take_lock(out)
     try:
         if workers is not None and workers < 1:
             raise ConfigError("--workers", f"expected a whole number >= 1, got {workers}")
@@ -160,29 +189,29 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
                 rundir.clean_stale(out)
                 tmp = rundir.make_temp(out)
                 try:
-                    (tmp / f"{kind}.toml").write_text(camp.text)
+                    files.write(tmp, f"{kind}.toml", camp.text)
                     for name, text in (first_files or {}).items():
-                        (tmp / name).write_text(text)
-                    (tmp / META).write_text(json.dumps(meta, indent=2) + "\n")
+                        files.write(tmp, name, text)
+                    files.write(tmp, META, json.dumps(meta, indent=2) + "\n")
                     store_type(tmp, camp).start()
-                    rundir.mark_run(tmp, kind=kind, campaign=camp.name, will_write=writes)
+                    rundir.mark_run(tmp, kind=kind, campaign=camp.name)
                     rundir.publish(tmp, out, force, kind=kind, keep_loser=False)
                 except BaseException:
                     rundir.discard(tmp)
                     raise
                 done = set()
-            if keep:
-                Path(keep).mkdir(exist_ok=True)
             if not resuming:
-                (out / LOCK).write_text(json.dumps({"pid": os.getpid()}))
+                lock = _take_lock(out)
+            if keep:
+                files.makedirs(out, "runs")
         except BaseException:
             executor.close()
             raise
     except BaseException:
-        if resuming:  # the lock taken above is ours: a failed start must not leave it
-            (out / LOCK).unlink(missing_ok=True)
+        if lock is not None:  # the lock taken above is ours: a failed start must not hold it
+            os.close(lock)
         raise
-    return Session(out, executor, store, meta, done, t0)
+    return Session(out, executor, store, meta, done, t0, lock)
 
 
 def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str | None = None,
@@ -205,6 +234,8 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
         def on_done(outcome):
             with _signals.deferred():  # an interrupt waits until the row is on disk
                 store.append(outcome)
+                if keep_logs and rundir.is_run_dir(out / "runs" / str(outcome.sample)):  # the worker's, listed as ours
+                    files.record(out, {f"runs/{outcome.sample}": files.RUN})
                 bar.update()
 
         t_loop = time.perf_counter()

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..outputs.report import FILES as REPORT_FILES
+from ..outputs import files
 from ..outputs.summary import write_summary
 from ..theorem1 import clopper_pearson_upper
 from .spec import PLANT_KEY
-from .store import LOCK, ROWS, STATUSES, TRACES, TRACES_LOG, read_rows
+from .store import ROWS, STATUSES, TRACES, read_rows
 from .worker import REQUIREMENT
 
 #: The campaign's own record: its plan, its digest (what --resume checks), workers, backend, wall time.
@@ -25,9 +25,6 @@ META = "campaign-meta.json"
 #: Above this many runs the error traces are drawn as a density, not as lines.
 DENSITY_ABOVE = 300
 FIGURES = ("error_traces.png", "final_error_hist.png", "final_error_vs_keys.png", "start_positions.png")
-#: Everything a campaign writes into its directory after its start (its mark lists them up front).
-WRITES = ("campaign.json", META, ROWS, TRACES, TRACES_LOG, LOCK, f".{ROWS}.tmp", f".{TRACES_LOG}.tmp",
-          "figures", "runs", *(f"figures/{f}" for f in FIGURES), *REPORT_FILES)
 
 
 def _num(text: str) -> float:
@@ -139,14 +136,13 @@ def aggregate(rows: list[dict], meta: dict) -> dict:
 def write_aggregate(directory: Path, rows: list[dict], meta: dict) -> dict:
     """Write campaign.json for ``rows`` (runs.csv's, as text) and return it."""
     agg = aggregate(rows, meta)
-    write_summary(directory / "campaign.json", agg)
+    write_summary(directory, "campaign.json", agg)
     return agg
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig, directory: Path, name: str) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
+    return files.savefig(fig, directory, f"figures/{name}", dpi=110)
 
 
 def _varied(header: list[str]) -> list[str]:
@@ -157,8 +153,6 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     """The four campaign figures (the start-position map for planar vehicles only)."""
     from ..outputs.figures import subplots
 
-    out = directory / "figures"
-    out.mkdir(exist_ok=True)
     paths = []
     name = meta["campaign"]
     eps = [_num(r.get("theorem1.epsilon_m", "")) for r in rows]
@@ -208,7 +202,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
             ax.legend(fontsize=8, loc="upper right")
     ax.set_xlabel("t (s)")
     ax.set_title(f"{name}: tracking error of every run ({'dashed' if by else 'red'}: not ok)")
-    paths.append(_save(fig, out / FIGURES[0]))
+    paths.append(_save(fig, directory, FIGURES[0]))
 
     # 2. final-error histogram
     fe = np.array([_num(r["final_position_error_m"]) for r in rows if r["status"] == "ok"])
@@ -229,7 +223,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     ax.set_xlabel("final ||p - p_d|| (m), ok runs")
     ax.set_ylabel("runs")
     ax.set_title(f"{name}: final error")
-    paths.append(_save(fig, out / FIGURES[1]))
+    paths.append(_save(fig, directory, FIGURES[1]))
 
     # 3. final error or status against each varied key
     keys = [k for k in _varied(header) if any(r[k] not in ("",) for r in rows)]
@@ -268,7 +262,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     if keys:
         axes.flat[0].legend(fontsize=7)
     fig.suptitle(f"{name}: final error against each varied key")
-    paths.append(_save(fig, out / FIGURES[2]))
+    paths.append(_save(fig, directory, FIGURES[2]))
 
     # 4. planar vehicles: start positions coloured by time-to-epsilon, failures marked
     if "initial.position[0]" in header and "initial.position[2]" not in header:
@@ -300,7 +294,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
         ax.set_xlabel("x0 (m)")
         ax.set_ylabel("y0 (m)")
         ax.set_title(f"{name}: where the runs started")
-        paths.append(_save(fig, out / FIGURES[3]))
+        paths.append(_save(fig, directory, FIGURES[3]))
     return paths
 
 

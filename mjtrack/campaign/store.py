@@ -23,13 +23,12 @@ import csv
 import io
 import json
 import math
-import os
 import zlib
 from pathlib import Path
 
 import numpy as np
 
-from ..outputs.rundir import replace_file
+from ..outputs import files
 from .spec import Campaign
 from .worker import METRICS, REQUIREMENT, TRACE_POINTS, Outcome
 
@@ -111,8 +110,8 @@ class Store:
 
     def start(self) -> None:
         """A new table: the header alone."""
-        (self.dir / self.rows_file).write_text(_line(self.header))
-        (self.dir / TRACES_LOG).write_bytes(b"")
+        files.write(self.dir, self.rows_file, _line(self.header))
+        files.write(self.dir, TRACES_LOG, b"")
 
     def resume(self) -> set[int]:
         """Read what an earlier, interrupted run of this campaign wrote; returns the finished samples.
@@ -153,8 +152,8 @@ class Store:
                 continue
             self._put(i, c)
         keep = np.isin(samples, np.fromiter(self.rows, np.int64, len(self.rows)))
-        replace_file(self.dir / TRACES_LOG, b"".join(_record(int(i), d) for i, d in zip(samples[keep], data[keep])))
-        replace_file(path, (_line(self.header) + "".join(_line(self.rows[i]) for i in sorted(self.rows))).encode())
+        files.write(self.dir, TRACES_LOG, b"".join(_record(int(i), d) for i, d in zip(samples[keep], data[keep])))
+        files.write(self.dir, self.rows_file, _line(self.header) + "".join(_line(self.rows[i]) for i in sorted(self.rows)))
         return set(self.rows)
 
     columns = staticmethod(columns)
@@ -201,21 +200,18 @@ class Store:
                            (self.rows_file, _line(c).encode())):
             if data is None:
                 continue
-            with open(self.dir / name, "ab") as f:
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
+            files.append(self.dir, name, data)
 
     def finish(self) -> None:
         """runs.csv sorted by sample, and traces.npz (sample, t, e, V3) sorted likewise."""
         body = "".join(_line(self.rows[i]) for i in sorted(self.rows))
-        replace_file(self.dir / self.rows_file, (_line(self.header) + body).encode())
+        files.write(self.dir, self.rows_file, _line(self.header) + body)
         samples, data, _ = read_trace_log(self.dir / TRACES_LOG)
         committed = np.isin(samples, np.fromiter(self.rows, np.int64, len(self.rows)))
         samples, data = samples[committed], data[committed]
         order = np.argsort(samples, kind="stable")
-        np.savez_compressed(self.dir / TRACES, sample=samples[order], t=data[order, 0], e=data[order, 1],
-                            V3=data[order, 2])
+        with files.opened(self.dir, TRACES) as f:
+            np.savez_compressed(f, sample=samples[order], t=data[order, 0], e=data[order, 1], V3=data[order, 2])
 
 
 def _record(sample: int, trace) -> bytes:

@@ -11,10 +11,9 @@ from ..theorem1 import envelope_of
 
 def draw(out: Path, f, trials, result, summary) -> list[Path]:
     """figures/robustness.png and figures/witness_error.png (the worst witness's ||e(t)|| and its envelope)."""
+    from ..outputs import files
     from ..outputs.figures import subplots
 
-    d = out / "figures"
-    d.mkdir(exist_ok=True)
     fig, ax = subplots(figsize=(7, 4.2))
     for t in trials:
         curve = np.array(t.curve, dtype=float)
@@ -29,7 +28,7 @@ def draw(out: Path, f, trials, result, summary) -> list[Path]:
     ax.set_title(f"{f.camp.name}: {f.optimizer}, {sum(t.first is not None for t in trials)} of {len(trials)} "
                  "trials falsified (red)")
     fig.tight_layout()
-    fig.savefig(d / "robustness.png", dpi=110)
+    paths = [files.savefig(fig, out, "figures/robustness.png", dpi=110)]
 
     fig, ax = subplots(figsize=(7, 4.2))
     t = result.column("t")
@@ -42,5 +41,4 @@ def draw(out: Path, f, trials, result, summary) -> list[Path]:
     ax.set_title(f"{f.camp.name}: the worst witness ({summary['status']})")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(d / "witness_error.png", dpi=110)
-    return [d / "robustness.png", d / "witness_error.png"]
+    return [*paths, files.savefig(fig, out, "figures/witness_error.png", dpi=110)]

@@ -21,8 +21,8 @@ from .. import _signals
 from ..campaign import Session, _Bar, open_session
 from ..campaign.store import Store, cells
 from ..campaign.worker import REQUIREMENT
-from ..outputs.report import FILES as REPORT_FILES
-from ..outputs.rundir import OutputError, replace_file
+from ..outputs import files
+from ..outputs.rundir import OutputError
 from ..outputs.summary import write_summary
 from .optimizers import NO_ROBUSTNESS, make
 from .spec import Falsification
@@ -31,17 +31,6 @@ RESULT, EVALUATIONS, WITNESSES = "falsify.json", "evaluations.csv", "witnesses"
 FIGURES = ("robustness.png", "witness_error.png")
 #: The robustness column of evaluations.csv: the objective's, for that row.
 ROBUSTNESS = "robustness"
-
-
-def writes(f: Falsification) -> tuple[str, ...]:
-    """Everything a falsification writes into its directory after its start (its mark lists them up front)."""
-    from ..campaign import report
-    from ..campaign.store import LOCK, TRACES, TRACES_LOG
-
-    return (RESULT, report.META, EVALUATIONS, TRACES, TRACES_LOG, LOCK, f".{EVALUATIONS}.tmp", f".{TRACES_LOG}.tmp",
-            f".{RESULT}.tmp", "figures", *(f"figures/{n}" for n in FIGURES), WITNESSES,
-            *(f"{WITNESSES}/trial{k}.toml" for k in range(f.trials)),
-            *(f"{WITNESSES}/.trial{k}.toml.tmp" for k in range(f.trials)), *REPORT_FILES)
 
 
 def robustness(objective: str, row: dict) -> float:
@@ -220,7 +209,7 @@ def run(f: Falsification, out_arg: str, workers: int | None = None, scheduler: s
         resume: bool = False, force: bool = False, quiet: bool = False, figures: bool = True,
         report: bool = True) -> dict:
     """Run (or resume) a falsification into ``out_arg``; returns the record written as falsify.json."""
-    result = run_session(f.camp, out_arg, kind="falsify", store_type=EvaluationStore, writes=writes(f),
+    result = run_session(f.camp, out_arg, kind="falsify", store_type=EvaluationStore,
                          search=lambda ses, bar: search(f, ses, bar),
                          outputs=lambda ses, trials: _write_outputs(f, trials, ses, figures), result_file=RESULT,
                          workers=workers, scheduler=scheduler, resume=resume, force=force, quiet=quiet)
@@ -231,7 +220,7 @@ def run(f: Falsification, out_arg: str, workers: int | None = None, scheduler: s
     return result
 
 
-def run_session(camp, out_arg: str, *, kind: str, store_type: type, writes: tuple[str, ...], search, outputs,
+def run_session(camp, out_arg: str, *, kind: str, store_type: type, search, outputs,
                 result_file: str, workers: int | None, scheduler: str | None, resume: bool, force: bool,
                 quiet: bool) -> dict:
     """A search's directory from start to end: ``search(ses, bar)`` on an open session, then, once it finished,
@@ -239,7 +228,7 @@ def run_session(camp, out_arg: str, *, kind: str, store_type: type, writes: tupl
     written as ``result_file`` with the session's wall time. ``mjtrack falsify`` and ``mjtrack margins`` both
     run here: an interrupt or a full disk leaves the table whole and resumable, and no record."""
     ses = open_session(camp, out_arg, workers=workers, scheduler=scheduler, resume=resume, keep_logs=False,
-                       force=force, kind=kind, store_type=store_type, writes=writes)
+                       force=force, kind=kind, store_type=store_type)
     bar = _Bar(camp, len(ses.done), ses.store, quiet)
     finished, found, result = False, None, None
     try:
@@ -263,7 +252,7 @@ def run_session(camp, out_arg: str, *, kind: str, store_type: type, writes: tupl
                 if finished:
                     raise _bad_table(exc, ses.out) from None
     result["wall_time_s"] = ses.meta["wall_time_s"]
-    write_summary(ses.out / result_file, result)
+    write_summary(ses.out, result_file, result)
     return result
 
 
@@ -271,13 +260,13 @@ def _write_outputs(f: Falsification, trials: list[_Trial], ses: Session, figures
     from ..campaign.worker import simulate
 
     result = summarize(f, trials, ses)
-    (ses.out / WITNESSES).mkdir(exist_ok=True)
+    files.makedirs(ses.out, WITNESSES)
     worst = result["worst_trial"]
     for t in trials:
         if t.best_at is None:
             continue
         text, raw = witness_text(f, t, ses)
-        replace_file(ses.out / WITNESSES / f"trial{t.k}.toml", text.encode())
+        files.write(ses.out, f"{WITNESSES}/trial{t.k}.toml", text)
         if t.k == worst:  # rerun here: the figure's trace, and the proof that the witness reproduces
             setup, res, summary = simulate(raw, plant=f.camp.plant)
             again = robustness(f.objective, _flat(summary))

@@ -30,17 +30,17 @@ def _point(m, entry: dict, key: str):
     return tuple(nominal)
 
 
-def draw_region(d: Path, m, result: dict) -> list[Path]:
+def draw_region(out: Path, m, result: dict) -> list[Path]:
     """figures/region.png (region-OBJECTIVE.png for each of several): held levels (green), broken ones (red),
     the held boundary, the witnesses."""
-    return [_region(d, m, result, o, "region.png" if len(m.objectives) == 1 else f"region-{o}.png")
+    return [_region(out, m, result, o, "region.png" if len(m.objectives) == 1 else f"region-{o}.png")
             for o in m.objectives]
 
 
-def _region(d: Path, m, result: dict, objective: str, name: str) -> Path:
+def _region(out: Path, m, result: dict, objective: str, name: str) -> Path:
+    from ..outputs import files
     from ..outputs.figures import subplots
 
-    d.mkdir(exist_ok=True)
     fig, ax = subplots(figsize=(6.4, 5.2))
     entries = [e for e in (*result["directions"], *result["rays"]) if e["objective"] == objective]
     colours = {"held": "tab:green", "broken": "tab:red", "undecided": "tab:gray"}
@@ -67,6 +67,4 @@ def _region(d: Path, m, result: dict, objective: str, name: str) -> Path:
     ax.set_title(f"{result['margins']}: {objective}\n{result['held_means']}", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path = d / name
-    fig.savefig(path, dpi=110)
-    return path
+    return files.savefig(fig, out, f"figures/{name}", dpi=110)

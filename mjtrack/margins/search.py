@@ -25,8 +25,7 @@ from ..campaign import Session, _Bar
 from ..campaign.store import cells
 from ..falsify.optimizers import NO_ROBUSTNESS, make
 from ..falsify.search import ROBUSTNESS, EvaluationStore, _cell_float, robustness, row_values, run_session
-from ..outputs.report import FILES as REPORT_FILES
-from ..outputs.rundir import replace_file
+from ..outputs import files
 from .levels import SCAN, SPLIT, UNDECIDED, Bracket, outcome
 from .spec import Margins
 
@@ -294,18 +293,6 @@ def summarize(m: Margins, paths: list[Path_], ses: Session) -> tuple[dict, dict[
     return rec, files
 
 
-def writes(m: Margins) -> tuple[str, ...]:
-    """Everything a margins search writes into its directory after its start (its mark lists them up front)."""
-    from ..campaign import report
-    from ..campaign.store import LOCK, TRACES, TRACES_LOG
-
-    names = [p.name for p in _paths(m)]
-    wit = [f"{WITNESSES}/{n}-{w}.toml" for n in names for w in ("broken", "held")]
-    return (RESULT, report.META, EVALUATIONS, TRACES, TRACES_LOG, LOCK, f".{EVALUATIONS}.tmp", f".{TRACES_LOG}.tmp",
-            f".{RESULT}.tmp", "figures", *(f"figures/{n}" for n in figure_names(m)), *(f"figures/.{n}.tmp" for n in figure_names(m)),
-            WITNESSES, *wit, *(f"{WITNESSES}/.{Path(w).name}.tmp" for w in wit), *REPORT_FILES)
-
-
 def run(m: Margins, out_arg: str, workers: int | None = None, scheduler: str | None = None, resume: bool = False,
         force: bool = False, quiet: bool = False, figures: bool = True, report: bool = True) -> dict:
     """Run (or resume) a margins search into ``out_arg``; returns the record written as margins.json (and, with
@@ -313,17 +300,17 @@ def run(m: Margins, out_arg: str, workers: int | None = None, scheduler: str | N
     m.camp.samples = planned(m)
 
     def outputs(ses: Session, paths: list[Path_]) -> dict:
-        result, files = summarize(m, paths, ses)
-        (ses.out / WITNESSES).mkdir(exist_ok=True)
-        for name, data in files.items():
-            replace_file(ses.out / name, data)
+        result, written = summarize(m, paths, ses)
+        files.makedirs(ses.out, WITNESSES)
+        for name, data in written.items():
+            files.write(ses.out, name, data)
         if figures and len(m.directions) == 2:
             from .figures import draw_region
 
-            draw_region(ses.out / "figures", m, result)
+            draw_region(ses.out, m, result)
         return result
 
-    result = run_session(m.camp, out_arg, kind="margins", store_type=MarginStore, writes=writes(m),
+    result = run_session(m.camp, out_arg, kind="margins", store_type=MarginStore,
                          search=lambda ses, bar: search(m, ses, bar), outputs=outputs, result_file=RESULT,
                          workers=workers, scheduler=scheduler, resume=resume, force=force, quiet=quiet)
     if report:

@@ -144,17 +144,12 @@ def figure4(log: Log, title: str):
     return fig
 
 
-def write_figures(directory: Path, columns: list[str], data: np.ndarray, title: str) -> list[Path]:
-    """Draw the figures for this vehicle class into ``directory`` and return their paths."""
+def write_figures(run_dir: Path, columns: list[str], data: np.ndarray, title: str) -> list[Path]:
+    """Draw the figures for this vehicle class into ``run_dir/figures`` and return their paths."""
+    from . import files
+
     log = Log(columns, data)
-    directory.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, make in FIGURES[log.dim]:
-        fig = make(log, title)
-        path = directory / name
-        fig.savefig(path, dpi=120)
-        paths.append(path)
-    return paths
+    return [files.savefig(make(log, title), run_dir, f"figures/{name}", dpi=120) for name, make in FIGURES[log.dim]]
 
 
 #: The paper's figures for each vehicle dimension: (file name, drawing function).

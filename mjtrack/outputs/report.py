@@ -18,7 +18,7 @@ from pathlib import Path
 
 from ..errors import ConfigError
 from ..scenario import get_path
-from . import rundir
+from . import files, rundir
 
 NAME = "report.html"
 #: What writing the page puts in a directory (``write``: the page, through its temporary), for marks.
@@ -276,5 +276,5 @@ def _template():
 def write(directory: Path, kind: str | None = None, shown_as: Path | None = None) -> Path:
     """Write ``directory/report.html`` (atomically: a reader never sees half a page) and return its path."""
     out = directory / NAME
-    rundir.replace_file(out, render(directory, kind, shown_as).encode())
+    files.write(directory, NAME, render(directory, kind, shown_as))
     return out

@@ -1,19 +1,25 @@
 """Output directories and files that mjtrack owns: marked, checked before a run, published atomically.
 
-mjtrack deletes or replaces only what it wrote itself, and recognises that by
-a mark, never by the shape of a path:
+mjtrack deletes or replaces only what it wrote itself, and recognises that by a manifest, never by
+the shape of a path or by text inside a file (``mjtrack.outputs.files`` writes every file, through
+the directory's descriptor, and keeps the manifest):
 
-- a finished run directory holds ``.mjtrack-run`` (a small JSON record);
-- a temporary directory, where a run's results are written before they are
-  published, holds ``.mjtrack-partial`` with the writer's host and process id;
-- a video carries the text ``MARK`` in its container metadata.
+- a finished run directory holds ``.mjtrack-run``, a JSON record whose ``files`` lists each file
+  mjtrack wrote there with its sha256, each directory it made, and each nested run directory (which
+  answers for itself with its own record);
+- a temporary directory, where a run's results are written before they are published, holds
+  ``.mjtrack-partial`` with the writer's host and process id;
+- a video (any loose file mjtrack writes outside a run directory) is listed, with its sha256, in
+  ``.mjtrack-files`` beside it, or in the run directory's record if it is written into one.
 
-``check_dir_target`` and ``check_file_target`` run before any simulation, so a
-bad ``--out`` or ``--video`` costs nothing. ``publish`` renames a finished
-temporary directory onto its target with the kernel's no-replace rename, so
-of two runs racing for one target exactly one wins; the loser's results stay
-in a kept directory that its error names. ``--force`` moves a marked old run
-aside, checks the mark again on what it moved, and only then deletes it.
+``check_dir_target`` and ``check_file_target`` run before any simulation, so a bad ``--out`` or
+``--video`` costs nothing. ``publish`` renames a finished temporary directory onto its target with
+the kernel's no-replace rename, so of two runs racing for one target exactly one wins; the loser's
+results stay in a kept directory that its error names. ``--force`` replaces a run directory only
+if everything in it is listed with a matching hash (anything else, a marked run moved in by hand
+included, is refused before anything runs): it moves the old run aside, checks it again, and
+deletes only the listed files and the directories mjtrack made (``files.remove_owned``). It
+replaces an existing ``--video`` file only if a manifest beside it lists it with its present hash.
 """
 
 from __future__ import annotations
@@ -24,14 +30,17 @@ import json
 import os
 import shutil
 import socket
+import stat
+import sys
 import tempfile
 from pathlib import Path
 
 from ..errors import ConfigError, MjtrackError
+from . import files
+from .files import FILES_MARK, PARTIAL_MARK, RUN_MARK
 
-RUN_MARK = ".mjtrack-run"
-PARTIAL_MARK = ".mjtrack-partial"
-#: Text embedded in every video mjtrack writes (MP4 comment, GIF comment extension).
+#: Text embedded in every video mjtrack writes (MP4 comment, GIF comment extension): a note for people,
+#: never what mjtrack recognises its files by (``files``' manifest does that).
 MARK = "written-by-mjtrack"
 _TMP_INFIX = ".mjtrack-tmp."
 _OLD_INFIX = ".mjtrack-old."
@@ -180,31 +189,18 @@ def check_file_target(key: str, path: Path, force: bool, inside: Path | None = N
     if path.exists():
         if not force:
             raise ConfigError(key, f"{path} already exists (pass --force to replace a video mjtrack wrote)")
-        if not is_marked_file(path):
-            raise ConfigError(key, f"refusing to replace {path}: mjtrack did not write it (no {MARK!r} in its "
-                                   "metadata)")
+        if not owned_file(path):
+            raise ConfigError(key, f"refusing to replace {path}: mjtrack did not write it (no {FILES_MARK} or "
+                                   f"{RUN_MARK} beside it lists it with this content); --force replaces only that")
     if inside is not None and inside.resolve() in path.resolve().parents:
         return path
     _check_parent(key, path)
     return path
 
 
-def is_marked_file(path: Path, window: int = 1 << 20) -> bool:
-    """True iff a regular file carries ``MARK`` in its first or last ``window`` bytes.
-
-    MP4 metadata sits in the trailing moov atom and a GIF's comment near its header.
-    """
-    if path.is_symlink() or not path.is_file():
-        return False
-    needle = MARK.encode()
-    with open(path, "rb") as f:
-        head = f.read(window)
-        if needle in head:
-            return True
-        f.seek(0, os.SEEK_END)
-        size = f.tell()
-        f.seek(max(0, size - window))
-        return needle in f.read()
+def owned_file(path: Path) -> bool:
+    """True iff ``path`` is a regular file that a manifest beside it lists with its present sha256."""
+    return files.owned(path.parent if str(path.parent) else Path("."), path.name)
 
 
 # --- temporaries ------------------------------------------------------------------------------
@@ -222,14 +218,29 @@ def _pid_alive(pid: int) -> bool:
 
 def _stale(tmp: Path) -> bool:
     """A temporary mjtrack made on this host whose writer is gone (killed, say)."""
-    if tmp.is_symlink() or not tmp.is_dir():
+    try:
+        with files.directory(tmp.parent if str(tmp.parent) else Path(".")) as fd:
+            return _stale_at(fd, tmp.name)
+    except (OSError, files.UnsafeOutput):
+        return False
+
+
+def _stale_at(fd: int, name: str) -> bool:
+    """``_stale`` for the entry ``name`` of the directory ``fd`` (never followed, if a link)."""
+    if _TMP_INFIX not in name:
         return False
     try:
-        rec = json.loads((tmp / PARTIAL_MARK).read_text())
+        sub = os.open(name, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | os.O_CLOEXEC, dir_fd=fd)
+    except OSError:
+        return False
+    try:
+        rec = files.read_mark(sub, PARTIAL_MARK) or {}
         return rec.get("mjtrack") == "partial" and rec.get("host") == socket.gethostname() \
             and not _pid_alive(int(rec["pid"]))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+    except (KeyError, TypeError, ValueError):
         return False
+    finally:
+        os.close(sub)
 
 
 def clean_stale(target: Path) -> list[Path]:
@@ -252,14 +263,15 @@ def make_temp(target: Path) -> Path:
     umask = os.umask(0)
     os.umask(umask)
     tmp.chmod(0o777 & ~umask)  # mkdtemp makes it 0700; the final directory should look like any other
-    (tmp / PARTIAL_MARK).write_text(json.dumps({"mjtrack": "partial", "host": socket.gethostname(),
-                                                "pid": os.getpid()}) + "\n")
+    files.write(tmp, PARTIAL_MARK, json.dumps({"mjtrack": "partial", "host": socket.gethostname(),
+                                               "pid": os.getpid()}) + "\n")
     return tmp
 
 
 def discard(tmp: Path) -> None:
-    """Remove a temporary this process made (it carries our mark)."""
-    if (tmp / PARTIAL_MARK).is_file():
+    """Remove a temporary this process made (it carries our mark). ``shutil.rmtree`` refuses a symlink
+    at the top and walks by descriptors below it (``rmtree.avoids_symlink_attacks`` on Linux)."""
+    if not tmp.is_symlink() and (tmp / PARTIAL_MARK).is_file():
         shutil.rmtree(tmp, ignore_errors=True)
 
 
@@ -283,31 +295,35 @@ def _libc():
 _renameat2 = _libc()
 
 
-def rename_noreplace(src: Path, dst: Path) -> None:
-    """Rename ``src`` to ``dst``, failing with FileExistsError if ``dst`` exists, atomically.
+def rename_noreplace(src: Path, dst: Path, src_dir_fd: int | None = None, dst_dir_fd: int | None = None) -> None:
+    """Rename ``src`` to ``dst`` (each relative to its directory descriptor, if given), failing with
+    FileExistsError if ``dst`` exists, atomically.
 
     Linux's renameat2(RENAME_NOREPLACE) does it in one call. Elsewhere, mkdir claims
     the name (it fails if the name exists) and rename(2) then replaces only that empty
     directory; a file put into it meanwhile makes the rename fail, never vanish.
     """
+    sfd = _AT_FDCWD if src_dir_fd is None else src_dir_fd
+    dfd = _AT_FDCWD if dst_dir_fd is None else dst_dir_fd
     if _renameat2 is not None:
-        if _renameat2(_AT_FDCWD, os.fsencode(src), _AT_FDCWD, os.fsencode(dst), _RENAME_NOREPLACE) == 0:
+        if _renameat2(sfd, os.fsencode(src), dfd, os.fsencode(dst), _RENAME_NOREPLACE) == 0:
             return
         err = ctypes.get_errno()
         if err == errno.EEXIST:
             raise FileExistsError(err, os.strerror(err), str(dst))
         if err not in (errno.EINVAL, errno.ENOSYS):  # EINVAL/ENOSYS: the filesystem lacks the flag
             raise OSError(err, os.strerror(err), str(dst))
-    if src.is_dir():
-        os.mkdir(dst)  # FileExistsError if it is there
+    fds = dict(src_dir_fd=src_dir_fd, dst_dir_fd=dst_dir_fd)
+    if stat.S_ISDIR(os.stat(src, dir_fd=src_dir_fd, follow_symlinks=False).st_mode):
+        os.mkdir(dst, dir_fd=dst_dir_fd)  # FileExistsError if it is there
         try:
-            os.rename(src, dst)
+            os.rename(src, dst, **fds)
         except OSError:
-            os.rmdir(dst)
+            os.rmdir(dst, dir_fd=dst_dir_fd)
             raise FileExistsError(errno.EEXIST, "appeared while writing", str(dst)) from None
     else:
-        os.link(src, dst)  # FileExistsError if it is there
-        os.unlink(src)
+        os.link(src, dst, **fds, follow_symlinks=False)  # FileExistsError if it is there
+        os.unlink(src, dir_fd=src_dir_fd)
 
 
 def publish(tmp: Path, target: Path, force: bool, kind: str = "run", keep_loser: bool = True) -> None:
@@ -352,16 +368,18 @@ def publish(tmp: Path, target: Path, force: bool, kind: str = "run", keep_loser:
             _restore(old, target)
         _keep(tmp, target, f"{target} appeared while this run was writing (another run, or a user); it was not "
                            "replaced")
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-    (target / PARTIAL_MARK).unlink(missing_ok=True)
+    if old is not None and not files.remove_owned(old, _stale_at):  # a file added since the check: it stays
+        print(f"mjtrack: kept {old}: it holds what mjtrack did not write (the rest of the earlier {target} is "
+              "deleted)", file=sys.stderr)
+    files.unlink(target, PARTIAL_MARK)
 
 
 def _foreign_why(path: Path, bad: Path) -> str:
     if bad.name == RUN_MARK:
         return (f"its mark {bad} lists none of the files mjtrack wrote (written by hand, or by an older "
                 "mjtrack); --force replaces only a directory whose mark vouches for everything in it")
-    return f"{bad} is not something mjtrack wrote there; move it out first (--force deletes only mjtrack's files)"
+    return (f"{bad} is not something mjtrack wrote there (its manifest {RUN_MARK} does not list it with this "
+            "content); move it out first (--force deletes only the files the manifest lists)")
 
 
 def _restore(old: Path, target: Path) -> None:
@@ -387,89 +405,56 @@ def keep(src: Path, target: Path) -> Path:
 
 def _keep(tmp: Path, target: Path, why: str):
     kept = keep(tmp, target)
-    (kept / PARTIAL_MARK).unlink(missing_ok=True)
+    files.unlink(kept, PARTIAL_MARK)
     exc = OutputError(f"{why}; this run's results are in {kept}")
     exc.kept, exc.why = kept, why
     raise exc
 
 
-def _listing(directory: Path) -> list[str]:
-    return sorted(p.relative_to(directory).as_posix() for p in directory.rglob("*")
-                  if p.name not in (RUN_MARK, PARTIAL_MARK))
+def mark_run(directory: Path, kind: str = "run", **extra) -> None:
+    """Write the manifest that says mjtrack wrote ``directory`` (a temporary, before it is published).
 
-
-def mark_run(directory: Path, kind: str = "run", will_write: tuple[str, ...] = (), **extra) -> None:
-    """Write the mark that says mjtrack wrote ``directory`` (before it is published).
-
-    The mark lists every file and directory in it (``files``), and those it ``will_write`` later (a
-    campaign's table and figures): ``--force`` replaces the directory only if nothing else is there.
+    It lists every file in it with its sha256, every directory, and every nested run directory
+    (``files.listing``); what mjtrack writes there later, ``files`` adds as it writes.
     """
     from .. import __version__
 
-    files = sorted(set(_listing(directory)) | set(will_write))
-    (directory / RUN_MARK).write_text(json.dumps({"mjtrack": kind, "version": __version__, **extra,
-                                                  "files": files}) + "\n")
-
-
-def replace_file(path: Path, data: bytes) -> None:
-    """Write ``path`` anew, atomically: through ``.<name>.tmp`` beside it, synced, then renamed over it, so
-    a crash leaves the old file or the new one, never half of either."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def listed(directory: Path, path: Path) -> bool:
-    """True iff ``directory``'s mark lists ``path`` (inside it) among what mjtrack wrote there."""
-    try:
-        files = json.loads((directory / RUN_MARK).read_text()).get("files", [])
-    except (OSError, ValueError, AttributeError):
-        return False
-    return isinstance(files, list) and Path(path).relative_to(directory).as_posix() in files
-
-
-def declare(directory: Path, paths) -> None:
-    """Add ``paths`` (inside ``directory``) to its mark's list of what mjtrack wrote there."""
-    mark = directory / RUN_MARK
-    rec = json.loads(mark.read_text())
-    rec["files"] = sorted(set(rec.get("files", [])) | {Path(p).relative_to(directory).as_posix() for p in paths})
-    replace_file(mark, (json.dumps(rec) + "\n").encode())
+    files.write(directory, RUN_MARK, json.dumps({"mjtrack": kind, "version": __version__, **extra,
+                                                 "files": files.listing(directory)}) + "\n")
 
 
 def foreign(directory: Path) -> Path | None:
     """The first thing inside a marked ``directory`` that mjtrack did not write there, or None.
 
-    What mjtrack wrote is what the mark lists, a nested marked directory whose own mark covers its
-    contents (a campaign's ``runs/<i>/``), or a video carrying ``MARK``. A mark without a list (written
-    by hand, or by mjtrack before 0.2) vouches for nothing: the mark itself is returned.
+    What mjtrack wrote is what the manifest lists: a file with the sha256 it has now, a directory it
+    made, a nested run directory whose own manifest covers its contents (a campaign's ``runs/<i>/``),
+    and a temporary a killed writer left. A manifest without such a list (written by hand, or
+    by an older mjtrack, whose list had no hashes) vouches for nothing: the manifest itself is returned. Nothing is followed.
     """
     try:
-        files = json.loads((directory / RUN_MARK).read_text())["files"]
-        if not isinstance(files, list):
-            raise TypeError
-    except (OSError, ValueError, KeyError, TypeError):
-        return directory / RUN_MARK
-    listed = set(files) | {RUN_MARK, PARTIAL_MARK, "."}  # ".": a run directory at the top (a comparison's)
-    for root, dirs, names in os.walk(directory):
-        here = Path(root)
-        for d in sorted(dirs):
-            p = here / d
-            if p.is_symlink():
-                return p
-            if (p / PARTIAL_MARK).is_file() and _TMP_INFIX in d:
-                dirs.remove(d)  # a temporary of ours, left by a killed writer
-            elif (p / RUN_MARK).is_file() and p.relative_to(directory).parent.as_posix() in listed:
-                bad = foreign(p)  # a nested run directory answers for its own contents
-                if bad is not None:
-                    return bad
-                dirs.remove(d)
-            elif p.relative_to(directory).as_posix() not in listed:
-                return p
-        for n in sorted(names):
-            p = here / n
-            if p.relative_to(directory).as_posix() not in listed and not is_marked_file(p):
-                return p
+        with files.directory(directory) as fd:
+            listed = files.entries(files.read_mark(fd))
+            if listed is None:
+                return directory / RUN_MARK
+            for here, dirs, names, dfd in os.fwalk(".", dir_fd=fd):
+                rel = Path(here)
+                for d in sorted(dirs):
+                    key = (rel / d).as_posix()
+                    if _stale_at(dfd, d):
+                        dirs.remove(d)  # a temporary of ours, left by a killed writer
+                    elif listed.get(key) == files.RUN and files._is_dir(dfd, d):
+                        bad = foreign(directory / key)
+                        if bad is not None:
+                            return bad
+                        dirs.remove(d)
+                    elif listed.get(key) != files.DIR or not files._is_dir(dfd, d):  # a symlink, or not ours
+                        return directory / key
+                for n in sorted(names):
+                    key = (rel / n).as_posix()
+                    if key in files.MARKS:
+                        continue
+                    if listed.get(key) in (None, files.DIR, files.RUN) or files.sha256_at(dfd, n) != listed[key]:
+                        return directory / key
+    except (OSError, files.UnsafeOutput):
+        return directory
     return None

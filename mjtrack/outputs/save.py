@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..logformat import describe
-from . import rundir, summary as summary_io
+from . import files, rundir, summary as summary_io
 
 
 def save_run(out: Path, result, summary: dict, scenario_text: str, name: str, force: bool,
@@ -22,17 +22,18 @@ def save_run(out: Path, result, summary: dict, scenario_text: str, name: str, fo
     """
     tmp = rundir.make_temp(out)
     try:
-        summary_io.write_log(tmp / "log.csv", result)
+        summary_io.write_log(tmp, "log.csv", result)
         # log.csv's header stays one line of names (any CSV reader takes it); units and frames go beside it
-        (tmp / "log.columns.json").write_text(json.dumps(describe(result.columns), indent=1) + "\n")
-        summary_io.write_summary(tmp / "summary.json", summary)
-        (tmp / "scenario.toml").write_text(scenario_text)
+        files.write(tmp, "log.columns.json", json.dumps(describe(result.columns), indent=1) + "\n")
+        summary_io.write_summary(tmp, "summary.json", summary)
+        files.write(tmp, "scenario.toml", scenario_text)
         if result.frames is not None:
-            np.save(tmp / "frames.npy", result.frames)
+            with files.opened(tmp, "frames.npy") as f:
+                np.save(f, result.frames)
         if figures:
             from .figures import write_figures
 
-            write_figures(tmp / "figures", result.columns, result.log, name)
+            write_figures(tmp, result.columns, result.log, name)
         if report:
             from . import report as report_page
 

@@ -72,14 +72,19 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     }
 
 
-def write_summary(path: Path, summary: dict) -> None:
-    # NaN and Inf are not JSON: write them as null.
+def write_summary(directory: Path, name: str, summary: dict) -> None:
+    """Write ``summary`` as ``directory/name`` (through ``files.write``); NaN and Inf are not JSON: null."""
+    from . import files
+
     clean = json.loads(json.dumps(summary, default=float), parse_constant=lambda _: None)
-    path.write_text(json.dumps(clean, indent=2) + "\n")
+    files.write(directory, name, json.dumps(clean, indent=2) + "\n")
 
 
-def write_log(path: Path, result: Result) -> None:
-    np.savetxt(path, result.log, delimiter=",", header=",".join(result.columns), comments="", fmt="%.17g")
+def write_log(directory: Path, name: str, result: Result) -> None:
+    from . import files
+
+    with files.opened(directory, name) as f:
+        np.savetxt(f, result.log, delimiter=",", header=",".join(result.columns), comments="", fmt="%.17g")
 
 
 def core_columns(dim: int) -> list[str]:

@@ -251,7 +251,8 @@ def hud_text(title: str, t: float, err: float, compact: bool = False) -> tuple[s
 
 class _Writer:
     """MP4 (H.264, yuv420p) or GIF, written in a marked temporary directory beside the target and moved
-    into place on close; both carry ``rundir.MARK`` in their metadata, so a later ``--force`` knows them.
+    into place on close (``files.place``: listed with its hash in the manifest beside it, so a later
+    ``--force`` knows it); both also carry ``rundir.MARK`` in their metadata, a note for people.
 
     ``append`` takes frames in OpenGL's row order (bottom row first). For MP4 a writer thread hands
     them to ffmpeg, which flips them upright; ``append`` returns at once unless ``depth`` frames are
@@ -326,7 +327,7 @@ class _Writer:
             self._thread = None
 
     def close(self) -> None:
-        from . import rundir
+        from . import files, rundir
 
         if self.gif:
             from PIL import Image
@@ -339,10 +340,7 @@ class _Writer:
             self._check()
             self._encoder.close()  # closes ffmpeg's input and waits for it to finish the file
         try:
-            if self.force and rundir.is_marked_file(self.path):
-                os.replace(self.tmp, self.path)
-            else:
-                rundir.rename_noreplace(self.tmp, self.path)
+            files.place(self.dir, self.path, replace=self.force and rundir.owned_file(self.path))
         except FileExistsError:
             kept = rundir.keep(self.tmp, self.path)
             rundir.discard(self.dir)

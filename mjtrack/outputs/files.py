@@ -1,0 +1,419 @@
+"""The one writer of mjtrack's output files, and the manifest by which mjtrack knows them again.
+
+Every file mjtrack writes into an output directory (a run's, a campaign's, a video's parent) goes
+through ``opened`` (``append`` for the rows a campaign adds as samples finish). It works relative
+to the directory's descriptor, so nothing planted in the directory can redirect it:
+
+- each subdirectory is opened with ``O_DIRECTORY | O_NOFOLLOW`` (and made, if missing, with
+  ``mkdir(dir_fd=)``): a symlinked ``figures/`` is refused, never written through;
+- the new content goes to a temporary of a fresh random name, created with ``O_CREAT | O_EXCL |
+  O_NOFOLLOW``, synced, then renamed over the name with ``os.replace(src_dir_fd=, dst_dir_fd=)``: a
+  symlink planted at a temporary's name makes the create fail, and a reader never sees half a file;
+- an existing entry at the name that is not a regular file (a symlink, dangling or not, a directory)
+  is refused, never replaced.
+
+The manifest is the directory's mark, ``.mjtrack-run`` (``rundir.mark_run``): its ``files`` maps
+each path mjtrack wrote there to the sha256 of what it wrote, ``"dir"`` for a directory it made and
+``"run"`` for a nested mjtrack directory that answers for itself with its own manifest (a campaign's
+``runs/<i>/``). ``opened`` and ``append`` update it as they write. A loose file outside any run
+directory (``--video clip.mp4``) is listed in ``.mjtrack-files`` beside it, the same record for a
+plain directory. mjtrack recognises a file as its own only by such a listing with a matching hash,
+never by text inside the file; ``remove_owned`` deletes only those files (and the directories it
+made, once empty), and ``--force`` first refuses a directory holding anything else.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import hashlib
+import json
+import os
+import secrets
+import stat
+from pathlib import Path, PurePosixPath
+
+from ..errors import MjtrackError
+
+RUN_MARK = ".mjtrack-run"
+PARTIAL_MARK = ".mjtrack-partial"
+#: The manifest of loose files mjtrack wrote into a directory that is not a run directory (videos).
+FILES_MARK = ".mjtrack-files"
+MARKS = (RUN_MARK, PARTIAL_MARK, FILES_MARK)
+DIR, RUN = "dir", "run"
+
+_DIR_FLAGS = os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC
+_NOFOLLOW = os.O_NOFOLLOW
+
+
+class UnsafeOutput(MjtrackError):
+    """A name mjtrack was to write or delete is a symlink or other non-file: refused, nothing written."""
+
+
+def parts(rel: str | os.PathLike) -> tuple[str, ...]:
+    """The components of ``rel``, a path inside an output directory: no absolute path, ``..`` or ``.``."""
+    p = PurePosixPath(os.fspath(rel))
+    if p.is_absolute() or not p.parts or any(c in ("..", ".") for c in p.parts):
+        raise ValueError(f"not a path inside an output directory: {rel!r}")
+    return p.parts
+
+
+def _refuse(root: Path, rel: str, why: str):
+    raise UnsafeOutput(f"refusing to write {Path(root) / rel}: {why} (mjtrack never writes through a symlink "
+                       "or over what is not its regular file)")
+
+
+def _open_sub(fd: int, name: str, create: bool, root: Path, rel: str) -> int:
+    """``name`` inside the directory ``fd``, opened as a directory without following a symlink."""
+    try:
+        return os.open(name, _DIR_FLAGS | _NOFOLLOW, dir_fd=fd)
+    except FileNotFoundError:
+        if not create:
+            raise
+        try:
+            os.mkdir(name, 0o777, dir_fd=fd)
+        except FileExistsError:  # a dangling symlink, or made meanwhile: the open below decides
+            pass
+        return _open_sub(fd, name, False, root, rel)
+    except OSError as exc:
+        if exc.errno in (errno.ELOOP, errno.ENOTDIR):  # O_DIRECTORY | O_NOFOLLOW on a link: ENOTDIR on Linux
+            link = stat.S_ISLNK(os.stat(name, dir_fd=fd, follow_symlinks=False).st_mode)
+            _refuse(root, rel, f"{name} is {'a symlink' if link else 'not a directory'}")
+        raise
+
+
+@contextlib.contextmanager
+def directory(root: Path, sub: tuple[str, ...] = (), create: bool = False, follow: bool = False):
+    """A descriptor of ``root/sub``: ``root`` as named (itself not a symlink, unless ``follow``: a user's
+    directory that a loose file goes into), each of ``sub`` opened relative to it without following
+    links, and made if ``create`` (listed as ``"dir"``)."""
+    try:
+        fd = os.open(root, _DIR_FLAGS | (0 if follow else _NOFOLLOW))
+    except OSError as exc:
+        if exc.errno in (errno.ELOOP, errno.ENOTDIR):
+            _refuse(Path(root).parent, Path(root).name, "it is a symlink or not a directory")
+        raise
+    made = []
+    try:
+        for j, name in enumerate(sub):
+            existed = _exists(fd, name)
+            sub_fd = _open_sub(fd, name, create, root, "/".join(sub[:j + 1]))
+            os.close(fd)
+            fd = sub_fd
+            if not existed:
+                made.append("/".join(sub[:j + 1]))
+        if made:
+            record(root, dict.fromkeys(made, DIR))
+        yield fd
+    finally:
+        os.close(fd)
+
+
+def _exists(fd: int, name: str) -> bool:
+    try:
+        os.stat(name, dir_fd=fd, follow_symlinks=False)
+        return True
+    except FileNotFoundError:
+        return False
+
+
+def _regular_or_absent(fd: int, name: str, root: Path, rel: str) -> None:
+    try:
+        st = os.stat(name, dir_fd=fd, follow_symlinks=False)
+    except FileNotFoundError:
+        return
+    if not stat.S_ISREG(st.st_mode):
+        _refuse(root, rel, "it is a symlink" if stat.S_ISLNK(st.st_mode) else "it is not a regular file")
+
+
+def _hasher(fd: int):
+    h = hashlib.sha256()
+    offset = 0
+    while chunk := os.pread(fd, 1 << 20, offset):
+        h.update(chunk)
+        offset += len(chunk)
+    return h
+
+
+def _hash_fd(fd: int) -> str:
+    return _hasher(fd).hexdigest()
+
+
+def sha256_at(fd: int, name: str) -> str | None:
+    """The sha256 of the regular file ``name`` in directory ``fd``; None if it is absent or not a regular file."""
+    try:
+        f = os.open(name, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK, dir_fd=fd)
+    except OSError:
+        return None
+    try:
+        return _hash_fd(f) if stat.S_ISREG(os.fstat(f).st_mode) else None
+    finally:
+        os.close(f)
+
+
+@contextlib.contextmanager
+def opened(root: Path, rel: str | os.PathLike, loose: bool = False, follow: bool = False):
+    """A binary file to write ``root/rel`` anew: what is written replaces the name atomically on exit
+    (and is listed with its hash in ``root``'s manifest), or is discarded if the block raises.
+
+    ``loose``: ``root`` is a user's directory, not a run directory; list the file in ``FILES_MARK``.
+    ``follow``: ``root`` itself may be a symlink (a user's directory). The module docstring says what is
+    refused.
+    """
+    *sub, name = parts(rel)
+    rel = "/".join((*sub, name))
+    with directory(root, tuple(sub), create=True, follow=follow) as dfd:
+        _regular_or_absent(dfd, name, root, rel)
+        while True:
+            tmp = f".{name[:200]}.{secrets.token_hex(4)}.tmp"
+            try:
+                fd = os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL | _NOFOLLOW | os.O_CLOEXEC, 0o666, dir_fd=dfd)
+                break
+            except FileExistsError:  # something planted at that name (or a rare clash): never touched, a new name
+                continue
+        try:
+            with os.fdopen(fd, "w+b") as f:
+                yield f
+                f.flush()
+                os.fsync(f.fileno())
+                digest = _hash_fd(f.fileno())
+            _regular_or_absent(dfd, name, root, rel)
+            os.replace(tmp, name, src_dir_fd=dfd, dst_dir_fd=dfd)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp, dir_fd=dfd)  # ours: created with O_EXCL just above
+            raise
+    if name not in MARKS or sub:
+        record(root, {rel: digest}, loose=loose)
+
+
+def write(root: Path, rel: str | os.PathLike, data: bytes | str) -> Path:
+    """Write ``data`` as ``root/rel`` through ``opened``; returns the path."""
+    with opened(root, rel) as f:
+        f.write(data.encode() if isinstance(data, str) else data)
+    return Path(root) / rel
+
+
+def savefig(fig, root: Path, rel: str, **kw) -> Path:
+    """``fig.savefig`` into ``root/rel`` through ``opened`` (the format from the name's suffix)."""
+    with opened(root, rel) as f:
+        fig.savefig(f, format=Path(rel).suffix.lstrip("."), **kw)
+    return Path(root) / rel
+
+
+def makedirs(root: Path, rel: str | os.PathLike) -> Path:
+    """Make ``root/rel`` (and its parents) without following a symlink; each one made is listed as ``"dir"``."""
+    with directory(root, parts(rel), create=True):
+        pass
+    return Path(root) / rel
+
+
+#: (device, inode) -> (size, sha256 object) of a file ``append`` extends: rows arrive one by one, and
+#: hashing the whole table at each would cost its square.
+_running: dict[tuple[int, int], tuple[int, object]] = {}
+
+
+def append(root: Path, rel: str | os.PathLike, data: bytes) -> None:
+    """Append ``data`` to the regular file ``root/rel`` (made if missing), synced, and list its new hash."""
+    *sub, name = parts(rel)
+    with directory(root, tuple(sub), create=True) as dfd:
+        try:
+            fd = os.open(name, os.O_RDWR | os.O_APPEND | os.O_CREAT | _NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK,
+                         0o666, dir_fd=dfd)
+        except OSError as exc:
+            if exc.errno in (errno.ELOOP, errno.EISDIR, errno.ENXIO):
+                _refuse(root, "/".join(parts(rel)), "it is a symlink or not a regular file")
+            raise
+        try:
+            st = os.fstat(fd)
+            if not stat.S_ISREG(st.st_mode):
+                _refuse(root, "/".join(parts(rel)), "it is not a regular file")
+            size, h = _running.get((st.st_dev, st.st_ino), (-1, None))
+            if size != st.st_size:
+                h = _hasher(fd)
+            os.write(fd, data)
+            os.fsync(fd)
+            h.update(data)
+            _running[st.st_dev, st.st_ino] = (st.st_size + len(data), h.copy())
+        finally:
+            os.close(fd)
+    record(root, {"/".join(parts(rel)): h.hexdigest()})
+
+
+# --- the manifest ---------------------------------------------------------------------------------
+
+
+def read_mark(fd: int, name: str = RUN_MARK) -> dict | None:
+    """The JSON record ``name`` in directory ``fd`` (a regular file, not followed), or None."""
+    try:
+        f = os.open(name, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK, dir_fd=fd)
+    except OSError:
+        return None
+    try:
+        if not stat.S_ISREG(os.fstat(f).st_mode):
+            return None
+        with os.fdopen(os.dup(f), "rb") as fh:
+            rec = json.loads(fh.read())
+    except (OSError, ValueError):
+        return None
+    finally:
+        os.close(f)
+    return rec if isinstance(rec, dict) else None
+
+
+def entries(rec: dict | None) -> dict[str, str] | None:
+    """A manifest's ``files`` (path -> sha256, ``"dir"`` or ``"run"``), or None if it vouches for nothing
+    (no list, an older mjtrack's list of names without hashes, or one written by hand)."""
+    files = (rec or {}).get("files")
+    if not isinstance(files, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in files.items()):
+        return None
+    return files
+
+
+def record(root: Path, new: dict[str, str], loose: bool = False) -> None:
+    """Add ``new`` (path -> sha256 or kind) to ``root``'s manifest. Without one nothing is recorded (a
+    temporary, which ``mark_run`` lists whole), unless ``loose``: then ``FILES_MARK`` holds them."""
+    with directory(root, follow=loose) as fd:
+        rec = read_mark(fd, RUN_MARK)
+        name = RUN_MARK
+        if rec is None and loose:
+            name, rec = FILES_MARK, read_mark(fd, FILES_MARK) or {"mjtrack": "files", "files": {}}
+        if rec is None or not isinstance(rec.get("files"), dict):
+            return
+        if all(rec["files"].get(k) == v for k, v in new.items()):
+            return
+        rec["files"] = dict(sorted({**rec["files"], **new}.items()))
+    with opened(root, name, follow=loose) as f:
+        f.write((json.dumps(rec) + "\n").encode())
+
+
+def owned(root: Path, rel: str) -> bool:
+    """True iff ``root``'s manifest (``RUN_MARK``, else ``FILES_MARK``) lists ``rel`` with the hash it has now."""
+    *sub, name = parts(rel)
+    try:
+        with directory(root, follow=True) as fd:
+            files = entries(read_mark(fd)) or entries(read_mark(fd, FILES_MARK)) or {}
+            want = files.get("/".join(parts(rel)))
+            if want in (None, DIR, RUN):
+                return False
+            with directory(root, tuple(sub), follow=True) as dfd:
+                return sha256_at(dfd, name) == want
+    except (OSError, UnsafeOutput):
+        return False
+
+
+def listing(root: Path) -> dict[str, str]:
+    """What a fresh temporary ``root`` holds, as manifest entries: a nested marked directory is one ``"run"``."""
+    out = {}
+    for here, dirs, names in os.walk(root):
+        rel = Path(here).relative_to(root)
+        for d in list(dirs):
+            key = (rel / d).as_posix()
+            if os.path.isfile(Path(here, d, RUN_MARK)) and not os.path.islink(Path(here, d)):
+                out[key] = RUN
+                dirs.remove(d)
+            else:
+                out[key] = DIR
+        with directory(Path(here)) as fd:
+            for n in names:
+                if not (rel == Path(".") and n in MARKS):
+                    out[(rel / n).as_posix()] = sha256_at(fd, n) or "?"
+    return dict(sorted(out.items()))
+
+
+def remove_owned(root: Path, is_stale_temp=lambda fd, name: False) -> bool:
+    """Delete the directory ``root`` by its manifest: each listed file whose hash still matches, each
+    nested ``"run"`` by its own manifest, each listed directory once empty, then the marks and ``root``.
+
+    Nothing is followed and nothing unlisted is touched (``is_stale_temp(fd, name)`` picks the killed
+    writers' temporaries to remove too). Returns False if something was left (and ``root`` with it).
+    """
+    with directory(root) as fd:
+        _remove_in(fd, entries(read_mark(fd)) or {}, is_stale_temp)
+    try:
+        os.rmdir(root)
+        return True
+    except OSError:
+        return False
+
+
+def _remove_in(fd: int, files: dict[str, str], is_stale_temp) -> None:
+    import shutil
+
+    for rel in sorted(files, key=lambda k: (-k.count("/"), k)):  # the deepest first: a directory after its files
+        *sub, name = parts(rel)
+        try:
+            dfd = _open_path(fd, sub)
+        except OSError:
+            continue
+        try:
+            kind = files[rel]
+            if kind in (DIR, RUN):
+                if kind == RUN or _is_dir(dfd, name):
+                    with contextlib.suppress(OSError):
+                        sfd = _open_path(dfd, [name])
+                        try:
+                            if kind == RUN:
+                                _remove_in(sfd, entries(read_mark(sfd)) or {}, is_stale_temp)
+                            for n in os.listdir(sfd):
+                                if is_stale_temp(sfd, n):
+                                    shutil.rmtree(n, dir_fd=sfd, ignore_errors=True)  # fd-based: no link followed
+                        finally:
+                            os.close(sfd)
+                    with contextlib.suppress(OSError):
+                        os.rmdir(name, dir_fd=dfd)
+            elif sha256_at(dfd, name) == kind:
+                os.unlink(name, dir_fd=dfd)
+        finally:
+            if dfd != fd:
+                os.close(dfd)
+    for n in os.listdir(fd):
+        if is_stale_temp(fd, n):
+            shutil.rmtree(n, dir_fd=fd, ignore_errors=True)
+    for m in MARKS:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(m, dir_fd=fd)  # unlink never follows a link: a planted one goes, its target stays
+
+
+def _is_dir(fd: int, name: str) -> bool:
+    try:
+        return stat.S_ISDIR(os.stat(name, dir_fd=fd, follow_symlinks=False).st_mode)
+    except OSError:
+        return False
+
+
+def _open_path(fd: int, sub) -> int:
+    """``sub`` below the directory ``fd``, each component opened without following a link (``fd`` itself if empty)."""
+    cur = fd
+    for name in sub:
+        nxt = os.open(name, _DIR_FLAGS | _NOFOLLOW, dir_fd=cur)
+        if cur != fd:
+            os.close(cur)
+        cur = nxt
+    return cur
+
+
+def unlink(root: Path, rel: str) -> None:
+    """Remove the name ``root/rel`` if present; a link there goes, what it points to stays."""
+    *sub, name = parts(rel)
+    with contextlib.suppress(FileNotFoundError), directory(root, tuple(sub)) as fd:
+        os.unlink(name, dir_fd=fd)
+
+
+def place(tmp_dir: Path, path: Path, replace: bool) -> None:
+    """Move the file ``tmp_dir/<path's name>`` (a temporary directory's, beside ``path``) to ``path`` and
+    list it, with its hash, in the manifest of ``path``'s directory (``loose``: ``FILES_MARK`` there if it
+    is not a run directory). ``replace``: an existing regular file there may be replaced (the caller
+    checked that mjtrack wrote it); else FileExistsError if the name is taken.
+    """
+    from .rundir import rename_noreplace
+
+    parent, name = (path.parent if str(path.parent) else Path(".")), path.name
+    with directory(tmp_dir) as src, directory(parent, follow=True) as dst:
+        digest = sha256_at(src, name)
+        if replace:
+            _regular_or_absent(dst, name, parent, name)
+            os.replace(name, name, src_dir_fd=src, dst_dir_fd=dst)
+        else:
+            rename_noreplace(name, name, src_dir_fd=src, dst_dir_fd=dst)
+    record(parent, {name: digest}, loose=True)
