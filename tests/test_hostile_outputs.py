@@ -1,0 +1,334 @@
+"""Class 7, outputs: what is planted in or near an output directory never redirects a write or a delete.
+
+Each choke point has a Hypothesis property over its variants and regression tests for the cases of the
+issue: the one writer (``mjtrack.outputs.files``: planted symlinks at every name mjtrack writes), the
+manifest (``--force`` deletes only what it lists with a matching hash), the campaign lock (a stale lock
+taken by exactly one of N racers), and ``Result.save`` given what is not a path.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from conftest import SCENARIOS, run_cli
+
+from mjtrack.errors import ConfigError
+from mjtrack.outputs import files, rundir
+
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+def snapshot(root: Path) -> dict[str, str]:
+    """Every entry below ``root`` (not followed): a file's sha256, a link's target, ``dir``."""
+    out = {}
+    for here, dirs, names in os.walk(root):
+        for n in [*dirs, *names]:
+            p = Path(here, n)
+            key = p.relative_to(root).as_posix()
+            if p.is_symlink():
+                out[key] = "-> " + os.readlink(p)
+            elif p.is_dir():
+                out[key] = "dir"
+            else:
+                out[key] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
+
+
+def fake_run(path: Path, contents: dict[str, str], kind: str = "run") -> Path:
+    """A run directory as mjtrack publishes one, without simulating: ``contents`` written, marked, published."""
+    tmp = rundir.make_temp(path)
+    for rel, text in contents.items():
+        files.write(tmp, rel, text)
+    rundir.mark_run(tmp, kind=kind)
+    rundir.publish(tmp, path, force=False, kind=kind)
+    return path
+
+
+RUN_FILES = {"log.csv": "t,x\n0,1\n", "summary.json": "{}\n", "figures/figure1_xy.png": "png",
+             "report.html": "<html></html>\n"}
+
+
+@pytest.fixture
+def world(tmp_path):
+    """``d``: an output directory; ``outside``: what no write into it may change (a file, a dir)."""
+    outside = tmp_path / "outside"
+    (outside / "dir").mkdir(parents=True)
+    (outside / "victim.txt").write_text("precious\n")
+    d = fake_run(tmp_path / "d", RUN_FILES)
+    (d / "user.txt").write_text("the user's\n")  # a file inside the directory that is not mjtrack's
+    return d, outside
+
+
+# --- one writer ---------------------------------------------------------------------------------------
+
+#: The names mjtrack writes in a run directory, its subdirectories, and the fixed temporaries it used to write through.
+WRITTEN = ["report.html", ".report.html.tmp", "summary.json", "log.csv", ".log.csv.tmp", "figures",
+           "figures/figure1_xy.png", "figures/.figure1_xy.png.tmp", "witnesses", "runs.csv", rundir.RUN_MARK]
+TARGETS = ["outside/victim.txt", "outside/dir", "outside/missing", "d/user.txt", "d/figures", "d/nothing"]
+
+
+def _plant(tmp_path: Path, d: Path, name: str, target: str) -> Path:
+    link = d / name
+    if link.is_dir() and not link.is_symlink():
+        shutil.rmtree(link)
+    else:
+        link.unlink(missing_ok=True)
+    link.parent.mkdir(parents=True, exist_ok=True)
+    link.symlink_to(tmp_path / target)
+    return link
+
+
+def _write_everything(d: Path) -> None:
+    """What a run, a plot, a report and a campaign write, each through the one writer; refusals are fine."""
+    for op in (lambda: files.write(d, "report.html", "<html>new</html>"),
+               lambda: files.write(d, "summary.json", "{\"new\": 1}\n"),
+               lambda: files.write(d, "log.csv", "t\n1\n"),
+               lambda: files.write(d, "figures/figure1_xy.png", b"new png"),
+               lambda: files.write(d, "witnesses/trial0.toml", "x = 1\n"),
+               lambda: files.append(d, "runs.csv", b"1,2\n"),
+               lambda: files.makedirs(d, "runs")):
+        try:
+            op()
+        except files.UnsafeOutput:
+            pass
+
+
+@SETTINGS
+@given(st.lists(st.tuples(st.sampled_from(WRITTEN), st.sampled_from(TARGETS)), min_size=1, max_size=4,
+                unique_by=lambda t: t[0]))
+def test_no_planted_symlink_is_written_through(tmp_path_factory, plants):
+    tmp_path = tmp_path_factory.mktemp("w")
+    outside = tmp_path / "outside"
+    (outside / "dir").mkdir(parents=True)
+    (outside / "victim.txt").write_text("precious\n")
+    d = fake_run(tmp_path / "d", RUN_FILES)
+    (d / "user.txt").write_text("the user's\n")
+    links = {}
+    for name, target in plants:
+        if any(name.startswith(f"{other}/") for other, _ in plants if other != name):
+            continue  # a link planted at a parent replaces this one's directory
+        links[name] = os.readlink(_plant(tmp_path, d, name, target))
+    before = snapshot(outside)
+    _write_everything(d)
+    assert snapshot(outside) == before  # nothing outside changed, nothing was created there
+    assert (d / "user.txt").read_text() == "the user's\n"
+    for name, target in links.items():  # every link is still there, as it was: refused, never replaced or followed
+        if not any(name.startswith(f"{o}/") for o in links if o != name):
+            assert os.readlink(d / name) == target, name
+
+
+def test_report_through_a_planted_temporary_leaves_the_outside_file(world, tmp_path):
+    # the issue: `mjtrack report DIR` followed DIR/.report.html.tmp (rundir.replace_file) over a file outside DIR
+    d, outside = world
+    (d / ".report.html.tmp").symlink_to(outside / "victim.txt")
+    files.write(d, "report.html", "<html>new</html>")
+    assert (outside / "victim.txt").read_text() == "precious\n"
+    assert (d / "report.html").read_text() == "<html>new</html>" and (d / ".report.html.tmp").is_symlink()
+
+
+def test_plot_through_a_symlinked_figures_dir_is_refused(world):
+    d, outside = world
+    shutil.rmtree(d / "figures")
+    (d / "figures").symlink_to(outside / "dir")
+    with pytest.raises(files.UnsafeOutput, match="figures is a symlink"):
+        files.write(d, "figures/figure1_xy.png", b"png")
+    assert list((outside / "dir").iterdir()) == []
+
+
+def test_a_symlink_at_the_name_itself_is_refused_not_replaced(world):
+    d, outside = world
+    (d / "report.html").unlink()
+    (d / "report.html").symlink_to(outside / "victim.txt")
+    with pytest.raises(files.UnsafeOutput, match="it is a symlink"):
+        files.write(d, "report.html", "<html>new</html>")
+    assert (d / "report.html").is_symlink() and (outside / "victim.txt").read_text() == "precious\n"
+
+
+def test_paths_that_leave_the_directory_are_refused(world):
+    d, _ = world
+    for rel in ("../x", "/tmp/x", "a/../../x", ""):
+        with pytest.raises(ValueError):
+            files.write(d, rel, "x")
+
+
+def test_writes_are_listed_in_the_manifest_with_their_hash(world):
+    d, _ = world
+    files.write(d, "figures/new.png", b"abc")
+    files.append(d, "runs.csv", b"1\n")
+    files.append(d, "runs.csv", b"2\n")
+    listed = json.loads((d / rundir.RUN_MARK).read_text())["files"]
+    assert listed["figures/new.png"] == hashlib.sha256(b"abc").hexdigest()
+    assert listed["runs.csv"] == hashlib.sha256(b"1\n2\n").hexdigest()
+    assert rundir.foreign(d) == d / "user.txt"  # the user's file is the one thing not listed
+
+
+def test_rmtree_walks_by_descriptors():
+    # discard and the stale temporaries rely on it: shutil.rmtree never follows a link below its top
+    assert shutil.rmtree.avoids_symlink_attacks
+
+
+# --- the manifest, and --force --------------------------------------------------------------------------
+
+HOSTILE = st.sampled_from(["mark text in a new file", "mark text in a listed file", "edited listed file",
+                           "moved-in marked run", "moved-in run in figures", "symlink out", "file in figures",
+                           "dangling symlink", "directory added"])
+
+
+def _make_hostile(tmp_path: Path, d: Path, what: str) -> Path:
+    """Do ``what`` to the run directory ``d``; returns the user's thing that must survive."""
+    if what == "mark text in a new file":
+        p = d / "notes.txt"
+        p.write_text(f"my notes {rundir.MARK}\n")
+    elif what == "mark text in a listed file":
+        p = d / "log.csv"
+        p.write_text(f"mine now {rundir.MARK}\n")
+    elif what == "edited listed file":
+        p = d / "summary.json"
+        p.write_text('{"edited": true}\n')
+    elif what in ("moved-in marked run", "moved-in run in figures"):
+        other = fake_run(tmp_path / "other", {"log.csv": "mine\n"})
+        p = (d if what == "moved-in marked run" else d / "figures") / "other"
+        other.rename(p)
+    elif what == "symlink out":
+        p = d / "link"
+        p.symlink_to(tmp_path / "outside" / "victim.txt")
+    elif what == "dangling symlink":
+        p = d / "figures" / "gone"
+        p.symlink_to(tmp_path / "nowhere")
+    elif what == "file in figures":
+        p = d / "figures" / "mine.png"
+        p.write_bytes(b"user png")
+    else:
+        p = d / "data"
+        p.mkdir()
+        (p / "x").write_text("x")
+    return p
+
+
+@SETTINGS
+@given(st.lists(HOSTILE, min_size=1, max_size=3, unique=True))
+def test_force_refuses_anything_not_listed_and_the_user_keeps_it(tmp_path_factory, hostile):
+    tmp_path = tmp_path_factory.mktemp("f")
+    (tmp_path / "outside").mkdir()
+    (tmp_path / "outside" / "victim.txt").write_text("precious\n")
+    d = fake_run(tmp_path / "d", RUN_FILES)
+    kept = [_make_hostile(tmp_path, d, what) for what in hostile]
+    before, outside = snapshot(d), snapshot(tmp_path / "outside")
+    with pytest.raises(ConfigError) as exc:
+        rundir.check_dir_target("--out", str(d), force=True)
+    msg = str(exc.value)
+    assert msg.startswith("--out:") and "--force" in msg and "\n" not in msg
+    # the run checked, then the user's thing arrived: publish checks again, and nothing is deleted
+    tmp = rundir.make_temp(d)
+    files.write(tmp, "log.csv", "new\n")
+    rundir.mark_run(tmp)
+    with pytest.raises(rundir.OutputError):
+        rundir.publish(tmp, d, force=True)
+    assert snapshot(d) == before and snapshot(tmp_path / "outside") == outside
+    assert all(os.path.lexists(p) for p in kept)
+    # and deleting by the manifest takes only what it lists with a matching hash
+    files.remove_owned(d)
+    assert all(os.path.lexists(p) for p in kept) and snapshot(tmp_path / "outside") == outside
+    assert not (d / "report.html").exists() and not (d / rundir.RUN_MARK).exists()
+
+
+def test_force_replaces_what_mjtrack_wrote_whole(tmp_path):
+    d = fake_run(tmp_path / "d", RUN_FILES)
+    files.write(d, "figures/extra.png", b"later")  # a write after the publish (mjtrack plot) is listed too
+    assert rundir.check_dir_target("--out", str(d), force=True) == d
+    fake_run_over = rundir.make_temp(d)
+    files.write(fake_run_over, "log.csv", "second\n")
+    rundir.mark_run(fake_run_over)
+    rundir.publish(fake_run_over, d, force=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]  # the old run is gone, nothing left beside it
+    assert (d / "log.csv").read_text() == "second\n" and not (d / "figures").exists()
+
+
+def test_marked_file_text_is_not_a_mark(tmp_path):
+    # the issue: --force deleted any file containing `written-by-mjtrack` (rundir.is_marked_file)
+    user = tmp_path / "clip.mp4"
+    user.write_bytes(b"my video " + rundir.MARK.encode())
+    with pytest.raises(ConfigError, match="mjtrack did not write it"):
+        rundir.check_file_target("--video", user, force=True)
+
+
+def test_a_video_is_recognised_by_the_manifest_beside_it(tmp_path):
+    path = tmp_path / "clip.mp4"
+    for attempt in range(2):  # the second replaces the first: it is listed in .mjtrack-files with its hash
+        tmp = rundir.make_temp(path)
+        (tmp / path.name).write_bytes(b"video %d" % attempt)
+        rundir.check_file_target("--video", path, force=True) if attempt else None
+        files.place(tmp, path, replace=attempt > 0 and rundir.owned_file(path))
+        rundir.discard(tmp)
+    assert path.read_bytes() == b"video 1"
+    assert json.loads((tmp_path / files.FILES_MARK).read_text())["files"] == {
+        "clip.mp4": hashlib.sha256(b"video 1").hexdigest()}
+    path.write_bytes(b"edited by the user")
+    with pytest.raises(ConfigError, match="mjtrack did not write it"):
+        rundir.check_file_target("--video", path, force=True)
+
+
+def test_cli_force_refuses_a_moved_in_run(tmp_path, capsys):
+    d = fake_run(tmp_path / "d", RUN_FILES)
+    fake_run(tmp_path / "other", {"log.csv": "mine\n"}).rename(d / "other")
+    code, _, err = run_cli(["run", str(SCENARIOS / "hovercraft_unicycle.toml"), "--out", str(d), "--force",
+                            "--quiet"], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "--force" in err and "Traceback" not in err, err
+    assert (d / "other" / "log.csv").read_text() == "mine\n"
+
+
+# --- the lock -------------------------------------------------------------------------------------------
+
+
+def _racer(out: str, start, done, wins) -> None:
+    from mjtrack.campaign import _take_lock
+
+    start.wait()
+    try:
+        fd = _take_lock(Path(out))
+    except ConfigError:
+        done.wait()
+        return
+    with wins.get_lock():
+        wins.value += 1
+    done.wait()  # held until every racer has tried
+    os.close(fd)
+
+
+@pytest.mark.parametrize("round_", range(10))
+def test_a_stale_lock_is_taken_by_exactly_one_of_many(tmp_path, round_):
+    # the issue: unlink-then-create let two of the racers take one stale lock (40 of 200 races)
+    from mjtrack.campaign.store import LOCK
+
+    d = fake_run(tmp_path / "c", {"runs.csv": "h\n"}, kind="campaign")
+    (d / LOCK).write_text(json.dumps({"pid": 2 ** 22 + 1}))  # a crashed campaign's: no such process
+    n = 8
+    ctx = multiprocessing.get_context("fork")
+    start, done, wins = ctx.Barrier(n), ctx.Barrier(n), ctx.Value("i", 0)
+    procs = [ctx.Process(target=_racer, args=(str(d), start, done, wins)) for _ in range(n)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+    assert [p.exitcode for p in procs] == [0] * n and wins.value == 1
+
+
+# --- Result.save ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("bad", [None, 3, 1.5, b"bytes", ["runs/x"]])
+def test_save_of_what_is_not_a_path_is_one_line(tmp_path, monkeypatch, bad):
+    from mjtrack.api import RunResult
+
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ConfigError, match="^directory: expected a directory path") as exc:
+        object.__new__(RunResult).save(bad)
+    assert "\n" not in str(exc.value) and list(tmp_path.iterdir()) == []  # no ./None
