@@ -21,6 +21,7 @@ import atexit
 import hashlib
 import json
 import os
+import pickle
 import re
 import shutil
 import sys
@@ -133,10 +134,15 @@ def _unusable(directory: Path) -> str | None:
     return None
 
 
+#: The suffix of the file beside each cache entry that holds its SHA-256.
+CHECKSUM = ".sha256"
+
+
 def _degrade() -> None:
     """Make numba's cache degrade instead of failing (issue 39): an unwritable directory gives way to a
     private one for this process and its children; an unreadable index or entry (truncated, bit-flipped,
-    another build's) is a miss, compiled afresh and written over. Each says so in one line."""
+    another build's) is a miss, compiled afresh and written over. Each entry is written with its SHA-256
+    and read only if it matches. Each says so in one line."""
     from numba.core import caching
 
     wanted = Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))
@@ -165,7 +171,28 @@ def _degrade() -> None:
             _say(f"numba's cache entry for {self._name} is unreadable ({type(exc).__name__}); compiling afresh")
             return None
 
+    def save_data(self, name, data):
+        raw = self._dump(data)
+        path = self._data_path(name)
+        with self._open_for_write(path) as f:
+            f.write(raw)
+        with self._open_for_write(path + CHECKSUM) as f:
+            f.write(hashlib.sha256(raw).hexdigest().encode())
+
+    def load_data(self, name):
+        # numba trusts its entries: one flipped bit of machine code is a segfault at the first call. An
+        # entry without its checksum (numba's own, an older mjtrack's) is a miss (OSError: numba's load).
+        path = self._data_path(name)
+        with open(path, "rb") as f:
+            raw = f.read()
+        with open(path + CHECKSUM, "rb") as f:
+            if f.read() != hashlib.sha256(raw).hexdigest().encode():
+                raise ValueError("its checksum does not match")
+        return pickle.loads(raw)
+
     caching.IndexDataCacheFile._load_index = index_or_empty
+    caching.IndexDataCacheFile._save_data = save_data
+    caching.IndexDataCacheFile._load_data = load_data
     caching.Cache.load_overload = overload_or_miss
 
 

@@ -45,6 +45,7 @@ def cached(tmp_path_factory):
     first = _call(where, cache)
     assert first.returncode == 0 and first.stdout.split() == ["6.0"], first.stderr
     files = {f.suffix: f for f in cache.rglob("*") if f.suffix in (".nbi", ".nbc")}
+    assert (files[".nbc"].parent / (files[".nbc"].name + ".sha256")).is_file()
     assert set(files) == {".nbi", ".nbc"}
     return where, cache, {k: f.read_bytes() for k, f in files.items()}, files
 
@@ -62,7 +63,7 @@ def _damage(data: bytes, how: str, at: float, bit: int) -> bytes:
     return b"\x80\x04\x95garbage" + data[i:]  # a header that is not numba's pickle
 
 
-@settings(max_examples=14, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(which=st.sampled_from([".nbi", ".nbc"]), how=st.sampled_from(["truncate", "flip", "empty", "noise", "header"]),
        at=st.floats(0.0, 1.0), bit=st.integers(0, 7))
 def test_a_damaged_cache_file_is_a_compile_and_one_line(cached, which, how, at, bit):
@@ -73,9 +74,10 @@ def test_a_damaged_cache_file_is_a_compile_and_one_line(cached, which, how, at, 
         got = _call(where, cache)
         assert got.returncode == 0 and got.stdout.split() == ["6.0"], got.stderr
         lines = got.stderr.splitlines()
-        # A flipped bit numba reads past (inside a string it never checks) is no damage it sees: no line then.
+        # An entry carries its checksum, so any damage to it is seen; a flipped bit of the index that still
+        # unpickles (a byte of a string numba never compares) is no damage it sees: no line then.
         assert len(lines) <= 1 and "Traceback" not in got.stderr, got.stderr
-        if how in ("truncate", "empty", "header"):
+        if how in ("truncate", "empty", "header") or which == ".nbc":
             assert len(lines) == 1 and lines[0].startswith("mjtrack: numba's cache") and "unreadable" in lines[0]
         again = _call(where, cache)  # healed: written over by the compile
         assert again.returncode == 0 and again.stdout.split() == ["6.0"] and again.stderr == "", again.stderr

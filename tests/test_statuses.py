@@ -122,3 +122,73 @@ def test_a_controller_that_raises_falsifies_nothing(tmp_path, capsys, monkeypatc
     assert code == 0, err
     r = json.loads((tmp_path / "o" / "falsify.json").read_text())
     assert r["status_counts"]["error"] == 2 and r["falsified_trials"] == 0
+
+
+def test_a_falsifications_counts_are_of_the_rows_its_trials_used():
+    # After a worker was killed, --resume kept two stale rows: status_counts said 24 where 22 ran.
+    from types import SimpleNamespace
+
+    from mjtrack.campaign.store import Store
+
+    class _Store:
+        header = ["sample", "trial", "generation", "seed", "robustness", "status", "message"]
+        _status = 5
+        rows = {i: [str(i), "0", "0", "1", "0.5", "ok" if i < 3 else "error", ""] for i in range(6)}
+        counts = {"ok": 3, "error": 3}
+        counts_of = Store.counts_of
+
+    f = SimpleNamespace(camp=SimpleNamespace(name="f", scenario="s", plant="mujoco", seed=1), objective="near",
+                        optimizer="tpe", budget=4, trials=1, population=2, space=SimpleNamespace(dim=1))
+    trial = search._Trial(0)
+    for i in range(4):  # samples 4 and 5 are on disk from the run before, and no trial asked for them
+        trial.seen(i, 0.5)
+    r = search.summarize(f, [trial], SimpleNamespace(store=_Store(), meta={}))
+    assert r["simulated"] == 4 and sum(r["status_counts"].values()) == 4
+    assert r["status_counts"]["ok"] == 3 and r["status_counts"]["error"] == 1
+
+
+def test_a_witness_replays_on_the_plant_its_search_ran_on(tmp_path):
+    # report.html's command for a continuous-plant witness lacked --plant continuous: it replayed on MuJoCo.
+    from mjtrack.outputs import report as page
+
+    for plant, flag in (("continuous", ["--plant", "continuous"]), ("ode", ["--plant", "ode"]), ("mujoco", [])):
+        f = page._falsify(tmp_path, {"plant": plant, "per_trial": [{"trial": 0, "witness": "witnesses/trial0.toml"}]},
+                          tmp_path)
+        m = page._margins(tmp_path, {"plant": plant, "directions": [{"name": "d", "witness": "witnesses/d-broken.toml",
+                                                                     "held_scenario": "witnesses/d-held.toml"}]},
+                          tmp_path)
+        import shlex
+
+        commands = [f["trials"][0]["command"], *(p[w] for p in m["margins"]["paths"] for w in ("witness", "held_scenario"))]
+        for c in commands:
+            argv = shlex.split(c)
+            assert argv[:2] == ["mjtrack", "run"] and (argv[3:5] == flag if flag else "--plant" not in argv), c
+
+
+@pytest.mark.physics
+def test_a_campaigns_sample_command_replays_from_anywhere(tmp_path, capsys, monkeypatch):
+    # The report's --sample command named the directory's campaign.toml, whose relative scenario path then
+    # resolved against the output directory and failed.
+    import shlex
+
+    from conftest import ROOT, run_cli
+
+    (tmp_path / "src").mkdir()
+    scen = (ROOT / "scenarios" / "hovercraft_unicycle.toml").read_text()
+    (tmp_path / "src" / "mine.toml").write_text(scen)
+    (tmp_path / "src" / "c.toml").write_text('name = "c"\nscenario = "mine.toml"\nsamples = 2\nseed = 1\n'
+                                             '[set]\nduration = 0.2\n[vary]\n"initial.yaw" = { uniform = [-1.0, 1.0] }\n')
+    code, _, err = run_cli(["campaign", str(tmp_path / "src" / "c.toml"), "--out", str(tmp_path / "o"), "--quiet"],
+                           capsys)
+    assert code == 0, err
+    from mjtrack.outputs import report as page
+    import json
+
+    agg = json.loads((tmp_path / "o" / "campaign.json").read_text())
+    command = page._campaign(tmp_path / "o", agg, tmp_path / "o")["samples"][0]["command"]
+    argv = shlex.split(command)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    code, out, err = run_cli(argv[1:], capsys)
+    assert code == 0, err

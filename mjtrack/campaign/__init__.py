@@ -29,7 +29,7 @@ from ..errors import ConfigError
 from ..outputs import files, rundir
 from ..outputs.rundir import OutputError
 from . import report
-from .spec import Campaign, load
+from .spec import Campaign, load, portable_text
 from .store import LOCK, Store
 
 __all__ = ["Campaign", "load", "run"]
@@ -189,7 +189,7 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
                 rundir.clean_stale(out)
                 tmp = rundir.make_temp(out)
                 try:
-                    files.write(tmp, f"{kind}.toml", camp.text)
+                    files.write(tmp, f"{kind}.toml", portable_text(camp))  # the report's replays read it
                     for name, text in (first_files or {}).items():
                         files.write(tmp, name, text)
                     files.write(tmp, META, json.dumps(meta, indent=2) + "\n")

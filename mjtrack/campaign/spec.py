@@ -259,6 +259,25 @@ def _scenario_path(name: str, base_dir: Path) -> Path:
     return shipped
 
 
+def portable_text(camp) -> str:
+    """The campaign's text as its output directory keeps it, with a relative ``scenario`` path made absolute:
+    the copy lives elsewhere than the file, and the report's ``--sample`` command reads the copy."""
+    import re
+
+    if Path(camp.scenario).suffix != ".toml" or Path(camp.scenario).is_absolute():
+        return camp.text
+    where = _scenario_path(camp.scenario, Path(camp.path).resolve().parent).resolve()
+    line = re.compile(r"^scenario\s*=.*$", re.M)  # a top-level key: before any [table] header
+    head_end = re.search(r"^\s*\[", camp.text, re.M)
+    head = camp.text[:head_end.start()] if head_end else camp.text
+    if len(line.findall(head)) != 1:
+        return camp.text
+    import tomli_w
+
+    entry = tomli_w.dumps({"scenario": str(where)}).strip()  # quoted as TOML: a path may hold any character
+    return line.sub(lambda _: entry, head, count=1) + camp.text[len(head):]
+
+
 def vector_size(base: dict, key: str, dim: int, nw: int) -> int | None:
     """The vector length of ``key`` for this scenario, None for a scalar key."""
     value = scenario_mod.get_path(base, key)

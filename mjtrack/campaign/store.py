@@ -186,6 +186,17 @@ class Store:
         self.rows[sample] = c
         self.counts[c[self._status]] = self.counts.get(c[self._status], 0) + 1
 
+    def counts_of(self, samples) -> dict[str, int]:
+        """Status counts of the rows of ``samples`` alone: what a search used. A resumed search's table can
+        hold rows it never asks for again (a generation cut short when a worker died), which ``counts``,
+        the table's own, still holds."""
+        out = dict.fromkeys(STATUSES, 0)
+        for i in set(samples):
+            if i in self.rows:
+                status = self.rows[i][self._status]
+                out[status] = out.get(status, 0) + 1
+        return out
+
     def append(self, out: Outcome) -> None:
         """Add one finished sample, flushed to disk before returning."""
         c = cells(out.row, self.camp, self.header)

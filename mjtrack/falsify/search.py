@@ -81,9 +81,11 @@ class _Trial:
 
     def __init__(self, k: int):
         self.k, self.used, self.first, self.best, self.best_at, self.curve = k, 0, None, math.inf, None, []
+        self.samples = []
 
     def seen(self, sample: int, r: float) -> None:
         self.used += 1
+        self.samples.append(sample)
         if r < self.best:  # strictly: the first of equal robustness is the witness
             self.best, self.best_at = r, sample
         if self.first is None and r < 0:
@@ -188,7 +190,7 @@ def summarize(f: Falsification, trials: list[_Trial], ses: Session) -> dict:
     wins = [p["simulations"] for p in per if p["falsified"]]
     finite = [p for p in per if p["robustness_min"] is not None]
     worst = min(finite, key=lambda p: p["robustness_min"], default=None)
-    counts = dict(ses.store.counts)  # the store keeps its rows' statuses as they arrive
+    counts = ses.store.counts_of(i for t in trials for i in t.samples)  # the rows the trials used, not stale ones
     return {"falsification": f.camp.name, "scenario": f.camp.scenario, "objective": f.objective,
             "optimizer": f.optimizer, "budget": f.budget, "trials": f.trials, "population": f.population,
             "search_dimension": f.space.dim, "plant": f.camp.plant, "seed": f.camp.seed,

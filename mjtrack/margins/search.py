@@ -285,11 +285,12 @@ def summarize(m: Margins, paths: list[Path_], ses: Session) -> tuple[dict, dict[
                               "robustness_min": lv.robustness_min(), "runs": lv.used}
                              for s, lv in sorted(p.levels.items())])
         entries[p.kind].append(entry)
+    used = {i for p in paths for lv in p.levels.values() for i, _, _ in lv.rows}  # not a stale row a resume kept
     rec = {"margins": m.camp.name, "scenario": m.camp.scenario, "objectives": list(m.objectives),
            "held_means": HELD_MEANS,
            "tolerance": m.tolerance, "budget": m.budget, "optimizer": m.optimizer if m.space is not None else None,
            "plant": m.camp.plant, "seed": m.camp.seed, "directions": entries["direction"], "rays": entries["ray"],
-           "simulated": len(ses.store.rows), "status_counts": dict(ses.store.counts), "provenance": ses.meta.get("provenance")}
+           "simulated": len(used), "status_counts": ses.store.counts_of(used), "provenance": ses.meta.get("provenance")}
     return rec, files
 
 

@@ -81,6 +81,13 @@ def _command(*argv) -> str:
     return shlex.join(["mjtrack", *map(str, argv)])
 
 
+def _replay(scenario: Path, out: str, plant: str | None) -> str:
+    """``mjtrack run`` of a witness or a held scenario on the plant its search ran on: a witness of the
+    continuous-time plant is no witness on MuJoCo's."""
+    extra = ("--plant", plant) if plant not in (None, "mujoco") else ()
+    return _command("run", scenario, *extra, "--out", out)
+
+
 def _theorem1(t1: dict | None) -> dict | None:
     if not t1:
         return None
@@ -187,7 +194,7 @@ def _falsify(directory: Path, record: dict, shown: Path) -> dict:
         w = t.get("witness")
         trials.append({"trial": t.get("trial"), "falsified": t.get("falsified"), "simulations": t.get("simulations"),
                        "robustness": _fmt(t.get("robustness_min")), "status": t.get("status"),
-                       "command": _command("run", shown / w, "--out", f"{shown}-trial{t.get('trial')}")
+                       "command": _replay(shown / w, f"{shown}-trial{t.get('trial')}", record.get("plant"))
                        if w else None})
     return {"numbers": _numbers(record, [
         ("objective", "objective", ""), ("optimizer", "optimizer", ""), ("trials", "trials", ""),
@@ -207,7 +214,7 @@ def _margins(directory: Path, record: dict, shown: Path) -> dict:
             rerun = {}
             for what in ("witness", "held_scenario"):
                 w = e.get(what)
-                rerun[what] = _command("run", shown / w, "--out", f"{shown}-{Path(w).stem}") if w else None
+                rerun[what] = _replay(shown / w, f"{shown}-{Path(w).stem}", record.get("plant")) if w else None
             paths.append({"name": e.get("name"), "objective": e.get("objective"), "key": e.get("key", "ray"), "from": _fmt(e.get("from")),
                           "to": _fmt(e.get("to")),
                           "held": _Number("held up to", f"{kind}.{k}.held_up_to", e.get("held_up_to")),
