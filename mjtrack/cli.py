@@ -644,6 +644,11 @@ def main(argv: list[str] | None = None) -> int:
     """Run one command; returns the exit code (see the module docstring)."""
     saved = _signals.SAVED or {s: signal.getsignal(s) for s in _signals.SIGNALS}
     _signals.startup()
+    for name in ("stdout", "stderr"):  # started with a closed descriptor (`>&-`): Python gives None, and no one reads
+        if getattr(sys, name) is None:
+            import os
+
+            setattr(sys, name, open(os.devnull, "w"))
     try:
         from .outputs.rundir import OutputError
 

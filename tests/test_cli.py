@@ -312,3 +312,17 @@ def test_figure_2_traces_the_error_norm_and_keeps_a_start_spike_off_scale():
     assert any("off scale" in txt.get_text() for txt in a.texts)
     norm = [ln for ln in b.get_lines() if "p - p_d" in ln.get_label()]
     assert len(norm) == 1 and np.allclose(norm[0].get_ydata(), 0.5)
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("closed", ["1", "2"])
+def test_a_closed_stdout_or_stderr_does_not_fail_an_ok_run(tmp_path, closed):
+    # `mjtrack run ... >&-` exited 1 with a traceback: Python gives sys.stdout = None for a closed descriptor.
+    import subprocess
+    import sys
+
+    got = subprocess.run(f'"{sys.executable}" -m mjtrack run hovercraft_unicycle --out "{tmp_path / "o"}" '
+                         f'--set duration=0.2 --quiet {closed}>&-', shell=True, capture_output=True, text=True,
+                         timeout=600)
+    assert got.returncode == 0, got.stderr
+    assert "Traceback" not in got.stderr and (tmp_path / "o" / "summary.json").is_file()

@@ -113,3 +113,12 @@ def test_rgb_array_frames_are_what_the_video_draws():
 def test_bad_arguments_are_config_errors_by_name(kwargs, text):
     with pytest.raises(ConfigError, match=text):
         TrackingEnv("hovercraft_unicycle", **kwargs)
+
+
+@pytest.mark.parametrize("width, height", [(100000, 100000), (0, 240), (320, 10**400), (320.5, 240), (True, 240),
+                                           ("320", 240)])
+def test_a_frame_size_out_of_range_is_refused_before_mujoco_allocates_it(width, height):
+    # 100000 x 100000 was a FatalError of MuJoCo's GL context, which ends the process
+    key = "width" if width != 320 else "height"
+    with pytest.raises(ConfigError, match=f"^{key}: expected a whole number in \\[16, 7680\\]"):
+        TrackingEnv("hovercraft_unicycle", render_mode="rgb_array", width=width, height=height)

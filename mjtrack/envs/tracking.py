@@ -101,7 +101,12 @@ class TrackingEnv(gym.Env):
         self.observation_names = tuple(names)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(len(names),), dtype=np.float64)
         self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / self.dt)))}
-        self.render_mode, self._size, self._camera = render_mode, (int(width), int(height)), camera
+        from ..outputs.video import MAX_SIDE
+        from ..validate import whole
+
+        # checked here, not where MuJoCo allocates the frame: 100000 x 100000 was a FatalError of its GL context
+        size = tuple(whole(key, v, 16, MAX_SIDE) for key, v in (("width", width), ("height", height)))
+        self.render_mode, self._size, self._camera = render_mode, size, camera
         self._renderer = None
         self._k = 0
         self._trail: list[np.ndarray] = []
