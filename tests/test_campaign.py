@@ -753,3 +753,22 @@ def test_a_varied_keys_axis_says_its_unit():
                                   "controller.model.mass_scale", "environment.current[2]",
                                   "disturbance.sensor_noise.attitude", "controller.type")] == \
         ["m", "rad", "m/s", "Hz", "x nominal", "m/s", "rad", ""]
+
+
+@pytest.mark.physics
+def test_a_full_disk_under_keep_logs_keeps_the_runs_own_status(tmp_path, monkeypatch):
+    # A full disk under --keep-logs made final "error" rows of runs that had simulated to their end.
+    import errno
+
+    from mjtrack import campaign
+    from mjtrack.campaign import worker
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    (tmp_path / "c.toml").write_text('name = "c"\nscenario = "hovercraft_unicycle"\nsamples = 1\nseed = 1\n'
+                                     '[set]\nduration = 0.2\n[vary]\n"initial.yaw" = { uniform = [-1.0, 1.0] }\n')
+    camp = campaign.load(tmp_path / "c.toml")
+    monkeypatch.setattr(worker, "save_run", full)
+    row = worker.run_sample(camp, 0, keep_logs=str(tmp_path / "runs")).row
+    assert row["status"] == "ok" and "not kept under --keep-logs (No space left on device)" in row["message"]

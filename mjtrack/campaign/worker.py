@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import _signals, runner, theorem1
 from .. import scenario as scenario_mod
-from ..errors import ConfigError
+from ..errors import ConfigError, MjtrackError
 from ..outputs.save import save_run
 from ..outputs.summary import summarize
 from .sample import plant_for, scenario_for
@@ -102,8 +102,12 @@ def _run_sample(camp: Campaign, i: int, keep_logs: str | None, values: dict | No
         trace = _trace(result, setup.duration)
         if keep_logs is not None:
             # as lean as the figures: a page per sample is `mjtrack report DIR/runs/<i>` away
-            save_run(Path(keep_logs) / str(i), result, summary, scenario_mod.dumps(raw), setup.name, force=True,
-                     figures=False, report=False)
+            try:
+                save_run(Path(keep_logs) / str(i), result, summary, scenario_mod.dumps(raw), setup.name, force=True,
+                         figures=False, report=False)
+            except (OSError, MjtrackError) as exc:  # a full disk, a link in the way: the run is what it was
+                note = f"its log was not kept under --keep-logs ({getattr(exc, 'strerror', None) or exc})"
+                row["message"] = f"{row['message']}; {note}" if row["message"] else note
     except ConfigError as exc:
         row.update(status="invalid", message=str(exc))
     except (KeyboardInterrupt, SystemExit, _signals.Terminated):
