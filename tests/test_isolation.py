@@ -275,3 +275,57 @@ def test_a_helper_module_the_controller_imports_is_part_of_its_identity(tmp_path
             sys.modules.pop(f"ctl_{isolation}")
         after = provenance.inputs(scenario.build(scenario.load(path)))
         assert provenance.changed(before, after) == [f"controller module {helper}"]
+
+
+# --- identity is the closure ----------------------------------------------------------------------------------
+
+#: How a controller module can reach the helper whose GAIN it uses: each must put the helper's file in its identity.
+IMPORTS = {
+    "import": ("import {h}\n", "{h}.GAIN"),
+    "from": ("from {h} import GAIN\n", "GAIN"),
+    "importlib": ("import importlib\n", "importlib.import_module('{h}').GAIN"),
+    "inside": ("", "__import__('{h}').GAIN"),  # at construction, not at import
+    "package": ("from {p}.{h} import GAIN\n", "GAIN"),
+    "transitive": ("import {h}_outer\n", "{h}_outer.GAIN"),
+}
+
+
+@settings(max_examples=18, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(style=st.sampled_from(sorted(IMPORTS)))
+def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, monkeypatch, style):
+    from mjtrack import provenance
+
+    n = next(_made)
+    h, p, name = f"helper{n}", f"pkg{n}", f"ctl_closure{n}"
+    root = tmp_path / f"case{n}"
+    root.mkdir()
+    helper = root / p / f"{h}.py" if style == "package" else root / f"{h}.py"
+    helper.parent.mkdir(exist_ok=True)
+    if style == "package":
+        (root / p / "__init__.py").write_text("")
+    helper.write_text("GAIN = 1.0\n")
+    if style == "transitive":
+        (root / f"{h}_outer.py").write_text(f"from {h} import GAIN\n")
+    head, use = (part.format(h=h, p=p) for part in IMPORTS[style])
+    (root / f"{name}.py").write_text(head + textwrap.dedent(f"""
+        import numpy as np
+
+        class C:
+            def __init__(self):
+                self.gain = {use}
+
+            def reset(self):
+                pass
+
+            def compute(self, t, p, R, v, w, ref, model):
+                return np.full(2, self.gain)
+        """))
+    monkeypatch.syspath_prepend(str(root))
+    path = _scenario(root / "s.toml", f"{name}:C")
+    before = provenance.inputs(scenario.build(scenario.load(path)))
+    label = f"controller module {helper.resolve()}"
+    assert label in before, (style, sorted(before))
+    helper.write_text("GAIN = 2.0\n")
+    after = provenance.inputs(scenario.build(scenario.load(path)))
+    assert provenance.changed(before, after) == [label]
+    assert name not in sys.modules and h not in sys.modules

@@ -42,6 +42,9 @@ BUILTIN = {"lookahead": "mjtrack.control.lookahead:LookAhead",
            "los-pid": "mjtrack.control.los:LosPid"}
 
 
+#: target -> the closure its first in-process build imported (``controller.isolation = "none"``).
+_CLOSURES: dict[str, list[str]] = {}
+
 #: The ``[controller]`` keys every controller shares: the control rate and the nominal model's mismatch.
 SHARED_KEYS = ("rate", "model")
 
@@ -166,7 +169,8 @@ def from_config(kind: str, ctl: dict, model) -> tuple[object, list[str]]:
         module = ctl["target"].partition(":")[0]
         before = set(sys.modules) - {module}  # its own file, even where this process imported it before
         controller = load(ctl["target"], params)
-        files = closure(before)
+        # the first build in this process imports the closure; later ones find it imported already
+        files = _CLOSURES.setdefault(ctl["target"], closure(before))
     else:
         if "target" in ctl:
             raise ConfigError("controller.target", 'applies to type "python" only')

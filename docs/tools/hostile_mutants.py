@@ -1,0 +1,58 @@
+"""Mutants of issue 39's choke points, each applied alone: does the test written for it kill it?
+
+    python docs/tools/hostile_mutants.py
+
+Each mutant undoes one guard the way a plausible edit would; each names the tests that hold it.
+"""
+
+from __future__ import annotations
+
+from mutate import main
+
+ISO, ST, CACHE = "tests/test_isolation.py", "tests/test_statuses.py", "tests/test_cache.py"
+MUTANTS = [
+    # untrusted code only in the child, the protocol checked on the class, copies of what the verdict reads
+    ("mjtrack/control/protocol.py", "    if not satisfies(cls):\n        raise ConfigError(key, f\"{target} {PROTOCOL}\")\n",
+     "", [ISO, "-k", "refused_unconstructed or side_effects"]),
+    ("mjtrack/control/protocol.py", "            isolated = probe(ctl[\"target\"], params, model)\n"
+                                    "            return isolated, isolated.files\n", "", [ISO, "-k", "never_reaches"]),
+    ("mjtrack/runner.py", "    own_model = copy.deepcopy(model)\n", "    own_model = model\n",
+     [ISO, "-k", "zeroes_its_model"]),
+    ("mjtrack/loop.py", "builtin_step(cfg[BUILTIN], P, X, t, ref.copy(), p, R, v, w)",
+     "builtin_step(cfg[BUILTIN], P, X, t, ref, p, R, v, w)", [ISO, "-k", "writes_the_reference"]),
+    ("mjtrack/control/isolate.py", "    except BaseException as exc:  # SystemExit included",
+     "    except Exception as exc:  # SystemExit included", [ISO, "-k", "never_reaches"]),
+    ("mjtrack/control/isolate.py", "        if not any(real == r or real.startswith(r + os.sep) for r in roots):\n"
+                                   "            out.add(real)\n", "", [ISO, "-k", "identity"]),
+    ("mjtrack/outputs/summary.py", "    if not len(result.log):", "    if False:", [ISO, "-k", "crash_in_reset"]),
+    # one status table
+    ("mjtrack/statuses.py", "    return status in JUDGED\n", "    return status != \"invalid\"\n", [ST]),
+    ("mjtrack/margins/levels.py", "if any(judged(status) and r < 0 for r, status in runs):",
+     "if any(r < 0 for r, status in runs):", [ST, "-k", "margin_level"]),
+    ("mjtrack/falsify/search.py", "    counts = ses.store.counts_of(i for t in trials for i in t.samples)",
+     "    counts = dict(ses.store.counts)", [ST, "-k", "counts_are"]),
+    ("mjtrack/outputs/summary.py", "    if judged(result.status):\n", "    if True:\n", [ST, "-k", "cut_short"]),
+    ("mjtrack/theorem1.py", "        decided = started and judged(status)\n", "        decided = started\n",
+     ["tests/test_theorem1.py", "-k", "cut_short"]),
+    # replays
+    ("mjtrack/outputs/report.py", "    extra = (\"--plant\", plant) if plant not in (None, \"mujoco\") else ()",
+     "    extra = ()", [ST, "-k", "plant_its_search"]),
+    ("mjtrack/campaign/spec.py", "    if Path(camp.scenario).suffix != \".toml\" or Path(camp.scenario).is_absolute():",
+     "    if True:", [ST, "-k", "replays_from_anywhere"]),
+    # the cache
+    ("mjtrack/_jit.py", "            if f.read() != hashlib.sha256(raw).hexdigest().encode():",
+     "            if False:", [CACHE, "-k", "damaged"]),
+    ("mjtrack/_jit.py", "    caching.IndexDataCacheFile._load_index = index_or_empty\n", "", [CACHE, "-k", "damaged"]),
+    ("mjtrack/_jit.py", "    why = _unusable(wanted)\n", "    why = None\n", [CACHE, "-k", "unusable"]),
+    # the smaller ones
+    ("mjtrack/cli.py", "        if getattr(sys, name) is None:", "        if False:",
+     ["tests/test_cli.py", "-k", "closed_stdout"]),
+    ("mjtrack/campaign/worker.py", "            except (OSError, MjtrackError) as exc:",
+     "            except ZeroDivisionError as exc:", ["tests/test_campaign.py", "-k", "full_disk"]),
+    ("mjtrack/envs/tracking.py", "        size = tuple(whole(key, v, 16, MAX_SIDE) for key, v in ((\"width\", width), "
+                                 "(\"height\", height)))", "        size = (int(width), int(height))",
+     ["tests/test_envs.py", "-k", "frame_size"]),
+]
+
+if __name__ == "__main__":
+    raise SystemExit(main(MUTANTS))
