@@ -150,6 +150,8 @@ def test_a_users_code_misbehaving_anywhere_never_reaches_mjtracks_process(tmp_pa
         assert mark.exists()
     if outcome[0] == "error":
         assert "t = " in outcome[1]
+    if action in ("systemexit", "keyboard"):  # the controller's own raise, named: not a silent end of its child
+        assert {"systemexit": "SystemExit", "keyboard": "KeyboardInterrupt"}[action] in outcome[1], outcome
 
 
 # --- the hostile pass's cases ----------------------------------------------------------------------------------

@@ -10,6 +10,7 @@ from __future__ import annotations
 from mutate import main
 
 ISO, ST, CACHE = "tests/test_isolation.py", "tests/test_statuses.py", "tests/test_cache.py"
+OUT, INP = "tests/test_hostile_outputs.py", ["tests/test_hostile_inputs.py", "-m", "not physics"]
 MUTANTS = [
     # untrusted code only in the child, the protocol checked on the class, copies of what the verdict reads
     ("mjtrack/control/protocol.py", "    if not satisfies(cls):\n        raise ConfigError(key, f\"{target} {PROTOCOL}\")\n",
@@ -44,6 +45,20 @@ MUTANTS = [
      "            if False:", [CACHE, "-k", "damaged"]),
     ("mjtrack/_jit.py", "    caching.IndexDataCacheFile._load_index = index_or_empty\n", "", [CACHE, "-k", "damaged"]),
     ("mjtrack/_jit.py", "    why = _unusable(wanted)\n", "    why = None\n", [CACHE, "-k", "unusable"]),
+    # one writer, the manifest, the lock (tests/test_hostile_outputs.py)
+    ("mjtrack/outputs/files.py", "    if not stat.S_ISREG(st.st_mode):\n        _refuse(", "    if False:\n        _refuse(",
+     [OUT]),
+    ("mjtrack/outputs/files.py", "                return sha256_at(dfd, name) == want", "                return True", [OUT]),
+    ("mjtrack/outputs/files.py", "            elif sha256_at(dfd, name) == kind:\n                os.unlink(name, dir_fd=dfd)",
+     "            else:\n                os.unlink(name, dir_fd=dfd)", [OUT]),
+    ("mjtrack/campaign/__init__.py", "        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)", "        pass",
+     [OUT, "-k", "lock"]),
+    # every number checked, undecided windows, the log's names (tests/test_hostile_inputs.py)
+    ("mjtrack/validate.py", "    if not math.isfinite(value):\n        raise ConfigError(key, f\"expected {what}, got {value!r}\")",
+     "", INP),
+    ("mjtrack/requirements.py", "        if lo < t[0] - tol or hi > t[-1] + tol:", "        if False:", INP),
+    ("mjtrack/requirements.py", "        if b < 0 or b > e or not math.isfinite(e):", "        if b < 0:", INP),
+    ("mjtrack/vehicles/base.py", "        elif n in names[:i]:", "        elif False:", INP),
     # the smaller ones
     ("mjtrack/cli.py", "        if getattr(sys, name) is None:", "        if False:",
      ["tests/test_cli.py", "-k", "closed_stdout"]),
