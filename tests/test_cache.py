@@ -63,7 +63,8 @@ def _damage(data: bytes, how: str, at: float, bit: int) -> bytes:
     return b"\x80\x04\x95garbage" + data[i:]  # a header that is not numba's pickle
 
 
-@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=20, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(which=st.sampled_from([".nbi", ".nbc"]), how=st.sampled_from(["truncate", "flip", "empty", "noise", "header"]),
        at=st.floats(0.0, 1.0), bit=st.integers(0, 7))
 def test_a_damaged_cache_file_is_a_compile_and_one_line(cached, which, how, at, bit):
@@ -105,3 +106,19 @@ def test_an_unusable_cache_directory_gives_way_to_a_private_one(tmp_path, kind):
     lines = got.stderr.splitlines()
     assert len(lines) == 1 and f"numba's cache directory {cache} is unusable" in lines[0], got.stderr
     assert blocker.read_text() == "not a directory"
+
+
+def test_a_change_numba_would_not_notice_is_seen_by_the_entrys_checksum(cached):
+    # A flipped bit numba unpickles without complaint (here in the source annotation an entry carries; in machine
+    # code it was a segfault) is damage only the checksum sees: one line, a compile, the right answer.
+    where, cache, good, files = cached
+    data = good[".nbc"]
+    i = data.index(b"return 3.0 * x") + 3  # a letter of the annotation: the pickle still loads
+    files[".nbc"].write_bytes(data[:i] + bytes([data[i] ^ 1]) + data[i + 1:])
+    try:
+        got = _call(where, cache)
+        assert got.returncode == 0 and got.stdout.split() == ["6.0"], got.stderr
+        lines = got.stderr.splitlines()
+        assert len(lines) == 1 and "unreadable (ValueError)" in lines[0], got.stderr
+    finally:
+        files[".nbc"].write_bytes(good[".nbc"])

@@ -42,7 +42,7 @@ MUTANTS = [
      "    if True:", [ST, "-k", "replays_from_anywhere"]),
     # the cache
     ("mjtrack/_jit.py", "            if f.read() != hashlib.sha256(raw).hexdigest().encode():",
-     "            if False:", [CACHE, "-k", "damaged"]),
+     "            if False:", [CACHE, "-k", "checksum"]),
     ("mjtrack/_jit.py", "    caching.IndexDataCacheFile._load_index = index_or_empty\n", "", [CACHE, "-k", "damaged"]),
     ("mjtrack/_jit.py", "    why = _unusable(wanted)\n", "    why = None\n", [CACHE, "-k", "unusable"]),
     # one writer, the manifest, the lock (tests/test_hostile_outputs.py)
