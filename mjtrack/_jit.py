@@ -114,12 +114,22 @@ CACHE_HASH = source_hash(compiled=True)
 CACHE_DIR = _CACHE_ROOT / f"numba-{CACHE_HASH}"
 
 
-def _say(text: str, said: set = set()) -> None:
-    """One line on stderr, once per process: the cache is a speed, never a reason to stop."""
-    if text not in said:
-        said.add(text)
-        sys.stderr.write(f"mjtrack: {text}\n")
-        sys.stderr.flush()
+#: The kind of ``say``'s line for damaged entries: one line for all of them, however many there are.
+DAMAGED = "damaged"
+
+
+def say(kind: str, text: str, said: set = set()) -> None:
+    """One line on stderr, once per process for each ``kind``: the cache is a speed, never a reason to stop."""
+    if kind not in said:
+        said.add(kind)
+        try:
+            sys.stderr.write(f"mjtrack: {text}\n")
+            sys.stderr.flush()
+        except (OSError, ValueError, AttributeError):  # a closed or full stderr: nobody to tell
+            pass
+
+
+_say = say
 
 
 def _unusable(directory: Path) -> str | None:
@@ -138,6 +148,21 @@ def _unusable(directory: Path) -> str | None:
 CHECKSUM = ".sha256"
 
 
+def private_dir(made: list = []) -> Path:
+    """A cache directory of this process's own (made once, removed at its exit by it, not by its children):
+    where the compiled code goes when the shared cache cannot take it."""
+    if not made:
+        made.append(Path(tempfile.mkdtemp(prefix="mjtrack-numba-")))
+        owner = os.getpid()
+        atexit.register(lambda: os.getpid() == owner and shutil.rmtree(made[0], ignore_errors=True))
+    return made[0]
+
+
+def cache_dir() -> Path:
+    """The cache directory in use: numba's, as ``_degrade`` settled it (the shared one, or a private one)."""
+    return Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))
+
+
 def _degrade() -> None:
     """Make numba's cache degrade instead of failing (issue 39): an unwritable directory gives way to a
     private one for this process and its children; an unreadable index or entry (truncated, bit-flipped,
@@ -148,11 +173,8 @@ def _degrade() -> None:
     wanted = Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))
     why = _unusable(wanted)
     if why is not None:
-        private = tempfile.mkdtemp(prefix="mjtrack-numba-")
-        owner = os.getpid()
-        atexit.register(lambda: os.getpid() == owner and shutil.rmtree(private, ignore_errors=True))
-        os.environ["NUMBA_CACHE_DIR"] = private
-        _say(f"numba's cache directory {wanted} is unusable ({why}); compiling without it (slower, not cached)")
+        os.environ["NUMBA_CACHE_DIR"] = str(private_dir())
+        say("unusable", f"numba's cache directory {wanted} is unusable ({why}); compiling without it (slower, not cached)")
     else:
         os.environ["NUMBA_CACHE_DIR"] = str(wanted)
     load_index, load_overload = caching.IndexDataCacheFile._load_index, caching.Cache.load_overload
@@ -161,14 +183,16 @@ def _degrade() -> None:
         try:
             return load_index(self)
         except Exception as exc:  # pickle's errors are of many kinds (UnpicklingError, EOFError, ValueError...)
-            _say(f"numba's cache index {self._index_path} is unreadable ({type(exc).__name__}); compiling afresh")
+            _say(DAMAGED, f"numba's cache has unreadable entries (first: the index {self._index_path}, "
+                          f"{type(exc).__name__}); compiling them afresh")
             return {}
 
     def overload_or_miss(self, sig, target_context):
         try:
             return load_overload(self, sig, target_context)
         except Exception as exc:  # a damaged entry: LLVM's bitcode reader, pickle, a missing symbol
-            _say(f"numba's cache entry for {self._name} is unreadable ({type(exc).__name__}); compiling afresh")
+            _say(DAMAGED, f"numba's cache has unreadable entries (first: the entry for {self._name}, "
+                          f"{type(exc).__name__}); compiling them afresh")
             return None
 
     def save_data(self, name, data):

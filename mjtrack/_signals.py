@@ -141,7 +141,9 @@ def delivered_during(exc: BaseException) -> bool:
         return True
     # a KeyboardInterrupt under another SIGINT handler (Python's own, in a notebook) cannot be told apart;
     # where SIGINT is ignored (an isolated run's child) it is the code's own
-    return isinstance(sig, KeyboardInterrupt) and signal.getsignal(signal.SIGINT) not in (_raise, signal.SIG_IGN)
+    # and under mjtrack's start-up handler, which leaves at once and raises nothing, it is the code's own too
+    return isinstance(sig, KeyboardInterrupt) and signal.getsignal(signal.SIGINT) not in (_raise, _leave_now,
+                                                                                           signal.SIG_IGN)
 
 
 def check() -> None:
@@ -159,7 +161,9 @@ def interrupting(exc: BaseException) -> BaseException | None:
         if isinstance(exc, (KeyboardInterrupt, Terminated)):
             return exc
         seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
+        # `raise ... from None` says the error is not the interrupt's doing (a controller's own KeyboardInterrupt
+        # turned into a ConfigError): its context is then no interrupt of the user's
+        exc = exc.__cause__ if exc.__cause__ is not None else None if exc.__suppress_context__ else exc.__context__
     return None
 
 

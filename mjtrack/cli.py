@@ -640,15 +640,47 @@ COMMANDS = {"compile": cmd_compile, "falsify": cmd_falsify, "margins": cmd_margi
             "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify, "report": cmd_report}
 
 
+class _Guarded:
+    """A stream that no one can read (a closed descriptor, `>&-`; a full disk, `> /dev/full`): what mjtrack
+    would print there is dropped, and never changes its exit code. A reader that has gone (EPIPE) still
+    raises: ``main`` ends as SIGPIPE would."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text):
+        try:
+            return self._stream.write(text) if self._stream is not None else len(text)
+        except BrokenPipeError:
+            raise
+        except (OSError, ValueError):
+            return len(text)
+
+    def flush(self):
+        try:
+            if self._stream is not None:
+                self._stream.flush()
+        except BrokenPipeError:
+            raise
+        except (OSError, ValueError):
+            pass
+
+    def isatty(self):
+        try:
+            return self._stream is not None and self._stream.isatty()
+        except (OSError, ValueError):
+            return False
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command; returns the exit code (see the module docstring)."""
     saved = _signals.SAVED or {s: signal.getsignal(s) for s in _signals.SIGNALS}
     _signals.startup()
-    for name in ("stdout", "stderr"):  # started with a closed descriptor (`>&-`): Python gives None, and no one reads
-        if getattr(sys, name) is None:
-            import os
-
-            setattr(sys, name, open(os.devnull, "w"))
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _Guarded(sys.stdout), _Guarded(sys.stderr)
     try:
         from .outputs.rundir import OutputError
 
@@ -686,6 +718,7 @@ def main(argv: list[str] | None = None) -> int:
               "half-written left", file=sys.stderr)
         return _signals.exit_code(sig.signum)
     finally:
+        sys.stdout, sys.stderr = streams
         provenance.begin(None)  # a caller in Python goes on with its own command line
         if argv is None:  # the command line: the process ends next
             _signals.closing()

@@ -36,6 +36,9 @@ stopped early: rtamt would extrapolate the last sample), or its evaluation fails
 
 from __future__ import annotations
 
+import contextlib
+import io
+
 import logging
 import math
 import re
@@ -251,7 +254,8 @@ def _parse(key: str, formula, known: dict[str, str]) -> Requirement:
         raise ConfigError(key, f"unknown signal {bad[0]!r} (this vehicle has: {', '.join(known)})")
     req = Requirement(key.split(".", 1)[1], formula, tuple(used), text)
     try:
-        spec = req.spec()
+        with contextlib.redirect_stderr(io.StringIO()):  # antlr's console listener prints what rtamt then raises
+            spec = req.spec()
     except KeyError as exc:  # rtamt's parser meets a name nobody declared: not one of this vehicle's signals
         raise ConfigError(key, f"unknown signal {exc.args[0]!r} (this vehicle has: {', '.join(known)})") from None
     except Exception as exc:  # rtamt raises its own RTAMTException (and antlr's) for a malformed formula

@@ -458,7 +458,8 @@ def build(raw: dict) -> Setup:
     # The reference on the step grid (or, for very long runs, a uniform grid of MAX_CHECK_POINTS
     # points over it): its overflow check and delta's rank bound read it.
     grid = np.linspace(0.0, n_steps * dt, min(n_steps + 1, MAX_CHECK_POINTS))
-    table = reference.table(grid)
+    with np.errstate(all="ignore"):  # an overflowing reference is refused just below, in one line
+        table = reference.table(grid)
     references.check_table(table, raw["reference"]["type"])
     law = certificate = None
     noise, delay = disturbance.from_config(raw.get("disturbance", {}), dt, duration)
@@ -487,6 +488,9 @@ def build(raw: dict) -> Setup:
     if integrator not in INTEGRATORS:
         raise ConfigError("physics.integrator", f"expected one of {', '.join(INTEGRATORS)}, got {integrator!r}")
     control_every = _every("controller.rate", ctl.get("rate"), dt)
+    if control_every > max(n_steps, 1):  # one control step at t = 0 and none after: no closed loop to judge
+        raise ConfigError("controller.rate", f"one control period ({control_every * dt:g} s) is longer than the run "
+                                             f"(duration {duration:g} s); expected a rate of at least {1.0 / duration:g} Hz")
     log_every = _every("output.log_rate", out.get("log_rate", 50.0), dt)
     max_position_error = positive("limits.max_position_error", limits.get("max_position_error", 100.0))
     if controller is not None:

@@ -10,7 +10,7 @@ and ``mjtrack.vehicles.slot`` (the forces a vehicle supplies) names the vehicle'
 copy is a real file, so numba caches its compiled code like any other module's; each vehicle
 compiles only its own law.
 
-The copies live beside numba's cache (``mjtrack._jit.CACHE_DIR``), whose name hashes the
+The copies live beside numba's cache (``mjtrack._jit.cache_dir()``: a private one where the shared one is unusable), whose name hashes the
 compiled code's sources; a vehicle module outside mjtrack is hashed into the copy's header, so editing
 it recompiles. A copy is rewritten only when its text changes: numba checks its source's mtime.
 """
@@ -27,7 +27,7 @@ import tempfile
 from pathlib import Path
 from types import ModuleType
 
-from ._jit import CACHE_DIR
+from . import _jit
 from .errors import MjtrackError
 
 #: The module a template imports a vehicle's compiled forces from; a vehicle module replaces it.
@@ -121,7 +121,12 @@ def specialise(template: str, forces: str, bind: tuple[tuple[str, str], ...] = (
         origin = Path(importlib.import_module(source).__file__)
         header += f"# {source}: sha256 {hashlib.sha256(origin.read_bytes()).hexdigest()[:16]}\n"
     name = specialised_name(template, forces, bind)
-    path = _write(CACHE_DIR / "specialised" / f"{name}.py", header + "\n".join(lines) + "\n")
+    text = header + "\n".join(lines) + "\n"
+    try:
+        path = _write(_jit.cache_dir() / "specialised" / f"{name}.py", text)
+    except (OSError, MjtrackError) as exc:  # damaged or not ours: a private copy, never a replaced file
+        _jit.say("specialised", f"{exc}; compiling from a private copy (slower, not cached)")
+        path = _write(_jit.private_dir() / "specialised" / f"{name}.py", text)
     module_spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(module_spec)
     sys.modules[name] = module  # before exec: the marked imports of later templates find it here

@@ -111,7 +111,7 @@ def test_a_forces_module_without_valid_dims_is_refused(tmp_path, monkeypatch, di
     monkeypatch.syspath_prepend(str(tmp_path))  # (which invalidates the import caches)
     monkeypatch.delitem(sys.modules, "mjtrack_test_dims", raising=False)  # the last case's module
     if dims == "(2, 1, 1)":  # its copies go to this test's directory, not to the cache
-        monkeypatch.setattr(specialise, "CACHE_DIR", tmp_path)
+        monkeypatch.setattr(specialise._jit, "cache_dir", lambda: tmp_path)
         monkeypatch.setattr(specialise, "_DONE", {})
         assert specialise.specialise(specialise.KERNEL, "mjtrack_test_dims").DIMS == (2, 1, 1)
         return

@@ -119,6 +119,6 @@ def test_a_change_numba_would_not_notice_is_seen_by_the_entrys_checksum(cached):
         got = _call(where, cache)
         assert got.returncode == 0 and got.stdout.split() == ["6.0"], got.stderr
         lines = got.stderr.splitlines()
-        assert len(lines) == 1 and "unreadable (ValueError)" in lines[0], got.stderr
+        assert len(lines) == 1 and "unreadable" in lines[0] and "ValueError" in lines[0], got.stderr
     finally:
         files[".nbc"].write_bytes(good[".nbc"])

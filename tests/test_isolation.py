@@ -331,3 +331,28 @@ def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, mon
     after = provenance.inputs(scenario.build(scenario.load(path)))
     assert provenance.changed(before, after) == [label]
     assert name not in sys.modules and h not in sys.modules
+
+
+def test_a_helper_imported_only_when_compute_runs_is_part_of_its_identity(tmp_path, monkeypatch):
+    # A helper imported inside compute was not seen: --resume mixed rows of GAIN 0 and GAIN 3 in one campaign.
+    from mjtrack import provenance
+
+    (tmp_path / "lazy_helper.py").write_text("GAIN = 1.0\n")
+    (tmp_path / "ctl_lazy.py").write_text(textwrap.dedent("""
+        import numpy as np
+
+        class C:
+            def reset(self):
+                pass
+
+            def compute(self, t, p, R, v, w, ref, model):
+                import lazy_helper
+                return np.full(2, lazy_helper.GAIN)
+        """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    path = _scenario(tmp_path / "s.toml", "ctl_lazy:C")
+    before = provenance.inputs(scenario.build(scenario.load(path)))
+    label = f"controller module {(tmp_path / 'lazy_helper.py').resolve()}"
+    assert label in before
+    (tmp_path / "lazy_helper.py").write_text("GAIN = 3.0\n")
+    assert provenance.changed(before, provenance.inputs(scenario.build(scenario.load(path)))) == [label]

@@ -11,6 +11,7 @@ from mutate import main
 
 ISO, ST, CACHE = "tests/test_isolation.py", "tests/test_statuses.py", "tests/test_cache.py"
 OUT, INP = "tests/test_hostile_outputs.py", ["tests/test_hostile_inputs.py", "-m", "not physics"]
+PASS = "tests/test_hostile_pass.py"
 MUTANTS = [
     # untrusted code only in the child, the protocol checked on the class, copies of what the verdict reads
     ("mjtrack/control/protocol.py", "    if not satisfies(cls):\n        raise ConfigError(key, f\"{target} {PROTOCOL}\")\n",
@@ -23,8 +24,8 @@ MUTANTS = [
      "builtin_step(cfg[BUILTIN], P, X, t, ref, p, R, v, w)", [ISO, "-k", "writes_the_reference"]),
     ("mjtrack/control/isolate.py", "    except BaseException as exc:  # SystemExit included",
      "    except Exception as exc:  # SystemExit included", [ISO, "-k", "never_reaches"]),
-    ("mjtrack/control/isolate.py", "        if not any(real == r or real.startswith(r + os.sep) for r in roots):\n"
-                                   "            out.add(real)\n", "", [ISO, "-k", "identity"]),
+    ("mjtrack/control/isolate.py", "        return None if any(real == r or real.startswith(r + os.sep) for r in roots) else real",
+     "        return None", [ISO, "-k", "identity"]),
     ("mjtrack/outputs/summary.py", "    if not len(result.log):", "    if False:", [ISO, "-k", "crash_in_reset"]),
     # one status table
     ("mjtrack/statuses.py", "    return status in JUDGED\n", "    return status != \"invalid\"\n", [ST]),
@@ -59,9 +60,29 @@ MUTANTS = [
     ("mjtrack/requirements.py", "        if lo < t[0] - tol or hi > t[-1] + tol:", "        if False:", INP),
     ("mjtrack/requirements.py", "        if b < 0 or b > e or not math.isfinite(e):", "        if b < 0:", INP),
     ("mjtrack/vehicles/base.py", "        elif n in names[:i]:", "        elif False:", INP),
+    # the fresh pass's findings (tests/test_hostile_pass.py)
+    ("mjtrack/_signals.py", "        exc = exc.__cause__ if exc.__cause__ is not None else None if exc.__suppress_context__ "
+                            "else exc.__context__", "        exc = exc.__cause__ or exc.__context__", [PASS, "-k", "trusted"]),
+    ("mjtrack/control/protocol.py", "        return getattr(obj, name, None)\n    except BaseException as exc:",
+     "        return getattr(obj, name, None)\n    except ZeroDivisionError as exc:", [PASS, "-k", "getattr"]),
+    ("mjtrack/control/protocol.py", "    except BaseException as exc:  # its __float__ or __array__ raising SystemExit",
+     "    except (TypeError, ValueError) as exc:  # its __float__ or __array__ raising SystemExit", [PASS, "-k", "trusted"]),
+    ("mjtrack/control/isolate.py", "            todo += [g for name in _imports(f) if (g := users(_origin(name)))]\n", "",
+     [ISO, "-k", "compute_runs"]),
+    ("mjtrack/campaign/worker.py", "    if not len(result.log):  # a controller whose child died", "    if False:  # a controller whose child died",
+     [PASS, "-k", "first_row_is_an_error_row"]),
+    ("mjtrack/cli.py", "    sys.stdout, sys.stderr = _Guarded(sys.stdout), _Guarded(sys.stderr)\n", "",
+     [PASS, "-k", "stream", "tests/test_cli.py::test_a_closed_stdout_or_stderr_does_not_fail_an_ok_run"]),
+    ("mjtrack/scenario.py", "    if control_every > max(n_steps, 1):", "    if False:", [PASS, "-k", "exactly_one_line"]),
+    ("mjtrack/requirements.py", "        with contextlib.redirect_stderr(io.StringIO()):", "        with contextlib.nullcontext():",
+     [PASS, "-k", "exactly_one_line"]),
+    ("mjtrack/outputs/rundir.py", "        os.rmdir(tempfile.mkdtemp(dir=anc, prefix=\".mjtrack-probe-\"))", "        pass",
+     [PASS, "-k", "nothing_can_be_made"]),
+    ("mjtrack/campaign/__init__.py", "            workers = whole(\"--workers\", workers, 1, MAX_WORKERS)", "            pass",
+     [PASS, "-k", "worker_count"]),
+    ("mjtrack/specialise.py", "    except (OSError, MjtrackError) as exc:  # damaged or not ours", "    except ZeroDivisionError as exc:  # damaged or not ours",
+     [PASS, "-k", "generated_module"]),
     # the smaller ones
-    ("mjtrack/cli.py", "        if getattr(sys, name) is None:", "        if False:",
-     ["tests/test_cli.py", "-k", "closed_stdout"]),
     ("mjtrack/campaign/worker.py", "            except (OSError, MjtrackError) as exc:",
      "            except ZeroDivisionError as exc:", ["tests/test_campaign.py", "-k", "full_disk"]),
     ("mjtrack/envs/tracking.py", "        size = tuple(whole(key, v, 16, MAX_SIDE) for key, v in ((\"width\", width), "

@@ -29,6 +29,7 @@ from ..errors import ConfigError
 from ..outputs import files, rundir
 from ..outputs.rundir import OutputError
 from . import report
+from ..validate import whole
 from .spec import Campaign, load, portable_text
 from .store import LOCK, Store
 
@@ -152,6 +153,10 @@ class Session:
                 os.close(self.lock)  # released once no worker runs, whatever failed above (the file stays)
 
 
+#: The most local worker processes a campaign starts (each holds MuJoCo and the compiled law: ~0.3 GB).
+MAX_WORKERS = 256
+
+
 def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler: str | None, resume: bool,
                  keep_logs: bool, force: bool, kind: str = "campaign", store_type: type = Store,
                  first_files: dict[str, str] | None = None) -> Session:
@@ -165,8 +170,8 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
     if resuming:  # before anything else: two resumes on one directory must not both pass the check
         lock = _take_lock(out)
     try:
-        if workers is not None and workers < 1:
-            raise ConfigError("--workers", f"expected a whole number >= 1, got {workers}")
+        if workers is not None:
+            workers = whole("--workers", workers, 1, MAX_WORKERS)
         if scheduler is not None and workers is not None:
             raise ConfigError("--workers", "the Dask cluster decides its workers; give --workers or --scheduler")
         keep = str(out.resolve() / "runs") if keep_logs else None

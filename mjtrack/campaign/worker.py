@@ -50,7 +50,9 @@ class Outcome:
     trace: np.ndarray | None
 
 
-def _trace(result, duration: float) -> np.ndarray:
+def _trace(result, duration: float) -> np.ndarray | None:
+    if not len(result.log):  # a controller whose child died before its first row: no trace (and not traced)
+        return None
     err = result.position_error()
     t = result.column("t")
     grid = np.linspace(0.0, duration, TRACE_POINTS)

@@ -76,20 +76,59 @@ class Isolated:
 
 
 def closure(before: set[str]) -> list[str]:
-    """The files of the modules imported since ``before`` (names in ``sys.modules``) that are the user's:
-    outside the standard library, site-packages and mjtrack."""
+    """The files of the user's modules (outside the standard library, site-packages and mjtrack) that
+    were imported since ``before`` (names in ``sys.modules``), with every user module their text imports
+    anywhere, a function's body included: a helper imported only once ``compute`` runs decides the
+    numbers too, and a build never imports it."""
     roots = {os.path.realpath(p) for key in ("stdlib", "platstdlib", "purelib", "platlib")
              if (p := sysconfig.get_paths().get(key))}
     roots.add(os.path.realpath(os.path.dirname(os.path.dirname(__file__))))
-    out = set()
-    for name, module in list(sys.modules.items()):
-        f = getattr(module, "__file__", None)
-        if name in before or not isinstance(f, str) or not os.path.isfile(f):
-            continue
+
+    def users(f) -> str | None:
+        if not isinstance(f, str) or not os.path.isfile(f):
+            return None
         real = os.path.realpath(f)
-        if not any(real == r or real.startswith(r + os.sep) for r in roots):
-            out.add(real)
+        return None if any(real == r or real.startswith(r + os.sep) for r in roots) else real
+
+    todo = [f for name, module in list(sys.modules.items()) if name not in before
+            and (f := users(getattr(module, "__file__", None)))]
+    out = set()
+    while todo:
+        f = todo.pop()
+        if f not in out:
+            out.add(f)
+            todo += [g for name in _imports(f) if (g := users(_origin(name)))]
     return sorted(out)
+
+
+def _imports(path: str) -> set[str]:
+    """The absolute module names ``path``'s text imports, wherever in it (relative imports left out)."""
+    import ast
+
+    try:
+        tree = ast.parse(open(path, "rb").read())
+    except (OSError, SyntaxError, ValueError):
+        return set()
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            names |= {node.module, *(f"{node.module}.{a.name}" for a in node.names)}
+    return names
+
+
+def _origin(name: str) -> str | None:
+    """The file of module ``name`` as the import system would find it, or None."""
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError, AttributeError):
+        return None
+    except BaseException:  # a parent package that raises as it is imported: the child's, and not ours to stop
+        return None
+    return spec.origin if spec is not None else None
 
 
 def probe(target: str, params: dict, model) -> Isolated:
@@ -103,10 +142,12 @@ def probe(target: str, params: dict, model) -> Isolated:
     def build():
         from . import protocol
 
+        # what the import prints (`this`, a banner) is not mjtrack's to show: the run's child keeps its stdout
+        os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
         before = set(sys.modules)
         obj = protocol.load(target, params)
         protocol.check(obj, "python", model)
-        return {"has_kernel": callable(getattr(obj, "kernel", None)), "files": closure(before)}
+        return {"has_kernel": callable(protocol.attribute(obj, "kernel")), "files": closure(before)}
 
     answer = in_child(build, time.perf_counter() + PROBE_LIMIT_S)
     name = target.partition(":")[2] or target

@@ -88,6 +88,17 @@ class OpenLoop(Controller):
         return model.actuators.inputs(self.commands)
 
 
+def attribute(obj, name: str):
+    """``getattr(obj, name, None)``, None also where the object's own ``__getattr__`` raises (SystemExit
+    included): mjtrack asks a controller what it offers, and a raise is no offer."""
+    try:
+        return getattr(obj, name, None)
+    except BaseException as exc:
+        if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
+            raise
+        return None
+
+
 def satisfies(obj) -> bool:
     """True when ``obj`` (a class or an instance) has ``reset()`` and ``compute(t, p, R, v, w, ref, model)``.
 
@@ -95,7 +106,7 @@ def satisfies(obj) -> bool:
     ``self`` (or, a static method, without it), so a class that is not a controller (``subprocess:Popen``,
     ``io:FileIO``) is refused unconstructed, before its constructor can touch a file.
     """
-    reset, compute = getattr(obj, "reset", None), getattr(obj, "compute", None)
+    reset, compute = attribute(obj, "reset"), attribute(obj, "compute")
     if not (callable(reset) and callable(compute)):
         return False
     args = (0.0, None, None, None, None, None, None)
@@ -123,7 +134,7 @@ def load(target: str, params: dict, key: str = "controller.target"):
     except ImportError as exc:
         raise ConfigError(key, f"cannot import the module {module_name!r}: {exc}") from None
     except BaseException as exc:  # the module itself raised (a SyntaxError, its own checks) while importing
-        if _signals.interrupting(exc) is not None:
+        if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
             raise
         raise ConfigError(key, f"importing the module {module_name!r} raised {type(exc).__name__}: "
                                f"{line(exc)}") from None
@@ -141,7 +152,7 @@ def load(target: str, params: dict, key: str = "controller.target"):
     except (TypeError, ValueError) as exc:
         raise ConfigError("controller.params", f"{target} refused its parameters: {line(exc)}") from None
     except BaseException as exc:
-        if _signals.interrupting(exc) is not None:
+        if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
             raise
         raise ConfigError(key, f"{target} raised {type(exc).__name__} when built: {line(exc)}") from None
     if not satisfies(obj):  # an instance can still lose them (a __getattr__, a compute set to None)
@@ -181,13 +192,13 @@ def from_config(kind: str, ctl: dict, model) -> tuple[object, list[str]]:
 
 def check(controller, kind: str, model) -> None:
     """``controller.check(model)`` where it has one; ConfigError naming the scenario's key if it fails."""
-    if callable(getattr(controller, "check", None)):
+    if callable(attribute(controller, "check")):
         try:
             controller.check(model)
         except ConfigError:
             raise
         except BaseException as exc:
-            if _signals.interrupting(exc) is not None:
+            if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
                 raise
             raise ConfigError("controller.type" if kind != "python" else "controller.target",
                               f"{type(controller).__name__}.check raised {type(exc).__name__}: {line(exc)}") from None
@@ -225,7 +236,7 @@ def kernel(controller, model, ref0) -> tuple[int, np.ndarray, np.ndarray, str | 
     ConfigError
         Naming ``controller.target``, for a user's ``kernel`` that raises or gives anything else.
     """
-    if not callable(getattr(controller, "kernel", None)):
+    if not callable(attribute(controller, "kernel")):
         return 0, np.zeros(0), np.zeros(0), None
     if type(controller).__module__ in {target.partition(":")[0] for target in BUILTIN.values()}:
         kind, P, X = controller.kernel(model, ref0)
@@ -276,9 +287,11 @@ def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
                                 f"{line(exc)}") from None
     try:
         u = np.array(u, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except BaseException as exc:  # its __float__ or __array__ raising SystemExit, a huge int's OverflowError
+        if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
+            raise
         raise ControllerFailure(f"the controller {name} returned {type(u).__name__} at t = {t:.3f} s, not "
-                                f"numbers: {line(exc)}") from None
+                                f"numbers: {type(exc).__name__}: {line(exc)}") from None
     if u.shape != (n_inputs,):
         raise ControllerFailure(f"the controller {name} returned {np.shape(u)} inputs at t = {t:.3f} s; "
                                 f"expected [u1, u2] with {n_inputs} entries")

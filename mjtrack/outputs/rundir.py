@@ -69,6 +69,10 @@ def _check_parent(key: str, path: Path) -> None:
         raise ConfigError(key, f"cannot create {path}: {anc} is not a directory")
     if not os.access(anc, os.W_OK | os.X_OK):
         raise ConfigError(key, f"cannot create {path}: {anc} is not writable")
+    try:  # os.access says yes to root everywhere, /proc and /sys included: make (and remove) a directory there
+        os.rmdir(tempfile.mkdtemp(dir=anc, prefix=".mjtrack-probe-"))
+    except OSError as exc:
+        raise ConfigError(key, f"cannot create {path}: {anc} takes no new directory ({exc.strerror or exc})") from None
 
 
 #: Bytes the temporaries' names add to a target's (``.<name>.mjtrack-tmp.XXXXXXXX``, and ``-old.``).
