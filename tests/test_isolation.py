@@ -79,6 +79,11 @@ import numpy as np
 STAGE, ACTION, MARK = {stage!r}, {action!r}, {mark!r}
 
 
+class BadStr(Exception):
+    def __str__(self):  # mjtrack's message about the error raises SystemExit in mjtrack's own handler
+        raise SystemExit(3)
+
+
 def act(stage):
     if stage != STAGE:
         return
@@ -96,6 +101,8 @@ def act(stage):
         raise ValueError("the user's bug")
     if ACTION == "touch":
         open(MARK, "w").close()
+    if ACTION == "badstr":
+        raise BadStr()
 
 
 act("import")
@@ -117,12 +124,12 @@ class C:
 '''
 
 STAGES = ("import", "init", "check", "reset", "compute")
-ACTIONS = ("exit0", "exit3", "segfault", "systemexit", "keyboard", "raise", "touch")
+ACTIONS = ("exit0", "exit3", "segfault", "systemexit", "keyboard", "raise", "touch", "badstr")
 _made = iter(range(10 ** 6))
 
 
 @pytest.mark.physics  # each example runs 0.1 s of the hovercraft, in a child
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(stage=st.sampled_from(STAGES), action=st.sampled_from(ACTIONS))
 def test_a_users_code_misbehaving_anywhere_never_reaches_mjtracks_process(tmp_path, monkeypatch, stage, action):
     name = f"hostile_{os.getpid()}_{next(_made)}"
@@ -150,8 +157,9 @@ def test_a_users_code_misbehaving_anywhere_never_reaches_mjtracks_process(tmp_pa
         assert mark.exists()
     if outcome[0] == "error":
         assert "t = " in outcome[1]
-    if action in ("systemexit", "keyboard"):  # the controller's own raise, named: not a silent end of its child
-        assert {"systemexit": "SystemExit", "keyboard": "KeyboardInterrupt"}[action] in outcome[1], outcome
+    if action in ("systemexit", "keyboard", "badstr"):  # the controller's own raise, named: not a silent end of its child
+        assert {"systemexit": "SystemExit", "keyboard": "KeyboardInterrupt", "badstr": "SystemExit"}[action] \
+            in outcome[1], outcome
 
 
 # --- the hostile pass's cases ----------------------------------------------------------------------------------
