@@ -119,3 +119,27 @@ def test_a_controller_whose_getattr_raises_systemexit_runs_as_one_without_the_op
     path = _scenario(tmp_path / "s.toml", "ctl_hostile_none:GetattrExits", isolation="none")
     got = _mjtrack(f'run "{path}" --out o --set duration=0.2', tmp_path)
     assert got.returncode == 0 and ": ok - " in got.stdout and got.stderr == "", got.stderr
+
+
+def test_an_error_raised_from_none_out_of_an_interrupt_is_not_the_interrupt():
+    # F11's other half: `raise ConfigError(...) from None` in a handler of a controller's own KeyboardInterrupt
+    # said "not caused by it"; reading its __context__ anyway made any later check call it the user's Ctrl-C.
+    from mjtrack import _signals
+    from mjtrack.errors import ConfigError
+
+    def raised(how):
+        try:
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt as kbi:
+                if how == "from None":
+                    raise ConfigError("controller.target", "its own") from None
+                if how == "from it":
+                    raise ConfigError("controller.target", "its own") from kbi
+                raise ConfigError("controller.target", "its own")
+        except ConfigError as exc:
+            return exc
+
+    assert _signals.interrupting(raised("from None")) is None
+    assert isinstance(_signals.interrupting(raised("from it")), KeyboardInterrupt)
+    assert isinstance(_signals.interrupting(raised("implicitly")), KeyboardInterrupt)

@@ -62,7 +62,7 @@ MUTANTS = [
     ("mjtrack/vehicles/base.py", "        elif n in names[:i]:", "        elif False:", INP),
     # the fresh pass's findings (tests/test_hostile_pass.py)
     ("mjtrack/_signals.py", "        exc = exc.__cause__ if exc.__cause__ is not None else None if exc.__suppress_context__ "
-                            "else exc.__context__", "        exc = exc.__cause__ or exc.__context__", [PASS, "-k", "trusted"]),
+                            "else exc.__context__", "        exc = exc.__cause__ or exc.__context__", [PASS, "-k", "trusted or from_none"]),
     ("mjtrack/control/protocol.py", "        return getattr(obj, name, None)\n    except BaseException as exc:",
      "        return getattr(obj, name, None)\n    except ZeroDivisionError as exc:", [PASS, "-k", "getattr"]),
     ("mjtrack/control/protocol.py", "    except BaseException as exc:  # its __float__ or __array__ raising SystemExit",
