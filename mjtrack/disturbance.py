@@ -15,6 +15,7 @@ import numpy as np
 from ._jit import njit
 from .control.gains import finite
 from .errors import ConfigError
+from .validate import whole
 
 #: Keys of ``[disturbance.sensor_noise]``: the standard deviation of white noise on each signal.
 NOISE_SIGNALS = ("position", "attitude", "velocity", "angular_velocity")
@@ -168,8 +169,7 @@ def from_config(table: dict, dt: float, duration: float = math.inf) -> tuple[Sen
                                   f"expected a standard deviation >= 0 ({NOISE_UNITS[k]}), got {x!r}")
             sig[k] = x
         seed = sn.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ConfigError("disturbance.sensor_noise.seed", f"expected a whole number >= 0, got {seed!r}")
+        seed = whole("disturbance.sensor_noise.seed", seed, 0)  # TOML's 64-bit range, as every whole number
         if any(sig.values()):
             noise = SensorNoise(**sig, seed=seed)
     if "input_delay" in table:

@@ -143,3 +143,21 @@ def test_an_error_raised_from_none_out_of_an_interrupt_is_not_the_interrupt():
     assert _signals.interrupting(raised("from None")) is None
     assert isinstance(_signals.interrupting(raised("from it")), KeyboardInterrupt)
     assert isinstance(_signals.interrupting(raised("implicitly")), KeyboardInterrupt)
+
+
+@pytest.mark.parametrize("spread", [1e308, 50.5])
+def test_a_start_spread_past_the_divergence_limit_is_refused(spread):
+    # F20: 1e308 printed numpy's overflow warning at reset, and every episode ended at once
+    from mjtrack.envs import TrackingEnv
+    from mjtrack.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^start_spread: expected a distance in \[0, 50\] m"):
+        TrackingEnv("hovercraft_unicycle", start_spread=spread)
+
+
+def test_a_noise_seed_is_a_64_bit_whole_number(tmp_path, capsys):
+    # the seed took a 400-digit integer where every other whole number is TOML's 64-bit range
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(tmp_path / "o"), "--set",
+                            "disturbance.sensor_noise.position=0.01", "--set",
+                            "disturbance.sensor_noise.seed=" + "1" + "0" * 400], capsys)
+    assert code == 2 and err.startswith("mjtrack: error: disturbance.sensor_noise.seed: expected a whole number"), err

@@ -82,6 +82,9 @@ MUTANTS = [
      [PASS, "-k", "worker_count"]),
     ("mjtrack/specialise.py", "    except (OSError, MjtrackError) as exc:  # damaged or not ours", "    except ZeroDivisionError as exc:  # damaged or not ours",
      [PASS, "-k", "generated_module"]),
+    ("mjtrack/envs/tracking.py", "        if start_spread > setup.max_position_error:", "        if False:", [PASS, "-k", "spread"]),
+    ("mjtrack/disturbance.py", "        seed = whole(\"disturbance.sensor_noise.seed\", seed, 0)", "        pass",
+     [PASS, "-k", "seed"]),
     # the smaller ones
     ("mjtrack/campaign/worker.py", "            except (OSError, MjtrackError) as exc:",
      "            except ZeroDivisionError as exc:", ["tests/test_campaign.py", "-k", "full_disk"]),

@@ -76,6 +76,9 @@ class TrackingEnv(gym.Env):
         for key, value, low in (("effort_weight", effort_weight, 0.0), ("start_spread", start_spread, 0.0)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < low:
                 raise ConfigError(key, f"expected a number >= {low:g}, got {value!r}")
+        if start_spread > setup.max_position_error:  # a start past the divergence limit ends every episode at once
+            raise ConfigError("start_spread", f"expected a distance in [0, {setup.max_position_error:g}] m "
+                                              f"(limits.max_position_error), got {start_spread!r}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ConfigError("render_mode", f"expected None or 'rgb_array', got {render_mode!r}")
         mj = setup.vehicle.mjmodel
