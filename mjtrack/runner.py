@@ -218,7 +218,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     kind, P, X, module = 0, np.zeros(0), np.zeros(0), None
     # The controller's own copy of the nominal model: what it writes there stays out of the loop's A,
     # limits and verdict, which read the setup's.
-    own_model = copy.deepcopy(model)
+    own_model = copy.deepcopy(model) if setup.controller is not None else model  # the law and open-loop: no copy
     if setup.controller is not None and not isolated:  # (an isolated one without a kernel: its loop is the law's)
         if not compile_only:
             protocol.reset(setup.controller)

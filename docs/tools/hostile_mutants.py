@@ -18,7 +18,7 @@ MUTANTS = [
      "", [ISO, "-k", "refused_unconstructed or side_effects"]),
     ("mjtrack/control/protocol.py", "            isolated = probe(ctl[\"target\"], params, model)\n"
                                     "            return isolated, isolated.files\n", "", [ISO, "-k", "never_reaches"]),
-    ("mjtrack/runner.py", "    own_model = copy.deepcopy(model)\n", "    own_model = model\n",
+    ("mjtrack/runner.py", "    own_model = copy.deepcopy(model) if setup.controller", "    own_model = model if setup.controller",
      [ISO, "-k", "zeroes_its_model"]),
     ("mjtrack/loop.py", "builtin_step(cfg[BUILTIN], P, X, t, ref.copy(), p, R, v, w)",
      "builtin_step(cfg[BUILTIN], P, X, t, ref, p, R, v, w)", [ISO, "-k", "writes_the_reference"]),
