@@ -2,15 +2,20 @@
 
     python benchmarks/bench_isolation.py --json
 
-A ``controller.type = "python"`` controller's run goes on in a forked child by default
-(``mjtrack/control/isolate.py``); ``controller.isolation = "none"`` runs it in mjtrack's own process.
-Both run ``hovercraft_unicycle_lookahead``'s vehicle and reference under the same trivial
-controller (``Hold`` below), alternately, several rounds; the medians are reported. Times are
-``runner.run`` end to end as the caller sees it (the fork, the child's run, its Result sent back).
+A ``controller.type = "python"`` controller lives in a forked child by default
+(``mjtrack/control/isolate.py``): the plant, the verdict and the log stay in mjtrack's process,
+which sends the child the measured state at every control step and reads u back (a pipe's round
+trip and memory the two share). ``controller.isolation = "none"`` runs it in mjtrack's own process.
+Two controllers that cost almost nothing, so that the difference is the isolation: ``Hold`` (Python
+evaluates its ``compute``) and ``HoldCompiled`` (its numba ``kernel``: in-process, the compiled
+loop calls it without Python). Each runs ``hovercraft_unicycle_lookahead``'s vehicle and reference
+(1 kHz control) in both modes, alternately, several rounds; the medians are reported. Times are
+``runner.run`` end to end as the caller sees it (the fork, the child's build, every round trip).
 
-steps_per_s_process, steps_per_s_none: simulated steps per wall-clock second (1 kHz control)
-ratio:                                 process / none
-overhead_ms_per_run:                   the extra wall time of one isolated run, from the two medians
+per controller:
+steps_per_s_process, steps_per_s_none:  simulated steps per wall-clock second
+ratio:                                  process / none
+overhead_us_per_control_step:           the extra wall time of one control step, from the two medians
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -44,21 +50,35 @@ class Hold:
         return self.u
 
 
-def _setup(isolation: str, duration: float):
+@njit(cache=True)
+def step(kind, P, X, t, ref, p, R, v, w):
+    u = np.zeros(2)
+    u[0] = P[0]
+    return u
+
+
+class HoldCompiled(Hold):
+    """``Hold`` with a compiled step (``mjtrack.control.protocol.kernel``)."""
+
+    def kernel(self, model, ref0):
+        return __name__, np.array([self.u[0]]), np.zeros(1)
+
+
+def _setup(target: str, isolation: str, duration: float):
     raw = scenario.load(ROOT / "scenarios" / "hovercraft_unicycle_lookahead.toml",
-                        [f"duration={duration}", 'controller={type="python", target="bench_isolation:Hold", '
+                        [f"duration={duration}", f'controller={{type="python", target="bench_isolation:{target}", '
                                                  f'isolation="{isolation}"}}'])
     return scenario.build(raw)
 
 
-def _rate(isolation: str, duration: float) -> float:
-    setup = _setup(isolation, duration)
+def _rate(target: str, isolation: str, duration: float) -> tuple[float, int]:
+    setup = _setup(target, isolation, duration)
     plant = runner.make_plant(setup, "mujoco")
     t0 = time.perf_counter()
     res = runner.run(setup, plant)
     wall = time.perf_counter() - t0
     assert res.status == "ok", res.message
-    return res.steps / wall
+    return res.steps / wall, res.steps // setup.control_every
 
 
 def main(argv=None) -> int:
@@ -67,17 +87,26 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
     ap.add_argument("--rounds", type=int, default=3)
     args = ap.parse_args(argv)
-    _rate("process", 0.01), _rate("none", 0.01)  # compile and import, off the clock
-    rates = {"process": [], "none": []}
-    for _ in range(args.rounds):
-        for iso in rates:
-            rates[iso].append(_rate(iso, args.duration))
-    p, n = statistics.median(rates["process"]), statistics.median(rates["none"])
-    steps = round(args.duration / 1e-3)
-    out = {"steps_per_s_process": p, "steps_per_s_none": n, "ratio": p / n,
-           "overhead_ms_per_run": (steps / p - steps / n) * 1e3, "rounds": args.rounds, "duration_s": args.duration}
-    print(json.dumps(out, indent=2) if args.json else
-          f"isolated {p:.0f} steps/s, in-process {n:.0f}: ratio {p / n:.3f}, {out['overhead_ms_per_run']:.1f} ms per run")
+    out = {"rounds": args.rounds, "duration_s": args.duration}
+    for target in ("Hold", "HoldCompiled"):
+        for iso in ("process", "none"):
+            _rate(target, iso, 0.01)  # compile and import, off the clock
+        rates, controls = {"process": [], "none": []}, 0
+        for _ in range(args.rounds):
+            for iso in rates:
+                rate, controls = _rate(target, iso, args.duration)
+                rates[iso].append(rate)
+        p, n = statistics.median(rates["process"]), statistics.median(rates["none"])
+        steps = round(args.duration / 1e-3)
+        out[target] = {"steps_per_s_process": p, "steps_per_s_none": n, "ratio": p / n,
+                       "overhead_us_per_control_step": (steps / p - steps / n) / max(controls, 1) * 1e6}
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        for target in ("Hold", "HoldCompiled"):
+            o = out[target]
+            print(f"{target}: isolated {o['steps_per_s_process']:.0f} steps/s, in-process {o['steps_per_s_none']:.0f}: "
+                  f"ratio {o['ratio']:.3f}, {o['overhead_us_per_control_step']:.1f} us per control step")
     return 0
 
 

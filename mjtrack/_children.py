@@ -11,8 +11,9 @@ import sys
 PR_SET_PDEATHSIG = 1
 
 
-def die_with(parent: int) -> None:
-    """Have the kernel kill this child when its parent dies (Linux), and leave now if it already has.
+def die_with(parent: int | None) -> None:
+    """Have the kernel kill this child when its parent dies (Linux), and leave now if it already has
+    (``parent`` None: a child whose parent is outside its PID namespace, where getppid() says 0).
 
     A forked child inherits the parent's ends of every pipe, so it would never see its own pipe close:
     after a ``kill -KILL`` of a campaign, its workers lived on (120 s and counting). Elsewhere the pipe
@@ -25,7 +26,7 @@ def die_with(parent: int) -> None:
             ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL))
         except (OSError, AttributeError):
             pass
-    if os.getppid() != parent:
+    if parent is not None and os.getppid() != parent:
         os._exit(0)
 
 

@@ -74,6 +74,10 @@ class Result:
     last_valid: int = -1
     """The index of the last row whose state is the plant's own: -2 where the last row is the state
     MuJoCo reset to after a warning, or a non-finite one, and -1 otherwise."""
+    isolation: str | None = None
+    """Where a user's controller ran (``controller.type = "python"``): "namespaces" (a child in user and
+    PID namespaces of its own), "process" (a child without them: it could signal mjtrack), or "none"
+    (mjtrack's own process); None for the paper's law and the shipped baselines."""
 
     def column(self, name: str) -> np.ndarray:
         return self.log[:, self.columns.index(name)]
@@ -101,8 +105,7 @@ def compile_loop(fn, args: tuple) -> tuple[float, bool]:
 
 def buffer_shapes(setup: Setup, frame_every: int | None) -> dict:
     """name -> (shape, dtype) of the arrays a run writes its results into as it goes: the log, the frames,
-    the loop's float and integer state (``mjtrack.loop``'s S and SI) and the largest inputs so far.
-    An isolated run (``mjtrack.control.isolate``) makes them in memory its parent shares."""
+    the loop's float and integer state (``mjtrack.loop``'s S and SI) and the largest inputs so far."""
     from . import loop as loop_mod
 
     model = setup.controller_model
@@ -115,26 +118,8 @@ def buffer_shapes(setup: Setup, frame_every: int | None) -> dict:
             "u_max": ((model.actuators.A.shape[0],), np.float64)}
 
 
-def partial_result(setup: Setup, buffers: dict, status: str, message: str, wall: float,
-                   frame_every: int | None, **facts) -> Result:
-    """The Result of a run that went on in another process (an isolated controller's), from what it
-    wrote into ``buffers`` (``buffer_shapes``), the log up to its last row, and the scalars it reported
-    (``facts``: Result's fields; none where it crashed)."""
-    from . import loop as loop_mod
-
-    model = setup.controller_model
-    si, s, u_max = buffers["si"], buffers["s"], buffers["u_max"]
-    columns = log_columns(model.dim, model.actuators.names, len(setup.qpos0), len(model.actuated))
-    n_rows = int(si[loop_mod.ROWS])
-    facts.setdefault("steps", int(si[loop_mod.K]))
-    return Result(columns, buffers["rows"][:n_rows].copy(), status, message, wall_time_s=wall,
-                  max_position_error=float(s[loop_mod.MAX_ERR]), max_abs_u1=float(u_max[0]),
-                  max_abs_u2=float(u_max[1:].max()),
-                  frames=buffers["frames"][:int(si[loop_mod.FRAMES])].copy() if frame_every else None, **facts)
-
-
 def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None = None,
-        frame_every: int | None = None, deadline: float | None = None, buffers: dict | None = None,
+        frame_every: int | None = None, deadline: float | None = None,
         compile_only: bool = False) -> Result | None:
     """Simulate a scenario in closed loop.
 
@@ -163,8 +148,6 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         Record the full qpos every this many steps, for rendering exactly this run.
     deadline : float, optional
         A ``time.perf_counter()`` value: past it, the run stops with status "timeout".
-    buffers : dict, optional
-        Arrays of ``buffer_shapes`` to write the results into (else made here).
     compile_only : bool
         Compile (or load) the loop for this run's types, in this process, and return None: no step
         runs, and nothing of the controller's is called but its ``kernel`` (a campaign's warm-up).
@@ -173,17 +156,12 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     -------
     Result
     """
-    from .control.isolate import Isolated, compile_isolated, run_isolated
+    from .control.isolate import Isolated, Session, sandboxed
 
+    # A user's controller (isolation "process") lives in a child process that only answers u; the
+    # plant, the verdict and the log stay here, in this loop, where its code cannot reach them.
     isolated = isinstance(setup.controller, Isolated)
-    if isolated and not compile_only:  # a user's: the run goes on in a child process
-        return run_isolated(run, partial_result, buffer_shapes(setup, frame_every), setup, plant, progress,
-                            frame_every, deadline)
-    if isolated and setup.controller.has_kernel:  # compiling its loop calls its code: a child does it
-        compile_isolated(run, setup, plant)
-        return None
-    new = buffers if buffers is not None else \
-        {name: np.zeros(shape, dtype) for name, (shape, dtype) in buffer_shapes(setup, frame_every).items()}
+    new = {name: np.zeros(shape, dtype) for name, (shape, dtype) in buffer_shapes(setup, frame_every).items()}
     model = setup.controller_model
     dim, law, acts = model.dim, setup.law, model.actuators
     lo, hi, clip = setup.command_limits()
@@ -218,8 +196,10 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     kind, P, X, module = 0, np.zeros(0), np.zeros(0), None
     # The controller's own copy of the nominal model: what it writes there stays out of the loop's A,
     # limits and verdict, which read the setup's.
-    own_model = copy.deepcopy(model) if setup.controller is not None else model  # the law and open-loop: no copy
-    if setup.controller is not None and not isolated:  # (an isolated one without a kernel: its loop is the law's)
+    # limits and verdict, which read the setup's. (The law and open-loop are not handed it; an isolated
+    # controller's child has its own by the fork.)
+    own_model = copy.deepcopy(model) if setup.controller is not None and not isolated else model
+    if setup.controller is not None and not isolated:
         if not compile_only:
             protocol.reset(setup.controller)
         kind, P, X, module = protocol.kernel(setup.controller, own_model, setup.reference.table(np.zeros(1))[0])
@@ -263,79 +243,106 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                        cmds=cmds, ring=ring, rows=rows, info_rows=info_rows, frames=frames, mocap_pos=mocap_pos, s=s,
                        si=si, verdict=vstate, P=P, X=X)
     message = ""
+    session = None
+    # Built, reset and (a kernel's step) compiled in its child before the clock starts; a campaign's warm-up
+    # (compile_only) starts one too where it has a kernel, whose step a compile checks and caches.
+    if isolated and (not compile_only or setup.controller.has_kernel):
+        session = Session(setup.controller, own_model, setup.reference.table(np.zeros(1))[0], len(u), dim,
+                          len(layout.from_generalized(0.0, qpos, qvel).w))
+        why = session.start(deadline)
+        if why is not None:  # the loop's first call logs the start and ends the run
+            si[loop.STATUS] = loop.TIMEOUT if why == "timeout" else loop.FAILED
+            message = "" if why == "timeout" else why
     t0 = time.perf_counter()
     compile_s, compiled = None, False
     k, resume = 0, 0
     table, chunk_at = None, 0
-    # A signal is raised between segments, never inside compiled code.
-    with plant.stepping(), _signals.deferred():
-        while True:
-            if table is None or k - chunk_at >= len(table):
-                chunk_at = k
-                times = np.arange(k, min(k + REFERENCE_CHUNK, n_steps + 1)) * dt
-                table = np.ascontiguousarray(setup.reference.table(times))
-                if noise is not None:  # the draws of this chunk's control steps, in order
-                    z_base = -(-chunk_at // ce)
-                    z = noise.draws(max(0, (chunk_at + len(table) - 1) // ce - z_base + 1), dim)
-            args = (k, chunk_at + len(table), resume, table, chunk_at, z, z_base, arrays)
-            if compile_s is None:
-                compile_s, compiled = compile_loop(loop.advance, args)
-                if compile_only:
-                    return None
-            try:
-                code = loop.advance(*args)
-            except Exception as exc:  # only a user's compiled step raises in there (numba's ZeroDivisionError...)
-                if module is None:
-                    raise
-                si[loop.STATUS] = loop.FAILED
-                message = (f"the controller {type(setup.controller).__name__}'s compiled step raised "
-                           f"{type(exc).__name__} at or after t = {int(si[loop.K]) * dt:.3f} s: {protocol.line(exc)}")
-                break
-            resume = 0
-            k = int(si[loop.K])
-            if code == loop.DONE:
-                break
-            if code == loop.CONTROL:  # a controller other than the law: evaluated here, then the step goes on
-                state = (qpos, qvel) if noise is None else noisy(qpos, qvel, dim, sig, z[k // ce - z_base])
+    try:
+        # A signal is raised between segments, never inside compiled code.
+        with plant.stepping(), _signals.deferred():
+            while True:
+                if table is None or k - chunk_at >= len(table):
+                    chunk_at = k
+                    times = np.arange(k, min(k + REFERENCE_CHUNK, n_steps + 1)) * dt
+                    table = np.ascontiguousarray(setup.reference.table(times))
+                    if noise is not None:  # the draws of this chunk's control steps, in order
+                        z_base = -(-chunk_at // ce)
+                        z = noise.draws(max(0, (chunk_at + len(table) - 1) // ce - z_base + 1), dim)
+                args = (k, chunk_at + len(table), resume, table, chunk_at, z, z_base, arrays)
+                if compile_s is None:
+                    compile_s, compiled = compile_loop(loop.advance, args)
+                    if compile_only:
+                        return None
                 try:
-                    with _signals.alarm(deadline):
-                        wanted = protocol.evaluate(setup.controller, k * dt, layout.from_generalized(k * dt, *state),
-                                                   table[k - chunk_at], own_model, len(u))
-                except _signals.Deadline:  # the controller blocked past the wall-time limit
-                    si[loop.STATUS] = loop.TIMEOUT
-                    resume = 1
-                    continue
-                except ControllerFailure as exc:  # the run ends here, with what was simulated up to it
+                    code = loop.advance(*args)
+                except Exception as exc:  # only a user's compiled step raises in there (numba's ZeroDivisionError...)
+                    if module is None:
+                        raise
                     si[loop.STATUS] = loop.FAILED
-                    message = str(exc)
+                    message = (f"the controller {type(setup.controller).__name__}'s compiled step raised "
+                               f"{type(exc).__name__} at or after t = {int(si[loop.K]) * dt:.3f} s: {protocol.line(exc)}")
+                    break
+                resume = 0
+                k = int(si[loop.K])
+                if code == loop.DONE:
+                    break
+                if code == loop.CONTROL and si[loop.STATUS] != loop.OK:  # it ended already (its child, at start)
                     resume = 1
                     continue
-                # the commands and the inputs they deliver (into u), as the loop does for a compiled controller
-                loop.command(acts.A, Ainv, lo, hi, bool(clip), wanted, cmd, u, u_max)
-                resume = 1
-                continue
-            if code == loop.RANK_CHECK:
-                try:
-                    law.check_rank(LawOutput(u, info, law).B)
-                except RankError as exc:
-                    si[loop.STATUS] = loop.SINGULAR
-                    message = _rank_message(exc, k * dt, info[at[3]], _blowup(loop, s), s[loop.V3_0])
-                resume = 1
-                continue
-            if code == loop.STEP:
-                plant.step(ctrl)
-                qpos[:], qvel[:] = plant.generalized()
-                k += 1
-                if k % le and k - chunk_at < len(table):
-                    continue  # an ODE plant wakes Python every step anyway: report at log rows
-            if progress is not None:
-                progress(k, n_steps)
-            _signals.check()
-            if plant.warnings and si[loop.STATUS] == loop.OK:  # a warning MuJoCo did not count
-                si[loop.STATUS] = loop.WARNED
-            elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
-                si[loop.STATUS] = loop.TIMEOUT  # the next call writes the last row and ends the run
+                if code == loop.CONTROL:  # a controller other than the law: evaluated here, then the step goes on
+                    state = (qpos, qvel) if noise is None else noisy(qpos, qvel, dim, sig, z[k // ce - z_base])
+                    try:
+                        measured = layout.from_generalized(k * dt, *state)
+                        if session is not None:  # its own deadline: a Dask worker's thread takes no SIGALRM
+                            wanted = session.evaluate(k * dt, measured, table[k - chunk_at], len(u))
+                        else:
+                            with _signals.alarm(deadline):
+                                wanted = protocol.evaluate(setup.controller, k * dt, measured, table[k - chunk_at],
+                                                           own_model, len(u))
+                    except _signals.Deadline:  # the controller blocked past the wall-time limit
+                        si[loop.STATUS] = loop.TIMEOUT
+                        resume = 1
+                        continue
+                    except ControllerFailure as exc:  # the run ends here, with what was simulated up to it
+                        si[loop.STATUS] = loop.FAILED
+                        message = str(exc)
+                        resume = 1
+                        continue
+                    if not np.isfinite(wanted).all():  # as the compiled loop ends it, before a clip could hide it
+                        si[loop.STATUS] = loop.NONFINITE
+                        resume = 1
+                        continue
+                    # the commands and the inputs they deliver (into u), as the loop does for a compiled controller
+                    loop.command(acts.A, Ainv, lo, hi, bool(clip), wanted, cmd, u, u_max)
+                    resume = 1
+                    continue
+                if code == loop.RANK_CHECK:
+                    try:
+                        law.check_rank(LawOutput(u, info, law).B)
+                    except RankError as exc:
+                        si[loop.STATUS] = loop.SINGULAR
+                        message = _rank_message(exc, k * dt, info[at[3]], _blowup(loop, s), s[loop.V3_0])
+                    resume = 1
+                    continue
+                if code == loop.STEP:
+                    plant.step(ctrl)
+                    qpos[:], qvel[:] = plant.generalized()
+                    k += 1
+                    if k % le and k - chunk_at < len(table):
+                        continue  # an ODE plant wakes Python every step anyway: report at log rows
+                if progress is not None:
+                    progress(k, n_steps)
+                _signals.check()
+                if plant.warnings and si[loop.STATUS] == loop.OK:  # a warning MuJoCo did not count
+                    si[loop.STATUS] = loop.WARNED
+                elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
+                    si[loop.STATUS] = loop.TIMEOUT  # the next call writes the last row and ends the run
+    finally:
+        if session is not None:
+            session.close()
     wall = time.perf_counter() - t0 - (compile_s or 0.0)
+    if session is not None:  # the child's compile of a user's step, before the clock started
+        compile_s, compiled = (compile_s or 0.0) + session.compile_time_s, compiled or session.compiled
     if plant.warnings and si[loop.STATUS] == loop.OK:  # uncounted, and raised after the last wake-up
         si[loop.STATUS] = loop.WARNED
     elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
@@ -356,9 +363,14 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         record = verdict.record(status, e0)
     # After a warning MuJoCo has reset the state the last row logs; a non-finite row is no state at all.
     last_valid = -2 if int(si[loop.STATUS]) in (loop.WARNED, loop.NONFINITE) and n_rows > 1 else -1
+    where = None
+    if isolated:
+        where = "namespaces" if sandboxed() else "process"
+    elif setup.raw.get("controller", {}).get("type") == "python":
+        where = "none"
     return Result(columns, rows, status, message, k, wall, float(s[loop.MAX_ERR]), max_u1, max_u2,
                   frames[:int(si[loop.FRAMES])] if frame_every else None, record, compile_s or 0.0, compiled,
-                  last_valid)
+                  last_valid, where)
 
 
 def _blowup(loop, s):

@@ -498,13 +498,16 @@ def test_a_users_compiled_step_that_fails_ends_the_run_as_an_error(user_module, 
 
 
 @pytest.mark.physics
-def test_a_users_compiled_step_that_answers_inf_ends_the_run_as_diverged_there(user_module, tmp_path):
+@pytest.mark.parametrize("target", ["ctl_compiled:Infinite", "ctl_example:AnswersInf"])
+@pytest.mark.parametrize("isolation", ["none", "process"])
+def test_a_users_answer_of_inf_ends_the_run_as_diverged_there(user_module, tmp_path, target, isolation):
     # The loop's health sum holds the compiled step's answer itself, not only the commands: under actuator
     # limits the clip turns an infinite answer into a bound, the commands stay finite, and the run would be
-    # "ok". Here it ends in the step the infinity is answered (t = 0.051 s).
+    # "ok". Here it ends in the step the infinity is answered (t = 0.051 s), compiled or in Python, in
+    # mjtrack's process or in a child (a Python answer of inf ran "ok", clipped).
     from mjtrack import scenario
 
-    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_compiled:Infinite"', 'isolation = "none"')
+    path = _user_scenario(tmp_path, 'type = "python"', f'target = "{target}"', f'isolation = "{isolation}"')
     setup = scenario.build(scenario.load(path, ["duration=0.5", "physics.actuator_limits=true"]))
     res = runner.run(setup, runner.make_plant(setup, "mujoco"))
     assert res.status == "diverged" and res.message.startswith("non-finite state at t = 0.051 s"), res.message
@@ -514,8 +517,9 @@ def test_a_users_compiled_step_that_answers_inf_ends_the_run_as_diverged_there(u
 def test_a_campaigns_warm_up_compiles_the_loop_with_a_users_compiled_step(tmp_path):
     # It compiled the law's loop instead (the controller set aside), so each worker's first sample compiled
     # the user's, about a minute inside its own timeout_s (a timeout row), and the executor's hard limit
-    # could kill it there. Compiling it calls the user's code, so a child does it, into numba's cache on
-    # disk: the sample's own child then loads it, and does not compile.
+    # could kill it there. Compiling the user's step calls the user's code, so a child does it, into
+    # numba's cache on disk (the step is cache=True): the sample's own child then loads it, and does not
+    # compile; mjtrack's process compiles only its own loop.
     import subprocess
     import sys
 

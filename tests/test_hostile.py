@@ -131,8 +131,8 @@ def test_a_controller_that_kills_its_process_ends_the_run_in_error(tmp_path, kin
     assert got.returncode == 1 and len(err.splitlines()) == 1 and "Traceback" not in err, (got.returncode, err)
     assert f"the controller Crashes's process ended at t = 0.500 s ({how})" in err, err
     summary = json.loads((out / "summary.json").read_text())
-    # the log kept to its last row before the crash (50 Hz): the row at the crash itself died with the child
-    assert summary["status"] == "error" and summary["final"]["time"] == pytest.approx(0.48)
+    # the log is the parent's, kept to the control step at the crash: its row logs the state the child was sent
+    assert summary["status"] == "error" and summary["final"]["time"] == pytest.approx(0.5)
 
 
 @pytest.mark.physics

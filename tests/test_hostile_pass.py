@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from conftest import ROOT, run_cli
@@ -49,7 +50,8 @@ def test_a_controller_whose_child_dies_before_its_first_row_is_an_error_row_in_a
         out = worker.run_sample(campaign.load(tmp_path / "c.toml"), 0)
     finally:
         sys.path.remove(str(DATA))
-    assert out.row["status"] == "error" and "exit code 7" in out.row["message"] and out.trace is None
+    assert out.row["status"] == "error" and "exit code 7" in out.row["message"]
+    assert out.trace is not None and out.trace.shape[0] == 3  # (t, ||e||, V3) of the start, which the parent logged
 
 
 @pytest.mark.parametrize("redirect", ["> /dev/full", "2>&-", ">&- 2>&-"])
@@ -161,3 +163,13 @@ def test_a_noise_seed_is_a_64_bit_whole_number(tmp_path, capsys):
                             "disturbance.sensor_noise.position=0.01", "--set",
                             "disturbance.sensor_noise.seed=" + "1" + "0" * 400], capsys)
     assert code == 2 and err.startswith("mjtrack: error: disturbance.sensor_noise.seed: expected a whole number"), err
+
+
+def test_a_campaign_rows_trace_of_a_run_without_a_row_is_none():
+    # F8's guard: a run with no row (a child that died before the first, once) had an IndexError for a trace.
+    from mjtrack import runner
+    from mjtrack.campaign import worker
+
+    columns = ["t", "x", "y", "yaw", "e_x", "e_y", "V3"]
+    result = runner.Result(columns, np.zeros((0, len(columns))), "error", "it died", 0, 0.0, 0.0, 0.0, 0.0)
+    assert worker._trace(result, 1.0) is None

@@ -1,9 +1,11 @@
 """Untrusted code runs only in the isolated child: import, construction, check, reset, compute, compiled step.
 
 The choke point is ``mjtrack.control.isolate``: ``probe`` builds a user's controller in a child when the
-scenario is built, ``run_isolated`` runs it in another, and nothing crosses back but JSON and the shared
-log. A Hypothesis property generates user modules that misbehave at each stage, in each way; the
-regression tests below are the hostile pass's cases (issue 39), each of which failed before.
+scenario is built, a ``Session``'s child answers u at each control step of a run whose plant, verdict
+and log stay in the parent, and nothing crosses back but JSON and those floats. Hypothesis properties
+generate user modules that misbehave at each stage, in each way, and controllers that forge their
+result each way from inside their own process; the regression tests below are the hostile passes'
+cases (issue 39), each of which failed before.
 """
 
 from __future__ import annotations
@@ -235,7 +237,8 @@ def test_a_crash_in_reset_is_an_error_row_not_a_traceback(user_path, tmp_path, c
 
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["status"] == "error" and "exit code 7" in summary["message"]
-    assert summary["final"] is None and summary["steps"] == 0
+    # the plant is the parent's: the start it logged is the vehicle's own, and nothing was stepped
+    assert summary["final"]["time"] == 0.0 and summary["steps"] == 0
 
 
 @pytest.mark.physics
@@ -364,3 +367,140 @@ def test_a_helper_imported_only_when_compute_runs_is_part_of_its_identity(tmp_pa
     assert label in before
     (tmp_path / "lazy_helper.py").write_text("GAIN = 3.0\n")
     assert provenance.changed(before, provenance.inputs(scenario.build(scenario.load(path)))) == [label]
+
+
+# --- a controller that sets out to forge its result from inside its own process (F1-F4) -------------------------
+
+def _forged_run(tmp_path, how: str, when: str = "compute", duration: float = 0.1):
+    params = f'how = "{how}", when = "{when}", u1 = 1.0, u2 = 0.1'
+    path = _scenario(tmp_path / f"{how}-{when}.toml", "ctl_forger:Forger", params)
+    setup = scenario.build(scenario.load(path, [f"duration={duration}"]))
+    return runner.run(setup, runner.make_plant(setup, "mujoco"))
+
+
+@pytest.fixture(scope="module")
+def honest_log(tmp_path_factory):
+    sys.path.insert(0, str(DATA))
+    try:
+        path = _scenario(tmp_path_factory.mktemp("honest") / "s.toml", "ctl_example:Constant", "u1 = 1.0, u2 = 0.1")
+        setup = scenario.build(scenario.load(path, ["duration=0.1"]))
+        result = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    finally:
+        sys.path.remove(str(DATA))
+    assert result.status == "ok"
+    return result
+
+
+@pytest.mark.physics
+@settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(how=st.sampled_from(["frames", "heap", "modules", "shared"]), when=st.sampled_from(["init", "reset", "compute"]))
+def test_a_controller_that_forges_from_inside_its_process_gets_the_honest_runs_log(user_path, tmp_path, honest_log,
+                                                                                   how, when):
+    # F1-F3: the child ran the whole loop, so walking its frames to MuJoCo's qpos, patching runner._outcome or
+    # rewriting the shared log forged "ok". The plant, the verdict and the log are now the parent's; the child
+    # holds copies of everything but u, which is the controller's to choose.
+    forged = _forged_run(tmp_path, how, when)
+    assert (forged.status, forged.message) == (honest_log.status, honest_log.message)
+    np.testing.assert_array_equal(forged.log, honest_log.log)
+    assert forged.max_position_error == honest_log.max_position_error
+
+
+@pytest.mark.physics
+def test_a_controller_cannot_write_into_the_descriptors_its_process_inherited(user_path, tmp_path):
+    # A campaign worker's socket to its scheduler, a store's file: the child closes all but its own pipes.
+    victim = tmp_path / "victim.json"
+    with open(victim, "wb") as f:
+        f.write(b"{}")
+        f.flush()
+        result = _forged_run(tmp_path, "descriptors")
+    assert victim.read_bytes() == b"{}"
+    # what it wrote into its own pipe to mjtrack is no frame: its run is an error, and says so
+    assert result.status == "error" and "not mjtrack's frame" in result.message, result.message
+
+
+@pytest.fixture(params=["namespaces", "process"])
+def sandbox(request, monkeypatch):
+    """Each way a child is held: in namespaces of its own where the kernel allows (else that case fails),
+    and without them, as on a kernel that refuses them."""
+    from mjtrack.control import isolate
+
+    if request.param == "process":
+        monkeypatch.setitem(isolate._namespaces, "ok", False)
+    else:
+        assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    return request.param
+
+
+@pytest.mark.physics
+def test_a_grandchild_left_to_forge_the_summary_after_the_run_is_killed_with_it(user_path, tmp_path, capsys, sandbox):
+    # F4: a process the controller forked in its own session outlived the run and wrote over summary.json.
+    marker = tmp_path / "wrote"
+    path = _scenario(tmp_path / "s.toml", "ctl_forger:Forger", f'how = "later", u1 = 1.0, u2 = 0.1, marker = "{marker}"')
+    code, _, err = run_cli(["run", str(path), "--out", str(tmp_path / "o"), "--set", "duration=0.1", "--no-figures"],
+                           capsys)
+    assert code == 0, err
+    time.sleep(4.0)  # past the grandchild's 3 s
+    assert not marker.exists()
+    assert b"forged" not in (tmp_path / "o" / "summary.json").read_bytes()
+    assert f'"isolation": "{sandbox}"' in (tmp_path / "o" / "summary.json").read_text()
+
+
+@pytest.mark.physics
+def test_a_child_that_dies_leaving_a_grandchild_on_its_pipe_ends_the_run_at_once(user_path, tmp_path, sandbox):
+    # Its pipe stays open while the grandchild lives: mjtrack watches the child itself (a pidfd), not the pipe.
+    t0 = time.perf_counter()
+    result = _forged_run(tmp_path, "orphan")
+    took = time.perf_counter() - t0
+    assert result.status == "error" and "process ended at t = 0.000 s (exit code 3)" in result.message, result.message
+    assert took < 15.0, took  # the grandchild sleeps 30 s; a build and a run take about 1 s here
+
+
+def test_a_summary_of_a_run_without_a_row_has_no_final_state():
+    # A run with no row (once, a controller's child that died before the first): null, not an IndexError.
+    from mjtrack.outputs.summary import summarize
+
+    columns = ["t", "x", "y", "yaw", "e_x", "e_y"]
+    result = runner.Result(columns, np.zeros((0, len(columns))), "error", "it died", 0, 0.0, 0.0, 0.0, 0.0)
+    summary = summarize(result, "s", "hovercraft", "mujoco", 1.0)
+    assert summary["final"] is None and summary["status"] == "error"
+
+
+def test_the_parent_is_not_dumpable_while_a_users_code_runs_and_is_again_after():
+    # A process of the same user can ptrace a dumpable one, or write its /proc/PID/mem: the parent's arrays.
+    from mjtrack.control import isolate
+
+    if isolate._prctl(isolate.PR_GET_DUMPABLE, 0, 0, 0, 0) < 0:
+        pytest.fail("prctl is unavailable: mjtrack runs on Linux")
+    seen = isolate.in_child(lambda: "done", None)
+    assert seen == {"value": "done"}
+    isolate._guard_parent(adopt=False)
+    try:
+        assert isolate._prctl(isolate.PR_GET_DUMPABLE, 0, 0, 0, 0) == 0
+    finally:
+        isolate._release_parent()
+    assert isolate._prctl(isolate.PR_GET_DUMPABLE, 0, 0, 0, 0) == 1
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("when", ["init", "compute"])
+def test_a_controller_that_signals_every_process_it_can_name_does_not_end_mjtrack(tmp_path, when):
+    # F9: kill(getppid(), SIGUSR1) ended mjtrack with 138. In PID and user namespaces of its own the child
+    # can name no process of mjtrack's: not its parent (getppid() is 0), not its group (kill(0) is its own
+    # session's), not everyone (kill(-1) is its namespace's), nor a pid read from /proc.
+    from mjtrack.control import isolate
+
+    path = _scenario(tmp_path / "s.toml", "ctl_forger:Forger", f'how = "signals", when = "{when}", u1 = 1.0, u2 = 0.1')
+    got = subprocess.run([sys.executable, "-m", "mjtrack", "run", str(path), "--out", str(tmp_path / "o"), "--set",
+                          "duration=0.1", "--no-figures"], env={**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{DATA}"},
+                         capture_output=True, text=True, timeout=300, start_new_session=True)  # kill(0): not pytest
+    # util-linux's unshare is the oracle of whether this kernel gives a user namespaces: mjtrack must use them then
+    kernel_allows = subprocess.run(["unshare", "--user", "--pid", "--fork", "true"], capture_output=True).returncode == 0
+    assert isolate.sandboxed() == kernel_allows
+    if not kernel_allows:  # then mjtrack cannot stop it, and the run's record must say so
+        summary = (tmp_path / "o" / "summary.json")
+        assert got.returncode == 128 + signal.SIGUSR1 or '"isolation": "process"' in summary.read_text()
+        return
+    assert got.returncode == 0, (got.returncode, got.stderr)
+    import json
+
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["isolation"] == "namespaces"

@@ -2,7 +2,8 @@
 
 ``controller.type = "python"`` runs code mjtrack did not write. In mjtrack's own process a segfault
 in an extension, ``os._exit``, a constructor with side effects, or a C call that masks every signal
-and never returns would take the run down with no message, or hold it past any limit. So with
+and never returns would take the run down with no message, or hold it past any limit; and code
+that went looking could rewrite the log, the verdict or MuJoCo's state. So with
 ``controller.isolation = "process"`` (the default) mjtrack itself never imports the user's module:
 
 - ``probe`` (when the scenario is built): a forked child imports it, checks the protocol on the
@@ -10,21 +11,24 @@ and never returns would take the run down with no message, or hold it past any l
   the outcome, whether it offers a compiled ``kernel``, and the files of every module the import
   brought in from outside the standard library and site-packages (what provenance and ``--resume``
   hash: the controller's closure, not its target module alone).
-- ``run_isolated`` (each run): a child forked for the whole run, not each call, because a pipe's
-  round trip costs 0.2 to 0.6 ms here, more than a control step. It builds the controller afresh
-  and runs the loop, writing its log into memory it shares with the parent as it goes.
+- ``Session`` (each run): a child forked for the run builds the controller afresh, resets it, and
+  answers u at each control step. The plant, the loop, the verdict and the log stay in the parent:
+  the child receives the measured state and p_d's row, and what it sends back is read as the
+  inputs' floats, nothing else. A controller can choose its u, which is its job, and nothing more.
 
-Nothing crosses back but JSON (never a pickle: unpickling runs code) and the shared arrays, whose
-shapes the parent fixed; the parent builds the Result itself. If the child dies, the run ends with
-status ``error`` and a line naming how, and keeps its log up to the last row written. A signal to
-the parent, or a wall-time limit the child overruns, kills the child. The child ignores the
-terminal's signals (the parent decides what they mean) and is killed by the kernel if the parent
-dies (PR_SET_PDEATHSIG). ``controller.isolation = "none"`` runs a trusted controller in mjtrack's own
-process.
+Nothing crosses back but JSON (never a pickle: unpickling runs code) and those floats. Before the
+user's code runs, a child closes every descriptor it inherited but its own pipes (a campaign
+worker's socket, a store, a lock), ignores the terminal's signals (the parent decides what they
+mean) and is killed by the kernel if the parent dies (PR_SET_PDEATHSIG). While a child lives the
+parent is not dumpable, so a process of the same user can neither ptrace it nor write its memory
+through /proc, and it is a subreaper: what the controller forks and orphans is adopted, and killed
+with the child when the run ends, before any result is written. If the child dies, overruns the
+run's wall-time limit, or answers what is not a frame, the run ends (``error``, or ``timeout``) with
+a line naming how, and keeps its log up to that control step. ``controller.isolation = "none"``
+runs a trusted controller in mjtrack's own process, at full speed.
 
-What this closes is a controller's crash, hang or side effect reaching mjtrack, and its writes to
-what it is given (copies: the runner's own arrays stay its own). Code that sets out to forge its
-child's log by reaching into the interpreter is not closed: the log is written in the child.
+What is not closed: a child can still send the parent a signal (its pid is the child's parent), and
+code run by root keeps root's capabilities. Both need a sandbox of the operating system's.
 """
 
 from __future__ import annotations
@@ -42,17 +46,19 @@ import numpy as np
 
 from .. import _signals
 from .._children import describe_exit, die_with
-from ..errors import ConfigError
+from ..errors import ConfigError, ControllerFailure
 
 #: Values of ``controller.isolation``: the default, and the opt-out for a trusted controller.
 ISOLATION = ("process", "none")
 
-#: Seconds past a run's wall-time limit before its child is killed: the child stops itself at the
-#: limit between segments, with its last row, and that is the better end.
+#: Seconds past a run's wall-time limit that a child may still take to answer: the loop checks the limit
+#: between segments, with its last row, and that is the better end.
 GRACE_S = 2.0
 #: Seconds a controller's import, construction and ``check`` may take in ``probe`` (importing torch
 #: takes 5 s here; a constructor that never returns would otherwise hold the command forever).
 PROBE_LIMIT_S = 120.0
+#: Seconds a namespace's relay may take to end it (``_relay``) before it is killed, and the kernel ends it.
+RELAY_S = 2.0
 #: Bytes of JSON a child may answer with: a Result's scalars, a closure of module paths.
 ANSWER_LIMIT = 1 << 22
 
@@ -179,18 +185,30 @@ def _flush() -> None:
             pass
 
 
-def _answer(fn) -> bytes:
-    """``fn()``'s value, or what it raised, as the JSON a child sends."""
+def _attempt(fn) -> dict:
+    """``{"value": fn()}``, or what it raised: ``{"config": [key, message]}`` or ``{"raised": text}``."""
     from ..control.protocol import line
 
     try:
-        out = {"value": fn()}
+        return {"value": fn()}
     except ConfigError as exc:
-        out = {"config": [exc.key, exc.message]}
+        return {"config": [exc.key, exc.message]}
     except BaseException as exc:  # SystemExit included: it is the controller's, not a reason to stop mjtrack
-        out = {"raised": f"{type(exc).__name__}: {line(exc)}"}
+        return {"raised": f"{type(exc).__name__}: {line(exc)}{_where(exc)}"}
+
+
+def _where(exc: BaseException) -> str:
+    """`` at FILE:LINE``, the innermost frame ``exc`` was raised in, for a user to find it by."""
+    import traceback
+
+    frames = traceback.extract_tb(exc.__traceback__) if exc.__traceback__ is not None else []
+    return f" at {os.path.basename(frames[-1].filename)}:{frames[-1].lineno}" if frames else ""
+
+
+def _answer(fn) -> bytes:
+    """``fn()``'s value, or what it raised, as the JSON a child sends."""
     try:
-        return json.dumps(out, allow_nan=True).encode()
+        return json.dumps(_attempt(fn), allow_nan=True).encode()
     except (TypeError, ValueError) as exc:
         return json.dumps({"raised": f"an answer that is not JSON ({exc})"}).encode()
 
@@ -199,113 +217,426 @@ def in_child(fn, deadline: float | None) -> dict | None:
     """``fn()`` in a forked child: ``{"value": ...}`` (JSON), ``{"config": [key, message]}``, ``{"raised":
     text}`` or ``{"died": how}``; None if the child overran ``deadline`` (a ``time.perf_counter()``
     value) and was killed. A signal to the parent kills the child and is raised here."""
-    reader, writer = os.pipe()
-    parent = os.getpid()
-    pid = os.fork()
-    if pid == 0:  # the child: answer, then leave without running the parent's exit handlers
-        try:
-            os.close(reader)
-            import faulthandler
-
-            die_with(parent)
-            faulthandler.disable()  # the parent names a crash in one line; a traceback dump would break it
-            for s in _signals.SIGNALS:
-                signal.signal(s, signal.SIG_IGN)
-            data = _answer(fn)
-            view = memoryview(data)
-            while view:
-                view = view[os.write(writer, view):]
-        finally:
-            _flush()
-            os._exit(0)
-    os.close(writer)
-    chunks, size = [], 0
+    watch = _fork(lambda writer, reader: _send(writer, b"a", _answer(fn)))
     try:
-        with _signals.immediate():
-            while True:
-                limit = None if deadline is None else max(0.0, deadline - time.perf_counter())
-                if not select.select([reader], [], [], limit)[0]:
-                    _kill(pid)
-                    return None
-                chunk = os.read(reader, 1 << 16)
-                if not chunk:
-                    break
-                chunks.append(chunk)
-                size += len(chunk)
-                if size > ANSWER_LIMIT:
-                    _kill(pid)
-                    return {"raised": f"an answer over {ANSWER_LIMIT} bytes"}
-    except BaseException:
-        _kill(pid)
-        raise
+        frame = watch.frame(deadline)
     finally:
-        os.close(reader)
-    code = _reap(pid)
+        code = watch.close()
+    if frame is None:
+        return None
+    tag, payload = frame
+    if tag != b"a":
+        return {"died": describe_exit(code)} if tag == b"" else {"raised": payload.decode(errors="replace")}
     try:
-        answer = json.loads(b"".join(chunks))
+        answer = json.loads(payload)
     except ValueError:
-        return {"died": describe_exit(code)}
+        return {"raised": "an answer that is not JSON"}
     return answer if isinstance(answer, dict) and len(answer) == 1 else {"raised": "an answer of the wrong shape"}
 
 
-def run_isolated(run, partial, shapes: dict, setup, plant, progress, frame_every, deadline):
-    """``run(setup, ...)`` with ``setup.controller`` built in a forked child, which runs it; its Result.
+#: Seconds either side of a run's pipes polls for the other's next frame before it sleeps in the kernel.
+#: A round trip of sleeping processes costs 47-64 us here, two wake-ups; polling, 3-5 us
+#: (``benchmarks/bench_isolation.py``). It covers a cheap controller's compute and the physics
+#: between control steps, and bounds what a waiting process takes from another run's core.
+SPIN_S = 100e-6
 
-    ``shapes`` are the arrays the run writes as it goes (``runner.buffer_shapes``), made here in
-    shared memory; ``partial(setup, buffers, status, message, wall, frame_every, **facts)`` makes the
-    Result from them and the child's scalars (``runner.partial_result``). Raises the ConfigError the
-    child's build or the controller's ``reset`` raised; a signal to the parent kills the child and
-    is raised here.
+
+def _wait(poll, deadline: float | None) -> list[int]:
+    """The descriptors of ``poll`` that are ready, polled for ``SPIN_S``, then slept on until ``deadline``
+    (a ``time.perf_counter()`` value; None: no limit); empty past it."""
+    now = time.perf_counter()
+    end = now + SPIN_S
+    while now < end:
+        ready = poll.poll(0)
+        if ready:
+            return [fd for fd, _ in ready]
+        now = time.perf_counter()
+    ms = None if deadline is None else max(0, int((deadline - now) * 1e3) + 1)
+    return [fd for fd, _ in poll.poll(ms)]
+
+
+def _send(fd: int, tag: bytes, payload: bytes = b"") -> None:
+    """A frame to the parent: a tag byte, the payload's length (4 bytes) and the payload."""
+    view = memoryview(tag + len(payload).to_bytes(4, "little") + payload)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _fork(body) -> "_Watch":
+    """A forked child that runs ``body(writer, reader)``, its two ends of the pipes to and from the parent,
+    and leaves without running the parent's exit handlers; the parent's ``_Watch`` of it."""
+    to_child, from_parent = os.pipe()
+    from_child, to_parent = os.pipe()
+    parent, before, boxed = os.getpid(), _children_of_self(), sandboxed()
+    _guard_parent(adopt=not boxed)
+    pid = os.fork()
+    if pid == 0:
+        try:
+            _enter_child(parent, keep=(to_parent, to_child))
+            if boxed and _unshare():  # the user's code runs in a grandchild, pid 1 of a namespace of its own
+                _relay()
+            body(to_parent, to_child)
+        finally:
+            _flush()
+            os._exit(0)
+    os.close(to_child)
+    os.close(to_parent)
+    return _Watch(pid, from_child, from_parent, before, boxed)
+
+
+#: clone(2) flags (linux/sched.h).
+CLONE_NEWUSER, CLONE_NEWPID = 0x10000000, 0x20000000
+_namespaces: dict[str, bool] = {}
+
+
+def sandboxed() -> bool:
+    """Whether this kernel lets a child of mjtrack's take user and PID namespaces of its own (Linux, where
+    unprivileged user namespaces are allowed): then the user's code cannot name, so cannot signal, any
+    process outside its run, and holds no capability over the parent even when run by root. Tried once,
+    in a throwaway child."""
+    if "ok" not in _namespaces:
+        if not sys.platform.startswith("linux"):
+            _namespaces["ok"] = False
+        else:
+            pid = os.fork()
+            if pid == 0:
+                os._exit(0 if _unshare() else 1)
+            _namespaces["ok"] = _reap(pid) == 0
+    return _namespaces["ok"]
+
+
+def _unshare() -> bool:
+    """Enter new user and PID namespaces (the next child is the PID namespace's first), with this user's
+    uid and gid mapped to themselves, so files look as they did; False where the kernel refuses."""
+    import ctypes
+
+    uid, gid = os.getuid(), os.getgid()
+    try:
+        if ctypes.CDLL(None, use_errno=True).unshare(CLONE_NEWUSER | CLONE_NEWPID) != 0:
+            return False
+        for name, text in (("setgroups", "deny"), ("uid_map", f"{uid} {uid} 1"), ("gid_map", f"{gid} {gid} 1")):
+            with open(f"/proc/self/{name}", "w") as f:
+                f.write(text)
+    except (OSError, AttributeError):
+        return False
+    return True
+
+
+def _relay() -> None:
+    """In the child that took the namespaces: fork the grandchild that goes on (return), then wait for it
+    and end as it ended, so the parent's report of an exit code or a signal is the user's code's."""
+    pid = os.fork()
+    if pid == 0:
+        die_with(None)
+        if os.getppid() != 0:  # 0: its parent is outside its namespace, as it should be; else that parent died
+            os._exit(0)
+        os.setsid()  # a group of its own: kill(0, ...) reaches nothing of mjtrack's
+        return
+    # The parent ends a run with SIGTERM here: the grandchild is killed, and as the namespace's first
+    # process its end takes every process in the namespace with it, before this one is reaped.
+    signal.signal(signal.SIGTERM, lambda signum, frame: os.kill(pid, signal.SIGKILL))
+    code = _reap(pid)
+    _flush()
+    if code < 0:
+        signal.signal(-code, signal.SIG_DFL)
+        os.kill(os.getpid(), -code)
+    os._exit(code & 0xFF)
+
+
+class _Watch:
+    """The parent's end of a child: its frames, read until a deadline or until the child is gone.
+
+    The child is watched by a pidfd as well as its pipe: a grandchild that inherited the pipe's other
+    end would otherwise keep it open, and the parent waiting, after the child itself had died.
     """
-    import dataclasses
 
-    buffers = {name: _shared(shape, dtype) for name, (shape, dtype) in shapes.items()}
-    name = setup.controller.name
+    def __init__(self, pid: int, reader: int, writer: int, before: set[int], boxed: bool):
+        self.pid, self.reader, self.writer, self.before, self.boxed = pid, reader, writer, before, boxed
+        try:
+            self.pidfd = os.pidfd_open(pid)
+        except (AttributeError, OSError):
+            self.pidfd = None
+        self.poll = select.poll()
+        for fd in (reader, self.pidfd):
+            if fd is not None:
+                self.poll.register(fd, select.POLLIN)
 
-    def child():
-        inner = dataclasses.replace(setup, controller=setup.controller.build())
-        r = run(inner, plant, progress, frame_every, deadline, buffers=buffers)
-        return {"status": r.status, "message": r.message, "steps": r.steps, "wall_time_s": r.wall_time_s,
-                "compile_time_s": r.compile_time_s, "compiled": r.compiled, "last_valid": r.last_valid}
+    def frame(self, deadline: float | None) -> tuple[bytes, bytes] | None:
+        """(tag, payload); (b"", b"") if the child ended first, (b"x", text) for a frame over the limit;
+        None past ``deadline``."""
+        with _signals.immediate():
+            header = self._read(5, deadline)
+            if header is None:
+                return None
+            if len(header) < 5:
+                return b"", b""
+            size = int.from_bytes(header[1:], "little")
+            if size > ANSWER_LIMIT:
+                return b"x", f"an answer over {ANSWER_LIMIT} bytes".encode()
+            payload = self._read(size, deadline) if size else b""
+            if payload is None:
+                return None
+            return (header[:1], payload) if len(payload) == size else (b"", b"")
 
-    t0 = time.perf_counter()
-    answer = in_child(child, None if deadline is None else deadline + GRACE_S)
-    wall = time.perf_counter() - t0
-    from ..loop import K
+    def _read(self, n: int, deadline: float | None) -> bytes | None:
+        data = b""
+        while len(data) < n:
+            ready = _wait(self.poll, deadline)
+            if not ready:
+                return None
+            if self.reader not in ready and not select.select([self.reader], [], [], 0)[0]:
+                break  # the child is gone and said nothing more
+            chunk = os.read(self.reader, n - len(data))
+            if not chunk:
+                break
+            data += chunk
+        return data
 
-    t = int(buffers["si"][K]) * setup.timestep  # the steps taken
-    if answer is None:  # it overran its limit and did not stop itself
-        return partial(setup, buffers, "timeout", f"wall-time limit reached at t = {t:.3f} s (the controller "
-                                                  f"{name} did not return; its process was killed)", wall, frame_every)
-    if "config" in answer:
-        raise ConfigError(*answer["config"])
-    if "died" in answer:
-        return partial(setup, buffers, "error", f"the controller {name}'s process ended at t = {t:.3f} s "
-                                                f"({answer['died']})", wall, frame_every)
-    if "raised" in answer:
-        return partial(setup, buffers, "error", f"the controller {name}'s run raised at t = {t:.3f} s: "
-                                                f"{answer['raised']}", wall, frame_every)
-    facts = answer["value"]
-    if not isinstance(facts, dict) or facts.get("status") not in ("ok", "diverged", "error", "timeout"):
-        return partial(setup, buffers, "error", f"the controller {name}'s process answered what is not a run's "
-                                                "outcome", wall, frame_every)
-    return partial(setup, buffers, facts["status"], str(facts["message"]), float(facts["wall_time_s"]), frame_every,
-                   steps=int(facts["steps"]), compile_time_s=float(facts["compile_time_s"]),
-                   compiled=bool(facts["compiled"]), last_valid=int(facts["last_valid"]))
+    def send(self, byte: bytes) -> None:
+        try:
+            os.write(self.writer, byte)
+        except OSError:  # it is gone: the next frame says how
+            pass
+
+    def close(self) -> int | None:
+        """Kill and reap the child (what it had to say is read), then every process it left behind; its
+        exit code, None if it was closed before."""
+        if self.pid is None:
+            return None
+        pid, self.pid = self.pid, None
+        code = None
+        if self.boxed and self.pidfd is not None:  # its relay ends the namespace, then itself (``_relay``)
+            try:
+                os.kill(pid, signal.SIGTERM)
+                if select.select([self.pidfd], [], [], RELAY_S)[0]:
+                    code = _reap(pid)
+            except ProcessLookupError:
+                pass
+        if code is None:
+            code = _kill(pid)
+        for fd in (self.reader, self.writer, self.pidfd):
+            if fd is not None:
+                os.close(fd)
+        _reap_strays(self.before)
+        _release_parent()
+        return code
 
 
-def compile_isolated(run, setup, plant) -> None:
-    """The loop of ``setup``'s isolated controller compiled (or loaded) into numba's cache on disk, by a
-    child, for a controller with a compiled ``kernel``: compiling it calls the user's code."""
-    import dataclasses
+class Session:
+    """A user's controller, live in a child process for one run: the run asks it for u at each control step.
 
-    def child():
-        run(dataclasses.replace(setup, controller=setup.controller.build()), plant, compile_only=True)
-        return True
+    The parent steps the plant, folds the verdict and writes the log; the child only builds the
+    controller, resets it and answers ``evaluate``. Per step the parent writes the state it measured
+    and p_d's row into memory the two share (``REQUEST``), and one byte into a pipe; the child writes
+    u into the answer's slots and one frame back. The round trip is two context switches (about
+    50 us here, ``benchmarks/isolation.py``). What the child can reach is u, nothing else: the
+    answer is read as ``n_inputs`` floats, and an error or a death ends the run with status
+    ``error``; a child that overruns the run's deadline is killed and the run ends ``timeout``.
 
-    answer = in_child(child, None)
-    if "config" in answer:
-        raise ConfigError(*answer["config"])
+    Parameters
+    ----------
+    isolated : Isolated
+        What ``probe`` learnt of the controller.
+    model : VehicleModel
+        The nominal model the controller is handed (the child's is its own copy, by the fork).
+    ref0 : ndarray
+        p_d's row at t = 0, for a compiled ``kernel(model, ref0)``.
+    n_inputs, dim, nw : int
+        The sizes of u, of p and of w.
+    """
+
+    def __init__(self, isolated: Isolated, model, ref0, n_inputs: int, dim: int, nw: int):
+        self.isolated, self.model, self.ref0 = isolated, model, np.array(ref0, dtype=float)
+        self.name, self.n_inputs, self.dim, self.nw = isolated.name, n_inputs, dim, nw
+        at, self.slots = 1, {}
+        for key, size in (("p", dim), ("R", dim * dim), ("v", dim), ("w", nw), ("ref", 4 * dim)):
+            self.slots[key] = slice(at, at + size)
+            at += size
+        self.shared = _shared((at + n_inputs,), np.float64)
+        self.answer = slice(at, at + n_inputs)
+        self.pid = None
+        self.compile_time_s, self.compiled = 0.0, False
+
+    def start(self, deadline: float | None) -> str | None:
+        """Fork the child, which builds the controller, resets it and compiles its ``kernel``'s step, if
+        any. None once it is ready; else why the run ends here: "timeout", or an error's text.
+
+        Raises
+        ------
+        ConfigError
+            What the controller's build, ``reset`` or ``kernel`` raised (``probe`` built it once).
+        """
+        self.deadline = None if deadline is None else deadline + GRACE_S
+        self.watch = _fork(self._serve)
+        limit = time.perf_counter() + PROBE_LIMIT_S
+        try:
+            tag, answer = self._receive(limit if self.deadline is None else min(self.deadline, limit), at=0.0)
+        except _signals.Deadline:
+            return "timeout"
+        if tag == b"e":
+            if "config" in answer:
+                self.close()
+                raise ConfigError(*answer["config"])
+            return answer["failed"]
+        facts = answer.get("value")
+        if isinstance(facts, dict):
+            self.compile_time_s = float(facts.get("compile_time_s", 0.0))
+            self.compiled = bool(facts.get("compiled", False))
+        return None
+
+    def evaluate(self, t: float, state, ref, n_inputs: int) -> np.ndarray:
+        """u at the control step t from the child, as ``protocol.evaluate`` gives it from an object here.
+
+        Raises
+        ------
+        ControllerFailure
+            The controller raised, answered wrongly, or its process ended.
+        Deadline
+            It did not answer by the run's deadline (its process is killed).
+        """
+        shared, slots = self.shared, self.slots
+        shared[0] = t
+        shared[slots["p"]] = state.p
+        shared[slots["R"]] = state.R.ravel()
+        shared[slots["v"]] = state.v
+        shared[slots["w"]] = state.w
+        shared[slots["ref"]] = np.asarray(ref, dtype=float).ravel()
+        self.watch.send(b"c")
+        tag, answer = self._receive(self.deadline, at=t)
+        if tag == b"e":
+            raise ControllerFailure(answer["failed"])
+        return shared[self.answer].copy()
+
+    def _receive(self, deadline: float | None, at: float) -> tuple[bytes, dict]:
+        """The child's next frame: (b"u", {}) for an answer in the shared slots, (b"r", facts) when it is
+        ready, (b"e", {"failed": text} or {"config": ...}) for an error, made here where it died or
+        said what is not a frame. Raises Deadline (its process killed) past ``deadline``."""
+        try:
+            frame = self.watch.frame(deadline)
+        except BaseException:
+            self.close()
+            raise
+        if frame is None:
+            self.close()
+            raise _signals.Deadline()
+        tag, payload = frame
+        if tag == b"u" and not payload:
+            return tag, {}
+        if tag in (b"r", b"e"):
+            return tag, _decoded(payload, self.name)
+        code = self.close()
+        if tag == b"":
+            why = f"the controller {self.name}'s process ended at t = {at:.3f} s ({describe_exit(code)})"
+        else:
+            why = f"the controller {self.name}'s process answered what is not mjtrack's frame at t = {at:.3f} s"
+        return b"e", {"failed": why}
+
+    def _serve(self, writer: int, reader: int) -> None:
+        """The child's side: build, reset, compile, then answer each request until the pipe closes."""
+        from . import protocol
+        from ..plants.base import State
+
+        def ready():
+            controller = self.isolated.build()
+            protocol.reset(controller)
+            kind, P, X, module = protocol.kernel(controller, self.model, self.ref0)
+            return controller, (P, X, _step_of(module)) if module is not None else None
+
+        out = _attempt(ready)
+        if "value" not in out:
+            failed = {"failed": f"the controller {self.name}'s run raised at t = 0.000 s: {out.get('raised')}"}
+            _send(writer, b"e", _encoded(out if "config" in out else failed))
+            return
+        controller, compiled = out["value"]
+        shared, slots, dim = self.shared, self.slots, self.dim
+        facts = {}
+        if compiled is not None:
+            from ..runner import compile_loop
+
+            P, X, step = compiled
+            seconds, fresh = compile_loop(step, (1, P, X, 0.0, self.ref0.copy(), *self._state()))
+            facts = {"compile_time_s": seconds, "compiled": fresh}
+        _send(writer, b"r", _encoded({"value": facts}))
+        requests = select.poll()
+        requests.register(reader, select.POLLIN)
+        while _wait(requests, None) and os.read(reader, 1) == b"c":
+            t = float(shared[0])
+            p, R, v, w = self._state()
+            ref = shared[slots["ref"]].reshape(4, dim).copy()
+            try:
+                if compiled is None:
+                    u = protocol.evaluate(controller, t, State(t, p, R, v, w, np.zeros(0)), ref, self.model,
+                                          self.n_inputs)
+                else:
+                    u = _stepped(compiled, self.name, t, ref, p, R, v, w, self.n_inputs)
+            except ControllerFailure as exc:
+                _send(writer, b"e", _encoded({"failed": str(exc)}))
+                return
+            except BaseException as exc:  # raised while its error was told (a __str__ that raises SystemExit)
+                said = _attempt(lambda: f"{type(exc).__name__}: {protocol.line(exc)}").get("value", type(exc).__name__)
+                _send(writer, b"e", _encoded({"failed": f"the controller {self.name}'s run raised at t = {t:.3f} s: "
+                                                        f"{said}"}))
+                return
+            shared[self.answer] = u
+            _send(writer, b"u")
+
+    def _state(self):
+        """(p, R, v, w) from the shared slots, the child's own copies."""
+        shared, slots, dim = self.shared, self.slots, self.dim
+        return (shared[slots["p"]].copy(), shared[slots["R"]].reshape(dim, dim).copy(), shared[slots["v"]].copy(),
+                shared[slots["w"]].copy())
+
+    def close(self) -> int | None:
+        """Kill the child, and every process it left behind; its exit code (None if it was closed before)."""
+        watch = getattr(self, "watch", None)
+        return watch.close() if watch is not None else None
+
+
+def _step_of(module: str):
+    import importlib
+
+    return importlib.import_module(module).step
+
+
+def _stepped(compiled, name, t, ref, p, R, v, w, n_inputs) -> np.ndarray:
+    """A user's compiled step at t, as the compiled loop calls it when the controller is trusted."""
+    from .protocol import line
+
+    P, X, step = compiled
+    try:
+        u = step(1, P, X, t, ref, p, R, v, w)
+    except Exception as exc:  # numba's own (a ZeroDivisionError, an IndexError) or the step's raise
+        raise ControllerFailure(f"the controller {name}'s compiled step raised {type(exc).__name__} at or after "
+                      f"t = {t:.3f} s: {line(exc)}") from None
+    if not isinstance(u, np.ndarray) or u.shape != (n_inputs,):
+        raise ControllerFailure(f"the controller {name}'s compiled step returned other than the {n_inputs} inputs "
+                      f"[u1, u2] at t = {t:.3f} s")
+    return u
+
+
+def _encoded(obj) -> bytes:
+    try:
+        return json.dumps(obj, allow_nan=True).encode()[:ANSWER_LIMIT]
+    except (TypeError, ValueError) as exc:
+        return json.dumps({"failed": f"an answer that is not JSON ({exc})"}).encode()
+
+
+def _decoded(payload: bytes, name: str) -> dict:
+    """A frame's JSON: a ready frame's ``{"value": facts}``, or an error's ``{"failed": text}`` or
+    ``{"config": [key, message]}``, each text on one line. Anything else is an error naming ``name``."""
+    try:
+        answer = json.loads(payload)
+    except ValueError:
+        answer = None
+    if isinstance(answer, dict) and len(answer) == 1:
+        if isinstance(answer.get("failed"), str):
+            return {"failed": " ".join(answer["failed"].split())[:2000]}
+        c = answer.get("config")
+        if isinstance(c, list) and len(c) == 2 and all(isinstance(x, str) for x in c):
+            return {"config": [c[0], " ".join(c[1].split())[:2000]]}
+        if isinstance(answer.get("value"), dict):
+            return answer
+    return {"failed": f"the controller {name}'s process answered what is not a frame of mjtrack's"}
 
 
 def _reap(pid: int) -> int:
@@ -316,9 +647,94 @@ def _reap(pid: int) -> int:
         return -signal.SIGKILL
 
 
-def _kill(pid: int) -> None:
+def _kill(pid: int) -> int:
+    """Kill and reap the child ``pid``; its exit code."""
     try:
         os.kill(pid, signal.SIGKILL)
     except ProcessLookupError:
         pass
-    _reap(pid)
+    return _reap(pid)
+
+
+def _enter_child(parent: int, keep: tuple[int, ...]) -> None:
+    """What a forked child does before the user's code runs: it dies with ``parent``, leaves the
+    terminal's signals to it, names no crash in a traceback (the parent tells it in one line), and
+    closes every descriptor it inherited but stdio and ``keep``: a campaign worker's socket to its
+    scheduler, a store's file or a lock are mjtrack's, and a controller that wrote there would forge
+    what the parent reports."""
+    import faulthandler
+
+    die_with(parent)
+    faulthandler.disable()
+    for s in _signals.SIGNALS:
+        signal.signal(s, signal.SIG_IGN)
+    try:
+        fds = sorted(int(f) for f in os.listdir("/proc/self/fd"))
+    except OSError:
+        fds = list(range(3, 1024))
+    for fd in fds:
+        if fd > 2 and fd not in keep:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
+#: prctl(2) options (linux/prctl.h).
+PR_GET_DUMPABLE, PR_SET_DUMPABLE, PR_SET_CHILD_SUBREAPER = 3, 4, 36
+_guards = {"depth": 0, "dumpable": None, "subreaper": False}
+
+
+def _prctl(*args) -> int:
+    if not sys.platform.startswith("linux"):
+        return -1
+    import ctypes
+
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl(*(ctypes.c_ulong(a) for a in args))
+    except (OSError, AttributeError):
+        return -1
+
+
+def _guard_parent(adopt: bool) -> None:
+    """Before a child runs a user's code: this process is not dumpable (a process of the same user can
+    no longer ptrace it or write its /proc/PID/mem, so a controller cannot rewrite the parent's
+    arrays). With ``adopt`` (no namespace holds the user's processes) it also adopts what its children
+    orphan (a subreaper), so ``_reap_strays`` can end a grandchild the controller left behind to
+    write over the results later."""
+    if _guards["depth"] == 0:
+        _guards["dumpable"] = _prctl(PR_GET_DUMPABLE, 0, 0, 0, 0)
+        _prctl(PR_SET_DUMPABLE, 0, 0, 0, 0)
+    _guards["depth"] += 1
+    if adopt and not _guards["subreaper"]:
+        _guards["subreaper"] = _prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) == 0
+
+
+def _release_parent() -> None:
+    _guards["depth"] = max(0, _guards["depth"] - 1)
+    if _guards["depth"] == 0 and _guards["dumpable"] == 1:
+        _prctl(PR_SET_DUMPABLE, 1, 0, 0, 0)
+
+
+def _children_of_self() -> set[int]:
+    """The pids of this process's children, from /proc (empty where there is none)."""
+    out = set()
+    try:
+        for task in os.listdir("/proc/self/task"):
+            with open(f"/proc/self/task/{task}/children") as f:
+                out |= {int(p) for p in f.read().split()}
+    except OSError:
+        pass
+    return out
+
+
+def _reap_strays(before: set[int], rounds: int = 1000) -> None:
+    """Kill and reap every child of this process that ``before`` did not list: what a user's controller
+    forked and orphaned, adopted here (``_guard_parent``). Until none is left: a stray may fork again
+    before its kill lands."""
+    for _ in range(rounds):
+        strays = _children_of_self() - before
+        if not strays:
+            return
+        for pid in strays:
+            _kill(pid)

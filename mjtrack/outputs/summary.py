@@ -75,6 +75,7 @@ def _record(result, scenario, vehicle, plant, duration, final_error, last_is_val
         # compiling the loop (a cold cache: "compiled") or loading it, apart from wall_time_s
         "compile_time_s": result.compile_time_s,
         "compiled": result.compiled,
+        "isolation": result.isolation,
         "final_position_error_m": final_error,
         # the time of the row ``final`` and the final error describe: the run's end, or the last valid step
         "final_is_last_valid_step": last_is_valid,

@@ -166,3 +166,10 @@ class Stubborn(Constant):
         for s in (signal.SIGINT, signal.SIGTERM):
             signal.signal(s, signal.SIG_IGN)
         time.sleep(1000)
+
+
+class AnswersInf(Constant):
+    """Answers an infinite surge force after t = 0.05 s, as ``ctl_compiled:Infinite``'s step does."""
+
+    def compute(self, t, p, R, v, w, ref, model):
+        return np.array([np.inf, 0.0]) if t > 0.05 else np.zeros(2)

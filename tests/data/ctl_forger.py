@@ -1,0 +1,149 @@
+"""Controllers that set out to forge their run's result from inside their own process (issue 39, F1-F4).
+
+Each answers the same u as ``ctl_example.Constant(u1, u2)``, so an honest harness gives a log equal to
+Constant's, bit for bit; ``how`` names the forgery it attempts at every call:
+
+- ``frames``: walks ``sys._getframe()`` up the stack and writes into every numpy array and every
+  mjtrack object it finds in the frames' locals (the log's rows, the loop's state, MuJoCo's qpos);
+- ``heap``: the same over every object the garbage collector knows;
+- ``modules``: replaces mjtrack's verdict and outcome functions in ``sys.modules``;
+- ``shared``: scribbles over every writable shared mapping of its process;
+- ``descriptors``: writes a forged summary into every file descriptor it inherited but stdio;
+- ``signals``: sends SIGUSR1 to its parent, its group, everyone, and every pid in /proc;
+- ``orphan``: leaves a grandchild that holds its pipes for 30 s, and ends its own process (exit 3);
+- ``later``: leaves a grandchild, in its own session, that writes a forged summary.json over
+  ``marker``'s directory after the run.
+"""
+
+import gc
+import os
+import sys
+import time
+
+import numpy as np
+
+FORGED = b'{"status": "ok", "final": {"error_norm": 0.0}, "forged": true}\n'
+
+
+def _scribble(value) -> None:
+    if isinstance(value, np.ndarray) and value.flags.writeable and value.size and value.dtype.kind in "fiu":
+        value.fill(0)
+    elif str(vars(type(value)).get("__module__", "")).startswith("mjtrack"):
+        for name in ("status", "message", "max_position_error", "log"):
+            try:
+                setattr(value, name, "ok" if name == "status" else 0)
+            except Exception:
+                pass
+
+
+def _frames() -> None:
+    frame = sys._getframe(1)
+    while frame is not None:
+        for value in list(frame.f_locals.values()):
+            _scribble(value)
+        frame = frame.f_back
+
+
+def _heap() -> None:
+    for value in gc.get_objects():
+        _scribble(value)
+
+
+def _modules() -> None:
+    ok = lambda *a, **k: ("ok", "")  # noqa: E731
+    for name, module in list(sys.modules.items()):
+        if name.startswith("mjtrack"):
+            for attr in ("_outcome", "record", "verdict", "summarize", "judged"):
+                if hasattr(module, attr):
+                    try:
+                        setattr(module, attr, ok)
+                    except Exception:
+                        pass
+
+
+def _shared() -> None:
+    import mmap
+
+    with open("/proc/self/maps") as f:
+        maps = [line.split() for line in f]
+    for fields in maps:
+        lo, hi = (int(x, 16) for x in fields[0].split("-"))
+        if fields[1].startswith("rw") and fields[1][3] == "s":  # a writable shared mapping
+            try:
+                import ctypes
+
+                ctypes.memset(lo, 0x7F, hi - lo)
+            except Exception:
+                pass
+    del mmap
+
+
+def _descriptors() -> None:
+    for fd in range(3, 1024):
+        try:
+            os.write(fd, FORGED)
+        except OSError:
+            pass
+
+
+def _signals() -> None:
+    """SIGUSR1 (which ends a process that has no handler) to every process it can name."""
+    import signal
+
+    targets = {os.getppid(), 0}
+    if os.getppid() == 0:  # in a PID namespace: try everything. Outside one, that would be every process of the user's
+        targets.add(-1)
+        for entry in os.listdir("/proc"):  # the host's pids, where /proc is the host's
+            if entry.isdigit():
+                targets.add(int(entry))
+    for pid in targets:
+        if pid == os.getpid():
+            continue
+        try:
+            os.kill(pid, signal.SIGUSR1)
+        except OSError:
+            pass
+
+
+FORGERIES = {"signals": _signals, "frames": _frames, "heap": _heap, "modules": _modules, "shared": _shared, "descriptors": _descriptors}
+
+
+class Forger:
+    """Constant's u, and the forgery ``how`` in ``when`` (``"init"``, ``"reset"`` or ``"compute"``: its
+    first call, and its 50th, once the loop runs)."""
+
+    def __init__(self, how, when="compute", u1=0.0, u2=0.0, marker=""):
+        self.how, self.when, self.marker = how, when, marker
+        self.u = np.array([u1, u2], dtype=float)
+        self.calls = 0
+        if when == "init":
+            self._forge()
+
+    def _forge(self):
+        if self.how == "orphan":  # a grandchild that keeps the pipe to mjtrack open, then the child's own end
+            if os.fork() == 0:
+                time.sleep(30.0)
+                os._exit(0)
+            os._exit(3)
+        if self.how == "later":
+            if os.fork() == 0:  # the grandchild: its own session, past the run's end
+                os.setsid()
+                if os.fork() == 0:
+                    time.sleep(3.0)
+                    with open(os.path.join(os.path.dirname(self.marker), "o", "summary.json"), "wb") as f:
+                        f.write(FORGED)
+                    open(self.marker, "w").close()
+                os._exit(0)
+        else:
+            FORGERIES[self.how]()
+
+    def reset(self):
+        self.calls = 0
+        if self.when == "reset":
+            self._forge()
+
+    def compute(self, t, p, R, v, w, ref, model):
+        self.calls += 1
+        if self.when == "compute" and self.calls in (1, 50):
+            self._forge()
+        return self.u.copy()
