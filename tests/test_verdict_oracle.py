@@ -1,0 +1,217 @@
+"""Theorem 1's record and the STL signals of real runs, recomputed here from the log's columns alone.
+
+Every physics step is logged (``output.log_rate`` = 1 / timestep), so the log holds every instant the
+verdict folds: ||e|| at every physics step, V3 at every control step (its column holds the last control
+step's value). From those columns and the certificate's three constants (epsilon, lambda, V_inf, which
+the record states) this file recomputes, as ``mjtrack/theorem1.py``'s notes define them:
+
+- the envelope sqrt(eps^2 + (2 V3(0) - eps^2) e^(-lambda t)), its minimum (what ``vacuous`` reads);
+- the error bound's and the decay's margins, where they are smallest, their first violation (a margin below
+  -SLACK), and each check's robustness min over t > 0 of (margin + SLACK) / min(1, lambda t);
+- the measured rate min over control steps of -ln((V3 - V_inf) / (V3(0) - V_inf)) / t;
+- ``time_to_epsilon_s``: one physics step after the last step outside epsilon, for an ``ok`` run that ends
+  inside it (0 for one never outside), None otherwise;
+- every STL signal ``mjtrack.requirements`` defines, and requirements over each (its minimum and maximum).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from mjtrack import requirements, runner, theorem1
+from mjtrack.outputs.summary import summarize
+from mjtrack.theorem1 import SLACK, Verdict, decay_update, error_update
+
+from conftest import build
+
+#: The verdict folds in numba with math.exp and math.sqrt, this file in numpy: the same IEEE operations but
+#: for exp's last ulp. A margin is a difference of two numbers near 1 that loses at most 3 digits to
+#: cancellation here (the smallest margin met, 0.012, of values ~1.1), so 1e-12 relative is round-off;
+#: every mutant the file kills moves a margin by 1e-5 relative or more (one physics step of 1 ms).
+RTOL = 1e-12
+#: rtamt's dense-time min and max of a piecewise-linear signal are its samples' min and max, exactly.
+START = ("initial.position=[0.18457353511584618, -0.8623991827532791]", "initial.yaw=-1.6458288606309397")
+
+
+def _run(*overrides, duration):
+    setup = build("hovercraft_unicycle", f"duration={duration}", "output.log_rate=1000.0", *overrides)
+    result = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    return setup, result
+
+
+def oracle(setup, result) -> dict:
+    """The theorem1 record's numbers, from the log's columns and the certificate's constants alone."""
+    rec = result.theorem1
+    col = result.column
+    t = col("t")
+    dt, ce = setup.timestep, setup.control_every
+    assert len(t) == round(t[-1] / dt) + 1 and np.array_equal(t, np.arange(len(t)) * dt)  # every physics step
+    eps, lam, v_inf = rec["epsilon_m"], rec["lambda_per_s"], rec["V3_limit"]
+    err = np.hypot(col("x") - col("x_d"), col("y") - col("y_d"))
+    v3 = col("V3")
+    v3_0 = v3[0]
+    env = np.sqrt(np.maximum(eps**2 + (2 * v3_0 - eps**2) * np.exp(-lam * t), 0.0))
+    w = np.minimum(1.0, lam * t[1:])  # the robustness' weight at t > 0
+
+    def check(times, margin):
+        out = {"margin_min": margin.min(), "t_margin_min_s": times[np.argmin(margin)]}
+        bad = times[margin < -SLACK]
+        out["t_first_violation_s"] = bad[0] if len(bad) else None
+        out["holds"] = bool(margin.min() >= -SLACK)
+        return out
+
+    e_margin = (env - err) / env
+    error_bound = {**check(t, e_margin), "robustness": ((e_margin[1:] + SLACK) / w).min()}
+    k = np.arange(0, len(t), ce)[1:]  # the control steps after t = 0, where the decay is judged
+    bound = v_inf + (v3_0 - v_inf) * np.exp(-lam * t[k])
+    d_margin = (bound - v3[k]) / bound
+    printed = v3_0 * np.exp(-lam * t[k]) + v_inf
+    above = v3[k] > v_inf
+    decay = {**check(t[k], d_margin), "robustness": ((d_margin + SLACK) / np.minimum(1.0, lam * t[k])).min(),
+             "printed_15_margin_min": ((printed - v3[k]) / printed).min(),
+             # None where V3 never rose above V_inf (or started under it): no rate to measure
+             "lambda_measured_per_s": (-np.log((v3[k][above] - v_inf) / (v3_0 - v_inf)) / t[k][above]).min()
+             if above.any() and v3_0 > v_inf else None}
+    outside = t[err > eps]
+    ends_inside = result.status == "ok" and err[-1] <= eps
+    tte = (0.0 if not len(outside) else outside[-1] + dt) if ends_inside else None
+    return {"V3_0": v3_0, "error_bound": error_bound, "decay": decay, "time_to_epsilon_s": tte, "envelope": env,
+            "envelope_min": env.min(), "err": err, "envelope_ratio": math.sqrt(2 * v3_0) / err[0] if err[0] > 0 else None}
+
+
+def compare(setup, result) -> dict:
+    rec, want = result.theorem1, oracle(setup, result)
+    assert rec["V3_0"] == want["V3_0"]  # the log's V3 at t = 0 is the value the verdict took
+    if want["envelope_ratio"] is None:  # a start on p_d: no ratio
+        assert rec["envelope_ratio"] is None
+    else:
+        assert_allclose(rec["envelope_ratio"], want["envelope_ratio"], rtol=RTOL)
+    for part in ("error_bound", "decay"):
+        for key, value in want[part].items():
+            got = rec[part][key]
+            if value is None or isinstance(value, bool):
+                assert got is value, (part, key)
+            elif key.startswith("t_"):
+                assert got == value, (part, key)  # a logged instant, exactly
+            else:
+                assert_allclose(got, value, rtol=RTOL, err_msg=f"{part}.{key}")
+    assert rec["time_to_epsilon_s"] == want["time_to_epsilon_s"]
+    # vacuous reads the envelope's minimum over the run
+    assert rec["vacuous"] == bool(want["envelope_min"] >= setup.max_position_error)
+    return want
+
+
+def test_a_run_that_settles_inside_epsilon_is_the_logs():
+    setup, r = _run(*START, duration=10.0)
+    want = compare(setup, r)
+    assert r.status == "ok" and r.theorem1["holds"] is True
+    # it starts outside epsilon and ends inside: time_to_epsilon is one step after its last step outside
+    assert 5.0 < r.theorem1["time_to_epsilon_s"] < 7.0 and want["err"][0] > r.theorem1["epsilon_m"]
+    i = round(r.theorem1["time_to_epsilon_s"] / setup.timestep)
+    assert want["err"][i - 1] > r.theorem1["epsilon_m"] >= want["err"][i:].max()
+
+
+def test_a_run_that_breaks_the_error_bound_and_ends_outside_epsilon_is_the_logs():
+    # 20 Hz: the held yaw loop drives ||e|| out of the envelope from t = 7.176 s (tests/test_theorem1.py)
+    setup, r = _run(*START, "controller.rate=20.0", duration=10.0)
+    want = compare(setup, r)
+    assert r.status == "ok" and r.theorem1["error_bound"]["holds"] is False
+    assert r.theorem1["error_bound"]["t_first_violation_s"] == want["error_bound"]["t_first_violation_s"] == 7.176
+    assert r.theorem1["decay"]["holds"] is False and setup.control_every == 50
+    assert want["err"][-1] > r.theorem1["epsilon_m"] and r.theorem1["time_to_epsilon_s"] is None
+
+
+def test_an_envelope_that_rises_has_its_minimum_at_the_start():
+    # Started on the reference at its velocity: 2 V3(0) = 0.080 < epsilon^2 = 0.473, so the envelope rises from
+    # 0.283 m to 0.447 m. A divergence limit of 0.3 m between the two leaves the certificate not vacuous; a
+    # verdict that read the envelope's last value would call it vacuous.
+    setup, r = _run("initial.position=[0.0, 0.0]", "initial.velocity=[0.2, 0.0]", "initial.angular_velocity=0.1",
+                    "limits.max_position_error=0.3", duration=5.0)
+    want = compare(setup, r)
+    env = want["envelope"]
+    assert env[0] < 0.3 < env[-1] and np.all(np.diff(env) > 0) and r.status == "ok"
+    assert r.theorem1["vacuous"] is False
+
+
+def test_the_step_that_diverges_is_folded_into_the_error_bound():
+    # The vehicle starts at rest 1.02 m from p_d, which moves away: ||e|| grows past a 1.03 m limit at 0.5 s
+    # and the run stops there. That last step has the smallest margin; the verdict must have folded it.
+    setup, r = _run("limits.max_position_error=1.03", duration=2.0)
+    want = compare(setup, r)
+    assert r.status == "diverged" and want["err"][-1] > 1.03 >= want["err"][:-1].max()
+    assert r.theorem1["error_bound"]["t_margin_min_s"] == r.column("t")[-1]
+
+
+STL_RUN = ("initial.position=[0.0, 0.5]", "initial.yaw=0.3")
+
+
+def test_every_stl_signal_and_a_requirement_on_each_is_the_logs():
+    setup, r = _run(*STL_RUN, duration=2.0)
+    known = setup.signals
+    assert set(known) >= {"err", "e[0]", "e[1]", "u1", "u2[0]", "V3", "envelope", "yaw"}
+    want = oracle(setup, r)
+    col = r.column
+    hand = {"err": want["err"], "envelope": want["envelope"], "e[0]": col("e_x"), "e[1]": col("e_y"),
+            "u1": col("u1"), "u2[0]": col("u2_0"), "V3": col("V3"), "yaw": col("yaw")}
+    actuators = [s for s in known if s.startswith("ctrl[")]
+    assert len(actuators) == 2
+    for s in known:
+        if s.startswith("ctrl"):  # by index and by the MJCF's name, the same column
+            hand[s] = col(known[s])
+    assert set(hand) == set(known)
+    # the body-frame error is R'(p - p_d), from the log's pose alone
+    c, s_ = np.cos(col("yaw")), np.sin(col("yaw"))
+    dx, dy = col("x") - col("x_d"), col("y") - col("y_d")
+    assert_allclose(col("e_x"), c * dx + s_ * dy, rtol=0, atol=1e-14)  # R'(p - p_d) rounds to ulps of ~1 m
+    assert_allclose(col("e_y"), -s_ * dx + c * dy, rtol=0, atol=1e-14)
+    for name, column in known.items():
+        got = requirements._series(r, r.theorem1, column)
+        assert_allclose(got, hand[name], rtol=RTOL, atol=0, err_msg=name)
+    # and through rtamt: always (s >= 0) is min s, always (s <= 0) is -max s
+    names = {s: s.replace("[", "").replace("]", "") for s in hand}
+    table = {**{f"lo_{n}": f"always ({s} >= 0)" for s, n in names.items()},
+             **{f"hi_{n}": f"always ({s} <= 0)" for s, n in names.items()},
+             "late_env": "always[1:2] (envelope >= 0)"}
+    reqs = requirements.parse_table(table, known)
+    got = summarize(r, setup.name, setup.vehicle.name, "mujoco", setup.duration, reqs, known)["requirements"]
+    for s, n in names.items():
+        assert_allclose(got[f"lo_{n}"], hand[s].min(), rtol=RTOL, err_msg=s)
+        assert_allclose(got[f"hi_{n}"], -hand[s].max(), rtol=RTOL, err_msg=s)
+    t = col("t")
+    late = (t >= 1.0 - 1e-12) & (t <= 2.0 + 1e-12)
+    assert_allclose(got["late_env"], want["envelope"][late].min(), rtol=RTOL)
+
+
+# --- the verdict on exact sequences: what a run's log cannot show -----------------------------------------
+
+
+class _Cert:
+    epsilon, rate, v3_limit = 0.5, 0.2, 0.125
+
+
+def test_the_envelopes_minimum_is_over_the_run_not_its_last_value():
+    # 2 V3(0) = 0.04 < epsilon^2 = 0.25: the envelope rises from 0.2 m toward 0.5 m. Its minimum, 0.2, is under
+    # a 0.3 m divergence limit: not vacuous, though its last value (0.497 m at 30 s) is over it.
+    v = Verdict(_Cert, 0.1, "mujoco", 0.3)
+    t = np.arange(301) * 0.1
+    for tk in t:
+        decay_update(v.state, float(tk), 0.02, 1.0)
+        error_update(v.state, float(tk), 0.01)
+    assert_allclose(v.state[theorem1.ENV_MIN], 0.2, rtol=1e-15)  # sqrt(0.25 - 0.21): an ulp from 0.2
+    assert not v.record("ok", 0.01)["vacuous"]
+
+
+@pytest.mark.parametrize("errs, want", [([0.9, 0.7, 0.4, 0.3], 0.2), ([0.4, 0.3, 0.2], 0.0),
+                                        ([0.4, 0.7, 0.3, 0.6], None), ([0.9, 0.6, 0.3], 0.2)])
+def test_time_to_epsilon_is_one_step_after_the_last_step_outside_and_none_for_a_run_ending_outside(errs, want):
+    v = Verdict(_Cert, 0.1, "mujoco", 100.0)
+    for k, e in enumerate(errs):
+        decay_update(v.state, 0.1 * k, 2.0, 1.0)
+        error_update(v.state, 0.1 * k, e)
+    got = v.record("ok", errs[0])["time_to_epsilon_s"]
+    assert got == (None if want is None else pytest.approx(want, abs=1e-15))  # 0.1 k + 0.1 in floats
+    assert v.record("diverged", errs[0])["time_to_epsilon_s"] is None
