@@ -17,6 +17,7 @@ the record states) this file recomputes, as ``mjtrack/theorem1.py``'s notes defi
 from __future__ import annotations
 
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -26,7 +27,8 @@ from mjtrack import requirements, runner, theorem1
 from mjtrack.outputs.summary import summarize
 from mjtrack.theorem1 import SLACK, Verdict, decay_update, error_update
 
-from conftest import build
+from conftest import ROOT, build
+
 
 #: The verdict folds in numba with math.exp and math.sqrt, this file in numpy: the same IEEE operations but
 #: for exp's last ulp. A margin is a difference of two numbers near 1 that loses at most 3 digits to
@@ -105,6 +107,7 @@ def compare(setup, result) -> dict:
     return want
 
 
+@pytest.mark.physics
 def test_a_run_that_settles_inside_epsilon_is_the_logs():
     setup, r = _run(*START, duration=10.0)
     want = compare(setup, r)
@@ -115,6 +118,7 @@ def test_a_run_that_settles_inside_epsilon_is_the_logs():
     assert want["err"][i - 1] > r.theorem1["epsilon_m"] >= want["err"][i:].max()
 
 
+@pytest.mark.physics
 def test_a_run_that_breaks_the_error_bound_and_ends_outside_epsilon_is_the_logs():
     # 20 Hz: the held yaw loop drives ||e|| out of the envelope from t = 7.176 s (tests/test_theorem1.py)
     setup, r = _run(*START, "controller.rate=20.0", duration=10.0)
@@ -125,6 +129,7 @@ def test_a_run_that_breaks_the_error_bound_and_ends_outside_epsilon_is_the_logs(
     assert want["err"][-1] > r.theorem1["epsilon_m"] and r.theorem1["time_to_epsilon_s"] is None
 
 
+@pytest.mark.physics
 def test_an_envelope_that_rises_has_its_minimum_at_the_start():
     # Started on the reference at its velocity: 2 V3(0) = 0.080 < epsilon^2 = 0.473, so the envelope rises from
     # 0.283 m to 0.447 m. A divergence limit of 0.3 m between the two leaves the certificate not vacuous; a
@@ -137,6 +142,7 @@ def test_an_envelope_that_rises_has_its_minimum_at_the_start():
     assert r.theorem1["vacuous"] is False
 
 
+@pytest.mark.physics
 def test_the_step_that_diverges_is_folded_into_the_error_bound():
     # The vehicle starts at rest 1.02 m from p_d, which moves away: ||e|| grows past a 1.03 m limit at 0.5 s
     # and the run stops there. That last step has the smallest margin; the verdict must have folded it.
@@ -149,6 +155,7 @@ def test_the_step_that_diverges_is_folded_into_the_error_bound():
 STL_RUN = ("initial.position=[0.0, 0.5]", "initial.yaw=0.3")
 
 
+@pytest.mark.physics
 def test_every_stl_signal_and_a_requirement_on_each_is_the_logs():
     setup, r = _run(*STL_RUN, duration=2.0)
     known = setup.signals
@@ -184,6 +191,32 @@ def test_every_stl_signal_and_a_requirement_on_each_is_the_logs():
     t = col("t")
     late = (t >= 1.0 - 1e-12) & (t <= 2.0 + 1e-12)
     assert_allclose(got["late_env"], want["envelope"][late].min(), rtol=RTOL)
+
+
+@pytest.mark.physics
+def test_the_damping_condition_is_judged_on_the_true_state_under_sensor_noise(tmp_path):
+    # The AUV's D(v) = coef(|v|) I is MuJoCo's drag, linear plus quadratic: with a negative viscosity (-45 Pa s) its
+    # linear part is negative and coef < 0 under 0.5 m/s, so Section 5's damping adds energy there (H2 fails). The
+    # vehicle starts at 0.6 m/s and stays above 0.5 m/s: on the true state the condition holds at every control
+    # step and the run is certified. 0.3 m/s of velocity noise takes the measured speed under 0.5 m/s (at
+    # t = 0.070 s with seed 1): a damping judged on what the law measured would withdraw the certificate.
+    for name in ("auv.xml", "auv_scene.xml"):
+        shutil.copy(ROOT / "models" / name, tmp_path / name)
+    mjcf = tmp_path / "auv.xml"
+    assert mjcf.read_text().count('viscosity="0.0009"') == 1
+    mjcf.write_text(mjcf.read_text().replace('viscosity="0.0009"', 'viscosity="-45"'))
+    common = (f'vehicle="{tmp_path / "auv_scene.xml"}"', "duration=0.5", "initial.velocity=[0.6, 0.0, 0.0]",
+              "initial.angular_velocity=[0.0, 0.3, 0.3]", "output.log_rate=200.0")
+    for noise in ((), ("disturbance.sensor_noise.velocity=0.3", "disturbance.sensor_noise.seed=1")):
+        setup = build("auv_setpoint", *common, *noise)
+        r = runner.run(setup, runner.make_plant(setup, "mujoco"))
+        speed = np.sqrt(r.column("u") ** 2 + r.column("v") ** 2 + r.column("w") ** 2)
+        assert setup.control_every == 1 and r.status == "ok" and speed.min() > 0.55, noise  # every step logged
+        assert r.theorem1["certified"] is True and r.theorem1["reason"] is None, noise
+    # the same vehicle at rest is below 0.5 m/s from t = 0: no certificate, on the true state too
+    setup = build("auv_setpoint", *common[:2], "output.log_rate=200.0")
+    t1 = runner.run(setup, runner.make_plant(setup, "mujoco")).theorem1
+    assert t1["certified"] is False and "at t = 0.000 s" in t1["reason"]
 
 
 # --- the verdict on exact sequences: what a run's log cannot show -----------------------------------------
