@@ -33,3 +33,4 @@ nav:
   - Layout: layout.md
   - Adding a vehicle: adding-a-vehicle.md
   - Paper notes: paper-notes.md
+  - Mutation testing: mutation.md

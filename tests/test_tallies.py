@@ -69,6 +69,19 @@ def number(cell: str) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def test_a_cell_reads_as_a_number_only_where_its_run_is_judged_and_it_is_finite():
+    # statuses.value, which every tally below reads through: a True (a check's held, in a row built from a
+    # summary) is no robustness of 1.0, nor an empty, None or non-finite cell a robustness at all
+    for status in statuses.STATUSES:
+        for cell, want in (("0.5", 0.5), (-0.25, -0.25), ("-0.0", -0.0), (True, None), (False, None), ("", None),
+                           (None, None), ("inf", None), (math.nan, None), ("x", None)):
+            got = statuses.value({"status": status, "c": cell}, "c")
+            if want is None or status not in ("ok", "diverged"):
+                assert math.isnan(got), (status, cell)
+            else:
+                assert got == want and math.copysign(1, got) == math.copysign(1, want), (status, cell)
+
+
 # --- campaign.json: Theorem 1's checks, requirements, statuses ------------------------------------------
 
 MARGINS = ("theorem1.error_bound.margin_min", "theorem1.decay.margin_min", "theorem1.decay.lambda_measured_per_s")
