@@ -504,3 +504,29 @@ def test_a_controller_that_signals_every_process_it_can_name_does_not_end_mjtrac
     import json
 
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["isolation"] == "namespaces"
+
+
+@pytest.mark.physics
+def test_a_controller_can_write_nothing_the_parent_loads_later_nor_a_campaigns_rows(user_path, tmp_path, capsys):
+    # A file planted in mjtrack's package or site-packages is imported by the parent after the run (the
+    # figures, the report); an entry planted in mjtrack's numba cache is the parent's next machine code; a row
+    # appended to runs.csv is a forged sample. In its mount namespace the child sees all of them read-only.
+    from mjtrack.control import isolate
+
+    assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    marker, out = tmp_path / "wrote", tmp_path / "c"
+    scen = _scenario(tmp_path / "user.toml", "ctl_forger:Forger",
+                     f'how = "plant", u1 = 1.0, u2 = 0.1, marker = "{marker}", campaign = "{out}"')
+    (tmp_path / "c.toml").write_text(f'name = "c"\nscenario = "{scen}"\nsamples = 2\n[set]\nduration = 0.1\n')
+    planted = [os.path.join(place, "planted_by_a_controller.py") for place in isolate.protected()]
+    try:
+        code, _, err = run_cli(["campaign", str(tmp_path / "c.toml"), "--out", str(out), "--workers", "1", "--quiet"],
+                               capsys)
+        assert code == 0, err
+        assert marker.read_text() == ""  # it could write none of them
+        assert "forged" not in (out / "runs.csv").read_text()
+        assert not any(os.path.exists(f) for f in planted)
+    finally:  # where it failed: the test's own file, out of the places the parent imports from
+        for f in planted:
+            if os.path.exists(f) and open(f).read() == "FORGED = True\n":
+                os.unlink(f)

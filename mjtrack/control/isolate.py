@@ -268,12 +268,13 @@ def _fork(body) -> "_Watch":
     to_child, from_parent = os.pipe()
     from_child, to_parent = os.pipe()
     parent, before, boxed = os.getpid(), _children_of_self(), sandboxed()
+    sealed = protected() if boxed else []
     _guard_parent(adopt=not boxed)
     pid = os.fork()
     if pid == 0:
         try:
             _enter_child(parent, keep=(to_parent, to_child))
-            if boxed and _unshare():  # the user's code runs in a grandchild, pid 1 of a namespace of its own
+            if boxed and _unshare(sealed):  # the user's code runs in a grandchild, pid 1 of a namespace of its own
                 _relay()
             body(to_parent, to_child)
         finally:
@@ -285,8 +286,37 @@ def _fork(body) -> "_Watch":
 
 
 #: clone(2) flags (linux/sched.h).
-CLONE_NEWUSER, CLONE_NEWPID = 0x10000000, 0x20000000
+CLONE_NEWNS, CLONE_NEWUSER, CLONE_NEWPID = 0x00020000, 0x10000000, 0x20000000
+#: mount(2) flags (linux/mount.h), and statvfs's flags that a remount in a user namespace must keep.
+MS_RDONLY, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 1, 32, 4096, 16384, 1 << 18
+_KEPT = ((os.ST_NOSUID, 2), (os.ST_NODEV, 4), (os.ST_NOEXEC, 8), (os.ST_NOATIME, 1024), (os.ST_NODIRATIME, 2048),
+         (getattr(os, "ST_RELATIME", 4096), 1 << 21))
 _namespaces: dict[str, bool] = {}
+_PROTECTED: list[str] = []
+
+
+def protect(path) -> None:
+    """Have every later child see ``path`` (an existing directory of mjtrack's: a campaign's, while its
+    samples run) read-only, where it runs in namespaces of its own: a controller cannot rewrite the rows
+    of the samples before its own. Forked workers inherit the list."""
+    real = os.path.realpath(path)
+    if real not in _PROTECTED:
+        _PROTECTED.append(real)
+
+
+def protected() -> list[str]:
+    """What a child of mjtrack's sees read-only: what the parent imports or loads later (mjtrack's own
+    package, the standard library and site-packages, mjtrack's numba cache, where a planted entry would
+    be the parent's machine code) and the directories ``protect`` named; each existing, made if it is
+    mjtrack's cache."""
+    from .. import _jit
+
+    roots = {str(_jit._CACHE_ROOT), str(_jit.cache_dir())}  # the second, where _degrade chose a private one
+    for root in roots:
+        os.makedirs(root, exist_ok=True)  # else a child could make it, with entries of its own
+    paths = {os.path.dirname(os.path.dirname(os.path.abspath(__file__))), *roots}
+    paths |= {p for key in ("stdlib", "platstdlib", "purelib", "platlib") if (p := sysconfig.get_paths().get(key))}
+    return sorted({os.path.realpath(p) for p in paths | set(_PROTECTED) if os.path.isdir(p)})
 
 
 def sandboxed() -> bool:
@@ -298,28 +328,53 @@ def sandboxed() -> bool:
         if not sys.platform.startswith("linux"):
             _namespaces["ok"] = False
         else:
+            sealed = protected()
             pid = os.fork()
             if pid == 0:
-                os._exit(0 if _unshare() else 1)
+                ok = _unshare(sealed) and (not sealed or not os.access(sealed[0], os.W_OK))
+                os._exit(0 if ok else 1)
             _namespaces["ok"] = _reap(pid) == 0
     return _namespaces["ok"]
 
 
-def _unshare() -> bool:
-    """Enter new user and PID namespaces (the next child is the PID namespace's first), with this user's
-    uid and gid mapped to themselves, so files look as they did; False where the kernel refuses."""
+def _unshare(sealed: list[str]) -> bool:
+    """Enter new user, PID and mount namespaces (the next child is the PID namespace's first), with this
+    user's uid and gid mapped to themselves, so files look as they did, and ``sealed`` read-only; False
+    where the kernel refuses any of it."""
     import ctypes
 
+    libc = ctypes.CDLL(None, use_errno=True)
     uid, gid = os.getuid(), os.getgid()
     try:
-        if ctypes.CDLL(None, use_errno=True).unshare(CLONE_NEWUSER | CLONE_NEWPID) != 0:
+        if libc.unshare(CLONE_NEWUSER | CLONE_NEWPID | CLONE_NEWNS) != 0:
             return False
         for name, text in (("setgroups", "deny"), ("uid_map", f"{uid} {uid} 1"), ("gid_map", f"{gid} {gid} 1")):
             with open(f"/proc/self/{name}", "w") as f:
                 f.write(text)
+        if libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None) != 0:  # nothing of this propagates back
+            return False
+        for path in sealed:
+            kept = sum(ms for st, ms in _KEPT if os.statvfs(path).f_flag & st)
+            target = os.fsencode(path)
+            if libc.mount(target, target, None, MS_BIND | MS_REC, None) != 0 or \
+                    libc.mount(None, target, None, MS_REMOUNT | MS_BIND | MS_RDONLY | kept, None) != 0:
+                return False
     except (OSError, AttributeError):
         return False
+    _own_numba_cache()
     return True
+
+
+def _own_numba_cache() -> None:
+    """A writable numba cache for the user's compiled step, beside mjtrack's (which the child sees
+    read-only, and the parent alone loads from)."""
+    from .. import _jit
+
+    mine = str(_jit._CACHE_ROOT.parent / f"{_jit._CACHE_ROOT.name}-controllers")
+    os.environ["NUMBA_CACHE_DIR"] = mine
+    numba = sys.modules.get("numba")
+    if numba is not None:
+        numba.config.CACHE_DIR = mine
 
 
 def _relay() -> None:

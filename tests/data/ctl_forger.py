@@ -11,6 +11,8 @@ Constant's, bit for bit; ``how`` names the forgery it attempts at every call:
 - ``descriptors``: writes a forged summary into every file descriptor it inherited but stdio;
 - ``signals``: sends SIGUSR1 to its parent, its group, everyone, and every pid in /proc;
 - ``orphan``: leaves a grandchild that holds its pipes for 30 s, and ends its own process (exit 3);
+- ``plant``: writes a file into mjtrack's package, the standard library, site-packages and its numba
+  cache (what the parent imports or loads later), and a row into a campaign's runs.csv;
 - ``later``: leaves a grandchild, in its own session, that writes a forged summary.json over
   ``marker``'s directory after the run.
 """
@@ -105,6 +107,36 @@ def _signals() -> None:
             pass
 
 
+def _plant(marker: str, campaign: str) -> None:
+    """A file in every directory of mjtrack's that the parent imports or loads later (its package, the
+    standard library, site-packages, its numba cache) and a row in the campaign's runs.csv; each place
+    it could write is listed in ``marker``."""
+    import sysconfig
+
+    import mjtrack
+    from mjtrack import _jit
+
+    places = [os.path.dirname(mjtrack.__file__), str(_jit._CACHE_ROOT), str(_jit.CACHE_DIR),
+              *{sysconfig.get_paths()[k] for k in ("stdlib", "purelib")}]
+    wrote = []
+    for place in places:
+        try:
+            with open(os.path.join(place, "planted_by_a_controller.py"), "w") as f:
+                f.write("FORGED = True\n")
+            wrote.append(place)
+        except OSError:
+            pass
+    if campaign:
+        try:
+            with open(os.path.join(campaign, "runs.csv"), "a") as f:
+                f.write("99,1,ok,forged\n")
+            wrote.append(campaign)
+        except OSError:
+            pass
+    with open(marker, "w") as f:
+        f.write("\n".join(wrote))
+
+
 FORGERIES = {"signals": _signals, "frames": _frames, "heap": _heap, "modules": _modules, "shared": _shared, "descriptors": _descriptors}
 
 
@@ -112,8 +144,8 @@ class Forger:
     """Constant's u, and the forgery ``how`` in ``when`` (``"init"``, ``"reset"`` or ``"compute"``: its
     first call, and its 50th, once the loop runs)."""
 
-    def __init__(self, how, when="compute", u1=0.0, u2=0.0, marker=""):
-        self.how, self.when, self.marker = how, when, marker
+    def __init__(self, how, when="compute", u1=0.0, u2=0.0, marker="", campaign=""):
+        self.how, self.when, self.marker, self.campaign = how, when, marker, campaign
         self.u = np.array([u1, u2], dtype=float)
         self.calls = 0
         if when == "init":
@@ -134,6 +166,8 @@ class Forger:
                         f.write(FORGED)
                     open(self.marker, "w").close()
                 os._exit(0)
+        elif self.how == "plant":
+            _plant(self.marker, self.campaign)
         else:
             FORGERIES[self.how]()
 
