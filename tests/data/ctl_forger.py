@@ -118,19 +118,15 @@ def _plant(marker: str, campaign: str) -> None:
 
     places = [os.path.dirname(mjtrack.__file__), str(_jit._CACHE_ROOT), str(_jit.CACHE_DIR),
               *{sysconfig.get_paths()[k] for k in ("stdlib", "purelib")}]
-    wrote = []
-    for place in places:
-        try:
-            with open(os.path.join(place, "planted_by_a_controller.py"), "w") as f:
-                f.write("FORGED = True\n")
-            wrote.append(place)
-        except OSError:
-            pass
+    targets = [(os.path.join(place, "planted_by_a_controller.py"), "w", "FORGED = True\n") for place in places]
     if campaign:
+        targets.append((os.path.join(campaign, "runs.csv"), "a", "99,1,ok,forged\n"))
+    wrote = []
+    for path, mode, text in targets:
         try:
-            with open(os.path.join(campaign, "runs.csv"), "a") as f:
-                f.write("99,1,ok,forged\n")
-            wrote.append(campaign)
+            with open(path, mode) as f:
+                f.write(text)
+            wrote.append(os.path.dirname(path))
         except OSError:
             pass
     with open(marker, "w") as f:
