@@ -289,8 +289,9 @@ def _fork(body) -> "_Watch":
 CLONE_NEWNS, CLONE_NEWUSER, CLONE_NEWPID = 0x00020000, 0x10000000, 0x20000000
 #: mount(2) flags (linux/mount.h), and statvfs's flags that a remount in a user namespace must keep.
 MS_RDONLY, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 1, 32, 4096, 16384, 1 << 18
-_KEPT = ((os.ST_NOSUID, 2), (os.ST_NODEV, 4), (os.ST_NOEXEC, 8), (os.ST_NOATIME, 1024), (os.ST_NODIRATIME, 2048),
-         (getattr(os, "ST_RELATIME", 4096), 1 << 21))
+_KEPT = tuple((getattr(os, name, st), ms) for name, st, ms in (  # the os constants are Linux's only, as is this
+    ("ST_NOSUID", 2, 2), ("ST_NODEV", 4, 4), ("ST_NOEXEC", 8, 8), ("ST_NOATIME", 1024, 1024),
+    ("ST_NODIRATIME", 2048, 2048), ("ST_RELATIME", 4096, 1 << 21)))
 _namespaces: dict[str, bool] = {}
 _PROTECTED: list[str] = []
 
