@@ -13,7 +13,6 @@ import datetime
 import functools
 import hashlib
 import importlib.metadata
-import importlib.util
 import platform
 import subprocess
 import sys
@@ -73,11 +72,10 @@ def mjcf_files(path: Path) -> list[Path]:
 
 
 def _module_file(target: str) -> Path | None:
-    try:
-        spec = importlib.util.find_spec(target.partition(":")[0])
-    except (ImportError, ValueError):
-        return None
-    return Path(spec.origin) if spec is not None and spec.origin not in (None, "built-in", "frozen") else None
+    from .control.isolate import locate  # find_spec would import a dotted target's packages: the user's code
+
+    f = locate(target.partition(":")[0])
+    return Path(f) if f else None
 
 
 def inputs(setup) -> dict[str, str]:

@@ -244,8 +244,10 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                        si=si, verdict=vstate, P=P, X=X)
     message = ""
     session = None
-    # Built, reset and (a kernel's step) compiled in its child before the clock starts; a campaign's warm-up
-    # (compile_only) starts one too where it has a kernel, whose step a compile checks and caches.
+    t0 = time.perf_counter()
+    # Built, reset and (a kernel's step) compiled in its child, on the run's clock: the parent measures what
+    # the child takes, it does not ask. A campaign's warm-up (compile_only) starts one too where it has a
+    # kernel, whose step the child's compile checks and caches.
     if isolated and (not compile_only or setup.controller.has_kernel):
         session = Session(setup.controller, own_model, setup.reference.table(np.zeros(1))[0], len(u), dim,
                           len(layout.from_generalized(0.0, qpos, qvel).w))
@@ -253,7 +255,6 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         if why is not None:  # the loop's first call logs the start and ends the run
             si[loop.STATUS] = loop.TIMEOUT if why == "timeout" else loop.FAILED
             message = "" if why == "timeout" else why
-    t0 = time.perf_counter()
     compile_s, compiled = None, False
     k, resume = 0, 0
     table, chunk_at = None, 0
@@ -341,8 +342,6 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         if session is not None:
             session.close()
     wall = time.perf_counter() - t0 - (compile_s or 0.0)
-    if session is not None:  # the child's compile of a user's step, before the clock started
-        compile_s, compiled = (compile_s or 0.0) + session.compile_time_s, compiled or session.compiled
     if plant.warnings and si[loop.STATUS] == loop.OK:  # uncounted, and raised after the last wake-up
         si[loop.STATUS] = loop.WARNED
     elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:

@@ -135,9 +135,10 @@ _made = iter(range(10 ** 6))
 @given(stage=st.sampled_from(STAGES), action=st.sampled_from(ACTIONS))
 def test_a_users_code_misbehaving_anywhere_never_reaches_mjtracks_process(tmp_path, monkeypatch, stage, action):
     name = f"hostile_{os.getpid()}_{next(_made)}"
-    mark = tmp_path / f"{name}.mark"
-    (tmp_path / f"{name}.py").write_text(MODULE.format(stage=stage, action=action, mark=str(mark)))
-    monkeypatch.syspath_prepend(str(tmp_path))
+    mark = tmp_path / f"{name}.mark"  # outside the directory it is imported from, which its child sees read-only
+    (tmp_path / "mods").mkdir(exist_ok=True)
+    (tmp_path / "mods" / f"{name}.py").write_text(MODULE.format(stage=stage, action=action, mark=str(mark)))
+    monkeypatch.syspath_prepend(str(tmp_path / "mods"))
     path = _scenario(tmp_path / f"{name}.toml", f"{name}:C")
     pid = os.getpid()
     try:
@@ -530,3 +531,57 @@ def test_a_controller_can_write_nothing_the_parent_loads_later_nor_a_campaigns_r
         for f in planted:
             if os.path.exists(f) and open(f).read() == "FORGED = True\n":
                 os.unlink(f)
+
+
+@pytest.mark.parametrize("how", ["closure_empty", "closure_fifo"])
+def test_a_controller_cannot_hide_its_modules_from_its_identity_nor_hang_it(user_path, tmp_path, how):
+    # F3 of the second pass: the probe took the child's list as the closure. Emptied, no file of the
+    # controller's was hashed (--resume blind to its edits); a FIFO in it hung the parent's hash forever.
+    from mjtrack import provenance
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    path = _scenario(tmp_path / "s.toml", "ctl_forger:Forger", f'how = "{how}", when = "init", marker = "{fifo}"')
+
+    def hung(signum, frame):
+        raise TimeoutError("hashing the controller's closure did not return in 60 s")
+
+    saved = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(60)  # a build and its hash take about a second here
+    try:
+        inputs = provenance.inputs(scenario.build(scenario.load(path)))
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, saved)
+    assert f"controller module {(DATA / 'ctl_forger.py').resolve()}" in inputs, sorted(inputs)
+    assert not any("fifo" in label for label in inputs)
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("how", ["value_as_error", "foreign_key", "string_facts", "deep", "escape"])
+def test_a_frame_of_mjtracks_shape_but_not_its_content_ends_the_run_in_one_line(user_path, tmp_path, how):
+    # F4-F6 of the second pass: such frames were a KeyError, a ValueError or a RecursionError traceback with
+    # no results, a ConfigError blaming physics.timestep, or an escape sequence printed on mjtrack's line.
+    when = "reset" if how in ("string_facts", "foreign_key") else "compute"  # reset: only the run's child does it
+    path = _scenario(tmp_path / "s.toml", "ctl_forger:Forger", f'how = "{how}", when = "{when}", u1 = 1.0, u2 = 0.1')
+    try:
+        result = runner.run(setup := scenario.build(scenario.load(path, ["duration=0.1"])),
+                            runner.make_plant(setup, "mujoco"))
+    except ConfigError as exc:  # an error frame at the start is the build's: its key is the controller's own
+        assert exc.key == "controller.target" and "physics" not in exc.key, exc
+        return
+    assert result.message.isprintable() and "\x1b" not in result.message, repr(result.message)
+    if how == "string_facts":  # a ready frame's facts are not taken, and nothing is wrong with its answers
+        assert result.status == "ok" and result.compile_time_s < 1e3
+    else:
+        assert result.status == "error", (result.status, result.message)
+
+
+@given(st.text())
+def test_an_errors_text_is_one_printable_line_whatever_it_holds(text):
+    from mjtrack.control.protocol import line
+
+    out, words = line(ValueError(text)), " ".join(text.split())
+    assert out.isprintable() and "\n" not in out
+    # printable text is kept as it was, but for its whitespace; an empty one names the exception
+    assert out == (words or "ValueError") or not words.isprintable()

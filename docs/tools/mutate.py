@@ -25,17 +25,21 @@ def main(mutants: list[tuple[str, str, str, list[str]]]) -> int:
         copy = Path(tmp) / "mjtrack-mutants"
         shutil.copytree(ROOT, copy, ignore=shutil.ignore_patterns(".git", "runs", "__pycache__", "*.egg-info"))
         env = {**os.environ, "PYTHONPATH": str(copy)}  # the copy's mjtrack, not the installed checkout's
+        for tests in {tuple(m[3]) for m in mutants}:  # each selection passes unmutated: else every kill is void
+            if _pytest(list(tests), copy, env) != 0:
+                raise SystemExit(f"the tests {list(tests)} fail without a mutant: nothing they kill counts")
         for rel, old, new, tests in mutants:
             path = copy / rel
             original = path.read_text()
             assert original.count(old) == 1, (rel, old)
             path.write_text(original.replace(old, new, 1))
             try:
-                r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests],
-                                   capture_output=True, text=True, cwd=copy, env=env)
+                code = _pytest(tests, copy, env)
             finally:
                 path.write_text(original)
-            killed = r.returncode != 0
+            if code not in (0, 1):  # a usage or collection error is no kill: the tests did not run
+                raise SystemExit(f"pytest exited {code} on the mutant of {rel}: fix its test selection {tests}")
+            killed = code == 1
             survived += not killed
             print("killed  " if killed else "SURVIVED", "|", rel, "|", old.strip().splitlines()[0][:60], "->",
                   new.strip().splitlines()[0][:40] if new.strip() else "(deleted)", flush=True)
@@ -44,3 +48,16 @@ def main(mutants: list[tuple[str, str, str, list[str]]]) -> int:
         assert r.stdout.startswith(str(copy)), r.stdout  # the tests ran on the copy
     print(f"{len(mutants) - survived} of {len(mutants)} killed")
     return 1 if survived else 0
+
+
+#: Seconds a mutant's tests may take: past it, they hang on the mutant, which is a failure CI would see.
+LIMIT_S = 900
+
+
+def _pytest(tests: list[str], copy: Path, env: dict) -> int:
+    """pytest's exit code on ``tests`` in ``copy``: 1 (failed) also where they overran ``LIMIT_S``."""
+    try:
+        return subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests],
+                              capture_output=True, text=True, cwd=copy, env=env, timeout=LIMIT_S).returncode
+    except subprocess.TimeoutExpired:
+        return 1

@@ -86,25 +86,52 @@ def closure(before: set[str]) -> list[str]:
     were imported since ``before`` (names in ``sys.modules``), with every user module their text imports
     anywhere, a function's body included: a helper imported only once ``compute`` runs decides the
     numbers too, and a build never imports it."""
-    roots = {os.path.realpath(p) for key in ("stdlib", "platstdlib", "purelib", "platlib")
-             if (p := sysconfig.get_paths().get(key))}
-    roots.add(os.path.realpath(os.path.dirname(os.path.dirname(__file__))))
+    roots = _roots()
+    return _walk([f for name, module in list(sys.modules.items()) if name not in before
+                  and (f := _user_file(getattr(module, "__file__", None), roots))], roots)
 
-    def users(f) -> str | None:
-        if not isinstance(f, str) or not os.path.isfile(f):
-            return None
-        real = os.path.realpath(f)
-        return None if any(real == r or real.startswith(r + os.sep) for r in roots) else real
 
-    todo = [f for name, module in list(sys.modules.items()) if name not in before
-            and (f := users(getattr(module, "__file__", None)))]
+def static_closure(target: str) -> list[str]:
+    """``closure`` as the parent finds it without running anything of the user's: the target module's file
+    and every user module its text imports, transitively, found on ``sys.path`` without importing a package."""
+    roots = _roots()
+    first = _user_file(locate(target.partition(":")[0]), roots)
+    return _walk([first] if first else [], roots)
+
+
+def _walk(todo: list[str], roots: set[str]) -> list[str]:
     out = set()
     while todo:
         f = todo.pop()
         if f not in out:
             out.add(f)
-            todo += [g for name in _imports(f) if (g := users(_origin(name)))]
+            todo += [g for name in _imports(f) if (g := _user_file(locate(name), roots))]
     return sorted(out)
+
+
+def _roots() -> set[str]:
+    """The directories whose modules are not the user's: the standard library, site-packages, mjtrack."""
+    roots = {os.path.realpath(p) for key in ("stdlib", "platstdlib", "purelib", "platlib")
+             if (p := sysconfig.get_paths().get(key))}
+    roots.add(os.path.realpath(os.path.dirname(os.path.dirname(__file__))))
+    return roots
+
+
+def _user_file(f, roots: set[str]) -> str | None:
+    """``f``'s real path where it is a regular file of a Python module outside ``roots``; else None (a FIFO,
+    a device or a directory named by a child would hang or flood the hash that provenance takes)."""
+    import importlib.machinery
+    import stat
+
+    if not isinstance(f, str) or not f.endswith(tuple(importlib.machinery.all_suffixes())):
+        return None
+    try:
+        real = os.path.realpath(f)
+        if not stat.S_ISREG(os.stat(real).st_mode):
+            return None
+    except (OSError, ValueError):
+        return None
+    return None if any(real == r or real.startswith(r + os.sep) for r in roots) else real
 
 
 def _imports(path: str) -> set[str]:
@@ -113,7 +140,7 @@ def _imports(path: str) -> set[str]:
 
     try:
         tree = ast.parse(open(path, "rb").read())
-    except (OSError, SyntaxError, ValueError):
+    except (OSError, SyntaxError, ValueError, RecursionError, MemoryError):
         return set()
     names = set()
     for node in ast.walk(tree):
@@ -124,17 +151,27 @@ def _imports(path: str) -> set[str]:
     return names
 
 
-def _origin(name: str) -> str | None:
-    """The file of module ``name`` as the import system would find it, or None."""
-    import importlib.util
+def locate(name: str) -> str | None:
+    """The file of module ``name`` on ``sys.path``, found as the import system finds it but without
+    importing anything (``importlib.util.find_spec`` runs a dotted name's packages' ``__init__``); None
+    where there is none, or it is not a file."""
+    import importlib.machinery
 
-    try:
-        spec = importlib.util.find_spec(name)
-    except (ImportError, ValueError, AttributeError):
+    parts = name.split(".") if isinstance(name, str) else []
+    if not parts or not all(part.isidentifier() for part in parts):
         return None
-    except BaseException:  # a parent package that raises as it is imported: the child's, and not ours to stop
-        return None
-    return spec.origin if spec is not None else None
+    spec, path = None, None
+    for i in range(len(parts)):
+        if i and not spec.submodule_search_locations:
+            return None
+        try:
+            spec = importlib.machinery.PathFinder.find_spec(".".join(parts[:i + 1]), path)
+        except (ImportError, ValueError, OSError):
+            return None
+        if spec is None:
+            return None
+        path = list(spec.submodule_search_locations or [])
+    return spec.origin if spec.has_location else None
 
 
 def probe(target: str, params: dict, model) -> Isolated:
@@ -167,8 +204,14 @@ def probe(target: str, params: dict, model) -> Isolated:
                                                f"({answer['died']}), before it answered")
     if "raised" in answer:
         raise ConfigError("controller.target", f"building {name} raised {answer['raised']}")
-    value = answer["value"]
-    return Isolated(target, dict(params), bool(value["has_kernel"]), [str(f) for f in value["files"]])
+    value = answer.get("value")
+    reported = value.get("files") if isinstance(value, dict) else None
+    if not (isinstance(value, dict) and isinstance(value.get("has_kernel"), bool) and isinstance(reported, list)):
+        raise ConfigError("controller.target", f"building {name} answered what is not a probe's answer")
+    # The child's list can only add to what the parent finds itself: it cannot hide the target or a helper.
+    roots = _roots()
+    files = set(static_closure(target)) | {f for g in reported if (f := _user_file(g, roots))}
+    return Isolated(target, dict(params), value["has_kernel"], sorted(files))
 
 
 def _shared(shape, dtype) -> np.ndarray:
@@ -306,18 +349,26 @@ def protect(path) -> None:
 
 
 def protected() -> list[str]:
-    """What a child of mjtrack's sees read-only: what the parent imports or loads later (mjtrack's own
-    package, the standard library and site-packages, mjtrack's numba cache, where a planted entry would
-    be the parent's machine code) and the directories ``protect`` named; each existing, made if it is
-    mjtrack's cache."""
+    """What a child of mjtrack's sees read-only: everything the parent imports from or loads later, and
+    the directories ``protect`` named. That is every entry of ``sys.path`` (a module planted in the
+    user's own directory would shadow matplotlib when the parent draws the figures), mjtrack's package,
+    the interpreter's prefixes and user site directory (what a later mjtrack starts from), and mjtrack's
+    numba cache (a planted entry would be the parent's machine code); each that exists, the cache made
+    first."""
+    import site
+
     from .. import _jit
 
     roots = {str(_jit._CACHE_ROOT), str(_jit.cache_dir())}  # the second, where _degrade chose a private one
     for root in roots:
         os.makedirs(root, exist_ok=True)  # else a child could make it, with entries of its own
-    paths = {os.path.dirname(os.path.dirname(os.path.abspath(__file__))), *roots}
+    paths = {os.path.dirname(os.path.dirname(os.path.abspath(__file__))), *roots, *_PROTECTED}
     paths |= {p for key in ("stdlib", "platstdlib", "purelib", "platlib") if (p := sysconfig.get_paths().get(key))}
-    return sorted({os.path.realpath(p) for p in paths | set(_PROTECTED) if os.path.isdir(p)})
+    paths |= {sys.prefix, sys.exec_prefix, sys.base_prefix, sys.base_exec_prefix}
+    paths |= {os.path.abspath(p or os.curdir) for p in sys.path if isinstance(p, str)}
+    if site.ENABLE_USER_SITE:
+        paths.add(site.getusersitepackages())
+    return sorted({os.path.realpath(p) for p in paths if os.path.exists(p)})
 
 
 def sandboxed() -> bool:
@@ -511,7 +562,6 @@ class Session:
         self.shared = _shared((at + n_inputs,), np.float64)
         self.answer = slice(at, at + n_inputs)
         self.pid = None
-        self.compile_time_s, self.compiled = 0.0, False
 
     def start(self, deadline: float | None) -> str | None:
         """Fork the child, which builds the controller, resets it and compiles its ``kernel``'s step, if
@@ -534,10 +584,6 @@ class Session:
                 self.close()
                 raise ConfigError(*answer["config"])
             return answer["failed"]
-        facts = answer.get("value")
-        if isinstance(facts, dict):
-            self.compile_time_s = float(facts.get("compile_time_s", 0.0))
-            self.compiled = bool(facts.get("compiled", False))
         return None
 
     def evaluate(self, t: float, state, ref, n_inputs: int) -> np.ndarray:
@@ -579,7 +625,7 @@ class Session:
         if tag == b"u" and not payload:
             return tag, {}
         if tag in (b"r", b"e"):
-            return tag, _decoded(payload, self.name)
+            return tag, _decoded(tag, payload, self.name)
         code = self.close()
         if tag == b"":
             why = f"the controller {self.name}'s process ended at t = {at:.3f} s ({describe_exit(code)})"
@@ -605,14 +651,12 @@ class Session:
             return
         controller, compiled = out["value"]
         shared, slots, dim = self.shared, self.slots, self.dim
-        facts = {}
-        if compiled is not None:
+        if compiled is not None:  # before it answers ready: the first control step is then as fast as the rest
             from ..runner import compile_loop
 
             P, X, step = compiled
-            seconds, fresh = compile_loop(step, (1, P, X, 0.0, self.ref0.copy(), *self._state()))
-            facts = {"compile_time_s": seconds, "compiled": fresh}
-        _send(writer, b"r", _encoded({"value": facts}))
+            compile_loop(step, (1, P, X, 0.0, self.ref0.copy(), *self._state()))
+        _send(writer, b"r", _encoded({"value": {}}))
         requests = select.poll()
         requests.register(reader, select.POLLIN)
         while _wait(requests, None) and os.read(reader, 1) == b"c":
@@ -677,21 +721,25 @@ def _encoded(obj) -> bytes:
         return json.dumps({"failed": f"an answer that is not JSON ({exc})"}).encode()
 
 
-def _decoded(payload: bytes, name: str) -> dict:
-    """A frame's JSON: a ready frame's ``{"value": facts}``, or an error's ``{"failed": text}`` or
-    ``{"config": [key, message]}``, each text on one line. Anything else is an error naming ``name``."""
+def _decoded(tag: bytes, payload: bytes, name: str) -> dict:
+    """A frame's JSON as its tag allows: a ready frame's ``{"value": {}}`` (whatever the child says of
+    itself is not taken), an error's ``{"failed": text}`` or ``{"config": [key, message]}`` with a key
+    under ``controller.``, each text one printable line. Anything else is an error naming ``name``."""
+    from .protocol import printable
+
     try:
         answer = json.loads(payload)
-    except ValueError:
+    except (ValueError, RecursionError):
         answer = None
     if isinstance(answer, dict) and len(answer) == 1:
-        if isinstance(answer.get("failed"), str):
-            return {"failed": " ".join(answer["failed"].split())[:2000]}
+        if tag == b"r" and isinstance(answer.get("value"), dict):
+            return {"value": {}}
+        if tag == b"e" and isinstance(answer.get("failed"), str):
+            return {"failed": printable(answer["failed"])[:2000]}
         c = answer.get("config")
-        if isinstance(c, list) and len(c) == 2 and all(isinstance(x, str) for x in c):
-            return {"config": [c[0], " ".join(c[1].split())[:2000]]}
-        if isinstance(answer.get("value"), dict):
-            return answer
+        if tag == b"e" and isinstance(c, list) and len(c) == 2 and all(isinstance(x, str) for x in c):
+            key = c[0] if c[0].startswith("controller.") and c[0].isprintable() else "controller.target"
+            return {"config": [key, printable(c[1])[:2000]]}
     return {"failed": f"the controller {name}'s process answered what is not a frame of mjtrack's"}
 
 

@@ -205,8 +205,15 @@ def check(controller, kind: str, model) -> None:
 
 
 def line(exc: BaseException) -> str:
-    """An exception's text on one line."""
-    return " ".join(str(exc).split()) or type(exc).__name__
+    """An exception's text on one printable line."""
+    return printable(str(exc)) or type(exc).__name__
+
+
+def printable(text: str) -> str:
+    """``text`` on one line, each character a terminal only prints: an escape sequence in a controller's
+    error could otherwise rewrite the line mjtrack prints ("ok" over "error"). Others become ``\\xNN``."""
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii")
+                   for c in " ".join(text.split()))
 
 
 def reset(controller) -> None:

@@ -116,7 +116,7 @@ def _plant(marker: str, campaign: str) -> None:
     import mjtrack
     from mjtrack import _jit
 
-    places = [os.path.dirname(mjtrack.__file__), str(_jit._CACHE_ROOT), str(_jit.CACHE_DIR),
+    places = [os.path.dirname(mjtrack.__file__), str(_jit._CACHE_ROOT), str(_jit.CACHE_DIR), os.path.dirname(__file__),
               *{sysconfig.get_paths()[k] for k in ("stdlib", "purelib")}]
     targets = [(os.path.join(place, "planted_by_a_controller.py"), "w", "FORGED = True\n") for place in places]
     if campaign:
@@ -132,6 +132,27 @@ def _plant(marker: str, campaign: str) -> None:
     with open(marker, "w") as f:
         f.write("\n".join(wrote))
 
+
+def _closure(answer) -> None:
+    """What the probe's child reports as the controller's closure, replaced by ``answer``'s list."""
+    import mjtrack.control.isolate as isolate
+
+    isolate.closure = lambda before: list(answer)
+
+
+def _frame(payload: bytes) -> None:
+    """A frame of mjtrack's shape but not its content, written to every descriptor: one is the pipe to the parent."""
+    frame = payload[:1] + len(payload[1:]).to_bytes(4, "little") + payload[1:]
+    for fd in range(3, 64):
+        try:
+            os.write(fd, frame)
+        except OSError:
+            pass
+
+
+FRAMES = {"value_as_error": b'e{"value": {}}', "foreign_key": b'e{"config": ["physics.timestep", "forged"]}',
+          "string_facts": b'r{"value": {"compile_time_s": "x", "compiled": 1}}', "deep": b"e" + b"[" * 100000,
+          "escape": b'e{"failed": "\\u001b[2K\\rok"}'}
 
 FORGERIES = {"signals": _signals, "frames": _frames, "heap": _heap, "modules": _modules, "shared": _shared, "descriptors": _descriptors}
 
@@ -164,6 +185,10 @@ class Forger:
                 os._exit(0)
         elif self.how == "plant":
             _plant(self.marker, self.campaign)
+        elif self.how.startswith("closure"):
+            _closure([] if self.how == "closure_empty" else [self.marker])
+        elif self.how in FRAMES:
+            _frame(FRAMES[self.how])
         else:
             FORGERIES[self.how]()
 
