@@ -3,6 +3,9 @@
 import csv
 import json
 import math
+import statistics
+import tomllib
+import types
 from pathlib import Path
 
 import numpy as np
@@ -202,6 +205,134 @@ def test_a_trial_counts_the_simulations_to_its_first_violation():
         t.seen(i, r)
     assert t.first == 3 and t.used == 5 and t.best == -0.5 and t.best_at == 3
     assert t.curve == [0.3, 0.2, -0.1, -0.5, -0.5]
+
+
+class _Executor:
+    """The campaign's executors as ``search.search`` sees them: each (sample, values) run, its row handed to
+    ``on_done``. A run's status and robustness are the test's functions of its sample and drawn values."""
+
+    def __init__(self, robust, status):
+        self.robust, self.status, self.ran = robust, status, []
+
+    def run(self, todo, on_done):
+        from mjtrack.campaign.worker import Outcome
+
+        for i, values in todo:
+            self.ran.append(i)
+            status = self.status(i)
+            r = self.robust(values) if status in ("ok", "diverged") else None  # a run cut short has none
+            on_done(Outcome(i, {"sample": i, "seed": 0, **values, "status": status, "requirements.near": r}, None))
+
+
+def _oracle_search(f, robust, status):
+    """Each trial as docs/falsification.md says it runs: its optimizer asked a generation at a time, each run whole
+    unless the budget cuts it, the trial stopped after the generation of its first robustness < 0, the optimizer
+    told each whole generation it asks again after (a run without a robustness told as NO_ROBUSTNESS).
+    Returns, a trial each, its runs (sample, generation, robustness or NaN) and its first violation (1-based)."""
+    out = []
+    for k in range(f.trials):
+        opt = optimizers.make(f.optimizer, f.space.dim, f.population, f.camp.seed, k, nominal=f.nominal)
+        runs, first, gen = [], None, 0
+        while len(runs) < f.budget and first is None:
+            xs = opt.ask()
+            n = min(len(xs), f.budget - len(runs))
+            rs = []
+            for x in xs[:n]:
+                i = k * f.budget + len(runs)
+                r = robust(f.space.values(x)) if status(i) in ("ok", "diverged") else math.nan
+                runs.append((i, gen, r))
+                rs.append(r)
+                if first is None and r < 0:
+                    first = len(runs)
+            if n == len(xs) and first is None and len(runs) < f.budget:
+                opt.tell(xs, [r if math.isfinite(r) else optimizers.NO_ROBUSTNESS for r in rs])
+            gen += 1
+        out.append((runs, first))
+    return out
+
+
+@pytest.mark.parametrize("optimizer, budget, trials", [("cmaes", 7, 3), ("random", 5, 2)])
+def test_a_search_runs_each_trial_to_its_first_violation_and_a_resume_reruns_nothing(tmp_path, optimizer, budget,
+                                                                                  trials):
+    # search.search on a real evaluations.csv, with runs that are a function of their drawn values (no physics):
+    # a violation where x0 < -2.5, a robustness of exactly 0 (no violation) and runs without one among them
+    from mjtrack.falsify import spec
+
+    f = spec.load(_file(tmp_path, budget=budget, optimizer=optimizer), trials=trials)
+
+    def robust(values):
+        x0 = values["initial.position"][0]
+        return 0.0 if x0 > 4.0 else x0 + 2.5
+
+    def status(i):
+        return ("ok", "diverged", "error", "ok", "timeout")[i % 5]
+
+    store = search.EvaluationStore(tmp_path / "out", f.camp)
+    (tmp_path / "out").mkdir()
+    store.start()
+    bar = types.SimpleNamespace(n=0)
+    bar.update = lambda: setattr(bar, "n", bar.n + 1)
+    ex = _Executor(robust, status)
+    ses = types.SimpleNamespace(store=store, executor=ex)
+    got = search.search(f, ses, bar)
+
+    want = _oracle_search(f, robust, status)
+    assert any(first is not None for _, first in want) and any(first is None for _, first in want)  # both kinds
+    h = store.header
+    assert len(got) == trials and ex.ran == [i for runs, _ in want for i, _, _ in runs] and bar.n == len(ex.ran)
+    for k, (t, (runs, first)) in enumerate(zip(got, want)):
+        assert (t.k, t.samples, t.used, t.first) == (k, [i for i, _, _ in runs], len(runs), first)
+        finite = [(r, i) for i, _, r in runs if math.isfinite(r)]
+        low = min((r for r, _ in finite), default=math.inf)
+        assert t.best == low and t.best_at == next((i for r, i in finite if r == low), None)
+        for i, gen, r in runs:  # evaluations.csv: where in the search each row is, and its robustness
+            row = dict(zip(h, store.rows[i]))
+            assert (row["trial"], row["generation"], row["status"]) == (str(k), str(gen), status(i))
+            assert row[search.ROBUSTNESS] == ("" if math.isnan(r) else repr(r))
+    # each trial's witness: its first violation, else its smallest robustness, as a scenario of the row's values
+    for k, (t, (runs, first)) in enumerate(zip(got, want)):
+        row = dict(zip(h, store.rows[t.best_at]))
+        for plant, flag in (("mujoco", ""), ("ode", " --plant ode")):
+            f.camp.plant = plant
+            text, _ = search.witness_text(f, t, ses)
+            head = text.splitlines()[:2]
+            assert head[0] == f"# Falsification 'tiny', trial {k}: the run that " + \
+                ("violates near" if first is not None else "comes nearest to violating near")
+            at = [i for i, _, _ in runs].index(t.best_at) + 1
+            assert head[1] == (f"# (robustness {row[search.ROBUSTNESS]}, simulation {at} of the trial). "
+                               f"Rerun it: mjtrack run THIS_FILE --out DIR{flag}")
+            doc = tomllib.loads(text)
+            assert doc["name"] == f"tiny-trial{k}"
+            assert doc["initial"]["position"] == [float(row[f"initial.position[{j}]"]) for j in range(2)]
+            assert doc["controller"]["model"]["damping_scale"] == float(row["controller.model.damping_scale"])
+        f.camp.plant = "mujoco"
+    # the one line mjtrack falsify prints
+    wins = [first for _, first in want if first is not None]
+    low = min(min((r for _, _, r in runs if math.isfinite(r)), default=math.inf) for runs, _ in want)
+    worst = [min((r for _, _, r in runs if math.isfinite(r)), default=math.inf) for runs, _ in want].index(low)
+    line = search.describe(search.summarize(f, got, types.SimpleNamespace(store=store, meta={})))
+    assert line == (f"tiny ({optimizer}, budget {budget}): {len(wins)} of {trials} trials falsified near in "
+                    f"{statistics.fmean(wins):.3g} simulations on average (median {statistics.median(wins):g}); "
+                    f"smallest robustness {low:.4g} (trial {worst})")
+    # --resume: every row on disk is taken, none simulated again, and the trials are the same
+    again = _Executor(robust, status)
+    ses.executor = again
+    assert [(t.samples, t.first, t.best, t.best_at) for t in search.search(f, ses, bar)] == \
+        [(t.samples, t.first, t.best, t.best_at) for t in got]
+    assert again.ran == []
+    # a row whose drawn values are not the ones asked for is simulated again, and it alone
+    i = got[-1].samples[-1]
+    col = h.index("controller.model.damping_scale")
+    store.rows[i][col] = repr(float(store.rows[i][col]) + 0.125)
+    search.search(f, ses, bar)
+    assert again.ran == [i]
+
+
+def test_the_falsify_line_of_a_search_without_a_violation_or_a_robustness():
+    r = {"falsification": "f", "optimizer": "tpe", "budget": 3, "falsified_trials": 0, "trials": 2, "objective": "near",
+         "simulations_mean": None, "simulations_median": None, "robustness_min": None, "worst_trial": None}
+    assert search.describe(r) == "f (tpe, budget 3): 0 of 2 trials falsified near; no run had a robustness (see " \
+                                 "status_counts)"
 
 
 def test_requirements_robustness_against_hand_computation():
