@@ -5,7 +5,8 @@
     python docs/tools/mutation_score.py levels report    # several; "all" for every one
 
 Each module is mutated by every cosmic-ray operator, one mutant at a time, and the tests that cover it are run
-on each (``MODULES``): a mutant is killed when they fail. It prints each module's score and its survivors
+on each (``MODULES``): a mutant is killed when they fail. Where ``MODULES`` says so, only some functions' mutants
+are run, or every k-th of them (the same ones on every run). It prints each module's score and its survivors
 (``cr-report --show-pending``) and keeps the session (``--keep DIR``) for ``cr-html``. docs/mutation.md
 publishes the score and explains every survivor.
 
@@ -30,18 +31,46 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 PYTEST = "python -m pytest -q -x -p no:cacheprovider"
-#: name -> (the module, the tests that cover it, the cosmic-ray timeout per mutant in seconds).
+#: name -> (the module, the tests that cover it, the cosmic-ray timeout per mutant in seconds, the functions
+#: mutated (None: all), every k-th of their mutants kept). Each test selection is the narrowest that reaches the
+#: logic of the functions mutated, so that a mutant costs one short pytest run (about 10 s on 2 cores, most of it
+#: imports); docs/mutation.md says what each measurement leaves out and why.
 MODULES = {
     "levels": ("mjtrack/margins/levels.py",
-               "tests/test_tallies.py tests/test_statuses.py tests/test_margins.py -m 'not physics'", 120),
-    "statuses": ("mjtrack/statuses.py", "tests/test_tallies.py tests/test_statuses.py", 120),
-    "report": ("mjtrack/campaign/report.py", "tests/test_tallies.py tests/test_statuses.py tests/test_campaign.py "
-               "-m 'not physics'", 300),
-    "search": ("mjtrack/falsify/search.py", "tests/test_tallies.py tests/test_falsify.py -m 'not physics'", 300),
-    "margins": ("mjtrack/margins/search.py", "tests/test_tallies.py tests/test_margins.py -m 'not physics'", 300),
+               "tests/test_tallies.py tests/test_statuses.py tests/test_margins.py -m 'not physics'", 120, None, 1),
+    "statuses": ("mjtrack/statuses.py", "tests/test_tallies.py tests/test_statuses.py", 120, None, 1),
+    # campaign.json's tallies: verdicts, requirement_counts, _outcomes, aggregate and the helpers they read. The
+    # figures (write_figures: 624 of the module's 919 mutants, colours, sizes and labels of a picture) and the
+    # read-back of a directory (_traces, replot, read_meta: their tests simulate a campaign) are left out. The
+    # tallies' oracles are test_tallies.py's campaign tests and test_statuses.py's reader test; key_unit's test is
+    # the one of test_campaign.py's fast tier that reads this module (the rest is of campaign files and draws).
+    "report": ("mjtrack/campaign/report.py", "tests/test_tallies.py "
+               "tests/test_statuses.py::test_every_reader_counts_only_the_judged_rows "
+               "tests/test_campaign.py::test_a_varied_keys_axis_says_its_unit "
+               "-k 'not falsify and not trial and not witness and not margin'", 120,
+               ("_num", "_stats", "verdicts", "_outcomes", "requirement_counts", "aggregate", "key_unit"), 2),
+    # falsify.json, the search loop, the witnesses and the one line printed: every function but those of a session's
+    # life (run, run_session, _bad_table: they open a directory, run its executor and fill a disk, in the physics
+    # tier). The tests are those that call this module without a simulation.
+    "search": ("mjtrack/falsify/search.py", " ".join((
+        "tests/test_tallies.py::test_a_trial_stops_at_its_first_robustness_below_zero_and_keeps_its_first_smallest",
+        "tests/test_tallies.py::test_a_robustness_of_exactly_zero_or_minus_zero_is_not_a_violation",
+        "tests/test_tallies.py::test_falsify_json_on_trials_of_every_kind",
+        "tests/test_tallies.py::test_falsify_json_of_any_trials_is_the_oracles",
+        "tests/test_tallies.py::test_the_worst_witness_is_rerun_on_the_falsifications_plant",
+        "tests/test_falsify.py::test_theorem1s_robustness_is_the_verdicts",
+        "tests/test_falsify.py::test_a_trial_counts_the_simulations_to_its_first_violation",
+        "tests/test_falsify.py::test_the_falsify_line_of_a_search_without_a_violation_or_a_robustness",
+        "tests/test_falsify.py::test_a_search_runs_each_trial_to_its_first_violation_and_a_resume_reruns_nothing",
+        "tests/test_statuses.py::test_every_reader_counts_only_the_judged_rows",
+        "tests/test_statuses.py::test_a_falsifications_counts_are_of_the_rows_its_trials_used")), 120,
+        ("robustness", "_cell_float", "EvaluationStore", "columns", "_foreign", "__init__", "seen", "search", "_row",
+         "witness_text", "row_values", "_parse_cell", "summarize", "_write_outputs", "_flat", "describe"), 4),
+    "margins": ("mjtrack/margins/search.py", "tests/test_tallies.py tests/test_margins.py -m 'not physics'", 300,
+                None, 1),
     "requirements": ("mjtrack/requirements.py", "tests/test_verdict_oracle.py tests/test_falsify.py "
-                     "-k 'stl or requirement or formula'", 600),
-    "theorem1": ("mjtrack/theorem1.py", "tests/test_theorem1.py tests/test_verdict_oracle.py", 900),
+                     "-k 'stl or requirement or formula'", 600, None, 1),
+    "theorem1": ("mjtrack/theorem1.py", "tests/test_theorem1.py tests/test_verdict_oracle.py", 900, None, 1),
 }
 
 CONFIG = """[cosmic-ray]
@@ -55,8 +84,24 @@ name = "local"
 """
 
 
+def select(session: Path, only: tuple[str, ...] | None, every: int) -> int:
+    """Keep the mutants of the functions ``only`` (all if None), and of those every ``every``-th, in the order of
+    their place in the file (line, column, operator, occurrence): the same mutants on every run. Returns how many."""
+    import sqlite3
+
+    with sqlite3.connect(session) as db:
+        specs = db.execute("SELECT job_id, definition_name FROM mutation_specs ORDER BY start_pos_row, "
+                           "start_pos_col, operator_name, occurrence").fetchall()
+        mine = [job for job, where in specs if only is None or where in only]
+        kept = set(mine[::every])
+        drop = [(job,) for job, _ in specs if job not in kept]
+        db.executemany("DELETE FROM mutation_specs WHERE job_id = ?", drop)
+        db.executemany("DELETE FROM work_items WHERE job_id = ?", drop)
+    return len(kept)
+
+
 def score(name: str, keep: Path | None) -> None:
-    module, tests, timeout = MODULES[name]
+    module, tests, timeout, only, every = MODULES[name]
     with tempfile.TemporaryDirectory() as tmp:
         copy = Path(tmp) / "mjtrack-mutation"
         shutil.copytree(ROOT, copy, ignore=shutil.ignore_patterns(".git", "runs", "__pycache__", "*.egg-info",
@@ -73,6 +118,9 @@ def score(name: str, keep: Path | None) -> None:
             return r.stdout
 
         cr("cosmic-ray", "init", str(config), str(session))
+        n = select(session, only, every)
+        print(f"== {name}: {n} mutants ({'all' if every == 1 else f'1 in {every}'} of the mutants of "
+              f"{'all functions' if only is None else ', '.join(only)})", flush=True)
         cr("cosmic-ray", "baseline", str(config))  # the tests pass on the unmutated copy, or nothing is measured
         cr("cosmic-ray", "exec", str(config), str(session))
         print(f"== {name}: {module}\n{cr('cr-report', '--show-pending', str(session))}", flush=True)
