@@ -17,6 +17,7 @@ function that builds the number. The rules, from the code's own notes:
 
 from __future__ import annotations
 
+import csv
 import itertools
 import math
 import statistics
@@ -31,7 +32,7 @@ from scipy.stats import binomtest
 
 from mjtrack import statuses, theorem1
 from mjtrack.campaign import report
-from mjtrack.campaign.store import Store
+from mjtrack.campaign.store import Store, read_rows
 from mjtrack.falsify import search as fsearch
 from mjtrack.margins import levels, search as msearch
 from mjtrack.outputs import report as page
@@ -240,9 +241,23 @@ def test_campaign_tallies_of_any_table_are_the_oracles(rows):
 META = {"campaign": "c", "scenario": "s", "samples": 99, "wall_time_s": 1.0, "workers": 2, "backend": "local"}
 
 
-def test_campaign_json_and_its_groups_are_the_oracles_and_the_report_shows_them(tmp_path):
-    agg = report.aggregate(ALL, META)
+def runs_csv(tmp_path, rows: list[dict]) -> list[dict]:
+    """``rows`` written as a runs.csv and read back as ``mjtrack plot`` reads it: each cell a string of its own, not
+    the test's literal (a tally comparing cells by identity would count only the literals)."""
+    header = list(rows[0])
+    with open(tmp_path / "runs.csv", "w", newline="") as fh:
+        csv.writer(fh).writerows([header, *([r[c] for c in header] for r in rows)])
+    got_header, back = read_rows(tmp_path / "runs.csv")
+    assert got_header == header and back == rows
+    return back
+
+
+@pytest.mark.parametrize("read_back", [False, True], ids=["rows", "runs.csv"])
+def test_campaign_json_and_its_groups_are_the_oracles_and_the_report_shows_them(tmp_path, read_back):
+    table = runs_csv(tmp_path, ALL) if read_back else ALL
+    agg = report.aggregate(table, META)
     assert agg["completed"] == len(ALL)
+    assert sorted(agg["by_plant"]) == ["mujoco", "ode"] and sorted(agg["by_controller"]) == ["aguiar-hespanha", "pid"]
     for key, group in (("controller.type", "by_controller"), ("plant", "by_plant")):
         for value, part in agg[group].items():
             mine = [r for r in ALL if r[key] == value]

@@ -65,7 +65,7 @@ MODULES = {
         "tests/test_statuses.py::test_every_reader_counts_only_the_judged_rows",
         "tests/test_statuses.py::test_a_falsifications_counts_are_of_the_rows_its_trials_used")), 120,
         ("robustness", "_cell_float", "EvaluationStore", "columns", "_foreign", "__init__", "seen", "search", "_row",
-         "witness_text", "row_values", "_parse_cell", "summarize", "_write_outputs", "_flat", "describe"), 4),
+         "witness_text", "row_values", "_parse_cell", "summarize", "_write_outputs", "_flat", "describe"), 8),
     "margins": ("mjtrack/margins/search.py", "tests/test_tallies.py tests/test_margins.py -m 'not physics'", 300,
                 None, 1),
     "requirements": ("mjtrack/requirements.py", "tests/test_verdict_oracle.py tests/test_falsify.py "
