@@ -310,7 +310,12 @@ def test_a_search_runs_each_trial_to_its_first_violation_and_a_resume_reruns_not
     wins = [first for _, first in want if first is not None]
     low = min(min((r for _, _, r in runs if math.isfinite(r)), default=math.inf) for runs, _ in want)
     worst = [min((r for _, _, r in runs if math.isfinite(r)), default=math.inf) for runs, _ in want].index(low)
-    line = search.describe(search.summarize(f, got, types.SimpleNamespace(store=store, meta={})))
+    summary = search.summarize(f, got, types.SimpleNamespace(store=store, meta={}))
+    for t, p in zip(got, summary["per_trial"]):  # falsify.json's witness values: every key [vary] searched
+        row = dict(zip(h, store.rows[t.best_at]))
+        assert p["values"] == {k: float(row[k]) for k in ("initial.position[0]", "initial.position[1]",
+                                                          "controller.model.damping_scale")}
+    line = search.describe(summary)
     assert line == (f"tiny ({optimizer}, budget {budget}): {len(wins)} of {trials} trials falsified near in "
                     f"{statistics.fmean(wins):.3g} simulations on average (median {statistics.median(wins):g}); "
                     f"smallest robustness {low:.4g} (trial {worst})")

@@ -230,6 +230,14 @@ def test_a_requirement_at_exactly_zero_or_minus_zero_is_satisfied():
         assert_allclose(got["violation_upper_95"], 1 - 0.05 ** 0.5, rtol=CP_RTOL)
 
 
+def test_a_status_this_mjtrack_does_not_know_is_counted_once_a_row():
+    # a runs.csv of another mjtrack, with a status not in statuses.STATUSES: counted as it is, once a row
+    rows = [row(0, "ok", "", "", ("",) * 4), {**row(1, "ok", "", "", ("",) * 4), "status": "paused"},
+            {**row(2, "ok", "", "", ("",) * 4), "status": "paused"}, {**row(3, "ok", "", "", ("",) * 4), "status": "x"}]
+    assert report._outcomes(rows)["status_counts"] == {**dict.fromkeys(statuses.STATUSES, 0), "ok": 1, "paused": 2,
+                                                       "x": 1}
+
+
 @ORACLE
 @given(rows_strategy)
 def test_campaign_tallies_of_any_table_are_the_oracles(rows):
