@@ -230,6 +230,16 @@ def test_a_requirement_at_exactly_zero_or_minus_zero_is_satisfied():
         assert_allclose(got["violation_upper_95"], 1 - 0.05 ** 0.5, rtol=CP_RTOL)
 
 
+def test_a_campaign_of_one_run_is_tallied_and_grouped():
+    one = [row(0, "ok", "true", "false", ("true", "true", "false", ""), ("-0.5", "0.25"))]
+    agg = report.aggregate(one, META)
+    assert agg["completed"] == 1 and agg["status_counts"]["ok"] == 1
+    for group, value in (("by_plant", "mujoco"), ("by_controller", "aguiar-hespanha")):
+        assert list(agg[group]) == [value] and agg[group][value]["completed"] == 1
+    assert agg["theorem1"]["judged"] == 1 and agg["theorem1"]["checks"]["decay"]["violated"] == 1
+    assert (agg["requirements"]["settles"]["violated"], agg["requirements"]["effort"]["satisfied"]) == (1, 1)
+
+
 def test_a_status_this_mjtrack_does_not_know_is_counted_once_a_row():
     # a runs.csv of another mjtrack, with a status not in statuses.STATUSES: counted as it is, once a row
     rows = [row(0, "ok", "", "", ("",) * 4), {**row(1, "ok", "", "", ("",) * 4), "status": "paused"},
