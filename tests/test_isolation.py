@@ -539,7 +539,7 @@ def test_a_controller_cannot_hide_its_modules_from_its_identity_nor_hang_it(user
     # controller's was hashed (--resume blind to its edits); a FIFO in it hung the parent's hash forever.
     from mjtrack import provenance
 
-    fifo = tmp_path / "fifo"
+    fifo = tmp_path / "fifo.py"  # a module's name, so that only its kind tells it from one
     os.mkfifo(fifo)
     path = _scenario(tmp_path / "s.toml", "ctl_forger:Forger", f'how = "{how}", when = "init", marker = "{fifo}"')
 
