@@ -19,16 +19,20 @@ that went looking could rewrite the log, the verdict or MuJoCo's state. So with
 Nothing crosses back but JSON (never a pickle: unpickling runs code) and those floats. Before the
 user's code runs, a child closes every descriptor it inherited but its own pipes (a campaign
 worker's socket, a store, a lock), ignores the terminal's signals (the parent decides what they
-mean) and is killed by the kernel if the parent dies (PR_SET_PDEATHSIG). While a child lives the
-parent is not dumpable, so a process of the same user can neither ptrace it nor write its memory
-through /proc, and it is a subreaper: what the controller forks and orphans is adopted, and killed
-with the child when the run ends, before any result is written. If the child dies, overruns the
-run's wall-time limit, or answers what is not a frame, the run ends (``error``, or ``timeout``) with
-a line naming how, and keeps its log up to that control step. ``controller.isolation = "none"``
-runs a trusted controller in mjtrack's own process, at full speed.
+mean) and is killed by the kernel if the parent dies (PR_SET_PDEATHSIG). Where the kernel allows
+(``sandboxed``), the user's code then runs as the first process of user, PID and mount namespaces of
+its own: it can name no process of mjtrack's, what it forks dies with it, and it sees read-only
+everything the parent imports from or loads later (``protected``) and the campaign it is a sample
+of (``protect``). Elsewhere the parent is a subreaper: what the controller forks and orphans is
+adopted, and killed with the child when the run ends, before any result is written. While a child
+lives the parent is not dumpable, so a process of the same user can neither ptrace it nor write
+its memory through /proc. If the child dies, overruns the run's wall-time limit, or answers what is
+not a frame, the run ends (``error``, or ``timeout``) with a line naming how, and keeps its log up
+to that control step. ``controller.isolation = "none"`` runs a trusted controller in mjtrack's own
+process, at full speed.
 
-What is not closed: a child can still send the parent a signal (its pid is the child's parent), and
-code run by root keeps root's capabilities. Both need a sandbox of the operating system's.
+What is not closed: the user's other files are the controller's to write (it runs as the user),
+and without namespaces a child can signal its parent and write where the parent imports from.
 """
 
 from __future__ import annotations
