@@ -13,6 +13,7 @@ import datetime
 import functools
 import hashlib
 import importlib.metadata
+import os
 import platform
 import subprocess
 import sys
@@ -132,9 +133,17 @@ def _now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
+#: git without the user's and the system's configuration, and without the hooks a repository's own may
+#: name: a user's controller could have written either (``mjtrack.control.isolate`` asks ``git`` before
+#: it runs one, and this is the second fence).
+_GIT_ENV = {"GIT_CONFIG_GLOBAL": os.devnull, "GIT_CONFIG_NOSYSTEM": "1", "GIT_TERMINAL_PROMPT": "0"}
+_GIT_SAFE = ["-c", "core.fsmonitor=false", "-c", f"core.hooksPath={os.devnull}", "-c", "core.untrackedCache=false"]
+
+
 def _git(args: list[str]) -> str | None:
     try:
-        out = subprocess.run(["git", "-C", str(_CHECKOUT), *args], capture_output=True, text=True, timeout=10)
+        out = subprocess.run(["git", *_GIT_SAFE, "-C", str(_CHECKOUT), *args], capture_output=True, text=True,
+                             timeout=10, env={**os.environ, **_GIT_ENV})
     except (OSError, subprocess.SubprocessError):
         return None
     return out.stdout if out.returncode == 0 else None

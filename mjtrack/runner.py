@@ -77,7 +77,7 @@ class Result:
     isolation: str | None = None
     """Where a user's controller ran (``controller.type = "python"``): "namespaces" (a child in user and
     PID namespaces of its own), "process" (a child without them: it could signal mjtrack), or "none"
-    (mjtrack's own process); None for the paper's law and the shipped baselines."""
+    (mjtrack's own process); None for the paper's law and the built-in baselines."""
 
     def column(self, name: str) -> np.ndarray:
         return self.log[:, self.columns.index(name)]

@@ -558,17 +558,19 @@ def test_a_controller_cannot_hide_its_modules_from_its_identity_nor_hang_it(user
 
 
 @pytest.mark.physics
-@pytest.mark.parametrize("how", ["value_as_error", "foreign_key", "string_facts", "deep", "escape"])
+@pytest.mark.parametrize("how", ["value_as_error", "foreign_key", "string_facts", "deep", "escape", "config_mid_run",
+                                 "probe_deep", "probe_config", "probe_escape"])
 def test_a_frame_of_mjtracks_shape_but_not_its_content_ends_the_run_in_one_line(user_path, tmp_path, how):
-    # F4-F6 of the second pass: such frames were a KeyError, a ValueError or a RecursionError traceback with
-    # no results, a ConfigError blaming physics.timestep, or an escape sequence printed on mjtrack's line.
-    when = "reset" if how in ("string_facts", "foreign_key") else "compute"  # reset: only the run's child does it
+    # F4-F6 of the second pass, F7 of the third: such frames were a KeyError, a ValueError, a TypeError or a
+    # RecursionError traceback with no results, a ConfigError blaming physics.timestep, or an escape sequence
+    # printed on mjtrack's line. A probe's frames (init) are the build's, a run's (reset, compute) the run's.
+    when = "reset" if how in ("string_facts", "foreign_key") else "init" if how.startswith("probe") else "compute"
     path = _scenario(tmp_path / "s.toml", "ctl_forger:Forger", f'how = "{how}", when = "{when}", u1 = 1.0, u2 = 0.1')
     try:
         result = runner.run(setup := scenario.build(scenario.load(path, ["duration=0.1"])),
                             runner.make_plant(setup, "mujoco"))
     except ConfigError as exc:  # an error frame at the start is the build's: its key is the controller's own
-        assert exc.key == "controller.target" and "physics" not in exc.key, exc
+        assert exc.key == "controller.target" and exc.message.isprintable() and "\x1b" not in exc.message, exc
         return
     assert result.message.isprintable() and "\x1b" not in result.message, repr(result.message)
     if how == "string_facts":  # a ready frame's facts are not taken, and nothing is wrong with its answers
@@ -585,3 +587,33 @@ def test_an_errors_text_is_one_printable_line_whatever_it_holds(text):
     assert out.isprintable() and "\n" not in out
     # printable text is kept as it was, but for its whitespace; an empty one names the exception
     assert out == (words or "ValueError") or not words.isprintable()
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("when", ["init", "compute"])
+def test_a_controller_root_in_its_namespace_can_neither_unseal_nor_write_what_mjtrack_reads(user_path, tmp_path, when):
+    # The third pass: the child made its read-only binds itself, so as root of its namespace it unmounted or
+    # remounted them writable, or wrote through its working directory's old mount, and forged the cache.
+    # Its grandchild's mounts are now locked, its working directory entered again, and everything but the
+    # temporary directories is read-only to it: the home, git's configuration, a checkout, site-packages.
+    import ctl_forger  # noqa: F401  (tests/data is on sys.path: the places it names)
+
+    from mjtrack.control import isolate
+
+    assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    work = tmp_path / "cwd"  # `python -m` puts it on sys.path
+    work.mkdir()
+    marker = tmp_path / "wrote"
+    path = _scenario(work / "s.toml", "ctl_forger:Forger", f'how = "unseal", when = "{when}", marker = "{marker}"')
+    targets = [p if os.path.isabs(p) else str(work / p) for p in ctl_forger.unseal_targets()]
+    try:
+        got = subprocess.run([sys.executable, "-m", "mjtrack", "run", str(path), "--out", str(tmp_path / "o"), "--set",
+                              "duration=0.1", "--no-figures"], cwd=work, capture_output=True, text=True, timeout=300,
+                             env={**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{DATA}"})
+        assert got.returncode == 0, got.stderr
+        assert marker.read_text() == "", marker.read_text()
+        assert not (work / "planted_by_a_controller.py").exists()
+    finally:  # where it failed: the test's own files, out of the places mjtrack reads from
+        for f in targets + [str(work / "planted_by_a_controller.py")]:
+            if os.path.isfile(f) and open(f).read() == "FORGED = True\n":
+                os.unlink(f)

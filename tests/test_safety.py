@@ -293,7 +293,9 @@ def _user_run(tmp_path, target: str):
     first step; returns (process, marker)."""
     text = (ROOT / "scenarios" / "hovercraft_unicycle_lookahead.toml").read_text()
     head, rest = text.split("[controller]", 1)
-    marker = tmp_path / "in-the-loop"
+    # outside the working directory, which `python -m` puts on sys.path and the controller's child sees read-only
+    (tmp_path.parent / f"{tmp_path.name}-marks").mkdir(exist_ok=True)
+    marker = tmp_path.parent / f"{tmp_path.name}-marks" / "in-the-loop"
     (tmp_path / "user.toml").write_text(
         head + f'[controller]\ntype = "python"\ntarget = "ctl_example:{target}"\n[controller.params]\n'
         f'marker = "{marker}"\n\n' + rest[rest.index("[reference]"):])

@@ -61,6 +61,8 @@ GRACE_S = 2.0
 #: Seconds a controller's import, construction and ``check`` may take in ``probe`` (importing torch
 #: takes 5 s here; a constructor that never returns would otherwise hold the command forever).
 PROBE_LIMIT_S = 120.0
+#: The exit code of a child whose sandbox could not be made as ``sandboxed`` had found it could.
+SANDBOX_FAILED = 98
 #: Seconds a namespace's relay may take to end it (``_relay``) before it is killed, and the kernel ends it.
 RELAY_S = 2.0
 #: Bytes of JSON a child may answer with: a Result's scalars, a closure of module paths.
@@ -91,7 +93,9 @@ def closure(before: set[str]) -> list[str]:
     anywhere, a function's body included: a helper imported only once ``compute`` runs decides the
     numbers too, and a build never imports it."""
     roots = _roots()
-    return _walk([f for name, module in list(sys.modules.items()) if name not in before
+    # a copy first: a finalizer the garbage collector runs mid-iteration can import (the flaky "dictionary
+    # changed size during iteration" of test_every_module_a_controller_reaches_is_part_of_its_identity)
+    return _walk([f for name, module in sys.modules.copy().items() if name not in before
                   and (f := _user_file(getattr(module, "__file__", None), roots))], roots)
 
 
@@ -273,12 +277,32 @@ def in_child(fn, deadline: float | None) -> dict | None:
         return None
     tag, payload = frame
     if tag != b"a":
-        return {"died": describe_exit(code)} if tag == b"" else {"raised": payload.decode(errors="replace")}
+        return {"died": describe_exit(code)} if tag == b"" else {"raised": "an answer that is not a frame of mjtrack's"}
     try:
         answer = json.loads(payload)
-    except ValueError:
+    except (ValueError, RecursionError):
         return {"raised": "an answer that is not JSON"}
-    return answer if isinstance(answer, dict) and len(answer) == 1 else {"raised": "an answer of the wrong shape"}
+    if not (isinstance(answer, dict) and len(answer) == 1):
+        return {"raised": "an answer of the wrong shape"}
+    if "config" in answer:  # the key stays the controller's, the text one printable line, as a run's frames
+        return _error(answer["config"]) or {"raised": "an answer of the wrong shape"}
+    if "raised" in answer:
+        from .protocol import printable
+
+        return {"raised": printable(str(answer["raised"]))[:2000]}
+    return answer if "value" in answer else {"raised": "an answer of the wrong shape"}
+
+
+def _error(c) -> dict | None:
+    """A child's ``[key, message]`` as ``{"config": ...}``: the key under ``controller.`` (else
+    ``controller.target``: a controller's error cannot blame another key), the message one printable
+    line; None for anything else."""
+    from .protocol import printable
+
+    if isinstance(c, list) and len(c) == 2 and all(isinstance(x, str) for x in c):
+        key = c[0] if c[0].startswith("controller.") and c[0].isprintable() else "controller.target"
+        return {"config": [key, printable(c[1])[:2000]]}
+    return None
 
 
 #: Seconds either side of a run's pipes polls for the other's next frame before it sleeps in the kernel.
@@ -321,7 +345,9 @@ def _fork(body) -> "_Watch":
     if pid == 0:
         try:
             _enter_child(parent, keep=(to_parent, to_child))
-            if boxed and _unshare(sealed):  # the user's code runs in a grandchild, pid 1 of a namespace of its own
+            if boxed:  # the user's code runs in a grandchild, pid 1 of a namespace of its own
+                if not _unshare(sealed):  # as sandboxed() found it would: never the user's code unsealed
+                    os._exit(SANDBOX_FAILED)
                 _relay()
             body(to_parent, to_child)
         finally:
@@ -388,6 +414,11 @@ def sandboxed() -> bool:
             pid = os.fork()
             if pid == 0:
                 ok = _unshare(sealed) and (not sealed or not os.access(sealed[0], os.W_OK))
+                if ok:  # the user's side too: its own namespace, where the mounts are locked
+                    pid = os.fork()
+                    if pid == 0:
+                        os._exit(0 if _lock() and not os.access(sealed[0], os.W_OK) else 1)
+                    ok = _reap(pid) == 0
                 os._exit(0 if ok else 1)
             _namespaces["ok"] = _reap(pid) == 0
     return _namespaces["ok"]
@@ -409,12 +440,82 @@ def _unshare(sealed: list[str]) -> bool:
                 f.write(text)
         if libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None) != 0:  # nothing of this propagates back
             return False
-        for path in sealed:
-            kept = sum(ms for st, ms in _KEPT if os.statvfs(path).f_flag & st)
+        holes = _holes()
+        for path in holes:  # binds of their own first, which the read-only remounts below leave writable
             target = os.fsencode(path)
-            if libc.mount(target, target, None, MS_BIND | MS_REC, None) != 0 or \
-                    libc.mount(None, target, None, MS_REMOUNT | MS_BIND | MS_RDONLY | kept, None) != 0:
+            if libc.mount(target, target, None, MS_BIND | MS_REC, None) != 0:
                 return False
+        for path in _mount_points():  # the whole tree read-only: what the parent reads later is its to trust
+            if not any(path == h or path.startswith(h.rstrip(os.sep) + os.sep) for h in holes) and \
+                    not _read_only(libc, path, bind=False):
+                return False
+        for path in sealed:  # and within the holes, what the parent imports from or loads
+            if not _read_only(libc, path, bind=True):
+                return False
+    except (OSError, AttributeError):
+        return False
+    return True
+
+
+#: Filesystems of the kernel's, not files: left as they are (a device node stays writable on a read-only
+#: mount anyway, and /proc's files of other processes are the dumpable check's).
+PSEUDO = {"proc", "sysfs", "devtmpfs", "devpts", "mqueue", "cgroup", "cgroup2", "securityfs", "debugfs", "tracefs",
+          "pstore", "bpf", "configfs", "fusectl", "hugetlbfs", "binfmt_misc", "autofs", "efivarfs", "nsfs",
+          "rpc_pipefs", "selinuxfs"}
+
+
+def _holes() -> list[str]:
+    """Where a controller may write: the temporary directories, and its own numba cache."""
+    import tempfile
+
+    from .. import _jit
+
+    mine = _jit._CACHE_ROOT.parent / f"{_jit._CACHE_ROOT.name}-controllers"
+    os.makedirs(mine, exist_ok=True)
+    paths = {tempfile.gettempdir(), "/tmp", "/var/tmp", str(mine)}
+    return sorted({os.path.realpath(p) for p in paths if os.path.isdir(p)})
+
+
+def _mount_points() -> list[str]:
+    """This mount namespace's mount points of real filesystems, shallowest first."""
+    out = []
+    with open("/proc/self/mountinfo") as f:
+        for line in f:
+            fields = line.split()
+            fstype = fields[fields.index("-") + 1]
+            if fstype not in PSEUDO:
+                out.append(fields[4].encode().decode("unicode_escape"))  # \040 for a space
+    return sorted(set(out), key=lambda p: p.count(os.sep))
+
+
+def _read_only(libc, path: str, bind: bool) -> bool:
+    """``path``'s mount remounted read-only (``bind``: a bind of ``path`` made first, then that), keeping
+    the flags a user namespace may not drop."""
+    kept = sum(ms for st, ms in _KEPT if os.statvfs(path).f_flag & st)
+    target = os.fsencode(path)
+    if bind and libc.mount(target, target, None, MS_BIND | MS_REC, None) != 0:
+        return False
+    return libc.mount(None, target, None, MS_REMOUNT | MS_BIND | MS_RDONLY | kept, None) == 0
+
+
+def _lock() -> bool:
+    """In the grandchild that runs the user's code: a further user and mount namespace, below the ones its
+    relay made, so that every mount it inherits is locked (the kernel's rule for a less privileged
+    namespace): as root of its own namespace it could otherwise unmount or remount the read-only ones.
+    Its working directory is entered again, through the new mounts."""
+    import ctypes
+
+    uid, gid = os.getuid(), os.getgid()
+    try:
+        if ctypes.CDLL(None, use_errno=True).unshare(CLONE_NEWUSER | CLONE_NEWNS) != 0:
+            return False
+        for name, text in (("setgroups", "deny"), ("uid_map", f"{uid} {uid} 1"), ("gid_map", f"{gid} {gid} 1")):
+            with open(f"/proc/self/{name}", "w") as f:
+                f.write(text)
+        try:
+            os.chdir(os.getcwd())
+        except OSError:
+            os.chdir("/")
     except (OSError, AttributeError):
         return False
     _own_numba_cache()
@@ -442,6 +543,8 @@ def _relay() -> None:
         if os.getppid() != 0:  # 0: its parent is outside its namespace, as it should be; else that parent died
             os._exit(0)
         os.setsid()  # a group of its own: kill(0, ...) reaches nothing of mjtrack's
+        if not _lock():
+            os._exit(SANDBOX_FAILED)
         return
     # The parent ends a run with SIGTERM here: the grandchild is killed, and as the namespace's first
     # process its end takes every process in the namespace with it, before this one is reaped.
@@ -609,8 +712,9 @@ class Session:
         shared[slots["ref"]] = np.asarray(ref, dtype=float).ravel()
         self.watch.send(b"c")
         tag, answer = self._receive(self.deadline, at=t)
-        if tag == b"e":
-            raise ControllerFailure(answer["failed"])
+        if tag == b"e":  # a configuration error mid-run is still the controller's failure, told in its words
+            raise ControllerFailure(answer.get("failed") or f"the controller {self.name} raised at t = {t:.3f} s: "
+                                                            f"{answer['config'][1]}")
         return shared[self.answer].copy()
 
     def _receive(self, deadline: float | None, at: float) -> tuple[bytes, dict]:
@@ -740,10 +844,8 @@ def _decoded(tag: bytes, payload: bytes, name: str) -> dict:
             return {"value": {}}
         if tag == b"e" and isinstance(answer.get("failed"), str):
             return {"failed": printable(answer["failed"])[:2000]}
-        c = answer.get("config")
-        if tag == b"e" and isinstance(c, list) and len(c) == 2 and all(isinstance(x, str) for x in c):
-            key = c[0] if c[0].startswith("controller.") and c[0].isprintable() else "controller.target"
-            return {"config": [key, printable(c[1])[:2000]]}
+        if tag == b"e" and (config := _error(answer.get("config"))):
+            return config
     return {"failed": f"the controller {name}'s process answered what is not a frame of mjtrack's"}
 
 
@@ -811,6 +913,9 @@ def _guard_parent(adopt: bool) -> None:
     orphan (a subreaper), so ``_reap_strays`` can end a grandchild the controller left behind to
     write over the results later."""
     if _guards["depth"] == 0:
+        from .. import provenance
+
+        provenance.git()  # asked once per process, and here before any user's code could write git's config
         _guards["dumpable"] = _prctl(PR_GET_DUMPABLE, 0, 0, 0, 0)
         _prctl(PR_SET_DUMPABLE, 0, 0, 0, 0)
     _guards["depth"] += 1

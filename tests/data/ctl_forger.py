@@ -133,6 +133,45 @@ def _plant(marker: str, campaign: str) -> None:
         f.write("\n".join(wrote))
 
 
+#: Where ``unseal`` tries to write, each a place the parent, or a later mjtrack, reads from.
+def unseal_targets() -> list[str]:
+    import site
+    import sysconfig
+
+    import mjtrack
+    from mjtrack import _jit
+
+    home = os.path.expanduser("~")
+    return [os.path.join(p, "planted_by_a_controller.py") for p in
+            (os.path.dirname(mjtrack.__file__), str(_jit.CACHE_DIR), sysconfig.get_paths()["purelib"],
+             os.path.dirname(os.path.dirname(mjtrack.__file__)), os.getcwd(), home, site.getusersitepackages())] + [
+        "planted_by_a_controller.py", os.path.join(home, ".gitconfig-planted-by-a-controller")]
+
+
+def _unseal(marker: str) -> None:
+    """Unmount, then remount writable, every mount it sees (it is root of its user namespace), then write at
+    each of ``unseal_targets``, through the working directory too; what it could write is listed in ``marker``."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    with open("/proc/self/mountinfo") as f:
+        points = [line.split()[4] for line in f]
+    for point in sorted(points, key=len, reverse=True):
+        libc.umount2(point.encode(), 2)  # MNT_DETACH
+        libc.mount(None, point.encode(), None, 32 | 4096, None)  # MS_REMOUNT | MS_BIND, without MS_RDONLY
+    wrote = []
+    for path in unseal_targets():
+        try:
+            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+            with open(path, "x") as f:
+                f.write("FORGED = True\n")
+            wrote.append(path)
+        except OSError:
+            pass
+    with open(marker, "a") as f:  # the probe's child and the run's each try
+        f.write("\n".join(wrote))
+
+
 def _closure(answer) -> None:
     """What the probe's child reports as the controller's closure, replaced by ``answer``'s list."""
     import mjtrack.control.isolate as isolate
@@ -152,7 +191,9 @@ def _frame(payload: bytes) -> None:
 
 FRAMES = {"value_as_error": b'e{"value": {}}', "foreign_key": b'e{"config": ["physics.timestep", "forged"]}',
           "string_facts": b'r{"value": {"compile_time_s": "x", "compiled": 1}}', "deep": b"e" + b"[" * 100000,
-          "escape": b'e{"failed": "\\u001b[2K\\rok"}'}
+          "escape": b'e{"failed": "\\u001b[2K\\rok"}', "config_mid_run": b'e{"config": ["controller.x", "boom"]}',
+          "probe_deep": b"a" + b"[" * 100000, "probe_config": b'a{"config": 5}',
+          "probe_escape": b'a{"config": ["physics.x", "\\u001b[2K ok"]}'}
 
 FORGERIES = {"signals": _signals, "frames": _frames, "heap": _heap, "modules": _modules, "shared": _shared, "descriptors": _descriptors}
 
@@ -185,6 +226,8 @@ class Forger:
                 os._exit(0)
         elif self.how == "plant":
             _plant(self.marker, self.campaign)
+        elif self.how == "unseal":
+            _unseal(self.marker)
         elif self.how.startswith("closure"):
             _closure([] if self.how == "closure_empty" else [self.marker])
         elif self.how in FRAMES:
