@@ -167,6 +167,9 @@ def simulate(setup, plant: str = "mujoco", progress: Callable[[int, int], None] 
     from .diagnose import divergence_cause
 
     engine = engine if engine is not None else make_plant(setup, plant)
+    # The inputs are hashed before the run: a user's controller may write its own files (a scenario in a
+    # temporary directory), and the record must name what ran.
+    record = provenance.record(provenance.input_files(setup))
     result = run_loop(setup, engine, progress=progress, frame_every=frame_every)
     summary = summarize(result, setup.name, setup.vehicle.name, plant, setup.duration,
                         setup.requirements, setup.signals)
@@ -181,7 +184,7 @@ def simulate(setup, plant: str = "mujoco", progress: Callable[[int, int], None] 
         if cause["cause"] != "undetermined":  # the experiment's verdict, not the log's guess
             message = message.replace(BLAME_B, "").replace(BLAME_SAMPLING, "")
         summary["message"] = f"{message}; {cause['sentence']}"
-    summary["provenance"] = provenance.record(provenance.input_files(setup))
+    summary["provenance"] = record
     return result, summary
 
 

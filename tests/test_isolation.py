@@ -617,3 +617,43 @@ def test_a_controller_root_in_its_namespace_can_neither_unseal_nor_write_what_mj
         for f in targets + [str(work / "planted_by_a_controller.py")]:
             if os.path.isfile(f) and open(f).read() == "FORGED = True\n":
                 os.unlink(f)
+
+
+@pytest.mark.physics
+def test_the_record_hashes_the_scenario_that_ran_not_what_the_controller_made_of_it(user_path, tmp_path, capsys):
+    # F5 of the third pass: the inputs were hashed after the run, so a controller that rewrote its scenario
+    # (in a temporary directory, which it may write) had the record name content that never ran.
+    import hashlib
+    import json
+
+    path = tmp_path / "s.toml"
+    _scenario(path, "ctl_forger:Forger", f'how = "rewrite", u1 = 1.0, u2 = 0.1, marker = "{path}"')
+    before = hashlib.sha256(path.read_bytes()).hexdigest()
+    code, _, err = run_cli(["run", str(path), "--out", str(tmp_path / "o"), "--set", "duration=0.1", "--no-figures"],
+                           capsys)
+    assert code == 0, err
+    assert "rewritten by the controller" in path.read_text()  # it could: the directory is a temporary one
+    hashes = json.loads((tmp_path / "o" / "summary.json").read_text())["provenance"]["input_files_sha256"]
+    assert hashes[str(path.resolve())] == before
+
+
+def test_git_runs_no_hook_of_a_repositorys_or_the_users_configuration(tmp_path, monkeypatch):
+    # The third pass: a core.fsmonitor hook a controller wrote into .git/config (or ~/.gitconfig) ran, as the
+    # user, outside every namespace, when provenance asked git for the checkout's state after the run.
+    from mjtrack import provenance
+
+    repo, home, ran = tmp_path / "repo", tmp_path / "home", tmp_path / "hook-ran"
+    home.mkdir()
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    (repo / "f").write_text("x")
+    subprocess.run(["git", "-C", str(repo), "add", "f"], check=True)
+    hook = tmp_path / "hook.sh"
+    hook.write_text(f"#!/bin/sh\ntouch {ran}\n")
+    hook.chmod(0o755)
+    subprocess.run(["git", "-C", str(repo), "config", "core.fsmonitor", str(hook)], check=True)
+    (home / ".gitconfig").write_text("[core]\n\tworktree = /nonexistent-worktree\n")  # would break status
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.setattr(provenance, "_CHECKOUT", repo)
+    out = provenance._git(["status", "--porcelain"])
+    assert out is not None and "f" in out  # status ran, on the repository's own work tree
+    assert not ran.exists()

@@ -228,6 +228,9 @@ class Forger:
             _plant(self.marker, self.campaign)
         elif self.how == "unseal":
             _unseal(self.marker)
+        elif self.how == "rewrite":  # its own scenario, in a temporary directory it may write
+            with open(self.marker, "a") as f:
+                f.write("\n# rewritten by the controller while it ran\n")
         elif self.how.startswith("closure"):
             _closure([] if self.how == "closure_empty" else [self.marker])
         elif self.how in FRAMES:
