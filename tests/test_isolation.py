@@ -647,13 +647,19 @@ def test_git_runs_no_hook_of_a_repositorys_or_the_users_configuration(tmp_path, 
     subprocess.run(["git", "init", "-q", str(repo)], check=True)
     (repo / "f").write_text("x")
     subprocess.run(["git", "-C", str(repo), "add", "f"], check=True)
+    subprocess.run(["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "f"], check=True)
     hook = tmp_path / "hook.sh"
     hook.write_text(f"#!/bin/sh\ntouch {ran}\n")
     hook.chmod(0o755)
     subprocess.run(["git", "-C", str(repo), "config", "core.fsmonitor", str(hook)], check=True)
-    (home / ".gitconfig").write_text("[core]\n\tworktree = /nonexistent-worktree\n")  # would break status
+    # the user's own configuration names a clean filter, which status runs on a file whose stat changed
+    (repo / ".gitattributes").write_text("f filter=planted\n")
+    (home / ".gitconfig").write_text(f"[filter \"planted\"]\n\tclean = touch {ran}-filter\n")
+    os.utime(repo / "f", (0, 0))  # its stat no longer the index's: status reads it, through the filter
+    (repo / "f").write_text("y")
     monkeypatch.setenv("HOME", str(home))
+    monkeypatch.delenv("XDG_CONFIG_HOME", raising=False)
     monkeypatch.setattr(provenance, "_CHECKOUT", repo)
-    out = provenance._git(["status", "--porcelain"])
+    out = provenance._git(["status", "--porcelain", "--untracked-files=no"])
     assert out is not None and "f" in out  # status ran, on the repository's own work tree
-    assert not ran.exists()
+    assert not ran.exists() and not Path(f"{ran}-filter").exists()

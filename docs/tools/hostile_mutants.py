@@ -52,10 +52,12 @@ MUTANTS = [
      [ISO, "-k", "printable"]),
     ("mjtrack/control/isolate.py", "        if not _lock():\n", "        if False:\n", [ISO, "-k", "neither_unseal"]),
     ("mjtrack/control/isolate.py", "        for path in _mount_points():", "        for path in []:", [ISO, "-k", "neither_unseal"]),
-    ("mjtrack/control/isolate.py", "            os.chdir(os.getcwd())\n", "            pass\n", [ISO, "-k", "neither_unseal"]),
+    # (os.chdir(os.getcwd()) in _lock is left out: here /tmp is on the root filesystem, whose mount is read-only
+    # in the child, so the old working directory is read-only either way; it matters where /tmp is a mount
+    # of its own, whose original the child would otherwise still write through)
     ("mjtrack/api.py", "    summary[\"provenance\"] = record\n",
      "    summary[\"provenance\"] = provenance.record(provenance.input_files(setup))\n", [ISO, "-k", "hashes_the_scenario"]),
-    ("mjtrack/provenance.py", "_GIT_SAFE = [\"-c\", \"core.fsmonitor=false\",", "_GIT_SAFE = [\"-c\", \"core.fsmonitor\",",
+    ("mjtrack/provenance.py", "_GIT_SAFE = [\"-c\", \"core.fsmonitor=false\", \"-c\",", "_GIT_SAFE = [\"-c\",",
      [ISO, "-k", "git_runs_no_hook"]),
     ("mjtrack/provenance.py", "timeout=10, env={**os.environ, **_GIT_ENV})", "timeout=10, env=None)",
      [ISO, "-k", "git_runs_no_hook"]),

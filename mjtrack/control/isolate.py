@@ -396,6 +396,12 @@ def protected() -> list[str]:
     paths |= {p for key in ("stdlib", "platstdlib", "purelib", "platlib") if (p := sysconfig.get_paths().get(key))}
     paths |= {sys.prefix, sys.exec_prefix, sys.base_prefix, sys.base_exec_prefix}
     paths |= {os.path.abspath(p or os.curdir) for p in sys.path if isinstance(p, str)}
+    # what the parent reads or runs after the run, where a temporary directory would leave it writable: the
+    # working directory (matplotlib reads ./matplotlibrc), the programs on PATH (git, ffmpeg, latex) and
+    # the configuration and cache directories (matplotlib's rc and font cache)
+    paths.add(os.getcwd())
+    paths |= {p for p in os.environ.get("PATH", "").split(os.pathsep) if p}
+    paths |= {os.environ[k] for k in ("MPLCONFIGDIR", "XDG_CONFIG_HOME", "XDG_CACHE_HOME") if os.environ.get(k)}
     if site.ENABLE_USER_SITE:
         paths.add(site.getusersitepackages())
     return sorted({os.path.realpath(p) for p in paths if os.path.exists(p)})
