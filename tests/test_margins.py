@@ -1,5 +1,6 @@
 """Margins: the bracket along a direction, the file's checks, and a search that brackets what bisection by hand finds."""
 
+import functools
 import json
 import math
 from pathlib import Path
@@ -102,6 +103,68 @@ def test_a_run_that_did_not_end_ok_never_holds_a_level():
     assert levels.outcome([(-0.0, "ok")]) == HELD  # zero is no violation
     assert levels.outcome([(-1e-300, "ok")]) == BROKEN
     assert levels.outcome([]) == UNDECIDED
+
+
+def _stages(b: Bracket, outcome) -> int:
+    """The stages the bracket's search takes against ``outcome(t)`` (the scan included)."""
+    n = 0
+    while todo := b.next():
+        for t in todo:
+            b.record(t, outcome(t))
+        n += 1
+    return n
+
+
+@pytest.mark.parametrize("tol", [0.3, 0.2, 0.1, 0.05, 0.02, 0.01, 0.003, 1e-3, 1e-4, 1e-6])
+def test_a_continuous_directions_stages_are_the_scan_then_a_quarter_of_the_bracket_a_stage(tol):
+    # the plan (margins.search.planned, the budget check's "may make up to") takes this bound; counted here by hand:
+    # the scan leaves a bracket 1/8 wide, each later stage a quarter of it, until it is at most the tolerance
+    width, want = 1.0 / levels.SCAN, 1
+    while width > tol:
+        width, want = width / levels.SPLIT, want + 1
+    assert Bracket(tol).stages_at_most() == want
+    for threshold in (0.0123, 0.3377, 0.71, 0.9871):  # a threshold on no level: every stage narrows the bracket
+        b = Bracket(tol)
+        assert _stages(b, lambda t: BROKEN if t > threshold else HELD) == want, threshold
+        assert b.broken_at - b.held_up_to <= tol
+
+
+@functools.cache
+def _closing(n: int) -> int:
+    """The most stages that close a lattice bracket n intervals wide: each cuts it at SPLIT - 1 evenly spaced lattice
+    points, and any of the pieces can be the next bracket (a held level, then a broken one, as a threshold between
+    them makes it)."""
+    if n <= 1:
+        return 0
+    ends = [0, *sorted({round(n * k / levels.SPLIT) for k in range(1, levels.SPLIT)} - {0, n}), n]
+    return 1 + max(_closing(b - a) for a, b in zip(ends, ends[1:]))
+
+
+def _lattice_worst(points: int) -> int:
+    """The most stages a lattice direction's search can take, from the module's rule alone: the scan, then
+    ``_closing`` of the widest-closing interval between two of its levels."""
+    scan = sorted({round(j * (points - 1) / levels.SCAN) for j in range(levels.SCAN + 1)})
+    return 1 + max(_closing(b - a) for a, b in zip(scan, scan[1:]))
+
+
+@pytest.mark.parametrize("points", [2, 3, 9, 10, 17, 40, 64, 65, 200, 513])
+def test_a_lattice_directions_worst_search_is_the_rules(points):
+    # every threshold on the lattice: the search that takes the most stages takes what the rule says, no more
+    taken = [_stages(Bracket(0.0, points), lambda t, k=k: HELD if round(t * (points - 1)) <= k else BROKEN)
+             for k in range(points)]
+    assert max(taken) == _lattice_worst(points)
+
+
+def test_a_lattice_directions_stages_never_pass_the_plans_bound():
+    # a search that took more stages than planned (margins.search.planned) would ask for a sample number the plan
+    # has no room for: every lattice a margins file may have, up to MAX_LATTICE points
+    from mjtrack.margins.spec import MAX_LATTICE
+
+    slack = {p: Bracket(0.0, p).stages_at_most() - _lattice_worst(p) for p in range(2, MAX_LATTICE + 1)}
+    assert min(slack.values()) >= 0, [p for p, d in slack.items() if d < 0][:5]
+    # and it plans no more than three stages past the worst search: the budget check's "may make up to" (which
+    # refuses a file past campaign.spec.MAX_RUNS) stays within 9 levels' runs a path of what a search can take
+    assert max(slack.values()) <= 3, [p for p, d in slack.items() if d > 3][:5]
 
 
 def test_an_unknown_outcome_is_refused():
