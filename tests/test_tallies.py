@@ -524,3 +524,106 @@ def test_margins_json_counts_the_runs_its_paths_used(monkeypatch):
     # the witnesses: the broken level's first violation (sample 5); the farthest held level's smallest robustness,
     # the first of 0.0 (sample 2) and -0.0 (sample 3), which are equal
     assert files[entry["witness"]] == b"5" and files[entry["held_scenario"]] == b"2"
+
+
+def test_margins_json_says_each_paths_values_where_it_held_and_broke(monkeypatch):
+    # the values of margins.json, each computed here from the directions' ends: a scalar key, a vector key, a lattice
+    # key, and a second direction on the scalar key (a ray moves that key by both directions' steps)
+    from mjtrack.margins.spec import Direction
+
+    monkeypatch.setattr(msearch, "scenario_text", lambda m, ses, sample, title: f"{sample}")
+    lattice = (1000.0, 500.0, 250.0, 200.0, 125.0)
+    ds = [Direction("damp", "controller.model.damping_scale", 1.0, 0.3, 0.01),
+          Direction("pos", "initial.position", (0.0, 1.0), (1.0, -1.0), 0.01),
+          Direction("rate", "controller.rate", 1000.0, 125.0, None, lattice),
+          Direction("damp_up", "controller.model.damping_scale", 1.0, 2.0, 0.01)]
+    m = types.SimpleNamespace(camp=types.SimpleNamespace(name="mg", scenario="s", plant="ode", seed=1),
+                              objectives=("near",), tolerance=0.01, budget=2, optimizer="tpe", space=None,
+                              directions=ds)
+    nominal = {"controller.model.damping_scale": 1.0, "initial.position": [0.0, 1.0], "controller.rate": 1000.0}
+
+    def along(w, s) -> dict:  # every key's value at s on the path of weights w
+        v = dict(nominal, **{"initial.position": [0.0 + s * w[1] * 1.0, 1.0 - s * w[1] * 2.0]})
+        v["controller.model.damping_scale"] = 1.0 - 0.7 * s * w[0] + 1.0 * s * w[3]
+        if w[2]:
+            v["controller.rate"] = lattice[round(s * w[2] * 4)]
+        return v
+
+    # per path, its levels' runs: held, then undecided or broken, then held again (not monotone) or nothing past
+    plan = {"damp": {0.0: [(0.4, "ok")], 0.25: [(0.2, "ok"), (0.1, "ok")], 0.5: [(-0.1, "ok")],
+                     0.75: [(0.3, "ok")]},
+            "pos": {0.0: [(0.5, "ok")], 0.5: [(0.2, "timeout")], 1.0: [(0.6, "ok")]},
+            "rate": {0.0: [(-0.2, "diverged")], 0.25: [(0.1, "ok")]},
+            "damp_up": {0.0: [(0.3, "ok")], 0.5: [(0.2, "ok")], 1.0: [(0.1, "ok")]},
+            "ray0": {0.0: [(0.3, "ok")], 0.125: [(0.25, "ok")], 0.25: [(-0.5, "ok"), (0.1, "ok")]}}
+    weights = {"damp": [1, 0, 0, 0], "pos": [0, 1, 0, 0], "rate": [0, 0, 1, 0], "damp_up": [0, 0, 0, 1],
+               "ray0": [1.0, 0.5, 0.0, 1.0]}
+    header = ["sample", "path", "level", "generation", "seed", fsearch.ROBUSTNESS, "status", "row_crc32"]
+    rows, paths, i = {}, [], 0
+    start = {}  # (path, level) -> its first sample
+    for name, spec in plan.items():
+        kind = "ray" if name.startswith("ray") else "direction"
+        p = msearch.Path_(name, kind, np.array(weights[name], dtype=float),
+                          levels.Bracket(0.01, 5 if name == "rate" else None), "near")
+        for s, runs in spec.items():
+            lv, start[name, s] = make_level(budget=len(runs)), i
+            lv.pending = ([None] * len(runs), [(i + j, {}) for j in range(len(runs))])
+            for j, (r, status) in enumerate(runs):
+                rows[i + j] = [str(i + j), name, repr(s), "0", "1", repr(r), status, "0"]
+            lv.tell(runs)
+            p.levels[s], p.simulations, i = lv, p.simulations + len(runs), i + len(runs)
+            p.bracket.record(s, lv.outcome)
+        paths.append(p)
+    ses = types.SimpleNamespace(store=_FakeStore(header, rows), meta={})
+    rec, files = msearch.summarize(m, paths, ses)
+
+    got = {e["name"]: e for e in rec["directions"] + rec["rays"]}
+    assert [e["name"] for e in rec["directions"]] == ["damp", "pos", "rate", "damp_up"]
+    assert [e["name"] for e in rec["rays"]] == ["ray0"]
+    for name, spec in plan.items():
+        e, w, ray = got[name], weights[name], name.startswith("ray")
+        outs = {s: oracle_outcome(runs) for s, runs in spec.items()}
+        held = [s for s, _ in itertools.takewhile(lambda x: x[1] == levels.HELD, sorted(outs.items()))]
+        h, c = (held[-1] if held else None), min((s for s, o in outs.items() if o == levels.BROKEN), default=None)
+        u = min((s for s, o in outs.items() if o == levels.UNDECIDED), default=None)
+        d = None if ray else ds[w.index(1)]
+
+        def value(s):  # a direction's entry holds its own key's value; a ray's, every key's
+            if s is None:
+                return None
+            return along(w, s) if ray else along(w, s)[d.key]
+
+        assert e["objective"] == "near" and e["s_held"] == h and e["s_broken"] == c, name
+        assert e["from"] == pytest.approx(value(0.0)) and e["to"] == pytest.approx(value(1.0)), name
+        assert e["held_up_to"] == pytest.approx(value(h)) and e["broken_at"] == pytest.approx(value(c)), name
+        assert e["undecided_at"] == pytest.approx(value(u)), name
+        assert e["monotone"] == (c is None or not any(o == levels.HELD and s > c for s, o in outs.items())), name
+        assert e["simulations"] == sum(len(r) for r in spec.values()), name
+        if ray:
+            assert e["weights"] == {"damp": 1.0, "pos": 0.5, "rate": 0.0, "damp_up": 1.0} and "key" not in e
+        else:
+            assert (e["key"], e["lattice"]) == (d.key, d.lattice is not None) and "weights" not in e, name
+        # the witnesses: the broken level's first violation, the farthest held level's smallest robustness
+        if c is None:
+            assert e["witness"] is None, name
+        else:
+            want = start[name, c] + next(j for j, (r, _) in enumerate(spec[c]) if r < 0)
+            assert files[e["witness"]] == str(want).encode() and e["witness"].endswith(f"{name}-broken.toml"), name
+        if h is None:
+            assert e["held_scenario"] is None, name
+        else:
+            want = start[name, h] + min(range(len(spec[h])), key=lambda j: (spec[h][j][0], j))
+            assert files[e["held_scenario"]] == str(want).encode(), name
+        assert [lv["s"] for lv in e["levels"]] == sorted(spec), name
+        for lv in e["levels"]:
+            runs = spec[lv["s"]]
+            finite = [r for r, _ in runs if not math.isnan(r)]
+            assert lv["value"] == pytest.approx(value(lv["s"])), (name, lv)
+            assert (lv["outcome"], lv["runs"]) == (outs[lv["s"]], len(runs)), (name, lv)
+            assert lv["robustness_min"] == (min(finite) if finite else None), (name, lv)
+    # the ends are the directions' own, exactly: a lattice's points, not a float near one
+    assert (got["damp"]["from"], got["damp"]["to"], got["rate"]["to"]) == (1.0, 0.3, 125.0)
+    assert got["pos"]["to"] == [1.0, -1.0] and got["rate"]["from"] == 1000.0
+    assert rec["simulated"] == i and sum(rec["status_counts"].values()) == i
+    assert rec["status_counts"]["ok"] == sum(s == "ok" for runs in plan.values() for sp in runs.values()
+                                             for _, s in sp)
