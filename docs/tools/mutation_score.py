@@ -36,8 +36,10 @@ PYTEST = "python -m pytest -q -x -p no:cacheprovider"
 #: logic of the functions mutated, so that a mutant costs one short pytest run (about 10 s on 2 cores, most of it
 #: imports); docs/mutation.md says what each measurement leaves out and why.
 MODULES = {
+    # a margin level's outcome and the bracket along a path: every function, 1 in 4. The tests are the fast tier of
+    # the three files that call this module (test_margins.py's config checks read stages_at_most through the budget).
     "levels": ("mjtrack/margins/levels.py",
-               "tests/test_tallies.py tests/test_statuses.py tests/test_margins.py -m 'not physics'", 120, None, 1),
+               "tests/test_tallies.py tests/test_statuses.py tests/test_margins.py -m 'not physics'", 120, None, 4),
     "statuses": ("mjtrack/statuses.py", "tests/test_tallies.py tests/test_statuses.py", 120, None, 1),
     # campaign.json's tallies: verdicts, requirement_counts, _outcomes, aggregate and the helpers they read. The
     # figures (write_figures: 624 of the module's 919 mutants, colours, sizes and labels of a picture) and the
@@ -66,11 +68,19 @@ MODULES = {
         "tests/test_statuses.py::test_a_falsifications_counts_are_of_the_rows_its_trials_used")), 120,
         ("robustness", "_cell_float", "EvaluationStore", "columns", "_foreign", "__init__", "seen", "search", "_row",
          "witness_text", "row_values", "_parse_cell", "summarize", "_write_outputs", "_flat", "describe"), 8),
-    "margins": ("mjtrack/margins/search.py", "tests/test_tallies.py tests/test_margins.py -m 'not physics'", 300,
-                None, 1),
+    # margins.json: summarize and what it calls of this module (a path's values, a level's outcome, worst run, smallest
+    # robustness and runs). Left out: the search loop, the plan, the paths and rays, the witness files' text and the
+    # printed line (their tests run a search, in the physics tier). The tests are test_tallies.py's margins tests.
+    "margins": ("mjtrack/margins/search.py", "tests/test_tallies.py -k margin", 120,
+                ("summarize", "_value", "point_values", "tell", "outcome", "worst", "robustness_min"), 3),
     "requirements": ("mjtrack/requirements.py", "tests/test_verdict_oracle.py tests/test_falsify.py "
                      "-k 'stl or requirement or formula'", 600, None, 1),
-    "theorem1": ("mjtrack/theorem1.py", "tests/test_theorem1.py tests/test_verdict_oracle.py", 900, None, 1),
+    # summary.json's theorem1 record and what reads it: Verdict's record, flatten (runs.csv's columns), the bound and
+    # the printed lines. Left out: the @njit folds (decay_update, error_update, _fold, envelope, robustness_term),
+    # whose oracles are physics runs (test_verdict_oracle.py), and envelope_of (the STL signal, likewise).
+    "theorem1": ("mjtrack/theorem1.py", "tests/test_theorem1.py tests/test_tallies.py -m 'not physics'", 300,
+                 ("__init__", "record", "flatten", "_num", "clopper_pearson_upper", "_pct", "describe", "check",
+                  "describe_campaign"), 6),
 }
 
 CONFIG = """[cosmic-ray]
@@ -106,7 +116,8 @@ def score(name: str, keep: Path | None) -> None:
         copy = Path(tmp) / "mjtrack-mutation"
         shutil.copytree(ROOT, copy, ignore=shutil.ignore_patterns(".git", "runs", "__pycache__", "*.egg-info",
                                                                    ".hypothesis", ".benchmarks"))
-        env = {**os.environ, "PYTHONPATH": str(copy)}  # the copy's mjtrack, not the installed checkout's
+        # the copy's mjtrack, not the installed checkout's; numba's caches in the copy (each mutant has its own)
+        env = {**os.environ, "PYTHONPATH": str(copy), "XDG_CACHE_HOME": str(copy / ".cache")}
         config, session = copy / "cosmic-ray.toml", copy / f"{name}.sqlite"
         config.write_text(CONFIG.format(module=module, timeout=float(timeout),
                                         command=f"{PYTEST} {tests}".replace('"', '\\"')))
