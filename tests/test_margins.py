@@ -122,7 +122,7 @@ def test_a_continuous_directions_stages_are_the_scan_then_a_quarter_of_the_brack
     width, want = 1.0 / levels.SCAN, 1
     while width > tol:
         width, want = width / levels.SPLIT, want + 1
-    assert Bracket(tol).stages_at_most() == want
+    assert Bracket(tol).stages_at_most() == want and isinstance(want, int)
     for threshold in (0.0123, 0.3377, 0.71, 0.9871):  # a threshold on no level: every stage narrows the bracket
         b = Bracket(tol)
         assert _stages(b, lambda t: BROKEN if t > threshold else HELD) == want, threshold
@@ -160,11 +160,23 @@ def test_a_lattice_directions_stages_never_pass_the_plans_bound():
     # has no room for: every lattice a margins file may have, up to MAX_LATTICE points
     from mjtrack.margins.spec import MAX_LATTICE
 
-    slack = {p: Bracket(0.0, p).stages_at_most() - _lattice_worst(p) for p in range(2, MAX_LATTICE + 1)}
+    bound = {p: Bracket(0.0, p).stages_at_most() for p in range(2, MAX_LATTICE + 1)}
+    assert all(isinstance(n, int) for n in bound.values())  # a count: the plan's sample numbers are a range of it
+    slack = {p: n - _lattice_worst(p) for p, n in bound.items()}
     assert min(slack.values()) >= 0, [p for p, d in slack.items() if d < 0][:5]
     # and it plans no more than three stages past the worst search: the budget check's "may make up to" (which
     # refuses a file past campaign.spec.MAX_RUNS) stays within 9 levels' runs a path of what a search can take
     assert max(slack.values()) <= 3, [p for p, d in slack.items() if d > 3][:5]
+
+
+def test_a_bracket_of_outcomes_read_back_is_the_brackets_of_the_same_outcomes():
+    # outcomes equal to the module's, not the same objects: read back from margins.json, as a tool reading it would
+    read = json.loads(json.dumps({"0.0": HELD, "0.25": BROKEN, "0.5": HELD}))
+    b = Bracket(0.01)
+    for t, o in read.items():
+        b.record(float(t), o)
+    assert (b.held_up_to, b.broken_at, b.monotone) == (0.0, 0.25, False)
+    assert b.next() == [0.0625, 0.125, 0.1875]
 
 
 def test_an_unknown_outcome_is_refused():
