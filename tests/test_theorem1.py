@@ -183,6 +183,91 @@ def test_flatten_gives_every_column_and_none_without_the_law():
     assert all(x is None for x in theorem1.flatten(None).values())
 
 
+def test_a_record_carries_its_certificate_its_loop_and_a_run_the_law_never_reached():
+    for plant, loop in (("mujoco", "sampled"), ("ode", "sampled"), ("continuous", "continuous")):
+        v = Verdict(_Cert, 0.01, plant, 100.0)
+        _feed(v, [0.0, 1.0], [2.0, 1.0], [0.1, 0.1])
+        r = v.record("ok", 0.5)
+        assert (r["plant"], r["loop"]) == (plant, loop)
+        assert (r["epsilon_m"], r["lambda_per_s"], r["V3_limit"], r["slack"]) == (0.5, 0.2, 0.125, 1e-8)
+        assert r["V3_0"] == 2.0 and r["certified"] is True and r["reason"] is None
+        assert_allclose(r["envelope_ratio"], math.sqrt(2 * 2.0) / 0.5, rtol=1e-15)  # sqrt(2 V3(0)) / ||e(0)||
+        assert v.record("ok", 0.0)["envelope_ratio"] is None  # no error at the start: no ratio
+    r = Verdict(_Cert, 0.01, "mujoco", 100.0).record("ok", 0.5)  # stopped before the first control step
+    assert r["V3_0"] is None and r["certified"] is False and "never ran" in r["reason"]
+    assert r["holds"] is r["error_bound"]["holds"] is r["decay"]["holds"] is None and r["bounded"] is True
+    assert r["envelope_ratio"] is r["time_to_epsilon_s"] is None and r["vacuous"] is False
+    assert r["error_bound"]["margin_min"] is r["decay"]["lambda_measured_per_s"] is None  # infinities are no values
+    assert theorem1.flatten(r)["theorem1.error_bound.robustness"] is None
+
+
+def test_each_check_holds_at_exactly_its_slack_and_a_damping_at_exactly_its_own():
+    for col, key in ((theorem1.ERR_MARGIN, "error_bound"), (theorem1.DEC_MARGIN, "decay")):
+        for margin, held in ((-SLACK, True), (-SLACK * (1 + 1e-9), False), (0.0, True)):
+            v = _verdict()
+            _feed(v, [0.0, 1.0], [2.0, 1.0], [0.1, 0.1])
+            v.state[col] = margin
+            r = v.record("ok", 0.1)
+            assert r[key]["holds"] is held and r["holds"] is held and r[key]["margin_min"] == margin, (key, margin)
+    for damping, certified in ((-theorem1.DAMPING_SLACK, True), (-2 * theorem1.DAMPING_SLACK, False), (0.0, True)):
+        v = _verdict()
+        _feed(v, [0.0, 1.0], [2.0, 1.0], [0.1, 0.1], damping=damping)
+        assert v.record("ok", 0.1)["certified"] is certified, damping
+
+
+def test_time_to_epsilon_is_given_to_an_ok_run_that_ends_inside_alone():
+    v = _verdict()
+    t = np.arange(11) * 0.1
+    _feed(v, t, _sharp(t, 2.0), np.r_[np.full(5, 0.9), np.full(6, 0.1)])  # outside epsilon = 0.5 up to t = 0.4 s
+    assert_allclose(v.record("ok", 0.9)["time_to_epsilon_s"], 0.41, rtol=1e-12)  # the step after the last outside
+    for status in ("diverged", "timeout", "error"):
+        assert v.record(status, 0.9)["time_to_epsilon_s"] is None, status
+    v = _verdict()
+    _feed(v, t, _sharp(t, 2.0), np.full(11, 0.1))  # inside from the start
+    assert v.record("ok", 0.1)["time_to_epsilon_s"] == 0.0
+
+
+def test_the_printed_line_of_a_run_says_each_check_its_margin_and_the_plant():
+    ok = {"holds": True, "margin_min": 0.1234, "t_first_violation_s": None}
+    rec = {"plant": "mujoco", "loop": "sampled", "certified": True, "reason": None, "holds": True,
+           "error_bound": ok, "decay": {**ok, "margin_min": 0.5, "lambda_measured_per_s": 0.712},
+           "lambda_per_s": 0.2, "bounded": True, "vacuous": False, "vacuous_reason": None}
+    assert theorem1.describe(rec) == ("Theorem 1 on mujoco (sampled loop): holds - error bound holds (margin 12.3 %), "
+                                      "decay (15) holds (margin 50 %; V3's rate 0.712 /s, certified 0.2 /s), bounded")
+    bad = {"holds": False, "margin_min": -0.05, "t_first_violation_s": 7.176}
+    rec2 = {**rec, "holds": False, "error_bound": bad, "bounded": False, "vacuous": True, "vacuous_reason": "why",
+            "decay": {"holds": None, "margin_min": None, "t_first_violation_s": None, "lambda_measured_per_s": None}}
+    assert theorem1.describe(rec2) == ("Theorem 1 on mujoco (sampled loop): violated - error bound fails from "
+                                       "t = 7.176 s (margin -5 %), decay (15) undecided, not bounded (diverged); "
+                                       "vacuous: why")
+    rec3 = {**rec, "holds": None, "bounded": None, "error_bound": {**ok, "margin_min": None}}
+    assert theorem1.describe(rec3).endswith("undecided - error bound holds (margin -), decay (15) holds (margin 50 %; "
+                                            "V3's rate 0.712 /s, certified 0.2 /s), boundedness undecided")
+    none = {**rec, "certified": False, "reason": "the law never ran"}
+    assert theorem1.describe(none) == "Theorem 1 on mujoco (sampled loop): no certificate - the law never ran"
+
+
+def test_a_campaigns_line_counts_each_check_and_says_its_bound():
+    part = {"plant": ["mujoco", "ode"], "vacuous": 2, "uncertified": 1,
+            "checks": {"holds": {"held": 7, "runs": 9, "violation_upper_95": 0.4},
+                       "error_bound": {"held": 8, "runs": 9}, "decay": {"held": 7, "runs": 8},
+                       "bounded": {"held": 9, "runs": 10}}}
+    assert theorem1.describe_campaign(part) == (
+        "Theorem 1 on mujoco, ode: held in 7 of 9 judged runs (violation probability < 40 % at 95 %); "
+        "error bound 8/9, decay 7/8, bounded 9/10; 2 vacuous, 1 uncertified apart")
+    one = {**part, "plant": "ode", "checks": {**part["checks"], "holds": {"held": 0, "runs": 0,
+                                                                        "violation_upper_95": None}}}
+    assert theorem1.describe_campaign(one).startswith("Theorem 1 on ode: held in 0 of 0 judged runs; error bound")
+    assert theorem1.describe_campaign({**part, "plant": []}).startswith("Theorem 1 on -: held")
+
+
+def test_clopper_pearson_at_another_level_and_one_short_of_every_run():
+    assert_allclose(clopper_pearson_upper(0, 100, 0.99), 1 - 0.01 ** (1 / 100), rtol=1e-10)
+    # 9 of 10: the p at which 9 or fewer of 10 has probability 0.05, 1 - p^10 = 0.05
+    assert_allclose(clopper_pearson_upper(9, 10), 0.95 ** (1 / 10), rtol=1e-10)
+    assert clopper_pearson_upper(11, 10) == 1.0 and clopper_pearson_upper(0, -1) is None
+
+
 # --- physics runs that must break a check, and runs that must keep it ------------------------------------
 
 
