@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import itertools
+import json
 import math
 import statistics
 import types
@@ -528,25 +529,26 @@ def test_margins_json_counts_the_runs_its_paths_used(monkeypatch):
 
 def test_margins_json_says_each_paths_values_where_it_held_and_broke(monkeypatch):
     # the values of margins.json, each computed here from the directions' ends: a scalar key, a vector key, a lattice
-    # key, and a second direction on the scalar key (a ray moves that key by both directions' steps)
+    # key, a second direction on the scalar and on the vector key (a ray moves such a key by both directions' steps),
+    # and a key of one direction alone
     from mjtrack.margins.spec import Direction
 
     monkeypatch.setattr(msearch, "scenario_text", lambda m, ses, sample, title: f"{sample}")
     lattice = (1000.0, 500.0, 250.0, 200.0, 125.0)
     ds = [Direction("damp", "controller.model.damping_scale", 1.0, 0.3, 0.01),
-          Direction("pos", "initial.position", (0.0, 1.0), (1.0, -1.0), 0.01),
+          Direction("pos", "initial.position", (0.1, 1.0), (0.7, 0.3), 0.01),
           Direction("rate", "controller.rate", 1000.0, 125.0, None, lattice),
-          Direction("damp_up", "controller.model.damping_scale", 1.0, 2.0, 0.01)]
+          Direction("damp_up", "controller.model.damping_scale", 1.0, 2.0, 0.01),
+          Direction("pos_up", "initial.position", (0.1, 1.0), (0.1, 2.0), 0.01),
+          Direction("mass", "controller.model.mass_scale", 1.0, 0.3, 0.01)]
     m = types.SimpleNamespace(camp=types.SimpleNamespace(name="mg", scenario="s", plant="ode", seed=1),
                               objectives=("near",), tolerance=0.01, budget=2, optimizer="tpe", space=None,
                               directions=ds)
-    nominal = {"controller.model.damping_scale": 1.0, "initial.position": [0.0, 1.0], "controller.rate": 1000.0}
 
-    def along(w, s) -> dict:  # every key's value at s on the path of weights w
-        v = dict(nominal, **{"initial.position": [0.0 + s * w[1] * 1.0, 1.0 - s * w[1] * 2.0]})
-        v["controller.model.damping_scale"] = 1.0 - 0.7 * s * w[0] + 1.0 * s * w[3]
-        if w[2]:
-            v["controller.rate"] = lattice[round(s * w[2] * 4)]
+    def along(w, s) -> dict:  # every key's value at s on the path of weights w: its nominal, moved by each direction
+        v = {"controller.model.damping_scale": 1.0 - 0.7 * s * w[0] + 1.0 * s * w[3],
+             "initial.position": [0.1 + 0.6 * s * w[1], 1.0 - 0.7 * s * w[1] + 1.0 * s * w[4]],
+             "controller.rate": lattice[round(s * w[2] * 4)], "controller.model.mass_scale": 1.0 - 0.7 * s * w[5]}
         return v
 
     # per path, its levels' runs: held, then undecided or broken, then held again (not monotone) or nothing past
@@ -555,9 +557,13 @@ def test_margins_json_says_each_paths_values_where_it_held_and_broke(monkeypatch
             "pos": {0.0: [(0.5, "ok")], 0.5: [(0.2, "timeout")], 1.0: [(0.6, "ok")]},
             "rate": {0.0: [(-0.2, "diverged")], 0.25: [(0.1, "ok")]},
             "damp_up": {0.0: [(0.3, "ok")], 0.5: [(0.2, "ok")], 1.0: [(0.1, "ok")]},
-            "ray0": {0.0: [(0.3, "ok")], 0.125: [(0.25, "ok")], 0.25: [(-0.5, "ok"), (0.1, "ok")]}}
-    weights = {"damp": [1, 0, 0, 0], "pos": [0, 1, 0, 0], "rate": [0, 0, 1, 0], "damp_up": [0, 0, 0, 1],
-               "ray0": [1.0, 0.5, 0.0, 1.0]}
+            "pos_up": {0.0: [(0.3, "ok")], 1.0: [(-0.3, "ok")]},
+            "mass": {0.0: [(0.3, "ok")], 1.0: [(0.2, "ok")]},
+            "ray0": {0.0: [(0.3, "ok")], 0.125: [(0.25, "ok")], 0.25: [(-0.5, "ok"), (0.1, "ok")]},
+            "ray1": {0.0: [(0.3, "ok")], 1.0: [(0.2, "ok")]}}
+    weights = {"damp": [1, 0, 0, 0, 0, 0], "pos": [0, 1, 0, 0, 0, 0], "rate": [0, 0, 1, 0, 0, 0],
+               "damp_up": [0, 0, 0, 1, 0, 0], "pos_up": [0, 0, 0, 0, 1, 0], "mass": [0, 0, 0, 0, 0, 1],
+               "ray0": [1.0, 0.5, 0.0, 0.5, 0.25, 0.0], "ray1": [0.0, 1.0, 1.0, 1.0, 1.0, 1.0]}
     header = ["sample", "path", "level", "generation", "seed", fsearch.ROBUSTNESS, "status", "row_crc32"]
     rows, paths, i = {}, [], 0
     start = {}  # (path, level) -> its first sample
@@ -578,8 +584,13 @@ def test_margins_json_says_each_paths_values_where_it_held_and_broke(monkeypatch
     rec, files = msearch.summarize(m, paths, ses)
 
     got = {e["name"]: e for e in rec["directions"] + rec["rays"]}
-    assert [e["name"] for e in rec["directions"]] == ["damp", "pos", "rate", "damp_up"]
-    assert [e["name"] for e in rec["rays"]] == ["ray0"]
+    assert [e["name"] for e in rec["directions"]] == ["damp", "pos", "rate", "damp_up", "pos_up", "mass"]
+    assert [e["name"] for e in rec["rays"]] == ["ray0", "ray1"]
+    assert rec == json.loads(json.dumps(rec))  # what run() returns is margins.json as a reader reads it: no tuples
+    assert (rec["margins"], rec["scenario"], rec["plant"], rec["seed"], rec["objectives"]) == ("mg", "s", "ode", 1,
+                                                                                             ["near"])
+    assert (rec["tolerance"], rec["budget"], rec["optimizer"]) == (0.01, 2, None)  # no [vary] box: no optimizer
+    assert rec["held_means"] == msearch.HELD_MEANS
     for name, spec in plan.items():
         e, w, ray = got[name], weights[name], name.startswith("ray")
         outs = {s: oracle_outcome(runs) for s, runs in spec.items()}
@@ -600,7 +611,7 @@ def test_margins_json_says_each_paths_values_where_it_held_and_broke(monkeypatch
         assert e["monotone"] == (c is None or not any(o == levels.HELD and s > c for s, o in outs.items())), name
         assert e["simulations"] == sum(len(r) for r in spec.values()), name
         if ray:
-            assert e["weights"] == {"damp": 1.0, "pos": 0.5, "rate": 0.0, "damp_up": 1.0} and "key" not in e
+            assert e["weights"] == {d.name: float(x) for d, x in zip(ds, w)} and "key" not in e
         else:
             assert (e["key"], e["lattice"]) == (d.key, d.lattice is not None) and "weights" not in e, name
         # the witnesses: the broken level's first violation, the farthest held level's smallest robustness
@@ -621,9 +632,25 @@ def test_margins_json_says_each_paths_values_where_it_held_and_broke(monkeypatch
             assert lv["value"] == pytest.approx(value(lv["s"])), (name, lv)
             assert (lv["outcome"], lv["runs"]) == (outs[lv["s"]], len(runs)), (name, lv)
             assert lv["robustness_min"] == (min(finite) if finite else None), (name, lv)
-    # the ends are the directions' own, exactly: a lattice's points, not a float near one
+    # the ends are the directions' own, exactly (1.0 + (0.3 - 1.0) is not 0.3): a lattice's points, not a float near one
     assert (got["damp"]["from"], got["damp"]["to"], got["rate"]["to"]) == (1.0, 0.3, 125.0)
-    assert got["pos"]["to"] == [1.0, -1.0] and got["rate"]["from"] == 1000.0
+    assert got["pos"]["to"] == [0.7, 0.3] and got["rate"]["from"] == 1000.0
+    to = dict(got["ray1"]["to"])  # a key one direction of the ray moves is that direction's end, exactly
+    assert to.pop("initial.position") == pytest.approx([0.7, 1.3])  # moved by two: the sum of their steps
+    assert to == {"controller.model.damping_scale": 2.0, "controller.rate": 125.0, "controller.model.mass_scale": 0.3}
     assert rec["simulated"] == i and sum(rec["status_counts"].values()) == i
     assert rec["status_counts"]["ok"] == sum(s == "ok" for runs in plan.values() for sp in runs.values()
                                              for _, s in sp)
+
+
+def test_a_margin_levels_optimizer_is_told_each_generation_until_the_level_is_done():
+    # a level's worst-case search learns from each generation: a robustness, or NO_ROBUSTNESS where a run has none
+    told = []
+    lv = make_level(budget=6)
+    lv.opt = types.SimpleNamespace(tell=lambda xs, rs: told.append((list(xs), list(rs))))
+    for gen, runs in enumerate(([(0.5, "ok"), (math.nan, "error")], [(0.25, "ok"), (0.75, "ok")])):
+        xs = [[gen, 0.0], [gen, 1.0]]
+        lv.pending = (xs, [(2 * gen + j, {}) for j in range(2)])
+        lv.tell(runs)
+        assert told[-1] == (xs, [r if not math.isnan(r) else msearch.NO_ROBUSTNESS for r, _ in runs])
+    assert len(told) == 2 and lv.used == 4 and not lv.done and lv.outcome == levels.UNDECIDED
