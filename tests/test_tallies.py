@@ -654,3 +654,4 @@ def test_a_margin_levels_optimizer_is_told_each_generation_until_the_level_is_do
         lv.tell(runs)
         assert told[-1] == (xs, [r if not math.isnan(r) else msearch.NO_ROBUSTNESS for r, _ in runs])
     assert len(told) == 2 and lv.used == 4 and not lv.done and lv.outcome == levels.UNDECIDED
+    assert lv.generation == 2  # evaluations.csv's generation column of the next rows
