@@ -193,6 +193,8 @@ def test_a_record_carries_its_certificate_its_loop_and_a_run_the_law_never_reach
         assert r["V3_0"] == 2.0 and r["certified"] is True and r["reason"] is None
         assert_allclose(r["envelope_ratio"], math.sqrt(2 * 2.0) / 0.5, rtol=1e-15)  # sqrt(2 V3(0)) / ||e(0)||
         assert v.record("ok", 0.0)["envelope_ratio"] is None  # no error at the start: no ratio
+    # a plant named on the command line is a string of its own, equal to the literal, not the same object
+    assert Verdict(_Cert, 0.01, "".join(["contin", "uous"]), 100.0).record("ok", 0.5)["loop"] == "continuous"
     r = Verdict(_Cert, 0.01, "mujoco", 100.0).record("ok", 0.5)  # stopped before the first control step
     assert r["V3_0"] is None and r["certified"] is False and "never ran" in r["reason"]
     assert r["holds"] is r["error_bound"]["holds"] is r["decay"]["holds"] is None and r["bounded"] is True
