@@ -217,6 +217,13 @@ def test_each_check_holds_at_exactly_its_slack_and_a_damping_at_exactly_its_own(
         assert v.record("ok", 0.1)["certified"] is certified, damping
 
 
+def test_an_epsilon_equal_to_the_divergence_limit_is_the_reason_a_run_is_vacuous():
+    v = Verdict(_Cert, 0.01, "mujoco", 0.5)  # epsilon 0.5 m, exactly limits.max_position_error
+    _feed(v, [0.0, 1.0], [2.0, 1.0], [0.1, 0.1])
+    r = v.record("ok", 0.1)
+    assert r["vacuous"] and r["vacuous_reason"] == "epsilon = 0.5 m is at least limits.max_position_error = 0.5 m"
+
+
 def test_time_to_epsilon_is_given_to_an_ok_run_that_ends_inside_alone():
     v = _verdict()
     t = np.arange(11) * 0.1
