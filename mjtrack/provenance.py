@@ -204,11 +204,34 @@ def input_files(setup) -> list[Path]:
     return files
 
 
+#: path -> SHA-256 of files as they were before a user's controller first ran (``remember``).
+_BEFORE: dict[str, str] = {}
+
+
+def input_files_of(raw: dict) -> list[Path]:
+    """The scenario file of a raw scenario and its vehicle's MJCF files (``input_files`` without a controller)."""
+    from . import vehicles
+    from .errors import ConfigError
+
+    files = [Path(raw["_path"]).resolve()] if raw.get("_path") else []
+    try:
+        return files + mjcf_files(vehicles.resolve(str(raw.get("vehicle", ""))))
+    except (ConfigError, OSError):
+        return files
+
+
+def remember(files) -> None:
+    """Hash ``files`` now, for ``record`` to report: they are read before a user's controller runs."""
+    for f in files:  # each build anew: the latest build's reading is what a run of it read
+        _BEFORE[str(f)] = _sha(Path(f), 64)
+
+
 def record(files=()) -> dict:
-    """The ``provenance`` block: versions, commit, machine, command, start time, and SHA-256 of ``files``."""
+    """The ``provenance`` block: versions, commit, machine, command, start time, and SHA-256 of ``files``
+    (as ``remember`` found them, where it did)."""
     from . import __version__
 
-    hashes = {str(f): _sha(Path(f), 64) for f in files}
+    hashes = {str(f): _BEFORE.get(str(f)) or _sha(Path(f), 64) for f in files}
     return {
         "mjtrack": __version__,
         "git": git(),

@@ -494,6 +494,11 @@ def build(raw: dict) -> Setup:
     log_every = _every("output.log_rate", out.get("log_rate", 50.0), dt)
     max_position_error = positive("limits.max_position_error", limits.get("max_position_error", 100.0))
     if controller is not None:
+        from . import provenance
+
+        # what the scenario and its vehicle's files hold now, before a user's controller has run in a child:
+        # it may write them (in a temporary directory), and the record must name what this build read
+        provenance.remember(provenance.input_files_of(raw))
         controller, controller_files = protocol.from_config(ctl["type"], ctl, model)
     signals = requirements.signals(model.dim, model.actuators.names, len(model.actuated))
     reqs = requirements.parse_table(raw.get("requirements", {}), signals)

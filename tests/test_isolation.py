@@ -620,14 +620,17 @@ def test_a_controller_root_in_its_namespace_can_neither_unseal_nor_write_what_mj
 
 
 @pytest.mark.physics
-def test_the_record_hashes_the_scenario_that_ran_not_what_the_controller_made_of_it(user_path, tmp_path, capsys):
+@pytest.mark.parametrize("when", ["init", "compute"])
+def test_the_record_hashes_the_scenario_that_ran_not_what_the_controller_made_of_it(user_path, tmp_path, capsys,
+                                                                                    when):
     # F5 of the third pass: the inputs were hashed after the run, so a controller that rewrote its scenario
-    # (in a temporary directory, which it may write) had the record name content that never ran.
+    # (in a temporary directory, which it may write) had the record name content that never ran; the fourth
+    # pass did it from the probe, which builds the controller before the run.
     import hashlib
     import json
 
     path = tmp_path / "s.toml"
-    _scenario(path, "ctl_forger:Forger", f'how = "rewrite", u1 = 1.0, u2 = 0.1, marker = "{path}"')
+    _scenario(path, "ctl_forger:Forger", f'how = "rewrite", when = "{when}", u1 = 1.0, u2 = 0.1, marker = "{path}"')
     before = hashlib.sha256(path.read_bytes()).hexdigest()
     code, _, err = run_cli(["run", str(path), "--out", str(tmp_path / "o"), "--set", "duration=0.1", "--no-figures"],
                            capsys)

@@ -57,6 +57,7 @@ MUTANTS = [
     # of its own, whose original the child would otherwise still write through)
     ("mjtrack/api.py", "    summary[\"provenance\"] = record\n",
      "    summary[\"provenance\"] = provenance.record(provenance.input_files(setup))\n", [ISO, "-k", "hashes_the_scenario"]),
+    ("mjtrack/scenario.py", "        provenance.remember(provenance.input_files_of(raw))\n", "", [ISO, "-k", "hashes_the_scenario"]),
     ("mjtrack/provenance.py", "_GIT_SAFE = [\"-c\", \"core.fsmonitor=false\", \"-c\",", "_GIT_SAFE = [\"-c\",",
      [ISO, "-k", "git_runs_no_hook"]),
     ("mjtrack/provenance.py", "timeout=10, env={**os.environ, **_GIT_ENV})", "timeout=10, env=None)",

@@ -392,7 +392,11 @@ def protected() -> list[str]:
     roots = {str(_jit._CACHE_ROOT), str(_jit.cache_dir())}  # the second, where _degrade chose a private one
     for root in roots:
         os.makedirs(root, exist_ok=True)  # else a child could make it, with entries of its own
-    paths = {os.path.dirname(os.path.dirname(os.path.abspath(__file__))), *roots, *_PROTECTED}
+    from .. import provenance
+
+    # mjtrack's package and the checkout it may be in (its models, its .git: git runs a repository's filters)
+    paths = {os.path.dirname(os.path.dirname(os.path.abspath(__file__))), str(provenance._CHECKOUT), *roots,
+             *_PROTECTED}
     paths |= {p for key in ("stdlib", "platstdlib", "purelib", "platlib") if (p := sysconfig.get_paths().get(key))}
     paths |= {sys.prefix, sys.exec_prefix, sys.base_prefix, sys.base_exec_prefix}
     paths |= {os.path.abspath(p or os.curdir) for p in sys.path if isinstance(p, str)}
@@ -400,6 +404,7 @@ def protected() -> list[str]:
     # working directory (matplotlib reads ./matplotlibrc), the programs on PATH (git, ffmpeg, latex) and
     # the configuration and cache directories (matplotlib's rc and font cache)
     paths.add(os.getcwd())
+    paths.add(os.path.expanduser("~"))  # read-only anyway unless it is in a temporary directory: then all of it
     paths |= {p for p in os.environ.get("PATH", "").split(os.pathsep) if p}
     paths |= {os.environ[k] for k in ("MPLCONFIGDIR", "XDG_CONFIG_HOME", "XDG_CACHE_HOME") if os.environ.get(k)}
     if site.ENABLE_USER_SITE:
@@ -455,7 +460,9 @@ def _unshare(sealed: list[str]) -> bool:
             if not any(path == h or path.startswith(h.rstrip(os.sep) + os.sep) for h in holes) and \
                     not _read_only(libc, path, bind=False):
                 return False
-        for path in sealed:  # and within the holes, what the parent imports from or loads
+        for path in sealed:  # and within the holes, what the parent imports from or loads (not a hole itself:
+            if path in holes:  # a working directory of /tmp would leave it nowhere to write, its cache included)
+                continue
             if not _read_only(libc, path, bind=True):
                 return False
     except (OSError, AttributeError):
@@ -471,15 +478,27 @@ PSEUDO = {"proc", "sysfs", "devtmpfs", "devpts", "mqueue", "cgroup", "cgroup2", 
 
 
 def _holes() -> list[str]:
-    """Where a controller may write: the temporary directories, and its own numba cache."""
+    """Where a controller may write: the temporary directories (its own numba cache among them)."""
     import tempfile
 
-    from .. import _jit
-
-    mine = _jit._CACHE_ROOT.parent / f"{_jit._CACHE_ROOT.name}-controllers"
-    os.makedirs(mine, exist_ok=True)
-    paths = {tempfile.gettempdir(), "/tmp", "/var/tmp", str(mine)}
+    paths = {tempfile.gettempdir(), "/tmp", "/var/tmp"}
     return sorted({os.path.realpath(p) for p in paths if os.path.isdir(p)})
+
+
+def controllers_cache() -> str:
+    """The numba cache of users' compiled steps: in the temporary directory, which a child may write (its
+    home is read-only to it), the user's own, and never loaded by mjtrack's process."""
+    import tempfile
+
+    path = os.path.join(tempfile.gettempdir(), f"mjtrack-controllers-{os.getuid()}")
+    try:
+        os.makedirs(path, mode=0o700, exist_ok=True)
+        st = os.lstat(path)
+        if st.st_uid == os.getuid() and not os.path.islink(path):
+            return path
+    except OSError:
+        pass
+    return tempfile.mkdtemp(prefix="mjtrack-controllers-")  # someone else's, or a link: one of this run's own
 
 
 def _mount_points() -> list[str]:
@@ -533,7 +552,7 @@ def _own_numba_cache() -> None:
     read-only, and the parent alone loads from)."""
     from .. import _jit
 
-    mine = str(_jit._CACHE_ROOT.parent / f"{_jit._CACHE_ROOT.name}-controllers")
+    mine = controllers_cache()
     os.environ["NUMBA_CACHE_DIR"] = mine
     numba = sys.modules.get("numba")
     if numba is not None:
@@ -558,7 +577,8 @@ def _relay() -> None:
     code = _reap(pid)
     _flush()
     if code < 0:
-        signal.signal(-code, signal.SIG_DFL)
+        if -code not in (signal.SIGKILL, signal.SIGSTOP):  # those two take no handler, and need none
+            signal.signal(-code, signal.SIG_DFL)
         os.kill(os.getpid(), -code)
     os._exit(code & 0xFF)
 
