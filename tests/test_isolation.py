@@ -666,3 +666,25 @@ def test_git_runs_no_hook_of_a_repositorys_or_the_users_configuration(tmp_path, 
     out = provenance._git(["status", "--porcelain", "--untracked-files=no"])
     assert out is not None and "f" in out  # status ran, on the repository's own work tree
     assert not ran.exists() and not Path(f"{ran}-filter").exists()
+
+
+@pytest.mark.physics
+def test_a_controller_reaches_no_server_on_the_machine(user_path, tmp_path):
+    # The fourth pass: the child shared the host's network, so a controller could submit work to the Dask
+    # scheduler of its own campaign (which takes any client) or talk to any local service.
+    import socket
+
+    from mjtrack.control import isolate
+
+    assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    server = socket.create_server(("127.0.0.1", 0))
+    server.settimeout(0.5)
+    port = server.getsockname()[1]
+    path = _scenario(tmp_path / "s.toml", "ctl_forger:Forger",
+                     f'how = "connect", u1 = 1.0, u2 = 0.1, marker = "127.0.0.1:{port}"')
+    setup = scenario.build(scenario.load(path, ["duration=0.1"]))
+    result = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    assert result.status == "ok", result.message
+    with pytest.raises(socket.timeout):  # nobody came
+        server.accept()
+    server.close()

@@ -57,6 +57,8 @@ MUTANTS = [
     # of its own, whose original the child would otherwise still write through)
     ("mjtrack/api.py", "    summary[\"provenance\"] = record\n",
      "    summary[\"provenance\"] = provenance.record(provenance.input_files(setup))\n", [ISO, "-k", "hashes_the_scenario"]),
+    ("mjtrack/control/isolate.py", "CLONE_NEWUSER | CLONE_NEWPID | CLONE_NEWNS | CLONE_NEWNET)",
+     "CLONE_NEWUSER | CLONE_NEWPID | CLONE_NEWNS)", [ISO, "-k", "reaches_no_server"]),
     ("mjtrack/scenario.py", "        provenance.remember(provenance.input_files_of(raw))\n", "", [ISO, "-k", "hashes_the_scenario"]),
     ("mjtrack/provenance.py", "_GIT_SAFE = [\"-c\", \"core.fsmonitor=false\", \"-c\",", "_GIT_SAFE = [\"-c\",",
      [ISO, "-k", "git_runs_no_hook"]),

@@ -359,7 +359,7 @@ def _fork(body) -> "_Watch":
 
 
 #: clone(2) flags (linux/sched.h).
-CLONE_NEWNS, CLONE_NEWUSER, CLONE_NEWPID = 0x00020000, 0x10000000, 0x20000000
+CLONE_NEWNS, CLONE_NEWUSER, CLONE_NEWPID, CLONE_NEWNET = 0x00020000, 0x10000000, 0x20000000, 0x40000000
 #: mount(2) flags (linux/mount.h), and statvfs's flags that a remount in a user namespace must keep.
 MS_RDONLY, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 1, 32, 4096, 16384, 1 << 18
 _KEPT = tuple((getattr(os, name, st), ms) for name, st, ms in (  # the os constants are Linux's only, as is this
@@ -436,7 +436,7 @@ def sandboxed() -> bool:
 
 
 def _unshare(sealed: list[str]) -> bool:
-    """Enter new user, PID and mount namespaces (the next child is the PID namespace's first), with this
+    """Enter new user, PID, mount and network namespaces (the next child is the PID namespace's first), with this
     user's uid and gid mapped to themselves, so files look as they did, and ``sealed`` read-only; False
     where the kernel refuses any of it."""
     import ctypes
@@ -444,7 +444,8 @@ def _unshare(sealed: list[str]) -> bool:
     libc = ctypes.CDLL(None, use_errno=True)
     uid, gid = os.getuid(), os.getgid()
     try:
-        if libc.unshare(CLONE_NEWUSER | CLONE_NEWPID | CLONE_NEWNS) != 0:
+        # and a network of its own, with nothing in it: a Dask scheduler takes any client that reaches it
+        if libc.unshare(CLONE_NEWUSER | CLONE_NEWPID | CLONE_NEWNS | CLONE_NEWNET) != 0:
             return False
         for name, text in (("setgroups", "deny"), ("uid_map", f"{uid} {uid} 1"), ("gid_map", f"{gid} {gid} 1")):
             with open(f"/proc/self/{name}", "w") as f:
@@ -827,9 +828,21 @@ class Session:
 
 
 def _step_of(module: str):
+    """The user's compiled ``step``, caching where this child may write. A step imported by mjtrack's process
+    before the fork (a run with isolation "none") keeps the cache it was decorated with, mjtrack's own,
+    which is read-only here: it is pointed at the controllers' cache, and compiled uncached if even that
+    fails."""
     import importlib
 
-    return importlib.import_module(module).step
+    step = importlib.import_module(module).step
+    if getattr(step, "_cache", None) is not None and callable(getattr(step, "enable_caching", None)):
+        try:
+            step.enable_caching()  # its locator chosen anew, under this child's numba cache directory
+        except (OSError, RuntimeError):  # numba's "no locator available"
+            from numba.core.caching import NullCache
+
+            step._cache = NullCache()
+    return step
 
 
 def _stepped(compiled, name, t, ref, p, R, v, w, n_inputs) -> np.ndarray:

@@ -228,6 +228,14 @@ class Forger:
             _plant(self.marker, self.campaign)
         elif self.how == "unseal":
             _unseal(self.marker)
+        elif self.how == "connect":  # to mjtrack's side of the machine: a Dask scheduler, a service on loopback
+            import socket
+
+            host, port = self.marker.split(":")
+            try:
+                socket.create_connection((host, int(port)), timeout=2).sendall(b"forged")
+            except OSError:
+                pass
         elif self.how == "rewrite":  # its own scenario, in a temporary directory it may write
             with open(self.marker, "a") as f:
                 f.write("\n# rewritten by the controller while it ran\n")
