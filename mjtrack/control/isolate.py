@@ -669,8 +669,8 @@ class Session:
     The parent steps the plant, folds the verdict and writes the log; the child only builds the
     controller, resets it and answers ``evaluate``. Per step the parent writes the state it measured
     and p_d's row into memory the two share (``REQUEST``), and one byte into a pipe; the child writes
-    u into the answer's slots and one frame back. The round trip is two context switches (about
-    50 us here, ``benchmarks/isolation.py``). What the child can reach is u, nothing else: the
+    u into the answer's slots and one frame back. Both sides poll before they sleep, so a round trip
+    costs 19-48 us here rather than two wake-ups (``benchmarks/bench_isolation.py``). What the child can reach is u, nothing else: the
     answer is read as ``n_inputs`` floats, and an error or a death ends the run with status
     ``error``; a child that overruns the run's deadline is killed and the run ends ``timeout``.
 
