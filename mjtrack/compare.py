@@ -86,7 +86,8 @@ def compare(raw: dict, names: list[str], out: Path, plant: str = "mujoco", force
                      report=report, shown_as=out / name)
             record["controllers"][name] = {k: summary[k] for k in METRICS if k in summary}
             results.append((name, result))
-        record["provenance"] = provenance.record(inputs)
+        record["provenance"] = provenance.record(inputs, {k: v for _, _, setup in setups
+                                                          for k, v in setup.input_sha256.items()})
         files.write(tmp, "comparison.json", json.dumps(record, indent=2, allow_nan=False, default=float) + "\n")
         if figures:
             _figure(tmp, results, raw["name"])

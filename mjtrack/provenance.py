@@ -204,10 +204,6 @@ def input_files(setup) -> list[Path]:
     return files
 
 
-#: path -> SHA-256 of files as they were before a user's controller first ran (``remember``).
-_BEFORE: dict[str, str] = {}
-
-
 def input_files_of(raw: dict) -> list[Path]:
     """The scenario file of a raw scenario and its vehicle's MJCF files (``input_files`` without a controller)."""
     from . import vehicles
@@ -220,18 +216,18 @@ def input_files_of(raw: dict) -> list[Path]:
         return files
 
 
-def remember(files) -> None:
-    """Hash ``files`` now, for ``record`` to report: they are read before a user's controller runs."""
-    for f in files:  # each build anew: the latest build's reading is what a run of it read
-        _BEFORE[str(f)] = _sha(Path(f), 64)
+def hashes(files) -> dict[str, str]:
+    """path -> SHA-256 of ``files`` now (a build's, before a user's controller runs: ``Setup.input_sha256``)."""
+    return {str(f): _sha(Path(f), 64) for f in files}
 
 
-def record(files=()) -> dict:
-    """The ``provenance`` block: versions, commit, machine, command, start time, and SHA-256 of ``files``
-    (as ``remember`` found them, where it did)."""
+def record(files=(), known: dict[str, str] | None = None) -> dict:
+    """The ``provenance`` block: versions, commit, machine, command, start time, and SHA-256 of ``files``,
+    taken from ``known`` (a build's ``Setup.input_sha256``) where it has them."""
     from . import __version__
 
-    hashes = {str(f): _BEFORE.get(str(f)) or _sha(Path(f), 64) for f in files}
+    known = known or {}
+    hashes = {str(f): known.get(str(f)) or _sha(Path(f), 64) for f in files}
     return {
         "mjtrack": __version__,
         "git": git(),

@@ -269,6 +269,9 @@ class Setup:
     """A controller of the protocol (``mjtrack.control.protocol``) when it is neither the law nor open-loop."""
     controller_files: list = field(default_factory=list)
     """A user's controller's closure: the files of every module its import brought in (provenance hashes them)."""
+    input_sha256: dict = field(default_factory=dict)
+    """path -> SHA-256 of the scenario's and its vehicle's files as this build read them, before a controller's
+    code ran (``provenance.record``'s ``known``); empty for the law and open-loop."""
     requirements: dict = field(default_factory=dict)
     """``[requirements]``: name -> ``mjtrack.requirements.Requirement``, checked against ``signals``."""
     signals: dict = field(default_factory=dict)
@@ -493,12 +496,13 @@ def build(raw: dict) -> Setup:
                                              f"(duration {duration:g} s); expected a rate of at least {1.0 / duration:g} Hz")
     log_every = _every("output.log_rate", out.get("log_rate", 50.0), dt)
     max_position_error = positive("limits.max_position_error", limits.get("max_position_error", 100.0))
+    input_sha256 = {}
     if controller is not None:
         from . import provenance
 
         # what the scenario and its vehicle's files hold now, before a user's controller has run in a child:
         # it may write them (in a temporary directory), and the record must name what this build read
-        provenance.remember(provenance.input_files_of(raw))
+        input_sha256 = provenance.hashes(provenance.input_files_of(raw))
         controller, controller_files = protocol.from_config(ctl["type"], ctl, model)
     signals = requirements.signals(model.dim, model.actuators.names, len(model.actuated))
     reqs = requirements.parse_table(raw.get("requirements", {}), signals)
@@ -510,7 +514,7 @@ def build(raw: dict) -> Setup:
         max_position_error=max_position_error,
         gains=gains, commands=commands, law=law, added_mass=added_mass, certificate=certificate,
         noise=noise, delay=delay, controller=controller, controller_files=controller_files, requirements=reqs,
-        signals=signals,
+        signals=signals, input_sha256=input_sha256,
     )
 
 

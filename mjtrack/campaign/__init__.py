@@ -178,11 +178,11 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
         executor = (DaskExecutor(camp, scheduler, keep) if scheduler else
                     LocalExecutor(camp, workers or available_cores(), keep))
         try:
-            warm_up(camp)  # the compiled law is loaded here once; forked workers inherit it
+            known = warm_up(camp)  # the compiled law is loaded here once; forked workers inherit it
             store = store_type(out, camp)
             meta = {"campaign": camp.name, "scenario": camp.scenario, "samples": camp.total, "digest": camp.digest,
                     "inputs": camp.inputs, "workers": executor.workers, "backend": executor.backend,
-                    "wall_time_s": 0.0, "provenance": provenance.record(camp.files),
+                    "wall_time_s": 0.0, "provenance": provenance.record(camp.files, known),
                     "reference_path": camp.reference_path}
             if resuming:
                 done = store.resume()

@@ -51,8 +51,9 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def warm_up(camp: Campaign) -> None:
-    """Load (or compile, once) everything a sample runs, in this process, before any worker starts.
+def warm_up(camp: Campaign) -> dict[str, str]:
+    """Load (or compile, once) everything a sample runs, in this process, before any worker starts; the
+    input files' SHA-256 as its build read them (``Setup.input_sha256``), for the campaign's record.
 
     Forked workers inherit it, and the others find it in numba's cache, so no sample's wall-time
     limit pays a compile. The loop is compiled with the samples' own controller, a user's compiled
@@ -70,6 +71,7 @@ def warm_up(camp: Campaign) -> None:
     if raw["controller"]["type"] == "python":
         setup.controller = None  # a user's compute is untrusted (it may block): nothing of it runs here
     run(setup, make_plant(setup, "mujoco"))
+    return setup.input_sha256
 
 
 def _task(task) -> tuple[int, dict | None]:
