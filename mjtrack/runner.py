@@ -75,8 +75,8 @@ class Result:
     """The index of the last row whose state is the plant's own: -2 where the last row is the state
     MuJoCo reset to after a warning, or a non-finite one, and -1 otherwise."""
     isolation: str | None = None
-    """Where a user's controller ran (``controller.type = "python"``): "namespaces" (a child in user and
-    PID namespaces of its own), "process" (a child without them: it could signal mjtrack), or "none"
+    """Where a user's controller ran (``controller.type = "python"``): "namespaces" (a child in namespaces of
+    its own: ``mjtrack.control.isolate``), "process" (a child without them: it could signal mjtrack), or "none"
     (mjtrack's own process); None for the paper's law and the built-in baselines."""
 
     def column(self, name: str) -> np.ndarray:
@@ -195,7 +195,6 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         noise.reset()
     kind, P, X, module = 0, np.zeros(0), np.zeros(0), None
     # The controller's own copy of the nominal model: what it writes there stays out of the loop's A,
-    # limits and verdict, which read the setup's.
     # limits and verdict, which read the setup's. (The law and open-loop are not handed it; an isolated
     # controller's child has its own by the fork.)
     own_model = copy.deepcopy(model) if setup.controller is not None and not isolated else model
@@ -249,8 +248,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     # the child takes, it does not ask. A campaign's warm-up (compile_only) starts one too where it has a
     # kernel, whose step the child's compile checks and caches.
     if isolated and (not compile_only or setup.controller.has_kernel):
-        session = Session(setup.controller, own_model, setup.reference.table(np.zeros(1))[0], len(u), dim,
-                          len(layout.from_generalized(0.0, qpos, qvel).w))
+        session = Session(setup.controller, own_model, setup.reference.table(np.zeros(1))[0], len(u), dim)
         why = session.start(deadline)
         if why is not None:  # the loop's first call logs the start and ends the run
             si[loop.STATUS] = loop.TIMEOUT if why == "timeout" else loop.FAILED

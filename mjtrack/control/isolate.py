@@ -379,12 +379,13 @@ def protect(path) -> None:
 
 
 def protected() -> list[str]:
-    """What a child of mjtrack's sees read-only: everything the parent imports from or loads later, and
-    the directories ``protect`` named. That is every entry of ``sys.path`` (a module planted in the
-    user's own directory would shadow matplotlib when the parent draws the figures), mjtrack's package,
-    the interpreter's prefixes and user site directory (what a later mjtrack starts from), and mjtrack's
-    numba cache (a planted entry would be the parent's machine code); each that exists, the cache made
-    first."""
+    """What a child of mjtrack's sees read-only within the temporary directories (the rest of the tree is
+    read-only to it anyway): everything the parent imports from, reads or runs later, and the directories
+    ``protect`` named. Every entry of ``sys.path`` (a module planted in the user's own directory would
+    shadow matplotlib when the parent draws the figures), mjtrack's package and checkout, the
+    interpreter's prefixes and user site directory (what a later mjtrack starts from), the home, the
+    working directory, PATH, the configuration directories, and mjtrack's numba cache (a planted entry
+    would be the parent's machine code); each that exists, the cache made first."""
     import site
 
     from .. import _jit
@@ -394,10 +395,9 @@ def protected() -> list[str]:
         os.makedirs(root, exist_ok=True)  # else a child could make it, with entries of its own
     from .. import provenance
 
-    # mjtrack's package and the checkout it may be in (its models, its .git: git runs a repository's filters)
-    paths = {os.path.dirname(os.path.dirname(os.path.abspath(__file__))), str(provenance._CHECKOUT), *roots,
-             *_PROTECTED}
-    paths |= {p for key in ("stdlib", "platstdlib", "purelib", "platlib") if (p := sysconfig.get_paths().get(key))}
+    # the standard library, site-packages and mjtrack's package (the modules that are not the user's), and
+    # the checkout mjtrack may be in (its models, its .git: git runs a repository's filters)
+    paths = {*_roots(), str(provenance._CHECKOUT), *roots, *_PROTECTED}
     paths |= {sys.prefix, sys.exec_prefix, sys.base_prefix, sys.base_exec_prefix}
     paths |= {os.path.abspath(p or os.curdir) for p in sys.path if isinstance(p, str)}
     # what the parent reads or runs after the run, where a temporary directory would leave it writable: the
@@ -413,10 +413,10 @@ def protected() -> list[str]:
 
 
 def sandboxed() -> bool:
-    """Whether this kernel lets a child of mjtrack's take user and PID namespaces of its own (Linux, where
-    unprivileged user namespaces are allowed): then the user's code cannot name, so cannot signal, any
-    process outside its run, and holds no capability over the parent even when run by root. Tried once,
-    in a throwaway child."""
+    """Whether this kernel lets a child of mjtrack's take the namespaces ``_unshare`` and ``_lock`` make, with
+    the tree read-only (Linux, where unprivileged user namespaces are allowed): then the user's code
+    cannot name, so cannot signal, any process outside its run, holds no capability over the parent even
+    when run by root, and can write only in the temporary directories. Tried once, in a throwaway child."""
     if "ok" not in _namespaces:
         if not sys.platform.startswith("linux"):
             _namespaces["ok"] = False
@@ -442,14 +442,12 @@ def _unshare(sealed: list[str]) -> bool:
     import ctypes
 
     libc = ctypes.CDLL(None, use_errno=True)
-    uid, gid = os.getuid(), os.getgid()
+    ids = os.getuid(), os.getgid()
     try:
         # and a network of its own, with nothing in it: a Dask scheduler takes any client that reaches it
         if libc.unshare(CLONE_NEWUSER | CLONE_NEWPID | CLONE_NEWNS | CLONE_NEWNET) != 0:
             return False
-        for name, text in (("setgroups", "deny"), ("uid_map", f"{uid} {uid} 1"), ("gid_map", f"{gid} {gid} 1")):
-            with open(f"/proc/self/{name}", "w") as f:
-                f.write(text)
+        _map_ids(*ids)
         if libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None) != 0:  # nothing of this propagates back
             return False
         holes = _holes()
@@ -469,6 +467,15 @@ def _unshare(sealed: list[str]) -> bool:
     except (OSError, AttributeError):
         return False
     return True
+
+
+def _map_ids(uid: int, gid: int) -> None:
+    """In a user namespace just entered: the uid and gid its caller had before (inside, unmapped, it reads
+    as the overflow id) mapped to themselves, so files look as they did (setgroups denied, as the kernel
+    asks of an unprivileged map)."""
+    for name, text in (("setgroups", "deny"), ("uid_map", f"{uid} {uid} 1"), ("gid_map", f"{gid} {gid} 1")):
+        with open(f"/proc/self/{name}", "w") as f:
+            f.write(text)
 
 
 #: Filesystems of the kernel's, not files: left as they are (a device node stays writable on a read-only
@@ -531,13 +538,11 @@ def _lock() -> bool:
     Its working directory is entered again, through the new mounts."""
     import ctypes
 
-    uid, gid = os.getuid(), os.getgid()
+    ids = os.getuid(), os.getgid()
     try:
         if ctypes.CDLL(None, use_errno=True).unshare(CLONE_NEWUSER | CLONE_NEWNS) != 0:
             return False
-        for name, text in (("setgroups", "deny"), ("uid_map", f"{uid} {uid} 1"), ("gid_map", f"{gid} {gid} 1")):
-            with open(f"/proc/self/{name}", "w") as f:
-                f.write(text)
+        _map_ids(*ids)
         try:
             os.chdir(os.getcwd())
         except OSError:
@@ -682,13 +687,14 @@ class Session:
         The nominal model the controller is handed (the child's is its own copy, by the fork).
     ref0 : ndarray
         p_d's row at t = 0, for a compiled ``kernel(model, ref0)``.
-    n_inputs, dim, nw : int
-        The sizes of u, of p and of w.
+    n_inputs, dim : int
+        The sizes of u and of p (w has one entry in the plane, three in space).
     """
 
-    def __init__(self, isolated: Isolated, model, ref0, n_inputs: int, dim: int, nw: int):
+    def __init__(self, isolated: Isolated, model, ref0, n_inputs: int, dim: int):
+        nw = 1 if dim == 2 else 3
         self.isolated, self.model, self.ref0 = isolated, model, np.array(ref0, dtype=float)
-        self.name, self.n_inputs, self.dim, self.nw = isolated.name, n_inputs, dim, nw
+        self.name, self.n_inputs, self.dim = isolated.name, n_inputs, dim
         at, self.slots = 1, {}
         for key, size in (("p", dim), ("R", dim * dim), ("v", dim), ("w", nw), ("ref", 4 * dim)):
             self.slots[key] = slice(at, at + size)
