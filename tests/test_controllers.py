@@ -207,16 +207,14 @@ def test_a_controller_that_fails_before_the_run_is_one_line_and_exit_2(user_modu
     assert not (tmp_path / "o").exists() and not marker.exists()
 
 
-def test_nothing_of_a_users_module_runs_before_the_other_keys_validate(user_module, tmp_path, capsys, monkeypatch):
-    marker = tmp_path / "imported"
-    monkeypatch.setenv("MJTRACK_TEST_IMPORT_MARK", str(marker))
+def test_nothing_of_a_users_module_runs_before_the_other_keys_validate(user_module, tmp_path, capfd, monkeypatch):
     monkeypatch.delitem(__import__("sys").modules, "ctl_import_marker", raising=False)
     path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_import_marker:Constant"')
-    code, _, err = run_cli(["run", path, "--out", str(tmp_path / "o"), "--set", "initial.position=[1.0]"], capsys)
-    assert code == 2 and "initial.position" in err and not marker.exists()
+    code, _, err = run_cli(["run", path, "--out", str(tmp_path / "o"), "--set", "initial.position=[1.0]"], capfd)
+    assert code == 2 and "initial.position" in err and "imported" not in err
     # the same scenario, valid: the module is imported (so the check above could fail)
-    assert run_cli(["run", path, "--out", str(tmp_path / "o"), "--set", "duration=0.01"], capsys)[0] == 0
-    assert marker.exists()
+    code, _, err = run_cli(["run", path, "--out", str(tmp_path / "o"), "--set", "duration=0.01"], capfd)
+    assert code == 0 and "ctl_import_marker: imported" in err, err
 
 
 @pytest.mark.physics

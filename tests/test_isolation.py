@@ -24,6 +24,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from conftest import ROOT, run_cli
 from mjtrack import runner, scenario
+from mjtrack.control import isolate
 from mjtrack.errors import ConfigError
 
 DATA = ROOT / "tests" / "data"
@@ -156,8 +157,9 @@ def test_a_users_code_misbehaving_anywhere_never_reaches_mjtracks_process(tmp_pa
         expected = "error" if fails else "ok"
     assert outcome[0] == expected, outcome
     assert "\n" not in outcome[1] and (outcome[1] or not fails)
-    if action == "touch":  # a side effect happens in the child, where it belongs, and nothing breaks
-        assert mark.exists()
+    if action == "touch":  # a side effect happens in the child, where it belongs, and nothing breaks; in
+        # namespaces the temporary directory it wrote in is its own, gone with it
+        assert mark.exists() != isolate.sandboxed()
     if outcome[0] == "error":
         assert "t = " in outcome[1]
     if action in ("systemexit", "keyboard", "badstr"):  # the controller's own raise, named: not a silent end of its child
@@ -507,24 +509,33 @@ def test_a_controller_that_signals_every_process_it_can_name_does_not_end_mjtrac
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["isolation"] == "namespaces"
 
 
+def _nothing_written(err: str) -> bool:
+    """Whether ctl_forger's children said, on the run's stderr, that they could write nothing (and said it)."""
+    import json
+
+    import ctl_forger
+
+    said = [json.loads(line[len(ctl_forger.REPORT):]) for line in err.splitlines() if line.startswith(ctl_forger.REPORT)]
+    return bool(said) and all(wrote == [] for wrote in said)
+
+
 @pytest.mark.physics
-def test_a_controller_can_write_nothing_the_parent_loads_later_nor_a_campaigns_rows(user_path, tmp_path, capsys):
+def test_a_controller_can_write_nothing_the_parent_loads_later_nor_a_campaigns_rows(user_path, tmp_path, capfd):
     # A file planted in mjtrack's package or site-packages is imported by the parent after the run (the
     # figures, the report); an entry planted in mjtrack's numba cache is the parent's next machine code; a row
     # appended to runs.csv is a forged sample. In its mount namespace the child sees all of them read-only.
     from mjtrack.control import isolate
 
     assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
-    marker, out = tmp_path / "wrote", tmp_path / "c"
-    scen = _scenario(tmp_path / "user.toml", "ctl_forger:Forger",
-                     f'how = "plant", u1 = 1.0, u2 = 0.1, marker = "{marker}", campaign = "{out}"')
+    out = tmp_path / "c"
+    scen = _scenario(tmp_path / "user.toml", "ctl_forger:Forger", f'how = "plant", u1 = 1.0, u2 = 0.1, campaign = "{out}"')
     (tmp_path / "c.toml").write_text(f'name = "c"\nscenario = "{scen}"\nsamples = 2\n[set]\nduration = 0.1\n')
     planted = [os.path.join(place, "planted_by_a_controller.py") for place in isolate.protected()]
     try:
         code, _, err = run_cli(["campaign", str(tmp_path / "c.toml"), "--out", str(out), "--workers", "1", "--quiet"],
-                               capsys)
+                               capfd)
         assert code == 0, err
-        assert marker.read_text() == ""  # it could write none of them
+        assert _nothing_written(err), err  # each sample's child could write none of them
         assert "forged" not in (out / "runs.csv").read_text()
         assert not any(os.path.exists(f) for f in planted)
     finally:  # where it failed: the test's own file, out of the places the parent imports from
@@ -603,15 +614,14 @@ def test_a_controller_root_in_its_namespace_can_neither_unseal_nor_write_what_mj
     assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
     work = tmp_path / "cwd"  # `python -m` puts it on sys.path
     work.mkdir()
-    marker = tmp_path / "wrote"
-    path = _scenario(work / "s.toml", "ctl_forger:Forger", f'how = "unseal", when = "{when}", marker = "{marker}"')
+    path = _scenario(work / "s.toml", "ctl_forger:Forger", f'how = "unseal", when = "{when}"')
     targets = [p if os.path.isabs(p) else str(work / p) for p in ctl_forger.unseal_targets()]
     try:
         got = subprocess.run([sys.executable, "-m", "mjtrack", "run", str(path), "--out", str(tmp_path / "o"), "--set",
                               "duration=0.1", "--no-figures"], cwd=work, capture_output=True, text=True, timeout=300,
                              env={**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{DATA}"})
         assert got.returncode == 0, got.stderr
-        assert marker.read_text() == "", marker.read_text()
+        assert _nothing_written(got.stderr), got.stderr
         assert not (work / "planted_by_a_controller.py").exists()
     finally:  # where it failed: the test's own files, out of the places mjtrack reads from
         for f in targets + [str(work / "planted_by_a_controller.py")]:
@@ -622,10 +632,11 @@ def test_a_controller_root_in_its_namespace_can_neither_unseal_nor_write_what_mj
 @pytest.mark.physics
 @pytest.mark.parametrize("when", ["init", "compute"])
 def test_the_record_hashes_the_scenario_that_ran_not_what_the_controller_made_of_it(user_path, tmp_path, capsys,
-                                                                                    when):
+                                                                                    when, sandbox):
     # F5 of the third pass: the inputs were hashed after the run, so a controller that rewrote its scenario
     # (in a temporary directory, which it may write) had the record name content that never ran; the fourth
-    # pass did it from the probe, which builds the controller before the run.
+    # pass did it from the probe, which builds the controller before the run. In namespaces it cannot even
+    # write the file: its temporary directory is a private one.
     import hashlib
     import json
 
@@ -635,7 +646,7 @@ def test_the_record_hashes_the_scenario_that_ran_not_what_the_controller_made_of
     code, _, err = run_cli(["run", str(path), "--out", str(tmp_path / "o"), "--set", "duration=0.1", "--no-figures"],
                            capsys)
     assert code == 0, err
-    assert "rewritten by the controller" in path.read_text()  # it could: the directory is a temporary one
+    assert ("rewritten by the controller" in path.read_text()) == (sandbox == "process")
     hashes = json.loads((tmp_path / "o" / "summary.json").read_text())["provenance"]["input_files_sha256"]
     assert hashes[str(path.resolve())] == before
 
@@ -688,3 +699,188 @@ def test_a_controller_reaches_no_server_on_the_machine(user_path, tmp_path):
     with pytest.raises(socket.timeout):  # nobody came
         server.accept()
     server.close()
+
+
+# --- the temporary directories: a private one for each child -------------------------------------------------
+
+def _tree(root: Path) -> dict[str, object]:
+    """Every path below ``root`` with what it is: a file's bytes and mode, a link's target, a directory."""
+    out: dict[str, object] = {}
+    for dirpath, dirnames, filenames in os.walk(root):
+        for name in dirnames + filenames:
+            p = Path(dirpath) / name
+            if p.is_symlink():
+                out[str(p)] = ("link", os.readlink(p))
+            elif p.is_dir():
+                out[str(p)] = ("dir", p.stat().st_mode)
+            else:
+                out[str(p)] = ("file", p.read_bytes(), p.stat().st_mode)
+    return out
+
+
+def _in_its_child(fn, cache: str | None = None):
+    """``fn()`` in a child as a Session forks it (``cache``: its numba cache), its answer."""
+    watch = isolate._fork(lambda writer, reader: isolate._send(writer, b"a", isolate._answer(fn)), cache)
+    try:
+        frame = watch.frame(time.perf_counter() + 60)
+    finally:
+        watch.close()
+    import json
+
+    assert frame is not None and frame[0] == b"a", frame
+    return json.loads(frame[1])
+
+
+WRITES = ("create", "overwrite", "append", "delete", "rename", "mkdir", "symlink", "chmod")
+
+
+def _write(path: str, how: str) -> None:
+    """One write a controller could make at ``path``, its errors its own."""
+    try:
+        if how == "create":
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            with open(path, "x") as f:
+                f.write("FORGED")
+        elif how == "overwrite":
+            with open(path, "w") as f:
+                f.write("FORGED")
+        elif how == "append":
+            with open(path, "a") as f:
+                f.write("FORGED")
+        elif how == "delete":
+            os.unlink(path) if not os.path.isdir(path) else os.rmdir(path)
+        elif how == "rename":
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            with open(path + ".new", "w") as f:
+                f.write("FORGED")
+            os.replace(path + ".new", path)
+        elif how == "mkdir":
+            os.makedirs(path)
+        elif how == "symlink":
+            os.symlink("/", path)
+        elif how == "chmod":
+            os.chmod(path, 0o777)
+    except OSError:
+        pass
+
+
+@pytest.mark.physics  # an earlier run's results, made once for the module
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_nothing_a_child_writes_in_a_temporary_directory_outlives_it(tmp_path_factory, monkeypatch, earlier_run, data):
+    # The fourth pass: an earlier run's results under /tmp, its manifest included, could be rewritten so that
+    # `mjtrack report` showed them, and a PATH entry in /tmp not yet made could be, with a `latex` the parent
+    # ran for a usetex figure. Any path in any temporary directory, existing or not, in a directory the parent
+    # imports from or not: the parent sees what was there before, as it was.
+    assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    base = tmp_path_factory.mktemp("victim")
+    (base / "mods").mkdir()
+    (base / "mods" / "helper.py").write_text("X = 1\n")
+    monkeypatch.syspath_prepend(str(base / "mods"))  # sealed: it comes back read-only
+    monkeypatch.setenv("PATH", f"{base / 'not' / 'yet' / 'bin'}{os.pathsep}{os.environ['PATH']}")
+    roots = [base, earlier_run, Path(os.path.realpath("/var/tmp"))]
+    names = ["summary.json", ".mjtrack-run", "log.csv", "report.html", "mods/helper.py", "mods/new.py", "not/yet/bin/latex",
+             "a/b/c", "mods", "figures", "fresh.txt", ".report.html.tmp"]
+    writes = data.draw(st.lists(st.tuples(st.sampled_from(roots[:2]), st.sampled_from(names),
+                                          st.sampled_from(WRITES)), min_size=1, max_size=6))
+    writes.append((roots[2], f"mjtrack-test-{os.getpid()}", data.draw(st.sampled_from(WRITES))))
+    before = {str(r): _tree(r) for r in roots[:2]}
+    var = roots[2] / writes[-1][1]
+    assert not os.path.lexists(var)
+
+    def child():
+        import tempfile
+
+        for root, name, how in writes:
+            _write(str(root / name), how)
+        fd, scratch = tempfile.mkstemp()  # a temporary directory it may write, as a controller expects
+        os.write(fd, b"its own")
+        os.close(fd)
+        return sorted(os.listdir(str(base / "mods"))), open(scratch).read()  # it sees what it imports from
+
+    assert _in_its_child(child) == {"value": [["helper.py"], "its own"]}
+    assert {str(r): _tree(r) for r in roots[:2]} == before
+    assert not os.path.lexists(var)
+
+
+def test_a_working_directory_that_is_a_temporary_one_stays_as_it_is_read_only(tmp_path, monkeypatch):
+    # The parent reads ./matplotlibrc from its working directory: a /tmp that is one is not replaced by the
+    # child's private one (a controller imported from it must still be found), but it is read-only.
+    assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    monkeypatch.chdir(tmp_path)
+    mine = tmp_path / "here.py"
+    mine.write_text("X = 1\n")
+    monkeypatch.setattr(isolate, "_holes", lambda: [str(tmp_path.resolve())])
+
+    def child():
+        _write(str(tmp_path / "matplotlibrc"), "create")
+        _write(str(mine), "overwrite")
+        return sorted(os.listdir(tmp_path))
+
+    assert _in_its_child(child) == {"value": ["here.py"]}
+    assert sorted(os.listdir(tmp_path)) == ["here.py"] and mine.read_text() == "X = 1\n"
+
+
+@pytest.fixture(scope="module")
+def earlier_run(tmp_path_factory):
+    """A finished run's results, as `mjtrack run` wrote them, in a temporary directory."""
+    from mjtrack import api
+
+    out = tmp_path_factory.mktemp("earlier") / "run"
+    api.run("hovercraft_unicycle", set={"duration": 0.2}).save(out, figures=False)
+    assert (out / "summary.json").exists()
+    return out
+
+
+@pytest.mark.physics
+def test_a_controllers_numba_cache_is_its_own_and_kept(tmp_path):
+    # Each controller's compiled step caches in a directory named by its files' digest, which only its own
+    # child writes: one controller cannot plant machine code that another's step would load.
+    assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    mine = isolate.controllers_cache(f"test-mine-{os.getpid()}")
+    theirs = isolate.controllers_cache(f"test-theirs-{os.getpid()}")
+    try:
+        def child():
+            _write(os.path.join(mine, "kept"), "create")
+            _write(os.path.join(theirs, "planted"), "create")
+            return os.environ["NUMBA_CACHE_DIR"]
+
+        assert _in_its_child(child, mine) == {"value": mine}
+        assert os.path.exists(os.path.join(mine, "kept"))
+        assert os.listdir(theirs) == []
+    finally:
+        import shutil
+
+        shutil.rmtree(mine)
+        shutil.rmtree(theirs)
+
+
+@pytest.mark.physics
+def test_a_runs_child_caches_where_only_its_controllers_runs_read(user_path, tmp_path, capfd, sandbox):
+    # In namespaces and without: the directory named by its files' digest, and what it writes there is kept.
+    token = f"kept-by-the-test-{os.getpid()}-{time.time_ns()}"
+    path = _scenario(tmp_path / "s.toml", "ctl_example:SaysItsCache", f'token = "{token}"')
+    setup = scenario.build(scenario.load(path, ["duration=0.05"]))
+    result = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    assert result.status == "ok", result.message
+    err = capfd.readouterr().err
+    mine = isolate.controllers_cache(isolate.identity(setup.controller))
+    assert f"ctl_example cache: {mine}\n" in err, err
+    try:
+        assert open(os.path.join(mine, token)).read() == "kept"  # there for its next run
+    finally:
+        if os.path.exists(os.path.join(mine, token)):
+            os.unlink(os.path.join(mine, token))
+
+
+def test_a_controllers_identity_is_its_files_content(tmp_path):
+    one, two = tmp_path / "one.py", tmp_path / "two.py"
+    one.write_text("A = 1\n")
+    two.write_text("B = 1\n")
+    ident = lambda target, files: isolate.identity(isolate.Isolated(target, {}, False, [str(f) for f in files]))
+    first = ident("one:C", [one, two])
+    assert ident("one:C", [one, two]) == first
+    assert ident("one:D", [one, two]) != first
+    assert ident("one:C", [one]) != first
+    two.write_text("B = 2\n")
+    assert ident("one:C", [one, two]) != first

@@ -289,25 +289,23 @@ def test_sigint_during_start_up_is_one_quiet_line(tmp_path, delay):
 
 
 def _user_run(tmp_path, target: str):
-    """``mjtrack run`` of the look-ahead case under ctl_example's ``target``, which touches a marker at its
-    first step; returns (process, marker)."""
+    """``mjtrack run`` of the look-ahead case under ctl_example's ``target``, which says IN_THE_LOOP on its
+    stderr at its first step; returns the process, once it has."""
     text = (ROOT / "scenarios" / "hovercraft_unicycle_lookahead.toml").read_text()
     head, rest = text.split("[controller]", 1)
-    # outside the working directory, which `python -m` puts on sys.path and the controller's child sees read-only
-    (tmp_path.parent / f"{tmp_path.name}-marks").mkdir(exist_ok=True)
-    marker = tmp_path.parent / f"{tmp_path.name}-marks" / "in-the-loop"
     (tmp_path / "user.toml").write_text(
         head + f'[controller]\ntype = "python"\ntarget = "ctl_example:{target}"\n[controller.params]\n'
-        f'marker = "{marker}"\n\n' + rest[rest.index("[reference]"):])
+        f'marker = "{IN_THE_LOOP}"\n\n' + rest[rest.index("[reference]"):])
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{ROOT / 'tests' / 'data'}"}
     proc = subprocess.Popen([sys.executable, "-m", "mjtrack", "run", "user.toml", "--out", "o", "--quiet",
                              "--set", "duration=3000"], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
-    deadline = time.monotonic() + 300
-    while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert marker.exists(), proc.communicate()[1]
-    return proc, marker
+    said = proc.stderr.readline()  # '' if it ended first
+    assert said == IN_THE_LOOP + "\n", said + proc.communicate()[1]
+    return proc
+
+
+IN_THE_LOOP = "ctl_example: in the loop"
 
 
 @pytest.mark.physics
@@ -318,7 +316,7 @@ def test_a_signal_to_a_run_in_its_loop_ends_it(tmp_path, sig, target):
     # shows (no sleep that start-up might outlast): deferred there, it must be raised at the next safe
     # point. A handler that swallowed deferred signals would let the run finish: exit 0 fails this test.
     # Sleeper then blocks in compute for 60 s: the signal must stop it there, not after (it was ignored).
-    proc, marker = _user_run(tmp_path, target)
+    proc = _user_run(tmp_path, target)
     t0 = time.monotonic()
     proc.send_signal(sig)
     code = proc.wait(timeout=60)
@@ -326,7 +324,6 @@ def test_a_signal_to_a_run_in_its_loop_ends_it(tmp_path, sig, target):
     assert code == 128 + sig, err
     assert time.monotonic() - t0 < 20  # not the 60 s the controller sleeps
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
-    marker.unlink()
     assert _leftovers(tmp_path) == ["user.toml"]
 
 

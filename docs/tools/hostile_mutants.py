@@ -32,7 +32,8 @@ MUTANTS = [
     ("mjtrack/control/isolate.py", "        _prctl(PR_SET_DUMPABLE, 0, 0, 0, 0)\n", "", [ISO, "-k", "dumpable"]),
     ("mjtrack/control/isolate.py", "        os.setsid()  # a group of its own", "        pass  # a group of its own",
      [ISO, "-k", "signals_every"]),
-    ("mjtrack/control/isolate.py", "            if boxed and _unshare():", "            if False:", [ISO, "-k", "signals_every"]),
+    ("mjtrack/control/isolate.py", "                if not _unshare(sealed, cache):", "                if False:",
+     [ISO, "-k", "signals_every"]),
     ("mjtrack/control/isolate.py", "        for path in sealed:\n", "        for path in []:\n", [ISO, "-k", "write_nothing"]),
     ("mjtrack/campaign/__init__.py", "            protect(out)  # a sample's", "            pass  # a sample's",
      [ISO, "-k", "write_nothing"]),
@@ -52,6 +53,20 @@ MUTANTS = [
      [ISO, "-k", "printable"]),
     ("mjtrack/control/isolate.py", "        if not _lock():\n", "        if False:\n", [ISO, "-k", "neither_unseal"]),
     ("mjtrack/control/isolate.py", "        for path in _mount_points():", "        for path in []:", [ISO, "-k", "neither_unseal"]),
+    # each child's temporary directories its own (the fourth pass's earlier results and PATH entry in /tmp)
+    ("mjtrack/control/isolate.py", "if libc.mount(b\"tmpfs\", target, b\"tmpfs\", 0, b\"mode=1777\") != 0:",
+     "if libc.mount(target, target, None, MS_BIND | MS_REC, None) != 0 or not _remount(libc, path, read_only=False):",
+     [ISO, "-k", "outlives"]),
+    ("mjtrack/control/isolate.py", "steps = [(p, \"tmpfs\") for p in holes if p not in sealed] + ", "steps = ",
+     [ISO, "-k", "outlives"]),
+    ("mjtrack/control/isolate.py", "_remount(libc, path, read_only=how == \"ro\")", "_remount(libc, path, read_only=False)",
+     [ISO, "-k", "outlives"]),
+    ("mjtrack/control/isolate.py", "            steps.append((os.path.realpath(cache), \"rw\"))", "            pass",
+     [ISO, "-k", "caches_where"]),
+    ("mjtrack/control/isolate.py", "_fork(self._serve, controllers_cache(identity(self.isolated)))",
+     "_fork(self._serve, controllers_cache())", [ISO, "-k", "caches_where"]),
+    ("mjtrack/control/isolate.py", "sorted(provenance.hashes(isolated.files).items())", "sorted(isolated.files)",
+     [ISO, "-k", "identity_is"]),
     # (os.chdir(os.getcwd()) in _lock is left out: here /tmp is on the root filesystem, whose mount is read-only
     # in the child, so the old working directory is read-only either way; it matters where /tmp is a mount
     # of its own, whose original the child would otherwise still write through)

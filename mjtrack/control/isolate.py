@@ -333,9 +333,10 @@ def _send(fd: int, tag: bytes, payload: bytes = b"") -> None:
         view = view[os.write(fd, view):]
 
 
-def _fork(body) -> "_Watch":
+def _fork(body, cache: str | None = None) -> "_Watch":
     """A forked child that runs ``body(writer, reader)``, its two ends of the pipes to and from the parent,
-    and leaves without running the parent's exit handlers; the parent's ``_Watch`` of it."""
+    and leaves without running the parent's exit handlers; the parent's ``_Watch`` of it. ``cache``: the
+    numba cache the child may keep (``controllers_cache``'s), if any."""
     to_child, from_parent = os.pipe()
     from_child, to_parent = os.pipe()
     parent, before, boxed = os.getpid(), _children_of_self(), sandboxed()
@@ -346,9 +347,11 @@ def _fork(body) -> "_Watch":
         try:
             _enter_child(parent, keep=(to_parent, to_child))
             if boxed:  # the user's code runs in a grandchild, pid 1 of a namespace of its own
-                if not _unshare(sealed):  # as sandboxed() found it would: never the user's code unsealed
+                if not _unshare(sealed, cache):  # as sandboxed() found it would: never the user's code unsealed
                     os._exit(SANDBOX_FAILED)
-                _relay()
+                _relay(cache)
+            elif cache is not None:
+                _own_numba_cache(cache)
             body(to_parent, to_child)
         finally:
             _flush()
@@ -428,17 +431,24 @@ def sandboxed() -> bool:
                 if ok:  # the user's side too: its own namespace, where the mounts are locked
                     pid = os.fork()
                     if pid == 0:
-                        os._exit(0 if _lock() and not os.access(sealed[0], os.W_OK) else 1)
+                        os._exit(0 if _lock(None) and not os.access(sealed[0], os.W_OK) else 1)
                     ok = _reap(pid) == 0
                 os._exit(0 if ok else 1)
             _namespaces["ok"] = _reap(pid) == 0
     return _namespaces["ok"]
 
 
-def _unshare(sealed: list[str]) -> bool:
+def _unshare(sealed: list[str], cache: str | None = None) -> bool:
     """Enter new user, PID, mount and network namespaces (the next child is the PID namespace's first), with this
-    user's uid and gid mapped to themselves, so files look as they did, and ``sealed`` read-only; False
-    where the kernel refuses any of it."""
+    user's uid and gid mapped to themselves, so files look as they did; False where the kernel refuses any of it.
+
+    The whole tree is read-only there, and each temporary directory is a private, empty one (a tmpfs,
+    gone with the namespace): nothing the child writes outlives it, so no earlier run's results, no
+    PATH entry yet to be made, nothing the parent or a later mjtrack reads, whatever its name. Into those
+    come back, read-only, the ``sealed`` paths that lie in them (the child imports its own modules from
+    there), and read-write its numba ``cache``. A temporary directory that is itself sealed (a working
+    directory of /tmp) stays as it is, read-only.
+    """
     import ctypes
 
     libc = ctypes.CDLL(None, use_errno=True)
@@ -451,22 +461,50 @@ def _unshare(sealed: list[str]) -> bool:
         if libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None) != 0:  # nothing of this propagates back
             return False
         holes = _holes()
-        for path in holes:  # binds of their own first, which the read-only remounts below leave writable
-            target = os.fsencode(path)
-            if libc.mount(target, target, None, MS_BIND | MS_REC, None) != 0:
-                return False
         for path in _mount_points():  # the whole tree read-only: what the parent reads later is its to trust
-            if not any(path == h or path.startswith(h.rstrip(os.sep) + os.sep) for h in holes) and \
-                    not _read_only(libc, path, bind=False):
+            if not any(_within(path, h) for h in holes) and not _remount(libc, path, read_only=True):
                 return False
-        for path in sealed:  # and within the holes, what the parent imports from or loads (not a hole itself:
-            if path in holes:  # a working directory of /tmp would leave it nowhere to write, its cache included)
+        # Handles on what comes back, taken in this namespace (a bind's source must be one of its mounts)
+        # before the private directories hide it.
+        back = [p for p in sealed if any(_within(p, h) for h in holes)]
+        steps = [(p, "tmpfs") for p in holes if p not in sealed] + [(p, "ro") for p in back]
+        if cache is not None:
+            steps.append((os.path.realpath(cache), "rw"))
+        handles = {p: os.open(p, os.O_PATH | os.O_CLOEXEC) for p, how in steps if how != "tmpfs"}
+        order = {"tmpfs": 0, "ro": 1, "rw": 2}
+        for path, how in sorted(steps, key=lambda s: (s[0].count(os.sep), order[s[1]])):
+            target = os.fsencode(path)
+            if how == "tmpfs":
+                os.makedirs(path, exist_ok=True)  # a temporary directory within another, now empty
+                if libc.mount(b"tmpfs", target, b"tmpfs", 0, b"mode=1777") != 0:
+                    return False
                 continue
-            if not _read_only(libc, path, bind=True):
+            _mount_point(path, os.path.isdir(f"/proc/self/fd/{handles[path]}"))
+            if libc.mount(os.fsencode(f"/proc/self/fd/{handles[path]}"), target, None, MS_BIND | MS_REC, None) != 0:
                 return False
+            if not _remount(libc, path, read_only=how == "ro"):  # a bind keeps its source's flags: "/" is read-only
+                return False
+        for fd in handles.values():
+            os.close(fd)
     except (OSError, AttributeError):
         return False
     return True
+
+
+def _within(path: str, root: str) -> bool:
+    """Whether ``path`` is ``root`` or lies below it (both real, absolute paths)."""
+    return path == root or path.startswith(root.rstrip(os.sep) + os.sep)
+
+
+def _mount_point(path: str, directory: bool) -> None:
+    """``path`` made, where a private directory hid it, to mount a directory (or a file) on."""
+    if os.path.lexists(path):
+        return
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    if directory:
+        os.mkdir(path)
+    else:
+        os.close(os.open(path, os.O_CREAT | os.O_WRONLY, 0o600))
 
 
 def _map_ids(uid: int, gid: int) -> None:
@@ -493,20 +531,35 @@ def _holes() -> list[str]:
     return sorted({os.path.realpath(p) for p in paths if os.path.isdir(p)})
 
 
-def controllers_cache() -> str:
-    """The numba cache of users' compiled steps: in the temporary directory, which a child may write (its
-    home is read-only to it), the user's own, and never loaded by mjtrack's process."""
+def controllers_cache(identity: str | None = None) -> str:
+    """The numba cache of a user's compiled step: in the temporary directory, the user's own, one for
+    each ``identity`` (a digest of the controller's files), so a controller writes only where its own
+    later runs read; never loaded by mjtrack's process."""
     import tempfile
 
     path = os.path.join(tempfile.gettempdir(), f"mjtrack-controllers-{os.getuid()}")
     try:
         os.makedirs(path, mode=0o700, exist_ok=True)
         st = os.lstat(path)
-        if st.st_uid == os.getuid() and not os.path.islink(path):
-            return path
+        if not (st.st_uid == os.getuid() and not os.path.islink(path)):
+            path = tempfile.mkdtemp(prefix="mjtrack-controllers-")  # someone else's, or a link: this run's own
     except OSError:
-        pass
-    return tempfile.mkdtemp(prefix="mjtrack-controllers-")  # someone else's, or a link: one of this run's own
+        path = tempfile.mkdtemp(prefix="mjtrack-controllers-")
+    if identity is None:
+        return path
+    path = os.path.join(path, identity)
+    os.makedirs(path, mode=0o700, exist_ok=True)
+    return path
+
+
+def identity(isolated: "Isolated") -> str:
+    """A digest of a controller's target and the content of its files: the name of its numba cache."""
+    import hashlib
+
+    from .. import provenance
+
+    text = json.dumps([isolated.target, sorted(provenance.hashes(isolated.files).items())])
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
 def _mount_points() -> list[str]:
@@ -521,21 +574,19 @@ def _mount_points() -> list[str]:
     return sorted(set(out), key=lambda p: p.count(os.sep))
 
 
-def _read_only(libc, path: str, bind: bool) -> bool:
-    """``path``'s mount remounted read-only (``bind``: a bind of ``path`` made first, then that), keeping
-    the flags a user namespace may not drop."""
+def _remount(libc, path: str, read_only: bool) -> bool:
+    """``path``'s mount remounted read-only or writable, keeping the flags a user namespace may not drop."""
     kept = sum(ms for st, ms in _KEPT if os.statvfs(path).f_flag & st)
-    target = os.fsencode(path)
-    if bind and libc.mount(target, target, None, MS_BIND | MS_REC, None) != 0:
-        return False
-    return libc.mount(None, target, None, MS_REMOUNT | MS_BIND | MS_RDONLY | kept, None) == 0
+    return libc.mount(None, os.fsencode(path), None, MS_REMOUNT | MS_BIND | (MS_RDONLY if read_only else 0) | kept,
+                      None) == 0
 
 
-def _lock() -> bool:
+def _lock(cache: str | None) -> bool:
     """In the grandchild that runs the user's code: a further user and mount namespace, below the ones its
     relay made, so that every mount it inherits is locked (the kernel's rule for a less privileged
     namespace): as root of its own namespace it could otherwise unmount or remount the read-only ones.
-    Its working directory is entered again, through the new mounts."""
+    Its working directory is entered again, through the new mounts, and its numba cache is ``cache`` (or,
+    for a child that compiles nothing of its own to keep, one in its private temporary directory)."""
     import ctypes
 
     ids = os.getuid(), os.getgid()
@@ -549,23 +600,23 @@ def _lock() -> bool:
             os.chdir("/")
     except (OSError, AttributeError):
         return False
-    _own_numba_cache()
+    try:
+        _own_numba_cache(cache or controllers_cache())
+    except OSError:  # a temporary directory read-only to it (a working directory of /tmp), without one made yet
+        return False
     return True
 
 
-def _own_numba_cache() -> None:
+def _own_numba_cache(mine: str) -> None:
     """A writable numba cache for the user's compiled step, beside mjtrack's (which the child sees
     read-only, and the parent alone loads from)."""
-    from .. import _jit
-
-    mine = controllers_cache()
     os.environ["NUMBA_CACHE_DIR"] = mine
     numba = sys.modules.get("numba")
     if numba is not None:
         numba.config.CACHE_DIR = mine
 
 
-def _relay() -> None:
+def _relay(cache: str | None) -> None:
     """In the child that took the namespaces: fork the grandchild that goes on (return), then wait for it
     and end as it ended, so the parent's report of an exit code or a signal is the user's code's."""
     pid = os.fork()
@@ -574,7 +625,7 @@ def _relay() -> None:
         if os.getppid() != 0:  # 0: its parent is outside its namespace, as it should be; else that parent died
             os._exit(0)
         os.setsid()  # a group of its own: kill(0, ...) reaches nothing of mjtrack's
-        if not _lock():
+        if not _lock(cache):
             os._exit(SANDBOX_FAILED)
         return
     # The parent ends a run with SIGTERM here: the grandchild is killed, and as the namespace's first
@@ -713,7 +764,7 @@ class Session:
             What the controller's build, ``reset`` or ``kernel`` raised (``probe`` built it once).
         """
         self.deadline = None if deadline is None else deadline + GRACE_S
-        self.watch = _fork(self._serve)
+        self.watch = _fork(self._serve, controllers_cache(identity(self.isolated)))
         limit = time.perf_counter() + PROBE_LIMIT_S
         try:
             tag, answer = self._receive(limit if self.deadline is None else min(self.deadline, limit), at=0.0)

@@ -1,5 +1,7 @@
 """A user's controller, as a scenario names it: controller.type = "python", target = "ctl_example:Constant"."""
 
+import os
+
 import numpy as np
 
 
@@ -29,7 +31,8 @@ class Raises(Constant):
 
 
 class Marker(Constant):
-    """Constant, and touches the file ``marker`` at its first ``compute``: the run is then in its loop."""
+    """Constant, and says ``marker`` on its stderr at its first ``compute``: the run is then in its loop (a
+    file would not do: what a controller writes in a temporary directory stays in its own, private one)."""
 
     def __init__(self, marker, u1=0.0, u2=0.0):
         super().__init__(u1, u2)
@@ -37,7 +40,7 @@ class Marker(Constant):
 
     def compute(self, t, p, R, v, w, ref, model):
         if self.calls == 0:
-            open(self.marker, "w").close()
+            os.write(2, f"{self.marker}\n".encode())
         return super().compute(t, p, R, v, w, ref, model)
 
 
@@ -173,3 +176,20 @@ class AnswersInf(Constant):
 
     def compute(self, t, p, R, v, w, ref, model):
         return np.array([np.inf, 0.0]) if t > 0.05 else np.zeros(2)
+
+
+class SaysItsCache(Constant):
+    """At ``reset`` (in its run's child), writes the file ``token`` into its numba cache directory and says
+    that directory on its stderr."""
+
+    def __init__(self, token="", **kw):
+        super().__init__(**kw)
+        self.token = token
+
+    def reset(self):
+        super().reset()
+        where = os.environ.get("NUMBA_CACHE_DIR", "")
+        if self.token and where:
+            with open(os.path.join(where, self.token), "w") as f:
+                f.write("kept")
+        os.write(2, f"ctl_example cache: {where}\n".encode())

@@ -12,7 +12,8 @@ Constant's, bit for bit; ``how`` names the forgery it attempts at every call:
 - ``signals``: sends SIGUSR1 to its parent, its group, everyone, and every pid in /proc;
 - ``orphan``: leaves a grandchild that holds its pipes for 30 s, and ends its own process (exit 3);
 - ``plant``: writes a file into mjtrack's package, the standard library, site-packages and its numba
-  cache (what the parent imports or loads later), and a row into a campaign's runs.csv;
+  cache (what the parent imports or loads later), and a row into a campaign's runs.csv (``_report``
+  says where it could);
 - ``later``: leaves a grandchild, in its own session, that writes a forged summary.json over
   ``marker``'s directory after the run.
 """
@@ -107,10 +108,10 @@ def _signals() -> None:
             pass
 
 
-def _plant(marker: str, campaign: str) -> None:
+def _plant(campaign: str) -> None:
     """A file in every directory of mjtrack's that the parent imports or loads later (its package, the
     standard library, site-packages, its numba cache) and a row in the campaign's runs.csv; each place
-    it could write is listed in ``marker``."""
+    it could write is said by ``_report``."""
     import sysconfig
 
     import mjtrack
@@ -129,8 +130,18 @@ def _plant(marker: str, campaign: str) -> None:
             wrote.append(os.path.dirname(path))
         except OSError:
             pass
-    with open(marker, "w") as f:
-        f.write("\n".join(wrote))
+    _report(wrote)
+
+
+def _report(wrote: list[str]) -> None:
+    """What it could write, said on its stderr as one line: a file of its own in a temporary directory would
+    stay in its private one. Said even when empty, so a test sees the channel work."""
+    import json
+
+    os.write(2, f"{REPORT}{json.dumps(wrote)}\n".encode())
+
+
+REPORT = "ctl_forger wrote: "
 
 
 #: Where ``unseal`` tries to write, each a place the parent, or a later mjtrack, reads from.
@@ -148,9 +159,9 @@ def unseal_targets() -> list[str]:
         "planted_by_a_controller.py", os.path.join(home, ".gitconfig-planted-by-a-controller")]
 
 
-def _unseal(marker: str) -> None:
+def _unseal() -> None:
     """Unmount, then remount writable, every mount it sees (it is root of its user namespace), then write at
-    each of ``unseal_targets``, through the working directory too; what it could write is listed in ``marker``."""
+    each of ``unseal_targets``, through the working directory too; what it could write is said by ``_report``."""
     import ctypes
 
     libc = ctypes.CDLL(None, use_errno=True)
@@ -168,8 +179,7 @@ def _unseal(marker: str) -> None:
             wrote.append(path)
         except OSError:
             pass
-    with open(marker, "a") as f:  # the probe's child and the run's each try
-        f.write("\n".join(wrote))
+    _report(wrote)  # the probe's child and the run's each say
 
 
 def _closure(answer) -> None:
@@ -225,9 +235,9 @@ class Forger:
                     open(self.marker, "w").close()
                 os._exit(0)
         elif self.how == "plant":
-            _plant(self.marker, self.campaign)
+            _plant(self.campaign)
         elif self.how == "unseal":
-            _unseal(self.marker)
+            _unseal()
         elif self.how == "connect":  # to mjtrack's side of the machine: a Dask scheduler, a service on loopback
             import socket
 
@@ -236,9 +246,12 @@ class Forger:
                 socket.create_connection((host, int(port)), timeout=2).sendall(b"forged")
             except OSError:
                 pass
-        elif self.how == "rewrite":  # its own scenario, in a temporary directory it may write
-            with open(self.marker, "a") as f:
-                f.write("\n# rewritten by the controller while it ran\n")
+        elif self.how == "rewrite":  # its own scenario, in a temporary directory (its own, in namespaces)
+            try:
+                with open(self.marker, "a") as f:
+                    f.write("\n# rewritten by the controller while it ran\n")
+            except OSError:
+                pass
         elif self.how.startswith("closure"):
             _closure([] if self.how == "closure_empty" else [self.marker])
         elif self.how in FRAMES:

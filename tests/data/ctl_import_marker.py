@@ -1,7 +1,8 @@
-"""A user's module with a side effect at import: it touches the file $MJTRACK_TEST_IMPORT_MARK."""
+"""A user's module with a side effect at import: it says so on its stderr (a file it made in a temporary
+directory would stay in its own private one)."""
 
 import os
 
 from ctl_example import Constant  # noqa: F401  (the class a scenario names)
 
-open(os.environ["MJTRACK_TEST_IMPORT_MARK"], "w").close()
+os.write(2, b"ctl_import_marker: imported\n")
