@@ -448,6 +448,22 @@ def test_a_grandchild_left_to_forge_the_summary_after_the_run_is_killed_with_it(
     assert f'"isolation": "{sandbox}"' in (tmp_path / "o" / "summary.json").read_text()
 
 
+def test_a_process_an_api_user_starts_while_a_controller_runs_outlives_the_run(sandbox):
+    # mjtrack's process was the subreaper of "process" isolation and killed, at the end of a session, every
+    # child of its own that had appeared meanwhile: a Dask worker, a `subprocess` of the user's. What the
+    # controller orphans is now adopted and killed by its child's first process, never by mjtrack's.
+    watch = isolate._fork(lambda writer, reader: (time.sleep(0.5), isolate._send(writer, b"a", b"{}")))
+    mine = subprocess.Popen(["sleep", "30"])
+    try:
+        assert watch.frame(time.perf_counter() + 30) == (b"a", b"{}")
+        watch.close()
+        time.sleep(0.2)
+        assert mine.poll() is None, mine.returncode
+    finally:
+        mine.kill()
+        mine.wait()
+
+
 @pytest.mark.physics
 def test_a_child_that_dies_leaving_a_grandchild_on_its_pipe_ends_the_run_at_once(user_path, tmp_path, sandbox):
     # Its pipe stays open while the grandchild lives: mjtrack watches the child itself (a pidfd), not the pipe.
@@ -476,7 +492,7 @@ def test_the_parent_is_not_dumpable_while_a_users_code_runs_and_is_again_after()
         pytest.fail("prctl is unavailable: mjtrack runs on Linux")
     seen = isolate.in_child(lambda: "done", None)
     assert seen == {"value": "done"}
-    isolate._guard_parent(adopt=False)
+    isolate._guard_parent()
     try:
         assert isolate._prctl(isolate.PR_GET_DUMPABLE, 0, 0, 0, 0) == 0
     finally:

@@ -23,8 +23,9 @@ mean) and is killed by the kernel if the parent dies (PR_SET_PDEATHSIG). Where t
 (``sandboxed``), the user's code then runs as the first process of user, PID and mount namespaces of
 its own: it can name no process of mjtrack's, what it forks dies with it, and it sees read-only
 everything the parent imports from or loads later (``protected``) and the campaign it is a sample
-of (``protect``). Elsewhere the parent is a subreaper: what the controller forks and orphans is
-adopted, and killed with the child when the run ends, before any result is written. While a child
+of (``protect``). Elsewhere the child's first process is a subreaper: what the controller forks and
+orphans is adopted there, and killed when the run ends, before any result is written (mjtrack's own
+process adopts nothing, so it never mistakes a process of an API user's for one of the controller's). While a child
 lives the parent is not dumpable, so a process of the same user can neither ptrace it nor write
 its memory through /proc. If the child dies, overruns the run's wall-time limit, or answers what is
 not a frame, the run ends (``error``, or ``timeout``) with a line naming how, and keeps its log up
@@ -63,7 +64,7 @@ GRACE_S = 2.0
 PROBE_LIMIT_S = 120.0
 #: The exit code of a child whose sandbox could not be made as ``sandboxed`` had found it could.
 SANDBOX_FAILED = 98
-#: Seconds a namespace's relay may take to end it (``_relay``) before it is killed, and the kernel ends it.
+#: Seconds a relay may take to end the user's code and what it left behind (``_relay``) before it is killed.
 RELAY_S = 2.0
 #: Bytes of JSON a child may answer with: a Result's scalars, a closure of module paths.
 ANSWER_LIMIT = 1 << 22
@@ -339,9 +340,9 @@ def _fork(body, cache: str | None = None) -> "_Watch":
     numba cache the child may keep (``controllers_cache``'s), if any."""
     to_child, from_parent = os.pipe()
     from_child, to_parent = os.pipe()
-    parent, before, boxed = os.getpid(), _children_of_self(), sandboxed()
+    parent, boxed = os.getpid(), sandboxed()
     sealed = protected() if boxed else []
-    _guard_parent(adopt=not boxed)
+    _guard_parent()
     pid = os.fork()
     if pid == 0:
         try:
@@ -349,16 +350,14 @@ def _fork(body, cache: str | None = None) -> "_Watch":
             if boxed:  # the user's code runs in a grandchild, pid 1 of a namespace of its own
                 if not _unshare(sealed, cache):  # as sandboxed() found it would: never the user's code unsealed
                     os._exit(SANDBOX_FAILED)
-                _relay(cache)
-            elif cache is not None:
-                _own_numba_cache(cache)
+            _relay(cache, boxed)
             body(to_parent, to_child)
         finally:
             _flush()
             os._exit(0)
     os.close(to_child)
     os.close(to_parent)
-    return _Watch(pid, from_child, from_parent, before, boxed)
+    return _Watch(pid, from_child, from_parent)
 
 
 #: clone(2) flags (linux/sched.h).
@@ -616,22 +615,35 @@ def _own_numba_cache(mine: str) -> None:
         numba.config.CACHE_DIR = mine
 
 
-def _relay(cache: str | None) -> None:
-    """In the child that took the namespaces: fork the grandchild that goes on (return), then wait for it
-    and end as it ended, so the parent's report of an exit code or a signal is the user's code's."""
+def _relay(cache: str | None, boxed: bool) -> None:
+    """In the child (in its namespaces, if ``boxed``): fork the grandchild that runs the user's code (return
+    there), then wait for it, end what it left behind, and end as it ended, so the parent's report of an
+    exit code or a signal is the user's code's.
+
+    In namespaces the grandchild is the PID namespace's first process, whose end takes every process in it
+    along. Elsewhere this process is a subreaper: what the user's code orphans is adopted here, and killed
+    here. A controller can then still kill this process first (it may signal any process of its user's),
+    and what it orphaned would outlive the run: the limit ``"isolation": "process"`` states.
+    """
+    if not boxed:
+        _prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
+    relay = os.getpid()
     pid = os.fork()
     if pid == 0:
-        die_with(None)
-        if os.getppid() != 0:  # 0: its parent is outside its namespace, as it should be; else that parent died
+        die_with(None if boxed else relay)
+        if boxed and os.getppid() != 0:  # 0: its parent is outside its namespace, as it should be; else it died
             os._exit(0)
         os.setsid()  # a group of its own: kill(0, ...) reaches nothing of mjtrack's
-        if not _lock(cache):
+        if boxed and not _lock(cache):
             os._exit(SANDBOX_FAILED)
+        if not boxed and cache is not None:
+            _own_numba_cache(cache)
         return
-    # The parent ends a run with SIGTERM here: the grandchild is killed, and as the namespace's first
-    # process its end takes every process in the namespace with it, before this one is reaped.
+    # The parent ends a run with SIGTERM here: the grandchild is killed, then what it left behind.
     signal.signal(signal.SIGTERM, lambda signum, frame: os.kill(pid, signal.SIGKILL))
     code = _reap(pid)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _reap_strays()
     _flush()
     if code < 0:
         if -code not in (signal.SIGKILL, signal.SIGSTOP):  # those two take no handler, and need none
@@ -647,8 +659,8 @@ class _Watch:
     end would otherwise keep it open, and the parent waiting, after the child itself had died.
     """
 
-    def __init__(self, pid: int, reader: int, writer: int, before: set[int], boxed: bool):
-        self.pid, self.reader, self.writer, self.before, self.boxed = pid, reader, writer, before, boxed
+    def __init__(self, pid: int, reader: int, writer: int):
+        self.pid, self.reader, self.writer = pid, reader, writer
         try:
             self.pidfd = os.pidfd_open(pid)
         except (AttributeError, OSError):
@@ -696,13 +708,13 @@ class _Watch:
             pass
 
     def close(self) -> int | None:
-        """Kill and reap the child (what it had to say is read), then every process it left behind; its
-        exit code, None if it was closed before."""
+        """End the child (what it had to say is read): its relay ends the user's code and what that left
+        behind (``_relay``), or is killed past ``RELAY_S``. Its exit code, None if it was closed before."""
         if self.pid is None:
             return None
         pid, self.pid = self.pid, None
         code = None
-        if self.boxed and self.pidfd is not None:  # its relay ends the namespace, then itself (``_relay``)
+        if self.pidfd is not None:
             try:
                 os.kill(pid, signal.SIGTERM)
                 if select.select([self.pidfd], [], [], RELAY_S)[0]:
@@ -714,7 +726,6 @@ class _Watch:
         for fd in (self.reader, self.writer, self.pidfd):
             if fd is not None:
                 os.close(fd)
-        _reap_strays(self.before)
         _release_parent()
         return code
 
@@ -988,7 +999,7 @@ def _enter_child(parent: int, keep: tuple[int, ...]) -> None:
 
 #: prctl(2) options (linux/prctl.h).
 PR_GET_DUMPABLE, PR_SET_DUMPABLE, PR_SET_CHILD_SUBREAPER = 3, 4, 36
-_guards = {"depth": 0, "dumpable": None, "subreaper": False}
+_guards = {"depth": 0, "dumpable": None}
 
 
 def _prctl(*args) -> int:
@@ -1002,12 +1013,10 @@ def _prctl(*args) -> int:
         return -1
 
 
-def _guard_parent(adopt: bool) -> None:
+def _guard_parent() -> None:
     """Before a child runs a user's code: this process is not dumpable (a process of the same user can
     no longer ptrace it or write its /proc/PID/mem, so a controller cannot rewrite the parent's
-    arrays). With ``adopt`` (no namespace holds the user's processes) it also adopts what its children
-    orphan (a subreaper), so ``_reap_strays`` can end a grandchild the controller left behind to
-    write over the results later."""
+    arrays)."""
     if _guards["depth"] == 0:
         from .. import provenance
 
@@ -1015,8 +1024,6 @@ def _guard_parent(adopt: bool) -> None:
         _guards["dumpable"] = _prctl(PR_GET_DUMPABLE, 0, 0, 0, 0)
         _prctl(PR_SET_DUMPABLE, 0, 0, 0, 0)
     _guards["depth"] += 1
-    if adopt and not _guards["subreaper"]:
-        _guards["subreaper"] = _prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) == 0
 
 
 def _release_parent() -> None:
@@ -1037,12 +1044,12 @@ def _children_of_self() -> set[int]:
     return out
 
 
-def _reap_strays(before: set[int], rounds: int = 1000) -> None:
-    """Kill and reap every child of this process that ``before`` did not list: what a user's controller
-    forked and orphaned, adopted here (``_guard_parent``). Until none is left: a stray may fork again
-    before its kill lands."""
+def _reap_strays(rounds: int = 1000) -> None:
+    """In a relay (``_relay``), once the user's code has ended: kill and reap every child of this process,
+    what that code forked and orphaned, adopted here. Until none is left: a stray may fork again before
+    its kill lands."""
     for _ in range(rounds):
-        strays = _children_of_self() - before
+        strays = _children_of_self()
         if not strays:
             return
         for pid in strays:
