@@ -24,6 +24,7 @@ import os
 import pickle
 import re
 import shutil
+import stat
 import sys
 import tempfile
 from pathlib import Path
@@ -163,6 +164,26 @@ def cache_dir() -> Path:
     return Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))
 
 
+def _regular(path) -> bytes:
+    """The bytes of the cache file ``path``, opened without following a link and without blocking, and read
+    only if it is a regular file: a FIFO or a device planted in the cache would hang the open or the read,
+    where SIGTERM could not stop it. FileNotFoundError where there is none (numba's miss); ValueError for a
+    link or anything but a regular file (a damaged entry, which is said)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except FileNotFoundError:
+        raise
+    except OSError as exc:  # ELOOP: a link
+        raise ValueError(f"{path} cannot be opened as a file of its own ({exc.strerror})") from None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ValueError(f"{path} is not a regular file")
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            return f.read()
+    finally:
+        os.close(fd)
+
+
 def _degrade() -> None:
     """Make numba's cache degrade instead of failing (issue 39): an unwritable directory gives way to a
     private one for this process and its children; an unreadable index or entry (truncated, bit-flipped,
@@ -181,6 +202,10 @@ def _degrade() -> None:
 
     def index_or_empty(self):
         try:
+            try:
+                _regular(self._index_path)  # numba's own open would wait forever on a FIFO
+            except FileNotFoundError:
+                pass  # numba's miss
             return load_index(self)
         except Exception as exc:  # pickle's errors are of many kinds (UnpicklingError, EOFError, ValueError...)
             _say(DAMAGED, f"numba's cache has unreadable entries (first: the index {self._index_path}, "
@@ -207,13 +232,21 @@ def _degrade() -> None:
         # numba trusts its entries: one flipped bit of machine code is a segfault at the first call. An
         # entry without its checksum (numba's own, an older mjtrack's) is a miss (OSError: numba's load).
         path = self._data_path(name)
-        with open(path, "rb") as f:
-            raw = f.read()
-        with open(path + CHECKSUM, "rb") as f:
-            if f.read() != hashlib.sha256(raw).hexdigest().encode():
-                raise ValueError("its checksum does not match")
+        raw = _regular(path)
+        if _regular(path + CHECKSUM) != hashlib.sha256(raw).hexdigest().encode():
+            raise ValueError("its checksum does not match")
         return pickle.loads(raw)
 
+    save_overload = caching.Cache.save_overload
+
+    def save_or_skip(self, sig, data):
+        try:
+            save_overload(self, sig, data)
+        except Exception as exc:  # a directory or another file in an entry's place, which numba cannot replace
+            _say(DAMAGED, f"numba's cache has unreadable entries (first: the entry for {self._name}, "
+                          f"{type(exc).__name__}); compiling them afresh")
+
+    caching.Cache.save_overload = save_or_skip
     caching.IndexDataCacheFile._load_index = index_or_empty
     caching.IndexDataCacheFile._save_data = save_data
     caching.IndexDataCacheFile._load_data = load_data

@@ -30,11 +30,11 @@ def triple(x):
 CALL = "import sys; sys.path.insert(0, sys.argv[1]); import cached_triple as m; print(m.triple(2.0))"
 
 
-def _call(where: Path, cache: Path) -> subprocess.CompletedProcess:
+def _call(where: Path, cache: Path, timeout: float = 300) -> subprocess.CompletedProcess:
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
     env.pop("MJTRACK_NO_JIT", None)
     return subprocess.run([sys.executable, "-c", CALL, str(where)], env=env, capture_output=True, text=True,
-                          timeout=300)
+                          timeout=timeout)
 
 
 @pytest.fixture(scope="module")
@@ -83,6 +83,37 @@ def test_a_damaged_cache_file_is_a_compile_and_one_line(cached, which, how, at, 
         again = _call(where, cache)  # healed: written over by the compile
         assert again.returncode == 0 and again.stdout.split() == ["6.0"] and again.stderr == "", again.stderr
     finally:
+        for k, f in files.items():
+            f.write_bytes(good[k])
+
+
+@pytest.mark.parametrize("which", [".nbi", ".nbc", ".nbc.sha256"])
+@pytest.mark.parametrize("kind", ["fifo", "link to a fifo", "directory"])
+def test_a_cache_file_that_is_not_a_file_is_a_compile_and_one_line_not_a_hang(cached, tmp_path, which, kind):
+    # The fifth pass: a FIFO in place of the loop's index hung every command in numba's open(), where SIGTERM
+    # and SIGINT could not stop it. Each file of an entry, replaced by what is not a regular file.
+    where, cache, good, files = cached
+    path = files[".nbi"] if which == ".nbi" else files[".nbc"].parent / (files[".nbc"].name + which[4:])
+    saved = path.read_bytes()
+    path.unlink()
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "directory":
+        path.mkdir()
+    else:
+        os.mkfifo(tmp_path / "fifo")
+        path.symlink_to(tmp_path / "fifo")
+    try:
+        got = _call(where, cache, timeout=120)  # a compile of one function takes a few seconds here
+        assert got.returncode == 0 and got.stdout.split() == ["6.0"], got.stderr
+        lines = got.stderr.splitlines()
+        assert len(lines) == 1 and lines[0].startswith("mjtrack: numba's cache") and "unreadable" in lines[0], lines
+    finally:
+        if path.is_dir() and not path.is_symlink():
+            path.rmdir()
+        elif os.path.lexists(path):
+            path.unlink()
+        path.write_bytes(saved)
         for k, f in files.items():
             f.write_bytes(good[k])
 

@@ -900,3 +900,47 @@ def test_a_controllers_identity_is_its_files_content(tmp_path):
     assert ident("one:C", [one]) != first
     two.write_text("B = 2\n")
     assert ident("one:C", [one, two]) != first
+
+
+def _writable_files(root: str, limit: int = 300) -> list[str]:
+    """Up to ``limit`` regular files under ``root`` whose mode lets their owner write them."""
+    out: list[str] = []
+    for dirpath, dirnames, filenames in os.walk(root, onerror=lambda e: None):
+        for name in filenames:
+            path = os.path.join(dirpath, name)
+            try:
+                if os.lstat(path).st_mode & 0o200:
+                    out.append(path)
+            except OSError:
+                continue
+            if len(out) >= limit:
+                return out
+    return out
+
+
+def test_a_child_sets_none_of_the_kernels_knobs_nor_its_cgroups(tmp_path):
+    # The fifth pass, run as root: the child wrote /proc/sys/kernel/core_pattern (a program the kernel runs as
+    # root on the next crash) and mjtrack's own cgroup's memory limit, and made files in /dev. Its uid is the
+    # user's, so the permission check let it: those filesystems were left writable in its namespace.
+    assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    knobs = [p for root in ("/proc/sys", "/sys/fs/cgroup", "/sys/kernel") for p in _writable_files(root, 100)]
+    assert knobs, "no file in /proc/sys or /sys whose owner may write it"
+    planted = f"/dev/mjtrack-test-{os.getpid()}"
+
+    def child():
+        opened = []
+        for path in knobs + ["/proc/sysrq-trigger"]:
+            try:
+                os.close(os.open(path, os.O_WRONLY))
+                opened.append(path)
+            except OSError:
+                pass
+        _write(planted, "create")
+        return opened
+
+    try:
+        assert _in_its_child(child) == {"value": []}
+        assert not os.path.exists(planted)
+    finally:
+        if os.path.exists(planted) and open(planted).read() == "FORGED":
+            os.unlink(planted)

@@ -67,6 +67,10 @@ MUTANTS = [
      "_fork(self._serve, controllers_cache())", [ISO, "-k", "caches_where"]),
     ("mjtrack/control/isolate.py", "sorted(provenance.hashes(isolated.files).items())", "sorted(isolated.files)",
      [ISO, "-k", "identity_is"]),
+    # the kernel's knobs, the cgroups and /dev read-only to a child run by root (the fifth pass)
+    ("mjtrack/control/isolate.py", 'PSEUDO = {"proc", "nsfs", "binfmt_misc", "autofs"}',
+     'PSEUDO = {"proc", "nsfs", "binfmt_misc", "autofs", "sysfs", "cgroup", "cgroup2", "devtmpfs"}', [ISO, "-k", "knobs"]),
+    ("mjtrack/control/isolate.py", "        for path in KERNEL_KNOBS:\n", "        for path in ():\n", [ISO, "-k", "knobs"]),
     # (os.chdir(os.getcwd()) in _lock is left out: here /tmp is on the root filesystem, whose mount is read-only
     # in the child, so the old working directory is read-only either way; it matters where /tmp is a mount
     # of its own, whose original the child would otherwise still write through)
@@ -109,6 +113,11 @@ MUTANTS = [
      "            if False:", [CACHE, "-k", "checksum"]),
     ("mjtrack/_jit.py", "    caching.IndexDataCacheFile._load_index = index_or_empty\n", "", [CACHE, "-k", "damaged"]),
     ("mjtrack/_jit.py", "    why = _unusable(wanted)\n", "    why = None\n", [CACHE, "-k", "unusable"]),
+    ("mjtrack/_jit.py", "                _regular(self._index_path)  # numba's own open", "                pass  # numba's own open",
+     [CACHE, "-k", "not_a_file and fifo and nbi"]),
+    ("mjtrack/_jit.py", "        raw = _regular(path)\n", "        raw = open(path, \"rb\").read()\n",
+     [CACHE, "-k", "not_a_file and fifo and nbc and not sha256"]),
+    ("mjtrack/_jit.py", "    caching.Cache.save_overload = save_or_skip\n", "", [CACHE, "-k", "not_a_file and directory"]),
     # one writer, the manifest, the lock (tests/test_hostile_outputs.py)
     ("mjtrack/outputs/files.py", "    if not stat.S_ISREG(st.st_mode):\n        _refuse(", "    if False:\n        _refuse(",
      [OUT]),

@@ -463,6 +463,10 @@ def _unshare(sealed: list[str], cache: str | None = None) -> bool:
         for path in _mount_points():  # the whole tree read-only: what the parent reads later is its to trust
             if not any(_within(path, h) for h in holes) and not _remount(libc, path, read_only=True):
                 return False
+        for path in KERNEL_KNOBS:
+            if os.path.exists(path) and not (libc.mount(os.fsencode(path), os.fsencode(path), None, MS_BIND, None) == 0
+                                             and _remount(libc, path, read_only=True)):
+                return False
         # Handles on what comes back, taken in this namespace (a bind's source must be one of its mounts)
         # before the private directories hide it.
         back = [p for p in sealed if any(_within(p, h) for h in holes)]
@@ -515,11 +519,14 @@ def _map_ids(uid: int, gid: int) -> None:
             f.write(text)
 
 
-#: Filesystems of the kernel's, not files: left as they are (a device node stays writable on a read-only
-#: mount anyway, and /proc's files of other processes are the dumpable check's).
-PSEUDO = {"proc", "sysfs", "devtmpfs", "devpts", "mqueue", "cgroup", "cgroup2", "securityfs", "debugfs", "tracefs",
-          "pstore", "bpf", "configfs", "fusectl", "hugetlbfs", "binfmt_misc", "autofs", "efivarfs", "nsfs",
-          "rpc_pipefs", "selinuxfs"}
+#: Mounts left as they are: procfs (a process's own files, /proc/self/uid_map among them, are written
+#: there; its /proc/sys is made read-only on its own, ``KERNEL_KNOBS``), and filesystems with nothing in them
+#: a process of this user may write (nsfs, binfmt_misc: real root's alone; autofs, which mounts on access).
+#: Every other, sysfs, cgroup and devtmpfs included, is read-only to the child: a user who is root would
+#: otherwise set the kernel's knobs (core_pattern names a program the kernel runs as root) and cgroup limits.
+PSEUDO = {"proc", "nsfs", "binfmt_misc", "autofs"}
+#: In procfs, what sets the kernel's state rather than a process's: read-only to the child.
+KERNEL_KNOBS = ("/proc/sys", "/proc/sysrq-trigger")
 
 
 def _holes() -> list[str]:
@@ -562,7 +569,7 @@ def identity(isolated: "Isolated") -> str:
 
 
 def _mount_points() -> list[str]:
-    """This mount namespace's mount points of real filesystems, shallowest first."""
+    """This mount namespace's mount points but ``PSEUDO``'s, shallowest first."""
     out = []
     with open("/proc/self/mountinfo") as f:
         for line in f:
