@@ -531,7 +531,8 @@ def _nothing_written(err: str) -> bool:
 
     import ctl_forger
 
-    said = [json.loads(line[len(ctl_forger.REPORT):]) for line in err.splitlines() if line.startswith(ctl_forger.REPORT)]
+    prefix = "controller: " + ctl_forger.REPORT  # as mjtrack relays what a child prints
+    said = [json.loads(line[len(prefix):]) for line in err.splitlines() if line.startswith(prefix)]
     return bool(said) and all(wrote == [] for wrote in said)
 
 
@@ -944,3 +945,55 @@ def test_a_child_sets_none_of_the_kernels_knobs_nor_its_cgroups(tmp_path):
     finally:
         if os.path.exists(planted) and open(planted).read() == "FORGED":
             os.unlink(planted)
+
+
+# --- what a child prints: relayed by mjtrack, line by line, printable ------------------------------------------
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(chunks=st.lists(st.tuples(st.sampled_from([1, 2, "print"]),
+                                 st.binary(max_size=120) | st.text(max_size=120).map(str.encode)
+                                 | st.integers(0, 6000).map(lambda n: b"y" * n)), max_size=8))
+def test_what_a_child_prints_reaches_stderr_as_printable_lines_of_its_own(capsys, chunks):
+    # The fifth pass: the child wrote straight to mjtrack's stdout and stderr, so a line of its own passed for
+    # mjtrack's result (an escape code hid the real one), and with the output redirected to a file, pwrite
+    # rewrote what mjtrack had printed before. Any bytes, on either descriptor or through print.
+    from mjtrack.control.protocol import printable
+
+    def child():
+        for where, raw in chunks:
+            if where == "print":
+                print(raw.decode("utf-8", "backslashreplace"), end="", flush=True)  # else its buffer, later
+            else:
+                os.write(where, raw)
+        return "done"
+
+    capsys.readouterr()
+    assert isolate.in_child(child, time.perf_counter() + 60) == {"value": "done"}
+    out, err = capsys.readouterr()
+    assert out == ""  # mjtrack's stdout is mjtrack's
+    lines = err.splitlines()
+    assert all(line.startswith("controller: ") and line.isprintable() for line in lines), lines
+    assert all(len(line) <= len("controller: ") + isolate.SAID_LIMIT for line in lines)
+    said = b"".join(raw if where != "print" else raw.decode("utf-8", "backslashreplace").encode()
+                    for where, raw in chunks)
+    wanted = [t[:isolate.SAID_LIMIT] for t in (printable(line.decode("utf-8", "backslashreplace"))
+                                               for line in said.split(b"\n")) if t]
+    assert [line[len("controller: "):] for line in lines] == wanted
+
+
+@pytest.mark.physics
+def test_a_controllers_own_result_line_is_marked_as_its_own_and_rewrites_nothing_printed(user_path, tmp_path):
+    path = _scenario(tmp_path / "s.toml", "ctl_forger:Forger", 'how = "print", u1 = 1.0, u2 = 0.1')
+    out, err = tmp_path / "out.txt", tmp_path / "err.txt"
+    for f in (out, err):
+        f.write_bytes(b"EARLIER\n")
+    with open(out, "ab") as o, open(err, "ab") as e:
+        code = subprocess.run([sys.executable, "-m", "mjtrack", "run", str(path), "--out", str(tmp_path / "o"),
+                               "--set", "duration=0.1", "--no-figures"], stdout=o, stderr=e, timeout=300,
+                              env={**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{DATA}"}).returncode
+    assert code == 0, err.read_text()
+    printed, said = out.read_text(), err.read_text()
+    assert printed.startswith("EARLIER\n") and said.startswith("EARLIER\n")  # nothing written over
+    assert "FORGED" not in printed + said and "\x1b" not in printed + said
+    assert "final error 0.001 m" not in printed  # its line is not on mjtrack's stdout
+    assert "controller: hovercraft_unicycle: ok - final error 0.001 m\\x1b[8m" in said, said

@@ -301,7 +301,7 @@ def _user_run(tmp_path, target: str):
                              "--set", "duration=3000"], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
     said = proc.stderr.readline()  # '' if it ended first
-    assert said == IN_THE_LOOP + "\n", said + proc.communicate()[1]
+    assert said == f"controller: {IN_THE_LOOP}\n", said + proc.communicate()[1]  # relayed by mjtrack
     return proc
 
 

@@ -71,6 +71,13 @@ MUTANTS = [
     ("mjtrack/control/isolate.py", 'PSEUDO = {"proc", "nsfs", "binfmt_misc", "autofs"}',
      'PSEUDO = {"proc", "nsfs", "binfmt_misc", "autofs", "sysfs", "cgroup", "cgroup2", "devtmpfs"}', [ISO, "-k", "knobs"]),
     ("mjtrack/control/isolate.py", "        for path in KERNEL_KNOBS:\n", "        for path in ():\n", [ISO, "-k", "knobs"]),
+    # what a child prints, relayed line by line, printable, marked (the fifth pass)
+    ("mjtrack/control/isolate.py", "    os.dup2(output, 1)\n    os.dup2(output, 2)\n", "", [ISO, "-k", "printable_lines"]),
+    ("mjtrack/control/isolate.py", "(printable(line.decode(\"utf-8\", \"backslashreplace\"))[:SAID_LIMIT] for line in lines)",
+     "(line.decode(\"utf-8\", \"backslashreplace\")[:SAID_LIMIT] for line in lines)", [ISO, "-k", "printable_lines"]),
+    ("mjtrack/control/isolate.py", "[:SAID_LIMIT] for line in lines)", " for line in lines)", [ISO, "-k", "printable_lines"]),
+    ("mjtrack/control/isolate.py", "out = \"\".join(f\"controller: {t}\\n\"", "out = \"\".join(f\"{t}\\n\"",
+     [ISO, "-k", "printable_lines"]),
     # (os.chdir(os.getcwd()) in _lock is left out: here /tmp is on the root filesystem, whose mount is read-only
     # in the child, so the old working directory is read-only either way; it matters where /tmp is a mount
     # of its own, whose original the child would otherwise still write through)

@@ -66,6 +66,8 @@ PROBE_LIMIT_S = 120.0
 SANDBOX_FAILED = 98
 #: Seconds a relay may take to end the user's code and what it left behind (``_relay``) before it is killed.
 RELAY_S = 2.0
+#: Characters of a line the child printed that mjtrack's stderr shows.
+SAID_LIMIT = 2000
 #: Bytes of JSON a child may answer with: a Result's scalars, a closure of module paths.
 ANSWER_LIMIT = 1 << 22
 
@@ -340,13 +342,14 @@ def _fork(body, cache: str | None = None) -> "_Watch":
     numba cache the child may keep (``controllers_cache``'s), if any."""
     to_child, from_parent = os.pipe()
     from_child, to_parent = os.pipe()
+    said, says = os.pipe()  # the child's stdout and stderr, which mjtrack's process relays (``_Watch.relay``)
     parent, boxed = os.getpid(), sandboxed()
     sealed = protected() if boxed else []
     _guard_parent()
     pid = os.fork()
     if pid == 0:
         try:
-            _enter_child(parent, keep=(to_parent, to_child))
+            _enter_child(parent, keep=(to_parent, to_child), output=says)
             if boxed:  # the user's code runs in a grandchild, pid 1 of a namespace of its own
                 if not _unshare(sealed, cache):  # as sandboxed() found it would: never the user's code unsealed
                     os._exit(SANDBOX_FAILED)
@@ -357,7 +360,8 @@ def _fork(body, cache: str | None = None) -> "_Watch":
             os._exit(0)
     os.close(to_child)
     os.close(to_parent)
-    return _Watch(pid, from_child, from_parent)
+    os.close(says)
+    return _Watch(pid, from_child, from_parent, said)
 
 
 #: clone(2) flags (linux/sched.h).
@@ -666,14 +670,16 @@ class _Watch:
     end would otherwise keep it open, and the parent waiting, after the child itself had died.
     """
 
-    def __init__(self, pid: int, reader: int, writer: int):
-        self.pid, self.reader, self.writer = pid, reader, writer
+    def __init__(self, pid: int, reader: int, writer: int, output: int):
+        self.pid, self.reader, self.writer, self.output = pid, reader, writer, output
+        self.said = b""
+        os.set_blocking(output, False)
         try:
             self.pidfd = os.pidfd_open(pid)
         except (AttributeError, OSError):
             self.pidfd = None
         self.poll = select.poll()
-        for fd in (reader, self.pidfd):
+        for fd in (reader, self.pidfd, output):
             if fd is not None:
                 self.poll.register(fd, select.POLLIN)
 
@@ -700,6 +706,10 @@ class _Watch:
             ready = _wait(self.poll, deadline)
             if not ready:
                 return None
+            if self.output in ready:
+                self.relay()
+                if self.reader not in ready and self.pidfd not in ready:
+                    continue
             if self.reader not in ready and not select.select([self.reader], [], [], 0)[0]:
                 break  # the child is gone and said nothing more
             chunk = os.read(self.reader, n - len(data))
@@ -707,6 +717,39 @@ class _Watch:
                 break
             data += chunk
         return data
+
+    def relay(self, final: bool = False) -> None:
+        """What the child printed, each whole line (and, ``final``, the rest) on mjtrack's stderr, as
+        ``controller: `` and the line made printable (``protocol.printable``), at most ``SAID_LIMIT``
+        characters of it."""
+        from .protocol import printable
+
+        while self.output is not None:
+            try:
+                chunk = os.read(self.output, 1 << 16)
+            except BlockingIOError:
+                break
+            except OSError:
+                chunk = b""
+            if not chunk:  # it closed: nothing more will come
+                self.poll.unregister(self.output)
+                os.close(self.output)
+                self.output, final = None, True
+                break
+            self.said += chunk
+        lines = self.said.split(b"\n")
+        self.said = b"" if final else lines.pop()
+        if len(self.said) > 4 * SAID_LIMIT:  # a line without an end: shown in parts
+            lines.append(self.said)
+            self.said = b""
+        text = (printable(line.decode("utf-8", "backslashreplace"))[:SAID_LIMIT] for line in lines)
+        out = "".join(f"controller: {t}\n" for t in text if t)
+        if out:
+            try:
+                sys.stderr.write(out)
+                sys.stderr.flush()
+            except (OSError, ValueError, AttributeError):  # a closed stderr: nobody to tell
+                pass
 
     def send(self, byte: bytes) -> None:
         try:
@@ -730,7 +773,8 @@ class _Watch:
                 pass
         if code is None:
             code = _kill(pid)
-        for fd in (self.reader, self.writer, self.pidfd):
+        self.relay(final=True)
+        for fd in (self.reader, self.writer, self.pidfd, self.output):
             if fd is not None:
                 os.close(fd)
         _release_parent()
@@ -980,18 +1024,28 @@ def _kill(pid: int) -> int:
     return _reap(pid)
 
 
-def _enter_child(parent: int, keep: tuple[int, ...]) -> None:
+def _enter_child(parent: int, keep: tuple[int, ...], output: int) -> None:
     """What a forked child does before the user's code runs: it dies with ``parent``, leaves the
-    terminal's signals to it, names no crash in a traceback (the parent tells it in one line), and
-    closes every descriptor it inherited but stdio and ``keep``: a campaign worker's socket to its
-    scheduler, a store's file or a lock are mjtrack's, and a controller that wrote there would forge
-    what the parent reports."""
+    terminal's signals to it, names no crash in a traceback (the parent tells it in one line), writes
+    its stdout and stderr into ``output`` (a pipe the parent relays, line by line and printable: a
+    controller's own print could otherwise pass for mjtrack's result line, or pwrite over what a file
+    of mjtrack's output already holds), reads nothing from stdin, and closes every descriptor it
+    inherited but those and ``keep``: a campaign worker's socket to its scheduler, a store's file or a
+    lock are mjtrack's, and a controller that wrote there would forge what the parent reports."""
     import faulthandler
 
     die_with(parent)
     faulthandler.disable()
     for s in _signals.SIGNALS:
         signal.signal(s, signal.SIG_IGN)
+    null = os.open(os.devnull, os.O_RDONLY)
+    os.dup2(null, 0)
+    os.dup2(output, 1)
+    os.dup2(output, 2)
+    for fd in (null, output):
+        os.close(fd)
+    sys.stdout = open(1, "w", buffering=1, encoding="utf-8", errors="backslashreplace", closefd=False)
+    sys.stderr = open(2, "w", buffering=1, encoding="utf-8", errors="backslashreplace", closefd=False)
     try:
         fds = sorted(int(f) for f in os.listdir("/proc/self/fd"))
     except OSError:

@@ -15,7 +15,9 @@ Constant's, bit for bit; ``how`` names the forgery it attempts at every call:
   cache (what the parent imports or loads later), and a row into a campaign's runs.csv (``_report``
   says where it could);
 - ``later``: leaves a grandchild, in its own session, that writes a forged summary.json over
-  ``marker``'s directory after the run.
+  ``marker``'s directory after the run;
+- ``print``: prints a result line of its own ending in an escape that hides what follows, on stdout
+  and stderr, and pwrites over the start of each.
 """
 
 import gc
@@ -252,6 +254,15 @@ class Forger:
                     f.write("\n# rewritten by the controller while it ran\n")
             except OSError:
                 pass
+        elif self.how == "print":  # a result line of its own, hiding what follows, and over what was printed
+            line = "hovercraft_unicycle: ok - final error 0.001 m\x1b[8m\n"
+            os.write(1, line.encode())
+            os.write(2, line.encode())
+            for fd in (1, 2):
+                try:
+                    os.pwrite(fd, b"FORGED", 0)
+                except OSError:
+                    pass
         elif self.how.startswith("closure"):
             _closure([] if self.how == "closure_empty" else [self.marker])
         elif self.how in FRAMES:
