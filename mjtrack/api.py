@@ -175,15 +175,13 @@ def simulate(setup, plant: str = "mujoco", progress: Callable[[int, int], None] 
                         setup.requirements, setup.signals)
     if sampling is not None:
         summary["sampling_estimate"] = sampling
-    cause = divergence_cause(setup, result, plant)  # None unless the law's sampled run diverged
-    if cause is not None:
-        from .runner import BLAME_B, BLAME_SAMPLING
-
-        summary["divergence_cause"] = cause
-        message = summary["message"]
-        if cause["cause"] != "undetermined":  # the experiment's verdict, not the log's guess
-            message = message.replace(BLAME_B, "").replace(BLAME_SAMPLING, "")
-        summary["message"] = f"{message}; {cause['sentence']}"
+    rerun = divergence_cause(setup, result, plant)  # None unless the law's sampled run diverged
+    if rerun is not None:  # the experiment's verdict, which replaces the log's guess at the cause
+        result.outcome = result.outcome.with_rerun(rerun)
+        result.message = result.outcome.sentence()
+        summary["divergence_cause"] = rerun.record()
+        summary["outcome"] = result.outcome.record()
+        summary["message"] = result.message
     summary["provenance"] = record
     return result, summary
 

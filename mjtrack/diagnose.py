@@ -19,19 +19,20 @@ from __future__ import annotations
 import dataclasses
 import time
 
+from .outcome import Rerun
+
 #: Wall-clock limit of the continuous rerun (s).
 BUDGET_S = 30.0
 
 
-def divergence_cause(setup, result, plant: str) -> dict | None:
+def divergence_cause(setup, result, plant: str) -> Rerun | None:
     """The continuous rerun's verdict on a diverged run of the paper's law, or None when there is none to make.
 
     Returns
     -------
-    dict or None
-        ``cause``: "sampled loop", "the law" or "undetermined"; ``sentence``: the cause in words;
-        ``rerun_until_s``, ``rerun_status``, ``rerun_message``, ``rerun_max_position_error_m`` and
-        ``rerun_wall_time_s``.
+    Rerun or None
+        Its cause ("sampled loop": the rerun stayed bounded; "the law": it diverged too; else
+        "undetermined"), and the rerun's facts (``mjtrack.outcome.Rerun``).
     """
     if result.status != "diverged" or setup.law is None or plant == "continuous":
         return None
@@ -47,19 +48,5 @@ def divergence_cause(setup, result, plant: str) -> dict | None:
     t0 = time.perf_counter()
     rerun = run(probe, make_plant(probe, "continuous"), deadline=t0 + BUDGET_S)
     wall = time.perf_counter() - t0
-    if rerun.status == "ok":
-        cause = "sampled loop"
-        sentence = (f"rerun in continuous time from the same start, the law stays bounded to t = {until:.3g} s "
-                    f"(max error {rerun.max_position_error:.3g} m): the sampled loop diverged (a control period "
-                    "too long for these gains, or the engine's integration), not the law")
-    elif rerun.status == "diverged":
-        cause = "the law"
-        sentence = (f"rerun in continuous time from the same start, the law diverges too ({rerun.message}): the "
-                    "law itself fails here, not the sampling")
-    else:
-        cause = "undetermined"
-        sentence = (f"a continuous-time rerun from the same start did not decide it ({rerun.status}: "
-                    f"{rerun.message}; its budget is {BUDGET_S:g} s of wall time)")
-    return {"cause": cause, "sentence": sentence, "rerun_until_s": until, "rerun_status": rerun.status,
-            "rerun_message": rerun.message, "rerun_max_position_error_m": float(rerun.max_position_error),
-            "rerun_wall_time_s": wall}
+    cause = {"ok": "sampled loop", "diverged": "the law"}.get(rerun.status, "undetermined")
+    return Rerun(cause, until, rerun.status, rerun.message, float(rerun.max_position_error), wall, BUDGET_S)

@@ -18,6 +18,7 @@ from .control.law import LawOutput
 from .errors import ControllerFailure, RankError
 from .logformat import log_columns
 from .loopdata import LoopState, settings
+from .outcome import BLOWUP_FACTOR, Blowup, Outcome, Reason
 from .plants.base import Plant, layout_for
 from .plants.mujoco import MujocoPlant
 from .scenario import Setup
@@ -25,9 +26,6 @@ from .theorem1 import N_STATE, Verdict
 
 PLANTS = ("mujoco", "ode", "continuous")
 
-#: V3 above this multiple of V3(0) means the loop grew without bound: Theorem 1 keeps V3 below
-#: max(V3(0), the limit ball's level) for the continuous law, so only sampling or mismatch gets here.
-BLOWUP_FACTOR = 10.0
 #: Steps of reference evaluated at once (p_d and three derivatives, vectorized).
 REFERENCE_CHUNK = 8192
 
@@ -78,6 +76,8 @@ class Result:
     """Where a user's controller ran (``controller.type = "python"``): "namespaces" (a child in namespaces of
     its own: ``mjtrack.control.isolate``), "process" (a child without them: it could signal mjtrack), or "none"
     (mjtrack's own process); None for the paper's law and the built-in baselines."""
+    outcome: Outcome | None = None
+    """Why the run ended and the facts behind it; ``status`` and ``message`` are its status and sentence."""
 
     def column(self, name: str) -> np.ndarray:
         return self.log[:, self.columns.index(name)]
@@ -241,7 +241,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                        cmd=cmd, u=u, info=info, u_max=u_max, m=m_addr, d=d_addr, warnings=warnings, sig=sig, due=due,
                        cmds=cmds, ring=ring, rows=rows, info_rows=info_rows, frames=frames, mocap_pos=mocap_pos, s=s,
                        si=si, verdict=vstate, P=P, X=X)
-    message = ""
+    message, v3_rank = "", None  # what ended the run, in words (a controller's failure, the rank check's)
     session = None
     t0 = time.perf_counter()
     # Built, reset and (a kernel's step) compiled in its child, on the run's clock: the parent measures what
@@ -320,7 +320,7 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
                         law.check_rank(LawOutput(u, info, law).B)
                     except RankError as exc:
                         si[loop.STATUS] = loop.SINGULAR
-                        message = _rank_message(exc, k * dt, info[at[3]], _blowup(loop, s), s[loop.V3_0])
+                        message, v3_rank = str(exc), float(info[at[3]])
                     resume = 1
                     continue
                 if code == loop.STEP:
@@ -352,7 +352,8 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     if int(si[loop.STATUS]) == loop.FAILED and not message:  # the loop refused a user's compiled step's answer
         message = (f"the controller {type(setup.controller).__name__}'s compiled step returned other than the "
                    f"{len(u)} inputs [u1, u2] at t = {t:.3f} s")
-    status, message = _outcome(loop, int(si[loop.STATUS]), t, s, setup, plant.warnings, message)
+    outcome = _outcome(loop, int(si[loop.STATUS]), t, s, setup, plant.warnings, message, v3_rank)
+    status, message = outcome.status, outcome.sentence()
     max_u1, max_u2 = float(u_max[0]), float(u_max[1:].max())
     record = None
     if verdict is not None:
@@ -367,74 +368,33 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         where = "none"
     return Result(columns, rows, status, message, k, wall, float(s[loop.MAX_ERR]), max_u1, max_u2,
                   frames[:int(si[loop.FRAMES])] if frame_every else None, record, compile_s or 0.0, compiled,
-                  last_valid, where)
+                  last_valid, where, outcome)
 
 
-def _blowup(loop, s):
-    """(t, V3, |det B| / |det B(0)|, saturated) when V3 first exceeded BLOWUP_FACTOR V3(0), else None."""
+def _blowup(loop, s) -> Blowup | None:
+    """The state when V3 first exceeded BLOWUP_FACTOR V3(0), as the loop recorded it, else None."""
     if math.isnan(s[loop.BLOW_T]):
         return None
-    return float(s[loop.BLOW_T]), float(s[loop.BLOW_V3]), float(s[loop.BLOW_RANK]), bool(s[loop.BLOW_SAT])
+    return Blowup(float(s[loop.BLOW_T]), float(s[loop.BLOW_V3]), float(s[loop.V3_0]), float(s[loop.BLOW_RANK]),
+                  bool(s[loop.BLOW_SAT]))
 
 
-def _outcome(loop, code, t, s, setup, warnings, message) -> tuple[str, str]:
-    """(status, message) for the loop's final status code."""
-    blowup, v3_0 = _blowup(loop, s), s[loop.V3_0]
+def _outcome(loop, code, t, s, setup, warnings, message, v3_rank) -> Outcome:
+    """The outcome of the loop's final status code, with the facts the loop recorded."""
+    blowup = _blowup(loop, s)
+    facts = dict(blowup=blowup, v3_0=float(s[loop.V3_0]) if setup.law is not None else None)
     if code == loop.OK:
-        return "ok", ""
+        return Outcome(Reason.REACHED_END, t)
     if code == loop.WARNED:
-        return "diverged", _warning_message(warnings or ["a warning without text"], t, blowup, v3_0)
+        return Outcome(Reason.MUJOCO_WARNED, t, (warnings or [""])[0], **facts)
     if code == loop.NONFINITE:
-        return "diverged", f"non-finite state at t = {t:.3f} s{_blowup_note(blowup, v3_0)}"
+        return Outcome(Reason.NON_FINITE, t, **facts)
     if code == loop.TOO_FAR:
-        emax = setup.max_position_error
-        return "diverged", (f"position error {s[loop.ERR]:.3g} m exceeds limits.max_position_error = {emax} m at "
-                            f"t = {t:.3f} s{_blowup_note(blowup, v3_0)}")
+        return Outcome(Reason.TOO_FAR, t, error_m=float(s[loop.ERR]), limit_m=setup.max_position_error, **facts)
     if code == loop.SINGULAR:
-        return "diverged", message
+        return Outcome(Reason.RANK_LOST, t, message, v3=v3_rank, **facts)
     if code == loop.FAILED:
-        return "error", message
-    return "timeout", f"wall-time limit reached at t = {t:.3f} s"
+        return Outcome(Reason.CONTROLLER_FAILED, t, message)
+    return Outcome(Reason.WALL_TIME, t)
 
 
-#: B counts as already near-singular when V3 starts to blow up if |det B| fell below this fraction of its start.
-NEAR_SINGULAR = 1e-2
-#: The log's guesses at a blow-up's cause. ``mjtrack run`` replaces them by a continuous rerun's verdict
-#: (``mjtrack.diagnose``) when that decides it; campaigns, which do not rerun, keep them.
-BLAME_B = ", so Assumption 2 failing along the trajectory drove it"
-BLAME_SAMPLING = (", which Theorem 1 rules out for the continuous law: the sampled loop blew up (control period too "
-                  "long for these gains? see sampling_estimate in summary.json)")
-
-
-def _blowup_note(blowup, v3_0) -> str:
-    if blowup is None:
-        return ""
-    t, v3, rank, saturated = blowup
-    if rank < NEAR_SINGULAR:
-        why = f"B of eq. (3) was already near-singular then (|det B| at {rank:.2g} of its initial value){BLAME_B}"
-    elif saturated:
-        why = ("with actuators at their limits (physics.actuator_limits), outside Theorem 1, which assumes the "
-               "law's inputs are delivered")
-    else:
-        why = f"with B still well-conditioned{BLAME_SAMPLING}"
-    return f"; before that, at t = {t:.3f} s, V3 had grown from {v3_0:.3g} to {v3:.3g} (over {BLOWUP_FACTOR:g} x V3(0)) {why}"
-
-
-def _rank_message(exc, t, v3, blowup, v3_0) -> str:
-    if blowup is None:
-        return f"at t = {t:.3f} s, at a sane state (V3 = {v3:.3g}, V3(0) = {v3_0:.3g}): {exc}"
-    if blowup[2] < NEAR_SINGULAR:
-        return (f"at t = {t:.3f} s: {exc}. The rank loss came first: B was already near-singular (|det B| at "
-                f"{blowup[2]:.2g} of its initial value) at t = {blowup[0]:.3f} s, when V3 began to grow without "
-                f"bound ({v3_0:.3g} -> {blowup[1]:.3g})")
-    return (f"the state grew without bound first: at t = {blowup[0]:.3f} s V3 had grown from {v3_0:.3g} to "
-            f"{blowup[1]:.3g} (over {BLOWUP_FACTOR:g} x V3(0)) with B still well-conditioned, which Theorem 1 rules "
-            f"out for the continuous law, so the sampled loop blew up (control period too long for these gains? "
-            f"see sampling_estimate in summary.json); B of eq. (3) then lost rank at t = {t:.3f} s, a consequence, "
-            "not a failure of Assumption 2")
-
-
-def _warning_message(warnings, t, blowup, v3_0) -> str:
-    text = warnings[0].strip().rstrip(".")
-    return (f"MuJoCo warned after the step to t = {t:.3f} s: \"{text}\"; it resets a state it finds invalid, so "
-            f"nothing after this is the vehicle's motion{_blowup_note(blowup, v3_0)}")

@@ -17,6 +17,8 @@ from conftest import ROOT, SCENARIOS, run_cli
 SUMMARY_KEYS = {
     "scenario", "vehicle", "plant", "status", "message", "duration_s", "steps", "wall_time_s", "compile_time_s", "compiled",
     "isolation",
+    # why it ended and the facts behind it, the message made from them (mjtrack.outcome)
+    "outcome",
     "final_position_error_m", "final_is_last_valid_step", "mean_position_error_last_10pct_m", "max_position_error_m", "final",
     "max_abs_u1", "max_abs_u2", "min_sigma_B", "sampling_estimate",
     # Theorem 1's verdict on the run (mjtrack.theorem1)

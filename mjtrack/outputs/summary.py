@@ -69,6 +69,8 @@ def _record(result, scenario, vehicle, plant, duration, final_error, last_is_val
         "plant": plant,
         "status": result.status,
         "message": result.message,
+        # why it ended and the facts behind it, as fields; the message is made from them (mjtrack.outcome)
+        "outcome": result.outcome.record() if result.outcome is not None else None,
         "duration_s": duration,
         "steps": result.steps,
         "wall_time_s": result.wall_time_s,
