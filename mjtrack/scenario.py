@@ -503,7 +503,8 @@ def build(raw: dict) -> Setup:
         # what the scenario and its vehicle's files hold now, before a user's controller has run in a child:
         # it may write them (in a temporary directory), and the record must name what this build read
         input_sha256 = provenance.hashes(provenance.input_files_of(raw))
-        controller, controller_files = protocol.from_config(ctl["type"], ctl, model)
+        controller, controller_files = protocol.from_config(ctl["type"], ctl, model,
+                                                            reference.table(np.zeros(1))[0])
     signals = requirements.signals(model.dim, model.actuators.names, len(model.actuated))
     reqs = requirements.parse_table(raw.get("requirements", {}), signals)
     return Setup(

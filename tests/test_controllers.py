@@ -467,14 +467,16 @@ def test_a_users_numba_controller_runs_in_the_compiled_loop_as_from_python(user_
     assert fast.position_error().max() < 1.2
 
 
-def test_a_users_kernel_must_name_a_compiled_step(user_module, tmp_path):
+@pytest.mark.parametrize("isolation", ["none", "process"])
+def test_a_users_kernel_must_name_a_compiled_step(user_module, tmp_path, isolation):
+    # Checked when the scenario is built, before anything is simulated: the build calls kernel() (in the
+    # checking child, for "process"), whose module is part of the controller's identity.
     from mjtrack import scenario
 
-    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_compiled:NoStep"', 'isolation = "none"')
-    setup = scenario.build(scenario.load(path, ["duration=0.01"]))
+    path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_compiled:NoStep"', f'isolation = "{isolation}"')
     with pytest.raises(ConfigError, match=r"controller.target: NoStep.kernel names the module 'math', which has no "
                                           r"numba-compiled step"):
-        runner.run(setup, runner.make_plant(setup, "mujoco"))
+        scenario.build(scenario.load(path, ["duration=0.01"]))
 
 
 @pytest.mark.physics

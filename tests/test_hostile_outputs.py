@@ -179,7 +179,8 @@ def test_rmtree_walks_by_descriptors():
 
 HOSTILE = st.sampled_from(["mark text in a new file", "mark text in a listed file", "edited listed file",
                            "moved-in marked run", "moved-in run in figures", "symlink out", "file in figures",
-                           "dangling symlink", "directory added"])
+                           "dangling symlink", "directory added", "manifest names an absolute path",
+                           "manifest names a path up", "manifest names a path with a dot"])
 
 
 def _make_hostile(tmp_path: Path, d: Path, what: str) -> Path:
@@ -203,6 +204,13 @@ def _make_hostile(tmp_path: Path, d: Path, what: str) -> Path:
     elif what == "dangling symlink":
         p = d / "figures" / "gone"
         p.symlink_to(tmp_path / "nowhere")
+    elif what.startswith("manifest names"):  # the sixth pass: --force deleted by it, then a traceback
+        p = tmp_path / "outside" / "victim.txt"
+        key = {"manifest names an absolute path": str(p), "manifest names a path up": "../outside/victim.txt",
+               "manifest names a path with a dot": "./../outside/victim.txt"}[what]
+        rec = json.loads((d / rundir.RUN_MARK).read_text())
+        rec["files"][key] = hashlib.sha256(p.read_bytes()).hexdigest()
+        (d / rundir.RUN_MARK).write_text(json.dumps(rec))
     elif what == "file in figures":
         p = d / "figures" / "mine.png"
         p.write_bytes(b"user png")
@@ -237,7 +245,9 @@ def test_force_refuses_anything_not_listed_and_the_user_keeps_it(tmp_path_factor
     # and deleting by the manifest takes only what it lists with a matching hash
     files.remove_owned(d)
     assert all(os.path.lexists(p) for p in kept) and snapshot(tmp_path / "outside") == outside
-    assert not (d / "report.html").exists() and not (d / rundir.RUN_MARK).exists()
+    # a manifest that names a path outside vouches for nothing: nothing is deleted by it
+    vouched = not any(what.startswith("manifest names") for what in hostile)
+    assert (d / "report.html").exists() != vouched and not (d / rundir.RUN_MARK).exists()
 
 
 def test_force_replaces_what_mjtrack_wrote_whole(tmp_path):

@@ -303,10 +303,14 @@ IMPORTS = {
     "inside": ("", "__import__('{h}').GAIN"),  # at construction, not at import
     "package": ("from {p}.{h} import GAIN\n", "GAIN"),
     "transitive": ("import {h}_outer\n", "{h}_outer.GAIN"),
+    # the sixth pass: a controller in a package, its helper imported relatively, at the top or only where the
+    # numbers are made (a build never imports it, so only the text tells)
+    "relative": ("from .{h} import GAIN\n", "GAIN"),
+    "relative_later": ("def _gain():\n    from . import {h}\n    return {h}.GAIN\n", "1.0"),
 }
 
 
-@settings(max_examples=18, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=24, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(style=st.sampled_from(sorted(IMPORTS)))
 def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, monkeypatch, style):
     from mjtrack import provenance
@@ -315,15 +319,17 @@ def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, mon
     h, p, name = f"helper{n}", f"pkg{n}", f"ctl_closure{n}"
     root = tmp_path / f"case{n}"
     root.mkdir()
-    helper = root / p / f"{h}.py" if style == "package" else root / f"{h}.py"
+    packaged = style == "package" or style.startswith("relative")
+    helper = root / p / f"{h}.py" if packaged else root / f"{h}.py"
     helper.parent.mkdir(exist_ok=True)
-    if style == "package":
+    if packaged:
         (root / p / "__init__.py").write_text("")
     helper.write_text("GAIN = 1.0\n")
     if style == "transitive":
         (root / f"{h}_outer.py").write_text(f"from {h} import GAIN\n")
     head, use = (part.format(h=h, p=p) for part in IMPORTS[style])
-    (root / f"{name}.py").write_text(head + textwrap.dedent(f"""
+    inside = style.startswith("relative")  # the controller is the package's module
+    (root / p / f"{name}.py" if inside else root / f"{name}.py").write_text(head + textwrap.dedent(f"""
         import numpy as np
 
         class C:
@@ -337,7 +343,7 @@ def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, mon
                 return np.full(2, self.gain)
         """))
     monkeypatch.syspath_prepend(str(root))
-    path = _scenario(root / "s.toml", f"{name}:C")
+    path = _scenario(root / "s.toml", f"{p}.{name}:C" if inside else f"{name}:C")
     before = provenance.inputs(scenario.build(scenario.load(path)))
     label = f"controller module {helper.resolve()}"
     assert label in before, (style, sorted(before))
@@ -345,6 +351,49 @@ def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, mon
     after = provenance.inputs(scenario.build(scenario.load(path)))
     assert provenance.changed(before, after) == [label]
     assert name not in sys.modules and h not in sys.modules
+
+
+@pytest.mark.parametrize("isolation", ["process", "none"])
+def test_the_module_a_kernel_names_is_part_of_its_identity(tmp_path, monkeypatch, isolation):
+    # The sixth pass: the compiled step that a controller's kernel() names by a string decides every number, and
+    # neither provenance nor --resume hashed it (the text imports it nowhere; the build never called kernel()).
+    from mjtrack import provenance
+
+    n = next(_made)
+    name, step, helper = f"ctl_kernel{n}", f"kstep{n}", f"kstep_gain{n}"
+    (tmp_path / f"{helper}.py").write_text("GAIN = 1.0\n")
+    (tmp_path / f"{step}.py").write_text(textwrap.dedent(f"""
+        import numpy as np
+        from numba import njit
+        from {helper} import GAIN
+
+        @njit(cache=True)
+        def step(kind, P, X, t, ref, p, R, v, w):
+            return np.full(2, GAIN)
+        """))
+    (tmp_path / f"{name}.py").write_text(textwrap.dedent(f"""
+        import numpy as np
+
+        class C:
+            def reset(self):
+                pass
+
+            def compute(self, t, p, R, v, w, ref, model):
+                return np.zeros(2)
+
+            def kernel(self, model, ref0):
+                return "{step}", np.zeros(1), np.zeros(1)
+        """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    path = _scenario(tmp_path / "s.toml", f"{name}:C", isolation=isolation)
+    before = provenance.inputs(scenario.build(scenario.load(path)))
+    for module in (step, helper):
+        assert f"controller module {(tmp_path / f'{module}.py').resolve()}" in before, sorted(before)
+    (tmp_path / f"{helper}.py").write_text("GAIN = 2.0\n")
+    after = provenance.inputs(scenario.build(scenario.load(path)))
+    assert provenance.changed(before, after) == [f"controller module {(tmp_path / f'{helper}.py').resolve()}"]
+    if isolation == "process":
+        assert step not in sys.modules and name not in sys.modules  # the kernel ran in the probe's child
 
 
 def test_a_helper_imported_only_when_compute_runs_is_part_of_its_identity(tmp_path, monkeypatch):

@@ -78,6 +78,14 @@ MUTANTS = [
     ("mjtrack/control/isolate.py", "[:SAID_LIMIT] for line in lines)", " for line in lines)", [ISO, "-k", "printable_lines"]),
     ("mjtrack/control/isolate.py", "out = \"\".join(f\"controller: {t}\\n\"", "out = \"\".join(f\"{t}\\n\"",
      [ISO, "-k", "printable_lines"]),
+    # identity: relative imports and the kernel's module (the sixth pass)
+    ("mjtrack/control/isolate.py", "            files |= _relative(path, node.level, node.module, [a.name for a in node.names])\n",
+     "            pass\n", [ISO, "-k", "every_module_a_controller"]),
+    ("mjtrack/control/isolate.py", "        step = protocol.kernel(obj, model, ref0)[3] if has_kernel else None",
+     "        step = None", [ISO, "-k", "kernel_names"]),
+    ("mjtrack/control/protocol.py", "        kernel(controller, model, ref0)  # its compiled step's module", "        pass  # its compiled step's module",
+     [ISO, "-k", "kernel_names"]),
+    ("mjtrack/outputs/files.py", " and _inside(k)\n", "\n", [OUT, "-k", "force_refuses_anything"]),
     # (os.chdir(os.getcwd()) in _lock is left out: here /tmp is on the root filesystem, whose mount is read-only
     # in the child, so the old working directory is read-only either way; it matters where /tmp is a mount
     # of its own, whose original the child would otherwise still write through)

@@ -116,7 +116,9 @@ def _walk(todo: list[str], roots: set[str]) -> list[str]:
         f = todo.pop()
         if f not in out:
             out.add(f)
-            todo += [g for name in _imports(f) if (g := _user_file(locate(name), roots))]
+            names, files = _imports(f)
+            todo += [g for name in names if (g := _user_file(locate(name), roots))]
+            todo += [g for h in files if (g := _user_file(h, roots))]
     return sorted(out)
 
 
@@ -145,21 +147,46 @@ def _user_file(f, roots: set[str]) -> str | None:
     return None if any(real == r or real.startswith(r + os.sep) for r in roots) else real
 
 
-def _imports(path: str) -> set[str]:
-    """The absolute module names ``path``'s text imports, wherever in it (relative imports left out)."""
+def _imports(path: str) -> tuple[set[str], set[str]]:
+    """What ``path``'s text imports, wherever in it: the absolute module names (with their packages: each
+    runs its ``__init__``), and the files its relative imports name (``from .helper import GAIN``),
+    found beside it on disk."""
     import ast
 
     try:
         tree = ast.parse(open(path, "rb").read())
     except (OSError, SyntaxError, ValueError, RecursionError, MemoryError):
-        return set()
-    names = set()
+        return set(), set()
+    names, files = set(), set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             names |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+        elif isinstance(node, ast.ImportFrom) and node.level:
+            files |= _relative(path, node.level, node.module, [a.name for a in node.names])
+        elif isinstance(node, ast.ImportFrom) and node.module:
             names |= {node.module, *(f"{node.module}.{a.name}" for a in node.names)}
-    return names
+    names |= {name.rsplit(".", i)[0] for name in names for i in range(1, name.count(".") + 1)}
+    return names, files
+
+
+def _relative(path: str, level: int, module: str | None, aliases: list[str]) -> set[str]:
+    """The files a relative import in ``path`` names: ``module`` (dotted) and each of ``aliases`` under it,
+    ``level`` packages up from ``path``'s own, with the packages' ``__init__`` files on the way."""
+    import importlib.machinery
+
+    base = os.path.dirname(os.path.abspath(path))
+    for _ in range(level - 1):
+        base = os.path.dirname(base)
+    head = module.split(".") if module else []
+    out = set()
+    for parts in [head] + [head + [a] for a in aliases if a != "*"]:
+        for i in range(len(parts) + 1):
+            where = os.path.join(base, *parts[:i])
+            candidates = [os.path.join(where, "__init__.py")]
+            if i:
+                candidates += [where + suffix for suffix in importlib.machinery.all_suffixes()]
+            out |= {c for c in candidates if os.path.isfile(c)}
+    return out
 
 
 def locate(name: str) -> str | None:
@@ -185,8 +212,9 @@ def locate(name: str) -> str | None:
     return spec.origin if spec.has_location else None
 
 
-def probe(target: str, params: dict, model) -> Isolated:
-    """Import, check and build the controller ``target`` in a child, and call its ``check(model)``.
+def probe(target: str, params: dict, model, ref0) -> Isolated:
+    """Import, check and build the controller ``target`` in a child, call its ``check(model)``, and its
+    ``kernel(model, ref0)`` if it has one: the module that names is part of its closure.
 
     Raises
     ------
@@ -201,7 +229,9 @@ def probe(target: str, params: dict, model) -> Isolated:
         before = set(sys.modules)
         obj = protocol.load(target, params)
         protocol.check(obj, "python", model)
-        return {"has_kernel": callable(protocol.attribute(obj, "kernel")), "files": closure(before)}
+        has_kernel = callable(protocol.attribute(obj, "kernel"))
+        step = protocol.kernel(obj, model, ref0)[3] if has_kernel else None  # imports the step's module
+        return {"has_kernel": has_kernel, "files": closure(before), "step": step}
 
     answer = in_child(build, time.perf_counter() + PROBE_LIMIT_S)
     name = target.partition(":")[2] or target
@@ -222,6 +252,8 @@ def probe(target: str, params: dict, model) -> Isolated:
     # The child's list can only add to what the parent finds itself: it cannot hide the target or a helper.
     roots = _roots()
     files = set(static_closure(target)) | {f for g in reported if (f := _user_file(g, roots))}
+    if isinstance(value.get("step"), str):  # the kernel's module, and what its text imports, found here too
+        files |= set(static_closure(value["step"]))
     return Isolated(target, dict(params), value["has_kernel"], sorted(files))
 
 

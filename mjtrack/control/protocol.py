@@ -160,10 +160,11 @@ def load(target: str, params: dict, key: str = "controller.target"):
     return obj
 
 
-def from_config(kind: str, ctl: dict, model) -> tuple[object, list[str]]:
+def from_config(kind: str, ctl: dict, model, ref0) -> tuple[object, list[str]]:
     """(controller, files): the controller a scenario's ``[controller]`` table names (``kind`` is
     ``"python"`` or a key of ``BUILTIN``), checked against the vehicle's nominal ``model`` if it has
-    ``check``, and the files of a user's controller's closure (``mjtrack.control.isolate.closure``).
+    ``check``, and the files of a user's controller's closure (``mjtrack.control.isolate.closure``),
+    the module its ``kernel(model, ref0)`` names included (``ref0``: p_d's first row).
 
     A ``"python"`` controller isolated in a process (the default) is imported, built and checked in a
     child (``mjtrack.control.isolate.probe``): what comes back is an ``Isolated``, not its object.
@@ -175,13 +176,15 @@ def from_config(kind: str, ctl: dict, model) -> tuple[object, list[str]]:
         if "target" not in ctl:
             raise ConfigError("controller.target", 'required for type "python": "package.module:ClassName"')
         if ctl.get("isolation", "process") == "process":  # untrusted: none of its code runs in this process
-            isolated = probe(ctl["target"], params, model)
+            isolated = probe(ctl["target"], params, model, ref0)
             return isolated, isolated.files
         module = ctl["target"].partition(":")[0]
         before = set(sys.modules) - {module}  # its own file, even where this process imported it before
         controller = load(ctl["target"], params)
+        check(controller, kind, model)
+        kernel(controller, model, ref0)  # its compiled step's module decides the numbers too
         # the first build in this process imports the closure; later ones find it imported already
-        files = _CLOSURES.setdefault(ctl["target"], closure(before))
+        return controller, _CLOSURES.setdefault(ctl["target"], closure(before))
     else:
         if "target" in ctl:
             raise ConfigError("controller.target", 'applies to type "python" only')

@@ -29,6 +29,7 @@ import errno
 import hashlib
 import json
 import os
+import re
 import secrets
 import stat
 from pathlib import Path, PurePosixPath
@@ -263,11 +264,25 @@ def read_mark(fd: int, name: str = RUN_MARK) -> dict | None:
 
 def entries(rec: dict | None) -> dict[str, str] | None:
     """A manifest's ``files`` (path -> sha256, ``"dir"`` or ``"run"``), or None if it vouches for nothing
-    (no list, an older mjtrack's list of names without hashes, or one written by hand)."""
+    (no list, an older mjtrack's list of names without hashes, or one written by hand). One that names a
+    path outside its directory (absolute, ``..``, ``.``) or a value that is neither vouches for nothing
+    either: mjtrack never wrote it, and deleting by it would reach outside."""
     files = (rec or {}).get("files")
-    if not isinstance(files, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in files.items()):
+    if not isinstance(files, dict) or not all(isinstance(k, str) and isinstance(v, str) and _inside(k)
+                                              and (v in (DIR, RUN, "?") or _SHA256.fullmatch(v))
+                                              for k, v in files.items()):
         return None
     return files
+
+
+_SHA256 = re.compile("[0-9a-f]{64}")
+
+
+def _inside(rel: str) -> bool:
+    try:
+        return "/".join(parts(rel)) == rel
+    except ValueError:
+        return False
 
 
 def record(root: Path, new: dict[str, str], loose: bool = False) -> None:
