@@ -300,8 +300,8 @@ def _run(raw: dict, args) -> int:
     out = rundir.check_dir_target("--out", args.out, args.force)
     _video_settings(args)  # a bad --size costs nothing: on a cold cache the build below compiles for a minute
     if cache_is_cold() and not args.quiet and sys.stderr.isatty():  # a note for people; scripts get one line
-        print("mjtrack: compiling the control law with numba (first run only: 58-65 s for the README's first "
-              "command on 2 cores, against 4.5-5.3 s once cached)...", file=sys.stderr)
+        print("mjtrack: compiling the control law and the loop with numba (the first run only, about a minute; "
+              "numba caches them)...", file=sys.stderr)
     with _signals.before_writing():  # nothing is written until the run directory's temporary
         setup = scenario_mod.build(raw)
         video = _video_options(args, setup, inside=out)

@@ -60,7 +60,7 @@ ISOLATION = ("process", "none")
 #: between segments, with its last row, and that is the better end.
 GRACE_S = 2.0
 #: Seconds a controller's import, construction and ``check`` may take in ``probe`` (importing torch
-#: takes 5 s here; a constructor that never returns would otherwise hold the command forever).
+#: takes seconds; a constructor that never returns would otherwise hold the command forever).
 PROBE_LIMIT_S = 120.0
 #: The exit code of a child whose sandbox could not be made as ``sandboxed`` had found it could.
 SANDBOX_FAILED = 98
