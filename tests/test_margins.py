@@ -155,18 +155,18 @@ def test_a_lattice_directions_worst_search_is_the_rules(points):
     assert max(taken) == _lattice_worst(points)
 
 
-def test_a_lattice_directions_stages_never_pass_the_plans_bound():
+def test_a_lattice_directions_plan_is_its_worst_search():
     # a search that took more stages than planned (margins.search.planned) would ask for a sample number the plan
     # has no room for: every lattice a margins file may have, up to MAX_LATTICE points
     from mjtrack.margins.spec import MAX_LATTICE
 
     bound = {p: Bracket(0.0, p).stages_at_most() for p in range(2, MAX_LATTICE + 1)}
     assert all(isinstance(n, int) for n in bound.values())  # a count: the plan's sample numbers are a range of it
-    slack = {p: n - _lattice_worst(p) for p, n in bound.items()}
-    assert min(slack.values()) >= 0, [p for p, d in slack.items() if d < 0][:5]
-    # and it plans no more than three stages past the worst search: the budget check's "may make up to" (which
-    # refuses a file past campaign.spec.MAX_RUNS) stays within 9 levels' runs a path of what a search can take
-    assert max(slack.values()) <= 3, [p for p, d in slack.items() if d > 3][:5]
+    # no fewer stages than the worst search, and no more: the plan is the budget check's "may make up to N runs"
+    # (which refuses a file past campaign.spec.MAX_RUNS) and the progress bar's total, so a bound past the worst
+    # search would refuse files whose search fits
+    wrong = [(p, n, _lattice_worst(p)) for p, n in bound.items() if n != _lattice_worst(p)]
+    assert not wrong, wrong[:5]
 
 
 def test_a_bracket_of_outcomes_read_back_is_the_brackets_of_the_same_outcomes():

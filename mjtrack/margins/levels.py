@@ -20,6 +20,7 @@ broken one, but it is never ``broken_at``.
 
 from __future__ import annotations
 
+import functools
 import math
 
 from ..statuses import judged
@@ -104,7 +105,7 @@ class Bracket:
         if not self.outcomes:
             if self.points is None:
                 return [j / SCAN for j in range(SCAN + 1)]
-            return [self._t(i) for i in sorted({round(j * (self.points - 1) / SCAN) for j in range(SCAN + 1)})]
+            return [self._t(i) for i in self._scan()]
         gap = self._gap()
         if gap is None:
             return []
@@ -114,15 +115,36 @@ class Bracket:
                 return []
             return [h + (c - h) * k / SPLIT for k in range(1, SPLIT)]
         i, j = self._index(h), self._index(c)
-        if j - i <= 1:
-            return []
-        inside = sorted({i + round((j - i) * k / SPLIT) for k in range(1, SPLIT)} - {i, j})
-        return [self._t(k) for k in inside]
+        return [self._t(i + k) for k in _inside(j - i)]
+
+    def _scan(self) -> list[int]:
+        """A lattice's first stage: the indices of SCAN + 1 evenly spaced levels, each once."""
+        return sorted({round(j * (self.points - 1) / SCAN) for j in range(SCAN + 1)})
 
     def stages_at_most(self) -> int:
-        """An upper bound on the stages this search can take (the scan included)."""
+        """An upper bound on the stages this search can take (the scan included).
+
+        A continuous direction's is the stages it takes: the scan leaves a bracket 1 / SCAN wide, and each stage
+        narrows it SPLIT times. A lattice's is the most stages its search can take, exactly: the scan, then the
+        most a bracket between two of its levels can take (``_closing``)."""
         if self.points is None:
             width = 1.0 / SCAN
             return 1 + max(0, math.ceil(math.log(max(width / max(self.tolerance, 1e-300), 1.0)) / math.log(SPLIT)))
-        width = math.ceil((self.points - 1) / SCAN) + 1
-        return 1 + max(0, math.ceil(math.log(max(width, 1)) / math.log(SPLIT - 1)) + 1)
+        scan = self._scan()
+        return 1 + max(_closing(b - a) for a, b in zip(scan, scan[1:]))
+
+
+def _inside(n: int) -> list[int]:
+    """The levels a stage evaluates inside a lattice bracket n intervals wide, as offsets from its held end: SPLIT - 1
+    evenly spaced lattice points, each once and neither end (none when the ends are neighbours: 1 / SPLIT rounds to 0
+    and (SPLIT - 1) / SPLIT to 1)."""
+    return sorted({round(n * k / SPLIT) for k in range(1, SPLIT)} - {0, n})
+
+
+@functools.cache
+def _closing(n: int) -> int:
+    """The most stages that close a lattice bracket n intervals wide. A stage evaluates ``_inside(n)``, and the next
+    bracket can be any of the pieces they cut it into (a held level, then one that did not hold: nothing is assumed
+    of the levels' order), so the worst is a stage more than the worst piece's."""
+    ends = [0, *_inside(n), n]
+    return 0 if n <= 1 else 1 + max(_closing(b - a) for a, b in zip(ends, ends[1:]))
