@@ -17,7 +17,9 @@ MUTANTS = [
     (LEVELS, "            if self.outcomes[t] != HELD:\n                break\n", "", TESTS),  # held past a broken level
     (LEVELS, "return b is None or not any(o == HELD and t > b for t, o in self.outcomes.items())", "return True", TESTS),
     (LEVELS, "if c - h <= self.tolerance:", "if c - h <= 2 * self.tolerance:", TESTS),  # a bracket twice the tolerance
-    (LEVELS, "        if j - i <= 1:", "        if j - i <= 2:", TESTS),  # a lattice bracket two points wide
+    (LEVELS, "    return sorted({round(n * k / SPLIT) for k in range(1, SPLIT)} - {0, n})",
+     "    return [] if n <= 2 else sorted({round(n * k / SPLIT) for k in range(1, SPLIT)} - {0, n})",
+     TESTS),  # a lattice bracket two intervals wide never split
     (LEVELS, "return min((t for t, o in self.outcomes.items() if o == BROKEN), default=None)",
      "return max((t for t, o in self.outcomes.items() if o == BROKEN), default=None)", TESTS),  # the farthest broken
 ]

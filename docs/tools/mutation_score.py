@@ -73,8 +73,20 @@ MODULES = {
     # printed line (their tests run a search, in the physics tier). The tests are test_tallies.py's margins tests.
     "margins": ("mjtrack/margins/search.py", "tests/test_tallies.py -k margin", 120,
                 ("summarize", "_value", "point_values", "tell", "outcome", "worst", "robustness_min"), 3),
-    "requirements": ("mjtrack/requirements.py", "tests/test_verdict_oracle.py tests/test_falsify.py "
-                     "-k 'stl or requirement or formula'", 600, None, 1),
+    # the STL requirements: every function, 1 in 4. The tests are those that call this module on a log of their own
+    # (a stub's columns, or test_verdict_oracle.py's one short run of every signal, hand-computed from its log) or
+    # refuse a formula before a run; the campaign and falsification runs that also read it simulate, and add nothing
+    # of this module's logic.
+    "requirements": ("mjtrack/requirements.py", " ".join((
+        "tests/test_falsify.py::test_requirements_robustness_against_hand_computation",
+        "tests/test_falsify.py::test_a_requirement_on_a_non_finite_log_is_undecided_never_satisfied",
+        "tests/test_falsify.py::test_a_bad_formula_is_one_line_naming_its_key",
+        "tests/test_hostile_inputs.py::test_a_window_is_undecided_exactly_when_it_reaches_past_the_data",
+        "tests/test_hostile_inputs.py::test_an_operator_the_monitor_lacks_is_refused_up_front",
+        "tests/test_hostile_inputs.py::test_the_issue_s_formulas_are_refused_before_the_run",
+        "tests/test_hostile_inputs.py::test_a_division_only_the_data_makes_zero_is_undecided_not_a_crash",
+        "tests/test_hostile_inputs.py::test_log_names_are_unique_for_every_shipped_vehicle",
+        "tests/test_verdict_oracle.py::test_every_stl_signal_and_a_requirement_on_each_is_the_logs")), 120, None, 4),
     # summary.json's theorem1 record and what reads it: Verdict's record, flatten (runs.csv's columns), the bound and
     # the printed lines. Left out: the @njit folds (decay_update, error_update, _fold, envelope, robustness_term),
     # whose oracles are physics runs (test_verdict_oracle.py), and envelope_of (the STL signal, likewise).
