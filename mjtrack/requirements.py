@@ -22,8 +22,9 @@ The signals, for a vehicle of dimension n (2 planar, 3 spatial):
   (``mjtrack.theorem1``), both for the paper's law only (else the requirement is None);
 - ``roll``, ``pitch`` (rad): spatial vehicles only; ``yaw`` (rad) for every vehicle.
 
-A formula that does not parse, names a signal this vehicle has not, has a time window that runs
-backwards or starts before 0, or cannot be evaluated on any trace of its signals (rtamt's dense-time
+A formula that does not parse, is several (one a line), names a signal this vehicle has not, has a
+time window that runs backwards or starts before 0, or cannot be evaluated on any trace of its
+signals (rtamt's dense-time
 monitor has no ``prev``, ``next``, ``rise`` or ``fall``; ``err / 0`` divides by zero) is a ConfigError
 naming ``requirements.<name>``, before the run: each is evaluated on small synthetic traces first.
 
@@ -263,6 +264,10 @@ def _parse(key: str, formula, known: dict[str, str]) -> Requirement:
         for u in used:
             why = why.replace(_rtamt_name(u), u)
         raise ConfigError(key, f"is not an STL formula rtamt reads: {why[:160]}") from None
+    if len(spec.ast.specs) != 1:  # rtamt reads each line as a formula and returns the last one's value, while the
+        # windows checked here and the span evaluate reads are the first one's
+        raise ConfigError(key, f"is {len(spec.ast.specs)} STL formulas, one a line; a requirement is one formula "
+                               "(join them with and, or give each its own name)")
     unknown = sorted(v for v in spec.free_vars if v not in set(map(_rtamt_name, used)))
     if unknown:
         raise ConfigError(key, f"unknown signal {unknown[0]!r} (this vehicle has: {', '.join(known)})")

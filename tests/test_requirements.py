@@ -68,3 +68,95 @@ def test_a_requirement_is_frozen_a_campaign_shares_it_across_its_runs():
     with pytest.raises(dataclasses.FrozenInstanceError):
         req.text = "always (s_err <= 2)"
     assert {req: 1}[requirements.parse_table({"r": "always (err <= 1)"}, KNOWN)["r"]] == 1  # equal, so one key
+
+
+def test_signals_of_the_same_index_are_apart():
+    # e[0], u2[0] and ctrl[0] are three columns: e[0] - u2[0] on e_x = 0.5, u2_0 = -1 is 1.5, so the robustness of
+    # always (e[0] - u2[0] <= 1) is 1 - 1.5
+    reqs = requirements.parse_table({"r": "always (e[0] - u2[0] <= 1)"}, KNOWN)
+    t = np.linspace(0.0, 1.0, 11)
+    assert_allclose(requirements.evaluate(reqs, _log(t, np.full(11, 0.5), u2_0=np.full(11, -1.0)), None, KNOWN)["r"],
+                    -0.5, rtol=1e-14)
+
+
+@pytest.mark.parametrize("formula, reads", [
+    # eventually[0:1] judges historically[0:0.5] at every t in [0, 1]: at t = 0 it reads [-0.5, 0], before the data
+    ("eventually[0:1] (historically[0:0.5] (err <= 1))", "[-0.5, 1]"),
+    # the left side of until[0.5:1] holds from t = 0 on, so its historically reads [-0.5, 0] too
+    ("(historically[0:0.5] (err <= 2)) until[0.5:1] (err <= 1)", "[-0.5, 1]"),
+    # and until's left side is judged up to the window's end, 0.5 s: its eventually[0:1] reads up to 1.5 s
+    ("(eventually[0:1] (err <= 1)) until[0:0.5] (err <= 2)", "[0, 1.5]"),
+])
+def test_a_window_inside_another_reads_where_the_outer_one_judges_it(formula, reads):
+    reqs = requirements.parse_table({"r": formula}, KNOWN)
+    for end in (1.0, 1.2):
+        t = np.linspace(0.0, end, 13)
+        why = {}
+        assert requirements.evaluate(reqs, _log(t, np.full(13, 0.5)), None, KNOWN, why) == {"r": None}
+        assert why == {"r": f"reads {reads} s, the log spans [0, {end:g}] s"}
+
+
+def test_the_reason_a_log_is_not_finite_names_the_signals_that_are_not():
+    reqs = requirements.parse_table({"r": "always (err + u1 + e[0] <= 5)"}, KNOWN)
+    t = np.linspace(0.0, 1.0, 11)
+    why = {}
+    e_x = np.r_[np.full(10, 1.0), np.nan]  # err and e[0] both read e_x; u1 is finite
+    assert requirements.evaluate(reqs, _log(t, e_x, u1=0 * t), None, KNOWN, why) == {"r": None}
+    named = why["r"].removesuffix(" not finite on the log")
+    assert sorted(named.split(", ")) == ["e[0]", "err"], why  # in the order of the requirement's signals
+
+
+@pytest.mark.parametrize("end", [1.0, 1000.0])
+def test_a_window_within_the_logs_round_off_of_its_ends_is_decided_and_one_past_it_is_not(end):
+    # the slack is 1e-9 of the logged span (at least 1e-9 s): a window's end given as 1000 meets a last row logged at
+    # 1000 (1 - 5e-10), and a past window at t = 0 may reach 5e-10 of the span before the first row
+    t = end * np.linspace(0.0, 1.0 - 5e-10, 11)
+    log = _log(t, 0.25 + t / end)
+    short = requirements.parse_table({"fut": f"always[0:{end:g}] (err <= 2)", "past": f"once[0:{5e-10 * end:g}] "
+                                      "(err <= 1)"}, KNOWN)
+    assert_allclose(list(requirements.evaluate(short, log, None, KNOWN).values()), [2 - 1.25, 1 - 0.25], rtol=1e-8)
+    far = requirements.parse_table({"fut": f"always[0:{end * (1 + 1e-8):.12g}] (err <= 2)",
+                                    "past": f"once[0:{1e-8 * end:g}] (err <= 1)"}, KNOWN)
+    assert requirements.evaluate(far, log, None, KNOWN) == {"fut": None, "past": None}
+
+
+# the traces a formula is tried on before the run: a positive, one under 1 and one over it, a negative
+TRIAL_VALUES = (1.0, 0.25, 3.0, -2.0)
+
+
+@pytest.mark.parametrize("v", TRIAL_VALUES)
+def test_a_formula_defined_at_one_trial_value_alone_is_accepted(v):
+    # sqrt(-(x - v)^2) is defined at x = v only: on a log of e[0] = v its robustness is 1 - 0
+    reqs = requirements.parse_table({"r": f"always (sqrt(0 - (e[0] - {v}) * (e[0] - {v})) <= 1)"}, KNOWN)
+    t = np.linspace(0.0, 1.0, 3)
+    assert requirements.evaluate(reqs, _log(t, np.full(3, v)), None, KNOWN)["r"] == 1.0
+    assert 2.0 not in TRIAL_VALUES
+    with pytest.raises(ConfigError, match=r"^requirements\.r: cannot be evaluated on any log of its signals: sqrt"):
+        requirements.parse_table({"r": "always (sqrt(0 - (e[0] - 2.0) * (e[0] - 2.0)) <= 1)"}, KNOWN)
+
+
+def test_a_formula_of_negative_values_only_is_left_to_the_data():
+    # 1 / sqrt(-x): undefined at 0 and for x > 0; on a log of e[0] = -4 its robustness is 1 - 1 / 2
+    reqs = requirements.parse_table({"r": "always (1 / sqrt(0 - e[0]) <= 1)"}, KNOWN)
+    t = np.linspace(0.0, 1.0, 3)
+    assert requirements.evaluate(reqs, _log(t, np.full(3, -4.0)), None, KNOWN)["r"] == 0.5
+
+
+def test_on_python_3_13_rtamt_is_given_the_typing_io_it_imports(monkeypatch):
+    # 3.13 removed typing.io, which rtamt's antlr parsers import: _rtamt puts back the one name they read
+    import sys
+    import typing
+
+    monkeypatch.delitem(sys.modules, "typing.io", raising=False)
+    monkeypatch.setattr(sys, "version_info", (3, 13, 0, "final", 0))
+    requirements._rtamt()
+    assert sys.modules["typing.io"].TextIO is typing.TextIO
+
+
+@pytest.mark.parametrize("formula", ["always (err <= 1)\nalways[5:1] (err <= 1)",
+                                     "always (err <= 2)\nalways[0:5] (err <= 1)"])
+def test_a_formula_of_several_lines_is_refused(formula):
+    # rtamt reads each line as a formula and gives the last one's value: the second line's backwards window was never
+    # checked, and on a 1 s log always[0:5] was judged (0.5, rtamt extrapolating its last sample)
+    with pytest.raises(ConfigError, match=r"^requirements\.r: is 2 STL formulas, one a line"):
+        requirements.parse_table({"r": formula}, KNOWN)
