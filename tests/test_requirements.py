@@ -79,17 +79,21 @@ def test_signals_of_the_same_index_are_apart():
                     -0.5, rtol=1e-14)
 
 
-@pytest.mark.parametrize("formula, reads", [
+@pytest.mark.parametrize("formula, reads, ends", [
     # eventually[0:1] judges historically[0:0.5] at every t in [0, 1]: at t = 0 it reads [-0.5, 0], before the data
-    ("eventually[0:1] (historically[0:0.5] (err <= 1))", "[-0.5, 1]"),
+    ("eventually[0:1] (historically[0:0.5] (err <= 1))", "[-0.5, 1]", (1.0, 2.8)),
     # the left side of until[0.5:1] holds from t = 0 on, so its historically reads [-0.5, 0] too
-    ("(historically[0:0.5] (err <= 2)) until[0.5:1] (err <= 1)", "[-0.5, 1]"),
+    ("(historically[0:0.5] (err <= 2)) until[0.5:1] (err <= 1)", "[-0.5, 1]", (1.0, 2.8)),
     # and until's left side is judged up to the window's end, 0.5 s: its eventually[0:1] reads up to 1.5 s
-    ("(eventually[0:1] (err <= 1)) until[0:0.5] (err <= 2)", "[0, 1.5]"),
+    ("(eventually[0:1] (err <= 1)) until[0:0.5] (err <= 2)", "[0, 1.5]", (1.0, 1.2)),
+    # an untimed since's left side is judged from 0 on, whatever time the since is judged at (0.5 s here)
+    ("eventually[0.5:0.5] ((historically[0:0.2] (err <= 2)) since (err <= 1))", "[-0.2, 0.5]", (1.0, 2.8)),
+    # a timed since's left side is judged up to the time the since is (2 s), its right side up to 2 - 0.5 s
+    ("eventually[2:2] ((eventually[0:1] (err <= 2)) since[0.5:1] (err <= 1))", "[0, 3]", (2.8,)),
 ])
-def test_a_window_inside_another_reads_where_the_outer_one_judges_it(formula, reads):
+def test_a_window_inside_another_reads_where_the_outer_one_judges_it(formula, reads, ends):
     reqs = requirements.parse_table({"r": formula}, KNOWN)
-    for end in (1.0, 1.2):
+    for end in ends:  # each log too short for what it reads
         t = np.linspace(0.0, end, 13)
         why = {}
         assert requirements.evaluate(reqs, _log(t, np.full(13, 0.5)), None, KNOWN, why) == {"r": None}
@@ -106,18 +110,19 @@ def test_the_reason_a_log_is_not_finite_names_the_signals_that_are_not():
     assert sorted(named.split(", ")) == ["e[0]", "err"], why  # in the order of the requirement's signals
 
 
-@pytest.mark.parametrize("end", [1.0, 1000.0])
+@pytest.mark.parametrize("end", [0.25, 1.0, 1000.0])
 def test_a_window_within_the_logs_round_off_of_its_ends_is_decided_and_one_past_it_is_not(end):
-    # the slack is 1e-9 of the logged span (at least 1e-9 s): a window's end given as 1000 meets a last row logged at
-    # 1000 (1 - 5e-10), and a past window at t = 0 may reach 5e-10 of the span before the first row
-    t = end * np.linspace(0.0, 1.0 - 5e-10, 11)
+    # the slack is 1e-9 of the logged span, and at least 1e-9 s: a window's end given as 1000 meets a last row logged
+    # at 1000 - 5e-7, and a past window at t = 0 may reach 5e-10 s before the first row of a log of 0.25 s
+    near, far = 5e-10 * max(1.0, end), 1e-8 * max(1.0, end)
+    t = np.linspace(0.0, end - near, 11)
     log = _log(t, 0.25 + t / end)
-    short = requirements.parse_table({"fut": f"always[0:{end:g}] (err <= 2)", "past": f"once[0:{5e-10 * end:g}] "
-                                      "(err <= 1)"}, KNOWN)
-    assert_allclose(list(requirements.evaluate(short, log, None, KNOWN).values()), [2 - 1.25, 1 - 0.25], rtol=1e-8)
-    far = requirements.parse_table({"fut": f"always[0:{end * (1 + 1e-8):.12g}] (err <= 2)",
-                                    "past": f"once[0:{1e-8 * end:g}] (err <= 1)"}, KNOWN)
-    assert requirements.evaluate(far, log, None, KNOWN) == {"fut": None, "past": None}
+    inside = requirements.parse_table({"fut": f"always[0:{end:g}] (err <= 2)", "past": f"once[0:{near:g}] (err <= 1)"},
+                                      KNOWN)
+    assert_allclose(list(requirements.evaluate(inside, log, None, KNOWN).values()), [2 - 1.25, 1 - 0.25], rtol=1e-8)
+    past = requirements.parse_table({"fut": f"always[0:{end + far:.15g}] (err <= 2)",
+                                     "past": f"once[0:{far:g}] (err <= 1)"}, KNOWN)
+    assert requirements.evaluate(past, log, None, KNOWN) == {"fut": None, "past": None}
 
 
 # the traces a formula is tried on before the run: a positive, one under 1 and one over it, a negative
@@ -160,3 +165,33 @@ def test_a_formula_of_several_lines_is_refused(formula):
     # checked, and on a 1 s log always[0:5] was judged (0.5, rtamt extrapolating its last sample)
     with pytest.raises(ConfigError, match=r"^requirements\.r: is 2 STL formulas, one a line"):
         requirements.parse_table({"r": formula}, KNOWN)
+
+
+def test_a_past_window_inside_a_future_one_reads_back_from_where_that_one_judges_it():
+    # eventually[2:2] judges at t = 2; once[0.5:1] there reads [1, 1.5]; eventually[0:1.5] inside it reads up to 3.
+    # On err = t / 3 the robustness is max over t' in [1, 1.5] of max over [t', t' + 1.5] of 1 - s / 3: 1 - 1 / 3
+    reqs = requirements.parse_table({"r": "eventually[2:2] (once[0.5:1] (eventually[0:1.5] (err <= 1)))"}, KNOWN)
+    assert requirements.reach(reqs["r"].spec(), 3.0) == (0.0, 3.0)
+    t = np.linspace(0.0, 3.0, 31)
+    assert_allclose(requirements.evaluate(reqs, _log(t, t / 3), None, KNOWN)["r"], 2 / 3, rtol=1e-12)
+    assert requirements.evaluate(reqs, _log(t[:-1], t[:-1] / 3), None, KNOWN)["r"] is None  # a log of 2.9 s
+
+
+def test_a_formula_rtamt_cannot_read_is_refused_with_where_and_what_not_its_list_of_expected_tokens():
+    with pytest.raises(ConfigError) as e:
+        requirements.parse_table({"r": "always (err <= )"}, KNOWN)
+    assert str(e.value) == "requirements.r: is not an STL formula rtamt reads: 1:17: Syntax ERROR, mismatched input ')'"
+
+
+def test_the_reason_an_evaluation_failed_is_its_errors_text_on_one_line_and_at_most_120_characters(monkeypatch):
+    reqs = requirements.parse_table({"r": "always (err <= 1)"}, KNOWN)
+    text = "x" * 100 + "\n  " + "y" * 100
+
+    def fails(*_):
+        raise ZeroDivisionError(text)
+
+    monkeypatch.setattr(requirements, "_run", fails)
+    why = {}
+    t = np.linspace(0.0, 1.0, 3)
+    assert requirements.evaluate(reqs, _log(t, 0 * t), None, KNOWN, why) == {"r": None}
+    assert why == {"r": "cannot be evaluated on this log: " + ("x" * 100 + " " + "y" * 100)[:120]}

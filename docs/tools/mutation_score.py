@@ -76,8 +76,10 @@ MODULES = {
     # the STL requirements: every function, 1 in 4. The tests are those that call this module on a log of their own
     # (a stub's columns, or test_verdict_oracle.py's one short run of every signal, hand-computed from its log) or
     # refuse a formula before a run; the campaign and falsification runs that also read it simulate, and add nothing
-    # of this module's logic.
+    # of this module's logic. test_requirements.py holds the tests written against the measurement's survivors
+    # (docs/tools/requirements_mutants.py re-runs each).
     "requirements": ("mjtrack/requirements.py", " ".join((
+        "tests/test_requirements.py",
         "tests/test_falsify.py::test_requirements_robustness_against_hand_computation",
         "tests/test_falsify.py::test_a_requirement_on_a_non_finite_log_is_undecided_never_satisfied",
         "tests/test_falsify.py::test_a_bad_formula_is_one_line_naming_its_key",
@@ -90,6 +92,12 @@ MODULES = {
     # summary.json's theorem1 record and what reads it: Verdict's record, flatten (runs.csv's columns), the bound and
     # the printed lines. Left out: the @njit folds (decay_update, error_update, _fold, envelope, robustness_term),
     # whose oracles are physics runs (test_verdict_oracle.py), and envelope_of (the STL signal, likewise).
+    # the @njit folds of Theorem 1's verdict, each mutant compiled cold: 1 in 10. Their oracles are the tests that
+    # call them on exact sequences (test_theorem1.py's fast tier, test_verdict_oracle.py's envelope and time to
+    # epsilon), the verdict's record read back with closed-form margins; the physics runs that also fold them add
+    # nothing of the folds' logic.
+    "folds": ("mjtrack/theorem1.py", "tests/test_theorem1.py tests/test_verdict_oracle.py -m 'not physics'", 300,
+              ("envelope", "_fold", "robustness_term", "decay_update", "error_update"), 10),
     "theorem1": ("mjtrack/theorem1.py", "tests/test_theorem1.py tests/test_tallies.py -m 'not physics'", 300,
                  ("__init__", "record", "flatten", "_num", "clopper_pearson_upper", "_pct", "describe", "check",
                   "describe_campaign"), 6),
