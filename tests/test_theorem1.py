@@ -368,3 +368,53 @@ def test_negative_yaw_damping_under_section_5s_form_gets_no_certificate(tmp_path
     # Section 3's form cancels the damping instead: certified whatever its sign
     t3 = simulate("hovercraft_unicycle", "duration=1.0", scene, 'controller.h_form="section3"').theorem1
     assert t3["certified"] and t3["holds"]
+
+
+# --- the folds' corners: each a record's field computed in the test from the sequence fed -----------------------
+
+
+class _Exact:
+    """A certificate of a perfect model: no disturbance, so epsilon = V_inf = 0."""
+    epsilon, rate, v3_limit = 0.0, 0.2, 0.0
+
+
+def test_a_run_on_its_reference_under_a_perfect_model_holds_both_checks_at_a_margin_of_zero():
+    # epsilon = 0 and V3(0) = 0: the envelope and (14)'s bound are 0 at every t, and so are ||e|| and V3. A bound of
+    # 0 met by a value of 0 is a margin of 0, not a violation
+    v = Verdict(_Exact, 0.01, "continuous", 100.0)
+    _feed(v, [0.0, 0.5, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    r = v.record("ok", 0.0)
+    assert r["holds"] is True and r["error_bound"]["margin_min"] == 0.0 and r["decay"]["margin_min"] == 0.0
+    assert r["error_bound"]["t_first_violation_s"] is None and r["decay"]["t_first_violation_s"] is None
+    _feed(v, [1.5], [0.0], [1e-3])  # any error over a bound of 0 breaks it
+    assert v.record("ok", 0.0)["error_bound"]["holds"] is False
+
+
+@pytest.mark.parametrize("lam", [0.0, -0.5])
+def test_a_robustness_without_a_positive_decay_rate_is_the_plain_margin(lam):
+    # min(1, lambda t) <= 0 weighs nothing: the robustness is margin + slack, its sign the margin's
+    for t in (0.5, 1.0, 3.0):
+        for margin in (-0.3, 0.0, 0.2):
+            assert theorem1.robustness_term(margin, SLACK, lam, t) == margin + SLACK, (lam, t, margin)
+
+
+def test_the_printed_15s_margin_is_of_v3_0_e_minus_lambda_t_plus_v_inf():
+    # V3(0) = 0.5 and V_inf = 0.125: (15) as printed, V3(0) e^(-0.2 t) + V_inf, is under 1 throughout; V3 decays at
+    # 0.1 /s toward V_inf, slower than certified, so (14) fails and (15)'s margin is smallest at the end
+    v = _verdict()
+    t = np.arange(101) * 0.1
+    v3 = _sharp(t, 0.5, lam=0.1)
+    _feed(v, t, v3, np.full_like(t, 1e-3))
+    printed = 0.5 * np.exp(-0.2 * t[1:]) + 0.125
+    r = v.record("ok", 1e-3)
+    assert_allclose(r["decay"]["printed_15_margin_min"], ((printed - v3[1:]) / printed).min(), rtol=1e-12)
+    assert r["decay"]["printed_15_margin_min"] < 0 and r["decay"]["holds"] is False
+
+
+def test_a_run_that_starts_at_or_under_v_inf_has_no_measured_rate():
+    # V3(0) - V_inf <= 0: there is no excess to decay, and log((V3 - V_inf) / (V3(0) - V_inf)) has no value
+    for v3_0 in (0.125, 0.1):  # V_inf = 0.125
+        v = _verdict()
+        _feed(v, [0.0, 1.0, 2.0], [v3_0, 0.13, 0.14], [1e-3] * 3)
+        r = v.record("ok", 1e-3)
+        assert r["decay"]["lambda_measured_per_s"] is None and r["decay"]["holds"] is False, v3_0

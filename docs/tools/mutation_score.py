@@ -77,7 +77,7 @@ MODULES = {
     # (a stub's columns, or test_verdict_oracle.py's one short run of every signal, hand-computed from its log) or
     # refuse a formula before a run; the campaign and falsification runs that also read it simulate, and add nothing
     # of this module's logic. test_requirements.py holds the tests written against the measurement's survivors
-    # (docs/tools/requirements_mutants.py re-runs each).
+    # (docs/tools/survivors.py re-runs each).
     "requirements": ("mjtrack/requirements.py", " ".join((
         "tests/test_requirements.py",
         "tests/test_falsify.py::test_requirements_robustness_against_hand_computation",
