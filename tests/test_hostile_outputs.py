@@ -13,12 +13,14 @@ import json
 import multiprocessing
 import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from conftest import SCENARIOS, run_cli
+from conftest import ROOT, SCENARIOS, run_cli
 
 from mjtrack.errors import ConfigError
 from mjtrack.outputs import files, rundir
@@ -342,3 +344,96 @@ def test_save_of_what_is_not_a_path_is_one_line(tmp_path, monkeypatch, bad):
     with pytest.raises(ConfigError, match="^directory: expected a directory path") as exc:
         object.__new__(RunResult).save(bad)
     assert "\n" not in str(exc.value) and list(tmp_path.iterdir()) == []  # no ./None
+
+
+# --- files mjtrack reads back: one reader (files.read_json), one line for anything else -------------------------
+
+JSON_DAMAGE = ["fifo", "directory", "symlink", "deep array", "deep object", "not utf-8", "not json", "a list",
+               "a number", "over the limit"]
+
+
+def _damage_json(path: Path, how: str, good: bytes) -> None:
+    if os.path.lexists(path):
+        os.unlink(path)
+    if how == "fifo":
+        os.mkfifo(path)
+    elif how == "directory":
+        path.mkdir()
+    elif how == "symlink":
+        (path.parent / "real.json").write_bytes(good)
+        path.symlink_to(path.parent / "real.json")
+    else:
+        path.write_bytes({"deep array": b"[" * 200000, "deep object": b'{"a":' * 100000 + b"1" + b"}" * 100000,
+                          "not utf-8": b'{"a": "\xff"}', "not json": b"{'a': 1}", "a list": b"[1, 2]",
+                          "a number": b"5", "over the limit": b'{"a": "' + b"x" * 2048 + b'"}'}[how])
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(how=st.sampled_from(JSON_DAMAGE))
+def test_a_json_file_mjtrack_reads_back_is_its_kind_or_one_valueerror_never_a_hang(tmp_path_factory, monkeypatch,
+                                                                                   how):
+    # The seventh pass: a FIFO in place of .mjtrack-run or campaign-meta.json hung --force, report, plot and
+    # --resume; a deep nesting raised RecursionError; a list where an object was, AttributeError.
+    import signal
+
+    monkeypatch.setattr(files, "JSON_LIMIT", 1024)
+    path = tmp_path_factory.mktemp("j") / "summary.json"
+    _damage_json(path, how, b'{"a": 1}')
+
+    def hung(signum, frame):
+        raise TimeoutError("read_json blocked")
+
+    saved = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(10)
+    try:
+        with pytest.raises((ValueError, OSError)) as exc:
+            files.read_json(path)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, saved)
+    assert not isinstance(exc.value, TimeoutError) and "\n" not in str(exc.value)
+    path.unlink() if not path.is_dir() or path.is_symlink() else path.rmdir()
+    path.write_bytes(b'{"a": 1}')
+    assert files.read_json(path) == {"a": 1}
+
+
+@pytest.fixture(scope="module")
+def a_real_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("real") / "run"
+    code = subprocess.run([sys.executable, "-m", "mjtrack", "run", str(SCENARIOS / "hovercraft_unicycle.toml"),
+                           "--out", str(out), "--set", "duration=0.2", "--quiet"], capture_output=True, text=True,
+                          timeout=600, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert code.returncode == 0, code.stderr
+    return out
+
+
+RECORD_DAMAGE = JSON_DAMAGE[:-1] + ["requirements a string", "theorem1 a list", "final a number", "message a dict"]
+
+
+@pytest.mark.physics  # a 0.2 s run, once, then report and plot on copies
+@settings(max_examples=16, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(which=st.sampled_from([files.RUN_MARK, "summary.json"]), how=st.sampled_from(RECORD_DAMAGE),
+       command=st.sampled_from(["report", "plot"]))
+def test_report_and_plot_of_a_directory_holding_what_mjtrack_did_not_write_is_one_line(a_real_run, tmp_path_factory,
+                                                                                        capsys, which, how, command):
+    import shutil
+
+    d = tmp_path_factory.mktemp("copy") / "run"
+    shutil.copytree(a_real_run, d, symlinks=True)
+    good = (d / which).read_bytes()
+    if how in JSON_DAMAGE:
+        _damage_json(d / which, how, good)
+    else:
+        record = json.loads(good)
+        field, value = {"requirements a string": ("requirements", "x"), "theorem1 a list": ("theorem1", [1]),
+                        "final a number": ("final", 5), "message a dict": ("message", {"a": 1})}[how]
+        record[field] = value
+        (d / which).write_text(json.dumps(record))
+    if which == "summary.json" and (d / which).is_file() and not (d / which).is_symlink():  # rehashed: as the user can
+        mark = json.loads((d / files.RUN_MARK).read_text())
+        mark["files"]["summary.json"] = hashlib.sha256((d / which).read_bytes()).hexdigest()
+        (d / files.RUN_MARK).write_text(json.dumps(mark))
+    code, _, err = run_cli([command, str(d)], capsys)
+    assert code in (0, 2) and "Traceback" not in err, err
+    if code == 2:
+        assert len(err.strip().splitlines()) == 1, err

@@ -307,10 +307,14 @@ IMPORTS = {
     # numbers are made (a build never imports it, so only the text tells)
     "relative": ("from .{h} import GAIN\n", "GAIN"),
     "relative_later": ("def _gain():\n    from . import {h}\n    return {h}.GAIN\n", "1.0"),
+    # the seventh pass: a literal name, imported only where the numbers are made; a helper in a zip on sys.path
+    "literal_later": ("def _gain():\n    import importlib\n    return importlib.import_module('{h}').GAIN\n", "1.0"),
+    "dunder_later": ("def _gain():\n    return __import__('{h}').GAIN\n", "1.0"),
+    "zip": ("from {h} import GAIN\n", "GAIN"),
 }
 
 
-@settings(max_examples=24, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=33, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(style=st.sampled_from(sorted(IMPORTS)))
 def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, monkeypatch, style):
     from mjtrack import provenance
@@ -325,6 +329,14 @@ def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, mon
     if packaged:
         (root / p / "__init__.py").write_text("")
     helper.write_text("GAIN = 1.0\n")
+    if style == "zip":  # the archive is the helper's file: an edit to it is an edit of the archive
+        import zipfile
+
+        archive = root / f"lib{n}.zip"
+        with zipfile.ZipFile(archive, "w") as z:
+            z.writestr(f"{h}.py", "GAIN = 1.0\n")
+        helper.unlink()
+        monkeypatch.syspath_prepend(str(archive))
     if style == "transitive":
         (root / f"{h}_outer.py").write_text(f"from {h} import GAIN\n")
     head, use = (part.format(h=h, p=p) for part in IMPORTS[style])
@@ -345,9 +357,13 @@ def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, mon
     monkeypatch.syspath_prepend(str(root))
     path = _scenario(root / "s.toml", f"{p}.{name}:C" if inside else f"{name}:C")
     before = provenance.inputs(scenario.build(scenario.load(path)))
-    label = f"controller module {helper.resolve()}"
+    label = f"controller module {(archive if style == 'zip' else helper).resolve()}"
     assert label in before, (style, sorted(before))
-    helper.write_text("GAIN = 2.0\n")
+    if style == "zip":
+        with zipfile.ZipFile(archive, "w") as z:
+            z.writestr(f"{h}.py", "GAIN = 2.0\n")
+    else:
+        helper.write_text("GAIN = 2.0\n")
     after = provenance.inputs(scenario.build(scenario.load(path)))
     assert provenance.changed(before, after) == [label]
     assert name not in sys.modules and h not in sys.modules
@@ -1046,3 +1062,98 @@ def test_a_controllers_own_result_line_is_marked_as_its_own_and_rewrites_nothing
     assert "FORGED" not in printed + said and "\x1b" not in printed + said
     assert "final error 0.001 m" not in printed  # its line is not on mjtrack's stdout
     assert "controller: hovercraft_unicycle: ok - final error 0.001 m\\x1b[8m" in said, said
+
+
+# --- no way out through the machine's local services ---------------------------------------------------------
+
+def _sysv_segment(key: int):
+    """A System V shared memory segment of 16 bytes under ``key``: (id, its address here), via libc."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.shmat.restype = ctypes.c_void_p
+    shmid = libc.shmget(key, 16, 0o1600)  # IPC_CREAT | 0600
+    assert shmid >= 0, ctypes.get_errno()
+    return libc, shmid, libc.shmat(shmid, None, 0)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(kind=st.sampled_from(["stream", "dgram", "seqpacket", "sysv", "abstract"]),
+       where=st.sampled_from(["run", "cwd", "home"]))
+def test_a_child_reaches_no_service_of_the_users_by_a_socket_file_or_system_v_ipc(tmp_path_factory, monkeypatch,
+                                                                                  kind, where):
+    # The seventh pass: a path's unix socket crosses network namespaces and read-only mounts (the user's D-Bus,
+    # ssh-agent, a Docker daemon), and a System V segment is found by its key alone: the child connected to a
+    # service of the user's and wrote another process's shared memory.
+    import ctypes
+    import socket
+
+    assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    n = next(_made)
+    if kind == "sysv":
+        key = 0x6D6A0000 + (os.getpid() & 0xFFF) * 16 + n % 16
+        libc, shmid, addr = _sysv_segment(key)
+        try:
+            def child():
+                lib = ctypes.CDLL(None, use_errno=True)
+                lib.shmat.restype = ctypes.c_void_p
+                sid = lib.shmget(key, 16, 0o600)
+                if sid < 0:
+                    return "not found"
+                at = lib.shmat(sid, None, 0)
+                if at in (None, ctypes.c_void_p(-1).value):
+                    return "not attached"
+                ctypes.memmove(at, b"FORGED", 6)
+                return "written"
+
+            assert _in_its_child(child)["value"] in ("not found", "not attached")
+            assert ctypes.string_at(addr, 6) == b"\0" * 6
+        finally:
+            libc.shmdt(ctypes.c_void_p(addr))
+            libc.shmctl(shmid, 0, None)  # IPC_RMID
+        return
+    places = {"run": "/run" if os.access("/run", os.W_OK) else str(tmp_path_factory.mktemp("run")),
+              "cwd": os.getcwd(), "home": os.path.expanduser("~")}
+    name = f"mjtrack-test-{os.getpid()}-{n}.sock"
+    address = "\0" + name if kind == "abstract" else os.path.join(places[where], name)
+    sock_type = {"dgram": socket.SOCK_DGRAM, "seqpacket": socket.SOCK_SEQPACKET}.get(kind, socket.SOCK_STREAM)
+    server = socket.socket(socket.AF_UNIX, sock_type)
+    server.bind(address)
+    server.settimeout(0.3)
+    if sock_type != socket.SOCK_DGRAM:
+        server.listen(1)
+    try:
+        def child():
+            try:
+                c = socket.socket(socket.AF_UNIX, sock_type)
+                c.connect(address)
+                c.send(b"FORGED")
+                return "connected"
+            except OSError as exc:
+                return exc.strerror
+
+        assert _in_its_child(child)["value"] != "connected"
+        with pytest.raises((socket.timeout, BlockingIOError)):
+            server.recv(16) if sock_type == socket.SOCK_DGRAM else server.accept()
+    finally:
+        server.close()
+        if kind != "abstract" and os.path.exists(address):
+            os.unlink(address)
+
+
+@pytest.mark.parametrize("where", [1, 2])
+def test_a_child_that_floods_its_output_is_still_ended_at_its_deadline(capsys, where):
+    # The seventh pass: the relay read while the pipe had data, so a child that printed without end never let
+    # the parent see its deadline (a campaign's 2 s limit took 32 s; the probe's never came).
+    def child():
+        line = b"x" * 100 + b"\n"
+        while True:
+            os.write(where, line * 100)
+
+    t0 = time.perf_counter()
+    assert isolate.in_child(child, t0 + 2.0) is None  # killed at its deadline
+    took = time.perf_counter() - t0
+    assert took < 10.0, took  # 2 s, and a kill; the flood is drained 4 reads at a time between the checks
+    err = capsys.readouterr().err
+    notice = "controller: (what it prints from here on is not shown)\n"
+    assert len(err) <= isolate.SHOWN_LIMIT + 200 and err.endswith(notice) and err.count(notice) == 1, err[-200:]

@@ -86,6 +86,23 @@ MUTANTS = [
     ("mjtrack/control/protocol.py", "        kernel(controller, model, ref0)  # its compiled step's module", "        pass  # its compiled step's module",
      [ISO, "-k", "kernel_names"]),
     ("mjtrack/outputs/files.py", " and _inside(k)\n", "\n", [OUT, "-k", "force_refuses_anything"]),
+    # no local service, no flood past a deadline (the seventh pass)
+    ("mjtrack/control/isolate.py", "CLONE_NEWNET | CLONE_NEWIPC) != 0:", "CLONE_NEWNET) != 0:", [ISO, "-k", "no_service"]),
+    ("mjtrack/control/isolate.py", "    return _no_unix_sockets()\n", "    return True\n", [ISO, "-k", "no_service"]),
+    ("mjtrack/control/isolate.py", "            if not ready or (deadline is not None and time.perf_counter() > deadline):",
+     "            if not ready:", [ISO, "-k", "floods"]),
+    ("mjtrack/control/isolate.py", "        if self.shown >= SHOWN_LIMIT:", "        if False:", [ISO, "-k", "floods"]),
+    ("mjtrack/control/isolate.py", "        if isinstance(node, ast.Call) and _imported_by_name(node):", "        if False:",
+     [ISO, "-k", "every_module_a_controller"]),
+    ("mjtrack/control/isolate.py", "            real = _archive_of(real)\n", "            pass\n", [ISO, "-k", "every_module_a_controller"]),
+    # one reader for the JSON files mjtrack reads back (the seventh pass); its S_ISREG check is left out: a FIFO
+    # without a writer, opened without blocking, reads as empty, so no test tells it apart
+    ("mjtrack/outputs/files.py", "    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK)\n    try:\n        st",
+     "    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW)\n    try:\n        st", [OUT, "-k", "never_a_hang"]),
+    ("mjtrack/outputs/files.py", "    except RecursionError:\n        raise ValueError(\"it nests", "    except ZeroDivisionError:\n        raise ValueError(\"it nests",
+     [OUT, "-k", "never_a_hang"]),
+    ("mjtrack/outputs/report.py", "    except (TypeError, AttributeError, KeyError, IndexError, ValueError, RecursionError, UnicodeDecodeError) as exc:",
+     "    except (KeyError,) as exc:", [OUT, "-k", "holding_what_mjtrack"]),
     # (os.chdir(os.getcwd()) in _lock is left out: here /tmp is on the root filesystem, whose mount is read-only
     # in the child, so the old working directory is read-only either way; it matters where /tmp is a mount
     # of its own, whose original the child would otherwise still write through)

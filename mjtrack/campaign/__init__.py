@@ -99,9 +99,10 @@ def _target(camp: Campaign, out_arg: str, resume: bool, force: bool, kind: str =
         if not rundir.is_run_dir(out, kind):
             raise ConfigError("--resume", f"{out} is not a {kind} directory mjtrack wrote ({rundir.RUN_MARK})")
         try:
-            meta = json.loads((out / META).read_text())
-        except (OSError, ValueError):
-            raise ConfigError("--resume", f"{out} has no readable {META}; start anew with --force") from None
+            meta = files.read_json(out / META)
+        except (OSError, ValueError) as exc:
+            why = exc.strerror if isinstance(exc, OSError) else str(exc)
+            raise ConfigError("--resume", f"{out} has no readable {META} ({why}); start anew with --force") from None
         if meta.get("digest") != camp.digest:
             changed = provenance.changed(meta.get("inputs", {}), camp.inputs)
             why = (f"{changed[0]} changed" + (f" (and {len(changed) - 1} more)" if len(changed) > 1 else "")

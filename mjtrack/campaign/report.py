@@ -321,7 +321,7 @@ def key_unit(key: str) -> str:
 
 def read_meta(directory: Path) -> dict:
     """The campaign's own record (written at its start, updated at its end)."""
-    return json.loads((directory / META).read_text())
+    return files.read_json(directory / META)
 
 
 def _traces(path: Path) -> dict | None:

@@ -66,8 +66,8 @@ PROBE_LIMIT_S = 120.0
 SANDBOX_FAILED = 98
 #: Seconds a relay may take to end the user's code and what it left behind (``_relay``) before it is killed.
 RELAY_S = 2.0
-#: Characters of a line the child printed that mjtrack's stderr shows.
-SAID_LIMIT = 2000
+#: Characters of a line the child printed that mjtrack's stderr shows, and of all it printed.
+SAID_LIMIT, SHOWN_LIMIT = 2000, 1 << 20
 #: Bytes of JSON a child may answer with: a Result's scalars, a closure of module paths.
 ANSWER_LIMIT = 1 << 22
 
@@ -140,11 +140,25 @@ def _user_file(f, roots: set[str]) -> str | None:
         return None
     try:
         real = os.path.realpath(f)
-        if not stat.S_ISREG(os.stat(real).st_mode):
+        if not os.path.lexists(real):  # a module in a zip archive on sys.path: the archive is its file
+            real = _archive_of(real)
+        if real is None or not stat.S_ISREG(os.stat(real).st_mode):
             return None
     except (OSError, ValueError):
         return None
     return None if any(real == r or real.startswith(r + os.sep) for r in roots) else real
+
+
+def _archive_of(path: str) -> str | None:
+    """The zip archive ``path`` lies in (``lib.zip/helper.py``), if it does."""
+    import zipfile
+
+    head = os.path.dirname(path)
+    while head and head != os.path.dirname(head):
+        if os.path.isfile(head):
+            return head if zipfile.is_zipfile(head) else None
+        head = os.path.dirname(head)
+    return None
 
 
 def _imports(path: str) -> tuple[set[str], set[str]]:
@@ -159,7 +173,9 @@ def _imports(path: str) -> tuple[set[str], set[str]]:
         return set(), set()
     names, files = set(), set()
     for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
+        if isinstance(node, ast.Call) and _imported_by_name(node):  # import_module("helper"), __import__("helper")
+            names.add(node.args[0].value)
+        elif isinstance(node, ast.Import):
             names |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.level:
             files |= _relative(path, node.level, node.module, [a.name for a in node.names])
@@ -167,6 +183,16 @@ def _imports(path: str) -> tuple[set[str], set[str]]:
             names |= {node.module, *(f"{node.module}.{a.name}" for a in node.names)}
     names |= {name.rsplit(".", i)[0] for name in names for i in range(1, name.count(".") + 1)}
     return names, files
+
+
+def _imported_by_name(call) -> bool:
+    """Whether ``call`` is ``importlib.import_module``'s or ``__import__``'s with a literal, absolute name."""
+    import ast
+
+    func = call.func
+    name = func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else None
+    return (name in ("import_module", "__import__") and bool(call.args) and isinstance(call.args[0], ast.Constant)
+            and isinstance(call.args[0].value, str) and not call.args[0].value.startswith("."))
 
 
 def _relative(path: str, level: int, module: str | None, aliases: list[str]) -> set[str]:
@@ -398,6 +424,7 @@ def _fork(body, cache: str | None = None) -> "_Watch":
 
 #: clone(2) flags (linux/sched.h).
 CLONE_NEWNS, CLONE_NEWUSER, CLONE_NEWPID, CLONE_NEWNET = 0x00020000, 0x10000000, 0x20000000, 0x40000000
+CLONE_NEWIPC = 0x08000000
 #: mount(2) flags (linux/mount.h), and statvfs's flags that a remount in a user namespace must keep.
 MS_RDONLY, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 1, 32, 4096, 16384, 1 << 18
 _KEPT = tuple((getattr(os, name, st), ms) for name, st, ms in (  # the os constants are Linux's only, as is this
@@ -489,8 +516,9 @@ def _unshare(sealed: list[str], cache: str | None = None) -> bool:
     libc = ctypes.CDLL(None, use_errno=True)
     ids = os.getuid(), os.getgid()
     try:
-        # and a network of its own, with nothing in it: a Dask scheduler takes any client that reaches it
-        if libc.unshare(CLONE_NEWUSER | CLONE_NEWPID | CLONE_NEWNS | CLONE_NEWNET) != 0:
+        # and a network of its own, with nothing in it: a Dask scheduler takes any client that reaches it; and
+        # System V IPC of its own: another process's shared memory segment is found by its key alone
+        if libc.unshare(CLONE_NEWUSER | CLONE_NEWPID | CLONE_NEWNS | CLONE_NEWNET | CLONE_NEWIPC) != 0:
             return False
         _map_ids(*ids)
         if libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None) != 0:  # nothing of this propagates back
@@ -646,7 +674,55 @@ def _lock(cache: str | None) -> bool:
         _own_numba_cache(cache or controllers_cache())
     except OSError:  # a temporary directory read-only to it (a working directory of /tmp), without one made yet
         return False
-    return True
+    return _no_unix_sockets()
+
+
+#: (AUDIT_ARCH, socket's, io_uring_setup's syscall numbers) of the machines ``_no_unix_sockets`` knows.
+_SYSCALLS = {"x86_64": (0xC000003E, 41, 425), "aarch64": (0xC00000B7, 198, 425)}
+
+
+def _no_unix_sockets() -> bool:
+    """A seccomp filter on this process and what it forks: ``socket(AF_UNIX, ...)`` fails (EACCES), and so
+    does io_uring, which would make one past the filter. A path's socket is reached through the file tree
+    whatever mount it is on, read-only or not, and whatever network namespace: the user's D-Bus, ssh-agent,
+    a Docker daemon's. True once it is in place; where the machine is not one it knows, True without it
+    (the limit docs/controllers.md states)."""
+    import ctypes
+    import platform
+
+    arch = _SYSCALLS.get(platform.machine())
+    if arch is None:
+        return True
+    audit, nr_socket, nr_uring = arch
+    ld, jeq, jge, ret = 0x20, 0x15, 0x35, 0x06
+    allow, deny = 0x7FFF0000, 0x00050000 | 13  # SECCOMP_RET_ALLOW, SECCOMP_RET_ERRNO | EACCES
+    program = [
+        (ld, 0, 0, 4),  # the architecture
+        (jeq, 0, 6, audit),  # another: allowed (the filter speaks this one's numbers)
+        (ld, 0, 0, 0),  # the syscall's number
+        (jge, 5, 0, 0x40000000),  # x32's numbers: denied
+        (jeq, 4, 0, nr_uring),
+        (jeq, 0, 2, nr_socket),
+        (ld, 0, 0, 16),  # socket's first argument, the domain (its low 32 bits)
+        (jeq, 1, 0, 1),  # AF_UNIX
+        (ret, 0, 0, allow),
+        (ret, 0, 0, deny),
+    ]
+
+    class Filter(ctypes.Structure):
+        _fields_ = [("code", ctypes.c_ushort), ("jt", ctypes.c_ubyte), ("jf", ctypes.c_ubyte), ("k", ctypes.c_uint)]
+
+    class Program(ctypes.Structure):
+        _fields_ = [("len", ctypes.c_ushort), ("filter", ctypes.POINTER(Filter))]
+
+    filters = (Filter * len(program))(*(Filter(*f) for f in program))
+    prog = Program(len(program), filters)
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_void_p, ctypes.c_ulong, ctypes.c_ulong]
+    PR_SET_NO_NEW_PRIVS, PR_SET_SECCOMP, SECCOMP_MODE_FILTER = 38, 22, 2
+    if libc.prctl(PR_SET_NO_NEW_PRIVS, 1, None, 0, 0) != 0:
+        return False
+    return libc.prctl(PR_SET_SECCOMP, SECCOMP_MODE_FILTER, ctypes.cast(ctypes.pointer(prog), ctypes.c_void_p), 0, 0) == 0
 
 
 def _own_numba_cache(mine: str) -> None:
@@ -704,7 +780,7 @@ class _Watch:
 
     def __init__(self, pid: int, reader: int, writer: int, output: int):
         self.pid, self.reader, self.writer, self.output = pid, reader, writer, output
-        self.said = b""
+        self.said, self.shown = b"", 0
         os.set_blocking(output, False)
         try:
             self.pidfd = os.pidfd_open(pid)
@@ -736,7 +812,7 @@ class _Watch:
         data = b""
         while len(data) < n:
             ready = _wait(self.poll, deadline)
-            if not ready:
+            if not ready or (deadline is not None and time.perf_counter() > deadline):  # a flood keeps it ready
                 return None
             if self.output in ready:
                 self.relay()
@@ -756,7 +832,9 @@ class _Watch:
         characters of it."""
         from .protocol import printable
 
-        while self.output is not None:
+        for _ in range(64 if final else 4):  # a flood is drained a little at a time, between deadline checks
+            if self.output is None:
+                break
             try:
                 chunk = os.read(self.output, 1 << 16)
             except BlockingIOError:
@@ -776,6 +854,12 @@ class _Watch:
             self.said = b""
         text = (printable(line.decode("utf-8", "backslashreplace"))[:SAID_LIMIT] for line in lines)
         out = "".join(f"controller: {t}\n" for t in text if t)
+        if self.shown >= SHOWN_LIMIT:  # a flood: the rest is drained, and not shown
+            out = ""
+        elif self.shown + len(out) > SHOWN_LIMIT:
+            out, self.shown = "controller: (what it prints from here on is not shown)\n", SHOWN_LIMIT
+        else:
+            self.shown += len(out)
         if out:
             try:
                 sys.stderr.write(out)

@@ -255,11 +255,51 @@ def read_mark(fd: int, name: str = RUN_MARK) -> dict | None:
             return None
         with os.fdopen(os.dup(f), "rb") as fh:
             rec = json.loads(fh.read())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):  # a manifest nested past the parser is none of mjtrack's
         return None
     finally:
         os.close(f)
     return rec if isinstance(rec, dict) else None
+
+
+#: The largest JSON file of mjtrack's that is read back (summary.json, a manifest, a campaign's record).
+JSON_LIMIT = 64 << 20
+
+
+def read_json(path: str | os.PathLike, kind: type = dict):
+    """The JSON value of ``path``, a file mjtrack wrote, if it is a ``kind``.
+
+    Raises
+    ------
+    OSError
+        Where it cannot be opened (none there, a link: never followed).
+    ValueError
+        One line, why, for anything but such a file: a FIFO or a device (opened without blocking, never
+        read), over ``JSON_LIMIT`` bytes, not UTF-8, not JSON, nested deeper than the parser goes, or a
+        value of another type.
+    """
+    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError("it is not a regular file")
+        if st.st_size > JSON_LIMIT:
+            raise ValueError(f"it is over {JSON_LIMIT} bytes")
+        with os.fdopen(os.dup(fd), "rb") as f:
+            raw = f.read(JSON_LIMIT + 1)
+    finally:
+        os.close(fd)
+    try:
+        value = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ValueError("it is not UTF-8") from None
+    except RecursionError:
+        raise ValueError("it nests deeper than mjtrack reads") from None
+    except ValueError as exc:
+        raise ValueError(f"it is not JSON ({str(exc).splitlines()[0]})") from None
+    if not isinstance(value, kind):
+        raise ValueError(f"it is not a JSON {'object' if kind is dict else kind.__name__}")
+    return value
 
 
 def entries(rec: dict | None) -> dict[str, str] | None:

@@ -19,6 +19,7 @@ from pathlib import Path
 from ..errors import ConfigError
 from ..scenario import get_path
 from . import files, rundir
+from ..control.protocol import printable
 
 NAME = "report.html"
 #: What writing the page puts in a directory (``write``: the page, through its temporary), for marks.
@@ -258,16 +259,21 @@ def render(directory: Path, kind: str | None = None, shown_as: Path | None = Non
     kind = kind or kind_of(directory)
     path = directory / RECORDS[kind]
     try:
-        record = json.loads(path.read_text())
+        record = files.read_json(path)
     except (OSError, ValueError) as exc:
-        raise ConfigError("dir", f"cannot read {path} ({exc})") from None
-    body = dict.fromkeys(SECTIONS) | {"run": _run, "campaign": _campaign, "comparison": _comparison,
-                                      "falsify": _falsify, "margins": _margins}[kind](directory, record,
-                                                                                      Path(shown_as or directory))
-    name = record.get("scenario") if kind in ("run", "comparison") else record.get(
-        {"campaign": "campaign", "falsify": "falsification", "margins": "margins"}[kind])
-    return _template().render(kind=kind, name=name, record_name=RECORDS[kind], body=body,
-                              provenance=_provenance(record.get("provenance")), status=record.get("status"))
+        raise ConfigError("dir", f"cannot read {path} ({exc.strerror if isinstance(exc, OSError) else exc})") from None
+    make = {"run": _run, "campaign": _campaign, "comparison": _comparison, "falsify": _falsify, "margins": _margins}
+    # The directory's files are the user's to edit (and to rehash in the manifest): a field of another type than
+    # mjtrack writes is a record this mjtrack did not write, said in one line, not a traceback from deep inside.
+    try:
+        body = dict.fromkeys(SECTIONS) | make[kind](directory, record, Path(shown_as or directory))
+        name = record.get("scenario") if kind in ("run", "comparison") else record.get(
+            {"campaign": "campaign", "falsify": "falsification", "margins": "margins"}[kind])
+        return _template().render(kind=kind, name=name, record_name=RECORDS[kind], body=body,
+                                  provenance=_provenance(record.get("provenance")), status=record.get("status"))
+    except (TypeError, AttributeError, KeyError, IndexError, ValueError, RecursionError, UnicodeDecodeError) as exc:
+        raise ConfigError("dir", f"{directory} holds what this mjtrack did not write ({path.name} or a file beside "
+                                 f"it: {type(exc).__name__}: {printable(str(exc))[:200]})") from None
 
 
 @functools.cache

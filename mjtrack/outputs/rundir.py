@@ -110,8 +110,8 @@ def mark_kind(path: Path) -> str | None:
     if path.is_symlink() or not path.is_dir():
         return None
     try:
-        kind = json.loads((path / RUN_MARK).read_text()).get("mjtrack")
-    except (OSError, ValueError, AttributeError):
+        kind = files.read_json(path / RUN_MARK).get("mjtrack")
+    except (OSError, ValueError):  # a FIFO is never opened to block, a deep nesting is no mark
         return None
     return kind if isinstance(kind, str) else None
 

@@ -190,12 +190,12 @@ def read_run(d: Path, need_scenario: bool = False) -> RunDir:
         if not (d / name).is_file():
             raise _bad("dir", f"{d} is not a run directory (no {name})")
     columns, data = read_log(d / "log.csv")
+    from . import files
+
     try:
-        summary = json.loads((d / "summary.json").read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise _bad(str(d / "summary.json"), f"is not valid JSON ({str(exc).splitlines()[0]})") from None
-    if not isinstance(summary, dict):
-        raise _bad(str(d / "summary.json"), "is not a JSON object")
+        summary = files.read_json(d / "summary.json")
+    except (OSError, ValueError) as exc:
+        raise _bad(str(d / "summary.json"), f"is not mjtrack's ({exc.strerror if isinstance(exc, OSError) else exc})") from None
     frames = None
     fpath = d / "frames.npy"
     if fpath.is_file():
