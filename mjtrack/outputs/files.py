@@ -296,7 +296,7 @@ def read_json(path: str | os.PathLike, kind: type = dict):
     except RecursionError:
         raise ValueError("it nests deeper than mjtrack reads") from None
     except ValueError as exc:
-        raise ValueError(f"it is not JSON ({str(exc).splitlines()[0]})") from None
+        raise ValueError(f"it is not valid JSON ({str(exc).splitlines()[0]})") from None
     if not isinstance(value, kind):
         raise ValueError(f"it is not a JSON {'object' if kind is dict else kind.__name__}")
     return value
