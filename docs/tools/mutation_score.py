@@ -101,6 +101,19 @@ MODULES = {
     "theorem1": ("mjtrack/theorem1.py", "tests/test_theorem1.py tests/test_tallies.py -m 'not physics'", 300,
                  ("__init__", "record", "flatten", "_num", "clopper_pearson_upper", "_pct", "describe", "check",
                   "describe_campaign"), 6),
+    # the compiled loop's lines that feed the verdict (LINES): which state V3 and the damping are judged on, the
+    # error folded at each step, the status that stops the run, V3(0) and its peak, the blow-up's record and the
+    # largest error. Each mutant compiles the whole loop cold (a minute on 2 shared cores), so 1 in 8. The tests
+    # are test_verdict_oracle.py's physics runs (every physics step logged, the verdict recomputed from the log).
+    "loop": ("mjtrack/loop.py", "tests/test_verdict_oracle.py -m physics", 600, ("advance",), 8),
+}
+#: name -> the line ranges of its functions that are mutated (none here: all their lines), each range given by the
+#: text its first and last lines start with (stripped), so that it follows the lines as the file changes.
+LINES = {
+    "loop": (("if cfg[NOISE] != 0:  # the theorem is about the true state", "s[BLOW_SAT] = 1.0 if saturated"),
+             ("if cfg[NOISE] != 0:  # info's error is the measured one", "err = info[error_at]"),
+             ("if si[STATUS] == OK:", "error_update(verdict, t, err)"),
+             ("if err > s[MAX_ERR]:", "s[MAX_ERR] = err")),
 }
 
 CONFIG = """[cosmic-ray]
@@ -114,17 +127,37 @@ name = "local"
 """
 
 
-def select(session: Path, only: tuple[str, ...] | None, every: int) -> int:
-    """Keep the mutants of the functions ``only`` (all if None), and of those every ``every``-th, in the order of
-    their place in the file (line, column, operator, occurrence): the same mutants on every run. Returns how many."""
+def lines(module: Path, ranges: tuple[tuple[str, str], ...] | None) -> list[tuple[int, int]] | None:
+    """The 1-based (first, last) line numbers of ``ranges`` (``LINES``) in ``module``: each range's first line is the
+    one line that starts with its first text, its last the first line after it that starts with its last text."""
+    if ranges is None:
+        return None
+    text = [line.strip() for line in module.read_text().splitlines()]
+    out = []
+    for first, last in ranges:
+        at = [i for i, line in enumerate(text) if line.startswith(first)]
+        if len(at) != 1:
+            raise SystemExit(f"{module}: {len(at)} lines start with {first!r}, not one")
+        end = next((j for j in range(at[0], len(text)) if text[j].startswith(last)), None)
+        if end is None:
+            raise SystemExit(f"{module}: no line after {first!r} starts with {last!r}")
+        out.append((at[0] + 1, end + 1))
+    return out
+
+
+def select(session: Path, only: tuple[str, ...] | None, every: int, rows: list[tuple[int, int]] | None = None) -> int:
+    """Keep the mutants of the functions ``only`` (all if None) on the lines ``rows`` (all if None), and of those
+    every ``every``-th, in the order of their place in the file (line, column, operator, occurrence): the same
+    mutants on every run. Returns how many."""
     import sqlite3
 
     with sqlite3.connect(session) as db:
-        specs = db.execute("SELECT job_id, definition_name FROM mutation_specs ORDER BY start_pos_row, "
+        specs = db.execute("SELECT job_id, definition_name, start_pos_row FROM mutation_specs ORDER BY start_pos_row, "
                            "start_pos_col, operator_name, occurrence").fetchall()
-        mine = [job for job, where in specs if only is None or where in only]
+        mine = [job for job, where, row in specs if (only is None or where in only)
+                and (rows is None or any(a <= row <= b for a, b in rows))]
         kept = set(mine[::every])
-        drop = [(job,) for job, _ in specs if job not in kept]
+        drop = [(job,) for job, *_ in specs if job not in kept]
         db.executemany("DELETE FROM mutation_specs WHERE job_id = ?", drop)
         db.executemany("DELETE FROM work_items WHERE job_id = ?", drop)
     return len(kept)
@@ -149,9 +182,11 @@ def score(name: str, keep: Path | None) -> None:
             return r.stdout
 
         cr("cosmic-ray", "init", str(config), str(session))
-        n = select(session, only, every)
+        rows = lines(copy / module, LINES.get(name))
+        n = select(session, only, every, rows)
         print(f"== {name}: {n} mutants ({'all' if every == 1 else f'1 in {every}'} of the mutants of "
-              f"{'all functions' if only is None else ', '.join(only)})", flush=True)
+              f"{'all functions' if only is None else ', '.join(only)}"
+              f"{'' if rows is None else ', lines ' + ', '.join(f'{a}-{b}' for a, b in rows)})", flush=True)
         cr("cosmic-ray", "baseline", str(config))  # the tests pass on the unmutated copy, or nothing is measured
         cr("cosmic-ray", "exec", str(config), str(session))
         print(f"== {name}: {module}\n{cr('cr-report', '--show-pending', str(session))}", flush=True)
