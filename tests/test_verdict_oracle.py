@@ -45,6 +45,25 @@ def _run(*overrides, duration):
     return setup, result
 
 
+def _check(times, margin) -> dict:
+    """A check's margin min, where it is, its first violation (a margin below -SLACK) and whether it holds."""
+    out = {"margin_min": margin.min(), "t_margin_min_s": times[np.argmin(margin)]}
+    bad = times[margin < -SLACK]
+    out["t_first_violation_s"] = bad[0] if len(bad) else None
+    out["holds"] = bool(margin.min() >= -SLACK)
+    return out
+
+
+def error_oracle(rec, t, err, v3_0) -> tuple[np.ndarray, dict]:
+    """The envelope at the log's times and the error bound's part of the record, from ||e|| at every physics step,
+    V3(0) and the certificate's epsilon and lambda."""
+    eps, lam = rec["epsilon_m"], rec["lambda_per_s"]
+    env = np.sqrt(np.maximum(eps**2 + (2 * v3_0 - eps**2) * np.exp(-lam * t), 0.0))
+    w = np.minimum(1.0, lam * t[1:])  # the robustness' weight at t > 0
+    e_margin = (env - err) / env
+    return env, {**_check(t, e_margin), "robustness": ((e_margin[1:] + SLACK) / w).min()}
+
+
 def oracle(setup, result) -> dict:
     """The theorem1 record's numbers, from the log's columns and the certificate's constants alone."""
     rec = result.theorem1
@@ -56,24 +75,13 @@ def oracle(setup, result) -> dict:
     err = np.hypot(col("x") - col("x_d"), col("y") - col("y_d"))
     v3 = col("V3")
     v3_0 = v3[0]
-    env = np.sqrt(np.maximum(eps**2 + (2 * v3_0 - eps**2) * np.exp(-lam * t), 0.0))
-    w = np.minimum(1.0, lam * t[1:])  # the robustness' weight at t > 0
-
-    def check(times, margin):
-        out = {"margin_min": margin.min(), "t_margin_min_s": times[np.argmin(margin)]}
-        bad = times[margin < -SLACK]
-        out["t_first_violation_s"] = bad[0] if len(bad) else None
-        out["holds"] = bool(margin.min() >= -SLACK)
-        return out
-
-    e_margin = (env - err) / env
-    error_bound = {**check(t, e_margin), "robustness": ((e_margin[1:] + SLACK) / w).min()}
+    env, error_bound = error_oracle(rec, t, err, v3_0)
     k = np.arange(0, len(t), ce)[1:]  # the control steps after t = 0, where the decay is judged
     bound = v_inf + (v3_0 - v_inf) * np.exp(-lam * t[k])
     d_margin = (bound - v3[k]) / bound
     printed = v3_0 * np.exp(-lam * t[k]) + v_inf
     above = v3[k] > v_inf
-    decay = {**check(t[k], d_margin), "robustness": ((d_margin + SLACK) / np.minimum(1.0, lam * t[k])).min(),
+    decay = {**_check(t[k], d_margin), "robustness": ((d_margin + SLACK) / np.minimum(1.0, lam * t[k])).min(),
              "printed_15_margin_min": ((printed - v3[k]) / printed).min(),
              # None where V3 never rose above V_inf (or started under it): no rate to measure
              "lambda_measured_per_s": (-np.log((v3[k][above] - v_inf) / (v3_0 - v_inf)) / t[k][above]).min()
@@ -85,6 +93,18 @@ def oracle(setup, result) -> dict:
             "envelope_min": env.min(), "err": err, "envelope_ratio": math.sqrt(2 * v3_0) / err[0] if err[0] > 0 else None}
 
 
+def same(rec, want, part) -> None:
+    """The record's check ``part`` is the oracle's: a bool or None the same, an instant exactly, a number to RTOL."""
+    for key, value in want[part].items():
+        got = rec[part][key]
+        if value is None or isinstance(value, bool):
+            assert got is value, (part, key)
+        elif key.startswith("t_"):
+            assert got == value, (part, key)  # a logged instant, exactly
+        else:
+            assert_allclose(got, value, rtol=RTOL, err_msg=f"{part}.{key}")
+
+
 def compare(setup, result) -> dict:
     rec, want = result.theorem1, oracle(setup, result)
     assert rec["V3_0"] == want["V3_0"]  # the log's V3 at t = 0 is the value the verdict took
@@ -93,14 +113,7 @@ def compare(setup, result) -> dict:
     else:
         assert_allclose(rec["envelope_ratio"], want["envelope_ratio"], rtol=RTOL)
     for part in ("error_bound", "decay"):
-        for key, value in want[part].items():
-            got = rec[part][key]
-            if value is None or isinstance(value, bool):
-                assert got is value, (part, key)
-            elif key.startswith("t_"):
-                assert got == value, (part, key)  # a logged instant, exactly
-            else:
-                assert_allclose(got, value, rtol=RTOL, err_msg=f"{part}.{key}")
+        same(rec, want, part)
     assert rec["time_to_epsilon_s"] == want["time_to_epsilon_s"]
     # vacuous reads the envelope's minimum over the run
     assert rec["vacuous"] == bool(want["envelope_min"] >= setup.max_position_error)
@@ -217,6 +230,61 @@ def test_the_damping_condition_is_judged_on_the_true_state_under_sensor_noise(tm
     setup = build("auv_setpoint", *common[:2], "output.log_rate=200.0")
     t1 = runner.run(setup, runner.make_plant(setup, "mujoco")).theorem1
     assert t1["certified"] is False and "at t = 0.000 s" in t1["reason"]
+
+
+@pytest.mark.physics
+def test_under_sensor_noise_the_error_bound_is_folded_on_the_true_error():
+    # 0.05 m of position noise: the law's ||e|| is the measured one, the log's x and y the true state's. The error
+    # bound is judged on the true ||e|| at every physics step, against the envelope of the true V3(0), which is the
+    # noise-free run's (same start, the same state at t = 0): the log's V3 under noise is the measured one.
+    noise = ("disturbance.sensor_noise.position=0.05", "disturbance.sensor_noise.seed=1")
+    _, clean = _run(*START, duration=2.0)
+    setup, r = _run(*START, *noise, duration=2.0)
+    col, rec = r.column, r.theorem1
+    v3_0 = clean.column("V3")[0]
+    assert rec["V3_0"] == v3_0 != col("V3")[0] and r.status == "ok"  # the noise reached the law at t = 0
+    t = col("t")
+    assert np.array_equal(t, np.arange(len(t)) * setup.timestep)  # every physics step
+    err = np.hypot(col("x") - col("x_d"), col("y") - col("y_d"))
+    env, want = error_oracle(rec, t, err, v3_0)
+    same(rec, {"error_bound": want}, "error_bound")
+    assert r.max_position_error == pytest.approx(err.max(), rel=RTOL)
+
+
+#: MuJoCo's ctrlrange of both fans (the shipped model's is -4.5 4.5), with actuator limits on, the control rate, the
+#: divergence limit, and when V3 passes 10 V3(0) from the reference at its speed (V3(0) = 0.040): at 5 Hz at 0.4 s,
+#: one fan at its lower limit only or at its upper one only; at 20 Hz at 0.6 s, neither, and V3 = 0.415 there, under
+#: 1 (a threshold 10^V3(0) = 1.096 or 10 + V3(0) is passed later). The run then diverges, the only outcome that
+#: carries the blow-up.
+BLOWUPS = [("-4.5 1000", 5.0, 5.0, True, 0.4), ("-1000 4.5", 5.0, 5.0, True, 0.4),
+           ("-1000 1000", 20.0, 0.3, False, 0.6)]
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("ctrlrange, rate, limit, saturated, when", BLOWUPS)
+def test_a_divergence_records_the_first_control_step_v3_passed_ten_times_v3_0_as_the_log_has_it(
+        tmp_path, ctrlrange, rate, limit, saturated, when):
+    for name in ("hovercraft.xml", "hovercraft_scene.xml"):
+        shutil.copy(ROOT / "models" / name, tmp_path / name)
+    mjcf = tmp_path / "hovercraft.xml"
+    assert mjcf.read_text().count('ctrlrange="-4.5 4.5"') == 1
+    mjcf.write_text(mjcf.read_text().replace('ctrlrange="-4.5 4.5"', f'ctrlrange="{ctrlrange}"'))
+    setup, r = _run(f'vehicle="{tmp_path / "hovercraft_scene.xml"}"', "physics.actuator_limits=true",
+                    f"controller.rate={rate}", "initial.position=[0.0, 0.0]", "initial.velocity=[0.2, 0.0]",
+                    "initial.angular_velocity=0.1", f"limits.max_position_error={limit}", duration=4.0)
+    col = r.column
+    t, v3, sigma = col("t"), col("V3"), col("sigma_min_B")
+    assert np.array_equal(t, np.arange(len(t)) * setup.timestep)  # every physics step
+    k = np.arange(0, len(t), setup.control_every)  # the control steps: V3 is judged there
+    first = k[1:][v3[k[1:]] > 10.0 * v3[0]][0]
+    lo, hi = (float(x) for x in ctrlrange.split())
+    ctrl = np.array([col("ctrl_fan_s")[first], col("ctrl_fan_p")[first]])
+    err = np.hypot(col("x") - col("x_d"), col("y") - col("y_d"))
+    assert r.status == "diverged" and err[first] <= limit < err[-1] and t[first] == pytest.approx(when)
+    b = r.outcome.blowup
+    assert (b.t_s, b.v3, b.v3_0, b.det_b_ratio) == (t[first], v3[first], v3[0], sigma[first] / sigma[0])
+    assert b.saturated is bool(((ctrl <= lo) | (ctrl >= hi)).any()) is saturated
+    assert r.outcome.v3_0 == v3[0] and r.max_position_error == pytest.approx(err.max(), rel=RTOL)
 
 
 # --- the verdict on exact sequences: what a run's log cannot show -----------------------------------------
