@@ -1,6 +1,6 @@
 """The survivors of a mutation measurement that are not equivalent, each applied alone: does a test kill it now?
 
-    python docs/tools/survivors.py requirements          # or folds; no argument: both
+    python docs/tools/survivors.py requirements          # or folds, loop; no argument: all
 
 ``python docs/tools/mutation_score.py NAME`` measured these modules before the tests that kill these mutants were
 written (docs/mutation.md lists each measurement's equivalent survivors, with why). Each survivor is cosmic-ray's
@@ -109,6 +109,32 @@ SURVIVORS = {
          'b[PRINTED_MARGIN] = min(b[PRINTED_MARGIN], (printed - v3) / printed if printed > 1.0 else 0.0)'),  # decay_update
         ('if v3 > b[V_INF] and excess0 > 0.0:',
          'if v3 > b[V_INF] and excess0 > -1.0:'),  # decay_update
+    ],
+    "loop": [  # the blow-up's record, V3(0), the largest error, the error folded under noise
+        ('if k == 0:',
+         'if not k == 0:'),  # advance
+        ('if math.isnan(s[BLOW_T]) and v3 > cfgf[BLOWUP_FACTOR] * max(s[V3_0], 1e-12):',
+         'if math.isnan(s[BLOW_T]) and v3 > cfgf[BLOWUP_FACTOR] + max(s[V3_0], 1e-12):'),  # advance
+        ('if math.isnan(s[BLOW_T]) and v3 > cfgf[BLOWUP_FACTOR] * max(s[V3_0], 1e-12):',
+         'if math.isnan(s[BLOW_T]) and v3 > cfgf[BLOWUP_FACTOR] ** max(s[V3_0], 1e-12):'),  # advance
+        ('if math.isnan(s[BLOW_T]) and v3 > cfgf[BLOWUP_FACTOR] * max(s[V3_0], 1e-12):',
+         'if math.isnan(s[BLOW_T]) or v3 > cfgf[BLOWUP_FACTOR] * max(s[V3_0], 1e-12):'),  # advance
+        ('saturated = saturated or cmd[i] <= lo[i] or cmd[i] >= hi[i]',
+         'saturated = saturated or cmd[i] < lo[i] or cmd[i] >= hi[i]'),  # advance
+        ('saturated = saturated or cmd[i] <= lo[i] or cmd[i] >= hi[i]',
+         'saturated = saturated or cmd[i] <= lo[i] or cmd[i] <= hi[i]'),  # advance
+        ('s[BLOW_RANK] = info[rank_at] / s[RANK0] if s[RANK0] > 0 else math.nan',
+         's[BLOW_RANK] = info[rank_at] / s[RANK0] if s[RANK0] < 0 else math.nan'),  # advance
+        ('s[BLOW_RANK] = info[rank_at] / s[RANK0] if s[RANK0] > 0 else math.nan',
+         's[BLOW_RANK] = info[rank_at] % s[RANK0] if s[RANK0] > 0 else math.nan'),  # advance
+        ('s[BLOW_SAT] = 1.0 if saturated else 0.0',
+         's[BLOW_SAT] = 1.0 if saturated else 1.0'),  # advance
+        ('elif v3 > s[V3_PEAK]:',
+         'elif v3 == s[V3_PEAK]:'),  # advance
+        ('if err > s[MAX_ERR]:',
+         'if err == s[MAX_ERR]:'),  # advance
+        ("if cfg[NOISE] != 0:  # info's error is the measured one",
+         "if cfg[NOISE] != 1:  # info's error is the measured one"),  # advance
     ],
 }
 
