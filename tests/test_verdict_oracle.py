@@ -246,7 +246,7 @@ def test_under_sensor_noise_the_error_bound_is_folded_on_the_true_error():
     t = col("t")
     assert np.array_equal(t, np.arange(len(t)) * setup.timestep)  # every physics step
     err = np.hypot(col("x") - col("x_d"), col("y") - col("y_d"))
-    env, want = error_oracle(rec, t, err, v3_0)
+    _, want = error_oracle(rec, t, err, v3_0)
     same(rec, {"error_bound": want}, "error_bound")
     assert r.max_position_error == pytest.approx(err.max(), rel=RTOL)
 
