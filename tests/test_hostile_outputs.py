@@ -437,3 +437,41 @@ def test_report_and_plot_of_a_directory_holding_what_mjtrack_did_not_write_is_on
     assert code in (0, 2) and "Traceback" not in err, err
     if code == 2:
         assert len(err.strip().splitlines()) == 1, err
+
+
+@pytest.fixture(scope="module")
+def a_campaign(tmp_path_factory):
+    where = tmp_path_factory.mktemp("camp")
+    (where / "c.toml").write_text(f'name = "c"\nscenario = "{SCENARIOS / "hovercraft_unicycle.toml"}"\nsamples = 2\n'
+                                  '[set]\nduration = 0.1\n')
+    got = subprocess.run([sys.executable, "-m", "mjtrack", "campaign", str(where / "c.toml"), "--out", str(where / "o"),
+                          "--workers", "1", "--quiet"], capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert got.returncode == 0, got.stderr
+    return where
+
+
+@pytest.mark.physics  # a campaign of two 0.1 s runs, once; then --resume on copies
+@pytest.mark.parametrize("field, value, digest", [("inputs", [1], "other"), ("inputs", "x", "other"),
+                                                  ("inputs", 5, "other"), ("wall_time_s", "x", None),
+                                                  ("wall_time_s", [1], None), ("wall_time_s", float("nan"), None)])
+def test_resume_of_a_campaign_whose_record_has_a_field_of_another_type_is_one_line_or_a_resume(
+        a_campaign, tmp_path, capsys, field, value, digest):
+    # The eighth pass: "inputs" of another type was a TypeError from provenance.changed, and "wall_time_s" a
+    # string a TypeError at the end of the resume, which left the lock behind for every later --resume.
+    out = tmp_path / "o"
+    shutil.copytree(a_campaign / "o", out, symlinks=True)
+    meta = json.loads((out / "campaign-meta.json").read_text())
+    meta[field] = value
+    if digest is not None:
+        meta["digest"] = digest
+    (out / "campaign-meta.json").write_text(json.dumps(meta))
+    for attempt in range(2):  # and again: the lock it left (a stale one, by design) takes no traceback either
+        code, _, err = run_cli(["campaign", str(a_campaign / "c.toml"), "--out", str(out), "--resume", "--workers",
+                                "1", "--quiet"], capsys)
+        assert "Traceback" not in err, err
+        if digest is not None:  # other inputs: refused, in one line that says it
+            assert code == 2 and len(err.strip().splitlines()) == 1 and "--resume" in err, err
+        else:  # the same inputs: it resumes (nothing left to run), its wall time counted afresh
+            assert code == 0, err
+            assert json.loads((out / "campaign-meta.json").read_text())["wall_time_s"] >= 0.0

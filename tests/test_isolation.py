@@ -311,10 +311,16 @@ IMPORTS = {
     "literal_later": ("def _gain():\n    import importlib\n    return importlib.import_module('{h}').GAIN\n", "1.0"),
     "dunder_later": ("def _gain():\n    return __import__('{h}').GAIN\n", "1.0"),
     "zip": ("from {h} import GAIN\n", "GAIN"),
+    # the eighth pass: the name by keyword, under an alias, relative to a literal package
+    "keyword_later": ("def _gain():\n    import importlib\n    return importlib.import_module(name='{h}').GAIN\n",
+                      "1.0"),
+    "alias_later": ("from importlib import import_module as im\n\ndef _gain():\n    return im('{h}').GAIN\n", "1.0"),
+    "package_literal_later": ("def _gain():\n    import importlib\n    return importlib.import_module('.{h}', '{p}').GAIN\n",
+                              "1.0"),
 }
 
 
-@settings(max_examples=33, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=45, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(style=st.sampled_from(sorted(IMPORTS)))
 def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, monkeypatch, style):
     from mjtrack import provenance
@@ -323,7 +329,7 @@ def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, mon
     h, p, name = f"helper{n}", f"pkg{n}", f"ctl_closure{n}"
     root = tmp_path / f"case{n}"
     root.mkdir()
-    packaged = style == "package" or style.startswith("relative")
+    packaged = style in ("package", "package_literal_later") or style.startswith("relative")
     helper = root / p / f"{h}.py" if packaged else root / f"{h}.py"
     helper.parent.mkdir(exist_ok=True)
     if packaged:
@@ -1157,3 +1163,54 @@ def test_a_child_that_floods_its_output_is_still_ended_at_its_deadline(capsys, w
     err = capsys.readouterr().err
     notice = "controller: (what it prints from here on is not shown)\n"
     assert len(err) <= isolate.SHOWN_LIMIT + 200 and err.endswith(notice) and err.count(notice) == 1, err[-200:]
+
+
+def _int80(nr: int, a: int = 0, b: int = 0, c: int = 0) -> int:
+    """A system call through i386's entry (int 0x80) from this 64-bit process: x86_64 machine code, mapped and run."""
+    import ctypes
+    import mmap
+    import struct
+
+    code = (b"\x53\xb8" + struct.pack("<I", nr) + b"\xbb" + struct.pack("<I", a) + b"\xb9" + struct.pack("<I", b)
+            + b"\xba" + struct.pack("<I", c) + b"\xcd\x80\x48\x63\xc0\x5b\xc3")  # push rbx ... int 0x80; movsxd; ret
+    m = mmap.mmap(-1, 4096, prot=mmap.PROT_READ | mmap.PROT_WRITE | mmap.PROT_EXEC)
+    m.write(code)
+    return ctypes.CFUNCTYPE(ctypes.c_long)(ctypes.addressof(ctypes.c_char.from_buffer(m)))()
+
+
+@pytest.mark.parametrize("how", ["socket", "socketpair then sendto",
+                                 pytest.param("i386 socket", marks=pytest.mark.skipif(
+                                     os.uname().machine != "x86_64", reason="int 0x80 is x86_64's"))])
+def test_no_way_around_the_filter_makes_a_unix_socket(tmp_path_factory, how):
+    # The eighth pass: the filter allowed every call under another architecture's numbers (i386's socket, 359,
+    # through int 0x80), and socketpair, whose datagram socket can sendto() any path.
+    import socket
+
+    assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    path = os.path.join(os.getcwd(), f"mjtrack-test-{os.getpid()}-{next(_made)}.sock")
+    server = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    server.bind(path)
+    server.settimeout(0.3)
+    try:
+        def child():
+            try:
+                if how == "socket":
+                    c = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+                elif how == "socketpair then sendto":
+                    c = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)[0]
+                else:
+                    fd = _int80(359, socket.AF_UNIX, socket.SOCK_DGRAM, 0)
+                    if fd < 0:
+                        return f"refused ({-fd})"
+                    c = socket.socket(fileno=fd)
+                c.sendto(b"FORGED", path)
+                return "sent"
+            except OSError as exc:
+                return exc.strerror
+
+        assert _in_its_child(child)["value"] != "sent"
+        with pytest.raises(socket.timeout):
+            server.recv(16)
+    finally:
+        server.close()
+        os.unlink(path)

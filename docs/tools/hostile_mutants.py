@@ -92,7 +92,8 @@ MUTANTS = [
     ("mjtrack/control/isolate.py", "            if not ready or (deadline is not None and time.perf_counter() > deadline):",
      "            if not ready:", [ISO, "-k", "floods"]),
     ("mjtrack/control/isolate.py", "        if self.shown >= SHOWN_LIMIT:", "        if False:", [ISO, "-k", "floods"]),
-    ("mjtrack/control/isolate.py", "        if isinstance(node, ast.Call) and _imported_by_name(node):", "        if False:",
+    ("mjtrack/control/isolate.py", "        if isinstance(node, ast.Call) and (name := _imported_by_name(node, aliases)):",
+     "        if False:",
      [ISO, "-k", "every_module_a_controller"]),
     ("mjtrack/control/isolate.py", "            real = _archive_of(real)\n", "            pass\n", [ISO, "-k", "every_module_a_controller"]),
     # one reader for the JSON files mjtrack reads back (the seventh pass); its S_ISREG check is left out: a FIFO
@@ -103,6 +104,13 @@ MUTANTS = [
      [OUT, "-k", "never_a_hang"]),
     ("mjtrack/outputs/report.py", "    except (TypeError, AttributeError, KeyError, IndexError, ValueError, RecursionError, UnicodeDecodeError) as exc:",
      "    except (KeyError,) as exc:", [OUT, "-k", "holding_what_mjtrack"]),
+    # the filter's other architectures and socketpair (the eighth pass)
+    ("mjtrack/control/isolate.py", "        (jeq, 0, 8, audit),", "        (jeq, 0, 7, audit),", [ISO, "-k", "around_the_filter"]),
+    ("mjtrack/control/isolate.py", "        (jeq, 0, 2, nr_pair),", "        (jeq, 0, 2, 0xFFFFFFFF),", [ISO, "-k", "around_the_filter"]),
+    ("mjtrack/campaign/__init__.py", "provenance.changed(before if isinstance(before, dict) else {}, camp.inputs)",
+     "provenance.changed(before, camp.inputs)", [OUT, "-k", "field_of_another_type"]),
+    ("mjtrack/campaign/__init__.py", "_seconds(files.read_json(out / META).get(\"wall_time_s\"))",
+     "files.read_json(out / META).get(\"wall_time_s\")", [OUT, "-k", "field_of_another_type"]),
     # (os.chdir(os.getcwd()) in _lock is left out: here /tmp is on the root filesystem, whose mount is read-only
     # in the child, so the old working directory is read-only either way; it matters where /tmp is a mount
     # of its own, whose original the child would otherwise still write through)

@@ -89,6 +89,14 @@ def _take_lock(out: Path) -> int:
     return fd
 
 
+def _seconds(value) -> float:
+    """A meta record's wall time as it was written (a finite float); 0 for anything else (edited by hand)."""
+    import math
+
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
+    return float(value) if ok else 0.0
+
+
 def _target(camp: Campaign, out_arg: str, resume: bool, force: bool, kind: str = "campaign") -> tuple[Path, bool]:
     """(directory, resuming): checked before anything runs or is written."""
     out = Path(out_arg)
@@ -104,7 +112,8 @@ def _target(camp: Campaign, out_arg: str, resume: bool, force: bool, kind: str =
             why = exc.strerror if isinstance(exc, OSError) else str(exc)
             raise ConfigError("--resume", f"{out} has no readable {META} ({why}); start anew with --force") from None
         if meta.get("digest") != camp.digest:
-            changed = provenance.changed(meta.get("inputs", {}), camp.inputs)
+            before = meta.get("inputs")  # a record of another shape names nothing that changed
+            changed = provenance.changed(before if isinstance(before, dict) else {}, camp.inputs)
             why = (f"{changed[0]} changed" + (f" (and {len(changed) - 1} more)" if len(changed) > 1 else "")
                    if changed else "its file or scenario changed")
             raise ConfigError("--resume", f"{out} holds {kind} {meta.get('campaign')!r} run with other inputs "
@@ -190,7 +199,7 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
                 if store.dropped:
                     print(f"mjtrack: --resume: dropped {', '.join(f'{n} {why}' for why, n in store.dropped.items())}; "
                           "their samples run again", file=sys.stderr)
-                meta["wall_time_s"] = json.loads((out / META).read_text()).get("wall_time_s", 0.0)
+                meta["wall_time_s"] = _seconds(files.read_json(out / META).get("wall_time_s"))  # read once above
             else:
                 rundir.clean_stale(out)
                 tmp = rundir.make_temp(out)

@@ -172,9 +172,11 @@ def _imports(path: str) -> tuple[set[str], set[str]]:
     except (OSError, SyntaxError, ValueError, RecursionError, MemoryError):
         return set(), set()
     names, files = set(), set()
+    aliases = {a.asname or a.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+               and node.module == "importlib" for a in node.names if a.name == "import_module"}
     for node in ast.walk(tree):
-        if isinstance(node, ast.Call) and _imported_by_name(node):  # import_module("helper"), __import__("helper")
-            names.add(node.args[0].value)
+        if isinstance(node, ast.Call) and (name := _imported_by_name(node, aliases)):  # import_module("helper")
+            names.add(name)
         elif isinstance(node, ast.Import):
             names |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.level:
@@ -185,14 +187,25 @@ def _imports(path: str) -> tuple[set[str], set[str]]:
     return names, files
 
 
-def _imported_by_name(call) -> bool:
-    """Whether ``call`` is ``importlib.import_module``'s or ``__import__``'s with a literal, absolute name."""
+def _imported_by_name(call, aliases: set[str]) -> str | None:
+    """The absolute module name ``call`` imports, where it is ``importlib.import_module``'s or ``__import__``'s
+    (or an alias's: ``from importlib import import_module as im``) with a literal name, given by position or
+    keyword (a relative one with a literal package); None for any other call."""
     import ast
+    import importlib.util
 
     func = call.func
     name = func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else None
-    return (name in ("import_module", "__import__") and bool(call.args) and isinstance(call.args[0], ast.Constant)
-            and isinstance(call.args[0].value, str) and not call.args[0].value.startswith("."))
+    if name not in ("import_module", "__import__") and not (isinstance(func, ast.Name) and name in aliases):
+        return None
+    given = dict(zip(("name", "package"), call.args)) | {k.arg: k.value for k in call.keywords if k.arg}
+    literal = {k: v.value for k, v in given.items() if isinstance(v, ast.Constant) and isinstance(v.value, str)}
+    if "name" not in literal:
+        return None
+    try:
+        return importlib.util.resolve_name(literal["name"], literal.get("package"))
+    except (ImportError, ValueError):
+        return None
 
 
 def _relative(path: str, level: int, module: str | None, aliases: list[str]) -> set[str]:
@@ -677,13 +690,15 @@ def _lock(cache: str | None) -> bool:
     return _no_unix_sockets()
 
 
-#: (AUDIT_ARCH, socket's, io_uring_setup's syscall numbers) of the machines ``_no_unix_sockets`` knows.
-_SYSCALLS = {"x86_64": (0xC000003E, 41, 425), "aarch64": (0xC00000B7, 198, 425)}
+#: (AUDIT_ARCH, socket's, socketpair's, io_uring_setup's syscall numbers) of the machines ``_no_unix_sockets``
+#: knows.
+_SYSCALLS = {"x86_64": (0xC000003E, 41, 53, 425), "aarch64": (0xC00000B7, 198, 199, 425)}
 
 
 def _no_unix_sockets() -> bool:
-    """A seccomp filter on this process and what it forks: ``socket(AF_UNIX, ...)`` fails (EACCES), and so
-    does io_uring, which would make one past the filter. A path's socket is reached through the file tree
+    """A seccomp filter on this process and what it forks: ``socket(AF_UNIX, ...)`` and ``socketpair(AF_UNIX,
+    ...)`` fail (EACCES), and so do io_uring, which would make one past the filter, and every call under another
+    architecture's numbers (i386's, x32's). A path's socket is reached through the file tree
     whatever mount it is on, read-only or not, and whatever network namespace: the user's D-Bus, ssh-agent,
     a Docker daemon's. True once it is in place; where the machine is not one it knows, True without it
     (the limit docs/controllers.md states)."""
@@ -693,17 +708,18 @@ def _no_unix_sockets() -> bool:
     arch = _SYSCALLS.get(platform.machine())
     if arch is None:
         return True
-    audit, nr_socket, nr_uring = arch
+    audit, nr_socket, nr_pair, nr_uring = arch
     ld, jeq, jge, ret = 0x20, 0x15, 0x35, 0x06
     allow, deny = 0x7FFF0000, 0x00050000 | 13  # SECCOMP_RET_ALLOW, SECCOMP_RET_ERRNO | EACCES
-    program = [
+    program = [  # each jump counts the instructions it skips
         (ld, 0, 0, 4),  # the architecture
-        (jeq, 0, 6, audit),  # another: allowed (the filter speaks this one's numbers)
+        (jeq, 0, 8, audit),  # another (i386's int 0x80 from a 64-bit process): denied, every call
         (ld, 0, 0, 0),  # the syscall's number
-        (jge, 5, 0, 0x40000000),  # x32's numbers: denied
-        (jeq, 4, 0, nr_uring),
-        (jeq, 0, 2, nr_socket),
-        (ld, 0, 0, 16),  # socket's first argument, the domain (its low 32 bits)
+        (jge, 6, 0, 0x40000000),  # x32's numbers: denied
+        (jeq, 5, 0, nr_uring),
+        (jeq, 1, 0, nr_socket),
+        (jeq, 0, 2, nr_pair),  # a socketpair's socket can sendto() a datagram socket's path
+        (ld, 0, 0, 16),  # the first argument, the domain (its low 32 bits)
         (jeq, 1, 0, 1),  # AF_UNIX
         (ret, 0, 0, allow),
         (ret, 0, 0, deny),
