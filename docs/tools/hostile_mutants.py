@@ -24,7 +24,7 @@ MUTANTS = [
      "builtin_step(cfg[BUILTIN], P, X, t, ref, p, R, v, w)", [ISO, "-k", "writes_the_reference"]),
     ("mjtrack/control/isolate.py", "    except BaseException as exc:  # SystemExit included",
      "    except Exception as exc:  # SystemExit included", [ISO, "-k", "never_reaches"]),
-    ("mjtrack/control/isolate.py", "        return None if any(real == r or real.startswith(r + os.sep) for r in roots) else real",
+    ("mjtrack/control/isolate.py", "    return None if any(_within(real, r) for r in roots) else real",
      "        return None", [ISO, "-k", "identity"]),
     ("mjtrack/outputs/summary.py", "    if not len(result.log):", "    if False:", [ISO, "-k", "without_a_row"]),
     # the plant, the verdict and the log in the parent; the child sandboxed (F1-F4, F9)
@@ -98,8 +98,8 @@ MUTANTS = [
     ("mjtrack/control/isolate.py", "            real = _archive_of(real)\n", "            pass\n", [ISO, "-k", "every_module_a_controller"]),
     # one reader for the JSON files mjtrack reads back (the seventh pass); its S_ISREG check is left out: a FIFO
     # without a writer, opened without blocking, reads as empty, so no test tells it apart
-    ("mjtrack/outputs/files.py", "    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK)\n    try:\n        st",
-     "    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW)\n    try:\n        st", [OUT, "-k", "never_a_hang"]),
+    ("mjtrack/outputs/files.py", "    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK, dir_fd=dir_fd)\n    try:\n        st",
+     "    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW, dir_fd=dir_fd)\n    try:\n        st", [OUT, "-k", "never_a_hang"]),
     ("mjtrack/outputs/files.py", "    except RecursionError:\n        raise ValueError(\"it nests", "    except ZeroDivisionError:\n        raise ValueError(\"it nests",
      [OUT, "-k", "never_a_hang"]),
     ("mjtrack/outputs/report.py", "    except (TypeError, AttributeError, KeyError, IndexError, ValueError, RecursionError, UnicodeDecodeError) as exc:",

@@ -146,7 +146,7 @@ def _user_file(f, roots: set[str]) -> str | None:
             return None
     except (OSError, ValueError):
         return None
-    return None if any(real == r or real.startswith(r + os.sep) for r in roots) else real
+    return None if any(_within(real, r) for r in roots) else real
 
 
 def _archive_of(path: str) -> str | None:

@@ -245,29 +245,20 @@ def append(root: Path, rel: str | os.PathLike, data: bytes) -> None:
 
 
 def read_mark(fd: int, name: str = RUN_MARK) -> dict | None:
-    """The JSON record ``name`` in directory ``fd`` (a regular file, not followed), or None."""
+    """The JSON record ``name`` in directory ``fd`` (``read_json``'s kind of file), or None."""
     try:
-        f = os.open(name, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK, dir_fd=fd)
-    except OSError:
+        return read_json(name, dir_fd=fd)
+    except (OSError, ValueError):  # none there, a link, a FIFO, a nesting past the parser: none of mjtrack's
         return None
-    try:
-        if not stat.S_ISREG(os.fstat(f).st_mode):
-            return None
-        with os.fdopen(os.dup(f), "rb") as fh:
-            rec = json.loads(fh.read())
-    except (OSError, ValueError, RecursionError):  # a manifest nested past the parser is none of mjtrack's
-        return None
-    finally:
-        os.close(f)
-    return rec if isinstance(rec, dict) else None
 
 
 #: The largest JSON file of mjtrack's that is read back (summary.json, a manifest, a campaign's record).
 JSON_LIMIT = 64 << 20
 
 
-def read_json(path: str | os.PathLike, kind: type = dict):
-    """The JSON value of ``path``, a file mjtrack wrote, if it is a ``kind``.
+def read_json(path: str | os.PathLike, kind: type = dict, dir_fd: int | None = None):
+    """The JSON value of ``path`` (relative to the directory ``dir_fd``, if given), a file mjtrack wrote, if it
+    is a ``kind``.
 
     Raises
     ------
@@ -278,7 +269,7 @@ def read_json(path: str | os.PathLike, kind: type = dict):
         read), over ``JSON_LIMIT`` bytes, not UTF-8, not JSON, nested deeper than the parser goes, or a
         value of another type.
     """
-    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK)
+    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK, dir_fd=dir_fd)
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
