@@ -535,6 +535,43 @@ def test_a_process_an_api_user_starts_while_a_controller_runs_outlives_the_run(s
         mine.wait()
 
 
+#: What ``_Finalized`` objects finalized in this process (a child's copy of it is its own).
+FINALIZED: list[int] = []
+
+
+class _Finalized:
+    """Garbage in a cycle, as a long-lived process leaves it (a test's, a Dask worker's, a notebook's)."""
+
+    def __init__(self):
+        self.me = self
+
+    def __del__(self):
+        FINALIZED.append(os.getpid())
+
+
+def test_the_parents_garbage_is_never_finalized_in_the_child(sandbox):
+    # The child is forked, so it held the parent's uncollected garbage, and its first collection ran their
+    # finalizers in it: a TemporaryDirectory's removed the parent's files, and a finalizer's import during the
+    # user's walk of sys.modules made a forging controller fail at random (CI, stop 46). The parent's heap is
+    # frozen in the child; the parent still finalizes its own garbage, once.
+    import gc
+
+    FINALIZED.clear()
+    gc.disable()  # the garbage stays uncollected until the fork, as a collection's timing may leave it
+    try:
+        _Finalized()
+        watch = isolate._fork(lambda writer, reader: (gc.enable(), gc.collect(),
+                                                      isolate._send(writer, b"a", str(len(FINALIZED)).encode())))
+    finally:
+        gc.enable()
+    try:
+        assert watch.frame(time.perf_counter() + 30) == (b"a", b"0")
+    finally:
+        watch.close()
+    gc.collect()
+    assert FINALIZED == [os.getpid()]
+
+
 @pytest.mark.physics
 def test_a_child_that_dies_leaving_a_grandchild_on_its_pipe_ends_the_run_at_once(user_path, tmp_path, sandbox):
     # Its pipe stays open while the grandchild lives: mjtrack watches the child itself (a pidfd), not the pipe.

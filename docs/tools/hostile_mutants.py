@@ -203,6 +203,7 @@ MUTANTS = [
     ("mjtrack/envs/tracking.py", "        size = tuple(whole(key, v, 16, MAX_SIDE) for key, v in ((\"width\", width), "
                                  "(\"height\", height)))", "        size = (int(width), int(height))",
      ["tests/test_envs.py", "-k", "frame_size"]),
+    ("mjtrack/control/isolate.py", "        gc.freeze()\n", "", [ISO, "-k", "garbage"]),
 ]
 
 if __name__ == "__main__":

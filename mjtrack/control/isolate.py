@@ -38,6 +38,7 @@ and without namespaces a child can signal its parent and write where the parent 
 
 from __future__ import annotations
 
+import gc
 import json
 import mmap
 import os
@@ -419,6 +420,9 @@ def _fork(body, cache: str | None = None) -> "_Watch":
     _guard_parent()
     pid = os.fork()
     if pid == 0:
+        # The parent's heap is never collected here: its garbage's finalizers (a TemporaryDirectory's removal,
+        # a lazy import) are the parent's to run, not to run again, at random, inside the user's code.
+        gc.freeze()
         try:
             _enter_child(parent, keep=(to_parent, to_child), output=says)
             if boxed:  # the user's code runs in a grandchild, pid 1 of a namespace of its own
