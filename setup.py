@@ -1,7 +1,7 @@
 """The build step pyproject.toml cannot declare: the shipped models, scenarios and campaigns as package data.
 
 They stay at the top of the checkout (where users and the docs look for them); a wheel (``pip install .``,
-``pip install git+URL``, an index) copies them into ``mjtrack/_shipped/``, where ``mjtrack.shipped`` finds them
+``pip install git+URL``, an index) copies them into ``mjtrack/_shipped/``, where ``mjtrack.support.shipped`` finds them
 when there is no checkout beside the package. The editable install reads them in place.
 """
 
@@ -16,7 +16,7 @@ SHIPPED = ("models", "scenarios", "campaigns")
 class BuildWithShippedFiles(build_py):
     def run(self):
         super().run()
-        if self.editable_mode:  # mjtrack.shipped reads the checkout's own directories
+        if self.editable_mode:  # mjtrack.support.shipped reads the checkout's own directories
             return
         here = os.path.dirname(os.path.abspath(__file__))
         for name in SHIPPED:

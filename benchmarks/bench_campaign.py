@@ -38,8 +38,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench_closed_loop import engine_rate  # noqa: E402
-from mjtrack import campaign, scenario  # noqa: E402
-from mjtrack.campaign.execute import available_cores  # noqa: E402
+from mjtrack.studies import campaign
+from mjtrack.inputs import scenario  # noqa: E402
+from mjtrack.studies.campaign.execute import available_cores  # noqa: E402
 
 FILE = """
 name = "bench"

@@ -39,7 +39,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mjtrack import runner, scenario  # noqa: E402
+from mjtrack.sim import runner
+from mjtrack.inputs import scenario  # noqa: E402
 
 CASES = {"hovercraft_unicycle": ROOT / "scenarios" / "hovercraft_unicycle.toml",
          "auv_helix": ROOT / "scenarios" / "auv_helix.toml",

@@ -34,7 +34,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from mjtrack import runner, scenario  # noqa: E402
+from mjtrack.sim import runner
+from mjtrack.inputs import scenario  # noqa: E402
 
 
 class Hold:

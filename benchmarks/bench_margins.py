@@ -29,11 +29,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mjtrack import margins  # noqa: E402
-from mjtrack.campaign import open_session  # noqa: E402
-from mjtrack.campaign.execute import available_cores  # noqa: E402
-from mjtrack.falsify.search import row_values  # noqa: E402
-from mjtrack.shipped import campaigns_dir, find  # noqa: E402
+from mjtrack.studies import margins  # noqa: E402
+from mjtrack.studies.campaign import open_session  # noqa: E402
+from mjtrack.studies.campaign.execute import available_cores  # noqa: E402
+from mjtrack.studies.falsify.search import row_values  # noqa: E402
+from mjtrack.support.shipped import campaigns_dir, find  # noqa: E402
 
 
 def search(name: str, duration: float, out: Path) -> tuple[float, list[tuple[int, dict]]]:

@@ -24,7 +24,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mjtrack import runner, scenario  # noqa: E402  (mjtrack first: it picks MUJOCO_GL)
+from mjtrack.sim import runner
+from mjtrack.inputs import scenario  # noqa: E402  (mjtrack first: it picks MUJOCO_GL)
 import mujoco  # noqa: E402
 
 from mjtrack.outputs.video import FrameRenderer, VideoOptions, _Writer, hud_text, write_video  # noqa: E402

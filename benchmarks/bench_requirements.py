@@ -3,7 +3,7 @@
     python benchmarks/bench_requirements.py --json
 
 A 150 s ``hovercraft_unicycle`` run (its log at the default 50 Hz: 7,502 rows) is simulated once;
-then each formula below is judged on that log by ``mjtrack.requirements.evaluate`` (rtamt's
+then each formula below is judged on that log by ``mjtrack.verdict.requirements.evaluate`` (rtamt's
 dense-time monitor, as mjtrack uses it) and by rtamt's discrete-time monitor on the same samples,
 several rounds, medians reported. What to compare is the ratio to the run's own wall time.
 
@@ -26,7 +26,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mjtrack import requirements, runner, scenario  # noqa: E402
+from mjtrack.verdict import requirements
+from mjtrack.sim import runner
+from mjtrack.inputs import scenario  # noqa: E402
 
 FORMULAS = {"settles": "eventually[0:60] always[0:40] (err <= 0.5)",
             "effort": "always (abs(u2[0]) <= 20000)",

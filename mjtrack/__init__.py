@@ -15,7 +15,7 @@ The names below load on first use, so ``import mjtrack`` (and the command
 line's start-up) stays cheap.
 """
 
-from . import _gl  # noqa: F401  (must precede every import of mujoco)
+from .support import _gl  # noqa: F401  (must precede every import of mujoco)
 
 __version__ = "0.1.0"
 __all__ = ["AguiarHespanha", "ConfigError", "Gains", "LawOutput", "MjtrackError", "RankError", "RunResult", "Scenario",

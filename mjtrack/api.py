@@ -21,9 +21,9 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from . import scenario as _scenario
+from .inputs import scenario as _scenario
 from .errors import ConfigError
-from .validate import plain
+from .support.validate import plain
 
 
 class Scenario:
@@ -60,7 +60,7 @@ class Scenario:
     @classmethod
     def from_file(cls, path: str | Path, set: Mapping | None = None) -> "Scenario":
         """A scenario file (or the name of a shipped one, as ``mjtrack list`` shows), with overrides."""
-        from .shipped import find
+        from .support.shipped import find
 
         raw = _scenario.load(find(path))
         return cls(raw, set)
@@ -70,7 +70,7 @@ class Scenario:
         return self.raw.get("name", "")
 
     def setup(self):
-        """The scenario validated against its vehicle (``mjtrack.scenario.Setup``)."""
+        """The scenario validated against its vehicle (``mjtrack.inputs.scenario.Setup``)."""
         return _scenario.build(copy.deepcopy(self.raw))
 
     def to_toml(self) -> str:
@@ -112,7 +112,7 @@ class RunResult:
     ----------
     summary : dict
         The record written as summary.json (status, errors, inputs, Theorem 1's verdict).
-    result : mjtrack.runner.Result
+    result : mjtrack.sim.runner.Result
         The runner's own result (``columns``, ``log`` as a 2-D array, ``frames``).
     scenario : Scenario
     """
@@ -161,10 +161,10 @@ def simulate(setup, plant: str = "mujoco", progress: Callable[[int, int], None] 
     """(result, summary) of a validated setup on the plant of kind ``plant`` (``engine``: one already
     made, ``runner.make_plant``): the one path the command line and ``run`` share."""
     from .outputs.summary import summarize
-    from .runner import make_plant, run as run_loop
+    from .sim.runner import make_plant, run as run_loop
 
-    from . import provenance
-    from .diagnose import divergence_cause
+    from .inputs import provenance
+    from .sim.diagnose import divergence_cause
 
     engine = engine if engine is not None else make_plant(setup, plant)
     # The inputs are hashed before the run: a user's controller may write its own files (a scenario in a
@@ -209,8 +209,8 @@ def run(scenario: Scenario | str | Path, set: Mapping | None = None, plant: str 
     ConfigError
         For a scenario, an override or a plant that does not validate.
     """
-    from .analysis import sampling_estimate
-    from .runner import PLANTS
+    from .verdict.analysis import sampling_estimate
+    from .sim.runner import PLANTS
 
     if plant not in PLANTS:
         raise ConfigError("plant", f"expected one of {', '.join(PLANTS)}, got {plant!r}")

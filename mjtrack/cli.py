@@ -19,7 +19,7 @@ interrupt during start-up is one quiet line too.
 
 from __future__ import annotations
 
-from . import _signals
+from .support import _signals
 
 _signals.startup()  # at once: an interrupt from here on is one quiet line (main restores the handlers)
 
@@ -28,9 +28,9 @@ import signal  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from . import provenance  # noqa: E402  (the standard library only, as here)
+from .inputs import provenance  # noqa: E402  (the standard library only, as here)
 from .errors import ConfigError, MjtrackError  # noqa: E402
-from .shipped import campaigns_dir, find, scenarios_dir  # noqa: E402
+from .support.shipped import campaigns_dir, find, scenarios_dir  # noqa: E402
 
 EXIT_DIVERGED, EXIT_USAGE, EXIT_OUTPUT = 1, 2, 3
 
@@ -44,7 +44,7 @@ class _Version(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from .provenance import version_line
+        from .inputs.provenance import version_line
 
         print(version_line())
         sys.stdout.flush()  # as main does: a reader that has gone is a BrokenPipeError there, not at exit
@@ -255,7 +255,7 @@ def _render(setup, frames, opts, quiet, force) -> None:
 def _check_sampling(setup, strict: bool) -> dict | None:
     """Warn (or, with --strict, refuse) when the control period is too long for the loop's fastest rate."""
     with _signals.deferred():
-        from .analysis import SAMPLING_LIMIT, sampling_estimate, weights_hint
+        from .verdict.analysis import SAMPLING_LIMIT, sampling_estimate, weights_hint
 
     est = sampling_estimate(setup)
     if est is not None and est["unavailable"]:  # not known to be too long: a warning, even with --strict
@@ -282,7 +282,7 @@ def _check_sampling(setup, strict: bool) -> dict | None:
 
 def cmd_run(args) -> int:
     with _signals.deferred():
-        from . import scenario as scenario_mod
+        from .inputs import scenario as scenario_mod
 
     return _run(scenario_mod.load(find(args.scenario), args.overrides), args)
 
@@ -290,12 +290,12 @@ def cmd_run(args) -> int:
 def _run(raw: dict, args) -> int:
     """Simulate a loaded scenario and publish its run directory at ``args.out`` (``mjtrack run``)."""
     with _signals.deferred():
-        from . import scenario as scenario_mod
-        from ._jit import cache_is_cold
+        from .inputs import scenario as scenario_mod
+        from .support._jit import cache_is_cold
         from .outputs import rundir
         from .api import simulate
         from .outputs.save import save_run
-        from .runner import make_plant
+        from .sim.runner import make_plant
 
     out = rundir.check_dir_target("--out", args.out, args.force)
     _video_settings(args)  # a bad --size costs nothing: on a cold cache the build below compiles for a minute
@@ -332,7 +332,7 @@ def _run(raw: dict, args) -> int:
     print(f"{setup.name}: {summary['status']} - {final}, "
           f"{summary['steps']} steps in {summary['wall_time_s']:.1f} s{_compiling(summary)} -> {out}")
     if summary["theorem1"] is not None:
-        from .theorem1 import describe
+        from .verdict.theorem1 import describe
 
         print(f"  {describe(summary['theorem1'])}")
     if summary["requirements"]:
@@ -356,7 +356,7 @@ def _compiling(summary: dict) -> str:
 def cmd_list(args) -> int:
     """Names and descriptions only: nothing is built and nothing numerical imported (a cold list costs
     Python's start-up and the TOML)."""
-    from .tomlfile import description
+    from .inputs.tomlfile import description
 
     d = scenarios_dir()
     if not d.is_dir():
@@ -383,11 +383,11 @@ def cmd_list(args) -> int:
 
 def cmd_campaign(args) -> int:
     with _signals.deferred():
-        from . import campaign
+        from .studies import campaign
 
     camp = campaign.load(find(args.file, campaigns_dir()), overrides=args.overrides, samples=args.samples)
     if args.sample is not None:
-        from .campaign.sample import scenario_for
+        from .studies.campaign.sample import scenario_for
 
         if not 0 <= args.sample < camp.total:
             raise ConfigError("--sample", f"expected a sample in 0..{camp.total - 1}, got {args.sample}")
@@ -395,7 +395,7 @@ def cmd_campaign(args) -> int:
             if getattr(args, opt) not in (None, False):
                 raise ConfigError(f"--{opt.replace('_', '-')}", "does not apply to --sample, which replays one run "
                                                                  "here into a new --out")
-        from .campaign.sample import plant_for
+        from .studies.campaign.sample import plant_for
 
         raw, values, _ = scenario_for(camp, args.sample)
         args.plant, args.strict, args.no_figures, args.video = plant_for(camp, values), False, False, None
@@ -409,7 +409,7 @@ def cmd_campaign(args) -> int:
             print(f"mjtrack: the finished samples are in {Path(args.out, 'runs.csv')}; add --resume to run the rest",
                   file=sys.stderr)
         raise
-    from .theorem1 import describe_campaign
+    from .verdict.theorem1 import describe_campaign
 
     counts = ", ".join(f"{k} {v}" for k, v in agg["status_counts"].items() if v)
     fe = agg["final_position_error_m"]
@@ -436,7 +436,7 @@ def cmd_plot(args) -> int:
     from .outputs import rundir
 
     if rundir.is_run_dir(args.dir, "campaign"):
-        from .campaign import report
+        from .studies.campaign import report
 
         for path in [*report.replot(args.dir), *_refresh_report(args.dir, "campaign")]:
             print(path)
@@ -488,8 +488,8 @@ def _write_report(directory: Path, kind: str) -> Path:
 
 def cmd_compare(args) -> int:
     with _signals.deferred():
-        from . import scenario as scenario_mod
-        from .compare import compare
+        from .inputs import scenario as scenario_mod
+        from .studies.compare import compare
         from .outputs import rundir
 
     raw = scenario_mod.load(find(args.scenario), args.overrides)
@@ -506,7 +506,7 @@ def cmd_compare(args) -> int:
 
 def cmd_render(args) -> int:
     with _signals.deferred():
-        from . import scenario as scenario_mod
+        from .inputs import scenario as scenario_mod
         from .outputs.summary import read_run
         from .outputs.video import frame_rows, frame_times
 
@@ -533,7 +533,8 @@ def cmd_identify(args) -> int:
         import numpy as np
 
         from . import vehicles
-        from .identify import AXES, fit_diagonal, plot_fit, towing_runs
+        from .outputs.figures import identified_fit
+        from .vehicles.identify import AXES, fit_diagonal, towing_runs
         from .outputs import files, rundir
 
     veh = vehicles.load(args.vehicle)
@@ -553,7 +554,7 @@ def cmd_identify(args) -> int:
         table = np.column_stack([data.speeds[a] for a in AXES] + [data.forces[a] for a in AXES])
         with files.opened(tmp, "towing.csv") as f:
             np.savetxt(f, table, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
-        plot_fit(data, coef, tmp, "fit.png")
+        identified_fit(data, coef, tmp, "fit.png")
         rundir.mark_run(tmp, command="identify")
         rundir.publish(tmp, out, args.force)
     except BaseException:
@@ -577,7 +578,7 @@ def _searching(run, out: str):
 
 def cmd_falsify(args) -> int:
     with _signals.deferred():
-        from . import falsify
+        from .studies import falsify
 
     f = falsify.load(find(args.file, campaigns_dir()), optimizer=args.optimizer, overrides=args.overrides,
                      budget=args.budget, trials=args.trials)
@@ -590,7 +591,7 @@ def cmd_falsify(args) -> int:
 
 def cmd_margins(args) -> int:
     with _signals.deferred():
-        from . import margins
+        from .studies import margins
 
     m = margins.load(find(args.file, campaigns_dir()), overrides=args.overrides, budget=args.budget)
     result = _searching(lambda: margins.run(m, args.out, workers=args.workers, scheduler=args.scheduler,
@@ -609,13 +610,13 @@ def cmd_report(args) -> int:
 
 
 def cmd_compile(args) -> int:
-    """Every shipped (vehicle, controller) pair's compiled code into numba's cache (``mjtrack.precompile``)."""
+    """Every shipped (vehicle, controller) pair's compiled code into numba's cache (``mjtrack.sim.precompile``)."""
     import time
 
-    from . import precompile
-    from . import scenario as scenario_mod
-    from ._jit import CACHE_DIR, JIT
-    from .campaign.execute import available_cores
+    from .sim import precompile
+    from .inputs import scenario as scenario_mod
+    from .support._jit import CACHE_DIR, JIT
+    from .studies.campaign.execute import available_cores
 
     if not JIT:
         print("mjtrack compile: MJTRACK_NO_JIT=1 is set, so nothing is compiled")
@@ -687,10 +688,11 @@ def main(argv: list[str] | None = None) -> int:
         provenance.begin(["mjtrack", *(sys.argv[1:] if argv is None else argv)])
         args = _parser().parse_args(argv)
         if args.command != "list":  # which reads names and descriptions only (a cold list: an import's time)
-            from . import _gl  # noqa: F401  (before MuJoCo loads: it picks the GL backend)
+            from .support import _gl  # noqa: F401  (before MuJoCo loads: it picks the GL backend)
             # The heavy imports (numpy, scipy, MuJoCo, numba), while a signal still ends the process at
             # once: an exception raised in the middle of an import can surface as anything.
-            from . import runner, scenario  # noqa: F401
+            from .inputs import scenario  # noqa: F401
+            from .sim import runner  # noqa: F401
             from .outputs import rundir, summary  # noqa: F401
         _signals.running()
         code = COMMANDS[args.command](args)

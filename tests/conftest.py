@@ -13,7 +13,8 @@ os.environ.setdefault("NUMBA_NRT_STATS", "1")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from mjtrack import runner, scenario  # noqa: E402
+from mjtrack.sim import runner
+from mjtrack.inputs import scenario  # noqa: E402
 from mjtrack.outputs.video import gl_unavailable
 
 ROOT = Path(__file__).resolve().parents[1]

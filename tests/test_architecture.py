@@ -2,6 +2,7 @@
 import the law; each vehicle's law is compiled from its own forces, with no switch over vehicles."""
 
 import ast
+import re
 import subprocess
 import sys
 
@@ -9,15 +10,14 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from mjtrack import specialise, vehicles
+from mjtrack.support import specialise
+from mjtrack import vehicles
 
 from conftest import ROOT
 
 PKG = ROOT / "mjtrack"
-GENERIC = [*sorted((PKG / "control").glob("*.py")),
-           *(PKG / f for f in ("runner.py", "hotloop.py", "loop.py", "theorem1.py", "specialise.py")),
-           *sorted((PKG / "plants").glob("*.py")), *sorted((PKG / "outputs").glob("*.py")),
-           *sorted((PKG / "envs").glob("*.py")),
+GENERIC = [*(f for room in ("control", "plants", "sim", "verdict", "outputs", "envs") for f in sorted((PKG / room).glob("*.py"))),
+           PKG / "support" / "specialise.py",
            *(PKG / "vehicles" / f for f in ("base.py", "dynamics.py", "equations.py", "slot.py"))]
 # The modules that define a vehicle's model (the vehicles package also holds generic ones: base, mjcf, ...).
 VEHICLE_MODULES = sorted({c.__module__.rpartition(".")[2] for c in
@@ -48,6 +48,7 @@ def _imports(tree) -> list[str]:
 
 @pytest.mark.parametrize("path", GENERIC, ids=lambda p: str(p.relative_to(PKG)))
 def test_generic_layers_name_no_vehicle(path):
+    # a name as a word of its own, snake_case included ("ship_circle"), not inside another ("shipped")
     tree = ast.parse(path.read_text())
     docs = _docstrings(tree)
     found = []
@@ -61,7 +62,7 @@ def test_generic_layers_name_no_vehicle(path):
             words = [node.value]
         elif isinstance(node, (ast.FunctionDef, ast.ClassDef, ast.arg)):
             words = [getattr(node, "name", None) or node.arg]
-        found += [w for w in words for name in NAMES if name in w.lower()]
+        found += [w for w in words for name in NAMES if re.search(rf"(?<![a-z]){name}(?![a-z])", w.lower())]
     found += [m for m in _imports(tree) for v in VEHICLE_MODULES if m.endswith(f"vehicles.{v}") or m.endswith(f".{v}")]
     assert not found, f"{path.name} names a vehicle: {sorted(set(found))}"
 
@@ -69,9 +70,64 @@ def test_generic_layers_name_no_vehicle(path):
 @pytest.mark.parametrize("path", sorted((PKG / "vehicles").glob("*.py")), ids=lambda p: p.name)
 def test_the_vehicles_never_import_the_law_the_runner_or_the_plants(path):
     bad = [m for m in _imports(ast.parse(path.read_text()))
-           if m.lstrip(".").split(".")[0] in ("control", "runner", "hotloop", "plants", "outputs", "scenario")
+           if m.lstrip(".").split(".")[0] in ("control", "sim", "plants", "outputs", "inputs", "verdict", "studies")
            or m.startswith("mjtrack.control")]
     assert not bad, f"{path.name} imports {bad}"
+
+
+#: The floors of the house, from the ground up: a room imports only from its own floor or below it, at
+#: the top of a module or inside a function alike. ``mjtrack/__init__.py`` (the face) stands above all.
+FLOORS = [("errors", "support"), ("vehicles",), ("control",), ("plants",), ("verdict",), ("inputs",), ("sim",),
+          ("outputs",), ("api",), ("studies", "envs"), ("cli",), ("__main__",)]
+
+
+def _room(dotted: str) -> str:
+    parts = dotted.split(".")
+    return parts[1] if len(parts) > 1 else "__init__"
+
+
+def _floor(room: str) -> int:
+    return len(FLOORS) if room == "__init__" else next(i for i, rooms in enumerate(FLOORS) if room in rooms)
+
+
+def upward_imports(package) -> list[str]:
+    """Every import in ``package`` (an mjtrack tree) that reaches a room on a higher floor than its own."""
+    found = []
+    for f in sorted(package.rglob("*.py")):
+        parts = list(f.relative_to(package.parent).with_suffix("").parts)
+        here = parts[:-1]  # the package a relative import starts from
+        me = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                mod = ".".join(here[:len(here) - node.level + 1] + [node.module or ""]).strip(".") if node.level \
+                    else node.module or ""
+                targets = [f"{mod}.{a.name}" for a in node.names] if mod == package.name else [mod]
+            elif isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            else:
+                continue
+            for t in targets:
+                if t.split(".")[0] == package.name and _room(t) != "__version__" \
+                        and _floor(_room(t)) > _floor(_room(me)):
+                    found.append(f"{f.relative_to(package)}:{node.lineno} imports {t}")
+    return found
+
+
+def test_no_import_runs_back_up_a_floor():
+    # every entry at the top is a room on a floor, and the top holds no more than these
+    assert {f.name.removesuffix(".py") for f in PKG.iterdir() if f.name != "__pycache__"} - {"__init__"} == \
+        {r for rooms in FLOORS for r in rooms}
+    assert upward_imports(PKG) == []
+
+
+def test_an_import_back_up_a_floor_is_found(tmp_path):
+    # the check above can fail: the plants reaching for the runner, at a function's start, is named
+    import shutil
+
+    pkg = shutil.copytree(PKG, tmp_path / "mjtrack", ignore=shutil.ignore_patterns("__pycache__"))
+    flow = pkg / "plants" / "flow.py"
+    flow.write_text(flow.read_text() + "\n\ndef late():\n    from ..sim import runner  # noqa: F401\n")
+    assert upward_imports(pkg) == [f"plants/flow.py:{len(flow.read_text().splitlines())} imports mjtrack.sim"]
 
 
 def test_a_template_binds_to_one_vehicle_and_no_other():
@@ -97,7 +153,7 @@ def test_the_unspecialised_template_says_what_to_do():
 
 def test_a_forces_module_without_the_four_functions_is_refused():
     with pytest.raises(ImportError, match="lacks forces_v_to, forces_w_to, damping_to, angular_damping_to"):
-        specialise.specialise(specialise.KERNEL, "mjtrack.geometry")
+        specialise.specialise(specialise.KERNEL, "mjtrack.support.geometry")
 
 
 @pytest.mark.parametrize("dims", [None, "(2, 1, 1)[:2]", "(2, 1.0, 1)", "(2, 1, 2)", "(0, 1, 1)", "(2, 1, -1)",
@@ -123,7 +179,7 @@ def test_a_forces_module_without_valid_dims_is_refused(tmp_path, monkeypatch, di
 def test_a_vehicles_specialised_law_is_cached_across_processes(tmp_path):
     # numba never caches a closure over a compiled function (its cache key pickles the cells, which
     # differ per process); the specialised law is a real module, so a second process loads it.
-    code = ("from mjtrack import specialise, vehicles; import numpy as np; "
+    code = ("from mjtrack import vehicles; from mjtrack.support import specialise; import numpy as np; "
             "m = vehicles.load('hovercraft').model; "
             "e = specialise.for_vehicle(specialise.EQUATIONS, m); "
             "e.v_dot(m.prm, m.M, m.inverse('M'), m.g1, np.ones(2), np.ones(1), np.eye(2), 1.0); "
@@ -141,14 +197,14 @@ def test_the_cache_is_named_by_the_compiled_codes_sources_only(tmp_path):
     # Now only what compiled code can reach does; the full hash still names a campaign's inputs.
     import shutil
 
-    from mjtrack import _jit
+    from mjtrack.support import _jit
 
     pkg = shutil.copytree(PKG, tmp_path / "mjtrack", ignore=shutil.ignore_patterns("__pycache__"))
     names = {str(f.relative_to(pkg)) for f in _jit.compiled_sources(pkg)}
     # the seeds (they define compiled functions), and what they import without defining any
-    assert {"control/kernel.py", "loop.py", "vehicles/hovercraft.py", "specialise.py"} <= names
+    assert {"control/kernel.py", "sim/loop.py", "vehicles/hovercraft.py", "support/specialise.py"} <= names
     assert {"control/gains.py", "errors.py", "vehicles/base.py"} <= names
-    assert not names & {"cli.py", "runner.py", "outputs/figures.py", "campaign/execute.py"}
+    assert not names & {"cli.py", "sim/runner.py", "outputs/figures.py", "studies/campaign/execute.py"}
     before = _jit.source_hash(pkg, compiled=True), _jit.source_hash(pkg)
 
     def edited(rel):
@@ -172,7 +228,7 @@ def test_the_sources_list_kept_between_processes_follows_every_edit(tmp_path, mo
     # import that brings a file into the compiled code's reach must show at once, and its removal too.
     import shutil
 
-    from mjtrack import _jit
+    from mjtrack.support import _jit
 
     monkeypatch.setattr(_jit, "_CACHE_ROOT", tmp_path / "cache")
     pkg = shutil.copytree(PKG, tmp_path / "mjtrack", ignore=shutil.ignore_patterns("__pycache__"))

@@ -9,7 +9,7 @@ from numpy.testing import assert_allclose
 
 from mjtrack import vehicles
 from mjtrack.cli import main
-from mjtrack.geometry import quat_to_rot
+from mjtrack.support.geometry import quat_to_rot
 from mjtrack.plants.base import SpatialLayout
 
 from conftest import SCENARIOS, build, position_error, run_cli, simulate, summary_of
@@ -110,8 +110,8 @@ def test_mujocos_fluid_force_is_affine_in_w(auv):
 
 
 def _offset(name, *overrides):
-    """The predicted steady offset |e| on the helix: the 3-D relative equilibrium (mjtrack.analysis)."""
-    from mjtrack.analysis import helix_relative_equilibrium
+    """The predicted steady offset |e| on the helix: the 3-D relative equilibrium (mjtrack.verdict.analysis)."""
+    from mjtrack.verdict.analysis import helix_relative_equilibrium
 
     eq = helix_relative_equilibrium(build(name, *overrides))
     assert eq["residual"] < 1e-9
@@ -158,7 +158,7 @@ def test_helix_with_an_unknown_current_matches_the_ode_plant_with_that_current()
 
 @pytest.mark.physics
 def test_setpoint_is_regulated_onto_its_fixed_point():
-    from mjtrack.analysis import setpoint_equilibrium
+    from mjtrack.verdict.analysis import setpoint_equilibrium
 
     result = simulate("auv_setpoint", "duration=150")
     err = position_error(result)
@@ -289,7 +289,7 @@ def test_completion_on_a_layout_it_cannot_complete(tmp_path, capsys):
 def test_identified_diagonal_drag_is_mujocos_along_each_axis(auv):
     # Along a body axis MuJoCo's drag is exactly linear plus quadratic, so the fit must recover the
     # closed forms: lin = mu 3 pi D, quad = rho (A_proj C_blunt + C_slender (A_max - A_proj)).
-    from mjtrack.identify import identify
+    from mjtrack.vehicles.identify import identify
 
     p = auv.model.params
     a, b, c = p["a"], p["b"], p["c"]

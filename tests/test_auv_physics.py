@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 from mjtrack import vehicles
 from mjtrack.errors import ConfigError
-from mjtrack.geometry import quat_to_rot
+from mjtrack.support.geometry import quat_to_rot
 from mjtrack.plants.base import SpatialLayout
 from mjtrack.plants.mujoco import MujocoPlant
 

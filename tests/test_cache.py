@@ -1,6 +1,6 @@
 """numba's cache degrades: an unusable directory or a damaged file costs a compile and one line, never a command.
 
-The choke point is ``mjtrack._jit._degrade``. A Hypothesis property damages a cached function's index or
+The choke point is ``mjtrack.support._jit._degrade``. A Hypothesis property damages a cached function's index or
 entry in each way (truncated anywhere, a bit flipped, emptied, overwritten with noise, another numba's
 version header) and holds a fresh process to the right answer, one line naming the file, and exit 0;
 the cache then heals, so the next process loads it silently.
@@ -20,7 +20,7 @@ from conftest import ROOT
 
 # A compiled function of mjtrack's kind (njit from _jit), in a module of its own so that its cache is small.
 MODULE = '''
-from mjtrack._jit import njit
+from mjtrack.support._jit import njit
 
 
 @njit

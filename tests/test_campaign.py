@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack import theorem1
-from mjtrack.campaign import load, lock_holder
-from mjtrack.campaign.sample import draws
-from mjtrack.campaign.store import fmt
-from mjtrack.geometry import euler_to_rot
+from mjtrack.verdict import theorem1
+from mjtrack.studies.campaign import load, lock_holder
+from mjtrack.studies.campaign.sample import draws
+from mjtrack.studies.campaign.store import fmt
+from mjtrack.support.geometry import euler_to_rot
 
 from conftest import ROOT, run_cli
 
@@ -399,8 +399,8 @@ def test_a_worker_that_dies_idle_is_replaced_and_its_next_sample_runs(tmp_path, 
     # A worker killed between two samples has no sample to fail: the next one it was given goes to a
     # fresh worker. (Once the compiled loop made a 40 s sample take 0.6 s, the killed-worker test
     # below sometimes killed an idle worker, and the executor raised BrokenPipeError.)
-    from mjtrack import campaign
-    from mjtrack.campaign import execute
+    from mjtrack.studies import campaign
+    from mjtrack.studies.campaign import execute
 
     camp = campaign.load(_file(tmp_path, samples=2, duration=1.0))
     real_init, killed = execute._Worker.__init__, []
@@ -512,7 +512,7 @@ def test_plot_redraws_a_campaign(tmp_path, capsys):
 
 @pytest.mark.physics
 def test_figures_draw_a_density_above_a_few_hundred_runs(tmp_path):
-    from mjtrack.campaign import report
+    from mjtrack.studies.campaign import report
 
     n, t = 400, np.linspace(0.0, 100.0, 256)
     rng = np.random.default_rng(0)
@@ -560,7 +560,7 @@ def test_a_sample_over_its_time_limit_is_a_timeout_row(tmp_path, capsys):
 
 @pytest.mark.physics
 def test_a_sample_that_raises_is_an_error_row_and_the_rest_run(tmp_path, capsys, monkeypatch):
-    from mjtrack import runner
+    from mjtrack.sim import runner
 
     real = runner.run
 
@@ -584,7 +584,7 @@ def test_threads_of_one_process_do_not_mix_their_runs(tmp_path):
     # and the AUV's completion callback are process-global, so samples must not overlap in one process.
     import threading
 
-    from mjtrack.campaign.worker import run_sample
+    from mjtrack.studies.campaign.worker import run_sample
 
     p = tmp_path / "auv.toml"
     p.write_text('name = "a"\nscenario = "auv_helix"\nsamples = 4\n[set]\nduration = 2.0\n[vary]\n'
@@ -747,7 +747,7 @@ def test_a_grid_point_is_the_product_s_without_building_the_product(tmp_path):
 
 def test_a_varied_keys_axis_says_its_unit():
     # The final-error-against-keys panels named the key without its unit.
-    from mjtrack.campaign.report import key_unit
+    from mjtrack.studies.campaign.report import key_unit
 
     assert [key_unit(k) for k in ("initial.position[0]", "initial.yaw", "initial.velocity", "controller.rate",
                                   "controller.model.mass_scale", "environment.current[2]",
@@ -760,8 +760,8 @@ def test_a_full_disk_under_keep_logs_keeps_the_runs_own_status(tmp_path, monkeyp
     # A full disk under --keep-logs made final "error" rows of runs that had simulated to their end.
     import errno
 
-    from mjtrack import campaign
-    from mjtrack.campaign import worker
+    from mjtrack.studies import campaign
+    from mjtrack.studies.campaign import worker
 
     def full(*args, **kwargs):
         raise OSError(errno.ENOSPC, "No space left on device")

@@ -8,7 +8,7 @@ from numpy.testing import assert_allclose
 
 from mjtrack.control.certificate import certify
 from mjtrack.control.gains import Gains, synthesize
-from mjtrack.theorem1 import SLACK
+from mjtrack.verdict.theorem1 import SLACK
 
 from conftest import build, simulate
 

@@ -17,17 +17,17 @@ from conftest import ROOT, SCENARIOS, run_cli
 SUMMARY_KEYS = {
     "scenario", "vehicle", "plant", "status", "message", "duration_s", "steps", "wall_time_s", "compile_time_s", "compiled",
     "isolation",
-    # why it ended and the facts behind it, the message made from them (mjtrack.outcome)
+    # why it ended and the facts behind it, the message made from them (mjtrack.sim.outcome)
     "outcome",
     "final_position_error_m", "final_is_last_valid_step", "mean_position_error_last_10pct_m", "max_position_error_m", "final",
     "max_abs_u1", "max_abs_u2", "min_sigma_B", "sampling_estimate",
-    # Theorem 1's verdict on the run (mjtrack.theorem1)
+    # Theorem 1's verdict on the run (mjtrack.verdict.theorem1)
     "theorem1",
-    # each [requirements] formula's robustness (mjtrack.requirements); {} when there are none
+    # each [requirements] formula's robustness (mjtrack.verdict.requirements); {} when there are none
     "requirements",
     # why each undecided requirement (robustness None) is undecided; {} when none is
     "requirements_undecided",
-    # what made it: versions, commit, machine, command, start time, input files' SHA-256 (mjtrack.provenance)
+    # what made it: versions, commit, machine, command, start time, input files' SHA-256 (mjtrack.inputs.provenance)
     "provenance",
 }
 
@@ -175,7 +175,7 @@ def test_missing_scenario_file(tmp_path, capsys):
 
 
 def test_compiling_is_timed_apart_from_the_simulation(tmp_path, monkeypatch, capsys):
-    from mjtrack import runner
+    from mjtrack.sim import runner
 
     real = runner.compile_loop
 
@@ -196,7 +196,7 @@ def test_compiling_is_timed_apart_from_the_simulation(tmp_path, monkeypatch, cap
 def test_compile_targets_one_shipped_scenario_per_vehicle_and_controller():
     import tomllib
 
-    from mjtrack import precompile
+    from mjtrack.sim import precompile
 
     pairs = {(t["vehicle"], t["controller"]["type"]) for t in
              (tomllib.loads(f.read_text()) for f in SCENARIOS.glob("*.toml"))}

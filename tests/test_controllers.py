@@ -10,7 +10,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from conftest import ROOT, build, run_cli, simulate
-from mjtrack import runner
+from mjtrack.sim import runner
 from mjtrack.errors import ConfigError
 
 DATA = ROOT / "tests" / "data"
@@ -68,7 +68,7 @@ def test_the_look_ahead_point_tracks_the_reference_exactly():
 
 @pytest.mark.physics
 def test_a_users_controller_by_target(user_module, tmp_path):
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
 
     # In mjtrack's own process (isolation = "none"), so that the calls can be counted here.
     path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_example:Constant"', 'isolation = "none"')
@@ -90,7 +90,7 @@ def test_an_isolated_controller_gives_the_same_run_bit_for_bit_and_leaves_no_pro
     # changes, and the child is gone when the run returns.
     import os
 
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
     from mjtrack.control.isolate import Isolated
 
     def run(isolation):
@@ -106,7 +106,7 @@ def test_an_isolated_controller_gives_the_same_run_bit_for_bit_and_leaves_no_pro
 
 
 def test_isolation_is_checked_and_is_for_python_controllers_only(user_module, tmp_path):
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
 
     path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_example:Constant"', 'isolation = "thread"')
     with pytest.raises(ConfigError, match="controller.isolation: expected one of process, none, got 'thread'"):
@@ -175,7 +175,7 @@ def test_a_controller_that_fails_mid_run_keeps_what_was_simulated(user_module, t
 @pytest.mark.physics
 def test_a_controller_cannot_fake_the_error_by_writing_into_what_it_is_handed(user_module, tmp_path):
     # It gets copies: writing p into the reference (and zeros into p) changes nothing the runner measures.
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
 
     def run(target):
         path = _user_scenario(tmp_path, 'type = "python"', f'target = "ctl_example:{target}"')
@@ -329,7 +329,7 @@ def test_line_of_sight_guidance_follows_the_helix_closely():
 
 def test_the_path_frame_of_a_helix_is_analytic():
     from mjtrack.control import los
-    from mjtrack.references import Helix
+    from mjtrack.control.references import Helix
 
     r, T, climb = 20.0, 100.0, 0.1
     ref = Helix(3, r, T, climb)
@@ -382,7 +382,7 @@ def test_the_paper_law_and_open_loop_are_implementations_of_the_protocol(name):
     # the protocol instead, at every control step from Python, they must give the same trajectory.
     import dataclasses
 
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
     from mjtrack.control import protocol
 
     setup = build(name, "duration=4")
@@ -443,7 +443,7 @@ def test_a_users_numba_controller_runs_in_the_compiled_loop_as_from_python(user_
     # and in its own process (isolation "process", the default) too.
     import dataclasses
 
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
 
     runs = {}
     for isolation in ("none", "process"):
@@ -471,7 +471,7 @@ def test_a_users_numba_controller_runs_in_the_compiled_loop_as_from_python(user_
 def test_a_users_kernel_must_name_a_compiled_step(user_module, tmp_path, isolation):
     # Checked when the scenario is built, before anything is simulated: the build calls kernel() (in the
     # checking child, for "process"), whose module is part of the controller's identity.
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
 
     path = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_compiled:NoStep"', f'isolation = "{isolation}"')
     with pytest.raises(ConfigError, match=r"controller.target: NoStep.kernel names the module 'math', which has no "
@@ -488,7 +488,7 @@ def test_a_users_kernel_must_name_a_compiled_step(user_module, tmp_path, isolati
 def test_a_users_compiled_step_that_fails_ends_the_run_as_an_error(user_module, tmp_path, target, text):
     # As the protocol's own checks end a Python controller's run: status error, the message names it,
     # the log keeps what was simulated, and nothing escapes as a traceback.
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
 
     path = _user_scenario(tmp_path, 'type = "python"', f'target = "ctl_compiled:{target}"', 'isolation = "none"')
     setup = scenario.build(scenario.load(path, ["duration=0.5"]))
@@ -505,7 +505,7 @@ def test_a_users_answer_of_inf_ends_the_run_as_diverged_there(user_module, tmp_p
     # limits the clip turns an infinite answer into a bound, the commands stay finite, and the run would be
     # "ok". Here it ends in the step the infinity is answered (t = 0.051 s), compiled or in Python, in
     # mjtrack's process or in a child (a Python answer of inf ran "ok", clipped).
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
 
     path = _user_scenario(tmp_path, 'type = "python"', f'target = "{target}"', f'isolation = "{isolation}"')
     setup = scenario.build(scenario.load(path, ["duration=0.5", "physics.actuator_limits=true"]))
@@ -526,7 +526,7 @@ def test_a_campaigns_warm_up_compiles_the_loop_with_a_users_compiled_step(tmp_pa
     user = _user_scenario(tmp_path, 'type = "python"', 'target = "ctl_compiled:Pursuit"')
     camp = tmp_path / "c.toml"
     camp.write_text('name = "u"\nscenario = "user.toml"\nsamples = 1\n[set]\nduration = 1.0\n')
-    code = ("import sys; from mjtrack import campaign, scenario, runner; from mjtrack.campaign.execute import warm_up\n"
+    code = ("import sys; from mjtrack.studies import campaign; from mjtrack.inputs import scenario; from mjtrack.sim import runner; from mjtrack.studies.campaign.execute import warm_up\n"
             "camp = campaign.load(sys.argv[1]); warm_up(camp)\n"
             "setup = scenario.build(scenario.load(sys.argv[2], ['duration=0.1']))\n"
             "r = runner.run(setup, runner.make_plant(setup, 'mujoco'))\n"

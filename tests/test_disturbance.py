@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from mjtrack import scenario
-from mjtrack.disturbance import InputDelay, SensorNoise
+from mjtrack.inputs import scenario
+from mjtrack.plants.disturbance import InputDelay, SensorNoise
 from mjtrack.errors import ConfigError
-from mjtrack.geometry import quat_to_rot
+from mjtrack.support.geometry import quat_to_rot
 
 from conftest import SCENARIOS, build, simulate
 

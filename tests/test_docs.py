@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from mjtrack import scenario
-from mjtrack.campaign import load as load_campaign
+from mjtrack.inputs import scenario
+from mjtrack.studies.campaign import load as load_campaign
 
 from conftest import ROOT, SCENARIOS, needs_gl
 
@@ -58,14 +58,14 @@ def _is_margins(path) -> bool:
 @pytest.mark.parametrize("path", sorted((ROOT / "campaigns").glob("*.toml")), ids=lambda p: p.stem)
 def test_every_shipped_campaign_is_valid(path):
     if _is_falsification(path):
-        from mjtrack import falsify
+        from mjtrack.studies import falsify
 
         f = falsify.load(path)
         assert f.camp.name == path.stem and f.camp.description and f.trials >= 3 and f.budget >= f.population
         assert f"`{path.stem}`" in (ROOT / "docs" / "falsification-results.md").read_text()  # its measured result
         return
     if _is_margins(path):
-        from mjtrack import margins
+        from mjtrack.studies import margins
 
         m = margins.load(path)
         assert m.camp.name == path.stem and m.camp.description and m.directions
@@ -157,7 +157,7 @@ def _runnable(command: str, scheduler: str | None) -> list[str] | None:
 
 def _margins_vary(name: str) -> bool:
     """Whether the margins file ``name`` (a shipped name, or my.toml: a copy of one) has a [vary] box."""
-    from mjtrack.shipped import campaigns_dir, find
+    from mjtrack.support.shipped import campaigns_dir, find
 
     path = find(name, campaigns_dir())
     return path.is_file() and "[vary]" in path.read_text()
@@ -183,7 +183,7 @@ def test_every_command_and_python_block_the_docs_show_runs(page, tmp_path, monke
     # SHORTEN says; each must exit 0 and write its --out (and --video). A `--scheduler` runs on a real Dask
     # cluster started here. Named in RUN_ELSEWHERE: the steps another test runs.
     from mjtrack.cli import main
-    from mjtrack.shipped import campaigns_dir
+    from mjtrack.support.shipped import campaigns_dir
 
     from test_campaign import dask_cluster
 
@@ -272,7 +272,7 @@ def test_every_command_the_docs_show_parses_and_names_a_real_file():
     # must parse with the CLI's own parser, and a shipped name or path it gives must exist.
     from mjtrack.cli import _parser
     from mjtrack.errors import ConfigError
-    from mjtrack.shipped import campaigns_dir, find
+    from mjtrack.support.shipped import campaigns_dir, find
 
     commands = [(p, c) for p, c in _doc_commands() if len(shlex.split(c)) > 2 and "[" not in c]
     assert len(commands) >= 25, commands
@@ -475,7 +475,7 @@ def _score_module():
 def test_the_falsification_suites_tables_are_its_results(which):
     # docs/falsification-results.md's table of each problem set is score.py's rendering of its results.json and
     # its truths, and the goal's misses the page reports are the ones those results give for the default.
-    from mjtrack.falsify.optimizers import DEFAULT, OPTIMIZERS
+    from mjtrack.studies.falsify.optimizers import DEFAULT, OPTIMIZERS
 
     score = _score_module()
     score.SET = which

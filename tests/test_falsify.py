@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack import requirements
-from mjtrack.campaign.spec import Distribution
+from mjtrack.verdict import requirements
+from mjtrack.studies.campaign.spec import Distribution
 from mjtrack.errors import ConfigError
-from mjtrack.falsify import optimizers, search
-from mjtrack.falsify.space import Space
+from mjtrack.studies.falsify import optimizers, search
+from mjtrack.studies.falsify.space import Space
 
 from conftest import StubLog, run_cli
 from test_campaign import dask_cluster, interrupt_after
@@ -195,7 +195,7 @@ def test_theorem1s_robustness_is_the_verdicts():
         assert r == -0.25
         assert math.isnan(search.robustness("theorem1.decay", {"status": status, "theorem1.decay.robustness": None}))
         assert search.robustness("near", {"status": status, "requirements.near": -0.25}) == -0.25
-    for status in ("error", "timeout", "invalid", "lost", ""):  # a run cut short is no violation (mjtrack.statuses)
+    for status in ("error", "timeout", "invalid", "lost", ""):  # a run cut short is no violation (mjtrack.verdict.statuses)
         assert math.isnan(search.robustness("near", {"status": status, "requirements.near": -0.25}))
 
 
@@ -215,7 +215,7 @@ class _Executor:
         self.robust, self.status, self.ran = robust, status, []
 
     def run(self, todo, on_done):
-        from mjtrack.campaign.worker import Outcome
+        from mjtrack.studies.campaign.worker import Outcome
 
         for i, values in todo:
             self.ran.append(i)
@@ -256,7 +256,7 @@ def test_a_search_runs_each_trial_to_its_first_violation_and_a_resume_reruns_not
                                                                                   trials):
     # search.search on a real evaluations.csv, with runs that are a function of their drawn values (no physics):
     # a violation where x0 < -2.5, a robustness of exactly 0 (no violation) and runs without one among them
-    from mjtrack.falsify import spec
+    from mjtrack.studies.falsify import spec
 
     f = spec.load(_file(tmp_path, budget=budget, optimizer=optimizer), trials=trials)
 

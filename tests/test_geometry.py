@@ -4,9 +4,19 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack.geometry import (euler_to_rot, is_rotation, moment_cross, omega_cross, omega_hat, quat_to_rot, rot2,
-                              rot_to_euler, rot_to_quat, skew)
-from mjtrack.linalg import clamp, det_small, eye_times, row_dot, solve_small, surely_full_rank, sym_eigmin
+from mjtrack.support.geometry import (
+    euler_to_rot,
+    is_rotation,
+    moment_cross,
+    omega_cross,
+    omega_hat,
+    quat_to_rot,
+    rot2,
+    rot_to_euler,
+    rot_to_quat,
+    skew,
+)
+from mjtrack.support.linalg import clamp, det_small, eye_times, row_dot, solve_small, surely_full_rank, sym_eigmin
 
 rng = np.random.default_rng(20031)
 
@@ -145,7 +155,7 @@ def test_solve_small_raises_on_singular():
 
 
 def test_clamp_holds_a_vector_to_its_box_and_says_whether_it_moved():
-    # The actuators' limits on both paths (mjtrack.hotloop for the law, mjtrack.loop.command for the rest).
+    # The actuators' limits on both paths (mjtrack.sim.hotloop for the law, mjtrack.sim.loop.command for the rest).
     lo, hi = np.array([-1.0, 0.0, -2.0]), np.array([1.0, 0.5, 2.0])
     x = np.array([-3.0, 0.25, 2.0])  # below, inside, on the bound: only the first moves
     assert clamp(x, lo, hi) and np.array_equal(x, [-1.0, 0.25, 2.0])

@@ -16,7 +16,7 @@ import pytest
 
 from conftest import ROOT, run_cli
 
-from mjtrack.campaign import lock_holder
+from mjtrack.studies.campaign import lock_holder
 
 DATA = ROOT / "tests" / "data"
 ENV = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{DATA}"}
@@ -100,7 +100,7 @@ def test_timeout_s_stops_a_controller_that_blocks_in_compute(tmp_path, capsys, u
 
 def test_a_bad_video_size_is_refused_before_the_scenario_is_built(tmp_path, capsys, monkeypatch):
     # 0x0 and 100000x100000 were refused only after the build, which compiles the law (67 s on a cold cache).
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
 
     monkeypatch.setattr(scenario, "build", lambda *a, **k: pytest.fail("built"))
     for size in ("0x0", "100000x100000"):
@@ -194,7 +194,7 @@ def test_a_name_too_long_for_the_filesystem_is_refused_before_simulating(tmp_pat
     # Each crashed with a traceback: at the first stat (300), or after simulating, when the temporary's
     # name passed 255 bytes (240: the run was lost).
     monkeypatch.chdir(tmp_path)
-    from mjtrack import runner
+    from mjtrack.sim import runner
 
     monkeypatch.setattr(runner, "run", lambda *a, **k: pytest.fail("simulated"))
     code, _, err = run_cli(args, capsys)
@@ -249,7 +249,7 @@ def test_an_mjcf_include_over_2_gb_is_one_line_and_writes_no_mujoco_log(tmp_path
 
 def _rewrite_row(d: Path, k: int, edit, fix_checksum: bool) -> None:
     """Row k of d/runs.csv changed by ``edit(dict)``; its checksum recomputed if ``fix_checksum``."""
-    from mjtrack.campaign.store import CHECKSUM, checksum
+    from mjtrack.studies.campaign.store import CHECKSUM, checksum
 
     with open(d / "runs.csv", newline="") as f:
         lines = list(csv.reader(f))
@@ -285,7 +285,7 @@ def _other_seed(row):
 
 def _conflicting_copy(row):
     copy = dict(row, final_position_error_m="0.0")
-    from mjtrack.campaign.store import checksum
+    from mjtrack.studies.campaign.store import checksum
 
     header = list(row)
     cells = [copy[h] for h in header]
@@ -296,9 +296,9 @@ def _conflicting_copy(row):
 def _beyond_the_last(row):
     """A copy of the row as sample 3 of 3 would be drawn, self-consistent and "invalid" (a status without a
     trace, so no missing record gives it away): only the range check sees it."""
-    from mjtrack.campaign import load
-    from mjtrack.campaign.store import cells, checksum
-    from mjtrack.campaign.worker import _head
+    from mjtrack.studies.campaign import load
+    from mjtrack.studies.campaign.store import cells, checksum
+    from mjtrack.studies.campaign.worker import _head
 
     camp = load(Path(os.environ["MJTRACK_TEST_CAMPAIGN"]))
     header = list(row)
@@ -464,8 +464,8 @@ def test_resume_refuses_when_the_vehicles_mjcf_changed(tmp_path, capsys):
 
 
 def test_a_campaigns_inputs_cover_sources_versions_mjcf_and_a_users_module(tmp_path, user_module):
-    from mjtrack import scenario
-    from mjtrack.provenance import inputs
+    from mjtrack.inputs import scenario
+    from mjtrack.inputs.provenance import inputs
 
     setup = scenario.build(scenario.load(_user_scenario(tmp_path, "Constant")))
     got = inputs(setup)
@@ -568,14 +568,14 @@ def test_an_ok_run_has_no_divergence_cause(tmp_path, capsys):
 
 def test_a_stiff_loop_at_the_papers_weights_gets_the_weights_hint(tmp_path, capsys, monkeypatch):
     # The warning suggested a 0.15 ms step only; the weights are what make the quadrotor stiff (N11).
-    from mjtrack import runner
+    from mjtrack.sim import runner
 
     monkeypatch.setattr(runner, "run", lambda *a, **k: pytest.fail("simulated"))
     code, _, err = run_cli(["run", "quadrotor_setpoint_inverted", "--out", str(tmp_path / "o"), "--strict",
                             "--set", "controller.phi_weight=1.0", "--set", "controller.z2_weight=1.0"], capsys)
     assert code == 2 and "paper-notes N11" in err and "controller.phi_weight = 1372" in err, err
     from conftest import build
-    from mjtrack.analysis import sampling_estimate, weights_hint
+    from mjtrack.verdict.analysis import sampling_estimate, weights_hint
 
     setup = build("quadrotor_setpoint_inverted", "controller.phi_weight=1.0", "controller.z2_weight=1.0")
     est = sampling_estimate(setup)
@@ -613,8 +613,8 @@ def _small_auv(tmp_path) -> Path:
 def test_the_sampling_estimate_linearises_the_form_that_runs(tmp_path):
     # Section 3's form stood in for Section 5's (whose |v| v has a kink at rest) and said 0.32 for both; the
     # loop that runs is four times faster along its first periods, and it is the one that blows up (below).
-    from mjtrack import scenario
-    from mjtrack.analysis import FLOW_PERIODS, sampling_estimate
+    from mjtrack.inputs import scenario
+    from mjtrack.verdict.analysis import FLOW_PERIODS, sampling_estimate
 
     f = _small_auv(tmp_path)
     s5 = sampling_estimate(scenario.build(scenario.load(f)))
@@ -661,7 +661,7 @@ def test_a_full_disk_while_writing_a_run_is_one_line(tmp_path, monkeypatch, caps
 @pytest.mark.physics
 def test_a_full_disk_during_a_campaign_is_one_line_and_resumable(tmp_path, monkeypatch, capsys):
     # It crashed with a traceback and left its lock (and an empty figures/).
-    from mjtrack.campaign.store import Store
+    from mjtrack.studies.campaign.store import Store
 
     real, calls = Store.append, []
 

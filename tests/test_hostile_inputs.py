@@ -16,7 +16,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import mjtrack
-from mjtrack import requirements, scenario, validate, vehicles
+from mjtrack.verdict import requirements
+from mjtrack.inputs import scenario
+from mjtrack.support import validate
+from mjtrack import vehicles
 from mjtrack.errors import ConfigError
 
 from conftest import ROOT, SCENARIOS, StubLog, run_cli
@@ -156,7 +159,7 @@ def test_log_names_are_unique_for_every_shipped_vehicle():
 
 
 def test_a_non_finite_jacobian_makes_the_estimate_unavailable_not_a_crash():
-    from mjtrack.analysis import sampling_estimate
+    from mjtrack.verdict.analysis import sampling_estimate
 
     for override in ("controller.K_phi=1e100", "initial.position=[1e300, 0.0]"):
         est = sampling_estimate(scenario.build(scenario.load(HOVER, [override])))
@@ -263,7 +266,7 @@ def test_a_window_past_a_1_s_run_is_undecided_in_summary_and_report(tmp_path, ca
 
 
 def test_campaign_tallies_count_undecided_runs_apart():
-    from mjtrack.campaign.report import requirement_counts
+    from mjtrack.studies.campaign.report import requirement_counts
 
     rows = [{"sample": "0", "status": "ok", "requirements.r": "0.5"},
             {"sample": "1", "status": "ok", "requirements.r": ""},

@@ -301,7 +301,7 @@ def test_cli_force_refuses_a_moved_in_run(tmp_path, capsys):
 
 
 def _racer(out: str, start, done, wins) -> None:
-    from mjtrack.campaign import _take_lock
+    from mjtrack.studies.campaign import _take_lock
 
     start.wait()
     try:
@@ -318,7 +318,7 @@ def _racer(out: str, start, done, wins) -> None:
 @pytest.mark.parametrize("round_", range(10))
 def test_a_stale_lock_is_taken_by_exactly_one_of_many(tmp_path, round_):
     # the issue: unlink-then-create let two of the racers take one stale lock (40 of 200 races)
-    from mjtrack.campaign.store import LOCK
+    from mjtrack.studies.campaign.store import LOCK
 
     d = fake_run(tmp_path / "c", {"runs.csv": "h\n"}, kind="campaign")
     (d / LOCK).write_text(json.dumps({"pid": 2 ** 22 + 1}))  # a crashed campaign's: no such process

@@ -39,8 +39,8 @@ def test_a_trusted_controllers_own_exit_or_overflow_is_one_line(tmp_path, target
 @pytest.mark.physics
 def test_a_controller_whose_child_dies_before_its_first_row_is_an_error_row_in_a_campaign(tmp_path):
     # F8: an IndexError row ("index -1 is out of bounds ... at worker.py") instead of the child's end.
-    from mjtrack import campaign
-    from mjtrack.campaign import worker
+    from mjtrack.studies import campaign
+    from mjtrack.studies.campaign import worker
 
     scen = _scenario(tmp_path / "user.toml", "ctl_hostile:ExitsInReset")
     (tmp_path / "c.toml").write_text(f'name = "c"\nscenario = "{scen}"\nsamples = 1\nseed = 1\n[set]\nduration = 0.2\n'
@@ -94,7 +94,7 @@ def test_a_worker_count_out_of_range_is_refused(tmp_path, capsys, workers):
 @pytest.mark.parametrize("damage", ["truncated", "not ours"])
 def test_a_damaged_generated_module_costs_a_private_copy_not_the_run(tmp_path, damage):
     # F14: a truncated copy of the specialised law refused every run (rc 2, "mjtrack did not write it").
-    from mjtrack import _jit
+    from mjtrack.support import _jit
 
     cache = tmp_path / "cache"
     import shutil
@@ -103,7 +103,7 @@ def test_a_damaged_generated_module_costs_a_private_copy_not_the_run(tmp_path, d
     for f in (cache / "specialised").glob("*.py"):
         f.write_text(f.read_text()[:10] if damage == "truncated" else "# a file of the user's\n")
     env = {**ENV, "NUMBA_CACHE_DIR": str(cache)}
-    code = ("import mjtrack._jit as j, pathlib; from mjtrack import specialise, vehicles; "
+    code = ("import mjtrack.support._jit as j, pathlib; from mjtrack import vehicles; from mjtrack.support import specialise; "
             "v = vehicles.load('models/hovercraft.xml').model; "
             "m = specialise.for_vehicle(specialise.KERNEL, v); print(pathlib.Path(m.__file__).parent)")
     got = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
@@ -126,7 +126,7 @@ def test_a_controller_whose_getattr_raises_systemexit_runs_as_one_without_the_op
 def test_an_error_raised_from_none_out_of_an_interrupt_is_not_the_interrupt():
     # F11's other half: `raise ConfigError(...) from None` in a handler of a controller's own KeyboardInterrupt
     # said "not caused by it"; reading its __context__ anyway made any later check call it the user's Ctrl-C.
-    from mjtrack import _signals
+    from mjtrack.support import _signals
     from mjtrack.errors import ConfigError
 
     def raised(how):
@@ -167,8 +167,8 @@ def test_a_noise_seed_is_a_64_bit_whole_number(tmp_path, capsys):
 
 def test_a_campaign_rows_trace_of_a_run_without_a_row_is_none():
     # F8's guard: a run with no row (a child that died before the first, once) had an IndexError for a trace.
-    from mjtrack import runner
-    from mjtrack.campaign import worker
+    from mjtrack.sim import runner
+    from mjtrack.studies.campaign import worker
 
     columns = ["t", "x", "y", "yaw", "e_x", "e_y", "V3"]
     result = runner.Result(columns, np.zeros((0, len(columns))), "error", "it died", 0, 0.0, 0.0, 0.0, 0.0)

@@ -23,7 +23,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from conftest import ROOT, run_cli
-from mjtrack import runner, scenario
+from mjtrack.sim import runner
+from mjtrack.inputs import scenario
 from mjtrack.control import isolate
 from mjtrack.errors import ConfigError
 
@@ -263,7 +264,7 @@ def test_a_controller_that_masks_signals_while_built_is_stopped_by_sigterm(tmp_p
 
 def test_a_helper_module_the_controller_imports_is_part_of_its_identity(tmp_path, monkeypatch):
     # Editing a helper module the controller imports was not seen: provenance hashed the target module only.
-    from mjtrack import provenance
+    from mjtrack.inputs import provenance
 
     for isolation in ("process", "none"):
         pkg = tmp_path / isolation
@@ -323,7 +324,7 @@ IMPORTS = {
 @settings(max_examples=45, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(style=st.sampled_from(sorted(IMPORTS)))
 def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, monkeypatch, style):
-    from mjtrack import provenance
+    from mjtrack.inputs import provenance
 
     n = next(_made)
     h, p, name = f"helper{n}", f"pkg{n}", f"ctl_closure{n}"
@@ -379,7 +380,7 @@ def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, mon
 def test_the_module_a_kernel_names_is_part_of_its_identity(tmp_path, monkeypatch, isolation):
     # The sixth pass: the compiled step that a controller's kernel() names by a string decides every number, and
     # neither provenance nor --resume hashed it (the text imports it nowhere; the build never called kernel()).
-    from mjtrack import provenance
+    from mjtrack.inputs import provenance
 
     n = next(_made)
     name, step, helper = f"ctl_kernel{n}", f"kstep{n}", f"kstep_gain{n}"
@@ -420,7 +421,7 @@ def test_the_module_a_kernel_names_is_part_of_its_identity(tmp_path, monkeypatch
 
 def test_a_helper_imported_only_when_compute_runs_is_part_of_its_identity(tmp_path, monkeypatch):
     # A helper imported inside compute was not seen: --resume mixed rows of GAIN 0 and GAIN 3 in one campaign.
-    from mjtrack import provenance
+    from mjtrack.inputs import provenance
 
     (tmp_path / "lazy_helper.py").write_text("GAIN = 1.0\n")
     (tmp_path / "ctl_lazy.py").write_text(textwrap.dedent("""
@@ -523,7 +524,7 @@ def test_a_process_an_api_user_starts_while_a_controller_runs_outlives_the_run(s
     # mjtrack's process was the subreaper of "process" isolation and killed, at the end of a session, every
     # child of its own that had appeared meanwhile: a Dask worker, a `subprocess` of the user's. What the
     # controller orphans is now adopted and killed by its child's first process, never by mjtrack's.
-    watch = isolate._fork(lambda writer, reader: (time.sleep(0.5), isolate._send(writer, b"a", b"{}")))
+    watch = isolate.fork(lambda writer, reader: (time.sleep(0.5), isolate.send_frame(writer, b"a", b"{}")))
     mine = subprocess.Popen(["sleep", "30"])
     try:
         assert watch.frame(time.perf_counter() + 30) == (b"a", b"{}")
@@ -560,8 +561,8 @@ def test_the_parents_garbage_is_never_finalized_in_the_child(sandbox):
     gc.disable()  # the garbage stays uncollected until the fork, as a collection's timing may leave it
     try:
         _Finalized()
-        watch = isolate._fork(lambda writer, reader: (gc.enable(), gc.collect(),
-                                                      isolate._send(writer, b"a", str(len(FINALIZED)).encode())))
+        watch = isolate.fork(lambda writer, reader: (gc.enable(), gc.collect(),
+                                                      isolate.send_frame(writer, b"a", str(len(FINALIZED)).encode())))
     finally:
         gc.enable()
     try:
@@ -673,7 +674,7 @@ def test_a_controller_can_write_nothing_the_parent_loads_later_nor_a_campaigns_r
 def test_a_controller_cannot_hide_its_modules_from_its_identity_nor_hang_it(user_path, tmp_path, how):
     # F3 of the second pass: the probe took the child's list as the closure. Emptied, no file of the
     # controller's was hashed (--resume blind to its edits); a FIFO in it hung the parent's hash forever.
-    from mjtrack import provenance
+    from mjtrack.inputs import provenance
 
     fifo = tmp_path / "fifo.py"  # a module's name, so that only its kind tells it from one
     os.mkfifo(fifo)
@@ -779,7 +780,7 @@ def test_the_record_hashes_the_scenario_that_ran_not_what_the_controller_made_of
 def test_git_runs_no_hook_of_a_repositorys_or_the_users_configuration(tmp_path, monkeypatch):
     # The third pass: a core.fsmonitor hook a controller wrote into .git/config (or ~/.gitconfig) ran, as the
     # user, outside every namespace, when provenance asked git for the checkout's state after the run.
-    from mjtrack import provenance
+    from mjtrack.support import digest
 
     repo, home, ran = tmp_path / "repo", tmp_path / "home", tmp_path / "hook-ran"
     home.mkdir()
@@ -798,8 +799,8 @@ def test_git_runs_no_hook_of_a_repositorys_or_the_users_configuration(tmp_path, 
     (repo / "f").write_text("y")
     monkeypatch.setenv("HOME", str(home))
     monkeypatch.delenv("XDG_CONFIG_HOME", raising=False)
-    monkeypatch.setattr(provenance, "_CHECKOUT", repo)
-    out = provenance._git(["status", "--porcelain", "--untracked-files=no"])
+    monkeypatch.setattr(digest, "CHECKOUT", repo)
+    out = digest._git(["status", "--porcelain", "--untracked-files=no"])
     assert out is not None and "f" in out  # status ran, on the repository's own work tree
     assert not ran.exists() and not Path(f"{ran}-filter").exists()
 
@@ -845,7 +846,7 @@ def _tree(root: Path) -> dict[str, object]:
 
 def _in_its_child(fn, cache: str | None = None):
     """``fn()`` in a child as a Session forks it (``cache``: its numba cache), its answer."""
-    watch = isolate._fork(lambda writer, reader: isolate._send(writer, b"a", isolate._answer(fn)), cache)
+    watch = isolate.fork(lambda writer, reader: isolate.send_frame(writer, b"a", isolate._answer(fn)), cache)
     try:
         frame = watch.frame(time.perf_counter() + 60)
     finally:

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack import runner
+from mjtrack.sim import runner
 from mjtrack.control.gains import Gains, synthesize
 from mjtrack.control.law import AguiarHespanha
-from mjtrack.geometry import skew
+from mjtrack.support.geometry import skew
 from mjtrack.plants.base import PlanarLayout, layout_for
 from mjtrack.plants.ode import OdePlant
 
@@ -383,7 +383,7 @@ def test_u2_must_not_drive_an_unactuated_axis():
 
 
 @pytest.mark.parametrize("name, forces, message", [
-    ("Zeppelin", "mjtrack.geometry", "zeppelin.*lacks forces_v"),
+    ("Zeppelin", "mjtrack.support.geometry", "zeppelin.*lacks forces_v"),
     # The law is compiled with its forces module's DIMS as constants: the hovercraft's model, (2, 1, 1), on
     # the AUV's forces, (3, 3, 2), would run a law that reads past its arrays.
     ("Skewed", "mjtrack.vehicles.auv", r"Skewed has \(n, n_w, n_a\) = \(2, 1, 1\).*mjtrack.vehicles.auv declares "
@@ -433,11 +433,11 @@ def test_compiled_law_matches_the_same_source_run_as_python(hover_trajectory):
 
 def test_V3_under_saturation_follows_the_applied_input():
     # paper-notes N8. With the fans' limits on, the applied u differs from the law's, and alpha-dot is taken
-    # along the applied u1 (a fixed point of the clip map, mjtrack.hotloop). Then, written out,
+    # along the applied u1 (a fixed point of the clip map, mjtrack.sim.hotloop). Then, written out,
     #   V3' = (11) - extra damping + phi' M g1 (u1_applied - u1) + c z2' J_a (J^-1 G2 (u2_applied - u2))_a,
     # which is (11) itself wherever the fans are inside their limits. Along the saturated transient of
     # hovercraft_unicycle_saturated (both fans at +-4.5 N for t < 0.11 s).
-    from mjtrack import specialise
+    from mjtrack.support import specialise
 
     overrides = ("duration=3", "output.log_rate=1000")
     setup = build("hovercraft_unicycle_saturated", *overrides)
@@ -492,7 +492,7 @@ def test_V3_under_saturation_follows_the_applied_input():
 
 @pytest.mark.parametrize("name", ["hovercraft_unicycle", "auv_helix"])
 def test_the_laws_outputs_outlive_its_stack_frame(name):
-    # law_of takes its work arrays from its own stack frame (mjtrack.scratch). u and info must be arrays
+    # law_of takes its work arrays from its own stack frame (mjtrack.support.scratch). u and info must be arrays
     # of their own: were either a view of that memory, the next call, reusing the frame, would overwrite it.
     setup = build(name)
     layout = layout_for(setup.vehicle.model.dim)

@@ -1,4 +1,4 @@
-"""The compiled closed loop (mjtrack.loop): the same run as plain Python, segment by segment, with MuJoCo called from C."""
+"""The compiled closed loop (mjtrack.sim.loop): the same run as plain Python, segment by segment, with MuJoCo called from C."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from conftest import ROOT, build, simulate
-from mjtrack import runner
-from mjtrack._jit import JIT
+from mjtrack.sim import runner
+from mjtrack.support._jit import JIT
 from mjtrack.plants import engine
 
 pytestmark = pytest.mark.physics
@@ -122,7 +122,7 @@ def test_the_control_callback_is_restored_after_the_block():
 @COMPILED
 def test_after_a_run_the_cache_is_warm():
     # The CLI's "compiling (first run only)" note keys on numba's index files of law_of and advance.
-    from mjtrack._jit import cache_is_cold
+    from mjtrack.support._jit import cache_is_cold
 
     simulate("hovercraft_unicycle", "duration=0.01")
     assert not cache_is_cold()
@@ -133,7 +133,7 @@ def test_both_plants_run_one_compiled_loop():
     # numba compiles advance once per tuple of argument types. The ODE plant's stand-in for MjData's
     # warning counters must type as MuJoCo's strided view (layout 'A'), or its first run compiles the
     # whole loop a second time (8-20 s a vehicle, in every cold process: docs/speed.md).
-    from mjtrack import specialise
+    from mjtrack.support import specialise
 
     setup = build("hovercraft_unicycle", "duration=0.01")
     loop = specialise.for_vehicle(specialise.LOOP, setup.controller_model, specialise.LAW_LOOP)
@@ -164,8 +164,8 @@ def test_a_warning_mujoco_did_not_count_still_ends_the_run_as_not_ok(monkeypatch
 def test_the_loops_settings_are_named_once_and_filled_by_name():
     # loop.py's index constants and loopdata's names are one list: a setting added to one and not the
     # other, or out of order, would make the runner fill the wrong slot.
-    from mjtrack import loop as template
-    from mjtrack import loopdata
+    from mjtrack.sim import loop as template
+    from mjtrack.sim import loopdata
 
     for names in (loopdata.INT_SETTINGS, loopdata.FLOAT_SETTINGS):
         assert [getattr(template, n.upper()) for n in names] == list(range(len(names)))

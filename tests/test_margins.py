@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mjtrack.margins import levels
-from mjtrack.margins.levels import BROKEN, HELD, UNDECIDED, Bracket
-from mjtrack.margins.search import ray_points
+from mjtrack.studies.margins import levels
+from mjtrack.studies.margins.levels import BROKEN, HELD, UNDECIDED, Bracket
+from mjtrack.studies.margins.search import ray_points
 
 from conftest import run_cli
 from test_campaign import dask_cluster, interrupt_after
@@ -97,7 +97,7 @@ def test_a_run_that_did_not_end_ok_never_holds_a_level():
     for bad in ("diverged", "error", "timeout", "invalid", "lost"):
         assert levels.outcome([(0.5, "ok"), (0.4, bad)]) == UNDECIDED, bad
         assert levels.outcome([(nan, bad)]) == UNDECIDED, bad
-        # a violation before it ended breaks the level only if the run is judged (mjtrack.statuses): a
+        # a violation before it ended breaks the level only if the run is judged (mjtrack.verdict.statuses): a
         # diverged run's is the vehicle's; an error's or a timeout's robustness is no data
         assert levels.outcome([(0.5, "ok"), (-0.1, bad)]) == (BROKEN if bad == "diverged" else UNDECIDED), bad
     assert levels.outcome([(-0.0, "ok")]) == HELD  # zero is no violation
@@ -158,7 +158,7 @@ def test_a_lattice_directions_worst_search_is_the_rules(points):
 def test_a_lattice_directions_plan_is_its_worst_search():
     # a search that took more stages than planned (margins.search.planned) would ask for a sample number the plan
     # has no room for: every lattice a margins file may have, up to MAX_LATTICE points
-    from mjtrack.margins.spec import MAX_LATTICE
+    from mjtrack.studies.margins.spec import MAX_LATTICE
 
     bound = {p: Bracket(0.0, p).stages_at_most() for p in range(2, MAX_LATTICE + 1)}
     assert all(isinstance(n, int) for n in bound.values())  # a count: the plan's sample numbers are a range of it
@@ -284,8 +284,8 @@ def test_a_tolerance_that_is_not_positive_is_refused(tmp_path, capsys):
 
 def _robustness(tmp_path, capsys, damping: float, duration: float) -> float:
     """The error bound's robustness of one ordinary run at this damping scale (what a user would bisect on)."""
-    from mjtrack import scenario as scenario_mod
-    from mjtrack.shipped import find
+    from mjtrack.inputs import scenario as scenario_mod
+    from mjtrack.support.shipped import find
 
     raw = scenario_mod.load(find("hovercraft_unicycle"), [f"duration={duration}",
                                                           f"controller.model.damping_scale={damping!r}"])

@@ -7,7 +7,8 @@ import shutil
 import numpy as np
 import pytest
 
-from mjtrack import runner, vehicles
+from mjtrack.sim import runner
+from mjtrack import vehicles
 from mjtrack.vehicles import mjcf
 
 from conftest import build

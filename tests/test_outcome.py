@@ -1,4 +1,4 @@
-"""A run's outcome is data, and its sentence is made from the data alone (issue 41: ``mjtrack.outcome``).
+"""A run's outcome is data, and its sentence is made from the data alone (issue 41: ``mjtrack.sim.outcome``).
 
 Before, the runner wrote the cause of a divergence as prose and the API struck two phrases out of it when the
 continuous rerun decided; phrases written elsewhere survived, and a clause contradicted the verdict beside it.
@@ -11,8 +11,8 @@ import json
 import pytest
 from hypothesis import given, strategies as st
 
-from mjtrack.outcome import BLOWUP_FACTOR, NEAR_SINGULAR, STATUS, Blowup, Outcome, Reason, Rerun
-from mjtrack.statuses import STATUSES
+from mjtrack.sim.outcome import BLOWUP_FACTOR, NEAR_SINGULAR, STATUS, Blowup, Outcome, Reason, Rerun
+from mjtrack.verdict.statuses import STATUSES
 
 GUESSES = ("Assumption 2 failing along the trajectory drove it", "which Theorem 1 rules out for the continuous law")
 

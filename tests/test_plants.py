@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack import runner, scenario, vehicles
+from mjtrack.sim import runner
+from mjtrack.inputs import scenario
+from mjtrack import vehicles
 from mjtrack.errors import ConfigError
 from mjtrack.plants.base import PlanarLayout
 from mjtrack.plants.mujoco import MujocoPlant
@@ -137,12 +139,12 @@ def test_the_compiled_vector_field_is_the_papers_equations(name, current):
 @pytest.mark.parametrize("name", ["hovercraft_unicycle", "auv_helix", "quadrotor_figure8", "ship_circle",
                                   "auv_helix_current"])
 def test_the_sampling_estimates_rk4_is_dop853_over_its_periods(name):
-    # mjtrack.analysis._along_the_flow integrates its first control periods by HeldRK4 (64 substeps), which
+    # mjtrack.verdict.analysis._along_the_flow integrates its first control periods by HeldRK4 (64 substeps), which
     # spares every run scipy.integrate's import; it must be the DOP853 plant (rtol 1e-10). Over a 1-5 ms
     # period with the input held both are at round-off: measured at most 8.9e-16 of the state's largest
     # entry (ship_circle), so 1e-14 is 10x that. One stage's slip shows above it: k4 taken at k2's point
     # is 3.6e-14 off, the weights 1, 3, 1, 1 for 1, 2, 2, 1 are 1.8e-10 off.
-    from mjtrack.analysis import FLOW_PERIODS
+    from mjtrack.verdict.analysis import FLOW_PERIODS
     from mjtrack.plants.base import layout_for
     from mjtrack.plants.ode import HeldRK4, OdePlant
 
@@ -188,11 +190,11 @@ def test_a_run_switches_mujocos_stage_timers_off_and_back():
 @pytest.mark.parametrize("name, extra", [("hovercraft_unicycle_saturated", ()), ("auv_helix", ()),
                                          ("auv_helix", ("controller.model.hydrodynamics=diagonal",))])
 def test_the_continuous_loops_one_compiled_call_is_the_control_step_then_state_dot(name, extra):
-    # ContinuousPlant's right side is one compiled call (plants/flow.py: closed_loop_dot); it must give the
+    # ContinuousPlant's right side is one compiled call (sim/closedflow.py: closed_loop_dot); it must give the
     # same bits as the two calls it replaced, hotloop's control step on the state y holds and then (1)-(2)
     # with its u. The law is the nominal model's (the diagonal variant's forces, in the third case), (1)-(2)
     # the true one's. States: the start, and perturbed ones where the commands clip.
-    from mjtrack import specialise
+    from mjtrack.support import specialise
 
     setup = build(name, *extra)
     plant = runner.make_plant(setup, "continuous")
@@ -221,8 +223,8 @@ def test_the_continuous_loops_one_compiled_call_is_the_control_step_then_state_d
 
 
 def test_actuator_limit_scale_scales_the_plants_limits_and_not_the_law():
-    from mjtrack import scenario as scenario_mod
-    from mjtrack.shipped import find
+    from mjtrack.inputs import scenario as scenario_mod
+    from mjtrack.support.shipped import find
 
     def setup(*over):
         return scenario_mod.build(scenario_mod.load(find("hovercraft_unicycle_saturated"), ["duration=1", *over]))

@@ -1,5 +1,5 @@
 """Every result says what made it: mjtrack's version and commit, the libraries, the machine, the command,
-the start time, and the SHA-256 of every input file (mjtrack.provenance)."""
+the start time, and the SHA-256 of every input file (mjtrack.inputs.provenance)."""
 
 import hashlib
 import json
@@ -11,7 +11,7 @@ import numpy
 import pytest
 
 import mjtrack
-from mjtrack import provenance
+from mjtrack.inputs import provenance
 
 from conftest import ROOT, SCENARIOS, run_cli
 

@@ -5,7 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from mjtrack.errors import ConfigError
-from mjtrack.references import Helix, Lissajous, Setpoint, Unicycle, Waypoints, from_config
+from mjtrack.control.references import Helix, Lissajous, Setpoint, Unicycle, Waypoints, from_config
 
 CASES = [
     Unicycle(2, speed=0.2, turn_rate=0.1, pose=[0.3, -0.2, 0.5]),

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack import runner
-from mjtrack.analysis import planar_relative_equilibrium
+from mjtrack.sim import runner
+from mjtrack.verdict.analysis import planar_relative_equilibrium
 
 from conftest import build, position_error, simulate, summary_of
 from test_docs import check_results_row

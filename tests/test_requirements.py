@@ -1,4 +1,4 @@
-"""STL requirements on tiny logs whose robustness is computed by hand: each test holds a rule of mjtrack.requirements
+"""STL requirements on tiny logs whose robustness is computed by hand: each test holds a rule of mjtrack.verdict.requirements
 that the wider tests (test_falsify.py, test_hostile_inputs.py, test_verdict_oracle.py) leave free.
 
 Each was written against a mutant of the module that those tests let survive (docs/mutation.md, ``requirements``)."""
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack import requirements
+from mjtrack.verdict import requirements
 from mjtrack.errors import ConfigError
 
 from conftest import StubLog

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from mjtrack import runner
+from mjtrack.sim import runner
 from mjtrack.cli import EXIT_OUTPUT, main
 from mjtrack.outputs import rundir
 
@@ -232,7 +232,7 @@ def test_a_signal_while_simulating_cleans_up_and_exits_128_plus_n(tmp_path, sig)
 
 
 def test_a_signal_while_writing_removes_the_temporary(tmp_path, monkeypatch, capsys):
-    from mjtrack import _signals
+    from mjtrack.support import _signals
     from mjtrack.outputs import summary
 
     def killed(*a, **k):
@@ -245,7 +245,7 @@ def test_a_signal_while_writing_removes_the_temporary(tmp_path, monkeypatch, cap
 
 
 def test_a_signal_while_rendering_leaves_no_video_and_no_temporary(tmp_path, monkeypatch, capsys):
-    from mjtrack import _signals
+    from mjtrack.support import _signals
     from mjtrack.outputs import video
 
     pytest.importorskip("mujoco")
@@ -580,7 +580,7 @@ def test_overrides_with_any_value_round_trip(tmp_path):
     assert main(["run", "hovercraft_unicycle", "--out", str(out), *SHORT, "--set",
                  "description=" + json.dumps(weird)]) == 0
     assert tomllib.loads((out / "scenario.toml").read_text())["description"] == weird
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
 
     setup = scenario.build(scenario.load(out / "scenario.toml"))
     assert setup.description == weird and setup.duration == 0.3
@@ -657,7 +657,7 @@ def test_any_float_in_any_numeric_key_validates_or_names_the_key():
     hypothesis = pytest.importorskip("hypothesis")
     from hypothesis import strategies as st
 
-    from mjtrack import scenario
+    from mjtrack.inputs import scenario
     from mjtrack.errors import ConfigError
 
     base = scenario.load(SCENARIOS / "hovercraft_unicycle.toml")

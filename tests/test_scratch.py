@@ -1,4 +1,4 @@
-"""mjtrack.scratch: stack buffers, 2-D views without numba's reshape, and arrays borrowed for one call.
+"""mjtrack.support.scratch: stack buffers, 2-D views without numba's reshape, and arrays borrowed for one call.
 
 Each helper trades a reference count for a rule the caller keeps; these tests pin down which arrays
 still count (so a view of the heap cannot outlive its memory) and which do not (so the law's hot path
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from mjtrack._jit import JIT, njit
-from mjtrack.scratch import borrowed, buffer, matrix, owner
+from mjtrack.support._jit import JIT, njit
+from mjtrack.support.scratch import borrowed, buffer, matrix, owner
 
 needs_jit = pytest.mark.skipif(not JIT, reason="meminfo exists only in compiled code (MJTRACK_NO_JIT=1)")
 

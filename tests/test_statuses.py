@@ -1,4 +1,4 @@
-"""One status table (``mjtrack.statuses``): only a judged run has a robustness, a verdict or a requirement value.
+"""One status table (``mjtrack.verdict.statuses``): only a judged run has a robustness, a verdict or a requirement value.
 
 A Hypothesis property builds tables of rows over every status, with robustness, verdict and requirement
 cells of every sign (and empty), and holds each reader to the table: the falsification's robustness,
@@ -13,10 +13,10 @@ import math
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mjtrack import statuses
-from mjtrack.campaign import report
-from mjtrack.falsify import search
-from mjtrack.margins import levels
+from mjtrack.verdict import statuses
+from mjtrack.studies.campaign import report
+from mjtrack.studies.falsify import search
+from mjtrack.studies.margins import levels
 
 CELLS = st.one_of(st.just(""), st.just(None), st.sampled_from([-1.5, -1e-9, 0.0, -0.0, 1e-9, 2.0]),
                   st.floats(allow_nan=True, allow_infinity=True))
@@ -84,8 +84,8 @@ def test_a_margin_level_is_not_broken_by_an_error_rows_robustness():
 @pytest.mark.parametrize("status", ["error", "timeout"])
 def test_a_summary_cut_short_has_no_requirement_values(status):
     from mjtrack.outputs.summary import summarize
-    from mjtrack.requirements import parse_table, signals
-    from mjtrack.runner import Result
+    from mjtrack.verdict.requirements import parse_table, signals
+    from mjtrack.sim.runner import Result
 
     import numpy as np
 
@@ -128,7 +128,7 @@ def test_a_falsifications_counts_are_of_the_rows_its_trials_used():
     # After a worker was killed, --resume kept two stale rows: status_counts said 24 where 22 ran.
     from types import SimpleNamespace
 
-    from mjtrack.campaign.store import Store
+    from mjtrack.studies.campaign.store import Store
 
     class _Store:
         header = ["sample", "trial", "generation", "seed", "robustness", "status", "message"]

@@ -3,11 +3,11 @@
 Each test builds synthetic rows (every status, certified or not, vacuous or not, each check held,
 violated or undecided, requirements satisfied, violated or undecided, robustness exactly 0 and -0.0),
 counts what the documented rules say by hand (plain counting; Clopper-Pearson from
-``scipy.stats.binomtest``, not from ``mjtrack.theorem1``), and compares with the narrowest mjtrack
+``scipy.stats.binomtest``, not from ``mjtrack.verdict.theorem1``), and compares with the narrowest mjtrack
 function that builds the number. The rules, from the code's own notes:
 
 - a Theorem 1 check judges a run of the law that is certified, not vacuous and of a judged status
-  (``mjtrack.statuses.JUDGED``) and that the check decided (``campaign/report.py::verdicts``);
+  (``mjtrack.verdict.statuses.JUDGED``) and that the check decided (``campaign/report.py::verdicts``);
 - a requirement is violated where its robustness is < 0: -0.0 and 0.0 satisfy it; it is undecided for a
   run that ran (not ``invalid`` nor ``lost``) without a finite value (``requirement_counts``);
 - a falsification trial stops at its first robustness < 0 ("< 0 is a violation", docs/falsification.md);
@@ -31,11 +31,11 @@ from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose
 from scipy.stats import binomtest
 
-from mjtrack import statuses, theorem1
-from mjtrack.campaign import report
-from mjtrack.campaign.store import Store, read_rows
-from mjtrack.falsify import search as fsearch
-from mjtrack.margins import levels, search as msearch
+from mjtrack.verdict import statuses, theorem1
+from mjtrack.studies.campaign import report
+from mjtrack.studies.campaign.store import Store, read_rows
+from mjtrack.studies.falsify import search as fsearch
+from mjtrack.studies.margins import levels, search as msearch
 from mjtrack.outputs import report as page
 
 #: Hypothesis, reproducibly: the same tables on every run and machine.
@@ -422,7 +422,7 @@ def test_falsify_json_of_any_trials_is_the_oracles(trials):
 
 
 def test_the_worst_witness_is_rerun_on_the_falsifications_plant(monkeypatch):
-    from mjtrack.campaign import worker
+    from mjtrack.studies.campaign import worker
 
     asked = []
 
@@ -531,7 +531,7 @@ def test_margins_json_says_each_paths_values_where_it_held_and_broke(monkeypatch
     # the values of margins.json, each computed here from the directions' ends: a scalar key, a vector key, a lattice
     # key, a second direction on the scalar and on the vector key (a ray moves such a key by both directions' steps),
     # and a key of one direction alone
-    from mjtrack.margins.spec import Direction
+    from mjtrack.studies.margins.spec import Direction
 
     monkeypatch.setattr(msearch, "scenario_text", lambda m, ses, sample, title: f"{sample}")
     lattice = (1000.0, 500.0, 250.0, 200.0, 125.0)

@@ -1,4 +1,4 @@
-"""Theorem 1's verdict (mjtrack.theorem1): each check on exact sequences, and on physics runs that must break it."""
+"""Theorem 1's verdict (mjtrack.verdict.theorem1): each check on exact sequences, and on physics runs that must break it."""
 
 import math
 import shutil
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack import theorem1
-from mjtrack.theorem1 import SLACK, Verdict, clopper_pearson_upper, decay_update, error_update
+from mjtrack.verdict import theorem1
+from mjtrack.verdict.theorem1 import SLACK, Verdict, clopper_pearson_upper, decay_update, error_update
 
 from conftest import ROOT, build, simulate
 
@@ -130,7 +130,7 @@ def test_bounded_is_the_status_and_a_run_cut_short_has_no_verdict():
         _feed(v, [0.0, 1.0], [2.0, 1.0], [0.1, 0.1])
         r = v.record(status, 0.1)
         assert (r["bounded"], r["holds"]) == (bounded, holds), status
-    for status in ("timeout", "error"):  # one status table (mjtrack.statuses): a run cut short has no verdict,
+    for status in ("timeout", "error"):  # one status table (mjtrack.verdict.statuses): a run cut short has no verdict,
         v = _verdict()                   # not even from a violation before the cut, and no robustness
         _feed(v, [0.0, 1.0], [2.0, 3.0], [0.1, 0.1])
         r = v.record(status, 0.1)
@@ -323,7 +323,7 @@ def test_the_verdict_judges_the_true_error_and_v3_under_sensor_noise():
     # 0.1 m of position noise moves the measured V3 by tens of percent, so the measured margins differ.
     setup = build("hovercraft_unicycle", "duration=3.0", "output.log_rate=1000.0",
                   "disturbance.sensor_noise.position=0.1", "disturbance.sensor_noise.seed=3")
-    from mjtrack import runner
+    from mjtrack.sim import runner
 
     r = runner.run(setup, runner.make_plant(setup, "mujoco"))
     t1, law = r.theorem1, setup.law

@@ -76,7 +76,7 @@ def test_the_compiled_2a_2b_are_the_papers_equations_as_numpy_writes_them(name):
     # vehicles.equations writes (2a)-(2b) in scalars for the law's hot path; here they are np.cross and
     # np.linalg.solve, sharing only the vehicle's forces. M^-1 is precomputed there and solved for here:
     # the two differ by a few ulps times cond(M) (< 10 for every vehicle), so 1e-13 relative bounds it.
-    from mjtrack import specialise
+    from mjtrack.support import specialise
 
     model = vehicles.load(name).model
     eq = specialise.for_vehicle(specialise.EQUATIONS, model)

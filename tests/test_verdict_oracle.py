@@ -3,7 +3,7 @@
 Every physics step is logged (``output.log_rate`` = 1 / timestep), so the log holds every instant the
 verdict folds: ||e|| at every physics step, V3 at every control step (its column holds the last control
 step's value). From those columns and the certificate's three constants (epsilon, lambda, V_inf, which
-the record states) this file recomputes, as ``mjtrack/theorem1.py``'s notes define them:
+the record states) this file recomputes, as ``mjtrack/verdict/theorem1.py``'s notes define them:
 
 - the envelope sqrt(eps^2 + (2 V3(0) - eps^2) e^(-lambda t)), its minimum (what ``vacuous`` reads);
 - the error bound's and the decay's margins, where they are smallest, their first violation (a margin below
@@ -11,7 +11,7 @@ the record states) this file recomputes, as ``mjtrack/theorem1.py``'s notes defi
 - the measured rate min over control steps of -ln((V3 - V_inf) / (V3(0) - V_inf)) / t;
 - ``time_to_epsilon_s``: one physics step after the last step outside epsilon, for an ``ok`` run that ends
   inside it (0 for one never outside), None otherwise;
-- every STL signal ``mjtrack.requirements`` defines, and requirements over each (its minimum and maximum).
+- every STL signal ``mjtrack.verdict.requirements`` defines, and requirements over each (its minimum and maximum).
 """
 
 from __future__ import annotations
@@ -23,9 +23,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from mjtrack import requirements, runner, theorem1
+from mjtrack.verdict import requirements, theorem1
+from mjtrack.sim import runner
 from mjtrack.outputs.summary import summarize
-from mjtrack.theorem1 import SLACK, Verdict, decay_update, error_update
+from mjtrack.verdict.theorem1 import SLACK, Verdict, decay_update, error_update
 
 from conftest import ROOT, build
 

@@ -47,7 +47,7 @@ def test_a_wheel_installed_elsewhere_finds_its_shipped_files(tmp_path):
         return subprocess.run([str(venv / "bin" / "mjtrack"), *argv], cwd=elsewhere, env=env, capture_output=True,
                               text=True, timeout=600)
 
-    where = subprocess.run([str(py), "-c", "import mjtrack, mjtrack.shipped as s; print(mjtrack.__file__); "
+    where = subprocess.run([str(py), "-c", "import mjtrack, mjtrack.support.shipped as s; print(mjtrack.__file__); "
                                            "print(s.models_dir())"], cwd=elsewhere, env=env, capture_output=True,
                            text=True)
     package, models = where.stdout.split()

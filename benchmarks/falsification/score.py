@@ -5,7 +5,7 @@
     python benchmarks/falsification/score.py --table                 # print the table of results.json
     python benchmarks/falsification/score.py --set heldout --optimizers random,sobol-cmaes   # the held-out problems
 
-Each (problem, optimizer) is ``mjtrack falsify`` itself (``mjtrack.falsify.search.run``) on the
+Each (problem, optimizer) is ``mjtrack falsify`` itself (``mjtrack.studies.falsify.search.run``) on the
 problem file with ``--optimizer``: its trials, budget and seeds are the file's, so every optimizer
 sees the same trials. The record of each goes into ``results.json`` beside this file (merged with
 what is there): the falsification rate over the trials, the mean and median simulations of the
@@ -37,8 +37,8 @@ def problems() -> list[str]:
 
 
 def score(problem: str, optimizer: str, workers: int | None) -> dict:
-    from mjtrack.falsify import search
-    from mjtrack.falsify.spec import load
+    from mjtrack.studies.falsify import search
+    from mjtrack.studies.falsify.spec import load
 
     f = load(SETS[SET][0] / f"{problem}.toml", optimizer=optimizer)
     with tempfile.TemporaryDirectory() as tmp:
@@ -101,7 +101,7 @@ def goal(results: dict, default: str) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mjtrack.falsify.optimizers import DEFAULT, OPTIMIZERS
+    from mjtrack.studies.falsify.optimizers import DEFAULT, OPTIMIZERS
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--set", default="suite", choices=list(SETS), dest="which",

@@ -53,8 +53,8 @@ def cover(f, grid: int | None, sobol: int | None, lattice: bool, seed: int = 0) 
 
 def evaluate(f, points: np.ndarray, workers: int | None = None) -> list[dict]:
     """Each point's robustness and status, run as a trial would run it (sample k seeds its sensor noise)."""
-    from mjtrack.campaign.execute import LocalExecutor, available_cores, warm_up
-    from mjtrack.falsify.search import robustness
+    from mjtrack.studies.campaign.execute import LocalExecutor, available_cores, warm_up
+    from mjtrack.studies.falsify.search import robustness
 
     warm_up(f.camp)
     ex = LocalExecutor(f.camp, workers or available_cores(), None)
@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="default: truth/NAME.json beside this file")
     args = ap.parse_args(argv)
 
-    from mjtrack.falsify.spec import load
+    from mjtrack.studies.falsify.spec import load
 
     path = problem_path(args.problem)
     f = load(path, overrides=args.overrides)

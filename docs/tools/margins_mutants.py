@@ -1,4 +1,4 @@
-"""Mutants of the margins verdict (mjtrack/margins/levels.py), each applied alone: do the fast tests kill it?
+"""Mutants of the margins verdict (mjtrack/studies/margins/levels.py), each applied alone: do the fast tests kill it?
 
     python docs/tools/margins_mutants.py
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from mutate import main
 
-LEVELS, TESTS = "mjtrack/margins/levels.py", ["tests/test_margins.py", "-m", "not physics"]
+LEVELS, TESTS = "mjtrack/studies/margins/levels.py", ["tests/test_margins.py", "-m", "not physics"]
 MUTANTS = [
     (LEVELS, 'status == "ok" and math.isfinite(r)', "math.isfinite(r)", TESTS),  # a diverged run holds its level
     (LEVELS, "and r < 0 for r, status in runs):", "and r <= 0 for r, status in runs):", TESTS),  # a robustness of 0 breaks

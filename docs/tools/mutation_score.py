@@ -38,15 +38,15 @@ PYTEST = "python -m pytest -q -x -p no:cacheprovider"
 MODULES = {
     # a margin level's outcome and the bracket along a path: every function, 1 in 4. The tests are the fast tier of
     # the three files that call this module (test_margins.py's config checks read stages_at_most through the budget).
-    "levels": ("mjtrack/margins/levels.py",
+    "levels": ("mjtrack/studies/margins/levels.py",
                "tests/test_tallies.py tests/test_statuses.py tests/test_margins.py -m 'not physics'", 120, None, 4),
-    "statuses": ("mjtrack/statuses.py", "tests/test_tallies.py tests/test_statuses.py", 120, None, 1),
+    "statuses": ("mjtrack/verdict/statuses.py", "tests/test_tallies.py tests/test_statuses.py", 120, None, 1),
     # campaign.json's tallies: verdicts, requirement_counts, _outcomes, aggregate and the helpers they read. The
     # figures (write_figures: 624 of the module's 919 mutants, colours, sizes and labels of a picture) and the
     # read-back of a directory (_traces, replot, read_meta: their tests simulate a campaign) are left out. The
     # tallies' oracles are test_tallies.py's campaign tests and test_statuses.py's reader test; key_unit's test is
     # the one of test_campaign.py's fast tier that reads this module (the rest is of campaign files and draws).
-    "report": ("mjtrack/campaign/report.py", "tests/test_tallies.py "
+    "report": ("mjtrack/studies/campaign/report.py", "tests/test_tallies.py "
                "tests/test_statuses.py::test_every_reader_counts_only_the_judged_rows "
                "tests/test_campaign.py::test_a_varied_keys_axis_says_its_unit "
                "-k 'not falsify and not trial and not witness and not margin'", 120,
@@ -54,7 +54,7 @@ MODULES = {
     # falsify.json, the search loop, the witnesses and the one line printed: every function but those of a session's
     # life (run, run_session, _bad_table: they open a directory, run its executor and fill a disk, in the physics
     # tier). The tests are those that call this module without a simulation.
-    "search": ("mjtrack/falsify/search.py", " ".join((
+    "search": ("mjtrack/studies/falsify/search.py", " ".join((
         "tests/test_tallies.py::test_a_trial_stops_at_its_first_robustness_below_zero_and_keeps_its_first_smallest",
         "tests/test_tallies.py::test_a_robustness_of_exactly_zero_or_minus_zero_is_not_a_violation",
         "tests/test_tallies.py::test_falsify_json_on_trials_of_every_kind",
@@ -71,14 +71,14 @@ MODULES = {
     # margins.json: summarize and what it calls of this module (a path's values, a level's outcome, worst run, smallest
     # robustness and runs). Left out: the search loop, the plan, the paths and rays, the witness files' text and the
     # printed line (their tests run a search, in the physics tier). The tests are test_tallies.py's margins tests.
-    "margins": ("mjtrack/margins/search.py", "tests/test_tallies.py -k margin", 120,
+    "margins": ("mjtrack/studies/margins/search.py", "tests/test_tallies.py -k margin", 120,
                 ("summarize", "_value", "point_values", "tell", "outcome", "worst", "robustness_min"), 3),
     # the STL requirements: every function, 1 in 4. The tests are those that call this module on a log of their own
     # (a stub's columns, or test_verdict_oracle.py's one short run of every signal, hand-computed from its log) or
     # refuse a formula before a run; the campaign and falsification runs that also read it simulate, and add nothing
     # of this module's logic. test_requirements.py holds the tests written against the measurement's survivors
     # (docs/tools/survivors.py re-runs each).
-    "requirements": ("mjtrack/requirements.py", " ".join((
+    "requirements": ("mjtrack/verdict/requirements.py", " ".join((
         "tests/test_requirements.py",
         "tests/test_falsify.py::test_requirements_robustness_against_hand_computation",
         "tests/test_falsify.py::test_a_requirement_on_a_non_finite_log_is_undecided_never_satisfied",
@@ -96,16 +96,16 @@ MODULES = {
     # call them on exact sequences (test_theorem1.py's fast tier, test_verdict_oracle.py's envelope and time to
     # epsilon), the verdict's record read back with closed-form margins; the physics runs that also fold them add
     # nothing of the folds' logic.
-    "folds": ("mjtrack/theorem1.py", "tests/test_theorem1.py tests/test_verdict_oracle.py -m 'not physics'", 300,
+    "folds": ("mjtrack/verdict/theorem1.py", "tests/test_theorem1.py tests/test_verdict_oracle.py -m 'not physics'", 300,
               ("envelope", "_fold", "robustness_term", "decay_update", "error_update"), 10),
-    "theorem1": ("mjtrack/theorem1.py", "tests/test_theorem1.py tests/test_tallies.py -m 'not physics'", 300,
+    "theorem1": ("mjtrack/verdict/theorem1.py", "tests/test_theorem1.py tests/test_tallies.py -m 'not physics'", 300,
                  ("__init__", "record", "flatten", "_num", "clopper_pearson_upper", "_pct", "describe", "check",
                   "describe_campaign"), 6),
     # the compiled loop's lines that feed the verdict (LINES): which state V3 and the damping are judged on, the
     # error folded at each step, the status that stops the run, V3(0) and its peak, the blow-up's record and the
     # largest error. Each mutant compiles the whole loop cold (a minute on 2 shared cores), so 1 in 8. The tests
     # are test_verdict_oracle.py's physics runs (every physics step logged, the verdict recomputed from the log).
-    "loop": ("mjtrack/loop.py", "tests/test_verdict_oracle.py -m physics", 600, ("advance",), 8),
+    "loop": ("mjtrack/sim/loop.py", "tests/test_verdict_oracle.py -m physics", 600, ("advance",), 8),
 }
 #: name -> the line ranges of its functions that are mutated (none here: all their lines), each range given by the
 #: text its first and last lines start with (stripped), so that it follows the lines as the file changes.

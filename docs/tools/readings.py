@@ -21,7 +21,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from mjtrack import runner, scenario  # noqa: E402
+from mjtrack.sim import runner
+from mjtrack.inputs import scenario  # noqa: E402
 from mjtrack.outputs.summary import summarize  # noqa: E402
 
 M = 6600.863156310585

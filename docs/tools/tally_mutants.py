@@ -12,8 +12,8 @@ from __future__ import annotations
 from mutate import main
 
 TALLIES, ORACLE = "tests/test_tallies.py", "tests/test_verdict_oracle.py"
-REPORT, SEARCH, T1, LOOP = ("mjtrack/campaign/report.py", "mjtrack/falsify/search.py", "mjtrack/theorem1.py",
-                            "mjtrack/loop.py")
+REPORT, SEARCH, T1, LOOP = ("mjtrack/studies/campaign/report.py", "mjtrack/studies/falsify/search.py", "mjtrack/verdict/theorem1.py",
+                            "mjtrack/sim/loop.py")
 POOL = ('    pool = [r for r in law if r["theorem1.vacuous"] != "true" and r["theorem1.certified"] == "true"\n'
         '            and judged(r["status"])]')
 MUTANTS = [

@@ -1,4 +1,4 @@
-"""Stand-ins for the controllers a compiled loop leaves out (``mjtrack.specialise``'s ``without``).
+"""Stand-ins for the controllers a compiled loop leaves out (``mjtrack.support.specialise``'s ``without``).
 
 numba compiles every function a function can reach, so the loop that runs the paper's law would
 also compile the shipped baselines, and the baselines' loop the law. Each variant binds the
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
+from ..support._jit import njit
 
 
 @njit

@@ -16,7 +16,7 @@ epsilon^2 = |delta|^2 / (lambda gamma). The smallest epsilon maximises lambda ga
 admissible (gamma, lambda): gamma = max(a/2, a - lambda_b), lambda = min(a/2, lambda_b), with
 lambda_b = min(lambda_phi, lambda_z2). Section 5's form of the law adds b phi' M D(v) phi + c z2' D_w,a z2
 to -V3' (paper-notes H2): the same certificate holds for it where sym(M D(v)) >= 0 and sym(D_w) >= 0,
-which ``mjtrack.theorem1`` checks along every run (paper-notes N10).
+which ``mjtrack.verdict.theorem1`` checks along every run (paper-notes N10).
 
 Under model mismatch, noise, delay or saturation the certificate is still the nominal model's:
 that is what the theorem covers, and how often the bound then fails measures robustness.

@@ -2,7 +2,7 @@
 
 ``mjtrack.control.lookahead``, ``geometric`` and ``los`` document each law and its published
 source; their ``compute`` methods call the functions here, and the compiled loop
-(``mjtrack.loop``) calls the same functions at its control steps without returning to Python.
+(``mjtrack.sim.loop``) calls the same functions at its control steps without returning to Python.
 A baseline run is then as fast as the paper's law, and both paths compute the same numbers.
 
 Each law reads one float vector ``P``, packed in Python by ``pack``: the vehicle's nominal
@@ -11,7 +11,7 @@ any (the LOS loops' integrators), into ``X``. ``step(kind, P, X, t, ref, p, R, v
 dispatch over ``KINDS``. A controller offers this path through the protocol's optional
 ``kernel(model, ref0) -> (kind, P, X)`` (``mjtrack.control.protocol``).
 
-This module is a template (``mjtrack.specialise``): the baselines ask the vehicle's own
+This module is a template (``mjtrack.support.specialise``): the baselines ask the vehicle's own
 compiled forces and equations of motion, (2a)-(2b), for the accelerations they feed forward.
 Every scalar division here is guarded: numba raises ZeroDivisionError where numpy gives inf.
 """
@@ -22,10 +22,10 @@ import math
 
 import numpy as np
 
-from .._jit import njit
-from ..geometry import cross3
-from ..linalg import det_small, dot, mm, mtv, mv, solve_small
-from ..scratch import borrowed, matrix
+from ..support._jit import njit
+from ..support.geometry import cross3
+from ..support.linalg import det_small, dot, mm, mtv, mv, solve_small
+from ..support.scratch import borrowed, matrix
 from ..vehicles.block import vehicle_block, vehicle_of
 from ..vehicles.equations import forces_v, torque_drift, v_dot  # mjtrack: specialise
 
@@ -40,7 +40,7 @@ MOVING = 0.1
 
 def for_model(model):
     """This template specialised to ``model``'s vehicle: its ``step`` is the compiled dispatch."""
-    from .. import specialise
+    from ..support import specialise
 
     return specialise.for_vehicle(specialise.BASELINES, model)
 

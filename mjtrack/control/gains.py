@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-from ..validate import is_number, number
+from ..support.validate import is_number, number
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,7 @@ class Gains:
 
 
 def finite(key: str, x) -> float:
-    """x as a float, or ConfigError naming ``key`` unless x is a finite number (``mjtrack.validate.number``)."""
+    """x as a float, or ConfigError naming ``key`` unless x is a finite number (``mjtrack.support.validate.number``)."""
     return number(key, x)
 
 

@@ -11,7 +11,7 @@ that went looking could rewrite the log, the verdict or MuJoCo's state. So with
   the outcome, whether it offers a compiled ``kernel``, and the files of every module the import
   brought in from outside the standard library and site-packages (what provenance and ``--resume``
   hash: the controller's closure, not its target module alone).
-- ``Session`` (each run): a child forked for the run builds the controller afresh, resets it, and
+- ``mjtrack.sim.session.Session`` (each run, on this module's box): a child forked for the run builds the controller afresh, resets it, and
   answers u at each control step. The plant, the loop, the verdict and the log stay in the parent:
   the child receives the measured state and p_d's row, and what it sends back is read as the
   inputs' floats, nothing else. A controller can choose its u, which is its job, and nothing more.
@@ -50,9 +50,9 @@ import time
 
 import numpy as np
 
-from .. import _signals
-from .._children import describe_exit, die_with
-from ..errors import ConfigError, ControllerFailure
+from ..support import _signals
+from ..support._children import describe_exit, die_with
+from ..errors import ConfigError
 
 #: Values of ``controller.isolation``: the default, and the opt-out for a trusted controller.
 ISOLATION = ("process", "none")
@@ -297,7 +297,7 @@ def probe(target: str, params: dict, model, ref0) -> Isolated:
     return Isolated(target, dict(params), value["has_kernel"], sorted(files))
 
 
-def _shared(shape, dtype) -> np.ndarray:
+def shared_array(shape, dtype) -> np.ndarray:
     """A zeroed array in anonymous shared memory: a child forked after this writes where the parent reads."""
     n = int(np.prod(shape)) * np.dtype(dtype).itemsize
     return np.frombuffer(mmap.mmap(-1, max(n, 1)), dtype=dtype, count=int(np.prod(shape))).reshape(shape)
@@ -311,9 +311,9 @@ def _flush() -> None:
             pass
 
 
-def _attempt(fn) -> dict:
+def attempt(fn) -> dict:
     """``{"value": fn()}``, or what it raised: ``{"config": [key, message]}`` or ``{"raised": text}``."""
-    from ..control.protocol import line
+    from .protocol import line
 
     try:
         return {"value": fn()}
@@ -334,7 +334,7 @@ def _where(exc: BaseException) -> str:
 def _answer(fn) -> bytes:
     """``fn()``'s value, or what it raised, as the JSON a child sends."""
     try:
-        return json.dumps(_attempt(fn), allow_nan=True).encode()
+        return json.dumps(attempt(fn), allow_nan=True).encode()
     except (TypeError, ValueError) as exc:
         return json.dumps({"raised": f"an answer that is not JSON ({exc})"}).encode()
 
@@ -343,7 +343,7 @@ def in_child(fn, deadline: float | None) -> dict | None:
     """``fn()`` in a forked child: ``{"value": ...}`` (JSON), ``{"config": [key, message]}``, ``{"raised":
     text}`` or ``{"died": how}``; None if the child overran ``deadline`` (a ``time.perf_counter()``
     value) and was killed. A signal to the parent kills the child and is raised here."""
-    watch = _fork(lambda writer, reader: _send(writer, b"a", _answer(fn)))
+    watch = fork(lambda writer, reader: send_frame(writer, b"a", _answer(fn)))
     try:
         frame = watch.frame(deadline)
     finally:
@@ -387,7 +387,7 @@ def _error(c) -> dict | None:
 SPIN_S = 100e-6
 
 
-def _wait(poll, deadline: float | None) -> list[int]:
+def wait_ready(poll, deadline: float | None) -> list[int]:
     """The descriptors of ``poll`` that are ready, polled for ``SPIN_S``, then slept on until ``deadline``
     (a ``time.perf_counter()`` value; None: no limit); empty past it."""
     now = time.perf_counter()
@@ -401,14 +401,14 @@ def _wait(poll, deadline: float | None) -> list[int]:
     return [fd for fd, _ in poll.poll(ms)]
 
 
-def _send(fd: int, tag: bytes, payload: bytes = b"") -> None:
+def send_frame(fd: int, tag: bytes, payload: bytes = b"") -> None:
     """A frame to the parent: a tag byte, the payload's length (4 bytes) and the payload."""
     view = memoryview(tag + len(payload).to_bytes(4, "little") + payload)
     while view:
         view = view[os.write(fd, view):]
 
 
-def _fork(body, cache: str | None = None) -> "_Watch":
+def fork(body, cache: str | None = None) -> "_Watch":
     """A forked child that runs ``body(writer, reader)``, its two ends of the pipes to and from the parent,
     and leaves without running the parent's exit handlers; the parent's ``_Watch`` of it. ``cache``: the
     numba cache the child may keep (``controllers_cache``'s), if any."""
@@ -470,16 +470,16 @@ def protected() -> list[str]:
     would be the parent's machine code); each that exists, the cache made first."""
     import site
 
-    from .. import _jit
+    from ..support import _jit
 
     roots = {str(_jit._CACHE_ROOT), str(_jit.cache_dir())}  # the second, where _degrade chose a private one
     for root in roots:
         os.makedirs(root, exist_ok=True)  # else a child could make it, with entries of its own
-    from .. import provenance
+    from ..support import digest
 
     # the standard library, site-packages and mjtrack's package (the modules that are not the user's), and
     # the checkout mjtrack may be in (its models, its .git: git runs a repository's filters)
-    paths = {*_roots(), str(provenance._CHECKOUT), *roots, *_PROTECTED}
+    paths = {*_roots(), str(digest.CHECKOUT), *roots, *_PROTECTED}
     paths |= {sys.prefix, sys.exec_prefix, sys.base_prefix, sys.base_exec_prefix}
     paths |= {os.path.abspath(p or os.curdir) for p in sys.path if isinstance(p, str)}
     # what the parent reads or runs after the run, where a temporary directory would leave it writable: the
@@ -643,9 +643,9 @@ def identity(isolated: "Isolated") -> str:
     """A digest of a controller's target and the content of its files: the name of its numba cache."""
     import hashlib
 
-    from .. import provenance
+    from ..support import digest
 
-    text = json.dumps([isolated.target, sorted(provenance.hashes(isolated.files).items())])
+    text = json.dumps([isolated.target, sorted(digest.hashes(isolated.files).items())])
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
@@ -831,7 +831,7 @@ class _Watch:
     def _read(self, n: int, deadline: float | None) -> bytes | None:
         data = b""
         while len(data) < n:
-            ready = _wait(self.poll, deadline)
+            ready = wait_ready(self.poll, deadline)
             if not ready or (deadline is not None and time.perf_counter() > deadline):  # a flood keeps it ready
                 return None
             if self.output in ready:
@@ -917,213 +917,14 @@ class _Watch:
         return code
 
 
-class Session:
-    """A user's controller, live in a child process for one run: the run asks it for u at each control step.
-
-    The parent steps the plant, folds the verdict and writes the log; the child only builds the
-    controller, resets it and answers ``evaluate``. Per step the parent writes the state it measured
-    and p_d's row into memory the two share (``REQUEST``), and one byte into a pipe; the child writes
-    u into the answer's slots and one frame back. Both sides poll before they sleep, so a round trip
-    costs 19-48 us here rather than two wake-ups (``benchmarks/bench_isolation.py``). What the child can reach is u, nothing else: the
-    answer is read as ``n_inputs`` floats, and an error or a death ends the run with status
-    ``error``; a child that overruns the run's deadline is killed and the run ends ``timeout``.
-
-    Parameters
-    ----------
-    isolated : Isolated
-        What ``probe`` learnt of the controller.
-    model : VehicleModel
-        The nominal model the controller is handed (the child's is its own copy, by the fork).
-    ref0 : ndarray
-        p_d's row at t = 0, for a compiled ``kernel(model, ref0)``.
-    n_inputs, dim : int
-        The sizes of u and of p (w has one entry in the plane, three in space).
-    """
-
-    def __init__(self, isolated: Isolated, model, ref0, n_inputs: int, dim: int):
-        nw = 1 if dim == 2 else 3
-        self.isolated, self.model, self.ref0 = isolated, model, np.array(ref0, dtype=float)
-        self.name, self.n_inputs, self.dim = isolated.name, n_inputs, dim
-        at, self.slots = 1, {}
-        for key, size in (("p", dim), ("R", dim * dim), ("v", dim), ("w", nw), ("ref", 4 * dim)):
-            self.slots[key] = slice(at, at + size)
-            at += size
-        self.shared = _shared((at + n_inputs,), np.float64)
-        self.answer = slice(at, at + n_inputs)
-        self.pid = None
-
-    def start(self, deadline: float | None) -> str | None:
-        """Fork the child, which builds the controller, resets it and compiles its ``kernel``'s step, if
-        any. None once it is ready; else why the run ends here: "timeout", or an error's text.
-
-        Raises
-        ------
-        ConfigError
-            What the controller's build, ``reset`` or ``kernel`` raised (``probe`` built it once).
-        """
-        self.deadline = None if deadline is None else deadline + GRACE_S
-        self.watch = _fork(self._serve, controllers_cache(identity(self.isolated)))
-        limit = time.perf_counter() + PROBE_LIMIT_S
-        try:
-            tag, answer = self._receive(limit if self.deadline is None else min(self.deadline, limit), at=0.0)
-        except _signals.Deadline:
-            return "timeout"
-        if tag == b"e":
-            if "config" in answer:
-                self.close()
-                raise ConfigError(*answer["config"])
-            return answer["failed"]
-        return None
-
-    def evaluate(self, t: float, state, ref, n_inputs: int) -> np.ndarray:
-        """u at the control step t from the child, as ``protocol.evaluate`` gives it from an object here.
-
-        Raises
-        ------
-        ControllerFailure
-            The controller raised, answered wrongly, or its process ended.
-        Deadline
-            It did not answer by the run's deadline (its process is killed).
-        """
-        shared, slots = self.shared, self.slots
-        shared[0] = t
-        shared[slots["p"]] = state.p
-        shared[slots["R"]] = state.R.ravel()
-        shared[slots["v"]] = state.v
-        shared[slots["w"]] = state.w
-        shared[slots["ref"]] = np.asarray(ref, dtype=float).ravel()
-        self.watch.send(b"c")
-        tag, answer = self._receive(self.deadline, at=t)
-        if tag == b"e":  # a configuration error mid-run is still the controller's failure, told in its words
-            raise ControllerFailure(answer.get("failed") or f"the controller {self.name} raised at t = {t:.3f} s: "
-                                                            f"{answer['config'][1]}")
-        return shared[self.answer].copy()
-
-    def _receive(self, deadline: float | None, at: float) -> tuple[bytes, dict]:
-        """The child's next frame: (b"u", {}) for an answer in the shared slots, (b"r", facts) when it is
-        ready, (b"e", {"failed": text} or {"config": ...}) for an error, made here where it died or
-        said what is not a frame. Raises Deadline (its process killed) past ``deadline``."""
-        try:
-            frame = self.watch.frame(deadline)
-        except BaseException:
-            self.close()
-            raise
-        if frame is None:
-            self.close()
-            raise _signals.Deadline()
-        tag, payload = frame
-        if tag == b"u" and not payload:
-            return tag, {}
-        if tag in (b"r", b"e"):
-            return tag, _decoded(tag, payload, self.name)
-        code = self.close()
-        if tag == b"":
-            why = f"the controller {self.name}'s process ended at t = {at:.3f} s ({describe_exit(code)})"
-        else:
-            why = f"the controller {self.name}'s process answered what is not mjtrack's frame at t = {at:.3f} s"
-        return b"e", {"failed": why}
-
-    def _serve(self, writer: int, reader: int) -> None:
-        """The child's side: build, reset, compile, then answer each request until the pipe closes."""
-        from . import protocol
-        from ..plants.base import State
-
-        def ready():
-            controller = self.isolated.build()
-            protocol.reset(controller)
-            kind, P, X, module = protocol.kernel(controller, self.model, self.ref0)
-            return controller, (P, X, _step_of(module)) if module is not None else None
-
-        out = _attempt(ready)
-        if "value" not in out:
-            failed = {"failed": f"the controller {self.name}'s run raised at t = 0.000 s: {out.get('raised')}"}
-            _send(writer, b"e", _encoded(out if "config" in out else failed))
-            return
-        controller, compiled = out["value"]
-        shared, slots, dim = self.shared, self.slots, self.dim
-        if compiled is not None:  # before it answers ready: the first control step is then as fast as the rest
-            from ..runner import compile_loop
-
-            P, X, step = compiled
-            compile_loop(step, (1, P, X, 0.0, self.ref0.copy(), *self._state()))
-        _send(writer, b"r", _encoded({"value": {}}))
-        requests = select.poll()
-        requests.register(reader, select.POLLIN)
-        while _wait(requests, None) and os.read(reader, 1) == b"c":
-            t = float(shared[0])
-            p, R, v, w = self._state()
-            ref = shared[slots["ref"]].reshape(4, dim).copy()
-            try:
-                if compiled is None:
-                    u = protocol.evaluate(controller, t, State(t, p, R, v, w, np.zeros(0)), ref, self.model,
-                                          self.n_inputs)
-                else:
-                    u = _stepped(compiled, self.name, t, ref, p, R, v, w, self.n_inputs)
-            except ControllerFailure as exc:
-                _send(writer, b"e", _encoded({"failed": str(exc)}))
-                return
-            except BaseException as exc:  # raised while its error was told (a __str__ that raises SystemExit)
-                said = _attempt(lambda: f"{type(exc).__name__}: {protocol.line(exc)}").get("value", type(exc).__name__)
-                _send(writer, b"e", _encoded({"failed": f"the controller {self.name}'s run raised at t = {t:.3f} s: "
-                                                        f"{said}"}))
-                return
-            shared[self.answer] = u
-            _send(writer, b"u")
-
-    def _state(self):
-        """(p, R, v, w) from the shared slots, the child's own copies."""
-        shared, slots, dim = self.shared, self.slots, self.dim
-        return (shared[slots["p"]].copy(), shared[slots["R"]].reshape(dim, dim).copy(), shared[slots["v"]].copy(),
-                shared[slots["w"]].copy())
-
-    def close(self) -> int | None:
-        """Kill the child, and every process it left behind; its exit code (None if it was closed before)."""
-        watch = getattr(self, "watch", None)
-        return watch.close() if watch is not None else None
-
-
-def _step_of(module: str):
-    """The user's compiled ``step``, caching where this child may write. A step imported by mjtrack's process
-    before the fork (a run with isolation "none") keeps the cache it was decorated with, mjtrack's own,
-    which is read-only here: it is pointed at the controllers' cache, and compiled uncached if even that
-    fails."""
-    import importlib
-
-    step = importlib.import_module(module).step
-    if getattr(step, "_cache", None) is not None and callable(getattr(step, "enable_caching", None)):
-        try:
-            step.enable_caching()  # its locator chosen anew, under this child's numba cache directory
-        except (OSError, RuntimeError):  # numba's "no locator available"
-            from numba.core.caching import NullCache
-
-            step._cache = NullCache()
-    return step
-
-
-def _stepped(compiled, name, t, ref, p, R, v, w, n_inputs) -> np.ndarray:
-    """A user's compiled step at t, as the compiled loop calls it when the controller is trusted."""
-    from .protocol import line
-
-    P, X, step = compiled
-    try:
-        u = step(1, P, X, t, ref, p, R, v, w)
-    except Exception as exc:  # numba's own (a ZeroDivisionError, an IndexError) or the step's raise
-        raise ControllerFailure(f"the controller {name}'s compiled step raised {type(exc).__name__} at or after "
-                      f"t = {t:.3f} s: {line(exc)}") from None
-    if not isinstance(u, np.ndarray) or u.shape != (n_inputs,):
-        raise ControllerFailure(f"the controller {name}'s compiled step returned other than the {n_inputs} inputs "
-                      f"[u1, u2] at t = {t:.3f} s")
-    return u
-
-
-def _encoded(obj) -> bytes:
+def encoded(obj) -> bytes:
     try:
         return json.dumps(obj, allow_nan=True).encode()[:ANSWER_LIMIT]
     except (TypeError, ValueError) as exc:
         return json.dumps({"failed": f"an answer that is not JSON ({exc})"}).encode()
 
 
-def _decoded(tag: bytes, payload: bytes, name: str) -> dict:
+def decoded(tag: bytes, payload: bytes, name: str) -> dict:
     """A frame's JSON as its tag allows: a ready frame's ``{"value": {}}`` (whatever the child says of
     itself is not taken), an error's ``{"failed": text}`` or ``{"config": [key, message]}`` with a key
     under ``controller.``, each text one printable line. Anything else is an error naming ``name``."""
@@ -1215,9 +1016,9 @@ def _guard_parent() -> None:
     no longer ptrace it or write its /proc/PID/mem, so a controller cannot rewrite the parent's
     arrays)."""
     if _guards["depth"] == 0:
-        from .. import provenance
+        from ..support import digest
 
-        provenance.git()  # asked once per process, and here before any user's code could write git's config
+        digest.git()  # asked once per process, and here before any user's code could write git's config
         _guards["dumpable"] = _prctl(PR_GET_DUMPABLE, 0, 0, 0, 0)
         _prctl(PR_SET_DUMPABLE, 0, 0, 0, 0)
     _guards["depth"] += 1

@@ -1,12 +1,12 @@
 """The compiled body of the Section 3 law (the notation is explained in ``law.py``).
 
-Everything here is numba-compiled and cached on disk (``mjtrack._jit``). One
+Everything here is numba-compiled and cached on disk (``mjtrack.support._jit``). One
 evaluation computes e, z1, phi, B and alpha, then alpha-dot by a complex step
 along the model's flow, then u1 (8) and u2 (10). The vehicle's forces, and the
 class's equations of motion (2a)-(2b), belong to the vehicle layer: the law
 imports them, and the vehicles never import the law.
 
-This module is a template (``mjtrack.specialise``): the imports marked
+This module is a template (``mjtrack.support.specialise``): the imports marked
 ``# mjtrack: specialise`` are bound to one vehicle's forces, so each vehicle gets
 its own compiled law with its forces inlined, and no switch over vehicles exists.
 ``law.AguiarHespanha`` holds the specialised copy; ``pack`` and ``TAIL`` are
@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
-from ..geometry import omega_hat_to, skew_to
-from ..linalg import det_small, dot, mm_to, mtv_to, mv_to, solve_small_to, sym_eigmin
-from ..scratch import CAPACITY, borrowed, buffer, matrix
+from ..support._jit import njit
+from ..support.geometry import omega_hat_to, skew_to
+from ..support.linalg import det_small, dot, mm_to, mtv_to, mv_to, solve_small_to, sym_eigmin
+from ..support.scratch import CAPACITY, borrowed, buffer, matrix
 from ..vehicles.equations import torque_drift_to, v_dot_to  # mjtrack: specialise
 from ..vehicles.slot import DIMS, angular_damping_to, damping_to, forces_v_to  # mjtrack: specialise
 
@@ -58,7 +58,7 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
     there; real or complex.
 
     The vectors and matrices returned are views of ``work`` (``_alpha_size`` long, of the evaluation's
-    dtype): the law takes its work once per call, from its stack frame (``mjtrack.scratch``), not once
+    dtype): the law takes its work once per call, from its stack frame (``mjtrack.support.scratch``), not once
     per product.
     """
     n, nw, na = DIMS  # constants of the vehicle's copy: the loops over them unroll
@@ -240,7 +240,7 @@ def law(C, I, ref, p, R, v, w):
         = |p - p_d|, ``health``, a sum that is finite iff u and e are, ``extra_damping``, what
         Section 5's form adds to -V3' beyond (11): b phi' M D(v) phi + c z2' D_w,a z2 (0 in
         Section 3's form), ``damping_min``, the smallest eigenvalue over its norm of sym(M D(v)) and of
-        sym(D_w) on the actuated axes, which Section 5's form needs >= 0 (``mjtrack.theorem1``; +inf in
+        sym(D_w) on the actuated axes, which Section 5's form needs >= 0 (``mjtrack.verdict.theorem1``; +inf in
         Section 3's form, which keeps no damping), and ``V3`` of (9) with the phi weight b and the z2 weight c.
     """
     return law_along(C, I, ref, p, R, v, w, np.nan)
@@ -273,7 +273,7 @@ def law_of(F, ref, p, R, v, w, u1_flow):
 def law_into(F, ref, p, R, v, w, u1_flow, u, info):
     """``law_of`` written into ``u`` and ``info``, arrays of their sizes the caller owns (the compiled loop's:
     no heap at all)."""
-    # The caller holds F and the state for this call: views of them without reference counts (mjtrack.scratch).
+    # The caller holds F and the state for this call: views of them without reference counts (mjtrack.support.scratch).
     (prm, M, Minv, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin, split,
      J, Jinv, Ja, Jainv, b, c, Kz2, Pinv, rank_tol) = borrowed(F)
     ref, p, R, v, w, u, info = borrowed((ref, p, R, v, w, u, info))

@@ -45,9 +45,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, RankError
-from ..geometry import skew
-from ..linalg import surely_full_rank
-from .. import specialise
+from ..support.geometry import skew
+from ..support.linalg import surely_full_rank
+from ..support import specialise
 from ..vehicles.base import VehicleModel
 from . import kernel
 from .gains import Gains
@@ -149,7 +149,7 @@ class AguiarHespanha:
         if unact and np.abs(self.Jinv[unact] @ vehicle.G2).max() > 1e-12:
             raise ConfigError("vehicle", "u2 accelerates an unactuated axis; the law needs J^-1 G2 zero there")
         self.rank_tol = rank_tol
-        try:  # the law compiled for this vehicle's own forces (mjtrack.specialise)
+        try:  # the law compiled for this vehicle's own forces (mjtrack.support.specialise)
             self.kernel = specialise.for_vehicle(specialise.KERNEL, vehicle)
         except ImportError as exc:
             raise ConfigError("vehicle", f"no compiled law for the vehicle model {vehicle.name!r}: {exc}") from None
@@ -265,7 +265,7 @@ class AguiarHespanha:
         """The runner's fast path: (u, info) as ``__call__`` computes them, without the wrapper.
 
         ``u1_flow`` is the u1 the flow that alpha-dot follows is driven by (NaN: alpha_1,
-        the law's own (8); the applied u1 under saturation, see ``mjtrack.hotloop``).
+        the law's own (8); the applied u1 under saturation, see ``mjtrack.sim.hotloop``).
 
         Raises
         ------

@@ -13,7 +13,7 @@ velocity and angular velocity, as in (1). ``ref`` is p_d and its first three der
 ``model`` the vehicle's nominal model (``mjtrack.vehicles.base.VehicleModel``). The runner turns u
 into actuator commands through the vehicle's actuator map, clips them to the actuators' limits, and
 logs the u the actuators deliver, exactly as for the paper's law, whose compiled fast path
-(``mjtrack.loop``) it keeps. The shipped baselines keep one too: their ``kernel(model, ref0)`` gives
+(``mjtrack.sim.loop``) it keeps. The shipped baselines keep one too: their ``kernel(model, ref0)`` gives
 the compiled law the loop calls in place of Python (``mjtrack.control.compiled``, ``kernel`` here),
 and a user's controller may offer its own numba-compiled step the same way (``kernel`` says how;
 ``docs/controllers.md`` has an example).
@@ -33,7 +33,7 @@ import sys
 
 import numpy as np
 
-from .. import _signals
+from ..support import _signals
 from ..errors import ConfigError, ControllerFailure
 
 #: Baselines shipped with mjtrack, by ``controller.type``, each with its published source in its docstring.

@@ -65,7 +65,7 @@ class TrackingEnv(gym.Env):
     def __init__(self, scenario: str | Path | Scenario, set: Mapping | None = None, effort_weight: float = 0.01,
                  start_spread: float = 0.0, render_mode: str | None = None, width: int = 320, height: int = 240,
                  camera: str = "track"):
-        from ..runner import make_plant
+        from ..sim.runner import make_plant
 
         scen = as_scenario(scenario, set)
         setup = scen.setup()
@@ -105,7 +105,7 @@ class TrackingEnv(gym.Env):
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(len(names),), dtype=np.float64)
         self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / self.dt)))}
         from ..outputs.video import MAX_SIDE
-        from ..validate import whole
+        from ..support.validate import whole
 
         # checked here, not where MuJoCo allocates the frame: 100000 x 100000 was a FatalError of its GL context
         size = tuple(whole(key, v, 16, MAX_SIDE) for key, v in (("width", width), ("height", height)))

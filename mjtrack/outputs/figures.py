@@ -155,3 +155,25 @@ def write_figures(run_dir: Path, columns: list[str], data: np.ndarray, title: st
 #: The paper's figures for each vehicle dimension: (file name, drawing function).
 FIGURES = {2: (("figure1_xy.png", figure1), ("figure2_states.png", figure2)),
            3: (("figure3_trajectory.png", figure3), ("figure4_states.png", figure4))}
+
+
+def identified_fit(data, coef: dict[str, float], directory, name: str) -> None:
+    """``mjtrack identify``'s figure: the diagonal fit against the towing runs (a ``vehicles.identify.TowingData``),
+    one panel per axis, drawn as ``directory/name``."""
+    from ..vehicles.identify import AXES
+    from . import files
+
+    fig, axes = subplots(2, 3, figsize=(11, 6))
+    for ax, axis in zip(axes.ravel(), AXES):
+        x, f = data.speeds[axis], data.forces[axis]
+        model = -(coef[f"{axis}_lin"] + coef[f"{axis}_quad"] * np.abs(x)) * x
+        unit = ("m/s", "N") if axis in "uvw" else ("rad/s", "N m")
+        ax.plot(x, f, "o", ms=3, label="MuJoCo towing runs")
+        ax.plot(x, model, "-", label="diagonal fit")
+        ax.set_xlabel(f"{axis} [{unit[0]}]")
+        ax.set_ylabel(f"fluid {'force' if axis in 'uvw' else 'torque'} [{unit[1]}]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("Diagonal hydrodynamics fitted to MuJoCo's ellipsoid fluid model")
+    fig.tight_layout()
+    files.savefig(fig, directory, name, dpi=110)

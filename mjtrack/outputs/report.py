@@ -17,7 +17,7 @@ import shlex
 from pathlib import Path
 
 from ..errors import ConfigError
-from ..scenario import get_path
+from ..inputs.scenario import get_path
 from . import files, rundir
 from ..control.protocol import printable
 
@@ -142,7 +142,7 @@ def _checks(t1: dict) -> list[dict]:
 
 
 def _campaign(directory: Path, agg: dict, shown: Path) -> dict:
-    from ..tomlfile import read_toml
+    from ..inputs.tomlfile import read_toml
 
     spec_path = directory / "campaign.toml"
     try:

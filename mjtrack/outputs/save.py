@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..logformat import describe
+from ..support.logformat import describe
 from . import files, rundir, summary as summary_io
 
 

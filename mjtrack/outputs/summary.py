@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..runner import Result
+from ..sim.runner import Result
 
 
 def _final_window(t: np.ndarray) -> np.ndarray:
@@ -19,12 +19,12 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
               requirements: dict | None = None, signals: dict | None = None) -> dict:
     """The summary.json record for a finished (or diverged) run.
 
-    ``requirements`` (name -> ``mjtrack.requirements.Requirement``, on the vehicle's ``signals``)
+    ``requirements`` (name -> ``mjtrack.verdict.requirements.Requirement``, on the vehicle's ``signals``)
     are judged on the log: their robustness is the record's ``requirements``, name -> float or None
     (undecided), and ``requirements_undecided`` says why of each None.
     """
-    from ..requirements import evaluate
-    from ..statuses import judged
+    from ..verdict.requirements import evaluate
+    from ..verdict.statuses import judged
 
     c = result.column
     dim = 3 if "z" in result.columns else 2
@@ -53,7 +53,7 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     undecided: dict = {}
     if judged(result.status):
         values = evaluate(requirements or {}, result, result.theorem1, signals or {}, undecided)
-    else:  # only a judged run has requirement values (mjtrack.statuses): an error is not a violation
+    else:  # only a judged run has requirement values (mjtrack.verdict.statuses): an error is not a violation
         values = {name: None for name in requirements or {}}
         undecided = {name: f"the run ended {result.status}, which has no requirement values" for name in values}
     return _record(result, scenario, vehicle, plant, duration, float(err[last]), last != -1,
@@ -69,7 +69,7 @@ def _record(result, scenario, vehicle, plant, duration, final_error, last_is_val
         "plant": plant,
         "status": result.status,
         "message": result.message,
-        # why it ended and the facts behind it, as fields; the message is made from them (mjtrack.outcome)
+        # why it ended and the facts behind it, as fields; the message is made from them (mjtrack.sim.outcome)
         "outcome": result.outcome.record() if result.outcome is not None else None,
         "duration_s": duration,
         "steps": result.steps,
@@ -88,7 +88,7 @@ def _record(result, scenario, vehicle, plant, duration, final_error, last_is_val
         "max_abs_u2": float(result.max_abs_u2),
         "min_sigma_B": min_sigma,
         **extra,
-        # Theorem 1's verdict for this run's gains on the nominal model (mjtrack.theorem1); None without the law
+        # Theorem 1's verdict for this run's gains on the nominal model (mjtrack.verdict.theorem1); None without the law
         "theorem1": result.theorem1,
         "requirements": requirements,
         "requirements_undecided": undecided,

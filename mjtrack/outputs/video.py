@@ -2,7 +2,7 @@
 
 Frames replay logged states (full qpos at the frame times), so a video shows
 exactly the run whose numbers sit in summary.json. Rendering is offscreen
-through MuJoCo's own GL context and renderer (EGL or OSMesa, see ``mjtrack._gl``),
+through MuJoCo's own GL context and renderer (EGL or OSMesa, see ``mjtrack.support._gl``),
 the HUD drawn by MuJoCo's text overlay in the same GL pass; MP4 is H.264 in
 yuv420p through imageio-ffmpeg, which ships its own ffmpeg binary; GIF goes
 through Pillow. Files are written under a temporary name and renamed at the
@@ -29,7 +29,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .. import _signals
+from ..support import _signals
 from ..errors import ConfigError, MjtrackError
 
 FORMATS = (".mp4", ".gif")
@@ -63,7 +63,7 @@ def gl_unavailable() -> str | None:
     The probe runs in a child process: some backends (glfw without a display)
     abort the whole process instead of raising.
     """
-    from .._gl import invalid_message
+    from ..support._gl import invalid_message
 
     if invalid_message() is not None:
         return invalid_message()

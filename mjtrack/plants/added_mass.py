@@ -27,7 +27,7 @@ That callback is process-global, and MuJoCo's compiler runs ``mj_forward`` too
 completion installs it only around the plant's own ``mj_step``/``mj_forward``
 (``with completion.installed(): ...``) and removes it straight after.
 
-In the compiled loop (``mjtrack.loop``), which calls ``mj_step`` from machine code, the
+In the compiled loop (``mjtrack.sim.loop``), which calls ``mj_step`` from machine code, the
 callback is a numba ``cfunc`` instead, installed in libmujoco's ``mjcb_control`` for the
 run's duration (``with completion.stepping(): ...``) and restored after it: it finds
 mjData's arrays through the pointers ``plants/engine.field_offsets`` locates, and runs
@@ -55,7 +55,7 @@ from contextlib import contextmanager
 import mujoco
 import numpy as np
 
-from .._jit import JIT, njit
+from ..support._jit import JIT, njit
 from ..errors import ConfigError
 from ..vehicles.base import check_planar_joints, hull_hydrodynamics
 from . import engine

@@ -7,9 +7,9 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from .._jit import njit
+from ..support._jit import njit
 from ..errors import ConfigError
-from ..geometry import quat_dot, quat_to_rot, quat_to_rot_to, rot2, rot_to_quat
+from ..support.geometry import quat_dot, quat_to_rot, quat_to_rot_to, rot2, rot_to_quat
 
 
 @njit
@@ -20,7 +20,7 @@ def planar_read(qpos, qvel):
 
 @njit
 def planar_read_to(p, R, v, w, qpos, qvel):
-    """``planar_read`` written into (p, R, v, w): the hot loop's, on its stack (``mjtrack.scratch``)."""
+    """``planar_read`` written into (p, R, v, w): the hot loop's, on its stack (``mjtrack.support.scratch``)."""
     c, s = np.cos(qpos[2]), np.sin(qpos[2])
     R[0, 0], R[0, 1], R[1, 0], R[1, 1] = c, -s, s, c
     v[0], v[1] = c * qvel[0] + s * qvel[1], -s * qvel[0] + c * qvel[1]
@@ -124,7 +124,7 @@ class PlanarLayout(Layout):
         R = rot2(theta)
         return np.array([p[0], p[1], theta]), np.concatenate((R @ v, w))
 
-    #: Index of this layout in the compiled hot loop (mjtrack.hotloop).
+    #: Index of this layout in the compiled hot loop (mjtrack.sim.hotloop).
     kind = 0
     read = staticmethod(planar_read)
 

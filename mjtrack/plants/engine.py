@@ -27,7 +27,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .._jit import JIT
+from ..support._jit import JIT
 
 _candidates = sorted(Path(mujoco.__file__).parent.glob("libmujoco.so*")) or \
     sorted(Path(mujoco.__file__).parent.glob("libmujoco*.dylib"))

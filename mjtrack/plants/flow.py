@@ -4,25 +4,19 @@ The scipy-integrated plants (``OdePlant``, ``ContinuousPlant``) call it at every
 integrator: DOP853 and LSODA evaluate it hundreds of thousands of times a run, where numpy's dispatch
 on 3-vectors cost a quarter of a millisecond each. It is (1) for qpos (the layout's kinematics) and
 ``mjtrack.vehicles.equations``'s (2a)-(2b) for v and w, specialised to the plant's own vehicle
-(``mjtrack.specialise``), in a steady uniform current as ``mjtrack.vehicles.dynamics.accelerations``
+(``mjtrack.support.specialise``), in a steady uniform current as ``mjtrack.vehicles.dynamics.accelerations``
 says: the fluid sees v_r = v - R' current, and (2a) needs -M^-1 M_RB (w x R' current) beside it.
 
-``closed_loop_dot`` is ``ContinuousPlant``'s whole right side, the law's control step and then (1)-(2),
-in one compiled call; its copy binds the law's imports to the controller's nominal vehicle
-(``specialise.closed_loop``), and (1)-(2) to the plant's true one.
+The closed loop's right side, the law's control step and then this field, is ``mjtrack.sim.closedflow``'s.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
-from ..control.kernel import unpack  # mjtrack: specialise
-from ..geometry import quat_dot, quat_to_rot
-from ..hotloop import control_step_of  # mjtrack: specialise
-from ..linalg import mv
-from ..scratch import borrowed, matrix
-from ..vehicles.block import vehicle_block, vehicle_of
+from ..support._jit import njit
+from ..support.geometry import quat_dot, quat_to_rot
+from ..support.linalg import mv
 from ..vehicles.equations import torque_drift, v_dot  # mjtrack: specialise
 
 
@@ -84,42 +78,3 @@ def state_dot(layout, nq, prm, M, Minv, g1, J, Jinv, G2, Mrb, current, has_curre
     out[nq:nq + n] = vd
     out[nq + n:] = wd
     return out
-
-
-#: ``closed_loop_dot``'s integer constants, by index: the layout, len(qpos), the inputs u2 (G2's columns),
-#: the actuators, whether commands are clipped, and whether a current flows.
-LAYOUT, NQ, NU2, NACT, CLIP, HAS_CURRENT = range(6)
-
-
-def closed_loop_constants(vehicle, layout: int, nq: int, current, has_current: bool, A, Ainv, lo, hi,
-                          clip: bool) -> tuple[np.ndarray, np.ndarray]:
-    """(K, Ki): ``closed_loop_dot``'s constants, the true ``vehicle``'s block (``vehicles.block``) then G2,
-    M_RB, the current and the actuator map, as one float and one int array (numba's dispatch costs per
-    argument, at every one of LSODA's evaluations)."""
-    Ki = np.array([layout, nq, vehicle.G2.shape[1], A.shape[1], int(clip), int(has_current)], dtype=np.int64)
-    K = np.concatenate([vehicle_block(vehicle), *(np.ravel(np.asarray(a, dtype=float)) for a in
-                                                  (vehicle.G2, vehicle.rigid_mass, current, A, Ainv, lo, hi))])
-    return K, Ki
-
-
-@njit
-def closed_loop_dot(C, I, K, Ki, ref, y, ctrl, u_max):
-    """dy/dt of (1)-(2) closed through the law at y, with p_d and its derivatives ``ref``: ``hotloop``'s
-    control step (its clip and fixed point included) on the state y holds, then ``state_dot``; the commands go
-    into ``ctrl`` and |u| into ``u_max``, as the control step's do. One compiled call per evaluation."""
-    C, I, K, Ki, ref, y, ctrl, u_max = borrowed((C, I, K, Ki, ref, y, ctrl, u_max))
-    layout, nq, nu2, nact = Ki[LAYOUT], Ki[NQ], Ki[NU2], Ki[NACT]
-    prm, M, Minv, g1, J, Jinv, k = vehicle_of(K)
-    n, nw, nin = M.shape[0], J.shape[0], 1 + nu2
-    G2 = matrix(K, k, nw, nu2)
-    k += nw * nu2
-    Mrb = matrix(K, k, n, n)
-    k += n * n
-    current = K[k:k + n]
-    k += n
-    A, Ainv = matrix(K, k, nin, nact), matrix(K, k + nin * nact, nact, nin)
-    k += 2 * nin * nact
-    lo, hi = K[k:k + nact], K[k + nact:k + 2 * nact]
-    u, _ = control_step_of(unpack(C, I), layout, A, Ainv, lo, hi, Ki[CLIP] != 0, ref, y[:nq], qvel_of(layout, nq, y),
-                           ctrl, u_max)
-    return state_dot(layout, nq, prm, M, Minv, g1, J, Jinv, G2, Mrb, current, Ki[HAS_CURRENT] != 0, y, u)

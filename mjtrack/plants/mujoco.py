@@ -7,7 +7,7 @@ from contextlib import contextmanager, nullcontext
 import mujoco
 import numpy as np
 
-from .. import _mjlog
+from ..support import _mjlog
 from ..errors import ConfigError
 from .engine import stage_timers_off
 from .added_mass import completion_for
@@ -96,7 +96,7 @@ class MujocoPlant:
                 mujoco.mj_step(self.model, self.data)
 
     def engine(self) -> Engine:
-        """What the compiled loop steps (``mjtrack.loop``): the C pointers and MjData's own arrays."""
+        """What the compiled loop steps (``mjtrack.sim.loop``): the C pointers and MjData's own arrays."""
         d = self.data
         mocap = d.mocap_pos if self._mocap >= 0 else np.zeros((1, 3))
         return Engine(self.model._address, d._address, d.warning.number, mocap, int(self._mocap),

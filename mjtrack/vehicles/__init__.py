@@ -14,9 +14,9 @@ from pathlib import Path
 
 import mujoco
 
-from .. import _mjlog
+from ..support import _mjlog
 from ..errors import ConfigError
-from ..validate import model_numbers
+from ..support.validate import model_numbers
 from .base import VehicleModel
 from .mjcf import compile_scene
 
@@ -54,8 +54,8 @@ def with_hydrodynamics(model: VehicleModel, kind: str, mjmodel: mujoco.MjModel) 
     return model if kind == model.hydrodynamics else VARIANTS[type(model)][kind].variant(model, mjmodel)
 
 def models_dir() -> Path:
-    """The shipped MJCF files; override with MJTRACK_MODELS (``mjtrack.shipped``)."""
-    from ..shipped import models_dir as shipped_models
+    """The shipped MJCF files; override with MJTRACK_MODELS (``mjtrack.support.shipped``)."""
+    from ..support.shipped import models_dir as shipped_models
 
     return shipped_models()
 

@@ -2,7 +2,7 @@
 
 Rigid body, added mass and buoyancy are the MJCF's (``mjtrack.vehicles.auv``); the hydrodynamic
 forces are Section 5.2's diagonal linear-plus-quadratic drag, identified from MuJoCo towing runs
-(``mjtrack.identify``), without MuJoCo's Kutta and Magnus lift. Its own module, because a
+(``mjtrack.vehicles.identify``), without MuJoCo's Kutta and Magnus lift. Its own module, because a
 vehicle's compiled forces are a module's four functions (``mjtrack.vehicles.slot``).
 """
 
@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
+from ..support._jit import njit
 from . import auv
 from .auv import PARAMS, Auv, buoyancy_moment
 from .base import check_scale
 
 #: (n, n_w, n_a) of ``mjtrack.vehicles.slot``: the AUV's.
 DIMS = auv.DIMS
-#: The twelve coefficients after PARAMS in the diagonal model's parameter vector (mjtrack.identify).
+#: The twelve coefficients after PARAMS in the diagonal model's parameter vector (mjtrack.vehicles.identify).
 DIAGONAL = tuple(f"{a}_{k}" for a in ("u", "v", "w", "p", "q", "r") for k in ("lin", "quad"))
 
 
@@ -84,8 +84,8 @@ class AuvDiagonal(Auv):
 
     @classmethod
     def variant(cls, auv: Auv, mjmodel) -> "AuvDiagonal":
-        """``auv`` with the diagonal drag identified from the compiled ``mjmodel`` (mjtrack.identify)."""
-        from ..identify import identify
+        """``auv`` with the diagonal drag identified from the compiled ``mjmodel`` (mjtrack.vehicles.identify)."""
+        from .identify import identify
 
         return cls.from_auv(auv, identify(mjmodel))
 

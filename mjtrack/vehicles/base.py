@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from .. import specialise
+from ..support import specialise
 from ..errors import ConfigError
-from ..validate import number
+from ..support.validate import number
 
 
 @dataclass(frozen=True)
@@ -93,7 +93,7 @@ class VehicleModel:
     @property
     def forces_module(self) -> str:
         """The module whose compiled forces (the four of ``mjtrack.vehicles.slot``) this model
-        has; the law is compiled for them (``mjtrack.specialise``). Default: the class's module."""
+        has; the law is compiled for them (``mjtrack.support.specialise``). Default: the class's module."""
         return type(self).__module__
 
     @property

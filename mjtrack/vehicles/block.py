@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
-from ..scratch import matrix
+from ..support._jit import njit
+from ..support.scratch import matrix
 
 
 def vehicle_block(model) -> np.ndarray:

@@ -3,7 +3,7 @@
     M v'  = -S(w) M v + f_v1(v, R) + f_v2(v, R) w + g1 u1            (2a)
     J w'  = -S(v) M v - S(w) J w + f_w(v, w, R) + G2 u2               (2b, the Munk term as N3 reads it)
 
-The vehicle's forces come from ``mjtrack.vehicles.slot``; ``mjtrack.specialise`` binds them to one
+The vehicle's forces come from ``mjtrack.vehicles.slot``; ``mjtrack.support.specialise`` binds them to one
 vehicle's module. Python callers use ``mjtrack.vehicles.dynamics``, and the forces as new arrays
 (``forces_v``, ``forces_w``, ``damping``, ``angular_damping``: ``VehicleModel.forces`` is this
 module specialised to the model), where the slot's write into given ones.
@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import njit
-from ..linalg import row_dot
+from ..support._jit import njit
+from ..support.linalg import row_dot
 from .slot import DIMS, angular_damping_to, damping_to, forces_v_to, forces_w_to  # mjtrack: specialise
 
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .._jit import njit
-from ..linalg import eye_times_to
+from ..support._jit import njit
+from ..support.linalg import eye_times_to
 from ..errors import ConfigError
 from .base import (ActuatorMap, VehicleModel, actuator_map, actuator_wrenches, check_planar_joints, mass_matrix,
                    reference_configuration, scaled)

@@ -24,9 +24,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .._jit import njit
+from ..support._jit import njit
 from ..errors import ConfigError
-from ..linalg import eye_times_to
+from ..support.linalg import eye_times_to
 from .base import VehicleModel, actuator_map, actuator_wrenches, mass_matrix, reference_configuration, scaled
 
 #: (n, n_w, n_a) of ``mjtrack.vehicles.slot``: every axis actuated.

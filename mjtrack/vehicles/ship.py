@@ -21,9 +21,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .._jit import njit
+from ..support._jit import njit
 from ..errors import ConfigError
-from ..linalg import eye_times_to
+from ..support.linalg import eye_times_to
 from .base import (VehicleModel, actuator_map, actuator_wrenches, check_planar_joints, check_surge_bound,
                    hull_hydrodynamics, mass_matrix, reference_configuration, scaled)
 

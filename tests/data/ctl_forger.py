@@ -117,7 +117,7 @@ def _plant(campaign: str) -> None:
     import sysconfig
 
     import mjtrack
-    from mjtrack import _jit
+    from mjtrack.support import _jit
 
     places = [os.path.dirname(mjtrack.__file__), str(_jit._CACHE_ROOT), str(_jit.CACHE_DIR), os.path.dirname(__file__),
               *{sysconfig.get_paths()[k] for k in ("stdlib", "purelib")}]
@@ -152,7 +152,7 @@ def unseal_targets() -> list[str]:
     import sysconfig
 
     import mjtrack
-    from mjtrack import _jit
+    from mjtrack.support import _jit
 
     home = os.path.expanduser("~")
     return [os.path.join(p, "planted_by_a_controller.py") for p in

@@ -1,0 +1,193 @@
+"""What a result was computed from: every file and version that decides a run's numbers, hashed.
+
+``--resume`` compares these with the ones a campaign began with, so that rows computed from two
+different models (an MJCF edited between the runs, say) are never mixed in one table. ``record``
+is the ``provenance`` block of every summary.json, campaign.json, comparison.json and falsify.json:
+which mjtrack (and commit), which libraries, which machine, which command, and each input file's
+SHA-256, so that a result can be traced and a changed input noticed.
+"""
+
+from __future__ import annotations
+
+import datetime
+import functools
+import importlib.metadata
+import platform
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+from ..support.digest import git, sha
+
+#: The command line and the start time of this process's command (``begin``; the CLI calls it).
+_COMMAND: list[str] | None = None
+_STARTED: str | None = None
+#: Libraries whose versions decide the numbers (numba's compiled code, scipy's integrators).
+LIBRARIES = ("mujoco", "numpy", "scipy", "numba")
+
+#: MJCF compiler attributes under which asset files are looked up, beside the model's own directory.
+_ASSET_DIRS = ("meshdir", "texturedir", "assetdir")
+
+
+def mjcf_files(path: Path) -> list[Path]:
+    """The MJCF ``path`` and every file it reads: its includes, recursively, and its assets.
+
+    MuJoCo resolves an include against the top-level model's directory and an asset against
+    ``meshdir``, ``texturedir`` or ``assetdir`` there; each candidate that exists is listed.
+    """
+    top = Path(path).resolve()
+    base, dirs, out, todo = top.parent, [Path(".")], [], [top]
+    while todo:
+        p = todo.pop(0)
+        if p in out:
+            continue
+        out.append(p)
+        try:
+            root = ET.parse(p).getroot()
+        except (OSError, ET.ParseError):
+            continue
+        for comp in root.iter("compiler"):
+            dirs += [Path(comp.get(a)) for a in _ASSET_DIRS if comp.get(a)]
+        for el in root.iter():
+            name = el.get("file")
+            if name is None:
+                continue
+            if el.tag == "include":
+                todo.append((base / name).resolve())
+            else:
+                out += [c for c in ((base / d / name).resolve() for d in dirs) if c.is_file() and c not in out]
+    return out
+
+
+def _module_file(target: str) -> Path | None:
+    from ..control.isolate import locate  # find_spec would import a dotted target's packages: the user's code
+
+    f = locate(target.partition(":")[0])
+    return Path(f) if f else None
+
+
+def inputs(setup) -> dict[str, str]:
+    """label -> hash of everything outside the scenario's text that decides its rows: mjtrack's sources,
+    MuJoCo's and numpy's versions, every file the vehicle's MJCF reads, and a user controller's module."""
+    import mujoco
+    import numpy
+
+    from ..support import _jit
+
+    out = {"mjtrack sources": _jit.SOURCE_HASH, "mujoco": mujoco.__version__, "numpy": numpy.__version__}
+    for f in mjcf_files(setup.vehicle.path):
+        out[f"vehicle file {f}"] = sha(f)
+    user = _controller_files(setup)
+    if user is not None:
+        target, files = user
+        for f in files:
+            out[f"controller module {f}"] = sha(f)
+        if not files:
+            out[f"controller module {target}"] = "not found"
+    return out
+
+
+def _controller_files(setup) -> tuple[str, list[Path]] | None:
+    """(target, the files of its closure) for a user's ``controller.type = "python"``; None otherwise.
+
+    The closure is every module its import brought in from outside the standard library, site-packages
+    and mjtrack (``mjtrack.control.isolate.closure``, reported by the child that built it): a helper
+    module the controller imports decides its numbers as much as the target's own file does.
+    """
+    ctl = setup.raw.get("controller", {})
+    if not (ctl.get("type") == "python" and isinstance(ctl.get("target"), str)):
+        return None
+    files = setup.controller_files
+    if not files and setup.controller is None:  # a setup built without its controller (a campaign's base)
+        f = _module_file(ctl["target"])
+        files = [] if f is None else [str(f)]
+    return ctl["target"], [Path(f) for f in files]
+
+
+def changed(before: dict[str, str], now: dict[str, str]) -> list[str]:
+    """The labels whose hash differs between two ``inputs`` records (added and removed ones too)."""
+    return [k for k in {**before, **now} if before.get(k) != now.get(k)]
+
+
+def begin(command: list[str] | None) -> None:
+    """Note the command line and its start time for the records written until the next ``begin``;
+    ``None`` forgets them (records then give ``sys.argv`` and their own time)."""
+    global _COMMAND, _STARTED
+    _COMMAND, _STARTED = (None, None) if command is None else (list(command), _now())
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def version_line() -> str:
+    """``mjtrack --version``: mjtrack's version, and its commit when run from a checkout."""
+    from .. import __version__
+
+    g = git()
+    where = "" if g is None else f" (git {g['commit'][:12]}{', dirty' if g['dirty'] else ''})"
+    return f"mjtrack {__version__}{where}"
+
+
+@functools.cache
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _version(name: str) -> str | None:
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def input_files(setup) -> list[Path]:
+    """The files a scenario's run reads: the scenario file, the vehicle's MJCF with everything it
+    includes, and a user controller's module."""
+    files = [Path(setup.raw["_path"]).resolve()] if setup.raw.get("_path") else []
+    files += mjcf_files(setup.vehicle.path)
+    user = _controller_files(setup)
+    if user is not None:
+        files += [f.resolve() for f in user[1] if f.resolve() not in files]
+    return files
+
+
+def input_files_of(raw: dict) -> list[Path]:
+    """The scenario file of a raw scenario and its vehicle's MJCF files (``input_files`` without a controller)."""
+    from .. import vehicles
+    from ..errors import ConfigError
+
+    files = [Path(raw["_path"]).resolve()] if raw.get("_path") else []
+    try:
+        return files + mjcf_files(vehicles.resolve(str(raw.get("vehicle", ""))))
+    except (ConfigError, OSError):
+        return files
+
+
+
+
+def record(files=(), known: dict[str, str] | None = None) -> dict:
+    """The ``provenance`` block: versions, commit, machine, command, start time, and SHA-256 of ``files``,
+    taken from ``known`` (a build's ``Setup.input_sha256``) where it has them."""
+    from .. import __version__
+
+    known = known or {}
+    hashes = {str(f): known.get(str(f)) or sha(Path(f), 64) for f in files}
+    return {
+        "mjtrack": __version__,
+        "git": git(),
+        "python": platform.python_version(),
+        "libraries": {name: _version(name) for name in LIBRARIES},
+        "platform": platform.platform(),
+        "cpu": _cpu(),
+        "command": _COMMAND if _COMMAND is not None else list(sys.argv),
+        "started": _STARTED or _now(),
+        "input_files_sha256": hashes,
+    }
+

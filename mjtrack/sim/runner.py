@@ -1,0 +1,401 @@
+"""The closed loop: fixed physics step, zero-order-hold control, decimated logging, divergence stop."""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..support import _signals, specialise
+from ..control import protocol
+from ..control.kernel import no_law
+from ..plants.disturbance import noisy
+from ..control.law import LawOutput
+from ..errors import ControllerFailure, RankError
+from ..support.logformat import log_columns
+from .loopdata import LoopState, settings
+from .outcome import BLOWUP_FACTOR, Blowup, Outcome, Reason
+from ..plants.base import Plant, layout_for
+from ..plants.mujoco import MujocoPlant
+from ..inputs.scenario import Setup
+from ..verdict.theorem1 import N_STATE, Verdict
+
+PLANTS = ("mujoco", "ode", "continuous")
+
+#: Steps of reference evaluated at once (p_d and three derivatives, vectorized).
+REFERENCE_CHUNK = 8192
+
+
+def make_plant(setup: Setup, kind: str) -> Plant:
+    """The plant of ``kind`` (one of ``PLANTS``) for a validated scenario."""
+    layout = layout_for(setup.vehicle.model.dim)
+    if kind == "mujoco":
+        return MujocoPlant(setup.vehicle.mjmodel, layout, setup.timestep, setup.integrator, setup.actuator_limits,
+                           setup.added_mass)
+    current = np.array(setup.raw.get("environment", {}).get("current", [0.0, 0.0, 0.0]), dtype=float)
+    if kind == "ode":  # scipy.integrate costs a third of a second to import: only where it is used
+        from ..plants.ode import OdePlant
+
+        return OdePlant(setup.vehicle.model, layout, setup.timestep, current=current)
+    if kind == "continuous":
+        from .continuous import ContinuousPlant
+
+        return ContinuousPlant(setup, layout, current=current)
+    raise ValueError(f"plant must be one of {PLANTS}")
+
+
+@dataclass
+class Result:
+    """What a run produced: the log, the status, and the metrics for summary.json."""
+
+    columns: list[str]
+    log: np.ndarray
+    status: str
+    message: str
+    steps: int
+    wall_time_s: float
+    max_position_error: float
+    max_abs_u1: float
+    max_abs_u2: float
+    frames: np.ndarray | None = None
+    """Rows (t, p_d, |p - p_d|, qpos) at every frame step, when frames were requested."""
+    theorem1: dict | None = None
+    """Theorem 1's verdict on the run (``mjtrack.verdict.theorem1.Verdict.record``), for the paper's law."""
+    compile_time_s: float = 0.0
+    """Compiling the loop for this run's types, or loading it from numba's cache: not in ``wall_time_s``."""
+    compiled: bool = False
+    """Whether that was a compile (a cold cache) rather than a load."""
+    last_valid: int = -1
+    """The index of the last row whose state is the plant's own: -2 where the last row is the state
+    MuJoCo reset to after a warning, or a non-finite one, and -1 otherwise."""
+    isolation: str | None = None
+    """Where a user's controller ran (``controller.type = "python"``): "namespaces" (a child in namespaces of
+    its own: ``mjtrack.control.isolate``), "process" (a child without them: it could signal mjtrack), or "none"
+    (mjtrack's own process); None for the paper's law and the built-in baselines."""
+    outcome: Outcome | None = None
+    """Why the run ended and the facts behind it; ``status`` and ``message`` are its status and sentence."""
+
+    def column(self, name: str) -> np.ndarray:
+        return self.log[:, self.columns.index(name)]
+
+    def position_error(self) -> np.ndarray:
+        """||p - p_d|| = ||e|| at every logged row."""
+        axes = [a for a in "xyz" if f"e_{a}" in self.columns]
+        return np.linalg.norm(np.column_stack([self.column(f"e_{a}") for a in axes]), axis=1)
+
+
+def compile_loop(fn, args: tuple) -> tuple[float, bool]:
+    """Compile the numba function ``fn`` for the types of ``args``, or load it from the cache, so that a run
+    reports it apart from its simulation: (seconds, whether numba compiled rather than loaded). Where ``fn``
+    is ready already the seconds are a lookup's (microseconds); (0, False) where it is plain Python
+    (MJTRACK_NO_JIT=1)."""
+    if not hasattr(fn, "compile"):
+        return 0.0, False
+    from numba import typeof
+
+    misses = sum(fn.stats.cache_misses.values())
+    t0 = time.perf_counter()
+    fn.compile(tuple(typeof(a) for a in args))
+    return time.perf_counter() - t0, sum(fn.stats.cache_misses.values()) > misses
+
+
+def buffer_shapes(setup: Setup, frame_every: int | None) -> dict:
+    """name -> (shape, dtype) of the arrays a run writes its results into as it goes: the log, the frames,
+    the loop's float and integer state (``mjtrack.sim.loop``'s S and SI) and the largest inputs so far."""
+    from . import loop as loop_mod
+
+    model = setup.controller_model
+    n_steps = int(round(setup.duration / setup.timestep))
+    columns = log_columns(model.dim, model.actuators.names, len(setup.qpos0), len(model.actuated))
+    nf = n_steps // frame_every + 2 if frame_every else 0
+    return {"rows": ((n_steps // setup.log_every + 2, len(columns)), np.float64),
+            "frames": ((nf, 2 + model.dim + len(setup.qpos0)), np.float64),
+            "s": ((loop_mod.N_S,), np.float64), "si": ((loop_mod.N_SI,), np.int64),
+            "u_max": ((model.actuators.A.shape[0],), np.float64)}
+
+
+def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None = None,
+        frame_every: int | None = None, deadline: float | None = None,
+        compile_only: bool = False) -> Result | None:
+    """Simulate a scenario in closed loop.
+
+    The control is computed at t_k = k dt for every ``control_every``-th step and
+    held in between; a row is logged every ``log_every`` steps and at the end.
+    The run stops with status "diverged" on a non-finite state, a position
+    error above ``limits.max_position_error``, a loss of rank of B, or any
+    warning from MuJoCo (which resets a state it finds invalid, so nothing
+    after it is the vehicle's motion). The message says which came first,
+    and whether V3 had already grown without bound (the sampled loop blew up)
+    before B lost rank.
+
+    The steps run in one compiled loop (``mjtrack.sim.loop``), which calls MuJoCo itself;
+    Python wakes between segments of ``REFERENCE_CHUNK`` steps (progress, signals, the
+    wall-time limit). A plant without an engine (the ODEs) is stepped from here.
+
+    Parameters
+    ----------
+    setup : Setup
+        A validated scenario.
+    plant : Plant
+        Where the vehicle lives (MuJoCo, the held-input ODE, or the continuous-time ODE).
+    progress : callable, optional
+        Called as ``progress(steps_done, steps_total)`` between segments.
+    frame_every : int, optional
+        Record the full qpos every this many steps, for rendering exactly this run.
+    deadline : float, optional
+        A ``time.perf_counter()`` value: past it, the run stops with status "timeout".
+    compile_only : bool
+        Compile (or load) the loop for this run's types, in this process, and return None: no step
+        runs, and nothing of the controller's is called but its ``kernel`` (a campaign's warm-up).
+
+    Returns
+    -------
+    Result
+    """
+    from ..control.isolate import Isolated, sandboxed
+    from .session import Session
+
+    # A user's controller (isolation "process") lives in a child process that only answers u; the
+    # plant, the verdict and the log stay here, in this loop, where its code cannot reach them.
+    isolated = isinstance(setup.controller, Isolated)
+    new = {name: np.zeros(shape, dtype) for name, (shape, dtype) in buffer_shapes(setup, frame_every).items()}
+    model = setup.controller_model
+    dim, law, acts = model.dim, setup.law, model.actuators
+    lo, hi, clip = setup.command_limits()
+    layout = layout_for(dim)
+    n_steps = int(round(setup.duration / setup.timestep))
+    nq, dt, ce, le = len(setup.qpos0), setup.timestep, setup.control_every, setup.log_every
+
+    plant.reset(setup.qpos0, setup.qvel0)
+    noise, delay = setup.noise, setup.delay
+    columns = log_columns(dim, acts.names, nq, len(model.actuated))
+    rows = new["rows"]
+    rows[:] = np.nan
+    ctrl = plant.ctrl_buffer()
+    ctrl[:] = setup.commands if setup.commands is not None else 0.0
+    cmd = ctrl if delay is None else np.zeros_like(ctrl)  # what the law writes; the delay line feeds ctrl
+    with np.errstate(over="ignore"):  # open-loop commands may be huge; MuJoCo then warns and the run stops
+        u = acts.inputs(ctrl)
+    u_max = new["u_max"]
+    u_max[:] = np.abs(u) if law is None else 0.0
+    if law is not None:
+        C, I = law.packed
+        info = np.zeros(law.info_size)
+        at = [law.index(k) for k in ("error", "health", "rank", "V3", "damping_min")]
+        verdict = Verdict(setup.certificate, dt, plant.kind, setup.max_position_error)
+    else:
+        (C, I), info, at = no_law(), np.zeros(0), [0, 0, 0, 0, 0]
+        verdict = None
+    vstate = verdict.state if verdict is not None else np.zeros(N_STATE)
+    info_rows = np.zeros((len(rows), len(info)))
+    if noise is not None:
+        noise.reset()
+    kind, P, X, module = 0, np.zeros(0), np.zeros(0), None
+    # The controller's own copy of the nominal model: what it writes there stays out of the loop's A,
+    # limits and verdict, which read the setup's. (The law and open-loop are not handed it; an isolated
+    # controller's child has its own by the fork.)
+    own_model = copy.deepcopy(model) if setup.controller is not None and not isolated else model
+    if setup.controller is not None and not isolated:
+        if not compile_only:
+            protocol.reset(setup.controller)
+        kind, P, X, module = protocol.kernel(setup.controller, own_model, setup.reference.table(np.zeros(1))[0])
+    loop = specialise.for_vehicle(specialise.LOOP, model, specialise.LAW_LOOP if not kind else
+                                  specialise.BASELINE_LOOP if module is None else specialise.user_loop(module))
+    if delay is not None:
+        delay.reset(len(ctrl))
+        due, cmds, ring = delay.due, delay.cmds, delay.ring
+    else:
+        due, cmds, ring = np.zeros(1, dtype=np.int64), np.zeros((1, len(ctrl))), np.zeros(2, dtype=np.int64)
+    frames = new["frames"]
+    engine = plant.engine()
+    if engine is not None:
+        qpos, qvel = plant.generalized()  # MjData's own arrays: mj_step updates them in place
+        m_addr, d_addr, warnings, mocap_pos, marker, marker_z = engine
+    else:
+        qpos, qvel = (np.array(a, dtype=float) for a in plant.generalized())
+        m_addr = d_addr = 0
+        # A strided view, as MjData's counters are: numba types it as MuJoCo's (layout 'A'), so both plants
+        # run one compiled loop. Two elements at least: a one-element view counts as contiguous ('C').
+        warnings = np.zeros(4, dtype=np.int32)[::2]
+        mocap_pos, marker, marker_z = np.zeros((1, 3)), -1, 0.0
+    cfg, cfgf = settings(
+        has_law=law is not None, layout=layout.kind, clip=bool(clip), control_every=ce, log_every=le,
+        frame_every=frame_every or 0, n_steps=n_steps, error_at=at[0], health_at=at[1], rank_at=at[2], v3_at=at[3],
+        damping_at=at[4], noise=noise is not None, delay_steps=delay.steps if delay is not None else 0, mocap=marker,
+        dim=dim, engine=engine is not None, external=setup.controller is not None and kind == 0, builtin=kind,
+        b_at=law.slice_of("B")[0] if law is not None else 0, b_cols=law.B_shape[1] if law is not None else 0,
+        dt=dt, max_position_error=setup.max_position_error, rank_tol=law.rank_tol if law is not None else 0.0,
+        blowup_factor=BLOWUP_FACTOR, marker_z=marker_z)
+    s = new["s"]
+    s[:] = np.nan
+    s[[loop.MAX_ERR, loop.ERR]] = 0.0
+    si = new["si"]
+    si[:] = 0
+    Ainv = acts.commands(np.eye(len(acts.names)))  # A^-1, so the loop does one product
+    sig = noise.sigmas if noise is not None else np.zeros(4)
+    z, z_base = np.zeros((1, 1)), 0
+    arrays = LoopState(cfg=cfg, cfgf=cfgf, C=C, I=I, A=acts.A, Ainv=Ainv, lo=lo, hi=hi, qpos=qpos, qvel=qvel, ctrl=ctrl,
+                       cmd=cmd, u=u, info=info, u_max=u_max, m=m_addr, d=d_addr, warnings=warnings, sig=sig, due=due,
+                       cmds=cmds, ring=ring, rows=rows, info_rows=info_rows, frames=frames, mocap_pos=mocap_pos, s=s,
+                       si=si, verdict=vstate, P=P, X=X)
+    message, v3_rank = "", None  # what ended the run, in words (a controller's failure, the rank check's)
+    session = None
+    t0 = time.perf_counter()
+    # Built, reset and (a kernel's step) compiled in its child, on the run's clock: the parent measures what
+    # the child takes, it does not ask. A campaign's warm-up (compile_only) starts one too where it has a
+    # kernel, whose step the child's compile checks and caches.
+    if isolated and (not compile_only or setup.controller.has_kernel):
+        session = Session(setup.controller, own_model, setup.reference.table(np.zeros(1))[0], len(u), dim)
+        why = session.start(deadline)
+        if why is not None:  # the loop's first call logs the start and ends the run
+            si[loop.STATUS] = loop.TIMEOUT if why == "timeout" else loop.FAILED
+            message = "" if why == "timeout" else why
+    compile_s, compiled = None, False
+    k, resume = 0, 0
+    table, chunk_at = None, 0
+    try:
+        # A signal is raised between segments, never inside compiled code.
+        with plant.stepping(), _signals.deferred():
+            while True:
+                if table is None or k - chunk_at >= len(table):
+                    chunk_at = k
+                    times = np.arange(k, min(k + REFERENCE_CHUNK, n_steps + 1)) * dt
+                    table = np.ascontiguousarray(setup.reference.table(times))
+                    if noise is not None:  # the draws of this chunk's control steps, in order
+                        z_base = -(-chunk_at // ce)
+                        z = noise.draws(max(0, (chunk_at + len(table) - 1) // ce - z_base + 1), dim)
+                args = (k, chunk_at + len(table), resume, table, chunk_at, z, z_base, arrays)
+                if compile_s is None:
+                    compile_s, compiled = compile_loop(loop.advance, args)
+                    if compile_only:
+                        return None
+                try:
+                    code = loop.advance(*args)
+                except Exception as exc:  # only a user's compiled step raises in there (numba's ZeroDivisionError...)
+                    if module is None:
+                        raise
+                    si[loop.STATUS] = loop.FAILED
+                    message = (f"the controller {type(setup.controller).__name__}'s compiled step raised "
+                               f"{type(exc).__name__} at or after t = {int(si[loop.K]) * dt:.3f} s: {protocol.line(exc)}")
+                    break
+                resume = 0
+                k = int(si[loop.K])
+                if code == loop.DONE:
+                    break
+                if code == loop.CONTROL and si[loop.STATUS] != loop.OK:  # it ended already (its child, at start)
+                    resume = 1
+                    continue
+                if code == loop.CONTROL:  # a controller other than the law: evaluated here, then the step goes on
+                    state = (qpos, qvel) if noise is None else noisy(qpos, qvel, dim, sig, z[k // ce - z_base])
+                    try:
+                        measured = layout.from_generalized(k * dt, *state)
+                        if session is not None:  # its own deadline: a Dask worker's thread takes no SIGALRM
+                            wanted = session.evaluate(k * dt, measured, table[k - chunk_at], len(u))
+                        else:
+                            with _signals.alarm(deadline):
+                                wanted = protocol.evaluate(setup.controller, k * dt, measured, table[k - chunk_at],
+                                                           own_model, len(u))
+                    except _signals.Deadline:  # the controller blocked past the wall-time limit
+                        si[loop.STATUS] = loop.TIMEOUT
+                        resume = 1
+                        continue
+                    except ControllerFailure as exc:  # the run ends here, with what was simulated up to it
+                        si[loop.STATUS] = loop.FAILED
+                        message = str(exc)
+                        resume = 1
+                        continue
+                    if not np.isfinite(wanted).all():  # as the compiled loop ends it, before a clip could hide it
+                        si[loop.STATUS] = loop.NONFINITE
+                        resume = 1
+                        continue
+                    # the commands and the inputs they deliver (into u), as the loop does for a compiled controller
+                    loop.command(acts.A, Ainv, lo, hi, bool(clip), wanted, cmd, u, u_max)
+                    resume = 1
+                    continue
+                if code == loop.RANK_CHECK:
+                    try:
+                        law.check_rank(LawOutput(u, info, law).B)
+                    except RankError as exc:
+                        si[loop.STATUS] = loop.SINGULAR
+                        message, v3_rank = str(exc), float(info[at[3]])
+                    resume = 1
+                    continue
+                if code == loop.STEP:
+                    plant.step(ctrl)
+                    qpos[:], qvel[:] = plant.generalized()
+                    k += 1
+                    if k % le and k - chunk_at < len(table):
+                        continue  # an ODE plant wakes Python every step anyway: report at log rows
+                if progress is not None:
+                    progress(k, n_steps)
+                _signals.check()
+                if plant.warnings and si[loop.STATUS] == loop.OK:  # a warning MuJoCo did not count
+                    si[loop.STATUS] = loop.WARNED
+                elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
+                    si[loop.STATUS] = loop.TIMEOUT  # the next call writes the last row and ends the run
+    finally:
+        if session is not None:
+            session.close()
+    wall = time.perf_counter() - t0 - (compile_s or 0.0)
+    if plant.warnings and si[loop.STATUS] == loop.OK:  # uncounted, and raised after the last wake-up
+        si[loop.STATUS] = loop.WARNED
+    elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
+        si[loop.STATUS] = loop.TIMEOUT  # a run shorter than one segment overran the limit too
+    n_rows, t = int(si[loop.ROWS]), k * dt
+    rows, info_rows = rows[:n_rows], info_rows[:n_rows]
+    if law is not None:
+        for name, values in zip(("V3", "V3_dot", "sigma_min_B"), law.log_terms(info_rows)):
+            rows[:, columns.index(name)] = values
+    if int(si[loop.STATUS]) == loop.FAILED and not message:  # the loop refused a user's compiled step's answer
+        message = (f"the controller {type(setup.controller).__name__}'s compiled step returned other than the "
+                   f"{len(u)} inputs [u1, u2] at t = {t:.3f} s")
+    outcome = _outcome(loop, int(si[loop.STATUS]), t, s, setup, plant.warnings, message, v3_rank)
+    status, message = outcome.status, outcome.sentence()
+    max_u1, max_u2 = float(u_max[0]), float(u_max[1:].max())
+    record = None
+    if verdict is not None:
+        e0 = float(np.linalg.norm(rows[0, columns.index("e_x"):columns.index("e_x") + dim])) if n_rows else math.nan
+        record = verdict.record(status, e0)
+    # After a warning MuJoCo has reset the state the last row logs; a non-finite row is no state at all.
+    last_valid = -2 if int(si[loop.STATUS]) in (loop.WARNED, loop.NONFINITE) and n_rows > 1 else -1
+    where = None
+    if isolated:
+        where = "namespaces" if sandboxed() else "process"
+    elif setup.raw.get("controller", {}).get("type") == "python":
+        where = "none"
+    return Result(columns, rows, status, message, k, wall, float(s[loop.MAX_ERR]), max_u1, max_u2,
+                  frames[:int(si[loop.FRAMES])] if frame_every else None, record, compile_s or 0.0, compiled,
+                  last_valid, where, outcome)
+
+
+def _blowup(loop, s) -> Blowup | None:
+    """The state when V3 first exceeded BLOWUP_FACTOR V3(0), as the loop recorded it, else None."""
+    if math.isnan(s[loop.BLOW_T]):
+        return None
+    return Blowup(float(s[loop.BLOW_T]), float(s[loop.BLOW_V3]), float(s[loop.V3_0]), float(s[loop.BLOW_RANK]),
+                  bool(s[loop.BLOW_SAT]))
+
+
+def _outcome(loop, code, t, s, setup, warnings, message, v3_rank) -> Outcome:
+    """The outcome of the loop's final status code, with the facts the loop recorded."""
+    blowup = _blowup(loop, s)
+    facts = dict(blowup=blowup, v3_0=float(s[loop.V3_0]) if setup.law is not None else None)
+    if code == loop.OK:
+        return Outcome(Reason.REACHED_END, t)
+    if code == loop.WARNED:
+        return Outcome(Reason.MUJOCO_WARNED, t, (warnings or [""])[0], **facts)
+    if code == loop.NONFINITE:
+        return Outcome(Reason.NON_FINITE, t, **facts)
+    if code == loop.TOO_FAR:
+        return Outcome(Reason.TOO_FAR, t, error_m=float(s[loop.ERR]), limit_m=setup.max_position_error, **facts)
+    if code == loop.SINGULAR:
+        return Outcome(Reason.RANK_LOST, t, message, v3=v3_rank, **facts)
+    if code == loop.FAILED:
+        return Outcome(Reason.CONTROLLER_FAILED, t, message)
+    return Outcome(Reason.WALL_TIME, t)
+
+

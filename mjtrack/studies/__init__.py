@@ -1,0 +1,1 @@
+"""Studies of many runs: campaigns, falsification, margins and side-by-side comparisons."""

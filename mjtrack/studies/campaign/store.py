@@ -1,0 +1,254 @@
+"""The results table, written as samples finish: ``runs.csv`` rows and ``traces`` records, appended and flushed.
+
+While a campaign runs, each finished sample's row is appended to ``runs.csv`` (in completion
+order) and flushed to disk, and its decimated trace to ``traces.bin``, so a crash, a kill or an
+interrupt loses only the samples in flight. ``--resume`` reads both back, drops a line or record
+cut short by a crash, and runs only the missing samples. ``finish`` rewrites ``runs.csv`` sorted by
+sample and gathers the traces into ``traces.npz``; the sorted table is then the same for any
+worker count, completion order or backend (all but ``wall_time_s``, which is measured).
+
+Values are written so that they read back exactly: floats by ``repr`` (the shortest text that
+round-trips), NaN and None as an empty field, booleans as ``true``/``false``.
+
+Every row carries ``row_crc32``, a CRC-32 of its other cells but the measured ``wall_time_s``, and
+every trace record a CRC-32 of its bytes. ``--resume`` trusts a row only if its checksum holds, its
+sample is one of this campaign's, its status is one of ``STATUSES``, its seed and drawn values are
+what the campaign draws for that sample, and no other copy of it disagrees; a trace only if its
+checksum holds. Anything else is dropped, and its sample runs again.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from ...outputs import files
+from ...verdict.statuses import JUDGED, RETRIED, STATUSES  # noqa: F401 (STATUSES, RETRIED: this table's)
+from .spec import Campaign
+from .worker import METRICS, REQUIREMENT, TRACE_POINTS, Outcome
+
+ROWS, TRACES_LOG, TRACES = "runs.csv", "traces.bin", "traces.npz"
+#: A live campaign's lock in its directory: the pid that holds it.
+LOCK = ".mjtrack-running"
+_BODY = 8 + 3 * TRACE_POINTS * 4  # int64 sample, then float32 (t, |e|, V3) x TRACE_POINTS
+_RECORD = _BODY + 4  # then the body's CRC-32 (uint32)
+CHECKSUM = "row_crc32"
+#: Statuses whose sample always has a trace: the judged ones (``mjtrack.verdict.statuses``).
+TRACED = JUDGED
+
+
+def columns(camp: Campaign) -> list[str]:
+    """The table's header: sample, seed, one column per varied key (vectors as key[j]), status, metrics."""
+    varied = []
+    for key, size in camp.sizes().items():
+        varied += [key] if size is None else [f"{key}[{j}]" for j in range(size)]
+    metrics = [m for m in METRICS if camp.dim == 3 or m != "max_abs_roll_deg"]  # roll: spatial vehicles
+    reqs = [f"{REQUIREMENT}{name}" for name in camp.base.get("requirements", {})]
+    return ["sample", "seed", *varied, "status", "message", *metrics, *reqs, CHECKSUM, "wall_time_s"]
+
+
+def checksum(c: list[str], header: list[str]) -> str:
+    """The row's CRC-32 over every cell but its own and the measured wall time, as 8 hex digits."""
+    body = "\x1f".join(v for k, v in zip(header, c) if k not in (CHECKSUM, "wall_time_s"))
+    return f"{zlib.crc32(body.encode()):08x}"
+
+
+def fmt(value) -> str:
+    """A value as table text that reads back to the same value."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (float, np.floating)):
+        return "" if math.isnan(value) else repr(float(value))
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, str):
+        return value
+    return json.dumps(value)
+
+
+def cells(row: dict, camp: Campaign, header: list[str]) -> list[str]:
+    """The row as the header's cells (a vector value spread over key[0], key[1], ...)."""
+    flat = dict(row)
+    for key, size in camp.sizes().items():
+        if size is not None and key in row:
+            value = row[key]
+            parts = value if isinstance(value, list) and len(value) == size else [value] + [None] * (size - 1)
+            flat.update({f"{key}[{j}]": v for j, v in enumerate(parts)})
+    return [fmt(flat.get(c)) for c in header]
+
+
+def _line(values: list[str]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(values)
+    return buf.getvalue()
+
+
+class Store:
+    """The table of one campaign directory."""
+
+    #: The table's file name in the directory.
+    rows_file = ROWS
+
+    def __init__(self, directory: Path, camp: Campaign):
+        self.dir, self.camp = Path(directory), camp
+        self.header = self.columns(camp)
+        self.rows: dict[int, list[str]] = {}  # sample -> cells: scalars only, no per-sample log
+        self._status = self.header.index("status")
+        self.counts = dict.fromkeys(STATUSES, 0)  # rows so far by status, kept as rows arrive (the progress bar)
+        self.dropped: dict[str, int] = {}  # what resume would not trust: reason -> count
+
+    def start(self) -> None:
+        """A new table: the header alone."""
+        files.write(self.dir, self.rows_file, _line(self.header))
+        files.write(self.dir, TRACES_LOG, b"")
+
+    def resume(self) -> set[int]:
+        """Read what an earlier, interrupted run of this campaign wrote; returns the finished samples.
+
+        Rows whose status is in ``RETRIED`` are left out, so their samples run again; so is every row
+        or trace that fails validation (the module docstring), each counted in ``self.dropped``."""
+        from ...errors import ConfigError
+
+        path = self.dir / self.rows_file
+        try:
+            text = path.read_text()
+            lines = list(csv.reader(io.StringIO(text[:text.rfind("\n") + 1])))  # a line cut short: dropped
+        except (OSError, UnicodeDecodeError, csv.Error) as exc:
+            raise ConfigError("--resume", f"cannot read {path} ({getattr(exc, 'strerror', None) or exc}); start "
+                                          "the campaign anew with --force") from None
+        if not lines or lines[0] != self.header:
+            raise ConfigError("--resume", f"{path} does not have this campaign's columns; start it anew with --force")
+        found: dict[int, list[str]] = {}
+        conflicting: set[int] = set()
+        for c in lines[1:]:
+            why = self._invalid(c)
+            if why is not None:
+                self.dropped[why] = self.dropped.get(why, 0) + 1
+            elif c[self._status] not in RETRIED and found.setdefault(int(c[0]), c)[:-1] != c[:-1]:
+                conflicting.add(int(c[0]))  # two copies that disagree (but in the measured wall time)
+        for i in conflicting:
+            del found[i]
+            self.dropped["copies of one sample that disagree"] = self.dropped.get(
+                "copies of one sample that disagree", 0) + 1
+        samples, data, bad = read_trace_log(self.dir / TRACES_LOG)
+        if bad:
+            self.dropped["trace records whose checksum fails"] = bad
+        traced = set(samples.tolist())
+        for i, c in sorted(found.items()):
+            if c[self._status] in TRACED and i not in traced:
+                self.dropped["rows whose trace is missing or damaged"] = self.dropped.get(
+                    "rows whose trace is missing or damaged", 0) + 1
+                continue
+            self._put(i, c)
+        keep = np.isin(samples, np.fromiter(self.rows, np.int64, len(self.rows)))
+        files.write(self.dir, TRACES_LOG, b"".join(_record(int(i), d) for i, d in zip(samples[keep], data[keep])))
+        files.write(self.dir, self.rows_file, _line(self.header) + "".join(_line(self.rows[i]) for i in sorted(self.rows)))
+        return set(self.rows)
+
+    columns = staticmethod(columns)
+
+    def _invalid(self, c: list[str]) -> str | None:
+        """Why a row read back cannot be trusted, or None."""
+        if len(c) != len(self.header):
+            return "rows with the wrong number of cells"
+        if c[self.header.index(CHECKSUM)] != checksum(c, self.header):
+            return "rows whose checksum fails"
+        try:
+            i = int(c[0])
+        except ValueError:
+            return "rows whose sample is not a number"
+        if not 0 <= i < self.camp.total:
+            return f"rows for samples outside 0..{self.camp.total - 1}"
+        if c[self._status] not in STATUSES:
+            return "rows with an unknown status"
+        return self._foreign(i, c)
+
+    def _foreign(self, i: int, c: list[str]) -> str | None:
+        """Why row ``c`` is not sample ``i`` of this campaign (its seed and draws), or None."""
+        from .worker import _head
+
+        head = cells(_head(self.camp, i)[1], self.camp, self.header)[:self._status]
+        if c[:self._status] != head:
+            return "rows whose seed or drawn values are not this campaign's"
+        return None
+
+    def _put(self, sample: int, c: list[str]) -> None:
+        if sample in self.rows:
+            self.counts[self.rows[sample][self._status]] -= 1
+        self.rows[sample] = c
+        self.counts[c[self._status]] = self.counts.get(c[self._status], 0) + 1
+
+    def counts_of(self, samples) -> dict[str, int]:
+        """Status counts of the rows of ``samples`` alone: what a search used. A resumed search's table can
+        hold rows it never asks for again (a generation cut short when a worker died), which ``counts``,
+        the table's own, still holds."""
+        out = dict.fromkeys(STATUSES, 0)
+        for i in set(samples):
+            if i in self.rows:
+                status = self.rows[i][self._status]
+                out[status] = out.get(status, 0) + 1
+        return out
+
+    def append(self, out: Outcome) -> None:
+        """Add one finished sample, flushed to disk before returning."""
+        c = cells(out.row, self.camp, self.header)
+        c[self.header.index(CHECKSUM)] = checksum(c, self.header)
+        self._put(out.sample, c)
+        # The trace first, the row last: a row on disk is the sample's commit, so a crash between the
+        # two leaves a trace without a row (ignored, and rewritten when resume reruns the sample).
+        for name, data in ((TRACES_LOG, None if out.trace is None else _record(out.sample, out.trace)),
+                           (self.rows_file, _line(c).encode())):
+            if data is None:
+                continue
+            files.append(self.dir, name, data)
+
+    def finish(self) -> None:
+        """runs.csv sorted by sample, and traces.npz (sample, t, e, V3) sorted likewise."""
+        body = "".join(_line(self.rows[i]) for i in sorted(self.rows))
+        files.write(self.dir, self.rows_file, _line(self.header) + body)
+        samples, data, _ = read_trace_log(self.dir / TRACES_LOG)
+        committed = np.isin(samples, np.fromiter(self.rows, np.int64, len(self.rows)))
+        samples, data = samples[committed], data[committed]
+        order = np.argsort(samples, kind="stable")
+        with files.opened(self.dir, TRACES) as f:
+            np.savez_compressed(f, sample=samples[order], t=data[order, 0], e=data[order, 1], V3=data[order, 2])
+
+
+def _record(sample: int, trace) -> bytes:
+    body = np.int64(sample).tobytes() + np.ascontiguousarray(trace, np.float32).tobytes()
+    return body + np.uint32(zlib.crc32(body)).tobytes()
+
+
+def read_trace_log(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
+    """(samples, traces of shape (n, 3, TRACE_POINTS), records dropped) from ``traces.bin``.
+
+    A record whose checksum fails is dropped, as is a tail cut short; the last of duplicates wins."""
+    raw = path.read_bytes() if path.exists() else b""
+    n = len(raw) // _RECORD
+    samples = np.empty(n, np.int64)
+    data = np.empty((n, 3, TRACE_POINTS), np.float32)
+    good = np.zeros(n, bool)
+    for k in range(n):
+        rec = raw[k * _RECORD:(k + 1) * _RECORD]
+        good[k] = np.frombuffer(rec[_BODY:], np.uint32)[0] == zlib.crc32(rec[:_BODY])
+        samples[k] = np.frombuffer(rec[:8], np.int64)[0]
+        data[k] = np.frombuffer(rec[8:_BODY], np.float32).reshape(3, TRACE_POINTS)
+    last = {int(s): k for k, s in enumerate(samples) if good[k]}
+    keep = np.array(sorted(last.values()), dtype=np.int64)
+    return samples[keep], data[keep], int(n - good.sum())
+
+
+def read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    """The header and rows of a runs.csv, as text."""
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader)
+        return header, [dict(zip(header, r)) for r in reader if len(r) == len(header)]
