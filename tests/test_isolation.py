@@ -536,6 +536,228 @@ def test_a_process_an_api_user_starts_while_a_controller_runs_outlives_the_run(s
         mine.wait()
 
 
+def _box_says(err: str) -> dict[str, str]:
+    return dict(line.removeprefix("controller: BOX: ").rsplit(": ", 1) for line in err.splitlines()
+                if line.startswith("controller: BOX: "))
+
+
+def _devices() -> list[str]:
+    """This machine's device nodes: /dev's and /dev/pts's (the terminals), each a char or block device."""
+    import stat
+
+    found = []
+    for d in ("/dev", "/dev/pts"):
+        for name in sorted(os.listdir(d)):
+            path = os.path.join(d, name)
+            try:
+                mode = os.lstat(path).st_mode
+            except OSError:
+                continue
+            if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+                found.append(path)
+    return found
+
+
+@pytest.mark.physics
+def test_a_boxed_controller_opens_no_device_but_null_zero_full_and_the_random_ones(user_path, tmp_path, capsys):
+    # Pass 9: a read-only mount still lets a device be written: the controller wrote a forged "ok" line on the
+    # user's terminal (/dev/pts/N), and as root a disk's sectors (/dev/loop0). Its /dev is now its own.
+    assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    devices = _devices()
+    harmless = {f"/dev/{n}" for n in isolate.DEVICES}
+    assert len(set(devices) - harmless) >= 3, devices  # a terminal, /dev/tty, a disk or the like to try
+    path = _scenario(tmp_path / "s.toml", "ctl_box:Prober", f'how = "devices", paths = {devices!r}'.replace("'", '"'))
+    code, _, err = run_cli(["run", str(path), "--out", str(tmp_path / "o"), "--set", "duration=0.05", "--no-figures"],
+                           capsys)
+    said = _box_says(err)
+    assert set(said) == set(devices) | {"/dev/null", "/dev/urandom"}, err
+    opened = sorted(p for p, how in said.items() if how == "ok")
+    assert opened == sorted(harmless & set(devices) | {"/dev/null", "/dev/urandom"}), said
+
+
+@pytest.mark.physics
+def test_a_boxed_controller_can_neither_write_procfs_nor_remount_it(user_path, tmp_path, capsys):
+    # Pass 9: as root, procfs outside /proc/sys was the machine's to set (/proc/irq/*/smp_affinity). It is
+    # read-only to the user's code, which is root of its own namespace: so every mount call is denied.
+    assert isolate.sandboxed(), "this kernel refuses user namespaces (unshare --user --pid --fork true fails)"
+    path = _scenario(tmp_path / "s.toml", "ctl_box:Prober", 'how = "proc"')
+    code, _, err = run_cli(["run", str(path), "--out", str(tmp_path / "o"), "--set", "duration=0.05", "--no-figures"],
+                           capsys)
+    assert _box_says(err) == {"/proc/self/comm": "EROFS", "remount /proc": "EACCES"}, err
+
+
+def test_a_request_to_a_child_that_reads_none_gives_up_at_the_deadline():
+    # A child that stops reading fills the request pipe; a request then waits for room until the deadline.
+    watch = isolate.fork(lambda writer, reader: time.sleep(30))
+    try:
+        deadline, sent = time.perf_counter() + 2.0, 0
+        while watch.send(b"c", deadline):
+            sent += 1
+            assert sent < 1 << 24, "the pipe never filled"
+        late = time.perf_counter() - deadline
+    finally:
+        watch.close()
+    assert sent >= 4096 and 0 <= late < 1.0, (sent, late)  # a pipe's capacity went through, then it gave up
+
+
+@pytest.mark.physics
+def test_no_controller_can_open_the_memory_of_a_process_of_mjtracks(user_path, tmp_path, capfd, sandbox):
+    # Pass 9: without namespaces a campaign's own process stayed dumpable, so a sample's controller rewrote
+    # its memory through /proc/PID/mem (the campaign's name, in campaign.json); and as root nothing held, for
+    # root may ptrace any process. The campaign's process is now not dumpable while it runs samples, and
+    # the user's code holds no capability. Here this test's process is the campaign's (and the run's).
+    path = _scenario(tmp_path / "s.toml", "ctl_box:Prober", f'how = "memory", pids = [{os.getpid()}]')
+    code, _, err = run_cli(["run", str(path), "--out", str(tmp_path / "o"), "--set", "duration=0.05", "--no-figures"],
+                           capfd)
+    refused = ("EACCES", "EPERM", "EROFS")  # by the process's guard, or (namespaces) a read-only procfs first
+    assert list(_box_says(err)) == [f"/proc/{os.getpid()}/mem"] and _box_says(err)[f"/proc/{os.getpid()}/mem"] in \
+        refused, err
+    (tmp_path / "c.toml").write_text(f'name = "c"\nscenario = "{path}"\nsamples = 1\n[set]\nduration = 0.05\n')
+    code, _, err = run_cli(["campaign", str(tmp_path / "c.toml"), "--out", str(tmp_path / "c"), "--workers", "1",
+                            "--quiet", "--no-report"], capfd)
+    assert code == 0 and _box_says(err).get(f"/proc/{os.getpid()}/mem") in refused, err
+
+
+def test_a_campaigns_process_is_not_dumpable_while_its_samples_run(user_path, tmp_path, capfd, monkeypatch):
+    # Run by root, a controller without capabilities is refused any process's memory anyway (the test above);
+    # run by a user, what refuses it is that the campaign's process is not dumpable while samples run.
+    from mjtrack.studies.campaign import store
+
+    seen = []
+    append = store.Store.append
+    monkeypatch.setattr(store.Store, "append", lambda self, out: (seen.append(
+        isolate._prctl(isolate.PR_GET_DUMPABLE, 0, 0, 0, 0)), append(self, out))[1])
+    before = isolate._prctl(isolate.PR_GET_DUMPABLE, 0, 0, 0, 0)
+    path = _scenario(tmp_path / "s.toml", "ctl_example:Constant", "u1 = 1.0, u2 = 0.1")
+    (tmp_path / "c.toml").write_text(f'name = "c"\nscenario = "{path}"\nsamples = 2\n[set]\nduration = 0.02\n')
+    code, _, err = run_cli(["campaign", str(tmp_path / "c.toml"), "--out", str(tmp_path / "c"), "--workers", "1",
+                            "--quiet", "--no-report"], capfd)
+    assert code == 0, err
+    assert before == 1 and seen == [0, 0] and isolate._prctl(isolate.PR_GET_DUMPABLE, 0, 0, 0, 0) == 1, seen
+
+
+def _wait_until_idle(pid: int, quiet_s: float = 3.0, limit_s: float = 120.0) -> None:
+    """Until process ``pid`` has used no CPU for ``quiet_s`` (it is blocked), after 2 s at least."""
+    def cpu():
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rpartition(")")[2].split()
+        return int(fields[11]) + int(fields[12])  # utime + stime, in clock ticks
+
+    t0 = time.perf_counter()
+    time.sleep(2.0)
+    last, since = cpu(), time.perf_counter()
+    while time.perf_counter() - t0 < limit_s:
+        time.sleep(0.5)
+        now = cpu()
+        if now != last:
+            last, since = now, time.perf_counter()
+        elif time.perf_counter() - since >= quiet_s:
+            return
+    raise AssertionError(f"process {pid} never blocked within {limit_s} s")
+
+
+@pytest.mark.physics
+def test_a_controller_that_fills_its_pipe_and_stops_reading_still_ends_on_sigterm(tmp_path, sandbox):
+    # Pass 9: it wrote answer frames ahead and read no more requests; mjtrack's request write blocked on the
+    # full pipe, where SIGTERM and SIGINT were only recorded, until SIGKILL. The write now waits as a read does.
+    path = _scenario(tmp_path / "s.toml", "ctl_box:Prober", 'how = "flood", frames = 100000')
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(DATA)])}
+    if sandbox == "process":
+        env["MJTRACK_TEST_NO_NAMESPACES"] = "1"
+    code = ("import os, sys; from mjtrack.control import isolate\n"
+            "if os.environ.get('MJTRACK_TEST_NO_NAMESPACES'): isolate._namespaces['ok'] = False\n"
+            "from mjtrack import cli; sys.exit(cli.main(sys.argv[1:]))")
+    proc = subprocess.Popen([sys.executable, "-c", code, "run", str(path), "--out", str(tmp_path / "o"),
+                             "--set", "duration=200", "--no-figures"], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_until_idle(proc.pid)  # the build, then 65536 steps' requests fill the pipe: it waits, on no CPU
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=10)  # the relay's grace, then its kill, with time to spare
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM and "Traceback" not in err, (proc.returncode, err[-2000:])
+
+
+def _mangled(path: bytes) -> bytes:
+    """``path`` as the kernel writes it into /proc/self/mountinfo (fs/seq_file.c's ``mangle_path`` with
+    " \\t\\n\\\\"): those four as a backslash and three octal digits, every other byte as it is."""
+    return b"".join(b"\\%03o" % c if c in b" \t\n\\" else bytes([c]) for c in path)
+
+
+@given(st.lists(st.binary(min_size=1, max_size=12).filter(lambda b: b"\0" not in b and b"/" not in b), min_size=1,
+                max_size=4))
+def test_a_mount_point_is_read_back_as_its_bytes_whatever_they_are(parts):
+    # Pass 9: "/srv/Données" (a USB stick's, a FUSE mount's) was read back as Latin-1 escapes, so its remount
+    # failed and sandboxed() turned the namespaces off, silently, for every run.
+    path = b"/" + b"/".join(parts)
+    assert os.fsencode(isolate.mountinfo_path(_mangled(path))) == path
+
+
+def test_a_kernel_that_refuses_the_namespaces_is_said_once(monkeypatch, capsys):
+    # Pass 9: where the sandbox could not be made (a mount it could not remount), every run fell back to a bare
+    # process and nothing said so but summary.json's "isolation".
+    from mjtrack.support import _jit
+
+    monkeypatch.setattr(isolate, "_namespaces", {})
+    monkeypatch.setattr(isolate, "_unshare", lambda sealed, cache=None: False)
+    monkeypatch.setattr(_jit.say, "__defaults__", (set(),))  # its once-per-process memory, fresh
+    assert not isolate.sandboxed() and not isolate.sandboxed()
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no namespaces of its own" in err, err
+
+
+@pytest.mark.physics
+def test_mounts_named_in_utf8_or_below_a_sealed_directory_are_read_only_to_the_child(tmp_path):
+    # Pass 9, in a mount namespace of the test's own (as root of a user namespace): a tmpfs named in UTF-8
+    # turned the sandbox off; one below a sealed directory in /tmp (the working directory) stayed writable;
+    # and a read-only mount still lets a device on it be written.
+    script = tmp_path / "inside.py"
+    script.write_text(textwrap.dedent(f"""
+        import ctypes, os, sys, time
+        sys.path.insert(0, {str(ROOT)!r})
+        from mjtrack.control import isolate
+        libc = ctypes.CDLL(None, use_errno=True)
+        root = {str(tmp_path)!r}
+        for d in ("Données é", "sealed/sub"):
+            os.makedirs(os.path.join(root, d))
+            assert libc.mount(b"tmpfs", os.path.join(root, d).encode(), b"tmpfs", 0, b"mode=1777") == 0, d
+        # a device node outside /dev (root may make one anywhere; here /dev/null bound onto a file)
+        open(os.path.join(root, "sealed", "device"), "w").close()
+        assert libc.mount(b"/dev/null", os.path.join(root, "sealed", "device").encode(), None, 4096, None) == 0
+        os.chdir(os.path.join(root, "sealed"))  # the working directory is sealed, and so what is mounted in it
+        assert isolate.sandboxed()
+
+        def body(writer, reader):
+            said = []
+            for d in ("Données é", "sealed/sub", "sealed"):
+                try:
+                    open(os.path.join(root, d, "planted"), "w").close()
+                    said.append(d + ": written")
+                except OSError as exc:
+                    said.append(d + ": " + type(exc).__name__)
+            try:
+                os.close(os.open(os.path.join(root, "sealed", "device"), os.O_WRONLY))
+                said.append("device: written")
+            except OSError as exc:
+                said.append("device: " + type(exc).__name__)
+            isolate.send_frame(writer, b"a", "|".join(said).encode())
+
+        watch = isolate.fork(body)
+        print(watch.frame(time.perf_counter() + 60)[1].decode())
+        watch.close()
+        print(sorted(f for d in ("Données é", "sealed/sub", "sealed") for f in os.listdir(os.path.join(root, d))
+                     if f == "planted"))
+    """))
+    r = subprocess.run(["unshare", "--user", "--map-root-user", "--mount", sys.executable, str(script)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    said, planted = r.stdout.splitlines()
+    assert all(not p.endswith("written") for p in said.split("|")), said  # private tmpfs or read-only, each
+    assert planted == "[]"
+
+
 #: What ``_Finalized`` objects finalized in this process (a child's copy of it is its own).
 FINALIZED: list[int] = []
 
@@ -601,11 +823,11 @@ def test_the_parent_is_not_dumpable_while_a_users_code_runs_and_is_again_after()
         pytest.fail("prctl is unavailable: mjtrack runs on Linux")
     seen = isolate.in_child(lambda: "done", None)
     assert seen == {"value": "done"}
-    isolate._guard_parent()
+    isolate.guard_parent()
     try:
         assert isolate._prctl(isolate.PR_GET_DUMPABLE, 0, 0, 0, 0) == 0
     finally:
-        isolate._release_parent()
+        isolate.release_parent()
     assert isolate._prctl(isolate.PR_GET_DUMPABLE, 0, 0, 0, 0) == 1
 
 

@@ -42,6 +42,7 @@ import gc
 import json
 import mmap
 import os
+import re
 import select
 import signal
 import sys
@@ -417,7 +418,7 @@ def fork(body, cache: str | None = None) -> "_Watch":
     said, says = os.pipe()  # the child's stdout and stderr, which mjtrack's process relays (``_Watch.relay``)
     parent, boxed = os.getpid(), sandboxed()
     sealed = protected() if boxed else []
-    _guard_parent()
+    guard_parent()
     pid = os.fork()
     if pid == 0:
         # The parent's heap is never collected here: its garbage's finalizers (a TemporaryDirectory's removal,
@@ -443,7 +444,7 @@ def fork(body, cache: str | None = None) -> "_Watch":
 CLONE_NEWNS, CLONE_NEWUSER, CLONE_NEWPID, CLONE_NEWNET = 0x00020000, 0x10000000, 0x20000000, 0x40000000
 CLONE_NEWIPC = 0x08000000
 #: mount(2) flags (linux/mount.h), and statvfs's flags that a remount in a user namespace must keep.
-MS_RDONLY, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 1, 32, 4096, 16384, 1 << 18
+MS_RDONLY, MS_NOSUID, MS_NODEV, MS_NOEXEC, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 1, 2, 4, 8, 32, 4096, 16384, 1 << 18
 _KEPT = tuple((getattr(os, name, st), ms) for name, st, ms in (  # the os constants are Linux's only, as is this
     ("ST_NOSUID", 2, 2), ("ST_NODEV", 4, 4), ("ST_NOEXEC", 8, 8), ("ST_NOATIME", 1024, 1024),
     ("ST_NODIRATIME", 2048, 2048), ("ST_RELATIME", 4096, 1 << 21)))
@@ -514,6 +515,12 @@ def sandboxed() -> bool:
                     ok = _reap(pid) == 0
                 os._exit(0 if ok else 1)
             _namespaces["ok"] = _reap(pid) == 0
+        if not _namespaces["ok"]:  # said, not silently taken: what the user's code can reach is less closed
+            from ..support import _jit
+
+            _jit.say("namespaces", "this kernel gives a user's controller no namespaces of its own: it runs in a "
+                                   "process of its own, which can signal mjtrack's and write where mjtrack reads "
+                                   "(docs/controllers.md)")
     return _namespaces["ok"]
 
 
@@ -541,8 +548,14 @@ def _unshare(sealed: list[str], cache: str | None = None) -> bool:
         if libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None) != 0:  # nothing of this propagates back
             return False
         holes = _holes()
-        for path in _mount_points():  # the whole tree read-only: what the parent reads later is its to trust
-            if not any(_within(path, h) for h in holes) and not _remount(libc, path, read_only=True):
+        # The devices first (their handles are taken before /dev is replaced): a read-only mount still
+        # lets a device or a FIFO be written, the user's terminal (/dev/pts) and, as root, a disk's sectors.
+        if not _private_dev(libc):
+            return False
+        # The whole tree read-only and without devices: what the parent reads later is its to trust. The
+        # mounts inside the temporary directories too, for what a sealed path brings back with it (MS_REC).
+        for path in _mount_points():
+            if not _within(path, "/dev") and os.path.lexists(path) and not _remount(libc, path, read_only=True):
                 return False
         for path in KERNEL_KNOBS:
             if os.path.exists(path) and not (libc.mount(os.fsencode(path), os.fsencode(path), None, MS_BIND, None) == 0
@@ -600,8 +613,8 @@ def _map_ids(uid: int, gid: int) -> None:
             f.write(text)
 
 
-#: Mounts left as they are: procfs (a process's own files, /proc/self/uid_map among them, are written
-#: there; its /proc/sys is made read-only on its own, ``KERNEL_KNOBS``), and filesystems with nothing in them
+#: Mounts the relay leaves as they are: procfs (the user code's process writes its /proc/self/uid_map there,
+#: then makes it read-only, ``_lock``; its /proc/sys is made read-only before, ``KERNEL_KNOBS``), and filesystems with nothing in them
 #: a process of this user may write (nsfs, binfmt_misc: real root's alone; autofs, which mounts on access).
 #: Every other, sysfs, cgroup and devtmpfs included, is read-only to the child: a user who is root would
 #: otherwise set the kernel's knobs (core_pattern names a program the kernel runs as root) and cgroup limits.
@@ -652,20 +665,69 @@ def identity(isolated: "Isolated") -> str:
 def _mount_points() -> list[str]:
     """This mount namespace's mount points but ``PSEUDO``'s, shallowest first."""
     out = []
-    with open("/proc/self/mountinfo") as f:
+    with open("/proc/self/mountinfo", "rb") as f:
         for line in f:
             fields = line.split()
-            fstype = fields[fields.index("-") + 1]
-            if fstype not in PSEUDO:
-                out.append(fields[4].encode().decode("unicode_escape"))  # \040 for a space
+            fstype = fields[fields.index(b"-") + 1]
+            if os.fsdecode(fstype) not in PSEUDO:
+                out.append(mountinfo_path(fields[4]))
     return sorted(set(out), key=lambda p: p.count(os.sep))
 
 
+def mountinfo_path(field: bytes) -> str:
+    """A path as /proc/self/mountinfo writes it: its bytes as they are, but a space, a tab, a newline and a
+    backslash as three octal digits (the kernel's ``mangle``). Decoded as bytes, then by the file system's
+    encoding: a name in UTF-8 (a USB stick's "Données") is not a Latin-1 escape."""
+    return os.fsdecode(re.sub(rb"\\([0-7]{3})", lambda m: bytes([int(m.group(1), 8)]), field))
+
+
 def _remount(libc, path: str, read_only: bool) -> bool:
-    """``path``'s mount remounted read-only or writable, keeping the flags a user namespace may not drop."""
+    """``path``'s mount remounted read-only or writable, and without devices, keeping the flags a user
+    namespace may not drop."""
     kept = sum(ms for st, ms in _KEPT if os.statvfs(path).f_flag & st)
-    return libc.mount(None, os.fsencode(path), None, MS_REMOUNT | MS_BIND | (MS_RDONLY if read_only else 0) | kept,
-                      None) == 0
+    flags = MS_REMOUNT | MS_BIND | MS_NODEV | (MS_RDONLY if read_only else 0) | kept
+    return libc.mount(None, os.fsencode(path), None, flags, None) == 0
+
+
+#: The devices a child's /dev holds (its stdin is /dev/null; numpy and Python read the random ones): each
+#: bound from the original, read or written as it is. No terminal, no disk, no /dev/shm of another's.
+DEVICES = ("null", "zero", "full", "random", "urandom")
+
+
+def _private_dev(libc) -> bool:
+    """/dev replaced by an empty tmpfs holding ``DEVICES``, the links to /proc/self/fd a program expects,
+    and a private /dev/shm; then read-only. True where there is no /dev to replace."""
+    import stat
+
+    if not os.path.isdir("/dev"):
+        return True
+    handles = {}
+    for name in DEVICES:
+        try:
+            fd = os.open(f"/dev/{name}", os.O_PATH | os.O_CLOEXEC | os.O_NOFOLLOW)
+        except OSError:
+            continue
+        if stat.S_ISCHR(os.fstat(fd).st_mode):
+            handles[name] = fd
+        else:
+            os.close(fd)
+    try:
+        if libc.mount(b"tmpfs", b"/dev", b"tmpfs", MS_NOSUID | MS_NOEXEC, b"mode=755") != 0:
+            return False
+        for name, fd in handles.items():
+            os.close(os.open(f"/dev/{name}", os.O_CREAT | os.O_WRONLY, 0o666))
+            if libc.mount(os.fsencode(f"/proc/self/fd/{fd}"), os.fsencode(f"/dev/{name}"), None, MS_BIND, None) != 0:
+                return False
+        for i, name in enumerate(("stdin", "stdout", "stderr")):
+            os.symlink(f"/proc/self/fd/{i}", f"/dev/{name}")
+        os.symlink("/proc/self/fd", "/dev/fd")
+        os.mkdir("/dev/shm")
+        if libc.mount(b"tmpfs", b"/dev/shm", b"tmpfs", MS_NOSUID | MS_NODEV, b"mode=1777") != 0:
+            return False
+        return libc.mount(None, b"/dev", None, MS_REMOUNT | MS_NOSUID | MS_NOEXEC | MS_RDONLY, b"mode=755") == 0
+    finally:
+        for fd in handles.values():
+            os.close(fd)
 
 
 def _lock(cache: str | None) -> bool:
@@ -677,10 +739,15 @@ def _lock(cache: str | None) -> bool:
     import ctypes
 
     ids = os.getuid(), os.getgid()
+    libc = ctypes.CDLL(None, use_errno=True)
     try:
-        if ctypes.CDLL(None, use_errno=True).unshare(CLONE_NEWUSER | CLONE_NEWNS) != 0:
+        if libc.unshare(CLONE_NEWUSER | CLONE_NEWNS) != 0:
             return False
         _map_ids(*ids)
+        # procfs read-only, its last write (the map above) done: as root, /proc/irq and the like set the
+        # machine's state. This namespace is the user code's own, so the filter below denies every mount call.
+        if not _remount(libc, "/proc", read_only=True):
+            return False
         try:
             os.chdir(os.getcwd())
         except OSError:
@@ -694,15 +761,19 @@ def _lock(cache: str | None) -> bool:
     return _no_unix_sockets()
 
 
-#: (AUDIT_ARCH, socket's, socketpair's, io_uring_setup's syscall numbers) of the machines ``_no_unix_sockets``
-#: knows.
-_SYSCALLS = {"x86_64": (0xC000003E, 41, 53, 425), "aarch64": (0xC00000B7, 198, 199, 425)}
+#: (AUDIT_ARCH, socket's, socketpair's syscall numbers, and those denied whatever their arguments) of the machines
+#: ``_no_unix_sockets`` knows: io_uring_setup, and the mount calls (mount, umount2, pivot_root, and the new
+#: mount API's open_tree, move_mount, fsopen, fsconfig, fsmount, fspick, mount_setattr).
+_NEW_MOUNT_API = (428, 429, 430, 431, 432, 433, 442)
+_SYSCALLS = {"x86_64": (0xC000003E, 41, 53, (425, 165, 166, 155, *_NEW_MOUNT_API)),
+             "aarch64": (0xC00000B7, 198, 199, (425, 40, 39, 41, *_NEW_MOUNT_API))}
 
 
 def _no_unix_sockets() -> bool:
     """A seccomp filter on this process and what it forks: ``socket(AF_UNIX, ...)`` and ``socketpair(AF_UNIX,
-    ...)`` fail (EACCES), and so do io_uring, which would make one past the filter, and every call under another
-    architecture's numbers (i386's, x32's). A path's socket is reached through the file tree
+    ...)`` fail (EACCES), and so do io_uring, which would make one past the filter, every mount call (the user's
+    code is root of its own namespace, where it could remount /proc writable again), and every call under
+    another architecture's numbers (i386's, x32's). A path's socket is reached through the file tree
     whatever mount it is on, read-only or not, and whatever network namespace: the user's D-Bus, ssh-agent,
     a Docker daemon's. True once it is in place; where the machine is not one it knows, True without it
     (the limit docs/controllers.md states)."""
@@ -712,22 +783,28 @@ def _no_unix_sockets() -> bool:
     arch = _SYSCALLS.get(platform.machine())
     if arch is None:
         return True
-    audit, nr_socket, nr_pair, nr_uring = arch
+    audit, nr_socket, nr_pair, denied = arch
     ld, jeq, jge, ret = 0x20, 0x15, 0x35, 0x06
     allow, deny = 0x7FFF0000, 0x00050000 | 13  # SECCOMP_RET_ALLOW, SECCOMP_RET_ERRNO | EACCES
-    program = [  # each jump counts the instructions it skips
-        (ld, 0, 0, 4),  # the architecture
-        (jeq, 0, 8, audit),  # another (i386's int 0x80 from a 64-bit process): denied, every call
-        (ld, 0, 0, 0),  # the syscall's number
-        (jge, 6, 0, 0x40000000),  # x32's numbers: denied
-        (jeq, 5, 0, nr_uring),
-        (jeq, 1, 0, nr_socket),
-        (jeq, 0, 2, nr_pair),  # a socketpair's socket can sendto() a datagram socket's path
-        (ld, 0, 0, 16),  # the first argument, the domain (its low 32 bits)
-        (jeq, 1, 0, 1),  # AF_UNIX
-        (ret, 0, 0, allow),
-        (ret, 0, 0, deny),
+    # (code, k, where it jumps if true, if false): a label, or None for the next instruction
+    program = [
+        (ld, 4, None, None),  # the architecture
+        (jeq, audit, None, "deny"),  # another (i386's int 0x80 from a 64-bit process): denied, every call
+        (ld, 0, None, None),  # the syscall's number
+        (jge, 0x40000000, "deny", None),  # x32's numbers: denied
+        *((jeq, nr, "deny", None) for nr in denied),
+        (jeq, nr_socket, "domain", None),
+        (jeq, nr_pair, "domain", "allow"),  # a socketpair's socket can sendto() a datagram socket's path
+        ("domain", 16, None, None),  # the first argument, the domain (its low 32 bits)
+        (jeq, 1, "deny", "allow"),  # AF_UNIX
+        ("allow", allow, None, None),
+        ("deny", deny, None, None),
     ]
+    at = {code: i for i, (code, *_) in enumerate(program) if isinstance(code, str)}
+    opcode = {"domain": ld, "allow": ret, "deny": ret}
+    # each jump counts the instructions it skips
+    program = [(opcode.get(code, code), 0 if t is None else at[t] - i - 1, 0 if f is None else at[f] - i - 1, k)
+               for i, (code, k, t, f) in enumerate(program)]
 
     class Filter(ctypes.Structure):
         _fields_ = [("code", ctypes.c_ushort), ("jt", ctypes.c_ubyte), ("jf", ctypes.c_ubyte), ("k", ctypes.c_uint)]
@@ -775,8 +852,11 @@ def _relay(cache: str | None, boxed: bool) -> None:
         os.setsid()  # a group of its own: kill(0, ...) reaches nothing of mjtrack's
         if boxed and not _lock(cache):
             os._exit(SANDBOX_FAILED)
-        if not boxed and cache is not None:
-            _own_numba_cache(cache)
+        if not boxed:
+            if cache is not None:
+                _own_numba_cache(cache)
+            if not _drop_capabilities():
+                os._exit(SANDBOX_FAILED)
         return
     # The parent ends a run with SIGTERM here: the grandchild is killed, then what it left behind.
     signal.signal(signal.SIGTERM, lambda signum, frame: os.kill(pid, signal.SIGKILL))
@@ -802,6 +882,7 @@ class _Watch:
         self.pid, self.reader, self.writer, self.output = pid, reader, writer, output
         self.said, self.shown = b"", 0
         os.set_blocking(output, False)
+        os.set_blocking(writer, False)  # a full pipe never blocks the parent (``send``)
         try:
             self.pidfd = os.pidfd_open(pid)
         except (AttributeError, OSError):
@@ -887,11 +968,25 @@ class _Watch:
             except (OSError, ValueError, AttributeError):  # a closed stderr: nobody to tell
                 pass
 
-    def send(self, byte: bytes) -> None:
-        try:
-            os.write(self.writer, byte)
-        except OSError:  # it is gone: the next frame says how
-            pass
+    def send(self, byte: bytes, deadline: float | None = None) -> bool:
+        """A request byte to the child; False past ``deadline``. A child that stops reading its requests can
+        fill the pipe (its frames written ahead, unread): the write then waits as a frame does, until the
+        pipe drains, the child ends or the deadline passes, and a signal ends the wait."""
+        with _signals.immediate():
+            while True:
+                try:
+                    os.write(self.writer, byte)
+                    return True
+                except BlockingIOError:
+                    pass
+                except OSError:  # it is gone: the next frame says how
+                    return True
+                wait = None if deadline is None else deadline - time.perf_counter()
+                if wait is not None and wait <= 0:
+                    return False
+                ended, free, _ = select.select([self.pidfd] if self.pidfd is not None else [], [self.writer], [], wait)
+                if ended:
+                    return True
 
     def close(self) -> int | None:
         """End the child (what it had to say is read): its relay ends the user's code and what that left
@@ -913,7 +1008,7 @@ class _Watch:
         for fd in (self.reader, self.writer, self.pidfd, self.output):
             if fd is not None:
                 os.close(fd)
-        _release_parent()
+        release_parent()
         return code
 
 
@@ -1011,7 +1106,36 @@ def _prctl(*args) -> int:
         return -1
 
 
-def _guard_parent() -> None:
+#: prctl's options for the capability bounding set and the ambient set (linux/prctl.h).
+PR_CAPBSET_DROP, PR_CAP_AMBIENT, PR_CAP_AMBIENT_CLEAR_ALL = 24, 47, 4
+
+
+def _drop_capabilities() -> bool:
+    """Without namespaces, the user's code holds no capability (nor can it gain one by exec): run by root, it
+    would otherwise write any process's memory, non-dumpable or not (CAP_SYS_PTRACE), mjtrack's included.
+    True once all are gone; True at once where the process has none."""
+    import ctypes
+
+    class Header(ctypes.Structure):
+        _fields_ = [("version", ctypes.c_uint32), ("pid", ctypes.c_int)]
+
+    class Data(ctypes.Structure):
+        _fields_ = [("effective", ctypes.c_uint32), ("permitted", ctypes.c_uint32), ("inheritable", ctypes.c_uint32)]
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    header, data = Header(0x20080522, 0), (Data * 2)()  # _LINUX_CAPABILITY_VERSION_3: two 32-bit words
+    if libc.capget(ctypes.byref(header), data) != 0:
+        return False
+    if not any(d.effective or d.permitted or d.inheritable for d in data):
+        return True
+    for cap in range(64):  # the bounding set first (it needs CAP_SETPCAP); past the last one, EINVAL
+        if _prctl(PR_CAPBSET_DROP, cap, 0, 0, 0) != 0 and cap < 32:
+            return False
+    _prctl(PR_CAP_AMBIENT, PR_CAP_AMBIENT_CLEAR_ALL, 0, 0, 0)
+    return libc.capset(ctypes.byref(header), (Data * 2)()) == 0
+
+
+def guard_parent() -> None:
     """Before a child runs a user's code: this process is not dumpable (a process of the same user can
     no longer ptrace it or write its /proc/PID/mem, so a controller cannot rewrite the parent's
     arrays)."""
@@ -1024,7 +1148,7 @@ def _guard_parent() -> None:
     _guards["depth"] += 1
 
 
-def _release_parent() -> None:
+def release_parent() -> None:
     _guards["depth"] = max(0, _guards["depth"] - 1)
     if _guards["depth"] == 0 and _guards["dumpable"] == 1:
         _prctl(PR_SET_DUMPABLE, 1, 0, 0, 0)

@@ -96,7 +96,9 @@ class Session:
         shared[slots["v"]] = state.v
         shared[slots["w"]] = state.w
         shared[slots["ref"]] = np.asarray(ref, dtype=float).ravel()
-        self.watch.send(b"c")
+        if not self.watch.send(b"c", self.deadline):  # its requests unread, the pipe full until the deadline
+            self.close()
+            raise _signals.Deadline()
         tag, answer = self._receive(self.deadline, at=t)
         if tag == b"e":  # a configuration error mid-run is still the controller's failure, told in its words
             raise ControllerFailure(answer.get("failed") or f"the controller {self.name} raised at t = {t:.3f} s: "

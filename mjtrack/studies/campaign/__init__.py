@@ -161,7 +161,10 @@ class Session:
             try:
                 self.executor.close()
             finally:
+                from ...control.isolate import release_parent
+
                 os.close(self.lock)  # released once no worker runs, whatever failed above (the file stays)
+                release_parent()
 
 
 #: The most local worker processes a campaign starts (each holds MuJoCo and the compiled law: ~0.3 GB).
@@ -230,6 +233,9 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
         if lock is not None:  # the lock taken above is ours: a failed start must not hold it
             os.close(lock)
         raise
+    from ...control.isolate import guard_parent
+
+    guard_parent()  # before any sample runs: no controller of one (isolation "process") writes this process's memory
     return Session(out, executor, store, meta, done, t0, lock)
 
 
