@@ -156,23 +156,93 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
     -------
     Result
     """
-    from ..control.isolate import Isolated, sandboxed
-    from .session import Session
+    from ..control.isolate import Isolated
 
     # A user's controller (isolation "process") lives in a child process that only answers u; the
     # plant, the verdict and the log stay here, in this loop, where its code cannot reach them.
     isolated = isinstance(setup.controller, Isolated)
+    plant.reset(setup.qpos0, setup.qvel0)
+    ctl = _controller(setup, isolated, compile_only)
+    loop = specialise.for_vehicle(specialise.LOOP, setup.controller_model,
+                                  specialise.LAW_LOOP if not ctl.kind else specialise.BASELINE_LOOP
+                                  if ctl.module is None else specialise.user_loop(ctl.module))
+    built = _state(setup, plant, loop, ctl, frame_every)
+    t0 = time.perf_counter()
+    session, message = _session(setup, isolated, compile_only, ctl, built, loop, deadline)
+    try:
+        ended = _segments(setup, plant, loop, ctl, built, session, message, progress, deadline, compile_only)
+    finally:
+        if session is not None:
+            session.close()
+    if ended is None:  # compile_only
+        return None
+    return _result(setup, plant, loop, built, ended, time.perf_counter() - t0, isolated, frame_every)
+
+
+@dataclass
+class _Controller:
+    """The controller as the loop sees it: ``kind`` a compiled baseline's (0: the law, Python's or an
+    isolated one), its constants ``P`` and state ``X``, the module of a user's compiled step, and the copy
+    of the nominal model it is handed."""
+
+    kind: int
+    P: np.ndarray
+    X: np.ndarray
+    module: str | None
+    own_model: object
+
+
+def _controller(setup: Setup, isolated: bool, compile_only: bool) -> _Controller:
+    """A controller in mjtrack's process reset, and its ``kernel`` asked for; what the loop is given of it."""
+    model = setup.controller_model
+    # The controller's own copy of the nominal model: what it writes there stays out of the loop's A,
+    # limits and verdict, which read the setup's. (The law and open-loop are not handed it; an isolated
+    # controller's child has its own by the fork.)
+    own_model = copy.deepcopy(model) if setup.controller is not None and not isolated else model
+    kind, P, X, module = 0, np.zeros(0), np.zeros(0), None
+    if setup.controller is not None and not isolated:
+        if not compile_only:
+            protocol.reset(setup.controller)
+        kind, P, X, module = protocol.kernel(setup.controller, own_model, setup.reference.table(np.zeros(1))[0])
+    return _Controller(kind, P, X, module, own_model)
+
+
+@dataclass
+class _Built:
+    """One run's loop state (``LoopState``) and what Python reads of it between segments and at the end."""
+
+    arrays: LoopState
+    columns: list[str]
+    verdict: Verdict | None
+    at: list[int]
+    n_steps: int
+    layout: object
+
+
+def _settings(setup: Setup, engine: bool, ctl: _Controller, at: list[int], n_steps: int, frame_every: int | None,
+              marker: int, marker_z: float) -> tuple[np.ndarray, np.ndarray]:
+    """The loop's settings (``loopdata.settings``), by name."""
+    law, dim, (_, _, clip) = setup.law, setup.controller_model.dim, setup.command_limits()
+    return settings(
+        has_law=law is not None, layout=layout_for(dim).kind, clip=bool(clip), control_every=setup.control_every,
+        log_every=setup.log_every, frame_every=frame_every or 0, n_steps=n_steps, error_at=at[0], health_at=at[1],
+        rank_at=at[2], v3_at=at[3], damping_at=at[4], noise=setup.noise is not None,
+        delay_steps=setup.delay.steps if setup.delay is not None else 0, mocap=marker, dim=dim,
+        engine=engine, external=setup.controller is not None and ctl.kind == 0, builtin=ctl.kind,
+        b_at=law.slice_of("B")[0] if law is not None else 0, b_cols=law.B_shape[1] if law is not None else 0,
+        dt=setup.timestep, max_position_error=setup.max_position_error,
+        rank_tol=law.rank_tol if law is not None else 0.0, blowup_factor=BLOWUP_FACTOR, marker_z=marker_z)
+
+
+def _state(setup: Setup, plant: Plant, loop, ctl: _Controller, frame_every: int | None) -> _Built:
+    """The arrays the loop reads and writes across its segments, made and filled for the run's start."""
     new = {name: np.zeros(shape, dtype) for name, (shape, dtype) in buffer_shapes(setup, frame_every).items()}
     model = setup.controller_model
     dim, law, acts = model.dim, setup.law, model.actuators
-    lo, hi, clip = setup.command_limits()
-    layout = layout_for(dim)
+    lo, hi, _ = setup.command_limits()
     n_steps = int(round(setup.duration / setup.timestep))
-    nq, dt, ce, le = len(setup.qpos0), setup.timestep, setup.control_every, setup.log_every
-
-    plant.reset(setup.qpos0, setup.qvel0)
     noise, delay = setup.noise, setup.delay
-    columns = log_columns(dim, acts.names, nq, len(model.actuated))
+    columns = log_columns(dim, acts.names, len(setup.qpos0), len(model.actuated))
     rows = new["rows"]
     rows[:] = np.nan
     ctrl = plant.ctrl_buffer()
@@ -186,31 +256,18 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         C, I = law.packed
         info = np.zeros(law.info_size)
         at = [law.index(k) for k in ("error", "health", "rank", "V3", "damping_min")]
-        verdict = Verdict(setup.certificate, dt, plant.kind, setup.max_position_error)
+        verdict = Verdict(setup.certificate, setup.timestep, plant.kind, setup.max_position_error)
     else:
         (C, I), info, at = no_law(), np.zeros(0), [0, 0, 0, 0, 0]
         verdict = None
     vstate = verdict.state if verdict is not None else np.zeros(N_STATE)
-    info_rows = np.zeros((len(rows), len(info)))
     if noise is not None:
         noise.reset()
-    kind, P, X, module = 0, np.zeros(0), np.zeros(0), None
-    # The controller's own copy of the nominal model: what it writes there stays out of the loop's A,
-    # limits and verdict, which read the setup's. (The law and open-loop are not handed it; an isolated
-    # controller's child has its own by the fork.)
-    own_model = copy.deepcopy(model) if setup.controller is not None and not isolated else model
-    if setup.controller is not None and not isolated:
-        if not compile_only:
-            protocol.reset(setup.controller)
-        kind, P, X, module = protocol.kernel(setup.controller, own_model, setup.reference.table(np.zeros(1))[0])
-    loop = specialise.for_vehicle(specialise.LOOP, model, specialise.LAW_LOOP if not kind else
-                                  specialise.BASELINE_LOOP if module is None else specialise.user_loop(module))
     if delay is not None:
         delay.reset(len(ctrl))
         due, cmds, ring = delay.due, delay.cmds, delay.ring
     else:
         due, cmds, ring = np.zeros(1, dtype=np.int64), np.zeros((1, len(ctrl))), np.zeros(2, dtype=np.int64)
-    frames = new["frames"]
     engine = plant.engine()
     if engine is not None:
         qpos, qvel = plant.generalized()  # MjData's own arrays: mj_step updates them in place
@@ -222,144 +279,171 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         # run one compiled loop. Two elements at least: a one-element view counts as contiguous ('C').
         warnings = np.zeros(4, dtype=np.int32)[::2]
         mocap_pos, marker, marker_z = np.zeros((1, 3)), -1, 0.0
-    cfg, cfgf = settings(
-        has_law=law is not None, layout=layout.kind, clip=bool(clip), control_every=ce, log_every=le,
-        frame_every=frame_every or 0, n_steps=n_steps, error_at=at[0], health_at=at[1], rank_at=at[2], v3_at=at[3],
-        damping_at=at[4], noise=noise is not None, delay_steps=delay.steps if delay is not None else 0, mocap=marker,
-        dim=dim, engine=engine is not None, external=setup.controller is not None and kind == 0, builtin=kind,
-        b_at=law.slice_of("B")[0] if law is not None else 0, b_cols=law.B_shape[1] if law is not None else 0,
-        dt=dt, max_position_error=setup.max_position_error, rank_tol=law.rank_tol if law is not None else 0.0,
-        blowup_factor=BLOWUP_FACTOR, marker_z=marker_z)
+    cfg, cfgf = _settings(setup, engine is not None, ctl, at, n_steps, frame_every, marker, marker_z)
     s = new["s"]
     s[:] = np.nan
     s[[loop.MAX_ERR, loop.ERR]] = 0.0
     si = new["si"]
     si[:] = 0
-    Ainv = acts.commands(np.eye(len(acts.names)))  # A^-1, so the loop does one product
-    sig = noise.sigmas if noise is not None else np.zeros(4)
-    z, z_base = np.zeros((1, 1)), 0
-    arrays = LoopState(cfg=cfg, cfgf=cfgf, C=C, I=I, A=acts.A, Ainv=Ainv, lo=lo, hi=hi, qpos=qpos, qvel=qvel, ctrl=ctrl,
-                       cmd=cmd, u=u, info=info, u_max=u_max, m=m_addr, d=d_addr, warnings=warnings, sig=sig, due=due,
-                       cmds=cmds, ring=ring, rows=rows, info_rows=info_rows, frames=frames, mocap_pos=mocap_pos, s=s,
-                       si=si, verdict=vstate, P=P, X=X)
-    message, v3_rank = "", None  # what ended the run, in words (a controller's failure, the rank check's)
-    session = None
-    t0 = time.perf_counter()
-    # Built, reset and (a kernel's step) compiled in its child, on the run's clock: the parent measures what
-    # the child takes, it does not ask. A campaign's warm-up (compile_only) starts one too where it has a
-    # kernel, whose step the child's compile checks and caches.
-    if isolated and (not compile_only or setup.controller.has_kernel):
-        session = Session(setup.controller, own_model, setup.reference.table(np.zeros(1))[0], len(u), dim)
-        why = session.start(deadline)
-        if why is not None:  # the loop's first call logs the start and ends the run
-            si[loop.STATUS] = loop.TIMEOUT if why == "timeout" else loop.FAILED
-            message = "" if why == "timeout" else why
-    compile_s, compiled = None, False
+    arrays = LoopState(cfg=cfg, cfgf=cfgf, C=C, I=I, A=acts.A, Ainv=acts.commands(np.eye(len(acts.names))), lo=lo,
+                       hi=hi, qpos=qpos, qvel=qvel, ctrl=ctrl, cmd=cmd, u=u, info=info, u_max=u_max, m=m_addr,
+                       d=d_addr, warnings=warnings, sig=noise.sigmas if noise is not None else np.zeros(4), due=due,
+                       cmds=cmds, ring=ring, rows=rows, info_rows=np.zeros((len(rows), len(info))),
+                       frames=new["frames"], mocap_pos=mocap_pos, s=s, si=si, verdict=vstate, P=ctl.P, X=ctl.X)
+    return _Built(arrays, columns, verdict, at, n_steps, layout_for(dim))
+
+
+def _session(setup: Setup, isolated: bool, compile_only: bool, ctl: _Controller, built: _Built, loop,
+             deadline: float | None):
+    """(session, message): an isolated controller's child, built, reset and (a kernel's step) compiled on the
+    run's clock, or None; and why the run ends at its start, if it does ("" if not)."""
+    from .session import Session
+
+    # The parent measures what the child takes, it does not ask. A campaign's warm-up (compile_only) starts one
+    # too where it has a kernel, whose step the child's compile checks and caches.
+    if not isolated or (compile_only and not setup.controller.has_kernel):
+        return None, ""
+    st = built.arrays
+    session = Session(setup.controller, ctl.own_model, setup.reference.table(np.zeros(1))[0], len(st.u),
+                      setup.controller_model.dim)
+    why = session.start(deadline)
+    if why is None:
+        return session, ""
+    st.si[loop.STATUS] = loop.TIMEOUT if why == "timeout" else loop.FAILED  # the loop's first call logs and ends
+    return session, "" if why == "timeout" else why
+
+
+@dataclass
+class _Ended:
+    """How the segments ended: the step reached, the loop's compile, and what ended the run, in words."""
+
+    k: int
+    compile_s: float | None
+    compiled: bool
+    message: str
+    v3_rank: float | None
+
+
+def _segments(setup: Setup, plant: Plant, loop, ctl: _Controller, built: _Built, session, message: str,
+              progress, deadline: float | None, compile_only: bool) -> _Ended | None:
+    """The loop run segment by segment: each of its return codes answered here (a controller's u, the rank
+    check's SVD, a Python plant's step), progress, signals and the wall-time limit between; None for
+    ``compile_only``, once the loop is compiled or loaded."""
+    st, layout, dt, ce, le = built.arrays, built.layout, setup.timestep, setup.control_every, setup.log_every
+    si, qpos, qvel, noise, n_steps = st.si, st.qpos, st.qvel, setup.noise, built.n_steps
+    lo, hi, clip = setup.command_limits()
+    acts, law, dim = setup.controller_model.actuators, setup.law, setup.controller_model.dim
+    v3_rank, compile_s, compiled = None, None, False
     k, resume = 0, 0
-    table, chunk_at = None, 0
-    try:
-        # A signal is raised between segments, never inside compiled code.
-        with plant.stepping(), _signals.deferred():
-            while True:
-                if table is None or k - chunk_at >= len(table):
-                    chunk_at = k
-                    times = np.arange(k, min(k + REFERENCE_CHUNK, n_steps + 1)) * dt
-                    table = np.ascontiguousarray(setup.reference.table(times))
-                    if noise is not None:  # the draws of this chunk's control steps, in order
-                        z_base = -(-chunk_at // ce)
-                        z = noise.draws(max(0, (chunk_at + len(table) - 1) // ce - z_base + 1), dim)
-                args = (k, chunk_at + len(table), resume, table, chunk_at, z, z_base, arrays)
-                if compile_s is None:
-                    compile_s, compiled = compile_loop(loop.advance, args)
-                    if compile_only:
-                        return None
+    table, chunk_at, z, z_base = None, 0, np.zeros((1, 1)), 0
+    # A signal is raised between segments, never inside compiled code.
+    with plant.stepping(), _signals.deferred():
+        while True:
+            if table is None or k - chunk_at >= len(table):
+                chunk_at = k
+                times = np.arange(k, min(k + REFERENCE_CHUNK, n_steps + 1)) * dt
+                table = np.ascontiguousarray(setup.reference.table(times))
+                if noise is not None:  # the draws of this chunk's control steps, in order
+                    z_base = -(-chunk_at // ce)
+                    z = noise.draws(max(0, (chunk_at + len(table) - 1) // ce - z_base + 1), dim)
+            args = (k, chunk_at + len(table), resume, table, chunk_at, z, z_base, st)
+            if compile_s is None:
+                compile_s, compiled = compile_loop(loop.advance, args)
+                if compile_only:
+                    return None
+            try:
+                code = loop.advance(*args)
+            except Exception as exc:  # only a user's compiled step raises in there (numba's ZeroDivisionError...)
+                if ctl.module is None:
+                    raise
+                si[loop.STATUS] = loop.FAILED
+                message = (f"the controller {type(setup.controller).__name__}'s compiled step raised "
+                           f"{type(exc).__name__} at or after t = {int(si[loop.K]) * dt:.3f} s: {protocol.line(exc)}")
+                break
+            resume = 0
+            k = int(si[loop.K])
+            if code == loop.DONE:
+                break
+            if code == loop.CONTROL and si[loop.STATUS] != loop.OK:  # it ended already (its child, at start)
+                resume = 1
+                continue
+            if code == loop.CONTROL:  # a controller other than the law: evaluated here, then the step goes on
+                state = (qpos, qvel) if noise is None else noisy(qpos, qvel, dim, st.sig, z[k // ce - z_base])
                 try:
-                    code = loop.advance(*args)
-                except Exception as exc:  # only a user's compiled step raises in there (numba's ZeroDivisionError...)
-                    if module is None:
-                        raise
+                    measured = layout.from_generalized(k * dt, *state)
+                    if session is not None:  # its own deadline: a Dask worker's thread takes no SIGALRM
+                        wanted = session.evaluate(k * dt, measured, table[k - chunk_at], len(st.u))
+                    else:
+                        with _signals.alarm(deadline):
+                            wanted = protocol.evaluate(setup.controller, k * dt, measured, table[k - chunk_at],
+                                                       ctl.own_model, len(st.u))
+                except _signals.Deadline:  # the controller blocked past the wall-time limit
+                    si[loop.STATUS] = loop.TIMEOUT
+                    resume = 1
+                    continue
+                except ControllerFailure as exc:  # the run ends here, with what was simulated up to it
                     si[loop.STATUS] = loop.FAILED
-                    message = (f"the controller {type(setup.controller).__name__}'s compiled step raised "
-                               f"{type(exc).__name__} at or after t = {int(si[loop.K]) * dt:.3f} s: {protocol.line(exc)}")
-                    break
-                resume = 0
-                k = int(si[loop.K])
-                if code == loop.DONE:
-                    break
-                if code == loop.CONTROL and si[loop.STATUS] != loop.OK:  # it ended already (its child, at start)
+                    message = str(exc)
                     resume = 1
                     continue
-                if code == loop.CONTROL:  # a controller other than the law: evaluated here, then the step goes on
-                    state = (qpos, qvel) if noise is None else noisy(qpos, qvel, dim, sig, z[k // ce - z_base])
-                    try:
-                        measured = layout.from_generalized(k * dt, *state)
-                        if session is not None:  # its own deadline: a Dask worker's thread takes no SIGALRM
-                            wanted = session.evaluate(k * dt, measured, table[k - chunk_at], len(u))
-                        else:
-                            with _signals.alarm(deadline):
-                                wanted = protocol.evaluate(setup.controller, k * dt, measured, table[k - chunk_at],
-                                                           own_model, len(u))
-                    except _signals.Deadline:  # the controller blocked past the wall-time limit
-                        si[loop.STATUS] = loop.TIMEOUT
-                        resume = 1
-                        continue
-                    except ControllerFailure as exc:  # the run ends here, with what was simulated up to it
-                        si[loop.STATUS] = loop.FAILED
-                        message = str(exc)
-                        resume = 1
-                        continue
-                    if not np.isfinite(wanted).all():  # as the compiled loop ends it, before a clip could hide it
-                        si[loop.STATUS] = loop.NONFINITE
-                        resume = 1
-                        continue
-                    # the commands and the inputs they deliver (into u), as the loop does for a compiled controller
-                    loop.command(acts.A, Ainv, lo, hi, bool(clip), wanted, cmd, u, u_max)
+                if not np.isfinite(wanted).all():  # as the compiled loop ends it, before a clip could hide it
+                    si[loop.STATUS] = loop.NONFINITE
                     resume = 1
                     continue
-                if code == loop.RANK_CHECK:
-                    try:
-                        law.check_rank(LawOutput(u, info, law).B)
-                    except RankError as exc:
-                        si[loop.STATUS] = loop.SINGULAR
-                        message, v3_rank = str(exc), float(info[at[3]])
-                    resume = 1
-                    continue
-                if code == loop.STEP:
-                    plant.step(ctrl)
-                    qpos[:], qvel[:] = plant.generalized()
-                    k += 1
-                    if k % le and k - chunk_at < len(table):
-                        continue  # an ODE plant wakes Python every step anyway: report at log rows
-                if progress is not None:
-                    progress(k, n_steps)
-                _signals.check()
-                if plant.warnings and si[loop.STATUS] == loop.OK:  # a warning MuJoCo did not count
-                    si[loop.STATUS] = loop.WARNED
-                elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
-                    si[loop.STATUS] = loop.TIMEOUT  # the next call writes the last row and ends the run
-    finally:
-        if session is not None:
-            session.close()
-    wall = time.perf_counter() - t0 - (compile_s or 0.0)
+                # the commands and the inputs they deliver (into u), as the loop does for a compiled controller
+                loop.command(acts.A, st.Ainv, lo, hi, bool(clip), wanted, st.cmd, st.u, st.u_max)
+                resume = 1
+                continue
+            if code == loop.RANK_CHECK:
+                try:
+                    law.check_rank(LawOutput(st.u, st.info, law).B)
+                except RankError as exc:
+                    si[loop.STATUS] = loop.SINGULAR
+                    message, v3_rank = str(exc), float(st.info[built.at[3]])
+                resume = 1
+                continue
+            if code == loop.STEP:
+                plant.step(st.ctrl)
+                qpos[:], qvel[:] = plant.generalized()
+                k += 1
+                if k % le and k - chunk_at < len(table):
+                    continue  # an ODE plant wakes Python every step anyway: report at log rows
+            if progress is not None:
+                progress(k, n_steps)
+            _signals.check()
+            if plant.warnings and si[loop.STATUS] == loop.OK:  # a warning MuJoCo did not count
+                si[loop.STATUS] = loop.WARNED
+            elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
+                si[loop.STATUS] = loop.TIMEOUT  # the next call writes the last row and ends the run
     if plant.warnings and si[loop.STATUS] == loop.OK:  # uncounted, and raised after the last wake-up
         si[loop.STATUS] = loop.WARNED
     elif deadline is not None and si[loop.STATUS] == loop.OK and time.perf_counter() > deadline:
         si[loop.STATUS] = loop.TIMEOUT  # a run shorter than one segment overran the limit too
-    n_rows, t = int(si[loop.ROWS]), k * dt
-    rows, info_rows = rows[:n_rows], info_rows[:n_rows]
+    return _Ended(k, compile_s, compiled, message, v3_rank)
+
+
+def _result(setup: Setup, plant: Plant, loop, built: _Built, ended: _Ended, elapsed: float, isolated: bool,
+            frame_every: int | None) -> Result:
+    """The run's ``Result``: its rows with the law's log terms, its outcome and sentence, and Theorem 1's record."""
+    from ..control.isolate import sandboxed
+
+    st, columns, law, dim = built.arrays, built.columns, setup.law, setup.controller_model.dim
+    s, si, message = st.s, st.si, ended.message
+    wall = elapsed - (ended.compile_s or 0.0)
+    n_rows, t = int(si[loop.ROWS]), ended.k * setup.timestep
+    rows, info_rows = st.rows[:n_rows], st.info_rows[:n_rows]
     if law is not None:
         for name, values in zip(("V3", "V3_dot", "sigma_min_B"), law.log_terms(info_rows)):
             rows[:, columns.index(name)] = values
     if int(si[loop.STATUS]) == loop.FAILED and not message:  # the loop refused a user's compiled step's answer
         message = (f"the controller {type(setup.controller).__name__}'s compiled step returned other than the "
-                   f"{len(u)} inputs [u1, u2] at t = {t:.3f} s")
-    outcome = _outcome(loop, int(si[loop.STATUS]), t, s, setup, plant.warnings, message, v3_rank)
-    status, message = outcome.status, outcome.sentence()
-    max_u1, max_u2 = float(u_max[0]), float(u_max[1:].max())
+                   f"{len(st.u)} inputs [u1, u2] at t = {t:.3f} s")
+    outcome = _outcome(loop, int(si[loop.STATUS]), t, s, setup, plant.warnings, message, ended.v3_rank)
+    status = outcome.status
     record = None
-    if verdict is not None:
+    if built.verdict is not None:
         e0 = float(np.linalg.norm(rows[0, columns.index("e_x"):columns.index("e_x") + dim])) if n_rows else math.nan
-        record = verdict.record(status, e0)
+        record = built.verdict.record(status, e0)
     # After a warning MuJoCo has reset the state the last row logs; a non-finite row is no state at all.
     last_valid = -2 if int(si[loop.STATUS]) in (loop.WARNED, loop.NONFINITE) and n_rows > 1 else -1
     where = None
@@ -367,9 +451,10 @@ def run(setup: Setup, plant: Plant, progress: Callable[[int, int], None] | None 
         where = "namespaces" if sandboxed() else "process"
     elif setup.raw.get("controller", {}).get("type") == "python":
         where = "none"
-    return Result(columns, rows, status, message, k, wall, float(s[loop.MAX_ERR]), max_u1, max_u2,
-                  frames[:int(si[loop.FRAMES])] if frame_every else None, record, compile_s or 0.0, compiled,
-                  last_valid, where, outcome)
+    return Result(columns, rows, status, outcome.sentence(), ended.k, wall, float(s[loop.MAX_ERR]),
+                  float(st.u_max[0]), float(st.u_max[1:].max()),
+                  st.frames[:int(si[loop.FRAMES])] if frame_every else None, record, ended.compile_s or 0.0,
+                  ended.compiled, last_valid, where, outcome)
 
 
 def _blowup(loop, s) -> Blowup | None:
