@@ -24,7 +24,7 @@ MUTANTS = [
      "builtin_step(cfg[BUILTIN], P, X, t, ref, p, R, v, w)", [ISO, "-k", "writes_the_reference"]),
     ("mjtrack/control/isolate.py", "    except BaseException as exc:  # SystemExit included",
      "    except Exception as exc:  # SystemExit included", [ISO, "-k", "never_reaches"]),
-    ("mjtrack/control/isolate.py", "    return None if any(_within(real, r) for r in roots) else real",
+    ("mjtrack/control/closure.py", "    return None if any(_within(real, r) for r in roots) else real",
      "        return None", [ISO, "-k", "identity"]),
     ("mjtrack/outputs/summary.py", "    if not len(result.log):", "    if False:", [ISO, "-k", "without_a_row"]),
     # the plant, the verdict and the log in the parent; the child sandboxed (F1-F4, F9)
@@ -41,7 +41,7 @@ MUTANTS = [
      [ISO, "-k", "write_nothing"]),
     ("mjtrack/control/isolate.py", "    files = set(static_closure(target)) | {f", "    files = set() | {f",
      [ISO, "-k", "hide_its_modules and empty"]),
-    ("mjtrack/control/isolate.py", "        if not stat.S_ISREG(os.stat(real).st_mode):", "        if False:",
+    ("mjtrack/control/closure.py", "        if not stat.S_ISREG(os.stat(real).st_mode):", "        if False:",
      [ISO, "-k", "hide_its_modules and fifo"]),
     ("mjtrack/control/isolate.py", "        if tag == b\"e\" and isinstance(answer.get(\"failed\"), str):",
      "        if tag == b\"e\" and \"failed\" in answer or \"value\" in answer:", [ISO, "-k", "shape_but_not"]),
@@ -79,7 +79,7 @@ MUTANTS = [
     ("mjtrack/control/isolate.py", "out = \"\".join(f\"controller: {t}\\n\"", "out = \"\".join(f\"{t}\\n\"",
      [ISO, "-k", "printable_lines"]),
     # identity: relative imports and the kernel's module (the sixth pass)
-    ("mjtrack/control/isolate.py", "            files |= _relative(path, node.level, node.module, [a.name for a in node.names])\n",
+    ("mjtrack/control/closure.py", "            files |= _relative(path, node.level, node.module, [a.name for a in node.names])\n",
      "            pass\n", [ISO, "-k", "every_module_a_controller"]),
     ("mjtrack/control/isolate.py", "        step = protocol.kernel(obj, model, ref0)[3] if has_kernel else None",
      "        step = None", [ISO, "-k", "kernel_names"]),
@@ -92,10 +92,10 @@ MUTANTS = [
     ("mjtrack/control/isolate.py", "            if not ready or (deadline is not None and time.perf_counter() > deadline):",
      "            if not ready:", [ISO, "-k", "floods"]),
     ("mjtrack/control/isolate.py", "        if self.shown >= SHOWN_LIMIT:", "        if False:", [ISO, "-k", "floods"]),
-    ("mjtrack/control/isolate.py", "        if isinstance(node, ast.Call) and (name := _imported_by_name(node, aliases)):",
+    ("mjtrack/control/closure.py", "        if isinstance(node, ast.Call) and (name := _imported_by_name(node, aliases)):",
      "        if False:",
      [ISO, "-k", "every_module_a_controller"]),
-    ("mjtrack/control/isolate.py", "            real = _archive_of(real)\n", "            pass\n", [ISO, "-k", "every_module_a_controller"]),
+    ("mjtrack/control/closure.py", "            real = _archive_of(real)\n", "            pass\n", [ISO, "-k", "every_module_a_controller"]),
     # one reader for the JSON files mjtrack reads back (the seventh pass); its S_ISREG check is left out: a FIFO
     # without a writer, opened without blocking, reads as empty, so no test tells it apart
     ("mjtrack/outputs/files.py", "    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK, dir_fd=dir_fd)\n    try:\n        st",
@@ -179,7 +179,7 @@ MUTANTS = [
      "        return getattr(obj, name, None)\n    except ZeroDivisionError as exc:", [PASS, "-k", "getattr"]),
     ("mjtrack/control/protocol.py", "    except BaseException as exc:  # its __float__ or __array__ raising SystemExit",
      "    except (TypeError, ValueError) as exc:  # its __float__ or __array__ raising SystemExit", [PASS, "-k", "trusted"]),
-    ("mjtrack/control/isolate.py", "            todo += [g for name in _imports(f) if (g := _user_file(locate(name), roots))]\n", "",
+    ("mjtrack/control/closure.py", "            todo += [g for name in _imports(f) if (g := _user_file(locate(name), roots))]\n", "",
      [ISO, "-k", "compute_runs"]),
     ("mjtrack/studies/campaign/worker.py", "    if not len(result.log):  # a controller whose child died", "    if False:  # a controller whose child died",
      [PASS, "-k", "trace_of_a_run_without_a_row"]),

@@ -45,7 +45,6 @@ import os
 import select
 import signal
 import sys
-import sysconfig
 import time
 
 import numpy as np
@@ -53,6 +52,7 @@ import numpy as np
 from ..support import _signals
 from ..support._children import describe_exit, die_with
 from ..errors import ConfigError
+from .closure import _roots, _user_file, closure, static_closure
 
 #: Values of ``controller.isolation``: the default, and the opt-out for a trusted controller.
 ISOLATION = ("process", "none")
@@ -89,167 +89,6 @@ class Isolated:
         from . import protocol
 
         return protocol.load(self.target, self.params)
-
-
-def closure(before: set[str]) -> list[str]:
-    """The files of the user's modules (outside the standard library, site-packages and mjtrack) that
-    were imported since ``before`` (names in ``sys.modules``), with every user module their text imports
-    anywhere, a function's body included: a helper imported only once ``compute`` runs decides the
-    numbers too, and a build never imports it."""
-    roots = _roots()
-    # a copy first: a finalizer the garbage collector runs mid-iteration can import (the flaky "dictionary
-    # changed size during iteration" of test_every_module_a_controller_reaches_is_part_of_its_identity)
-    return _walk([f for name, module in sys.modules.copy().items() if name not in before
-                  and (f := _user_file(getattr(module, "__file__", None), roots))], roots)
-
-
-def static_closure(target: str) -> list[str]:
-    """``closure`` as the parent finds it without running anything of the user's: the target module's file
-    and every user module its text imports, transitively, found on ``sys.path`` without importing a package."""
-    roots = _roots()
-    first = _user_file(locate(target.partition(":")[0]), roots)
-    return _walk([first] if first else [], roots)
-
-
-def _walk(todo: list[str], roots: set[str]) -> list[str]:
-    out = set()
-    while todo:
-        f = todo.pop()
-        if f not in out:
-            out.add(f)
-            names, files = _imports(f)
-            todo += [g for name in names if (g := _user_file(locate(name), roots))]
-            todo += [g for h in files if (g := _user_file(h, roots))]
-    return sorted(out)
-
-
-def _roots() -> set[str]:
-    """The directories whose modules are not the user's: the standard library, site-packages, mjtrack."""
-    roots = {os.path.realpath(p) for key in ("stdlib", "platstdlib", "purelib", "platlib")
-             if (p := sysconfig.get_paths().get(key))}
-    roots.add(os.path.realpath(os.path.dirname(os.path.dirname(__file__))))
-    return roots
-
-
-def _user_file(f, roots: set[str]) -> str | None:
-    """``f``'s real path where it is a regular file of a Python module outside ``roots``; else None (a FIFO,
-    a device or a directory named by a child would hang or flood the hash that provenance takes)."""
-    import importlib.machinery
-    import stat
-
-    if not isinstance(f, str) or not f.endswith(tuple(importlib.machinery.all_suffixes())):
-        return None
-    try:
-        real = os.path.realpath(f)
-        if not os.path.lexists(real):  # a module in a zip archive on sys.path: the archive is its file
-            real = _archive_of(real)
-        if real is None or not stat.S_ISREG(os.stat(real).st_mode):
-            return None
-    except (OSError, ValueError):
-        return None
-    return None if any(_within(real, r) for r in roots) else real
-
-
-def _archive_of(path: str) -> str | None:
-    """The zip archive ``path`` lies in (``lib.zip/helper.py``), if it does."""
-    import zipfile
-
-    head = os.path.dirname(path)
-    while head and head != os.path.dirname(head):
-        if os.path.isfile(head):
-            return head if zipfile.is_zipfile(head) else None
-        head = os.path.dirname(head)
-    return None
-
-
-def _imports(path: str) -> tuple[set[str], set[str]]:
-    """What ``path``'s text imports, wherever in it: the absolute module names (with their packages: each
-    runs its ``__init__``), and the files its relative imports name (``from .helper import GAIN``),
-    found beside it on disk."""
-    import ast
-
-    try:
-        tree = ast.parse(open(path, "rb").read())
-    except (OSError, SyntaxError, ValueError, RecursionError, MemoryError):
-        return set(), set()
-    names, files = set(), set()
-    aliases = {a.asname or a.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
-               and node.module == "importlib" for a in node.names if a.name == "import_module"}
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Call) and (name := _imported_by_name(node, aliases)):  # import_module("helper")
-            names.add(name)
-        elif isinstance(node, ast.Import):
-            names |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.level:
-            files |= _relative(path, node.level, node.module, [a.name for a in node.names])
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            names |= {node.module, *(f"{node.module}.{a.name}" for a in node.names)}
-    names |= {name.rsplit(".", i)[0] for name in names for i in range(1, name.count(".") + 1)}
-    return names, files
-
-
-def _imported_by_name(call, aliases: set[str]) -> str | None:
-    """The absolute module name ``call`` imports, where it is ``importlib.import_module``'s or ``__import__``'s
-    (or an alias's: ``from importlib import import_module as im``) with a literal name, given by position or
-    keyword (a relative one with a literal package); None for any other call."""
-    import ast
-    import importlib.util
-
-    func = call.func
-    name = func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else None
-    if name not in ("import_module", "__import__") and not (isinstance(func, ast.Name) and name in aliases):
-        return None
-    given = dict(zip(("name", "package"), call.args)) | {k.arg: k.value for k in call.keywords if k.arg}
-    literal = {k: v.value for k, v in given.items() if isinstance(v, ast.Constant) and isinstance(v.value, str)}
-    if "name" not in literal:
-        return None
-    try:
-        return importlib.util.resolve_name(literal["name"], literal.get("package"))
-    except (ImportError, ValueError):
-        return None
-
-
-def _relative(path: str, level: int, module: str | None, aliases: list[str]) -> set[str]:
-    """The files a relative import in ``path`` names: ``module`` (dotted) and each of ``aliases`` under it,
-    ``level`` packages up from ``path``'s own, with the packages' ``__init__`` files on the way."""
-    import importlib.machinery
-
-    base = os.path.dirname(os.path.abspath(path))
-    for _ in range(level - 1):
-        base = os.path.dirname(base)
-    head = module.split(".") if module else []
-    out = set()
-    for parts in [head] + [head + [a] for a in aliases if a != "*"]:
-        for i in range(len(parts) + 1):
-            where = os.path.join(base, *parts[:i])
-            candidates = [os.path.join(where, "__init__.py")]
-            if i:
-                candidates += [where + suffix for suffix in importlib.machinery.all_suffixes()]
-            out |= {c for c in candidates if os.path.isfile(c)}
-    return out
-
-
-def locate(name: str) -> str | None:
-    """The file of module ``name`` on ``sys.path``, found as the import system finds it but without
-    importing anything (``importlib.util.find_spec`` runs a dotted name's packages' ``__init__``); None
-    where there is none, or it is not a file."""
-    import importlib.machinery
-
-    parts = name.split(".") if isinstance(name, str) else []
-    if not parts or not all(part.isidentifier() for part in parts):
-        return None
-    spec, path = None, None
-    for i in range(len(parts)):
-        if i and not spec.submodule_search_locations:
-            return None
-        try:
-            spec = importlib.machinery.PathFinder.find_spec(".".join(parts[:i + 1]), path)
-        except (ImportError, ValueError, OSError):
-            return None
-        if spec is None:
-            return None
-        path = list(spec.submodule_search_locations or [])
-    return spec.origin if spec.has_location else None
 
 
 def probe(target: str, params: dict, model, ref0) -> Isolated:

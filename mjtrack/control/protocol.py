@@ -163,13 +163,14 @@ def load(target: str, params: dict, key: str = "controller.target"):
 def from_config(kind: str, ctl: dict, model, ref0) -> tuple[object, list[str]]:
     """(controller, files): the controller a scenario's ``[controller]`` table names (``kind`` is
     ``"python"`` or a key of ``BUILTIN``), checked against the vehicle's nominal ``model`` if it has
-    ``check``, and the files of a user's controller's closure (``mjtrack.control.isolate.closure``),
+    ``check``, and the files of a user's controller's closure (``mjtrack.control.closure.closure``),
     the module its ``kernel(model, ref0)`` names included (``ref0``: p_d's first row).
 
     A ``"python"`` controller isolated in a process (the default) is imported, built and checked in a
     child (``mjtrack.control.isolate.probe``): what comes back is an ``Isolated``, not its object.
     """
-    from .isolate import closure, probe
+    from .closure import closure
+    from .isolate import probe
 
     params = ctl.get("params", {})
     if kind == "python":

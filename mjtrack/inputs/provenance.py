@@ -60,7 +60,7 @@ def mjcf_files(path: Path) -> list[Path]:
 
 
 def _module_file(target: str) -> Path | None:
-    from ..control.isolate import locate  # find_spec would import a dotted target's packages: the user's code
+    from ..control.closure import locate  # find_spec would import a dotted target's packages: the user's code
 
     f = locate(target.partition(":")[0])
     return Path(f) if f else None
@@ -91,7 +91,7 @@ def _controller_files(setup) -> tuple[str, list[Path]] | None:
     """(target, the files of its closure) for a user's ``controller.type = "python"``; None otherwise.
 
     The closure is every module its import brought in from outside the standard library, site-packages
-    and mjtrack (``mjtrack.control.isolate.closure``, reported by the child that built it): a helper
+    and mjtrack (``mjtrack.control.closure.closure``, reported by the child that built it): a helper
     module the controller imports decides its numbers as much as the target's own file does.
     """
     ctl = setup.raw.get("controller", {})
