@@ -444,6 +444,67 @@ def test_a_helper_imported_only_when_compute_runs_is_part_of_its_identity(tmp_pa
     assert provenance.changed(before, provenance.inputs(scenario.build(scenario.load(path)))) == [label]
 
 
+#: Names of the trees generated below: the first component unlike any installed module's, the rest short.
+_TOPS, _SUBS = ("lcx_top", "lcy_top"), ("qa", "qb")
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_locate_finds_the_file_the_import_system_would_load(data):
+    # The ninth pass: a namespace package two levels deep (a src layout) made PathFinder raise KeyError in the
+    # parent. Trees of regular and namespace packages over one to three sys.path roots, a module or a package
+    # at the leaf, the same name in several roots: locate agrees with a fresh interpreter that imports it.
+    import json
+    import tempfile
+
+    from mjtrack.control.closure import locate
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = os.path.realpath(tmp)
+        roots = [os.path.join(tmp, f"root{i}") for i in range(data.draw(st.integers(1, 3)))]
+        for root in roots:
+            os.mkdir(root)
+        names = set()
+        for _ in range(data.draw(st.integers(1, 4))):
+            root = data.draw(st.sampled_from(roots))
+            parts = [data.draw(st.sampled_from(_TOPS))] + data.draw(st.lists(st.sampled_from(_SUBS), max_size=2))
+            names |= {".".join(parts[:i + 1]) for i in range(len(parts))}
+            for i in range(len(parts)):
+                where = os.path.join(root, *parts[:i + 1])
+                if i == len(parts) - 1 and data.draw(st.booleans()):  # a module at the leaf
+                    Path(where + ".py").write_text("")
+                elif not os.path.isdir(where):
+                    os.makedirs(where)
+                    if data.draw(st.booleans()):  # a regular package; else a namespace package's portion
+                        Path(where, "__init__.py").write_text("")
+        name = data.draw(st.sampled_from(sorted(names | {f"{n}.zz" for n in names})))
+        probe = ("import importlib, sys\nsys.path[:0] = %r\ntry:\n    f = importlib.import_module(%r).__file__\n"
+                 "except ImportError:\n    f = None\nprint(json.dumps(f))" % (roots, name))
+        out = subprocess.run([sys.executable, "-c", "import json\n" + probe], capture_output=True, text=True,
+                             cwd=tmp, check=True).stdout
+        expected = json.loads(out)
+        saved = sys.path[:]
+        sys.path[:0] = roots
+        try:
+            found = locate(name)
+        finally:
+            sys.path[:] = saved
+        assert found == expected, (name, sorted(os.path.relpath(os.path.join(d, f), tmp)
+                                                for d, _, fs in os.walk(tmp) for f in fs))
+
+
+def test_a_controller_in_a_namespace_package_two_levels_deep_is_built_and_hashed(tmp_path, monkeypatch):
+    from mjtrack.inputs import provenance
+
+    (tmp_path / "nsa" / "nsb").mkdir(parents=True)
+    ctl = tmp_path / "nsa" / "nsb" / "ctl_ns.py"
+    ctl.write_text("import numpy as np\n\nclass C:\n    def reset(self):\n        pass\n\n"
+                   "    def compute(self, t, p, R, v, w, ref, model):\n        return np.zeros(2)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    inputs = provenance.inputs(scenario.build(scenario.load(_scenario(tmp_path / "s.toml", "nsa.nsb.ctl_ns:C"))))
+    assert f"controller module {ctl.resolve()}" in inputs
+
+
 # --- a controller that sets out to forge its result from inside its own process (F1-F4) -------------------------
 
 def _forged_run(tmp_path, how: str, when: str = "compute", duration: float = 0.1):

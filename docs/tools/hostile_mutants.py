@@ -204,6 +204,10 @@ MUTANTS = [
                                  "(\"height\", height)))", "        size = (int(width), int(height))",
      ["tests/test_envs.py", "-k", "frame_size"]),
     ("mjtrack/control/isolate.py", "        gc.freeze()\n", "", [ISO, "-k", "garbage"]),
+    # the ninth pass: locate walks sys.path itself, namespace portions included, and the first regular package wins
+    ("mjtrack/control/closure.py", "            portions.append(base)\n", "            pass\n", [ISO, "-k", "locate_finds or namespace_package_two"]),
+    ("mjtrack/control/closure.py", "            if init is not None:\n                return init, [base]\n", "",
+     [ISO, "-k", "locate_finds"]),
 ]
 
 if __name__ == "__main__":

@@ -156,21 +156,77 @@ def _relative(path: str, level: int, module: str | None, aliases: list[str]) -> 
 def locate(name: str) -> str | None:
     """The file of module ``name`` on ``sys.path``, found as the import system finds it but without
     importing anything (``importlib.util.find_spec`` runs a dotted name's packages' ``__init__``); None
-    where there is none, or it is not a file."""
-    import importlib.machinery
+    where there is none, or it is not a file.
 
+    Each component is looked up in its parent's search path as ``PathFinder`` does: the first regular
+    package or module wins, and directories without an ``__init__`` before it are the portions of a
+    namespace package, the next component's search path. Walked here, not asked of ``PathFinder``: for
+    a namespace package whose parent is not imported it raises KeyError (``_NamespacePath``), and what
+    it caches is the import system's, not ours to fill."""
     parts = name.split(".") if isinstance(name, str) else []
     if not parts or not all(part.isidentifier() for part in parts):
         return None
-    spec, path = None, None
-    for i in range(len(parts)):
-        if i and not spec.submodule_search_locations:
+    search = [p for p in sys.path if isinstance(p, str)]
+    for i, part in enumerate(parts):
+        found = _find(".".join(parts[:i + 1]), part, search)
+        if found is None:
             return None
-        try:
-            spec = importlib.machinery.PathFinder.find_spec(".".join(parts[:i + 1]), path)
-        except (ImportError, ValueError, OSError):
+        origin, search = found
+        if i < len(parts) - 1 and search is None:  # a module, not a package: it has no submodules
             return None
-        if spec is None:
-            return None
-        path = list(spec.submodule_search_locations or [])
-    return spec.origin if spec.has_location else None
+    return origin
+
+
+def _find(fullname: str, part: str, search: list[str]) -> tuple[str | None, list[str] | None] | None:
+    """(origin, submodule search path or None for a plain module) of ``part`` in the entries ``search``;
+    a namespace package's origin is None. None where nothing on ``search`` is it."""
+    import importlib.machinery as m
+
+    suffixes = m.EXTENSION_SUFFIXES + m.SOURCE_SUFFIXES + m.BYTECODE_SUFFIXES  # FileFinder's order
+    portions = []
+    for entry in search:
+        base = os.path.join(entry or os.getcwd(), part)
+        if not os.path.isdir(entry or os.curdir):  # a zip archive on sys.path, or its subdirectory
+            spec = _zipped(fullname, entry)
+            if spec is not None and spec[0] is not None:
+                return spec
+            portions += spec[1] if spec is not None else []  # a namespace package's portion in the archive
+            continue
+        if os.path.isdir(base):
+            init = next((f for s in suffixes if _regular(f := os.path.join(base, "__init__" + s))), None)
+            if init is not None:
+                return init, [base]
+        module = next((f for s in suffixes if _regular(f := base + s)), None)
+        if module is not None:
+            return module, None
+        if os.path.isdir(base):
+            portions.append(base)
+    return (None, portions) if portions else None
+
+
+def _zipped(fullname: str, entry: str) -> tuple[str | None, list[str] | None] | None:
+    """``_find``'s answer from ``zipimport`` where ``entry`` is (in) a zip archive, a regular file: it reads
+    the archive's directory and imports nothing."""
+    import zipimport
+
+    archive = _archive_of(os.path.join(os.path.abspath(entry), "_"))
+    if archive is None:
+        return None
+    try:
+        spec = zipimport.zipimporter(entry).find_spec(fullname)
+    except Exception:  # a damaged archive holds no module of the user's
+        return None
+    if spec is None:
+        return None
+    search = list(spec.submodule_search_locations) if spec.submodule_search_locations is not None else None
+    return (spec.origin if spec.loader is not None else None), search
+
+
+def _regular(path: str) -> bool:
+    """Whether ``path`` is a regular file (what the import system loads; a FIFO there would hang a read)."""
+    import stat
+
+    try:
+        return stat.S_ISREG(os.stat(path).st_mode)
+    except (OSError, ValueError):
+        return False
