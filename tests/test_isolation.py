@@ -318,10 +318,15 @@ IMPORTS = {
     "alias_later": ("from importlib import import_module as im\n\ndef _gain():\n    return im('{h}').GAIN\n", "1.0"),
     "package_literal_later": ("def _gain():\n    import importlib\n    return importlib.import_module('.{h}', '{p}').GAIN\n",
                               "1.0"),
+    # the ninth pass: __import__'s level, an alias by assignment with a module constant relative to __package__
+    "relative_dunder_level_later": ("def _gain():\n    return __import__('{h}', globals(), locals(), ['GAIN'], 1).GAIN\n",
+                                    "1.0"),
+    "relative_constant_alias_later": ("import importlib\nNAME = '.{h}'\n\ndef _gain():\n    im = importlib.import_module\n"
+                                      "    return im(NAME, __package__).GAIN\n", "1.0"),
 }
 
 
-@settings(max_examples=45, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(style=st.sampled_from(sorted(IMPORTS)))
 def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, monkeypatch, style):
     from mjtrack.inputs import provenance
@@ -503,6 +508,88 @@ def test_a_controller_in_a_namespace_package_two_levels_deep_is_built_and_hashed
     monkeypatch.syspath_prepend(str(tmp_path))
     inputs = provenance.inputs(scenario.build(scenario.load(_scenario(tmp_path / "s.toml", "nsa.nsb.ctl_ns:C"))))
     assert f"controller module {ctl.resolve()}" in inputs
+
+
+#: The ninth pass: how a controller's text can name the function that imports by name (``{f}``: the setup
+#: line, at the module's top, and the expression), and how it can give the name.
+IMPORTERS = {
+    "import_module": ("import importlib", "importlib.import_module"),
+    "from_importlib": ("from importlib import import_module as im", "im"),
+    "assigned": ("import importlib\nim = importlib.import_module", "im"),
+    "chained": ("import importlib\nfirst = importlib.import_module\nim = first", "im"),
+    "getattr": ("import importlib", 'getattr(importlib, "import_module")'),
+    "dunder": ("", "__import__"),
+    "dunder_assigned": ("imp = __import__", "imp"),
+    "dunder_getattr": ("import builtins", 'getattr(builtins, "__import__")'),
+}
+NAMES = {"literal": ('', '"{n}"'), "fstring": ('', 'f"{n}"'), "constant": ('NAME = "{n}"', "NAME"),
+         "fconstant": ('NAME = f"{n}"', "NAME")}
+#: (how the call reaches the helper pkg.h from pkg.ctl, for import_module and for __import__): by its absolute
+#: name or relative to the controller's package, by position or keyword.
+REACH = {
+    "absolute": ("({name})", "({name})", "{p}.{h}"),
+    "relative_own": ("({name}, __package__)", "({name}, globals(), locals(), ['GAIN'], 1)", ".{h}"),
+    "relative_keywords": ("(name={name}, package=__package__)", "({name}, globals(), locals(), fromlist=['GAIN'], "
+                          "level=1)", ".{h}"),
+    "relative_literal": ("({name}, '{p}')", "({name}, None, None, ('GAIN',), 1)", ".{h}"),
+}
+
+
+@settings(max_examples=80, deadline=None)
+@given(importer=st.sampled_from(sorted(IMPORTERS)), given_as=st.sampled_from(sorted(NAMES)),
+       reach=st.sampled_from(sorted(REACH)), later=st.booleans())
+def test_a_helper_named_by_a_literal_in_any_form_is_in_the_closure(importer, given_as, reach, later):
+    # Each was missed: the helper's edits never reached provenance (the repro's seven helpers, each imported in
+    # compute). Every importer, every literal form of the name, absolute or relative, at the top or in compute.
+    import tempfile
+
+    from mjtrack.control.closure import static_closure
+
+    n = next(_made)
+    p, h = f"litpkg{n}", f"lithelper{n}"
+    setup, call = IMPORTERS[importer]
+    on_module, on_dunder, name = REACH[reach]
+    dunder = importer.startswith("dunder")
+    name = name.format(p=p, h=h)
+    if dunder and name.startswith("."):  # __import__ takes the level apart from the name
+        name = name.lstrip(".")
+    constant, given_name = (part.format(n=name) for part in NAMES[given_as])
+    args = (on_dunder if dunder else on_module).format(name=given_name, p=p)
+    use = f"{call}{args}"
+    body = f"def compute():\n    return {use}\n" if later else f"MODULE = {use}\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(os.path.realpath(tmp))
+        (root / p).mkdir()
+        (root / p / "__init__.py").write_text("")
+        helper = root / p / f"{h}.py"
+        helper.write_text("GAIN = 1.0\n")
+        (root / p / "ctl.py").write_text(f"{setup}\n{constant}\n{body}")
+        sys.path.insert(0, str(root))
+        try:
+            files = static_closure(f"{p}.ctl:C")
+        finally:
+            sys.path.remove(str(root))
+    assert str(helper) in files, ((root / p / "ctl.py").read_text() if root.exists() else use, files)
+
+
+@pytest.mark.parametrize("text", [
+    'import importlib\nNAME = "h_bound"\nNAME = "other"\nimportlib.import_module(NAME)\n',  # bound twice
+    'import importlib\nNAME = "h_bound"\ndef f(NAME):\n    return importlib.import_module(NAME)\n',  # a parameter
+    'import importlib\nfor NAME in ("a", "b"):\n    importlib.import_module(NAME)\nNAME = "h_bound"\n',
+    'import importlib\nSUFFIX = "bound"\nimportlib.import_module(f"h_{SUFFIX}")\n',  # computed: the documented limit
+])
+def test_a_name_that_is_not_a_module_constant_is_not_taken_for_one(tmp_path, text):
+    # A constant is a top-level literal bound once: a name bound again may hold anything when the call runs.
+    from mjtrack.control.closure import static_closure
+
+    (tmp_path / "h_bound.py").write_text("")
+    (tmp_path / "ctl_bound.py").write_text(text)
+    sys.path.insert(0, str(tmp_path))
+    try:
+        files = static_closure("ctl_bound:C")
+    finally:
+        sys.path.remove(str(tmp_path))
+    assert files == [str((tmp_path / "ctl_bound.py").resolve())]
 
 
 # --- a controller that sets out to forge its result from inside its own process (F1-F4) -------------------------

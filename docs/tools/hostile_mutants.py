@@ -92,7 +92,7 @@ MUTANTS = [
     ("mjtrack/control/isolate.py", "            if not ready or (deadline is not None and time.perf_counter() > deadline):",
      "            if not ready:", [ISO, "-k", "floods"]),
     ("mjtrack/control/isolate.py", "        if self.shown >= SHOWN_LIMIT:", "        if False:", [ISO, "-k", "floods"]),
-    ("mjtrack/control/closure.py", "        if isinstance(node, ast.Call) and (name := _imported_by_name(node, aliases)):",
+    ("mjtrack/control/closure.py", "        if isinstance(node, ast.Call) and (how := _importer(node.func, aliases)):",
      "        if False:",
      [ISO, "-k", "every_module_a_controller"]),
     ("mjtrack/control/closure.py", "            real = _archive_of(real)\n", "            pass\n", [ISO, "-k", "every_module_a_controller"]),
@@ -208,6 +208,20 @@ MUTANTS = [
     ("mjtrack/control/closure.py", "            portions.append(base)\n", "            pass\n", [ISO, "-k", "locate_finds or namespace_package_two"]),
     ("mjtrack/control/closure.py", "            if init is not None:\n                return init, [base]\n", "",
      [ISO, "-k", "locate_finds"]),
+    # the ninth pass: every literal form of an imported name, under every alias, relative to __package__ or a level
+    ("mjtrack/control/closure.py", "        more = {name: how for name, value in assigned", "        more = {name: how for name, value in []",
+     [ISO, "-k", "any_form or not_a_module_constant"]),
+    ("mjtrack/control/closure.py", "        aliases |= more\n", "        return aliases | more\n", [ISO, "-k", "any_form or not_a_module_constant"]),
+    ("mjtrack/control/closure.py", "and (name := _literal(func.args[1], {})) in _IMPORTERS:", "and False:", [ISO, "-k", "any_form or not_a_module_constant"]),
+    ("mjtrack/control/closure.py", "    if isinstance(node, ast.JoinedStr) and all(", "    if False and all(", [ISO, "-k", "any_form or not_a_module_constant"]),
+    ("mjtrack/control/closure.py", "        return constants.get(node.id)\n", "        return None\n", [ISO, "-k", "any_form or not_a_module_constant"]),
+    ("mjtrack/control/closure.py", " if bound.get(name) == 1}", "}", [ISO, "-k", "any_form or not_a_module_constant"]),
+    ("mjtrack/control/closure.py", "    if isinstance(node, ast.arg):\n        return [node.arg]\n", "", [ISO, "-k", "any_form or not_a_module_constant"]),
+    ("mjtrack/control/closure.py", "    if level and isinstance(package, ast.Name) and package.id == \"__package__\":",
+     "    if False:", [ISO, "-k", "any_form or not_a_module_constant"]),
+    ("mjtrack/control/closure.py", "        if level.value:  # ``from .name import fromlist``", "        if False:", [ISO, "-k", "any_form or not_a_module_constant"]),
+    ("mjtrack/control/closure.py", "    params = (\"name\", \"package\") if how == \"import_module\" else", "    params = (\"name\", \"package\") if True else",
+     [ISO, "-k", "any_form or not_a_module_constant"]),
 ]
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ is what the parent reads in the modules' text, finding each on ``sys.path`` with
 
 from __future__ import annotations
 
+import ast
 import os
 import sys
 import sysconfig
@@ -90,18 +91,16 @@ def _imports(path: str) -> tuple[set[str], set[str]]:
     """What ``path``'s text imports, wherever in it: the absolute module names (with their packages: each
     runs its ``__init__``), and the files its relative imports name (``from .helper import GAIN``),
     found beside it on disk."""
-    import ast
-
     try:
         tree = ast.parse(open(path, "rb").read())
     except (OSError, SyntaxError, ValueError, RecursionError, MemoryError):
         return set(), set()
     names, files = set(), set()
-    aliases = {a.asname or a.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
-               and node.module == "importlib" for a in node.names if a.name == "import_module"}
+    constants, aliases = _constants(tree), _aliases(tree)
     for node in ast.walk(tree):
-        if isinstance(node, ast.Call) and (name := _imported_by_name(node, aliases)):  # import_module("helper")
-            names.add(name)
+        if isinstance(node, ast.Call) and (how := _importer(node.func, aliases)):  # import_module("helper")
+            more, found = _imported_by_name(node, how, path, constants)
+            names, files = names | more, files | found
         elif isinstance(node, ast.Import):
             names |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.level:
@@ -112,25 +111,107 @@ def _imports(path: str) -> tuple[set[str], set[str]]:
     return names, files
 
 
-def _imported_by_name(call, aliases: set[str]) -> str | None:
-    """The absolute module name ``call`` imports, where it is ``importlib.import_module``'s or ``__import__``'s
-    (or an alias's: ``from importlib import import_module as im``) with a literal name, given by position or
-    keyword (a relative one with a literal package); None for any other call."""
-    import ast
+#: The functions that import a module by name, and where each is found.
+_IMPORTERS = {"import_module": "importlib", "__import__": "builtins"}
+
+
+def _importer(func, aliases: dict[str, str]) -> str | None:
+    """Which of ``_IMPORTERS`` the expression ``func`` is: by its name, as an attribute (``importlib.``),
+    under an alias of ``aliases``, or fetched by ``getattr(importlib, "import_module")``; else None."""
+    if isinstance(func, ast.Name):
+        return aliases.get(func.id) or (func.id if func.id in _IMPORTERS else None)
+    if isinstance(func, ast.Attribute):
+        return func.attr if func.attr in _IMPORTERS else None
+    if isinstance(func, ast.Call) and isinstance(func.func, ast.Name) and func.func.id == "getattr" \
+            and len(func.args) >= 2 and (name := _literal(func.args[1], {})) in _IMPORTERS:
+        return name
+    return None
+
+
+def _aliases(tree) -> dict[str, str]:
+    """name -> the importer of ``_IMPORTERS`` it is bound to anywhere in ``tree``: ``from importlib import
+    import_module as im``, or an assignment ``im = importlib.import_module`` (chains of them too)."""
+    aliases = {a.asname or a.name: a.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+               for a in node.names if _IMPORTERS.get(a.name) == node.module}
+    assigned = [(t.id, node.value) for node in ast.walk(tree) if isinstance(node, ast.Assign)
+                for t in node.targets if isinstance(t, ast.Name)]
+    while True:  # to a fixed point: ``b = a`` after ``a = importlib.import_module``
+        more = {name: how for name, value in assigned if name not in aliases and (how := _importer(value, aliases))}
+        if not more:
+            return aliases
+        aliases |= more
+
+
+def _constants(tree) -> dict[str, str]:
+    """The module's string constants: a name assigned a literal string at its top level and bound nowhere
+    else in it (a second binding, a parameter or a loop variable of that name could hold anything)."""
+    candidates = {t.id: value for node in tree.body if isinstance(node, ast.Assign) and len(node.targets) == 1
+                  and isinstance(t := node.targets[0], ast.Name) and (value := _literal(node.value, {})) is not None}
+    bound = {}
+    for node in ast.walk(tree):
+        for name in _binds(node):
+            bound[name] = bound.get(name, 0) + 1
+    return {name: value for name, value in candidates.items() if bound.get(name) == 1}
+
+
+def _binds(node) -> list[str]:
+    """The names ``node`` binds (or deletes) in its scope."""
+    if isinstance(node, ast.Name) and not isinstance(node.ctx, ast.Load):
+        return [node.id]
+    if isinstance(node, ast.arg):
+        return [node.arg]
+    if isinstance(node, ast.alias):
+        return [(node.asname or node.name).partition(".")[0]]
+    if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+        return [node.name]
+    if isinstance(node, (ast.ExceptHandler, ast.MatchAs, ast.MatchStar)) and node.name:
+        return [node.name]
+    if isinstance(node, ast.MatchMapping) and node.rest:
+        return [node.rest]
+    return []
+
+
+def _literal(node, constants: dict[str, str]) -> str | None:
+    """The string ``node`` is where its text fixes it: a literal, an f-string without placeholders, or a
+    name of the module's ``constants``; None for anything computed."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        return node.value
+    if isinstance(node, ast.JoinedStr) and all(isinstance(v, ast.Constant) for v in node.values):
+        return "".join(v.value for v in node.values)
+    if isinstance(node, ast.Name):
+        return constants.get(node.id)
+    return None
+
+
+def _imported_by_name(call, how: str, path: str, constants: dict[str, str]) -> tuple[set[str], set[str]]:
+    """(absolute module names, files) that ``call``, a call of ``how`` (``import_module`` or ``__import__``) in
+    ``path``, imports, where its name is literal (``_literal``), by position or keyword: a relative name with a
+    literal package or ``__package__`` (the file's own), or ``__import__``'s literal ``level`` and ``fromlist``."""
     import importlib.util
 
-    func = call.func
-    name = func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else None
-    if name not in ("import_module", "__import__") and not (isinstance(func, ast.Name) and name in aliases):
-        return None
-    given = dict(zip(("name", "package"), call.args)) | {k.arg: k.value for k in call.keywords if k.arg}
-    literal = {k: v.value for k, v in given.items() if isinstance(v, ast.Constant) and isinstance(v.value, str)}
-    if "name" not in literal:
-        return None
+    params = ("name", "package") if how == "import_module" else ("name", "globals", "locals", "fromlist", "level")
+    given = dict(zip(params, call.args)) | {k.arg: k.value for k in call.keywords if k.arg}
+    name = _literal(given.get("name"), constants)
+    if name is None:
+        return set(), set()
+    if how == "__import__":
+        level = given.get("level", ast.Constant(0))
+        listed = given.get("fromlist")
+        fromlist = [f for e in listed.elts if (f := _literal(e, constants))] \
+            if isinstance(listed, (ast.List, ast.Tuple)) else []
+        if not (isinstance(level, ast.Constant) and type(level.value) is int and level.value >= 0):
+            return set(), set()
+        if level.value:  # ``from .name import fromlist``
+            return set(), _relative(path, level.value, name or None, fromlist)
+        return ({name, *(f"{name}.{f}" for f in fromlist)} if name else set()), set()
+    level = len(name) - len(name.lstrip("."))
+    package = given.get("package")
+    if level and isinstance(package, ast.Name) and package.id == "__package__":
+        return set(), _relative(path, level, name[level:] or None, [])
     try:
-        return importlib.util.resolve_name(literal["name"], literal.get("package"))
+        return {importlib.util.resolve_name(name, _literal(package, constants))}, set()
     except (ImportError, ValueError):
-        return None
+        return set(), set()
 
 
 def _relative(path: str, level: int, module: str | None, aliases: list[str]) -> set[str]:
