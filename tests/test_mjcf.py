@@ -93,3 +93,41 @@ def test_an_xml_source_over_the_cap_is_not_read_and_not_cached(scene, monkeypatc
     monkeypatch.setattr(mjcf, "MAX_XML_BYTES", (scene.parent / "hovercraft.xml").stat().st_size - 1)
     assert mjcf.sources(scene) is None
     assert vehicles.load(str(scene)).model.params["m"] == 5.5
+
+
+#: Where a file the scene reads can sit (the text added to the scene, or to the model it includes, and the
+#: file's path beside the scene).
+PLACES = {
+    "mesh": ("scene", '<asset><mesh name="odd" file="odd.stl"/></asset>', "odd.stl"),
+    "cube_face": ("scene", '<asset><texture name="odd" type="cube" fileright="odd.png"/></asset>', "odd.png"),
+    "include": ("scene", '<include file="odd.xml"/>', "odd.xml"),
+    "meshdir": ("scene", '<compiler meshdir="meshes"/><asset><mesh name="odd" file="odd.stl"/></asset>',
+                "meshes/odd.stl"),
+    "in_the_include": ("model", '<asset><mesh name="odd" file="odd.stl"/></asset>', "odd.stl"),
+}
+KINDS = {"fifo": (os.mkfifo, "a FIFO"), "directory": (os.mkdir, "a directory"),
+         "device": (lambda p: os.symlink("/dev/zero", p), "a character device")}
+
+
+@pytest.mark.parametrize("place, kind", [(p, "fifo") for p in PLACES] + [("mesh", "directory"), ("include", "device")])
+def test_a_file_of_the_scene_that_is_not_a_regular_file_is_one_line_before_mujoco_opens_it(scene, place, kind):
+    # The ninth pass: a FIFO mesh held MuJoCo's parser in open(), in C, past SIGTERM and SIGINT. Wherever the
+    # file is named, whatever it is instead of a regular file, loading the scene is a ConfigError naming it.
+    import subprocess
+    import sys
+
+    where, text, rel = PLACES[place]
+    host = scene if where == "scene" else scene.parent / "hovercraft.xml"
+    host.write_text(host.read_text().replace("</mujoco>", f"  {text}\n</mujoco>"))
+    odd = scene.parent / rel
+    odd.parent.mkdir(exist_ok=True)
+    make, called = KINDS[kind]
+    make(str(odd))
+    probe = ("from mjtrack import vehicles\nfrom mjtrack.errors import ConfigError\n"
+             f"try:\n    vehicles.load({str(scene)!r})\nexcept ConfigError as exc:\n    print(exc.key, exc.message)\n")
+    try:
+        out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=30)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"loading a scene with {called} as {rel} did not return in 30 s")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith(f"vehicle {odd.resolve()} is {called}: "), out.stdout

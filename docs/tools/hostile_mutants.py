@@ -208,6 +208,14 @@ MUTANTS = [
     ("mjtrack/control/closure.py", "            portions.append(base)\n", "            pass\n", [ISO, "-k", "locate_finds or namespace_package_two"]),
     ("mjtrack/control/closure.py", "            if init is not None:\n                return init, [base]\n", "",
      [ISO, "-k", "locate_finds"]),
+    # the ninth pass: every file an MJCF reads is a regular one before MuJoCo's C parser opens it
+    ("mjtrack/vehicles/mjcf.py", "    mjcf_files(Path(path))  # each a regular file", "    pass  # each a regular file", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
+    ("mjtrack/vehicles/mjcf.py", "        _regular(p)\n", "", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
+    ("mjtrack/vehicles/mjcf.py", "            _regular(c)\n", "", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
+    ("mjtrack/vehicles/mjcf.py", "            named += [el.attrib[a] for a in _FILE_ATTRIBUTES", "            named += [el.attrib[a] for a in (\"file\",)", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
+    ("mjtrack/vehicles/mjcf.py", "dirs += [Path(el.attrib[a]) for a in _DIR_ATTRIBUTES", "dirs += [Path(el.attrib[a]) for a in ()", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
+    ("mjtrack/vehicles/__init__.py", "        except ConfigError:  # a ValueError too, but already the line to show: a file of the scene refused\n"
+                                     "            raise\n", "", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
     # the ninth pass: every literal form of an imported name, under every alias, relative to __package__ or a level
     ("mjtrack/control/closure.py", "        more = {name: how for name, value in assigned", "        more = {name: how for name, value in []",
      [ISO, "-k", "any_form or not_a_module_constant"]),

@@ -14,50 +14,16 @@ import functools
 import importlib.metadata
 import platform
 import sys
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from ..support.digest import git, sha
+from ..vehicles.mjcf import mjcf_files
 
 #: The command line and the start time of this process's command (``begin``; the CLI calls it).
 _COMMAND: list[str] | None = None
 _STARTED: str | None = None
 #: Libraries whose versions decide the numbers (numba's compiled code, scipy's integrators).
 LIBRARIES = ("mujoco", "numpy", "scipy", "numba")
-
-#: MJCF compiler attributes under which asset files are looked up, beside the model's own directory.
-_ASSET_DIRS = ("meshdir", "texturedir", "assetdir")
-
-
-def mjcf_files(path: Path) -> list[Path]:
-    """The MJCF ``path`` and every file it reads: its includes, recursively, and its assets.
-
-    MuJoCo resolves an include against the top-level model's directory and an asset against
-    ``meshdir``, ``texturedir`` or ``assetdir`` there; each candidate that exists is listed.
-    """
-    top = Path(path).resolve()
-    base, dirs, out, todo = top.parent, [Path(".")], [], [top]
-    while todo:
-        p = todo.pop(0)
-        if p in out:
-            continue
-        out.append(p)
-        try:
-            root = ET.parse(p).getroot()
-        except (OSError, ET.ParseError):
-            continue
-        for comp in root.iter("compiler"):
-            dirs += [Path(comp.get(a)) for a in _ASSET_DIRS if comp.get(a)]
-        for el in root.iter():
-            name = el.get("file")
-            if name is None:
-                continue
-            if el.tag == "include":
-                todo.append((base / name).resolve())
-            else:
-                out += [c for c in ((base / d / name).resolve() for d in dirs) if c.is_file() and c not in out]
-    return out
-
 
 def _module_file(target: str) -> Path | None:
     from ..control.closure import locate  # find_spec would import a dotted target's packages: the user's code

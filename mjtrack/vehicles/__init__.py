@@ -108,6 +108,8 @@ def load(name_or_path: str, vehicle_type: str | None = None) -> LoadedVehicle:
     with _mjlog.collected() as warned:  # else a warning while compiling lands in ./MUJOCO_LOG.TXT
         try:
             mjmodel = compile_scene(path)  # a copy of this process's compile, when its sources are unchanged
+        except ConfigError:  # a ValueError too, but already the line to show: a file of the scene refused
+            raise
         except ValueError as exc:
             why = "; ".join([str(exc).splitlines()[0], *(w.strip() for w in warned)])
             raise ConfigError("vehicle", f"MuJoCo could not load {path}: {why}") from None

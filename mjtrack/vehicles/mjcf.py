@@ -16,12 +16,15 @@ reports what is wrong, every time.
 from __future__ import annotations
 
 import copy
+import stat
 import threading
 import xml.etree.ElementTree as ET
 from collections import OrderedDict
 from pathlib import Path
 
 import mujoco
+
+from ..errors import ConfigError
 
 #: Scenes kept per process (each a few MB with its generated textures).
 KEPT = 8
@@ -75,6 +78,60 @@ def sources(path: Path) -> tuple | None:
     return tuple(texts), tuple(assets)
 
 
+def mjcf_files(path: Path) -> list[Path]:
+    """The MJCF ``path`` and every file it reads: its includes, recursively, and its assets.
+
+    MuJoCo resolves an include against the top-level model's directory and an asset against
+    ``meshdir``, ``texturedir`` or ``assetdir`` there; each candidate that exists is listed.
+
+    Raises
+    ------
+    ConfigError
+        Where one of them is not a regular file (checked before it is parsed here): MuJoCo's parser,
+        in C, would block opening a FIFO past every signal, or read a device without end.
+    """
+    top = Path(path).resolve()
+    base, dirs, out, named, todo = top.parent, [Path(".")], [], [], [top]
+    while todo:
+        p = todo.pop(0)
+        if p in out:
+            continue
+        _regular(p)
+        out.append(p)
+        try:
+            root = ET.parse(p).getroot()
+        except (OSError, ET.ParseError):
+            continue
+        for el in root.iter():
+            if el.tag == "include" and "file" in el.attrib:
+                todo.append((base / el.attrib["file"]).resolve())
+                continue
+            if el.tag == "compiler":
+                dirs += [Path(el.attrib[a]) for a in _DIR_ATTRIBUTES if a in el.attrib]
+            named += [el.attrib[a] for a in _FILE_ATTRIBUTES if a in el.attrib]
+    for c in ((base / d / name).resolve() for name in named for d in dirs):
+        if c not in out and c.exists():
+            _regular(c)
+            out.append(c)
+    return out
+
+
+#: What a file that is not a regular one is, for the line that refuses it.
+_KINDS = {stat.S_IFDIR: "a directory", stat.S_IFIFO: "a FIFO", stat.S_IFCHR: "a character device",
+          stat.S_IFBLK: "a block device", stat.S_IFSOCK: "a socket"}
+
+
+def _regular(path: Path) -> None:
+    """ConfigError naming ``path`` unless it is a regular file or missing (MuJoCo names a missing one)."""
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return
+    if not stat.S_ISREG(mode):
+        raise ConfigError("vehicle", f"{path} is {_KINDS.get(stat.S_IFMT(mode), 'not a regular file')}: an MJCF and "
+                                     "every file it includes or names must be regular files")
+
+
 def compile_scene(path: Path) -> mujoco.MjModel:
     """The compiled MJCF at ``path``: a copy of this process's compile of the same sources, or a new compile.
 
@@ -82,7 +139,10 @@ def compile_scene(path: Path) -> mujoco.MjModel:
     ------
     ValueError
         MuJoCo's, when the scene does not compile (nothing is kept then).
+    ConfigError
+        Where a file the scene reads is not a regular file (``mjcf_files``).
     """
+    mjcf_files(Path(path))  # each a regular file, before anything here or in MuJoCo opens one
     key = sources(Path(path))
     resolved = Path(path).resolve()
     with _lock:
