@@ -318,10 +318,15 @@ IMPORTS = {
     "alias_later": ("from importlib import import_module as im\n\ndef _gain():\n    return im('{h}').GAIN\n", "1.0"),
     "package_literal_later": ("def _gain():\n    import importlib\n    return importlib.import_module('.{h}', '{p}').GAIN\n",
                               "1.0"),
+    # the ninth pass: __import__'s level, an alias by assignment with a module constant relative to __package__
+    "relative_dunder_level_later": ("def _gain():\n    return __import__('{h}', globals(), locals(), ['GAIN'], 1).GAIN\n",
+                                    "1.0"),
+    "relative_constant_alias_later": ("import importlib\nNAME = '.{h}'\n\ndef _gain():\n    im = importlib.import_module\n"
+                                      "    return im(NAME, __package__).GAIN\n", "1.0"),
 }
 
 
-@settings(max_examples=45, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(style=st.sampled_from(sorted(IMPORTS)))
 def test_every_module_a_controller_reaches_is_part_of_its_identity(tmp_path, monkeypatch, style):
     from mjtrack.inputs import provenance
@@ -442,6 +447,149 @@ def test_a_helper_imported_only_when_compute_runs_is_part_of_its_identity(tmp_pa
     assert label in before
     (tmp_path / "lazy_helper.py").write_text("GAIN = 3.0\n")
     assert provenance.changed(before, provenance.inputs(scenario.build(scenario.load(path)))) == [label]
+
+
+#: Names of the trees generated below: the first component unlike any installed module's, the rest short.
+_TOPS, _SUBS = ("lcx_top", "lcy_top"), ("qa", "qb")
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_locate_finds_the_file_the_import_system_would_load(data):
+    # The ninth pass: a namespace package two levels deep (a src layout) made PathFinder raise KeyError in the
+    # parent. Trees of regular and namespace packages over one to three sys.path roots, a module or a package
+    # at the leaf, the same name in several roots: locate agrees with a fresh interpreter that imports it.
+    import json
+    import tempfile
+
+    from mjtrack.control.closure import locate
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = os.path.realpath(tmp)
+        roots = [os.path.join(tmp, f"root{i}") for i in range(data.draw(st.integers(1, 3)))]
+        for root in roots:
+            os.mkdir(root)
+        names = set()
+        for _ in range(data.draw(st.integers(1, 4))):
+            root = data.draw(st.sampled_from(roots))
+            parts = [data.draw(st.sampled_from(_TOPS))] + data.draw(st.lists(st.sampled_from(_SUBS), max_size=2))
+            names |= {".".join(parts[:i + 1]) for i in range(len(parts))}
+            for i in range(len(parts)):
+                where = os.path.join(root, *parts[:i + 1])
+                if i == len(parts) - 1 and data.draw(st.booleans()):  # a module at the leaf
+                    Path(where + ".py").write_text("")
+                elif not os.path.isdir(where):
+                    os.makedirs(where)
+                    if data.draw(st.booleans()):  # a regular package; else a namespace package's portion
+                        Path(where, "__init__.py").write_text("")
+        name = data.draw(st.sampled_from(sorted(names | {f"{n}.zz" for n in names})))
+        probe = ("import importlib, sys\nsys.path[:0] = %r\ntry:\n    f = importlib.import_module(%r).__file__\n"
+                 "except ImportError:\n    f = None\nprint(json.dumps(f))" % (roots, name))
+        out = subprocess.run([sys.executable, "-c", "import json\n" + probe], capture_output=True, text=True,
+                             cwd=tmp, check=True).stdout
+        expected = json.loads(out)
+        saved = sys.path[:]
+        sys.path[:0] = roots
+        try:
+            found = locate(name)
+        finally:
+            sys.path[:] = saved
+        assert found == expected, (name, sorted(os.path.relpath(os.path.join(d, f), tmp)
+                                                for d, _, fs in os.walk(tmp) for f in fs))
+
+
+def test_a_controller_in_a_namespace_package_two_levels_deep_is_built_and_hashed(tmp_path, monkeypatch):
+    from mjtrack.inputs import provenance
+
+    (tmp_path / "nsa" / "nsb").mkdir(parents=True)
+    ctl = tmp_path / "nsa" / "nsb" / "ctl_ns.py"
+    ctl.write_text("import numpy as np\n\nclass C:\n    def reset(self):\n        pass\n\n"
+                   "    def compute(self, t, p, R, v, w, ref, model):\n        return np.zeros(2)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    inputs = provenance.inputs(scenario.build(scenario.load(_scenario(tmp_path / "s.toml", "nsa.nsb.ctl_ns:C"))))
+    assert f"controller module {ctl.resolve()}" in inputs
+
+
+#: The ninth pass: how a controller's text can name the function that imports by name (``{f}``: the setup
+#: line, at the module's top, and the expression), and how it can give the name.
+IMPORTERS = {
+    "import_module": ("import importlib", "importlib.import_module"),
+    "from_importlib": ("from importlib import import_module as im", "im"),
+    "assigned": ("import importlib\nim = importlib.import_module", "im"),
+    "chained": ("import importlib\nfirst = importlib.import_module\nim = first", "im"),
+    "getattr": ("import importlib", 'getattr(importlib, "import_module")'),
+    "dunder": ("", "__import__"),
+    "dunder_assigned": ("imp = __import__", "imp"),
+    "dunder_getattr": ("import builtins", 'getattr(builtins, "__import__")'),
+}
+NAMES = {"literal": ('', '"{n}"'), "fstring": ('', 'f"{n}"'), "constant": ('NAME = "{n}"', "NAME"),
+         "fconstant": ('NAME = f"{n}"', "NAME")}
+#: (how the call reaches the helper pkg.h from pkg.ctl, for import_module and for __import__): by its absolute
+#: name or relative to the controller's package, by position or keyword.
+REACH = {
+    "absolute": ("({name})", "({name})", "{p}.{h}"),
+    "relative_own": ("({name}, __package__)", "({name}, globals(), locals(), ['GAIN'], 1)", ".{h}"),
+    "relative_keywords": ("(name={name}, package=__package__)", "({name}, globals(), locals(), fromlist=['GAIN'], "
+                          "level=1)", ".{h}"),
+    "relative_literal": ("({name}, '{p}')", "({name}, None, None, ('GAIN',), 1)", ".{h}"),
+}
+
+
+@settings(max_examples=80, deadline=None)
+@given(importer=st.sampled_from(sorted(IMPORTERS)), given_as=st.sampled_from(sorted(NAMES)),
+       reach=st.sampled_from(sorted(REACH)), later=st.booleans())
+def test_a_helper_named_by_a_literal_in_any_form_is_in_the_closure(importer, given_as, reach, later):
+    # Each was missed: the helper's edits never reached provenance (the repro's seven helpers, each imported in
+    # compute). Every importer, every literal form of the name, absolute or relative, at the top or in compute.
+    import tempfile
+
+    from mjtrack.control.closure import static_closure
+
+    n = next(_made)
+    p, h = f"litpkg{n}", f"lithelper{n}"
+    setup, call = IMPORTERS[importer]
+    on_module, on_dunder, name = REACH[reach]
+    dunder = importer.startswith("dunder")
+    name = name.format(p=p, h=h)
+    if dunder and name.startswith("."):  # __import__ takes the level apart from the name
+        name = name.lstrip(".")
+    constant, given_name = (part.format(n=name) for part in NAMES[given_as])
+    args = (on_dunder if dunder else on_module).format(name=given_name, p=p)
+    use = f"{call}{args}"
+    body = f"def compute():\n    return {use}\n" if later else f"MODULE = {use}\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(os.path.realpath(tmp))
+        (root / p).mkdir()
+        (root / p / "__init__.py").write_text("")
+        helper = root / p / f"{h}.py"
+        helper.write_text("GAIN = 1.0\n")
+        (root / p / "ctl.py").write_text(f"{setup}\n{constant}\n{body}")
+        sys.path.insert(0, str(root))
+        try:
+            files = static_closure(f"{p}.ctl:C")
+        finally:
+            sys.path.remove(str(root))
+    assert str(helper) in files, ((root / p / "ctl.py").read_text() if root.exists() else use, files)
+
+
+@pytest.mark.parametrize("text", [
+    'import importlib\nNAME = "h_bound"\nNAME = "other"\nimportlib.import_module(NAME)\n',  # bound twice
+    'import importlib\nNAME = "h_bound"\ndef f(NAME):\n    return importlib.import_module(NAME)\n',  # a parameter
+    'import importlib\nfor NAME in ("a", "b"):\n    importlib.import_module(NAME)\nNAME = "h_bound"\n',
+    'import importlib\nSUFFIX = "bound"\nimportlib.import_module(f"h_{SUFFIX}")\n',  # computed: the documented limit
+])
+def test_a_name_that_is_not_a_module_constant_is_not_taken_for_one(tmp_path, text):
+    # A constant is a top-level literal bound once: a name bound again may hold anything when the call runs.
+    from mjtrack.control.closure import static_closure
+
+    (tmp_path / "h_bound.py").write_text("")
+    (tmp_path / "ctl_bound.py").write_text(text)
+    sys.path.insert(0, str(tmp_path))
+    try:
+        files = static_closure("ctl_bound:C")
+    finally:
+        sys.path.remove(str(tmp_path))
+    assert files == [str((tmp_path / "ctl_bound.py").resolve())]
 
 
 # --- a controller that sets out to forge its result from inside its own process (F1-F4) -------------------------

@@ -1,0 +1,32 @@
+"""The mutant lists of docs/tools stay applicable: each mutant's text stands once in its file, and the
+tests it names exist. A refactor that moves or rewrites a guarded line otherwise leaves its mutant
+unapplied, and the guard unheld, until someone runs the tool (which then stops at the first)."""
+
+import importlib
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+LISTS = ("hostile_mutants", "tally_mutants", "margins_mutants")
+
+
+def _mutants():
+    sys.path.insert(0, str(ROOT / "docs" / "tools"))
+    try:
+        for name in LISTS:
+            for i, mutant in enumerate(importlib.import_module(name).MUTANTS):
+                yield pytest.param(mutant, id=f"{name}[{i}]")
+    finally:
+        sys.path.remove(str(ROOT / "docs" / "tools"))
+
+
+@pytest.mark.parametrize("mutant", list(_mutants()))
+def test_a_mutant_applies_where_it_says_and_names_tests_that_exist(mutant):
+    rel, old, new, tests = mutant
+    path = ROOT / rel
+    assert path.is_file(), rel
+    assert path.read_text().count(old) == 1, f"{rel}: the mutant's text stands {path.read_text().count(old)} times"
+    assert old != new
+    assert (ROOT / tests[0]).is_file(), tests
