@@ -492,3 +492,15 @@ def test_the_falsification_suites_tables_are_its_results(which):
     assert misses == []  # the page says the default meets the goal on every problem
     assert "It meets\n  the goal on every problem" in page
 
+
+
+def test_the_code_and_the_command_line_carry_no_timing_of_this_machine():
+    # Timings go stale and differ by machine: docs/speed.md (and the pages it names) is the one place for
+    # them. A number of seconds said to hold "here" or "on these cores" in a module or its help is refused.
+    import re
+
+    said = re.compile(r"\d[\d.]*(?:-\d[\d.]*)? ?(?:us|ms|s)\b[^\n]{0,24}\b(?:here|on (?:these|this|2) )")
+    found = [f"{p.relative_to(ROOT)}:{i}" for p in sorted((ROOT / "mjtrack").rglob("*.py"))
+             for i, line in enumerate(p.read_text().splitlines(), 1) if said.search(line)]
+    assert not found, found
+    assert said.search("a round trip costs 19-48 us here") and said.search("takes 58-65 s on 2 cores")

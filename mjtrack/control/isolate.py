@@ -221,8 +221,8 @@ def _error(c) -> dict | None:
 
 
 #: Seconds either side of a run's pipes polls for the other's next frame before it sleeps in the kernel.
-#: A round trip of sleeping processes costs 47-64 us here, two wake-ups; polling, 3-5 us
-#: (``benchmarks/bench_isolation.py``). It covers a cheap controller's compute and the physics
+#: A round trip of sleeping processes costs two wake-ups, polling a fraction of that (docs/controllers.md,
+#: ``benchmarks/bench_isolation.py``). It covers a cheap controller's compute and the physics
 #: between control steps, and bounds what a waiting process takes from another run's core.
 SPIN_S = 100e-6
 

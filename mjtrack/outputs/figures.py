@@ -6,15 +6,15 @@ from pathlib import Path
 
 import numpy as np
 # Figures are files, never windows: a bare Figure draws with Agg when saved, and skips pyplot's
-# import (backends, global state), a third of a second of every run's start-up.
+# import (backends, global state), a large share of every run's start-up.
 from matplotlib.figure import Figure
 
 
 def subplots(*args, figsize, margins=None, **kwargs):
     """``pyplot.subplots`` without pyplot: (figure, axes); ``margins`` go to ``subplots_adjust``.
 
-    Fixed margins instead of ``tight_layout``, which measures every text extent and costs a
-    tenth of a second per figure.
+    Fixed margins instead of ``tight_layout``, which measures every text extent, the
+    slow part of each figure.
     """
     fig = Figure(figsize=figsize)
     axes = fig.subplots(*args, **kwargs)

@@ -2,7 +2,7 @@
 
 The scipy-integrated plants (``OdePlant``, ``ContinuousPlant``) call it at every evaluation of their
 integrator: DOP853 and LSODA evaluate it hundreds of thousands of times a run, where numpy's dispatch
-on 3-vectors cost a quarter of a millisecond each. It is (1) for qpos (the layout's kinematics) and
+on 3-vectors cost more than the arithmetic. It is (1) for qpos (the layout's kinematics) and
 ``mjtrack.vehicles.equations``'s (2a)-(2b) for v and w, specialised to the plant's own vehicle
 (``mjtrack.support.specialise``), in a steady uniform current as ``mjtrack.vehicles.dynamics.accelerations``
 says: the fluid sees v_r = v - R' current, and (2a) needs -M^-1 M_RB (w x R' current) beside it.

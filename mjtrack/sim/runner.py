@@ -37,7 +37,7 @@ def make_plant(setup: Setup, kind: str) -> Plant:
         return MujocoPlant(setup.vehicle.mjmodel, layout, setup.timestep, setup.integrator, setup.actuator_limits,
                            setup.added_mass)
     current = np.array(setup.raw.get("environment", {}).get("current", [0.0, 0.0, 0.0]), dtype=float)
-    if kind == "ode":  # scipy.integrate costs a third of a second to import: only where it is used
+    if kind == "ode":  # scipy.integrate is slow to import: only where it is used
         from ..plants.ode import OdePlant
 
         return OdePlant(setup.vehicle.model, layout, setup.timestep, current=current)

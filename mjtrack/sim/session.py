@@ -28,7 +28,7 @@ class Session:
     controller, resets it and answers ``evaluate``. Per step the parent writes the state it measured
     and p_d's row into memory the two share (``REQUEST``), and one byte into a pipe; the child writes
     u into the answer's slots and one frame back. Both sides poll before they sleep, so a round trip
-    costs 19-48 us here rather than two wake-ups (``benchmarks/bench_isolation.py``). What the child can reach is u, nothing else: the
+    costs no wake-up where the other side answers in time (docs/controllers.md gives its cost). What the child can reach is u, nothing else: the
     answer is read as ``n_inputs`` floats, and an error or a death ends the run with status
     ``error``; a child that overruns the run's deadline is killed and the run ends ``timeout``.
 

@@ -62,7 +62,7 @@ def _imported(package: Path, f: Path) -> set[Path]:
 def compiled_sources(package: Path = _PACKAGE) -> list[Path]:
     """Every file whose text the compiled code depends on (the module docstring says why these).
 
-    Parsing the imports costs a fifth of a second, at every start of every process; the list is
+    Parsing the imports at every start of every process is slow; the list is
     kept beside the caches and reused while no source file's size or modification time has changed
     (what Python's own bytecode cache trusts). Only the list is kept: the hash reads the files.
     """

@@ -1,7 +1,7 @@
 """Compiled code specialised to one vehicle: the law built from that vehicle's own force functions.
 
-Compiled code cannot call a Python method, a numba function passed as an argument costs about
-9 us per call and is never cached, and a closure over another compiled function is never cached
+Compiled code cannot call a Python method, a numba function passed as an argument is dispatched
+through Python at every call and never cached, and a closure over another compiled function is never cached
 either (numba keys a closure's cache on a pickle of its cells, which differs per process). So the
 modules that need a vehicle's forces are *templates*: ordinary modules whose vehicle-dependent
 imports carry the mark ``# mjtrack: specialise``. ``specialise(template, forces)`` writes a copy of
@@ -54,7 +54,7 @@ _DONE: dict[tuple, ModuleType] = {}
 ABSENT = "mjtrack.control.absent"
 #: The loop's variants, as ``bind``: the paper's law compiled in (it runs the law, Python's controllers and
 #: open-loop commands), or the shipped baselines in its place. Each leaves the other's code out: numba
-#: compiles everything a function can reach, and the baselines cost a law's loop 23 s of compiling.
+#: compiles everything a function can reach, and the baselines would lengthen a law's loop's compile many times over.
 LAW_LOOP = ((BASELINES, ABSENT),)
 BASELINE_LOOP = ((HOTLOOP, ABSENT), (KERNEL, ABSENT))
 
