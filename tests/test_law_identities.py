@@ -585,3 +585,31 @@ def test_a_closed_loop_step_allocates_nothing():
     cases = ["hovercraft_unicycle", "auv_helix", "auv_setpoint", "quadrotor_helix", "ship_circle"]
     got = {c: _loop_allocations_per_step(c) for c in cases}
     assert all(x < 0.1 for x in got.values()), got
+
+
+@pytest.mark.parametrize("name", ["hovercraft_unicycle", "auv_helix", "quadrotor_helix"])
+def test_the_laws_info_is_written_where_its_one_declaration_says(name):
+    # kernel.INFO is the one declaration of info's layout: the compiled writer, the kernel's size and the
+    # law's slices are made from it. Each part is checked here against what it must hold, by name.
+    from mjtrack.control import kernel
+
+    setup = build(name)
+    law, n, na = setup.law, setup.vehicle.model.dim, len(setup.vehicle.model.actuated)
+    rng = np.random.default_rng(3)
+    plant = runner.make_plant(setup, "mujoco")
+    plant.reset(setup.qpos0, setup.qvel0)
+    st = plant.state()
+    ref = np.ascontiguousarray(setup.reference.table(np.array([0.7]))[0])
+    p = st.p + rng.normal(scale=0.3, size=n)
+    u, info = law.kernel.law(*law.packed, ref, p, st.R, st.v, st.w)
+    layout = kernel.info_layout(n, na)
+    assert [name for name, _ in kernel.INFO] == list(layout) and len(info) == law.info_size == law.kernel.INFO_SIZE
+    part = {k: info[a:b] for k, (a, b) in layout.items()}
+    e = st.R.T @ (p - ref[0])
+    assert_allclose(part["e"], e, rtol=0, atol=1e-12)
+    assert part["error"][0] == pytest.approx(np.linalg.norm(e), abs=1e-12)
+    assert part["health"][0] == pytest.approx(u.sum() + np.linalg.norm(e), abs=1e-9)
+    assert part["alpha"][0] == u[0]  # unsaturated, u1 is alpha_1 (8)
+    assert_allclose(part["phi"], part["z1"] - setup.gains.delta, atol=1e-12)  # phi = z1 - delta (Step 1)
+    assert part["B"].shape == (n * (1 + na),) and law.slice_of("B") == layout["B"]
+    assert part["V3"][0] == pytest.approx(float(law.V3(part["e"], part["phi"], part["z2"])), rel=1e-12)

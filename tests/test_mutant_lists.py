@@ -1,5 +1,5 @@
-"""The mutant lists of docs/tools stay applicable: each mutant's text stands once in its file, and the
-tests it names exist. A refactor that moves or rewrites a guarded line otherwise leaves its mutant
+"""The mutant lists of docs/tools stay applicable: each mutant's text stands once in its file, the file
+it makes still parses, and the tests it names exist. A refactor that moves or rewrites a guarded line otherwise leaves its mutant
 unapplied, and the guard unheld, until someone runs the tool (which then stops at the first)."""
 
 import importlib
@@ -29,4 +29,6 @@ def test_a_mutant_applies_where_it_says_and_names_tests_that_exist(mutant):
     assert path.is_file(), rel
     assert path.read_text().count(old) == 1, f"{rel}: the mutant's text stands {path.read_text().count(old)} times"
     assert old != new
+    if rel.endswith(".py"):  # a mutant that does not parse kills nothing: its tests cannot even import it
+        compile(path.read_text().replace(old, new, 1), rel, "exec")
     assert (ROOT / tests[0]).is_file(), tests

@@ -17,7 +17,8 @@ MUTANTS = [
     ("mjtrack/control/protocol.py", "    if not satisfies(cls):\n        raise ConfigError(key, f\"{target} {PROTOCOL}\")\n",
      "", [ISO, "-k", "refused_unconstructed or side_effects"]),
     ("mjtrack/control/protocol.py", "            isolated = probe(ctl[\"target\"], params, model, ref0)\n"
-                                    "            return isolated, isolated.files\n", "", [ISO, "-k", "never_reaches"]),
+                                    "            return isolated, isolated.files\n", "            pass\n",
+     [ISO, "-k", "never_reaches"]),
     ("mjtrack/sim/runner.py", "    own_model = copy.deepcopy(model) if setup.controller", "    own_model = model if setup.controller",
      [ISO, "-k", "zeroes_its_model"]),
     ("mjtrack/sim/loop.py", "builtin_step(cfg[BUILTIN], P, X, t, ref.copy(), p, R, v, w)",
@@ -36,10 +37,8 @@ MUTANTS = [
      [ISO, "-k", "signals_every"]),
     ("mjtrack/control/isolate.py", "        back = [p for p in sealed if any(_within(p, h) for h in holes)]",
      "        back = []", [ISO, "-k", "write_nothing"]),
-    ("mjtrack/studies/campaign/__init__.py", "            protect(out)  # a sample's", "            pass  # a sample's",
-     [ISO, "-k", "write_nothing"]),
     ("mjtrack/control/isolate.py", "    paths |= {os.path.abspath(p or os.curdir) for p in sys.path if isinstance(p, str)}\n", "",
-     [ISO, "-k", "write_nothing"]),
+     [ISO, "-k", "never_reaches"]),  # a module in /tmp on sys.path is no longer bound back: it cannot be imported
     ("mjtrack/control/isolate.py", "    files = set(static_closure(target)) | {f", "    files = set() | {f",
      [ISO, "-k", "hide_its_modules and empty"]),
     ("mjtrack/control/closure.py", "        if real is None or not stat.S_ISREG(os.stat(real).st_mode):", "        if real is None:",

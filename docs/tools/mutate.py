@@ -9,6 +9,7 @@ held). Used by ``margins_mutants.py`` and ``hostile_mutants.py``.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -57,7 +58,9 @@ LIMIT_S = 900
 def _pytest(tests: list[str], copy: Path, env: dict) -> int:
     """pytest's exit code on ``tests`` in ``copy``: 1 (failed) also where they overran ``LIMIT_S``."""
     try:
-        return subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests],
-                              capture_output=True, text=True, cwd=copy, env=env, timeout=LIMIT_S).returncode
+        r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests],
+                           capture_output=True, text=True, cwd=copy, env=env, timeout=LIMIT_S)
     except subprocess.TimeoutExpired:
         return 1
+    # 0 without pytest's summary is no pass: the mutant let a user's os._exit(0) end the test process itself
+    return 1 if r.returncode == 0 and not re.search(r"\b\d+ passed\b", r.stdout) else r.returncode

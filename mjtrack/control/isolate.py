@@ -22,8 +22,8 @@ worker's socket, a store, a lock), ignores the terminal's signals (the parent de
 mean) and is killed by the kernel if the parent dies (PR_SET_PDEATHSIG). Where the kernel allows
 (``sandboxed``), the user's code then runs as the first process of user, PID and mount namespaces of
 its own: it can name no process of mjtrack's, what it forks dies with it, and it sees read-only
-everything the parent imports from or loads later (``protected``) and the campaign it is a sample
-of (``protect``). Elsewhere the child's first process is a subreaper: what the controller forks and
+everything the parent imports from or loads later (``protected``); a temporary directory (a campaign's
+under /tmp, say) is a private, empty one. Elsewhere the child's first process is a subreaper: what the controller forks and
 orphans is adopted there, and killed when the run ends, before any result is written (mjtrack's own
 process adopts nothing, so it never mistakes a process of an API user's for one of the controller's). While a child
 lives the parent is not dumpable, so a process of the same user can neither ptrace it nor write
@@ -288,22 +288,9 @@ _KEPT = tuple((getattr(os, name, st), ms) for name, st, ms in (  # the os consta
     ("ST_NOSUID", 2, 2), ("ST_NODEV", 4, 4), ("ST_NOEXEC", 8, 8), ("ST_NOATIME", 1024, 1024),
     ("ST_NODIRATIME", 2048, 2048), ("ST_RELATIME", 4096, 1 << 21)))
 _namespaces: dict[str, bool] = {}
-_PROTECTED: list[str] = []
-
-
-def protect(path) -> None:
-    """Have every later child see ``path`` (an existing directory of mjtrack's: a campaign's, while its
-    samples run) read-only, where it runs in namespaces of its own: a controller cannot rewrite the rows
-    of the samples before its own. Forked workers inherit the list."""
-    real = os.path.realpath(path)
-    if real not in _PROTECTED:
-        _PROTECTED.append(real)
-
-
 def protected() -> list[str]:
     """What a child of mjtrack's sees read-only within the temporary directories (the rest of the tree is
-    read-only to it anyway): everything the parent imports from, reads or runs later, and the directories
-    ``protect`` named. Every entry of ``sys.path`` (a module planted in the user's own directory would
+    read-only to it anyway): everything the parent imports from, reads or runs later. Every entry of ``sys.path`` (a module planted in the user's own directory would
     shadow matplotlib when the parent draws the figures), mjtrack's package and checkout, the
     interpreter's prefixes and user site directory (what a later mjtrack starts from), the home, the
     working directory, PATH, the configuration directories, and mjtrack's numba cache (a planted entry
@@ -319,7 +306,7 @@ def protected() -> list[str]:
 
     # the standard library, site-packages and mjtrack's package (the modules that are not the user's), and
     # the checkout mjtrack may be in (its models, its .git: git runs a repository's filters)
-    paths = {*_roots(), str(digest.CHECKOUT), *roots, *_PROTECTED}
+    paths = {*_roots(), str(digest.CHECKOUT), *roots}
     paths |= {sys.prefix, sys.exec_prefix, sys.base_prefix, sys.base_exec_prefix}
     paths |= {os.path.abspath(p or os.curdir) for p in sys.path if isinstance(p, str)}
     # what the parent reads or runs after the run, where a temporary directory would leave it writable: the

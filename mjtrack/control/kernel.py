@@ -222,6 +222,31 @@ def unpack(C, I):
 
 #: Entries after the packed internals in ``info``.
 TAIL = ("rank", "error", "health", "extra_damping", "damping_min", "V3")
+#: The law's ``info`` by name, in the order ``law_into`` writes it, each with its size in terms of n (p's) and
+#: n_a (the actuated angular axes'), m = 1 + n_a: the one declaration of that layout. The writer's offsets, the
+#: kernel's size, ``AguiarHespanha.slice_of`` and the loop's indices are all made from it (``info_layout``).
+INFO = (("e", "n"), ("z1", "n"), ("phi", "n"), ("z2", "na"), ("alpha", "m"), ("alpha_dot", "m"), ("B", "n*m"),
+        *((name, "1") for name in TAIL))
+
+
+def info_layout(n: int, na: int) -> dict[str, tuple[int, int]]:
+    """name -> (start, stop) of each part of ``info`` (``INFO``) for a vehicle with p in R^n and n_a actuated
+    angular axes."""
+    size = {"n": n, "na": na, "m": 1 + na, "n*m": n * (1 + na), "1": 1}
+    out, k = {}, 0
+    for name, of in INFO:
+        out[name] = (k, k + size[of])
+        k += size[of]
+    return out
+
+
+# The layout's offsets as constants of the vehicle's copy (numba freezes a module's integers when it compiles),
+# by name; the unbound template (DIMS None) has none to compile.
+_AT = {name: start for name, (start, _) in info_layout(DIMS[0], DIMS[2]).items()} if DIMS is not None else \
+    dict.fromkeys((name for name, _ in INFO), 0)
+INFO_SIZE = max(stop for _, stop in info_layout(DIMS[0], DIMS[2]).values()) if DIMS is not None else 0
+_E, _Z1, _PHI, _Z2, _ALPHA, _ALPHA_DOT, _B = (_AT[k] for k in ("e", "z1", "phi", "z2", "alpha", "alpha_dot", "B"))
+_RANK, _ERROR, _HEALTH, _EXTRA, _DAMPING_MIN, _V3 = (_AT[k] for k in TAIL)
 
 
 @njit
@@ -255,9 +280,7 @@ def law_along(C, I, ref, p, R, v, w, u1_flow):
 @njit
 def outputs(F):
     """New (u, info) arrays of the sizes ``law_into`` writes, for the law with the constants ``F``."""
-    n, nw, na = DIMS
-    m = 1 + na
-    return np.empty(1 + F[_PINV].shape[0]), np.empty(3 * n + na + 2 * m + n * m + len(TAIL))  # u2: a row of P^-1 each
+    return np.empty(1 + F[_PINV].shape[0]), np.empty(INFO_SIZE)  # u2: a row of P^-1 each
 
 
 @njit
@@ -372,22 +395,22 @@ def law_into(F, ref, p, R, v, w, u1_flow, u, info):
 
     u[0] = u1
     mv_to(u[1:], Pinv, wdot_act)
-    k = 0
-    for part in (e, z1, phi, z2, alpha, alpha_dot):
-        for i in range(part.shape[0]):
-            info[k + i] = part[i]
-        k += part.shape[0]
+    info[_E:_E + n] = e  # each part where INFO puts it
+    info[_Z1:_Z1 + n] = z1
+    info[_PHI:_PHI + n] = phi
+    info[_Z2:_Z2 + na] = z2
+    info[_ALPHA:_ALPHA + m] = alpha
+    info[_ALPHA_DOT:_ALPHA_DOT + m] = alpha_dot
     scale = 1.0
     for i in range(n):
         for j in range(m):
-            info[k] = B[i, j]
-            k += 1
+            info[_B + i * m + j] = B[i, j]
             scale = max(scale, abs(B[i, j]))
     # det B scales as scale^n; det(B B') of a wide B as scale^(2n).
-    info[k] = abs(d) / scale ** (n if m == n else 2 * n)
-    info[k + 1] = np.sqrt(dot(e, e))
-    info[k + 2] = u.sum() + info[k + 1]
-    info[k + 3] = extra
-    info[k + 4] = damping_min
+    info[_RANK] = abs(d) / scale ** (n if m == n else 2 * n)
+    info[_ERROR] = np.sqrt(dot(e, e))
+    info[_HEALTH] = u.sum() + info[_ERROR]
+    info[_EXTRA] = extra
+    info[_DAMPING_MIN] = damping_min
     mv_to(tB, Ja, z2)
-    info[k + 5] = 0.5 * (dot(e, e) + b * dot(Mphi, Mphi) + c * dot(z2, tB))
+    info[_V3] = 0.5 * (dot(e, e) + b * dot(Mphi, Mphi) + c * dot(z2, tB))

@@ -169,12 +169,7 @@ class AguiarHespanha:
             c=float(gains.z2_weight), Kz2=gains.K_z2, Pinv=np.linalg.inv(P), rank_tol=rank_tol)
         self._C, self._I = kernel.pack(self._fields)
         self._F = self.kernel.unpack(self._C, self._I)
-        sizes = {"e": n, "z1": n, "phi": n, "z2": na, "alpha": 1 + na, "alpha_dot": 1 + na, "B": n * (1 + na),
-                 **{name: 1 for name in kernel.TAIL}}
-        self._slices, k = {}, 0
-        for name, size in sizes.items():
-            self._slices[name] = (k, k + size)
-            k += size
+        self._slices = kernel.info_layout(n, na)  # the kernel's own declaration of info (kernel.INFO)
         self._B_shape = (n, 1 + na)
         self._rank_at = self._slices["rank"][0]
 

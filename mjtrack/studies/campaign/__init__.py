@@ -221,9 +221,6 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
                 done = set()
             if not resuming:
                 lock = _take_lock(out)
-            from ...control.isolate import protect
-
-            protect(out)  # a sample's controller, in its namespaces, sees the rows before its own read-only
             if keep:
                 files.makedirs(out, "runs")
         except BaseException:
