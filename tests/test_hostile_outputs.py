@@ -475,3 +475,142 @@ def test_resume_of_a_campaign_whose_record_has_a_field_of_another_type_is_one_li
         else:  # the same inputs: it resumes (nothing left to run), its wall time counted afresh
             assert code == 0, err
             assert json.loads((out / "campaign-meta.json").read_text())["wall_time_s"] >= 0.0
+
+
+# --- the ninth pass: what report and plot read from a directory they are handed -------------------------------
+
+SECRET = b"root:x:0:0:the secret"
+#: (where in the directory, what is planted there): a link to a secret file or directory, a FIFO, a directory.
+READ_PLANTS = st.tuples(st.sampled_from(["scenario.toml", "figures/zz.png", "figures", "log.csv", "frames.npy",
+                                         "runs.csv", "traces.npz"]),
+                        st.sampled_from(["link to a file", "link to a directory", "fifo", "directory"]))
+
+
+def _plant_read(tmp_path: Path, d: Path, rel: str, how: str) -> None:
+    secret_dir = tmp_path / "secret"
+    secret_dir.mkdir(exist_ok=True)
+    for name in ("zz.png", "scenario.toml", "secret"):
+        (secret_dir / name).write_bytes(SECRET)
+    p = d / rel
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p)
+    elif os.path.lexists(p):
+        p.unlink()
+    p.parent.mkdir(parents=True, exist_ok=True)
+    if how == "link to a file":
+        p.symlink_to(secret_dir / "secret")
+    elif how == "link to a directory":
+        p.symlink_to(secret_dir)
+    elif how == "fifo":
+        os.mkfifo(p)
+    else:
+        p.mkdir()
+
+
+def _plant_reads(tmp_path: Path, d: Path, plants) -> None:
+    for rel, how in sorted(plants, key=lambda p: p[0].count("/"), reverse=True):  # figures/zz.png before figures
+        _plant_read(tmp_path, d, rel, how)
+
+
+class _Hung(BaseException):
+    """A read that blocked: no ``except OSError`` (TimeoutError is one) or ``except Exception`` takes it."""
+
+
+def _no_hang(fn, seconds: int = 10):
+    import signal
+
+    def hung(signum, frame):
+        raise _Hung("blocked")
+
+    saved = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(seconds)
+    try:
+        return fn()
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, saved)
+
+
+@SETTINGS
+@given(st.lists(READ_PLANTS, min_size=1, max_size=3, unique_by=lambda t: t[0]))
+def test_the_one_reader_never_follows_a_link_nor_blocks(tmp_path_factory, plants):
+    # The ninth pass: report.html embedded scenario.toml -> /etc/passwd and figures/zz.png -> /proc/self/environ
+    tmp_path = tmp_path_factory.mktemp("r")
+    d = fake_run(tmp_path / "d", {"scenario.toml": "name = 'x'\n", "figures/zz.png": "png", "log.csv": "t\n0\n"})
+    _plant_reads(tmp_path, d, plants)
+    for rel, _ in plants:
+        for name in (rel, f"{rel}/zz.png", f"{rel}/secret"):
+            try:
+                got = _no_hang(lambda: files.read_bytes(d, name))
+            except (FileNotFoundError, ValueError) as exc:
+                assert "\n" not in str(exc)
+            else:
+                raise AssertionError(f"read {name}: {got[:40]!r}")
+
+
+def test_the_one_reader_reads_a_regular_file_up_to_its_limit(tmp_path):
+    d = fake_run(tmp_path / "d", {"figures/a.png": "0123456789"})
+    assert files.read_bytes(d, "figures/a.png") == b"0123456789"
+    with pytest.raises(ValueError, match="over 9 bytes"):
+        files.read_bytes(d, "figures/a.png", limit=9)
+    with pytest.raises(FileNotFoundError):
+        files.read_bytes(d, "figures/b.png")
+
+
+@SETTINGS
+@given(st.lists(READ_PLANTS, min_size=1, max_size=3, unique_by=lambda t: t[0]))
+def test_report_of_a_handed_over_directory_embeds_only_its_own_regular_files(tmp_path_factory, plants):
+    import base64
+    import re
+
+    from mjtrack.outputs import report
+
+    tmp_path = tmp_path_factory.mktemp("p")
+    d = fake_run(tmp_path / "d", {"summary.json": '{"scenario": "x"}\n', "scenario.toml": "name = 'x'\n",
+                                  "figures/a.png": "png"})
+    _plant_reads(tmp_path, d, plants)
+    page = _no_hang(lambda: report.render(d))
+    embedded = [base64.b64decode(m) for m in re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]*)", page)]
+    assert SECRET.decode() not in page and SECRET not in embedded
+    untouched = all(rel != "figures" for rel, _ in plants)  # a.png, unless figures/ itself was replaced
+    assert (b"png" in embedded) == untouched and ("name = &#39;x&#39;" in page) == all(
+        rel != "scenario.toml" for rel, _ in plants)
+
+
+def _fake_log(d: Path) -> None:
+    from mjtrack.outputs.summary import core_columns
+
+    cols = core_columns(2)
+    files.write(d, "log.csv", ",".join(cols) + "\n" + "\n".join(",".join(["0.5"] * len(cols)) for _ in range(3)) + "\n")
+
+
+@pytest.mark.parametrize("rel", ["log.csv", "frames.npy"])
+@pytest.mark.parametrize("how", ["link to a file", "fifo", "directory"])
+def test_plot_reads_the_log_and_frames_through_the_one_reader(tmp_path, rel, how):
+    from mjtrack.outputs.summary import read_run
+
+    d = fake_run(tmp_path / "d", {"summary.json": "{}\n"})
+    _fake_log(d)
+    assert read_run(d).frames is None
+    _plant_read(tmp_path, d, rel, how)
+    with pytest.raises(ConfigError, match=rel.replace(".", r"\.")) as exc:
+        _no_hang(lambda: read_run(d))
+    assert "\n" not in str(exc.value)
+    if how == "link to a file":  # refused as a link, not read and found wanting
+        assert "it is a symlink" in str(exc.value), exc.value
+
+
+@pytest.mark.parametrize("how", ["link to a file", "fifo", "directory"])
+def test_plot_of_a_campaign_reads_its_table_and_traces_through_the_one_reader(tmp_path, how):
+    from mjtrack.studies.campaign import report as campaign_report
+    from mjtrack.studies.campaign.store import read_rows
+
+    d = fake_run(tmp_path / "c", {"runs.csv": "sample,status\n0,ok\n"}, kind="campaign")
+    assert read_rows(d / "runs.csv") == (["sample", "status"], [{"sample": "0", "status": "ok"}])
+    for rel in ("runs.csv", "traces.npz"):
+        _plant_read(tmp_path, d, rel, how)
+    with pytest.raises(ValueError):
+        _no_hang(lambda: read_rows(d / "runs.csv"))
+    with pytest.raises(ConfigError, match="cannot read .*traces.npz") as exc:  # refused, not read and found damaged
+        _no_hang(lambda: campaign_report._traces(d / "traces.npz"))
+    assert "\n" not in str(exc.value)

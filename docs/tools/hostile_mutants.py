@@ -204,6 +204,25 @@ MUTANTS = [
                                  "(\"height\", height)))", "        size = (int(width), int(height))",
      ["tests/test_envs.py", "-k", "frame_size"]),
     ("mjtrack/control/isolate.py", "        gc.freeze()\n", "", [ISO, "-k", "garbage"]),
+    # the ninth pass: what report and plot read from a handed-over directory, through the one reader
+    ("mjtrack/outputs/files.py", "os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK, dir_fd=dir_fd)",
+     "os.O_RDONLY | os.O_CLOEXEC | os.O_NONBLOCK, dir_fd=dir_fd)", [OUT, "-k", "one_reader_never"]),
+    ("mjtrack/outputs/files.py", "            dfd = _open_path(top, sub)",
+     "            dfd = os.open(\"/\".join(sub) or \".\", _DIR_FLAGS, dir_fd=top)", [OUT, "-k", "one_reader_never"]),
+    ("mjtrack/outputs/files.py", "        if not stat.S_ISREG(st.st_mode):\n            raise ValueError(\"it is not a regular file\")\n",
+     "", [OUT, "-k", "one_reader_never"]),
+    ("mjtrack/outputs/files.py", "        if st.st_size > limit:\n            raise ValueError(f\"it is over {limit} bytes\")\n",
+     "", [OUT, "-k", "one_reader_reads"]),
+    ("mjtrack/outputs/report.py", "        return files.read_bytes(directory, rel)",
+     "        return (Path(directory) / rel).read_bytes()", [OUT, "-k", "handed_over"]),
+    ("mjtrack/outputs/summary.py", "files.read_bytes(directory, name).decode(\"utf-8\")",
+     "(Path(directory) / name).read_bytes().decode(\"utf-8\")", [OUT, "-k", "plot_reads"]),
+    ("mjtrack/outputs/summary.py", "        raw = files.read_bytes(d, fpath.name)", "        raw = fpath.read_bytes()",
+     [OUT, "-k", "plot_reads"]),
+    ("mjtrack/studies/campaign/store.py", "files.read_bytes(path.parent, path.name).decode(\"utf-8\")",
+     "path.read_text()", [OUT, "-k", "campaign_reads"]),
+    ("mjtrack/studies/campaign/report.py", "        raw = files.read_bytes(path.parent, path.name)",
+     "        raw = path.read_bytes()", [OUT, "-k", "campaign_reads"]),
 ]
 
 if __name__ == "__main__":

@@ -15,15 +15,22 @@ from ..errors import ConfigError
 def read_toml(path: Path, key: str) -> tuple[dict, str]:
     """(parsed table, text) of a TOML file; every failure a one-line ConfigError under ``key``."""
     try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(key, f"cannot read {path}: {exc.strerror or exc}") from None
+    return parse_toml(raw, path, key)
+
+
+def parse_toml(raw: bytes, path: Path, key: str) -> tuple[dict, str]:
+    """(parsed table, text) of the bytes ``raw`` read from ``path`` (named in messages); as ``read_toml``."""
+    try:
         # utf-8-sig: a byte-order mark, which some editors write, is valid UTF-8 and not part of the TOML.
-        text = path.read_bytes().decode("utf-8-sig")
+        text = raw.decode("utf-8-sig")
         return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(key, f"{path} is not valid TOML: {exc}") from None
     except UnicodeDecodeError:
         raise ConfigError(key, f"{path} is not a UTF-8 text file") from None
-    except OSError as exc:
-        raise ConfigError(key, f"cannot read {path}: {exc.strerror or exc}") from None
 
 
 def description(path: Path, key: str) -> str:

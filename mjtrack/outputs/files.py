@@ -20,6 +20,10 @@ directory (``--video clip.mp4``) is listed in ``.mjtrack-files`` beside it, the 
 plain directory. mjtrack recognises a file as its own only by such a listing with a matching hash,
 never by text inside the file; ``remove_owned`` deletes only those files (and the directories it
 made, once empty), and ``--force`` first refuses a directory holding anything else.
+
+What mjtrack reads back from such a directory, which may be one someone handed over, it reads through
+``read_bytes`` (``read_json`` for a JSON record): no link followed at any component, a regular file only,
+opened without blocking, up to a size limit.
 """
 
 from __future__ import annotations
@@ -254,6 +258,58 @@ def read_mark(fd: int, name: str = RUN_MARK) -> dict | None:
 
 #: The largest JSON file of mjtrack's that is read back (summary.json, a manifest, a campaign's record).
 JSON_LIMIT = 64 << 20
+#: The largest other file of an output directory read back whole (a log, a table, a figure, frames).
+READ_LIMIT = 1 << 30
+
+
+def _read_regular(path: str | os.PathLike, dir_fd: int | None, limit: int) -> bytes:
+    """The bytes of the regular file ``path`` (relative to ``dir_fd``, if given): the one open by which
+    mjtrack reads back a file it finds in a directory. OSError where it cannot be opened (a link at its
+    name: ``O_NOFOLLOW``); ValueError for a FIFO or a device (opened without blocking, never read) or
+    more than ``limit`` bytes."""
+    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK, dir_fd=dir_fd)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError("it is not a regular file")
+        if st.st_size > limit:
+            raise ValueError(f"it is over {limit} bytes")
+        with os.fdopen(os.dup(fd), "rb") as f:
+            return f.read(limit)  # one that grows meanwhile is read up to the limit
+    finally:
+        os.close(fd)
+
+
+def read_bytes(root: Path, rel: str | os.PathLike, limit: int | None = None) -> bytes:
+    """The bytes of ``root/rel``, a file of an output directory someone may have handed over: each
+    component of ``rel`` opened without following a link (``root`` is as the user named it), and the
+    file itself through ``_read_regular`` (at most ``limit`` bytes, ``READ_LIMIT`` by default).
+
+    Raises
+    ------
+    FileNotFoundError
+        None there.
+    ValueError
+        One line, why, for anything else: a symlink at the name or on its way, not a regular file, too large.
+    """
+    *sub, name = parts(rel)
+    with directory(root, follow=True) as top:
+        try:
+            dfd = _open_path(top, sub)
+        except FileNotFoundError:
+            raise
+        except OSError as exc:  # ENOTDIR for a link (O_DIRECTORY | O_NOFOLLOW) as for a file
+            raise ValueError(f"a directory on its way is a symlink or not a directory ({exc.strerror})") from None
+        try:
+            return _read_regular(name, dfd, READ_LIMIT if limit is None else limit)
+        except FileNotFoundError:
+            raise
+        except OSError as exc:
+            raise ValueError("it is a symlink (never followed)" if exc.errno == errno.ELOOP
+                             else f"it cannot be read ({exc.strerror})") from None
+        finally:
+            if dfd != top:
+                os.close(dfd)
 
 
 def read_json(path: str | os.PathLike, kind: type = dict, dir_fd: int | None = None):
@@ -269,17 +325,7 @@ def read_json(path: str | os.PathLike, kind: type = dict, dir_fd: int | None = N
         read), over ``JSON_LIMIT`` bytes, not UTF-8, not JSON, nested deeper than the parser goes, or a
         value of another type.
     """
-    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK, dir_fd=dir_fd)
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise ValueError("it is not a regular file")
-        if st.st_size > JSON_LIMIT:
-            raise ValueError(f"it is over {JSON_LIMIT} bytes")
-        with os.fdopen(os.dup(fd), "rb") as f:
-            raw = f.read(JSON_LIMIT + 1)
-    finally:
-        os.close(fd)
+    raw = _read_regular(path, dir_fd, JSON_LIMIT)
     try:
         value = json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:

@@ -9,11 +9,15 @@ JSON key (``data-key``) and exact value (``data-value``), which the browser test
 from __future__ import annotations
 
 import base64
+import contextlib
 import csv
 import functools
+import io
 import json
 import math
+import os
 import shlex
+import sys
 from pathlib import Path
 
 from ..errors import ConfigError
@@ -68,13 +72,36 @@ def _numbers(record: dict, spec, prefix: str = "") -> list[_Number]:
             if get_path(record, key) is not None or key in record]
 
 
+def _read(directory: Path, rel: str) -> bytes | None:
+    """``directory/rel`` through the one reader (``files.read_bytes``: no link followed, regular files only,
+    never blocking); None if it is absent, and None with a one-line note if it is a link or not a regular
+    file: the page shows the directory's own files, and leaves out one it cannot vouch for as a missing one."""
+    try:
+        return files.read_bytes(directory, rel)
+    except FileNotFoundError:
+        return None
+    except ValueError as exc:
+        print(f"mjtrack: report: left out {Path(directory) / rel}: {exc}", file=sys.stderr)
+        return None
+
+
+def _text(directory: Path, rel: str) -> str | None:
+    raw = _read(directory, rel)
+    return None if raw is None else raw.decode("utf-8")
+
+
 def _figures(directory: Path, names=None) -> list[dict]:
-    paths = sorted((directory / "figures").glob("*.png")) if names is None else [directory / n for n in names]
+    if names is None:
+        try:  # listed by descriptor: a symlinked figures/ is never listed through
+            with files.directory(directory, ("figures",), follow=True) as fd:
+                names = sorted(f"figures/{n}" for n in os.listdir(fd) if n.endswith(".png") and not n.startswith("."))
+        except (OSError, files.UnsafeOutput):
+            names = []
     out = []
-    for p in paths:
-        if p.is_file():
-            data = base64.b64encode(p.read_bytes()).decode()
-            out.append({"name": p.relative_to(directory).as_posix(), "uri": f"data:image/png;base64,{data}"})
+    for name in names:
+        data = _read(directory, name)
+        if data is not None:
+            out.append({"name": name, "uri": f"data:image/png;base64,{base64.b64encode(data).decode()}"})
     return out
 
 
@@ -113,12 +140,11 @@ def _run(directory: Path, summary: dict, shown: Path) -> dict:
         ("largest error", "max_position_error_m", "m"), ("steps", "steps", ""),
         ("simulated", "duration_s", "s"), ("wall time", "wall_time_s", "s"), ("max |u1|", "max_abs_u1", ""),
         ("max |u2|", "max_abs_u2", ""), ("smallest sigma(B)", "min_sigma_B", "")])
-    scenario = directory / "scenario.toml"
     return {"numbers": numbers, "message": summary.get("message"),
             "theorem1": [{"title": "Theorem 1", "t1": _theorem1(summary.get("theorem1"))}],
             "requirements": [{"name": k, "robustness": _Number(k, f"requirements.{k}", v)}
                              for k, v in (summary.get("requirements") or {}).items()],
-            "scenario_text": scenario.read_text() if scenario.is_file() else None,
+            "scenario_text": _text(directory, "scenario.toml"),
             "reruns": [{"what": "this run", "command": _command("run", shown / "scenario.toml", "--out",
                                                                 f"{shown}-rerun")}],
             "figures": _figures(directory)}
@@ -142,19 +168,17 @@ def _checks(t1: dict) -> list[dict]:
 
 
 def _campaign(directory: Path, agg: dict, shown: Path) -> dict:
-    from ..inputs.tomlfile import read_toml
+    from ..inputs.tomlfile import parse_toml
 
-    spec_path = directory / "campaign.toml"
-    try:
-        spec, _ = read_toml(spec_path, "campaign")
-    except ConfigError:
-        spec = {}
+    raw = _read(directory, "campaign.toml")
+    spec = {}
+    if raw is not None:
+        with contextlib.suppress(ConfigError):  # not a campaign's TOML: its text is still shown
+            spec = parse_toml(raw, directory / "campaign.toml", "campaign")[0]
     varied = [{"key": k, "what": json.dumps(v)} for k, v in (spec.get("vary") or {}).items()]
     varied += [{"key": k, "what": f"grid {json.dumps(v)}"} for k, v in (spec.get("grid") or {}).items()]
-    rows = []
-    if (directory / "runs.csv").is_file():  # read here, not by campaign.store: outputs import no campaign code
-        with open(directory / "runs.csv", newline="") as f:
-            rows = list(csv.DictReader(f))
+    table = _read(directory, "runs.csv")  # read here, not by campaign.store: outputs import no campaign code
+    rows = [] if table is None else list(csv.DictReader(io.StringIO(table.decode("utf-8"), newline="")))
     # The worst first: any run that did not finish "ok", then the largest final errors.
     worst = sorted(rows, key=lambda r: (r["status"] == "ok", -_float(r.get("final_position_error_m"))))[:WORST]
     t1 = agg.get("theorem1") or {}
@@ -168,7 +192,7 @@ def _campaign(directory: Path, agg: dict, shown: Path) -> dict:
                                       ("uncertified", "theorem1.uncertified", ""),
                                       ("wall time", "wall_time_s", "s"), ("workers", "workers", "")]),
             "varied": varied, "checks": [{"title": "Theorem 1", "rows": _checks(t1)}] if t1.get("checks") else [],
-            "scenario_text": spec_path.read_text() if spec_path.is_file() else None,
+            "scenario_text": None if raw is None else raw.decode("utf-8"),
             "samples": [{"sample": r["sample"], "status": r["status"],
                          "error": _fmt(_float(r.get("final_position_error_m"))),
                          "command": _command("campaign", shown / "campaign.toml", "--sample", r["sample"], "--out",
@@ -205,7 +229,7 @@ def _falsify(directory: Path, record: dict, shown: Path) -> dict:
         ("worst trial", "worst_trial", ""), ("worst rerun bit-identical", "worst_rerun.bit_identical", ""),
         ("simulated", "simulated", ""), ("wall time", "wall_time_s", "s")]),
         "trials": trials, "figures": _figures(directory),
-        "scenario_text": (directory / "falsify.toml").read_text() if (directory / "falsify.toml").is_file() else None}
+        "scenario_text": _text(directory, "falsify.toml")}
 
 
 def _margins(directory: Path, record: dict, shown: Path) -> dict:
@@ -226,7 +250,7 @@ def _margins(directory: Path, record: dict, shown: Path) -> dict:
         ("optimizer at each level", "optimizer", ""), ("plant", "plant", ""), ("simulated", "simulated", ""),
         ("wall time", "wall_time_s", "s")]),
         "margins": {"held_means": record.get("held_means"), "paths": paths}, "figures": _figures(directory),
-        "scenario_text": (directory / "margins.toml").read_text() if (directory / "margins.toml").is_file() else None}
+        "scenario_text": _text(directory, "margins.toml")}
 
 
 def _provenance(block: dict | None) -> list[tuple[str, str]]:

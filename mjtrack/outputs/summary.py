@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -126,8 +127,8 @@ def _bad(name: str, problem: str):
     return ConfigError(name, problem)
 
 
-def read_log(path: Path) -> tuple[list[str], np.ndarray]:
-    """The columns and rows of a log.csv written by ``write_log``.
+def read_log(directory: Path, name: str = "log.csv") -> tuple[list[str], np.ndarray]:
+    """The columns and rows of ``directory/name``, a log.csv written by ``write_log`` (read by ``files.read_bytes``).
 
     Raises
     ------
@@ -135,14 +136,15 @@ def read_log(path: Path) -> tuple[list[str], np.ndarray]:
         Naming the file and what is wrong with it: unreadable, empty, no rows,
         missing columns, ragged or non-numeric rows.
     """
+    from . import files
+
+    path = Path(directory) / name
     try:
-        with open(path) as f:
-            header = f.readline()
-            text = f.read()
+        header, _, text = files.read_bytes(directory, name).decode("utf-8").partition("\n")
     except UnicodeDecodeError:
         raise _bad(str(path), "is not a text file: not a log that mjtrack wrote") from None
-    except OSError as exc:
-        raise _bad(str(path), f"cannot read it ({exc.strerror or exc})") from None
+    except (OSError, ValueError) as exc:
+        raise _bad(str(path), f"cannot read it ({getattr(exc, 'strerror', None) or exc})") from None
     columns = header.strip().split(",")
     if not header.strip():
         raise _bad(str(path), "is empty: not a log that mjtrack wrote")
@@ -189,7 +191,7 @@ def read_run(d: Path, need_scenario: bool = False) -> RunDir:
     for name in needed:
         if not (d / name).is_file():
             raise _bad("dir", f"{d} is not a run directory (no {name})")
-    columns, data = read_log(d / "log.csv")
+    columns, data = read_log(d)
     from . import files
 
     try:
@@ -198,9 +200,15 @@ def read_run(d: Path, need_scenario: bool = False) -> RunDir:
         raise _bad(str(d / "summary.json"), f"is not mjtrack's ({exc.strerror if isinstance(exc, OSError) else exc})") from None
     frames = None
     fpath = d / "frames.npy"
-    if fpath.is_file():
+    try:
+        raw = files.read_bytes(d, fpath.name)
+    except FileNotFoundError:
+        raw = None
+    except (OSError, ValueError) as exc:
+        raise _bad(str(fpath), f"cannot read it ({getattr(exc, 'strerror', None) or exc})") from None
+    if raw is not None:
         try:
-            frames = np.load(fpath, allow_pickle=False)
+            frames = np.load(io.BytesIO(raw), allow_pickle=False)
         except (OSError, ValueError, EOFError) as exc:
             raise _bad(str(fpath), f"is not a readable array ({str(exc).splitlines()[0]})") from None
         dim = 3 if "z" in columns else 2

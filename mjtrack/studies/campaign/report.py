@@ -6,6 +6,7 @@ interrupted) campaign never need a rerun.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import warnings
@@ -326,12 +327,16 @@ def read_meta(directory: Path) -> dict:
 
 def _traces(path: Path) -> dict | None:
     """traces.npz as arrays, or None if absent; ConfigError naming ``dir`` if it is damaged."""
-    if not path.exists():
-        return None
     from ...errors import ConfigError
 
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        raw = files.read_bytes(path.parent, path.name)
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as exc:
+        raise ConfigError("dir", f"cannot read {path} ({getattr(exc, 'strerror', None) or exc})") from None
+    try:
+        with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
             tr = {k: npz[k] for k in ("sample", "t", "e", "V3")}
         n = len(tr["sample"])
         if tr["sample"].ndim != 1 or any(tr[k].ndim != 2 or len(tr[k]) != n for k in ("t", "e", "V3")):

@@ -247,8 +247,7 @@ def read_trace_log(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 def read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
-    """The header and rows of a runs.csv, as text."""
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader)
-        return header, [dict(zip(header, r)) for r in reader if len(r) == len(header)]
+    """The header and rows of a runs.csv, as text (read by ``files.read_bytes``: no link, no FIFO)."""
+    reader = csv.reader(io.StringIO(files.read_bytes(path.parent, path.name).decode("utf-8"), newline=""))
+    header = next(reader)
+    return header, [dict(zip(header, r)) for r in reader if len(r) == len(header)]
