@@ -600,6 +600,47 @@ def test_plot_reads_the_log_and_frames_through_the_one_reader(tmp_path, rel, how
         assert "it is a symlink" in str(exc.value), exc.value
 
 
+def _comparison_page(tmp_path: Path, name: str) -> str:
+    from mjtrack.outputs import report
+
+    record = {"scenario": "s", "controllers": {name: {"status": "ok"}}}
+    d = fake_run(tmp_path / "c", {"comparison.json": json.dumps(record), f"{name}/{report.NAME}": "<html></html>"},
+                 kind="comparison")
+    return report.render(d)
+
+
+def _hrefs(page: str) -> list[str]:
+    from html.parser import HTMLParser
+
+    found = []
+
+    class P(HTMLParser):
+        def handle_starttag(self, tag, attrs):
+            found.extend(v for k, v in attrs if k == "href")
+
+    P().feed(page)
+    return found
+
+
+@SETTINGS
+@given(st.text(st.characters(blacklist_characters="/\x00"), min_size=1, max_size=24).filter(
+    lambda n: n not in (".", "..") and len(n.encode()) < 200))
+def test_a_link_made_from_a_name_is_relative_and_carries_no_scheme(tmp_path_factory, name):
+    # The ninth pass: a controller named "javascript:alert(document.domain)" was <a href="javascript:...">
+    from urllib.parse import unquote, urlsplit
+
+    hrefs = _hrefs(_comparison_page(tmp_path_factory.mktemp("x"), name))
+    assert len(hrefs) == 1
+    href = hrefs[0]
+    assert href.startswith("./") and urlsplit(href).scheme == "" and urlsplit(href).netloc == ""
+    assert [unquote(p) for p in href[2:].split("/")] == [name, "report.html"]
+
+
+def test_the_javascript_controller_of_the_issue(tmp_path):
+    assert _hrefs(_comparison_page(tmp_path, "javascript:alert(document.domain)")) == [
+        "./javascript%3Aalert%28document.domain%29/report.html"]
+
+
 @pytest.mark.parametrize("how", ["link to a file", "fifo", "directory"])
 def test_plot_of_a_campaign_reads_its_table_and_traces_through_the_one_reader(tmp_path, how):
     from mjtrack.studies.campaign import report as campaign_report

@@ -234,3 +234,10 @@ def test_a_report_html_mjtrack_did_not_write_is_never_replaced(outputs, tmp_path
     code, _, err = run_cli([command, str(d)], capsys)
     assert code == 2 and "mjtrack did not write it" in err and len(err.strip().splitlines()) == 1, err
     assert (d / report.NAME).read_text() == "my own notes"
+
+
+@pytest.mark.parametrize("name", ["..", ".", "", "a/../..", "/etc"])
+def test_href_of_a_name_that_is_not_one_component_is_no_link(name):
+    # a controller named ".." would link the page above its directory: no link at all
+    assert report._href(name, report.NAME) is None
+    assert report._href("lookahead", report.NAME) == "./lookahead/report.html"

@@ -18,6 +18,7 @@ import math
 import os
 import shlex
 import sys
+import urllib.parse
 from pathlib import Path
 
 from ..errors import ConfigError
@@ -88,6 +89,15 @@ def _read(directory: Path, rel: str) -> bytes | None:
 def _text(directory: Path, rel: str) -> str | None:
     raw = _read(directory, rel)
     return None if raw is None else raw.decode("utf-8")
+
+
+def _href(*names: str) -> str | None:
+    """A link to ``names`` (path components, from the directory's records) below the page, or None (no link)
+    for one that is not a single name: each quoted whole, behind ``./``, so no name can make it a URL of
+    another scheme (``javascript:``) or leave the directory. Every href the page has is made here."""
+    if any(n in ("", ".", "..") or "/" in n for n in names):
+        return None
+    return "./" + "/".join(urllib.parse.quote(n, safe="") for n in names)
 
 
 def _figures(directory: Path, names=None) -> list[dict]:
@@ -205,9 +215,10 @@ def _comparison(directory: Path, record: dict, shown: Path) -> dict:
                                                            "m"), ("max |u1|", "max_abs_u1", ""), ("max |u2|", "max_abs_u2", "")]
     controllers = []
     for name, m in (record.get("controllers") or {}).items():
+        href = _href(name, NAME)
         controllers.append({"name": name, "status": m.get("status"),
                             "numbers": [_Number(label, f"controllers.{name}.{k}", m.get(k), unit) for label, k, unit in keys],
-                            "report": f"{name}/{NAME}" if (directory / name / NAME).is_file() else None})
+                            "report": href if href and (directory / name / NAME).is_file() else None})
     return {"controllers": controllers, "figures": _figures(directory, ["comparison.png"]),
             "reruns": [{"what": name, "command": _command("run", shown / name / "scenario.toml", "--out",
                                                           f"{shown}-{name}")} for name in record.get("controllers", {})]}
