@@ -655,3 +655,77 @@ def test_plot_of_a_campaign_reads_its_table_and_traces_through_the_one_reader(tm
     with pytest.raises(ConfigError, match="cannot read .*traces.npz") as exc:  # refused, not read and found damaged
         _no_hang(lambda: campaign_report._traces(d / "traces.npz"))
     assert "\n" not in str(exc.value)
+
+
+# --- the ninth pass: a killed writer's temporary goes by its manifest, never whole by its mark's text ----------
+
+STALE_CONTENT = st.lists(st.sampled_from(["mjtrack file", "mjtrack file in figures", "user file", "user file in figures",
+                                          "edited mjtrack file", "symlink out", "user directory"]),
+                         max_size=4, unique=True)
+
+
+def _stale_temp(tmp_path: Path, target: Path, planted: bool, content: list[str]) -> tuple[Path, list[Path]]:
+    """A temporary beside ``target`` whose writer is dead: made by mjtrack (``planted`` False) or by hand,
+    with a mark naming this host and a dead pid; returns it and the user's things in it."""
+    import socket
+
+    if planted:
+        tmp = target.parent / f".{target.name}{rundir._TMP_INFIX}keep"
+        tmp.mkdir(parents=True)
+        rec = {"mjtrack": "partial", "host": socket.gethostname()}
+    else:
+        tmp = rundir.make_temp(target)
+    kept = []
+    for what in content:
+        if what.startswith("mjtrack file") or what == "edited mjtrack file":
+            rel = {"mjtrack file": "log.csv", "mjtrack file in figures": "figures/a.png"}.get(what, "summary.json")
+            files.write(tmp, rel, "mjtrack's\n") if not planted else (tmp / rel).parent.mkdir(exist_ok=True)
+            if planted:
+                (tmp / rel).write_text("mjtrack's\n")  # by hand: listed nowhere
+                kept.append(tmp / rel)
+            if what == "edited mjtrack file":
+                (tmp / rel).write_text("the user's now\n")
+                kept.append(tmp / rel)
+        elif what.startswith("user file"):
+            p = tmp / ("figures/mine.csv" if what.endswith("figures") else "measurements.csv")
+            p.parent.mkdir(exist_ok=True)
+            p.write_text("a week of measurements\n")
+            kept.append(p)
+        elif what == "symlink out":
+            (tmp / "link").symlink_to(tmp_path / "outside" / "victim.txt")
+            kept.append(tmp / "link")
+        else:
+            (tmp / "data").mkdir()
+            (tmp / "data" / "x").write_text("x")
+            kept.append(tmp / "data" / "x")
+    if not planted:  # what the writes listed in it
+        rec = json.loads((tmp / files.PARTIAL_MARK).read_text())
+    (tmp / files.PARTIAL_MARK).write_text(json.dumps({**rec, "pid": 2 ** 22 + 1}))  # past pid_max: dead
+    return tmp, kept
+
+
+@SETTINGS
+@given(planted=st.booleans(), content=STALE_CONTENT, inside=st.booleans())
+def test_a_stale_temporary_loses_only_what_its_manifest_lists(tmp_path_factory, planted, content, inside):
+    # The ninth pass: shared/.results.mjtrack-tmp.keep/, a .mjtrack-partial naming this host and a dead pid beside
+    # a user's file, was removed whole (rmtree) by the next run beside it; so was one inside a run replaced by --force.
+    tmp_path = tmp_path_factory.mktemp("s")
+    (tmp_path / "outside").mkdir()
+    (tmp_path / "outside" / "victim.txt").write_text("precious\n")
+    d = fake_run(tmp_path / "d", RUN_FILES) if inside else None
+    tmp, kept = _stale_temp(tmp_path, (d or tmp_path) / "results", planted, content)
+    assert rundir._stale(tmp)
+    if inside:
+        assert rundir.foreign(d) is None  # a killed writer's temporary: --force may replace the run
+        files.remove_owned(d, rundir._stale_at)
+    else:
+        rundir.clean_stale(tmp_path / "results")
+    assert all(os.path.lexists(p) and (p.is_symlink() or p.read_text() != "mjtrack's\n" or planted) for p in kept)
+    assert (tmp_path / "outside" / "victim.txt").read_text() == "precious\n"
+    assert tmp.exists() == bool(kept)  # with nothing but what mjtrack wrote, it goes whole
+
+
+def test_the_planted_temporary_of_the_issue_keeps_the_users_file(tmp_path):
+    tmp, kept = _stale_temp(tmp_path, tmp_path / "shared" / "results", True, ["user file"])
+    assert rundir.clean_stale(tmp_path / "shared" / "results") == []
+    assert kept[0].read_text() == "a week of measurements\n"

@@ -17,7 +17,7 @@ import pytest
 
 from mjtrack.sim import runner
 from mjtrack.cli import EXIT_OUTPUT, main
-from mjtrack.outputs import rundir
+from mjtrack.outputs import files, rundir
 
 from conftest import ROOT, SCENARIOS, run_cli
 
@@ -332,7 +332,7 @@ def test_stale_temporaries_of_a_killed_run_are_removed_by_their_mark(tmp_path, c
     dead.wait()
     out = tmp_path / "o"
     stale = rundir.make_temp(out)
-    (stale / "log.csv").write_text("half")
+    files.write(stale, "log.csv", "half")  # through the one writer, as a killed run wrote it: listed in its mark
     rec = json.loads((stale / rundir.PARTIAL_MARK).read_text())
     (stale / rundir.PARTIAL_MARK).write_text(json.dumps({**rec, "pid": dead.pid}))
     alive = rundir.make_temp(out)  # this process is alive: not stale

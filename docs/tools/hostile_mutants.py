@@ -227,6 +227,16 @@ MUTANTS = [
      "path.read_text()", [OUT, "-k", "campaign_reads"]),
     ("mjtrack/studies/campaign/report.py", "        raw = files.read_bytes(path.parent, path.name)",
      "        raw = path.read_bytes()", [OUT, "-k", "campaign_reads"]),
+    # a killed writer's temporary goes by its manifest, never whole by the text of its mark
+    ("mjtrack/outputs/rundir.py", "            if _stale(cand) and files.remove_owned(cand, _stale_at):",
+     "            if _stale(cand) and not shutil.rmtree(cand, ignore_errors=True):",
+     [OUT, "-k", "stale_temporary_loses or planted_temporary"]),
+    ("mjtrack/outputs/files.py", "                    _remove_in(sub, is_stale_temp)\n                finally:\n"
+                                 "                    os.close(sub)\n                os.rmdir(n, dir_fd=fd)",
+     "                    __import__(\"shutil\").rmtree(n, dir_fd=fd)\n                finally:\n"
+     "                    os.close(sub)", [OUT, "-k", "stale_temporary_loses or planted_temporary"]),
+    ("mjtrack/outputs/files.py", "        if rec is None and not loose:\n            name, rec = PARTIAL_MARK, "
+                                 "read_mark(fd, PARTIAL_MARK)\n", "", [OUT, "-k", "stale_temporary_loses"]),
 ]
 
 if __name__ == "__main__":

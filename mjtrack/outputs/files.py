@@ -363,11 +363,14 @@ def _inside(rel: str) -> bool:
 
 
 def record(root: Path, new: dict[str, str], loose: bool = False) -> None:
-    """Add ``new`` (path -> sha256 or kind) to ``root``'s manifest. Without one nothing is recorded (a
-    temporary, which ``mark_run`` lists whole), unless ``loose``: then ``FILES_MARK`` holds them."""
+    """Add ``new`` (path -> sha256 or kind) to ``root``'s manifest: ``RUN_MARK``, else a temporary's
+    ``PARTIAL_MARK`` (so that what a killed writer left can be removed by it), else nothing is recorded,
+    unless ``loose``: then ``FILES_MARK`` holds them."""
     with directory(root, follow=loose) as fd:
         rec = read_mark(fd, RUN_MARK)
         name = RUN_MARK
+        if rec is None and not loose:
+            name, rec = PARTIAL_MARK, read_mark(fd, PARTIAL_MARK)
         if rec is None and loose:
             name, rec = FILES_MARK, read_mark(fd, FILES_MARK) or {"mjtrack": "files", "files": {}}
         if rec is None or not isinstance(rec.get("files"), dict):
@@ -414,14 +417,16 @@ def listing(root: Path) -> dict[str, str]:
 
 
 def remove_owned(root: Path, is_stale_temp=lambda fd, name: False) -> bool:
-    """Delete the directory ``root`` by its manifest: each listed file whose hash still matches, each
-    nested ``"run"`` by its own manifest, each listed directory once empty, then the marks and ``root``.
+    """Delete the directory ``root`` by its manifest (``RUN_MARK``, or a temporary's ``PARTIAL_MARK``): each
+    listed file whose hash still matches, each nested ``"run"`` by its own manifest, each listed directory
+    once empty, then the marks and ``root``.
 
-    Nothing is followed and nothing unlisted is touched (``is_stale_temp(fd, name)`` picks the killed
-    writers' temporaries to remove too). Returns False if something was left (and ``root`` with it).
+    Nothing is followed and nothing unlisted is touched: ``is_stale_temp(fd, name)`` picks the killed
+    writers' temporaries inside, and each goes by its own manifest the same way, never whole by its mark's
+    text. Returns False if something was left (and ``root`` with it).
     """
     with directory(root) as fd:
-        _remove_in(fd, entries(read_mark(fd)) or {}, is_stale_temp)
+        _remove_in(fd, is_stale_temp)
     try:
         os.rmdir(root)
         return True
@@ -429,9 +434,9 @@ def remove_owned(root: Path, is_stale_temp=lambda fd, name: False) -> bool:
         return False
 
 
-def _remove_in(fd: int, files: dict[str, str], is_stale_temp) -> None:
-    import shutil
-
+def _remove_in(fd: int, is_stale_temp) -> None:
+    """``remove_owned``'s work in the directory ``fd``, by the manifest there."""
+    files = entries(read_mark(fd)) or entries(read_mark(fd, PARTIAL_MARK)) or {}
     for rel in sorted(files, key=lambda k: (-k.count("/"), k)):  # the deepest first: a directory after its files
         *sub, name = parts(rel)
         try:
@@ -446,10 +451,9 @@ def _remove_in(fd: int, files: dict[str, str], is_stale_temp) -> None:
                         sfd = _open_path(dfd, [name])
                         try:
                             if kind == RUN:
-                                _remove_in(sfd, entries(read_mark(sfd)) or {}, is_stale_temp)
-                            for n in os.listdir(sfd):
-                                if is_stale_temp(sfd, n):
-                                    shutil.rmtree(n, dir_fd=sfd, ignore_errors=True)  # fd-based: no link followed
+                                _remove_in(sfd, is_stale_temp)
+                            else:
+                                _remove_stale(sfd, is_stale_temp)
                         finally:
                             os.close(sfd)
                     with contextlib.suppress(OSError):
@@ -459,12 +463,23 @@ def _remove_in(fd: int, files: dict[str, str], is_stale_temp) -> None:
         finally:
             if dfd != fd:
                 os.close(dfd)
-    for n in os.listdir(fd):
-        if is_stale_temp(fd, n):
-            shutil.rmtree(n, dir_fd=fd, ignore_errors=True)
+    _remove_stale(fd, is_stale_temp)
     for m in MARKS:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(m, dir_fd=fd)  # unlink never follows a link: a planted one goes, its target stays
+
+
+def _remove_stale(fd: int, is_stale_temp) -> None:
+    """The killed writers' temporaries in the directory ``fd``, each by its own manifest, then itself if empty."""
+    for n in os.listdir(fd):
+        if is_stale_temp(fd, n):
+            with contextlib.suppress(OSError):
+                sub = _open_path(fd, [n])
+                try:
+                    _remove_in(sub, is_stale_temp)
+                finally:
+                    os.close(sub)
+                os.rmdir(n, dir_fd=fd)
 
 
 def _is_dir(fd: int, name: str) -> bool:

@@ -248,15 +248,19 @@ def _stale_at(fd: int, name: str) -> bool:
 
 
 def clean_stale(target: Path) -> list[Path]:
-    """Remove the temporaries that earlier, killed runs left beside ``target``; only marked ones."""
+    """Remove the temporaries that earlier, killed runs left beside ``target``: only marked ones, and of
+    each only what its manifest lists with a matching hash (``files.remove_owned``), never whole by its
+    mark's text; one holding anything else stays, with that. Returns those removed whole."""
     parent = target.parent if str(target.parent) else Path(".")
     if not parent.is_dir():
         return []
     removed = []
     for cand in parent.glob(f".{target.name}{_TMP_INFIX}*"):
-        if _stale(cand):
-            shutil.rmtree(cand, ignore_errors=True)
-            removed.append(cand)
+        try:
+            if _stale(cand) and files.remove_owned(cand, _stale_at):
+                removed.append(cand)
+        except (OSError, files.UnsafeOutput):  # swapped for a link or gone meanwhile: left alone
+            pass
     return removed
 
 
@@ -268,7 +272,7 @@ def make_temp(target: Path) -> Path:
     os.umask(umask)
     tmp.chmod(0o777 & ~umask)  # mkdtemp makes it 0700; the final directory should look like any other
     files.write(tmp, PARTIAL_MARK, json.dumps({"mjtrack": "partial", "host": socket.gethostname(),
-                                               "pid": os.getpid()}) + "\n")
+                                               "pid": os.getpid(), "files": {}}) + "\n")  # record() fills it
     return tmp
 
 
