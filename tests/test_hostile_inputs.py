@@ -274,3 +274,50 @@ def test_campaign_tallies_count_undecided_runs_apart():
             {"sample": "3", "status": "invalid", "requirements.r": ""}]
     c = requirement_counts(rows)["r"]
     assert (c["runs"], c["satisfied"], c["violated"], c["undecided"]) == (2, 1, 1, 1)
+
+
+# --- the ninth pass: a TOML input nested past what is read is one line, at the one TOML parser ---------------
+
+#: A value nested ``n`` deep, in each TOML form that nests: arrays, inline tables, and both mixed.
+NESTINGS = {"array": lambda n: "[" * n + "1" + "]" * n,
+            "inline table": lambda n: "{a = " * n + "1" + "}" * n,
+            "mixed": lambda n: "".join("[" if j % 2 else "{a = " for j in range(n)) + "1"
+            + "".join("]" if j % 2 else "}" for j in reversed(range(n)))}
+
+
+@PROPERTY
+@given(form=st.sampled_from(sorted(NESTINGS)), depth=st.integers(33, 3000), where=st.sampled_from(["file", "--set"]))
+def test_a_toml_value_nested_past_the_limit_is_one_line_never_a_recursionerror(tmp_path, form, depth, where):
+    # The ninth pass: an array nested 500 deep was a RecursionError traceback (rc 1) from run, --set and campaign.
+    from mjtrack.inputs import tomlfile
+
+    value = NESTINGS[form](depth)
+    with pytest.raises(ConfigError, match=f"more than {tomlfile.MAX_DEPTH} deep") as exc:
+        if where == "file":
+            path = tmp_path / "deep.toml"
+            path.write_text(f"name = 'x'\n[extra]\nx = {value}\n")
+            tomlfile.read_toml(path, "scenario")
+        else:
+            scenario.parse_assignment(f"duration={value}")
+    assert "\n" not in str(exc.value) and str(exc.value).startswith("scenario:" if where == "file" else "--set:")
+
+
+def test_a_value_nested_to_the_limit_is_read():
+    from mjtrack.inputs import tomlfile
+
+    assert scenario.parse_assignment(f"x={NESTINGS['array'](tomlfile.MAX_DEPTH - 1)}")[0] == "x"
+    assert scenario.parse_assignment("x=[[1, 2], [3, 4]]") == ("x", [[1, 2], [3, 4]])
+
+
+@pytest.mark.parametrize("command", ["run", "--set", "campaign"])
+def test_the_issue_s_500_deep_array_is_one_line_for_each_command(tmp_path, capsys, command):
+    deep = tmp_path / "deep.toml"
+    deep.write_text(HOVER.read_text() + "\n[extra]\nx = " + NESTINGS["array"](500) + "\n")
+    args = {"run": ["run", str(deep), "--out", str(tmp_path / "o")],
+            "--set": ["run", str(HOVER), "--out", str(tmp_path / "o"), "--set", f"duration={NESTINGS['array'](500)}"],
+            "campaign": ["campaign", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), "--workers", "1"]}[command]
+    (tmp_path / "c.toml").write_text(f'name = "dc"\nscenario = "{deep}"\nsamples = 1\n'
+                                     '[vary]\n"initial.yaw" = { uniform = [-1.0, 1.0] }\n')
+    code, _, err = run_cli(args, capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "nests arrays or tables" in err, err
+    assert not (tmp_path / "o").exists()

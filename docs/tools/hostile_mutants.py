@@ -237,6 +237,14 @@ MUTANTS = [
      "                    os.close(sub)", [OUT, "-k", "stale_temporary_loses or planted_temporary"]),
     ("mjtrack/outputs/files.py", "        if rec is None and not loose:\n            name, rec = PARTIAL_MARK, "
                                  "read_mark(fd, PARTIAL_MARK)\n", "", [OUT, "-k", "stale_temporary_loses"]),
+    # a TOML input nested past MAX_DEPTH: one line at the one TOML parser
+    ("mjtrack/inputs/tomlfile.py", "    except RecursionError:\n        value = None\n",
+     "    except ZeroDivisionError:\n        value = None\n",
+     ["tests/test_hostile_inputs.py", "-k", "nested_past or 500_deep"]),
+    ("mjtrack/inputs/tomlfile.py", "    if value is None or _too_deep(value):", "    if value is None:",
+     ["tests/test_hostile_inputs.py", "-k", "nested_past or 500_deep"]),
+    ("mjtrack/inputs/scenario.py", "tomlfile.loads(f\"v = {text}\", \"--set\", f\"the value of {path.strip()}\")",
+     "tomllib.loads(f\"v = {text}\")", ["tests/test_hostile_inputs.py", "-k", "nested_past or 500_deep"]),
 ]
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from ..plants import disturbance
 from ..control import references
 from ..verdict import requirements
 from .. import vehicles
+from . import tomlfile
 from .tomlfile import read_toml
 from ..vehicles.base import SCALE_RANGE, hull_hydrodynamics
 from ..control import protocol
@@ -116,7 +117,7 @@ def parse_assignment(assignment: str) -> tuple[str, Any]:
     if not sep or not all(path.strip().split(".")):
         raise ConfigError("--set", f"expected key.path=value, got {assignment!r}")
     try:
-        value = tomllib.loads(f"v = {text}")["v"]
+        value = tomlfile.loads(f"v = {text}", "--set", f"the value of {path.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = text.strip()
     return path.strip(), value

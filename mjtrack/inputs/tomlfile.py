@@ -12,6 +12,36 @@ from pathlib import Path
 from ..errors import ConfigError
 
 
+#: How deep a TOML input may nest arrays and tables: far past any scenario's (a handful of levels) and well
+#: short of Python's recursion limit, which tomllib's parser, and each later walk of the value (validation,
+#: tomli_w, deepcopy), would otherwise reach with a traceback.
+MAX_DEPTH = 32
+
+
+def loads(text: str, key: str, where: str) -> dict:
+    """``tomllib.loads(text)``, the one place mjtrack parses TOML: a nesting past ``MAX_DEPTH`` is a one-line
+    ConfigError under ``key`` naming ``where``; ``tomllib.TOMLDecodeError`` is the caller's to say."""
+    try:
+        value = tomllib.loads(text)
+    except RecursionError:
+        value = None
+    if value is None or _too_deep(value):
+        raise ConfigError(key, f"{where} nests arrays or tables more than {MAX_DEPTH} deep; mjtrack reads at most "
+                               f"{MAX_DEPTH} levels")
+    return value
+
+
+def _too_deep(value) -> bool:
+    todo = [(value, 0)]  # a walk without recursion: the value may be as deep as the parser went
+    while todo:
+        v, depth = todo.pop()
+        if depth > MAX_DEPTH:
+            return True
+        if isinstance(v, dict | list):
+            todo += [(x, depth + 1) for x in (v.values() if isinstance(v, dict) else v)]
+    return False
+
+
 def read_toml(path: Path, key: str) -> tuple[dict, str]:
     """(parsed table, text) of a TOML file; every failure a one-line ConfigError under ``key``."""
     try:
@@ -26,7 +56,7 @@ def parse_toml(raw: bytes, path: Path, key: str) -> tuple[dict, str]:
     try:
         # utf-8-sig: a byte-order mark, which some editors write, is valid UTF-8 and not part of the TOML.
         text = raw.decode("utf-8-sig")
-        return tomllib.loads(text), text
+        return loads(text, key, str(path)), text
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(key, f"{path} is not valid TOML: {exc}") from None
     except UnicodeDecodeError:
