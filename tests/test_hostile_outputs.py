@@ -729,3 +729,17 @@ def test_the_planted_temporary_of_the_issue_keeps_the_users_file(tmp_path):
     tmp, kept = _stale_temp(tmp_path, tmp_path / "shared" / "results", True, ["user file"])
     assert rundir.clean_stale(tmp_path / "shared" / "results") == []
     assert kept[0].read_text() == "a week of measurements\n"
+
+
+@pytest.mark.physics  # the campaign of two 0.1 s runs above, once; then --resume on copies
+@pytest.mark.parametrize("name", ["runs.csv", "traces.bin"])
+@pytest.mark.parametrize("how", ["fifo", "link to a file", "directory"])
+def test_resume_reads_the_table_and_traces_through_the_one_reader(a_campaign, tmp_path, capsys, name, how):
+    # The ninth pass: a FIFO in place of runs.csv or traces.bin blocked --resume until a signal.
+    out = tmp_path / "o"
+    shutil.copytree(a_campaign / "o", out, symlinks=True)
+    _plant_read(tmp_path, out, name, how)
+    code, _, err = _no_hang(lambda: run_cli(["campaign", str(a_campaign / "c.toml"), "--out", str(out), "--resume",
+                                             "--workers", "1", "--quiet"], capsys), 60)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and f"cannot read {out / name}" in err, err
+    assert SECRET.decode() not in err

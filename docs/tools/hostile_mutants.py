@@ -245,6 +245,11 @@ MUTANTS = [
      ["tests/test_hostile_inputs.py", "-k", "nested_past or 500_deep"]),
     ("mjtrack/inputs/scenario.py", "tomlfile.loads(f\"v = {text}\", \"--set\", f\"the value of {path.strip()}\")",
      "tomllib.loads(f\"v = {text}\")", ["tests/test_hostile_inputs.py", "-k", "nested_past or 500_deep"]),
+    # --resume reads runs.csv and traces.bin through the one reader
+    ("mjtrack/studies/campaign/store.py", "            text = files.read_bytes(self.dir, self.rows_file).decode(\"utf-8\")",
+     "            text = path.read_text()", [OUT, "-k", "resume_reads"]),
+    ("mjtrack/studies/campaign/store.py", "        raw = files.read_bytes(path.parent, path.name)\n",
+     "        raw = path.read_bytes()\n", [OUT, "-k", "resume_reads"]),
 ]
 
 if __name__ == "__main__":

@@ -117,13 +117,16 @@ class Store:
         or trace that fails validation (the module docstring), each counted in ``self.dropped``."""
         from ...errors import ConfigError
 
+        def cannot(path, exc):
+            return ConfigError("--resume", f"cannot read {path} ({getattr(exc, 'strerror', None) or exc}); start "
+                                           "the campaign anew with --force")
+
         path = self.dir / self.rows_file
-        try:
-            text = path.read_text()
+        try:  # the one reader: a FIFO or a link in its place is refused, never waited on or followed
+            text = files.read_bytes(self.dir, self.rows_file).decode("utf-8")
             lines = list(csv.reader(io.StringIO(text[:text.rfind("\n") + 1])))  # a line cut short: dropped
-        except (OSError, UnicodeDecodeError, csv.Error) as exc:
-            raise ConfigError("--resume", f"cannot read {path} ({getattr(exc, 'strerror', None) or exc}); start "
-                                          "the campaign anew with --force") from None
+        except (OSError, ValueError, csv.Error) as exc:
+            raise cannot(path, exc) from None
         if not lines or lines[0] != self.header:
             raise ConfigError("--resume", f"{path} does not have this campaign's columns; start it anew with --force")
         found: dict[int, list[str]] = {}
@@ -138,7 +141,10 @@ class Store:
             del found[i]
             self.dropped["copies of one sample that disagree"] = self.dropped.get(
                 "copies of one sample that disagree", 0) + 1
-        samples, data, bad = read_trace_log(self.dir / TRACES_LOG)
+        try:
+            samples, data, bad = read_trace_log(self.dir / TRACES_LOG)
+        except ValueError as exc:
+            raise cannot(self.dir / TRACES_LOG, exc) from None
         if bad:
             self.dropped["trace records whose checksum fails"] = bad
         traced = set(samples.tolist())
@@ -228,10 +234,14 @@ def _record(sample: int, trace) -> bytes:
 
 
 def read_trace_log(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
-    """(samples, traces of shape (n, 3, TRACE_POINTS), records dropped) from ``traces.bin``.
+    """(samples, traces of shape (n, 3, TRACE_POINTS), records dropped) from ``traces.bin`` (none if absent).
 
-    A record whose checksum fails is dropped, as is a tail cut short; the last of duplicates wins."""
-    raw = path.read_bytes() if path.exists() else b""
+    A record whose checksum fails is dropped, as is a tail cut short; the last of duplicates wins.
+    ValueError (one line) for a link, a FIFO or a device in its place (``files.read_bytes``)."""
+    try:
+        raw = files.read_bytes(path.parent, path.name)
+    except FileNotFoundError:
+        raw = b""
     n = len(raw) // _RECORD
     samples = np.empty(n, np.int64)
     data = np.empty((n, 3, TRACE_POINTS), np.float32)
