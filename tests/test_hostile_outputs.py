@@ -475,3 +475,271 @@ def test_resume_of_a_campaign_whose_record_has_a_field_of_another_type_is_one_li
         else:  # the same inputs: it resumes (nothing left to run), its wall time counted afresh
             assert code == 0, err
             assert json.loads((out / "campaign-meta.json").read_text())["wall_time_s"] >= 0.0
+
+
+# --- the ninth pass: what report and plot read from a directory they are handed -------------------------------
+
+SECRET = b"root:x:0:0:the secret"
+#: (where in the directory, what is planted there): a link to a secret file or directory, a FIFO, a directory.
+READ_PLANTS = st.tuples(st.sampled_from(["scenario.toml", "figures/zz.png", "figures", "log.csv", "frames.npy",
+                                         "runs.csv", "traces.npz"]),
+                        st.sampled_from(["link to a file", "link to a directory", "fifo", "directory"]))
+
+
+def _plant_read(tmp_path: Path, d: Path, rel: str, how: str) -> None:
+    secret_dir = tmp_path / "secret"
+    secret_dir.mkdir(exist_ok=True)
+    for name in ("zz.png", "scenario.toml", "secret"):
+        (secret_dir / name).write_bytes(SECRET)
+    p = d / rel
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p)
+    elif os.path.lexists(p):
+        p.unlink()
+    p.parent.mkdir(parents=True, exist_ok=True)
+    if how == "link to a file":
+        p.symlink_to(secret_dir / "secret")
+    elif how == "link to a directory":
+        p.symlink_to(secret_dir)
+    elif how == "fifo":
+        os.mkfifo(p)
+    else:
+        p.mkdir()
+
+
+def _plant_reads(tmp_path: Path, d: Path, plants) -> None:
+    for rel, how in sorted(plants, key=lambda p: p[0].count("/"), reverse=True):  # figures/zz.png before figures
+        _plant_read(tmp_path, d, rel, how)
+
+
+class _Hung(BaseException):
+    """A read that blocked: no ``except OSError`` (TimeoutError is one) or ``except Exception`` takes it."""
+
+
+def _no_hang(fn, seconds: int = 10):
+    import signal
+
+    def hung(signum, frame):
+        raise _Hung("blocked")
+
+    saved = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(seconds)
+    try:
+        return fn()
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, saved)
+
+
+@SETTINGS
+@given(st.lists(READ_PLANTS, min_size=1, max_size=3, unique_by=lambda t: t[0]))
+def test_the_one_reader_never_follows_a_link_nor_blocks(tmp_path_factory, plants):
+    # The ninth pass: report.html embedded scenario.toml -> /etc/passwd and figures/zz.png -> /proc/self/environ
+    tmp_path = tmp_path_factory.mktemp("r")
+    d = fake_run(tmp_path / "d", {"scenario.toml": "name = 'x'\n", "figures/zz.png": "png", "log.csv": "t\n0\n"})
+    _plant_reads(tmp_path, d, plants)
+    for rel, _ in plants:
+        for name in (rel, f"{rel}/zz.png", f"{rel}/secret"):
+            try:
+                got = _no_hang(lambda: files.read_bytes(d, name))
+            except (FileNotFoundError, ValueError) as exc:
+                assert "\n" not in str(exc)
+            else:
+                raise AssertionError(f"read {name}: {got[:40]!r}")
+
+
+def test_the_one_reader_reads_a_regular_file_up_to_its_limit(tmp_path):
+    d = fake_run(tmp_path / "d", {"figures/a.png": "0123456789"})
+    assert files.read_bytes(d, "figures/a.png") == b"0123456789"
+    with pytest.raises(ValueError, match="over 9 bytes"):
+        files.read_bytes(d, "figures/a.png", limit=9)
+    with pytest.raises(FileNotFoundError):
+        files.read_bytes(d, "figures/b.png")
+
+
+@SETTINGS
+@given(st.lists(READ_PLANTS, min_size=1, max_size=3, unique_by=lambda t: t[0]))
+def test_report_of_a_handed_over_directory_embeds_only_its_own_regular_files(tmp_path_factory, plants):
+    import base64
+    import re
+
+    from mjtrack.outputs import report
+
+    tmp_path = tmp_path_factory.mktemp("p")
+    d = fake_run(tmp_path / "d", {"summary.json": '{"scenario": "x"}\n', "scenario.toml": "name = 'x'\n",
+                                  "figures/a.png": "png"})
+    _plant_reads(tmp_path, d, plants)
+    page = _no_hang(lambda: report.render(d))
+    embedded = [base64.b64decode(m) for m in re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]*)", page)]
+    assert SECRET.decode() not in page and SECRET not in embedded
+    untouched = all(rel != "figures" for rel, _ in plants)  # a.png, unless figures/ itself was replaced
+    assert (b"png" in embedded) == untouched and ("name = &#39;x&#39;" in page) == all(
+        rel != "scenario.toml" for rel, _ in plants)
+
+
+def _fake_log(d: Path) -> None:
+    from mjtrack.outputs.summary import core_columns
+
+    cols = core_columns(2)
+    files.write(d, "log.csv", ",".join(cols) + "\n" + "\n".join(",".join(["0.5"] * len(cols)) for _ in range(3)) + "\n")
+
+
+@pytest.mark.parametrize("rel", ["log.csv", "frames.npy"])
+@pytest.mark.parametrize("how", ["link to a file", "fifo", "directory"])
+def test_plot_reads_the_log_and_frames_through_the_one_reader(tmp_path, rel, how):
+    from mjtrack.outputs.summary import read_run
+
+    d = fake_run(tmp_path / "d", {"summary.json": "{}\n"})
+    _fake_log(d)
+    assert read_run(d).frames is None
+    _plant_read(tmp_path, d, rel, how)
+    with pytest.raises(ConfigError, match=rel.replace(".", r"\.")) as exc:
+        _no_hang(lambda: read_run(d))
+    assert "\n" not in str(exc.value)
+    if how == "link to a file":  # refused as a link, not read and found wanting
+        assert "it is a symlink" in str(exc.value), exc.value
+
+
+def _comparison_page(tmp_path: Path, name: str) -> str:
+    from mjtrack.outputs import report
+
+    record = {"scenario": "s", "controllers": {name: {"status": "ok"}}}
+    d = fake_run(tmp_path / "c", {"comparison.json": json.dumps(record), f"{name}/{report.NAME}": "<html></html>"},
+                 kind="comparison")
+    return report.render(d)
+
+
+def _hrefs(page: str) -> list[str]:
+    from html.parser import HTMLParser
+
+    found = []
+
+    class P(HTMLParser):
+        def handle_starttag(self, tag, attrs):
+            found.extend(v for k, v in attrs if k == "href")
+
+    P().feed(page)
+    return found
+
+
+@SETTINGS
+@given(st.text(st.characters(blacklist_characters="/\x00"), min_size=1, max_size=24).filter(
+    lambda n: n not in (".", "..") and len(n.encode()) < 200))
+def test_a_link_made_from_a_name_is_relative_and_carries_no_scheme(tmp_path_factory, name):
+    # The ninth pass: a controller named "javascript:alert(document.domain)" was <a href="javascript:...">
+    from urllib.parse import unquote, urlsplit
+
+    hrefs = _hrefs(_comparison_page(tmp_path_factory.mktemp("x"), name))
+    assert len(hrefs) == 1
+    href = hrefs[0]
+    assert href.startswith("./") and urlsplit(href).scheme == "" and urlsplit(href).netloc == ""
+    assert [unquote(p) for p in href[2:].split("/")] == [name, "report.html"]
+
+
+def test_the_javascript_controller_of_the_issue(tmp_path):
+    assert _hrefs(_comparison_page(tmp_path, "javascript:alert(document.domain)")) == [
+        "./javascript%3Aalert%28document.domain%29/report.html"]
+
+
+@pytest.mark.parametrize("how", ["link to a file", "fifo", "directory"])
+def test_plot_of_a_campaign_reads_its_table_and_traces_through_the_one_reader(tmp_path, how):
+    from mjtrack.studies.campaign import report as campaign_report
+    from mjtrack.studies.campaign.store import read_rows
+
+    d = fake_run(tmp_path / "c", {"runs.csv": "sample,status\n0,ok\n"}, kind="campaign")
+    assert read_rows(d / "runs.csv") == (["sample", "status"], [{"sample": "0", "status": "ok"}])
+    for rel in ("runs.csv", "traces.npz"):
+        _plant_read(tmp_path, d, rel, how)
+    with pytest.raises(ValueError):
+        _no_hang(lambda: read_rows(d / "runs.csv"))
+    with pytest.raises(ConfigError, match="cannot read .*traces.npz") as exc:  # refused, not read and found damaged
+        _no_hang(lambda: campaign_report._traces(d / "traces.npz"))
+    assert "\n" not in str(exc.value)
+
+
+# --- the ninth pass: a killed writer's temporary goes by its manifest, never whole by its mark's text ----------
+
+STALE_CONTENT = st.lists(st.sampled_from(["mjtrack file", "mjtrack file in figures", "user file", "user file in figures",
+                                          "edited mjtrack file", "symlink out", "user directory"]),
+                         max_size=4, unique=True)
+
+
+def _stale_temp(tmp_path: Path, target: Path, planted: bool, content: list[str]) -> tuple[Path, list[Path]]:
+    """A temporary beside ``target`` whose writer is dead: made by mjtrack (``planted`` False) or by hand,
+    with a mark naming this host and a dead pid; returns it and the user's things in it."""
+    import socket
+
+    if planted:
+        tmp = target.parent / f".{target.name}{rundir._TMP_INFIX}keep"
+        tmp.mkdir(parents=True)
+        rec = {"mjtrack": "partial", "host": socket.gethostname()}
+    else:
+        tmp = rundir.make_temp(target)
+    kept = []
+    for what in content:
+        if what.startswith("mjtrack file") or what == "edited mjtrack file":
+            rel = {"mjtrack file": "log.csv", "mjtrack file in figures": "figures/a.png"}.get(what, "summary.json")
+            files.write(tmp, rel, "mjtrack's\n") if not planted else (tmp / rel).parent.mkdir(exist_ok=True)
+            if planted:
+                (tmp / rel).write_text("mjtrack's\n")  # by hand: listed nowhere
+                kept.append(tmp / rel)
+            if what == "edited mjtrack file":
+                (tmp / rel).write_text("the user's now\n")
+                kept.append(tmp / rel)
+        elif what.startswith("user file"):
+            p = tmp / ("figures/mine.csv" if what.endswith("figures") else "measurements.csv")
+            p.parent.mkdir(exist_ok=True)
+            p.write_text("a week of measurements\n")
+            kept.append(p)
+        elif what == "symlink out":
+            (tmp / "link").symlink_to(tmp_path / "outside" / "victim.txt")
+            kept.append(tmp / "link")
+        else:
+            (tmp / "data").mkdir()
+            (tmp / "data" / "x").write_text("x")
+            kept.append(tmp / "data" / "x")
+    if not planted:  # what the writes listed in it
+        rec = json.loads((tmp / files.PARTIAL_MARK).read_text())
+    (tmp / files.PARTIAL_MARK).write_text(json.dumps({**rec, "pid": 2 ** 22 + 1}))  # past pid_max: dead
+    return tmp, kept
+
+
+@SETTINGS
+@given(planted=st.booleans(), content=STALE_CONTENT, inside=st.booleans())
+def test_a_stale_temporary_loses_only_what_its_manifest_lists(tmp_path_factory, planted, content, inside):
+    # The ninth pass: shared/.results.mjtrack-tmp.keep/, a .mjtrack-partial naming this host and a dead pid beside
+    # a user's file, was removed whole (rmtree) by the next run beside it; so was one inside a run replaced by --force.
+    tmp_path = tmp_path_factory.mktemp("s")
+    (tmp_path / "outside").mkdir()
+    (tmp_path / "outside" / "victim.txt").write_text("precious\n")
+    d = fake_run(tmp_path / "d", RUN_FILES) if inside else None
+    tmp, kept = _stale_temp(tmp_path, (d or tmp_path) / "results", planted, content)
+    assert rundir._stale(tmp)
+    if inside:
+        assert rundir.foreign(d) is None  # a killed writer's temporary: --force may replace the run
+        files.remove_owned(d, rundir._stale_at)
+    else:
+        rundir.clean_stale(tmp_path / "results")
+    assert all(os.path.lexists(p) and (p.is_symlink() or p.read_text() != "mjtrack's\n" or planted) for p in kept)
+    assert (tmp_path / "outside" / "victim.txt").read_text() == "precious\n"
+    assert tmp.exists() == bool(kept)  # with nothing but what mjtrack wrote, it goes whole
+
+
+def test_the_planted_temporary_of_the_issue_keeps_the_users_file(tmp_path):
+    tmp, kept = _stale_temp(tmp_path, tmp_path / "shared" / "results", True, ["user file"])
+    assert rundir.clean_stale(tmp_path / "shared" / "results") == []
+    assert kept[0].read_text() == "a week of measurements\n"
+
+
+@pytest.mark.physics  # the campaign of two 0.1 s runs above, once; then --resume on copies
+@pytest.mark.parametrize("name", ["runs.csv", "traces.bin"])
+@pytest.mark.parametrize("how", ["fifo", "link to a file", "directory"])
+def test_resume_reads_the_table_and_traces_through_the_one_reader(a_campaign, tmp_path, capsys, name, how):
+    # The ninth pass: a FIFO in place of runs.csv or traces.bin blocked --resume until a signal.
+    out = tmp_path / "o"
+    shutil.copytree(a_campaign / "o", out, symlinks=True)
+    _plant_read(tmp_path, out, name, how)
+    code, _, err = _no_hang(lambda: run_cli(["campaign", str(a_campaign / "c.toml"), "--out", str(out), "--resume",
+                                             "--workers", "1", "--quiet"], capsys), 60)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and f"cannot read {out / name}" in err, err
+    assert SECRET.decode() not in err

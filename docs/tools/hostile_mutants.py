@@ -257,6 +257,52 @@ MUTANTS = [
     ("mjtrack/control/closure.py", "        if level.value:  # ``from .name import fromlist``", "        if False:", [ISO, "-k", "any_form or not_a_module_constant"]),
     ("mjtrack/control/closure.py", "    params = (\"name\", \"package\") if how == \"import_module\" else", "    params = (\"name\", \"package\") if True else",
      [ISO, "-k", "any_form or not_a_module_constant"]),
+    # the ninth pass: what report and plot read from a handed-over directory, through the one reader
+    ("mjtrack/outputs/files.py", "os.O_RDONLY | os.O_CLOEXEC | _NOFOLLOW | os.O_NONBLOCK, dir_fd=dir_fd)",
+     "os.O_RDONLY | os.O_CLOEXEC | os.O_NONBLOCK, dir_fd=dir_fd)", [OUT, "-k", "one_reader_never"]),
+    ("mjtrack/outputs/files.py", "            dfd = _open_path(top, sub)",
+     "            dfd = os.open(\"/\".join(sub) or \".\", _DIR_FLAGS, dir_fd=top)", [OUT, "-k", "one_reader_never"]),
+    ("mjtrack/outputs/files.py", "        if not stat.S_ISREG(st.st_mode):\n            raise ValueError(\"it is not a regular file\")\n",
+     "", [OUT, "-k", "one_reader_never"]),
+    ("mjtrack/outputs/files.py", "        if st.st_size > limit:\n            raise ValueError(f\"it is over {limit} bytes\")\n",
+     "", [OUT, "-k", "one_reader_reads"]),
+    ("mjtrack/outputs/report.py", "        return files.read_bytes(directory, rel)",
+     "        return (Path(directory) / rel).read_bytes()", [OUT, "-k", "handed_over"]),
+    ("mjtrack/outputs/report.py", "    return \"./\" + \"/\".join(urllib.parse.quote(n, safe=\"\") for n in names)",
+     "    return \"/\".join(names)", [OUT, "-k", "link_made_from or javascript_controller"]),
+    ("mjtrack/outputs/report.py", "    if any(n in (\"\", \".\", \"..\") or \"/\" in n for n in names):\n        return None\n",
+     "", ["tests/test_report.py", "-k", "href_of_a_name"]),
+    ("mjtrack/outputs/summary.py", "files.read_bytes(directory, name).decode(\"utf-8\")",
+     "(Path(directory) / name).read_bytes().decode(\"utf-8\")", [OUT, "-k", "plot_reads"]),
+    ("mjtrack/outputs/summary.py", "        raw = files.read_bytes(d, fpath.name)", "        raw = fpath.read_bytes()",
+     [OUT, "-k", "plot_reads"]),
+    ("mjtrack/studies/campaign/store.py", "files.read_bytes(path.parent, path.name).decode(\"utf-8\")",
+     "path.read_text()", [OUT, "-k", "campaign_reads"]),
+    ("mjtrack/studies/campaign/report.py", "        raw = files.read_bytes(path.parent, path.name)",
+     "        raw = path.read_bytes()", [OUT, "-k", "campaign_reads"]),
+    # a killed writer's temporary goes by its manifest, never whole by the text of its mark
+    ("mjtrack/outputs/rundir.py", "            if _stale(cand) and files.remove_owned(cand, _stale_at):",
+     "            if _stale(cand) and not shutil.rmtree(cand, ignore_errors=True):",
+     [OUT, "-k", "stale_temporary_loses or planted_temporary"]),
+    ("mjtrack/outputs/files.py", "                    _remove_in(sub, is_stale_temp)\n                finally:\n"
+                                 "                    os.close(sub)\n                os.rmdir(n, dir_fd=fd)",
+     "                    __import__(\"shutil\").rmtree(n, dir_fd=fd)\n                finally:\n"
+     "                    os.close(sub)", [OUT, "-k", "stale_temporary_loses or planted_temporary"]),
+    ("mjtrack/outputs/files.py", "        if rec is None and not loose:\n            name, rec = PARTIAL_MARK, "
+                                 "read_mark(fd, PARTIAL_MARK)\n", "", [OUT, "-k", "stale_temporary_loses"]),
+    # a TOML input nested past MAX_DEPTH: one line at the one TOML parser
+    ("mjtrack/inputs/tomlfile.py", "    except RecursionError:\n        value = None\n",
+     "    except ZeroDivisionError:\n        value = None\n",
+     ["tests/test_hostile_inputs.py", "-k", "nested_past or 500_deep"]),
+    ("mjtrack/inputs/tomlfile.py", "    if value is None or _too_deep(value):", "    if value is None:",
+     ["tests/test_hostile_inputs.py", "-k", "nested_past or 500_deep"]),
+    ("mjtrack/inputs/scenario.py", "tomlfile.loads(f\"v = {text}\", \"--set\", f\"the value of {path.strip()}\")",
+     "tomllib.loads(f\"v = {text}\")", ["tests/test_hostile_inputs.py", "-k", "nested_past or 500_deep"]),
+    # --resume reads runs.csv and traces.bin through the one reader
+    ("mjtrack/studies/campaign/store.py", "            text = files.read_bytes(self.dir, self.rows_file).decode(\"utf-8\")",
+     "            text = path.read_text()", [OUT, "-k", "resume_reads"]),
+    ("mjtrack/studies/campaign/store.py", "        raw = files.read_bytes(path.parent, path.name)\n",
+     "        raw = path.read_bytes()\n", [OUT, "-k", "resume_reads"]),
 ]
 
 if __name__ == "__main__":
