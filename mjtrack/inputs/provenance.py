@@ -17,7 +17,6 @@ import sys
 from pathlib import Path
 
 from ..support.digest import git, sha
-from ..vehicles.mjcf import mjcf_files
 
 #: The command line and the start time of this process's command (``begin``; the CLI calls it).
 _COMMAND: list[str] | None = None
@@ -35,6 +34,8 @@ def _module_file(target: str) -> Path | None:
 def inputs(setup) -> dict[str, str]:
     """label -> hash of everything outside the scenario's text that decides its rows: mjtrack's sources,
     MuJoCo's and numpy's versions, every file the vehicle's MJCF reads, and a user controller's module."""
+    from ..vehicles.mjcf import mjcf_files  # here: the vehicles import numpy and MuJoCo, the CLI's list does not
+
     import mujoco
     import numpy
 
@@ -116,6 +117,8 @@ def _version(name: str) -> str | None:
 def input_files(setup) -> list[Path]:
     """The files a scenario's run reads: the scenario file, the vehicle's MJCF with everything it
     includes, and a user controller's module."""
+    from ..vehicles.mjcf import mjcf_files  # here: the vehicles import numpy and MuJoCo, the CLI's list does not
+
     files = [Path(setup.raw["_path"]).resolve()] if setup.raw.get("_path") else []
     files += mjcf_files(setup.vehicle.path)
     user = _controller_files(setup)
@@ -126,6 +129,8 @@ def input_files(setup) -> list[Path]:
 
 def input_files_of(raw: dict) -> list[Path]:
     """The scenario file of a raw scenario and its vehicle's MJCF files (``input_files`` without a controller)."""
+    from ..vehicles.mjcf import mjcf_files  # here: the vehicles import numpy and MuJoCo, the CLI's list does not
+
     from .. import vehicles
     from ..errors import ConfigError
 
