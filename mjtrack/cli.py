@@ -511,7 +511,8 @@ def cmd_render(args) -> int:
         from .outputs.video import frame_rows, frame_times
 
     run_dir = read_run(args.dir, need_scenario=True)
-    setup = scenario_mod.build(scenario_mod.load(args.dir / "scenario.toml"))
+    # the directory may be anyone's: its scenario's controller is never imported, only its vehicle and timing read
+    setup = scenario_mod.build(scenario_mod.load(args.dir / "scenario.toml"), with_controller=False)
     opts = _video_options(args, setup)
     rows = run_dir.frames if run_dir.frames is not None else frame_rows(run_dir.columns, run_dir.data,
                                                                          setup.vehicle.model.dim)

@@ -743,3 +743,70 @@ def test_resume_reads_the_table_and_traces_through_the_one_reader(a_campaign, tm
                                              "--workers", "1", "--quiet"], capsys), 60)
     assert code == 2 and len(err.strip().splitlines()) == 1 and f"cannot read {out / name}" in err, err
     assert SECRET.decode() not in err
+
+
+@pytest.mark.physics  # the 0.2 s run above, rendered on copies in tiny frames
+@pytest.mark.parametrize("isolation", ["none", "process"])
+def test_render_of_a_handed_directory_imports_no_controller_it_names(a_real_run, tmp_path, capsys, monkeypatch,
+                                                                     isolation):
+    # The tenth pass: render built the scenario it was handed, controller included; with isolation "none" the
+    # directory's own module ran in mjtrack's process. render reads the vehicle and the timing alone.
+    d = tmp_path / "run"
+    shutil.copytree(a_real_run, d, symlinks=True)
+    marker = tmp_path / "imported"
+    (tmp_path / "mods").mkdir()
+    (tmp_path / "mods" / "ctl_planted.py").write_text(f"open({str(marker)!r}, 'w').close()\n"
+                                                     "class C:\n    def reset(self): pass\n")
+    monkeypatch.syspath_prepend(str(tmp_path / "mods"))
+    text = (d / "scenario.toml").read_text()
+    head, _, rest = text.partition("[controller]")
+    rest = rest[rest.index("\n["):] if "\n[" in rest else ""
+    (d / "scenario.toml").write_text(f'{head}[controller]\ntype = "python"\ntarget = "ctl_planted:C"\n'
+                                     f'isolation = "{isolation}"\n{rest}')
+    _rehash(d, "scenario.toml")
+    code, out, err = run_cli(["render", str(d), "--video", str(tmp_path / "v.gif"), "--size", "32x24", "--quiet"],
+                             capsys)
+    assert code == 0, err
+    assert not marker.exists() and "ctl_planted" not in sys.modules and (tmp_path / "v.gif").is_file()
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("command", ["plot", "render"])
+def test_a_frames_file_whose_header_claims_more_than_it_holds_is_one_line(a_real_run, tmp_path, capsys, command):
+    # The tenth pass: a 128-byte frames.npy claiming shape (2^42, 8) made np.load allocate 256 TiB first, and
+    # plot and render ended in a MemoryError's traceback.
+    import io
+
+    import numpy as np
+
+    d = tmp_path / "run"
+    shutil.copytree(a_real_run, d, symlinks=True)
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (2 ** 42, 8)})
+    (d / "frames.npy").write_bytes(buf.getvalue())
+    _rehash(d, "frames.npy")
+    extra = ["--video", str(tmp_path / "v.gif"), "--size", "32x24"] if command == "render" else []
+    code, _, err = run_cli([command, str(d), *extra], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "claims shape" in err, err
+
+
+def _rehash(d: Path, name: str) -> None:
+    """The run's manifest vouching for ``name`` as it is now: what a user who hands a directory on can do."""
+    mark = json.loads((d / files.RUN_MARK).read_text())
+    if name in mark.get("files", {}):
+        mark["files"][name] = hashlib.sha256((d / name).read_bytes()).hexdigest()
+        (d / files.RUN_MARK).write_text(json.dumps(mark))
+
+
+@pytest.mark.physics
+def test_render_refuses_a_scenario_that_links_outside_the_directory(a_real_run, tmp_path, capsys):
+    # The tenth pass: read_run's check followed the link, and render read and drew the file it pointed to.
+    d = tmp_path / "run"
+    shutil.copytree(a_real_run, d, symlinks=True)
+    outside = tmp_path / "elsewhere.toml"
+    outside.write_bytes((d / "scenario.toml").read_bytes())
+    (d / "scenario.toml").unlink()
+    (d / "scenario.toml").symlink_to(outside)
+    code, _, err = run_cli(["render", str(d), "--video", str(tmp_path / "v.gif"), "--size", "32x24"], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "scenario.toml" in err, err
+    assert not (tmp_path / "v.gif").exists()

@@ -784,6 +784,73 @@ def test_a_campaigns_process_is_not_dumpable_while_its_samples_run(user_path, tm
     assert before == 1 and seen == [0, 0] and isolate._prctl(isolate.PR_GET_DUMPABLE, 0, 0, 0, 0) == 1, seen
 
 
+@pytest.mark.physics
+def test_a_planted_bytecode_cache_never_runs_in_place_of_the_source_mjtrack_hashed(tmp_path, monkeypatch, capsys,
+                                                                                  sandbox):
+    # The tenth pass: an unchecked-hash .pyc in __pycache__, compiled from GAIN = 3.0, ran beside a source that
+    # says 0.0 (and was hashed as such); editing the source never brought it back. The child reads sources only.
+    import importlib.util
+    import py_compile
+
+    mods = tmp_path / "mods"
+    mods.mkdir()
+    (mods / "pyc_gain.py").write_text("GAIN = 0.0\n")
+    (tmp_path / "forged.py").write_text("GAIN = 3.0\n")
+    py_compile.compile(str(tmp_path / "forged.py"), cfile=importlib.util.cache_from_source(str(mods / "pyc_gain.py")),
+                       invalidation_mode=py_compile.PycInvalidationMode.UNCHECKED_HASH)
+    (mods / "ctl_pyc.py").write_text(textwrap.dedent("""
+        import numpy as np
+        import pyc_gain
+
+        class C:
+            def reset(self):
+                pass
+
+            def compute(self, t, p, R, v, w, ref, model):
+                return np.full(2, pyc_gain.GAIN)
+    """))
+    monkeypatch.syspath_prepend(str(mods))
+    path = _scenario(tmp_path / "s.toml", "ctl_pyc:C")
+    setup = scenario.build(scenario.load(path, ["duration=0.05"]))
+    result = runner.run(setup, runner.make_plant(setup, "mujoco"))
+    assert result.status == "ok" and result.max_abs_u1 == 0.0, (result.status, result.max_abs_u1)
+
+
+def test_a_probe_takes_only_module_files_an_import_could_find(tmp_path, monkeypatch):
+    # The tenth pass: a controller's child named 749 "module files" (every .so of /usr/lib, a file its box hid),
+    # each hashed for provenance and again at every run's start. Only files on sys.path count, at most
+    # REPORTED_LIMIT of them.
+    from mjtrack.vehicles import load
+
+    mods, hidden = tmp_path / "mods", tmp_path / "elsewhere"
+    (mods / "many").mkdir(parents=True)
+    hidden.mkdir()
+    (hidden / "secret_helper.py").write_text("X = 1\n")
+    for i in range(isolate.REPORTED_LIMIT + 50):
+        (mods / "many" / f"m{i}.py").write_text("")
+    (mods / "ctl_lists.py").write_text(textwrap.dedent(f"""
+        import os, sys, types
+        many = {str(mods / "many")!r}
+        names = [{str(hidden / "secret_helper.py")!r}] + [os.path.join(many, f) for f in sorted(os.listdir(many))]
+        for i, f in enumerate(names):
+            m = types.ModuleType(f"fake_{{i}}")
+            m.__file__ = f
+            sys.modules[m.__name__] = m
+
+        class C:
+            def reset(self):
+                pass
+
+            def compute(self, t, p, R, v, w, ref, model):
+                return [0.0, 0.0]
+    """))
+    monkeypatch.syspath_prepend(str(mods))
+    isolated = isolate.probe("ctl_lists:C", {}, load("hovercraft").model, np.zeros((4, 2)))
+    assert str((hidden / "secret_helper.py").resolve()) not in isolated.files
+    assert str((mods / "ctl_lists.py").resolve()) in isolated.files
+    assert isolate.REPORTED_LIMIT - 1 <= len(isolated.files) <= isolate.REPORTED_LIMIT + 1, len(isolated.files)
+
+
 def _wait_until_idle(pid: int, quiet_s: float = 3.0, limit_s: float = 120.0) -> None:
     """Until process ``pid`` has used no CPU for ``quiet_s`` (it is blocked), after 2 s at least."""
     def cpu():

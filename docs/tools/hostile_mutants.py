@@ -39,7 +39,7 @@ MUTANTS = [
      "        back = []", [ISO, "-k", "write_nothing"]),
     ("mjtrack/control/isolate.py", "    paths |= {os.path.abspath(p or os.curdir) for p in sys.path if isinstance(p, str)}\n", "",
      [ISO, "-k", "never_reaches"]),  # a module in /tmp on sys.path is no longer bound back: it cannot be imported
-    ("mjtrack/control/isolate.py", "    files = set(static_closure(target)) | {f", "    files = set() | {f",
+    ("mjtrack/control/isolate.py", "    files = set(static_closure(target)) | set(found)", "    files = set() | set(found)",
      [ISO, "-k", "hide_its_modules and empty"]),
     ("mjtrack/control/closure.py", "        if real is None or not stat.S_ISREG(os.stat(real).st_mode):", "        if real is None:",
      [ISO, "-k", "hide_its_modules and fifo"]),
@@ -303,6 +303,18 @@ MUTANTS = [
      "            text = path.read_text()", [OUT, "-k", "resume_reads"]),
     ("mjtrack/studies/campaign/store.py", "        raw = files.read_bytes(path.parent, path.name)\n",
      "        raw = path.read_bytes()\n", [OUT, "-k", "resume_reads"]),
+    # the tenth pass: render builds no controller; a frames header is held to its bytes; no scenario by a link
+    ("mjtrack/cli.py", "scenario_mod.load(args.dir / \"scenario.toml\"), with_controller=False)",
+     "scenario_mod.load(args.dir / \"scenario.toml\"))", [OUT, "-k", "imports_no_controller"]),
+    ("mjtrack/outputs/summary.py", "    if int(np.prod(shape, dtype=object)) * dtype.itemsize != len(raw) - f.tell():",
+     "    if False:", [OUT, "-k", "claims_more"]),
+    ("mjtrack/outputs/summary.py", "    if need_scenario:  # render loads it by path", "    if False:  # render loads it by path",
+     [OUT, "-k", "links_outside"]),
+    ("mjtrack/control/isolate.py", " and any(_within(f, p) for p in places)]", "]", [ISO, "-k", "import_could_find"]),
+    ("mjtrack/control/isolate.py", "for g in reported[:REPORTED_LIMIT] if", "for g in reported if",
+     [ISO, "-k", "import_could_find"]),
+    ("mjtrack/control/isolate.py", "        sys.pycache_prefix, sys.dont_write_bytecode = NO_PYCACHE, True\n", "",
+     [ISO, "-k", "planted_bytecode"]),
 ]
 
 if __name__ == "__main__":

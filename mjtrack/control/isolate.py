@@ -72,6 +72,10 @@ RELAY_S = 2.0
 SAID_LIMIT, SHOWN_LIMIT = 2000, 1 << 20
 #: Bytes of JSON a child may answer with: a Result's scalars, a closure of module paths.
 ANSWER_LIMIT = 1 << 22
+#: Where a child looks for bytecode: a path below a file, so that nothing is ever read from, or written to, it.
+NO_PYCACHE = "/dev/null/mjtrack-reads-sources"
+#: The most module files a probe's child may name (each is hashed at every run's start).
+REPORTED_LIMIT = 4096
 
 
 class Isolated:
@@ -129,9 +133,13 @@ def probe(target: str, params: dict, model, ref0) -> Isolated:
     reported = value.get("files") if isinstance(value, dict) else None
     if not (isinstance(value, dict) and isinstance(value.get("has_kernel"), bool) and isinstance(reported, list)):
         raise ConfigError("controller.target", f"building {name} answered what is not a probe's answer")
-    # The child's list can only add to what the parent finds itself: it cannot hide the target or a helper.
+    # The child's list can only add to what the parent finds itself: it cannot hide the target or a helper. And
+    # only what an import could have found: a file on this process's sys.path (not a library's, not one its
+    # box hid), at most REPORTED_LIMIT of them, for the parent hashes each at every run's start.
     roots = _roots()
-    files = set(static_closure(target)) | {f for g in reported if (f := _user_file(g, roots))}
+    places = {os.path.realpath(p or os.curdir) for p in sys.path if isinstance(p, str)}
+    found = [f for g in reported[:REPORTED_LIMIT] if (f := _user_file(g, roots)) and any(_within(f, p) for p in places)]
+    files = set(static_closure(target)) | set(found)
     if isinstance(value.get("step"), str):  # the kernel's module, and what its text imports, found here too
         files |= set(static_closure(value["step"]))
     return Isolated(target, dict(params), value["has_kernel"], sorted(files))
@@ -676,6 +684,9 @@ def _relay(cache: str | None, boxed: bool) -> None:
         if boxed and os.getppid() != 0:  # 0: its parent is outside its namespace, as it should be; else it died
             os._exit(0)
         os.setsid()  # a group of its own: kill(0, ...) reaches nothing of mjtrack's
+        # Every module the user's code imports from here on is compiled from its source, the file mjtrack hashed:
+        # a planted .pyc (an unchecked hash, or a timestamp copied from the source) would run instead.
+        sys.pycache_prefix, sys.dont_write_bytecode = NO_PYCACHE, True
         if boxed and not _lock(cache):
             os._exit(SANDBOX_FAILED)
         if not boxed:

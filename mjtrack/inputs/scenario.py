@@ -409,8 +409,12 @@ def _initial(ini: dict, veh) -> tuple[np.ndarray, np.ndarray]:
     return layout_for(n).to_generalized(pos, attitude, vel, w)
 
 
-def build(raw: dict) -> Setup:
-    """Compile the vehicle and check everything that depends on it (pass 2)."""
+def build(raw: dict, with_controller: bool = True) -> Setup:
+    """Compile the vehicle and check everything that depends on it (pass 2).
+
+    ``with_controller=False`` neither imports nor builds a user's or a baseline's controller (``Setup.controller``
+    is None): ``mjtrack render`` draws a finished run's frames from a directory it was handed, and takes no step.
+    """
     raw = copy.deepcopy(raw)
     veh = vehicles.load(raw["vehicle"], raw.get("vehicle_type"))
     duration = positive("duration", raw["duration"])
@@ -501,6 +505,8 @@ def build(raw: dict) -> Setup:
     log_every = _every("output.log_rate", out.get("log_rate", 50.0), dt)
     max_position_error = positive("limits.max_position_error", limits.get("max_position_error", 100.0))
     input_sha256 = {}
+    if controller is not None and not with_controller:
+        controller = None
     if controller is not None:
         from ..support.digest import hashes
         from . import provenance

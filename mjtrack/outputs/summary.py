@@ -188,11 +188,17 @@ def read_run(d: Path, need_scenario: bool = False) -> RunDir:
     if kind not in (None, "run"):
         raise _bad("dir", f"{d} is an mjtrack {kind} directory, not a run directory")
     needed = ["log.csv", "summary.json"] + (["scenario.toml"] if need_scenario else [])
+    from . import files
+
     for name in needed:
         if not (d / name).is_file():
             raise _bad("dir", f"{d} is not a run directory (no {name})")
-    columns, data = read_log(d)
-    from . import files
+    if need_scenario:  # render loads it by path: a link (to a file outside) or a FIFO is refused here first
+        try:
+            files.read_bytes(d, "scenario.toml")
+        except (OSError, ValueError) as exc:
+            raise _bad(str(d / "scenario.toml"), f"cannot be read ({getattr(exc, 'strerror', None) or exc})") from None
+    columns, data = read_log(d)  # log.csv and summary.json through the one reader too
 
     try:
         summary = files.read_json(d / "summary.json")
@@ -208,7 +214,7 @@ def read_run(d: Path, need_scenario: bool = False) -> RunDir:
         raise _bad(str(fpath), f"cannot read it ({getattr(exc, 'strerror', None) or exc})") from None
     if raw is not None:
         try:
-            frames = np.load(io.BytesIO(raw), allow_pickle=False)
+            frames = _array(raw)
         except (OSError, ValueError, EOFError) as exc:
             raise _bad(str(fpath), f"is not a readable array ({str(exc).splitlines()[0]})") from None
         dim = 3 if "z" in columns else 2
@@ -218,3 +224,18 @@ def read_run(d: Path, need_scenario: bool = False) -> RunDir:
             raise _bad(str(fpath), f"has shape {frames.shape} {frames.dtype}; expected (frames, {2 + dim + nq}) floats")
     return RunDir(columns, data, summary, frames)
 
+
+
+def _array(raw: bytes) -> np.ndarray:
+    """An .npy file's array, once its header's shape and type are those of the bytes that follow: a 128-byte
+    file can claim 256 TiB, and ``np.load`` allocates what the header says before it reads."""
+    f = io.BytesIO(raw)
+    version = np.lib.format.read_magic(f)
+    shape, fortran, dtype = (np.lib.format.read_array_header_1_0 if version == (1, 0) else
+                             np.lib.format.read_array_header_2_0)(f)
+    if dtype.hasobject:
+        raise ValueError("it holds Python objects")
+    if int(np.prod(shape, dtype=object)) * dtype.itemsize != len(raw) - f.tell():
+        raise ValueError(f"its header claims shape {shape} of {dtype}, which is not the {len(raw) - f.tell()} bytes "
+                         "it holds")
+    return np.load(io.BytesIO(raw), allow_pickle=False)
