@@ -3,9 +3,13 @@ file it reads changes."""
 
 import os
 import shutil
+from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mjtrack.sim import runner
 from mjtrack import vehicles
@@ -131,3 +135,62 @@ def test_a_file_of_the_scene_that_is_not_a_regular_file_is_one_line_before_mujoc
         pytest.fail(f"loading a scene with {called} as {rel} did not return in 30 s")
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith(f"vehicle {odd.resolve()} is {called}: "), out.stdout
+
+
+def _body(name: str, mass: float) -> str:
+    return f'<mujoco><worldbody><body name="{name}"><geom size="0.1" mass="{mass}"/></body></worldbody></mujoco>'
+
+
+@settings(max_examples=30, deadline=None)
+@given(depth=st.integers(1, 3), leaf=st.sampled_from(["top", "including", "both"]), sub_model=st.booleans(),
+       decoy=st.booleans())
+def test_mjcf_files_names_each_include_mujoco_loads(depth, leaf, sub_model, decoy):
+    # The tenth pass: a nested include was looked up only at the top-level directory, where MuJoCo falls back to
+    # the including file's own (xml.cc, IncludeXML), and a sub-model's includes were never read. Whatever the
+    # tree, the list names the file MuJoCo compiled (told apart by a body's mass) and a FIFO there is one line.
+    import tempfile
+    from mjtrack.errors import ConfigError
+
+    with tempfile.TemporaryDirectory() as tmp:
+        top = Path(tmp)
+        here, parent = top, top / "scene.xml"
+        lines = ['<include file="d1/f.xml"/>']
+        if sub_model:
+            lines.append('<asset><model name="kid" file="sm/child.xml"/></asset>'
+                         '<worldbody><body name="host"><attach model="kid" body="inner" prefix="k_"/></body></worldbody>')
+        parent.write_text(f"<mujoco>{''.join(lines)}</mujoco>")
+        for level in range(1, depth + 1):  # each file in a directory below the one including it
+            here = here / f"d{level}"
+            here.mkdir()
+            nxt = f'<include file="d{level + 1}/f.xml"/>' if level < depth else '<include file="leaf.xml"/>'
+            (here / "f.xml").write_text(f"<mujoco>{nxt}</mujoco>")
+        if leaf in ("top", "both"):
+            (top / "leaf.xml").write_text(_body("leaf", 1.0))
+        if leaf in ("including", "both"):
+            (here / "leaf.xml").write_text(_body("leaf", 2.0))
+        read, unread = (top, here) if leaf != "including" else (here, top)
+        expected = [(read / "leaf.xml").resolve()]
+        if sub_model:  # a model of its own: its include resolves against its directory, never the scene's
+            (top / "sm").mkdir()
+            (top / "sm" / "child.xml").write_text('<mujoco><include file="inner.xml"/></mujoco>')
+            (top / "sm" / "inner.xml").write_text(_body("inner", 3.0))
+            if decoy:
+                (top / "inner.xml").write_text(_body("inner", 4.0))
+            expected.append((top / "sm" / "inner.xml").resolve())
+        model = mujoco.MjModel.from_xml_path(str(top / "scene.xml"))
+        assert model.body("leaf").mass[0] == (1.0 if read == top else 2.0)
+        if sub_model:
+            assert model.body("k_inner").mass[0] == 3.0
+        listed = mjcf.mjcf_files(top / "scene.xml")
+        assert all(e in listed for e in expected), (expected, listed)
+        assert (unread / "leaf.xml").resolve() not in listed and (top / "inner.xml").resolve() not in listed
+        assert mjcf.sources(top / "scene.xml")[0] == tuple((str(f), f.read_bytes()) for f in listed)
+        for f in expected:  # the file MuJoCo would open, a FIFO: refused here, before MuJoCo opens it
+            body = f.read_text()
+            f.unlink()
+            os.mkfifo(f)
+            with pytest.raises(ConfigError) as refused:
+                mjcf.mjcf_files(top / "scene.xml")
+            assert refused.value.message.startswith(f"{f} is a FIFO: ") and "\n" not in refused.value.message
+            f.unlink()
+            f.write_text(body)

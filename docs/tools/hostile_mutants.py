@@ -237,10 +237,15 @@ MUTANTS = [
      [ISO, "-k", "locate_finds"]),
     # the ninth pass: every file an MJCF reads is a regular one before MuJoCo's C parser opens it
     ("mjtrack/vehicles/mjcf.py", "    mjcf_files(Path(path))  # each a regular file", "    pass  # each a regular file", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
-    ("mjtrack/vehicles/mjcf.py", "        _regular(p)\n", "", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
-    ("mjtrack/vehicles/mjcf.py", "            _regular(c)\n", "", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
-    ("mjtrack/vehicles/mjcf.py", "            named += [el.attrib[a] for a in _FILE_ATTRIBUTES", "            named += [el.attrib[a] for a in (\"file\",)", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
-    ("mjtrack/vehicles/mjcf.py", "dirs += [Path(el.attrib[a]) for a in _DIR_ATTRIBUTES", "dirs += [Path(el.attrib[a]) for a in ()", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
+    ("mjtrack/vehicles/mjcf.py", "            _regular(f)\n", "            pass\n", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
+    ("mjtrack/vehicles/mjcf.py", "        _regular(a)\n", "        pass\n", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
+    ("mjtrack/vehicles/mjcf.py", "named.extend((el.tag, el.attrib[a], here) for a in _FILE_ATTRIBUTES", "named.extend((el.tag, el.attrib[a], here) for a in (\"file\",)", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
+    ("mjtrack/vehicles/mjcf.py", "dirs.update((a, el.attrib[a]) for a in _DIR_ATTRIBUTES", "dirs.update((a, el.attrib[a]) for a in ()", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
+    # the tenth pass: a nested include at the including file's directory, and a sub-model's own includes
+    ("mjtrack/vehicles/mjcf.py", "expand(_first([base.parent / name, here / name]).resolve())",
+     "expand((base.parent / name).resolve())", ["tests/test_mjcf.py", "-k", "each_include_mujoco_loads"]),
+    ("mjtrack/vehicles/mjcf.py", "            model(s, active + (base,))\n", "            xmls.append(s)\n",
+     ["tests/test_mjcf.py", "-k", "each_include_mujoco_loads"]),
     ("mjtrack/vehicles/__init__.py", "        except ConfigError:  # a ValueError too, but already the line to show: a file of the scene refused\n"
                                      "            raise\n", "", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
     # the ninth pass: every literal form of an imported name, under every alias, relative to __package__ or a level

@@ -6,16 +6,16 @@ copy of the compiled model (``mj_copyModel``) takes 2 ms. Each use gets its own 
 plant and a scenario's environment write into the model (the timestep, the integrator, the wind).
 
 The cache is keyed on what MuJoCo reads: the bytes of the scene and of every file it includes
-(MuJoCo resolves an include against the main file's directory), and the size and modification
-time of every file an element of theirs names (a mesh, a texture, a height field, a skin, a
-sub-model), at each directory MuJoCo might look in. An edit to any of them compiles again. A
-source that cannot be read or parsed here leaves the scene uncached: MuJoCo compiles it, and
-reports what is wrong, every time.
+and of every sub-model, each the candidate MuJoCo opens (``mjcf_files``'s list), and the size and
+modification time of every file an element of theirs names (a mesh, a texture, a height field, a
+skin). An edit to any of them compiles again. A source that cannot be read or parsed here leaves
+the scene uncached: MuJoCo compiles it, and reports what is wrong, every time.
 """
 
 from __future__ import annotations
 
 import copy
+import os
 import stat
 import threading
 import xml.etree.ElementTree as ET
@@ -50,39 +50,112 @@ def _stat(path: Path) -> tuple:
 def sources(path: Path) -> tuple | None:
     """What compiling the scene ``path`` reads, as a comparable key; None if an XML source cannot be read or
     parsed, is over ``MAX_XML_BYTES``, or includes itself."""
-    path = path.resolve()
-    base = path.parent
-    texts, named, dirs = [], set(), {""}
-    todo, seen = [path], set()
-    while todo:
-        f = todo.pop()
-        if f in seen:
+    try:
+        xmls, assets = _walk(Path(path).resolve(), check=False)
+    except _Uncached:
+        return None
+    texts = []
+    for f in xmls:  # the same files, in the same order, as mjcf_files lists: the key hashes what MuJoCo read
+        try:
+            texts.append((str(f), f.read_bytes()))
+        except OSError:
             return None
-        seen.add(f)
+    return tuple(texts), tuple(sorted({_stat(a) for a in assets}))
+
+
+class _Uncached(Exception):
+    """An XML source the key cannot stand for (unreadable, unparsable, over the cap, or included twice)."""
+
+
+#: The compiler directory each element's file is looked up under (MuJoCo's xml_native_reader.cc: OneMesh
+#: reads MeshDir(), a texture TextureDir(), a skin and a height field AssetDir(), a flexcomp the model's own
+#: directory); meshdir and texturedir fall back to assetdir.
+_ASSET_DIR = {"mesh": "meshdir", "texture": "texturedir", "skin": "assetdir", "hfield": "assetdir"}
+
+
+def _first(candidates: list[Path]) -> Path:
+    """The candidate MuJoCo opens: the first that exists (ResolveFilePath in xml_util.cc, IncludeXML in
+    xml.cc); the first of all when none does, for MuJoCo to name as missing."""
+    return next((c for c in candidates if os.access(c, os.R_OK)), candidates[0])
+
+
+def _walk(top: Path, check: bool) -> tuple[list[Path], list[Path]]:
+    """The XML files (``top``, its includes and sub-models, recursively, in MuJoCo's order) and the asset files
+    compiling ``top`` reads. With ``check``, each is checked a regular file before it is parsed here, and an
+    unreadable source is skipped (MuJoCo names it); without, it raises _Uncached."""
+    xmls: list[Path] = []
+    assets: list[Path] = []
+
+    def parse(f: Path):
+        if check:
+            _regular(f)
         try:
             if f.stat().st_size > MAX_XML_BYTES:
+                raise _Uncached  # MuJoCo refuses it; reading it first would take seconds
+            return ET.fromstring(f.read_bytes())
+        except (OSError, ValueError, OverflowError, MemoryError, RecursionError, ET.ParseError, _Uncached):
+            if check:
                 return None
-            data = f.read_bytes()
-            root = ET.fromstring(data)
-        except (OSError, ValueError, OverflowError, MemoryError, RecursionError, ET.ParseError):
-            return None
-        texts.append((str(f), data))
-        for el in root.iter():
-            if el.tag == "include" and "file" in el.attrib:
-                todo.append(base / el.attrib["file"])
-                continue
-            if el.tag == "compiler":
-                dirs.update(el.attrib[a] for a in _DIR_ATTRIBUTES if a in el.attrib)
-            named.update(el.attrib[a] for a in _FILE_ATTRIBUTES if a in el.attrib)
-    assets = sorted({_stat(base / d / name) for name in named for d in dirs})
-    return tuple(texts), tuple(assets)
+            raise _Uncached from None
+
+    def model(base: Path, active: tuple[Path, ...]) -> None:
+        # One model compiled on its own: the top-level scene or a <model file=> sub-model, each resolving its
+        # files against its own directory ``base.parent`` and refusing a file it includes twice.
+        if base in active:  # a sub-model that is one of the models containing it
+            if check:
+                return
+            raise _Uncached
+        dirs: dict[str, str] = {}
+        seen: set[Path] = set()
+        named: list[tuple[str, str, Path]] = []
+        subs: list[Path] = []
+
+        def expand(f: Path) -> None:
+            if f in seen:
+                if check:
+                    return  # MuJoCo refuses the repeated include itself, by name
+                raise _Uncached
+            seen.add(f)
+            if f not in xmls:
+                xmls.append(f)
+            root = parse(f)
+            if root is None:
+                return
+            # An element's fallback directory is that of the file it is written in (the nearest enclosing
+            # include's "dir" in ResolveFilePath); in the model's own file that is the model's directory.
+            here = f.parent
+            for el in root.iter():
+                name = el.attrib.get("file")
+                if el.tag == "include" and name is not None:
+                    # MuJoCo inlines an include where it stands, top directory first, then the including file's
+                    expand(_first([base.parent / name, here / name]).resolve())
+                    continue
+                if el.tag == "compiler":  # the last one in document order wins (IncludeXML's first pass)
+                    dirs.update((a, el.attrib[a]) for a in _DIR_ATTRIBUTES if a in el.attrib)
+                if el.tag == "model" and name is not None:
+                    subs.append(_first([base.parent / name, here / name]).resolve())
+                    continue
+                named.extend((el.tag, el.attrib[a], here) for a in _FILE_ATTRIBUTES if a in el.attrib)
+
+        expand(base)
+        for tag, name, here in named:
+            key = _ASSET_DIR.get(tag)
+            sub = dirs.get(key) or dirs.get("assetdir", "") if key else ""
+            assets.append(_first([base.parent / sub / name, here / name]).resolve())
+        for s in subs:  # parsed by MuJoCo as a model of its own, with its own includes, directories and assets
+            model(s, active + (base,))
+
+    model(top, ())
+    return xmls, [a for a in dict.fromkeys(assets) if a not in xmls]
 
 
 def mjcf_files(path: Path) -> list[Path]:
-    """The MJCF ``path`` and every file it reads: its includes, recursively, and its assets.
+    """The MJCF ``path`` and every file MuJoCo reads compiling it: its includes and ``<model file=>``
+    sub-models, recursively, then their assets (those that exist).
 
-    MuJoCo resolves an include against the top-level model's directory and an asset against
-    ``meshdir``, ``texturedir`` or ``assetdir`` there; each candidate that exists is listed.
+    Each is the candidate MuJoCo opens (``_first``): an include or sub-model at the top-level model's
+    directory, else at the including file's own; an asset under ``meshdir``, ``texturedir`` or ``assetdir``
+    there, else at the including file's directory. A sub-model resolves its own files against its directory.
 
     Raises
     ------
@@ -90,30 +163,10 @@ def mjcf_files(path: Path) -> list[Path]:
         Where one of them is not a regular file (checked before it is parsed here): MuJoCo's parser,
         in C, would block opening a FIFO past every signal, or read a device without end.
     """
-    top = Path(path).resolve()
-    base, dirs, out, named, todo = top.parent, [Path(".")], [], [], [top]
-    while todo:
-        p = todo.pop(0)
-        if p in out:
-            continue
-        _regular(p)
-        out.append(p)
-        try:
-            root = ET.parse(p).getroot()
-        except (OSError, ET.ParseError):
-            continue
-        for el in root.iter():
-            if el.tag == "include" and "file" in el.attrib:
-                todo.append((base / el.attrib["file"]).resolve())
-                continue
-            if el.tag == "compiler":
-                dirs += [Path(el.attrib[a]) for a in _DIR_ATTRIBUTES if a in el.attrib]
-            named += [el.attrib[a] for a in _FILE_ATTRIBUTES if a in el.attrib]
-    for c in ((base / d / name).resolve() for name in named for d in dirs):
-        if c not in out and c.exists():
-            _regular(c)
-            out.append(c)
-    return out
+    xmls, assets = _walk(Path(path).resolve(), check=True)
+    for a in assets:
+        _regular(a)
+    return xmls + [a for a in assets if a.exists()]
 
 
 #: What a file that is not a regular one is, for the line that refuses it.
