@@ -816,10 +816,11 @@ def test_a_planted_bytecode_cache_never_runs_in_place_of_the_source_mjtrack_hash
     assert result.status == "ok" and result.max_abs_u1 == 0.0, (result.status, result.max_abs_u1)
 
 
-def test_a_probe_takes_only_module_files_an_import_could_find(tmp_path, monkeypatch):
+def test_a_probe_takes_only_module_files_an_import_could_find(tmp_path, monkeypatch, sandbox):
     # The tenth pass: a controller's child named 749 "module files" (every .so of /usr/lib, a file its box hid),
     # each hashed for provenance and again at every run's start. Only files on sys.path count, at most
-    # REPORTED_LIMIT of them.
+    # REPORTED_LIMIT of them. (In namespaces the child cannot see the file outside sys.path in /tmp; without
+    # them it can, and names it: the parent's filter is what drops it.)
     from mjtrack.vehicles import load
 
     mods, hidden = tmp_path / "mods", tmp_path / "elsewhere"
