@@ -395,12 +395,13 @@ def law_into(F, ref, p, R, v, w, u1_flow, u, info):
 
     u[0] = u1
     mv_to(u[1:], Pinv, wdot_act)
-    info[_E:_E + n] = e  # each part where INFO puts it
-    info[_Z1:_Z1 + n] = z1
-    info[_PHI:_PHI + n] = phi
-    info[_Z2:_Z2 + na] = z2
-    info[_ALPHA:_ALPHA + m] = alpha
-    info[_ALPHA_DOT:_ALPHA_DOT + m] = alpha_dot
+    # each part where INFO puts it, element by element: a slice's assignment costs more than these few stores
+    for i in range(n):
+        info[_E + i], info[_Z1 + i], info[_PHI + i] = e[i], z1[i], phi[i]
+    for i in range(na):
+        info[_Z2 + i] = z2[i]
+    for i in range(m):
+        info[_ALPHA + i], info[_ALPHA_DOT + i] = alpha[i], alpha_dot[i]
     scale = 1.0
     for i in range(n):
         for j in range(m):
