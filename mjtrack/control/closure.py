@@ -20,8 +20,8 @@ def closure(before: set[str]) -> list[str]:
     anywhere, a function's body included: a helper imported only once ``compute`` runs decides the
     numbers too, and a build never imports it."""
     roots = _roots()
-    # a copy first: a finalizer the garbage collector runs mid-iteration can import (the flaky "dictionary
-    # changed size during iteration" of test_every_module_a_controller_reaches_is_part_of_its_identity)
+    # a copy first: a finalizer the garbage collector runs mid-iteration can import (the child's own garbage's;
+    # the parent's is frozen in it, isolate.fork), and "dictionary changed size during iteration" follows
     return _walk([f for name, module in sys.modules.copy().items() if name not in before
                   and (f := _user_file(getattr(module, "__file__", None), roots))], roots)
 
@@ -60,8 +60,6 @@ def _user_file(f, roots: set[str]) -> str | None:
     import importlib.machinery
     import stat
 
-    from .isolate import _within  # late: isolate imports this module
-
     if not isinstance(f, str) or not f.endswith(tuple(importlib.machinery.all_suffixes())):
         return None
     try:
@@ -73,6 +71,11 @@ def _user_file(f, roots: set[str]) -> str | None:
     except (OSError, ValueError):
         return None
     return None if any(_within(real, r) for r in roots) else real
+
+
+def _within(path: str, root: str) -> bool:
+    """Whether ``path`` is ``root`` or lies below it (both real, absolute paths)."""
+    return path == root or path.startswith(root.rstrip(os.sep) + os.sep)
 
 
 def _archive_of(path: str) -> str | None:

@@ -53,7 +53,7 @@ import numpy as np
 from ..support import _signals
 from ..support._children import describe_exit, die_with
 from ..errors import ConfigError
-from .closure import _roots, _user_file, closure, static_closure
+from .closure import _roots, _user_file, _within, closure, static_closure
 
 #: Values of ``controller.isolation``: the default, and the opt-out for a trusted controller.
 ISOLATION = ("process", "none")
@@ -420,11 +420,6 @@ def _unshare(sealed: list[str], cache: str | None = None) -> bool:
     except (OSError, AttributeError):
         return False
     return True
-
-
-def _within(path: str, root: str) -> bool:
-    """Whether ``path`` is ``root`` or lies below it (both real, absolute paths)."""
-    return path == root or path.startswith(root.rstrip(os.sep) + os.sep)
 
 
 def _mount_point(path: str, directory: bool) -> None:
@@ -821,7 +816,7 @@ class _Watch:
                 wait = None if deadline is None else deadline - time.perf_counter()
                 if wait is not None and wait <= 0:
                     return False
-                ended, free, _ = select.select([self.pidfd] if self.pidfd is not None else [], [self.writer], [], wait)
+                ended, _, _ = select.select([self.pidfd] if self.pidfd is not None else [], [self.writer], [], wait)
                 if ended:
                     return True
 
