@@ -242,9 +242,9 @@ def info_layout(n: int, na: int) -> dict[str, tuple[int, int]]:
 
 # The layout's offsets as constants of the vehicle's copy (numba freezes a module's integers when it compiles),
 # by name; the unbound template (DIMS None) has none to compile.
-_AT = {name: start for name, (start, _) in info_layout(DIMS[0], DIMS[2]).items()} if DIMS is not None else \
-    dict.fromkeys((name for name, _ in INFO), 0)
-INFO_SIZE = max(stop for _, stop in info_layout(DIMS[0], DIMS[2]).values()) if DIMS is not None else 0
+_LAYOUT = info_layout(DIMS[0], DIMS[2]) if DIMS is not None else {name: (0, 0) for name, _ in INFO}
+_AT = {name: start for name, (start, _) in _LAYOUT.items()}
+INFO_SIZE = max(stop for _, stop in _LAYOUT.values())
 _E, _Z1, _PHI, _Z2, _ALPHA, _ALPHA_DOT, _B = (_AT[k] for k in ("e", "z1", "phi", "z2", "alpha", "alpha_dot", "B"))
 _RANK, _ERROR, _HEALTH, _EXTRA, _DAMPING_MIN, _V3 = (_AT[k] for k in TAIL)
 

@@ -217,12 +217,13 @@ class _Built:
     at: list[int]
     n_steps: int
     layout: object
+    clip: bool
 
 
-def _settings(setup: Setup, engine: bool, ctl: _Controller, at: list[int], n_steps: int, frame_every: int | None,
-              marker: int, marker_z: float) -> tuple[np.ndarray, np.ndarray]:
+def _settings(setup: Setup, engine: bool, clip: bool, ctl: _Controller, at: list[int], n_steps: int,
+              frame_every: int | None, marker: int, marker_z: float) -> tuple[np.ndarray, np.ndarray]:
     """The loop's settings (``loopdata.settings``), by name."""
-    law, dim, (_, _, clip) = setup.law, setup.controller_model.dim, setup.command_limits()
+    law, dim = setup.law, setup.controller_model.dim
     return settings(
         has_law=law is not None, layout=layout_for(dim).kind, clip=bool(clip), control_every=setup.control_every,
         log_every=setup.log_every, frame_every=frame_every or 0, n_steps=n_steps, error_at=at[0], health_at=at[1],
@@ -239,7 +240,7 @@ def _state(setup: Setup, plant: Plant, loop, ctl: _Controller, frame_every: int 
     new = {name: np.zeros(shape, dtype) for name, (shape, dtype) in buffer_shapes(setup, frame_every).items()}
     model = setup.controller_model
     dim, law, acts = model.dim, setup.law, model.actuators
-    lo, hi, _ = setup.command_limits()
+    lo, hi, clip = setup.command_limits()
     n_steps = int(round(setup.duration / setup.timestep))
     noise, delay = setup.noise, setup.delay
     columns = log_columns(dim, acts.names, len(setup.qpos0), len(model.actuated))
@@ -279,7 +280,7 @@ def _state(setup: Setup, plant: Plant, loop, ctl: _Controller, frame_every: int 
         # run one compiled loop. Two elements at least: a one-element view counts as contiguous ('C').
         warnings = np.zeros(4, dtype=np.int32)[::2]
         mocap_pos, marker, marker_z = np.zeros((1, 3)), -1, 0.0
-    cfg, cfgf = _settings(setup, engine is not None, ctl, at, n_steps, frame_every, marker, marker_z)
+    cfg, cfgf = _settings(setup, engine is not None, bool(clip), ctl, at, n_steps, frame_every, marker, marker_z)
     s = new["s"]
     s[:] = np.nan
     s[[loop.MAX_ERR, loop.ERR]] = 0.0
@@ -290,7 +291,7 @@ def _state(setup: Setup, plant: Plant, loop, ctl: _Controller, frame_every: int 
                        d=d_addr, warnings=warnings, sig=noise.sigmas if noise is not None else np.zeros(4), due=due,
                        cmds=cmds, ring=ring, rows=rows, info_rows=np.zeros((len(rows), len(info))),
                        frames=new["frames"], mocap_pos=mocap_pos, s=s, si=si, verdict=vstate, P=ctl.P, X=ctl.X)
-    return _Built(arrays, columns, verdict, at, n_steps, layout_for(dim))
+    return _Built(arrays, columns, verdict, at, n_steps, layout_for(dim), bool(clip))
 
 
 def _session(setup: Setup, isolated: bool, compile_only: bool, ctl: _Controller, built: _Built, loop,
@@ -331,8 +332,7 @@ def _segments(setup: Setup, plant: Plant, loop, ctl: _Controller, built: _Built,
     ``compile_only``, once the loop is compiled or loaded."""
     st, layout, dt, ce, le = built.arrays, built.layout, setup.timestep, setup.control_every, setup.log_every
     si, qpos, qvel, noise, n_steps = st.si, st.qpos, st.qvel, setup.noise, built.n_steps
-    lo, hi, clip = setup.command_limits()
-    acts, law, dim = setup.controller_model.actuators, setup.law, setup.controller_model.dim
+    law, dim = setup.law, setup.controller_model.dim
     v3_rank, compile_s, compiled = None, None, False
     k, resume = 0, 0
     table, chunk_at, z, z_base = None, 0, np.zeros((1, 1)), 0
@@ -391,7 +391,7 @@ def _segments(setup: Setup, plant: Plant, loop, ctl: _Controller, built: _Built,
                     resume = 1
                     continue
                 # the commands and the inputs they deliver (into u), as the loop does for a compiled controller
-                loop.command(acts.A, st.Ainv, lo, hi, bool(clip), wanted, st.cmd, st.u, st.u_max)
+                loop.command(st.A, st.Ainv, st.lo, st.hi, built.clip, wanted, st.cmd, st.u, st.u_max)
                 resume = 1
                 continue
             if code == loop.RANK_CHECK:
