@@ -527,6 +527,12 @@ def test_margins_json_counts_the_runs_its_paths_used(monkeypatch):
     assert files[entry["witness"]] == b"5" and files[entry["held_scenario"]] == b"2"
 
 
+def _approx(x):
+    """``pytest.approx`` of a margins entry's value, a dict of numbers and lists entry by entry (pytest 9.2
+    refuses a dict whose values are lists; each value's comparison is the same)."""
+    return {k: pytest.approx(v) for k, v in x.items()} if isinstance(x, dict) else pytest.approx(x)
+
+
 def test_margins_json_says_each_paths_values_where_it_held_and_broke(monkeypatch):
     # the values of margins.json, each computed here from the directions' ends: a scalar key, a vector key, a lattice
     # key, a second direction on the scalar and on the vector key (a ray moves such a key by both directions' steps),
@@ -605,9 +611,9 @@ def test_margins_json_says_each_paths_values_where_it_held_and_broke(monkeypatch
             return along(w, s) if ray else along(w, s)[d.key]
 
         assert e["objective"] == "near" and e["s_held"] == h and e["s_broken"] == c, name
-        assert e["from"] == pytest.approx(value(0.0)) and e["to"] == pytest.approx(value(1.0)), name
-        assert e["held_up_to"] == pytest.approx(value(h)) and e["broken_at"] == pytest.approx(value(c)), name
-        assert e["undecided_at"] == pytest.approx(value(u)), name
+        assert e["from"] == _approx(value(0.0)) and e["to"] == _approx(value(1.0)), name
+        assert e["held_up_to"] == _approx(value(h)) and e["broken_at"] == _approx(value(c)), name
+        assert e["undecided_at"] == _approx(value(u)), name
         assert e["monotone"] == (c is None or not any(o == levels.HELD and s > c for s, o in outs.items())), name
         assert e["simulations"] == sum(len(r) for r in spec.values()), name
         if ray:
@@ -629,7 +635,7 @@ def test_margins_json_says_each_paths_values_where_it_held_and_broke(monkeypatch
         for lv in e["levels"]:
             runs = spec[lv["s"]]
             finite = [r for r, _ in runs if not math.isnan(r)]
-            assert lv["value"] == pytest.approx(value(lv["s"])), (name, lv)
+            assert lv["value"] == _approx(value(lv["s"])), (name, lv)
             assert (lv["outcome"], lv["runs"]) == (outs[lv["s"]], len(runs)), (name, lv)
             assert lv["robustness_min"] == (min(finite) if finite else None), (name, lv)
     # the ends are the directions' own, exactly (1.0 + (0.3 - 1.0) is not 0.3): a lattice's points, not a float near one
