@@ -31,6 +31,10 @@ from pathlib import Path  # noqa: E402
 from .inputs import provenance  # noqa: E402  (the standard library only, as here)
 from .errors import ConfigError, MjtrackError  # noqa: E402
 from .support.shipped import campaigns_dir, find, scenarios_dir  # noqa: E402
+from .support.phases import Phases  # noqa: E402
+
+#: The running command's phases (``main`` starts them): the run's final line accounts for its wall time.
+_PHASES = Phases()
 
 EXIT_DIVERGED, EXIT_USAGE, EXIT_OUTPUT = 1, 2, 3
 
@@ -302,8 +306,8 @@ def _run(raw: dict, args) -> int:
     if cache_is_cold() and not args.quiet and sys.stderr.isatty():  # a note for people; scripts get one line
         print("mjtrack: compiling the control law and the loop with numba (the first run only, about a minute; "
               "numba caches them)...", file=sys.stderr)
-    with _signals.before_writing():  # nothing is written until the run directory's temporary
-        setup = scenario_mod.build(raw)
+    with _signals.before_writing(), _PHASES.phase("building", compiles="the law"):
+        setup = scenario_mod.build(raw)  # nothing is written until the run directory's temporary
         video = _video_options(args, setup, inside=out)
         # A continuous-time plant holds nothing, so the control period cannot be too long there.
         sampling = None if args.plant == "continuous" else _check_sampling(setup, args.strict)
@@ -313,15 +317,18 @@ def _run(raw: dict, args) -> int:
         rundir.clean_stale(video.path)
     bar = _Progress(int(round(setup.duration / setup.timestep)), "simulate", args.quiet)
     try:
-        result, summary = simulate(setup, args.plant, progress=bar.to, sampling=sampling, engine=plant,
-                                   frame_every=video.frame_every(setup.timestep) if video else None)
+        with _PHASES.phase("simulating", compiles="the loop"):
+            result, summary = simulate(setup, args.plant, progress=bar.to, sampling=sampling, engine=plant,
+                                       frame_every=video.frame_every(setup.timestep) if video else None)
     finally:
         bar.close()
 
-    save_run(out, result, summary, scenario_mod.dumps(raw), setup.name, args.force, figures=not args.no_figures,
-             report=not getattr(args, "no_report", False))
+    with _PHASES.phase("writing the results"):
+        save_run(out, result, summary, scenario_mod.dumps(raw), setup.name, args.force,
+                 figures=not args.no_figures, report=not getattr(args, "no_report", False))
     if video is not None and len(result.log):
-        _render(setup, result.frames, video, args.quiet, args.force)
+        with _PHASES.phase("rendering"):
+            _render(setup, result.frames, video, args.quiet, args.force)
     if summary["final"] is None:
         final = "no state logged (the run ended before its first row)"
     else:
@@ -330,7 +337,7 @@ def _run(raw: dict, args) -> int:
                  if summary["final_is_last_valid_step"] else f"final error {summary['final_position_error_m']:.4g} m")
         final += f", mean over last 10% {summary['mean_position_error_last_10pct_m']:.4g} m"
     print(f"{setup.name}: {summary['status']} - {final}, "
-          f"{summary['steps']} steps in {summary['wall_time_s']:.1f} s{_compiling(summary)} -> {out}")
+          f"{summary['steps']} steps; {_PHASES.sentence()} -> {out}")
     if summary["theorem1"] is not None:
         from .verdict.theorem1 import describe
 
@@ -344,13 +351,6 @@ def _run(raw: dict, args) -> int:
         print(f"mjtrack: {summary['message']}", file=sys.stderr)
         return EXIT_DIVERGED
     return 0
-
-
-def _compiling(summary: dict) -> str:
-    c = summary.get("compile_time_s") or 0.0
-    if summary.get("compiled"):
-        return f" (and {c:.1f} s compiling, once: numba caches it)"
-    return f" (and {c:.1f} s loading the compiled loop)" if c >= 0.05 else ""
 
 
 def cmd_list(args) -> int:
@@ -683,18 +683,21 @@ def main(argv: list[str] | None = None) -> int:
     _signals.startup()
     streams = sys.stdout, sys.stderr
     sys.stdout, sys.stderr = _Guarded(sys.stdout), _Guarded(sys.stderr)
+    global _PHASES
+    _PHASES = Phases()
     try:
         from .outputs.rundir import OutputError
 
         provenance.begin(["mjtrack", *(sys.argv[1:] if argv is None else argv)])
         args = _parser().parse_args(argv)
         if args.command != "list":  # which reads names and descriptions only (a cold list: an import's time)
-            from .support import _gl  # noqa: F401  (before MuJoCo loads: it picks the GL backend)
-            # The heavy imports (numpy, scipy, MuJoCo, numba), while a signal still ends the process at
-            # once: an exception raised in the middle of an import can surface as anything.
-            from .inputs import scenario  # noqa: F401
-            from .sim import runner  # noqa: F401
-            from .outputs import rundir, summary  # noqa: F401
+            with _PHASES.phase("importing"):
+                from .support import _gl  # noqa: F401  (before MuJoCo loads: it picks the GL backend)
+                # The heavy imports (numpy, scipy, MuJoCo, numba), while a signal still ends the process at
+                # once: an exception raised in the middle of an import can surface as anything.
+                from .inputs import scenario  # noqa: F401
+                from .sim import runner  # noqa: F401
+                from .outputs import rundir, summary  # noqa: F401
         _signals.running()
         code = COMMANDS[args.command](args)
         sys.stdout.flush()  # here, not at exit: a reader that has gone is then a BrokenPipeError below

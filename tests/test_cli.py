@@ -1,6 +1,7 @@
 """The command line end to end: outputs, exit codes, and one-line errors for bad input."""
 
 import json
+import re
 import os
 import signal
 import subprocess
@@ -179,8 +180,11 @@ def test_compiling_is_timed_apart_from_the_simulation(tmp_path, monkeypatch, cap
 
     real = runner.compile_loop
 
-    def slow(fn, args):  # a compile of a known 0.5 s, as a cold cache would take (minutes, really)
-        time.sleep(0.5)
+    from numba.core import event
+
+    def slow(fn, args):  # a compile of a known 0.5 s, as a cold cache would take (a minute, really)
+        with event.trigger_event("numba:compile"):  # what numba broadcasts around a compile it could not load
+            time.sleep(0.5)
         seconds, _ = real(fn, args)
         return seconds + 0.5, True
 
@@ -190,7 +194,12 @@ def test_compiling_is_timed_apart_from_the_simulation(tmp_path, monkeypatch, cap
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert code == 0 and summary["compile_time_s"] >= 0.5 and summary["compiled"] is True
     assert summary["wall_time_s"] < 0.5  # 200 steps take milliseconds; the compile is not in them
-    assert "s compiling, once" in out
+    line = out.splitlines()[0]
+    said = re.search(r"steps; ([\d.]+) s in all: (.*) -> ", line)
+    parts = dict((what, float(s)) for s, what in re.findall(r"([\d.]+) s ([A-Za-z ]+?)(?:,| \(|$)", said.group(2)))
+    assert parts["compiling the loop"] >= 0.5 and {"importing", "building", "simulating"} <= set(parts), line
+    # every second is accounted for: the parts, each rounded to 0.1 s, sum to the whole
+    assert abs(sum(parts.values()) - float(said.group(1))) <= 0.05 * (len(parts) + 1), line
 
 
 def test_compile_targets_one_shipped_scenario_per_vehicle_and_controller():

@@ -32,11 +32,14 @@ def test_readme_opens_with_install_run_and_test():
     assert (ROOT / shlex.split(run)[2]).is_file()
 
 
-def test_ci_runs_the_readme_install_and_test_commands():
-    install, _, test = _readme_commands()[:3]
+def test_ci_runs_the_readme_commands_in_a_virtual_environment():
+    """CI takes the users' path: a venv made and activated, then the README's three commands, in order."""
     ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
-    assert install in ci
-    assert test in ci
+    steps = ["python -m venv .venv", ". .venv/bin/activate", *_readme_commands()[:3]]
+    at = [ci.index(step) if step in ci else -1 for step in steps]
+    assert -1 not in at and at == sorted(at), dict(zip(steps, at))
+    readme = (ROOT / "README.md").read_text()
+    assert "python -m venv .venv && . .venv/bin/activate" in readme.split("```bash")[0]
 
 
 @pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.toml")), ids=lambda p: p.stem)

@@ -1,7 +1,8 @@
 """A wheel works outside the checkout: the shipped models, scenarios and campaigns are package data.
 
 The wheel is built from this checkout and installed, without its dependencies, into a fresh virtual
-environment that sees this interpreter's packages (so nothing is downloaded but the build backend);
+environment that sees this interpreter's site directories, a venv's or the system's (so nothing is downloaded but
+the build backend);
 then the three commands a new user types run from a directory far from the checkout.
 """
 
@@ -29,8 +30,13 @@ def test_a_wheel_installed_elsewhere_finds_its_shipped_files(tmp_path):
     assert not [n for n in names if n.startswith(("tests/", "models/", "scenarios/", "campaigns/"))]
 
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)], check=True)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
+    # The dependencies come from this interpreter's own site directories, by a .pth line each: under a venv,
+    # --system-site-packages would give the base interpreter's packages, not the venv's, where mujoco is.
+    # A .pth line only adds a path, so the .pth hooks there (this checkout's editable mjtrack) do not run.
+    (site,) = (venv / "lib").glob("python3*/site-packages")
+    (site / "outer.pth").write_text("".join(f"{p}\n" for p in sys.path if p.endswith(("site-packages", "dist-packages"))))
     # --ignore-installed: the venv sees this interpreter's editable mjtrack, of the same version, which pip
     # would otherwise take as the wheel already installed
     inst = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps",
