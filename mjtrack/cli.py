@@ -447,15 +447,21 @@ def cmd_plot(args) -> int:
 
     run_dir = read_run(args.dir)
     from .outputs import rundir
-    from .outputs.figures import FIGURES
+    from .outputs.figures import FIGURES, THEOREM1, malformed
 
     dim = 3 if "z" in run_dir.columns else 2
-    existing = [args.dir / "figures" / name for name, _ in FIGURES[dim] if (args.dir / "figures" / name).exists()]
+    record = run_dir.summary.get("theorem1")
+    wrong = malformed(record) if isinstance(record, dict) and record.get("V3_0") is not None else None
+    if wrong:
+        raise ConfigError(f"{args.dir / 'summary.json'}: theorem1.{wrong}",
+                          "must be as mjtrack wrote it (a finite number, a string, true, false or null)")
+    names = [name for name, _ in FIGURES[dim]] + [THEOREM1]
+    existing = [args.dir / "figures" / name for name in names if (args.dir / "figures" / name).exists()]
     if existing and not rundir.is_run_dir(args.dir):
         raise ConfigError("dir", f"refusing to overwrite {existing[0]}: {args.dir} is not a run directory mjtrack "
                                  f"marked ({rundir.RUN_MARK})")
     try:
-        paths = write_figures(args.dir, run_dir.columns, run_dir.data, run_dir.name)  # listed in its manifest
+        paths = write_figures(args.dir, run_dir.columns, run_dir.data, run_dir.name, record)  # in its manifest
     except OSError as exc:
         raise ConfigError("dir", f"cannot write figures into {args.dir}: {exc.strerror or exc}") from None
     for path in [*paths, *(_refresh_report(args.dir, "run") if rundir.is_run_dir(args.dir) else [])]:

@@ -519,9 +519,11 @@ def test_figures_draw_a_density_above_a_few_hundred_runs(tmp_path):
     e = (rng.uniform(1, 20, (n, 1)) * np.exp(-0.1 * t) + 0.3).astype(np.float32)
     np.savez(tmp_path / "traces.npz", sample=np.arange(n), t=np.tile(t, (n, 1)), e=e, V3=0.5 * e**2)
     header = ["sample", "seed", "initial.position[0]", "initial.position[1]", "status", "message",
-              "final_position_error_m", "theorem1.epsilon_m", "theorem1.lambda_per_s", "theorem1.time_to_epsilon_s"]
+              "final_position_error_m", "theorem1.epsilon_m", "theorem1.lambda_per_s", "theorem1.time_to_epsilon_s",
+              "theorem1.error_bound.robustness", "theorem1.decay.robustness"]
     rows = [dict(zip(header, [str(i), "1", f"{rng.uniform(-5, 5)}", f"{rng.uniform(-5, 5)}",
-                              "ok" if i % 7 else "diverged", "", f"{e[i, -1]}", "0.6875", "0.0727", "30.0"]))
+                              "ok" if i % 7 else "diverged", "", f"{e[i, -1]}", "0.6875", "0.0727", "30.0",
+                              f"{rng.uniform(-0.1, 1)}", f"{rng.uniform(-1e-6, 1)}"]))
             for i in range(n)]
     paths = report.write_figures(tmp_path, header, rows, {"campaign": "synthetic"})
     assert [p.name for p in paths] == list(report.FIGURES) and all(p.stat().st_size > 1000 for p in paths)

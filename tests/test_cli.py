@@ -202,6 +202,24 @@ def test_compiling_is_timed_apart_from_the_simulation(tmp_path, monkeypatch, cap
     assert abs(sum(parts.values()) - float(said.group(1))) <= 0.05 * (len(parts) + 1), line
 
 
+def test_phases_count_numbas_compiles_and_not_its_cache_loads():
+    from numba.core import event
+
+    from mjtrack.support.phases import Phases
+
+    ph = Phases()
+    with ph.phase("building", compiles="the law"):
+        with event.trigger_event("numba:compile"):  # a compile, with a nested one inside (counted once)
+            with event.trigger_event("numba:compile"):
+                time.sleep(0.2)
+    with ph.phase("simulating", compiles="the loop"):
+        with event.trigger_event("numba:compiler_lock"):  # the lock a load from numba's cache takes too
+            time.sleep(0.2)
+    line = ph.sentence()
+    assert "s compiling the law" in line and "compiling the loop" not in line, line
+    assert 0.2 <= ph.spent["building"][1] < 0.3 and ph.spent["simulating"][1] == 0.0
+
+
 def test_compile_targets_one_shipped_scenario_per_vehicle_and_controller():
     import tomllib
 

@@ -24,7 +24,7 @@ def main(mutants: list[tuple[str, str, str, list[str]]]) -> int:
     survived = 0
     with tempfile.TemporaryDirectory() as tmp:
         copy = Path(tmp) / "mjtrack-mutants"
-        shutil.copytree(ROOT, copy, ignore=shutil.ignore_patterns(".git", "runs", "__pycache__", "*.egg-info"))
+        shutil.copytree(ROOT, copy, ignore=shutil.ignore_patterns(".git", ".venv", "runs", "__pycache__", "*.egg-info"))
         env = {**os.environ, "PYTHONPATH": str(copy)}  # the copy's mjtrack, not the installed checkout's
         for tests in {tuple(m[3]) for m in mutants}:  # each selection passes unmutated: else every kill is void
             if _pytest(list(tests), copy, env) != 0:

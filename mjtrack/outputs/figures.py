@@ -144,12 +144,122 @@ def figure4(log: Log, title: str):
     return fig
 
 
-def write_figures(run_dir: Path, columns: list[str], data: np.ndarray, title: str) -> list[Path]:
-    """Draw the figures for this vehicle class into ``run_dir/figures`` and return their paths."""
+#: The colour of a violation, in every figure that marks one.
+VIOLATION = "tab:red"
+
+
+def theorem1_curves(log: Log, record: dict) -> dict[str, np.ndarray]:
+    """What ``theorem1_figure`` draws, at the log's times, from log.csv's columns and the run's theorem1 record.
+
+    ``err`` is ||p - p_d|| (the body-frame e's norm, (3)); ``envelope`` the error bound
+    sqrt(epsilon^2 + (2 V3(0) - epsilon^2) e^(-lambda t)); ``bound_14`` the Comparison Lemma's
+    V_inf + (V3(0) - V_inf) e^(-lambda t) of (14); ``printed_15`` the print's V3(0) e^(-lambda t) + V_inf;
+    and each check's relative margin (bound - value) / bound, as the verdict folds it
+    (``mjtrack.verdict.theorem1``), but only at the logged rows (the verdict's minima are over every step).
+    """
+    from ..verdict.theorem1 import envelope_of
+
+    t = log["t"]
+    err = np.sqrt(sum(log[f"e_{a}"] ** 2 for a in "xyz"[:log.dim]))
+    lam, v0, vinf = record["lambda_per_s"], record["V3_0"], record["V3_limit"]
+    decay = np.exp(-lam * t)
+    bound = vinf + (v0 - vinf) * decay
+    env = envelope_of(record, t)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return {"t": t, "err": err, "envelope": env, "V3": log["V3"], "bound_14": bound,
+                "printed_15": v0 * decay + vinf,
+                "error_margin": (env - err) / env, "decay_margin": np.where(t > 0, (bound - log["V3"]) / bound, np.nan)}
+
+
+def theorem1_figure(log: Log, record: dict, title: str):
+    """Theorem 1 drawn: (a) ||e|| under its envelope, (b) V3 under (14) and the printed (15), (c) each check's
+    margin against time, with epsilon and V_inf as lines and each check's first violation marked."""
+    c = theorem1_curves(log, record)
+    t = c["t"]
+    fig, (a, b, m) = subplots(3, 1, figsize=(7, 8), sharex=True,
+                              margins=dict(left=0.13, right=0.97, bottom=0.07, top=0.95, hspace=0.1))
+    a.semilogy(t, c["err"], color="k", lw=1.2, label=r"$\|e\| = \|p - p_d\|$ (log.csv)")
+    a.semilogy(t, c["envelope"], color="tab:blue", label=r"envelope $\sqrt{\epsilon^2 + (2V_3(0) - \epsilon^2)e^{-\lambda t}}$")
+    a.axhline(record["epsilon_m"], color="tab:green", ls="--", label=rf"$\epsilon$ = {record['epsilon_m']:.4g} m")
+    a.set_ylabel("(a) position error [m]")
+    b.semilogy(t, c["V3"], color="k", lw=1.2, label="$V_3$ (log.csv, at the control steps)")
+    b.semilogy(t, c["bound_14"], color="tab:blue", label=r"(14): $V_\infty + (V_3(0) - V_\infty)e^{-\lambda t}$")
+    b.semilogy(t, c["printed_15"], color="tab:purple", ls=":", label=r"(15) as printed: $V_3(0)e^{-\lambda t} + V_\infty$")
+    b.axhline(record["V3_limit"], color="tab:green", ls="--", label=rf"$V_\infty = \epsilon^2/2$ = {record['V3_limit']:.4g}")
+    b.set_ylabel("(b) $V_3$")
+    def least(check):  # the verdict's minimum, over every step, not only the logged rows
+        x = record[check].get("margin_min")
+        return f"; least {100 * x:.3g} % (every step)" if isinstance(x, (int, float)) and np.isfinite(x) else ""
+
+    m.plot(t, c["error_margin"], label=f"error bound: (envelope - ||e||) / envelope{least('error_bound')}")
+    m.plot(t, c["decay_margin"], label=f"decay: ((14) - $V_3$) / (14){least('decay')}")
+    m.axhline(0.0, color=VIOLATION, lw=0.8)
+    finite = np.concatenate([c["error_margin"], c["decay_margin"]])
+    finite = finite[np.isfinite(finite)]
+    if finite.size:  # a diverged run's margins fall without bound: show down to -1 (the bound exceeded twice over)
+        m.set_ylim(max(finite.min(), -1.0) - 0.05, min(finite.max(), 1.0) + 0.05)
+    m.set_ylabel("(c) relative margin")
+    m.set_xlabel("t [s]")
+    for check, name in (("error_bound", "error bound"), ("decay", "decay (14)")):
+        when = record[check]["t_first_violation_s"]
+        if when is not None:
+            for ax in (a, b, m):
+                ax.axvline(when, color=VIOLATION, ls="-.", lw=1.0, label=f"{name} first fails, t = {when:.4g} s"
+                           if ax is m else None)
+    verdict = {True: "holds", False: "violated", None: "undecided"}[record["holds"]] if record["certified"] \
+        else "no certificate"
+    for ax in (a, b, m):
+        ax.grid(True, alpha=0.3, which="both")
+        ax.legend(loc="best", fontsize=7)
+    a.set_title(f"Theorem 1 on {record['plant']} ({record['loop']} loop): {verdict} — {title}")
+    return fig
+
+
+def write_figures(run_dir: Path, columns: list[str], data: np.ndarray, title: str,
+                  theorem1: dict | None = None) -> list[Path]:
+    """Draw the figures for this vehicle class into ``run_dir/figures`` and return their paths: the paper's
+    two, and Theorem 1's (``theorem1_figure``) where the run has a theorem1 record whose law ran."""
     from . import files
 
     log = Log(columns, data)
-    return [files.savefig(make(log, title), run_dir, f"figures/{name}", dpi=120) for name, make in FIGURES[log.dim]]
+    paths = [files.savefig(make(log, title), run_dir, f"figures/{name}", dpi=120) for name, make in FIGURES[log.dim]]
+    if drawable(theorem1):
+        paths.append(files.savefig(theorem1_figure(log, theorem1, title), run_dir, f"figures/{THEOREM1}", dpi=120))
+    return paths
+
+
+#: Theorem 1's figure's file name, in figures/.
+THEOREM1 = "theorem1.png"
+
+
+def drawable(record: dict | None) -> bool:
+    """Whether a theorem1 record has something to draw: the law ran (V3(0) is known), and the record is
+    of the form mjtrack writes (``malformed``)."""
+    return isinstance(record, dict) and record.get("V3_0") is not None and malformed(record) is None
+
+
+def malformed(record: dict) -> str | None:
+    """The first entry of a theorem1 record (summary.json's, so a user's file to ``mjtrack plot``) that the
+    figure cannot use, as a dotted name; None if it can use them all."""
+    def real(x):
+        return isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x)
+
+    for key in ("epsilon_m", "lambda_per_s", "V3_0", "V3_limit"):
+        if not real(record.get(key)):
+            return key
+    for key in ("plant", "loop"):
+        if not isinstance(record.get(key), str):
+            return key
+    for key in ("holds", "certified"):
+        if record.get(key) not in (True, False, None):
+            return key
+    for check in ("error_bound", "decay"):
+        part = record.get(check)
+        if not isinstance(part, dict):
+            return check
+        if part.get("t_first_violation_s") is not None and not real(part["t_first_violation_s"]):
+            return f"{check}.t_first_violation_s"
+    return None
 
 
 #: The paper's figures for each vehicle dimension: (file name, drawing function).

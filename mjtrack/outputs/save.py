@@ -33,7 +33,7 @@ def save_run(out: Path, result, summary: dict, scenario_text: str, name: str, fo
         if figures and len(result.log):  # a run whose controller died before its first row has none to draw
             from .figures import write_figures
 
-            write_figures(tmp, result.columns, result.log, name)
+            write_figures(tmp, result.columns, result.log, name, summary.get("theorem1"))
         if report:
             from . import report as report_page
 

@@ -26,7 +26,10 @@ from .worker import REQUIREMENT
 META = "campaign-meta.json"
 #: Above this many runs the error traces are drawn as a density, not as lines.
 DENSITY_ABOVE = 300
-FIGURES = ("error_traces.png", "final_error_hist.png", "final_error_vs_keys.png", "start_positions.png")
+FIGURES = ("error_traces.png", "final_error_hist.png", "final_error_vs_keys.png", "start_positions.png",
+           "robustness_vs_keys.png")
+#: Theorem 1's checks that have a robustness in runs.csv, each with its name in figures.
+ROBUSTNESS = (("theorem1.error_bound.robustness", "error bound"), ("theorem1.decay.robustness", "decay (14)"))
 
 
 def _num(text: str) -> float:
@@ -243,25 +246,13 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     for ax, key in zip(axes.flat, keys):
         for st, c in colors.items():
             sel = [r for r in rows if r["status"] == st]
-            try:
-                x = [float(r[key]) if r[key] != "" else math.nan for r in sel]
-            except ValueError:  # a choice of strings: its index among the values seen
-                labels = sorted({r[key] for r in rows})
-                x = [labels.index(r[key]) for r in sel]
-                ax.set_xticks(range(len(labels)), labels, fontsize=7)
+            x = _key_values(ax, rows, sel, key)
             y = [_num(r["final_position_error_m"]) if st == "ok" else math.nan for r in sel]
             top = fe.max() * 2 if len(fe) else 1.0
             y = [yy if math.isfinite(yy) and yy > 0 else top for yy in y]
             ax.scatter(x, y, s=8, color=c, label=st if sel else None, marker="o" if st == "ok" else "x")
         ax.set_yscale("log")
-        try:
-            xs = np.array([float(r[key]) for r in rows if r[key] != ""])
-            if len(xs) and xs.min() > 0 and xs.max() > 50 * xs.min():  # a key spanning decades (a rate)
-                ax.set_xscale("log")
-        except ValueError:
-            pass
-        unit = key_unit(key)
-        ax.set_xlabel(f"{key} ({unit})" if unit else key, fontsize=8)
+        _key_axis(ax, rows, key)
         if ax in axes[:, 0]:  # one label per row of panels
             ax.set_ylabel("final error (m); x = not ok", fontsize=8)
     for ax in list(axes.flat)[len(keys):]:
@@ -302,7 +293,72 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
         ax.set_ylabel("y0 (m)")
         ax.set_title(f"{name}: where the runs started")
         paths.append(_save(fig, directory, FIGURES[3]))
+
+    # 5. each check's robustness against each varied key: the verdict's landscape, violations in red
+    fig = robustness_figure(header, rows, name)
+    if fig is not None:
+        paths.append(_save(fig, directory, FIGURES[4]))
     return paths
+
+
+def _key_values(ax, rows: list[dict], sel: list[dict], key: str) -> list[float]:
+    """The x of each run of ``sel`` on ``key``'s axis: its value, or, for a choice of strings, its index among
+    the values seen (which become the axis's ticks)."""
+    try:
+        return [float(r[key]) if r[key] != "" else math.nan for r in sel]
+    except ValueError:
+        labels = sorted({r[key] for r in rows})
+        ax.set_xticks(range(len(labels)), labels, fontsize=7)
+        return [labels.index(r[key]) for r in sel]
+
+
+def _key_axis(ax, rows: list[dict], key: str) -> None:
+    """``key``'s axis: logarithmic for a key spanning decades (a rate), labelled with its unit."""
+    try:
+        xs = np.array([float(r[key]) for r in rows if r[key] != ""])
+        if len(xs) and xs.min() > 0 and xs.max() > 50 * xs.min():
+            ax.set_xscale("log")
+    except ValueError:
+        pass
+    unit = key_unit(key)
+    ax.set_xlabel(f"{key} ({unit})" if unit else key, fontsize=8)
+
+
+#: Robustness below this, in magnitude, is drawn on a linear scale (symlog): a violation by round-off's margin
+#: above the slack (1e-8) still shows below the zero line.
+LINEAR_BELOW = 1e-6
+
+
+def robustness_figure(header: list[str], rows: list[dict], name: str):
+    """One panel per (check, varied key): each run's robustness (a Theorem 1 check's, or a requirement's) at its
+    value of the key, red where the check failed (robustness < 0), with the zero line. None when no run has a
+    robustness (no run of the law was judged) or nothing was varied."""
+    from ...outputs.figures import VIOLATION, subplots
+
+    checks = [(c, label) for c, label in ROBUSTNESS if c in header]
+    checks += [(c, c[len(REQUIREMENT):]) for c in header if c.startswith(REQUIREMENT)]
+    checks = [(c, label) for c, label in checks if any(math.isfinite(_num(r.get(c, ""))) for r in rows)]
+    keys = [k for k in _varied(header) if any(r[k] != "" for r in rows)]
+    if not checks or not keys:
+        return None
+    fig, axes = subplots(len(checks), len(keys), figsize=(4.2 * len(keys), 3.0 * len(checks)), squeeze=False)
+    for i, (col, label) in enumerate(checks):
+        have = [r for r in rows if math.isfinite(_num(r.get(col, "")))]
+        for j, key in enumerate(keys):
+            ax = axes[i, j]
+            for failed, colour in ((False, "tab:blue"), (True, VIOLATION)):
+                sel = [r for r in have if (_num(r[col]) < 0) is failed]
+                ax.scatter(_key_values(ax, rows, sel, key), [_num(r[col]) for r in sel], s=9, color=colour,
+                           marker="x" if failed else "o", label=(f"violated ({len(sel)})" if failed else
+                                                                  f"held ({len(sel)})") if sel else None)
+            ax.axhline(0.0, color=VIOLATION, lw=0.8)
+            ax.set_yscale("symlog", linthresh=LINEAR_BELOW)
+            _key_axis(ax, rows, key)
+            if j == 0:
+                ax.set_ylabel(f"{label}: robustness", fontsize=8)
+                ax.legend(fontsize=7)
+    fig.suptitle(f"{name}: each check's robustness against each varied key (red: violated)")
+    return fig
 
 
 #: The unit of a varied key, by its leading dotted path (the scenario schema's units).
