@@ -138,3 +138,44 @@ def test_a_campaigns_landscape_is_each_checks_robustness_at_each_varied_keys_val
             assert got == want, (i, j)
     assert panels[0, 1].get_xticklabels()[0].get_text() == "a"  # a choice of strings: its values as ticks
     assert robustness_figure(header[:6] + header[8:], rows, "c") is None  # nothing judged: nothing to draw
+
+
+def test_a_campaign_of_values_past_what_an_axis_can_hold_still_draws_and_says_so(tmp_path):
+    # Pass 11: a [vary] magnitude of 1e308 (legal) ran every sample, then matplotlib's axis arithmetic
+    # overflowed: a traceback, and no campaign.json or report.
+    from matplotlib.figure import Figure
+
+    from mjtrack.studies.campaign import report
+
+    header = ["sample", "seed", "initial.position[0]", "initial.position[1]", "status", "message",
+              "final_position_error_m", "theorem1.error_bound.robustness", "theorem1.decay.robustness"]
+    rows = [dict(zip(header, [str(i), "1", x, y, st, "", fe, r, r])) for i, (x, y, st, fe, r) in enumerate([
+        ("-5.4e307", "8.3e307", "diverged", "", "-1e308"), ("2.5e306", "9.9e307", "ok", "1e300", "1e308"),
+        ("0.5", "-0.25", "ok", "0.1", "0.3")])]
+    shown = {}
+    real = Figure.savefig
+
+    def keep(fig, *a, **k):  # the axis labels each figure was saved with
+        shown[len(shown)] = [ax.get_xlabel() for ax in fig.axes]
+        return real(fig, *a, **k)
+
+    Figure.savefig = keep
+    try:
+        paths = report.write_figures(tmp_path, header, rows, {"campaign": "huge"})
+    finally:
+        Figure.savefig = real
+    assert [p.name for p in paths] == list(report.FIGURES) and all(p.stat().st_size > 1000 for p in paths)
+    labels = [lab for labs in shown.values() for lab in labs]
+    assert "initial.position[0] (m); 2 runs past |1e+15| not drawn" in labels
+
+
+def test_norms_stay_finite_where_the_rows_are():
+    from mjtrack.sim.runner import norms
+
+    e = np.array([[3.0, 4.0], [5e307, 8e307], [-1e308, 1e308], [np.inf, 1.0], [np.nan, 1.0], [0.0, 0.0]])
+    got = norms(e)
+    assert got[0] == 5.0 and got[5] == 0.0
+    assert got[1] == math.hypot(5e307, 8e307) and got[2] == math.hypot(1e308, 1e308)  # finite: 1.414e308
+    assert np.isinf(got[3]) and np.isnan(got[4])
+    normal = np.random.default_rng(1).normal(size=(200, 3))
+    assert (norms(normal) == np.linalg.norm(normal, axis=1)).all()  # bit for bit where norm does not overflow

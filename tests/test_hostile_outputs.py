@@ -8,6 +8,7 @@ taken by exactly one of N racers), and ``Result.save`` given what is not a path.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import multiprocessing
@@ -17,6 +18,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
@@ -810,3 +812,184 @@ def test_render_refuses_a_scenario_that_links_outside_the_directory(a_real_run, 
     code, _, err = run_cli(["render", str(d), "--video", str(tmp_path / "v.gif"), "--size", "32x24"], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "scenario.toml" in err, err
     assert not (tmp_path / "v.gif").exists()
+
+
+# --- the eleventh pass: the cells of a table read back are text a user could have written ---------------------
+
+@functools.cache
+def _header(kind: str) -> list[str]:
+    """Each kind of table's header, from a shipped file (nothing is simulated): a campaign's runs.csv, a
+    falsification's and a margins search's evaluations.csv."""
+    from mjtrack.studies.campaign import spec as campaign_spec
+    from mjtrack.studies.campaign.store import Store
+    from mjtrack.studies.falsify import spec as falsify_spec
+    from mjtrack.studies.falsify.search import EvaluationStore
+    from mjtrack.studies.margins import spec as margins_spec
+    from mjtrack.studies.margins.search import MarginStore
+
+    camps = ROOT / "campaigns"
+    if kind == "campaign":
+        return Store.columns(campaign_spec.load(camps / "hover_global.toml"))
+    if kind == "falsify":
+        return EvaluationStore.columns(falsify_spec.load(camps / "hover_falsify_mismatch.toml").camp)
+    return MarginStore.columns(margins_spec.load(camps / "hover_margins_model.toml").camp)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(value=st.one_of(st.none(), st.booleans(), st.integers(-2 ** 70, 2 ** 70),
+                       st.floats(allow_nan=True, allow_infinity=True)))
+def test_every_value_the_table_writes_reads_back_as_of_its_columns_form(value):
+    from mjtrack.studies.campaign.store import FORMS, fmt
+
+    text = fmt(value)
+    if value is None or isinstance(value, float):
+        assert FORMS["a number"].fullmatch(text), text
+    elif isinstance(value, bool):
+        assert FORMS["true, false or empty"].fullmatch(text), text
+    else:
+        assert FORMS["an integer"].fullmatch(text) and FORMS["a number"].fullmatch(text), text
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(kind=st.sampled_from(["campaign", "falsify", "margins"]), at=st.integers(0, 10 ** 6),
+       junk=st.text(min_size=1, max_size=12).filter(lambda s: s not in ("true", "false")))
+def test_a_cell_not_of_its_columns_form_is_named_at_the_one_check(kind, at, junk):
+    # Pass 11: resume trusted every cell of a row whose CRC-32 held (mjtrack's own function, which anyone can
+    # recompute), and "abc" in a number's column was a ValueError traceback in the report or the search.
+    from mjtrack.studies.campaign.store import FORMS, KINDS, malformed
+
+    header = _header(kind)
+    varied = set(header[header.index("seed") + 1:header.index("status")])
+    typed = [c for c in header if c not in varied and KINDS.get(c, "a number") not in ("text",)]
+    column = typed[at % len(typed)]
+    form = KINDS.get(column, "a number")
+    good = {"an integer": "7", "a number": "0.5", "true, false or empty": "true", "status": "ok",
+            "a checksum of 8 hex digits": "0123abcd"}
+    row = [good[KINDS.get(c, "a number")] if c in typed else "x" for c in header]
+    assert malformed(header, row, varied) is None
+    # what float() or int() would take, yet fmt never writes: each is refused, whatever the generated text
+    for bad in ("abc", "1_0", " 1", "NaN", "0x10", "１", "True", *([junk] if form == "status" or not
+                                                                   FORMS[form].fullmatch(junk) else [])):
+        row[header.index(column)] = bad
+        assert malformed(header, row, varied).startswith(f"{column} ("), bad
+
+
+@pytest.mark.physics
+def test_resume_drops_a_row_with_a_cell_not_of_its_form_and_plot_names_it(a_campaign, tmp_path, capsys):
+    import csv
+
+    from mjtrack.studies.campaign.store import _line, checksum
+
+    for column in ("final_position_error_m", "theorem1.time_to_epsilon_s", "theorem1.holds"):
+        out = tmp_path / column
+        shutil.copytree(a_campaign / "o", out, symlinks=True)
+        rows = list(csv.reader(open(out / "runs.csv", newline="")))
+        h = rows[0]
+        rows[1][h.index(column)] = "abc"
+        rows[1][h.index("row_crc32")] = checksum(rows[1], h)  # the checksum holds: the cell is still not a value
+        (out / "runs.csv").write_text("".join(_line(r) for r in rows))
+        code, _, err = run_cli(["plot", str(out)], capsys)
+        assert code == 2 and len(err.strip().splitlines()) == 1 and f"line 2: its {column} must be" in err, err
+        code, _, err = run_cli(["campaign", str(a_campaign / "c.toml"), "--out", str(out), "--resume", "--workers",
+                                "1", "--quiet"], capsys)
+        assert code == 0 and "Traceback" not in err and "1 rows with a cell not of its column's form" in err, err
+        again = list(csv.reader(open(out / "runs.csv", newline="")))
+        assert again[1][h.index(column)] != "abc" and len(again) == 3  # its sample ran again
+
+
+@pytest.fixture(scope="module")
+def a_falsification(tmp_path_factory):
+    where = tmp_path_factory.mktemp("fz")
+    (where / "f.toml").write_text(f'name = "fz"\nscenario = "{SCENARIOS / "hovercraft_unicycle.toml"}"\nseed = 11\n'
+                                  '[set]\nduration = 0.2\n[vary]\n"controller.model.damping_scale" = '
+                                  '{ uniform = [0.4, 2.5] }\n[falsify]\nobjective = "theorem1.error_bound"\n'
+                                  'budget = 3\ntrials = 1\noptimizer = "random"\n')
+    code = subprocess.run([sys.executable, "-m", "mjtrack", "falsify", str(where / "f.toml"), "--out",
+                           str(where / "o"), "--workers", "1", "--quiet", "--no-report"], capture_output=True,
+                          text=True, timeout=600, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert code.returncode == 0, code.stderr
+    return where
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("status", ["error", "timeout", "invalid"])
+def test_a_row_that_says_it_was_not_judged_never_falsifies_whatever_its_robustness_cells(
+        a_falsification, tmp_path, capsys, status):
+    # Pass 11: the search read the row's robustness cell, not its status: a resumed "error" row with -1 there
+    # falsified the trial, and its witness was a run with no verdict.
+    import csv
+
+    from mjtrack.studies.campaign.store import _line, checksum
+
+    out = tmp_path / "o"
+    shutil.copytree(a_falsification / "o", out, symlinks=True)
+    rows = list(csv.reader(open(out / "evaluations.csv", newline="")))
+    h = rows[0]
+    for c in ("robustness", "theorem1.error_bound.robustness"):
+        rows[1][h.index(c)] = "-1.0"
+    rows[1][h.index("status")] = status
+    rows[1][h.index("row_crc32")] = checksum(rows[1], h)
+    (out / "evaluations.csv").write_text("".join(_line(r) for r in rows))
+    code, _, err = run_cli(["falsify", str(a_falsification / "f.toml"), "--out", str(out), "--resume", "--workers",
+                            "1", "--quiet", "--no-report"], capsys)
+    assert code == 0 and "Traceback" not in err, err
+    record = json.loads((out / "falsify.json").read_text())
+    assert not record["per_trial"][0]["falsified"] and record["per_trial"][0]["robustness_min"] > 0
+
+
+@settings(max_examples=400, deadline=None)
+@given(name=st.one_of(st.text(max_size=80), st.from_regex(r"[A-Za-z0-9_.\[\]/-]{1,70}", fullmatch=True)))
+def test_a_margins_direction_name_is_a_file_name_inside_its_directory_or_refused(tmp_path_factory, name):
+    # Pass 11: "../../escape", a NUL or 300 bytes were accepted, the whole search ran, and then writing
+    # witnesses/NAME-held.toml was a traceback (or an rc 3 that every --resume repeated).
+    from mjtrack.studies.margins.spec import NAME
+
+    if NAME.fullmatch(name):
+        d = tmp_path_factory.mktemp("w")
+        f = d / f"{name}-held.toml"
+        assert f.parent == d and f.name == f"{name}-held.toml" and len(f.name.encode()) < 255
+        f.write_text("x")
+        assert [p.name for p in d.iterdir()] == [f.name]
+
+
+@pytest.mark.parametrize("name", ["../../escape", "a\\u0000b", "x" * 300, ".hidden", "a/b", "-x"])
+def test_a_bad_margins_direction_name_is_one_line_before_anything_runs(tmp_path, capsys, name):
+    f = tmp_path / "m.toml"
+    f.write_text(f'name = "m"\nscenario = "{SCENARIOS / "hovercraft_unicycle.toml"}"\n[margins]\n'
+                 'objective = "theorem1.error_bound"\ntolerance = 0.5\n[margins.directions]\n'
+                 f'"{name}" = {{ key = "controller.model.damping_scale", from = 1.0, to = 0.2 }}\n')
+    code, _, err = run_cli(["margins", str(f), "--out", str(tmp_path / "o"), "--quiet"], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "margins.directions." in err, err
+    assert not (tmp_path / "o").exists()
+
+
+TIME_DAMAGE = {"nan": lambda t: np.full_like(t, np.nan), "inf at the end": lambda t: np.r_[t[:-1], np.inf],
+               "backwards": lambda t: t[::-1], "before 0": lambda t: t - 1.0, "1e308": lambda t: np.full_like(t, 1e308),
+               "past the duration": lambda t: 2 * t + 1.0}
+
+
+@pytest.mark.physics  # the 0.2 s run above, then plot and render on copies
+@pytest.mark.parametrize("command", ["plot", "render"])
+@pytest.mark.parametrize("where", ["log.csv", "frames.npy"])
+@pytest.mark.parametrize("damage", sorted(TIME_DAMAGE))
+def test_a_handed_over_time_column_that_is_not_a_runs_is_one_line(a_real_run, tmp_path, capsys, command, where,
+                                                                  damage):
+    # Pass 11: t = NaN was a ValueError in render's frame count, t = 1e308 an OverflowError there and
+    # matplotlib's "arange: cannot compute length" in plot: read_log took any numbers.
+    d = tmp_path / "run"
+    shutil.copytree(a_real_run, d, symlinks=True)
+    if where == "log.csv":
+        lines = (d / "log.csv").read_text().splitlines()
+        rows = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+        rows[:, 0] = TIME_DAMAGE[damage](rows[:, 0])
+        (d / "log.csv").write_text("\n".join([lines[0], *(",".join(repr(float(x)) for x in r) for r in rows)]) + "\n")
+    else:
+        frames = np.random.default_rng(0).normal(size=(4, 2 + 2 + 3))
+        frames[:, 0] = TIME_DAMAGE[damage](np.linspace(0.0, 0.2, 4))
+        np.save(d / "frames.npy", frames)
+    _rehash(d, where)
+    before = sorted(p.name for p in (d / "figures").iterdir())
+    extra = ["--video", str(tmp_path / "v.gif"), "--size", "32x24"] if command == "render" else []
+    code, _, err = run_cli([command, str(d), *extra], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "time column" in err and where in err, err
+    assert sorted(p.name for p in (d / "figures").iterdir()) == before and not (tmp_path / "v.gif").exists()

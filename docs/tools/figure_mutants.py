@@ -24,8 +24,8 @@ MUTANTS = [
     # campaign/report.py: a robustness of exactly 0 drawn as a violation; the first key's values for every key
     ("mjtrack/studies/campaign/report.py", "                sel = [r for r in have if (_num(r[col]) < 0) is failed]",
      "                sel = [r for r in have if (_num(r[col]) <= 0) is failed]", [TESTS, "-k", "landscape"]),
-    ("mjtrack/studies/campaign/report.py", "                ax.scatter(_key_values(ax, rows, sel, key), [_num(",
-     "                ax.scatter(_key_values(ax, rows, sel, keys[0]), [_num(", [TESTS, "-k", "landscape"]),
+    ("mjtrack/studies/campaign/report.py", "                ax.scatter(_key_values(ax, rows, sel, key), [_drawable(",
+     "                ax.scatter(_key_values(ax, rows, sel, keys[0]), [_drawable(", [TESTS, "-k", "landscape"]),
     # phases.py: a phase's compile counted twice; the compile event not listened to
     (PHASES, '            parts.append(f"{seconds - compiling:.1f} s {name}")',
      '            parts.append(f"{seconds:.1f} s {name}")', [CLI, "-k", "compiling_is_timed"]),

@@ -320,6 +320,26 @@ MUTANTS = [
      [ISO, "-k", "import_could_find"]),
     ("mjtrack/control/isolate.py", "        sys.pycache_prefix, sys.dont_write_bytecode = NO_PYCACHE, True\n", "",
      [ISO, "-k", "planted_bytecode"]),
+    # pass 11: a resumed row's cells are of their columns' forms; the search's robustness from the row's status
+    ("mjtrack/studies/campaign/store.py", "        if malformed(self.header, c, self._varied) is not None:\n"
+                                          "            return \"rows with a cell not of its column's form\"\n", "",
+     [OUT, "-k", "drops_a_row_with_a_cell"]),
+    ("mjtrack/studies/campaign/store.py", "        if wrong is not None:\n            raise ConfigError(",
+     "        if False:\n            raise ConfigError(", [OUT, "-k", "drops_a_row_with_a_cell"]),
+    ("mjtrack/studies/campaign/store.py", '"a number": re.compile(r"(-?([0-9]+(\\.[0-9]*)?|\\.[0-9]+)([eE][-+]?[0-9]+)?|-?inf|nan)?")',
+     '"a number": re.compile(r".*")', [OUT, "-k", "cell_not_of_its"]),
+    ("mjtrack/studies/falsify/search.py", "        return robustness(objective, dict(zip(self.header, self.rows[sample])))",
+     "        return float(self.rows[sample][self.header.index(ROBUSTNESS)] or \"nan\")",
+     [OUT, "-k", "not_judged_never_falsifies"]),
+    ("mjtrack/studies/margins/spec.py", "    if not NAME.fullmatch(name):\n", "    if False:\n",
+     [OUT, "-k", "bad_margins_direction_name"]),
+    ("mjtrack/outputs/summary.py", "    if not np.isfinite(t).all():\n        return \"that is not finite\"\n", "",
+     [OUT, "-k", "time_column and nan"]),
+    ("mjtrack/outputs/summary.py", "        wrong = _times_wrong(frames[:, 0], until)\n", "        wrong = None\n",
+     [OUT, "-k", "time_column and frames"]),
+    ("mjtrack/studies/campaign/report.py", "    return x if abs(x) <= DRAWN_MAX else math.nan", "    return x",
+     ["tests/test_figures.py", "-k", "past_what"]),
+    ("mjtrack/sim/runner.py", "    out[big] = np.hypot.reduce(e[big], axis=1)\n", "", ["tests/test_figures.py", "-k", "norms"]),
 ]
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -160,7 +161,22 @@ def read_log(directory: Path, name: str = "log.csv") -> tuple[list[str], np.ndar
         raise _bad(str(path), f"has a malformed row (truncated or not numbers): {str(exc).splitlines()[0]}") from None
     if data.shape[1] != len(columns):
         raise _bad(str(path), f"has {data.shape[1]} values per row for {len(columns)} columns")
+    wrong = _times_wrong(data[:, columns.index("t")])
+    if wrong:
+        raise _bad(str(path), f"has a time column {wrong}: not a log that mjtrack wrote")
     return columns, data
+
+
+def _times_wrong(t: np.ndarray, until: float = math.inf) -> str | None:
+    """What is wrong with a log's (or frames') times, or None: they are finite, from 0, never decreasing, and
+    end by ``until`` (the run's duration): every figure's axis and every video's frame count comes from them."""
+    if not np.isfinite(t).all():
+        return "that is not finite"
+    if t[0] < 0 or (np.diff(t) < 0).any():
+        return "that runs backwards or starts before 0"
+    if t[-1] > until * (1 + 1e-9):
+        return f"that ends at {t[-1]:.6g} s, after the run's end at {until:.6g} s"
+    return None
 
 
 class RunDir:
@@ -204,6 +220,15 @@ def read_run(d: Path, need_scenario: bool = False) -> RunDir:
         summary = files.read_json(d / "summary.json")
     except (OSError, ValueError) as exc:
         raise _bad(str(d / "summary.json"), f"is not mjtrack's ({exc.strerror if isinstance(exc, OSError) else exc})") from None
+    duration = summary.get("duration_s") if isinstance(summary, dict) else None
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not 0 < duration < math.inf:
+        raise _bad(str(d / "summary.json"), f"has duration_s = {duration!r}: not mjtrack's (a positive number)")
+    steps = summary.get("steps")
+    # the last step's time is round(duration / dt) dt, up to half a step past the duration
+    until = duration + (duration / steps if isinstance(steps, int) and not isinstance(steps, bool) and steps > 0 else 0)
+    wrong = _times_wrong(data[:, columns.index("t")], until)
+    if wrong:
+        raise _bad(str(d / "log.csv"), f"has a time column {wrong}: not a log that mjtrack wrote")
     frames = None
     fpath = d / "frames.npy"
     try:
@@ -222,6 +247,9 @@ def read_run(d: Path, need_scenario: bool = False) -> RunDir:
         if frames.ndim != 2 or frames.shape[1] != 2 + dim + nq or len(frames) == 0 \
                 or not np.issubdtype(frames.dtype, np.floating):
             raise _bad(str(fpath), f"has shape {frames.shape} {frames.dtype}; expected (frames, {2 + dim + nq}) floats")
+        wrong = _times_wrong(frames[:, 0], until)
+        if wrong:
+            raise _bad(str(fpath), f"has a time column {wrong}: not frames that mjtrack wrote")
     return RunDir(columns, data, summary, frames)
 
 

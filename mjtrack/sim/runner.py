@@ -85,7 +85,17 @@ class Result:
     def position_error(self) -> np.ndarray:
         """||p - p_d|| = ||e|| at every logged row."""
         axes = [a for a in "xyz" if f"e_{a}" in self.columns]
-        return np.linalg.norm(np.column_stack([self.column(f"e_{a}") for a in axes]), axis=1)
+        return norms(np.column_stack([self.column(f"e_{a}") for a in axes]))
+
+
+def norms(e: np.ndarray) -> np.ndarray:
+    """Each row's Euclidean norm, finite wherever the row is: a start at 1e308 m is legal input, and
+    ``np.linalg.norm``'s squares overflow there (those rows are taken by ``np.hypot``, which scales)."""
+    with np.errstate(over="ignore"):
+        out = np.linalg.norm(e, axis=1)
+    big = np.isinf(out) & np.isfinite(e).all(axis=1)
+    out[big] = np.hypot.reduce(e[big], axis=1)
+    return out
 
 
 def compile_loop(fn, args: tuple) -> tuple[float, bool]:
@@ -442,7 +452,7 @@ def _result(setup: Setup, plant: Plant, loop, built: _Built, ended: _Ended, elap
     status = outcome.status
     record = None
     if built.verdict is not None:
-        e0 = float(np.linalg.norm(rows[0, columns.index("e_x"):columns.index("e_x") + dim])) if n_rows else math.nan
+        e0 = float(norms(rows[:1, columns.index("e_x"):columns.index("e_x") + dim])[0]) if n_rows else math.nan
         record = built.verdict.record(status, e0)
     # After a warning MuJoCo has reset the state the last row logs; a non-finite row is no state at all.
     last_valid = -2 if int(si[loop.STATUS]) in (loop.WARNED, loop.NONFINITE) and n_rows > 1 else -1

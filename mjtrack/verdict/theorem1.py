@@ -255,6 +255,10 @@ COLUMNS = ("theorem1.holds", "theorem1.error_bound.holds", "theorem1.error_bound
            "theorem1.decay.robustness", "theorem1.decay.lambda_measured_per_s",
            "theorem1.bounded", "theorem1.certified", "theorem1.vacuous", "theorem1.envelope_ratio",
            "theorem1.epsilon_m", "theorem1.lambda_per_s", "theorem1.plant", "theorem1.time_to_epsilon_s")
+#: The columns of ``COLUMNS`` that hold true, false or nothing, and the one that holds text; the rest are numbers.
+BOOLEAN_COLUMNS = ("theorem1.holds", "theorem1.error_bound.holds", "theorem1.decay.holds", "theorem1.bounded",
+                   "theorem1.certified", "theorem1.vacuous")
+TEXT_COLUMNS = ("theorem1.plant",)
 #: The checks a campaign counts, each a column of ``COLUMNS``.
 CHECKS = ("holds", "error_bound", "decay", "bounded")
 

@@ -217,7 +217,7 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     # 2. final-error histogram
     fe = np.array([_num(r["final_position_error_m"]) for r in rows if r["status"] == "ok"])
     fig, ax = subplots(figsize=(6, 3.8))
-    fe = fe[np.isfinite(fe) & (fe > 0)]
+    fe = fe[np.isfinite(fe) & (fe > 0) & (fe <= DRAWN_MAX)]
     if len(fe):
         lo, hi = np.log10(fe.min()), np.log10(fe.max())
         nbins = int(min(40, max(6, round(2 * math.sqrt(len(fe))))))  # bars wide enough to read at any count
@@ -244,14 +244,17 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     colors = {"ok": "tab:blue", "diverged": "tab:red", "invalid": "0.6", "error": "k", "timeout": "tab:orange",
               "lost": "tab:brown"}
     for ax, key in zip(axes.flat, keys):
+        drawn = False
         for st, c in colors.items():
             sel = [r for r in rows if r["status"] == st]
             x = _key_values(ax, rows, sel, key)
-            y = [_num(r["final_position_error_m"]) if st == "ok" else math.nan for r in sel]
+            y = [_drawable(_num(r["final_position_error_m"])) if st == "ok" else math.nan for r in sel]
             top = fe.max() * 2 if len(fe) else 1.0
             y = [yy if math.isfinite(yy) and yy > 0 else top for yy in y]
             ax.scatter(x, y, s=8, color=c, label=st if sel else None, marker="o" if st == "ok" else "x")
-        ax.set_yscale("log")
+            drawn = drawn or any(math.isfinite(xx) for xx in x)
+        if drawn:  # a log axis of nothing at all (every value past DRAWN_MAX) cannot be laid out
+            ax.set_yscale("log")
         _key_axis(ax, rows, key)
         if ax in axes[:, 0]:  # one label per row of panels
             ax.set_ylabel("final error (m); x = not ok", fontsize=8)
@@ -266,8 +269,8 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     if "initial.position[0]" in header and "initial.position[2]" not in header:
         fig, ax = subplots(figsize=(5.5, 4.8))
         good = [r for r in rows if r["status"] == "ok"]
-        x = [float(r["initial.position[0]"]) for r in good]
-        y = [float(r["initial.position[1]"]) for r in good]
+        x = [_drawable(float(r["initial.position[0]"])) for r in good]
+        y = [_drawable(float(r["initial.position[1]"])) for r in good]
         c = [_num(r.get("theorem1.time_to_epsilon_s", "")) for r in good]
         ref = np.array(meta.get("reference_path") or [], dtype=float)
         if ref.ndim == 2 and len(ref):  # where the runs were sent: the reference, from its start
@@ -284,7 +287,8 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
             fig.colorbar(sc, ax=ax, label="time to epsilon (s)")
         bad = [r for r in rows if r["status"] not in ("ok", "invalid")]
         if bad:
-            ax.scatter([float(r["initial.position[0]"]) for r in bad], [float(r["initial.position[1]"]) for r in bad],
+            ax.scatter([_drawable(float(r["initial.position[0]"])) for r in bad],
+                       [_drawable(float(r["initial.position[1]"])) for r in bad],
                        marker="x", color="tab:red", s=30, label="diverged / error / timeout")
         if bad or len(ref) or never:
             ax.legend(fontsize=8)
@@ -301,11 +305,20 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     return paths
 
 
+#: The largest magnitude a figure draws: past it a value (a drawn 1e308, legal in a [vary] table) would
+#: overflow matplotlib's axis arithmetic; such runs are left off, and the axis's label counts them.
+DRAWN_MAX = 1e15
+
+
+def _drawable(x: float) -> float:
+    return x if abs(x) <= DRAWN_MAX else math.nan
+
+
 def _key_values(ax, rows: list[dict], sel: list[dict], key: str) -> list[float]:
-    """The x of each run of ``sel`` on ``key``'s axis: its value, or, for a choice of strings, its index among
-    the values seen (which become the axis's ticks)."""
+    """The x of each run of ``sel`` on ``key``'s axis: its value (NaN, so not drawn, past ``DRAWN_MAX``), or, for
+    a choice of strings, its index among the values seen (which become the axis's ticks)."""
     try:
-        return [float(r[key]) if r[key] != "" else math.nan for r in sel]
+        return [_drawable(float(r[key])) if r[key] != "" else math.nan for r in sel]
     except ValueError:
         labels = sorted({r[key] for r in rows})
         ax.set_xticks(range(len(labels)), labels, fontsize=7)
@@ -314,14 +327,18 @@ def _key_values(ax, rows: list[dict], sel: list[dict], key: str) -> list[float]:
 
 def _key_axis(ax, rows: list[dict], key: str) -> None:
     """``key``'s axis: logarithmic for a key spanning decades (a rate), labelled with its unit."""
+    off = 0
     try:
         xs = np.array([float(r[key]) for r in rows if r[key] != ""])
+        off = int((np.abs(xs) > DRAWN_MAX).sum())
+        xs = xs[np.abs(xs) <= DRAWN_MAX]
         if len(xs) and xs.min() > 0 and xs.max() > 50 * xs.min():
             ax.set_xscale("log")
     except ValueError:
         pass
     unit = key_unit(key)
-    ax.set_xlabel(f"{key} ({unit})" if unit else key, fontsize=8)
+    note = f"; {off} runs past |{DRAWN_MAX:g}| not drawn" if off else ""
+    ax.set_xlabel(f"{key} ({unit}){note}" if unit else f"{key}{note}", fontsize=8)
 
 
 #: Robustness below this, in magnitude, is drawn on a linear scale (symlog): a violation by round-off's margin
@@ -348,7 +365,7 @@ def robustness_figure(header: list[str], rows: list[dict], name: str):
             ax = axes[i, j]
             for failed, colour in ((False, "tab:blue"), (True, VIOLATION)):
                 sel = [r for r in have if (_num(r[col]) < 0) is failed]
-                ax.scatter(_key_values(ax, rows, sel, key), [_num(r[col]) for r in sel], s=9, color=colour,
+                ax.scatter(_key_values(ax, rows, sel, key), [_drawable(_num(r[col])) for r in sel], s=9, color=colour,
                            marker="x" if failed else "o", label=(f"violated ({len(sel)})" if failed else
                                                                   f"held ({len(sel)})") if sel else None)
             ax.axhline(0.0, color=VIOLATION, lw=0.8)

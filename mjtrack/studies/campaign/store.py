@@ -23,12 +23,14 @@ import csv
 import io
 import json
 import math
+import re
 import zlib
 from pathlib import Path
 
 import numpy as np
 
 from ...outputs import files
+from ...verdict import theorem1
 from ...verdict.statuses import JUDGED, RETRIED, STATUSES  # noqa: F401 (STATUSES, RETRIED: this table's)
 from .spec import Campaign
 from .worker import METRICS, REQUIREMENT, TRACE_POINTS, Outcome
@@ -41,6 +43,35 @@ _RECORD = _BODY + 4  # then the body's CRC-32 (uint32)
 CHECKSUM = "row_crc32"
 #: Statuses whose sample always has a trace: the judged ones (``mjtrack.verdict.statuses``).
 TRACED = JUDGED
+
+
+#: The form of each kind of cell, as ``fmt`` writes it: a cell read back in any other form is not mjtrack's.
+FORMS = {
+    "an integer": re.compile(r"-?[0-9]+"),
+    # repr(float), "" for NaN (fmt's); "nan" too, which every reader takes as NaN (statuses.value, _num)
+    "a number": re.compile(r"(-?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]+)?|-?inf|nan)?"),
+    "true, false or empty": re.compile(r"(true|false)?"),
+    "a checksum of 8 hex digits": re.compile(r"[0-9a-f]{8}"),
+}
+#: Each column's kind where it is not "a number": the text columns hold anything (a drawn value of a campaign
+#: is compared with its draw, ``Store._foreign``; a search's only where its values are the ones asked for).
+KINDS = {"sample": "an integer", "seed": "an integer", "trial": "an integer", "generation": "an integer",
+         CHECKSUM: "a checksum of 8 hex digits", "status": "status", "message": "text", "path": "text",
+         **dict.fromkeys(theorem1.BOOLEAN_COLUMNS, "true, false or empty"),
+         **dict.fromkeys(theorem1.TEXT_COLUMNS, "text")}
+
+
+def malformed(header: list[str], cells_: list[str], varied: set[str]) -> str | None:
+    """The first column of a row whose cell is not of its kind's form (``FORMS``), as "column (kind)"; None if
+    every cell is. ``varied`` names the drawn columns, which are text here."""
+    for column, cell in zip(header, cells_):
+        kind = "text" if column in varied else KINDS.get(column, "a number")
+        if kind == "status":
+            if cell not in STATUSES:
+                return f"{column} (one of {', '.join(STATUSES)})"
+        elif kind != "text" and not FORMS[kind].fullmatch(cell):
+            return f"{column} ({kind})"
+    return None
 
 
 def columns(camp: Campaign) -> list[str]:
@@ -102,6 +133,7 @@ class Store:
         self.header = self.columns(camp)
         self.rows: dict[int, list[str]] = {}  # sample -> cells: scalars only, no per-sample log
         self._status = self.header.index("status")
+        self._varied = set(self.header[self.header.index("seed") + 1:self._status])
         self.counts = dict.fromkeys(STATUSES, 0)  # rows so far by status, kept as rows arrive (the progress bar)
         self.dropped: dict[str, int] = {}  # what resume would not trust: reason -> count
 
@@ -175,6 +207,8 @@ class Store:
             return f"rows for samples outside 0..{self.camp.total - 1}"
         if c[self._status] not in STATUSES:
             return "rows with an unknown status"
+        if malformed(self.header, c, self._varied) is not None:
+            return "rows with a cell not of its column's form"
         return self._foreign(i, c)
 
     def _foreign(self, i: int, c: list[str]) -> str | None:
@@ -257,7 +291,23 @@ def read_trace_log(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 def read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
-    """The header and rows of a runs.csv, as text (read by ``files.read_bytes``: no link, no FIFO)."""
+    """The header and rows of a runs.csv, as text (read by ``files.read_bytes``: no link, no FIFO).
+
+    Raises
+    ------
+    ConfigError
+        Naming the row and column of the first cell not of its column's form (``malformed``): the figures
+        and the report would read it as a number.
+    """
+    from ...errors import ConfigError
+
     reader = csv.reader(io.StringIO(files.read_bytes(path.parent, path.name).decode("utf-8"), newline=""))
     header = next(reader)
-    return header, [dict(zip(header, r)) for r in reader if len(r) == len(header)]
+    rows = [r for r in reader if len(r) == len(header)]
+    varied = set(header[header.index("seed") + 1:header.index("status")]) if {"seed", "status"} <= set(header) else set()
+    for n, r in enumerate(rows, 2):
+        wrong = malformed(header, r, varied)
+        if wrong is not None:
+            raise ConfigError(f"{path}: line {n}", f"its {wrong.replace(' (', ' must be ', 1)[:-1]}, as mjtrack "
+                                                   "writes it; rerun the campaign with --force")
+    return header, [dict(zip(header, r)) for r in rows]

@@ -44,10 +44,6 @@ def robustness(objective: str, row: dict) -> float:
     return statuses.value(row, column)  # NaN for a run that is not judged: an error is not a violation
 
 
-def _cell_float(text: str) -> float:
-    return math.nan if text == "" else float(text)
-
-
 class EvaluationStore(Store):
     """evaluations.csv: a campaign table whose rows also say their trial, generation and robustness.
 
@@ -70,6 +66,12 @@ class EvaluationStore(Store):
 
     def _foreign(self, i: int, c: list[str]) -> str | None:
         return None
+
+    def robustness_of(self, sample: int, objective: str) -> float:
+        """The objective's robustness in ``sample``'s row, from its status and the verdict's own cells
+        (``robustness``), never from the row's ``robustness`` cell: a row read back on ``--resume`` is text
+        a user could have written, and an error or a timeout is never a violation whatever it says."""
+        return robustness(objective, dict(zip(self.header, self.rows[sample])))
 
 
 def _bad_table(exc: OSError, out: Path) -> OutputError:
@@ -98,7 +100,6 @@ def search(f: Falsification, ses: Session, bar: _Bar) -> list[_Trial]:
     """Run every trial to its first violation or its budget; returns each trial's record."""
     store, header = ses.store, ses.store.header
     varied = slice(header.index("seed") + 1, header.index(ROBUSTNESS))
-    r_col = header.index(ROBUSTNESS)
     camp = f.camp
     trials = []
     for k in range(f.trials):
@@ -124,7 +125,7 @@ def search(f: Falsification, ses: Session, bar: _Bar) -> list[_Trial]:
                     bar.update()
 
             ses.executor.run(todo, on_done)
-            rs = [_cell_float(store.rows[i][r_col]) for i, _ in tasks]
+            rs = [store.robustness_of(i, f.objective) for i, _ in tasks]
             for (i, _), r in zip(tasks, rs):
                 trial.seen(i, r if math.isfinite(r) else math.inf)
             if n == len(xs) and trial.first is None and trial.used < f.budget:

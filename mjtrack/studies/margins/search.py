@@ -24,7 +24,7 @@ from ...support import _signals
 from ..campaign import Session, _Bar
 from ..campaign.store import cells
 from ..falsify.optimizers import NO_ROBUSTNESS, make
-from ..falsify.search import ROBUSTNESS, EvaluationStore, _cell_float, robustness, row_values, run_session
+from ..falsify.search import ROBUSTNESS, EvaluationStore, robustness, row_values, run_session
 from ...outputs import files
 from .levels import SCAN, SPLIT, UNDECIDED, Bracket, outcome
 from .spec import Margins
@@ -178,7 +178,7 @@ def search(m: Margins, ses: Session, bar: _Bar) -> list[Path_]:
     """Bracket every path; returns them with their levels."""
     store, header = ses.store, ses.store.header
     varied = slice(header.index("seed") + 1, header.index(ROBUSTNESS))
-    r_col, s_col = header.index(ROBUSTNESS), header.index("status")
+    s_col = header.index("status")
     paths = _paths(m)
     paths_of = {p.name: p for p in paths}
     counter, trials = iter(range(m.camp.total)), iter(range(m.camp.total))
@@ -211,7 +211,7 @@ def search(m: Margins, ses: Session, bar: _Bar) -> list[Path_]:
 
         ses.executor.run(todo, on_done)
         for lv, ts in asked:
-            lv.tell([(_cell_float(store.rows[i][r_col]), store.rows[i][s_col]) for i, _ in ts])
+            lv.tell([(store.robustness_of(i, lv.path.objective), store.rows[i][s_col]) for i, _ in ts])
             lv.path.simulations += len(ts)
         for lv in open_levels:  # every outcome of the round first, then each path's next stage
             if lv.done:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,10 +147,19 @@ def _lattice(where: str, key: str, start: float, stop: float, dt: float) -> tupl
     return tuple(float(point(k)) for k in order)
 
 
+#: A direction's name: it names files (witnesses/NAME-held.toml), so a letter, digit or underscore first, then
+#: those, dots, dashes and brackets (a scenario key's own spelling, as "controller.rate" or "x[0]"), no "..".
+NAME = re.compile(r"(?!.*\.\.)[A-Za-z0-9_][A-Za-z0-9_.\[\]-]{0,63}")
+
+
 def _direction(name: str, table, base: dict, camp: Campaign, tolerance) -> Direction:
     from ..campaign.spec import _check_key, vector_size
     from ...inputs import scenario as scenario_mod
 
+    if not NAME.fullmatch(name):
+        shown = name if name.isprintable() and len(name) <= 64 else f"{name[:40]!r}... ({len(name)} characters)"
+        raise ConfigError(f"margins.directions.{shown}", "a direction's name is 1-64 letters, digits, '_', '.', '-', "
+                                                          "'[' or ']', not starting with '.' or '-' and without '..'")
     where = f'margins.directions."{name}"'
     if not isinstance(table, dict):
         raise ConfigError(where, "expected a table { from = ..., to = ... }")
