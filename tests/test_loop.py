@@ -167,10 +167,27 @@ def test_the_loops_settings_are_named_once_and_filled_by_name():
     from mjtrack.sim import loop as template
     from mjtrack.sim import loopdata
 
-    for names in (loopdata.INT_SETTINGS, loopdata.FLOAT_SETTINGS):
+    for names in (loopdata.INT_SETTINGS, loopdata.FLOAT_SETTINGS, loopdata.INT_STATE, loopdata.FLOAT_STATE):
         assert [getattr(template, n.upper()) for n in names] == list(range(len(names)))
+    assert (template.N_SI, template.N_S) == (len(loopdata.INT_STATE), len(loopdata.FLOAT_STATE))
     values = {n: i + 1 for i, n in enumerate(loopdata.INT_SETTINGS + loopdata.FLOAT_SETTINGS)}
     cfg, cfgf = loopdata.settings(**values)
     assert cfg[template.BUILTIN] == values["builtin"] and cfgf[template.MARKER_Z] == values["marker_z"]
     with pytest.raises(TypeError, match=r"missing or unknown: \['builtin', 'wobble'\]"):
         loopdata.settings(**{k: v for k, v in values.items() if k != "builtin"}, wobble=1)
+
+
+def test_the_closed_flows_constants_are_named_once_and_packed_by_name():
+    # closedflow's Ki: the index constants are INT_CONSTANTS' names, and closed_loop_constants puts each value
+    # at its name's index (a swap of two in the declaration or the packing reads the layout as NQ, say).
+    from mjtrack import vehicles
+    from mjtrack.sim import closedflow
+
+    names = closedflow.INT_CONSTANTS
+    assert [getattr(closedflow, n.upper()) for n in names] == list(range(len(names)))
+    vehicle = vehicles.load("auv").model
+    nact, nin = 5, 1 + vehicle.G2.shape[1]
+    A, lo = np.ones((nin, nact)), np.zeros(nact)
+    K, Ki = closedflow.closed_loop_constants(vehicle, 1, 7, np.zeros(3), True, A, A.T, lo, lo + 1, False)
+    assert Ki.tolist() == [{"layout": 1, "nq": 7, "nu2": vehicle.G2.shape[1], "nact": nact, "clip": 0,
+                            "has_current": 1}[n] for n in names]

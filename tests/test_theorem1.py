@@ -418,3 +418,11 @@ def test_a_run_that_starts_at_or_under_v_inf_has_no_measured_rate():
         _feed(v, [0.0, 1.0, 2.0], [v3_0, 0.13, 0.14], [1e-3] * 3)
         r = v.record("ok", 1e-3)
         assert r["decay"]["lambda_measured_per_s"] is None and r["decay"]["holds"] is False, v3_0
+
+
+def test_the_verdicts_state_is_named_once_and_each_index_is_its_names():
+    # The verdict's index constants are STATE's names, upper case, at their positions: one added to the
+    # declaration and not the constants (or out of order) would fold a check into another's slot.
+    names = theorem1.STATE
+    assert [getattr(theorem1, n.upper()) for n in names] == list(range(len(names)))
+    assert theorem1.N_STATE == len(names) and len(set(names)) == len(names)

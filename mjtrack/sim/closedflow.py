@@ -18,9 +18,11 @@ from ..vehicles.block import vehicle_block, vehicle_of
 from .hotloop import control_step_of  # mjtrack: specialise
 
 
-#: ``closed_loop_dot``'s integer constants, by index: the layout, len(qpos), the inputs u2 (G2's columns),
-#: the actuators, whether commands are clipped, and whether a current flows.
-LAYOUT, NQ, NU2, NACT, CLIP, HAS_CURRENT = range(6)
+#: ``closed_loop_dot``'s integer constants (``Ki``), in order: the layout, len(qpos), the inputs u2 (G2's
+#: columns), the actuators, whether commands are clipped, and whether a current flows.
+INT_CONSTANTS = ("layout", "nq", "nu2", "nact", "clip", "has_current")
+#: ``Ki``'s entries by index, as named in ``INT_CONSTANTS`` (tests/test_loop.py holds each to its name's index).
+LAYOUT, NQ, NU2, NACT, CLIP, HAS_CURRENT = range(len(INT_CONSTANTS))
 
 
 def closed_loop_constants(vehicle, layout: int, nq: int, current, has_current: bool, A, Ainv, lo, hi,
@@ -28,7 +30,8 @@ def closed_loop_constants(vehicle, layout: int, nq: int, current, has_current: b
     """(K, Ki): ``closed_loop_dot``'s constants, the true ``vehicle``'s block (``vehicles.block``) then G2,
     M_RB, the current and the actuator map, as one float and one int array (numba's dispatch costs per
     argument, at every one of LSODA's evaluations)."""
-    Ki = np.array([layout, nq, vehicle.G2.shape[1], A.shape[1], int(clip), int(has_current)], dtype=np.int64)
+    values = dict(layout=layout, nq=nq, nu2=vehicle.G2.shape[1], nact=A.shape[1], clip=clip, has_current=has_current)
+    Ki = np.array([int(values[k]) for k in INT_CONSTANTS], dtype=np.int64)
     K = np.concatenate([vehicle_block(vehicle), *(np.ravel(np.asarray(a, dtype=float)) for a in
                                                   (vehicle.G2, vehicle.rigid_mass, current, A, Ainv, lo, hi))])
     return K, Ki

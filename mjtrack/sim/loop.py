@@ -32,25 +32,25 @@ from ..control.kernel import law_of, unpack  # mjtrack: specialise
 from ..plants.disturbance import delay_push, delay_release, noisy
 from .hotloop import control_step_into  # mjtrack: specialise
 from ..support.linalg import clamp, mtv, mv, surely_full_rank
-from .loopdata import FLOAT_SETTINGS, INT_SETTINGS
+from .loopdata import FLOAT_SETTINGS, FLOAT_STATE, INT_SETTINGS, INT_STATE
 from ..plants.base import planar_read, spatial_read
 from ..plants.engine import mj_step
 from ..support.scratch import borrowed
 from ..verdict.theorem1 import decay_update, error_update
 
 #: Integer settings (``cfg``), by index: ``loopdata.INT_SETTINGS`` names them, and ``loopdata.settings``
-#: fills them by name.
+#: fills them by name. These constants, here and below, spell their declaration's names out for the reader;
+#: tests/test_loop.py holds each to its name's index there.
 HAS_LAW, LAYOUT, CLIP, CONTROL_EVERY, LOG_EVERY, FRAME_EVERY, N_STEPS, ERROR_AT, HEALTH_AT, RANK_AT, V3_AT, \
     NOISE, DELAY_STEPS, MOCAP, DIM, ENGINE, EXTERNAL, DAMPING_AT, BUILTIN, B_AT, B_COLS = range(len(INT_SETTINGS))
 #: Float settings (``cfgf``), by index (``loopdata.FLOAT_SETTINGS``).
 DT, MAX_POSITION_ERROR, RANK_TOL, BLOWUP_FACTOR, MARKER_Z = range(len(FLOAT_SETTINGS))
-#: Integer run state (``si``): the step reached, the status, rows and frames written.
-K, STATUS, ROWS, FRAMES = range(4)
-N_SI = 4
-#: Float run state (``s``): the largest and the latest ||e||, V3(0), the peak of V3, the rank test at
-#: t = 0, and when V3 first exceeded BLOWUP_FACTOR V3(0): (t, V3, rank / rank(0), saturated); NaN until then.
-MAX_ERR, ERR, V3_0, V3_PEAK, RANK0, BLOW_T, BLOW_V3, BLOW_RANK, BLOW_SAT = range(9)
-N_S = 9
+#: Integer run state (``si``), by index (``loopdata.INT_STATE``).
+K, STATUS, ROWS, FRAMES = range(len(INT_STATE))
+N_SI = len(INT_STATE)
+#: Float run state (``s``), by index (``loopdata.FLOAT_STATE``); the blow-up's entries are NaN until it happens.
+MAX_ERR, ERR, V3_0, V3_PEAK, RANK0, BLOW_T, BLOW_V3, BLOW_RANK, BLOW_SAT = range(len(FLOAT_STATE))
+N_S = len(FLOAT_STATE)
 #: Statuses: running (OK), or why the run stopped (FAILED: a controller of the protocol failed; Python sets it).
 OK, WARNED, NONFINITE, TOO_FAR, SINGULAR, TIMEOUT, FAILED = range(7)
 #: What ``advance`` returned for.

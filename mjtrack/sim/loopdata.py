@@ -17,6 +17,11 @@ INT_SETTINGS = ("has_law", "layout", "clip", "control_every", "log_every", "fram
                 "damping_at", "builtin", "b_at", "b_cols")
 #: The float settings, in the order of ``cfgf``.
 FLOAT_SETTINGS = ("dt", "max_position_error", "rank_tol", "blowup_factor", "marker_z")
+#: The run's integer state, in the order of ``si``: the step reached, the status, rows and frames written.
+INT_STATE = ("k", "status", "rows", "frames")
+#: The run's float state, in the order of ``s``: the largest and the latest ||e||, V3(0), the peak of V3, the rank
+#: test at t = 0, and when V3 first exceeded BLOWUP_FACTOR V3(0): (t, V3, rank / rank(0), saturated).
+FLOAT_STATE = ("max_err", "err", "v3_0", "v3_peak", "rank0", "blow_t", "blow_v3", "blow_rank", "blow_sat")
 
 #: What one run's loop reads and writes across its segments (``mjtrack.sim.loop.advance`` documents each).
 LoopState = namedtuple("LoopState", (

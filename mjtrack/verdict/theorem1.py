@@ -50,10 +50,17 @@ SLACK = 1e-8
 #: norm, below -DAMPING_SLACK breaks it (the diagonal forms of the shipped vehicles give exact zeros).
 DAMPING_SLACK = 1e-12
 
-# Where each quantity sits in the verdict's state array.
+#: The verdict's state array by name, in order: V3(0), lambda, epsilon, V_inf; each check's smallest margin, when,
+#: and its first violation; (15)'s printed margin, the measured rate, the last time outside epsilon, whether
+#: inside now, the envelope's minimum, the last time folded, the damping condition's minimum and when, the slack,
+#: and the two checks' robustness.
+STATE = ("v3_0", "lam", "eps", "v_inf", "err_margin", "err_t", "err_fail", "dec_margin", "dec_t", "dec_fail",
+         "printed_margin", "lam_m", "t_out", "inside", "env_min", "t_last", "damp_min", "damp_t", "slack_at", "err_rob",
+         "dec_rob")
+# Where each quantity sits in the state array: STATE's names, upper case (tests/test_theorem1.py checks them).
 (V3_0, LAM, EPS, V_INF, ERR_MARGIN, ERR_T, ERR_FAIL, DEC_MARGIN, DEC_T, DEC_FAIL, PRINTED_MARGIN, LAM_M, T_OUT,
- INSIDE, ENV_MIN, T_LAST, DAMP_MIN, DAMP_T, SLACK_AT, ERR_ROB, DEC_ROB) = range(21)
-N_STATE = 21
+ INSIDE, ENV_MIN, T_LAST, DAMP_MIN, DAMP_T, SLACK_AT, ERR_ROB, DEC_ROB) = range(len(STATE))
+N_STATE = len(STATE)
 
 
 @njit
