@@ -32,6 +32,7 @@ from ..control.kernel import law_of, unpack  # mjtrack: specialise
 from ..plants.disturbance import delay_push, delay_release, noisy
 from .hotloop import control_step_into  # mjtrack: specialise
 from ..support.linalg import clamp, mtv, mv, surely_full_rank
+from ..support.logformat import ROW
 from .loopdata import FLOAT_SETTINGS, FLOAT_STATE, INT_SETTINGS, INT_STATE
 from ..plants.base import planar_read, spatial_read
 from ..plants.engine import mj_step
@@ -51,6 +52,9 @@ N_SI = len(INT_STATE)
 #: Float run state (``s``), by index (``loopdata.FLOAT_STATE``); the blow-up's entries are NaN until it happens.
 MAX_ERR, ERR, V3_0, V3_PEAK, RANK0, BLOW_T, BLOW_V3, BLOW_RANK, BLOW_SAT = range(len(FLOAT_STATE))
 N_S = len(FLOAT_STATE)
+#: How many of log.csv's blocks (``logformat.ROW``) lie between the commands and qpos: the law's terms (V3,
+#: V3_dot, sigma_min_B), which ``log_row`` leaves to the runner, which fills them by name.
+LAW_TERMS = [b for b, _ in ROW].index("qpos") - [b for b, _ in ROW].index("ctrl") - 1
 #: Statuses: running (OK), or why the run stopped (FAILED: a controller of the protocol failed; Python sets it).
 OK, WARNED, NONFINITE, TOO_FAR, SINGULAR, TIMEOUT, FAILED = range(7)
 #: What ``advance`` returned for.
@@ -89,7 +93,8 @@ def command(A, Ainv, lo, hi, clip, wanted, cmd, u, u_max):
 
 @njit
 def log_row(row, layout, dim, t, qpos, qvel, ref, u, ctrl):
-    """One row of log.csv (``mjtrack.support.logformat``) but for V3, V3_dot and sigma_min_B, left as they are."""
+    """One row of log.csv, ``logformat.ROW``'s blocks in order, but for the law's terms (V3, V3_dot, sigma_min_B),
+    left as they are."""
     p, R, v, w = read(layout, qpos, qvel)
     row[0] = t
     j = 1
@@ -116,7 +121,7 @@ def log_row(row, layout, dim, t, qpos, qvel, ref, u, ctrl):
     row[j:j + u.shape[0]] = u
     j += u.shape[0]
     row[j:j + ctrl.shape[0]] = ctrl
-    j += ctrl.shape[0] + 3
+    j += ctrl.shape[0] + LAW_TERMS
     row[j:j + qpos.shape[0]] = qpos
 
 

@@ -3,16 +3,38 @@
 from __future__ import annotations
 
 
+#: log.csv's row by blocks, in order, each with its size in terms of dim (p's), n_w (w's: 1 planar, 3 spatial),
+#: n_u2 (the torques), n_act (the actuators) and nq (len(qpos)): the one declaration of the row, from which
+#: ``log_columns`` names the columns and ``row_layout`` places the blocks. Each block is a kind of ``describe``.
+ROW = (("t", "1"), ("p", "dim"), ("attitude", "n_w"), ("p_d", "dim"), ("pdot_d", "dim"), ("e", "dim"), ("v", "dim"),
+       ("w", "n_w"), ("u1", "1"), ("u2", "n_u2"), ("ctrl", "n_act"), ("V3", "1"), ("V3_dot", "1"),
+       ("sigma_min_B", "1"), ("qpos", "nq"))
+
+
+def row_layout(dim: int, n_u2: int, n_act: int, nq: int) -> dict[str, tuple[int, int]]:
+    """block -> (start, stop) of each of ``ROW``'s blocks in a row of log.csv."""
+    sizes = {"1": 1, "dim": dim, "n_w": 1 if dim == 2 else 3, "n_u2": n_u2, "n_act": n_act, "nq": nq}
+    out, k = {}, 0
+    for block, of in ROW:
+        out[block] = (k, k + sizes[of])
+        k += sizes[of]
+    return out
+
+
 def log_columns(dim: int, actuator_names: tuple[str, ...], nq: int, n_u2: int) -> list[str]:
-    """Column names of log.csv for an n-dimensional vehicle with ``n_u2`` torques."""
+    """Column names of log.csv for an n-dimensional vehicle with ``n_u2`` torques: ``ROW``'s blocks, named."""
     axes = "xyz"[:dim]
-    vel = ("u", "v", "w")[:dim]
-    rates = ("r",) if dim == 2 else ("p", "q", "r")
-    attitude = ("yaw",) if dim == 2 else ("roll", "pitch", "yaw")
-    return (["t", *axes, *attitude, *(f"{a}_d" for a in axes), *(f"{a}dot_d" for a in axes),
-             *(f"e_{a}" for a in axes), *vel, *rates, "u1", *(f"u2_{i}" for i in range(n_u2)),
-             *(f"ctrl_{n}" for n in actuator_names), "V3", "V3_dot", "sigma_min_B"]
-            + [f"qpos_{i}" for i in range(nq)])
+    names = {"p": axes, "attitude": ("yaw",) if dim == 2 else ("roll", "pitch", "yaw"),
+             "p_d": [f"{a}_d" for a in axes], "pdot_d": [f"{a}dot_d" for a in axes], "e": [f"e_{a}" for a in axes],
+             "v": ("u", "v", "w")[:dim], "w": ("r",) if dim == 2 else ("p", "q", "r"),
+             "u2": [f"u2_{i}" for i in range(n_u2)], "ctrl": [f"ctrl_{n}" for n in actuator_names],
+             "qpos": [f"qpos_{i}" for i in range(nq)]}
+    out = []
+    for block, (start, stop) in row_layout(dim, n_u2, len(actuator_names), nq).items():
+        named = list(names.get(block, (block,)))  # a block of one is named by its kind
+        assert len(named) == stop - start, block  # ROW's size and the names' count are one
+        out += named
+    return out
 
 
 #: (unit, meaning) of each kind of log.csv column; ``describe`` fills in the axis or index.
