@@ -613,3 +613,44 @@ def test_the_laws_info_is_written_where_its_one_declaration_says(name):
     assert_allclose(part["phi"], part["z1"] - setup.gains.delta, atol=1e-12)  # phi = z1 - delta (Step 1)
     assert part["B"].shape == (n * (1 + na),) and law.slice_of("B") == layout["B"]
     assert part["V3"][0] == pytest.approx(float(law.V3(part["e"], part["phi"], part["z2"])), rel=1e-12)
+
+
+@pytest.mark.parametrize("name", ["hovercraft_unicycle", "quadrotor_helix"])
+def test_the_laws_work_arrays_are_sliced_where_their_one_declaration_says(name):
+    # kernel.WORK is the one declaration of the law's three work arrays: work_sizes' lengths and the vehicle's
+    # copy's offsets are made from it, and _alpha's views sit where it says, with the shapes the law gives them
+    # (the quadrotor's n = 3 and m = 4 tell an n from an m, its B being wide).
+    from mjtrack.control import kernel
+
+    setup = build(name)
+    law, model = setup.law, setup.vehicle.model
+    n, nw, na = model.dim, model.J.shape[0], len(model.actuated)
+    m = 1 + na
+    layout = kernel.work_layout(n, nw, na)
+    for array, parts in kernel.WORK.items():  # each array tiled by its parts, in order, without a gap
+        k = 0
+        for part, _ in parts:
+            at = layout[array][part]
+            assert at[0] == k, (array, part)
+            k = at[1] if len(at) == 2 else at[0] + at[1] * at[2]
+        assert layout[array]["size"] == k
+    assert layout["complex"]["alpha"] == (0, layout["alpha"]["size"])  # the complex step's _alpha work
+    assert kernel.work_sizes(n, nw, na) == law.kernel._SIZES == tuple(layout[a]["size"] for a in kernel.WORK)
+    for array, prefix in (("alpha", "_W_"), ("real", "_L_"), ("complex", "_C_")):  # the copy's constants, by name
+        for part, _ in kernel.WORK[array][1 if array == "complex" else 0:]:
+            assert getattr(law.kernel, prefix + part.upper()) == layout[array][part], part
+    plant = runner.make_plant(setup, "mujoco")
+    plant.reset(setup.qpos0, setup.qvel0)
+    st = plant.state()
+    ref = np.ascontiguousarray(setup.reference.table(np.array([0.7]))[0])
+    F, work = law._F, np.full(layout["alpha"]["size"], np.nan)
+    e, z1, phi, B, alpha, _, fv1, fv2, Dv = law.kernel._alpha(*F[:2], *F[3:14], ref, st.p, st.R, st.v, st.w, work)
+    shapes = {"e": (n,), "z1": (n,), "phi": (n,), "B": (n, m), "alpha": (m,), "fv1": (n,), "fv2": (n, nw),
+              "Dv": (n, n)}
+    for part, view in zip(shapes, (e, z1, phi, B, alpha, fv1, fv2, Dv)):
+        start = (view.ctypes.data - work.ctypes.data) // work.itemsize
+        assert view.shape == shapes[part] and start == layout["alpha"][part][0], part
+    assert_allclose(e, st.R.T @ (st.p - ref[0]), rtol=0, atol=1e-12)  # and each holds what its name says
+    assert_allclose(B[:, 0], F[9], rtol=0, atol=0)  # B's first column is g1
+    u, info = law.kernel.law(*law.packed, ref, st.p, st.R, st.v, st.w)
+    assert_allclose(alpha, info[slice(*law.slice_of("alpha"))], rtol=0, atol=0)

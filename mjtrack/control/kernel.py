@@ -28,28 +28,86 @@ from ..vehicles.slot import DIMS, angular_damping_to, damping_to, forces_v_to  #
 H = 1e-30
 
 
-@njit
-def _alpha_size(n, nw, na):
-    """The length of ``_alpha``'s work array: e, a, z1, phi, rhs and two temporaries, B_w, a skew matrix, B,
-    alpha, B B', and the forces f_v1, f_v2 and D(v)."""
-    return 7 * n + 2 * n * nw + n * (1 + na) + (1 + na) + n * n + n + n * nw + n * n
+#: The law's three work arrays by name, in order, each part with its shape in terms of n (p's), n_w (w's), n_a
+#: (the actuated angular axes') and m = 1 + n_a ("n*nw": an n x n_w matrix, row-major): the one declaration of
+#: their layouts, from which the offsets ``_alpha`` and ``law_into`` slice by and the lengths ``work_sizes`` gives
+#: are made (``work_layout``). ``_alpha``'s (of the evaluation's dtype): e, a = R'p_d', z1, phi, the right side of
+#: (3) and two temporaries, B_w, a skew matrix, B, alpha, B B' (for a wide B), the forces f_v1, f_v2 and D(v).
+ALPHA_WORK = (("e", "n"), ("a", "n"), ("z1", "n"), ("phi", "n"), ("rhs", "n"), ("t1", "n"), ("t2", "n"),
+              ("Bw", "n*nw"), ("Sx", "n*nw"), ("B", "n*m"), ("alpha", "m"), ("BBt", "n*n"), ("fv1", "n"),
+              ("fv2", "n*nw"), ("Dv", "n*n"))
+#: ``law_into``'s real temporaries: R v, alpha-dot, z2, M phi, three on the actuated axes, three on w, D_w,a,
+#: M D, S(w), R S(w), v', (2b)'s drift torque and D_w.
+REAL_WORK = (("Rv", "n"), ("alpha_dot", "m"), ("z2", "na"), ("Mphi", "n"), ("tA", "na"), ("tB", "na"),
+             ("wdot_act", "na"), ("z2w", "nw"), ("tw", "nw"), ("drift", "nw"), ("Dwa", "na*na"), ("MDv", "n*n"),
+             ("Sw", "n*n"), ("Rw", "n*n"), ("vdot", "n"), ("torque", "nw"), ("Dw", "nw*nw"))
+#: ``law_into``'s complex one: ``_alpha``'s work for the complex step, then the state it steps to.
+COMPLEX_WORK = (("alpha", "alpha_work"), ("ref_c", "3*n"), ("R_c", "n*n"), ("p_c", "n"), ("w_c", "nw"), ("v_c", "n"))
+WORK = {"alpha": ALPHA_WORK, "real": REAL_WORK, "complex": COMPLEX_WORK}
 
 
-@njit
-def work_sizes(n, nw, na):
-    """``law_of``'s three work arrays' lengths: ``_alpha``'s (real), the real temporaries (R v, alpha-dot,
-    z2, M phi, three on the actuated axes, three on w, D_w,a, M D, S(w), R S(w), v', (2b)'s drift
-    torque and D_w), and the complex one (``_alpha``'s, then the complex step's state)."""
-    size = _alpha_size(n, nw, na)
-    return size, 2 * n + (1 + na) + 4 * na + 4 * nw + na * na + 3 * n * n + n + nw * nw, \
-        size + 3 * n + n * n + 2 * n + nw
+def _shape(of: str, sizes: dict[str, int]) -> tuple[int, ...]:
+    """The shape a layout's size expression names: its factors, each a size's name or a number."""
+    return tuple(int(f) if f.isdigit() else sizes[f] for f in of.split("*"))
 
 
-@njit
-def fits_stack(n, nw, na):
+def work_layout(n: int, nw: int, na: int) -> dict[str, dict[str, tuple[int, ...]]]:
+    """array -> name -> where each part of the law's work arrays (``WORK``) sits: (start, stop) for a vector,
+    (start, rows, cols) for a matrix; and array -> its length under the name "size"."""
+    sizes = {"n": n, "nw": nw, "na": na, "m": 1 + na}
+    out = {}
+    for array, parts in WORK.items():
+        where, k = {}, 0
+        for name, of in parts:
+            shape = _shape(of, sizes)
+            length = int(np.prod(shape))
+            where[name] = (k, k + length) if len(shape) == 1 else (k, *shape)
+            k += length
+        where["size"] = k
+        sizes[f"{array}_work"] = k  # what a later array holds of this one (the complex step's _alpha work)
+        out[array] = where
+    return out
+
+
+def work_sizes(n: int, nw: int, na: int) -> tuple[int, int, int]:
+    """``law_of``'s three work arrays' lengths (``WORK``): ``_alpha``'s (real), the real temporaries, and the
+    complex one (``_alpha``'s, then the complex step's state)."""
+    layout = work_layout(n, nw, na)
+    return layout["alpha"]["size"], layout["real"]["size"], layout["complex"]["size"]
+
+
+def fits_stack(n: int, nw: int, na: int) -> bool:
     """Whether ``law_of``'s work arrays fit two ``scratch.buffer``s (else they come from the heap)."""
     size, n_l, n_c = work_sizes(n, nw, na)
     return size + n_l <= CAPACITY and n_c <= CAPACITY
+
+
+# The work arrays' layouts as constants of the vehicle's copy, by name, as ``_LAYOUT`` below for info: each a
+# (start, stop) or (start, rows, cols) that ``_vec`` and ``_mat`` slice by; the unbound template's are zeros.
+_DIMS = DIMS if DIMS is not None else (0, 0, 0)
+_WORK = work_layout(*_DIMS)
+_SIZES = work_sizes(*_DIMS)
+_FITS = fits_stack(*_DIMS)
+(_W_E, _W_A, _W_Z1, _W_PHI, _W_RHS, _W_T1, _W_T2, _W_BW, _W_SX, _W_B, _W_ALPHA, _W_BBT, _W_FV1, _W_FV2, _W_DV) = (
+    _WORK["alpha"][k] for k in ("e", "a", "z1", "phi", "rhs", "t1", "t2", "Bw", "Sx", "B", "alpha", "BBt", "fv1",
+                                "fv2", "Dv"))
+(_L_RV, _L_ALPHA_DOT, _L_Z2, _L_MPHI, _L_TA, _L_TB, _L_WDOT_ACT, _L_Z2W, _L_TW, _L_DRIFT, _L_DWA, _L_MDV, _L_SW,
+ _L_RW, _L_VDOT, _L_TORQUE, _L_DW) = (_WORK["real"][k] for k in ("Rv", "alpha_dot", "z2", "Mphi", "tA", "tB",
+                                                                  "wdot_act", "z2w", "tw", "drift", "Dwa", "MDv", "Sw",
+                                                                  "Rw", "vdot", "torque", "Dw"))
+_C_REF_C, _C_R_C, _C_P_C, _C_W_C, _C_V_C = (_WORK["complex"][k] for k in ("ref_c", "R_c", "p_c", "w_c", "v_c"))
+
+
+@njit(inline=True)
+def _vec(buf, at):
+    """The vector part of a work array at ``at`` = (start, stop)."""
+    return buf[at[0]:at[1]]
+
+
+@njit(inline=True)
+def _mat(buf, at):
+    """The matrix part of a work array at ``at`` = (start, rows, cols)."""
+    return matrix(buf, at[0], at[1], at[2])
 
 
 @njit(inline=True)  # called twice (real, complex) by law_of only: no code of its own
@@ -57,24 +115,16 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
     """e, z1, phi, B and alpha at one state (Steps 1-3), and the forces f_v1, f_v2 and (with ``split``) D(v)
     there; real or complex.
 
-    The vectors and matrices returned are views of ``work`` (``_alpha_size`` long, of the evaluation's
+    The vectors and matrices returned are views of ``work`` (``ALPHA_WORK``, of the evaluation's
     dtype): the law takes its work once per call, from its stack frame (``mjtrack.support.scratch``), not once
     per product.
     """
     n, nw, na = DIMS  # constants of the vehicle's copy: the loops over them unroll
     m = 1 + na
-    e, a, z1, phi = work[0:n], work[n:2 * n], work[2 * n:3 * n], work[3 * n:4 * n]
-    rhs, t1, t2 = work[4 * n:5 * n], work[5 * n:6 * n], work[6 * n:7 * n]
-    k = 7 * n
-    Bw, Sx = matrix(work, k, n, nw), matrix(work, k + n * nw, n, nw)
-    k += 2 * n * nw
-    B = matrix(work, k, n, m)
-    k += n * m
-    alpha = work[k:k + m]
-    k += m
-    kb = k  # B B', for a wide B
-    k += n * n
-    fv1, fv2, Dv = work[k:k + n], matrix(work, k + n, n, nw), matrix(work, k + n + n * nw, n, n)
+    e, a, z1, phi = _vec(work, _W_E), _vec(work, _W_A), _vec(work, _W_Z1), _vec(work, _W_PHI)
+    rhs, t1, t2 = _vec(work, _W_RHS), _vec(work, _W_T1), _vec(work, _W_T2)
+    Bw, Sx, B, alpha = _mat(work, _W_BW), _mat(work, _W_SX), _mat(work, _W_B), _vec(work, _W_ALPHA)
+    fv1, fv2, Dv = _vec(work, _W_FV1), _mat(work, _W_FV2), _mat(work, _W_DV)
     for i in range(n):
         t1[i] = p[i] - ref[0, i]
     mtv_to(e, R, t1)
@@ -125,7 +175,7 @@ def _alpha(prm, M, keMinv, Ce, MKphi, Smd, delta, ke, g1, act, unact, gamma_kin,
         else:
             alpha[:] = np.nan
     else:  # more inputs than dimensions: the minimum-norm alpha of Section 3
-        BBt = mm_to(matrix(work, kb, n, n), B, B.T)
+        BBt = mm_to(_mat(work, _W_BBT), B, B.T)
         d = det_small(BBt)
         if d != 0:
             mtv_to(alpha, B, solve_small_to(t1, BBt, rhs, d))
@@ -232,11 +282,12 @@ INFO = (("e", "n"), ("z1", "n"), ("phi", "n"), ("z2", "na"), ("alpha", "m"), ("a
 def info_layout(n: int, na: int) -> dict[str, tuple[int, int]]:
     """name -> (start, stop) of each part of ``info`` (``INFO``) for a vehicle with p in R^n and n_a actuated
     angular axes."""
-    size = {"n": n, "na": na, "m": 1 + na, "n*m": n * (1 + na), "1": 1}
+    sizes = {"n": n, "na": na, "m": 1 + na}
     out, k = {}, 0
     for name, of in INFO:
-        out[name] = (k, k + size[of])
-        k += size[of]
+        length = int(np.prod(_shape(of, sizes)))
+        out[name] = (k, k + length)
+        k += length
     return out
 
 
@@ -302,8 +353,8 @@ def law_into(F, ref, p, R, v, w, u1_flow, u, info):
     ref, p, R, v, w, u, info = borrowed((ref, p, R, v, w, u, info))
     n, nw, na = DIMS  # as in _alpha; specialise checked them against the model
     m = 1 + na
-    size, n_l, n_c = work_sizes(n, nw, na)
-    if fits_stack(n, nw, na):  # on this call's stack: no heap, no reference counts
+    size, n_l, n_c = _SIZES
+    if _FITS:  # on this call's stack: no heap, no reference counts
         real, cwork = buffer(np.float64), buffer(np.complex128)
         work, lw, cwork = real[:size], real[size:size + n_l], cwork[:n_c]
     else:
@@ -316,24 +367,13 @@ def law_into(F, ref, p, R, v, w, u1_flow, u, info):
     # alpha-dot along the flow (N7): alpha(x + i h x', t + i h) = alpha + i h alpha-dot + O(h^2),
     # with p_d at t + i h expanded to first order by the reference's own derivatives.
     hi = 1j * H
-    k = size
-    ref_c = matrix(cwork, k, 3, n)
-    k += 3 * n
-    R_c = matrix(cwork, k, n, n)
-    k += n * n
-    p_c, w_c, v_c = cwork[k:k + n], cwork[k + n:k + n + nw], cwork[k + n + nw:k + 2 * n + nw]
-    Rv, alpha_dot, z2, Mphi = lw[0:n], lw[n:n + m], lw[n + m:n + m + na], lw[n + m + na:2 * n + m + na]
-    j0 = 2 * n + m + na
-    tA, tB, wdot_act = lw[j0:j0 + na], lw[j0 + na:j0 + 2 * na], lw[j0 + 2 * na:j0 + 3 * na]
-    j0 += 3 * na
-    z2w, tw, drift = lw[j0:j0 + nw], lw[j0 + nw:j0 + 2 * nw], lw[j0 + 2 * nw:j0 + 3 * nw]
-    j0 += 3 * nw
-    Dwa, MDv = matrix(lw, j0, na, na), matrix(lw, j0 + na * na, n, n)
-    j0 += na * na + n * n
-    Sw, Rw = matrix(lw, j0, n, n), matrix(lw, j0 + n * n, n, n)
-    vdot = lw[j0 + 2 * n * n:j0 + 2 * n * n + n]
-    torque = lw[j0 + 2 * n * n + n:j0 + 2 * n * n + n + nw]
-    Dw = matrix(lw, j0 + 2 * n * n + n + nw, nw, nw)
+    ref_c, R_c, p_c, w_c, v_c = _mat(cwork, _C_REF_C), _mat(cwork, _C_R_C), _vec(cwork, _C_P_C), _vec(cwork, _C_W_C), \
+        _vec(cwork, _C_V_C)
+    Rv, alpha_dot, z2, Mphi = _vec(lw, _L_RV), _vec(lw, _L_ALPHA_DOT), _vec(lw, _L_Z2), _vec(lw, _L_MPHI)
+    tA, tB, wdot_act = _vec(lw, _L_TA), _vec(lw, _L_TB), _vec(lw, _L_WDOT_ACT)
+    z2w, tw, drift = _vec(lw, _L_Z2W), _vec(lw, _L_TW), _vec(lw, _L_DRIFT)
+    Dwa, MDv, Sw, Rw = _mat(lw, _L_DWA), _mat(lw, _L_MDV), _mat(lw, _L_SW), _mat(lw, _L_RW)
+    vdot, torque, Dw = _vec(lw, _L_VDOT), _vec(lw, _L_TORQUE), _mat(lw, _L_DW)
     for r in range(3):
         for i in range(n):
             ref_c[r, i] = ref[r, i] + hi * ref[r + 1, i]
