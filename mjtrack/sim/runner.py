@@ -207,6 +207,10 @@ def _controller(setup: Setup, isolated: bool, compile_only: bool) -> _Controller
     return _Controller(kind, P, X, module, own_model)
 
 
+#: The entries of the law's ``info`` (``kernel.TAIL``) the loop reads, by name (``_Built.at``).
+_READ = ("error", "health", "rank", "V3", "damping_min")
+
+
 @dataclass
 class _Built:
     """One run's loop state (``LoopState``) and what Python reads of it between segments and at the end."""
@@ -214,20 +218,21 @@ class _Built:
     arrays: LoopState
     columns: list[str]
     verdict: Verdict | None
-    at: list[int]
+    at: dict[str, int]
     n_steps: int
     layout: object
     clip: bool
 
 
-def _settings(setup: Setup, engine: bool, clip: bool, ctl: _Controller, at: list[int], n_steps: int,
+def _settings(setup: Setup, engine: bool, clip: bool, ctl: _Controller, at: dict[str, int], n_steps: int,
               frame_every: int | None, marker: int, marker_z: float) -> tuple[np.ndarray, np.ndarray]:
     """The loop's settings (``loopdata.settings``), by name."""
     law, dim = setup.law, setup.controller_model.dim
     return settings(
         has_law=law is not None, layout=layout_for(dim).kind, clip=bool(clip), control_every=setup.control_every,
-        log_every=setup.log_every, frame_every=frame_every or 0, n_steps=n_steps, error_at=at[0], health_at=at[1],
-        rank_at=at[2], v3_at=at[3], damping_at=at[4], noise=setup.noise is not None,
+        log_every=setup.log_every, frame_every=frame_every or 0, n_steps=n_steps, error_at=at["error"],
+        health_at=at["health"], rank_at=at["rank"], v3_at=at["V3"], damping_at=at["damping_min"],
+        noise=setup.noise is not None,
         delay_steps=setup.delay.steps if setup.delay is not None else 0, mocap=marker, dim=dim,
         engine=engine, external=setup.controller is not None and ctl.kind == 0, builtin=ctl.kind,
         b_at=law.slice_of("B")[0] if law is not None else 0, b_cols=law.B_shape[1] if law is not None else 0,
@@ -256,10 +261,10 @@ def _state(setup: Setup, plant: Plant, loop, ctl: _Controller, frame_every: int 
     if law is not None:
         C, I = law.packed
         info = np.zeros(law.info_size)
-        at = [law.index(k) for k in ("error", "health", "rank", "V3", "damping_min")]
+        at = {k: law.index(k) for k in _READ}
         verdict = Verdict(setup.certificate, setup.timestep, plant.kind, setup.max_position_error)
     else:
-        (C, I), info, at = no_law(), np.zeros(0), [0, 0, 0, 0, 0]
+        (C, I), info, at = no_law(), np.zeros(0), dict.fromkeys(_READ, 0)
         verdict = None
     vstate = verdict.state if verdict is not None else np.zeros(N_STATE)
     if noise is not None:
@@ -399,7 +404,7 @@ def _segments(setup: Setup, plant: Plant, loop, ctl: _Controller, built: _Built,
                     law.check_rank(LawOutput(st.u, st.info, law).B)
                 except RankError as exc:
                     si[loop.STATUS] = loop.SINGULAR
-                    message, v3_rank = str(exc), float(st.info[built.at[3]])
+                    message, v3_rank = str(exc), float(st.info[built.at["V3"]])
                 resume = 1
                 continue
             if code == loop.STEP:
