@@ -1,4 +1,4 @@
-"""Mutants of issue 39's choke points, each applied alone: does the test written for it kill it?
+"""Mutants of issue 39's choke points and issue 41's layouts, each applied alone: does its test kill it?
 
     python docs/tools/hostile_mutants.py
 
@@ -12,6 +12,8 @@ from mutate import main
 ISO, ST, CACHE = "tests/test_isolation.py", "tests/test_statuses.py", "tests/test_cache.py"
 OUT, INP = "tests/test_hostile_outputs.py", ["tests/test_hostile_inputs.py", "-m", "not physics"]
 PASS = "tests/test_hostile_pass.py"
+LOOP, LOG, LAW = "tests/test_loop.py", "tests/test_logformat.py", "tests/test_law_identities.py"
+THM = "tests/test_theorem1.py"
 MUTANTS = [
     # untrusted code only in the child, the protocol checked on the class, copies of what the verdict reads
     ("mjtrack/control/protocol.py", "    if not satisfies(cls):\n        raise ConfigError(key, f\"{target} {PROTOCOL}\")\n",
@@ -321,6 +323,27 @@ MUTANTS = [
     ("mjtrack/control/isolate.py", "        sys.pycache_prefix, sys.dont_write_bytecode = NO_PYCACHE, True\n", "",
      [ISO, "-k", "planted_bytecode"]),
 ]
+
+# Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's
+# offset. Each row is (file, old, new, test file, -k selection).
+LAYOUTS = (
+    ("mjtrack/sim/loopdata.py", '"err", "v3_0", "v3_peak",', '"err", "v3_peak", "v3_0",', LOOP, "named_once"),
+    ("mjtrack/sim/loopdata.py", '"status", "rows", "frames")', '"status", "frames", "rows")', LOOP, "named_once"),
+    ("mjtrack/sim/closedflow.py", '"nq", "nu2", "nact",', '"nq", "nact", "nu2",', LOOP, "closed_flows"),
+    ("mjtrack/sim/closedflow.py", "nu2=vehicle.G2.shape[1], nact=A.shape[1]",
+     "nu2=A.shape[1], nact=vehicle.G2.shape[1]", LOOP, "closed_flows"),
+    ("mjtrack/verdict/theorem1.py", '"err_t", "err_fail",', '"err_fail", "err_t",', THM, "state_is_named"),
+    ("mjtrack/support/logformat.py", '("p_d", "dim"), ("pdot_d", "dim")', '("pdot_d", "dim"), ("p_d", "dim")', LOG,
+     "column_what"),
+    ("mjtrack/support/logformat.py", '"p_d": [f"{a}_d" for a in axes], "pdot_d": [f"{a}dot_d" for a in axes]',
+     '"p_d": [f"{a}dot_d" for a in axes], "pdot_d": [f"{a}_d" for a in axes]', LOG, "column_what"),
+    ("mjtrack/support/logformat.py", '("attitude", "n_w")', '("attitude", "dim")', LOG, "column_what"),
+    ("mjtrack/sim/loop.py", "ctrl.shape[0] + LAW_TERMS\n", "ctrl.shape[0] + LAW_TERMS - 1\n", LOG, "column_what"),
+    ("mjtrack/sim/runner.py", 'zip(("V3", "V3_dot",', 'zip(("V3_dot", "V3",', LOG, "real_run"),
+    ("mjtrack/control/kernel.py", '("B", "n*m"), ("alpha", "m")', '("B", "m*n"), ("alpha", "m")', LAW, "work_arrays"),
+    ("mjtrack/control/kernel.py", "(_W_E, _W_A, _W_Z1,", "(_W_A, _W_E, _W_Z1,", LAW, "work_arrays"),
+)
+MUTANTS += [(rel, old, new, [tests, "-k", k]) for rel, old, new, tests, k in LAYOUTS]
 
 if __name__ == "__main__":
     raise SystemExit(main(MUTANTS))
