@@ -26,7 +26,7 @@ def _loadable(names) -> bool:
             pass
     return False
 
-#: Values MuJoCo 4.0's gl_context accepts on this system ('' is its default).
+#: Values MuJoCo 4.2's gl_context accepts (mujoco.rendering.classic.gl_context) on this system ('' is its default).
 VALID = ("egl", "osmesa", "glfw", "glx") if platform.system() == "Linux" else \
     ("glfw", "cgl") if platform.system() == "Darwin" else ("glfw", "wgl")
 _ALSO_VALID = ("enable", "enabled", "on", "true", "1", "", "disable", "disabled", "off", "false", "0")
