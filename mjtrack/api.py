@@ -23,7 +23,7 @@ import numpy as np
 
 from .inputs import scenario as _scenario
 from .errors import ConfigError
-from .support.validate import plain
+from .support.validate import plain, shown
 
 
 class Scenario:
@@ -48,6 +48,9 @@ class Scenario:
             raise ConfigError("scenario", f"expected a table of the scenario's sections, got {type(table).__name__}")
         # numpy's scalars as Python's (np.int64 is no int, np.float32 no float) and every key a string, as a
         # TOML file gives them: the checks and scenario.toml then see what a file would hold
+        if set is not None and not isinstance(set, Mapping):  # every door checks it: from_file too
+            raise ConfigError("set", f"expected a mapping of dotted keys to values, e.g. {{'controller.ke': 0.8}}; "
+                                     f"got {type(set).__name__} {shown(set)}")
         raw = plain(dict(table), "")
         for key, value in (set or {}).items():
             if not isinstance(key, str):

@@ -385,7 +385,7 @@ def cmd_campaign(args) -> int:
     with _signals.deferred():
         from .studies import campaign
 
-    camp = campaign.load(find(args.file, campaigns_dir()), overrides=args.overrides, samples=args.samples)
+    camp = campaign.load(find(args.file, campaigns_dir(), "campaign"), overrides=args.overrides, samples=args.samples)
     if args.sample is not None:
         from .studies.campaign.sample import scenario_for
 
@@ -587,7 +587,7 @@ def cmd_falsify(args) -> int:
     with _signals.deferred():
         from .studies import falsify
 
-    f = falsify.load(find(args.file, campaigns_dir()), optimizer=args.optimizer, overrides=args.overrides,
+    f = falsify.load(find(args.file, campaigns_dir(), "falsify"), optimizer=args.optimizer, overrides=args.overrides,
                      budget=args.budget, trials=args.trials)
     result = _searching(lambda: falsify.run(f, args.out, workers=args.workers, scheduler=args.scheduler,
                                             resume=args.resume, force=args.force, quiet=args.quiet,
@@ -600,7 +600,7 @@ def cmd_margins(args) -> int:
     with _signals.deferred():
         from .studies import margins
 
-    m = margins.load(find(args.file, campaigns_dir()), overrides=args.overrides, budget=args.budget)
+    m = margins.load(find(args.file, campaigns_dir(), "margins"), overrides=args.overrides, budget=args.budget)
     result = _searching(lambda: margins.run(m, args.out, workers=args.workers, scheduler=args.scheduler,
                                             resume=args.resume, force=args.force, quiet=args.quiet,
                                             report=not args.no_report), args.out)

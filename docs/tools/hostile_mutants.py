@@ -146,10 +146,10 @@ MUTANTS = [
     ("mjtrack/verdict/theorem1.py", "        decided = started and judged(status)\n", "        decided = started\n",
      ["tests/test_theorem1.py", "-k", "cut_short"]),
     # replays
-    ("mjtrack/outputs/report.py", "    extra = (\"--plant\", plant) if plant not in (None, \"mujoco\") else ()",
-     "    extra = ()", [ST, "-k", "plant_its_search"]),
-    ("mjtrack/studies/campaign/spec.py", "    if Path(camp.scenario).suffix != \".toml\" or Path(camp.scenario).is_absolute():",
-     "    if True:", [ST, "-k", "replays_from_anywhere"]),
+    ("mjtrack/outputs/report.py", "    plant_args = (\"--plant\", str(plant)) if plant not in (None, \"mujoco\") else ()",
+     "    plant_args = ()", [ST, "-k", "plant_its_search"]),
+    ("mjtrack/studies/campaign/spec.py", "    moved = scenario_mod.absolute_paths(raw, PATH_KEYS, Path(camp.path).resolve().parent)\n",
+     "    moved = raw\n", [ST, "-k", "replays_from_anywhere"]),
     # the cache
     ("mjtrack/support/_jit.py", "        if _regular(path + CHECKSUM) != hashlib.sha256(raw).hexdigest().encode():",
      "        if False:", [CACHE, "-k", "checksum"]),
@@ -299,7 +299,7 @@ MUTANTS = [
     ("mjtrack/inputs/tomlfile.py", "    except RecursionError:\n        value = None\n",
      "    except ZeroDivisionError:\n        value = None\n",
      ["tests/test_hostile_inputs.py", "-k", "nested_past or 500_deep"]),
-    ("mjtrack/inputs/tomlfile.py", "    if value is None or _too_deep(value):", "    if value is None:",
+    ("mjtrack/inputs/tomlfile.py", "    if value is None or too_deep(value) is not None:", "    if value is None:",
      ["tests/test_hostile_inputs.py", "-k", "nested_past or 500_deep"]),
     ("mjtrack/inputs/scenario.py", "tomlfile.loads(f\"v = {text}\", \"--set\", f\"the value of {path.strip()}\")",
      "tomllib.loads(f\"v = {text}\")", ["tests/test_hostile_inputs.py", "-k", "nested_past or 500_deep"]),
@@ -320,6 +320,30 @@ MUTANTS = [
      [ISO, "-k", "import_could_find"]),
     ("mjtrack/control/isolate.py", "        sys.pycache_prefix, sys.dont_write_bytecode = NO_PYCACHE, True\n", "",
      [ISO, "-k", "planted_bytecode"]),
+    # pass 11b: report.html's commands name the record's plant and absolute paths, a campaign's copy every path
+    ("mjtrack/outputs/report.py", 'record.get("plant"))} for name in record.get("controllers", {})]}',
+     'None)} for name in record.get("controllers", {})]}', ["tests/test_replays.py", "-k", "comparison"]),
+    ("mjtrack/outputs/report.py", 'summary.get("plant"))}],', 'None)}],', ["tests/test_replays.py", "-k", "rerun_command and (ode or continuous)"]),
+    ("mjtrack/outputs/report.py", '"--out", os.path.abspath(out)])', '"--out", str(out)])',
+     ["tests/test_replays.py", "-k", "rerun_command and mujoco"]),
+    ("mjtrack/studies/campaign/spec.py", 'for table in ("set", "grid")', 'for table in ("grid",)',
+     ["tests/test_replays.py", "-k", "campaigns_sample"]),
+    # every user path looked up through validate.path_stat: a path no filesystem takes is one line
+    ("mjtrack/support/paths.py", "    except OSError as exc:\n        why = {errno.ENAMETOOLONG",
+     "    except ZeroDivisionError as exc:\n        why = {errno.ENAMETOOLONG", ["tests/test_hostile_paths.py", "-k", "look_up and report"]),
+    ("mjtrack/support/shipped.py", 'if p.suffix != ".toml" and not is_file(key, p):',
+     'if p.suffix != ".toml" and not p.is_file():', ["tests/test_hostile_paths.py", "-k", "look_up and campaign"]),
+    ("mjtrack/outputs/rundir.py", "    st = path_stat(key, path, follow=False)\n",
+     "    st = os.lstat(path) if path.exists() else None\n", ["tests/test_hostile_paths.py", "-k", "look_up and plot"]),
+    ("mjtrack/studies/campaign/spec.py", "                if key in scenario_mod.PATH_KEYS:", "                if False:",
+     ["tests/test_hostile_paths.py", "-k", "look_up and grid"]),
+    ("mjtrack/outputs/rundir.py", "    path_stat(key, path, follow=False)  # a NUL byte", "    pass  # a NUL byte",
+     ["tests/test_hostile_paths.py", "-k", "saving"]),
+    # the API's doors: a caller's value nested past MAX_DEPTH, or a set= that is no mapping
+    ("mjtrack/support/validate.py", "    where = too_deep(value)\n    if where is not None:", "    where = None\n    if where is not None:",
+     ["tests/test_hostile_paths.py", "-k", "apis_doors"]),
+    ("mjtrack/api.py", "        if set is not None and not isinstance(set, Mapping):  # every door checks it",
+     "        if False:  # every door checks it", ["tests/test_hostile_paths.py", "-k", "apis_doors"]),
 ]
 
 if __name__ == "__main__":

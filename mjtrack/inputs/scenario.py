@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -36,6 +37,7 @@ from ..control.certificate import Certificate, certify
 from ..control.gains import Gains, positive, spd_matrix, synthesize, vector
 from ..control.law import AguiarHespanha
 from ..errors import ConfigError, RankError
+from ..support.paths import is_file
 from ..support.validate import shown, is_number, number
 from ..support.logformat import log_columns
 from ..support.geometry import euler_to_rot, quat_to_rot
@@ -197,6 +199,52 @@ def check_key(raw: dict, path: str, model=None) -> None:
         raise ConfigError(path, f"{section}.{sub} is a table: name one of its keys")
 
 
+#: The scenario's keys whose value may name a file, each with the suffix that makes it a path (a vehicle
+#: without ``.xml`` is a shipped name). Every such value is made absolute against the directory of the file
+#: that names it (``absolute_paths``), so a copy of that file elsewhere (a run's scenario.toml, a campaign's
+#: campaign.toml) still names the same file, from any directory.
+PATH_KEYS = {"vehicle": ".xml"}
+
+
+def absolute_paths(table: dict, keys: dict[str, str], base: Path) -> dict:
+    """A copy of ``table`` in which each relative path under one of the dotted ``keys`` (a string ending in
+    the key's suffix, or each such string of a list: a campaign's ``[grid]``) is made absolute against
+    ``base``: the one function that makes a file's paths portable. Values of other types are left to the
+    type checks.
+
+    Parameters
+    ----------
+    table : dict
+        A scenario's or a campaign file's table, as ``tomllib`` reads it; not changed.
+    keys : dict
+        Dotted key -> the suffix that makes its value a path (``PATH_KEYS``; a campaign's own, ``spec``).
+    base : Path
+        The directory relative paths are relative to.
+
+    Returns
+    -------
+    dict
+        ``table`` itself when nothing changed, else the changed copy.
+    """
+    def absolute(value, suffix):
+        if not isinstance(value, str) or not value.endswith(suffix) or os.path.isabs(value):
+            return value
+        joined = os.path.join(base, value)
+        try:  # realpath, not Path.resolve: a loop of links raises there; the look-up (path_stat) says so
+            return os.path.realpath(joined)
+        except ValueError:  # a NUL byte: refused, naming its key, where the file is looked up
+            return joined
+
+    out = table
+    for key, suffix in keys.items():
+        value = get_path(table, key)
+        moved = [absolute(v, suffix) for v in value] if isinstance(value, list) else absolute(value, suffix)
+        if moved != value:
+            out = copy.deepcopy(out) if out is table else out
+            set_path(out, key, moved)
+    return out
+
+
 def check(raw: dict) -> None:
     """Pass 1 on a scenario held as a dict (keys and types), as ``load`` does for a file."""
     _check_types({k: v for k, v in raw.items() if not k.startswith("_")})  # "_path" is load's note
@@ -211,19 +259,16 @@ def load(path: str | Path, overrides: list[str] = ()) -> dict:
         The raw scenario, with the file path under ``"_path"``.
     """
     path = Path(path)
-    if not path.is_file():
+    if not is_file("scenario", path):
         raise ConfigError("scenario", f"no such file: {path}")
     raw, _ = read_toml(path, "scenario")
-    in_file = raw.get("vehicle")
+    # A path is relative to what names it (the scenario file, or the command line's working directory for
+    # --set), so a run can be replayed from anywhere.
+    raw = absolute_paths(raw, PATH_KEYS, Path(os.path.realpath(path)).parent)
     for assignment in overrides:
         apply_override(raw, assignment)
+    raw = absolute_paths(raw, PATH_KEYS, Path.cwd())
     _check_types(raw)
-    # A vehicle given as a path is relative to the file that names it (the scenario, or the
-    # command line's working directory for --set), so a run can be replayed from anywhere.
-    veh = raw["vehicle"]
-    if veh.endswith(".xml") and not Path(veh).is_absolute():
-        base = path.resolve().parent if veh == in_file else Path.cwd()
-        raw["vehicle"] = str((base / veh).resolve())
     raw["_path"] = str(path)
     return raw
 

@@ -10,12 +10,9 @@ import tomllib
 from pathlib import Path
 
 from ..errors import ConfigError
+from ..support.nesting import MAX_DEPTH, too_deep
 
-
-#: How deep a TOML input may nest arrays and tables: far past any scenario's (a handful of levels) and well
-#: short of Python's recursion limit, which tomllib's parser, and each later walk of the value (validation,
-#: tomli_w, deepcopy), would otherwise reach with a traceback.
-MAX_DEPTH = 32
+__all__ = ["MAX_DEPTH", "description", "loads", "parse_toml", "read_toml"]
 
 
 def loads(text: str, key: str, where: str) -> dict:
@@ -25,21 +22,10 @@ def loads(text: str, key: str, where: str) -> dict:
         value = tomllib.loads(text)
     except RecursionError:
         value = None
-    if value is None or _too_deep(value):
+    if value is None or too_deep(value) is not None:
         raise ConfigError(key, f"{where} nests arrays or tables more than {MAX_DEPTH} deep; mjtrack reads at most "
                                f"{MAX_DEPTH} levels")
     return value
-
-
-def _too_deep(value) -> bool:
-    todo = [(value, 0)]  # a walk without recursion: the value may be as deep as the parser went
-    while todo:
-        v, depth = todo.pop()
-        if depth > MAX_DEPTH:
-            return True
-        if isinstance(v, dict | list):
-            todo += [(x, depth + 1) for x in (v.values() if isinstance(v, dict) else v)]
-    return False
 
 
 def read_toml(path: Path, key: str) -> tuple[dict, str]:

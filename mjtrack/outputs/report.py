@@ -115,15 +115,35 @@ def _figures(directory: Path, names=None) -> list[dict]:
     return out
 
 
-def _command(*argv) -> str:
-    return shlex.join(["mjtrack", *map(str, argv)])
+def _replay(verb: str, source: Path, out: Path, plant: str | None = None, *extra: str) -> str:
+    """The one maker of the page's commands: ``mjtrack VERB SOURCE [EXTRA] [--plant PLANT] --out OUT``.
 
+    Every argument is a fact of the directory's own records, never the command line as typed: both paths
+    absolute (the page travels, and is read from another directory than the one mjtrack ran in), and the
+    plant the record says its runs were made on (a run of the continuous-time plant, or a witness found
+    there, is another trajectory on MuJoCo's).
 
-def _replay(scenario: Path, out: str, plant: str | None) -> str:
-    """``mjtrack run`` of a witness or a held scenario on the plant its search ran on: a witness of the
-    continuous-time plant is no witness on MuJoCo's."""
-    extra = ("--plant", plant) if plant not in (None, "mujoco") else ()
-    return _command("run", scenario, *extra, "--out", out)
+    Parameters
+    ----------
+    verb : str
+        ``run``, or ``campaign`` for a campaign's ``--sample``.
+    source : Path
+        The scenario (or campaign) file the command reads, inside the directory.
+    out : Path
+        Where the replay writes.
+    plant : str or None
+        The record's ``plant``; None or ``mujoco`` (the command line's default) adds no ``--plant``.
+    *extra : str
+        Arguments after ``source`` (``--sample I``).
+
+    Returns
+    -------
+    str
+        The command, quoted for a POSIX shell.
+    """
+    plant_args = ("--plant", str(plant)) if plant not in (None, "mujoco") else ()
+    return shlex.join(["mjtrack", verb, os.path.abspath(source), *map(str, extra), *plant_args,
+                       "--out", os.path.abspath(out)])
 
 
 def _theorem1(t1: dict | None) -> dict | None:
@@ -155,8 +175,8 @@ def _run(directory: Path, summary: dict, shown: Path) -> dict:
             "requirements": [{"name": k, "robustness": _Number(k, f"requirements.{k}", v)}
                              for k, v in (summary.get("requirements") or {}).items()],
             "scenario_text": _text(directory, "scenario.toml"),
-            "reruns": [{"what": "this run", "command": _command("run", shown / "scenario.toml", "--out",
-                                                                f"{shown}-rerun")}],
+            "reruns": [{"what": "this run", "command": _replay("run", shown / "scenario.toml", Path(f"{shown}-rerun"),
+                                                               summary.get("plant"))}],
             "figures": _figures(directory)}
 
 
@@ -205,8 +225,9 @@ def _campaign(directory: Path, agg: dict, shown: Path) -> dict:
             "scenario_text": None if raw is None else raw.decode("utf-8"),
             "samples": [{"sample": r["sample"], "status": r["status"],
                          "error": _fmt(_float(r.get("final_position_error_m"))),
-                         "command": _command("campaign", shown / "campaign.toml", "--sample", r["sample"], "--out",
-                                             f"{shown}-sample{r['sample']}")} for r in worst],
+                         # no --plant: a campaign's sample runs on the plant its file gives it (plant_for)
+                         "command": _replay("campaign", shown / "campaign.toml", Path(f"{shown}-sample{r['sample']}"),
+                                            None, "--sample", r["sample"])} for r in worst],
             "figures": _figures(directory)}
 
 
@@ -220,8 +241,8 @@ def _comparison(directory: Path, record: dict, shown: Path) -> dict:
                             "numbers": [_Number(label, f"controllers.{name}.{k}", m.get(k), unit) for label, k, unit in keys],
                             "report": href if href and (directory / name / NAME).is_file() else None})
     return {"controllers": controllers, "figures": _figures(directory, ["comparison.png"]),
-            "reruns": [{"what": name, "command": _command("run", shown / name / "scenario.toml", "--out",
-                                                          f"{shown}-{name}")} for name in record.get("controllers", {})]}
+            "reruns": [{"what": name, "command": _replay("run", shown / name / "scenario.toml", Path(f"{shown}-{name}"),
+                                                         record.get("plant"))} for name in record.get("controllers", {})]}
 
 
 def _falsify(directory: Path, record: dict, shown: Path) -> dict:
@@ -230,7 +251,7 @@ def _falsify(directory: Path, record: dict, shown: Path) -> dict:
         w = t.get("witness")
         trials.append({"trial": t.get("trial"), "falsified": t.get("falsified"), "simulations": t.get("simulations"),
                        "robustness": _fmt(t.get("robustness_min")), "status": t.get("status"),
-                       "command": _replay(shown / w, f"{shown}-trial{t.get('trial')}", record.get("plant"))
+                       "command": _replay("run", shown / w, Path(f"{shown}-trial{t.get('trial')}"), record.get("plant"))
                        if w else None})
     return {"numbers": _numbers(record, [
         ("objective", "objective", ""), ("optimizer", "optimizer", ""), ("trials", "trials", ""),
@@ -250,7 +271,7 @@ def _margins(directory: Path, record: dict, shown: Path) -> dict:
             rerun = {}
             for what in ("witness", "held_scenario"):
                 w = e.get(what)
-                rerun[what] = _replay(shown / w, f"{shown}-{Path(w).stem}", record.get("plant")) if w else None
+                rerun[what] = _replay("run", shown / w, Path(f"{shown}-{Path(w).stem}"), record.get("plant")) if w else None
             paths.append({"name": e.get("name"), "objective": e.get("objective"), "key": e.get("key", "ray"), "from": _fmt(e.get("from")),
                           "to": _fmt(e.get("to")),
                           "held": _Number("held up to", f"{kind}.{k}.held_up_to", e.get("held_up_to")),

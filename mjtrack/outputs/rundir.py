@@ -36,6 +36,7 @@ import tempfile
 from pathlib import Path
 
 from ..errors import ConfigError, MjtrackError
+from ..support.paths import path_stat
 from . import files
 from .files import FILES_MARK, PARTIAL_MARK, RUN_MARK
 
@@ -102,12 +103,14 @@ def _check_length(key: str, path: Path) -> None:
                                f"would pass this filesystem's limit of {path_max}")
 
 
-def mark_kind(path: Path) -> str | None:
+def mark_kind(path: Path, key: str = "dir") -> str | None:
     """The kind of output (``run``, ``campaign``, ``comparison``, ...) whose mark ``path`` holds, or None.
 
-    None for a symlink, a non-directory, or a directory without a readable mark.
+    None for a symlink, a non-directory, or a directory without a readable mark; a ConfigError naming ``key``
+    for a path the filesystem cannot look up (``validate.path_stat``).
     """
-    if path.is_symlink() or not path.is_dir():
+    st = path_stat(key, path, follow=False)
+    if st is None or not stat.S_ISDIR(st.st_mode):  # a link (even to a directory) is no output directory
         return None
     try:
         kind = files.read_json(path / RUN_MARK).get("mjtrack")
@@ -151,6 +154,7 @@ def check_dir_target(key: str, arg: str, force: bool, kind: str = "run") -> Path
     if path.name in ("", ".", ".."):
         raise ConfigError(key, f"refusing {arg!r}: name a new directory, not . or .. or /")
     _check_length(key, path)
+    path_stat(key, path, follow=False)  # a NUL byte, a loop of links above it: one line, before resolve() raises
     if path.is_symlink():
         what = "a dangling symlink" if not path.exists() else "a symlink"
         raise ConfigError(key, f"refusing {path}: it is {what}; name a real directory")
@@ -186,6 +190,7 @@ def check_file_target(key: str, path: Path, force: bool, inside: Path | None = N
     needs no existing parent.
     """
     _check_length(key, path)
+    path_stat(key, path, follow=False)
     if path.is_symlink():
         raise ConfigError(key, f"refusing {path}: it is a symlink; name a regular file")
     if path.is_dir():

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..sim.runner import Result
+from ..support.paths import is_dir
 
 
 def _final_window(t: np.ndarray) -> np.ndarray:
@@ -176,7 +177,7 @@ class RunDir:
 
 def read_run(d: Path, need_scenario: bool = False) -> RunDir:
     """Read a run directory for ``plot`` or ``render``; every problem is a one-line ConfigError."""
-    if not d.is_dir():
+    if not is_dir("dir", d):
         raise _bad("dir", f"{d} is not a directory")
     from .rundir import mark_kind
 

@@ -35,11 +35,15 @@ def campaigns_dir() -> Path:
     return Path(os.environ.get("MJTRACK_CAMPAIGNS", _shipped("campaigns")))
 
 
-def find(arg: str | Path, folder: Path | None = None) -> Path:
-    """``arg`` as a file, or else the shipped ``<arg>.toml`` in ``folder`` (default: the scenarios)."""
+def find(arg: str | Path, folder: Path | None = None, key: str = "scenario") -> Path:
+    """``arg`` as a file, or else the shipped ``<arg>.toml`` in ``folder`` (default: the scenarios); a path
+    the filesystem cannot look up (too long, a NUL byte, a loop of links) is a ConfigError naming ``key``."""
+    from .paths import is_file
+
     p = Path(arg)
-    if p.suffix != ".toml" and not p.is_file():  # a directory of that name (a run's output) is not the file
+    # a directory of that name (a run's output) is not the file
+    if p.suffix != ".toml" and not is_file(key, p):
         shipped = (folder or scenarios_dir()) / f"{arg}.toml"
-        if shipped.is_file():
+        if is_file(key, shipped):
             return shipped
     return p

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from .nesting import MAX_DEPTH, too_deep
 
 __all__ = ["finite_array", "is_number", "number", "plain", "shown", "whole"]
 
@@ -94,16 +95,29 @@ def model_numbers(mjmodel, path) -> None:
 
 def plain(value: Any, key: str) -> Any:
     """A table from a Python caller as TOML would give it: numpy scalars as int, float or bool, and every
-    key a string (ConfigError naming ``key`` otherwise), copied through nested tables and lists."""
+    key a string (ConfigError naming ``key`` otherwise), copied through nested tables and lists.
+
+    The one door of a caller's values (``Scenario(table)``, ``set=``): a value nested past ``MAX_DEPTH``, a
+    TOML file's limit, or a list holding itself, is a ConfigError naming ``key``, never a RecursionError here
+    or in a later walk (the checks, tomli_w, deepcopy)."""
+    where = too_deep(value)
+    if where is not None:  # named by its field: the top key below ``key`` (a caller's table names none)
+        field = key if key or not isinstance(value, dict) else str(where[0])
+        raise ConfigError(field or "scenario", f"nests lists or tables more than {MAX_DEPTH} deep (or holds "
+                                               f"itself); mjtrack reads at most {MAX_DEPTH} levels, as a TOML file")
+    return _plain(value, key)
+
+
+def _plain(value: Any, key: str) -> Any:
     if isinstance(value, dict):
         out = {}
         for k, v in value.items():
             if not isinstance(k, str):
                 raise ConfigError(key or "scenario", f"keys are strings, got {type(k).__name__} {k!r}")
-            out[k] = plain(v, f"{key}.{k}" if key else k)
+            out[k] = _plain(v, f"{key}.{k}" if key else k)
         return out
     if isinstance(value, (list, tuple)):
-        return [plain(v, f"{key}[{i}]") for i, v in enumerate(value)]
+        return [_plain(v, f"{key}[{i}]") for i, v in enumerate(value)]
     if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, np.integer):

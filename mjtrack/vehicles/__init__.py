@@ -16,6 +16,7 @@ import mujoco
 
 from ..support import _mjlog
 from ..errors import ConfigError
+from ..support.paths import is_file
 from ..support.validate import model_numbers
 from .base import VehicleModel
 from .mjcf import compile_scene
@@ -74,7 +75,7 @@ def resolve(name_or_path: str) -> Path:
     """The scene file for a shipped vehicle name, or the given MJCF path."""
     p = Path(name_or_path)
     if p.suffix == ".xml":
-        if not p.is_file():
+        if not is_file("vehicle", p):
             raise ConfigError("vehicle", f"no such MJCF file: {p}")
         return p
     d = models_dir()
@@ -82,7 +83,7 @@ def resolve(name_or_path: str) -> Path:
         raise ConfigError("vehicle", f"the models directory {d} does not exist (check MJTRACK_MODELS); a vehicle can "
                                      "also be given as a path to an .xml file")
     scene = d / f"{name_or_path}_scene.xml"
-    if not scene.is_file():
+    if not is_file("vehicle", scene):
         shipped = sorted(f.name[: -len("_scene.xml")] for f in d.glob("*_scene.xml"))
         names = ", ".join(shipped) if shipped else f"(none: {d} has no *_scene.xml)"
         raise ConfigError("vehicle", f"expected one of {names} or a path to an .xml file, got {name_or_path!r}")

@@ -27,14 +27,16 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ... import vehicles
 from ...inputs import provenance
 from ...inputs import scenario as scenario_mod
 from ...control import protocol
 from ...control.gains import finite
 from ...errors import ConfigError
+from ...support.paths import is_file
 from ...support.validate import whole
 from ...support.shipped import scenarios_dir
-from ...inputs.tomlfile import read_toml
+from ...inputs.tomlfile import loads, read_toml
 
 TOP_KEYS = ("name", "description", "scenario", "samples", "seed", "timeout_s", "plant", "set", "vary", "grid",
             "requirements")
@@ -248,34 +250,38 @@ def _scenario_path(name: str, base_dir: Path) -> Path:
     p = Path(name)
     if p.suffix == ".toml":
         p = p if p.is_absolute() else base_dir / p
-        if not p.is_file():
+        if not is_file("scenario", p):
             raise ConfigError("scenario", f"no such scenario file: {p}")
         return p
     shipped = scenarios_dir() / f"{name}.toml"
-    if not shipped.is_file():
+    if not is_file("scenario", shipped):
         names = ", ".join(sorted(q.stem for q in scenarios_dir().glob("*.toml")))
         raise ConfigError("scenario", f"unknown scenario {name!r} (shipped: {names}; or a .toml path relative to "
                                       "the campaign file)")
     return shipped
 
 
-def portable_text(camp) -> str:
-    """The campaign's text as its output directory keeps it, with a relative ``scenario`` path made absolute:
-    the copy lives elsewhere than the file, and the report's ``--sample`` command reads the copy."""
-    import re
+#: A campaign file's keys that may name a file (relative to the campaign file), with the suffix that makes
+#: a value a path: its scenario, and each of the scenario's own path keys in [set] and [grid].
+PATH_KEYS = {"scenario": ".toml", **{f"{table}.{k}": suffix for table in ("set", "grid")
+                                     for k, suffix in scenario_mod.PATH_KEYS.items()}}
 
-    if Path(camp.scenario).suffix != ".toml" or Path(camp.scenario).is_absolute():
-        return camp.text
-    where = _scenario_path(camp.scenario, Path(camp.path).resolve().parent).resolve()
-    line = re.compile(r"^scenario\s*=.*$", re.M)  # a top-level key: before any [table] header
-    head_end = re.search(r"^\s*\[", camp.text, re.M)
-    head = camp.text[:head_end.start()] if head_end else camp.text
-    if len(line.findall(head)) != 1:
-        return camp.text
+
+def portable_text(camp) -> str:
+    """The campaign's text as its output directory keeps it, with every relative path (``PATH_KEYS``) made
+    absolute: the copy lives elsewhere than the file, and the report's ``--sample`` command reads the copy.
+    A text with no relative path is kept as it is, comments and all; else it is written anew by tomli_w
+    after the text's leading comment lines (the command line's ``--set``, said by ``_changed``)."""
     import tomli_w
 
-    entry = tomli_w.dumps({"scenario": str(where)}).strip()  # quoted as TOML: a path may hold any character
-    return line.sub(lambda _: entry, head, count=1) + camp.text[len(head):]
+    raw = loads(camp.text, "campaign", str(camp.path))
+    moved = scenario_mod.absolute_paths(raw, PATH_KEYS, Path(camp.path).resolve().parent)
+    if moved is raw:
+        return camp.text
+    lines = camp.text.splitlines(keepends=True)
+    head = "".join(next((lines[:j] for j, t in enumerate(lines) if not t.startswith("#")), lines))
+    return (f"{head}# {Path(camp.path).name} with its relative paths made absolute, as this copy reads them\n"
+            + tomli_w.dumps(moved))
 
 
 def vector_size(base: dict, key: str, dim: int, nw: int) -> int | None:
@@ -367,7 +373,7 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
         Naming the offending key, for every malformed file listed in the module docstring.
     """
     path = Path(path)
-    if not path.is_file():
+    if not is_file("campaign", path):
         raise ConfigError("campaign", f"no such file: {path}")
     raw, text = read_toml(path, "campaign")
     if overrides or samples is not None or any(v is not None for v in (search or {}).values()):
@@ -419,9 +425,8 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
         if name in base.get("requirements", {}):
             raise ConfigError(f"requirements.{name}", f"is also a requirement of {sc_path.name}: give it another name")
         base.setdefault("requirements", {})[name] = formula
-    vehicle_path = settings.get("vehicle")
-    if isinstance(vehicle_path, str) and vehicle_path.endswith(".xml") and not Path(vehicle_path).is_absolute():
-        base["vehicle"] = str((path.resolve().parent / vehicle_path).resolve())
+    # a path in [set] (and [grid], below) is relative to the campaign file, as its scenario's is to its own
+    base = scenario_mod.absolute_paths(base, scenario_mod.PATH_KEYS, path.resolve().parent)
     try:
         scenario_mod.check(base)
         setup = scenario_mod.build(base)  # the base scenario itself must be valid
@@ -449,6 +454,7 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
         if not isinstance(values, list) or not values:
             raise ConfigError(f'grid."{key}"', f"expected a non-empty list of values, got {values!r}")
         grid[key] = values
+    grid = scenario_mod.absolute_paths(grid, scenario_mod.PATH_KEYS, path.resolve().parent)
     plant = _plants(raw.get("plant", "mujoco"))
     if isinstance(plant, list):
         grid = {PLANT_KEY: plant, **grid}
@@ -477,5 +483,7 @@ def _check_grid_values(base: dict, grid: dict[str, list]) -> None:
             scenario_mod.set_path(scen, key, copy.deepcopy(value))
             try:
                 scenario_mod.check(scen)
+                if key in scenario_mod.PATH_KEYS:  # a file that is not there, or no path, is the file's error too
+                    vehicles.resolve(value)
             except ConfigError as exc:
                 raise ConfigError(f'grid."{key}"[{j}]', exc.message) from None

@@ -1,0 +1,157 @@
+"""Every command report.html prints replays what it names, from any directory (README, Replays).
+
+Each kind of output is made as a user would, from one directory and with relative paths (``--out o``, a
+campaign's vehicle relative to its file, runs on a plant other than MuJoCo's); then every command its page
+shows is run as printed from another directory, and the replay must be the run it names: the same plant,
+and the same numbers where the run is deterministic.
+"""
+
+import csv
+import html
+import json
+import re
+import shlex
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjtrack.outputs import report
+from mjtrack.support.shipped import models_dir
+
+from conftest import run_cli
+
+pytestmark = pytest.mark.physics
+
+CAMPAIGN = """name = "{name}"
+scenario = "hovercraft_unicycle"
+seed = 1
+{samples}{plant}[set]
+duration = 0.2
+vehicle = "models/hovercraft_scene.xml"
+{extra}"""
+VARY = """[vary]
+"controller.ke" = { uniform = [0.3, 0.5] }
+"""
+# Every trial falsified at once (an error never below 1 mm): each trial has a witness to replay.
+FALSIFY = """[requirements]
+tight = "always (err <= 0.001)"
+[falsify]
+objective = "tight"
+budget = 2
+trials = 1
+population = 2
+optimizer = "random"
+[vary]
+"controller.ke" = { uniform = [0.3, 0.5] }
+"""
+MARGINS = """[margins]
+objective = "theorem1.error_bound"
+tolerance = 0.2
+directions = { "controller.model.damping_scale" = { from = 1.0, to = 0.05 } }
+"""
+
+
+def _commands(page: Path) -> list[str]:
+    """Every command the page shows, unquoted from its HTML."""
+    return [html.unescape(c) for c in re.findall(r'<code class="cmd">([^<]*)</code>', page.read_text())]
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    """Output directories of each kind, made with relative paths from ``made/here``."""
+    root = tmp_path_factory.mktemp("made")
+    here = root / "here"
+    (here / "models").mkdir(parents=True)
+    for name in ("hovercraft.xml", "hovercraft_scene.xml"):
+        shutil.copy(models_dir() / name, here / "models" / name)
+    (here / "c.toml").write_text(CAMPAIGN.format(name="c", samples="samples = 2\n", plant="", extra=VARY))
+    (here / "f.toml").write_text(CAMPAIGN.format(name="f", samples="", plant='plant = "ode"\n', extra=FALSIFY))
+    (here / "m.toml").write_text(CAMPAIGN.format(name="m", samples="", plant='plant = "ode"\n', extra=MARGINS))
+    argvs = {
+        "run-continuous": ["run", "hovercraft_unicycle", "--plant", "continuous", "--set", "duration=0.2"],
+        "run-ode": ["run", "hovercraft_unicycle", "--plant", "ode", "--set", "duration=0.2"],
+        "run-mujoco": ["run", "hovercraft_unicycle", "--set", "duration=0.2"],
+        "comparison": ["compare", "hovercraft_unicycle", "--controllers", "aguiar-hespanha,lookahead", "--plant",
+                       "ode", "--set", "duration=0.2"],
+        "campaign": ["campaign", "c.toml", "--workers", "1"],
+        "falsify": ["falsify", "f.toml", "--workers", "1"],
+        "margins": ["margins", "m.toml", "--workers", "1"],
+    }
+    from mjtrack.cli import main
+
+    mp = pytest.MonkeyPatch()
+    mp.chdir(here)  # every path the commands name is relative to here, as a user types them
+    try:
+        for kind, argv in argvs.items():
+            extra = ["--no-figures"] if kind.startswith(("run", "comparison")) else []
+            assert main([*argv, "--out", kind, "--quiet", *extra]) == 0, kind
+    finally:
+        mp.undo()
+    elsewhere = root / "elsewhere"
+    elsewhere.mkdir()
+    return here, elsewhere
+
+
+def _replayed(command: str, elsewhere: Path, monkeypatch, capsys) -> Path:
+    """Run ``command`` as printed, from ``elsewhere``; the directory it wrote."""
+    argv = shlex.split(command)
+    assert argv[0] == "mjtrack"
+    monkeypatch.chdir(elsewhere)
+    code, _, err = run_cli([*argv[1:], "--quiet"], capsys)
+    assert code == 0, (command, err)
+    out = Path(argv[argv.index("--out") + 1])
+    assert out.is_absolute(), command  # the page names no directory relative to where it was made
+    return out
+
+
+def _log(d: Path) -> np.ndarray:
+    return np.loadtxt(d / "log.csv", delimiter=",", skiprows=1)
+
+
+@pytest.mark.parametrize("kind", ["run-continuous", "run-ode", "run-mujoco"])
+def test_a_runs_rerun_command_replays_it_on_its_plant_from_elsewhere(made, kind, monkeypatch, capsys):
+    here, elsewhere = made
+    (command,) = _commands(here / kind / report.NAME)
+    out = _replayed(command, elsewhere, monkeypatch, capsys)
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (here / kind, out))
+    assert b["plant"] == a["plant"] == kind.split("-")[1]
+    assert np.array_equal(_log(here / kind), _log(out), equal_nan=True)  # the same trajectory, number for number
+
+
+def test_each_run_of_a_comparison_replays_on_the_comparisons_plant(made, monkeypatch, capsys):
+    here, elsewhere = made
+    commands = _commands(here / "comparison" / report.NAME)
+    assert len(commands) == 2
+    for command in commands:
+        out = _replayed(command, elsewhere, monkeypatch, capsys)
+        name = out.name.removeprefix("comparison-")
+        original = here / "comparison" / name
+        assert json.loads((out / "summary.json").read_text())["plant"] == "ode"
+        assert np.array_equal(_log(original), _log(out), equal_nan=True)
+
+
+def test_a_campaigns_sample_replays_with_its_relative_vehicle_from_elsewhere(made, monkeypatch, capsys):
+    here, elsewhere = made
+    with open(here / "campaign" / "runs.csv", newline="") as f:
+        rows = {r["sample"]: r for r in csv.DictReader(f)}
+    commands = _commands(here / "campaign" / report.NAME)
+    assert len(commands) == 2
+    for command in commands:
+        out = _replayed(command, elsewhere, monkeypatch, capsys)
+        summary = json.loads((out / "summary.json").read_text())
+        sample = shlex.split(command)[shlex.split(command).index("--sample") + 1]
+        assert summary["final_position_error_m"] == pytest.approx(float(rows[sample]["final_position_error_m"]),
+                                                                  rel=1e-9)
+        assert summary["plant"] == "mujoco"
+
+
+@pytest.mark.parametrize("kind", ["falsify", "margins"])
+def test_a_searchs_witnesses_replay_on_its_plant_from_elsewhere(made, kind, monkeypatch, capsys):
+    here, elsewhere = made
+    commands = _commands(here / kind / report.NAME)
+    assert commands, f"the {kind} page shows no command to replay"
+    for command in commands:
+        out = _replayed(command, elsewhere, monkeypatch, capsys)
+        assert json.loads((out / "summary.json").read_text())["plant"] == "ode", command
