@@ -53,7 +53,8 @@ def test_run_writes_summary_log_and_figures(tmp_path, capsys):
     assert list(columns) == header and all(columns[c]["unit"] and columns[c]["meaning"] for c in header)
     assert columns["e_x"]["unit"] == "m" and "BODY frame" in columns["e_x"]["meaning"]
     assert columns["t"]["unit"] == "s" and columns["r"]["unit"] == "rad/s" and columns["u2_0"]["unit"] == "N m"
-    assert sorted(p.name for p in (out / "figures").iterdir()) == ["figure1_xy.png", "figure2_states.png"]
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["figure1_xy.png", "figure2_states.png",
+                                                                  "theorem1.png"]
     assert (out / "figures" / "figure1_xy.png").read_bytes()[:4] == b"\x89PNG"
     assert "final error" in stdout
     t1 = summary["theorem1"]  # each check apart, with its margin, and the plant it is about
@@ -294,7 +295,8 @@ def test_plot_draws_figures_3_and_4_for_the_auv(tmp_path):
     out = tmp_path / "a"
     assert main(["run", "auv_helix", "--out", str(out), "--set", "duration=2", "--no-figures"]) == 0
     assert main(["plot", str(out)]) == 0
-    assert sorted(p.name for p in (out / "figures").iterdir()) == ["figure3_trajectory.png", "figure4_states.png"]
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["figure3_trajectory.png", "figure4_states.png",
+                                                                  "theorem1.png"]
     summary = json.loads((out / "summary.json").read_text())
     assert {"max_abs_roll_deg", "max_abs_pitch_deg"} <= set(summary) and "euler_rpy" in summary["final"]
 

@@ -591,7 +591,7 @@ def _fake_log(d: Path) -> None:
 def test_plot_reads_the_log_and_frames_through_the_one_reader(tmp_path, rel, how):
     from mjtrack.outputs.summary import read_run
 
-    d = fake_run(tmp_path / "d", {"summary.json": "{}\n"})
+    d = fake_run(tmp_path / "d", {"summary.json": "{\"duration_s\": 1.0, \"steps\": 1000}\n"})
     _fake_log(d)
     assert read_run(d).frames is None
     _plant_read(tmp_path, d, rel, how)
