@@ -93,3 +93,29 @@ def test_the_laws_terms_land_in_their_named_columns_of_a_real_run(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert col["V3"][0] == pytest.approx(summary["theorem1"]["V3_0"], rel=1e-12)
     assert np.nanmin(col["sigma_min_B"]) == pytest.approx(summary["min_sigma_B"], rel=1e-2)
+
+
+@pytest.mark.physics  # two 0.5 s runs, one per layout
+@pytest.mark.parametrize("name", ["hovercraft_unicycle", "quadrotor_helix"])
+def test_the_loops_frames_are_the_rows_frame_rows_rebuilds_from_the_log(name):
+    # frames.npy's row has one declaration (logformat.FRAME): the compiled loop writes it and a run saved
+    # without frames is rebuilt from its log by video.frame_rows. Where both exist they must agree, block by
+    # block, or a video drawn from one shows another run than one drawn from the other.
+    from mjtrack.outputs.video import frame_rows
+    from mjtrack.sim import runner
+    from mjtrack.support.logformat import frame_layout
+
+    setup = build(name, "duration=0.5")
+    res = runner.run(setup, runner.make_plant(setup, "mujoco"), frame_every=setup.log_every)
+    dim = setup.vehicle.model.dim
+    rebuilt = frame_rows(res.columns, res.log, dim)
+    at = {t: i for i, t in enumerate(res.frames[:, 0])}
+    both = [(at[t], j) for j, t in enumerate(rebuilt[:, 0]) if t in at]
+    assert len(both) >= 10
+    layout = frame_layout(dim, sum(c.startswith("qpos_") for c in res.columns))
+    assert res.frames.shape[1] == rebuilt.shape[1] == layout["qpos"][1]
+    for block, (start, stop) in layout.items():
+        for i, j in both:
+            # err: the loop's distance ||p - p_d|| and the log's ||R'(p - p_d)||, equal but for rounding
+            np.testing.assert_allclose(res.frames[i, start:stop], rebuilt[j, start:stop], rtol=1e-12, atol=1e-13,
+                                       err_msg=block)

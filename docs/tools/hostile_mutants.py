@@ -386,6 +386,8 @@ LAYOUTS = (
     ("mjtrack/sim/runner.py", 'zip(("V3", "V3_dot",', 'zip(("V3_dot", "V3",', LOG, "real_run"),
     ("mjtrack/control/kernel.py", '("B", "n*m"), ("alpha", "m")', '("B", "m*n"), ("alpha", "m")', LAW, "work_arrays"),
     ("mjtrack/control/kernel.py", "(_W_E, _W_A, _W_Z1,", "(_W_A, _W_E, _W_Z1,", LAW, "work_arrays"),
+    ("mjtrack/support/logformat.py", 'FRAME = (("t", "1"), ("p_d", "dim"), ("err", "1"), ("qpos", "nq"))',
+     'FRAME = (("t", "1"), ("err", "1"), ("p_d", "dim"), ("qpos", "nq"))', LOG, "frame_rows_rebuilds"),
 )
 MUTANTS += [(rel, old, new, [tests, "-k", k]) for rel, old, new, tests, k in LAYOUTS]
 

@@ -243,11 +243,12 @@ def read_run(d: Path, need_scenario: bool = False) -> RunDir:
             frames = _array(raw)
         except (OSError, ValueError, EOFError) as exc:
             raise _bad(str(fpath), f"is not a readable array ({str(exc).splitlines()[0]})") from None
-        dim = 3 if "z" in columns else 2
-        nq = sum(c.startswith("qpos_") for c in columns)
-        if frames.ndim != 2 or frames.shape[1] != 2 + dim + nq or len(frames) == 0 \
+        from ..support.logformat import frame_layout
+
+        width = frame_layout(3 if "z" in columns else 2, sum(c.startswith("qpos_") for c in columns))["qpos"][1]
+        if frames.ndim != 2 or frames.shape[1] != width or len(frames) == 0 \
                 or not np.issubdtype(frames.dtype, np.floating):
-            raise _bad(str(fpath), f"has shape {frames.shape} {frames.dtype}; expected (frames, {2 + dim + nq}) floats")
+            raise _bad(str(fpath), f"has shape {frames.shape} {frames.dtype}; expected (frames, {width}) floats")
         wrong = _times_wrong(frames[:, 0], until)
         if wrong:
             raise _bad(str(fpath), f"has a time column {wrong}: not frames that mjtrack wrote")

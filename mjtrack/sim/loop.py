@@ -250,7 +250,7 @@ def advance(k_begin, k_end, resume, table, chunk_at, z, z_base, st):
             s[MAX_ERR] = err
         final = k == n_steps or si[STATUS] != OK
         if fe > 0 and k % fe == 0:
-            f = frames[si[FRAMES]]
+            f = frames[si[FRAMES]]  # logformat.FRAME's blocks; tests/test_logformat.py holds the two to each other
             f[0] = t
             f[1:1 + dim] = ref[0]
             f[1 + dim] = err

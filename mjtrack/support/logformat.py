@@ -21,6 +21,22 @@ def row_layout(dim: int, n_u2: int, n_act: int, nq: int) -> dict[str, tuple[int,
     return out
 
 
+#: frames.npy's row (a video's frame), in order, sizes as ``ROW``'s: the time, p_d, ||p - p_d|| and qpos. The
+#: compiled loop writes it (``mjtrack.sim.loop.advance``), ``mjtrack.outputs.video.frame_rows`` rebuilds it from
+#: a log, and ``mjtrack.outputs.summary.read_run`` checks a saved one's width by it.
+FRAME = (("t", "1"), ("p_d", "dim"), ("err", "1"), ("qpos", "nq"))
+
+
+def frame_layout(dim: int, nq: int) -> dict[str, tuple[int, int]]:
+    """block -> (start, stop) of each of ``FRAME``'s blocks in a frame row."""
+    sizes = {"1": 1, "dim": dim, "nq": nq}
+    out, k = {}, 0
+    for block, of in FRAME:
+        out[block] = (k, k + sizes[of])
+        k += sizes[of]
+    return out
+
+
 def log_columns(dim: int, actuator_names: tuple[str, ...], nq: int, n_u2: int) -> list[str]:
     """Column names of log.csv for an n-dimensional vehicle with ``n_u2`` torques: ``ROW``'s blocks, named."""
     axes = "xyz"[:dim]
