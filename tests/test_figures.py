@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose
 
 from mjtrack.outputs.figures import THEOREM1, Log, drawable, malformed, theorem1_figure
@@ -76,10 +77,12 @@ def test_each_first_violation_is_marked_on_every_panel():
 
 
 @pytest.mark.parametrize("key, value", [("V3_0", "2"), ("epsilon_m", float("nan")), ("lambda_per_s", True),
-                                        ("holds", "yes"), ("plant", 3), ("decay", None)])
+                                        ("holds", "yes"), ("plant", 3), ("decay", None),
+                                        ("error_bound", {}), ("decay", {"t_first_violation_s": None}),
+                                        ("error_bound", {"t_first_violation_s": "1", "margin_min": 0.1})])
 def test_a_record_not_of_mjtracks_form_is_named_and_not_drawn(key, value):
     record = {**_record(), key: value}
-    assert malformed(_record()) is None and malformed(record) == key
+    assert malformed(_record()) is None and malformed(record).split(".")[0] == key  # pass 12: {} was a KeyError
     assert drawable(record) is (key == "V3_0" and value is None)
     assert not drawable(None) and not drawable({**_record(), "V3_0": None})
 
@@ -179,3 +182,53 @@ def test_norms_stay_finite_where_the_rows_are():
     assert np.isinf(got[3]) and np.isnan(got[4])
     normal = np.random.default_rng(1).normal(size=(200, 3))
     assert (norms(normal) == np.linalg.norm(normal, axis=1)).all()  # bit for bit where norm does not overflow
+
+
+# --- pass 12: a user's text in a figure is drawn as written where it is no formula -------------------------
+
+@settings(max_examples=150, deadline=None)
+@given(name=st.text(alphabet=st.sampled_from(list("ab$\\^_{}x ")), min_size=1, max_size=16))
+def test_no_users_text_can_fail_a_figure(name):
+    # Pass 12: "x$\nope$" as a scenario's, a campaign's or a margins search's name, or a varied description,
+    # failed the save (or tight_layout) after every simulation had run, and nothing was written.
+    import io
+
+    from mjtrack.outputs.figures import subplots
+
+    fig, ax = subplots(figsize=(2, 2))
+    ax.plot([0, 1], [0, 1], label=f"a{name}")  # a label starting "_" is no legend entry
+    ax.set_title(name)
+    ax.set_xlabel(name)
+    ax.set_xticks([0, 1], [name, "ok"])
+    ax.legend()
+    fig.suptitle(name)
+    fig.tight_layout()
+    fig.savefig(io.BytesIO(), format="png", dpi=20)
+
+
+def test_a_formula_of_mjtracks_stays_a_formula_and_a_broken_one_is_drawn_as_written():
+    from mjtrack.outputs.figures import as_written, subplots
+
+    fig, ax = subplots(figsize=(2, 2))
+    good, bad = ax.set_title(r"$\|e\|$ [m]"), ax.set_xlabel("x$\\nope$")
+    as_written(fig)
+    assert good.get_parse_math() and not bad.get_parse_math()
+
+
+def test_every_figure_of_mjtrack_is_made_through_the_one_figure_class():
+    # the choke point holds only if no module makes a matplotlib figure of its own
+    from conftest import ROOT
+
+    found = [f"{p.relative_to(ROOT)}" for p in sorted((ROOT / "mjtrack").rglob("*.py"))
+             if p.name != "figures.py" or p.parent.name != "outputs"
+             if any(s in p.read_text() for s in ("matplotlib.figure", "pyplot", "plt.figure"))]
+    assert found == [], found
+
+
+@pytest.mark.physics
+def test_a_run_named_like_a_broken_formula_writes_its_results(tmp_path, capsys):
+    out = tmp_path / "r"
+    code, _, err = run_cli(["run", "hovercraft_unicycle", "--out", str(out), "--set", 'name="x$\\nope$"',
+                            "--set", "duration=0.2"], capsys)
+    assert code == 0 and "Traceback" not in err, err
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["figure1_xy.png", "figure2_states.png", THEOREM1]

@@ -993,3 +993,49 @@ def test_a_handed_over_time_column_that_is_not_a_runs_is_one_line(a_real_run, tm
     code, _, err = run_cli([command, str(d), *extra], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "time column" in err and where in err, err
     assert sorted(p.name for p in (d / "figures").iterdir()) == before and not (tmp_path / "v.gif").exists()
+
+
+# --- the twelfth pass: what plot reads of a campaign directory handed over ------------------------------------
+
+TRACE_DAMAGE = {"fewer points in e": lambda d: d.update(e=d["e"][:, :10]),
+                "samples of text": lambda d: d.update(sample=np.array(["a"] * len(d["sample"]))),
+                "no points": lambda d: d.update(t=d["t"][:, :0], e=d["e"][:, :0], V3=d["V3"][:, :0])}
+
+
+@pytest.mark.physics  # the campaign above, then plot on copies
+@pytest.mark.parametrize("damage", sorted(TRACE_DAMAGE) + ["meta {}", "meta without scenario", "epsilon 1e200"])
+def test_plot_of_a_campaign_with_damaged_traces_or_record_is_one_line_or_a_figure(a_campaign, tmp_path, capsys,
+                                                                                  damage):
+    # Pass 12: traces of unequal points, text samples or no points, a campaign-meta.json without its keys, and
+    # an epsilon of 1e200 (whose square overflows a Python float) were tracebacks.
+    import csv
+
+    from mjtrack.studies.campaign.store import _line, checksum
+
+    out = tmp_path / "o"
+    shutil.copytree(a_campaign / "o", out, symlinks=True)
+    if damage in TRACE_DAMAGE:
+        with np.load(out / "traces.npz") as npz:
+            d = {k: npz[k] for k in npz.files}
+        TRACE_DAMAGE[damage](d)
+        np.savez(out / "traces.npz", **d)
+        want = "traces.npz is damaged"
+    elif damage.startswith("meta"):
+        meta = json.loads((out / "campaign-meta.json").read_text())
+        (out / "campaign-meta.json").write_text(json.dumps({} if damage == "meta {}" else
+                                                           {k: v for k, v in meta.items() if k != "scenario"}))
+        want = "campaign-meta.json lacks"
+    else:
+        rows = list(csv.reader(open(out / "runs.csv", newline="")))
+        h = rows[0]
+        for r in rows[1:]:
+            r[h.index("theorem1.epsilon_m")] = "1e200"
+            r[h.index("row_crc32")] = checksum(r, h)
+        (out / "runs.csv").write_text("".join(_line(r) for r in rows))
+        want = None
+    code, _, err = run_cli(["plot", str(out)], capsys)
+    assert "Traceback" not in err, err
+    if want is None:
+        assert code == 0, err
+    else:
+        assert code == 2 and len(err.strip().splitlines()) == 1 and want in err, err

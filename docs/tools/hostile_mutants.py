@@ -366,6 +366,15 @@ MUTANTS = [
      ["tests/test_hostile_paths.py", "-k", "apis_doors"]),
     ("mjtrack/api.py", "        if set is not None and not isinstance(set, Mapping):  # every door checks it",
      "        if False:  # every door checks it", ["tests/test_hostile_paths.py", "-k", "apis_doors"]),
+    # pass 12: plot of a campaign handed over: its traces' points and types, its record's keys, a huge epsilon
+    ("mjtrack/studies/campaign/report.py", '        if len({tr[k].shape for k in ("t", "e", "V3")}) != 1 or (n and tr["t"].shape[1] == 0):\n',
+     '        if False:\n', [OUT, "-k", "damaged_traces_or_record and points"]),
+    ("mjtrack/studies/campaign/report.py", "    if missing:\n        raise ValueError(f\"{META} lacks",
+     "    if False:\n        raise ValueError(f\"{META} lacks", [OUT, "-k", "damaged_traces_or_record and meta"]),
+    ("mjtrack/studies/campaign/report.py", "    eps = _drawable(float(np.nanmedian(eps)))", "    eps = (float(np.nanmedian(eps)))",
+     [OUT, "-k", "damaged_traces_or_record and epsilon"]),
+    ("mjtrack/outputs/figures.py", '        for key in ("t_first_violation_s", "margin_min"):',
+     '        for key in ():', ["tests/test_figures.py", "-k", "form"]),
 ]
 
 # Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's

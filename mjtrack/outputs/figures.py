@@ -7,7 +7,39 @@ from pathlib import Path
 import numpy as np
 # Figures are files, never windows: a bare Figure draws with Agg when saved, and skips pyplot's
 # import (backends, global state), a large share of every run's start-up.
-from matplotlib.figure import Figure
+from matplotlib.figure import Figure as _Figure
+
+
+def as_written(fig) -> None:
+    """Draw every text of ``fig`` that matplotlib's mathtext cannot parse as the characters it holds.
+
+    Names come from users' files (a scenario's, a campaign's, a varied description's, a plant's in a
+    summary.json handed over) and matplotlib reads text between $ signs as a formula: "x$\\nope$" failed
+    the save after the whole run. mjtrack's own labels are formulas that parse, and stay formulas."""
+    from matplotlib.mathtext import MathTextParser
+    from matplotlib.text import Text
+
+    parser = MathTextParser("path")
+    for text in fig.findobj(Text):
+        s = text.get_text()
+        if "$" in s and text.get_parse_math():
+            try:
+                parser.parse(s, dpi=72, prop=text.get_fontproperties())
+            except ValueError:  # mathtext's parse errors are ValueErrors
+                text.set_parse_math(False)
+
+
+class Figure(_Figure):
+    """matplotlib's Figure, through which every figure of mjtrack is made: each layout and each save first
+    draws any text mathtext cannot parse as written (``as_written``), so no user's name can fail a figure."""
+
+    def tight_layout(self, *args, **kwargs):
+        as_written(self)
+        return super().tight_layout(*args, **kwargs)
+
+    def savefig(self, *args, **kwargs):
+        as_written(self)
+        return super().savefig(*args, **kwargs)
 
 
 def subplots(*args, figsize, margins=None, **kwargs):
@@ -257,8 +289,9 @@ def malformed(record: dict) -> str | None:
         part = record.get(check)
         if not isinstance(part, dict):
             return check
-        if part.get("t_first_violation_s") is not None and not real(part["t_first_violation_s"]):
-            return f"{check}.t_first_violation_s"
+        for key in ("t_first_violation_s", "margin_min"):  # each present, a number or null, as mjtrack writes them
+            if key not in part or (part[key] is not None and not real(part[key])):
+                return f"{check}.{key}"
     return None
 
 

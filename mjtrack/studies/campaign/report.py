@@ -166,9 +166,9 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     paths = []
     name = meta["campaign"]
     eps = [_num(r.get("theorem1.epsilon_m", "")) for r in rows]
-    eps = float(np.nanmedian(eps)) if np.isfinite(eps).any() else math.nan
+    eps = _drawable(float(np.nanmedian(eps))) if np.isfinite(eps).any() else math.nan  # 1e200 squared overflows
     lam = [_num(r.get("theorem1.lambda_per_s", "")) for r in rows]
-    lam = float(np.nanmedian(lam)) if np.isfinite(lam).any() else math.nan
+    lam = _drawable(float(np.nanmedian(lam))) if np.isfinite(lam).any() else math.nan
     status = {int(r["sample"]): r["status"] for r in rows}
 
     # 1. every run's ||e(t)|| on a log axis, with the certified envelope
@@ -393,9 +393,23 @@ def key_unit(key: str) -> str:
     return next((unit for prefix, unit in KEY_UNITS if base == prefix or base.startswith(prefix)), "")
 
 
+#: The entries of campaign-meta.json that the aggregate and the figures read.
+META_KEYS = ("campaign", "scenario", "samples", "wall_time_s", "workers", "backend")
+
+
 def read_meta(directory: Path) -> dict:
-    """The campaign's own record (written at its start, updated at its end)."""
-    return files.read_json(directory / META)
+    """The campaign's own record (written at its start, updated at its end).
+
+    Raises
+    ------
+    ValueError
+        If it is not a table holding ``META_KEYS`` (a directory handed over may hold anything).
+    """
+    meta = files.read_json(directory / META)
+    missing = [k for k in META_KEYS if k not in meta] if isinstance(meta, dict) else list(META_KEYS)
+    if missing:
+        raise ValueError(f"{META} lacks {', '.join(missing)}")
+    return meta
 
 
 def _traces(path: Path) -> dict | None:
@@ -414,6 +428,11 @@ def _traces(path: Path) -> dict | None:
         n = len(tr["sample"])
         if tr["sample"].ndim != 1 or any(tr[k].ndim != 2 or len(tr[k]) != n for k in ("t", "e", "V3")):
             raise ValueError("its arrays do not agree in shape")
+        if len({tr[k].shape for k in ("t", "e", "V3")}) != 1 or (n and tr["t"].shape[1] == 0):
+            raise ValueError("its traces do not all have the same points")
+        if not np.issubdtype(tr["sample"].dtype, np.integer) or \
+                not all(np.issubdtype(tr[k].dtype, np.floating) for k in ("t", "e", "V3")):
+            raise ValueError("its samples are not integers or its traces not real numbers")
     except Exception as exc:  # zipfile, pickle and format errors all mean one thing here
         raise ConfigError("dir", f"{path} is damaged ({type(exc).__name__}: {str(exc)[:80]}); --resume "
                                  "rebuilds it from traces.bin") from None
