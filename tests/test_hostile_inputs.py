@@ -309,6 +309,29 @@ def test_a_value_nested_to_the_limit_is_read():
     assert scenario.parse_assignment("x=[[1, 2], [3, 4]]") == ("x", [[1, 2], [3, 4]])
 
 
+# --- the twelfth pass: a dotted key path deeper than a file may nest is one line, at the one path setter ------
+
+def test_a_key_path_deeper_than_the_limit_is_one_line_never_a_recursionerror(tmp_path, capsys):
+    # The twelfth pass: --set controller.params.a.a...a=1 (3000 levels) was a RecursionError traceback (rc 1).
+    # (A campaign's [set] writes such a key as TOML, refused by the file's nesting limit.)
+    key = "controller.params." + ".".join(["a"] * 3000)
+    shutil.copy(ROOT / "tests" / "data" / "ctl_example.py", tmp_path / "myctl.py")
+    args = ["run", str(HOVER), "--out", str(tmp_path / "o"), "--set",
+            'controller={type="python",target="myctl:Constant"}', "--set", f"{key}=1"]
+    code, _, err = run_cli(args, capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "key path of 3002 keys" in err, err
+    assert "controller.params.a" in err and not (tmp_path / "o").exists()
+
+
+def test_a_key_path_as_deep_as_the_limit_is_set():
+    from mjtrack.inputs import tomlfile
+
+    raw = {}
+    scenario.set_path(raw, ".".join(["a"] * tomlfile.MAX_DEPTH), 1)
+    with pytest.raises(ConfigError, match=f"at most {tomlfile.MAX_DEPTH} levels"):
+        scenario.set_path({}, ".".join(["a"] * (tomlfile.MAX_DEPTH + 1)), 1)
+
+
 @pytest.mark.parametrize("command", ["run", "--set", "campaign"])
 def test_the_issue_s_500_deep_array_is_one_line_for_each_command(tmp_path, capsys, command):
     deep = tmp_path / "deep.toml"

@@ -149,6 +149,10 @@ def _nested_dict(depth: int):
     return functools.reduce(lambda a, _: {"a": a}, range(depth), {})
 
 
+#: A dotted key 3002 keys deep (the twelfth pass: a RecursionError from the tables set_path made for it).
+DEEP_KEY = "controller.params" + ".a" * 3000
+
+
 def _holds_itself():
     x = []
     x.append(x)
@@ -162,10 +166,12 @@ def _holds_itself():
     (lambda: mjtrack.Scenario({"name": "x", "reference": _nested_dict(40)}), "reference"),
     (lambda: mjtrack.Scenario.from_file(SCENARIO, set={"initial.position": _holds_itself()}), "initial.position"),
     (lambda: mjtrack.Scenario({"name": "x", "initial": {"position": _holds_itself()}}), "initial"),
+    (lambda: mjtrack.Scenario.from_file(SCENARIO, set={DEEP_KEY: 1}), DEEP_KEY[:60] + "..."),
+    (lambda: mjtrack.run(SCENARIO, set={DEEP_KEY: 1}), DEEP_KEY[:60] + "..."),
     (lambda: mjtrack.load_scenario(SCENARIO, set=[("duration", 1)]), "set"),
     (lambda: mjtrack.Scenario.from_file(SCENARIO, set=[("duration", 1)]), "set"),
 ], ids=["set list 5000 deep", "set dict 5000 deep", "table 5000 deep", "table 40 deep", "set holds itself",
-        "table holds itself", "load_scenario set a list", "from_file set a list"])
+        "table holds itself", "set key path 3000 deep", "run set key path 3000 deep", "load_scenario set a list", "from_file set a list"])
 def test_the_apis_doors_refuse_what_a_toml_file_could_not_hold(call, key):
     with pytest.raises(ConfigError) as exc:
         call()

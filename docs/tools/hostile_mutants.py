@@ -366,6 +366,9 @@ MUTANTS = [
      ["tests/test_hostile_paths.py", "-k", "apis_doors"]),
     ("mjtrack/api.py", "        if set is not None and not isinstance(set, Mapping):  # every door checks it",
      "        if False:  # every door checks it", ["tests/test_hostile_paths.py", "-k", "apis_doors"]),
+    # the twelfth pass: a dotted key path deeper than MAX_DEPTH, refused where it is set
+    ("mjtrack/inputs/scenario.py", "    if len(keys) > tomlfile.MAX_DEPTH:\n", "    if False:\n",
+     ["tests/test_hostile_inputs.py", "tests/test_hostile_paths.py", "-k", "key_path or apis_doors"]),
 ]
 
 # Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's

@@ -131,8 +131,14 @@ def apply_override(raw: dict, assignment: str) -> None:
 
 
 def set_path(raw: dict, path: str, value: Any) -> None:
-    """Set the dotted ``path`` (``controller.model.mass_scale``) to ``value``, making tables on the way."""
+    """Set the dotted ``path`` (``controller.model.mass_scale``) to ``value``, making tables on the way.
+
+    A path of more than ``MAX_DEPTH`` keys is refused: the tables it would make nest deeper than a TOML file
+    may (each later walk of the scenario would reach Python's recursion limit)."""
     keys = path.split(".")
+    if len(keys) > tomlfile.MAX_DEPTH:
+        raise ConfigError(path[:60] + ("..." if len(path) > 60 else ""),
+                          f"a key path of {len(keys)} keys; mjtrack reads at most {tomlfile.MAX_DEPTH} levels")
     table = raw
     for k in keys[:-1]:
         table = table.setdefault(k, {})
