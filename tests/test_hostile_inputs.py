@@ -323,6 +323,36 @@ def test_a_key_path_deeper_than_the_limit_is_one_line_never_a_recursionerror(tmp
     assert "controller.params.a" in err and not (tmp_path / "o").exists()
 
 
+# --- the twelfth pass: an input TOML file past its size limit is refused before it is read ------------------
+
+@pytest.mark.parametrize("command", ["run", "campaign", "falsify", "margins", "campaign's scenario"])
+def test_an_input_file_past_the_size_limit_is_one_line_before_it_is_read(tmp_path, capsys, command):
+    # The twelfth pass: a 1 GiB sparse file named as a scenario was read whole (2.2 GB of memory, 8 s).
+    from mjtrack.inputs import tomlfile
+
+    big = tmp_path / "big.toml"
+    with open(big, "wb") as f:  # sparse: no disk used
+        f.truncate(tomlfile.MAX_BYTES + 1)
+    (tmp_path / "c.toml").write_text(f'name = "dc"\nscenario = "{big}"\nsamples = 1\n')
+    out = str(tmp_path / "o")
+    args = {"run": ["run", str(big), "--out", out], "campaign": ["campaign", str(big), "--out", out],
+            "falsify": ["falsify", str(big), "--out", out], "margins": ["margins", str(big), "--out", out],
+            "campaign's scenario": ["campaign", str(tmp_path / "c.toml"), "--out", out]}[command]
+    code, _, err = run_cli(args, capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"big.toml is {tomlfile.MAX_BYTES + 1} bytes" in err and f"at most {tomlfile.MAX_BYTES} bytes" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_input_file_at_the_size_limit_is_read(tmp_path):
+    from mjtrack.inputs import tomlfile
+
+    path = tmp_path / "s.toml"
+    path.write_bytes(b'name = "x"\n' + b"#" * (tomlfile.MAX_BYTES - 12) + b"\n")
+    assert path.stat().st_size == tomlfile.MAX_BYTES
+    assert tomlfile.read_toml(path, "scenario")[0] == {"name": "x"}
+
+
 def test_a_key_path_as_deep_as_the_limit_is_set():
     from mjtrack.inputs import tomlfile
 

@@ -369,6 +369,9 @@ MUTANTS = [
     # the twelfth pass: a dotted key path deeper than MAX_DEPTH, refused where it is set
     ("mjtrack/inputs/scenario.py", "    if len(keys) > tomlfile.MAX_DEPTH:\n", "    if False:\n",
      ["tests/test_hostile_inputs.py", "tests/test_hostile_paths.py", "-k", "key_path or apis_doors"]),
+    # the twelfth pass: an input TOML file past MAX_BYTES, refused by its size before it is read
+    ("mjtrack/inputs/tomlfile.py", "    if size > MAX_BYTES or len(raw) > MAX_BYTES:\n", "    if False:\n",
+     ["tests/test_hostile_inputs.py", "-k", "size_limit"]),
 ]
 
 # Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's

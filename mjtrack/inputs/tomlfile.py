@@ -6,13 +6,14 @@ imports neither numpy, MuJoCo nor numba.
 
 from __future__ import annotations
 
+import os
 import tomllib
 from pathlib import Path
 
 from ..errors import ConfigError
 from ..support.nesting import MAX_DEPTH, too_deep
 
-__all__ = ["MAX_DEPTH", "description", "loads", "parse_toml", "read_toml"]
+__all__ = ["MAX_BYTES", "MAX_DEPTH", "description", "loads", "parse_toml", "read_toml"]
 
 
 def loads(text: str, key: str, where: str) -> dict:
@@ -28,12 +29,23 @@ def loads(text: str, key: str, where: str) -> dict:
     return value
 
 
+#: The largest input TOML file read (4 MiB): the shipped scenarios and campaigns are a few kB; a file past it
+#: is refused before it is read (a sparse file of many GiB would otherwise be read whole, twice its size in memory).
+MAX_BYTES = 4 << 20
+
+
 def read_toml(path: Path, key: str) -> tuple[dict, str]:
-    """(parsed table, text) of a TOML file; every failure a one-line ConfigError under ``key``."""
+    """(parsed table, text) of a TOML file; every failure a one-line ConfigError under ``key``, a file of more
+    than ``MAX_BYTES`` one (its size taken by fstat on the opened descriptor, and at most one byte more read)."""
     try:
-        raw = path.read_bytes()
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            raw = f.read(MAX_BYTES + 1) if size <= MAX_BYTES else b""
     except OSError as exc:
         raise ConfigError(key, f"cannot read {path}: {exc.strerror or exc}") from None
+    if size > MAX_BYTES or len(raw) > MAX_BYTES:
+        raise ConfigError(key, f"{path} is {max(size, len(raw))} bytes; mjtrack reads an input file of at most "
+                               f"{MAX_BYTES} bytes ({MAX_BYTES >> 20} MiB)")
     return parse_toml(raw, path, key)
 
 
