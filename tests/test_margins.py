@@ -246,6 +246,13 @@ def _file(tmp_path, duration=6.0, tolerance=0.02, directions=DAMPING, extra="", 
     (DAMPING, "", '"controller.model.damping_scale" = 0.5',
      'margins.directions."controller.model.damping_scale": controller.model.damping_scale is also in [set]'),
     ("", "", "", "margins.directions: expected a table [margins.directions] with at least one direction"),
+    # the twelfth pass: a direction named as the search names its rays (or NAME--OBJECTIVE) shared their files
+    ('ray0 = { key = "controller.model.damping_scale", from = 1.0, to = 0.3 }', "", "",
+     "margins.directions.ray0: a direction's name may not be rayK"),
+    ('Ray12 = { key = "controller.model.damping_scale", from = 1.0, to = 0.3 }', "", "",
+     "margins.directions.Ray12: a direction's name may not be rayK"),
+    ('"d--theorem1.decay" = { key = "controller.model.damping_scale", from = 1.0, to = 0.3 }', "", "",
+     "margins.directions.d--theorem1.decay: a direction's name may not be rayK"),
     (DAMPING, "budget = 100000000", '[vary]\n"initial.yaw" = { uniform = [-0.3, 0.3] }',
      "margins.budget: the search may make up to"),
 ])

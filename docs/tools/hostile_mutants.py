@@ -372,6 +372,11 @@ MUTANTS = [
     # the twelfth pass: an input TOML file past MAX_BYTES, refused by its size before it is read
     ("mjtrack/inputs/tomlfile.py", "    if size > MAX_BYTES or len(raw) > MAX_BYTES:\n", "    if False:\n",
      ["tests/test_hostile_inputs.py", "-k", "size_limit"]),
+    # the twelfth pass: a margins direction named as the search names its rays, or NAME--OBJECTIVE
+    ("mjtrack/studies/margins/spec.py", 'if re.fullmatch(r"ray[0-9]+", name, re.IGNORECASE) or "--" in name:',
+     'if "--" in name:', ["tests/test_margins.py", "-k", "bad_margins_table"]),
+    ("mjtrack/studies/margins/spec.py", 'if re.fullmatch(r"ray[0-9]+", name, re.IGNORECASE) or "--" in name:',
+     'if re.fullmatch(r"ray[0-9]+", name, re.IGNORECASE):', ["tests/test_margins.py", "-k", "bad_margins_table"]),
 ]
 
 # Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's

@@ -160,6 +160,9 @@ def _direction(name: str, table, base: dict, camp: Campaign, tolerance) -> Direc
         shown = name if name.isprintable() and len(name) <= 64 else f"{name[:40]!r}... ({len(name)} characters)"
         raise ConfigError(f"margins.directions.{shown}", "a direction's name is 1-64 letters, digits, '_', '.', '-', "
                                                           "'[' or ']', not starting with '.' or '-' and without '..'")
+    if re.fullmatch(r"ray[0-9]+", name, re.IGNORECASE) or "--" in name:  # the search's own names (search.paths)
+        raise ConfigError(f"margins.directions.{name}", "a direction's name may not be rayK (the search names its "
+                                                        "rays ray0, ray1, ...) nor hold '--' (it writes NAME--OBJECTIVE)")
     where = f'margins.directions."{name}"'
     if not isinstance(table, dict):
         raise ConfigError(where, "expected a table { from = ..., to = ... }")
