@@ -814,6 +814,29 @@ def test_render_refuses_a_scenario_that_links_outside_the_directory(a_real_run, 
     assert not (tmp_path / "v.gif").exists()
 
 
+@pytest.mark.physics  # the 0.2 s run above, rendered on copies
+@pytest.mark.parametrize("end, duration", [(2.5e6, 3e6), (2.5e299, 1e308), (1e308, 1e308)], ids=["5e6 frames", "2.5e299 s", "1e308 s"])
+def test_render_counts_the_frames_of_the_log_it_renders_not_the_scenarios_duration(a_real_run, tmp_path, capsys,
+                                                                                  end, duration):
+    # The twelfth pass: MAX_FRAMES was checked on scenario.toml's 0.2 s, the frames cut from the log's last time:
+    # a log and summary.json saying 2.5e6 s hung rendering 5e6 frames; 1e308 s was a ValueError traceback.
+    d = tmp_path / "run"
+    shutil.copytree(a_real_run, d, symlinks=True)
+    lines = (d / "log.csv").read_text().splitlines()
+    rows = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    rows[:, 0] = np.linspace(0.0, end, len(rows))
+    (d / "log.csv").write_text("\n".join([lines[0], *(",".join(repr(float(x)) for x in r) for r in rows)]) + "\n")
+    summary = json.loads((d / "summary.json").read_text())
+    (d / "summary.json").write_text(json.dumps({**summary, "duration_s": duration}))
+    (d / "frames.npy").unlink(missing_ok=True)
+    for name in ("log.csv", "summary.json"):
+        _rehash(d, name)
+    code, _, err = _no_hang(lambda: run_cli(["render", str(d), "--video", str(tmp_path / "v.gif"), "--size", "32x24",
+                                             "--quiet"], capsys), seconds=120)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "frames, more than" in err, err
+    assert f"{end:g} s" in err and not (tmp_path / "v.gif").exists()
+
+
 # --- the eleventh pass: the cells of a table read back are text a user could have written ---------------------
 
 @functools.cache

@@ -377,6 +377,11 @@ MUTANTS = [
      'if "--" in name:', ["tests/test_margins.py", "-k", "bad_margins_table"]),
     ("mjtrack/studies/margins/spec.py", 'if re.fullmatch(r"ray[0-9]+", name, re.IGNORECASE) or "--" in name:',
      'if re.fullmatch(r"ray[0-9]+", name, re.IGNORECASE):', ["tests/test_margins.py", "-k", "bad_margins_table"]),
+    # the twelfth pass: render's frame count checked on the time the frames are cut from, and counted without overflow
+    ("mjtrack/outputs/video.py", "    opts.check_length(duration, dt)\n", "",
+     ["tests/test_hostile_outputs.py", "-k", "counts_the_frames and not 5e6"]),
+    ("mjtrack/outputs/video.py", "if steps <= (MAX_FRAMES + 1) * every else None", "if True else None",
+     ["tests/test_hostile_outputs.py", "-k", "counts_the_frames and not 5e6"]),
 ]
 
 # Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's

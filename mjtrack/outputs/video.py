@@ -120,10 +120,13 @@ class VideoOptions:
         return max(1, round(self.speed / (self.fps * dt)))
 
     def check_length(self, duration: float, dt: float) -> int:
-        """The number of frames a run of ``duration`` gives; refuses more than ``MAX_FRAMES``."""
-        n = int(round(duration / dt)) // self.frame_every(dt) + 1
-        if n > MAX_FRAMES:
-            raise ConfigError("--speed", f"{duration:g} s at --fps {self.fps:g} and --speed {self.speed:g} makes {n} "
+        """The number of frames a run of ``duration`` gives; refuses more than ``MAX_FRAMES`` (and a duration too
+        long, or not a number, to count its steps: a handed-over log's last time may be 1e308 s)."""
+        every, steps = self.frame_every(dt), float(duration) / dt  # a float: numpy would warn at an overflow
+        n = int(round(steps)) // every + 1 if steps <= (MAX_FRAMES + 1) * every else None  # False for NaN too
+        if n is None or n > MAX_FRAMES:
+            many = n if n is not None else f"about {steps / every:.3g}"
+            raise ConfigError("--speed", f"{duration:g} s at --fps {self.fps:g} and --speed {self.speed:g} makes {many} "
                                          f"frames, more than {MAX_FRAMES}; raise --speed or lower --fps")
         return n
 
@@ -361,7 +364,9 @@ class _Writer:
 
 
 def frame_times(duration: float, opts: VideoOptions, dt: float) -> np.ndarray:
-    """Simulated times of the frames: every ``frame_every`` steps from 0 to the end."""
+    """Simulated times of the frames: every ``frame_every`` steps from 0 to the end. Their count is checked here,
+    on the ``duration`` the frames are cut from (``render``: the log's last time, not its scenario's duration)."""
+    opts.check_length(duration, dt)
     k = opts.frame_every(dt)
     return np.arange(0, int(round(duration / dt)) + 1, k) * dt
 
