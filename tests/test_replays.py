@@ -34,6 +34,18 @@ vehicle = "models/hovercraft_scene.xml"
 VARY = """[vary]
 "controller.ke" = { uniform = [0.3, 0.5] }
 """
+# The twelfth pass: a vehicle drawn by [vary] as a path relative to the campaign file (was read against the cwd,
+# and kept relative in the output's campaign.toml).
+VARIED_VEHICLE = """name = "cv"
+scenario = "hovercraft_unicycle"
+seed = 1
+samples = 2
+[set]
+duration = 0.2
+[vary]
+vehicle = { choice = ["models/hovercraft_scene.xml"] }
+"controller.ke" = { uniform = [0.3, 0.5] }
+"""
 # Every trial falsified at once (an error never below 1 mm): each trial has a witness to replay.
 FALSIFY = """[requirements]
 tight = "always (err <= 0.001)"
@@ -67,6 +79,7 @@ def made(tmp_path_factory):
     for name in ("hovercraft.xml", "hovercraft_scene.xml"):
         shutil.copy(models_dir() / name, here / "models" / name)
     (here / "c.toml").write_text(CAMPAIGN.format(name="c", samples="samples = 2\n", plant="", extra=VARY))
+    (here / "cv.toml").write_text(VARIED_VEHICLE)
     (here / "f.toml").write_text(CAMPAIGN.format(name="f", samples="", plant='plant = "ode"\n', extra=FALSIFY))
     (here / "m.toml").write_text(CAMPAIGN.format(name="m", samples="", plant='plant = "ode"\n', extra=MARGINS))
     argvs = {
@@ -76,6 +89,7 @@ def made(tmp_path_factory):
         "comparison": ["compare", "hovercraft_unicycle", "--controllers", "aguiar-hespanha,lookahead", "--plant",
                        "ode", "--set", "duration=0.2"],
         "campaign": ["campaign", "c.toml", "--workers", "1"],
+        "campaign-vary": ["campaign", "cv.toml", "--workers", "1"],
         "falsify": ["falsify", "f.toml", "--workers", "1"],
         "margins": ["margins", "m.toml", "--workers", "1"],
     }
@@ -132,11 +146,13 @@ def test_each_run_of_a_comparison_replays_on_the_comparisons_plant(made, monkeyp
         assert np.array_equal(_log(original), _log(out), equal_nan=True)
 
 
-def test_a_campaigns_sample_replays_with_its_relative_vehicle_from_elsewhere(made, monkeypatch, capsys):
+@pytest.mark.parametrize("kind", ["campaign", "campaign-vary"])
+def test_a_campaigns_sample_replays_with_its_relative_vehicle_from_elsewhere(made, kind, monkeypatch, capsys):
     here, elsewhere = made
-    with open(here / "campaign" / "runs.csv", newline="") as f:
+    with open(here / kind / "runs.csv", newline="") as f:
         rows = {r["sample"]: r for r in csv.DictReader(f)}
-    commands = _commands(here / "campaign" / report.NAME)
+    assert {r["status"] for r in rows.values()} == {"ok"}
+    commands = _commands(here / kind / report.NAME)
     assert len(commands) == 2
     for command in commands:
         out = _replayed(command, elsewhere, monkeypatch, capsys)
@@ -145,6 +161,17 @@ def test_a_campaigns_sample_replays_with_its_relative_vehicle_from_elsewhere(mad
         assert summary["final_position_error_m"] == pytest.approx(float(rows[sample]["final_position_error_m"]),
                                                                   rel=1e-9)
         assert summary["plant"] == "mujoco"
+
+
+def test_a_campaign_whose_vary_draws_a_relative_vehicle_runs_from_elsewhere(made, monkeypatch, capsys):
+    # The twelfth pass: the drawn path was read against the cwd: from elsewhere every row was invalid.
+    here, elsewhere = made
+    monkeypatch.chdir(elsewhere)
+    code, _, err = run_cli(["campaign", str(here / "cv.toml"), "--workers", "1", "--out", "cv-elsewhere", "--quiet"],
+                           capsys)
+    assert code == 0, err
+    with open(elsewhere / "cv-elsewhere" / "runs.csv", newline="") as f:
+        assert {r["status"] for r in csv.DictReader(f)} == {"ok"}
 
 
 @pytest.mark.parametrize("kind", ["falsify", "margins"])

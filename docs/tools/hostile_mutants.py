@@ -382,6 +382,13 @@ MUTANTS = [
      ["tests/test_hostile_outputs.py", "-k", "counts_the_frames and not 5e6"]),
     ("mjtrack/outputs/video.py", "if steps <= (MAX_FRAMES + 1) * every else None", "if True else None",
      ["tests/test_hostile_outputs.py", "-k", "counts_the_frames and not 5e6"]),
+    # the twelfth pass: a campaign's [vary] choice of relative vehicle paths, made absolute at load and in its copy
+    ("mjtrack/inputs/scenario.py", '        if isinstance(value, dict) and isinstance(value.get("choice"), list):',
+     "        if False:", ["tests/test_replays.py", "-k", "campaign"]),
+    ("mjtrack/studies/campaign/spec.py", 'drawn = scenario_mod.absolute_paths(raw.get("vary", {}), scenario_mod.PATH_KEYS, '
+     'path.resolve().parent)', 'drawn = raw.get("vary", {})', ["tests/test_replays.py", "-k", "campaign"]),
+    ("mjtrack/studies/campaign/spec.py", 'for table in ("set", "grid", "vary")', 'for table in ("set", "grid")',
+     ["tests/test_replays.py", "-k", "campaign"]),
 ]
 
 # Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's

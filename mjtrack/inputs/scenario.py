@@ -214,7 +214,8 @@ PATH_KEYS = {"vehicle": ".xml"}
 
 def absolute_paths(table: dict, keys: dict[str, str], base: Path) -> dict:
     """A copy of ``table`` in which each relative path under one of the dotted ``keys`` (a string ending in
-    the key's suffix, or each such string of a list: a campaign's ``[grid]``) is made absolute against
+    the key's suffix, or each such string of a list: a campaign's ``[grid]``, or of a ``{ choice = [...] }``:
+    its ``[vary]``) is made absolute against
     ``base``: the one function that makes a file's paths portable. Values of other types are left to the
     type checks.
 
@@ -241,10 +242,17 @@ def absolute_paths(table: dict, keys: dict[str, str], base: Path) -> dict:
         except ValueError:  # a NUL byte: refused, naming its key, where the file is looked up
             return joined
 
+    def each(value, suffix):  # a value, a list of them ([grid]), or a campaign's [vary] draw { choice = [...] }
+        if isinstance(value, list):
+            return [absolute(v, suffix) for v in value]
+        if isinstance(value, dict) and isinstance(value.get("choice"), list):
+            return {**value, "choice": each(value["choice"], suffix)}
+        return absolute(value, suffix)
+
     out = table
     for key, suffix in keys.items():
         value = get_path(table, key)
-        moved = [absolute(v, suffix) for v in value] if isinstance(value, list) else absolute(value, suffix)
+        moved = each(value, suffix)
         if moved != value:
             out = copy.deepcopy(out) if out is table else out
             set_path(out, key, moved)

@@ -262,8 +262,8 @@ def _scenario_path(name: str, base_dir: Path) -> Path:
 
 
 #: A campaign file's keys that may name a file (relative to the campaign file), with the suffix that makes
-#: a value a path: its scenario, and each of the scenario's own path keys in [set] and [grid].
-PATH_KEYS = {"scenario": ".toml", **{f"{table}.{k}": suffix for table in ("set", "grid")
+#: a value a path: its scenario, and each of the scenario's own path keys in [set], [grid] and [vary] (a choice).
+PATH_KEYS = {"scenario": ".toml", **{f"{table}.{k}": suffix for table in ("set", "grid", "vary")
                                      for k, suffix in scenario_mod.PATH_KEYS.items()}}
 
 
@@ -439,7 +439,8 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
     dim, nw = model.dim, model.nw
 
     vary: dict[str, Distribution] = {}
-    for key, table in raw.get("vary", {}).items():
+    drawn = scenario_mod.absolute_paths(raw.get("vary", {}), scenario_mod.PATH_KEYS, path.resolve().parent)
+    for key, table in drawn.items():
         _check_key("vary", base, key, setup)
         if key in settings:
             raise ConfigError(f'vary."{key}"', "is also in [set]: a key is either set or varied")
