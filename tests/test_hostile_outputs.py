@@ -960,6 +960,70 @@ def test_a_row_that_says_it_was_not_judged_never_falsifies_whatever_its_robustne
     assert not record["per_trial"][0]["falsified"] and record["per_trial"][0]["robustness_min"] > 0
 
 
+def _forged(a_falsification, tmp_path, cells: dict) -> Path:
+    """A copy of the falsification whose first row says ``cells``, its checksum made to hold."""
+    import csv
+
+    from mjtrack.studies.campaign.store import _line, checksum
+
+    out = tmp_path / "o"
+    shutil.copytree(a_falsification / "o", out, symlinks=True)
+    rows = list(csv.reader(open(out / "evaluations.csv", newline="")))
+    h = rows[0]
+    for c, v in cells.items():
+        rows[1][h.index(c)] = v
+    rows[1][h.index("row_crc32")] = checksum(rows[1], h)
+    (out / "evaluations.csv").write_text("".join(_line(r) for r in rows))
+    return out
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("cells", [
+    {"theorem1.error_bound.robustness": "-1.0"},  # the twelfth pass: holds true, margin_min 0.33, robustness -1
+    {"theorem1.error_bound.holds": "false"},
+    {"theorem1.error_bound.margin_min": "-0.5"},
+    {"theorem1.decay.robustness": "-1.0"},
+    {"theorem1.holds": "false"},
+    {"theorem1.bounded": "false"},
+], ids=["robustness", "holds", "margin_min", "decay robustness", "theorem1.holds", "bounded"])
+def test_resume_drops_a_row_whose_theorem1_cells_disagree_with_each_other(a_falsification, tmp_path, capsys, cells):
+    # The twelfth pass: a resumed ok row saying its error bound held (margin 0.33) with robustness -1 falsified
+    # the trial: the search reads the robustness cell alone.
+    out = _forged(a_falsification, tmp_path, cells)
+    code, _, err = run_cli(["falsify", str(a_falsification / "f.toml"), "--out", str(out), "--resume", "--workers",
+                            "1", "--quiet", "--no-report"], capsys)
+    assert code == 0 and "1 rows whose Theorem 1 cells disagree with each other" in err, err
+    record = json.loads((out / "falsify.json").read_text())
+    assert not record["per_trial"][0]["falsified"] and record["per_trial"][0]["robustness_min"] > 0
+
+
+def test_the_rows_of_real_runs_agree_with_themselves(a_falsification):
+    import csv
+
+    from mjtrack.studies.campaign.store import theorem1_disagrees
+
+    rows = list(csv.reader(open(a_falsification / "o" / "evaluations.csv", newline="")))
+    assert len(rows) > 2 and not any(theorem1_disagrees(rows[0], r) for r in rows[1:])
+
+
+@pytest.mark.physics
+def test_a_witness_whose_rerun_is_not_its_row_falsifies_nothing(a_falsification, tmp_path, capsys):
+    # The twelfth pass: the worst trial's rerun said bit_identical false, and falsify.json still counted the trial
+    # falsified on its row. Here every cell of the row agrees with the others (the row passes resume's checks).
+    forged = {"robustness": "-1.0", "theorem1.error_bound.robustness": "-1.0", "theorem1.error_bound.holds": "false",
+              "theorem1.error_bound.margin_min": "-0.5", "theorem1.holds": "false"}
+    out = _forged(a_falsification, tmp_path, forged)
+    code, _, err = run_cli(["falsify", str(a_falsification / "f.toml"), "--out", str(out), "--resume", "--workers",
+                            "1", "--quiet", "--no-report"], capsys)
+    assert code == 0 and "disagree" not in err, err
+    record = json.loads((out / "falsify.json").read_text())
+    trial = record["per_trial"][0]
+    assert record["worst_rerun"]["bit_identical"] is False and trial["robustness_min"] == -1.0
+    assert not trial["falsified"] and "reran to robustness" in trial["not_reproduced"]
+    assert record["falsified_trials"] == 0 and record["falsification_rate"] == 0.0
+    assert record["simulations_mean"] is None
+
+
 @settings(max_examples=400, deadline=None)
 @given(name=st.one_of(st.text(max_size=80), st.from_regex(r"[A-Za-z0-9_.\[\]/-]{1,70}", fullmatch=True)))
 def test_a_margins_direction_name_is_a_file_name_inside_its_directory_or_refused(tmp_path_factory, name):

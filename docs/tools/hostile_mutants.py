@@ -348,7 +348,7 @@ MUTANTS = [
     ("mjtrack/outputs/report.py", 'summary.get("plant"))}],', 'None)}],', ["tests/test_replays.py", "-k", "rerun_command and (ode or continuous)"]),
     ("mjtrack/outputs/report.py", '"--out", os.path.abspath(out)])', '"--out", str(out)])',
      ["tests/test_replays.py", "-k", "rerun_command and mujoco"]),
-    ("mjtrack/studies/campaign/spec.py", 'for table in ("set", "grid")', 'for table in ("grid",)',
+    ("mjtrack/studies/campaign/spec.py", 'for table in ("set", "grid", "vary")', 'for table in ("grid", "vary")',
      ["tests/test_replays.py", "-k", "campaigns_sample"]),
     # every user path looked up through validate.path_stat: a path no filesystem takes is one line
     ("mjtrack/support/paths.py", "    except OSError as exc:\n        why = {errno.ENAMETOOLONG",
@@ -389,6 +389,15 @@ MUTANTS = [
      'path.resolve().parent)', 'drawn = raw.get("vary", {})', ["tests/test_replays.py", "-k", "campaign"]),
     ("mjtrack/studies/campaign/spec.py", 'for table in ("set", "grid", "vary")', 'for table in ("set", "grid")',
      ["tests/test_replays.py", "-k", "campaign"]),
+    # the twelfth pass: a resumed row whose Theorem 1 cells disagree is dropped; a witness not reproduced counts for nothing
+    ("mjtrack/studies/campaign/store.py", "        if theorem1_disagrees(self.header, c):\n", "        if False:\n",
+     ["tests/test_hostile_outputs.py", "-k", "disagree_with_each_other"]),
+    ("mjtrack/studies/campaign/store.py", '("robustness", lambda x: x < 0)', '("robustness", lambda x: False)',
+     ["tests/test_hostile_outputs.py", "-k", "disagree_with_each_other"]),
+    ("mjtrack/studies/campaign/store.py", "    return overall != expected\n", "    return False\n",
+     ["tests/test_hostile_outputs.py", "-k", "disagree_with_each_other"]),
+    ("mjtrack/studies/falsify/search.py", "            if not same and t.first is not None:", "            if False:",
+     ["tests/test_hostile_outputs.py", "-k", "rerun_is_not_its_row"]),
 ]
 
 # Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's

@@ -122,6 +122,31 @@ def _line(values: list[str]) -> str:
     return buf.getvalue()
 
 
+def theorem1_disagrees(header: list[str], c: list[str]) -> bool:
+    """Whether a row's Theorem 1 cells contradict each other, as no run's record does (``Verdict.record``): for
+    each check, ``holds`` is false exactly when ``margin_min < -SLACK``, exactly when its ``robustness`` is < 0
+    (``robustness_term`` never changes the margin's sign: ``fl(margin + SLACK) < 0`` iff ``margin < -SLACK``);
+    and ``theorem1.holds`` is what ``certified``, the two checks and ``bounded`` make it. A search reads a
+    row's robustness cells alone: a row read back that says a check held with robustness -1 would falsify it."""
+    def cell(name):
+        return c[header.index(name)] if name in header else ""
+
+    checks = []
+    for check in ("error_bound", "decay"):
+        holds = cell(f"theorem1.{check}.holds")
+        for name, broken in (("robustness", lambda x: x < 0), ("margin_min", lambda x: x < -theorem1.SLACK)):
+            value = cell(f"theorem1.{check}.{name}")
+            if holds and value and (holds == "false") != broken(float(value)):
+                return True
+        checks.append(holds)
+    certified, overall = cell("theorem1.certified"), cell("theorem1.holds")
+    if not certified or "theorem1.holds" not in header:
+        return False
+    checks.append(cell("theorem1.bounded"))
+    expected = "" if certified == "false" else "false" if "false" in checks else "" if "" in checks else "true"
+    return overall != expected
+
+
 class Store:
     """The table of one campaign directory."""
 
@@ -209,6 +234,8 @@ class Store:
             return "rows with an unknown status"
         if malformed(self.header, c, self._varied) is not None:
             return "rows with a cell not of its column's form"
+        if theorem1_disagrees(self.header, c):
+            return "rows whose Theorem 1 cells disagree with each other"
         return self._foreign(i, c)
 
     def _foreign(self, i: int, c: list[str]) -> str | None:

@@ -85,6 +85,7 @@ class _Trial:
     def __init__(self, k: int):
         self.k, self.used, self.first, self.best, self.best_at, self.curve = k, 0, None, math.inf, None, []
         self.samples = []
+        self.not_reproduced = None  # why its witness's rerun is not its row (``_write_outputs``), if it is not
 
     def seen(self, sample: int, r: float) -> None:
         self.used += 1
@@ -188,7 +189,8 @@ def summarize(f: Falsification, trials: list[_Trial], ses: Session) -> dict:
                     "sample": t.best_at, "status": row.get("status"),
                     "values": {k: _parse_cell(row[k]) for k in ses.store.header[ses.store.header.index("seed") + 1:
                                                                    ses.store.header.index(ROBUSTNESS)]} if row else None,
-                    "witness": f"{WITNESSES}/trial{t.k}.toml" if t.best_at is not None else None})
+                    "witness": f"{WITNESSES}/trial{t.k}.toml" if t.best_at is not None else None,
+                    **({"not_reproduced": t.not_reproduced} if t.not_reproduced else {})})
     wins = [p["simulations"] for p in per if p["falsified"]]
     finite = [p for p in per if p["robustness_min"] is not None]
     worst = min(finite, key=lambda p: p["robustness_min"], default=None)
@@ -271,8 +273,16 @@ def _write_outputs(f: Falsification, trials: list[_Trial], ses: Session, figures
         if t.k == worst:  # rerun here: the figure's trace, and the proof that the witness reproduces
             setup, res, summary = simulate(raw, plant=f.camp.plant)
             again = robustness(f.objective, _flat(summary))
+            same = again == t.best or (math.isnan(again) and math.isinf(t.best))
+            if not same and t.first is not None:
+                # Its row is not what its run gives (a table edited, or another machine's numbers): the trial
+                # falsifies nothing on it, and the record's counts are made again without it.
+                t.first = None
+                t.not_reproduced = (f"its witness, sample {t.best_at}, reran to robustness {again!r}, not its row's "
+                                    f"{t.best!r}: not counted as falsified")
+                result = summarize(f, trials, ses)
             result["worst_rerun"] = {"trial": t.k, "robustness": None if math.isnan(again) else again,
-                                     "bit_identical": again == t.best or (math.isnan(again) and math.isinf(t.best))}
+                                     "bit_identical": same}
             if figures:
                 from .figures import draw
 
