@@ -814,6 +814,29 @@ def test_render_refuses_a_scenario_that_links_outside_the_directory(a_real_run, 
     assert not (tmp_path / "v.gif").exists()
 
 
+@pytest.mark.physics  # the 0.2 s run above, rendered on copies
+@pytest.mark.parametrize("end, duration", [(2.5e6, 3e6), (2.5e299, 1e308), (1e308, 1e308)], ids=["5e6 frames", "2.5e299 s", "1e308 s"])
+def test_render_counts_the_frames_of_the_log_it_renders_not_the_scenarios_duration(a_real_run, tmp_path, capsys,
+                                                                                  end, duration):
+    # The twelfth pass: MAX_FRAMES was checked on scenario.toml's 0.2 s, the frames cut from the log's last time:
+    # a log and summary.json saying 2.5e6 s hung rendering 5e6 frames; 1e308 s was a ValueError traceback.
+    d = tmp_path / "run"
+    shutil.copytree(a_real_run, d, symlinks=True)
+    lines = (d / "log.csv").read_text().splitlines()
+    rows = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    rows[:, 0] = np.linspace(0.0, end, len(rows))
+    (d / "log.csv").write_text("\n".join([lines[0], *(",".join(repr(float(x)) for x in r) for r in rows)]) + "\n")
+    summary = json.loads((d / "summary.json").read_text())
+    (d / "summary.json").write_text(json.dumps({**summary, "duration_s": duration}))
+    (d / "frames.npy").unlink(missing_ok=True)
+    for name in ("log.csv", "summary.json"):
+        _rehash(d, name)
+    code, _, err = _no_hang(lambda: run_cli(["render", str(d), "--video", str(tmp_path / "v.gif"), "--size", "32x24",
+                                             "--quiet"], capsys), seconds=120)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "frames, more than" in err, err
+    assert f"{end:g} s" in err and not (tmp_path / "v.gif").exists()
+
+
 # --- the eleventh pass: the cells of a table read back are text a user could have written ---------------------
 
 @functools.cache
@@ -935,6 +958,70 @@ def test_a_row_that_says_it_was_not_judged_never_falsifies_whatever_its_robustne
     assert code == 0 and "Traceback" not in err, err
     record = json.loads((out / "falsify.json").read_text())
     assert not record["per_trial"][0]["falsified"] and record["per_trial"][0]["robustness_min"] > 0
+
+
+def _forged(a_falsification, tmp_path, cells: dict) -> Path:
+    """A copy of the falsification whose first row says ``cells``, its checksum made to hold."""
+    import csv
+
+    from mjtrack.studies.campaign.store import _line, checksum
+
+    out = tmp_path / "o"
+    shutil.copytree(a_falsification / "o", out, symlinks=True)
+    rows = list(csv.reader(open(out / "evaluations.csv", newline="")))
+    h = rows[0]
+    for c, v in cells.items():
+        rows[1][h.index(c)] = v
+    rows[1][h.index("row_crc32")] = checksum(rows[1], h)
+    (out / "evaluations.csv").write_text("".join(_line(r) for r in rows))
+    return out
+
+
+@pytest.mark.physics
+@pytest.mark.parametrize("cells", [
+    {"theorem1.error_bound.robustness": "-1.0"},  # the twelfth pass: holds true, margin_min 0.33, robustness -1
+    {"theorem1.error_bound.holds": "false"},
+    {"theorem1.error_bound.margin_min": "-0.5"},
+    {"theorem1.decay.robustness": "-1.0"},
+    {"theorem1.holds": "false"},
+    {"theorem1.bounded": "false"},
+], ids=["robustness", "holds", "margin_min", "decay robustness", "theorem1.holds", "bounded"])
+def test_resume_drops_a_row_whose_theorem1_cells_disagree_with_each_other(a_falsification, tmp_path, capsys, cells):
+    # The twelfth pass: a resumed ok row saying its error bound held (margin 0.33) with robustness -1 falsified
+    # the trial: the search reads the robustness cell alone.
+    out = _forged(a_falsification, tmp_path, cells)
+    code, _, err = run_cli(["falsify", str(a_falsification / "f.toml"), "--out", str(out), "--resume", "--workers",
+                            "1", "--quiet", "--no-report"], capsys)
+    assert code == 0 and "1 rows whose Theorem 1 cells disagree with each other" in err, err
+    record = json.loads((out / "falsify.json").read_text())
+    assert not record["per_trial"][0]["falsified"] and record["per_trial"][0]["robustness_min"] > 0
+
+
+def test_the_rows_of_real_runs_agree_with_themselves(a_falsification):
+    import csv
+
+    from mjtrack.studies.campaign.store import theorem1_disagrees
+
+    rows = list(csv.reader(open(a_falsification / "o" / "evaluations.csv", newline="")))
+    assert len(rows) > 2 and not any(theorem1_disagrees(rows[0], r) for r in rows[1:])
+
+
+@pytest.mark.physics
+def test_a_witness_whose_rerun_is_not_its_row_falsifies_nothing(a_falsification, tmp_path, capsys):
+    # The twelfth pass: the worst trial's rerun said bit_identical false, and falsify.json still counted the trial
+    # falsified on its row. Here every cell of the row agrees with the others (the row passes resume's checks).
+    forged = {"robustness": "-1.0", "theorem1.error_bound.robustness": "-1.0", "theorem1.error_bound.holds": "false",
+              "theorem1.error_bound.margin_min": "-0.5", "theorem1.holds": "false"}
+    out = _forged(a_falsification, tmp_path, forged)
+    code, _, err = run_cli(["falsify", str(a_falsification / "f.toml"), "--out", str(out), "--resume", "--workers",
+                            "1", "--quiet", "--no-report"], capsys)
+    assert code == 0 and "disagree" not in err, err
+    record = json.loads((out / "falsify.json").read_text())
+    trial = record["per_trial"][0]
+    assert record["worst_rerun"]["bit_identical"] is False and trial["robustness_min"] == -1.0
+    assert not trial["falsified"] and "reran to robustness" in trial["not_reproduced"]
+    assert record["falsified_trials"] == 0 and record["falsification_rate"] == 0.0
+    assert record["simulations_mean"] is None
 
 
 @settings(max_examples=400, deadline=None)

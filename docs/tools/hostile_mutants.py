@@ -348,7 +348,7 @@ MUTANTS = [
     ("mjtrack/outputs/report.py", 'summary.get("plant"))}],', 'None)}],', ["tests/test_replays.py", "-k", "rerun_command and (ode or continuous)"]),
     ("mjtrack/outputs/report.py", '"--out", os.path.abspath(out)])', '"--out", str(out)])',
      ["tests/test_replays.py", "-k", "rerun_command and mujoco"]),
-    ("mjtrack/studies/campaign/spec.py", 'for table in ("set", "grid")', 'for table in ("grid",)',
+    ("mjtrack/studies/campaign/spec.py", 'for table in ("set", "grid", "vary")', 'for table in ("grid", "vary")',
      ["tests/test_replays.py", "-k", "campaigns_sample"]),
     # every user path looked up through validate.path_stat: a path no filesystem takes is one line
     ("mjtrack/support/paths.py", "    except OSError as exc:\n        why = {errno.ENAMETOOLONG",
@@ -375,6 +375,38 @@ MUTANTS = [
      [OUT, "-k", "damaged_traces_or_record and epsilon"]),
     ("mjtrack/outputs/figures.py", '        for key in ("t_first_violation_s", "margin_min"):',
      '        for key in ():', ["tests/test_figures.py", "-k", "form"]),
+    # the twelfth pass: a dotted key path deeper than MAX_DEPTH, refused where it is set
+    ("mjtrack/inputs/scenario.py", "    if len(keys) > tomlfile.MAX_DEPTH:\n", "    if False:\n",
+     ["tests/test_hostile_inputs.py", "tests/test_hostile_paths.py", "-k", "key_path or apis_doors"]),
+    # the twelfth pass: an input TOML file past MAX_BYTES, refused by its size before it is read
+    ("mjtrack/inputs/tomlfile.py", "    if size > MAX_BYTES or len(raw) > MAX_BYTES:\n", "    if False:\n",
+     ["tests/test_hostile_inputs.py", "-k", "size_limit"]),
+    # the twelfth pass: a margins direction named as the search names its rays, or NAME--OBJECTIVE
+    ("mjtrack/studies/margins/spec.py", 'if re.fullmatch(r"ray[0-9]+", name, re.IGNORECASE) or "--" in name:',
+     'if "--" in name:', ["tests/test_margins.py", "-k", "bad_margins_table"]),
+    ("mjtrack/studies/margins/spec.py", 'if re.fullmatch(r"ray[0-9]+", name, re.IGNORECASE) or "--" in name:',
+     'if re.fullmatch(r"ray[0-9]+", name, re.IGNORECASE):', ["tests/test_margins.py", "-k", "bad_margins_table"]),
+    # the twelfth pass: render's frame count checked on the time the frames are cut from, and counted without overflow
+    ("mjtrack/outputs/video.py", "    opts.check_length(duration, dt)\n", "",
+     ["tests/test_hostile_outputs.py", "-k", "counts_the_frames and not 5e6"]),
+    ("mjtrack/outputs/video.py", "if steps <= (MAX_FRAMES + 1) * every else None", "if True else None",
+     ["tests/test_hostile_outputs.py", "-k", "counts_the_frames and not 5e6"]),
+    # the twelfth pass: a campaign's [vary] choice of relative vehicle paths, made absolute at load and in its copy
+    ("mjtrack/inputs/scenario.py", '        if isinstance(value, dict) and isinstance(value.get("choice"), list):',
+     "        if False:", ["tests/test_replays.py", "-k", "campaign"]),
+    ("mjtrack/studies/campaign/spec.py", 'drawn = scenario_mod.absolute_paths(raw.get("vary", {}), scenario_mod.PATH_KEYS, '
+     'path.resolve().parent)', 'drawn = raw.get("vary", {})', ["tests/test_replays.py", "-k", "campaign"]),
+    ("mjtrack/studies/campaign/spec.py", 'for table in ("set", "grid", "vary")', 'for table in ("set", "grid")',
+     ["tests/test_replays.py", "-k", "campaign"]),
+    # the twelfth pass: a resumed row whose Theorem 1 cells disagree is dropped; a witness not reproduced counts for nothing
+    ("mjtrack/studies/campaign/store.py", "        if theorem1_disagrees(self.header, c):\n", "        if False:\n",
+     ["tests/test_hostile_outputs.py", "-k", "disagree_with_each_other"]),
+    ("mjtrack/studies/campaign/store.py", '("robustness", lambda x: x < 0)', '("robustness", lambda x: False)',
+     ["tests/test_hostile_outputs.py", "-k", "disagree_with_each_other"]),
+    ("mjtrack/studies/campaign/store.py", "    return overall != expected\n", "    return False\n",
+     ["tests/test_hostile_outputs.py", "-k", "disagree_with_each_other"]),
+    ("mjtrack/studies/falsify/search.py", "            if not same and t.first is not None:", "            if False:",
+     ["tests/test_hostile_outputs.py", "-k", "rerun_is_not_its_row"]),
 ]
 
 # Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's

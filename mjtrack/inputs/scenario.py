@@ -131,8 +131,14 @@ def apply_override(raw: dict, assignment: str) -> None:
 
 
 def set_path(raw: dict, path: str, value: Any) -> None:
-    """Set the dotted ``path`` (``controller.model.mass_scale``) to ``value``, making tables on the way."""
+    """Set the dotted ``path`` (``controller.model.mass_scale``) to ``value``, making tables on the way.
+
+    A path of more than ``MAX_DEPTH`` keys is refused: the tables it would make nest deeper than a TOML file
+    may (each later walk of the scenario would reach Python's recursion limit)."""
     keys = path.split(".")
+    if len(keys) > tomlfile.MAX_DEPTH:
+        raise ConfigError(path[:60] + ("..." if len(path) > 60 else ""),
+                          f"a key path of {len(keys)} keys; mjtrack reads at most {tomlfile.MAX_DEPTH} levels")
     table = raw
     for k in keys[:-1]:
         table = table.setdefault(k, {})
@@ -208,7 +214,8 @@ PATH_KEYS = {"vehicle": ".xml"}
 
 def absolute_paths(table: dict, keys: dict[str, str], base: Path) -> dict:
     """A copy of ``table`` in which each relative path under one of the dotted ``keys`` (a string ending in
-    the key's suffix, or each such string of a list: a campaign's ``[grid]``) is made absolute against
+    the key's suffix, or each such string of a list: a campaign's ``[grid]``, or of a ``{ choice = [...] }``:
+    its ``[vary]``) is made absolute against
     ``base``: the one function that makes a file's paths portable. Values of other types are left to the
     type checks.
 
@@ -235,10 +242,17 @@ def absolute_paths(table: dict, keys: dict[str, str], base: Path) -> dict:
         except ValueError:  # a NUL byte: refused, naming its key, where the file is looked up
             return joined
 
+    def each(value, suffix):  # a value, a list of them ([grid]), or a campaign's [vary] draw { choice = [...] }
+        if isinstance(value, list):
+            return [absolute(v, suffix) for v in value]
+        if isinstance(value, dict) and isinstance(value.get("choice"), list):
+            return {**value, "choice": each(value["choice"], suffix)}
+        return absolute(value, suffix)
+
     out = table
     for key, suffix in keys.items():
         value = get_path(table, key)
-        moved = [absolute(v, suffix) for v in value] if isinstance(value, list) else absolute(value, suffix)
+        moved = each(value, suffix)
         if moved != value:
             out = copy.deepcopy(out) if out is table else out
             set_path(out, key, moved)
