@@ -438,15 +438,16 @@ def test_video_option_ranges_are_checked_up_front(tmp_path, capsys, never_simula
 def test_unreadable_scenario_file(tmp_path, monkeypatch, capsys):
     f = tmp_path / "s.toml"
     f.write_text((SCENARIOS / "hovercraft_unicycle.toml").read_text())
-    real = Path.read_bytes
+    from mjtrack.inputs import tomlfile
 
-    def denied(self):
-        if self == f:
-            raise PermissionError(13, "Permission denied", str(self))
-        return real(self)
+    def denied(path, *args, **kwargs):
+        if Path(path) == f:
+            raise PermissionError(13, "Permission denied", str(path))
+        return open(path, *args, **kwargs)
 
-    # As root a chmod 000 file is still readable, so the denial is simulated where the file is read.
-    monkeypatch.setattr(Path, "read_bytes", denied)
+    # As root a chmod 000 file is still readable, so the denial is simulated where the file is opened
+    # (tomlfile.read_toml, the one reader of input files).
+    monkeypatch.setattr(tomlfile, "open", denied, raising=False)
     code, _, err = run_cli(["run", str(f), "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and "Permission denied" in _one_line(err)
 
