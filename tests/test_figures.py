@@ -173,7 +173,7 @@ def test_a_campaign_of_values_past_what_an_axis_can_hold_still_draws_and_says_so
 
 
 def test_norms_stay_finite_where_the_rows_are():
-    from mjtrack.sim.runner import norms
+    from mjtrack.support.geometry import norms
 
     e = np.array([[3.0, 4.0], [5e307, 8e307], [-1e308, 1e308], [np.inf, 1.0], [np.nan, 1.0], [0.0, 0.0]])
     got = norms(e)

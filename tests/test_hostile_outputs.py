@@ -879,10 +879,10 @@ def test_every_value_the_table_writes_reads_back_as_of_its_columns_form(value):
 def test_a_cell_not_of_its_columns_form_is_named_at_the_one_check(kind, at, junk):
     # Pass 11: resume trusted every cell of a row whose CRC-32 held (mjtrack's own function, which anyone can
     # recompute), and "abc" in a number's column was a ValueError traceback in the report or the search.
-    from mjtrack.studies.campaign.store import FORMS, KINDS, malformed
+    from mjtrack.studies.campaign.store import FORMS, KINDS, drawn_columns, malformed
 
     header = _header(kind)
-    varied = set(header[header.index("seed") + 1:header.index("status")])
+    varied = drawn_columns(header)
     typed = [c for c in header if c not in varied and KINDS.get(c, "a number") not in ("text",)]
     column = typed[at % len(typed)]
     form = KINDS.get(column, "a number")

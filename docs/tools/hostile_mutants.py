@@ -341,7 +341,7 @@ MUTANTS = [
      [OUT, "-k", "time_column and frames"]),
     ("mjtrack/studies/campaign/report.py", "    return x if abs(x) <= DRAWN_MAX else math.nan", "    return x",
      ["tests/test_figures.py", "-k", "past_what"]),
-    ("mjtrack/sim/runner.py", "    out[big] = np.hypot.reduce(e[big], axis=1)\n", "", ["tests/test_figures.py", "-k", "norms"]),
+    ("mjtrack/support/geometry.py", "    out[big] = np.hypot.reduce(e[big], axis=1)\n", "", ["tests/test_figures.py", "-k", "norms"]),
     # pass 11b: report.html's commands name the record's plant and absolute paths, a campaign's copy every path
     ("mjtrack/outputs/report.py", 'record.get("plant"))} for name in record.get("controllers", {})]}',
      'None)} for name in record.get("controllers", {})]}', ["tests/test_replays.py", "-k", "comparison"]),

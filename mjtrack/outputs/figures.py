@@ -189,10 +189,11 @@ def theorem1_curves(log: Log, record: dict) -> dict[str, np.ndarray]:
     and each check's relative margin (bound - value) / bound, as the verdict folds it
     (``mjtrack.verdict.theorem1``), but only at the logged rows (the verdict's minima are over every step).
     """
+    from ..support.geometry import norms
     from ..verdict.theorem1 import envelope_of
 
     t = log["t"]
-    err = np.sqrt(sum(log[f"e_{a}"] ** 2 for a in "xyz"[:log.dim]))
+    err = norms(np.column_stack([log[f"e_{a}"] for a in "xyz"[:log.dim]]))
     lam, v0, vinf = record["lambda_per_s"], record["V3_0"], record["V3_limit"]
     decay = np.exp(-lam * t)
     bound = vinf + (v0 - vinf) * decay

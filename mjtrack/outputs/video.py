@@ -421,13 +421,14 @@ def reference_curve(setup, samples: int = 800) -> np.ndarray:
 def frame_rows(columns: list[str], data: np.ndarray, dim: int) -> np.ndarray:
     """Frame rows (``logformat.FRAME``: t, p_d, |p - p_d|, qpos) rebuilt from a log, for a run saved without
     frames.npy."""
+    from ..support.geometry import norms
     from ..support.logformat import frame_layout
 
     axes = "xyz"[:dim]
     qcols = [c for c in columns if c.startswith("qpos_")]
     out = np.empty((len(data), frame_layout(dim, len(qcols))["qpos"][1]))
     blocks = {"t": data[:, [0]], "p_d": data[:, [columns.index(f"{a}_d") for a in axes]],
-              "err": np.linalg.norm(data[:, [columns.index(f"e_{a}") for a in axes]], axis=1)[:, None],
+              "err": norms(data[:, [columns.index(f"e_{a}") for a in axes]])[:, None],
               "qpos": data[:, [columns.index(c) for c in qcols]]}
     for block, (start, stop) in frame_layout(dim, len(qcols)).items():
         out[:, start:stop] = blocks[block]

@@ -16,6 +16,7 @@ from ..control.kernel import no_law
 from ..plants.disturbance import noisy
 from ..control.law import LawOutput
 from ..errors import ControllerFailure, RankError
+from ..support.geometry import norms
 from ..support.logformat import log_columns
 from .loopdata import LoopState, settings
 from .outcome import BLOWUP_FACTOR, Blowup, Outcome, Reason
@@ -86,16 +87,6 @@ class Result:
         """||p - p_d|| = ||e|| at every logged row."""
         axes = [a for a in "xyz" if f"e_{a}" in self.columns]
         return norms(np.column_stack([self.column(f"e_{a}") for a in axes]))
-
-
-def norms(e: np.ndarray) -> np.ndarray:
-    """Each row's Euclidean norm, finite wherever the row is: a start at 1e308 m is legal input, and
-    ``np.linalg.norm``'s squares overflow there (those rows are taken by ``np.hypot``, which scales)."""
-    with np.errstate(over="ignore"):
-        out = np.linalg.norm(e, axis=1)
-    big = np.isinf(out) & np.isfinite(e).all(axis=1)
-    out[big] = np.hypot.reduce(e[big], axis=1)
-    return out
 
 
 def compile_loop(fn, args: tuple) -> tuple[float, bool]:

@@ -181,3 +181,13 @@ def is_rotation(R, tol=1e-9):
     R = np.asarray(R)
     n = R.shape[0]
     return bool(np.allclose(R.T @ R, np.eye(n), atol=tol) and abs(np.linalg.det(R) - 1.0) < tol)
+
+
+def norms(e: np.ndarray) -> np.ndarray:
+    """Each row's Euclidean norm, finite wherever the row is: a start at 1e308 m is legal input, and
+    ``np.linalg.norm``'s squares overflow there (those rows are taken by ``np.hypot``, which scales)."""
+    with np.errstate(over="ignore"):
+        out = np.linalg.norm(e, axis=1)
+    big = np.isinf(out) & np.isfinite(e).all(axis=1)
+    out[big] = np.hypot.reduce(e[big], axis=1)
+    return out

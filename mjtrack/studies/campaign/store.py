@@ -61,6 +61,13 @@ KINDS = {"sample": "an integer", "seed": "an integer", "trial": "an integer", "g
          **dict.fromkeys(theorem1.TEXT_COLUMNS, "text")}
 
 
+def drawn_columns(header: list[str]) -> set[str]:
+    """The columns between ``seed`` and ``status``: a row's drawn values (and a search's robustness), text here."""
+    if not {"seed", "status"} <= set(header):
+        return set()
+    return set(header[header.index("seed") + 1:header.index("status")])
+
+
 def malformed(header: list[str], cells_: list[str], varied: set[str]) -> str | None:
     """The first column of a row whose cell is not of its kind's form (``FORMS``), as "column (kind)"; None if
     every cell is. ``varied`` names the drawn columns, which are text here."""
@@ -158,7 +165,7 @@ class Store:
         self.header = self.columns(camp)
         self.rows: dict[int, list[str]] = {}  # sample -> cells: scalars only, no per-sample log
         self._status = self.header.index("status")
-        self._varied = set(self.header[self.header.index("seed") + 1:self._status])
+        self._varied = drawn_columns(self.header)
         self.counts = dict.fromkeys(STATUSES, 0)  # rows so far by status, kept as rows arrive (the progress bar)
         self.dropped: dict[str, int] = {}  # what resume would not trust: reason -> count
 
@@ -331,7 +338,7 @@ def read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
     reader = csv.reader(io.StringIO(files.read_bytes(path.parent, path.name).decode("utf-8"), newline=""))
     header = next(reader)
     rows = [r for r in reader if len(r) == len(header)]
-    varied = set(header[header.index("seed") + 1:header.index("status")]) if {"seed", "status"} <= set(header) else set()
+    varied = drawn_columns(header)
     for n, r in enumerate(rows, 2):
         wrong = malformed(header, r, varied)
         if wrong is not None:
