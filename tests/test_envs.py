@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings, strategies as st
 from numpy.testing import assert_allclose
 
 from conftest import build, needs_gl, simulate
@@ -50,7 +51,7 @@ def test_a_controller_in_the_agents_seat_reproduces_the_runner_bit_for_bit(name,
     while not truncated:
         k = env._k
         s = env.plant.state()
-        u = ctl.compute(k * setup.control_every * setup.timestep, s.p, s.R, s.v, s.w, env._reference(), model)
+        u = ctl.compute(k * setup.timestep, s.p, s.R, s.v, s.w, env._reference(), model)
         c = acts.commands(u)
         _, reward, terminated, truncated, info = env.step(c)
         assert not terminated and info["status"] == "ok"
@@ -109,6 +110,7 @@ def test_rgb_array_frames_are_what_the_video_draws():
     (dict(render_mode="human"), "render_mode: expected None or 'rgb_array'"),
     (dict(set={"disturbance.input_delay": 0.01}), "disturbance.input_delay: TrackingEnv observes the true state"),
     (dict(set={"controller.ke": -1.0}), "controller.ke"),
+    (dict(camera="nope"), "camera: expected one of .*track"),  # pass 13: refused only at the first render()
 ])
 def test_bad_arguments_are_config_errors_by_name(kwargs, text):
     with pytest.raises(ConfigError, match=text):
@@ -122,3 +124,45 @@ def test_a_frame_size_out_of_range_is_refused_before_mujoco_allocates_it(width, 
     key = "width" if width != 320 else "height"
     with pytest.raises(ConfigError, match=f"^{key}: expected a whole number in \\[16, 7680\\]"):
         TrackingEnv("hovercraft_unicycle", render_mode="rgb_array", width=width, height=height)
+
+
+@settings(max_examples=6, deadline=None)
+@given(duration=st.floats(0.0101, 0.06), rate=st.sampled_from([100.0, 200.0, 1000.0]))  # a period within the run
+def test_an_episode_ends_where_mjtrack_run_ends(duration, rate):
+    """Truncation at the runner's last physics step, not at a whole number of actions (pass 13: 0.015 s at
+    100 Hz truncated at 0.02 s, 0.025 s at 0.02 s)."""
+    import mjtrack
+
+    over = {"duration": duration, "controller.rate": rate}
+    env = TrackingEnv("hovercraft_unicycle", set=over)
+    env.reset(seed=0)
+    truncated = False
+    while not truncated:
+        _, _, terminated, truncated, info = env.step(np.zeros(2))
+        assert not terminated
+    run = mjtrack.run("hovercraft_unicycle", set=over)
+    assert info["t"] == run.result.log[-1, 0]
+
+
+@settings(max_examples=6, deadline=None)
+@given(at=st.integers(1, 2999))
+def test_the_error_limit_is_checked_between_actions(at):
+    """With zero thrust the hovercraft stays where it starts, so the first physics step past the limit is
+    known from the reference alone; at 1 Hz the episode must end there, not at the next action (pass 13:
+    the limit passed at 30.085 s and the episode ran on, "ok", to 40 s)."""
+    from mjtrack import load_scenario
+
+    setup = load_scenario("hovercraft_unicycle").setup()
+    ts = np.arange(0, 3001) * setup.timestep
+    err = np.linalg.norm(setup.reference.table(ts)[:, 0] - setup.qpos0[:2], axis=1)
+    limit = float(np.nextafter(err[at], -np.inf))
+    assume(err[0] <= limit)  # a limit the start already passes ends the episode at its first step
+    first = int(np.argmax(err > limit))
+    env = TrackingEnv("hovercraft_unicycle", set={"duration": 3.0, "controller.rate": 1.0,
+                                                  "limits.max_position_error": limit})
+    env.reset(seed=0)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        _, _, terminated, truncated, info = env.step(np.zeros(2))
+    assert terminated and info["status"] == "diverged"
+    assert info["t"] == first * setup.timestep

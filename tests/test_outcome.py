@@ -11,7 +11,7 @@ import json
 import pytest
 from hypothesis import given, strategies as st
 
-from mjtrack.sim.outcome import BLOWUP_FACTOR, NEAR_SINGULAR, STATUS, Blowup, Outcome, Reason, Rerun
+from mjtrack.sim.outcome import BLOWUP_FACTOR, NEAR_SINGULAR, STATUS, Blowup, Outcome, Reason, Rerun, too_far
 from mjtrack.verdict.statuses import STATUSES
 
 GUESSES = ("Assumption 2 failing along the trajectory drove it", "which Theorem 1 rules out for the continuous law")
@@ -100,7 +100,7 @@ def test_without_a_rerun_the_log_guesses_from_b_and_the_actuators(ratio, saturat
 def test_each_reasons_sentence_names_its_facts():
     assert Outcome(Reason.WALL_TIME, 1.5).sentence() == "wall-time limit reached at t = 1.500 s"
     assert Outcome(Reason.TOO_FAR, 2.0, error_m=12.5, limit_m=10.0).sentence() == \
-        "position error 12.5 m exceeds limits.max_position_error = 10.0 m at t = 2.000 s"
+        "position error 12.5 m exceeds limits.max_position_error = 10 m at t = 2.000 s"
     assert Outcome(Reason.CONTROLLER_FAILED, 0.3, "the controller C raised").sentence() == "the controller C raised"
     assert Outcome(Reason.MUJOCO_WARNED, 0.03, "Nan in CTRL.").sentence().startswith(
         'MuJoCo warned after the step to t = 0.030 s: "Nan in CTRL"; it resets a state')
@@ -108,3 +108,24 @@ def test_each_reasons_sentence_names_its_facts():
         "at t = 0.400 s, at a sane state (V3 = 3, V3(0) = 1): det B = 0"
     first = Outcome(Reason.RANK_LOST, 0.4, "det B = 0", blowup=Blowup(0.2, 40.0, 2.0, 1e-5, False)).sentence()
     assert first.startswith("at t = 0.400 s: det B = 0. The rank loss came first")
+
+
+@given(limit=st.floats(1e-6, 1e6), above=st.floats(0.0, 1.0), ulps=st.integers(1, 4))
+def test_a_too_far_error_reads_past_its_limit(limit, above, ulps):
+    """The printed error is past the printed limit, however close they are (pass 13: a 5.0000x m error
+    at three digits read "5 m exceeds ... 5.004 m")."""
+    import math
+
+    err = limit * (1.0 + above)
+    for _ in range(ulps):
+        err = math.nextafter(err, math.inf)
+    text = too_far(err, limit)
+    words = text.split()
+    shown, printed_limit = float(words[2]), float(words[-2])
+    assert printed_limit == limit and shown > printed_limit, text
+    assert text.startswith("position error ") and words[-1] == "m"
+
+
+def test_too_far_keeps_three_digits_where_they_suffice():
+    assert too_far(12.5, 10.0) == "position error 12.5 m exceeds limits.max_position_error = 10 m"
+    assert too_far(5.0040013, 5.004) == "position error 5.004001 m exceeds limits.max_position_error = 5.004 m"

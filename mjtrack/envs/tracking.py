@@ -31,6 +31,7 @@ import numpy as np
 from ..api import Scenario, as_scenario
 from ..errors import ConfigError
 from ..plants.base import layout_for
+from ..sim.outcome import too_far
 
 #: The trail drawn in rendered frames: at most this many past positions.
 TRAIL = 2000
@@ -93,7 +94,7 @@ class TrackingEnv(gym.Env):
         self.dim, self.nw = model.dim, model.nw
         self.layout = layout_for(self.dim)
         self.dt = setup.control_every * setup.timestep
-        self.max_steps = int(round(setup.duration / self.dt))
+        self.n_steps = setup.n_steps  # physics steps, as the runner counts them: the last action's period may be short
         self.effort_weight, self.start_spread = float(effort_weight), float(start_spread)
         self._scale = np.maximum(np.abs(self._lo), np.abs(self._hi))
         self.action_space = gym.spaces.Box(self._lo, self._hi, dtype=np.float64)
@@ -104,27 +105,28 @@ class TrackingEnv(gym.Env):
         self.observation_names = tuple(names)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(len(names),), dtype=np.float64)
         self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / self.dt)))}
-        from ..outputs.video import MAX_SIDE
+        from ..outputs.video import MAX_SIDE, check_camera
+
+        check_camera(mj, camera, "camera")  # here, not at the first render()
         from ..support.validate import whole
 
         # checked here, not where MuJoCo allocates the frame: 100000 x 100000 was a FatalError of its GL context
         size = tuple(whole(key, v, 16, MAX_SIDE) for key, v in (("width", width), ("height", height)))
         self.render_mode, self._size, self._camera = render_mode, size, camera
         self._renderer = None
-        self._k = 0
+        self._k = 0  # physics steps taken
         self._trail: list[np.ndarray] = []
         self._table, self._chunk_at = np.zeros((0, 4, self.dim)), 0
 
     # --- the task ------------------------------------------------------------------------------
 
     def _reference(self) -> np.ndarray:
-        """p_d and its derivatives now, from a table made for the next ``CHUNK`` steps at a time."""
+        """p_d and its derivatives now, from a table made for the next ``CHUNK`` physics steps at a time."""
         k = self._k
         if not self._chunk_at <= k < self._chunk_at + len(self._table):
             self._chunk_at = k
             # times as the runner makes them, physics step index x timestep, to the last bit
-            self._table = self.setup.reference.table(np.arange(k, k + CHUNK) * self.setup.control_every
-                                                     * self.setup.timestep)
+            self._table = self.setup.reference.table(np.arange(k, k + CHUNK) * self.setup.timestep)
         return self._table[k - self._chunk_at]
 
     def _observe(self):
@@ -137,7 +139,7 @@ class TrackingEnv(gym.Env):
         return np.concatenate(parts), state, ref
 
     def _info(self, state, ref, status: str = "ok", message: str = "") -> dict:
-        return {"t": self._k * self.dt, "position_error": float(np.linalg.norm(state.p - ref[0])),
+        return {"t": self._k * self.setup.timestep, "position_error": float(np.linalg.norm(state.p - ref[0])),
                 "p": state.p.copy(), "p_d": ref[0].copy(), "status": status, "message": message}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -159,26 +161,29 @@ class TrackingEnv(gym.Env):
             raise ValueError(f"expected an action of shape {self.action_space.shape} (one command per actuator), "
                              f"got shape {a.shape}")
         c = np.clip(a, self._lo, self._hi)
-        plant = self.plant
-        for _ in range(self.setup.control_every):
+        plant, emax = self.plant, self.setup.max_position_error
+        status, message = "ok", ""
+        # the limit is checked at every physics step, as mjtrack run checks it: an error that passes it between
+        # two actions ends the episode there
+        for _ in range(min(self.setup.control_every, self.n_steps - self._k)):
             plant.step(c)
-        self._k += 1
+            self._k += 1
+            err = float(np.linalg.norm(self.layout.read(plant.data.qpos, plant.data.qvel)[0] - self._reference()[0]))
+            if err > emax:
+                status, message = "diverged", too_far(err, emax)
+                break
         obs, state, ref = self._observe()
         err = float(np.linalg.norm(state.p - ref[0]))
         reward = -err - self.effort_weight * float(np.sum((c / self._scale) ** 2))
-        status, message = "ok", ""
         if plant.warnings or plant.data.warning.number.any():
             status, message = "diverged", "MuJoCo warned: " + "; ".join(plant.warnings or ["(counted, no text)"])
         elif not np.all(np.isfinite(obs)):
             status, message = "diverged", "the state is not finite"
-        elif err > self.setup.max_position_error:
-            status, message = "diverged", (f"position error {err:.3g} m exceeds limits.max_position_error = "
-                                           f"{self.setup.max_position_error:g} m")
         if status != "ok":
             obs, reward = np.nan_to_num(obs, nan=0.0, posinf=1e30, neginf=-1e30), -self.setup.max_position_error
         if len(self._trail) < TRAIL:
             self._trail.append(state.p.copy())
-        return obs, reward, status != "ok", self._k >= self.max_steps, self._info(state, ref, status, message)
+        return obs, reward, status != "ok", self._k >= self.n_steps, self._info(state, ref, status, message)
 
     # --- frames --------------------------------------------------------------------------------
 
@@ -194,7 +199,7 @@ class TrackingEnv(gym.Env):
         fr = self._renderer
         state = self.plant.state()
         ref = self._reference()
-        hud = (hud_text(self.setup.name, self._k * self.dt, float(np.linalg.norm(state.p - ref[0])))
+        hud = (hud_text(self.setup.name, self._k * self.setup.timestep, float(np.linalg.norm(state.p - ref[0])))
                if self._size[1] >= HUD_MIN_HEIGHT else None)
         frame = fr.render_gl(state.qpos, ref[0], self._curve, fr.lift(np.array(self._trail)), hud)
         return np.ascontiguousarray(frame[::-1])  # OpenGL's rows run bottom up

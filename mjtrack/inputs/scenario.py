@@ -340,6 +340,12 @@ class Setup:
     signals: dict = field(default_factory=dict)
     """The signals a requirement may name (``mjtrack.verdict.requirements.signals``)."""
 
+    @property
+    def n_steps(self) -> int:
+        """Physics steps in the run: the duration on the physics grid, its last step up to half a step past it
+        (the one count the runner, the environment and every progress bar use)."""
+        return int(round(self.duration / self.timestep))
+
     def command_limits(self) -> tuple[np.ndarray, np.ndarray, bool]:
         """(lo, hi, clip): each actuator's command range, -inf..inf where the MJCF sets none or
         ``physics.actuator_limits`` is off, and whether any limit applies."""

@@ -135,10 +135,11 @@ def camera_names(model: mujoco.MjModel) -> list[str]:
     return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
 
 
-def check_camera(model: mujoco.MjModel, name: str) -> None:
+def check_camera(model: mujoco.MjModel, name: str, key: str = "--camera") -> None:
+    """``name`` if ``model`` has that camera, else a ConfigError naming ``key`` with the cameras it has."""
     names = camera_names(model)
-    if name not in names:
-        raise ConfigError("--camera", f"expected one of {', '.join(names)}, got {name!r}")
+    if not isinstance(name, str) or name not in names:
+        raise ConfigError(key, f"expected one of {', '.join(names)}, got {name!r}")
 
 
 def _polyline(scene: mujoco.MjvScene, points: np.ndarray, rgba: np.ndarray, width: float) -> None:

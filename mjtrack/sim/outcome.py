@@ -13,6 +13,16 @@ import dataclasses
 import enum
 
 
+def too_far(error_m: float, limit_m: float) -> str:
+    """The sentence for an error past ``limits.max_position_error``, the error printed to as many digits as
+    show it past the limit: at three it could read "5 m exceeds ... 5.004 m"."""
+    digits = 3
+    while digits < 17 and not float(f"{error_m:.{digits}g}") > limit_m:
+        digits += 1
+    limit = f"{limit_m:g}" if float(f"{limit_m:g}") == limit_m else repr(float(limit_m))  # never rounded up past the error
+    return f"position error {error_m:.{digits}g} m exceeds limits.max_position_error = {limit} m"
+
+
 class Reason(str, enum.Enum):
     """Why a run ended: one of these, each with the status a run so ended has (``STATUS``)."""
 
@@ -140,7 +150,7 @@ class Outcome:
         elif r is Reason.NON_FINITE:
             head = f"non-finite state at t = {t:.3f} s"
         elif r is Reason.TOO_FAR:
-            head = f"position error {self.error_m:.3g} m exceeds limits.max_position_error = {self.limit_m} m at t = {t:.3f} s"
+            head = f"{too_far(self.error_m, self.limit_m)} at t = {t:.3f} s"
         else:
             head = self._rank_lost()
         if r is not Reason.RANK_LOST and self.blowup is not None:

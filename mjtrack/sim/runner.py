@@ -110,7 +110,7 @@ def buffer_shapes(setup: Setup, frame_every: int | None) -> dict:
     from . import loop as loop_mod
 
     model = setup.controller_model
-    n_steps = int(round(setup.duration / setup.timestep))
+    n_steps = setup.n_steps
     columns = log_columns(model.dim, model.actuators.names, len(setup.qpos0), len(model.actuated))
     nf = n_steps // frame_every + 2 if frame_every else 0
     return {"rows": ((n_steps // setup.log_every + 2, len(columns)), np.float64),
@@ -247,7 +247,7 @@ def _state(setup: Setup, plant: Plant, loop, ctl: _Controller, frame_every: int 
     model = setup.controller_model
     dim, law, acts = model.dim, setup.law, model.actuators
     lo, hi, clip = setup.command_limits()
-    n_steps = int(round(setup.duration / setup.timestep))
+    n_steps = setup.n_steps
     noise, delay = setup.noise, setup.delay
     columns = log_columns(dim, acts.names, len(setup.qpos0), len(model.actuated))
     rows = new["rows"]

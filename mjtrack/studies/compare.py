@@ -75,7 +75,7 @@ def compare(raw: dict, names: list[str], out: Path, plant: str = "mujoco", force
         inputs = dict.fromkeys(f for _, _, setup in setups for f in provenance.input_files(setup))
         results = []
         for name, scen, setup in setups:
-            bar = progress(name, int(round(setup.duration / setup.timestep))) if progress else None
+            bar = progress(name, setup.n_steps) if progress else None
             try:
                 result, summary = simulate(setup, plant, engine=make_plant(setup, plant),
                                            progress=bar.to if bar else None)
