@@ -57,6 +57,9 @@ class Scenario:
                 raise ConfigError("set", f"expected dotted keys as strings, e.g. 'controller.ke'; got "
                                          f"{type(key).__name__} {key!r}")
             _scenario.set_path(raw, key, plain(value, key))
+        # a relative vehicle path is the caller's working directory's, as --set takes it: made absolute here, so
+        # the scenario.toml a save writes reads back from its own directory (pass 13: the rerun failed)
+        raw = _scenario.absolute_paths(raw, _scenario.PATH_KEYS, Path.cwd())
         _scenario.check(raw)
         self.raw = raw
 
@@ -146,6 +149,9 @@ class RunResult:
         if not isinstance(path, str):  # str(None) is "None": a directory nobody asked for
             raise ConfigError("directory", f"expected a directory path (str or os.PathLike), got "
                                            f"{type(directory if path is None else path).__name__}")
+        from .support.text import utf8
+
+        utf8("directory", path)
         for key, value in (("force", force), ("figures", figures)):
             if not isinstance(value, bool):
                 raise ConfigError(key, f"expected True or False, got {type(value).__name__}")
@@ -217,6 +223,9 @@ def run(scenario: Scenario | str | Path, set: Mapping | None = None, plant: str 
 
     if plant not in PLANTS:
         raise ConfigError("plant", f"expected one of {', '.join(PLANTS)}, got {plant!r}")
+    if progress is not None and not callable(progress):  # else a TypeError thousands of steps into the run
+        raise ConfigError("progress", f"expected None or a callable progress(steps_done, steps_total), got "
+                                      f"{type(progress).__name__}")
     scenario = as_scenario(scenario, set)
     setup = scenario.setup()
     sampling = None if plant == "continuous" else sampling_estimate(setup)

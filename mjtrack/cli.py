@@ -32,6 +32,7 @@ from .inputs import provenance  # noqa: E402  (the standard library only, as her
 from .errors import ConfigError, MjtrackError  # noqa: E402
 from .support.shipped import campaigns_dir, find, scenarios_dir  # noqa: E402
 from .support.phases import Phases  # noqa: E402
+from .support.text import shown  # noqa: E402
 
 #: The running command's phases (``main`` starts them): the run's final line accounts for its wall time.
 _PHASES = Phases()
@@ -228,8 +229,8 @@ class _Progress:
             with _signals.deferred():
                 from tqdm import tqdm
 
-            self.bar = tqdm(total=total, desc=desc, unit=unit or ("frame" if desc == "render" else "step"),
-                            file=sys.stderr, delay=2.0, dynamic_ncols=True, leave=False)
+            self.bar = tqdm(total=total, desc=shown(desc), unit=unit or ("frame" if desc == "render" else "step"),
+                            file=getattr(sys.stderr, "raw", sys.stderr), delay=2.0, dynamic_ncols=True, leave=False)
 
     def to(self, done, total=None):
         if self.bar is not None:
@@ -315,7 +316,7 @@ def _run(raw: dict, args) -> int:
     rundir.clean_stale(out)
     if video is not None:
         rundir.clean_stale(video.path)
-    bar = _Progress(int(round(setup.duration / setup.timestep)), "simulate", args.quiet)
+    bar = _Progress(setup.n_steps, "simulate", args.quiet)
     try:
         with _PHASES.phase("simulating", compiles="the loop"):
             result, summary = simulate(setup, args.plant, progress=bar.to, sampling=sampling, engine=plant,
@@ -644,6 +645,22 @@ def cmd_compile(args) -> int:
     return 0
 
 
+def _utf8_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Every argument's text as UTF-8 can encode it, else the one-line error naming its option: a path whose
+    bytes are not UTF-8 would be written into scenario.toml and report.html after the run (``utf8``)."""
+    from .support.text import utf8
+
+    actions = list(parser._actions)
+    for action in parser._actions:  # the command's own options, from its subparser
+        if isinstance(action, argparse._SubParsersAction) and getattr(args, "command", None) in action.choices:
+            actions += action.choices[args.command]._actions
+    names = {a.dest: (max(a.option_strings, key=len) if a.option_strings else a.dest) for a in actions}
+    for dest, value in vars(args).items():
+        for v in value if isinstance(value, (list, tuple)) else [value]:
+            if isinstance(v, (str, Path)):
+                utf8(names.get(dest, dest), str(v))
+
+
 COMMANDS = {"compile": cmd_compile, "falsify": cmd_falsify, "margins": cmd_margins, "run": cmd_run, "compare": cmd_compare, "campaign": cmd_campaign, "list": cmd_list,
             "plot": cmd_plot, "render": cmd_render, "identify": cmd_identify, "report": cmd_report}
 
@@ -653,12 +670,20 @@ class _Guarded:
     would print there is dropped, and never changes its exit code. A reader that has gone (EPIPE) still
     raises: ``main`` ends as SIGPIPE would."""
 
-    def __init__(self, stream):
-        self._stream = stream
+    def __init__(self, stream, escape: bool = True):
+        self._stream, self._escape = stream, escape
+
+    @property
+    def raw(self) -> "_Guarded":
+        """The same stream, its text not escaped: for the progress bar, whose carriage returns are its own."""
+        return _Guarded(self._stream, escape=False)
 
     def write(self, text):
         try:
-            return self._stream.write(text) if self._stream is not None else len(text)
+            if self._stream is None:
+                return len(text)
+            # every line mjtrack prints passes here, a scenario's name and a controller's text included
+            return self._stream.write(shown(text) if self._escape else text)
         except BrokenPipeError:
             raise
         except (OSError, ValueError):
@@ -695,7 +720,9 @@ def main(argv: list[str] | None = None) -> int:
         from .outputs.rundir import OutputError
 
         provenance.begin(["mjtrack", *(sys.argv[1:] if argv is None else argv)])
-        args = _parser().parse_args(argv)
+        parser = _parser()
+        args = parser.parse_args(argv)
+        _utf8_arguments(parser, args)
         if args.command != "list":  # which reads names and descriptions only (a cold list: an import's time)
             with _PHASES.phase("importing"):
                 from .support import _gl  # noqa: F401  (before MuJoCo loads: it picks the GL backend)

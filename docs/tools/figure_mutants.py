@@ -27,8 +27,8 @@ MUTANTS = [
     ("mjtrack/studies/campaign/report.py", "                ax.scatter(_key_values(ax, rows, sel, key), [_drawable(",
      "                ax.scatter(_key_values(ax, rows, sel, keys[0]), [_drawable(", [TESTS, "-k", "landscape"]),
     # figures.py: a user's text drawn as a formula whatever it holds (pass 12)
-    (FIG, "    parser = MathTextParser(\"path\")\n    for text in fig.findobj(Text):",
-     "    parser = MathTextParser(\"path\")\n    for text in []:", [TESTS, "-k", "users_text or broken_one"]),
+    (FIG, "    for text in fig.findobj(Text):\n        s = text.get_text()",
+     "    for text in []:\n        s = text.get_text()", [TESTS, "-k", "users_text or broken_one"]),
     # phases.py: a phase's compile counted twice; the compile event not listened to
     (PHASES, '            parts.append(f"{seconds - compiling:.1f} s {name}")',
      '            parts.append(f"{seconds:.1f} s {name}")', [CLI, "-k", "compiling_is_timed"]),

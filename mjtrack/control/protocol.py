@@ -215,9 +215,10 @@ def line(exc: BaseException) -> str:
 
 def printable(text: str) -> str:
     """``text`` on one line, each character a terminal only prints: an escape sequence in a controller's
-    error could otherwise rewrite the line mjtrack prints ("ok" over "error"). Others become ``\\xNN``."""
-    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii")
-                   for c in " ".join(text.split()))
+    error could otherwise rewrite the line mjtrack prints ("ok" over "error") (``support.text.one_line``)."""
+    from ..support.text import one_line
+
+    return one_line(text)
 
 
 def reset(controller) -> None:

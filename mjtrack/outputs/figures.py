@@ -11,7 +11,8 @@ from matplotlib.figure import Figure as _Figure
 
 
 def as_written(fig) -> None:
-    """Draw every text of ``fig`` that matplotlib's mathtext cannot parse as the characters it holds.
+    """Draw every text of ``fig`` that matplotlib's mathtext cannot parse as the characters it holds, and each
+    character with no glyph (a control character in a name) as its escape.
 
     Names come from users' files (a scenario's, a campaign's, a varied description's, a plant's in a
     summary.json handed over) and matplotlib reads text between $ signs as a formula: "x$\\nope$" failed
@@ -20,8 +21,13 @@ def as_written(fig) -> None:
     from matplotlib.text import Text
 
     parser = MathTextParser("path")
+    from ..support.text import shown
+
     for text in fig.findobj(Text):
         s = text.get_text()
+        if shown(s) != s:  # a control character has no glyph: drawn as its escape, as the terminal shows it
+            s = shown(s)
+            text.set_text(s)
         if "$" in s and text.get_parse_math():
             try:
                 parser.parse(s, dpi=72, prop=text.get_fontproperties())

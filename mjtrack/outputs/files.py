@@ -195,7 +195,9 @@ def opened(root: Path, rel: str | os.PathLike, loose: bool = False, follow: bool
 def write(root: Path, rel: str | os.PathLike, data: bytes | str) -> Path:
     """Write ``data`` as ``root/rel`` through ``opened``; returns the path."""
     with opened(root, rel) as f:
-        f.write(data.encode() if isinstance(data, str) else data)
+        # a lone surrogate (untrusted text the doors did not see: a controller's message) is written as its
+        # escape, \udcff, as the terminal shows it, never a UnicodeEncodeError that loses the run
+        f.write(data.encode("utf-8", "backslashreplace") if isinstance(data, str) else data)
     return Path(root) / rel
 
 
@@ -379,7 +381,7 @@ def record(root: Path, new: dict[str, str], loose: bool = False) -> None:
             return
         rec["files"] = dict(sorted({**rec["files"], **new}.items()))
     with opened(root, name, follow=loose) as f:
-        f.write((json.dumps(rec) + "\n").encode())
+        f.write((json.dumps(rec) + "\n").encode())  # json.dumps escapes every non-ASCII character
 
 
 def owned(root: Path, rel: str) -> bool:

@@ -43,8 +43,9 @@ class ContinuousPlant(IntegratedPlant):
         from ..errors import ConfigError
 
         if setup.law is None:
-            raise ConfigError("--plant", "continuous needs the aguiar-hespanha controller (open-loop has no law to "
-                                         "close inside the integrator)")
+            kind = setup.raw.get("controller", {}).get("type", "aguiar-hespanha")
+            raise ConfigError("--plant", f"continuous needs the aguiar-hespanha controller; controller.type = {kind!r} "
+                                         "has no law of the paper's to close inside the integrator")
         self.vehicle, self.layout, self.dt = setup.vehicle.model, layout, setup.timestep
         self.current = None if current is None or not np.any(current) else np.asarray(current, float)
         self.reference = setup.reference

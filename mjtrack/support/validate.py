@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .nesting import MAX_DEPTH, too_deep
+from .text import utf8
 
 __all__ = ["finite_array", "is_number", "number", "plain", "shown", "whole"]
 
@@ -114,10 +115,13 @@ def _plain(value: Any, key: str) -> Any:
         for k, v in value.items():
             if not isinstance(k, str):
                 raise ConfigError(key or "scenario", f"keys are strings, got {type(k).__name__} {k!r}")
+            utf8(key or "scenario", k)
             out[k] = _plain(v, f"{key}.{k}" if key else k)
         return out
     if isinstance(value, (list, tuple)):
         return [_plain(v, f"{key}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, str):
+        return utf8(key or "scenario", value)
     if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, np.integer):

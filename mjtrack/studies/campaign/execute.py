@@ -17,7 +17,8 @@ Local
 Dask
     ``--scheduler tcp://HOST:PORT`` submits the samples to a running ``dask scheduler`` with its
     ``dask worker`` processes (or any deployment: dask-jobqueue, Kubernetes). A task whose
-    workers keep dying ends as ``KilledWorker`` after Dask's own retries: an ``error`` row.
+    workers keep dying ends as ``KilledWorker`` after Dask's own retries: a ``lost`` row, which ``--resume``
+    runs again. Only Dask's TCP comm is taken (``SCHEDULER_FORMS``).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
+import re
 import signal
 import time
 import uuid
@@ -206,12 +208,27 @@ class LocalExecutor:
             raise
 
 
+#: The address forms ``--scheduler`` takes: Dask's plain TCP. Its other comms need what mjtrack does not pass
+#: (tls:// a security configuration, ucx:// ucx-py), and failed there as a TypeError traceback.
+SCHEDULER_FORMS = ("tcp://HOST:PORT", "HOST:PORT")
+
+
+def scheduler_address(address) -> str:
+    """``address`` if it is one of ``SCHEDULER_FORMS``, else a ConfigError naming ``--scheduler``."""
+    ok = isinstance(address, str) and re.fullmatch(r"(tcp://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):[0-9]{1,5}", address)
+    if not ok:
+        raise ConfigError("--scheduler", f"expected {' or '.join(SCHEDULER_FORMS)} (Dask's TCP comm), got "
+                                         f"{address!r}")
+    return address
+
+
 class DaskExecutor:
     """Samples as tasks on a Dask distributed cluster."""
 
     backend = "dask"
 
     def __init__(self, camp: Campaign, address: str, keep_logs: str | None):
+        scheduler_address(address)
         try:
             from distributed import Client
         except ImportError:
@@ -220,8 +237,9 @@ class DaskExecutor:
         self._scattered = None
         try:
             self.client = Client(address, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ConfigError("--scheduler", f"cannot reach a Dask scheduler at {address} ({exc})") from None
+        except Exception as exc:  # distributed's own (OSError, TimeoutError, ValueError, a comm's TypeError)
+            raise ConfigError("--scheduler", f"cannot reach a Dask scheduler at {address} "
+                                             f"({type(exc).__name__}: {exc})") from None
 
     @property
     def workers(self) -> int:
