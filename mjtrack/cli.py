@@ -257,20 +257,26 @@ def _render(setup, frames, opts, quiet, force) -> None:
 
 
 def _check_sampling(setup, strict: bool) -> dict | None:
-    """Warn (or, with --strict, refuse) when the control period is too long for the loop's fastest rate."""
+    """Warn (or, with --strict, refuse) when the sampled loop's one-step map predicts that the run diverges."""
     with _signals.deferred():
-        from .verdict.analysis import SAMPLING_LIMIT, sampling_estimate, weights_hint
+        from .verdict.analysis import sampling_estimate, weights_hint
 
     est = sampling_estimate(setup)
     if est is not None and est["unavailable"]:  # not known to be too long: a warning, even with --strict
         print(f"mjtrack: warning: no sampling estimate: {est['unavailable']}", file=sys.stderr)
         return est
-    if est is None or est["rate_times_period"] <= SAMPLING_LIMIT:
+    if est is None or not est["diverges"]:
         return est
-    msg = (f"the closed loop's fastest rate is about {est['fastest_rate_per_s']:.3g} /s at the initial state, so "
-           f"rate x control period = {est['rate_times_period']:.3g} > {SAMPLING_LIMIT}: the sampled loop may "
-           f"blow up; a control period of {est['suggested_period_s']:.3g} s or less would do (set physics.timestep "
-           "and controller.rate)")
+    one = est["one_step"]
+    seen = (f"the loop itself, run from the start at this period, diverged by t = {one['diverged_s']:.3g} s"
+            if one["diverged_s"] is not None else
+            f"the hold adds a mode growing at {est['excess_rate_per_s']:.3g} /s (> {est['excess_limit']:g}) over the "
+            f"loop closed at every step, spectral radius {est['spectral_radius']:.4g} a period")
+    fix = (f"a control period of {est['suggested_period_s']:.3g} s or less would do (set controller.rate)"
+           if est["suggested_period_s"] is not None else
+           "even one physics step is too long a period: shorten physics.timestep")
+    msg = (f"the sampled loop's one-step map at a control period of {one['control_period_s']:.3g} s predicts that "
+           f"the run diverges ({seen}, linearised at t = {', '.join(f'{t:.3g}' for t in one['at_s'])} s); {fix}")
     hint = weights_hint(setup, est)
     if hint is not None:
         est["weights_hint"] = hint

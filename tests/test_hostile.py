@@ -628,7 +628,8 @@ def test_the_sampling_estimate_linearises_the_form_that_runs(tmp_path):
 def test_the_form_the_estimate_warns_about_is_the_one_that_blows_up(tmp_path, capsys):
     f = _small_auv(tmp_path)
     code, _, err = run_cli(["run", str(f), "--out", str(tmp_path / "s5"), "--no-figures"], capsys)
-    assert code == 1 and "warning: the closed loop's fastest rate" in err, err
+    # the one-step map (issue 42) sees the hold's mode at t = 0.48 s, 960 periods in: even one physics step is too long
+    assert code == 1 and "warning: the sampled loop's one-step map" in err and "shorten physics.timestep" in err, err
     got = json.loads((tmp_path / "s5" / "summary.json").read_text())
     # MuJoCo resets the state at 0.56 s; the continuous rerun stays bounded, so the log's guess that Assumption
     # 2 drove it (B near-singular by then) gives way to the experiment's verdict.

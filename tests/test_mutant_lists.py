@@ -9,7 +9,7 @@ import pytest
 
 from conftest import ROOT
 
-LISTS = ("hostile_mutants", "tally_mutants", "margins_mutants", "figure_mutants")
+LISTS = ("hostile_mutants", "tally_mutants", "margins_mutants", "figure_mutants", "onestep_mutants")
 
 
 def _mutants():

@@ -138,6 +138,59 @@ FLOW_PERIODS = 3
 
 
 def sampling_estimate(setup) -> dict | None:
+    """Whether the control period is too long, from the sampled loop's own one-step map (``mjtrack.sim.onestep``),
+    beside the continuous loop's fastest rate (``continuous_estimate``, the heuristic it replaced as the verdict).
+
+    The one-step map is the loop as it runs on MuJoCo: one control period, the hold, the delay and MuJoCo's
+    integrator included, linearised along its first periods. It predicts divergence (``diverges``) where the
+    hold adds a mode growing faster than ``onestep.EXCESS_LIMIT`` /s over the loop closed at every (finer)
+    step; ``suggested_period_s`` is then the longest whole number of physics steps it predicts to hold (None if
+    even one does not: the physics step is too long). docs/sampling.md gives its measured error.
+
+    An estimate is advice, never a reason for a run to fail: what cannot be computed (a Jacobian that is not
+    finite, a state that leaves double precision) is ``unavailable``, with why, and the run goes on.
+
+    Returns
+    -------
+    dict or None
+        ``continuous_estimate``'s keys (``fastest_rate_per_s``, ``rate_times_period``, ``limit``, ``at_s``, and
+        its ``suggested_period_s`` and ``unavailable`` as ``continuous_suggested_period_s`` and
+        ``continuous_unavailable``: the continuous loop's, for reference), and the map's: ``diverges``, ``suggested_period_s``,
+        ``spectral_radius``, ``excess_rate_per_s``, ``excess_limit``, ``one_step`` (its points and reference),
+        ``unavailable`` (None, or why the map's verdict is None). None for a controller without a law.
+    """
+    from ..sim import onestep
+
+    est = continuous_estimate(setup)
+    if est is None:
+        return None
+    est = {**est, "continuous_unavailable": est["unavailable"], "continuous_suggested_period_s": est["suggested_period_s"],
+           "unavailable": None, "diverges": None,
+           "suggested_period_s": None, "spectral_radius": None, "excess_rate_per_s": None,
+           "excess_limit": onestep.EXCESS_LIMIT, "one_step": None}
+    why = None
+    with np.errstate(all="ignore"):  # an overflow is found as a Jacobian that is not finite
+        try:
+            here = onestep.spectral_radius(setup)
+            suggested = None
+            if here.diverges:  # the longest period below the scenario's that the map predicts to hold
+                suggested = onestep.largest_period(setup, max_factor=1, known=here)["largest_stable_period_s"]
+        except ConfigError as exc:
+            why = f"{exc.message} (the state or the law left double precision's range near the start)"
+        except (ArithmeticError, ValueError, MjtrackError) as exc:  # LinAlgError is a ValueError
+            why = f"the one-step map could not be linearised near the start: {exc}"
+    if why is not None:
+        est["unavailable"] = why
+        return est
+    est.update(diverges=here.diverges, suggested_period_s=suggested, spectral_radius=here.spectral_radius,
+               excess_rate_per_s=here.excess_rate_per_s,
+               one_step={"control_period_s": here.period_s, "reference_radius": here.reference_radius,
+                         "at_s": [float(t) for t in here.at_s], "skipped_s": [float(t) for t in here.skipped_s],
+                         "diverged_s": here.diverged_s})
+    return est
+
+
+def continuous_estimate(setup) -> dict | None:
     """The closed loop's fastest rate near the start, against the control period, for the form that runs.
 
     Section 3's form is smooth and is linearised at the initial state. Section 5's keeps -D(v) phi,
@@ -226,7 +279,7 @@ def weights_hint(setup, est: dict) -> dict | None:
     from ..control.law import AguiarHespanha
 
     law = setup.law
-    if law is None or (law.gains.phi_weight, law.gains.z2_weight) != (1.0, 1.0):
+    if law is None or (law.gains.phi_weight, law.gains.z2_weight) != (1.0, 1.0) or not est.get("fastest_rate_per_s"):
         return None
     model = setup.controller_model
     b = 1.0 / float(np.linalg.norm(model.M, 2)) ** 2
@@ -234,7 +287,7 @@ def weights_hint(setup, est: dict) -> dict | None:
     if max(abs(np.log10(b)), abs(np.log10(c))) < 1.0:
         return None  # weights within 10x of 1 change little
     other = AguiarHespanha(law.vehicle, replace(law.gains, phi_weight=b, z2_weight=c), law.rank_tol)
-    alt = sampling_estimate(replace(setup, law=other))
+    alt = continuous_estimate(replace(setup, law=other))
     if alt is None or alt["unavailable"] or not alt["fastest_rate_per_s"] < 0.5 * est["fastest_rate_per_s"]:
         return None
     return {"phi_weight": b, "z2_weight": c, "fastest_rate_per_s": alt["fastest_rate_per_s"],
