@@ -29,6 +29,7 @@ nav:
   - Other controllers: controllers.md
   - Python API and Gymnasium: api.md
   - Videos and reports: outputs.md
+  - Sampling: sampling.md
   - Speed: speed.md
   - Layout: layout.md
   - Adding a vehicle: adding-a-vehicle.md

@@ -575,10 +575,10 @@ def test_a_stiff_loop_at_the_papers_weights_gets_the_weights_hint(tmp_path, caps
                             "--set", "controller.phi_weight=1.0", "--set", "controller.z2_weight=1.0"], capsys)
     assert code == 2 and "paper-notes N11" in err and "controller.phi_weight = 1372" in err, err
     from conftest import build
-    from mjtrack.verdict.analysis import sampling_estimate, weights_hint
+    from mjtrack.verdict.analysis import continuous_estimate, weights_hint
 
     setup = build("quadrotor_setpoint_inverted", "controller.phi_weight=1.0", "controller.z2_weight=1.0")
-    est = sampling_estimate(setup)
+    est = continuous_estimate(setup)
     hint = weights_hint(setup, est)
     # the suggested weights' own estimate, recomputed: 46 /s against 3.4e3 /s at b = c = 1
     assert hint["fastest_rate_per_s"] < 0.05 * est["fastest_rate_per_s"]
@@ -614,11 +614,11 @@ def test_the_sampling_estimate_linearises_the_form_that_runs(tmp_path):
     # Section 3's form stood in for Section 5's (whose |v| v has a kink at rest) and said 0.32 for both; the
     # loop that runs is four times faster along its first periods, and it is the one that blows up (below).
     from mjtrack.inputs import scenario
-    from mjtrack.verdict.analysis import FLOW_PERIODS, sampling_estimate
+    from mjtrack.verdict.analysis import FLOW_PERIODS, continuous_estimate
 
     f = _small_auv(tmp_path)
-    s5 = sampling_estimate(scenario.build(scenario.load(f)))
-    s3 = sampling_estimate(scenario.build(scenario.load(f, ['controller.h_form="section3"'])))
+    s5 = continuous_estimate(scenario.build(scenario.load(f)))
+    s3 = continuous_estimate(scenario.build(scenario.load(f, ['controller.h_form="section3"'])))
     assert s5["at_s"] == pytest.approx([(k + 1) * 5e-4 for k in range(FLOW_PERIODS)]) and s3["at_s"] == [0.0]
     # 2000 /s against 645 /s; the limit 0.5 lies between them with a margin of 1.5x either way.
     assert s5["rate_times_period"] > 0.75 and s3["rate_times_period"] < 0.35, (s5, s3)

@@ -159,14 +159,19 @@ def test_log_names_are_unique_for_every_shipped_vehicle():
 
 
 def test_a_non_finite_jacobian_makes_the_estimate_unavailable_not_a_crash():
-    from mjtrack.verdict.analysis import sampling_estimate
+    from mjtrack.verdict.analysis import continuous_estimate, sampling_estimate
 
     for override in ("controller.K_phi=1e100", "initial.position=[1e300, 0.0]"):
-        est = sampling_estimate(scenario.build(scenario.load(HOVER, [override])))
+        setup = scenario.build(scenario.load(HOVER, [override]))
+        est = sampling_estimate(setup)  # the one-step map (issue 42)
+        assert est["spectral_radius"] is None and est["diverges"] is None, est
+        assert "not finite" in est["unavailable"], est
+        est = continuous_estimate(setup)  # and the continuous loop's rate, kept beside it
         assert est["fastest_rate_per_s"] is None and est["rate_times_period"] is None, est
         assert "not finite" in est["unavailable"], est
     est = sampling_estimate(scenario.build(scenario.load(HOVER)))
-    assert est["unavailable"] is None and est["rate_times_period"] > 0
+    assert est["unavailable"] is None and est["spectral_radius"] > 0
+    assert continuous_estimate(scenario.build(scenario.load(HOVER)))["rate_times_period"] > 0
 
 
 @pytest.mark.physics

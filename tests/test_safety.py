@@ -633,6 +633,13 @@ def test_the_sampling_estimate_is_recorded(tmp_path):
     out = tmp_path / "o"
     assert main(["run", "hovercraft_unicycle", "--out", str(out), *SHORT]) == 0
     est = json.loads((out / "summary.json").read_text())["sampling_estimate"]
+    # the one-step map's verdict (issue 42): the paper's hovercraft holds at 1 ms, its radius 0.9999094 a step
+    # (its slowest mode, 0.09 /s); 2e-5 is a fifth of the radius's distance to 1, far over round-off (1e-10)
+    assert est["diverges"] is False and est["spectral_radius"] == pytest.approx(0.99991, abs=2e-5), est
+    from conftest import build
+    from mjtrack.verdict.analysis import continuous_estimate
+
+    est = continuous_estimate(build("hovercraft_unicycle"))  # the continuous loop's rate, computed on demand
     # The fastest mode of the paper's gains in Section 5's form is the z2 loop with the yaw damping that
     # form keeps, (K_z2 + d_w) / J = 2.41 / 0.047 = 51.3 /s (Section 3's form, standing in before issue 20,
     # gave K_z2 / J = 42.6 /s).

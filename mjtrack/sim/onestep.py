@@ -141,7 +141,7 @@ class _Map:
         cmd = self.acts.commands(u)
         return np.clip(cmd, self.lo, self.hi) if self.clip else cmd
 
-    def __call__(self, t0: float, qpos, qvel, line: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def __call__(self, t0: float, qpos, qvel, line: np.ndarray, periods: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The state one map after time t0 (a control instant): (qpos, qvel, the line's commands, oldest first).
 
         ``line`` holds the ``queued`` commands computed at the control instants before t0; the one computed at
@@ -151,11 +151,14 @@ class _Map:
         self.plant.reset(qpos, qvel)
         cmds = [((i - self.queued) * E, c) for i, c in enumerate(line)]  # (the fine step it was computed at, it)
         idle = np.zeros(self.na)
-        for j in range(self.steps):
+        for j in range(self.steps * periods):  # ``periods`` maps in a row, on one reset (the run-ahead)
             if j % E == 0:
                 cmds.append((j, self.command(t0 + j * self.dt, self.d.qpos, self.d.qvel)))
+                del cmds[:max(0, len(cmds) - self.queued - 1)]  # what no later step can still be due
             due = next((c for s, c in reversed(cmds) if s + d <= j), idle)
             self.plant.step(due)
+            if self.plant.warnings:
+                break
         qp, qv = self.d.qpos.copy(), self.d.qvel.copy()
         if self.plant.warnings:  # MuJoCo reset a state it found invalid: nothing after is the vehicle's motion
             qp[:], qv[:] = np.nan, np.nan
@@ -250,11 +253,11 @@ def spectral_radius(setup, control_every: int | None = None, at_periods=AT_PERIO
             continue
         target = max(target, k)
         for tries in range(MOVE_ON + 1):
-            while k < target and diverged is None:
-                qpos, qvel, line = f(k * T * dt, qpos, qvel, line)
-                k += 1
+            if k < target:
+                qpos, qvel, line = f(k * T * dt, qpos, qvel, line, periods=target - k)
                 if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
-                    diverged = k * T * dt
+                    diverged = target * T * dt  # by then (MuJoCo's warning, or a state past double precision)
+                k = target
             if diverged is not None:
                 break
             t0 = k * T * dt

@@ -155,19 +155,22 @@ def sampling_estimate(setup) -> dict | None:
     dict or None
         ``continuous_estimate``'s keys (``fastest_rate_per_s``, ``rate_times_period``, ``limit``, ``at_s``, and
         its ``suggested_period_s`` and ``unavailable`` as ``continuous_suggested_period_s`` and
-        ``continuous_unavailable``: the continuous loop's, for reference), and the map's: ``diverges``, ``suggested_period_s``,
+        ``continuous_unavailable``: the continuous loop's, for reference, computed only where the map
+        predicts divergence, None and "not computed" elsewhere), and the map's: ``diverges``, ``suggested_period_s``,
         ``spectral_radius``, ``excess_rate_per_s``, ``excess_limit``, ``one_step`` (its points and reference),
         ``unavailable`` (None, or why the map's verdict is None). None for a controller without a law.
     """
     from ..sim import onestep
 
-    est = continuous_estimate(setup)
-    if est is None:
+    if setup.law is None:
         return None
-    est = {**est, "continuous_unavailable": est["unavailable"], "continuous_suggested_period_s": est["suggested_period_s"],
-           "unavailable": None, "diverges": None,
-           "suggested_period_s": None, "spectral_radius": None, "excess_rate_per_s": None,
-           "excess_limit": onestep.EXCESS_LIMIT, "one_step": None}
+    period = setup.control_every * setup.timestep
+    # the continuous loop's keys, filled only where the map predicts divergence (``weights_hint`` reads them
+    # then): computed on every run they cost more than the map itself on the quadrotor (docs/sampling.md)
+    est = {"fastest_rate_per_s": None, "control_period_s": period, "rate_times_period": None, "limit": SAMPLING_LIMIT,
+           "at_s": None, "continuous_unavailable": "not computed: the one-step map predicts no divergence",
+           "continuous_suggested_period_s": None, "unavailable": None, "diverges": None, "suggested_period_s": None,
+           "spectral_radius": None, "excess_rate_per_s": None, "excess_limit": onestep.EXCESS_LIMIT, "one_step": None}
     why = None
     with np.errstate(all="ignore"):  # an overflow is found as a Jacobian that is not finite
         try:
@@ -187,6 +190,10 @@ def sampling_estimate(setup) -> dict | None:
                one_step={"control_period_s": here.period_s, "reference_radius": here.reference_radius,
                          "at_s": [float(t) for t in here.at_s], "skipped_s": [float(t) for t in here.skipped_s],
                          "diverged_s": here.diverged_s})
+    if here.diverges:
+        cont = continuous_estimate(setup)
+        est.update({k: cont[k] for k in ("fastest_rate_per_s", "rate_times_period", "at_s")},
+                   continuous_unavailable=cont["unavailable"], continuous_suggested_period_s=cont["suggested_period_s"])
     return est
 
 
