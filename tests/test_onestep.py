@@ -110,15 +110,20 @@ def test_a_kink_at_rest_is_found_and_moved_past():
 
 def test_curvature_is_not_a_kink():
     # u = -kp x - kd v - c v |v| is smooth off v = 0 and its one-sided differences disagree by h |f''|,
-    # which falls with the step: not a kink even where that gap is large (v small).
+    # which falls with the step: not a kink even where that gap is large. At v = 1e-5 (ten steps h from the
+    # kink at 0) with c = 5e6 the gap is h 2c DT / m = 0.1 of a column of size ~1, ten times KINK_TOL.
     class Quad(_PD):
         def command(self, t, qpos, qvel):
             v = float(qvel[0])
-            return np.array([-KP * float(qpos[0]) - KD * v - 1e4 * v * abs(v)])
+            return np.array([-KP * float(qpos[0]) - KD * v - 5e6 * v * abs(v)])
 
     setup = _setup()
     f = Quad(setup, 1)
-    _, kink = onestep.jacobian(f, 0.0, setup.qpos0, np.array([1e-4]), np.zeros((0, 1)))
+    v, none = np.array([1e-5]), np.zeros((0, 1))
+    base, h = f(0.0, setup.qpos0, v, none), onestep.STEP  # h: the step jacobian takes for |v| < 1
+    mid, up, down = (onestep._flat(f.m, base[0], *f(0.0, setup.qpos0, v + s, none)) for s in (0.0, h, -h))
+    assert onestep._gap((up - mid) / h, (mid - down) / h) > 5 * onestep.KINK_TOL  # the tenth step is asked
+    _, kink = onestep.jacobian(f, 0.0, setup.qpos0, v, none)
     assert kink == 0.0
 
 
