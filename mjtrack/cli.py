@@ -316,8 +316,11 @@ def _run(raw: dict, args) -> int:
     with _signals.before_writing(), _PHASES.phase("building", compiles="the law"):
         setup = scenario_mod.build(raw)  # nothing is written until the run directory's temporary
         video = _video_options(args, setup, inside=out)
-        # A continuous-time plant holds nothing, so the control period cannot be too long there.
+    # A continuous-time plant holds nothing, so the control period cannot be too long there. The estimate
+    # runs the compiled loop ahead (mjtrack.sim.onestep): a cold cache compiles the loop here.
+    with _signals.before_writing(), _PHASES.phase("estimating the control period", compiles="the loop"):
         sampling = None if args.plant == "continuous" else _check_sampling(setup, args.strict)
+    with _signals.before_writing(), _PHASES.phase("building", compiles="the law"):
         plant = make_plant(setup, args.plant)  # the AUV's completion loads its compiled callback here
     rundir.clean_stale(out)
     if video is not None:

@@ -197,7 +197,9 @@ def test_compiling_is_timed_apart_from_the_simulation(tmp_path, monkeypatch, cap
     assert summary["wall_time_s"] < 0.5  # 200 steps take milliseconds; the compile is not in them
     line = out.splitlines()[0]
     said = re.search(r"steps; ([\d.]+) s in all: (.*) -> ", line)
-    parts = dict((what, float(s)) for s, what in re.findall(r"([\d.]+) s ([A-Za-z ]+?)(?:,| \(|$)", said.group(2)))
+    parts = {}
+    for s, what in re.findall(r"([\d.]+) s ([A-Za-z ]+?)(?:,| \(|$)", said.group(2)):
+        parts[what] = parts.get(what, 0.0) + float(s)  # the estimate's run-ahead and the run may each compile the loop
     assert parts["compiling the loop"] >= 0.5 and {"importing", "building", "simulating"} <= set(parts), line
     # every second is accounted for: the parts, each rounded to 0.1 s, sum to the whole
     assert abs(sum(parts.values()) - float(said.group(1))) <= 0.05 * (len(parts) + 1), line

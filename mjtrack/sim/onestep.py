@@ -254,7 +254,9 @@ def spectral_radius(setup, control_every: int | None = None, at_periods=AT_PERIO
         target = max(target, k)
         for tries in range(MOVE_ON + 1):
             if k < target:
-                qpos, qvel, line = f(k * T * dt, qpos, qvel, line, periods=target - k)
+                ahead = _compiled_ahead(setup, T, target) if map_class is _Map and not f.queued and target - k > 8 \
+                    else None
+                qpos, qvel, line = ahead if ahead is not None else f(k * T * dt, qpos, qvel, line, periods=target - k)
                 if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
                     diverged = target * T * dt  # by then (MuJoCo's warning, or a state past double precision)
                 k = target
@@ -284,6 +286,25 @@ def spectral_radius(setup, control_every: int | None = None, at_periods=AT_PERIO
         excess = max(excess, grown / (T * dt) if r > 0 else -math.inf)
         at.append(t0)
     return OneStep(T, T * dt, rho, ref, excess, at, skipped, diverged)
+
+
+def _compiled_ahead(setup, T: int, periods: int):
+    """(qpos, qvel, an empty line) after ``periods`` control periods of T physics steps from the start, run by
+    the compiled loop itself (``runner.run``, about 20x faster than stepping the map from Python, which was
+    most of the estimate's cost: docs/sampling.md); NaN where that run did not end ok. Without sensor noise,
+    as the map: the estimate is of the loop, not of one draw of the noise. Not for a delay, whose line of
+    commands the runner keeps to itself (the map's own stepping serves there)."""
+    import dataclasses
+
+    from .runner import make_plant, run
+
+    ahead = dataclasses.replace(setup, control_every=T, duration=periods * T * setup.timestep, noise=None)
+    plant = make_plant(ahead, "mujoco")
+    result = run(ahead, plant)
+    qpos, qvel = plant.data.qpos.copy(), plant.data.qvel.copy()
+    if result.status != "ok":
+        qpos[:], qvel[:] = np.nan, np.nan
+    return qpos, qvel, np.zeros((0, plant.model.nu))
 
 
 def evaluated(setup, T: int, **kw) -> OneStep:
