@@ -443,11 +443,14 @@ def _g(x) -> str:
 
 
 def cmd_plot(args) -> int:
-    from .outputs import rundir
+    from .outputs import files, rundir
+    from .outputs.report import NAME as REPORT
 
     if rundir.is_run_dir(args.dir, "campaign"):
         from .studies.campaign import report
 
+        # every file it rewrites, checked before the first: an edited one is the user's, and stops it unwritten
+        files.check_replaceable(args.dir, ["campaign.json", *(f"figures/{n}" for n in report.FIGURES), REPORT])
         for path in [*report.replot(args.dir), *_refresh_report(args.dir, "campaign")]:
             print(path)
         return 0
@@ -456,7 +459,6 @@ def cmd_plot(args) -> int:
         from .outputs.summary import read_run
 
     run_dir = read_run(args.dir)
-    from .outputs import rundir
     from .outputs.figures import FIGURES, THEOREM1, malformed
 
     dim = 3 if "z" in run_dir.columns else 2
@@ -470,6 +472,7 @@ def cmd_plot(args) -> int:
     if existing and not rundir.is_run_dir(args.dir):
         raise ConfigError("dir", f"refusing to overwrite {existing[0]}: {args.dir} is not a run directory mjtrack "
                                  f"marked ({rundir.RUN_MARK})")
+    files.check_replaceable(args.dir, [*(f"figures/{n}" for n in names), REPORT])
     try:
         paths = write_figures(args.dir, run_dir.columns, run_dir.data, run_dir.name, record)  # in its manifest
     except OSError as exc:

@@ -535,7 +535,10 @@ def test_figures_draw_a_density_above_a_few_hundred_runs(tmp_path):
     header.insert(4, "controller.type")
     for i, r in enumerate(rows):
         r["controller.type"] = ("aguiar-hespanha", "lookahead")[i % 2]
-    paths = report.write_figures(tmp_path, header, rows, {"campaign": "synthetic"})
+    again = tmp_path / "again"  # a directory of its own: no manifest lists the first figures, so none is replaced
+    again.mkdir()
+    (again / "traces.npz").write_bytes((tmp_path / "traces.npz").read_bytes())
+    paths = report.write_figures(again, header, rows, {"campaign": "synthetic"})
     assert all(p.stat().st_size > 1000 for p in paths)
     agg = report.aggregate(rows, {"campaign": "synthetic", "scenario": "s", "samples": n,
                                   "wall_time_s": 1.0, "workers": 2, "backend": "local"})

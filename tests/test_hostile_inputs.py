@@ -209,6 +209,10 @@ def test_a_window_is_undecided_exactly_when_it_reaches_past_the_data(end, a, b, 
         with pytest.raises(ConfigError, match=r"^requirements\.r: the window .* is not a span of time"):
             requirements.parse_table({"r": formula}, KNOWN)
         return
+    if op in PAST and b > 0:  # at t = 0 it reads [-b, -a], before every log: refused before the run (pass 14)
+        with pytest.raises(ConfigError, match=r"^requirements\.r: reads from t = .* before any log starts"):
+            requirements.parse_table({"r": formula}, KNOWN)
+        return
     req = requirements.parse_table({"r": formula}, KNOWN)
     t = np.linspace(0.0, end, 11)
     why = {}

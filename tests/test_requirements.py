@@ -92,6 +92,10 @@ def test_signals_of_the_same_index_are_apart():
     ("eventually[2:2] ((eventually[0:1] (err <= 2)) since[0.5:1] (err <= 1))", "[0, 3]", (2.8,)),
 ])
 def test_a_window_inside_another_reads_where_the_outer_one_judges_it(formula, reads, ends):
+    if reads.startswith("[-"):  # it reads before 0 at t = 0, on every log: refused before the run (pass 14)
+        with pytest.raises(ConfigError, match=rf"^requirements\.r: reads from t = {reads[1:].split(',')[0]} s at t = 0"):
+            requirements.parse_table({"r": formula}, KNOWN)
+        return
     reqs = requirements.parse_table({"r": formula}, KNOWN)
     for end in ends:  # each log too short for what it reads
         t = np.linspace(0.0, end, 13)
@@ -120,9 +124,14 @@ def test_a_window_within_the_logs_round_off_of_its_ends_is_decided_and_one_past_
     inside = requirements.parse_table({"fut": f"always[0:{end:g}] (err <= 2)", "past": f"once[0:{near:g}] (err <= 1)"},
                                       KNOWN)
     assert_allclose(list(requirements.evaluate(inside, log, None, KNOWN).values()), [2 - 1.25, 1 - 0.25], rtol=1e-8)
-    past = requirements.parse_table({"fut": f"always[0:{end + far:.15g}] (err <= 2)",
-                                     "past": f"once[0:{far:g}] (err <= 1)"}, KNOWN)
-    assert requirements.evaluate(past, log, None, KNOWN) == {"fut": None, "past": None}
+    past = requirements.parse_table({"fut": f"always[0:{end + far:.15g}] (err <= 2)"}, KNOWN)
+    assert requirements.evaluate(past, log, None, KNOWN) == {"fut": None}
+    if far > requirements.BEFORE_EVERY_LOG:  # so far before 0 that no log decides it: refused before the run
+        with pytest.raises(ConfigError, match=r"^requirements\.past: reads from t = "):
+            requirements.parse_table({"past": f"once[0:{far:g}] (err <= 1)"}, KNOWN)
+    else:
+        past = requirements.parse_table({"past": f"once[0:{far:g}] (err <= 1)"}, KNOWN)
+        assert requirements.evaluate(past, log, None, KNOWN) == {"past": None}
 
 
 # the traces a formula is tried on before the run: a positive, one under 1 and one over it, a negative

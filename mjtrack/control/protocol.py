@@ -130,7 +130,8 @@ def load(target: str, params: dict, key: str = "controller.target"):
     if not sep or not all(part.isidentifier() for part in module_name.split(".")) or not class_name.isidentifier():
         raise ConfigError(key, f'expected "package.module:ClassName", got {target!r}')
     try:
-        module = importlib.import_module(module_name)
+        with _signals.user_code():
+            module = importlib.import_module(module_name)
     except ImportError as exc:
         raise ConfigError(key, f"cannot import the module {module_name!r}: {exc}") from None
     except BaseException as exc:  # the module itself raised (a SyntaxError, its own checks) while importing
@@ -146,7 +147,8 @@ def load(target: str, params: dict, key: str = "controller.target"):
     if not satisfies(cls):
         raise ConfigError(key, f"{target} {PROTOCOL}")
     try:
-        obj = cls(**params)
+        with _signals.user_code():
+            obj = cls(**params)
     except ConfigError:
         raise  # it names its own key (controller.params.NAME)
     except (TypeError, ValueError) as exc:
@@ -225,7 +227,8 @@ def reset(controller) -> None:
     """``controller.reset()`` at the start of a run; ConfigError naming ``controller.target`` if it fails
     (nothing has been simulated yet)."""
     try:
-        controller.reset()
+        with _signals.user_code():
+            controller.reset()
     except BaseException as exc:
         if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
             raise
@@ -289,7 +292,7 @@ def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
     name = type(controller).__name__
     args = (state.p.copy(), state.R.copy(), state.v.copy(), state.w.copy(), np.array(ref, dtype=float))
     try:
-        with _signals.immediate():
+        with _signals.immediate(), _signals.user_code():
             u = controller.compute(t, *args, model)
     except BaseException as exc:
         if isinstance(exc, _signals.Deadline) or (_signals.interrupting(exc) is not None

@@ -169,6 +169,8 @@ def opened(root: Path, rel: str | os.PathLike, loose: bool = False, follow: bool
     rel = "/".join((*sub, name))
     with directory(root, tuple(sub), create=True, follow=follow) as dfd:
         _regular_or_absent(dfd, name, root, rel)
+        if (sub or name not in MARKS) and _exists(dfd, name) and not _listed(root, rel, follow):
+            _refuse(root, rel, "no manifest of mjtrack's lists it: it is not mjtrack's")
         while True:
             tmp = f".{name[:200]}.{secrets.token_hex(4)}.tmp"
             try:
@@ -190,6 +192,15 @@ def opened(root: Path, rel: str | os.PathLike, loose: bool = False, follow: bool
             raise
     if name not in MARKS or sub:
         record(root, {rel: digest}, loose=loose)
+
+
+def _listed(root: Path, rel: str, follow: bool) -> bool:
+    """Whether a manifest of ``root`` (its run's, a temporary's, or its loose files') lists ``rel`` as a file:
+    what the one writer may replace. A listed file whose hash no longer holds is still mjtrack's (a store
+    cut short by a crash, which ``--resume`` repairs); a command that redraws files from data refuses an
+    edited one first (``check_replaceable``)."""
+    with directory(root, follow=follow) as fd:
+        return any((entries(read_mark(fd, mark)) or {}).get(rel) not in (None, DIR, RUN) for mark in MARKS)
 
 
 def write(root: Path, rel: str | os.PathLike, data: bytes | str) -> Path:
@@ -397,6 +408,16 @@ def owned(root: Path, rel: str) -> bool:
                 return sha256_at(dfd, name) == want
     except (OSError, UnsafeOutput):
         return False
+
+
+def check_replaceable(root: Path, rels) -> None:
+    """UnsafeOutput naming the first of ``rels`` that is there and not ``owned``: checked for a whole command's
+    files before it writes the first, so that a refusal leaves nothing rewritten (``opened`` refuses each one
+    again as it comes)."""
+    for rel in rels:
+        if os.path.lexists(Path(root) / rel) and not owned(root, rel):
+            _refuse(root, rel, "mjtrack did not write it as it is now (its manifest does not list it with the hash it "
+                               "has now: it was edited, or is not mjtrack's)")
 
 
 def listing(root: Path) -> dict[str, str]:

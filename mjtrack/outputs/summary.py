@@ -34,6 +34,7 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     axes = "xyz"[:dim]
     err = result.position_error()
     last = result.last_valid  # "final" is the last state of the plant's own (not one MuJoCo reset to)
+    own = max(1, result.own_rows)  # and so are the mean, the extremes and the requirements: no row after it
     if not len(result.log):  # a controller whose process died before the first row: nothing to describe
         return _record(result, scenario, vehicle, plant, duration, None, None, None, None, None,
                        dict.fromkeys(requirements or {}),
@@ -50,17 +51,18 @@ def summarize(result: Result, scenario: str, vehicle: str, plant: str, duration:
     else:
         final["euler_rpy"] = [float(c(a)[last]) for a in ("roll", "pitch", "yaw")]
         # Roll is unactuated and outside V3 (paper-notes A5): report how far it swings in every run.
-        extra = {"max_abs_roll_deg": float(np.degrees(np.abs(c("roll")).max())),
-                 "max_abs_pitch_deg": float(np.degrees(np.abs(c("pitch")).max()))}
-    sigma = c("sigma_min_B")
+        extra = {"max_abs_roll_deg": float(np.degrees(np.abs(c("roll")[:own]).max())),
+                 "max_abs_pitch_deg": float(np.degrees(np.abs(c("pitch")[:own]).max()))}
+    sigma = c("sigma_min_B")[:own]
     undecided: dict = {}
     if judged(result.status):
         values = evaluate(requirements or {}, result, result.theorem1, signals or {}, undecided)
     else:  # only a judged run has requirement values (mjtrack.verdict.statuses): an error is not a violation
         values = {name: None for name in requirements or {}}
         undecided = {name: f"the run ended {result.status}, which has no requirement values" for name in values}
+    t_own = c("t")[:own]
     return _record(result, scenario, vehicle, plant, duration, float(err[last]), last != -1,
-                   float(err[_final_window(c("t"))].mean()), final,
+                   float(err[:own][_final_window(t_own)].mean()), final,
                    float(np.nanmin(sigma)) if np.isfinite(sigma).any() else None, values, undecided, **extra)
 
 

@@ -15,6 +15,8 @@ sampling error (``tests/test_plants.py``).
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.integrate import ode
 
@@ -77,7 +79,9 @@ class ContinuousPlant(IntegratedPlant):
 
     def step(self, ctrl):
         """Integrate the closed loop over one step; ``ctrl`` is ignored (the law acts continuously)."""
-        y = self._ode.integrate(self.t + self.dt)
+        with warnings.catch_warnings():  # lsoda's own "Illegal input detected": its failure is read below, once
+            warnings.filterwarnings("ignore", category=UserWarning, message="lsoda")
+            y = self._ode.integrate(self.t + self.dt)
         if not self._ode.successful() or not np.isfinite(y).all():
             self._ode.set_initial_value(np.full_like(y, np.nan), self.t + self.dt)
         self.t += self.dt

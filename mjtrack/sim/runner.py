@@ -83,6 +83,12 @@ class Result:
     def column(self, name: str) -> np.ndarray:
         return self.log[:, self.columns.index(name)]
 
+    @property
+    def own_rows(self) -> int:
+        """How many rows, from the first, are the vehicle's own motion: all but the last where that one is the
+        state MuJoCo reset to or a non-finite one (``last_valid``). What is judged reads only these."""
+        return max(0, len(self.log) + self.last_valid + 1)
+
     def position_error(self) -> np.ndarray:
         """||p - p_d|| = ||e|| at every logged row."""
         axes = [a for a in "xyz" if f"e_{a}" in self.columns]

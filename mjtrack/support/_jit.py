@@ -59,6 +59,26 @@ def _imported(package: Path, f: Path) -> set[Path]:
     return out
 
 
+def _regular(path) -> bytes:
+    """The bytes of the cache file ``path``, opened without following a link and without blocking, and read
+    only if it is a regular file: a FIFO or a device planted in the cache would hang the open or the read,
+    where SIGTERM could not stop it. FileNotFoundError where there is none (numba's miss); ValueError for a
+    link or anything but a regular file (a damaged entry, which is said)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except FileNotFoundError:
+        raise
+    except OSError as exc:  # ELOOP: a link
+        raise ValueError(f"{path} cannot be opened as a file of its own ({exc.strerror})") from None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ValueError(f"{path} is not a regular file")
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            return f.read()
+    finally:
+        os.close(fd)
+
+
 def compiled_sources(package: Path = _PACKAGE) -> list[Path]:
     """Every file whose text the compiled code depends on (the module docstring says why these).
 
@@ -70,7 +90,7 @@ def compiled_sources(package: Path = _PACKAGE) -> list[Path]:
     stamp = [[str(f), st.st_mtime_ns, st.st_size] for f in files for st in (f.stat(),)]
     memo = _CACHE_ROOT / f"compiled-sources-{hashlib.sha256(str(package).encode()).hexdigest()[:16]}.json"
     try:
-        kept = json.loads(memo.read_text())
+        kept = json.loads(_regular(memo))  # a FIFO or a link planted there hung every import (pass 14)
         if kept["stamp"] == stamp:
             return [Path(f) for f in kept["closure"]]
     except (OSError, ValueError, KeyError, TypeError):
@@ -85,6 +105,8 @@ def compiled_sources(package: Path = _PACKAGE) -> list[Path]:
     closure = sorted(done)
     try:  # a read-only or full cache directory only costs the parse next time
         memo.parent.mkdir(parents=True, exist_ok=True)
+        if memo.is_symlink() or (memo.exists() and not memo.is_file()):
+            return closure  # a link or a FIFO at the memo's name is not mjtrack's to replace: the parse each time
         tmp = memo.with_name(f"{memo.name}.{os.getpid()}.tmp")
         tmp.write_text(json.dumps({"stamp": stamp, "closure": [str(f) for f in closure]}))
         os.replace(tmp, memo)
@@ -161,27 +183,8 @@ def private_dir(made: list = []) -> Path:
 
 def cache_dir() -> Path:
     """The cache directory in use: numba's, as ``_degrade`` settled it (the shared one, or a private one)."""
-    return Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))
-
-
-def _regular(path) -> bytes:
-    """The bytes of the cache file ``path``, opened without following a link and without blocking, and read
-    only if it is a regular file: a FIFO or a device planted in the cache would hang the open or the read,
-    where SIGTERM could not stop it. FileNotFoundError where there is none (numba's miss); ValueError for a
-    link or anything but a regular file (a damaged entry, which is said)."""
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW | os.O_CLOEXEC)
-    except FileNotFoundError:
-        raise
-    except OSError as exc:  # ELOOP: a link
-        raise ValueError(f"{path} cannot be opened as a file of its own ({exc.strerror})") from None
-    try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise ValueError(f"{path} is not a regular file")
-        with os.fdopen(fd, "rb", closefd=False) as f:
-            return f.read()
-    finally:
-        os.close(fd)
+    # empty is unset, as numba reads it: Path("") is the working directory, where 40 MB of cache landed (pass 14)
+    return Path(os.environ.get("NUMBA_CACHE_DIR") or CACHE_DIR)
 
 
 def _degrade() -> None:
@@ -191,7 +194,7 @@ def _degrade() -> None:
     and read only if it matches. Each says so in one line."""
     from numba.core import caching
 
-    wanted = Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))
+    wanted = cache_dir()
     why = _unusable(wanted)
     if why is not None:
         os.environ["NUMBA_CACHE_DIR"] = str(private_dir())
@@ -278,5 +281,5 @@ def cache_is_cold() -> bool:
     """True when no vehicle's law and loop are both cached yet (the first run compiles them, ~25 s)."""
     if not JIT:
         return False
-    cache = Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))
+    cache = cache_dir()
     return not all(any(cache.rglob(pattern)) for pattern in COMPILED_RUN)

@@ -132,6 +132,25 @@ def immediate():
         _defer = saved
 
 
+@contextmanager
+def user_code():
+    """A block that runs a user's code in mjtrack's own process (``isolation = "none"``): the handlers of
+    ``SIGNALS`` it finds are put back on the way out, so a controller that installs its own (SIG_IGN, a
+    handler that raises SystemExit) cannot take mjtrack's exit codes for the rest of the run (pass 14). A
+    signal that arrives within the block goes to whatever handler the code set: no process can undo that
+    for code it runs in itself, which is why a user's controller is isolated by default."""
+    import threading
+
+    main = threading.current_thread() is threading.main_thread()
+    before = {s: signal.getsignal(s) for s in SIGNALS} if main else {}
+    try:
+        yield
+    finally:
+        for s, handler in before.items():
+            if signal.getsignal(s) is not handler:
+                signal.signal(s, handler)
+
+
 def delivered_during(exc: BaseException) -> bool:
     """True when the interrupt behind ``exc`` came from a signal (not from code raising KeyboardInterrupt)."""
     sig = interrupting(exc)

@@ -144,11 +144,11 @@ def _write(path: Path, text: str) -> Path:
 
     An existing file is replaced only if it carries ``HEADER``, the mark of a copy mjtrack wrote.
     """
-    try:
-        old = path.read_text()
+    try:  # never following a link nor opening a FIFO, which would hang every command (pass 14)
+        old = _jit._regular(path).decode()
     except FileNotFoundError:
         old = None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError is a ValueError
         raise MjtrackError(f"cannot read the compiled-law copy {path}: {exc}") from None
     if old == text:
         return path

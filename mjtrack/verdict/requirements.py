@@ -221,6 +221,11 @@ def _run(spec, t: np.ndarray, data: dict) -> float:
     return float(spec.evaluate(*args)[0][1])
 
 
+#: How far before t = 0 a formula may start reading and still be decided on some log: a microsecond, past the
+#: round-off slack (``_SPAN_TOL`` of its span) of any log up to 1000 s, and shorter than any control period.
+BEFORE_EVERY_LOG = 1e-6
+
+
 def _check_decidable(key: str, req: "Requirement") -> None:
     """Refuse what the formula alone shows the log can never decide: a window that runs backwards or starts
     before 0, an operator rtamt's dense-time monitor cannot evaluate, a value no signal can make finite."""
@@ -233,6 +238,11 @@ def _check_decidable(key: str, req: "Requirement") -> None:
         if b < 0 or b > e or not math.isfinite(e):
             raise ConfigError(key, f"the window [{b:g}:{e:g}] of {op} is not a span of time; expected "
                                    "[a:b] with 0 <= a <= b < inf (seconds)")
+    lo, _ = reach(spec, 1.0)  # where it starts reading does not depend on the log's end, and every log starts at 0
+    if lo < -BEFORE_EVERY_LOG:
+        raise ConfigError(key, f"reads from t = {lo:g} s at t = 0, before any log starts (a past window: once, "
+                               "historically, since); put it under a future window that waits for its span, e.g. "
+                               "eventually[1:1] (once[0:1] p)")
     t = np.array([0.0, 0.5, 1.0])
     why = None
     for c in _TRIAL_VALUES:
@@ -307,11 +317,18 @@ def evaluate(reqs: dict[str, Requirement], result, theorem1: dict | None, known:
     """
     if not reqs:
         return {}
-    t = result.column("t")
+    # the rows of the vehicle's own motion: after MuJoCo reset the state (or it left the number line) nothing
+    # is, and a reset onto the target read "eventually (err <= 0.01)" as satisfied (pass 14)
+    own = getattr(result, "own_rows", len(result.log))
+    cut = own < len(result.log)
+    t = result.column("t")[:own]
     out, why = {}, {} if why is None else why
+    if not own:
+        why.update(dict.fromkeys(reqs, "no row of the log is the vehicle's own motion"))
+        return dict.fromkeys(reqs)
     for name, req in reqs.items():
         out[name] = None
-        data = {s: _series(result, theorem1, known[s]) for s in req.signals}
+        data = {s: _series(result, theorem1, known[s])[:own] for s in req.signals}
         # A non-finite sample is undecided, never a pass: rtamt skips NaN, and judging only the rows before
         # it would call "always (err <= 5)" satisfied on a run whose error left the number line.
         if not all(np.isfinite(x).all() for x in data.values()):
@@ -322,6 +339,10 @@ def evaluate(reqs: dict[str, Requirement], result, theorem1: dict | None, known:
         tol = _SPAN_TOL * max(1.0, abs(float(t[-1])))
         if lo < t[0] - tol or hi > t[-1] + tol:  # rtamt would extrapolate the first or last sample
             why[name] = f"reads [{lo:g}, {hi:g}] s, the log spans [{t[0]:g}, {t[-1]:g}] s"
+            continue
+        if cut and hi >= t[-1] - tol:  # the motion went on past its last own row, unknown: no verdict reaches it
+            why[name] = (f"reads to t = {hi:g} s, and t = {t[-1]:g} s is the vehicle's last own state (the run ended "
+                         f"{result.status}; the next row is not its motion)")
             continue
         try:
             value = _run(spec, t, data)

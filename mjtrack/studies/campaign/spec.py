@@ -468,15 +468,18 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
                     reference_path=setup.reference.table(np.linspace(0.0, setup.duration, 200))[:, 0].tolist())
     if camp.total > MAX_RUNS:  # the product of the lengths, before any value is looked at
         raise ConfigError("samples", f"samples x grid points = {camp.total} runs, more than the limit of {MAX_RUNS}")
-    _check_grid_values(base, grid)
+    _check_listed_values(base, grid, vary)
     _check_controller_choice(base, vary, grid)
     return camp
 
 
-def _check_grid_values(base: dict, grid: dict[str, list]) -> None:
-    """Every grid value has the scenario's type for its key (pass 1 of the scenario, one value at a time):
-    a bad value is the file's error, not a column of ``invalid`` rows."""
-    for key, values in grid.items():
+def _check_listed_values(base: dict, grid: dict[str, list], vary: dict[str, Distribution]) -> None:
+    """Every grid value, and every value a ``choice`` draws from, has the scenario's type for its key (pass 1 of
+    the scenario, one value at a time): a bad value is the file's error, not a column of ``invalid`` rows, nor
+    (a TOML date in a choice, pass 14) a traceback after the directory was made."""
+    listed = {f'grid."{key}"': (key, values) for key, values in grid.items()}
+    listed.update({f'vary."{key}".choice': (key, list(d.params)) for key, d in vary.items() if d.kind == "choice"})
+    for where, (key, values) in listed.items():
         if key in (PLANT_KEY, "controller.type"):
             continue  # checked by _plants and _check_controller_choice
         for j, value in enumerate(values):
@@ -487,4 +490,4 @@ def _check_grid_values(base: dict, grid: dict[str, list]) -> None:
                 if key in scenario_mod.PATH_KEYS:  # a file that is not there, or no path, is the file's error too
                     vehicles.resolve(value)
             except ConfigError as exc:
-                raise ConfigError(f'grid."{key}"[{j}]', exc.message) from None
+                raise ConfigError(f"{where}[{j}]", exc.message) from None
