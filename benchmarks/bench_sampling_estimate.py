@@ -6,7 +6,7 @@ For each scenario (a shipped one per vehicle, and issue 42's REMUS-sized AUV of 
 one warm-up of each (numba's compile and caches out of the way), ``--rounds`` rounds alternate:
 
 run_s:        ``mjtrack.sim.runner.run`` of the scenario as shipped (its duration), on MuJoCo
-estimate_s:   ``mjtrack.verdict.analysis.sampling_estimate`` (the one-step map, with the continuous
+estimate_s:   ``mjtrack.sim.sampling.sampling_estimate`` (the one-step map, with the continuous
               estimate it keeps beside it), what ``mjtrack run`` computes before every run
 continuous_s: ``continuous_estimate`` alone (the heuristic it replaced), for scale
 short_s:      ``mjtrack.run`` of the scenario cut to ``--short`` seconds (10 by default): a short run as the
@@ -36,7 +36,8 @@ SCENARIOS = ("scenarios/hovercraft_unicycle.toml", "scenarios/quadrotor_helix.to
 def main() -> None:
     from mjtrack.inputs import scenario
     from mjtrack.sim.runner import make_plant, run
-    from mjtrack.verdict.analysis import continuous_estimate, sampling_estimate
+    from mjtrack.sim.sampling import sampling_estimate
+    from mjtrack.verdict.analysis import continuous_estimate
     from mjtrack import run as api_run
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

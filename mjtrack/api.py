@@ -218,7 +218,7 @@ def run(scenario: Scenario | str | Path, set: Mapping | None = None, plant: str 
     ConfigError
         For a scenario, an override or a plant that does not validate.
     """
-    from .verdict.analysis import sampling_estimate
+    from .sim.sampling import sampling_estimate
     from .sim.runner import PLANTS
 
     if plant not in PLANTS:

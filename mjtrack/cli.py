@@ -260,7 +260,8 @@ def _render(setup, frames, opts, quiet, force) -> None:
 def _check_sampling(setup, strict: bool) -> dict | None:
     """Warn (or, with --strict, refuse) when the sampled loop's one-step map predicts that the run diverges."""
     with _signals.deferred():
-        from .verdict.analysis import sampling_estimate, weights_hint
+        from .sim.sampling import sampling_estimate
+        from .verdict.analysis import weights_hint
 
     est = sampling_estimate(setup)
     if est is not None and est["unavailable"]:  # not known to be too long: a warning, even with --strict
@@ -671,6 +672,13 @@ def _utf8_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -
         for v in value if isinstance(value, (list, tuple)) else [value]:
             if isinstance(v, (str, Path)):
                 utf8(names.get(dest, dest), str(v))
+    import os
+
+    try:  # a relative path is made absolute against it, and written so into report.html's replays (pass 15)
+        here = os.getcwd()
+    except OSError:
+        return
+    utf8("the working directory", here)
 
 
 COMMANDS = {"compile": cmd_compile, "falsify": cmd_falsify, "margins": cmd_margins, "run": cmd_run, "compare": cmd_compare, "campaign": cmd_campaign, "list": cmd_list,

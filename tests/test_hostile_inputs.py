@@ -159,7 +159,8 @@ def test_log_names_are_unique_for_every_shipped_vehicle():
 
 
 def test_a_non_finite_jacobian_makes_the_estimate_unavailable_not_a_crash():
-    from mjtrack.verdict.analysis import continuous_estimate, sampling_estimate
+    from mjtrack.sim.sampling import sampling_estimate
+    from mjtrack.verdict.analysis import continuous_estimate
 
     for override in ("controller.K_phi=1e100", "initial.position=[1e300, 0.0]"):
         setup = scenario.build(scenario.load(HOVER, [override]))

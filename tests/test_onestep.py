@@ -143,7 +143,7 @@ def _build(path, *sets):
 
 
 def test_a_shipped_scenario_is_predicted_to_hold_at_its_period_and_to_diverge_past_its_margin():
-    from mjtrack.verdict.analysis import sampling_estimate
+    from mjtrack.sim.sampling import sampling_estimate
 
     setup = _build(ROOT / "scenarios" / "hovercraft_unicycle.toml")
     est = sampling_estimate(setup)
@@ -153,7 +153,7 @@ def test_a_shipped_scenario_is_predicted_to_hold_at_its_period_and_to_diverge_pa
 
 
 def test_the_remus_sized_auv_is_predicted_to_diverge_at_its_half_millisecond_step():
-    from mjtrack.verdict.analysis import sampling_estimate
+    from mjtrack.sim.sampling import sampling_estimate
 
     est = sampling_estimate(_build(USER / "remus_helix.toml"))
     # The old estimate: 0.06 at 0.5 ms, under its 0.5 limit. The map sees the hold's mode at t = 0.06 s, when
@@ -195,7 +195,7 @@ def test_the_reference_keeps_a_transient_that_grows_at_every_period_from_being_c
 
 
 def test_a_period_predicted_to_diverge_gets_the_longest_that_holds_as_its_suggestion():
-    from mjtrack.verdict.analysis import sampling_estimate
+    from mjtrack.sim.sampling import sampling_estimate
 
     est = sampling_estimate(_build(ROOT / "scenarios" / "hovercraft_unicycle.toml", f"controller.rate={1 / 0.052!r}"))
     # the map's radius crosses 1 between 42 and 43 ms (docs/sampling.md); the suggestion is a whole step under it

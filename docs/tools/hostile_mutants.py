@@ -446,7 +446,7 @@ MUTANTS = [
      ["tests/test_hostile_pass14.py", "-k", "memo"]),
     ("mjtrack/support/specialise.py", "        old = _jit._regular(path).decode()", "        old = path.read_text()",
      ["tests/test_hostile_pass14.py", "-k", "specialised"]),
-    ("mjtrack/studies/campaign/spec.py", "    listed.update(", "    dict(", ["tests/test_hostile_pass14.py", "-k", "choices_values"]),
+    ("mjtrack/studies/campaign/spec.py", "    listed.update({f'vary.\"{key}\".choice'", "    dict({f'vary.\"{key}\".choice'", ["tests/test_hostile_pass14.py", "-k", "choices_values"]),
     ("mjtrack/outputs/files.py", "and _exists(dfd, name) and not _listed(root, rel, follow):", "and False:", ["tests/test_hostile_pass14.py", "-k", "one_writer"]),
     ("mjtrack/cli.py", '        files.check_replaceable(args.dir, ["campaign.json",', '        (args.dir, ["campaign.json",',
      ["tests/test_hostile_pass14.py", "-k", "plot_replaces"]),
@@ -460,6 +460,24 @@ MUTANTS = [
      'return Path(os.environ.get("NUMBA_CACHE_DIR", CACHE_DIR))', ["tests/test_hostile_pass14.py", "-k", "empty_numba"]),
     ("mjtrack/sim/continuous.py", '            warnings.filterwarnings("ignore", category=UserWarning, message="lsoda")\n', "",
      ["tests/test_hostile_pass14.py", "-k", "lsoda"]),
+    # the fifteenth pass: the same classes' variants
+    ("mjtrack/control/references.py", "    if not isinstance(kind, str) or kind not in REFERENCES:",
+     "    if kind not in REFERENCES:", ["tests/test_hostile_pass15.py", "-k", "reference_type_of_any"]),
+    ("mjtrack/plants/disturbance.py", "        steps = round(d / dt) if d >= 0 else -1", "        steps = round(d / dt)",
+     ["tests/test_hostile_pass15.py", "-k", "negative_input_delay"]),
+    ("mjtrack/verdict/requirements.py", "        if math.isfinite(value):\n            return\n", "        return\n",
+     ["tests/test_hostile_pass15.py", "-k", "robustness_no_log"]),
+    ("mjtrack/sim/loop.py", "        if si[STATUS] != WARNED and err > s[MAX_ERR]:", "        if err > s[MAX_ERR]:",
+     ["tests/test_hostile_pass15.py", "-k", "largest_error"]),
+    ("mjtrack/support/_jit.py", ' and set(kept["closure"]) <= {str(f) for f in files}:', ":",
+     ["tests/test_hostile_pass15.py", "-k", "memo_whose_closure"]),
+    ("mjtrack/cli.py", '    utf8("the working directory", here)', "    pass", ["tests/test_hostile_pass15.py", "-k", "working_directory"]),
+    ("mjtrack/studies/campaign/spec.py", '    if table in ("vary", "grid") and key.split(".")[0] == "requirements":',
+     "    if False:", ["tests/test_hostile_pass15.py", "-k", "never_varied"]),
+    ("mjtrack/studies/campaign/spec.py", "    listed.update({f'vary.\"{key}\".{d.kind}'", "    dict({f'vary.\"{key}\".{d.kind}'",
+     ["tests/test_hostile_pass15.py", "-k", "numeric_distribution"]),
+    ("mjtrack/studies/campaign/__init__.py", "            _check_redrawn(out)\n", "            pass\n",
+     ["tests/test_hostile_pass15.py", "-k", "resume_refuses"]),
 ]
 
 # Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's

@@ -1,4 +1,4 @@
-"""Mutants of the one-step map's verdict (mjtrack/sim/onestep.py, mjtrack/verdict/analysis.py), each applied alone:
+"""Mutants of the one-step map's verdict (mjtrack/sim/onestep.py, mjtrack/sim/sampling.py), each applied alone:
 do the fast tests of tests/test_onestep.py kill it?
 
     python docs/tools/onestep_mutants.py
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from mutate import main
 
-ONESTEP, ANALYSIS = "mjtrack/sim/onestep.py", "mjtrack/verdict/analysis.py"
+ONESTEP, ANALYSIS = "mjtrack/sim/onestep.py", "mjtrack/sim/sampling.py"
 TESTS = ["tests/test_onestep.py", "-m", "not physics"]
 MUTANTS = [
     # the raw rule: a radius over 1 diverges, neutral and transient modes included

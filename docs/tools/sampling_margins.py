@@ -12,7 +12,7 @@ directions, the control rate from every physics step down to 1/(K dt) and an inp
 D whole steps, for both of Theorem 1's checks, each run as ``mjtrack margins OUT/NAME.toml --out
 OUT/NAME``. The table gives the largest control period and input delay that kept each check ("held":
 no violation found, not a proof) and the pre-run estimate's suggested period
-(``mjtrack.verdict.analysis.sampling_estimate``, 0.5 / the linearised loop's fastest rate), with its error
+(``mjtrack.sim.sampling.sampling_estimate``, 0.5 / the linearised loop's fastest rate), with its error
 as the ratio suggested / measured.
 """
 
@@ -50,10 +50,10 @@ def scenarios() -> list[Path]:
 
 
 def estimate(path: Path) -> dict | None:
-    from mjtrack.verdict import analysis
+    from mjtrack.sim import sampling
     from mjtrack.inputs import scenario
 
-    return analysis.sampling_estimate(scenario.build(scenario.load(path)))
+    return sampling.sampling_estimate(scenario.build(scenario.load(path)))
 
 
 def write_file(path: Path, out: Path) -> Path:

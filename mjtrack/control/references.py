@@ -289,7 +289,7 @@ REFERENCES: dict[str, tuple[Callable, set, set]] = {
 def from_config(table: dict, dim: int) -> Reference:
     """Build a reference from a scenario's ``[reference]`` table for a ``dim``-D vehicle."""
     kind = table.get("type")
-    if kind not in REFERENCES:
+    if not isinstance(kind, str) or kind not in REFERENCES:  # a list or a table is unhashable: no TypeError here
         raise ConfigError("reference.type", f"expected one of {', '.join(REFERENCES)}, got {kind!r}")
     build, required, optional = REFERENCES[kind]
     params = {k: v for k, v in table.items() if k != "type"}

@@ -178,7 +178,7 @@ def from_config(table: dict, dt: float, duration: float = math.inf) -> tuple[Sen
             raise ConfigError("disturbance.input_delay", f"{d!r} s is not shorter than the run ({duration} s): no "
                                                          "command would reach the actuators; accepted: 0 <= delay "
                                                          "< duration, in whole physics steps")
-        steps = round(d / dt)
+        steps = round(d / dt) if d >= 0 else -1  # -1e308 / dt is inf, whose round() is an OverflowError
         if d < 0 or abs(steps * dt - d) > 1e-9 * max(1.0, d):
             raise ConfigError("disturbance.input_delay",
                               f"expected a whole number of physics steps >= 0 (timestep {dt} s), got {d!r}")

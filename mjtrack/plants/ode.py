@@ -126,7 +126,7 @@ class HeldRK4(IntegratedPlant):
     """(1)-(2) over each step with the input held, by classical RK4 on ``substeps`` equal steps.
 
     For a few steps where scipy's import would cost more than the integration
-    (``mjtrack.verdict.analysis.sampling_estimate``'s first control periods). Over a 1-5 ms period with
+    (``mjtrack.verdict.analysis.continuous_estimate``'s first control periods). Over a 1-5 ms period with
     the input held, 64 substeps put it at round-off, as ``OdePlant`` is: ``tests/test_plants.py``
     holds the two to 1e-14 of the state on every vehicle.
     """

@@ -246,7 +246,7 @@ def advance(k_begin, k_end, resume, table, chunk_at, z, z_base, st):
             error_update(verdict, t, err)
         if delay > 0:  # before logging: a row shows the commands held over [t_k, t_k+1)
             delay_release(due, cmds, ring, k, ctrl)
-        if err > s[MAX_ERR]:
+        if si[STATUS] != WARNED and err > s[MAX_ERR]:  # the state MuJoCo reset to is not the vehicle's (pass 15)
             s[MAX_ERR] = err
         final = k == n_steps or si[STATUS] != OK
         if fe > 0 and k % fe == 0:

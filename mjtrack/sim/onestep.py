@@ -296,11 +296,11 @@ def _compiled_ahead(setup, T: int, periods: int):
     commands the runner keeps to itself (the map's own stepping serves there)."""
     import dataclasses
 
-    from .runner import make_plant, run
+    from .runner import advance, make_plant
 
     ahead = dataclasses.replace(setup, control_every=T, duration=periods * T * setup.timestep, noise=None)
     plant = make_plant(ahead, "mujoco")
-    result = run(ahead, plant)
+    result = advance(ahead, plant)
     qpos, qvel = plant.data.qpos.copy(), plant.data.qvel.copy()
     if result.status != "ok":
         qpos[:], qvel[:] = np.nan, np.nan

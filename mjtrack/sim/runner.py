@@ -496,3 +496,6 @@ def _outcome(loop, code, t, s, setup, warnings, message, v3_rank) -> Outcome:
     return Outcome(Reason.WALL_TIME, t)
 
 
+#: ``run`` as this module defines it, for a caller whose runs are not "the run" (the sampling estimate's
+#: run-ahead, ``mjtrack.sim.onestep``): a test that wraps ``run`` to act on the run itself sees only that.
+advance = run

@@ -91,7 +91,9 @@ def compiled_sources(package: Path = _PACKAGE) -> list[Path]:
     memo = _CACHE_ROOT / f"compiled-sources-{hashlib.sha256(str(package).encode()).hexdigest()[:16]}.json"
     try:
         kept = json.loads(_regular(memo))  # a FIFO or a link planted there hung every import (pass 14)
-        if kept["stamp"] == stamp:
+        # each entry one of the package's own files, as stamped: a bit flipped in a path (kernal.py, or one
+        # outside the package) broke every import with a traceback, before the memo could be rewritten (pass 15)
+        if kept["stamp"] == stamp and set(kept["closure"]) <= {str(f) for f in files}:
             return [Path(f) for f in kept["closure"]]
     except (OSError, ValueError, KeyError, TypeError):
         pass

@@ -247,10 +247,13 @@ def _check_decidable(key: str, req: "Requirement") -> None:
     why = None
     for c in _TRIAL_VALUES:
         try:
-            _run(req.spec(), t, {s: np.full(3, c) for s in req.signals})
-            return
+            value = _run(req.spec(), t, {s: np.full(3, c) for s in req.signals})
         except Exception as exc:  # rtamt's RTAMTException, ZeroDivisionError, a math domain error
             why = why or " ".join(str(exc).replace("RTAMT Exception:", "").split())
+            continue
+        if math.isfinite(value):
+            return
+        why = why or f"its robustness is {value} (a constant past double precision, 1e999, is inf)"
     for u in req.signals:
         why = why.replace(_rtamt_name(u), u)
     raise ConfigError(key, f"cannot be evaluated on any log of its signals: {why[:160]}")

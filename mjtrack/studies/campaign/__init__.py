@@ -171,6 +171,18 @@ class Session:
 MAX_WORKERS = 256
 
 
+def _check_redrawn(out: Path) -> None:
+    """Before a resume runs anything: the files it redraws at its end for people (the figures, report.html) are
+    as mjtrack wrote them, or it stops, nothing run (pass 15: a resume replaced an edited report.html and figure
+    without a word, where plot and report refuse them). Its records are rewritten from its rows, which are
+    checked row by row: a crash between a record's write and its manifest line must not block the resume."""
+    from ...outputs import files
+
+    with files.directory(out) as fd:
+        listed = files.entries(files.read_mark(fd)) or {}
+    files.check_replaceable(out, [rel for rel in listed if rel.startswith("figures/") or rel == "report.html"])
+
+
 def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler: str | None, resume: bool,
                  keep_logs: bool, force: bool, kind: str = "campaign", store_type: type = Store,
                  first_files: dict[str, str] | None = None) -> Session:
@@ -184,6 +196,8 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
     if resuming:  # before anything else: two resumes on one directory must not both pass the check
         lock = _take_lock(out)
     try:
+        if resuming:
+            _check_redrawn(out)
         if workers is not None:
             workers = whole("--workers", workers, 1, MAX_WORKERS)
         if scheduler is not None and workers is not None:

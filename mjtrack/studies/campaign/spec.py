@@ -297,6 +297,11 @@ def vector_size(base: dict, key: str, dim: int, nw: int) -> int | None:
 
 def _check_key(table: str, base: dict, key: str, setup=None) -> None:
     where = f'{table}."{key}"'
+    if table in ("vary", "grid") and key.split(".")[0] == "requirements":
+        # its column would be the requirement's robustness column (requirements.NAME): the draw was lost, and
+        # --resume dropped every row (pass 15)
+        raise ConfigError(where, "a requirement is not varied or gridded: give each formula its own name in "
+                                 "[requirements], and each is judged on every run")
     try:
         scenario_mod.check_key(base, key, None if setup is None else setup.controller_model)
     except ConfigError as exc:
@@ -477,8 +482,15 @@ def _check_listed_values(base: dict, grid: dict[str, list], vary: dict[str, Dist
     """Every grid value, and every value a ``choice`` draws from, has the scenario's type for its key (pass 1 of
     the scenario, one value at a time): a bad value is the file's error, not a column of ``invalid`` rows, nor
     (a TOML date in a choice, pass 14) a traceback after the directory was made."""
+    from .sample import draw_value
+
     listed = {f'grid."{key}"': (key, values) for key, values in grid.items()}
     listed.update({f'vary."{key}".choice': (key, list(d.params)) for key, d in vary.items() if d.kind == "choice"})
+    # a numeric distribution's draws are numbers: one of them, type-checked, tells a key that takes text or a
+    # boolean (physics.integrator = { uniform = [0, 1] } made every row invalid, pass 15)
+    rng = np.random.default_rng(0)
+    listed.update({f'vary."{key}".{d.kind}': (key, [draw_value(d, rng)]) for key, d in vary.items()
+                   if d.kind not in ("choice", "uniform_rotation")})
     for where, (key, values) in listed.items():
         if key in (PLANT_KEY, "controller.type"):
             continue  # checked by _plants and _check_controller_choice
