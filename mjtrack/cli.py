@@ -24,6 +24,7 @@ from .support import _signals
 _signals.startup()  # at once: an interrupt from here on is one quiet line (main restores the handlers)
 
 import argparse  # noqa: E402
+import os  # noqa: E402
 import signal  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -672,8 +673,6 @@ def _utf8_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -
         for v in value if isinstance(value, (list, tuple)) else [value]:
             if isinstance(v, (str, Path)):
                 utf8(names.get(dest, dest), str(v))
-    import os
-
     try:  # a relative path is made absolute against it, and written so into report.html's replays (pass 15)
         here = os.getcwd()
     except OSError:
@@ -756,8 +755,6 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()  # here, not at exit: a reader that has gone is then a BrokenPipeError below
         return code
     except BrokenPipeError:  # `mjtrack list | head`: the reader has gone, so there is no one to tell
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # Python's own flush at exit fails too
         return _signals.exit_code(signal.SIGPIPE)
     except OutputError as exc:

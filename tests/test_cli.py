@@ -223,6 +223,23 @@ def test_phases_count_numbas_compiles_and_not_its_cache_loads():
     assert 0.2 <= ph.spent["building"][1] < 0.3 and ph.spent["simulating"][1] == 0.0
 
 
+def test_a_phase_entered_twice_adds_to_itself():
+    # mjtrack run's "building" is entered before and after the sampling estimate: the second replaced the first,
+    # and the scenario's build (the law's compile on a cold cache) fell into "other"
+    from numba.core import event
+
+    from mjtrack.support.phases import Phases
+
+    ph = Phases()
+    for _ in range(2):
+        with ph.phase("building", compiles="the law"):
+            with event.trigger_event("numba:compile"):
+                time.sleep(0.1)
+            time.sleep(0.1)
+    seconds, compiling, _ = ph.spent["building"]
+    assert 0.4 <= seconds < 0.6 and 0.2 <= compiling < 0.3, ph.spent
+
+
 def test_compile_targets_one_shipped_scenario_per_vehicle_and_controller():
     import tomllib
 

@@ -34,6 +34,9 @@ MUTANTS = [
      '            parts.append(f"{seconds:.1f} s {name}")', [CLI, "-k", "compiling_is_timed"]),
     (PHASES, '    with event.install_listener("numba:compile", listener):',
      '    with event.install_listener("numba:compiler_lock", listener):', [CLI, "-k", "compiles_and_not"]),
+    # a phase entered again replacing its first time (the "building" around the estimate)
+    (PHASES, "                seconds, compiling, _ = self.spent.get(name, (0.0, 0.0, compiles))",
+     "                seconds, compiling = 0.0, 0.0", [CLI, "-k", "entered_twice"]),
 ]
 
 if __name__ == "__main__":

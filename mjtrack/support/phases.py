@@ -38,8 +38,9 @@ class Phases:
         with _compiles() as compiled:
             try:
                 yield
-            finally:
-                self.spent[name] = (time.perf_counter() - t0, compiled(), compiles)
+            finally:  # a phase entered again (building, around the estimate) adds to itself, never replaces
+                seconds, compiling, _ = self.spent.get(name, (0.0, 0.0, compiles))
+                self.spent[name] = (seconds + time.perf_counter() - t0, compiling + compiled(), compiles)
 
     def sentence(self) -> str:
         """"T s in all: a s importing, b s compiling the law, ..." with every second of the wall time in it.
