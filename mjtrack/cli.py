@@ -27,6 +27,7 @@ import argparse  # noqa: E402
 import os  # noqa: E402
 import signal  # noqa: E402
 import sys  # noqa: E402
+import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from .inputs import provenance  # noqa: E402  (the standard library only, as here)
@@ -751,7 +752,12 @@ def main(argv: list[str] | None = None) -> int:
                 from .sim import runner  # noqa: F401
                 from .outputs import rundir, summary  # noqa: F401
         _signals.running()
-        code = COMMANDS[args.command](args)
+        # What mjtrack has to say it says in its own lines. A library's warning is not the user's to read: numpy's
+        # overflow in a check whose value is refused on the next line (pass 16: a quaternion of 1e308 gave three
+        # lines, not one), matplotlib's log axis for a campaign whose errors are all 0.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            code = COMMANDS[args.command](args)
         sys.stdout.flush()  # here, not at exit: a reader that has gone is then a BrokenPipeError below
         return code
     except BrokenPipeError:  # `mjtrack list | head`: the reader has gone, so there is no one to tell

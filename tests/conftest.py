@@ -17,6 +17,15 @@ from mjtrack.sim import runner
 from mjtrack.inputs import scenario  # noqa: E402
 from mjtrack.outputs.video import gl_unavailable
 
+from hypothesis import settings  # noqa: E402
+
+# Every property test draws the same examples on every run, so a CI run is reproduced by the next (a random
+# draw once found a name no scenario can hold, and failed one run in many). HYPOTHESIS_PROFILE=explore draws
+# afresh, with the example database, to look for new failures.
+settings.register_profile("mjtrack", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "mjtrack"))
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 
@@ -88,3 +97,17 @@ class StubLog:
 
     def position_error(self):
         return np.hypot(self.column("e_x"), self.column("e_y"))
+
+
+def rehash(d: Path, name: str) -> None:
+    """The run's manifest vouching for ``name`` as it is now: what a user who edits a file of a directory and
+    hands it on can do. A test that damages a file so that a reader refuses it rehashes it, or ``plot`` and
+    ``render`` refuse it first as edited (``files.check_sources``)."""
+    import hashlib
+    import json
+
+    from mjtrack.outputs import files
+
+    mark = json.loads((d / files.RUN_MARK).read_text())
+    mark["files"][name] = hashlib.sha256((d / name).read_bytes()).hexdigest()
+    (d / files.RUN_MARK).write_text(json.dumps(mark))

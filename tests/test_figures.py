@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose
 from mjtrack.outputs.figures import THEOREM1, Log, drawable, malformed, theorem1_figure
 from mjtrack.support.logformat import log_columns
 
-from conftest import run_cli
+from conftest import rehash, run_cli
 
 EPS, LAM, V0 = 0.5, 0.8, 2.0
 VINF = EPS ** 2 / 2
@@ -106,6 +106,7 @@ def test_every_run_draws_its_verdict_and_the_report_shows_it(tmp_path, capsys):
     # mjtrack plot redraws it, and refuses a summary whose record it cannot draw, by name, writing nothing
     summary["theorem1"]["V3_0"] = "1.0"
     (out / "summary.json").write_text(json.dumps(summary))
+    rehash(out, "summary.json")  # as a user who hands the directory on can: else plot refuses it as edited
     (out / "figures" / THEOREM1).unlink()
     code, _, err = run_cli(["plot", str(out)], capsys)
     assert code == 2 and "theorem1.V3_0" in err and len(err.strip().splitlines()) == 1

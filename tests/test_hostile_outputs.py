@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from conftest import ROOT, SCENARIOS, run_cli
+from conftest import ROOT, SCENARIOS, rehash, run_cli
 
 from mjtrack.errors import ConfigError
 from mjtrack.outputs import files, rundir
@@ -432,9 +432,7 @@ def test_report_and_plot_of_a_directory_holding_what_mjtrack_did_not_write_is_on
         record[field] = value
         (d / which).write_text(json.dumps(record))
     if which == "summary.json" and (d / which).is_file() and not (d / which).is_symlink():  # rehashed: as the user can
-        mark = json.loads((d / files.RUN_MARK).read_text())
-        mark["files"]["summary.json"] = hashlib.sha256((d / which).read_bytes()).hexdigest()
-        (d / files.RUN_MARK).write_text(json.dumps(mark))
+        rehash(d, which)
     code, _, err = run_cli([command, str(d)], capsys)
     assert code in (0, 2) and "Traceback" not in err, err
     if code == 2:
@@ -625,7 +623,7 @@ def _hrefs(page: str) -> list[str]:
 
 
 @SETTINGS
-@given(st.text(st.characters(blacklist_characters="/\x00"), min_size=1, max_size=24).filter(
+@given(st.text(st.characters(blacklist_characters="/\x00", blacklist_categories=("Cs",)), min_size=1, max_size=24).filter(
     lambda n: n not in (".", "..") and len(n.encode()) < 200))
 def test_a_link_made_from_a_name_is_relative_and_carries_no_scheme(tmp_path_factory, name):
     # The ninth pass: a controller named "javascript:alert(document.domain)" was <a href="javascript:...">
@@ -765,7 +763,7 @@ def test_render_of_a_handed_directory_imports_no_controller_it_names(a_real_run,
     rest = rest[rest.index("\n["):] if "\n[" in rest else ""
     (d / "scenario.toml").write_text(f'{head}[controller]\ntype = "python"\ntarget = "ctl_planted:C"\n'
                                      f'isolation = "{isolation}"\n{rest}')
-    _rehash(d, "scenario.toml")
+    rehash(d, "scenario.toml")
     code, out, err = run_cli(["render", str(d), "--video", str(tmp_path / "v.gif"), "--size", "32x24", "--quiet"],
                              capsys)
     assert code == 0, err
@@ -786,18 +784,10 @@ def test_a_frames_file_whose_header_claims_more_than_it_holds_is_one_line(a_real
     buf = io.BytesIO()
     np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (2 ** 42, 8)})
     (d / "frames.npy").write_bytes(buf.getvalue())
-    _rehash(d, "frames.npy")
+    rehash(d, "frames.npy")
     extra = ["--video", str(tmp_path / "v.gif"), "--size", "32x24"] if command == "render" else []
     code, _, err = run_cli([command, str(d), *extra], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "claims shape" in err, err
-
-
-def _rehash(d: Path, name: str) -> None:
-    """The run's manifest vouching for ``name`` as it is now: what a user who hands a directory on can do."""
-    mark = json.loads((d / files.RUN_MARK).read_text())
-    if name in mark.get("files", {}):
-        mark["files"][name] = hashlib.sha256((d / name).read_bytes()).hexdigest()
-        (d / files.RUN_MARK).write_text(json.dumps(mark))
 
 
 @pytest.mark.physics
@@ -830,7 +820,7 @@ def test_render_counts_the_frames_of_the_log_it_renders_not_the_scenarios_durati
     (d / "summary.json").write_text(json.dumps({**summary, "duration_s": duration}))
     (d / "frames.npy").unlink(missing_ok=True)
     for name in ("log.csv", "summary.json"):
-        _rehash(d, name)
+        rehash(d, name)
     code, _, err = _no_hang(lambda: run_cli(["render", str(d), "--video", str(tmp_path / "v.gif"), "--size", "32x24",
                                              "--quiet"], capsys), seconds=120)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "frames, more than" in err, err
@@ -911,6 +901,7 @@ def test_resume_drops_a_row_with_a_cell_not_of_its_form_and_plot_names_it(a_camp
         rows[1][h.index(column)] = "abc"
         rows[1][h.index("row_crc32")] = checksum(rows[1], h)  # the checksum holds: the cell is still not a value
         (out / "runs.csv").write_text("".join(_line(r) for r in rows))
+        rehash(out, "runs.csv")
         code, _, err = run_cli(["plot", str(out)], capsys)
         assert code == 2 and len(err.strip().splitlines()) == 1 and f"line 2: its {column} must be" in err, err
         code, _, err = run_cli(["campaign", str(a_campaign / "c.toml"), "--out", str(out), "--resume", "--workers",
@@ -1074,7 +1065,7 @@ def test_a_handed_over_time_column_that_is_not_a_runs_is_one_line(a_real_run, tm
         frames = np.random.default_rng(0).normal(size=(4, 2 + 2 + 3))
         frames[:, 0] = TIME_DAMAGE[damage](np.linspace(0.0, 0.2, 4))
         np.save(d / "frames.npy", frames)
-    _rehash(d, where)
+    rehash(d, where)
     before = sorted(p.name for p in (d / "figures").iterdir())
     extra = ["--video", str(tmp_path / "v.gif"), "--size", "32x24"] if command == "render" else []
     code, _, err = run_cli([command, str(d), *extra], capsys)
@@ -1120,6 +1111,8 @@ def test_plot_of_a_campaign_with_damaged_traces_or_record_is_one_line_or_a_figur
             r[h.index("row_crc32")] = checksum(r, h)
         (out / "runs.csv").write_text("".join(_line(r) for r in rows))
         want = None
+    for name in ("traces.npz", "campaign-meta.json", "runs.csv"):
+        rehash(out, name)
     code, _, err = run_cli(["plot", str(out)], capsys)
     assert "Traceback" not in err, err
     if want is None:

@@ -19,7 +19,7 @@ from mjtrack.sim import runner
 from mjtrack.cli import EXIT_OUTPUT, main
 from mjtrack.outputs import files, rundir
 
-from conftest import ROOT, SCENARIOS, run_cli
+from conftest import ROOT, SCENARIOS, rehash, run_cli
 
 SHORT = ["--set", "duration=0.3", "--no-figures"]
 
@@ -486,6 +486,7 @@ def _damage(src: Path, dst: Path, name: str, content) -> Path:
         content(p)
     else:
         p.write_bytes(content)
+    rehash(dst, name)  # the manifest vouching for the damage, so that the reader meets it, not the edit's check
     return dst
 
 

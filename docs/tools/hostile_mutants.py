@@ -478,6 +478,26 @@ MUTANTS = [
      ["tests/test_hostile_pass15.py", "-k", "numeric_distribution"]),
     ("mjtrack/studies/campaign/__init__.py", "            _check_redrawn(out)\n", "            pass\n",
      ["tests/test_hostile_pass15.py", "-k", "resume_refuses"]),
+    # pass 15's last finding and pass 16's: nothing drawn into a marked directory from a file edited there, and no
+    # library's warning on the terminal
+    ("mjtrack/outputs/files.py", "            marked = read_mark(fd) is not None\n", "            marked = False\n",
+     ["tests/test_hostile_pass16.py", "-k", "edited_there"]),
+    ("mjtrack/outputs/files.py", "        if regular and not owned(root, rel):", "        if not owned(root, rel):",
+     ["tests/test_hostile_outputs.py", "-k", "through_the_one_reader"]),
+    ("mjtrack/outputs/summary.py", '    files.check_sources(d, ["log.csv", "summary.json", "frames.npy", "scenario.toml"])\n',
+     '    files.check_sources(d, ["summary.json", "frames.npy", "scenario.toml"])\n',
+     ["tests/test_hostile_pass16.py", "-k", "edited_there"]),
+    ("mjtrack/outputs/report.py", "    files.check_sources(directory, [RECORDS[kind]])\n", "",
+     ["tests/test_hostile_pass16.py", "-k", "edited_there"]),
+    ("mjtrack/outputs/report.py", "        files.check_sources(directory, [rel])\n", "",
+     ["tests/test_hostile_pass16.py", "-k", "leaves_out_a_figure"]),
+    ("mjtrack/studies/campaign/report.py", "    files.check_sources(directory, [META, ROWS, TRACES])",
+     "    files.check_sources(directory, [META, TRACES])", ["tests/test_hostile_pass16.py", "-k", "edited_there"]),
+    ("mjtrack/cli.py", '            warnings.simplefilter("ignore")\n', '            warnings.simplefilter("default")\n',
+     ["tests/test_hostile_pass16.py", "-k", "no_librarys_warning"]),
+    ("mjtrack/outputs/figures.py", "        return finite_drawn(self.data[:, self.columns.index(name)])",
+     "        return self.data[:, self.columns.index(name)]",
+     ["tests/test_hostile_pass16.py", "-k", "past_its_limit or past_what_a_figure_draws"]),
 ]
 
 # Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's

@@ -61,14 +61,27 @@ def subplots(*args, figsize, margins=None, **kwargs):
     return fig, axes
 
 
+#: The largest magnitude a figure draws: past it a value (a start at 1e308 m, legal and diverged at once, or a
+#: drawn 1e308 in a campaign's [vary] table) overflows matplotlib's axis arithmetic, and the figure fails after
+#: the run. It is drawn as missing.
+DRAWN_MAX = 1e15
+
+
+def finite_drawn(x):
+    """``x`` with every value past ``DRAWN_MAX`` in magnitude, or not finite, as NaN (not drawn)."""
+    x = np.asarray(x, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.where(np.abs(x) <= DRAWN_MAX, x, np.nan)
+
+
 class Log:
-    """Named column access to a log.csv table."""
+    """Named column access to a log.csv table, as a figure draws it: each value past ``DRAWN_MAX`` missing."""
 
     def __init__(self, columns: list[str], data: np.ndarray):
         self.columns, self.data = columns, data
 
     def __getitem__(self, name: str) -> np.ndarray:
-        return self.data[:, self.columns.index(name)]
+        return finite_drawn(self.data[:, self.columns.index(name)])
 
     @property
     def dim(self) -> int:

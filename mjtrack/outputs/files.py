@@ -420,6 +420,30 @@ def check_replaceable(root: Path, rels) -> None:
                                "has now: it was edited, or is not mjtrack's)")
 
 
+def check_sources(root: Path, rels) -> None:
+    """ConfigError naming the first of ``rels`` that is there and not ``owned``, where ``root`` holds mjtrack's
+    mark: checked before a command draws from them (plot, render, report). What it draws into a marked
+    directory is listed there as mjtrack's, so it is drawn only from what mjtrack wrote. In a directory
+    without a mark the files are the user's own data, and what is drawn from them is listed nowhere."""
+    from ..errors import ConfigError
+
+    try:
+        with directory(root, follow=True) as fd:
+            marked = read_mark(fd) is not None
+    except (OSError, UnsafeOutput):
+        return  # not a directory mjtrack can open: the reader that comes next says why, in its own line
+    for rel in rels if marked else ():
+        try:  # a link or a FIFO there is the reader's to refuse, as what it is
+            regular = stat.S_ISREG(os.lstat(Path(root) / rel).st_mode)
+        except OSError:
+            regular = False
+        if regular and not owned(root, rel):
+            raise ConfigError(str(Path(root) / rel), "was changed after mjtrack wrote it (the run's manifest, "
+                              f"{RUN_MARK}, lists it with another sha256 or not at all), and mjtrack draws in a "
+                              "directory it marked only from its own files: copy the files to a new directory "
+                              "to draw the edited ones")
+
+
 def listing(root: Path) -> dict[str, str]:
     """What a fresh temporary ``root`` holds, as manifest entries: a nested marked directory is one ``"run"``."""
     out = {}

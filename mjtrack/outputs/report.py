@@ -78,7 +78,11 @@ def _read(directory: Path, rel: str) -> bytes | None:
     never blocking); None if it is absent, and None with a one-line note if it is a link or not a regular
     file: the page shows the directory's own files, and leaves out one it cannot vouch for as a missing one."""
     try:
+        files.check_sources(directory, [rel])
         return files.read_bytes(directory, rel)
+    except ConfigError as exc:  # edited in a directory mjtrack marked: the page vouches only for mjtrack's files
+        print(f"mjtrack: report: left out {exc}", file=sys.stderr)
+        return None
     except FileNotFoundError:
         return None
     except ValueError as exc:
@@ -314,6 +318,7 @@ def render(directory: Path, kind: str | None = None, shown_as: Path | None = Non
     temporary is about to be published; default ``directory``)."""
     kind = kind or kind_of(directory)
     path = directory / RECORDS[kind]
+    files.check_sources(directory, [RECORDS[kind]])
     try:
         record = files.read_json(path)
     except (OSError, ValueError) as exc:

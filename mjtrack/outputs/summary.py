@@ -217,6 +217,8 @@ def read_run(d: Path, need_scenario: bool = False) -> RunDir:
             files.read_bytes(d, "scenario.toml")
         except (OSError, ValueError) as exc:
             raise _bad(str(d / "scenario.toml"), f"cannot be read ({getattr(exc, 'strerror', None) or exc})") from None
+    # what plot and render draw into a directory mjtrack marked is listed as mjtrack's: drawn from its files alone
+    files.check_sources(d, ["log.csv", "summary.json", "frames.npy", "scenario.toml"])
     columns, data = read_log(d)  # log.csv and summary.json through the one reader too
 
     try:

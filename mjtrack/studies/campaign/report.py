@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ...outputs import files
+from ...outputs.figures import DRAWN_MAX
 from ...outputs.summary import write_summary
 from ...verdict.theorem1 import clopper_pearson_upper
 from .spec import PLANT_KEY
@@ -305,12 +306,8 @@ def write_figures(directory: Path, header: list[str], rows: list[dict], meta: di
     return paths
 
 
-#: The largest magnitude a figure draws: past it a value (a drawn 1e308, legal in a [vary] table) would
-#: overflow matplotlib's axis arithmetic; such runs are left off, and the axis's label counts them.
-DRAWN_MAX = 1e15
-
-
 def _drawable(x: float) -> float:
+    """A run's value on a figure's axis; NaN (left off, and the axis's label counts them) past ``DRAWN_MAX``."""
     return x if abs(x) <= DRAWN_MAX else math.nan
 
 
@@ -443,6 +440,7 @@ def replot(directory: Path) -> list[Path]:
     """Redraw a campaign directory's figures (and campaign.json) from its runs.csv and traces.npz."""
     from ...errors import ConfigError
 
+    files.check_sources(directory, [META, ROWS, TRACES])  # what it redraws is listed as mjtrack's
     try:
         meta = read_meta(directory)
         header, rows = read_rows(directory / ROWS)
