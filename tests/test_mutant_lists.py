@@ -18,11 +18,16 @@ def _mutants():
         for name in LISTS:
             for i, mutant in enumerate(importlib.import_module(name).MUTANTS):
                 yield pytest.param(mutant, id=f"{name}[{i}]")
+        survivors = importlib.import_module("survivors")  # a measurement's survivors, re-run by survivors.py
+        for name in survivors.SURVIVORS:
+            for i, mutant in enumerate(survivors.mutants(name)):
+                yield pytest.param(mutant, id=f"survivors-{name}[{i}]")
     finally:
         sys.path.remove(str(ROOT / "docs" / "tools"))
 
 
 @pytest.mark.parametrize("mutant", list(_mutants()))
+@pytest.mark.filterwarnings("ignore::SyntaxWarning")  # a mutant may be `x is (3, 13)`: Python warns as it compiles
 def test_a_mutant_applies_where_it_says_and_names_tests_that_exist(mutant):
     rel, old, new, tests = mutant
     path = ROOT / rel

@@ -131,8 +131,8 @@ SURVIVORS = {
          's[BLOW_SAT] = 1.0 if saturated else 1.0'),  # advance
         ('elif v3 > s[V3_PEAK]:',
          'elif v3 == s[V3_PEAK]:'),  # advance
-        ('if err > s[MAX_ERR]:',
-         'if err == s[MAX_ERR]:'),  # advance
+        ('if si[STATUS] != WARNED and err > s[MAX_ERR]:',
+         'if si[STATUS] != WARNED and err == s[MAX_ERR]:'),  # advance (measured as `if err > s[MAX_ERR]:`, before pass 15)
         ("if cfg[NOISE] != 0:  # info's error is the measured one",
          "if cfg[NOISE] != 1:  # info's error is the measured one"),  # advance
     ],
