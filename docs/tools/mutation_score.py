@@ -113,7 +113,7 @@ LINES = {
     "loop": (("if cfg[NOISE] != 0:  # the theorem is about the true state", "s[BLOW_SAT] = 1.0 if saturated"),
              ("if cfg[NOISE] != 0:  # info's error is the measured one", "err = info[error_at]"),
              ("if si[STATUS] == OK:", "error_update(verdict, t, err)"),
-             ("if err > s[MAX_ERR]:", "s[MAX_ERR] = err")),
+             ("if si[STATUS] != WARNED and err > s[MAX_ERR]:", "s[MAX_ERR] = err")),
 }
 
 CONFIG = """[cosmic-ray]
