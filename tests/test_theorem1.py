@@ -426,3 +426,52 @@ def test_the_verdicts_state_is_named_once_and_each_index_is_its_names():
     names = theorem1.STATE
     assert [getattr(theorem1, n.upper()) for n in names] == list(range(len(names)))
     assert theorem1.N_STATE == len(names) and len(set(names)) == len(names)
+
+
+# --- envelope_of: the STL signal "envelope" from a run's record -----------------------------------------
+
+
+def _record(eps, lam, v3_0):
+    return {"epsilon_m": eps, "lambda_per_s": lam, "V3_0": v3_0}
+
+
+LN2 = math.log(2.0)  # e^(-lambda t) = 2^-t: the envelope's square is a sum of dyadic fractions, by hand
+
+
+@pytest.mark.parametrize("record, t, want", [
+    # V3(0) = 0.5 over epsilon^2 / 2 = 0.125: 0.25 + 0.75 2^-t falls from sqrt(2 V3(0)) = 1 toward epsilon
+    (_record(0.5, LN2, 0.5), [0.0, 1.0, 2.0, 3.0], [1.0, math.sqrt(0.625), math.sqrt(0.4375), math.sqrt(0.34375)]),
+    # V3(0) = 0.02 under epsilon^2 / 2: 0.25 - 0.21 2^-t rises from sqrt(0.04) = 0.2 to epsilon (exactly, by 1000 s)
+    (_record(0.5, LN2, 0.02), [0.0, 1.0, 2.0, 1000.0], [0.2, math.sqrt(0.145), math.sqrt(0.1975), 0.5]),
+    # a negative rate and V3(0) under epsilon^2 / 2: 0.25 - 0.21 2^t is below 0 from t = 1, and the envelope is 0
+    (_record(0.5, -LN2, 0.02), [0.0, 1.0, 2.0], [0.2, 0.0, 0.0]),
+    # V3(0) = 0 and epsilon = 0: 0 at every t
+    (_record(0.0, 0.3, 0.0), [0.0, 5.0], [0.0, 0.0]),
+    # V3(0) = 2.42, epsilon = 1.1 (epsilon^2 = 1.21, 2 V3(0) - epsilon^2 = 3.63), lambda = 0.5 ln 2: 1.21 (1 + 3 2^(-t/2))
+    (_record(1.1, 0.5 * LN2, 2.42), [0.0, 2.0, 4.0], [2.2, 1.1 * math.sqrt(2.5), 1.1 * math.sqrt(1.75)]),
+])
+def test_the_envelope_signal_is_its_closed_form_from_the_record(record, t, want):
+    got = theorem1.envelope_of(record, np.array(t))
+    assert got.shape == (len(t),)
+    assert_allclose(got, want, rtol=1e-15, atol=0.0)
+    assert got[0] == pytest.approx(math.sqrt(2 * record["V3_0"]), rel=1e-15, abs=0.0)  # t = 0: sqrt(2 V3(0))
+    for tk, w in zip(t, want):  # a scalar t gives a 0-d array of the same value
+        one = theorem1.envelope_of(record, tk)
+        assert one.shape == () and one == theorem1.envelope_of(record, np.array([tk]))[0]
+        assert_allclose(one, w, rtol=1e-15, atol=0.0)
+    assert_allclose(theorem1.envelope_of(record, list(t)), want, rtol=1e-15, atol=0.0)  # a list as an array
+
+
+def test_the_envelope_signal_is_exact_where_its_terms_are():
+    # 0.25 + 0.75 e^0 and 0.25 - 0.21 2^-1000 round to 1 and 0.25 exactly; a clipped square is exactly 0
+    assert theorem1.envelope_of(_record(0.5, LN2, 0.5), 0.0) == 1.0
+    assert theorem1.envelope_of(_record(0.5, LN2, 0.02), 1000.0) == 0.5
+    assert list(theorem1.envelope_of(_record(0.5, -LN2, 0.02), np.array([1.0, 2.0, 10.0]))) == [0.0, 0.0, 0.0]
+
+
+@pytest.mark.parametrize("record", [None, {}, _record(0.5, 0.2, None)])
+def test_the_envelope_signal_without_v3_0_is_nan_in_the_shape_of_t(record):
+    # no record (no law), an empty one, or one whose law never reached a control step
+    for t, shape in ((np.array([0.0, 1.0, 2.0]), (3,)), (1.0, ()), (np.zeros((2, 2)), (2, 2)), ([0.0, 1.0], (2,))):
+        got = theorem1.envelope_of(record, t)
+        assert got.shape == shape and np.isnan(got).all()

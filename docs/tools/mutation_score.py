@@ -91,7 +91,7 @@ MODULES = {
         "tests/test_verdict_oracle.py::test_every_stl_signal_and_a_requirement_on_each_is_the_logs")), 120, None, 4),
     # summary.json's theorem1 record and what reads it: Verdict's record, flatten (runs.csv's columns), the bound and
     # the printed lines. Left out: the @njit folds (decay_update, error_update, _fold, envelope, robustness_term),
-    # whose oracles are physics runs (test_verdict_oracle.py), and envelope_of (the STL signal, likewise).
+    # measured apart (below), and envelope_of (the STL signal, "envelope" below).
     # the @njit folds of Theorem 1's verdict, each mutant compiled cold: 1 in 10. Their oracles are the tests that
     # call them on exact sequences (test_theorem1.py's fast tier, test_verdict_oracle.py's envelope and time to
     # epsilon), the verdict's record read back with closed-form margins; the physics runs that also fold them add
@@ -101,6 +101,10 @@ MODULES = {
     "theorem1": ("mjtrack/verdict/theorem1.py", "tests/test_theorem1.py tests/test_tallies.py -m 'not physics'", 300,
                  ("__init__", "record", "flatten", "_num", "clopper_pearson_upper", "_pct", "describe", "check",
                   "describe_campaign"), 6),
+    # the STL signal "envelope" from a run's theorem1 record (requirements.py and the figures read it): every mutant
+    # of envelope_of. Its oracle is test_theorem1.py's closed forms of it, on records whose squares are dyadic sums.
+    "envelope": ("mjtrack/verdict/theorem1.py", "tests/test_theorem1.py -m 'not physics' -k envelope_signal", 300,
+                 ("envelope_of",), 1),
     # the compiled loop's lines that feed the verdict (LINES): which state V3 and the damping are judged on, the
     # error folded at each step, the status that stops the run, V3(0) and its peak, the blow-up's record and the
     # largest error. Each mutant compiles the whole loop cold (a minute on 2 shared cores), so 1 in 8. The tests
