@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, run_cli
+from conftest import ROOT, rehash, run_cli
 
 from mjtrack.studies.campaign import lock_holder
 
@@ -373,6 +373,7 @@ def test_plot_of_a_campaign_with_a_corrupt_traces_npz_is_one_line(tmp_path, caps
     f = _campaign(tmp_path, samples=1, duration=0.05)
     assert run_cli(["campaign", str(f), "--out", str(tmp_path / "c"), "--quiet"], capsys)[0] == 0
     (tmp_path / "c" / "traces.npz").write_bytes(os.urandom(500))
+    rehash(tmp_path / "c", "traces.npz")  # vouched for, as a user can: else plot refuses it as edited, first
     code, _, err = run_cli(["plot", str(tmp_path / "c")], capsys)
     _one_line_exit_2(code, err, "traces.npz is damaged")
 
