@@ -466,6 +466,7 @@ def test_resume_of_a_campaign_whose_record_has_a_field_of_another_type_is_one_li
     if digest is not None:
         meta["digest"] = digest
     (out / "campaign-meta.json").write_text(json.dumps(meta))
+    rehash(out, "campaign-meta.json")  # vouched for, as a user can: else the resume refuses it as edited, first
     for attempt in range(2):  # and again: the lock it left (a stale one, by design) takes no traceback either
         code, _, err = run_cli(["campaign", str(a_campaign / "c.toml"), "--out", str(out), "--resume", "--workers",
                                 "1", "--quiet"], capsys)

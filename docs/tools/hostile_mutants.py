@@ -476,7 +476,7 @@ MUTANTS = [
      "    if False:", ["tests/test_hostile_pass15.py", "-k", "never_varied"]),
     ("mjtrack/studies/campaign/spec.py", "    listed.update({f'vary.\"{key}\".{d.kind}'", "    dict({f'vary.\"{key}\".{d.kind}'",
      ["tests/test_hostile_pass15.py", "-k", "numeric_distribution"]),
-    ("mjtrack/studies/campaign/__init__.py", "            _check_redrawn(out)\n", "            pass\n",
+    ("mjtrack/studies/campaign/__init__.py", "            _check_redrawn(out, store_type)\n", "            pass\n",
      ["tests/test_hostile_pass15.py", "-k", "resume_refuses"]),
     # pass 15's last finding and pass 16's: nothing drawn into a marked directory from a file edited there, and no
     # library's warning on the terminal
@@ -495,6 +495,16 @@ MUTANTS = [
      "    files.check_sources(directory, [META, TRACES])", ["tests/test_hostile_pass16.py", "-k", "edited_there"]),
     ("mjtrack/cli.py", '            warnings.simplefilter("ignore")\n', '            warnings.simplefilter("default")\n',
      ["tests/test_hostile_pass16.py", "-k", "no_librarys_warning"]),
+    # pass 17: a resume checks every file it rewrites before it runs; the list beside a video is mjtrack's or refused
+    ("mjtrack/studies/campaign/__init__.py", "                                      and rel not in stores and not rel.startswith(\"runs/\")])",
+     "                                      and rel.startswith(\"figures/\")])",
+     ["tests/test_hostile_pass17.py", "-k", "resume_runs_nothing"]),
+    ("mjtrack/outputs/rundir.py", "    _check_loose_mark(key, path.parent if str(path.parent) else Path(\".\"))\n", "",
+     ["tests/test_hostile_pass17.py", "-k", "no_run_is_made"]),
+    ("mjtrack/outputs/files.py", "            if why:  # never replaced", "            if False:  # never replaced",
+     ["tests/test_hostile_pass17.py", "-k", "writer_never_writes"]),
+    ("mjtrack/outputs/files.py", 'rec.get("mjtrack") == "files" and entries(rec) is not None',
+     'entries(rec) is not None', ["tests/test_hostile_pass17.py", "-k", "no_run_is_made or writer_never"]),
     ("mjtrack/outputs/figures.py", "        return finite_drawn(self.data[:, self.columns.index(name)])",
      "        return self.data[:, self.columns.index(name)]",
      ["tests/test_hostile_pass16.py", "-k", "past_its_limit or past_what_a_figure_draws"]),

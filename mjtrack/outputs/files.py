@@ -385,6 +385,9 @@ def record(root: Path, new: dict[str, str], loose: bool = False) -> None:
         if rec is None and not loose:
             name, rec = PARTIAL_MARK, read_mark(fd, PARTIAL_MARK)
         if rec is None and loose:
+            why = loose_mark_refusal(fd)
+            if why:  # never replaced: the user's file, or a link or a FIFO planted at its name
+                _refuse(root, FILES_MARK, why)
             name, rec = FILES_MARK, read_mark(fd, FILES_MARK) or {"mjtrack": "files", "files": {}}
         if rec is None or not isinstance(rec.get("files"), dict):
             return
@@ -393,6 +396,23 @@ def record(root: Path, new: dict[str, str], loose: bool = False) -> None:
         rec["files"] = dict(sorted({**rec["files"], **new}.items()))
     with opened(root, name, follow=loose) as f:
         f.write((json.dumps(rec) + "\n").encode())  # json.dumps escapes every non-ASCII character
+
+
+def loose_mark_refusal(fd: int) -> str | None:
+    """Why the directory ``fd``'s ``FILES_MARK`` may not be written, or None: absent, or mjtrack's own list of the
+    loose files it wrote there. Anything else at that name (a file of the user's, whatever its text, a link, a
+    FIFO, a directory) is never replaced: checked before a run whose video goes there (``rundir``), and again as
+    the list is written."""
+    try:
+        st = os.stat(FILES_MARK, dir_fd=fd, follow_symlinks=False)
+    except FileNotFoundError:
+        return None
+    if not stat.S_ISREG(st.st_mode):
+        return "it is a symlink" if stat.S_ISLNK(st.st_mode) else "it is not a regular file"
+    rec = read_mark(fd, FILES_MARK)
+    if not (isinstance(rec, dict) and rec.get("mjtrack") == "files" and entries(rec) is not None):
+        return "it is not mjtrack's list of the files it wrote beside it (move it away)"
+    return None
 
 
 def owned(root: Path, rel: str) -> bool:

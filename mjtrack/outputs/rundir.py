@@ -204,7 +204,23 @@ def check_file_target(key: str, path: Path, force: bool, inside: Path | None = N
     if inside is not None and inside.resolve() in path.resolve().parents:
         return path
     _check_parent(key, path)
+    _check_loose_mark(key, path.parent if str(path.parent) else Path("."))
     return path
+
+
+def _check_loose_mark(key: str, parent: Path) -> None:
+    """The list a loose file (a video outside a run directory) will be named in, checked before the run: a run
+    directory's manifest there takes it; otherwise ``files.FILES_MARK`` must be absent or mjtrack's."""
+    try:
+        with files.directory(parent, follow=True) as fd:
+            if files.read_mark(fd) is not None:
+                return
+            why = files.loose_mark_refusal(fd)
+    except (OSError, files.UnsafeOutput):
+        return  # a parent that cannot be opened: _check_parent has said why, or the write will
+    if why:
+        raise ConfigError(key, f"refusing {parent / FILES_MARK}, where mjtrack lists the files it writes beside a "
+                               f"video: {why}")
 
 
 def owned_file(path: Path) -> bool:

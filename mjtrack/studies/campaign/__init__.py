@@ -32,7 +32,7 @@ from ...outputs.rundir import OutputError
 from . import report
 from ...support.validate import whole
 from .spec import Campaign, load, portable_text
-from .store import LOCK, Store
+from .store import LOCK, TRACES_LOG, Store
 
 __all__ = ["Campaign", "load", "run"]
 
@@ -171,16 +171,22 @@ class Session:
 MAX_WORKERS = 256
 
 
-def _check_redrawn(out: Path) -> None:
-    """Before a resume runs anything: the files it redraws at its end for people (the figures, report.html) are
-    as mjtrack wrote them, or it stops, nothing run (pass 15: a resume replaced an edited report.html and figure
-    without a word, where plot and report refuse them). Its records are rewritten from its rows, which are
-    checked row by row: a crash between a record's write and its manifest line must not block the resume."""
-    from ...outputs import files
-
+def _check_redrawn(out: Path, store_type: type) -> None:
+    """Before a resume runs anything: every file of mjtrack's it rewrites (its records, the figures, report.html,
+    the witnesses) is as mjtrack wrote it, or it stops, nothing run. A resume had replaced an edited report.html
+    and figure without a word (pass 15), then an edited campaign.json or traces.npz, and with a link planted at
+    one it simulated, then refused to write it (pass 17). The stores (the table and the traces' log) are checked
+    row by row instead: a crash cuts them short, and the resume repairs them. Per-sample logs (``runs/``) are
+    never rewritten."""
     with files.directory(out) as fd:
         listed = files.entries(files.read_mark(fd)) or {}
-    files.check_replaceable(out, [rel for rel in listed if rel.startswith("figures/") or rel == "report.html"])
+    stores = {store_type.rows_file, TRACES_LOG, LOCK}  # and the lock, which this resume holds, rewritten
+    try:
+        files.check_replaceable(out, [rel for rel, v in listed.items() if v not in (files.DIR, files.RUN)
+                                      and rel not in stores and not rel.startswith("runs/")])
+    except files.UnsafeOutput as exc:
+        raise ConfigError("--resume", f"{exc}; restore it or move it away, and resume (a crash during its "
+                                      "write leaves it so too)") from None
 
 
 def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler: str | None, resume: bool,
@@ -197,7 +203,7 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
         lock = _take_lock(out)
     try:
         if resuming:
-            _check_redrawn(out)
+            _check_redrawn(out, store_type)
         if workers is not None:
             workers = whole("--workers", workers, 1, MAX_WORKERS)
         if scheduler is not None and workers is not None:
