@@ -114,17 +114,18 @@ MARKS = {"the user's notes": b"my own notes\n", "JSON of the user's": b'{"files"
          "empty": b""}
 
 
-def _video_refused(where, capsys, what, args):
+def _video_refused(where, capsys, what, args, name=files.FILES_MARK, video="v/clip.gif", marks=None):
+    marks = MARKS if marks is None else marks
     (where / "v").mkdir()
-    mark = where / "v" / files.FILES_MARK
-    if what in MARKS:
-        mark.write_bytes(MARKS[what])
+    mark = where / "v" / name
+    if what in marks:
+        mark.write_bytes(marks[what])
     else:
         _plant(mark, what)
     before = snapshot(where)
-    code, out, err = run_cli([*args, "--video", str(where / "v" / "clip.gif"), "--size", "32x24"], capsys)
+    code, out, err = run_cli([*args, "--video", str(where / video), "--size", "32x24"], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1, err
-    assert f"refusing {mark}" in err, err
+    assert f"refusing to list a video in {mark.parent}: {mark.name} there is" in err, err
     assert snapshot(where) == before  # no run directory, no video, the list as it was
 
 

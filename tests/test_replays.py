@@ -182,3 +182,17 @@ def test_a_searchs_witnesses_replay_on_its_plant_from_elsewhere(made, kind, monk
     for command in commands:
         out = _replayed(command, elsewhere, monkeypatch, capsys)
         assert json.loads((out / "summary.json").read_text())["plant"] == "ode", command
+
+
+@pytest.mark.parametrize("kind", ["run-mujoco", "comparison", "campaign", "falsify", "margins"])
+def test_a_page_remade_by_report_gives_every_command_the_first_gave(made, kind, tmp_path, capsys):
+    # pass 18: a command replays only a file its manifest vouches for; a comparison's runs are vouched for by their
+    # own manifests, nested in the comparison's, and must keep their commands
+    here, _ = made
+    d = tmp_path / kind
+    shutil.copytree(here / kind, d, symlinks=True)
+    first = [c.replace(str(here / kind), str(d)) for c in _commands(d / report.NAME)]
+    assert first
+    code, _, err = run_cli(["report", str(d)], capsys)
+    assert code == 0 and "left out" not in err, err
+    assert _commands(d / report.NAME) == first

@@ -380,14 +380,14 @@ def record(root: Path, new: dict[str, str], loose: bool = False) -> None:
     ``PARTIAL_MARK`` (so that what a killed writer left can be removed by it), else nothing is recorded,
     unless ``loose``: then ``FILES_MARK`` holds them."""
     with directory(root, follow=loose) as fd:
+        why = loose_mark_refusal(fd) if loose else None
+        if why:  # never replaced, nor taken as a list: the user's file, or a link or a FIFO planted at its name
+            _refuse(root, why.split(" ")[0], why)
         rec = read_mark(fd, RUN_MARK)
         name = RUN_MARK
         if rec is None and not loose:
             name, rec = PARTIAL_MARK, read_mark(fd, PARTIAL_MARK)
         if rec is None and loose:
-            why = loose_mark_refusal(fd)
-            if why:  # never replaced: the user's file, or a link or a FIFO planted at its name
-                _refuse(root, FILES_MARK, why)
             name, rec = FILES_MARK, read_mark(fd, FILES_MARK) or {"mjtrack": "files", "files": {}}
         if rec is None or not isinstance(rec.get("files"), dict):
             return
@@ -399,28 +399,37 @@ def record(root: Path, new: dict[str, str], loose: bool = False) -> None:
 
 
 def loose_mark_refusal(fd: int) -> str | None:
-    """Why the directory ``fd``'s ``FILES_MARK`` may not be written, or None: absent, or mjtrack's own list of the
-    loose files it wrote there. Anything else at that name (a file of the user's, whatever its text, a link, a
-    FIFO, a directory) is never replaced: checked before a run whose video goes there (``rundir``), and again as
-    the list is written."""
-    try:
-        st = os.stat(FILES_MARK, dir_fd=fd, follow_symlinks=False)
-    except FileNotFoundError:
-        return None
-    if not stat.S_ISREG(st.st_mode):
-        return "it is a symlink" if stat.S_ISLNK(st.st_mode) else "it is not a regular file"
-    rec = read_mark(fd, FILES_MARK)
-    if not (isinstance(rec, dict) and rec.get("mjtrack") == "files" and entries(rec) is not None):
-        return "it is not mjtrack's list of the files it wrote beside it (move it away)"
+    """Why a loose file (a video) may not be listed in the directory ``fd``, or None. It is listed in the run's
+    manifest, if ``RUN_MARK`` there is mjtrack's; else in ``FILES_MARK``, if that is absent or mjtrack's own list.
+    Anything else at either name (a file of the user's, whatever its text, a link, a FIFO, a directory) is never
+    replaced, nor taken as a list: checked before a run whose video goes there (``rundir``), and again as the list
+    is written."""
+    for name, kind in ((RUN_MARK, None), (FILES_MARK, "files")):
+        try:
+            st = os.stat(name, dir_fd=fd, follow_symlinks=False)
+        except FileNotFoundError:
+            continue
+        if not stat.S_ISREG(st.st_mode):
+            return f"{name} there is a symlink" if stat.S_ISLNK(st.st_mode) else f"{name} there is not a regular file"
+        rec = read_mark(fd, name)
+        if not (isinstance(rec, dict) and isinstance(rec.get("mjtrack"), str) and rec["mjtrack"] == (kind or rec["mjtrack"])
+                and entries(rec) is not None):
+            return f"{name} there is not mjtrack's list of the files it wrote (move it away)"
+        return None  # mjtrack's run directory, or its list of loose files: the first found holds the file
     return None
 
 
 def owned(root: Path, rel: str) -> bool:
-    """True iff ``root``'s manifest (``RUN_MARK``, else ``FILES_MARK``) lists ``rel`` with the hash it has now."""
+    """True iff ``root``'s manifest (``RUN_MARK``, else ``FILES_MARK``) lists ``rel`` with the hash it has now, or, for
+    a file of a run nested in ``root`` (listed ``RUN``), that run's manifest does."""
     *sub, name = parts(rel)
     try:
         with directory(root, follow=True) as fd:
             files = entries(read_mark(fd)) or entries(read_mark(fd, FILES_MARK)) or {}
+            for i in range(1, len(sub) + 1):  # a run nested in this one (a comparison's): its own manifest vouches
+                if files.get("/".join(sub[:i])) == RUN:
+                    inner = Path(root, *sub[:i])
+                    return stat.S_ISDIR(os.lstat(inner).st_mode) and owned(inner, "/".join((*sub[i:], name)))
             want = files.get("/".join(parts(rel)))
             if want in (None, DIR, RUN):
                 return False
@@ -462,6 +471,27 @@ def check_sources(root: Path, rels) -> None:
                               f"{RUN_MARK}, lists it with another sha256 or not at all), and mjtrack draws in a "
                               "directory it marked only from its own files: copy the files to a new directory "
                               "to draw the edited ones")
+
+
+def check_as_listed(root: Path, listed: dict[str, str]) -> None:
+    """UnsafeOutput naming the first entry of ``listed`` (a manifest's path -> sha256 or ``DIR``) that ``root``
+    does not hold as listed: a file missing, edited, a link or not a regular file; a directory missing or not
+    a directory; or a directory on the way that is a link or not a directory."""
+    for rel in sorted(listed, key=lambda r: (r.count("/"), r)):  # figures/ before figures/x.png: the cause first
+        path = Path(root) / rel
+        try:
+            for up in [*reversed(path.relative_to(root).parents)][1:]:
+                if not stat.S_ISDIR(os.lstat(Path(root) / up).st_mode):
+                    _refuse(root, rel, f"{up} on its way is a link or not a directory")
+            st = os.lstat(path)
+        except FileNotFoundError:
+            _refuse(root, rel, "it is listed in the manifest and missing")
+        if listed[rel] == DIR:
+            if not stat.S_ISDIR(st.st_mode):
+                _refuse(root, rel, "it is listed as a directory and is a link or not a directory")
+        elif not owned(root, rel):
+            _refuse(root, rel, "mjtrack did not write it as it is now (its manifest does not list it with the hash "
+                               "it has now: it was edited, or is not mjtrack's)")
 
 
 def listing(root: Path) -> dict[str, str]:

@@ -119,7 +119,8 @@ def _figures(directory: Path, names=None) -> list[dict]:
     return out
 
 
-def _replay(verb: str, source: Path, out: Path, plant: str | None = None, *extra: str) -> str:
+def _replay(verb: str, directory: Path, shown: Path, rel: str, out: Path, plant: str | None = None,
+            *extra: str) -> str | None:
     """The one maker of the page's commands: ``mjtrack VERB SOURCE [EXTRA] [--plant PLANT] --out OUT``.
 
     Every argument is a fact of the directory's own records, never the command line as typed: both paths
@@ -131,8 +132,12 @@ def _replay(verb: str, source: Path, out: Path, plant: str | None = None, *extra
     ----------
     verb : str
         ``run``, or ``campaign`` for a campaign's ``--sample``.
-    source : Path
-        The scenario (or campaign) file the command reads, inside the directory.
+    directory, shown : Path
+        The directory the page is made from, and the one its commands name (where a temporary is about to be
+        published).
+    rel : str
+        The scenario (or campaign) file the command reads, inside the directory. One that is not as mjtrack
+        wrote it (``files.check_sources``) gets no command, and a note on stderr.
     out : Path
         Where the replay writes.
     plant : str or None
@@ -142,11 +147,16 @@ def _replay(verb: str, source: Path, out: Path, plant: str | None = None, *extra
 
     Returns
     -------
-    str
-        The command, quoted for a POSIX shell.
+    str or None
+        The command, quoted for a POSIX shell; None for a file edited since mjtrack wrote it.
     """
+    try:  # a command replays only what mjtrack wrote (pass 18: an edited witness kept its command, no note)
+        files.check_sources(directory, [rel])
+    except ConfigError as exc:
+        print(f"mjtrack: report: left out the command that replays {exc}", file=sys.stderr)
+        return None
     plant_args = ("--plant", str(plant)) if plant not in (None, "mujoco") else ()
-    return shlex.join(["mjtrack", verb, os.path.abspath(source), *map(str, extra), *plant_args,
+    return shlex.join(["mjtrack", verb, os.path.abspath(shown / rel), *map(str, extra), *plant_args,
                        "--out", os.path.abspath(out)])
 
 
@@ -179,7 +189,7 @@ def _run(directory: Path, summary: dict, shown: Path) -> dict:
             "requirements": [{"name": k, "robustness": _Number(k, f"requirements.{k}", v)}
                              for k, v in (summary.get("requirements") or {}).items()],
             "scenario_text": _text(directory, "scenario.toml"),
-            "reruns": [{"what": "this run", "command": _replay("run", shown / "scenario.toml", Path(f"{shown}-rerun"),
+            "reruns": [{"what": "this run", "command": _replay("run", directory, shown, "scenario.toml", Path(f"{shown}-rerun"),
                                                                summary.get("plant"))}],
             "figures": _figures(directory)}
 
@@ -230,7 +240,7 @@ def _campaign(directory: Path, agg: dict, shown: Path) -> dict:
             "samples": [{"sample": r["sample"], "status": r["status"],
                          "error": _fmt(_float(r.get("final_position_error_m"))),
                          # no --plant: a campaign's sample runs on the plant its file gives it (plant_for)
-                         "command": _replay("campaign", shown / "campaign.toml", Path(f"{shown}-sample{r['sample']}"),
+                         "command": _replay("campaign", directory, shown, "campaign.toml", Path(f"{shown}-sample{r['sample']}"),
                                             None, "--sample", r["sample"])} for r in worst],
             "figures": _figures(directory)}
 
@@ -245,7 +255,7 @@ def _comparison(directory: Path, record: dict, shown: Path) -> dict:
                             "numbers": [_Number(label, f"controllers.{name}.{k}", m.get(k), unit) for label, k, unit in keys],
                             "report": href if href and (directory / name / NAME).is_file() else None})
     return {"controllers": controllers, "figures": _figures(directory, ["comparison.png"]),
-            "reruns": [{"what": name, "command": _replay("run", shown / name / "scenario.toml", Path(f"{shown}-{name}"),
+            "reruns": [{"what": name, "command": _replay("run", directory, shown, f"{name}/scenario.toml", Path(f"{shown}-{name}"),
                                                          record.get("plant"))} for name in record.get("controllers", {})]}
 
 
@@ -255,7 +265,8 @@ def _falsify(directory: Path, record: dict, shown: Path) -> dict:
         w = t.get("witness")
         trials.append({"trial": t.get("trial"), "falsified": t.get("falsified"), "simulations": t.get("simulations"),
                        "robustness": _fmt(t.get("robustness_min")), "status": t.get("status"),
-                       "command": _replay("run", shown / w, Path(f"{shown}-trial{t.get('trial')}"), record.get("plant"))
+                       "command": _replay("run", directory, shown, w, Path(f"{shown}-trial{t.get('trial')}"),
+                                          record.get("plant"))
                        if w else None})
     return {"numbers": _numbers(record, [
         ("objective", "objective", ""), ("optimizer", "optimizer", ""), ("trials", "trials", ""),
@@ -275,7 +286,8 @@ def _margins(directory: Path, record: dict, shown: Path) -> dict:
             rerun = {}
             for what in ("witness", "held_scenario"):
                 w = e.get(what)
-                rerun[what] = _replay("run", shown / w, Path(f"{shown}-{Path(w).stem}"), record.get("plant")) if w else None
+                rerun[what] = _replay("run", directory, shown, w, Path(f"{shown}-{Path(w).stem}"),
+                                        record.get("plant")) if w else None
             paths.append({"name": e.get("name"), "objective": e.get("objective"), "key": e.get("key", "ray"), "from": _fmt(e.get("from")),
                           "to": _fmt(e.get("to")),
                           "held": _Number("held up to", f"{kind}.{k}.held_up_to", e.get("held_up_to")),

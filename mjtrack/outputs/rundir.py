@@ -209,18 +209,17 @@ def check_file_target(key: str, path: Path, force: bool, inside: Path | None = N
 
 
 def _check_loose_mark(key: str, parent: Path) -> None:
-    """The list a loose file (a video outside a run directory) will be named in, checked before the run: a run
-    directory's manifest there takes it; otherwise ``files.FILES_MARK`` must be absent or mjtrack's."""
-    try:
-        with files.directory(parent, follow=True) as fd:
-            if files.read_mark(fd) is not None:
-                return
-            why = files.loose_mark_refusal(fd)
-    except (OSError, files.UnsafeOutput):
-        return  # a parent that cannot be opened: _check_parent has said why, or the write will
-    if why:
-        raise ConfigError(key, f"refusing {parent / FILES_MARK}, where mjtrack lists the files it writes beside a "
-                               f"video: {why}")
+    """The list a loose file (a video outside a run directory) will be named in, checked before the run
+    (``files.loose_mark_refusal``). A parent that is not there yet holds no list, but ``v/new/..`` will be ``v``
+    once ``new`` is made: each is checked as written and as it resolves (pass 18)."""
+    for where in dict.fromkeys([parent, Path(os.path.normpath(parent))]):
+        try:
+            with files.directory(where, follow=True) as fd:
+                why = files.loose_mark_refusal(fd)
+        except (OSError, files.UnsafeOutput):
+            continue  # not there yet (then it holds no list), or not a directory: _check_parent says why
+        if why:
+            raise ConfigError(key, f"refusing to list a video in {where}: {why}")
 
 
 def owned_file(path: Path) -> bool:

@@ -71,7 +71,12 @@ def _take_lock(out: Path) -> int:
     wins. Unlinking a stale lock and creating a new one let two win.
     """
     with files.directory(out) as dfd:
-        fd = os.open(LOCK, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK, 0o644, dir_fd=dfd)
+        try:
+            fd = os.open(LOCK, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK, 0o644,
+                         dir_fd=dfd)
+        except OSError as exc:  # a link (ELOOP) or a directory (EISDIR) planted there (pass 18: a traceback)
+            raise ConfigError("--resume", f"{out / LOCK} cannot be taken as the campaign's lock ({exc.strerror}); "
+                                          "mjtrack takes no lock through a link or a directory") from None
     try:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
             raise ConfigError("--resume", f"{out / LOCK} is not a regular file; mjtrack takes no lock through it")
@@ -172,18 +177,20 @@ MAX_WORKERS = 256
 
 
 def _check_redrawn(out: Path, store_type: type) -> None:
-    """Before a resume runs anything: every file of mjtrack's it rewrites (its records, the figures, report.html,
-    the witnesses) is as mjtrack wrote it, or it stops, nothing run. A resume had replaced an edited report.html
-    and figure without a word (pass 15), then an edited campaign.json or traces.npz, and with a link planted at
-    one it simulated, then refused to write it (pass 17). The stores (the table and the traces' log) are checked
-    row by row instead: a crash cuts them short, and the resume repairs them. Per-sample logs (``runs/``) are
-    never rewritten."""
+    """Before a resume runs anything: every file of mjtrack's it rewrites or reads back at its end (its records,
+    the figures, report.html, the witnesses, the file its report replays) is there as mjtrack wrote it, and
+    every directory of them a directory, or it stops, nothing run (``files.check_as_listed``). A resume had
+    replaced an edited report.html and figure without a word (pass 15), then an edited campaign.json or
+    traces.npz, and with a link planted at one it simulated, then refused to write it (pass 17), and likewise
+    for a file at figures/ (pass 18). The stores (the table and the traces' log) are checked row by row instead:
+    a crash cuts them short, and the resume repairs them. The lock is this resume's, and per-sample logs
+    (``runs/``) are never rewritten."""
     with files.directory(out) as fd:
         listed = files.entries(files.read_mark(fd)) or {}
-    stores = {store_type.rows_file, TRACES_LOG, LOCK}  # and the lock, which this resume holds, rewritten
+    stores = {store_type.rows_file, TRACES_LOG, LOCK}
     try:
-        files.check_replaceable(out, [rel for rel, v in listed.items() if v not in (files.DIR, files.RUN)
-                                      and rel not in stores and not rel.startswith("runs/")])
+        files.check_as_listed(out, {rel: v for rel, v in listed.items() if v != files.RUN and rel not in stores
+                                    and rel != "runs" and not rel.startswith("runs/")})
     except files.UnsafeOutput as exc:
         raise ConfigError("--resume", f"{exc}; restore it or move it away, and resume (a crash during its "
                                       "write leaves it so too)") from None
