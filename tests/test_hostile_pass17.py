@@ -59,7 +59,6 @@ def _plant(p, how: str) -> None:
         p.mkdir()
 
 
-PLANTS = ["edited", "link", "fifo", "directory"]
 
 
 def _listed_but_the_lock(out) -> dict:
@@ -68,33 +67,7 @@ def _listed_but_the_lock(out) -> dict:
     return rec
 
 
-@pytest.mark.physics  # a campaign of two 0.1 s runs, once; then --resume on copies
-@SETTINGS
-@given(data=st.data(), how=st.sampled_from(PLANTS), drop_a_row=st.booleans())
-def test_a_resume_runs_nothing_where_a_file_it_rewrites_is_not_as_mjtrack_wrote_it(a_campaign, tmp_path_factory,  # noqa: F811
-                                                                                  capsys, data, how, drop_a_row):
-    listed = files.entries(json.loads((a_campaign / "o" / files.RUN_MARK).read_text()))
-    rewritten = sorted(rel for rel, v in listed.items() if v not in (files.DIR, files.RUN)
-                       and rel not in ("runs.csv", "traces.bin", LOCK))
-    assert {"campaign.json", "traces.npz", "campaign-meta.json", "report.html"} <= set(rewritten)
-    rel = data.draw(st.sampled_from(rewritten))
-    where = tmp_path_factory.mktemp("r")
-    out = where / "o"
-    shutil.copytree(a_campaign / "o", out, symlinks=True)
-    if drop_a_row:  # so that the resume has a sample to run, which it must not
-        rows = (out / "runs.csv").read_text().splitlines(keepends=True)
-        (out / "runs.csv").write_text("".join(rows[:-1]))
-    _plant(out / rel, how)
-    before, listed_before = snapshot(where), _listed_but_the_lock(out)
-    code, _, err = run_cli(["campaign", str(a_campaign / "c.toml"), "--out", str(out), "--resume", "--workers", "1",
-                            "--quiet"], capsys)
-    assert code == 2 and len(err.strip().splitlines()) == 1 and err.startswith("mjtrack: error: --resume: "), err
-    assert rel in err, err
-    after = snapshot(where)
-    for snap in (before, after):  # the lock is this resume's, written and listed as it is taken
-        snap.pop(os.path.join("o", LOCK), None)
-        snap.pop(os.path.join("o", files.RUN_MARK), None)
-    assert after == before and _listed_but_the_lock(out) == listed_before  # nothing run, nothing rewritten
+# The resume's property, over every entry, plant and kind of directory, is in test_hostile_pass18.py.
 
 
 @pytest.mark.physics

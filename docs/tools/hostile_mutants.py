@@ -499,7 +499,7 @@ MUTANTS = [
     # pass 17: a resume checks every file it rewrites before it runs; the list beside a video is mjtrack's or refused
     ("mjtrack/studies/campaign/__init__.py", "                                    and rel != \"runs\" and not rel.startswith(\"runs/\")})",
      "                                    and rel.startswith(\"figures/\")})",
-     ["tests/test_hostile_pass17.py", "-k", "resume_runs_nothing"]),
+     ["tests/test_hostile_pass18.py", "-k", "not_there_as_listed"]),
     ("mjtrack/outputs/rundir.py", "    _check_loose_mark(key, path.parent if str(path.parent) else Path(\".\"))\n", "",
      ["tests/test_hostile_pass17.py", "-k", "no_run_is_made"]),
     ("mjtrack/outputs/files.py", "        if why:  # never replaced", "        if False:  # never replaced",
