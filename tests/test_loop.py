@@ -109,6 +109,25 @@ def test_field_offsets_find_mjdatas_own_arrays():
     assert ctypes.c_void_p.from_address(d2._address + offsets[0]).value == d2.qpos.ctypes.data
 
 
+def test_field_offsets_search_a_snapshot_not_the_live_heap(monkeypatch):
+    # Past mjData's struct the search reads the heap, where np.isin's own temporaries may land: a live view
+    # changed inside isin, which then indexed past its table (IndexError in test_auv once, on a fresh machine).
+    # Each block it searches must be a copy that nothing else can write.
+    m = mujoco.MjModel.from_xml_path(str(ROOT / "models" / "auv_scene.xml"))
+    d = mujoco.MjData(m)
+    seen = []
+    isin = np.isin
+
+    def spy(block, want, **kw):
+        seen.append(block.flags.writeable or not isinstance(block.base, bytes))
+        return isin(block, want, **kw)
+
+    monkeypatch.setattr(engine.np, "isin", spy)
+    monkeypatch.setattr(engine, "_OFFSETS", {})
+    assert engine.field_offsets(d, ("qpos", "qvel", "M")) is not None
+    assert seen and not any(seen)
+
+
 def test_the_control_callback_is_restored_after_the_block():
     slot = ctypes.c_void_p.in_dll(engine.LIB, "mjcb_control")
     before = slot.value

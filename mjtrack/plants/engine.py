@@ -113,7 +113,9 @@ def field_offsets(data: mujoco.MjData, names: tuple[str, ...]) -> tuple[int, ...
     found: dict[str, list[int]] = {n: [] for n in names}
     base = data._address
     for start in range(0, _SEARCH_BYTES // 8, _CHUNK):
-        block = np.ctypeslib.as_array((ctypes.c_uint64 * _CHUNK).from_address(base + 8 * start))
+        # A copy, not a view: past mjData's own struct the search reads the heap, where np.isin's temporaries
+        # may be allocated; a view changed under isin and indexed past its table (IndexError, once in CI).
+        block = np.frombuffer(ctypes.string_at(base + 8 * start, 8 * _CHUNK), dtype=np.uint64)
         for i in np.flatnonzero(np.isin(block, want)):
             found[targets[int(block[i])]].append(8 * (start + int(i)))
         if all(found.values()):
