@@ -178,7 +178,7 @@ def simulate(setup, plant: str = "mujoco", progress: Callable[[int, int], None] 
     engine = engine if engine is not None else make_plant(setup, plant)
     # The inputs are hashed before the run: a user's controller may write its own files (a scenario in a
     # temporary directory), and the record must name what ran.
-    record = provenance.record(provenance.input_files(setup), setup.input_sha256)
+    record = provenance.record(provenance.input_files(setup), setup.input_sha256, provenance.inputs(setup))
     result = run_loop(setup, engine, progress=progress, frame_every=frame_every)
     summary = summarize(result, setup.name, setup.vehicle.name, plant, setup.duration,
                         setup.requirements, setup.signals)

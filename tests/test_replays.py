@@ -65,6 +65,18 @@ directions = { "controller.model.damping_scale" = { from = 1.0, to = 0.05 } }
 """
 
 
+USER_CONTROLLER = """import numpy as np
+
+
+class Constant:
+    def reset(self):
+        pass
+
+    def compute(self, t, p, R, v, w, ref, model):
+        return np.array([0.1, 0.0])
+"""
+
+
 def _commands(page: Path) -> list[str]:
     """Every command the page shows, unquoted from its HTML."""
     return [html.unescape(c) for c in re.findall(r'<code class="cmd">([^<]*)</code>', page.read_text())]
@@ -80,6 +92,15 @@ def made(tmp_path_factory):
         shutil.copy(models_dir() / name, here / "models" / name)
     (here / "c.toml").write_text(CAMPAIGN.format(name="c", samples="samples = 2\n", plant="", extra=VARY))
     (here / "cv.toml").write_text(VARIED_VEHICLE)
+    # a user's own scenario, vehicle and controller, beside the outputs: the files a replay reads outside them
+    shipped = (Path(report.__file__).parents[2] / "scenarios" / "hovercraft_unicycle.toml").read_text()
+    (here / "s.toml").write_text(shipped.replace('vehicle = "hovercraft"', 'vehicle = "models/hovercraft_scene.xml"'))
+    (here / "sc.toml").write_text(CAMPAIGN.format(name="sc", samples="samples = 2\n", plant="", extra=VARY)
+                                  .replace('scenario = "hovercraft_unicycle"', 'scenario = "s.toml"'))
+    (here / "myctl.py").write_text(USER_CONTROLLER)
+    head, rest = (here / "s.toml").read_text().split("[controller]", 1)
+    (here / "sp.toml").write_text(head + '[controller]\ntype = "python"\ntarget = "myctl:Constant"\n\n'
+                                  + rest[rest.index("[reference]"):])
     (here / "f.toml").write_text(CAMPAIGN.format(name="f", samples="", plant='plant = "ode"\n', extra=FALSIFY))
     (here / "m.toml").write_text(CAMPAIGN.format(name="m", samples="", plant='plant = "ode"\n', extra=MARGINS))
     argvs = {
@@ -88,6 +109,11 @@ def made(tmp_path_factory):
         "run-mujoco": ["run", "hovercraft_unicycle", "--set", "duration=0.2"],
         "comparison": ["compare", "hovercraft_unicycle", "--controllers", "aguiar-hespanha,lookahead", "--plant",
                        "ode", "--set", "duration=0.2"],
+        "run-here": ["run", "s.toml", "--set", "duration=0.2"],
+        "run-python": ["run", "sp.toml", "--set", "duration=0.2"],
+        "comparison-here": ["compare", "s.toml", "--controllers", "aguiar-hespanha,lookahead", "--plant", "ode",
+                            "--set", "duration=0.2"],
+        "campaign-here": ["campaign", "sc.toml", "--workers", "1"],
         "campaign": ["campaign", "c.toml", "--workers", "1"],
         "campaign-vary": ["campaign", "cv.toml", "--workers", "1"],
         "falsify": ["falsify", "f.toml", "--workers", "1"],
@@ -97,6 +123,7 @@ def made(tmp_path_factory):
 
     mp = pytest.MonkeyPatch()
     mp.chdir(here)  # every path the commands name is relative to here, as a user types them
+    mp.syspath_prepend(str(here))  # where the user's controller module is found
     try:
         for kind, argv in argvs.items():
             extra = ["--no-figures"] if kind.startswith(("run", "comparison")) else []
@@ -196,3 +223,40 @@ def test_a_page_remade_by_report_gives_every_command_the_first_gave(made, kind, 
     code, _, err = run_cli(["report", str(d)], capsys)
     assert code == 0 and "left out" not in err, err
     assert _commands(d / report.NAME) == first
+
+
+# Pass 19: a campaign's --sample command was kept after the scenario file its campaign.toml names was edited,
+# and replayed another run. Each kind's page, remade after one file it reads outside its directory changed, has
+# no command for it and one note; remade after a file it does not read changed (a run's own scenario, which it
+# copied), it keeps every command.
+EDITS = [("run-here", "models/hovercraft.xml", True), ("run-here", "s.toml", False),
+         ("run-python", "myctl.py", True), ("run-python", "sp.toml", False),
+         ("comparison-here", "models/hovercraft_scene.xml", True), ("comparison-here", "s.toml", False),
+         ("campaign-here", "s.toml", True), ("campaign-here", "sc.toml", False),
+         ("campaign", "models/hovercraft.xml", True), ("campaign-vary", "models/hovercraft_scene.xml", True),
+         ("falsify", "models/hovercraft.xml", True), ("falsify", "f.toml", False),
+         ("margins", "models/hovercraft_scene.xml", True)]
+
+
+@pytest.mark.parametrize("kind, edited, read", EDITS, ids=[f"{k}-{e}" for k, e, _ in EDITS])
+def test_a_page_remade_after_an_input_changed_gives_no_command_that_reads_it(made, kind, edited, read, tmp_path,
+                                                                             capsys):
+    here, _ = made
+    d = tmp_path / kind
+    shutil.copytree(here / kind, d, symlinks=True)
+    first = _commands(d / report.NAME)
+    assert first
+    f = here / edited
+    before = f.read_bytes()
+    try:
+        f.write_bytes(before + b"\n<!-- an edit -->\n" if f.suffix == ".xml" else before + b"\n# an edit\n")
+        code, _, err = run_cli(["report", str(d)], capsys)
+    finally:
+        f.write_bytes(before)  # the module's other tests read it as it was
+    assert code == 0, err
+    if read:
+        assert _commands(d / report.NAME) == []
+        notes = err.splitlines()  # one for each file the page would replay (a comparison's runs, a margin's pair)
+        assert notes and all(f"{f.resolve()} is not as the run read it" in n for n in notes), err
+    else:
+        assert len(_commands(d / report.NAME)) == len(first) and "left out" not in err, err

@@ -31,9 +31,10 @@ def _module_file(target: str) -> Path | None:
     return Path(f) if f else None
 
 
-def inputs(setup) -> dict[str, str]:
+def inputs(setup, vehicles=()) -> dict[str, str]:
     """label -> hash of everything outside the scenario's text that decides its rows: mjtrack's sources,
-    MuJoCo's and numpy's versions, every file the vehicle's MJCF reads, and a user controller's module."""
+    MuJoCo's and numpy's versions, every file the vehicle's MJCF reads (and each of ``vehicles``'s, the
+    MJCF paths a campaign's [vary] or [grid] can give), and a user controller's module closure."""
     from ..vehicles.mjcf import mjcf_files  # here: the vehicles import numpy and MuJoCo, the CLI's list does not
 
     import mujoco
@@ -42,8 +43,9 @@ def inputs(setup) -> dict[str, str]:
     from ..support import _jit
 
     out = {"mjtrack sources": _jit.SOURCE_HASH, "mujoco": mujoco.__version__, "numpy": numpy.__version__}
-    for f in mjcf_files(setup.vehicle.path):
-        out[f"vehicle file {f}"] = sha(f)
+    for path in (setup.vehicle.path, *vehicles):
+        for f in mjcf_files(path):
+            out[f"vehicle file {f}"] = sha(f)
     user = _controller_files(setup)
     if user is not None:
         target, files = user
@@ -74,6 +76,47 @@ def _controller_files(setup) -> tuple[str, list[Path]] | None:
 def changed(before: dict[str, str], now: dict[str, str]) -> list[str]:
     """The labels whose hash differs between two ``inputs`` records (added and removed ones too)."""
     return [k for k in {**before, **now} if before.get(k) != now.get(k)]
+
+
+#: The labels of ``inputs`` that name a file (``FILE_LABELS``, then a space and its path), and of the ones
+#: that name a version: what ``now`` can read again without the setup that made them.
+FILE_LABELS = ("vehicle file", "controller module", "scenario file")
+VERSION_LABELS = ("mjtrack sources", "mujoco", "numpy")
+
+
+def _file_kind(label: str) -> str | None:
+    return next((k for k in FILE_LABELS if label.startswith(k + " ")), None)
+
+
+def replayed(inputs: dict[str, str]) -> dict[str, str]:
+    """The part of an ``inputs`` record that a replay reads: its files and versions, not a search's own
+    settings (``falsify.optimizer``), which the directory's copy of its file holds."""
+    return {k: v for k, v in inputs.items() if k in VERSION_LABELS or _file_kind(k) is not None}
+
+
+def now(recorded: dict) -> dict[str, str]:
+    """The value each label of an ``inputs`` record has now, read again from the label alone: a file's
+    hash (``sha``: "not found" for one that is gone, never blocking), mjtrack's sources, MuJoCo's and
+    numpy's versions; a label of no known kind is "unknown", so it never compares equal to a hash.
+
+    A record's ``inputs`` name everything outside a directory's own copy (its scenario.toml, its
+    campaign.toml) that a replay of that copy reads, so ``changed(recorded, now(recorded))`` is empty
+    exactly when a replay reads what the run read (``mjtrack.outputs.report`` gives a command only then).
+    """
+    import mujoco
+    import numpy
+
+    from ..support import _jit
+
+    versions = dict(zip(VERSION_LABELS, (_jit.SOURCE_HASH, mujoco.__version__, numpy.__version__)))
+    out = {}
+    for label in recorded:
+        kind = _file_kind(label)
+        if kind is not None:
+            out[label] = sha(Path(label[len(kind) + 1:]))
+        else:
+            out[label] = versions.get(label, "unknown")
+    return out
 
 
 def begin(command: list[str] | None) -> None:
@@ -143,14 +186,15 @@ def input_files_of(raw: dict) -> list[Path]:
 
 
 
-def record(files=(), known: dict[str, str] | None = None) -> dict:
+def record(files=(), known: dict[str, str] | None = None, reads: dict[str, str] | None = None) -> dict:
     """The ``provenance`` block: versions, commit, machine, command, start time, and SHA-256 of ``files``,
-    taken from ``known`` (a build's ``Setup.input_sha256``) where it has them."""
+    taken from ``known`` (a build's ``Setup.input_sha256``) where it has them; and ``reads`` (an ``inputs``
+    record, as its ``inputs``): what a replay of the directory's own copy reads, and must find unchanged."""
     from .. import __version__
 
     known = known or {}
     hashes = {str(f): known.get(str(f)) or sha(Path(f), 64) for f in files}
-    return {
+    return {**({} if reads is None else {"inputs": dict(reads)}),
         "mjtrack": __version__,
         "git": git(),
         "python": platform.python_version(),

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import contextvars
 import csv
 import functools
 import io
@@ -22,6 +23,7 @@ import urllib.parse
 from pathlib import Path
 
 from ..errors import ConfigError
+from ..inputs import provenance
 from ..inputs.scenario import get_path
 from . import files, rundir
 from ..control.protocol import printable
@@ -73,6 +75,20 @@ def _numbers(record: dict, spec, prefix: str = "") -> list[_Number]:
             if get_path(record, key) is not None or key in record]
 
 
+#: The notes a page has printed, while ``render`` makes it: each once (ten samples that replay one edited
+#: campaign.toml are one line, not ten).
+_SAID: contextvars.ContextVar[set | None] = contextvars.ContextVar("mjtrack_report_said", default=None)
+
+
+def _note(text: str) -> None:
+    said = _SAID.get()
+    if said is not None:
+        if text in said:
+            return
+        said.add(text)
+    print(f"mjtrack: report: {text}", file=sys.stderr)
+
+
 def _read(directory: Path, rel: str) -> bytes | None:
     """``directory/rel`` through the one reader (``files.read_bytes``: no link followed, regular files only,
     never blocking); None if it is absent, and None with a one-line note if it is a link or not a regular
@@ -81,12 +97,12 @@ def _read(directory: Path, rel: str) -> bytes | None:
         files.check_sources(directory, [rel])
         return files.read_bytes(directory, rel)
     except ConfigError as exc:  # edited in a directory mjtrack marked: the page vouches only for mjtrack's files
-        print(f"mjtrack: report: left out {exc}", file=sys.stderr)
+        _note(f"left out {exc}")
         return None
     except FileNotFoundError:
         return None
     except ValueError as exc:
-        print(f"mjtrack: report: left out {Path(directory) / rel}: {exc}", file=sys.stderr)
+        _note(f"left out {Path(directory) / rel}: {exc}")
         return None
 
 
@@ -119,8 +135,17 @@ def _figures(directory: Path, names=None) -> list[dict]:
     return out
 
 
+def _reads(record: dict | None) -> dict | None:
+    """What the runs of ``record`` read outside its directory (its provenance's ``inputs``); None if it
+    does not say, or says it in another shape than mjtrack writes."""
+    prov = record.get("provenance") if isinstance(record, dict) else None
+    reads = prov.get("inputs") if isinstance(prov, dict) else None
+    ok = isinstance(reads, dict) and all(isinstance(k, str) and isinstance(v, str) for k, v in reads.items())
+    return reads if ok else None
+
+
 def _replay(verb: str, directory: Path, shown: Path, rel: str, out: Path, plant: str | None = None,
-            *extra: str) -> str | None:
+            *extra: str, reads: dict | None = None) -> str | None:
     """The one maker of the page's commands: ``mjtrack VERB SOURCE [EXTRA] [--plant PLANT] --out OUT``.
 
     Every argument is a fact of the directory's own records, never the command line as typed: both paths
@@ -144,16 +169,29 @@ def _replay(verb: str, directory: Path, shown: Path, rel: str, out: Path, plant:
         The record's ``plant``; None or ``mujoco`` (the command line's default) adds no ``--plant``.
     *extra : str
         Arguments after ``source`` (``--sample I``).
+    reads : dict or None
+        The record's ``inputs`` (``_reads``): every file outside the directory that the command reads
+        (a vehicle's MJCF, a controller's modules, a campaign's scenario), mjtrack's sources and MuJoCo's
+        and numpy's versions. Any of them changed since the run (``provenance.now``), or a record that
+        does not name them, gets no command, and a note on stderr.
 
     Returns
     -------
     str or None
-        The command, quoted for a POSIX shell; None for a file edited since mjtrack wrote it.
+        The command, quoted for a POSIX shell; None for a file edited since mjtrack wrote it, or an input
+        that is not as the run read it.
     """
     try:  # a command replays only what mjtrack wrote (pass 18: an edited witness kept its command, no note)
         files.check_sources(directory, [rel])
     except ConfigError as exc:
-        print(f"mjtrack: report: left out the command that replays {exc}", file=sys.stderr)
+        _note(f"left out the command that replays {exc}")
+        return None
+    # ... and only from what the run read (pass 19: an edited scenario beside a campaign kept its command)
+    stale = ["its record does not name the files a replay reads"] if reads is None else [
+        f"{label} is not as the run read it" for label in provenance.changed(reads, provenance.now(reads))]
+    if stale:
+        _note(f"left out the command that replays {printable(str(directory / rel))}: {stale[0]}"
+              + (f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""))
         return None
     plant_args = ("--plant", str(plant)) if plant not in (None, "mujoco") else ()
     return shlex.join(["mjtrack", verb, os.path.abspath(shown / rel), *map(str, extra), *plant_args,
@@ -190,7 +228,7 @@ def _run(directory: Path, summary: dict, shown: Path) -> dict:
                              for k, v in (summary.get("requirements") or {}).items()],
             "scenario_text": _text(directory, "scenario.toml"),
             "reruns": [{"what": "this run", "command": _replay("run", directory, shown, "scenario.toml", Path(f"{shown}-rerun"),
-                                                               summary.get("plant"))}],
+                                                               summary.get("plant"), reads=_reads(summary))}],
             "figures": _figures(directory)}
 
 
@@ -241,8 +279,17 @@ def _campaign(directory: Path, agg: dict, shown: Path) -> dict:
                          "error": _fmt(_float(r.get("final_position_error_m"))),
                          # no --plant: a campaign's sample runs on the plant its file gives it (plant_for)
                          "command": _replay("campaign", directory, shown, "campaign.toml", Path(f"{shown}-sample{r['sample']}"),
-                                            None, "--sample", r["sample"])} for r in worst],
+                                            None, "--sample", r["sample"], reads=_reads(agg))} for r in worst],
             "figures": _figures(directory)}
+
+
+def _nested_reads(directory: Path, name: str) -> dict | None:
+    """A comparison's controller's run's ``inputs``, from its own summary.json (each run reads its own module)."""
+    raw = _read(directory, f"{name}/summary.json")
+    try:
+        return None if raw is None else _reads(json.loads(raw))
+    except ValueError:
+        return None
 
 
 def _comparison(directory: Path, record: dict, shown: Path) -> dict:
@@ -256,7 +303,8 @@ def _comparison(directory: Path, record: dict, shown: Path) -> dict:
                             "report": href if href and (directory / name / NAME).is_file() else None})
     return {"controllers": controllers, "figures": _figures(directory, ["comparison.png"]),
             "reruns": [{"what": name, "command": _replay("run", directory, shown, f"{name}/scenario.toml", Path(f"{shown}-{name}"),
-                                                         record.get("plant"))} for name in record.get("controllers", {})]}
+                                                         record.get("plant"), reads=_nested_reads(directory, name))}
+                       for name in record.get("controllers", {})]}
 
 
 def _falsify(directory: Path, record: dict, shown: Path) -> dict:
@@ -266,7 +314,7 @@ def _falsify(directory: Path, record: dict, shown: Path) -> dict:
         trials.append({"trial": t.get("trial"), "falsified": t.get("falsified"), "simulations": t.get("simulations"),
                        "robustness": _fmt(t.get("robustness_min")), "status": t.get("status"),
                        "command": _replay("run", directory, shown, w, Path(f"{shown}-trial{t.get('trial')}"),
-                                          record.get("plant"))
+                                          record.get("plant"), reads=_reads(record))
                        if w else None})
     return {"numbers": _numbers(record, [
         ("objective", "objective", ""), ("optimizer", "optimizer", ""), ("trials", "trials", ""),
@@ -287,7 +335,7 @@ def _margins(directory: Path, record: dict, shown: Path) -> dict:
             for what in ("witness", "held_scenario"):
                 w = e.get(what)
                 rerun[what] = _replay("run", directory, shown, w, Path(f"{shown}-{Path(w).stem}"),
-                                        record.get("plant")) if w else None
+                                        record.get("plant"), reads=_reads(record)) if w else None
             paths.append({"name": e.get("name"), "objective": e.get("objective"), "key": e.get("key", "ray"), "from": _fmt(e.get("from")),
                           "to": _fmt(e.get("to")),
                           "held": _Number("held up to", f"{kind}.{k}.held_up_to", e.get("held_up_to")),
@@ -335,6 +383,14 @@ def render(directory: Path, kind: str | None = None, shown_as: Path | None = Non
         record = files.read_json(path)
     except (OSError, ValueError) as exc:
         raise ConfigError("dir", f"cannot read {path} ({exc.strerror if isinstance(exc, OSError) else exc})") from None
+    token = _SAID.set(set())
+    try:
+        return _render(directory, kind, path, record, shown_as)
+    finally:
+        _SAID.reset(token)
+
+
+def _render(directory: Path, kind: str, path: Path, record, shown_as: Path | None) -> str:
     make = {"run": _run, "campaign": _campaign, "comparison": _comparison, "falsify": _falsify, "margins": _margins}
     # The directory's files are the user's to edit (and to rehash in the manifest): a field of another type than
     # mjtrack writes is a record this mjtrack did not write, said in one line, not a traceback from deep inside.

@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import stat
 import subprocess
 from pathlib import Path
 
@@ -18,13 +19,26 @@ CHECKOUT = Path(__file__).resolve().parents[2]
 
 
 def sha(path: Path, length: int = 16) -> str:
+    """The SHA-256 of the regular file at ``path`` (its first ``length`` hex digits), or a phrase that is
+    never a digest: ``not found``, ``not a regular file`` or ``unreadable (...)``. Opened without blocking,
+    so a FIFO put where an input was (a report remade after the run hashes it again) is a value, not a hang."""
     h = hashlib.sha256()
     try:
-        with open(path, "rb") as f:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except FileNotFoundError:
+        return "not found"
+    except OSError as exc:
+        return f"unreadable ({exc.strerror})"
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return "not a regular file"
+        with os.fdopen(fd, "rb", closefd=False) as f:
             for block in iter(lambda: f.read(1 << 20), b""):
                 h.update(block)
     except OSError as exc:
         return f"unreadable ({exc.strerror})"
+    finally:
+        os.close(fd)
     return h.hexdigest()[:length]
 
 

@@ -223,7 +223,7 @@ def open_session(camp: Campaign, out_arg: str, *, workers: int | None, scheduler
             store = store_type(out, camp)
             meta = {"campaign": camp.name, "scenario": camp.scenario, "samples": camp.total, "digest": camp.digest,
                     "inputs": camp.inputs, "workers": executor.workers, "backend": executor.backend,
-                    "wall_time_s": 0.0, "provenance": provenance.record(camp.files, known),
+                    "wall_time_s": 0.0, "provenance": provenance.record(camp.files, known, camp.reads),
                     "reference_path": camp.reference_path}
             if resuming:
                 done = store.resume()

@@ -35,6 +35,7 @@ from ...control.gains import finite
 from ...errors import ConfigError
 from ...support.paths import is_file
 from ...support.validate import whole
+from ...vehicles.mjcf import mjcf_files
 from ...support.shipped import scenarios_dir
 from ...inputs.tomlfile import loads, read_toml
 
@@ -194,6 +195,17 @@ class Campaign:
         """A hash of everything that decides the rows: resume refuses a directory of another campaign."""
         body = json.dumps({"text": self.text, "base": self.base, "inputs": self.inputs}, sort_keys=True, default=str)
         return hashlib.sha256(body.encode()).hexdigest()[:16]
+
+    @property
+    def reads(self) -> dict[str, str]:
+        """What a replay reads outside the directory (``provenance.record``'s ``reads``): a search's
+        witnesses are whole scenarios, and read ``inputs``; a campaign's ``--sample`` reads its
+        campaign.toml's scenario file as well."""
+        reads = provenance.replayed(self.inputs)
+        if self.falsify is not None or not self.base.get("_path"):
+            return reads
+        path = Path(self.base["_path"]).resolve()
+        return {**reads, f"scenario file {path}": provenance.sha(path)}
 
     def sizes(self) -> dict[str, int | None]:
         """Each varied (and gridded) key's vector length, None for scalars: the row's columns."""
@@ -467,14 +479,19 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
         plant = plant[0]
     camp = Campaign(name=raw["name"], description=raw.get("description", ""), path=path, scenario=raw["scenario"],
                     samples=samples, seed=seed, timeout_s=timeout, base=base, vary=vary, grid=grid, set=settings,
-                    text=text, dim=dim, plant=plant, inputs=provenance.inputs(setup), 
+                    text=text, dim=dim, plant=plant,
                     falsify=raw.get(search_table) if falsify else None,
-                    files=[Path(path).resolve(), *provenance.input_files(setup)],
                     reference_path=setup.reference.table(np.linspace(0.0, setup.duration, 200))[:, 0].tolist())
     if camp.total > MAX_RUNS:  # the product of the lengths, before any value is looked at
         raise ConfigError("samples", f"samples x grid points = {camp.total} runs, more than the limit of {MAX_RUNS}")
     _check_listed_values(base, grid, vary)
     _check_controller_choice(base, vary, grid)
+    # every vehicle a row can run, not the base's alone: an edited MJCF of a [vary] choice changes its rows
+    listed = [vehicles.resolve(v) for v in [*grid.get("vehicle", ()),
+                                            *(vary["vehicle"].params if "vehicle" in vary else ())]]
+    camp.inputs.update(provenance.inputs(setup, listed))
+    camp.files.extend(dict.fromkeys([Path(path).resolve(), *provenance.input_files(setup),
+                                     *(f for v in listed for f in mjcf_files(v))]))
     return camp
 
 

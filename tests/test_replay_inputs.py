@@ -1,0 +1,200 @@
+"""A command in report.html replays only from what the run read (README, Replays; pass 19).
+
+The page's one maker of commands, ``report._replay``, asks ``provenance.now`` for the value each label of
+the record's ``inputs`` has now: a file outside the directory that the command reads (a vehicle's MJCF, a
+controller's module, a campaign's scenario), mjtrack's sources, MuJoCo's and numpy's versions. Here the
+inputs and their damage are generated: whatever is changed, and however, the command is left out with one
+note naming it; rewritten with the same bytes, or left alone, it stays.
+"""
+
+import contextlib
+import io
+import os
+import signal
+import tempfile
+from pathlib import Path
+
+import mujoco
+import numpy
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from mjtrack.inputs import provenance
+from mjtrack.outputs import report
+from mjtrack.support import _jit
+from mjtrack.support.digest import sha
+
+KINDS = provenance.FILE_LABELS
+VERSIONS = provenance.VERSION_LABELS
+
+
+def _damage(path: Path, how: str) -> bool:
+    """Change ``path`` as ``how`` says; whether its content (what a replay reads) is now another."""
+    if how == "same bytes":
+        path.write_bytes(path.read_bytes())
+        return False
+    if how == "touched":
+        os.utime(path, (1, 1))
+        return False
+    if how == "edited":
+        path.write_bytes(path.read_bytes() + b"<!-- x -->")
+    elif how == "truncated":
+        path.write_bytes(b"")
+    elif how == "deleted":
+        path.unlink()
+    elif how == "fifo":
+        path.unlink()
+        os.mkfifo(path)
+    elif how == "directory":
+        path.unlink()
+        path.mkdir()
+    elif how == "link to another":
+        other = path.with_name(path.name + ".other")
+        other.write_bytes(b"another file")
+        path.unlink()
+        path.symlink_to(other)
+    elif how == "unreadable":
+        if os.geteuid() == 0:  # root reads a 000 file: make it unreadable another way
+            path.unlink()
+            path.symlink_to(path)  # a loop of links: ELOOP
+        else:
+            path.chmod(0)
+    return True
+
+
+HOWS = ("same bytes", "touched", "edited", "truncated", "deleted", "fifo", "directory", "link to another",
+        "unreadable")
+
+
+def _page_dir(root: Path) -> Path:
+    d = root / "out"
+    d.mkdir()
+    (d / "scenario.toml").write_text('name = "x"\n')  # unmarked: check_sources vouches for it, only inputs decide
+    return d
+
+
+@settings(max_examples=60, deadline=None)
+@given(kinds=st.lists(st.sampled_from(KINDS), min_size=1, max_size=4), which=st.integers(0, 3),
+       how=st.sampled_from(HOWS))
+def test_a_command_is_left_out_exactly_when_an_input_it_reads_is_not_as_the_run_read_it(kinds, which, how):
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        d = _page_dir(root)
+        paths = []
+        for k, kind in enumerate(kinds):
+            p = root / f"input{k}.{'py' if kind == 'controller module' else 'xml'}"
+            p.write_bytes(f"<file {k}/>".encode())
+            paths.append(p)
+        reads = {**provenance.now(dict.fromkeys(VERSIONS, "")),
+                 **{f"{kind} {p}": sha(p) for kind, p in zip(kinds, paths)}}
+        assert provenance.changed(reads, provenance.now(reads)) == []
+        target = which % len(paths)
+        differs = _damage(paths[target], how)
+        command, note = _stderr_of(lambda: _command(d, reads))
+        if differs:
+            assert command is None
+            assert note.count("\n") == 1 and f"{kinds[target]} {paths[target]} is not as the run read it" in note
+        else:
+            assert command is not None and str(d / "scenario.toml") in command and note == ""
+
+
+def _command(d: Path, reads):
+    return report._replay("run", d, d, "scenario.toml", d.with_name("rerun"), None, reads=reads)
+
+
+def _stderr_of(fn):
+    buf = io.StringIO()
+    with contextlib.redirect_stderr(buf):
+        out = fn()
+    return out, buf.getvalue()
+
+
+@pytest.mark.parametrize("label, attribute", [("mjtrack sources", (_jit, "SOURCE_HASH")),
+                                               ("mujoco", (mujoco, "__version__")),
+                                               ("numpy", (numpy, "__version__"))])
+def test_a_changed_version_or_source_leaves_the_command_out(tmp_path, monkeypatch, label, attribute):
+    d = _page_dir(tmp_path)
+    reads = provenance.now(dict.fromkeys(VERSIONS, ""))
+    assert _stderr_of(lambda: _command(d, reads))[0] is not None
+    monkeypatch.setattr(*attribute, "another")
+    command, note = _stderr_of(lambda: _command(d, reads))
+    assert command is None and f"{label} is not as the run read it" in note
+
+
+@pytest.mark.parametrize("reads", [None, {"vehicle file /x": 3}, {4: "a"}, "a string"])
+def test_a_record_that_does_not_say_what_it_read_gives_no_command(tmp_path, reads):
+    d = _page_dir(tmp_path)
+    record = {"provenance": {"inputs": reads}}
+    command, note = _stderr_of(lambda: _command(d, report._reads(record)))
+    assert command is None and "does not name the files a replay reads" in note
+
+
+def test_an_unknown_label_never_compares_equal(tmp_path):
+    assert provenance.now({"a label of no kind": "unknown"}) == {"a label of no kind": "unknown"}
+    d = _page_dir(tmp_path)
+    command, note = _stderr_of(lambda: _command(d, {"a label of no kind": "abc"}))
+    assert command is None and "a label of no kind" in note
+
+
+def test_a_searchs_own_settings_are_not_what_a_replay_reads():
+    inputs = {"mjtrack sources": "a", "vehicle file /m.xml": "b", "falsify.optimizer": "random",
+              "controller module /c.py": "c", "scenario file /s.toml": "d", "vehiclefile /x": "e"}
+    assert provenance.replayed(inputs) == {k: v for k, v in inputs.items() if k not in ("falsify.optimizer",
+                                                                                          "vehiclefile /x")}
+
+
+def test_sha_never_blocks_on_a_fifo_and_names_what_is_not_a_file(tmp_path):
+    f = tmp_path / "f"
+    os.mkfifo(f)
+
+    def hung(*_):
+        raise TimeoutError("sha blocked on a FIFO")
+
+    old = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(5)  # a blocking open fails the test in 5 s (PEP 475: the handler's exception ends the wait)
+    try:
+        assert sha(f) == "not a regular file"
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+    assert sha(tmp_path / "absent") == "not found"
+    assert sha(tmp_path) == "not a regular file"
+    (tmp_path / "g").write_bytes(b"abc")
+    assert sha(tmp_path / "g", 64) == "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+
+
+def test_one_page_says_each_note_once(tmp_path, capsys):
+    # ten samples of one campaign replay one campaign.toml: an edited scenario is one line, not ten
+    d = _page_dir(tmp_path)
+    reads = {f"scenario file {tmp_path / 'gone.toml'}": "0" * 16}
+    token = report._SAID.set(set())
+    try:
+        for _ in range(3):
+            assert _command(d, reads) is None
+    finally:
+        report._SAID.reset(token)
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+@pytest.mark.parametrize("table", ["grid", "vary"])
+def test_every_vehicle_a_campaign_can_run_is_in_its_inputs(tmp_path, table):
+    # identity is the closure: a vehicle a [grid] or a [vary] choice names decides its rows as the base's does,
+    # so resume and replay see an edit of its MJCF (only the base's files were hashed)
+    import shutil
+
+    from mjtrack.studies.campaign import spec
+    from mjtrack.support.shipped import models_dir
+
+    (tmp_path / "m").mkdir()
+    for name in ("hovercraft.xml", "hovercraft_scene.xml"):
+        shutil.copy(models_dir() / name, tmp_path / "m" / name)
+    listed = '["m/hovercraft_scene.xml"]'
+    (tmp_path / "c.toml").write_text('name = "c"\nscenario = "hovercraft_unicycle"\nsamples = 1\n'
+                                     + (f'[grid]\nvehicle = {listed}\n' if table == "grid" else
+                                        f'[vary]\nvehicle = {{ choice = {listed} }}\n'))
+    camp = spec.load(tmp_path / "c.toml")
+    for name in ("hovercraft.xml", "hovercraft_scene.xml"):
+        f = (tmp_path / "m" / name).resolve()
+        assert camp.inputs[f"vehicle file {f}"] == sha(f)
+        assert f in camp.files
+    assert any(label.startswith("vehicle file ") and str(models_dir()) in label for label in camp.inputs)  # the base's
