@@ -99,7 +99,8 @@ def test_a_report_leaves_out_a_figure_edited_in_its_directory_and_says_so(tmp_pa
     assert b"figures/figure1_xy.png" not in (d / "report.html").read_bytes()
     rehash(d, "figures/figure1_xy.png")
     code, _, err = run_cli(["report", str(d)], capsys)
-    assert code == 0 and "left out" not in err and b"figures/figure1_xy.png" in (d / "report.html").read_bytes()
+    # (its summary, a fake's, names no inputs: the page leaves out its command, which is another note)
+    assert code == 0 and "figure1_xy.png" not in err and b"figures/figure1_xy.png" in (d / "report.html").read_bytes()
 
 
 @pytest.mark.physics  # a real 0.2 s run: plot and render draw from it as mjtrack wrote it, and refuse it edited

@@ -79,5 +79,4 @@ def test_an_edited_input_file_changes_its_hash(tmp_path):
     f.write_text("<mujoco model='x'/>")
     after = provenance.record([f])["input_files_sha256"][str(f)]
     assert after == _sha(f) and before != after
-    assert provenance.record([tmp_path / "gone.xml"])["input_files_sha256"][str(tmp_path / "gone.xml")].startswith(
-        "unreadable")
+    assert provenance.record([tmp_path / "gone.xml"])["input_files_sha256"][str(tmp_path / "gone.xml")] == "not found"

@@ -121,7 +121,7 @@ def test_a_changed_version_or_source_leaves_the_command_out(tmp_path, monkeypatc
     assert command is None and f"{label} is not as the run read it" in note
 
 
-@pytest.mark.parametrize("reads", [None, {"vehicle file /x": 3}, {4: "a"}, "a string"])
+@pytest.mark.parametrize("reads", [None, {"vehicle file /x": 3}, {4: "a"}, "a string", {}, {"mujoco": "4.2.0"}])
 def test_a_record_that_does_not_say_what_it_read_gives_no_command(tmp_path, reads):
     d = _page_dir(tmp_path)
     record = {"provenance": {"inputs": reads}}

@@ -149,14 +149,16 @@ def test_a_falsifications_counts_are_of_the_rows_its_trials_used():
 
 def test_a_witness_replays_on_the_plant_its_search_ran_on(tmp_path):
     # report.html's command for a continuous-plant witness lacked --plant continuous: it replayed on MuJoCo.
+    from mjtrack.inputs import provenance
     from mjtrack.outputs import report as page
 
+    inputs = {"provenance": {"inputs": provenance.now(dict.fromkeys(provenance.VERSION_LABELS))}}
     for plant, flag in (("continuous", ["--plant", "continuous"]), ("ode", ["--plant", "ode"]), ("mujoco", [])):
-        f = page._falsify(tmp_path, {"plant": plant, "per_trial": [{"trial": 0, "witness": "witnesses/trial0.toml"}]},
-                          tmp_path)
+        f = page._falsify(tmp_path, {"plant": plant, "per_trial": [{"trial": 0, "witness": "witnesses/trial0.toml"}],
+                                     **inputs}, tmp_path)
         m = page._margins(tmp_path, {"plant": plant, "directions": [{"name": "d", "witness": "witnesses/d-broken.toml",
-                                                                     "held_scenario": "witnesses/d-held.toml"}]},
-                          tmp_path)
+                                                                     "held_scenario": "witnesses/d-held.toml"}],
+                                     **inputs}, tmp_path)
         import shlex
 
         commands = [f["trials"][0]["command"], *(p[w] for p in m["margins"]["paths"] for w in ("witness", "held_scenario"))]

@@ -137,11 +137,12 @@ def _figures(directory: Path, names=None) -> list[dict]:
 
 def _reads(record: dict | None) -> dict | None:
     """What the runs of ``record`` read outside its directory (its provenance's ``inputs``); None if it
-    does not say, or says it in another shape than mjtrack writes."""
+    does not say, or says it in another shape than mjtrack writes (or without the versions it always has)."""
     prov = record.get("provenance") if isinstance(record, dict) else None
     reads = prov.get("inputs") if isinstance(prov, dict) else None
     ok = isinstance(reads, dict) and all(isinstance(k, str) and isinstance(v, str) for k, v in reads.items())
-    return reads if ok else None
+    # every record mjtrack writes names the versions: one without them (``{}``) vouches for nothing
+    return reads if ok and all(v in reads for v in provenance.VERSION_LABELS) else None
 
 
 def _replay(verb: str, directory: Path, shown: Path, rel: str, out: Path, plant: str | None = None,
