@@ -90,13 +90,12 @@ def made(tmp_path_factory):
     (here / "models").mkdir(parents=True)
     for name in ("hovercraft.xml", "hovercraft_scene.xml"):
         shutil.copy(models_dir() / name, here / "models" / name)
-    (here / "c.toml").write_text(CAMPAIGN.format(name="c", samples="samples = 2\n", plant="", extra=VARY))
+    (here / "c.toml").write_text(CAMPAIGN.format(name="c", samples="samples = 2\n", plant="", extra=VARY)
+                                 .replace('scenario = "hovercraft_unicycle"', 'scenario = "s.toml"'))
     (here / "cv.toml").write_text(VARIED_VEHICLE)
     # a user's own scenario, vehicle and controller, beside the outputs: the files a replay reads outside them
     shipped = (Path(report.__file__).parents[2] / "scenarios" / "hovercraft_unicycle.toml").read_text()
     (here / "s.toml").write_text(shipped.replace('vehicle = "hovercraft"', 'vehicle = "models/hovercraft_scene.xml"'))
-    (here / "sc.toml").write_text(CAMPAIGN.format(name="sc", samples="samples = 2\n", plant="", extra=VARY)
-                                  .replace('scenario = "hovercraft_unicycle"', 'scenario = "s.toml"'))
     (here / "myctl.py").write_text(USER_CONTROLLER)
     head, rest = (here / "s.toml").read_text().split("[controller]", 1)
     (here / "sp.toml").write_text(head + '[controller]\ntype = "python"\ntarget = "myctl:Constant"\n\n'
@@ -107,13 +106,10 @@ def made(tmp_path_factory):
         "run-continuous": ["run", "hovercraft_unicycle", "--plant", "continuous", "--set", "duration=0.2"],
         "run-ode": ["run", "hovercraft_unicycle", "--plant", "ode", "--set", "duration=0.2"],
         "run-mujoco": ["run", "hovercraft_unicycle", "--set", "duration=0.2"],
-        "comparison": ["compare", "hovercraft_unicycle", "--controllers", "aguiar-hespanha,lookahead", "--plant",
-                       "ode", "--set", "duration=0.2"],
         "run-here": ["run", "s.toml", "--set", "duration=0.2"],
         "run-python": ["run", "sp.toml", "--set", "duration=0.2"],
-        "comparison-here": ["compare", "s.toml", "--controllers", "aguiar-hespanha,lookahead", "--plant", "ode",
+        "comparison": ["compare", "s.toml", "--controllers", "aguiar-hespanha,lookahead", "--plant", "ode",
                             "--set", "duration=0.2"],
-        "campaign-here": ["campaign", "sc.toml", "--workers", "1"],
         "campaign": ["campaign", "c.toml", "--workers", "1"],
         "campaign-vary": ["campaign", "cv.toml", "--workers", "1"],
         "falsify": ["falsify", "f.toml", "--workers", "1"],
@@ -231,9 +227,8 @@ def test_a_page_remade_by_report_gives_every_command_the_first_gave(made, kind, 
 # copied), it keeps every command.
 EDITS = [("run-here", "models/hovercraft.xml", True), ("run-here", "s.toml", False),
          ("run-python", "myctl.py", True), ("run-python", "sp.toml", False),
-         ("comparison-here", "models/hovercraft_scene.xml", True), ("comparison-here", "s.toml", False),
-         ("campaign-here", "s.toml", True), ("campaign-here", "sc.toml", False),
-         ("campaign", "models/hovercraft.xml", True), ("campaign-vary", "models/hovercraft_scene.xml", True),
+         ("comparison", "models/hovercraft_scene.xml", True), ("comparison", "s.toml", False),
+         ("campaign", "s.toml", True), ("campaign", "c.toml", False), ("campaign", "models/hovercraft.xml", True), ("campaign-vary", "models/hovercraft_scene.xml", True),
          ("falsify", "models/hovercraft.xml", True), ("falsify", "f.toml", False),
          ("margins", "models/hovercraft_scene.xml", True)]
 

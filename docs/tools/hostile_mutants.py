@@ -535,7 +535,7 @@ MUTANTS = [
     ("mjtrack/inputs/provenance.py", '            out[label] = versions.get(label, "unknown")',
      "            out[label] = recorded[label]", ["tests/test_replay_inputs.py", "-k", "version_or_source"]),
     ("mjtrack/studies/campaign/spec.py", '        return {**reads, f"scenario file {path}": provenance.sha(path)}',
-     "        return reads", ["tests/test_replays.py", "-k", "remade_after and campaign-here-s"]),
+     "        return reads", ["tests/test_replays.py", "-k", "remade_after and campaign-s.toml"]),
     ("mjtrack/api.py", "setup.input_sha256, provenance.inputs(setup))", "setup.input_sha256, {})",
      ["tests/test_replays.py", "-k", "remade_after and run-python-myctl"]),
     ("mjtrack/outputs/report.py", "reads=_nested_reads(directory, name))}\n",
