@@ -65,9 +65,19 @@ class Scenario:
 
     @classmethod
     def from_file(cls, path: str | Path, set: Mapping | None = None) -> "Scenario":
-        """A scenario file (or the name of a shipped one, as ``mjtrack list`` shows), with overrides."""
+        """A scenario file (or the name of a shipped one, as ``mjtrack list`` shows), with overrides.
+
+        Raises
+        ------
+        ConfigError
+            Naming ``scenario`` or ``set`` when either is of the wrong type, or the key a file gets wrong.
+        """
         from .support.shipped import find
 
+        _check_set(set)
+        if not isinstance(path, (str, Path)):  # the one entrance for a file: load_scenario, run and as_scenario
+            raise ConfigError("scenario", f"expected a Scenario, a scenario file or a shipped scenario's name; got "
+                                          f"{type(path).__name__} {path!r}")
         raw = _scenario.load(find(path))
         return cls(raw, set)
 
@@ -100,15 +110,16 @@ def as_scenario(scenario: Scenario | str | Path, set: Mapping | None = None) -> 
     ConfigError
         Naming ``scenario`` or ``set`` when either is of the wrong type.
     """
+    if not isinstance(scenario, Scenario):
+        return Scenario.from_file(scenario, set)
+    _check_set(set)
+    return Scenario(scenario.raw, set) if set else scenario
+
+
+def _check_set(set) -> None:
     if set is not None and not isinstance(set, Mapping):
         raise ConfigError("set", f"expected a mapping of dotted keys to values, e.g. {{'controller.ke': 0.8}}; "
                                  f"got {type(set).__name__} {set!r}")
-    if not isinstance(scenario, (Scenario, str, Path)):
-        raise ConfigError("scenario", f"expected a Scenario, a scenario file or a shipped scenario's name; got "
-                                      f"{type(scenario).__name__} {scenario!r}")
-    if not isinstance(scenario, Scenario):
-        return Scenario.from_file(scenario, set)
-    return Scenario(scenario.raw, set) if set else scenario
 
 
 class RunResult:

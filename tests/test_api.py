@@ -10,6 +10,8 @@ import pytest
 from numpy.testing import assert_array_equal
 
 import mjtrack
+from hypothesis import assume, given, settings, strategies as st
+from mjtrack.api import as_scenario
 from conftest import ROOT, SCENARIOS
 
 pytestmark = pytest.mark.physics
@@ -81,6 +83,27 @@ def test_arguments_of_the_wrong_type_are_config_errors_by_name(args, kwargs, key
     with pytest.raises(mjtrack.ConfigError) as exc:
         mjtrack.run(*args, **kwargs)
     assert str(exc.value).startswith(f"{key}: expected")
+
+
+# Pass 20: load_scenario took a non-path to pathlib (TypeError) where run refused it by name. Every entrance that
+# takes a scenario file, given a value of any other type, names the argument.
+ENTRANCES = {"run": lambda a, s: mjtrack.run(a, set=s), "load_scenario": mjtrack.load_scenario,
+             "Scenario.from_file": mjtrack.Scenario.from_file, "as_scenario": as_scenario}
+
+
+@settings(max_examples=80, deadline=None)
+@given(entrance=st.sampled_from(sorted(ENTRANCES)),
+       value=st.one_of(st.binary(max_size=8), st.integers(), st.none(), st.floats(), st.lists(st.text(max_size=3),
+                                                                                              max_size=2),
+                       st.builds(bytearray, st.binary(max_size=4)), st.dictionaries(st.text(max_size=2), st.integers(),
+                                                                                    max_size=2)),
+       bad_set=st.booleans())
+def test_every_entrance_names_an_argument_of_the_wrong_type(entrance, value, bad_set):
+    scenario, set_ = ("hovercraft_unicycle", value) if bad_set else (value, None)
+    assume(not (bad_set and (value is None or isinstance(value, dict))))  # a valid set: other tests check its keys
+    with pytest.raises(mjtrack.ConfigError) as exc:
+        ENTRANCES[entrance](scenario, set_)
+    assert str(exc.value).startswith(f"{'set' if bad_set else 'scenario'}: expected"), str(exc.value)
 
 
 def test_a_missing_file_and_an_unknown_plant_are_config_errors(tmp_path):

@@ -198,3 +198,111 @@ def test_every_vehicle_a_campaign_can_run_is_in_its_inputs(tmp_path, table):
         assert camp.inputs[f"vehicle file {f}"] == sha(f)
         assert f in camp.files
     assert any(label.startswith("vehicle file ") and str(models_dir()) in label for label in camp.inputs)  # the base's
+
+
+@settings(max_examples=30, deadline=None)
+@given(how=st.sampled_from(HOWS))
+def test_a_command_names_its_copy_only_while_it_is_a_regular_file_there(how):
+    # pass 20: a scenario.toml replaced by a link kept its command (the replay followed the link), and a deleted one
+    # kept a command that named no file
+    with tempfile.TemporaryDirectory() as tmp:
+        d = _page_dir(Path(tmp))
+        reads = provenance.now(dict.fromkeys(VERSIONS, ""))
+        regular = how in ("same bytes", "touched", "edited", "truncated")
+        _damage(d / "scenario.toml", how)
+        command, note = _stderr_of(lambda: _command(d, reads))
+        assert (command is not None) == regular, (how, note)
+        assert (note == "") == regular and (regular or str(d / "scenario.toml") in note), note
+
+
+def _includes(root: Path) -> Path:
+    (root / "sub").mkdir()
+    (root / "top.xml").write_text('<mujoco><include file="sub/inc.xml"/></mujoco>')
+    (root / "sub" / "inc.xml").write_text('<mujoco><include file="opt.xml"/></mujoco>')
+    (root / "sub" / "opt.xml").write_text("<mujoco/>")
+    return root / "top.xml"
+
+
+def _modules(root: Path) -> str:
+    (root / "pass20ctl.py").write_text("import pass20helper\n\n\nclass Ctl:\n    pass\n")
+    (root / "pass20helper.py").write_text("GAIN = 0.5\n")
+    return "pass20ctl:Ctl"
+
+
+# pass 20: a file put where MuJoCo or the import system looks first changed what a replay reads while every file
+# the run read stayed as it was: an include beside the top model, a package beside the helper module it shadows
+SHADOWS = {"an include beside the top model": ("vehicle includes", _includes, lambda r: (r / "opt.xml").write_text(
+               "<mujoco><option timestep='0.1'/></mujoco>")),
+           "a package that shadows a helper": ("controller closure", _modules, lambda r: (
+               (r / "pass20helper").mkdir(), (r / "pass20helper" / "__init__.py").write_text("GAIN = 5.0\n"))),
+           "a new module beside, imported by no one": ("controller closure", _modules, lambda r: (
+               r / "unrelated.py").write_text("X = 1\n")),
+           "a new file beside, included by no one": ("vehicle includes", _includes, lambda r: (
+               r / "other.xml").write_text("<mujoco/>"))}
+
+
+@pytest.mark.parametrize("case", sorted(SHADOWS))
+def test_a_file_that_now_shadows_what_the_run_found_changes_its_inputs(case, tmp_path, monkeypatch):
+    kind, make, plant = SHADOWS[case]
+    monkeypatch.syspath_prepend(str(tmp_path))
+    root = make(tmp_path)
+    label = f"{kind} {root}"
+    recorded = provenance.now({label: ""})
+    assert recorded[label] not in ("unknown", "unreadable")
+    plant(tmp_path)
+    shadows = "by no one" not in case
+    assert (provenance.changed(recorded, provenance.now(recorded)) == [label]) == shadows
+
+
+@pytest.mark.parametrize("table", ["grid", "vary"])
+def test_every_controller_target_a_campaign_can_run_is_in_its_inputs(tmp_path, monkeypatch, table):
+    # pass 20: a gridded controller.target's module was in neither the identity nor the replay's inputs, so
+    # --resume after an edit of it mixed rows of two modules
+    from mjtrack.studies.campaign import spec
+    from mjtrack.support.shipped import scenarios_dir
+
+    monkeypatch.syspath_prepend(str(tmp_path))
+    for m in ("a", "b"):
+        (tmp_path / f"p20ctl_{m}.py").write_text("import numpy as np\nimport p20helper_" + m + "\n\n\nclass Ctl:\n"
+                                                 "    def reset(self):\n        pass\n\n"
+                                                 "    def compute(self, t, p, R, v, w, ref, model):\n"
+                                                 "        return np.array([0.3, 0.0])\n")
+        (tmp_path / f"p20helper_{m}.py").write_text("X = 1\n")
+    text = (scenarios_dir() / "hovercraft_unicycle.toml").read_text()
+    head, rest = text.split("[controller]", 1)
+    (tmp_path / "s.toml").write_text(head.replace('vehicle = "hovercraft"', 'vehicle = "hovercraft"')
+                                     + '[controller]\ntype = "python"\ntarget = "p20ctl_a:Ctl"\n\n'
+                                     + rest[rest.index("[reference]"):])
+    listed = '["p20ctl_a:Ctl", "p20ctl_b:Ctl"]'
+    (tmp_path / "c.toml").write_text('name = "c"\nscenario = "s.toml"\nsamples = 1\n'
+                                     + (f'[grid]\n"controller.target" = {listed}\n' if table == "grid" else
+                                        f'[vary]\n"controller.target" = {{ choice = {listed} }}\n'))
+    camp = spec.load(tmp_path / "c.toml")
+    for name in ("p20ctl_b.py", "p20helper_b.py", "p20ctl_a.py"):
+        f = (tmp_path / name).resolve()
+        assert camp.inputs[f"controller module {f}"] == sha(f), sorted(camp.inputs)
+    assert "controller closure p20ctl_b:Ctl" in camp.inputs
+
+
+def test_a_runs_inputs_hash_where_its_files_were_found(tmp_path, monkeypatch):
+    from mjtrack.inputs import scenario as scenario_mod
+    from mjtrack.support.shipped import scenarios_dir
+
+    monkeypatch.syspath_prepend(str(tmp_path))
+    _modules(tmp_path)
+    (tmp_path / "pass20ctl.py").write_text("import numpy as np\nimport pass20helper\n\n\nclass Ctl:\n"
+                                           "    def reset(self):\n        pass\n\n"
+                                           "    def compute(self, t, p, R, v, w, ref, model):\n"
+                                           "        return np.array([0.3, 0.0])\n")
+    text = (scenarios_dir() / "hovercraft_unicycle.toml").read_text()
+    head, rest = text.split("[controller]", 1)
+    (tmp_path / "s.toml").write_text(head + '[controller]\ntype = "python"\ntarget = "pass20ctl:Ctl"\n\n'
+                                     + rest[rest.index("[reference]"):])
+    setup = scenario_mod.build(scenario_mod.load(tmp_path / "s.toml"))
+    got = provenance.inputs(setup)
+    assert got[f"vehicle includes {Path(setup.vehicle.path).resolve()}"] == provenance.now(got)[
+        f"vehicle includes {Path(setup.vehicle.path).resolve()}"]
+    assert got["controller closure pass20ctl:Ctl"] == provenance.now(got)["controller closure pass20ctl:Ctl"]
+    assert provenance.changed(got, provenance.now(got)) == []
+    assert {k.split(" ", 2)[0] + " " + k.split(" ", 2)[1] for k in got if " " in k} >= {
+        "vehicle includes", "vehicle file", "controller closure", "controller module"}

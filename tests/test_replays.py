@@ -235,8 +235,9 @@ EDITS = [("run-here", "models/hovercraft.xml", True), ("run-here", "s.toml", Fal
 
 @pytest.mark.parametrize("kind, edited, read", EDITS, ids=[f"{k}-{e}" for k, e, _ in EDITS])
 def test_a_page_remade_after_an_input_changed_gives_no_command_that_reads_it(made, kind, edited, read, tmp_path,
-                                                                             capsys):
+                                                                             capsys, monkeypatch):
     here, _ = made
+    monkeypatch.syspath_prepend(str(here))  # the user's environment, where the run found its controller's module
     d = tmp_path / kind
     shutil.copytree(here / kind, d, symlinks=True)
     first = _commands(d / report.NAME)

@@ -153,6 +153,9 @@ def test_a_witness_replays_on_the_plant_its_search_ran_on(tmp_path):
     from mjtrack.outputs import report as page
 
     inputs = {"provenance": {"inputs": provenance.now(dict.fromkeys(provenance.VERSION_LABELS))}}
+    (tmp_path / "witnesses").mkdir()
+    for name in ("trial0", "d-broken", "d-held"):  # a command names only a witness that is there
+        (tmp_path / "witnesses" / f"{name}.toml").write_text('name = "w"\n')
     for plant, flag in (("continuous", ["--plant", "continuous"]), ("ode", ["--plant", "ode"]), ("mujoco", [])):
         f = page._falsify(tmp_path, {"plant": plant, "per_trial": [{"trial": 0, "witness": "witnesses/trial0.toml"}],
                                      **inputs}, tmp_path)

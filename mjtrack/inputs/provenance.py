@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import datetime
 import functools
+import hashlib
 import importlib.metadata
 import platform
 import sys
@@ -31,10 +32,17 @@ def _module_file(target: str) -> Path | None:
     return Path(f) if f else None
 
 
-def inputs(setup, vehicles=()) -> dict[str, str]:
+def inputs(setup, vehicles=(), targets=()) -> dict[str, str]:
     """label -> hash of everything outside the scenario's text that decides its rows: mjtrack's sources,
-    MuJoCo's and numpy's versions, every file the vehicle's MJCF reads (and each of ``vehicles``'s, the
-    MJCF paths a campaign's [vary] or [grid] can give), and a user controller's module closure."""
+    MuJoCo's and numpy's versions, every file the vehicle's MJCF reads, and a user controller's module
+    closure; and for a campaign, the same of each of ``vehicles`` and ``targets`` (the MJCF paths and the
+    ``controller.target`` values its [vary] or [grid] can give).
+
+    Each file is hashed, and so is where each was found (``vehicle includes``, ``controller closure``):
+    a file put where MuJoCo or the import system looks first (an include beside the top model, a
+    package that shadows a helper module) changes what a run reads without changing any file it read.
+    """
+    from ..control.closure import static_closure
     from ..vehicles.mjcf import mjcf_files  # here: the vehicles import numpy and MuJoCo, the CLI's list does not
 
     import mujoco
@@ -44,16 +52,42 @@ def inputs(setup, vehicles=()) -> dict[str, str]:
 
     out = {"mjtrack sources": _jit.SOURCE_HASH, "mujoco": mujoco.__version__, "numpy": numpy.__version__}
     for path in (setup.vehicle.path, *vehicles):
-        for f in mjcf_files(path):
+        found = mjcf_files(path)
+        out[f"vehicle includes {Path(path).resolve()}"] = _listing(found)
+        for f in found:
             out[f"vehicle file {f}"] = sha(f)
     user = _controller_files(setup)
-    if user is not None:
-        target, files = user
+    listed = []
+    for t in targets:  # found as the parent finds them, without running them: a row's child imports each
+        try:
+            listed.append((t, [Path(f) for f in static_closure(t)]))
+        except (OSError, ValueError, SyntaxError, RecursionError):
+            listed.append((t, []))
+    for target, files in ([user] if user is not None else []) + listed:
+        out[f"controller closure {target}"] = _found_now("controller closure", target)
         for f in files:
             out[f"controller module {f}"] = sha(f)
         if not files:
             out[f"controller module {target}"] = "not found"
     return out
+
+
+def _listing(paths) -> str:
+    """A hash of where a run's files were found, in the order found: which files, not what they hold."""
+    return hashlib.sha256("\n".join(map(str, paths)).encode()).hexdigest()[:16]
+
+
+def _found_now(kind: str, what: str) -> str:
+    """``_listing`` of a vehicle's MJCF files or a controller target's closure, found again now (never
+    importing the user's code: ``static_closure`` reads its text); "unreadable" where the search fails."""
+    from ..control.closure import static_closure
+    from ..errors import ConfigError
+    from ..vehicles.mjcf import mjcf_files
+
+    try:
+        return _listing(mjcf_files(Path(what)) if kind == "vehicle includes" else static_closure(what))
+    except (ConfigError, OSError, ValueError, SyntaxError, RecursionError):
+        return "unreadable"
 
 
 def _controller_files(setup) -> tuple[str, list[Path]] | None:
@@ -82,10 +116,12 @@ def changed(before: dict[str, str], now: dict[str, str]) -> list[str]:
 #: that name a version: what ``now`` can read again without the setup that made them.
 FILE_LABELS = ("vehicle file", "controller module", "scenario file")
 VERSION_LABELS = ("mjtrack sources", "mujoco", "numpy")
+#: The labels that hash where a run's files were found (``_listing``), each then a space and its root.
+LISTING_LABELS = ("vehicle includes", "controller closure")
 
 
 def _file_kind(label: str) -> str | None:
-    return next((k for k in FILE_LABELS if label.startswith(k + " ")), None)
+    return next((k for k in (*FILE_LABELS, *LISTING_LABELS) if label.startswith(k + " ")), None)
 
 
 def replayed(inputs: dict[str, str]) -> dict[str, str]:
@@ -112,7 +148,9 @@ def now(recorded: dict) -> dict[str, str]:
     out = {}
     for label in recorded:
         kind = _file_kind(label)
-        if kind is not None:
+        if kind in LISTING_LABELS:
+            out[label] = _found_now(kind, label[len(kind) + 1:])
+        elif kind is not None:
             out[label] = sha(Path(label[len(kind) + 1:]))
         else:
             out[label] = versions.get(label, "unknown")

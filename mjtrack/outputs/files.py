@@ -46,6 +46,32 @@ PARTIAL_MARK = ".mjtrack-partial"
 FILES_MARK = ".mjtrack-files"
 MARKS = (RUN_MARK, PARTIAL_MARK, FILES_MARK)
 DIR, RUN = "dir", "run"
+#: A nested run's entry: ``run:`` and the ``id`` its own manifest was written with (``rundir.mark_run``). The
+#: entry vouches for that run alone: a marked run moved in at its name has another id (pass 20: ``--force``
+#: deleted a user's run put at a campaign's ``runs/0``); a bare ``"run"`` (an older mjtrack's) for none.
+_RUN_ID = re.compile("run:[0-9a-f]{32}")
+
+
+def run_entry(root: Path) -> str:
+    """The manifest entry of the marked run directory ``root``: ``run:<its id>``, or ``RUN`` if it has none."""
+    with directory(root) as fd:
+        rid = (read_mark(fd) or {}).get("id")
+    return f"run:{rid}" if isinstance(rid, str) and _RUN_ID.fullmatch(f"run:{rid}") else RUN
+
+
+def is_run(value) -> bool:
+    """Whether a manifest entry is a nested run's (a file's is its sha256, a directory's ``DIR``)."""
+    return value == RUN or (isinstance(value, str) and _RUN_ID.fullmatch(value) is not None)
+
+
+def is_file_entry(value) -> bool:
+    return value is not None and value != DIR and not is_run(value)
+
+
+def same_run(value, fd: int) -> bool:
+    """Whether the run directory ``fd`` is the one the entry ``value`` was written for: its manifest's id."""
+    rid = (read_mark(fd) or {}).get("id")
+    return isinstance(value, str) and _RUN_ID.fullmatch(value) is not None and value == f"run:{rid}"
 
 _DIR_FLAGS = os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC
 _NOFOLLOW = os.O_NOFOLLOW
@@ -200,7 +226,7 @@ def _listed(root: Path, rel: str, follow: bool) -> bool:
     cut short by a crash, which ``--resume`` repairs); a command that redraws files from data refuses an
     edited one first (``check_replaceable``)."""
     with directory(root, follow=follow) as fd:
-        return any((entries(read_mark(fd, mark)) or {}).get(rel) not in (None, DIR, RUN) for mark in MARKS)
+        return any(is_file_entry((entries(read_mark(fd, mark)) or {}).get(rel)) for mark in MARKS)
 
 
 def write(root: Path, rel: str | os.PathLike, data: bytes | str) -> Path:
@@ -359,7 +385,7 @@ def entries(rec: dict | None) -> dict[str, str] | None:
     either: mjtrack never wrote it, and deleting by it would reach outside."""
     files = (rec or {}).get("files")
     if not isinstance(files, dict) or not all(isinstance(k, str) and isinstance(v, str) and _inside(k)
-                                              and (v in (DIR, RUN, "?") or _SHA256.fullmatch(v))
+                                              and (v in (DIR, RUN, "?") or _SHA256.fullmatch(v) or _RUN_ID.fullmatch(v))
                                               for k, v in files.items()):
         return None
     return files
@@ -427,11 +453,16 @@ def owned(root: Path, rel: str) -> bool:
         with directory(root, follow=True) as fd:
             files = entries(read_mark(fd)) or entries(read_mark(fd, FILES_MARK)) or {}
             for i in range(1, len(sub) + 1):  # a run nested in this one (a comparison's): its own manifest vouches
-                if files.get("/".join(sub[:i])) == RUN:
+                if is_run(entry := files.get("/".join(sub[:i]))):
                     inner = Path(root, *sub[:i])
-                    return stat.S_ISDIR(os.lstat(inner).st_mode) and owned(inner, "/".join((*sub[i:], name)))
+                    if not stat.S_ISDIR(os.lstat(inner).st_mode):
+                        return False
+                    with directory(inner) as ifd:
+                        if not same_run(entry, ifd):
+                            return False
+                    return owned(inner, "/".join((*sub[i:], name)))
             want = files.get("/".join(parts(rel)))
-            if want in (None, DIR, RUN):
+            if not is_file_entry(want):
                 return False
             with directory(root, tuple(sub), follow=True) as dfd:
                 return sha256_at(dfd, name) == want
@@ -502,7 +533,7 @@ def listing(root: Path) -> dict[str, str]:
         for d in list(dirs):
             key = (rel / d).as_posix()
             if os.path.isfile(Path(here, d, RUN_MARK)) and not os.path.islink(Path(here, d)):
-                out[key] = RUN
+                out[key] = run_entry(Path(here, d))
                 dirs.remove(d)
             else:
                 out[key] = DIR
@@ -542,13 +573,14 @@ def _remove_in(fd: int, is_stale_temp) -> None:
             continue
         try:
             kind = files[rel]
-            if kind in (DIR, RUN):
-                if kind == RUN or _is_dir(dfd, name):
+            if kind == DIR or is_run(kind):
+                if is_run(kind) or _is_dir(dfd, name):
                     with contextlib.suppress(OSError):
                         sfd = _open_path(dfd, [name])
                         try:
-                            if kind == RUN:
-                                _remove_in(sfd, is_stale_temp)
+                            if is_run(kind):
+                                if same_run(kind, sfd):  # another run moved in at its name is never ours to delete
+                                    _remove_in(sfd, is_stale_temp)
                             else:
                                 _remove_stale(sfd, is_stale_temp)
                         finally:

@@ -184,8 +184,15 @@ def _replay(verb: str, directory: Path, shown: Path, rel: str, out: Path, plant:
     """
     try:  # a command replays only what mjtrack wrote (pass 18: an edited witness kept its command, no note)
         files.check_sources(directory, [rel])
+        files.read_bytes(directory, rel)  # and is there, as a regular file (pass 20: a link there kept its command)
     except ConfigError as exc:
         _note(f"left out the command that replays {exc}")
+        return None
+    except FileNotFoundError:
+        _note(f"left out the command that replays {printable(str(directory / rel))}: it is gone")
+        return None
+    except ValueError as exc:
+        _note(f"left out the command that replays {printable(str(directory / rel))}: {exc}")
         return None
     # ... and only from what the run read (pass 19: an edited scenario beside a campaign kept its command)
     stale = ["its record does not name the files a replay reads"] if reads is None else [

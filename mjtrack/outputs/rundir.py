@@ -28,6 +28,7 @@ import ctypes
 import errno
 import json
 import os
+import secrets
 import shutil
 import socket
 import stat
@@ -448,6 +449,7 @@ def mark_run(directory: Path, kind: str = "run", **extra) -> None:
     from .. import __version__
 
     files.write(directory, RUN_MARK, json.dumps({"mjtrack": kind, "version": __version__, **extra,
+                                                 "id": secrets.token_hex(16),  # what a parent's entry names
                                                  "files": files.listing(directory)}) + "\n")
 
 
@@ -470,7 +472,10 @@ def foreign(directory: Path) -> Path | None:
                     key = (rel / d).as_posix()
                     if _stale_at(dfd, d):
                         dirs.remove(d)  # a temporary of ours, left by a killed writer
-                    elif listed.get(key) == files.RUN and files._is_dir(dfd, d):
+                    elif files.is_run(listed.get(key)) and files._is_dir(dfd, d):
+                        with files.directory(directory / key) as nfd:
+                            if not files.same_run(listed[key], nfd):  # a run moved in at a run's name
+                                return directory / key
                         bad = foreign(directory / key)
                         if bad is not None:
                             return bad
@@ -481,7 +486,7 @@ def foreign(directory: Path) -> Path | None:
                     key = (rel / n).as_posix()
                     if key in files.MARKS:
                         continue
-                    if listed.get(key) in (None, files.DIR, files.RUN) or files.sha256_at(dfd, n) != listed[key]:
+                    if not files.is_file_entry(listed.get(key)) or files.sha256_at(dfd, n) != listed[key]:
                         return directory / key
     except (OSError, files.UnsafeOutput):
         return directory

@@ -189,7 +189,7 @@ def _check_redrawn(out: Path, store_type: type) -> None:
         listed = files.entries(files.read_mark(fd)) or {}
     stores = {store_type.rows_file, TRACES_LOG, LOCK}
     try:
-        files.check_as_listed(out, {rel: v for rel, v in listed.items() if v != files.RUN and rel not in stores
+        files.check_as_listed(out, {rel: v for rel, v in listed.items() if not files.is_run(v) and rel not in stores
                                     and rel != "runs" and not rel.startswith("runs/")})
     except files.UnsafeOutput as exc:
         raise ConfigError("--resume", f"{exc}; restore it or move it away, and resume (a crash during its "
@@ -284,7 +284,7 @@ def run(camp: Campaign, out_arg: str, workers: int | None = None, scheduler: str
             with _signals.deferred():  # an interrupt waits until the row is on disk
                 store.append(outcome)
                 if keep_logs and rundir.is_run_dir(out / "runs" / str(outcome.sample)):  # the worker's, listed as ours
-                    files.record(out, {f"runs/{outcome.sample}": files.RUN})
+                    files.record(out, {f"runs/{outcome.sample}": files.run_entry(out / "runs" / str(outcome.sample))})
                 bar.update()
 
         t_loop = time.perf_counter()

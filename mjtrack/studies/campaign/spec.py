@@ -486,12 +486,16 @@ def load(path: str | Path, falsify: bool = False, overrides: Sequence[str] = (),
         raise ConfigError("samples", f"samples x grid points = {camp.total} runs, more than the limit of {MAX_RUNS}")
     _check_listed_values(base, grid, vary)
     _check_controller_choice(base, vary, grid)
-    # every vehicle a row can run, not the base's alone: an edited MJCF of a [vary] choice changes its rows
-    listed = [vehicles.resolve(v) for v in [*grid.get("vehicle", ()),
-                                            *(vary["vehicle"].params if "vehicle" in vary else ())]]
-    camp.inputs.update(provenance.inputs(setup, listed))
+    # every vehicle and controller a row can run, not the base's alone: an edited MJCF of a [vary] choice, or
+    # the module of a gridded controller.target, changes its rows (pass 20: resume mixed two modules' rows)
+    def listed(key):
+        return [*grid.get(key, ()), *(vary[key].params if key in vary and vary[key].kind == "choice" else ())]
+
+    others = [vehicles.resolve(v) for v in listed("vehicle")]
+    targets = [t for t in dict.fromkeys(listed("controller.target")) if isinstance(t, str)]
+    camp.inputs.update(provenance.inputs(setup, others, targets))
     camp.files.extend(dict.fromkeys([Path(path).resolve(), *provenance.input_files(setup),
-                                     *(f for v in listed for f in mjcf_files(v))]))
+                                     *(f for v in others for f in mjcf_files(v))]))
     return camp
 
 
