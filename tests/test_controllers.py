@@ -7,6 +7,7 @@ import re
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose
 
 from conftest import ROOT, build, run_cli, simulate
@@ -558,3 +559,37 @@ def test_compare_help_names_every_shipped_baseline():
     compare = _parser()._subparsers._group_actions[0].choices["compare"]
     text = next(a.help for a in compare._actions if a.dest == "controllers")
     assert all(name in text for name in BUILTIN), text
+
+
+class _Answers:
+    def __init__(self, u):
+        self.u = u
+
+    def compute(self, t, p, R, v, w, ref, model):
+        return self.u
+
+
+@settings(max_examples=60, deadline=None)
+@given(dtype=st.sampled_from(["float64", "float32", "int64", "uint8", "complex128", "bool", "U3", "S3", "object"]),
+       values=st.lists(st.integers(0, 5), min_size=2, max_size=2), as_list=st.booleans())
+def test_an_answer_is_taken_only_as_real_numbers(dtype, values, as_list):
+    # pass 21: np.array([1+2j, 0j]) was taken as u = [1, 0], and ["1", "2"] as [1, 2]; each run was "ok"
+    from types import SimpleNamespace
+
+    from mjtrack.control import protocol
+    from mjtrack.errors import ControllerFailure
+
+    u = np.array(values).astype(dtype)
+    if dtype == "complex128":
+        u = u + 1j
+    given_u = u.tolist() if as_list else u
+    state = SimpleNamespace(p=np.zeros(2), R=np.eye(2), v=np.zeros(2), w=np.zeros(1))
+    real = dtype in ("float64", "float32", "int64", "uint8") or (dtype == "object" and as_list)
+    try:
+        got = protocol.evaluate(_Answers(given_u), 0.0, state, np.zeros(6), None, 2)
+    except ControllerFailure as exc:
+        assert not real, exc
+        assert "not numbers" in str(exc) or "not real numbers" in str(exc)
+    else:
+        assert real and got.dtype == float
+        assert_allclose(got, np.array(values, dtype=float))

@@ -134,7 +134,8 @@ def test_a_file_of_the_scene_that_is_not_a_regular_file_is_one_line_before_mujoc
     except subprocess.TimeoutExpired:
         pytest.fail(f"loading a scene with {called} as {rel} did not return in 30 s")
     assert out.returncode == 0, out.stderr
-    assert out.stdout.startswith(f"vehicle {odd.resolve()} is {called}: "), out.stdout
+    # named as the scene names it, the path MuJoCo would open (a link's own name, not /dev/zero)
+    assert out.stdout.startswith(f"vehicle {odd.absolute()} is {called}: "), out.stdout
 
 
 def _body(name: str, mass: float) -> str:

@@ -15,6 +15,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import pytest
 from hypothesis import given, settings, strategies as st
 
 from mjtrack.outputs import files, rundir
@@ -105,3 +106,49 @@ def test_an_older_bare_run_entry_vouches_for_nothing(tmp_path):
     files.remove_owned(parent)
     assert (parent / "runs" / "0" / "summary.json").is_file()
     assert os.path.isdir(parent)
+
+
+@settings(max_examples=30, deadline=None)
+@given(name=st.sampled_from((files.FILES_MARK, files.PARTIAL_MARK)), where=st.sampled_from(("top", "nested")),
+       text=st.sampled_from(("my notes\n", '{"mjtrack": "files", "files": {}}\n', '{"mjtrack": "partial"}\n')))
+def test_a_file_at_another_marks_name_in_a_run_is_not_mjtracks(name, where, text):
+    # pass 21: --force deleted a user's .mjtrack-files and .mjtrack-partial in a run directory: the check skipped
+    # every mark's name and the deletion unlinked them all. Only the run's own manifest is skipped, whatever the
+    # other file's text says.
+    with tempfile.TemporaryDirectory() as tmp:
+        parent = _parent(Path(tmp))
+        at = (parent if where == "top" else parent / "runs" / "0") / name
+        at.write_text(text)
+        assert rundir.foreign(parent) == at
+        files.remove_owned(parent)
+        assert at.read_text() == text
+
+
+@pytest.mark.parametrize("how", HOWS)
+def test_listed_run_is_the_entry_and_its_id(tmp_path, how):
+    # what a campaign's worker may replace at runs/<i> under --keep-logs (pass 21: a resume replaced a user's run)
+    parent = _parent(tmp_path)
+    ours = _fill(parent / "runs" / "0", how, tmp_path)
+    assert files.listed_run(parent, "runs/0") == ours
+    assert not files.listed_run(parent, "runs/1")
+
+
+@pytest.mark.physics
+def test_a_resume_keeps_a_run_moved_in_at_a_lost_samples_name(tmp_path, capsys):
+    from conftest import run_cli
+
+    (tmp_path / "c.toml").write_text('name = "c"\nscenario = "hovercraft_unicycle"\nsamples = 2\nseed = 1\n[set]\n'
+                                     'duration = 0.1\n[vary]\n"initial.yaw" = { uniform = [-1.0, 1.0] }\n')
+    out = tmp_path / "A"
+    assert run_cli(["campaign", str(tmp_path / "c.toml"), "--out", str(out), "--workers", "1", "--keep-logs",
+                    "--quiet"], capsys)[0] == 0
+    rows = (out / "runs.csv").read_text().splitlines(keepends=True)
+    (out / "runs.csv").write_text("".join(rows[:-1]))  # as a kill between a sample's log and its row leaves it
+    mine = fake_run(tmp_path / "mine", {"summary.json": '{"scenario": "mine"}\n'})
+    shutil.rmtree(out / "runs" / "1")
+    shutil.move(mine, out / "runs" / "1")
+    code, _, err = run_cli(["campaign", str(tmp_path / "c.toml"), "--out", str(out), "--workers", "1", "--keep-logs",
+                            "--resume", "--quiet"], capsys)
+    assert code == 0, err
+    assert (out / "runs" / "1" / "summary.json").read_text() == '{"scenario": "mine"}\n'
+    assert "its log was not kept" in (out / "runs.csv").read_text()

@@ -300,9 +300,48 @@ def test_a_runs_inputs_hash_where_its_files_were_found(tmp_path, monkeypatch):
                                      + rest[rest.index("[reference]"):])
     setup = scenario_mod.build(scenario_mod.load(tmp_path / "s.toml"))
     got = provenance.inputs(setup)
-    assert got[f"vehicle includes {Path(setup.vehicle.path).resolve()}"] == provenance.now(got)[
-        f"vehicle includes {Path(setup.vehicle.path).resolve()}"]
+    assert got[f"vehicle includes {Path(setup.vehicle.path).absolute()}"] == provenance.now(got)[
+        f"vehicle includes {Path(setup.vehicle.path).absolute()}"]
     assert got["controller closure pass20ctl:Ctl"] == provenance.now(got)["controller closure pass20ctl:Ctl"]
     assert provenance.changed(got, provenance.now(got)) == []
     assert {k.split(" ", 2)[0] + " " + k.split(" ", 2)[1] for k in got if " " in k} >= {
         "vehicle includes", "vehicle file", "controller closure", "controller module"}
+
+
+def test_a_module_imported_by_a_computed_name_is_found_again_by_its_name(tmp_path, monkeypatch):
+    # pass 21: a helper the build imported by a computed name (no static closure sees it) was hashed by content
+    # alone, so a package put beside it, which the replay imports instead, kept the command
+    monkeypatch.syspath_prepend(str(tmp_path))
+    f = tmp_path / "p21helper.py"
+    f.write_text("G = 1.0\n")
+    label = f"controller module {f}"
+    recorded = provenance.now({label: ""})
+    assert recorded[label] == sha(f)
+    (tmp_path / "p21helper").mkdir()
+    (tmp_path / "p21helper" / "__init__.py").write_text("G = 5.0\n")
+    assert provenance.now(recorded)[label] == f"shadowed by {tmp_path / 'p21helper' / '__init__.py'}"
+    outside = tmp_path.parent / f"{tmp_path.name}-elsewhere.py"  # under no sys.path entry: its content decides
+    outside.write_text("X = 1\n")
+    assert provenance.now({f"controller module {outside}": ""})[f"controller module {outside}"] == sha(outside)
+
+
+def test_mjcf_files_are_the_ones_mujoco_opens_through_a_link(tmp_path):
+    # pass 21: through a link in another directory, MuJoCo looks for the scene's includes beside the link, and
+    # mjtrack hashed the ones beside its target
+    import mujoco
+
+    from mjtrack.vehicles.mjcf import mjcf_files
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "scene.xml").write_text('<mujoco><worldbody><body name="hull"><freejoint/>'
+                                              '<include file="inertia.xml"/></body></worldbody></mujoco>')
+    for where, mass in (("a", 2.0), ("b", 7.0)):
+        (tmp_path / where / "inertia.xml").write_text(f'<mujoco><inertial pos="0 0 0" mass="{mass}" '
+                                                      'diaginertia="1 1 1"/></mujoco>')
+    link = tmp_path / "a" / "link.xml"
+    link.symlink_to(tmp_path / "b" / "scene.xml")
+    opened = mujoco.MjModel.from_xml_path(str(link)).body("hull").mass[0]
+    listed = mjcf_files(link)
+    assert opened == 2.0  # MuJoCo's own answer: the link's directory
+    assert listed == [link, tmp_path / "a" / "inertia.xml"]

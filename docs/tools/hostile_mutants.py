@@ -244,9 +244,9 @@ MUTANTS = [
     ("mjtrack/vehicles/mjcf.py", "named.extend((el.tag, el.attrib[a], here) for a in _FILE_ATTRIBUTES", "named.extend((el.tag, el.attrib[a], here) for a in (\"file\",)", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
     ("mjtrack/vehicles/mjcf.py", "dirs.update((a, el.attrib[a]) for a in _DIR_ATTRIBUTES", "dirs.update((a, el.attrib[a]) for a in ()", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
     # the tenth pass: a nested include at the including file's directory, and a sub-model's own includes
-    ("mjtrack/vehicles/mjcf.py", "expand(_first([base.parent / name, here / name]).resolve())",
-     "expand((base.parent / name).resolve())", ["tests/test_mjcf.py", "-k", "each_include_mujoco_loads"]),
-    ("mjtrack/vehicles/mjcf.py", "            model(s, active + (base,))\n", "            xmls.append(s)\n",
+    ("mjtrack/vehicles/mjcf.py", "expand(_first([base.parent / name, here / name]))",
+     "expand(base.parent / name)", ["tests/test_mjcf.py", "-k", "each_include_mujoco_loads"]),
+    ("mjtrack/vehicles/mjcf.py", "            model(s, active + (base.resolve(),))\n", "            xmls.append(s)\n",
      ["tests/test_mjcf.py", "-k", "each_include_mujoco_loads"]),
     ("mjtrack/vehicles/__init__.py", "        except ConfigError:  # a ValueError too, but already the line to show: a file of the scene refused\n"
                                      "            raise\n", "", ["tests/test_mjcf.py", "-k", "not_a_regular_file"]),
@@ -288,10 +288,10 @@ MUTANTS = [
     ("mjtrack/studies/campaign/report.py", "        raw = files.read_bytes(path.parent, path.name)",
      "        raw = path.read_bytes()", [OUT, "-k", "campaign_reads"]),
     # a killed writer's temporary goes by its manifest, never whole by the text of its mark
-    ("mjtrack/outputs/rundir.py", "            if _stale(cand) and files.remove_owned(cand, _stale_at):",
+    ("mjtrack/outputs/rundir.py", "            if _stale(cand) and files.remove_owned(cand, _stale_at, temporary=True):",
      "            if _stale(cand) and not shutil.rmtree(cand, ignore_errors=True):",
      [OUT, "-k", "stale_temporary_loses or planted_temporary"]),
-    ("mjtrack/outputs/files.py", "                    _remove_in(sub, is_stale_temp)\n                finally:\n"
+    ("mjtrack/outputs/files.py", "                    _remove_in(sub, is_stale_temp, True)\n                finally:\n"
                                  "                    os.close(sub)\n                os.rmdir(n, dir_fd=fd)",
      "                    __import__(\"shutil\").rmtree(n, dir_fd=fd)\n                finally:\n"
      "                    os.close(sub)", [OUT, "-k", "stale_temporary_loses or planted_temporary"]),
@@ -553,7 +553,7 @@ MUTANTS = [
      '    targets = [t for t in dict.fromkeys([]) if', ["tests/test_replay_inputs.py", "-k", "every_controller_target"]),
     ("mjtrack/inputs/provenance.py", "        if kind in LISTING_LABELS:\n", "        if False:\n",
      ["tests/test_replay_inputs.py", "-k", "shadows_what"]),
-    ("mjtrack/inputs/provenance.py", '        out[f"vehicle includes {Path(path).resolve()}"] = _listing(found)\n', "",
+    ("mjtrack/inputs/provenance.py", '        out[f"vehicle includes {Path(path).absolute()}"] = _listing(found)\n', "",
      ["tests/test_replay_inputs.py", "-k", "where_its_files_were_found"]),
     ("mjtrack/outputs/files.py", "                        if not same_run(entry, ifd):\n", "                        if False:\n",
      ["tests/test_nested_runs.py"]),
@@ -565,6 +565,23 @@ MUTANTS = [
      ["tests/test_nested_runs.py"]),
     ("mjtrack/outputs/files.py", '    return isinstance(value, str) and _RUN_ID.fullmatch(value) is not None and value == f"run:{rid}"',
      '    return isinstance(value, str) and _RUN_ID.fullmatch(value) is not None', ["tests/test_nested_runs.py"]),
+    # pass 21
+    ("mjtrack/studies/campaign/worker.py", "                if os.path.lexists(dest) and not files.listed_run(",
+     "                if False and not files.listed_run(", ["tests/test_nested_runs.py", "-k", "lost_samples"]),
+    ("mjtrack/outputs/files.py", "            return same_run(entry, nfd)\n", "            return True\n",
+     ["tests/test_nested_runs.py", "-k", "listed_run_is"]),
+    ("mjtrack/outputs/rundir.py", "                    if key == RUN_MARK:  # the manifest itself",
+     "                    if key in files.MARKS:  # the manifest itself", ["tests/test_nested_runs.py", "-k", "another_marks"]),
+    ("mjtrack/outputs/files.py", "    for m in (RUN_MARK, PARTIAL_MARK) if temporary else (RUN_MARK,):",
+     "    for m in MARKS:", ["tests/test_nested_runs.py", "-k", "another_marks"]),
+    ("mjtrack/inputs/provenance.py", '        elif kind == "controller module":\n', "        elif False:\n",
+     ["tests/test_replay_inputs.py", "-k", "computed_name"]),
+    ("mjtrack/inputs/provenance.py", "    if names and not any(g is not None", "    if False and not any(g is not None",
+     ["tests/test_replay_inputs.py", "-k", "computed_name"]),
+    ("mjtrack/vehicles/mjcf.py", "    xmls, assets = _walk(Path(path).absolute(), check=True)",
+     "    xmls, assets = _walk(Path(path).resolve(), check=True)", ["tests/test_replay_inputs.py", "-k", "through_a_link"]),
+    ("mjtrack/control/protocol.py", '        if given.dtype.kind not in "iuf":', "        if False:",
+     ["tests/test_controllers.py", "-k", "real_numbers"]),
 ]
 
 # Issue 41's layouts, each named once: a mutant swaps two names or sizes of a declaration, its packing, or a writer's

@@ -301,7 +301,10 @@ def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
         raise ControllerFailure(f"the controller {name} raised {type(exc).__name__} at t = {t:.3f} s: "
                                 f"{line(exc)}") from None
     try:
-        u = np.array(u, dtype=float)
+        given = np.asarray(u)
+        if given.dtype.kind not in "iuf":  # pass 21: complex lost its imaginary part, and text was parsed as numbers
+            raise TypeError(f"its entries are {given.dtype}, not real numbers")
+        u = given.astype(float)
     except BaseException as exc:  # its __float__ or __array__ raising SystemExit, a huge int's OverflowError
         if _signals.interrupting(exc) is not None and _signals.delivered_during(exc):
             raise

@@ -53,7 +53,7 @@ def inputs(setup, vehicles=(), targets=()) -> dict[str, str]:
     out = {"mjtrack sources": _jit.SOURCE_HASH, "mujoco": mujoco.__version__, "numpy": numpy.__version__}
     for path in (setup.vehicle.path, *vehicles):
         found = mjcf_files(path)
-        out[f"vehicle includes {Path(path).resolve()}"] = _listing(found)
+        out[f"vehicle includes {Path(path).absolute()}"] = _listing(found)
         for f in found:
             out[f"vehicle file {f}"] = sha(f)
     user = _controller_files(setup)
@@ -66,10 +66,35 @@ def inputs(setup, vehicles=(), targets=()) -> dict[str, str]:
     for target, files in ([user] if user is not None else []) + listed:
         out[f"controller closure {target}"] = _found_now("controller closure", target)
         for f in files:
-            out[f"controller module {f}"] = sha(f)
+            out[f"controller module {f}"] = _module_value(Path(f))
         if not files:
             out[f"controller module {target}"] = "not found"
     return out
+
+
+def _module_value(f: Path) -> str:
+    """A controller module's hash, and whether it is still the file its module name finds on ``sys.path``:
+    ``sha(f)``, or "shadowed by OTHER" where a package or module now found first for that name is another
+    (pass 21: a helper imported by a computed name, which no static closure sees, was shadowed by a package).
+    A file under no ``sys.path`` entry (a controller that put its own directory there) is its hash alone."""
+    from ..control.closure import locate
+
+    import os
+
+    real = os.path.realpath(f)
+    names = []
+    for entry in dict.fromkeys(os.path.realpath(e) for e in sys.path if isinstance(e, str)):
+        rel = os.path.relpath(real, entry) if real.startswith(entry.rstrip(os.sep) + os.sep) else None
+        if rel is None or not rel.endswith(".py"):
+            continue
+        dotted = rel[:-3].split(os.sep)
+        dotted = dotted[:-1] if dotted[-1] == "__init__" else dotted
+        if dotted and all(d.isidentifier() for d in dotted):
+            names.append(".".join(dotted))
+    found = [locate(n) for n in names]
+    if names and not any(g is not None and os.path.realpath(g) == real for g in found):
+        return f"shadowed by {next((g for g in found if g), 'nothing')}"
+    return sha(f)
 
 
 def _listing(paths) -> str:
@@ -150,6 +175,8 @@ def now(recorded: dict) -> dict[str, str]:
         kind = _file_kind(label)
         if kind in LISTING_LABELS:
             out[label] = _found_now(kind, label[len(kind) + 1:])
+        elif kind == "controller module":
+            out[label] = _module_value(Path(label[len(kind) + 1:]))
         elif kind is not None:
             out[label] = sha(Path(label[len(kind) + 1:]))
         else:

@@ -68,6 +68,21 @@ def is_file_entry(value) -> bool:
     return value is not None and value != DIR and not is_run(value)
 
 
+def listed_run(root: Path, rel: str) -> bool:
+    """Whether ``root/rel`` is the nested run ``root``'s manifest lists there (``run:<id>`` and that id):
+    what a campaign's worker may replace at ``runs/<i>`` (pass 21: a resume replaced a user's run moved in
+    at the name of a sample whose row was lost)."""
+    try:
+        with directory(root, follow=True) as fd:
+            entry = (entries(read_mark(fd)) or {}).get("/".join(parts(rel)))
+        if not is_run(entry):
+            return False
+        with directory(root, parts(rel)) as nfd:
+            return same_run(entry, nfd)
+    except (OSError, UnsafeOutput):
+        return False
+
+
 def same_run(value, fd: int) -> bool:
     """Whether the run directory ``fd`` is the one the entry ``value`` was written for: its manifest's id."""
     rid = (read_mark(fd) or {}).get("id")
@@ -544,7 +559,7 @@ def listing(root: Path) -> dict[str, str]:
     return dict(sorted(out.items()))
 
 
-def remove_owned(root: Path, is_stale_temp=lambda fd, name: False) -> bool:
+def remove_owned(root: Path, is_stale_temp=lambda fd, name: False, temporary: bool = False) -> bool:
     """Delete the directory ``root`` by its manifest (``RUN_MARK``, or a temporary's ``PARTIAL_MARK``): each
     listed file whose hash still matches, each nested ``"run"`` by its own manifest, each listed directory
     once empty, then the marks and ``root``.
@@ -554,7 +569,7 @@ def remove_owned(root: Path, is_stale_temp=lambda fd, name: False) -> bool:
     text. Returns False if something was left (and ``root`` with it).
     """
     with directory(root) as fd:
-        _remove_in(fd, is_stale_temp)
+        _remove_in(fd, is_stale_temp, temporary)
     try:
         os.rmdir(root)
         return True
@@ -562,7 +577,7 @@ def remove_owned(root: Path, is_stale_temp=lambda fd, name: False) -> bool:
         return False
 
 
-def _remove_in(fd: int, is_stale_temp) -> None:
+def _remove_in(fd: int, is_stale_temp, temporary: bool = False) -> None:
     """``remove_owned``'s work in the directory ``fd``, by the manifest there."""
     files = entries(read_mark(fd)) or entries(read_mark(fd, PARTIAL_MARK)) or {}
     for rel in sorted(files, key=lambda k: (-k.count("/"), k)):  # the deepest first: a directory after its files
@@ -580,7 +595,7 @@ def _remove_in(fd: int, is_stale_temp) -> None:
                         try:
                             if is_run(kind):
                                 if same_run(kind, sfd):  # another run moved in at its name is never ours to delete
-                                    _remove_in(sfd, is_stale_temp)
+                                    _remove_in(sfd, is_stale_temp, False)
                             else:
                                 _remove_stale(sfd, is_stale_temp)
                         finally:
@@ -593,7 +608,9 @@ def _remove_in(fd: int, is_stale_temp) -> None:
             if dfd != fd:
                 os.close(dfd)
     _remove_stale(fd, is_stale_temp)
-    for m in MARKS:
+    # the run's manifest, and a temporary's own mark; a file at another mark's name in a published run is not
+    # mjtrack's (pass 21), and a loose files' list is never in a run
+    for m in (RUN_MARK, PARTIAL_MARK) if temporary else (RUN_MARK,):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(m, dir_fd=fd)  # unlink never follows a link: a planted one goes, its target stays
 
@@ -605,7 +622,7 @@ def _remove_stale(fd: int, is_stale_temp) -> None:
             with contextlib.suppress(OSError):
                 sub = _open_path(fd, [n])
                 try:
-                    _remove_in(sub, is_stale_temp)
+                    _remove_in(sub, is_stale_temp, True)
                 finally:
                     os.close(sub)
                 os.rmdir(n, dir_fd=fd)

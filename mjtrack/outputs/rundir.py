@@ -278,7 +278,7 @@ def clean_stale(target: Path) -> list[Path]:
     removed = []
     for cand in parent.glob(f".{target.name}{_TMP_INFIX}*"):
         try:
-            if _stale(cand) and files.remove_owned(cand, _stale_at):
+            if _stale(cand) and files.remove_owned(cand, _stale_at, temporary=True):
                 removed.append(cand)
         except (OSError, files.UnsafeOutput):  # swapped for a link or gone meanwhile: left alone
             pass
@@ -484,8 +484,8 @@ def foreign(directory: Path) -> Path | None:
                         return directory / key
                 for n in sorted(names):
                     key = (rel / n).as_posix()
-                    if key in files.MARKS:
-                        continue
+                    if key == RUN_MARK:  # the manifest itself; a file at another mark's name is no list of a run's
+                        continue         # (pass 21: --force deleted a user's .mjtrack-files in a run directory)
                     if not files.is_file_entry(listed.get(key)) or files.sha256_at(dfd, n) != listed[key]:
                         return directory / key
     except (OSError, files.UnsafeOutput):

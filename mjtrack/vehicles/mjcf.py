@@ -51,7 +51,7 @@ def sources(path: Path) -> tuple | None:
     """What compiling the scene ``path`` reads, as a comparable key; None if an XML source cannot be read or
     parsed, is over ``MAX_XML_BYTES``, or includes itself."""
     try:
-        xmls, assets = _walk(Path(path).resolve(), check=False)
+        xmls, assets = _walk(Path(path).absolute(), check=False)
     except _Uncached:
         return None
     texts = []
@@ -101,7 +101,7 @@ def _walk(top: Path, check: bool) -> tuple[list[Path], list[Path]]:
     def model(base: Path, active: tuple[Path, ...]) -> None:
         # One model compiled on its own: the top-level scene or a <model file=> sub-model, each resolving its
         # files against its own directory ``base.parent`` and refusing a file it includes twice.
-        if base in active:  # a sub-model that is one of the models containing it
+        if base.resolve() in active:  # a sub-model that is one of the models containing it
             if check:
                 return
             raise _Uncached
@@ -111,12 +111,12 @@ def _walk(top: Path, check: bool) -> tuple[list[Path], list[Path]]:
         subs: list[Path] = []
 
         def expand(f: Path) -> None:
-            if f in seen:
+            if f.resolve() in seen:  # the same file by any spelling (a link, a "..")
                 if check:
                     return  # MuJoCo refuses the repeated include itself, by name
                 raise _Uncached
-            seen.add(f)
-            if f not in xmls:
+            seen.add(f.resolve())
+            if f.resolve() not in {x.resolve() for x in xmls}:
                 xmls.append(f)
             root = parse(f)
             if root is None:
@@ -128,12 +128,12 @@ def _walk(top: Path, check: bool) -> tuple[list[Path], list[Path]]:
                 name = el.attrib.get("file")
                 if el.tag == "include" and name is not None:
                     # MuJoCo inlines an include where it stands, top directory first, then the including file's
-                    expand(_first([base.parent / name, here / name]).resolve())
+                    expand(_first([base.parent / name, here / name]))
                     continue
                 if el.tag == "compiler":  # the last one in document order wins (IncludeXML's first pass)
                     dirs.update((a, el.attrib[a]) for a in _DIR_ATTRIBUTES if a in el.attrib)
                 if el.tag == "model" and name is not None:
-                    subs.append(_first([base.parent / name, here / name]).resolve())
+                    subs.append(_first([base.parent / name, here / name]))
                     continue
                 named.extend((el.tag, el.attrib[a], here) for a in _FILE_ATTRIBUTES if a in el.attrib)
 
@@ -141,9 +141,9 @@ def _walk(top: Path, check: bool) -> tuple[list[Path], list[Path]]:
         for tag, name, here in named:
             key = _ASSET_DIR.get(tag)
             sub = dirs.get(key) or dirs.get("assetdir", "") if key else ""
-            assets.append(_first([base.parent / sub / name, here / name]).resolve())
+            assets.append(_first([base.parent / sub / name, here / name]))
         for s in subs:  # parsed by MuJoCo as a model of its own, with its own includes, directories and assets
-            model(s, active + (base,))
+            model(s, active + (base.resolve(),))
 
     model(top, ())
     return xmls, [a for a in dict.fromkeys(assets) if a not in xmls]
@@ -153,7 +153,9 @@ def mjcf_files(path: Path) -> list[Path]:
     """The MJCF ``path`` and every file MuJoCo reads compiling it: its includes and ``<model file=>``
     sub-models, recursively, then their assets (those that exist).
 
-    Each is the candidate MuJoCo opens (``_first``): an include or sub-model at the top-level model's
+    Each is the path MuJoCo opens, absolute but not resolved: through a link, the link's directory is where
+    its includes are looked for, as in MuJoCo (pass 21: the target's were hashed, and an edit of the include
+    MuJoCo read went unseen). Each is the candidate MuJoCo opens (``_first``): an include or sub-model at the top-level model's
     directory, else at the including file's own; an asset under ``meshdir``, ``texturedir`` or ``assetdir``
     there, else at the including file's directory. A sub-model resolves its own files against its directory.
 
@@ -163,7 +165,7 @@ def mjcf_files(path: Path) -> list[Path]:
         Where one of them is not a regular file (checked before it is parsed here): MuJoCo's parser,
         in C, would block opening a FIFO past every signal, or read a device without end.
     """
-    xmls, assets = _walk(Path(path).resolve(), check=True)
+    xmls, assets = _walk(Path(path).absolute(), check=True)
     for a in assets:
         _regular(a)
     return xmls + [a for a in assets if a.exists()]
@@ -197,7 +199,7 @@ def compile_scene(path: Path) -> mujoco.MjModel:
     """
     mjcf_files(Path(path))  # each a regular file, before anything here or in MuJoCo opens one
     key = sources(Path(path))
-    resolved = Path(path).resolve()
+    resolved = Path(path).absolute()  # as MuJoCo opens it: through a link, its includes are the link's directory's
     with _lock:
         hit = _compiled.get(resolved)
         if key is not None and hit is not None and hit[0] == key:

@@ -8,6 +8,7 @@ Wall time is the only value that differs between two runs of one sample.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 import traceback
@@ -21,6 +22,7 @@ from ...sim import runner
 from ...verdict import theorem1
 from ...inputs import scenario as scenario_mod
 from ...errors import ConfigError, MjtrackError
+from ...outputs import files
 from ...outputs.save import save_run
 from ...outputs.summary import summarize
 from .sample import plant_for, scenario_for
@@ -107,7 +109,11 @@ def _run_sample(camp: Campaign, i: int, keep_logs: str | None, values: dict | No
         if keep_logs is not None:
             # as lean as the figures: a page per sample is `mjtrack report DIR/runs/<i>` away
             try:
-                save_run(Path(keep_logs) / str(i), result, summary, scenario_mod.dumps(raw), setup.name, force=True,
+                dest = Path(keep_logs) / str(i)
+                if os.path.lexists(dest) and not files.listed_run(dest.parent.parent, f"runs/{i}"):
+                    raise files.UnsafeOutput(f"{dest} holds what the campaign's manifest does not list there; it "
+                                             "was left as it is")
+                save_run(dest, result, summary, scenario_mod.dumps(raw), setup.name, force=True,
                          figures=False, report=False)
             except (OSError, MjtrackError) as exc:  # a full disk, a link in the way: the run is what it was
                 note = f"its log was not kept under --keep-logs ({getattr(exc, 'strerror', None) or exc})"
