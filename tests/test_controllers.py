@@ -584,7 +584,7 @@ def test_an_answer_is_taken_only_as_real_numbers(dtype, values, as_list):
         u = u + 1j
     given_u = u.tolist() if as_list else u
     state = SimpleNamespace(p=np.zeros(2), R=np.eye(2), v=np.zeros(2), w=np.zeros(1))
-    real = dtype in ("float64", "float32", "int64", "uint8") or (dtype == "object" and as_list)
+    real = dtype in ("float64", "float32", "int64", "uint8", "object")  # an object array of Python ints is real
     try:
         got = protocol.evaluate(_Answers(given_u), 0.0, state, np.zeros(6), None, 2)
     except ControllerFailure as exc:
@@ -593,3 +593,15 @@ def test_an_answer_is_taken_only_as_real_numbers(dtype, values, as_list):
     else:
         assert real and got.dtype == float
         assert_allclose(got, np.array(values, dtype=float))
+
+
+def test_an_answer_of_python_ints_past_int64_is_real_and_past_float_overflows():
+    from types import SimpleNamespace
+
+    from mjtrack.control import protocol
+    from mjtrack.errors import ControllerFailure
+
+    state = SimpleNamespace(p=np.zeros(2), R=np.eye(2), v=np.zeros(2), w=np.zeros(1))
+    assert_allclose(protocol.evaluate(_Answers([2 ** 70, 1]), 0.0, state, np.zeros(6), None, 2), [2.0 ** 70, 1.0])
+    with pytest.raises(ControllerFailure, match="OverflowError"):
+        protocol.evaluate(_Answers([10 ** 400, 1]), 0.0, state, np.zeros(6), None, 2)

@@ -580,7 +580,7 @@ MUTANTS = [
      ["tests/test_replay_inputs.py", "-k", "computed_name"]),
     ("mjtrack/vehicles/mjcf.py", "    xmls, assets = _walk(Path(path).absolute(), check=True)",
      "    xmls, assets = _walk(Path(path).resolve(), check=True)", ["tests/test_replay_inputs.py", "-k", "through_a_link"]),
-    ("mjtrack/control/protocol.py", '        if given.dtype.kind not in "iuf":', "        if False:",
+    ("mjtrack/control/protocol.py", "        if not real:\n            raise TypeError(f\"its entries", "        if False:\n            raise TypeError(f\"its entries",
      ["tests/test_controllers.py", "-k", "real_numbers"]),
 ]
 

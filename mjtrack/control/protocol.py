@@ -31,6 +31,8 @@ import importlib
 import inspect
 import sys
 
+import numbers
+
 import numpy as np
 
 from ..support import _signals
@@ -302,7 +304,11 @@ def evaluate(controller, t, state, ref, model, n_inputs: int) -> np.ndarray:
                                 f"{line(exc)}") from None
     try:
         given = np.asarray(u)
-        if given.dtype.kind not in "iuf":  # pass 21: complex lost its imaginary part, and text was parsed as numbers
+        # pass 21: complex lost its imaginary part, and text was parsed as numbers; Python's own numbers (an int
+        # past int64's range) are an object array, each a real number or not
+        real = given.dtype.kind in "iuf" or (given.dtype.kind == "O" and all(
+            isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in given.ravel()))
+        if not real:
             raise TypeError(f"its entries are {given.dtype}, not real numbers")
         u = given.astype(float)
     except BaseException as exc:  # its __float__ or __array__ raising SystemExit, a huge int's OverflowError
