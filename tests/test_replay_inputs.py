@@ -345,3 +345,20 @@ def test_mjcf_files_are_the_ones_mujoco_opens_through_a_link(tmp_path):
     listed = mjcf_files(link)
     assert opened == 2.0  # MuJoCo's own answer: the link's directory
     assert listed == [link, tmp_path / "a" / "inertia.xml"]
+
+
+def test_one_page_reads_each_records_inputs_once(tmp_path, monkeypatch):
+    # a campaign's worst samples all replay one campaign.toml: its inputs are hashed once a page, not once a command
+    d = _page_dir(tmp_path)
+    reads = provenance.now(dict.fromkeys(VERSIONS, ""))
+    calls = []
+    real = provenance.now
+    monkeypatch.setattr(provenance, "now", lambda r: calls.append(1) or real(r))
+    token = report._NOW.set({})
+    try:
+        assert all(_command(d, reads) is not None for _ in range(3))
+    finally:
+        report._NOW.reset(token)
+    assert len(calls) == 1
+    _command(d, reads)  # outside a page: read each time, never a stale answer kept across pages
+    assert len(calls) == 2

@@ -528,7 +528,7 @@ MUTANTS = [
      "        return self.data[:, self.columns.index(name)]",
      ["tests/test_hostile_pass16.py", "-k", "past_its_limit or past_what_a_figure_draws"]),
     # pass 19: a command replays only from what the run read (report._replay, provenance.now, Campaign.reads)
-    ("mjtrack/outputs/report.py", "provenance.changed(reads, provenance.now(reads))]", "[]]",
+    ("mjtrack/outputs/report.py", "provenance.changed(reads, _now(reads))]", "[]]",
      ["tests/test_replay_inputs.py", "-k", "exactly_when"]),
     ("mjtrack/inputs/provenance.py", "            out[label] = sha(Path(label[len(kind) + 1:]))",
      "            out[label] = recorded[label]", ["tests/test_replay_inputs.py", "-k", "exactly_when"]),

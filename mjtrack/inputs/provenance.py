@@ -45,12 +45,7 @@ def inputs(setup, vehicles=(), targets=()) -> dict[str, str]:
     from ..control.closure import static_closure
     from ..vehicles.mjcf import mjcf_files  # here: the vehicles import numpy and MuJoCo, the CLI's list does not
 
-    import mujoco
-    import numpy
-
-    from ..support import _jit
-
-    out = {"mjtrack sources": _jit.SOURCE_HASH, "mujoco": mujoco.__version__, "numpy": numpy.__version__}
+    out = _versions()
     for path in (setup.vehicle.path, *vehicles):
         found = mjcf_files(path)
         out[f"vehicle includes {Path(path).absolute()}"] = _listing(found)
@@ -145,6 +140,16 @@ VERSION_LABELS = ("mjtrack sources", "mujoco", "numpy")
 LISTING_LABELS = ("vehicle includes", "controller closure")
 
 
+def _versions() -> dict[str, str]:
+    """The ``VERSION_LABELS``' values in this process: what ``inputs`` records and ``now`` reads again."""
+    import mujoco
+    import numpy
+
+    from ..support import _jit
+
+    return dict(zip(VERSION_LABELS, (_jit.SOURCE_HASH, mujoco.__version__, numpy.__version__)))
+
+
 def _file_kind(label: str) -> str | None:
     return next((k for k in (*FILE_LABELS, *LISTING_LABELS) if label.startswith(k + " ")), None)
 
@@ -164,12 +169,7 @@ def now(recorded: dict) -> dict[str, str]:
     campaign.toml) that a replay of that copy reads, so ``changed(recorded, now(recorded))`` is empty
     exactly when a replay reads what the run read (``mjtrack.outputs.report`` gives a command only then).
     """
-    import mujoco
-    import numpy
-
-    from ..support import _jit
-
-    versions = dict(zip(VERSION_LABELS, (_jit.SOURCE_HASH, mujoco.__version__, numpy.__version__)))
+    versions = _versions()
     out = {}
     for label in recorded:
         kind = _file_kind(label)

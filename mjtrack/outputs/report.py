@@ -135,6 +135,21 @@ def _figures(directory: Path, names=None) -> list[dict]:
     return out
 
 
+#: ``provenance.now`` of each record's inputs, while ``render`` makes a page: read once a page, not once a command
+#: (a campaign's worst samples all replay one campaign.toml, and hash the same files).
+_NOW: contextvars.ContextVar[dict | None] = contextvars.ContextVar("mjtrack_report_now", default=None)
+
+
+def _now(reads: dict) -> dict:
+    memo = _NOW.get()
+    key = tuple(sorted(reads))
+    if memo is None:
+        return provenance.now(reads)
+    if key not in memo:
+        memo[key] = provenance.now(reads)
+    return memo[key]
+
+
 def _reads(record: dict | None) -> dict | None:
     """What the runs of ``record`` read outside its directory (its provenance's ``inputs``); None if it
     does not say, or says it in another shape than mjtrack writes (or without the versions it always has)."""
@@ -196,7 +211,7 @@ def _replay(verb: str, directory: Path, shown: Path, rel: str, out: Path, plant:
         return None
     # ... and only from what the run read (pass 19: an edited scenario beside a campaign kept its command)
     stale = ["its record does not name the files a replay reads"] if reads is None else [
-        f"{label} is not as the run read it" for label in provenance.changed(reads, provenance.now(reads))]
+        f"{label} is not as the run read it" for label in provenance.changed(reads, _now(reads))]
     if stale:
         _note(f"left out the command that replays {printable(str(directory / rel))}: {stale[0]}"
               + (f" (and {len(stale) - 1} more)" if len(stale) > 1 else ""))
@@ -391,11 +406,12 @@ def render(directory: Path, kind: str | None = None, shown_as: Path | None = Non
         record = files.read_json(path)
     except (OSError, ValueError) as exc:
         raise ConfigError("dir", f"cannot read {path} ({exc.strerror if isinstance(exc, OSError) else exc})") from None
-    token = _SAID.set(set())
+    said, now = _SAID.set(set()), _NOW.set({})
     try:
         return _render(directory, kind, path, record, shown_as)
     finally:
-        _SAID.reset(token)
+        _SAID.reset(said)
+        _NOW.reset(now)
 
 
 def _render(directory: Path, kind: str, path: Path, record, shown_as: Path | None) -> str:
